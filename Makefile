@@ -1,0 +1,40 @@
+# dynid developer and user entry points. `make demo` and `make test` set everything up
+# on a fresh machine (a .venv next to this file); nothing is installed system-wide.
+
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.dynid-installed
+
+.PHONY: demo test lint fuzz bench clean
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $@
+
+## demo: trajectory → simulate → identify → report on the shipped sample arm
+demo: $(STAMP)
+	$(MAKE) -C sample_data/experiment DYNID=$(abspath $(BIN)/dynid) all
+	@echo "Report: $(abspath sample_data/experiment/out/report.html)"
+
+## test: the whole test suite (what CI runs)
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+## lint: ruff over all code
+lint: $(STAMP)
+	$(BIN)/ruff check cli pipeline trajectories tests benchmarks
+	$(BIN)/ruff format --check cli pipeline trajectories tests benchmarks
+
+## fuzz: bounded-time fuzzing of the MCAP and URDF readers
+fuzz: $(STAMP)
+	$(BIN)/python -m pytest -q tests/fuzz --fuzz-seconds=$${FUZZ_SECONDS:-60}
+
+## bench: every benchmark in benchmarks/
+bench: $(STAMP)
+	for b in benchmarks/bench_*.py; do echo "== $$b"; $(BIN)/python $$b || exit 1; done
+
+clean:
+	rm -rf $(VENV) build *.egg-info sample_data/experiment/out

@@ -1,0 +1,1 @@
+"""dynid's command-line interface: thin click commands over `dynid.pipeline`."""

@@ -1,0 +1,30 @@
+"""`dynid report`: a Markdown or HTML report of an identified model."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from dynid.cli.options import output_option
+
+
+@click.command(
+    epilog="""\b
+Examples:
+  dynid report model.json -o report.html
+  dynid report model.json -o report.md
+"""
+)
+@click.argument("model", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="MODEL.json")
+@output_option("Output report; .md (tables) or .html (tables and embedded plots).")
+@click.option("--format", "fmt", type=click.Choice(["md", "html"]), default=None,
+              help="Report format (default: from the output's extension).")
+def report(model: Path, output: Path, fmt: str | None) -> None:
+    """Write a human report of MODEL.json: data, rank and condition, parameters with %σ and flags,
+    residuals per joint, and (HTML) torque and residual plots."""
+    from dynid.pipeline.modelfile import read_model
+    from dynid.pipeline.report import write_report
+
+    kind = write_report(output, read_model(model), fmt)
+    click.echo(f"wrote {output} ({kind})", err=True)

@@ -1,0 +1,424 @@
+"""Read CSV logs of any layout, mapped onto the robot's joints with column patterns.
+
+A pattern names one column per joint through ``{i}`` (1-based index), ``{i0}`` (0-based) or
+``{joint}`` (joint name): ``q{i}`` → q1, q2, …; ``actual_q_{i0}`` → actual_q_0, …. Without a
+pattern, the usual layouts are tried (canonical `q_{joint}` first); exactly one must match all
+joints. The delimiter is sniffed from the header (UR's RTDE client writes spaces).
+
+Strictness: a CSV is a controller's own record, so time going backwards or a repeated time stamp
+is an error naming the row (unlike bags, whose receive order is legitimately jittered). Empty or
+NaN cells mask their sample (see `pipeline/ingest.py`).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from collections.abc import Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dynid.pipeline.errors import LogFormatError, SignalError
+from dynid.pipeline.ingest import (
+    DISABLED,
+    TIME_UNITS,
+    IngestConfig,
+    LogStream,
+    MaskTracker,
+    convert_angles,
+    log_warning,
+    revolute_mask,
+)
+from dynid.pipeline.logdata import EffortKind, Log, sidecar_path
+from dynid.pipeline.progress import track
+
+TIME_CANDIDATES = ("t", "time", "timestamp", "t_s", "time_s", "t_ns", "stamp_ns", "time_ns", "timestamp_ns",
+                   "t_us", "t_ms", "stamp")
+SIGNAL_CANDIDATES: dict[str, tuple[str, ...]] = {
+    "position": ("q_{joint}", "q{i}", "q_{i}", "q_{i0}", "actual_q_{i0}", "pos_{joint}", "position_{joint}",
+                 "{joint}/position", "{joint}_position", "{joint}_pos"),
+    "velocity": ("qd_{joint}", "dq{i}", "dq_{i}", "qd_{i}", "qd_{i0}", "dq_{i0}", "actual_qd_{i0}", "vel_{joint}",
+                 "velocity_{joint}", "{joint}/velocity", "{joint}_velocity", "{joint}_vel"),
+    "acceleration": ("qdd_{joint}", "ddq{i}", "ddq_{i}", "qdd_{i}", "qdd_{i0}", "acc_{joint}",
+                     "{joint}/acceleration"),
+    "effort": ("tau_{joint}", "tau{i}", "tau_{i}", "tau_{i0}", "effort_{joint}", "eff_{joint}", "{joint}/effort",
+               "{joint}_effort", "torque_{joint}"),
+}
+"""Layouts tried, in order, for a signal without a pattern (UR current/torque columns are never
+guessed: say `--effort actual_current_{i0} --effort-kind current` or `target_moment_{i0}`)."""
+
+_PLACEHOLDER = re.compile(r"\{(i|i0|joint)\}")
+_DELIMITER_WORDS = {"comma": ",", "semicolon": ";", "tab": "\t", "space": " ", "whitespace": " "}
+_SIGNALS = ("position", "velocity", "acceleration", "effort")
+
+
+def expand_pattern(pattern: str, joint_names: Sequence[str]) -> list[str]:
+    """Column names of a pattern for each joint. Raises LogFormatError without a placeholder."""
+    if not _PLACEHOLDER.search(pattern):
+        raise LogFormatError(
+            f"column pattern {pattern!r} has no {{i}}, {{i0}} or {{joint}} placeholder",
+            hint="Write e.g. 'q{i}' for q1, q2, ... or 'pos_{joint}'",
+        )
+    return [
+        pattern.replace("{i0}", str(k)).replace("{i}", str(k + 1)).replace("{joint}", name)
+        for k, name in enumerate(joint_names)
+    ]
+
+
+def _short_list(items: Sequence[str], limit: int = 12) -> str:
+    shown = ", ".join(items[:limit])
+    return shown + (f", … ({len(items)} in all)" if len(items) > limit else "")
+
+
+def _sniff_delimiter(path: Path, config_delim: str | None) -> tuple[str, str]:
+    """(pandas sep, description)."""
+    if config_delim is not None:
+        word = _DELIMITER_WORDS.get(config_delim.lower(), config_delim)
+        if word == " ":
+            return r"\s+", "whitespace"
+        if config_delim in ("\\t", "tab"):
+            return "\t", "tab"
+        return word, repr(word)
+    try:
+        with open(path, encoding="utf-8-sig", errors="replace") as fh:
+            header = fh.readline()
+            second = fh.readline()
+    except OSError as exc:
+        raise LogFormatError(f"cannot read the file ({exc.strerror})", path=path) from None
+    if not header.strip():
+        raise LogFormatError("the file is empty (no header line)", path=path)
+    for sep, name in ((",", "','"), ("\t", "tab"), (";", "';'")):
+        if sep in header and (not second.strip() or sep in second):
+            return sep, name
+    if len(header.split()) > 1:
+        return r"\s+", "whitespace"
+    return ",", "','"
+
+
+class _Mapping:
+    """The columns a CSV's header provides for the robot's joints."""
+
+    def __init__(self, path: Path, columns: list[str], joint_names: tuple[str, ...], config: IngestConfig) -> None:
+        self.path = path
+        self.raw = {c.strip(): c for c in columns}
+        stripped = [c.strip() for c in columns]
+        dups = sorted({c for c in stripped if stripped.count(c) > 1})
+        self.duplicates = set(dups)
+        self.joint_names = joint_names
+        self.time_col, self.time_unit_hint = self._time(config)
+        self.signals: dict[str, list[str] | None] = {}
+        self.patterns: dict[str, str | None] = {}
+        for sig in _SIGNALS:
+            pattern, cols = self._signal(sig, getattr(config, sig))
+            self.signals[sig] = cols
+            self.patterns[sig] = pattern
+        used = [self.time_col] + [c for cols in self.signals.values() if cols for c in cols]
+        clash = sorted(set(used) & self.duplicates)
+        if clash:
+            raise LogFormatError(f"column(s) {', '.join(clash)} appear more than once in the header", path=path)
+
+    def _time(self, config: IngestConfig) -> tuple[str, str | None]:
+        if config.time is not None:
+            if config.time not in self.raw:
+                raise LogFormatError(
+                    f"missing time column {config.time!r}",
+                    path=self.path,
+                    hint=f"The header has: {_short_list(list(self.raw))}",
+                )
+            return config.time, None
+        lower = {c.lower(): c for c in self.raw}
+        for cand in TIME_CANDIDATES:
+            if cand in self.raw:
+                return cand, None
+            if cand in lower:
+                return lower[cand], None
+        raise LogFormatError(
+            "no time column (tried " + ", ".join(TIME_CANDIDATES[:6]) + ", …)",
+            path=self.path,
+            hint=f"Name it with --time COL; the header has: {_short_list(list(self.raw))}",
+        )
+
+    def _signal(self, sig: str, pattern: str | None) -> tuple[str | None, list[str] | None]:
+        if pattern is not None:
+            if pattern.strip().lower() in ("", DISABLED):
+                return None, None
+            cols = expand_pattern(pattern, self.joint_names)
+            missing = [c for c in cols if c not in self.raw]
+            if missing:
+                raise LogFormatError(
+                    f"missing column(s) {_short_list(missing, 6)} for the {sig} pattern {pattern!r} "
+                    f"(robot joints {_short_list(list(self.joint_names), 6)})",
+                    path=self.path,
+                    hint=f"Check the pattern; the header has: {_short_list(list(self.raw))}",
+                )
+            return pattern, cols
+        full, partial = [], []
+        for cand in SIGNAL_CANDIDATES[sig]:
+            cols = expand_pattern(cand, self.joint_names)
+            present = [c in self.raw for c in cols]
+            if all(present):
+                full.append((cand, cols))
+            elif any(present):
+                partial.append((cand, cols, present))
+        distinct = {tuple(c) for _, c in full}
+        if len(distinct) > 1:
+            raise LogFormatError(
+                f"ambiguous {sig} columns: patterns {', '.join(repr(p) for p, _ in full)} all match",
+                path=self.path,
+                hint=f"Choose one with --{sig} PATTERN",
+            )
+        if full:
+            return full[0][0], full[0][1]
+        if sig == "position":
+            if partial:
+                cand, cols, present = partial[0]
+                missing = [j for j, ok in zip(self.joint_names, present, strict=True) if not ok]
+                raise LogFormatError(
+                    f"no position column for robot joint(s) {_short_list(missing, 6)} "
+                    f"(pattern {cand!r} matches only {sum(present)} of {len(cols)} joints)",
+                    path=self.path,
+                    hint="Use the robot file this log was recorded with, or map columns with --position PATTERN",
+                )
+            found = sorted(c[2:] for c in self.raw if c.startswith("q_"))
+            extra = f"; the file's q_ columns name joints {_short_list(found, 6)}" if found else ""
+            raise LogFormatError(
+                f"no position columns for the robot's joints {_short_list(list(self.joint_names), 6)}{extra}",
+                path=self.path,
+                hint="Use the robot file this log was recorded with, or map columns with --position PATTERN",
+            )
+        return None, None
+
+
+def _numeric(frame: Any, col: str, row0: int, path: Path) -> np.ndarray:
+    """A column as a numpy array; a non-numeric cell raises LogFormatError naming it."""
+    import pandas as pd
+
+    series = frame[col]
+    if pd.api.types.is_numeric_dtype(series.dtype) and not pd.api.types.is_bool_dtype(series.dtype):
+        return series.to_numpy()
+    coerced = pd.to_numeric(series, errors="coerce")
+    text = series.astype("string").str.strip()
+    bad = coerced.isna().to_numpy() & series.notna().to_numpy() & (text.fillna("") != "").to_numpy()
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise LogFormatError(
+            f"non-numeric value {str(series.iloc[k])[:40]!r} in column {col.strip()!r} at data row {row0 + k + 1}",
+            path=path,
+            hint="Fix or delete that cell (empty cells are allowed and mask the sample)",
+        )
+    return coerced.to_numpy(dtype=np.float64, na_value=np.nan)
+
+
+class _TimeConverter:
+    """Time column → int64 ns, exact for integers; floats relative to the first value."""
+
+    def __init__(self, unit: str | None, hint_col: str) -> None:
+        self.unit = unit
+        self.hint_col = hint_col
+        self.base_ns: int | None = None
+        self.first: float | None = None
+
+    def resolve(self, values: np.ndarray) -> str:
+        if self.unit is None:
+            name = self.hint_col.lower()
+            for suffix, unit in (("_ns", "ns"), ("_us", "us"), ("_ms", "ms")):
+                if name.endswith(suffix):
+                    self.unit = unit
+                    break
+            else:
+                finite = values[np.isfinite(values)] if values.dtype.kind == "f" else values
+                big = finite.shape[0] and np.abs(finite[0]) > 1e17
+                self.unit = "ns" if big else "s"
+        return self.unit
+
+    def __call__(self, values: np.ndarray) -> np.ndarray:
+        unit = self.resolve(values)
+        scale = TIME_UNITS[unit]
+        if values.dtype.kind in "iu":
+            return values.astype(np.int64) * np.int64(scale)
+        if self.first is None:
+            self.first = float(values[0])
+            self.base_ns = round(self.first * scale)
+        assert self.base_ns is not None
+        # Relative to the first value: keeps ns resolution for epoch-second floats.
+        return self.base_ns + np.rint((values - self.first) * scale).astype(np.int64)
+
+
+def _read_sidecar(path: Path) -> dict[str, Any]:
+    side = sidecar_path(path)
+    if not side.is_file():
+        return {}
+    try:
+        meta = json.loads(side.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        raise LogFormatError("sidecar JSON is not valid JSON", path=side, hint="Delete or fix it") from None
+    return meta if isinstance(meta, dict) else {}
+
+
+_SIDECAR_RESERVED = ("joint_names", "effort_kind", "source", "t0_ns")
+
+
+def iter_csv(
+    path: str | Path,
+    joint_names: tuple[str, ...],
+    config: IngestConfig,
+    *,
+    chunk_rows: int | None = 200_000,
+    revolute: Sequence[bool] | None = None,
+) -> LogStream:
+    """Read a CSV log as time-ordered pieces (one piece when `chunk_rows` is None).
+
+    See `dynid.pipeline.ingest.iter_log_chunks` for the contract.
+    """
+    import pandas as pd
+
+    path = Path(path)
+    rev = revolute_mask(joint_names, revolute)
+    sep, sep_name = _sniff_delimiter(path, config.delimiter)
+    read_kw: dict[str, Any] = {"sep": sep, "encoding": "utf-8-sig", "engine": "c"}
+    try:
+        header = pd.read_csv(path, nrows=0, **read_kw)
+    except pd.errors.EmptyDataError:
+        raise LogFormatError("the file is empty (no header line)", path=path) from None
+    except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as exc:
+        raise LogFormatError(f"cannot parse the CSV header ({str(exc).splitlines()[0]})", path=path) from None
+    mapping = _Mapping(path, list(header.columns), joint_names, config)
+    sidecar = _read_sidecar(path)
+    warnings: list[str] = []
+    if config.effort_kind is not None:
+        kind = EffortKind(config.effort_kind)
+    elif sidecar.get("effort_kind") in ("torque", "current"):
+        kind = EffortKind(sidecar["effort_kind"])
+    else:
+        kind = EffortKind.TORQUE
+    t0_side = sidecar.get("t0_ns") if isinstance(sidecar.get("t0_ns"), int) else None
+    time_conv = _TimeConverter(config.time_unit, mapping.time_col)
+    if t0_side is not None and mapping.time_col == "t" and config.time_unit in (None, "s"):
+        # Canonical file: `t` is relative to the sidecar's t0 (see logdata.write_log_csv).
+        time_conv.unit = "s"
+        time_conv.first = 0.0
+        time_conv.base_ns = t0_side
+    record: dict[str, Any] = {
+        "format": "csv",
+        "path": str(path),
+        "delimiter": sep_name,
+        "time": mapping.time_col,
+        "patterns": dict(mapping.patterns),
+        "effort_kind": kind.value,
+        "angle_unit": config.angle_unit,
+        "config": config.to_dict(),
+        "warnings": warnings,
+    }
+    meta: dict[str, Any] = {k: v for k, v in sidecar.items() if k not in _SIDECAR_RESERVED}
+    meta.setdefault("ingest", record)
+    meta["read"] = record
+    source = str(sidecar.get("source") or path) if sidecar else str(path)
+
+    usecols = [mapping.raw[mapping.time_col]] + [
+        mapping.raw[c] for cols in mapping.signals.values() if cols for c in cols
+    ]
+    tracker = MaskTracker(path, config.max_masked_gap_s, what="samples")
+
+    def pieces() -> Iterator[Log]:
+        last_t: int | None = None
+        row0 = 0
+        try:
+            reader = pd.read_csv(path, usecols=usecols, chunksize=chunk_rows, **read_kw)
+            frames = [reader] if chunk_rows is None else reader
+            for frame in track(frames, desc="read csv", unit="chunk"):
+                frame = frame.rename(columns=lambda c: str(c).strip())
+                m = frame.shape[0]
+                if m == 0:
+                    continue
+                t_raw = _numeric(frame, mapping.time_col, row0, path)
+                if t_raw.dtype.kind == "f" and not np.all(np.isfinite(t_raw)):
+                    k = int(np.argmax(~np.isfinite(t_raw)))
+                    raise LogFormatError(
+                        f"empty or non-finite time in column {mapping.time_col!r} at data row {row0 + k + 1}",
+                        path=path,
+                    )
+                if time_conv.unit is None:
+                    record["time_unit"] = time_conv.resolve(t_raw)
+                t_ns = time_conv(t_raw)
+                record["time_unit"] = time_conv.unit
+                full = t_ns if last_t is None else np.concatenate(([last_t], t_ns))
+                d = np.diff(full)
+                if d.shape[0] and d.min() <= 0:
+                    k = int(np.argmax(d <= 0))
+                    row = row0 + k + (1 if last_t is None else 0)
+                    t_prev, t_next = full[k], full[k + 1]
+                    rel = (tracker.t_first or int(t_ns[0]))
+                    if t_next == t_prev:
+                        raise SignalError(
+                            f"duplicated time stamp t = {(t_next - rel) * 1e-9:.9g} s at data rows {row} and {row + 1}",
+                            path=path,
+                            hint="Remove the repeated rows (each sample needs its own time)",
+                        )
+                    raise SignalError(
+                        f"time goes backwards at data row {row + 1} "
+                        f"({(t_prev - rel) * 1e-9:.9g} s → {(t_next - rel) * 1e-9:.9g} s)",
+                        path=path,
+                        hint="Sort the rows by time or check the time column and --time-unit",
+                    )
+                last_t = int(t_ns[-1])
+                arrays: dict[str, np.ndarray | None] = {}
+                for sig, cols in mapping.signals.items():
+                    if cols is None:
+                        arrays[sig] = None
+                        continue
+                    arrays[sig] = np.column_stack([_numeric(frame, c, row0, path) for c in cols]).astype(
+                        np.float64, copy=False
+                    )
+                keep = np.ones(m, dtype=bool)
+                for arr in arrays.values():
+                    if arr is not None:
+                        keep &= np.isfinite(arr).all(axis=1)
+                idx = tracker.select(t_ns, keep, rows=np.arange(row0 + 1, row0 + m + 1))
+                row0 += m
+                if idx.shape[0] == 0:
+                    continue
+                sel = {k: (None if v is None else np.ascontiguousarray(v[idx])) for k, v in arrays.items()}
+                convert_angles([sel["position"], sel["velocity"], sel["acceleration"]], rev, config.angle_unit)
+                position = sel["position"]
+                assert position is not None
+                yield Log(
+                    t_ns=t_ns[idx],
+                    joint_names=joint_names,
+                    position=position,
+                    velocity=sel["velocity"],
+                    acceleration=sel["acceleration"],
+                    effort=sel["effort"],
+                    effort_kind=kind,
+                    source=source,
+                    meta=meta,
+                )
+        except pd.errors.ParserError as exc:
+            raise LogFormatError(f"cannot parse the CSV ({str(exc).splitlines()[0]})", path=path) from None
+        except UnicodeDecodeError:
+            raise LogFormatError("the file is not UTF-8 text", path=path) from None
+        summary = tracker.summary()
+        record.update(summary)
+        if summary["n_read"] == 0:
+            raise LogFormatError("the file has a header but no data rows", path=path)
+        if summary["n_kept"] == 0:
+            raise LogFormatError(
+                "every row has an empty or NaN cell in a used column",
+                path=path,
+                hint="Skip a signal that is never filled with e.g. --velocity none",
+            )
+        if summary["n_masked"]:
+            log_warning(
+                warnings,
+                f"{path}: dropped {summary['n_masked']} of {summary['n_read']} rows with empty or NaN cells",
+            )
+        if time_conv.unit == "s" and tracker.t_first is not None and last_t is not None and summary["n_read"] > 1:
+            period = (last_t - tracker.t_first) / max(summary["n_read"] - 1, 1) * 1e-9
+            if not 1e-5 <= period <= 1.0:
+                log_warning(
+                    warnings,
+                    f"{path}: mean sampling period {period:.3g} s looks implausible; check --time-unit",
+                )
+
+    return LogStream(pieces(), meta)

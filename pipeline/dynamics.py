@@ -1,0 +1,224 @@
+"""Batched rigid-body dynamics: recursive Newton–Euler, mass matrix, forward dynamics.
+
+The model is the one in the notes::
+
+    (B(q) + B_m) q̈ + c(q, q̇) + g(q) + F_v q̇ + F_c sgn(q̇) + F_o = τ
+
+with B_m = diag(armature). Every function takes (n,) or (N, n) arrays and returns
+arrays with a leading N. Loops run over joints, never over samples.
+
+Forward dynamics solves with the whole (B + B_m): the notes warn that inverting only
+its diagonal ("realizzazione scorretta") violates the coupling the model describes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dynid.pipeline.kinematics import (
+    JointMotion,
+    as_batch,
+    body_states,
+    cross,
+    forward_kinematics,
+    joint_motion,
+    rotate,
+    world_placements,
+)
+from dynid.pipeline.model import JointKind, RobotModel
+
+__all__ = [
+    "coriolis_vector",
+    "coulomb_term",
+    "dynamics_terms",
+    "forward_dynamics",
+    "forward_kinematics",
+    "friction_torque",
+    "gravity_vector",
+    "inverse_dynamics",
+    "mass_matrix",
+    "rigid_body_torque",
+]
+
+
+def coulomb_term(qd: np.ndarray, coulomb_eps: float | None) -> np.ndarray:
+    """sgn(q̇), or the smooth tanh(q̇/ε) when `coulomb_eps` is given."""
+    if coulomb_eps is None:
+        return np.sign(qd)
+    if coulomb_eps <= 0:
+        raise ValueError(f"coulomb_eps must be positive, got {coulomb_eps}")
+    return np.tanh(qd / coulomb_eps)
+
+
+def _rnea(model: RobotModel, motion: JointMotion, qd: np.ndarray, qdd: np.ndarray, gravity: bool) -> np.ndarray:
+    states = body_states(model, motion, qd, qdd, gravity=gravity)
+    n_samples, n = qd.shape
+    force = np.empty((n_samples, n, 3))
+    moment = np.empty((n_samples, n, 3))
+    for j in range(n):
+        pi = model.inertials[j]
+        mass, h = pi[0], pi[1:4]
+        inertia = np.array([[pi[4], pi[5], pi[6]], [pi[5], pi[7], pi[8]], [pi[6], pi[8], pi[9]]])
+        w, wd, a = states.omega[:, j], states.omega_dot[:, j], states.acc[:, j]
+        force[:, j] = mass * a + cross(wd, h) + cross(w, cross(w, h))
+        moment[:, j] = wd @ inertia + cross(w, w @ inertia) + cross(h, a)
+    tau = np.empty((n_samples, n))
+    parents = model.parents
+    for j in range(n - 1, -1, -1):
+        joint = model.joints[j]
+        tau[:, j] = force[:, j] @ joint.axis if joint.kind is JointKind.PRISMATIC else moment[:, j] @ joint.axis
+        parent = parents[j]
+        if parent >= 0:
+            f_p = rotate(motion.rot[j], force[:, j])
+            force[:, parent] += f_p
+            moment[:, parent] += rotate(motion.rot[j], moment[:, j]) + cross(motion.pos[j], f_p)
+    return tau
+
+
+def rigid_body_torque(
+    model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, *, gravity: bool = True
+) -> np.ndarray:
+    """B(q) q̈ + c(q, q̇) (+ g(q)) by recursive Newton–Euler, without drives; shape (N, n)."""
+    n = model.n_dof
+    q, qd, qdd = as_batch(q, n, "q"), as_batch(qd, n, "qd"), as_batch(qdd, n, "qdd")
+    return _rnea(model, joint_motion(model, q), qd, qdd, gravity)
+
+
+def friction_torque(model: RobotModel, qd: np.ndarray, *, coulomb_eps: float | None = None) -> np.ndarray:
+    """F_v q̇ + F_c sgn(q̇) + F_o with the model's drive parameters; shape (N, n)."""
+    qd = as_batch(qd, model.n_dof, "qd")
+    drives = model.drive_array()
+    return drives[:, 1] * qd + drives[:, 2] * coulomb_term(qd, coulomb_eps) + drives[:, 3]
+
+
+def inverse_dynamics(
+    model: RobotModel,
+    q: np.ndarray,
+    qd: np.ndarray,
+    qdd: np.ndarray,
+    *,
+    drives: bool = True,
+    coulomb_eps: float | None = None,
+) -> np.ndarray:
+    """Joint torques τ(q, q̇, q̈) of the full model; shape (N, n).
+
+    Parameters
+    ----------
+    q, qd, qdd : array-like, shape (N, n) or (n,)
+    drives : include rotor inertia (armature·q̈) and friction
+    coulomb_eps : None for sgn(q̇), else the width ε of tanh(q̇/ε)
+    """
+    n = model.n_dof
+    q, qd, qdd = as_batch(q, n, "q"), as_batch(qd, n, "qd"), as_batch(qdd, n, "qdd")
+    tau = _rnea(model, joint_motion(model, q), qd, qdd, True)
+    if drives:
+        tau += model.drive_array()[:, 0] * qdd + friction_torque(model, qd, coulomb_eps=coulomb_eps)
+    return tau
+
+
+def gravity_vector(model: RobotModel, q: np.ndarray) -> np.ndarray:
+    """g(q) = ∂U/∂q; shape (N, n)."""
+    q = as_batch(q, model.n_dof, "q")
+    zeros = np.zeros_like(q)
+    return _rnea(model, joint_motion(model, q), zeros, zeros, True)
+
+
+def coriolis_vector(model: RobotModel, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+    """c(q, q̇), the centrifugal and Coriolis torques; shape (N, n)."""
+    n = model.n_dof
+    q, qd = as_batch(q, n, "q"), as_batch(qd, n, "qd")
+    return _rnea(model, joint_motion(model, q), qd, np.zeros_like(qd), False)
+
+
+def _world_inertials(model: RobotModel, rot_w: np.ndarray, pos_w: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Mass (n,), first moments (N, n, 3) and inertias about the world origin (N, n, 3, 3)."""
+    pis = model.inertials
+    mass = pis[:, 0]
+    inertia_body = np.empty((model.n_dof, 3, 3))
+    inertia_body[:, 0, 0], inertia_body[:, 0, 1], inertia_body[:, 0, 2] = pis[:, 4], pis[:, 5], pis[:, 6]
+    inertia_body[:, 1, 0], inertia_body[:, 1, 1], inertia_body[:, 1, 2] = pis[:, 5], pis[:, 7], pis[:, 8]
+    inertia_body[:, 2, 0], inertia_body[:, 2, 1], inertia_body[:, 2, 2] = pis[:, 6], pis[:, 8], pis[:, 9]
+    h_rot = np.einsum("nbij,bj->nbi", rot_w, pis[:, 1:4])
+    h_w = h_rot + mass[:, None] * pos_w
+    eye = np.eye(3)
+    # Σ m r rᵀ with r = R r_b + p, expanded (see model.transform_inertial).
+    i_w = (
+        np.einsum("nbij,bjk,nblk->nbil", rot_w, inertia_body, rot_w)
+        + 2.0 * np.einsum("nbi,nbi->nb", pos_w, h_rot)[..., None, None] * eye
+        - np.einsum("nbi,nbj->nbij", pos_w, h_rot)
+        - np.einsum("nbi,nbj->nbij", h_rot, pos_w)
+        + mass[None, :, None, None]
+        * (np.einsum("nbi,nbi->nb", pos_w, pos_w)[..., None, None] * eye - np.einsum("nbi,nbj->nbij", pos_w, pos_w))
+    )
+    return mass, h_w, i_w
+
+
+def _mass_matrix(model: RobotModel, motion: JointMotion) -> np.ndarray:
+    rot_w, pos_w = world_placements(model, motion)
+    mass, h_w, i_w = _world_inertials(model, rot_w, pos_w)
+    n = model.n_dof
+    n_samples = rot_w.shape[0]
+    parents = model.parents
+    # Composite-rigid-body algorithm in the world frame: all three quantities are additive there.
+    mass_c = np.array(mass, dtype=float)
+    h_c, i_c = h_w.copy(), i_w.copy()
+    for j in range(n - 1, -1, -1):
+        p = parents[j]
+        if p >= 0:
+            mass_c[p] += mass_c[j]
+            h_c[:, p] += h_c[:, j]
+            i_c[:, p] += i_c[:, j]
+    # Plücker axes in the world frame: (angular, linear velocity of the point at the world origin).
+    axis_w = np.einsum("nbij,bj->nbi", rot_w, np.array([j.axis for j in model.joints]).reshape(n, 3))
+    revolute = model.revolute_mask
+    s_ang = np.where(revolute[None, :, None], axis_w, 0.0)
+    s_lin = np.where(revolute[None, :, None], cross(pos_w, axis_w), axis_w)
+    out = np.zeros((n_samples, n, n))
+    for k in range(n):
+        w, v = s_ang[:, k], s_lin[:, k]
+        # Spatial force of the composite body k moving along axis k.
+        moment = np.einsum("nij,nj->ni", i_c[:, k], w) + cross(h_c[:, k], v)
+        force = mass_c[k] * v - cross(h_c[:, k], w)
+        i = k
+        while i >= 0:
+            value = np.einsum("ni,ni->n", s_ang[:, i], moment) + np.einsum("ni,ni->n", s_lin[:, i], force)
+            out[:, i, k] = value
+            out[:, k, i] = value
+            i = parents[i]
+    return out
+
+
+def mass_matrix(model: RobotModel, q: np.ndarray, *, armature: bool = False) -> np.ndarray:
+    """B(q) (plus B_m = diag(armature) when asked); shape (N, n, n)."""
+    q = as_batch(q, model.n_dof, "q")
+    out = _mass_matrix(model, joint_motion(model, q))
+    if armature:
+        idx = np.arange(model.n_dof)
+        out[:, idx, idx] += model.drive_array()[:, 0]
+    return out
+
+
+def dynamics_terms(
+    model: RobotModel, q: np.ndarray, qd: np.ndarray, *, coulomb_eps: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """(B + B_m, bias) with bias = c + g + friction, so that (B + B_m) q̈ + bias = τ.
+
+    One kinematic pass serves both terms; this is what a simulator calls each step.
+    """
+    n = model.n_dof
+    q, qd = as_batch(q, n, "q"), as_batch(qd, n, "qd")
+    motion = joint_motion(model, q)
+    inertia = _mass_matrix(model, motion)
+    idx = np.arange(n)
+    inertia[:, idx, idx] += model.drive_array()[:, 0]
+    bias = _rnea(model, motion, qd, np.zeros_like(qd), True) + friction_torque(model, qd, coulomb_eps=coulomb_eps)
+    return inertia, bias
+
+
+def forward_dynamics(
+    model: RobotModel, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, *, coulomb_eps: float | None = None
+) -> np.ndarray:
+    """q̈ = (B + B_m)⁻¹ (τ − c − g − friction), by a linear solve with the full matrix; shape (N, n)."""
+    inertia, bias = dynamics_terms(model, q, qd, coulomb_eps=coulomb_eps)
+    rhs = as_batch(tau, model.n_dof, "tau") - bias
+    return np.linalg.solve(inertia, rhs[..., None])[..., 0]

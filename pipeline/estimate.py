@@ -1,0 +1,350 @@
+"""Least-squares estimation of the base parameters from a `Stack`, with honest quality figures.
+
+1. **Data rank.** The base columns are structurally independent, but a log may still not
+   excite some of them (a joint that never moves, too little motion). The columns of the
+   stacked base regressor are normalized by their reference magnitude at random states
+   (`BaseParameters.column_rms`, so the test is unit-free and compares "how much the log
+   excites a column" with "how much it can be excited"), and QR with column pivoting gives
+   the numerical rank with the relative tolerance `DATA_RTOL`. Parameters beyond the rank
+   (and those of joints that never move, see `dynid.pipeline.stack`) are named in a
+   `RankDeficientError`, or dropped from the estimate on request.
+2. **OLS** by the pseudo-inverse Ȳ⁺ū, computed from the triangular factor (R⁻¹Qᵀū, the same
+   vector for a full-column-rank Ȳ, without squaring the condition number).
+3. **WLS** (Gautier): joint i's rows are weighted by 1/σᵢ, with σᵢ² = ‖ρᵢ‖²/(Nᵢ − r) from
+   the OLS residuals ρᵢ, so every joint counts by its own noise level, not by its torque
+   scale. `Weighting.NONE` keeps OLS.
+4. **Uncertainty**: covariance C = (ȲᵀΣ⁻¹Ȳ)⁻¹ with Σ = diag(σᵢ²) (WLS), or σ²(ȲᵀȲ)⁻¹ with
+   σ² = ‖ρ‖²/(N·n − r) (OLS); σ = √diag C; %σ = 100·σ/|β|. The figures assume white
+   residuals; residuals of filtered, non-decimated logs are correlated, so %σ is then
+   optimistic (Gautier decimates after parallel filtering for this reason).
+5. **Metrics**: condition number of the (weighted) base regressor raw and with unit-norm
+   columns, its smallest singular value, residual RMS and relative RMS per joint, and the
+   overall relative error ‖ū − Ȳβ‖/‖ū‖.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg
+
+from dynid.pipeline.errors import RankDeficientError
+from dynid.pipeline.stack import Stack
+
+DATA_RTOL = float(np.sqrt(np.finfo(float).eps))
+"""Relative tolerance of the data-rank check on the reference-normalized base regressor."""
+
+CAUTION_PCT = 10.0
+"""%σ above this: identified with caution."""
+
+POOR_PCT = 30.0
+"""%σ above this: poorly identified."""
+
+
+class Weighting(enum.Enum):
+    """How the joints' rows are weighted in least squares."""
+
+    NONE = "none"
+    JOINT = "joint"
+
+
+@dataclass(frozen=True)
+class DataRank:
+    """The rank of the data's base regressor.
+
+    rank : numerical rank of the reference-normalized base regressor
+    rtol : the relative tolerance used
+    relative_singular_values : (r,) singular values of the normalized regressor over the largest
+    unexcited : base-parameter indices the data do not excite (beyond the rank, or of joints
+        that never move)
+    reasons : one human-readable sentence per cause
+    """
+
+    rank: int
+    rtol: float
+    relative_singular_values: np.ndarray
+    unexcited: tuple[int, ...]
+    reasons: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """Identified base parameters and quality figures.
+
+    Attributes
+    ----------
+    names : tuple of str, length r'
+        Base parameters estimated (r' < r when unexcited ones were dropped).
+    columns : tuple of int, length r'
+        Their indices among the stack's r base columns.
+    values, std, rel_std_pct : ndarray, shape (r',)
+        β, σ and %σ = 100·σ/|β| (inf when β = 0).
+    covariance : ndarray, shape (r', r')
+    ols_values : ndarray, shape (r',)
+        The OLS estimate (equal to `values` with `Weighting.NONE`).
+    weighting : Weighting
+    joint_sigma : ndarray, shape (n,)
+        Residual standard deviation of each joint after OLS (N·m or N); the WLS weights are 1/σᵢ.
+    weights : ndarray, shape (n,)
+        Row weight of each joint used in the final fit (1 for OLS).
+    residual_rms, relative_rms : ndarray, shape (n,)
+        Per-joint RMS of ū − Ȳβ and that RMS over the RMS of ū.
+    relative_error : float
+        ‖ū − Ȳβ‖ / ‖ū‖ over all rows.
+    cond, cond_scaled : float
+        Condition number of the (weighted) base regressor, raw and with unit-norm columns.
+    sv_min, sv_min_scaled : float
+        Its smallest singular value (raw, and with unit-norm columns).
+    singular_values : ndarray
+        Of the (weighted) base regressor, largest first.
+    n_rows : int
+        N·n.
+    data_rank : DataRank
+    dropped : tuple of str
+        Base parameters not estimated because the data do not excite them.
+    """
+
+    names: tuple[str, ...]
+    columns: tuple[int, ...]
+    values: np.ndarray
+    std: np.ndarray
+    rel_std_pct: np.ndarray
+    covariance: np.ndarray
+    ols_values: np.ndarray
+    weighting: Weighting
+    joint_sigma: np.ndarray
+    weights: np.ndarray
+    residual_rms: np.ndarray
+    relative_rms: np.ndarray
+    torque_rms: np.ndarray
+    relative_error: float
+    cond: float
+    cond_scaled: float
+    sv_min: float
+    sv_min_scaled: float
+    singular_values: np.ndarray
+    n_rows: int
+    data_rank: DataRank
+    dropped: tuple[str, ...] = field(default_factory=tuple)
+
+    def flag(self, k: int) -> str:
+        """'ok', 'caution' (%σ > 10) or 'poor' (%σ > 30) for parameter k."""
+        return quality_flag(float(self.rel_std_pct[k]))
+
+    def full_values(self, r: int) -> np.ndarray:
+        """β over all r base columns, with NaN for dropped ones."""
+        out = np.full(r, np.nan)
+        out[list(self.columns)] = self.values
+        return out
+
+
+def quality_flag(rel_std_pct: float) -> str:
+    """Flag of one %σ value: 'ok', 'caution' (> 10 %) or 'poor' (> 30 %, or not finite)."""
+    if not np.isfinite(rel_std_pct) or rel_std_pct > POOR_PCT:
+        return "poor"
+    if rel_std_pct > CAUTION_PCT:
+        return "caution"
+    return "ok"
+
+
+def _combine(factors: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """The (r+1, r+1) triangular factor of the weighted stack of all joints' rows."""
+    stacked = (factors * weights[:, None, None]).reshape(-1, factors.shape[2])
+    r = scipy.linalg.qr(stacked, mode="r", check_finite=False)[0]
+    return np.triu(r[: factors.shape[2]])
+
+
+def _joint_sumsq(factors: np.ndarray, beta: np.ndarray) -> np.ndarray:
+    """‖ūᵢ − Ȳᵢβ‖² for every joint from the factors: ‖Rᵢ[β; −1]‖²."""
+    x = np.append(beta, -1.0)
+    res = factors @ x
+    return np.einsum("ij,ij->i", res, res)
+
+
+def data_rank(stack: Stack, *, rtol: float = DATA_RTOL) -> DataRank:
+    """Check which base parameters the data excite (see the module docstring)."""
+    r = stack.n_base
+    comb = _combine(stack.r_factors, np.ones(stack.n_dof))[:r, :r]
+    total_rows = int(stack.rows.sum())
+    ref = stack.base.column_rms[list(stack.base.independent)] * np.sqrt(total_rows)
+    ref = np.where(ref > 0, ref, 1.0)
+    normalized = comb / ref[None, :]
+    sv = scipy.linalg.svdvals(normalized)
+    rel = sv / sv[0] if sv.size and sv[0] > 0 else np.zeros_like(sv)
+    _, rr, piv = scipy.linalg.qr(normalized, mode="economic", pivoting=True)
+    diag = np.abs(np.diag(rr))
+    rank = int(np.sum(diag > rtol * (diag[0] if diag.size else 0.0)))
+    unexcited = {int(k) for k in piv[rank:]}
+    reasons = []
+    if unexcited:
+        names = ", ".join(stack.base.names[k] for k in sorted(unexcited))
+        reasons.append(f"the log does not excite {names} (data rank {rank} of {r})")
+    index = {name: k for k, name in enumerate(stack.base.names)}
+    for joints, lost in stack.unexcited.items():
+        if lost:
+            unexcited |= {index[name] for name in lost if name in index}
+            reasons.append(f"{joints} never move(s), so {', '.join(lost)} cannot be identified")
+    return DataRank(rank, rtol, rel, tuple(sorted(unexcited)), tuple(reasons))
+
+
+def solve(
+    stack: Stack,
+    *,
+    weighting: Weighting = Weighting.JOINT,
+    data_rtol: float = DATA_RTOL,
+    allow_rank_deficient: bool = False,
+    weights: np.ndarray | None = None,
+) -> Estimate:
+    """OLS then (optionally) WLS on a stack; covariance, %σ and metrics.
+
+    Parameters
+    ----------
+    stack : Stack
+    weighting : Weighting
+        `JOINT` (Gautier's per-joint weights from the OLS residuals) or `NONE` (OLS).
+    data_rtol : float
+        Relative tolerance of the data-rank check.
+    allow_rank_deficient : bool
+        Drop the base parameters the data do not excite instead of raising.
+    weights : ndarray, shape (n,), optional
+        Explicit per-joint row weights (overrides `weighting`'s choice of 1/σᵢ); the
+        covariance then assumes the weighted residuals have a common variance.
+
+    Raises
+    ------
+    RankDeficientError
+        The data do not excite every base parameter (and `allow_rank_deficient` is False),
+        or there are fewer rows than parameters.
+    """
+    n, r = stack.n_dof, stack.n_base
+    n_rows = int(stack.rows.sum())
+    if n_rows <= r:
+        raise RankDeficientError(
+            f"{stack.n_samples} samples × {n} joints give {n_rows} equations for {r} base parameters",
+            hint="Record a longer log",
+        )
+    rank_info = data_rank(stack, rtol=data_rtol)
+    if rank_info.unexcited and not allow_rank_deficient:
+        raise RankDeficientError(
+            "; ".join(rank_info.reasons),
+            hint="Excite every joint (see `dynid trajectory`), drop columns (--friction, --no-armature), "
+            "or pass --allow-rank-deficient to estimate only the excited parameters",
+        )
+    keep = [k for k in range(r) if k not in set(rank_info.unexcited)]
+    cols = [*keep, r]
+    factors = stack.r_factors[:, :, cols]
+    b = len(keep)
+    u_sq = factors[:, :, -1] ** 2
+    u_norm_sq = u_sq.sum(axis=1)
+    rows = stack.rows.astype(float)
+
+    r_ols = _combine(factors, np.ones(n))
+    beta_ols = scipy.linalg.solve_triangular(r_ols[:b, :b], r_ols[:b, b])
+    ss_ols = _joint_sumsq(factors, beta_ols)
+    dof_joint = np.maximum(rows - b, 1.0)
+    joint_sigma = np.sqrt(ss_ols / dof_joint)
+
+    if weights is not None:
+        w = np.asarray(weights, dtype=float).reshape(n)
+        weighted = True
+    elif weighting is Weighting.JOINT:
+        # Noise-free data leave σᵢ at round-off: floor it relative to the joint's torque so the
+        # weights stay finite (the solution is then exact whatever the weights).
+        floor = 1e-12 * np.sqrt(u_norm_sq / rows) + np.finfo(float).tiny
+        w = 1.0 / np.maximum(joint_sigma, floor)
+        weighted = True
+    else:
+        w = np.ones(n)
+        weighted = False
+
+    if weighted:
+        r_fit = _combine(factors, w)
+        beta = scipy.linalg.solve_triangular(r_fit[:b, :b], r_fit[:b, b])
+    else:
+        r_fit, beta = r_ols, beta_ols
+    r_top = r_fit[:b, :b]
+    r_inv = scipy.linalg.solve_triangular(r_top, np.eye(b))
+    covariance = r_inv @ r_inv.T
+    ss = _joint_sumsq(factors, beta)
+    if weights is not None or not weighted:
+        # Common variance of the (weighted) residuals, estimated from the fit itself.
+        scale = float(np.sum(ss * w**2) / max(n_rows - b, 1))
+        covariance = covariance * scale
+    covariance = 0.5 * (covariance + covariance.T)
+    std = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = np.where(beta != 0, 100.0 * std / np.abs(beta), np.inf)
+
+    sv = scipy.linalg.svdvals(r_top)
+    col_norm = np.linalg.norm(r_top, axis=0)
+    sv_scaled = scipy.linalg.svdvals(r_top / np.where(col_norm > 0, col_norm, 1.0))
+    torque_rms = np.sqrt(u_norm_sq / rows)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        relative_rms = np.where(u_norm_sq > 0, np.sqrt(ss / u_norm_sq), np.inf)
+    total_u = float(u_norm_sq.sum())
+    return Estimate(
+        names=tuple(stack.base.names[k] for k in keep),
+        columns=tuple(keep),
+        values=beta,
+        std=std,
+        rel_std_pct=rel,
+        covariance=covariance,
+        ols_values=beta_ols,
+        weighting=weighting if weights is None else Weighting.JOINT,
+        joint_sigma=joint_sigma,
+        weights=w,
+        residual_rms=np.sqrt(ss / rows),
+        relative_rms=relative_rms,
+        torque_rms=torque_rms,
+        relative_error=float(np.sqrt(ss.sum() / total_u)) if total_u > 0 else float("inf"),
+        cond=float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf"),
+        cond_scaled=float(sv_scaled[0] / sv_scaled[-1]) if sv_scaled[-1] > 0 else float("inf"),
+        sv_min=float(sv[-1]),
+        sv_min_scaled=float(sv_scaled[-1]),
+        singular_values=sv,
+        n_rows=n_rows,
+        data_rank=rank_info,
+        dropped=tuple(stack.base.names[k] for k in rank_info.unexcited),
+    )
+
+
+@dataclass(frozen=True)
+class JointErrors:
+    """Per-joint torque errors of a model on a log (arrays of shape (n,)).
+
+    rms : RMS of τ_measured − τ_predicted; rel_rms : that over the RMS of τ_measured;
+    max_abs : largest |error|; torque_rms : RMS of τ_measured. relative_error: over all joints.
+    """
+
+    joint_names: tuple[str, ...]
+    rms: np.ndarray
+    rel_rms: np.ndarray
+    max_abs: np.ndarray
+    torque_rms: np.ndarray
+    relative_error: float
+    n_samples: int
+
+    def table(self) -> list[dict[str, object]]:
+        """Rows {joint, rms, rel_rms, max_abs, torque_rms} for JSON and reports."""
+        return [
+            {"joint": j, "rms": float(a), "rel_rms": float(b), "max_abs": float(c), "torque_rms": float(d)}
+            for j, a, b, c, d in zip(self.joint_names, self.rms, self.rel_rms, self.max_abs, self.torque_rms,
+                                     strict=True)
+        ]
+
+
+def joint_errors(joint_names: tuple[str, ...], measured: np.ndarray, predicted: np.ndarray) -> JointErrors:
+    """Torque error figures per joint; `measured`, `predicted` of shape (N, n)."""
+    err = np.asarray(measured, float) - np.asarray(predicted, float)
+    meas = np.asarray(measured, float)
+    ss = np.einsum("ij,ij->j", err, err)
+    uu = np.einsum("ij,ij->j", meas, meas)
+    rows = err.shape[0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = np.where(uu > 0, np.sqrt(ss / uu), np.inf)
+    return JointErrors(
+        tuple(joint_names), np.sqrt(ss / rows), rel, np.abs(err).max(axis=0), np.sqrt(uu / rows),
+        float(np.sqrt(ss.sum() / uu.sum())) if uu.sum() > 0 else float("inf"), rows,
+    )

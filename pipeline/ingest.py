@@ -1,0 +1,448 @@
+"""Ingest: any robot log (CSV, MCAP, rosbag2 bag) → the canonical `Log`.
+
+`read_log(path, joint_names, config)` reads a whole log; `iter_log_chunks(...)` reads it as a
+sequence of time-ordered pieces with flat memory, for hour-long recordings. Both dispatch on the
+path:
+
+- a directory → a rosbag2 bag (MCAP or sqlite3 storage, `pipeline/mcaplog.py`);
+- `.mcap` (or a file starting with the MCAP magic) and `.db3` → `pipeline/mcaplog.py`;
+- anything else → a CSV of any layout, mapped with patterns (`pipeline/csvlog.py`).
+
+What every reader guarantees: times are int64 nanoseconds, strictly increasing; joints are the
+robot's, in the robot's order, matched by name or by the mapping; missing values (empty cells, NaN,
+empty ROS arrays) are *masked* — the sample is dropped, never filled with zero — and a run of masked
+samples longer than `max_masked_gap_s` is refused with its location, rather than leaving a hole the
+differentiator would have to bridge. `Log.meta["ingest"]` records the file, the mapping actually
+used and every warning.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import tomllib
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dynid.pipeline.errors import LogFormatError, SignalError
+from dynid.pipeline.logdata import EffortKind, Log
+
+logger = logging.getLogger("dynid.ingest")
+
+TIME_UNITS: dict[str, int] = {"s": 1_000_000_000, "ms": 1_000_000, "us": 1_000, "ns": 1}
+"""Nanoseconds per unit of a time column."""
+
+ANGLE_UNITS = ("rad", "deg")
+EFFORT_KINDS = tuple(k.value for k in EffortKind)
+DISABLED = "none"
+"""A signal pattern of this value (or "") means: do not read that signal."""
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+@dataclass(frozen=True, kw_only=True)
+class IngestConfig:
+    """How to map a log onto the robot's joints.
+
+    Attributes
+    ----------
+    time : str or None
+        Time column of a CSV. None: the first of t, time, timestamp, t_ns, stamp_ns, time_ns, ...
+    time_unit : {"s", "ms", "us", "ns"} or None
+        Unit of the time column. None: from the column name's suffix (`_ns`, `_us`, `_ms`), else
+        ns for integers above 1e17 (epoch nanoseconds), else seconds.
+    position, velocity, acceleration, effort : str or None
+        Column patterns with ``{i}`` (1-based joint index), ``{i0}`` (0-based) or ``{joint}`` (joint
+        name), e.g. ``q{i}``, ``actual_q_{i0}``, ``pos_{joint}``. None: detected among the usual
+        layouts (the canonical ``q_{joint}``/``qd_{joint}``/``qdd_{joint}``/``tau_{joint}``, ``q{i}``,
+        ``dq{i}``, ``tau{i}``, UR RTDE ``actual_q_{i0}``, ...). ``"none"`` skips the signal (also
+        for MCAP/rosbag2 logs, e.g. velocities a driver fills with NaN).
+    angle_unit : {"rad", "deg"}
+        Unit of revolute positions (and their derivatives) in the file; converted to rad.
+    delimiter : str or None
+        CSV delimiter; None sniffs it from the header (",", ";", tab, or whitespace as UR RTDE writes).
+        The words comma, semicolon, tab, space and whitespace are accepted too.
+    topic : str or None
+        JointState topic of an MCAP/rosbag2 log; None: the only JointState topic.
+    effort_kind : {"torque", "current"} or None
+        What the effort channel holds (UR's ROS driver publishes motor current). None: what the
+        file says (canonical sidecar / dynid MCAP metadata), else torque.
+    max_masked_gap_s : float or None
+        Longest hole (s) that masked samples may leave; None: max(20 ms, 3 sampling periods).
+    """
+
+    time: str | None = None
+    time_unit: str | None = None
+    position: str | None = None
+    velocity: str | None = None
+    acceleration: str | None = None
+    effort: str | None = None
+    angle_unit: str = "rad"
+    delimiter: str | None = None
+    topic: str | None = None
+    effort_kind: str | None = None
+    max_masked_gap_s: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.time_unit is not None and self.time_unit not in TIME_UNITS:
+            raise ValueError(f"time_unit must be one of {', '.join(TIME_UNITS)}, not {self.time_unit!r}")
+        if self.angle_unit not in ANGLE_UNITS:
+            raise ValueError(f"angle_unit must be rad or deg, not {self.angle_unit!r}")
+        if self.effort_kind is not None and self.effort_kind not in EFFORT_KINDS:
+            raise ValueError(f"effort_kind must be torque or current, not {self.effort_kind!r}")
+        if self.max_masked_gap_s is not None and not self.max_masked_gap_s > 0:
+            raise ValueError(f"max_masked_gap_s must be positive, not {self.max_masked_gap_s!r}")
+        for name in ("time", "time_unit", "position", "velocity", "acceleration", "effort", "delimiter", "topic"):
+            value = getattr(self, name)
+            if value is not None and not isinstance(value, str):
+                raise ValueError(f"{name} must be a string, not {value!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict (JSON/TOML-able) of every field, for model.json and sidecars."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], *, source: str | Path | None = None) -> IngestConfig:
+        """Build from a dict (keys as the fields; `-` may replace `_`).
+
+        Raises
+        ------
+        LogFormatError
+            Unknown keys or invalid values; the message names `source` when given.
+        """
+        fields = {f.name for f in dataclasses.fields(cls)}
+        norm = {str(k).replace("-", "_"): v for k, v in data.items()}
+        unknown = sorted(set(norm) - fields)
+        if unknown:
+            raise LogFormatError(
+                f"unknown ingest setting(s) {', '.join(unknown)}",
+                path=source,
+                hint=f"Known settings: {', '.join(sorted(fields))}",
+            )
+        try:
+            return cls(**norm)
+        except (TypeError, ValueError) as exc:
+            raise LogFormatError(f"invalid ingest setting: {exc}", path=source) from None
+
+    @property
+    def effort_kind_or_default(self) -> EffortKind:
+        return EffortKind(self.effort_kind) if self.effort_kind else EffortKind.TORQUE
+
+
+def load_toml_table(path: str | Path, table: str) -> dict[str, Any]:
+    """Read one table of a TOML config file.
+
+    The file may hold the settings at top level or under ``[table]`` (so one `dynid.toml` can hold
+    ``[ingest]`` and ``[differentiate]``); with a ``[table]`` present, only it is used.
+
+    Raises
+    ------
+    LogFormatError
+        The file is missing or not valid TOML.
+    """
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except FileNotFoundError:
+        raise LogFormatError("no such config file", path=path) from None
+    except tomllib.TOMLDecodeError as exc:
+        raise LogFormatError(f"not valid TOML ({exc})", path=path) from None
+    if table in data:
+        section = data[table]
+        if not isinstance(section, dict):
+            raise LogFormatError(f"[{table}] is not a table", path=path)
+        return dict(section)
+    known_tables = {"ingest", "differentiate", "identify", "tool"}
+    return {k: v for k, v in data.items() if not (isinstance(v, dict) and k in known_tables)}
+
+
+def load_ingest_config(path: str | Path, **overrides: Any) -> IngestConfig:
+    """An `IngestConfig` from a TOML file (top level or ``[ingest]``), with non-None overrides."""
+    data = load_toml_table(path, "ingest")
+    data.update({k: v for k, v in overrides.items() if v is not None})
+    return IngestConfig.from_dict(data, source=path)
+
+
+# --------------------------------------------------------------------------- shared by the readers
+
+
+def default_masked_gap_s(period_s: float) -> float:
+    """The default longest masked hole: max(20 ms, 3 sampling periods)."""
+    return max(0.02, 3.0 * period_s)
+
+
+def log_warning(warnings: list[str], text: str) -> None:
+    """Record a warning in the log's metadata and on the `dynid.ingest` logger (stderr in the CLI)."""
+    warnings.append(text)
+    logger.warning(text)
+
+
+class MaskTracker:
+    """Drops masked samples piece by piece and refuses holes they leave that are too long.
+
+    Feed it time-ordered pieces (`t_ns`, `keep` mask, optional row numbers for messages); it
+    carries the last kept sample across pieces so a masked run spanning a piece boundary is seen
+    whole.
+    """
+
+    def __init__(self, path: str | Path, max_gap_s: float | None, what: str = "samples") -> None:
+        self.path = path
+        self.max_gap_s = max_gap_s
+        self.what = what
+        self.n_seen = 0
+        self.n_masked = 0
+        self.n_leading = 0
+        self._last_kept_t: int | None = None
+        self._last_kept_row: int | None = None
+        self._pending = 0  # masked rows since the last kept one
+        self.t_first: int | None = None
+
+    def resolve_limit(self, t_ns: np.ndarray) -> None:
+        if self.max_gap_s is None and t_ns.shape[0] > 1:
+            self.max_gap_s = default_masked_gap_s(float(np.median(np.diff(t_ns))) * 1e-9)
+
+    def select(self, t_ns: np.ndarray, keep: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        """Indices of the kept samples of this piece; raises SignalError on a too-long masked hole."""
+        m = t_ns.shape[0]
+        if self.t_first is None and m:
+            self.t_first = int(t_ns[0])
+        if self.max_gap_s is None:
+            self.resolve_limit(t_ns[keep] if keep.sum() > 1 else t_ns)
+        kept = np.flatnonzero(keep)
+        self.n_seen += m
+        self.n_masked += m - kept.shape[0]
+        if kept.shape[0] == 0:
+            if self._last_kept_t is None:
+                self.n_leading += m
+            self._pending += m
+            return kept
+        masked_before = np.diff(np.concatenate(([-1], kept))) - 1
+        masked_before[0] += self._pending
+        prev_t = np.empty(kept.shape[0], dtype=np.int64)
+        prev_t[1:] = t_ns[kept[:-1]]
+        has_prev = np.ones(kept.shape[0], dtype=bool)
+        if self._last_kept_t is None:
+            has_prev[0] = False
+            self.n_leading += int(masked_before[0])
+            prev_t[0] = t_ns[kept[0]]
+        else:
+            prev_t[0] = self._last_kept_t
+        gap = t_ns[kept] - prev_t
+        limit_ns = None if self.max_gap_s is None else self.max_gap_s * 1e9
+        bad = np.flatnonzero(has_prev & (masked_before > 0) & (gap > (limit_ns if limit_ns is not None else np.inf)))
+        if bad.shape[0]:
+            t0 = self.t_first or 0
+            parts = []
+            for b in bad[:3]:
+                a_t = (prev_t[b] - t0) * 1e-9
+                b_t = (t_ns[kept[b]] - t0) * 1e-9
+                where = f"{int(masked_before[b])} {self.what} between t = {a_t:.6g} s and {b_t:.6g} s"
+                if rows is not None:
+                    where += f" (before row {int(rows[kept[b]])})"
+                parts.append(where)
+            more = f" and {bad.shape[0] - 3} more" if bad.shape[0] > 3 else ""
+            raise SignalError(
+                f"missing or NaN values in {'; '.join(parts)}{more} leave a hole longer than "
+                f"{self.max_gap_s:.6g} s",
+                path=self.path,
+                hint="Cut the log around the hole, fix the recording, or raise max_masked_gap_s",
+            )
+        self._last_kept_t = int(t_ns[kept[-1]])
+        self._pending = int(m - 1 - kept[-1])
+        return kept
+
+    def summary(self) -> dict[str, int]:
+        return {
+            "n_read": self.n_seen,
+            "n_masked": self.n_masked,
+            "n_kept": self.n_seen - self.n_masked,
+            "n_masked_leading": self.n_leading,
+            "n_masked_trailing": self._pending,
+        }
+
+
+def convert_angles(arrays: Sequence[np.ndarray | None], revolute: np.ndarray, unit: str) -> None:
+    """Convert revolute columns from degrees to radians in place."""
+    if unit != "deg":
+        return
+    for arr in arrays:
+        if arr is not None:
+            arr[:, revolute] *= np.pi / 180.0
+
+
+def revolute_mask(joint_names: Sequence[str], revolute: Sequence[bool] | None) -> np.ndarray:
+    if revolute is None:
+        return np.ones(len(joint_names), dtype=bool)
+    mask = np.asarray(revolute, dtype=bool)
+    if mask.shape != (len(joint_names),):
+        raise ValueError(f"revolute mask has shape {mask.shape}, expected ({len(joint_names)},)")
+    return mask
+
+
+def concat_logs(pieces: Sequence[Log], meta: dict[str, Any]) -> Log:
+    """Join time-ordered pieces of one log."""
+    if not pieces:
+        raise ValueError("no pieces")
+    first = pieces[0]
+
+    def cat(attr: str) -> np.ndarray | None:
+        arrs = [getattr(p, attr) for p in pieces]
+        if any(a is None for a in arrs):
+            return None
+        return np.concatenate(arrs, axis=0) if len(arrs) > 1 else arrs[0]
+
+    t_ns = cat("t_ns")
+    position = cat("position")
+    assert t_ns is not None and position is not None
+    return Log(
+        t_ns=t_ns,
+        joint_names=first.joint_names,
+        position=position,
+        velocity=cat("velocity"),
+        acceleration=cat("acceleration"),
+        effort=cat("effort"),
+        effort_kind=first.effort_kind,
+        source=first.source,
+        meta=meta,
+    )
+
+
+# --------------------------------------------------------------------------- dispatch
+
+
+class LogStream:
+    """An iterable of time-ordered `Log` pieces; `meta` is complete once it is exhausted."""
+
+    def __init__(self, pieces: Iterator[Log], meta: dict[str, Any]) -> None:
+        self._pieces = pieces
+        self.meta = meta
+
+    def __iter__(self) -> Iterator[Log]:
+        return self._pieces
+
+
+def log_format(path: str | Path) -> str:
+    """"csv", "mcap", "rosbag2" (bag directory) or "db3", from the path and the file's magic."""
+    path = Path(path)
+    if path.is_dir():
+        return "rosbag2"
+    if not path.exists():
+        raise LogFormatError("no such file or directory", path=path, hint="Check the path")
+    name = path.name.lower()
+    if name.endswith((".mcap.zstd", ".mcap.zst", ".db3.zstd")):
+        raise LogFormatError(
+            "this bag file is compressed as a whole (rosbag2 --compression-mode file)",
+            path=path,
+            hint="Decompress it first (zstd -d FILE) or pass the bag directory",
+        )
+    if path.suffix.lower() == ".db3":
+        return "db3"
+    if path.suffix.lower() == ".mcap":
+        return "mcap"
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(len(MCAP_MAGIC))
+    except OSError as exc:
+        raise LogFormatError(f"cannot read the file ({exc.strerror})", path=path) from None
+    return "mcap" if head == MCAP_MAGIC else "csv"
+
+
+def iter_log_chunks(
+    path: str | Path,
+    joint_names: Sequence[str],
+    config: IngestConfig | None = None,
+    *,
+    chunk_rows: int = 200_000,
+    revolute: Sequence[bool] | None = None,
+) -> LogStream:
+    """Read a log as time-ordered pieces of about `chunk_rows` samples, with flat memory.
+
+    CSV files are read with pandas' `chunksize`; MCAP files chunk by chunk, with a reorder window
+    of `mcaplog.REORDER_WINDOW_NS` of stamps (messages arriving later than that behind newer ones
+    are dropped with a warning; `read_log` sorts everything instead). `.db3` bags go through
+    rosbags message by message.
+
+    Parameters
+    ----------
+    path : CSV file, `.mcap` file, `.db3` file or rosbag2 bag directory
+    joint_names : the robot's joint names, in model order
+    config : IngestConfig, optional
+    chunk_rows : int
+        Samples per piece (approximate for MCAP).
+    revolute : sequence of bool, optional
+        Which joints are revolute (for `angle_unit="deg"`); default all.
+
+    Returns
+    -------
+    LogStream
+        Iterate it for `Log` pieces; `stream.meta` holds the ingest record once exhausted.
+    """
+    config = config or IngestConfig()
+    fmt = log_format(path)
+    joint_names = tuple(joint_names)
+    if fmt == "csv":
+        from dynid.pipeline.csvlog import iter_csv
+
+        return iter_csv(path, joint_names, config, chunk_rows=chunk_rows, revolute=revolute)
+    from dynid.pipeline.mcaplog import iter_bag
+
+    return iter_bag(path, joint_names, config, chunk_rows=chunk_rows, revolute=revolute, fmt=fmt)
+
+
+def read_log(
+    path: str | Path,
+    joint_names: Sequence[str],
+    config: IngestConfig | None = None,
+    *,
+    revolute: Sequence[bool] | None = None,
+    decoder: str = "fast",
+) -> Log:
+    """Read a whole log (CSV, MCAP, rosbag2 bag) into a canonical `Log`.
+
+    Parameters
+    ----------
+    path : CSV file, `.mcap` file, `.db3` file or rosbag2 bag directory
+    joint_names : the robot's joint names, in model order; the log's joints are matched to them
+    config : IngestConfig, optional
+        The mapping; the default reads canonical CSVs (`write_log_csv`) and JointState bags.
+    revolute : sequence of bool, optional
+        Which joints are revolute (for `angle_unit="deg"`); default all.
+    decoder : {"fast", "generic"}
+        JointState decoding path for bags; "generic" uses the schema-driven decoder for every
+        message (the reference for tests and the benchmark).
+
+    Returns
+    -------
+    Log
+        Times int64 ns strictly increasing; `meta["ingest"]` says how it was read.
+
+    Raises
+    ------
+    LogFormatError
+        The file cannot be read or mapped (missing column, non-numeric cell, unknown joints,
+        truncated/corrupted bag, wrong topic, ...).
+    SignalError
+        Time going backwards or repeated (CSV), masked holes longer than allowed.
+    """
+    config = config or IngestConfig()
+    fmt = log_format(path)
+    joint_names = tuple(joint_names)
+    if fmt == "csv":
+        from dynid.pipeline.csvlog import iter_csv
+
+        stream = iter_csv(path, joint_names, config, chunk_rows=None, revolute=revolute)
+    else:
+        from dynid.pipeline.mcaplog import iter_bag
+
+        stream = iter_bag(
+            path, joint_names, config, chunk_rows=None, revolute=revolute, fmt=fmt, decoder=decoder
+        )
+    pieces = list(stream)
+    if not pieces:
+        raise LogFormatError("no usable samples", path=path)
+    return concat_logs(pieces, stream.meta)

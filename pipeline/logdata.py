@@ -1,0 +1,218 @@
+"""The canonical log: one in-memory type and one file form shared by every stage.
+
+File form (CSV, comma-separated, one header line)::
+
+    t, q_<joint>..., [qd_<joint>...], [qdd_<joint>...], [tau_<joint>...]
+
+`t` is in seconds (float, shortest round-trip formatting); joint columns use the robot's
+joint names. A sidecar JSON `<file>.json` (e.g. `states.csv.json`) records how the file
+was made (source, effort kind, filter settings), so later stages and reports can say so.
+
+In memory, times stay int64 nanoseconds (`Log.t_ns`) until differentiation; a float
+copy in seconds is `Log.t`.
+"""
+
+from __future__ import annotations
+
+import enum
+import json
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dynid.pipeline.atomic import atomic_path, write_json
+from dynid.pipeline.errors import LogFormatError
+
+SIGNALS: tuple[tuple[str, str], ...] = (
+    ("position", "q"),
+    ("velocity", "qd"),
+    ("acceleration", "qdd"),
+    ("effort", "tau"),
+)
+"""(Log attribute, CSV column prefix) of each per-joint signal, in file column order."""
+
+
+class EffortKind(enum.Enum):
+    """What the effort channel holds: joint torque (N·m / N) or motor current (A)."""
+
+    TORQUE = "torque"
+    CURRENT = "current"
+
+
+@dataclass(frozen=True)
+class Log:
+    """A recording or a state set.
+
+    Attributes
+    ----------
+    t_ns : ndarray of int64, shape (N,)
+        Sample times in nanoseconds, strictly increasing once ingested.
+    joint_names : tuple of str, length n
+    position : ndarray, shape (N, n)
+    velocity, acceleration, effort : ndarray, shape (N, n), or None when absent
+    effort_kind : EffortKind
+    source : str
+        Where the samples came from (file, topic), for messages and reports.
+    meta : dict
+        JSON-serializable record of how the samples were made (filter settings, ...).
+    """
+
+    t_ns: np.ndarray
+    joint_names: tuple[str, ...]
+    position: np.ndarray
+    velocity: np.ndarray | None = None
+    acceleration: np.ndarray | None = None
+    effort: np.ndarray | None = None
+    effort_kind: EffortKind = EffortKind.TORQUE
+    source: str = ""
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples N."""
+        return int(self.t_ns.shape[0])
+
+    @property
+    def t(self) -> np.ndarray:
+        """Sample times in seconds from the first sample, float64 (N,)."""
+        return (self.t_ns - self.t_ns[0]).astype(np.float64) * 1e-9 if self.n_samples else np.zeros(0)
+
+    def replace(self, **changes: Any) -> Log:
+        """A copy with some fields changed."""
+        return replace(self, **changes)
+
+
+def sidecar_path(path: str | Path) -> Path:
+    """The metadata JSON that goes with a canonical CSV."""
+    return Path(str(path) + ".json")
+
+
+def _format_block(arr: np.ndarray) -> np.ndarray:
+    # repr() of a float is the shortest string that round-trips: deterministic and exact.
+    return np.vectorize(repr, otypes=[object])(arr)
+
+
+def write_log_csv(path: str | Path, log: Log, *, chunk_rows: int = 100_000) -> None:
+    """Write `log` in the canonical CSV form plus its sidecar JSON, both atomically.
+
+    Values are written with Python's shortest round-trip float formatting, so reading the
+    file back gives bit-identical arrays and two runs give byte-identical files.
+    """
+    names = log.joint_names
+    columns = ["t"]
+    blocks: list[np.ndarray] = []
+    for attr, prefix in SIGNALS:
+        arr = getattr(log, attr)
+        if arr is not None:
+            columns += [f"{prefix}_{j}" for j in names]
+            blocks.append(np.asarray(arr, dtype=float))
+    t_rel = (log.t_ns - log.t_ns[0]) if log.n_samples else log.t_ns
+    meta = dict(log.meta)
+    meta.update(
+        {
+            "joint_names": list(names),
+            "effort_kind": log.effort_kind.value,
+            "source": log.source,
+            "t0_ns": int(log.t_ns[0]) if log.n_samples else 0,
+        }
+    )
+    with atomic_path(path) as tmp:
+        with open(tmp, "w", encoding="utf-8", newline="\n") as fh:
+            fh.write(",".join(columns) + "\n")
+            for start in range(0, log.n_samples, chunk_rows):
+                stop = min(start + chunk_rows, log.n_samples)
+                t_s = t_rel[start:stop].astype(np.float64) * 1e-9
+                parts = [t_s[:, None]] + [b[start:stop] for b in blocks]
+                text = _format_block(np.hstack(parts))
+                fh.write("\n".join(",".join(row) for row in text) + ("\n" if stop > start else ""))
+        write_json(sidecar_path(path), meta)
+
+
+def read_log_csv(path: str | Path, joint_names: tuple[str, ...] | None = None) -> Log:
+    """Read a canonical CSV (and its sidecar, when present).
+
+    Parameters
+    ----------
+    path : path to the CSV
+    joint_names : the robot's joint names; when given, the file must have a `q_<joint>`
+        column for each, and only those joints are read, in that order.
+
+    Raises
+    ------
+    LogFormatError
+        Missing `t` or joint columns, non-numeric cells, NaN, or time not increasing.
+    """
+    import pandas as pd
+
+    path = Path(path)
+    if not path.is_file():
+        raise LogFormatError("no such file", path=path, hint="Check the path")
+    try:
+        frame = pd.read_csv(path, engine="c", dtype=np.float64)
+    except ValueError as exc:
+        raise LogFormatError(f"not a numeric canonical CSV ({str(exc).splitlines()[0]})", path=path) from None
+    except pd.errors.EmptyDataError:
+        raise LogFormatError("the file is empty", path=path) from None
+    except pd.errors.ParserError as exc:
+        raise LogFormatError(f"cannot parse CSV ({str(exc).splitlines()[0]})", path=path) from None
+    if "t" not in frame.columns:
+        raise LogFormatError("no 't' column", path=path, hint="The canonical form starts with t (seconds)")
+    if joint_names is None:
+        joint_names = tuple(c[2:] for c in frame.columns if c.startswith("q_"))
+    missing = [f"q_{j}" for j in joint_names if f"q_{j}" not in frame.columns]
+    if missing or not joint_names:
+        raise LogFormatError(
+            f"missing position columns {', '.join(missing) or 'q_<joint>'}",
+            path=path,
+            hint="Columns must be named q_<joint> with the robot's joint names",
+        )
+    t = frame["t"].to_numpy()
+    if frame.shape[0] == 0:
+        raise LogFormatError("the file has a header but no samples", path=path)
+    signals: dict[str, np.ndarray | None] = {}
+    for attr, prefix in SIGNALS:
+        cols = [f"{prefix}_{j}" for j in joint_names]
+        present = [c in frame.columns for c in cols]
+        if all(present):
+            arr = frame[cols].to_numpy(dtype=np.float64)
+            bad = ~np.isfinite(arr)
+            if bad.any():
+                row, col = np.argwhere(bad)[0]
+                raise LogFormatError(f"non-finite value in column {cols[col]} at data row {row + 1}", path=path)
+            signals[attr] = arr
+        elif any(present) and attr == "position":
+            raise LogFormatError("incomplete position columns", path=path)
+        else:
+            signals[attr] = None
+    if not np.all(np.isfinite(t)):
+        raise LogFormatError("non-finite time value", path=path)
+    if np.any(np.diff(t) <= 0):
+        k = int(np.argmax(np.diff(t) <= 0))
+        raise LogFormatError(f"time does not increase at data row {k + 2} (t = {t[k + 1]!r} s)", path=path)
+    meta: dict[str, Any] = {}
+    side = sidecar_path(path)
+    if side.is_file():
+        try:
+            meta = json.loads(side.read_text(encoding="utf-8"))
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            raise LogFormatError("sidecar JSON is not valid JSON", path=side, hint="Delete or fix it") from None
+        if not isinstance(meta, dict):
+            raise LogFormatError("sidecar JSON is not an object", path=side)
+    t0 = int(meta.get("t0_ns", 0)) if isinstance(meta.get("t0_ns", 0), int) else 0
+    t_ns = t0 + np.round(t * 1e9).astype(np.int64)
+    kind = EffortKind(meta.get("effort_kind", "torque")) if meta.get("effort_kind") in ("torque", "current") else EffortKind.TORQUE
+    position = signals["position"]
+    assert position is not None
+    return Log(
+        t_ns=t_ns,
+        joint_names=tuple(joint_names),
+        position=position,
+        velocity=signals["velocity"],
+        acceleration=signals["acceleration"],
+        effort=signals["effort"],
+        effort_kind=kind,
+        source=str(meta.get("source", str(path))),
+        meta=meta,
+    )

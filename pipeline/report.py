@@ -1,0 +1,265 @@
+"""Human reports of an identified model: Markdown (tables) and self-contained HTML (tables + plots).
+
+Sections: data summary (duration, rate, how the states were made), rank and condition, the
+base-parameter table with %σ and flags (> 10 % caution, > 30 % poorly identified), the
+per-joint residual table, and — in HTML — measured vs predicted torques over time, residual
+histograms and %σ per parameter, embedded as base64 PNG so the one file opens anywhere.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dynid.pipeline.atomic import write_text
+from dynid.pipeline.estimate import CAUTION_PCT, POOR_PCT, JointErrors
+from dynid.pipeline.modelfile import ModelFile
+
+_FLAG_TEXT = {"ok": "", "caution": "caution", "poor": "poorly identified"}
+
+
+def _g(value: Any, digits: int = 4) -> str:
+    if value is None:
+        return "—"
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        return str(value)
+    if not np.isfinite(v):
+        return "inf" if v > 0 else "—"
+    return f"{v:.{digits}g}"
+
+
+def _pct(value: Any) -> str:
+    if value is None or not np.isfinite(float(value)):
+        return "inf"
+    return f"{float(value):.3g} %"
+
+
+def joint_error_rows(errors: JointErrors) -> list[list[str]]:
+    """Rows of the per-joint error table: joint, RMS, relative RMS, max |error|, torque RMS."""
+    return [
+        [j, _g(a), _pct(100 * b), _g(c), _g(d)]
+        for j, a, b, c, d in zip(errors.joint_names, errors.rms, errors.rel_rms, errors.max_abs,
+                                 errors.torque_rms, strict=True)
+    ]
+
+
+JOINT_ERROR_HEADER = ["joint", "RMS error [N·m]", "relative RMS", "max |error| [N·m]", "torque RMS [N·m]"]
+
+
+def markdown_table(header: list[str], rows: list[list[str]]) -> str:
+    """A GitHub-flavoured Markdown table."""
+    esc = [[c.replace("|", "\\|") for c in row] for row in rows]
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(row) + " |" for row in esc]
+    return "\n".join(lines) + "\n"
+
+
+def text_table(header: list[str], rows: list[list[str]]) -> str:
+    """A plain aligned text table (for the terminal)."""
+    widths = [max(len(h), *(len(r[k]) for r in rows)) if rows else len(h) for k, h in enumerate(header)]
+    fmt = "  ".join(f"{{:<{w}}}" for w in widths)
+    lines = [fmt.format(*header), fmt.format(*("-" * w for w in widths))]
+    lines += [fmt.format(*row) for row in rows]
+    return "\n".join(lines) + "\n"
+
+
+class _Sections:
+    """Report content shared by the Markdown and HTML renderers."""
+
+    def __init__(self, model: ModelFile) -> None:
+        self.m = model
+        self.metrics = model.metrics
+
+    def summary(self) -> list[tuple[str, str]]:
+        d, m = self.m.data, self.m
+        states = d.get("states") or {}
+        rows = [
+            ("robot", f"{m.robot_name} ({m.robot_path}, sha256 {m.robot_sha256[:12]}…)"),
+            ("joints", ", ".join(m.joint_names)),
+            ("source", str(d.get("source", ""))),
+            ("samples", str(d.get("n_samples", ""))),
+            ("duration", f"{_g(d.get('duration_s'))} s"),
+            ("rate", f"{_g(d.get('rate_hz'))} Hz"),
+            ("effort", str(d.get("effort_kind", ""))),
+        ]
+        how = _describe_states(states)
+        if how:
+            rows.append(("states", how))
+        opts = m.options
+        friction = ", ".join(opts.friction) or "none"
+        coulomb = "sign(q̇)" if opts.coulomb_eps is None else f"tanh(q̇/{opts.coulomb_eps:g})"
+        rows.append(("model", f"rigid body + friction: {friction} (Coulomb {coulomb}); armature "
+                              f"{'on' if opts.armature else 'off'}"))
+        rows.append(("weighting", {"joint": "WLS, per-joint weights 1/σᵢ from OLS residuals (Gautier)",
+                                    "none": "OLS"}.get(m.weighting, m.weighting)))
+        rows.append(("dynid", m.dynid_version))
+        return rows
+
+    def rank(self) -> list[tuple[str, str]]:
+        mt, b = self.metrics, self.m.base
+        unident = ", ".join(b.column_names[k] for k in b.unidentifiable) or "none"
+        rows = [
+            ("standard columns", str(b.n_columns)),
+            ("structural base parameters (rank)",
+             f"{b.rank} (pivoted QR at {b.n_states} random states, relative tolerance {b.rtol:.3g})"),
+            ("columns with no effect", unident),
+            ("data rank", f"{mt.get('data_rank')} of {b.rank} (relative tolerance {_g(mt.get('data_rtol'), 3)})"),
+            ("condition number", f"{_g(mt.get('cond'))} raw, {_g(mt.get('cond_scaled'))} with unit-norm columns"),
+            ("smallest singular value", f"{_g(mt.get('sv_min'))} raw, {_g(mt.get('sv_min_scaled'))} scaled"),
+            ("relative error ‖ū − Ȳβ‖/‖ū‖", _pct(100 * float(mt.get("relative_error", np.nan)))),
+        ]
+        dropped = self.m.estimate_info.get("dropped") or []
+        if dropped:
+            rows.append(("not estimated (unexcited)", ", ".join(dropped)))
+        return rows
+
+    def parameter_rows(self) -> list[list[str]]:
+        m = self.m
+        definitions = [m.base.describe(c) for c in m.columns]
+        rows = []
+        for k, name in enumerate(m.names):
+            flag = _FLAG_TEXT[m.flags()[k]]
+            rows.append([name, _g(m.values[k], 6), _g(m.std[k], 3), _pct(m.rel_std_pct[k]), flag,
+                         definitions[k].split(" = ", 1)[1]])
+        return rows
+
+    parameter_header = ["parameter", "value", "σ", "%σ", "flag", "definition"]
+
+    def joint_rows(self) -> list[list[str]]:
+        rows = []
+        for r in self.metrics.get("per_joint", []):
+            rows.append([str(r["joint"]), _g(r["rms"]), _pct(100 * float(r["rel_rms"])), _g(r["torque_rms"]),
+                         _g(r["sigma"]), _g(r["weight"]), _g(r.get("q_range")), _g(r.get("qd_rms"))])
+        return rows
+
+    joint_header = ["joint", "residual RMS [N·m]", "relative RMS", "torque RMS [N·m]", "σ (OLS) [N·m]",
+                    "weight", "q range [rad]", "q̇ RMS [rad/s]"]
+
+    def verdict(self) -> list[str]:
+        flags = self.m.flags()
+        poor = [n for n, f in zip(self.m.names, flags, strict=True) if f == "poor"]
+        caution = [n for n, f in zip(self.m.names, flags, strict=True) if f == "caution"]
+        out = [f"{len(self.m.names) - len(poor) - len(caution)} of {len(self.m.names)} base parameters have "
+               f"%σ ≤ {CAUTION_PCT:g} %."]
+        if caution:
+            out.append(f"Caution (%σ > {CAUTION_PCT:g} %): {', '.join(caution)}.")
+        if poor:
+            out.append(f"Poorly identified (%σ > {POOR_PCT:g} %): {', '.join(poor)}. These logs do not "
+                       f"determine them; their values are not physically meaningful on their own.")
+        out.append("%σ assumes uncorrelated residuals; for filtered logs that are not decimated it is "
+                   "optimistic.")
+        return out
+
+
+def _describe_states(states: dict[str, Any]) -> str:
+    """One line on how the states were made, from the states' sidecar metadata."""
+    if not states:
+        return ""
+    skip = {"joint_names", "source", "effort_kind", "t0_ns"}
+    parts = []
+    for key in sorted(states):
+        if key in skip:
+            continue
+        value = states[key]
+        if isinstance(value, dict):
+            inner = ", ".join(f"{k}={_short(v)}" for k, v in sorted(value.items()))
+            parts.append(f"{key}: {inner}")
+        else:
+            parts.append(f"{key}={_short(value)}")
+    return "; ".join(parts)
+
+
+def _short(value: Any) -> str:
+    if isinstance(value, float):
+        return _g(value, 5)
+    if isinstance(value, list) and len(value) > 6:
+        return f"[{len(value)} items]"
+    return str(value)
+
+
+def render_markdown(model: ModelFile) -> str:
+    """The report as Markdown (tables only; the HTML report has the plots)."""
+    s = _Sections(model)
+    out = [f"# dynid identification report: {model.robot_name}\n"]
+    out.append("## Data\n")
+    out.append(markdown_table(["", ""], [[k, v] for k, v in s.summary()]))
+    out.append("\n## Rank and condition\n")
+    out.append(markdown_table(["", ""], [[k, v] for k, v in s.rank()]))
+    out.append("\n## Base parameters\n")
+    out.append("\n".join(s.verdict()) + "\n\n")
+    out.append(markdown_table(s.parameter_header, s.parameter_rows()))
+    out.append("\n## Residuals per joint\n")
+    out.append(markdown_table(s.joint_header, s.joint_rows()))
+    out.append("\nPlots (torques over time, residual histograms, %σ) are in the HTML report.\n")
+    return "".join(out)
+
+
+_CSS = """
+body{font-family:system-ui,-apple-system,Segoe UI,sans-serif;margin:2em auto;max-width:1100px;color:#222}
+table{border-collapse:collapse;margin:0.5em 0 1.5em 0;font-size:0.85em}
+th,td{border:1px solid #ccc;padding:3px 7px;text-align:left;vertical-align:top}
+th{background:#f3f3f3} tr.caution td{background:#fff4e0} tr.poor td{background:#fde5e5}
+td.num{text-align:right;font-variant-numeric:tabular-nums} img{max-width:100%}
+code{font-size:0.9em}
+"""
+
+
+def _html_table(header: list[str], rows: list[list[str]], row_classes: list[str] | None = None) -> str:
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in header)
+    body = []
+    for k, row in enumerate(rows):
+        cls = f' class="{row_classes[k]}"' if row_classes and row_classes[k] else ""
+        body.append(f"<tr{cls}>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>")
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>\n"
+
+
+def _img(png: bytes, alt: str) -> str:
+    return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{base64.b64encode(png).decode("ascii")}">\n'
+
+
+def render_html(model: ModelFile) -> str:
+    """The report as one self-contained HTML page (plots embedded as base64 PNG)."""
+    from dynid.pipeline import plots
+
+    s = _Sections(model)
+    title = f"dynid identification report: {model.robot_name}"
+    parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
+             f"<style>{_CSS}</style></head><body><h1>{html.escape(title)}</h1>\n"]
+    parts.append("<h2>Data</h2>" + _html_table(["", ""], [[k, v] for k, v in s.summary()]))
+    parts.append("<h2>Rank and condition</h2>" + _html_table(["", ""], [[k, v] for k, v in s.rank()]))
+    parts.append("<h2>Base parameters</h2>" + "".join(f"<p>{html.escape(v)}</p>" for v in s.verdict()))
+    parts.append(_html_table(s.parameter_header, s.parameter_rows(), model.flags()))
+    parts.append("<h2>Residuals per joint</h2>" + _html_table(s.joint_header, s.joint_rows()))
+    trace = model.trace or {}
+    t = np.asarray(trace.get("t", []), dtype=float)
+    if t.size:
+        meas = np.asarray(trace["measured"], dtype=float).reshape(t.size, -1)
+        pred = np.asarray(trace["predicted"], dtype=float).reshape(t.size, -1)
+        parts.append(f"<h2>Measured and predicted torques</h2><p>{t.size} samples spread over the log "
+                     "(every k-th sample).</p>")
+        parts.append(_img(plots.torque_plot(t, meas, pred, model.joint_names), "torques"))
+        parts.append("<h2>Residual histograms</h2>")
+        parts.append(_img(plots.residual_histograms(meas - pred, model.joint_names), "residual histograms"))
+    parts.append("<h2>Relative standard deviation per parameter</h2>")
+    parts.append(_img(plots.rel_std_plot(model.names, model.rel_std_pct), "relative standard deviations"))
+    parts.append("</body></html>\n")
+    return "".join(parts)
+
+
+def write_report(path: str | Path, model: ModelFile, fmt: str | None = None) -> str:
+    """Write the report; the format comes from `fmt` or the extension (.md, .html/.htm). Returns it."""
+    path = Path(path)
+    kind = fmt or {".md": "md", ".markdown": "md", ".html": "html", ".htm": "html"}.get(path.suffix.lower(), "")
+    if kind not in ("md", "html"):
+        from dynid.pipeline.errors import DynidError
+
+        raise DynidError(f"cannot tell the report format from '{path.suffix}'", path=path,
+                         hint="Use a .md or .html file name, or --format md|html")
+    write_text(path, render_markdown(model) if kind == "md" else render_html(model))
+    return kind

@@ -1,0 +1,447 @@
+"""The stacked regressor, reduced chunk by chunk to what the estimate needs.
+
+For a log of N samples the stacked base regressor Ȳ has N·n rows; a 60-minute 1 kHz log
+of a 7-joint arm would need gigabytes. The least-squares problems of `estimate` only need,
+for each joint i, the triangular factor Rᵢ of the joint's own rows ``[Ȳᵢ ūᵢ]`` (Ȳᵢ: the
+rows of joint i, ūᵢ its torques), because
+
+    ‖ūᵢ − Ȳᵢ β‖² = ‖Rᵢ [β; −1]‖²  and  [Ȳᵢ ūᵢ]ᵀ[Ȳᵢ ūᵢ] = RᵢᵀRᵢ.
+
+Per-joint factors make per-joint weights (Gautier's WLS) and per-joint residuals exact
+without the rows. Each chunk updates Rᵢ by a Householder QR of ``[Rᵢ; new rows]``, which
+is backward stable (no squared condition number, unlike summing normal equations). Only
+the columns that can be non-zero on joint i's rows enter its QR (the torque of joint i
+depends on the bodies it carries and its own drive only), which cuts the work by about 3×
+on a 6-joint chain.
+
+A `Stack` also keeps a decimated trace of samples (at most `TRACE_MAX` samples spread
+over the whole log) for the report's plots, per-joint motion statistics for the
+excitation check, and a summary of the data (duration, rate, how the states were made).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+
+from dynid.pipeline.atomic import atomic_path, to_jsonable
+from dynid.pipeline.base_params import BaseParameters, find_base_parameters
+from dynid.pipeline.errors import ModelFileError, SignalError
+from dynid.pipeline.logdata import Log
+from dynid.pipeline.model import RobotModel
+from dynid.pipeline.regressor import RegressorOptions, column_names, regressor, regressor_chunks
+
+TRACE_MAX = 1024
+"""The decimated trace holds between TRACE_MAX/2 and TRACE_MAX samples, evenly strided."""
+
+MIN_MOTION = 1e-3
+"""A joint whose position range is below this (rad or m) is taken as never moving."""
+
+NPZ_FORMAT = "dynid-stack"
+NPZ_VERSION = 1
+
+
+@dataclass(frozen=True)
+class JointMotion:
+    """Per-joint motion statistics of a log (arrays of shape (n,)).
+
+    q_min, q_max : position range (rad or m)
+    qd_rms, qd_max_abs : velocity RMS and peak magnitude (rad/s or m/s)
+    """
+
+    q_min: np.ndarray
+    q_max: np.ndarray
+    qd_rms: np.ndarray
+    qd_max_abs: np.ndarray
+
+    @property
+    def q_range(self) -> np.ndarray:
+        """max − min of each joint's position."""
+        return self.q_max - self.q_min
+
+
+@dataclass(frozen=True)
+class Trace:
+    """A strided subset of samples kept for plots.
+
+    t : (k,) seconds from the first sample; tau : (k, n) measured torques;
+    rows : (k, n, r) base-regressor rows, so predicted torques are ``rows @ β``.
+    """
+
+    t: np.ndarray
+    tau: np.ndarray
+    rows: np.ndarray
+
+
+@dataclass(frozen=True)
+class Stack:
+    """The stacked base regressor and torques of one log, reduced for least squares.
+
+    Attributes
+    ----------
+    joint_names : tuple of str, length n
+    options : RegressorOptions
+        Drive columns of the regressor.
+    base : BaseParameters
+        Structural base parameters; the stack's columns are ``base.independent``.
+    r_factors : ndarray, shape (n, r + 1, r + 1)
+        Rᵢ with ``RᵢᵀRᵢ = [Ȳᵢ ūᵢ]ᵀ[Ȳᵢ ūᵢ]`` (base columns, then the torque column).
+    rows : ndarray of int, shape (n,)
+        Number of rows (samples) of each joint.
+    motion : JointMotion
+    trace : Trace
+    summary : dict
+        Data summary: n_samples, duration_s, rate_hz, source, effort_kind, and the states'
+        metadata (how they were differentiated/filtered).
+    unexcited : dict
+        Joint name → base parameters that cannot be identified because the joint never
+        moves (empty when every joint moves).
+    """
+
+    joint_names: tuple[str, ...]
+    options: RegressorOptions
+    base: BaseParameters
+    r_factors: np.ndarray
+    rows: np.ndarray
+    motion: JointMotion
+    trace: Trace
+    summary: dict[str, Any] = field(default_factory=dict)
+    unexcited: dict[str, list[str]] = field(default_factory=dict)
+
+    @property
+    def n_dof(self) -> int:
+        """Number of joints n."""
+        return len(self.joint_names)
+
+    @property
+    def n_base(self) -> int:
+        """Number of base columns r."""
+        return self.base.n_base
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples N."""
+        return int(self.rows.max()) if self.rows.size else 0
+
+
+def joint_supports(model: RobotModel, options: RegressorOptions, base: BaseParameters) -> list[np.ndarray]:
+    """For each joint, the base columns (indices 0..r-1) that can be non-zero on its rows.
+
+    Decided on the regressor at a few generic states (structural zeros are exact zeros).
+    """
+    rng = np.random.default_rng(12345)
+    from dynid.pipeline.base_params import random_states
+
+    q, qd, qdd = random_states(model, 64, rng)
+    y = regressor(model, q, qd, qdd, options).reshape(64, model.n_dof, -1)[:, :, list(base.independent)]
+    scale = np.abs(y).max(axis=(0, 1))
+    scale = np.where(scale > 0, scale, 1.0)
+    peak = np.abs(y).max(axis=0) / scale  # (n, r)
+    return [np.flatnonzero(peak[i] > 1e-12) for i in range(model.n_dof)]
+
+
+class _TraceBuffer:
+    """Keep every `stride`-th sample; when full, drop every other kept one and double the stride."""
+
+    def __init__(self, n: int, r: int, capacity: int = TRACE_MAX) -> None:
+        self.capacity = capacity
+        self.stride = 1
+        self.t = np.empty(capacity)
+        self.tau = np.empty((capacity, n))
+        self.rows = np.empty((capacity, n, r))
+        self.count = 0
+
+    def add(self, start: int, t: np.ndarray, tau: np.ndarray, rows: np.ndarray) -> None:
+        m = t.shape[0]
+        while True:
+            first = (-start) % self.stride
+            idx = np.arange(first, m, self.stride)
+            if self.count + idx.size <= self.capacity:
+                break
+            keep = np.arange(0, self.count, 2)
+            self.t[: keep.size] = self.t[keep]
+            self.tau[: keep.size] = self.tau[keep]
+            self.rows[: keep.size] = self.rows[keep]
+            self.count = keep.size
+            self.stride *= 2
+        k = self.count
+        self.t[k : k + idx.size] = t[idx]
+        self.tau[k : k + idx.size] = tau[idx]
+        self.rows[k : k + idx.size] = rows[idx]
+        self.count += idx.size
+
+    def freeze(self) -> Trace:
+        k = self.count
+        return Trace(self.t[:k].copy(), self.tau[:k].copy(), self.rows[:k].copy())
+
+
+class StackBuilder:
+    """Accumulate a `Stack` from chunks of states (streaming: memory independent of N).
+
+    Parameters
+    ----------
+    model : RobotModel
+    options : RegressorOptions
+    base : BaseParameters
+        Structural base parameters of (model, options).
+    chunk : int
+        Samples per regressor evaluation (bounded temporaries).
+    """
+
+    def __init__(
+        self, model: RobotModel, options: RegressorOptions, base: BaseParameters, *, chunk: int = 2048
+    ) -> None:
+        if tuple(base.column_names) != column_names(model, options):
+            raise ValueError("base parameters were computed for other regressor columns")
+        self.model, self.options, self.base, self.chunk = model, options, base, chunk
+        n, r = model.n_dof, base.n_base
+        self.supports = joint_supports(model, options, base)
+        self._cols = [np.asarray(base.independent)[s] for s in self.supports]
+        self._r = [np.zeros((0, s.size + 1)) for s in self.supports]
+        self.rows = np.zeros(n, dtype=np.int64)
+        self.n_samples = 0
+        self._q_min = np.full(n, np.inf)
+        self._q_max = np.full(n, -np.inf)
+        self._qd_sq = np.zeros(n)
+        self._qd_max = np.zeros(n)
+        self._trace = _TraceBuffer(n, r)
+        self._t0_ns: int | None = None
+        self._t_last_ns = 0
+        self._first_meta: dict[str, Any] = {}
+        self._source = ""
+        self._effort_kind = "torque"
+        self._base_index = np.asarray(base.independent)
+
+    def add(self, log: Log) -> None:
+        """Add a chunk of states (q, q̇, q̈ and τ all present, joints in model order)."""
+        if log.velocity is None or log.acceleration is None or log.effort is None:
+            missing = [n for n, a in (("velocity", log.velocity), ("acceleration", log.acceleration),
+                                      ("effort", log.effort)) if a is None]
+            raise SignalError(
+                f"the states have no {', '.join(missing)}",
+                path=log.source or None,
+                hint="Run `dynid differentiate` first (or give a log with torques)",
+            )
+        if tuple(log.joint_names) != self.model.joint_names:
+            raise SignalError(
+                f"joints {list(log.joint_names)} do not match the robot's {list(self.model.joint_names)}",
+                path=log.source or None,
+            )
+        m = log.n_samples
+        if m == 0:
+            return
+        if self._t0_ns is None:
+            self._t0_ns = int(log.t_ns[0])
+            self._first_meta = dict(log.meta)
+            self._source = log.source
+            self._effort_kind = log.effort_kind.value
+        elif int(log.t_ns[0]) <= self._t_last_ns:
+            raise SignalError("chunks overlap or go back in time", path=log.source or None)
+        self._t_last_ns = int(log.t_ns[-1])
+        q, qd, qdd, tau = log.position, log.velocity, log.acceleration, log.effort
+        self._q_min = np.minimum(self._q_min, q.min(axis=0))
+        self._q_max = np.maximum(self._q_max, q.max(axis=0))
+        self._qd_sq += np.einsum("ij,ij->j", qd, qd)
+        self._qd_max = np.maximum(self._qd_max, np.abs(qd).max(axis=0))
+        t_rel = (log.t_ns - self._t0_ns).astype(np.float64) * 1e-9
+        n = self.model.n_dof
+        for sl, rows in regressor_chunks(self.model, q, qd, qdd, self.options, chunk=self.chunk):
+            y = rows.reshape(sl.stop - sl.start, n, -1)
+            self._update(y, tau[sl])
+            self._trace.add(self.n_samples + sl.start, t_rel[sl], tau[sl], y[:, :, self._base_index])
+        self.n_samples += m
+        self.rows += m
+
+    def _update(self, y: np.ndarray, tau: np.ndarray) -> None:
+        m = y.shape[0]
+        for i, cols in enumerate(self._cols):
+            r_old = self._r[i]
+            k = cols.size
+            a = np.empty((r_old.shape[0] + m, k + 1))
+            a[: r_old.shape[0]] = r_old
+            a[r_old.shape[0] :, :k] = y[:, i, cols]
+            a[r_old.shape[0] :, k] = tau[:, i]
+            (raw, _tau), _ = scipy.linalg.qr(a, mode="raw", overwrite_a=True, check_finite=False)
+            keep = min(raw.shape[0], k + 1)
+            self._r[i] = np.triu(raw[:keep])
+
+    def finish(self) -> Stack:
+        """The accumulated stack (raises SignalError when no samples were added)."""
+        if self.n_samples == 0:
+            raise SignalError("the log has no samples")
+        n, r = self.model.n_dof, self.base.n_base
+        factors = np.zeros((n, r + 1, r + 1))
+        for i, sup in enumerate(self.supports):
+            cols = np.append(sup, r)
+            rf = self._r[i]
+            # Mixed basic/advanced indexing puts the advanced axis first: the value is rf transposed.
+            factors[i, : rf.shape[0], cols] = rf.T
+        motion = JointMotion(
+            self._q_min.copy(), self._q_max.copy(), np.sqrt(self._qd_sq / self.n_samples), self._qd_max.copy()
+        )
+        duration = (self._t_last_ns - (self._t0_ns or 0)) * 1e-9
+        summary = {
+            "n_samples": int(self.n_samples),
+            "duration_s": duration,
+            "rate_hz": (self.n_samples - 1) / duration if duration > 0 else None,
+            "source": self._source,
+            "effort_kind": self._effort_kind,
+            "states": to_jsonable(self._first_meta),
+        }
+        unexcited = unexcited_parameters(self.model, self.options, self.base, motion)
+        return Stack(
+            self.model.joint_names, self.options, self.base, factors, self.rows.copy(), motion,
+            self._trace.freeze(), summary, unexcited,
+        )
+
+
+def unexcited_parameters(
+    model: RobotModel, options: RegressorOptions, base: BaseParameters, motion: JointMotion
+) -> dict[str, list[str]]:
+    """Base parameters lost because some joints never move.
+
+    For the joints whose position range is below `MIN_MOTION`, the structural analysis is
+    repeated with those joints locked; the base parameters whose columns become dependent
+    (or vanish) are the ones the log cannot identify.
+    """
+    still = tuple(int(j) for j in np.flatnonzero(motion.q_range < MIN_MOTION))
+    if not still:
+        return {}
+    from dynid.pipeline.base_params import base_parameters_from_matrix, random_states
+
+    rng = np.random.default_rng(2024)
+    n_states = max(200, int(np.ceil(4 * base.n_columns / model.n_dof)))
+    q, qd, qdd = random_states(model, n_states, rng)
+    for j in still:
+        q[:, j] = 0.5 * (motion.q_min[j] + motion.q_max[j])
+        qd[:, j] = 0.0
+        qdd[:, j] = 0.0
+    y = regressor(model, q, qd, qdd, options)[:, list(base.independent)]
+    # The base columns are already in priority order: keep that order for the locked analysis.
+    locked = base_parameters_from_matrix(y, base.names, priority=list(range(base.n_base)))
+    lost = sorted(set(range(base.n_base)) - set(locked.independent))
+    label = ", ".join(model.joint_names[j] for j in still)
+    return {label: [base.names[k] for k in lost]}
+
+
+def stack_chunks(
+    model: RobotModel,
+    chunks: Iterable[Log],
+    options: RegressorOptions,
+    base: BaseParameters | None = None,
+    *,
+    rng: np.random.Generator | None = None,
+    chunk: int = 2048,
+) -> Stack:
+    """Build a `Stack` from an iterable of state chunks (e.g. a streaming differentiator)."""
+    if base is None:
+        base = find_base_parameters(model, options, rng=rng if rng is not None else np.random.default_rng(0))
+    builder = StackBuilder(model, options, base, chunk=chunk)
+    for piece in chunks:
+        builder.add(piece)
+    return builder.finish()
+
+
+def stack_log(
+    model: RobotModel,
+    log: Log,
+    options: RegressorOptions,
+    base: BaseParameters | None = None,
+    *,
+    rng: np.random.Generator | None = None,
+    chunk: int = 2048,
+) -> Stack:
+    """Build a `Stack` from one in-memory state log."""
+    return stack_chunks(model, [log], options, base, rng=rng, chunk=chunk)
+
+
+def split_log(log: Log, size: int) -> Iterator[Log]:
+    """Cut a log into consecutive pieces of at most `size` samples (views, no copies)."""
+
+    def part(arr: np.ndarray | None, sl: slice) -> np.ndarray | None:
+        return None if arr is None else arr[sl]
+
+    for start in range(0, log.n_samples, size):
+        sl = slice(start, min(start + size, log.n_samples))
+        yield log.replace(
+            t_ns=log.t_ns[sl], position=log.position[sl], velocity=part(log.velocity, sl),
+            acceleration=part(log.acceleration, sl), effort=part(log.effort, sl),
+        )
+
+
+# ---------------------------------------------------------------------------------------------
+# .npz file form (no pickles: arrays plus one JSON string)
+
+
+def write_stack(path: str | Path, stack: Stack) -> None:
+    """Write a stack as `.npz` atomically (arrays + a JSON header; loadable with allow_pickle=False)."""
+    header = {
+        "format": NPZ_FORMAT,
+        "version": NPZ_VERSION,
+        "joint_names": list(stack.joint_names),
+        "options": stack.options.to_dict(),
+        "base": stack.base.to_dict(),
+        "summary": stack.summary,
+        "unexcited": stack.unexcited,
+    }
+    arrays = {
+        "header": np.array(json.dumps(to_jsonable(header), sort_keys=True)),
+        "r_factors": stack.r_factors,
+        "rows": stack.rows,
+        "motion_q_min": stack.motion.q_min,
+        "motion_q_max": stack.motion.q_max,
+        "motion_qd_rms": stack.motion.qd_rms,
+        "motion_qd_max_abs": stack.motion.qd_max_abs,
+        "trace_t": stack.trace.t,
+        "trace_tau": stack.trace.tau,
+        "trace_rows": stack.trace.rows,
+    }
+    with atomic_path(path, suffix=".npz") as tmp, open(tmp, "wb") as fh:
+        np.savez_compressed(fh, **arrays)
+
+
+def read_stack(path: str | Path) -> Stack:
+    """Read a stack written by `write_stack` (ModelFileError when it is not one)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ModelFileError("no such file", path=path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            header = json.loads(str(data["header"][()]))
+            arrays = {k: np.array(data[k]) for k in data.files if k != "header"}
+    except (OSError, ValueError, KeyError, json.JSONDecodeError, EOFError) as exc:
+        raise ModelFileError(
+            f"not a dynid regressor .npz ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})",
+            path=path, hint="Create it with `dynid regressor`",
+        ) from None
+    if not isinstance(header, dict) or header.get("format") != NPZ_FORMAT:
+        raise ModelFileError("not a dynid regressor .npz", path=path, hint="Create it with `dynid regressor`")
+    try:
+        base = BaseParameters.from_dict(header["base"])
+        options = RegressorOptions.from_dict(header["options"])
+        joint_names = tuple(str(s) for s in header["joint_names"])
+        n, r = len(joint_names), base.n_base
+        factors = arrays["r_factors"].astype(float)
+        rows = arrays["rows"].astype(np.int64)
+        if factors.shape != (n, r + 1, r + 1) or rows.shape != (n,):
+            raise ValueError(f"r_factors shape {factors.shape} does not match {n} joints and {r} base columns")
+        if not np.all(np.isfinite(factors)):
+            raise ValueError("non-finite values in r_factors")
+        motion = JointMotion(
+            arrays["motion_q_min"], arrays["motion_q_max"], arrays["motion_qd_rms"], arrays["motion_qd_max_abs"]
+        )
+        trace = Trace(arrays["trace_t"], arrays["trace_tau"], arrays["trace_rows"])
+        if trace.rows.ndim != 3 or trace.rows.shape[1:] != (n, r):
+            raise ValueError("trace rows have the wrong shape")
+    except (KeyError, ValueError, TypeError) as exc:
+        raise ModelFileError(f"malformed regressor .npz ({exc})", path=path) from None
+    return Stack(
+        joint_names, options, base, factors, rows, motion, trace,
+        dict(header.get("summary", {})), {str(k): list(v) for k, v in dict(header.get("unexcited", {})).items()},
+    )

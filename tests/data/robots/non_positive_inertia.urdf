@@ -1,0 +1,13 @@
+<?xml version="1.0"?>
+<robot name="non_positive_inertia">
+  <link name="base"/>
+  <link name="link1">
+    <inertial><mass value="1.0"/><inertia ixx="0.01" ixy="0" ixz="0" iyy="-0.01" iyz="0" izz="0.01"/></inertial>
+  </link>
+  <joint name="j1" type="revolute">
+    <parent link="base"/>
+    <child link="link1"/>
+    <axis xyz="0 0 1"/>
+
+  </joint>
+</robot>

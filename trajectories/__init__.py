@@ -1,0 +1,1 @@
+"""Exciting trajectories for identification experiments (Fourier series, spline waypoints, toppra)."""

@@ -1,0 +1,149 @@
+"""Excitation criteria of the base regressor stacked over a trajectory.
+
+With W the base regressor (rows: samples × joints, columns: the r base parameters):
+
+- ``cond``: the condition number κ(W D) of the column-scaled base regressor, D making every
+  column unit-norm. Scaling removes the units of the parameters (kg vs kg·m²), so κ measures
+  how independently the trajectory excites the base parameters. Lower is better; ≥ 1.
+- ``logdet``: regularized D-optimality, −(1/r) ln det(Φ + δ I) with
+  Φ = (W S)ᵀ (W S) / rows and S = diag(1 / column RMS over random states inside the limits).
+  S is fixed per robot (not per trajectory), so larger excitation lowers the value; δ = 1e-6
+  keeps it finite for rank-deficient trajectories. Lower is better.
+
+`ExcitationCriterion.evaluate` is the fast form used by the optimizer: it forms the r × r
+Gram matrix (squaring κ costs digits only beyond κ ≈ 1e7, far outside any useful
+trajectory). `regressor_conditioning` is the exact form for a whole trajectory: the
+R factor is accumulated chunk by chunk (memory O(chunk), not O(N)) and its singular values
+give κ and the numerical rank with the `numpy.linalg.matrix_rank` rule.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+
+from dynid.pipeline.base_params import BaseParameters
+from dynid.pipeline.model import RobotModel
+from dynid.pipeline.regressor import RegressorOptions, regressor, regressor_chunks
+
+LOGDET_REGULARIZATION = 1e-6
+"""δ of the regularized D-optimality criterion (relative to unit-RMS columns)."""
+
+
+class CriterionKind(enum.Enum):
+    """Which criterion the optimizer minimizes."""
+
+    COND = "cond"
+    LOGDET = "logdet"
+
+
+@dataclass(frozen=True)
+class ExcitationCriterion:
+    """A criterion of the base regressor of `model` with regressor `options`.
+
+    Attributes
+    ----------
+    model : RobotModel
+    options : RegressorOptions
+    base : BaseParameters
+        Gives the base columns (`base.independent`) and their reference RMS.
+    kind : CriterionKind
+    """
+
+    model: RobotModel
+    options: RegressorOptions
+    base: BaseParameters
+    kind: CriterionKind
+
+    @property
+    def columns(self) -> list[int]:
+        """Indices of the base columns in the full regressor."""
+        return list(self.base.independent)
+
+    def base_regressor(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """W, shape (N·n, r), at samples q, q̇, q̈ (N, n)."""
+        return regressor(self.model, q, qd, qdd, self.options)[:, self.columns]
+
+    def value_from_gram(self, gram: np.ndarray, rows: int) -> float:
+        """The criterion from G = Wᵀ W (r, r) over `rows` regressor rows."""
+        if self.kind is CriterionKind.COND:
+            d = np.sqrt(np.diag(gram))
+            if not np.all(d > 0):
+                return float("inf")
+            eig = np.linalg.eigvalsh(gram / np.outer(d, d))
+            if eig[0] <= eig[-1] * 1e-15:
+                return float("inf")
+            return float(np.sqrt(eig[-1] / eig[0]))
+        ref = self.base.column_rms[self.columns]
+        ref = np.where(ref > 0, ref, 1.0)
+        phi = gram / np.outer(ref, ref) / max(rows, 1)
+        eig = np.linalg.eigvalsh(phi + LOGDET_REGULARIZATION * np.eye(len(ref)))
+        return float(-np.mean(np.log(np.maximum(eig, LOGDET_REGULARIZATION))))
+
+    def evaluate(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> float:
+        """The criterion over samples q, q̇, q̈ (N, n) (the optimizer's fast form)."""
+        w = self.base_regressor(q, qd, qdd)
+        return self.value_from_gram(w.T @ w, w.shape[0])
+
+    def objective(self, value: float) -> float:
+        """What the optimizer minimizes: ln κ for cond (smoother), the value itself for logdet."""
+        if self.kind is CriterionKind.COND:
+            return float(np.log(value)) if np.isfinite(value) else 1e3
+        return value
+
+
+@dataclass(frozen=True)
+class Conditioning:
+    """Exact conditioning of a whole trajectory's column-scaled base regressor.
+
+    Attributes
+    ----------
+    cond : float
+        κ(W D) (inf when rank-deficient).
+    rank : int
+        Numerical rank with tol = σ_max · max(rows, r) · eps.
+    n_base : int
+        r, the number of base parameters.
+    singular_values : ndarray, shape (r,)
+        Of W D, largest first.
+    rows : int
+    """
+
+    cond: float
+    rank: int
+    n_base: int
+    singular_values: np.ndarray
+    rows: int
+
+
+def regressor_conditioning(
+    model: RobotModel,
+    options: RegressorOptions,
+    base: BaseParameters,
+    q: np.ndarray,
+    qd: np.ndarray,
+    qdd: np.ndarray,
+    *,
+    chunk: int = 2048,
+) -> Conditioning:
+    """κ and rank of the column-scaled base regressor over every sample of q, q̇, q̈ (N, n)."""
+    cols = list(base.independent)
+    r = len(cols)
+    r_factor = np.zeros((0, r))
+    rows = 0
+    for _, block in regressor_chunks(model, q, qd, qdd, options, chunk=chunk):
+        w = block[:, cols]
+        rows += w.shape[0]
+        r_factor = np.linalg.qr(np.vstack([r_factor, w]), mode="r")
+    norms = np.sqrt(np.einsum("ij,ij->j", r_factor, r_factor))
+    if r == 0:
+        return Conditioning(float("nan"), 0, 0, np.zeros(0), rows)
+    scaled = r_factor / np.where(norms > 0, norms, 1.0)
+    sv = np.linalg.svd(scaled, compute_uv=False)
+    tol = sv[0] * max(rows, r) * np.finfo(float).eps
+    # A column that is zero over the trajectory scales to zero and drops out of the rank.
+    rank = int(np.sum(sv > tol))
+    cond = float(sv[0] / sv[-1]) if rank == r and sv[-1] > 0 else float("inf")
+    return Conditioning(cond, rank, r, sv, rows)
