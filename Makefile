@@ -6,7 +6,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.dynid-installed
 
-.PHONY: demo test lint fuzz bench clean
+.PHONY: demo test lint fuzz docs bench clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -28,9 +28,13 @@ lint: $(STAMP)
 	$(BIN)/ruff check cli pipeline trajectories tests benchmarks
 	$(BIN)/ruff format --check cli pipeline trajectories tests benchmarks
 
-## fuzz: bounded-time fuzzing of the MCAP and URDF readers
+## fuzz: bounded-time fuzzing of the MCAP and URDF readers (FUZZ_SECONDS per target, default 60)
 fuzz: $(STAMP)
-	$(BIN)/python -m pytest -q tests/fuzz --fuzz-seconds=$${FUZZ_SECONDS:-60}
+	DYNID_FUZZ_SECONDS=$${FUZZ_SECONDS:-60} $(BIN)/python -m pytest -q tests/fuzz
+
+## docs: regenerate the README's command reference from the click commands
+docs: $(STAMP)
+	$(BIN)/python -m dynid.cli.reference --write README.md
 
 ## bench: every benchmark in benchmarks/
 bench: $(STAMP)

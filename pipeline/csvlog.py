@@ -19,7 +19,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from dynid.pipeline.errors import LogFormatError, SignalError
 from dynid.pipeline.ingest import (
     DISABLED,
@@ -34,17 +33,67 @@ from dynid.pipeline.ingest import (
 from dynid.pipeline.logdata import EffortKind, Log, sidecar_path
 from dynid.pipeline.progress import track
 
-TIME_CANDIDATES = ("t", "time", "timestamp", "t_s", "time_s", "t_ns", "stamp_ns", "time_ns", "timestamp_ns",
-                   "t_us", "t_ms", "stamp")
+TIME_CANDIDATES = (
+    "t",
+    "time",
+    "timestamp",
+    "t_s",
+    "time_s",
+    "t_ns",
+    "stamp_ns",
+    "time_ns",
+    "timestamp_ns",
+    "t_us",
+    "t_ms",
+    "stamp",
+)
 SIGNAL_CANDIDATES: dict[str, tuple[str, ...]] = {
-    "position": ("q_{joint}", "q{i}", "q_{i}", "q_{i0}", "actual_q_{i0}", "pos_{joint}", "position_{joint}",
-                 "{joint}/position", "{joint}_position", "{joint}_pos"),
-    "velocity": ("qd_{joint}", "dq{i}", "dq_{i}", "qd_{i}", "qd_{i0}", "dq_{i0}", "actual_qd_{i0}", "vel_{joint}",
-                 "velocity_{joint}", "{joint}/velocity", "{joint}_velocity", "{joint}_vel"),
-    "acceleration": ("qdd_{joint}", "ddq{i}", "ddq_{i}", "qdd_{i}", "qdd_{i0}", "acc_{joint}",
-                     "{joint}/acceleration"),
-    "effort": ("tau_{joint}", "tau{i}", "tau_{i}", "tau_{i0}", "effort_{joint}", "eff_{joint}", "{joint}/effort",
-               "{joint}_effort", "torque_{joint}"),
+    "position": (
+        "q_{joint}",
+        "q{i}",
+        "q_{i}",
+        "q_{i0}",
+        "actual_q_{i0}",
+        "pos_{joint}",
+        "position_{joint}",
+        "{joint}/position",
+        "{joint}_position",
+        "{joint}_pos",
+    ),
+    "velocity": (
+        "qd_{joint}",
+        "dq{i}",
+        "dq_{i}",
+        "qd_{i}",
+        "qd_{i0}",
+        "dq_{i0}",
+        "actual_qd_{i0}",
+        "vel_{joint}",
+        "velocity_{joint}",
+        "{joint}/velocity",
+        "{joint}_velocity",
+        "{joint}_vel",
+    ),
+    "acceleration": (
+        "qdd_{joint}",
+        "ddq{i}",
+        "ddq_{i}",
+        "qdd_{i}",
+        "qdd_{i0}",
+        "acc_{joint}",
+        "{joint}/acceleration",
+    ),
+    "effort": (
+        "tau_{joint}",
+        "tau{i}",
+        "tau_{i}",
+        "tau_{i0}",
+        "effort_{joint}",
+        "eff_{joint}",
+        "{joint}/effort",
+        "{joint}_effort",
+        "torque_{joint}",
+    ),
 }
 """Layouts tried, in order, for a signal without a pattern (UR current/torque columns are never
 guessed: say `--effort actual_current_{i0} --effort-kind current` or `target_moment_{i0}`)."""
@@ -100,7 +149,9 @@ def _sniff_delimiter(path: Path, config_delim: str | None) -> tuple[str, str]:
 class _Mapping:
     """The columns a CSV's header provides for the robot's joints."""
 
-    def __init__(self, path: Path, columns: list[str], joint_names: tuple[str, ...], config: IngestConfig) -> None:
+    def __init__(
+        self, path: Path, columns: list[str], joint_names: tuple[str, ...], config: IngestConfig
+    ) -> None:
         self.path = path
         self.raw = {c.strip(): c for c in columns}
         stripped = [c.strip() for c in columns]
@@ -117,7 +168,9 @@ class _Mapping:
         used = [self.time_col] + [c for cols in self.signals.values() if cols for c in cols]
         clash = sorted(set(used) & self.duplicates)
         if clash:
-            raise LogFormatError(f"column(s) {', '.join(clash)} appear more than once in the header", path=path)
+            raise LogFormatError(
+                f"column(s) {', '.join(clash)} appear more than once in the header", path=path
+            )
 
     def _time(self, config: IngestConfig) -> tuple[str, str | None]:
         if config.time is not None:
@@ -312,8 +365,10 @@ def iter_csv(
         "warnings": warnings,
     }
     meta: dict[str, Any] = {k: v for k, v in sidecar.items() if k not in _SIDECAR_RESERVED}
-    meta.setdefault("ingest", record)
-    meta["read"] = record
+    if "ingest" in meta:
+        meta["read"] = record  # keep the first ingest's record (the vendor mapping); this is a re-read
+    else:
+        meta["ingest"] = record
     source = str(sidecar.get("source") or path) if sidecar else str(path)
 
     usecols = [mapping.raw[mapping.time_col]] + [
@@ -349,7 +404,7 @@ def iter_csv(
                     k = int(np.argmax(d <= 0))
                     row = row0 + k + (1 if last_t is None else 0)
                     t_prev, t_next = full[k], full[k + 1]
-                    rel = (tracker.t_first or int(t_ns[0]))
+                    rel = tracker.t_first or int(t_ns[0])
                     if t_next == t_prev:
                         raise SignalError(
                             f"duplicated time stamp t = {(t_next - rel) * 1e-9:.9g} s at data rows {row} and {row + 1}",
@@ -380,7 +435,9 @@ def iter_csv(
                 if idx.shape[0] == 0:
                     continue
                 sel = {k: (None if v is None else np.ascontiguousarray(v[idx])) for k, v in arrays.items()}
-                convert_angles([sel["position"], sel["velocity"], sel["acceleration"]], rev, config.angle_unit)
+                convert_angles(
+                    [sel["position"], sel["velocity"], sel["acceleration"]], rev, config.angle_unit
+                )
                 position = sel["position"]
                 assert position is not None
                 yield Log(
@@ -413,7 +470,12 @@ def iter_csv(
                 warnings,
                 f"{path}: dropped {summary['n_masked']} of {summary['n_read']} rows with empty or NaN cells",
             )
-        if time_conv.unit == "s" and tracker.t_first is not None and last_t is not None and summary["n_read"] > 1:
+        if (
+            time_conv.unit == "s"
+            and tracker.t_first is not None
+            and last_t is not None
+            and summary["n_read"] > 1
+        ):
             period = (last_t - tracker.t_first) / max(summary["n_read"] - 1, 1) * 1e-9
             if not 1e-5 <= period <= 1.0:
                 log_warning(

@@ -50,10 +50,10 @@ from __future__ import annotations
 
 import math
 import tomllib
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
 from dynid.pipeline.errors import RobotFileError
 from dynid.pipeline.model import (
     Drive,
@@ -145,7 +145,7 @@ def robot_from_toml(path: str | Path) -> RobotModel:
         )
 
     rows = [_read_joint(table, index, path) for index, table in enumerate(tables)]
-    names = [row["name"] for row in rows]
+    names = [row.name for row in rows]
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates:
         raise RobotFileError(f"joint name(s) {', '.join(map(repr, duplicates))} used twice", path=path)
@@ -154,16 +154,17 @@ def robot_from_toml(path: str | Path) -> RobotModel:
     inertials = np.zeros((len(rows), 10))
     previous_offset = np.eye(4)
     for i, row in enumerate(rows):
-        a, alpha, d, theta = row["a"], row["alpha"], row["d"], row["theta"]
-        link_in_dh = inertial_vector(row["mass"], row["com"], row["inertia"])
+        link_in_dh = inertial_vector(row.mass, row.com, row.inertia)
         if convention == "modified":
-            origin = homogeneous(rot_x(alpha)) @ homogeneous(translation=(a, 0.0, 0.0))
-            origin = origin @ homogeneous(rot_z(theta), (0.0, 0.0, d))
+            origin = homogeneous(rot_x(row.alpha)) @ homogeneous(translation=(row.a, 0.0, 0.0))
+            origin = origin @ homogeneous(rot_z(row.theta), (0.0, 0.0, row.d))
             inertials[i] = link_in_dh
         else:
             origin = previous_offset
-            # Pose of DH frame i in the body frame (DH frame i-1 moved by q_i).
-            offset = homogeneous(rot_z(theta), (0.0, 0.0, d)) @ homogeneous(rot_x(alpha), (a, 0.0, 0.0))
+            # Pose of DH frame i in the body frame (DH frame i-1 moved by q_i): Tz(d) Rz(θ₀) Tx(a) Rx(α).
+            offset = homogeneous(rot_z(row.theta), (0.0, 0.0, row.d)) @ homogeneous(
+                rot_x(row.alpha), (row.a, 0.0, 0.0)
+            )
             inertials[i] = transform_inertial(link_in_dh, offset)
             previous_offset = offset
         origin = np.array(origin)
@@ -172,14 +173,14 @@ def robot_from_toml(path: str | Path) -> RobotModel:
         axis.setflags(write=False)
         joints.append(
             Joint(
-                name=row["name"],
-                kind=_KINDS[row["type"]],
+                name=row.name,
+                kind=row.kind,
                 parent=i - 1,
                 origin=origin,
                 axis=axis,
-                limits=row["limits"],
+                limits=row.limits,
                 continuous=False,
-                child_link=f"{row['name']}_link",
+                child_link=f"link{i + 1}",
             )
         )
     inertials.setflags(write=False)
@@ -187,10 +188,27 @@ def robot_from_toml(path: str | Path) -> RobotModel:
         name=name,
         joints=tuple(joints),
         inertials=inertials,
-        drives=tuple(row["drive"] for row in rows),
+        drives=tuple(row.drive for row in rows),
         gravity=gravity,
         source=str(path),
     )
+
+
+@dataclass(frozen=True)
+class _Row:
+    """One validated [[joint]] table: geometry in m and rad, link inertial in DH frame i."""
+
+    name: str
+    kind: JointKind
+    a: float
+    alpha: float
+    d: float
+    theta: float
+    mass: float
+    com: np.ndarray  # (3,)
+    inertia: np.ndarray  # (3, 3) about the COM
+    limits: JointLimits
+    drive: Drive
 
 
 def _number(value: object, *, what: str, path: Path) -> float:
@@ -209,8 +227,8 @@ def _vector(value: object, size: int, *, what: str, path: Path) -> np.ndarray:
     return np.array([_number(v, what=what, path=path) for v in value])
 
 
-def _read_joint(table: dict[str, object], index: int, path: Path) -> dict[str, object]:
-    """Validate one [[joint]] table; geometry in rad and m, inertia as a (3, 3) matrix."""
+def _read_joint(table: dict[str, object], index: int, path: Path) -> _Row:
+    """Validate one [[joint]] table."""
     name = table.get("name", f"joint{index + 1}")
     label = f"[[joint]] {index + 1}" + (f" ({name!r})" if "name" in table else "")
     if not isinstance(name, str) or not name:
@@ -229,10 +247,11 @@ def _read_joint(table: dict[str, object], index: int, path: Path) -> dict[str, o
         raise RobotFileError(
             f"{label}: missing required field(s) {', '.join(map(repr, missing))}",
             path=path,
-            hint="Each [[joint]] needs type, a, alpha (or alpha_deg), d, theta (or theta_deg), mass, com, inertia",
+            hint="Each [[joint]] needs type, a, alpha (or alpha_deg), d, theta (or theta_deg), mass, com and "
+            "inertia",
         )
     jtype = table["type"]
-    if jtype not in _KINDS:
+    if not isinstance(jtype, str) or jtype not in _KINDS:
         raise RobotFileError(
             f"{label}: 'type' is {jtype!r}", path=path, hint='Use type = "revolute" or "prismatic"'
         )
@@ -240,18 +259,17 @@ def _read_joint(table: dict[str, object], index: int, path: Path) -> dict[str, o
     def num(key: str) -> float:
         return _number(table[key], what=f"{label}: {key!r}", path=path)
 
-    row: dict[str, object] = {"name": name, "type": jtype, "a": num("a"), "d": num("d")}
+    angles = {}
     for key in _ANGLES:
         if key in table and f"{key}_deg" in table:
             raise RobotFileError(f"{label}: give {key!r} or {key + '_deg'!r}, not both", path=path)
-        row[key] = num(key) if key in table else math.radians(num(f"{key}_deg"))
+        angles[key] = num(key) if key in table else math.radians(num(f"{key}_deg"))
 
     mass = num("mass")
     com = _vector(table["com"], 3, what=f"{label}: 'com'", path=path)
     ixx, ixy, ixz, iyy, iyz, izz = _vector(table["inertia"], 6, what=f"{label}: 'inertia'", path=path)
     inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
     check_rigid_body(mass, inertia, what=f"{label}: the link", path=path, moving=True)
-    row.update(mass=mass, com=com, inertia=inertia)
 
     opt = {key: num(key) for key in _OPTIONAL_NUMBERS if key in table}
     for key in ("velocity", "acceleration", "effort", "gear_ratio"):
@@ -267,7 +285,7 @@ def _read_joint(table: dict[str, object], index: int, path: Path) -> dict[str, o
     lower, upper = opt.get("lower", -np.inf), opt.get("upper", np.inf)
     if lower > upper:
         raise RobotFileError(f"{label}: 'lower' {lower:g} is above 'upper' {upper:g}", path=path)
-    row["limits"] = JointLimits(
+    limits = JointLimits(
         lower=lower,
         upper=upper,
         velocity=opt.get("velocity", np.inf),
@@ -286,10 +304,22 @@ def _read_joint(table: dict[str, object], index: int, path: Path) -> dict[str, o
             hint="Give both, or give the reflected 'armature' directly",
         )
     armature = opt.get("armature", opt.get("rotor_inertia", 0.0) * opt.get("gear_ratio", 1.0) ** 2)
-    row["drive"] = Drive(
+    drive = Drive(
         armature=armature,
         viscous=opt.get("viscous", 0.0),
         coulomb=opt.get("coulomb", 0.0),
         offset=opt.get("offset", 0.0),
     )
-    return row
+    return _Row(
+        name=name,
+        kind=_KINDS[jtype],
+        a=num("a"),
+        alpha=angles["alpha"],
+        d=num("d"),
+        theta=angles["theta"],
+        mass=mass,
+        com=com,
+        inertia=inertia,
+        limits=limits,
+        drive=drive,
+    )

@@ -27,7 +27,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from dynid.pipeline.errors import LogFormatError, SignalError
 from dynid.pipeline.logdata import EffortKind, Log
 
@@ -96,7 +95,16 @@ class IngestConfig:
             raise ValueError(f"effort_kind must be torque or current, not {self.effort_kind!r}")
         if self.max_masked_gap_s is not None and not self.max_masked_gap_s > 0:
             raise ValueError(f"max_masked_gap_s must be positive, not {self.max_masked_gap_s!r}")
-        for name in ("time", "time_unit", "position", "velocity", "acceleration", "effort", "delimiter", "topic"):
+        for name in (
+            "time",
+            "time_unit",
+            "position",
+            "velocity",
+            "acceleration",
+            "effort",
+            "delimiter",
+            "topic",
+        ):
             value = getattr(self, name)
             if value is not None and not isinstance(value, str):
                 raise ValueError(f"{name} must be a string, not {value!r}")
@@ -234,7 +242,9 @@ class MaskTracker:
             prev_t[0] = self._last_kept_t
         gap = t_ns[kept] - prev_t
         limit_ns = None if self.max_gap_s is None else self.max_gap_s * 1e9
-        bad = np.flatnonzero(has_prev & (masked_before > 0) & (gap > (limit_ns if limit_ns is not None else np.inf)))
+        bad = np.flatnonzero(
+            has_prev & (masked_before > 0) & (gap > (limit_ns if limit_ns is not None else np.inf))
+        )
         if bad.shape[0]:
             t0 = self.t_first or 0
             parts = []
@@ -327,7 +337,7 @@ class LogStream:
 
 
 def log_format(path: str | Path) -> str:
-    """"csv", "mcap", "rosbag2" (bag directory) or "db3", from the path and the file's magic."""
+    """ "csv", "mcap", "rosbag2" (bag directory) or "db3", from the path and the file's magic."""
     path = Path(path)
     if path.is_dir():
         return "rosbag2"

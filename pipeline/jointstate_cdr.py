@@ -307,9 +307,7 @@ def _view(raw: np.ndarray, start: int, count: int, dtype: str) -> np.ndarray:
     return block.view(dtype).reshape(raw.shape[0], count)
 
 
-def _decode_group(
-    raw: np.ndarray, rows: np.ndarray, lay: _Layout, out: _Output
-) -> None:
+def _decode_group(raw: np.ndarray, rows: np.ndarray, lay: _Layout, out: _Output) -> None:
     """Vectorized decode of payloads `raw` (m, L) that share layout `lay`, into output `rows`."""
     big = lay.big_endian
     i4, u4, f8 = (">i4", ">u4", ">f8") if big else ("<i4", "<u4", "<f8")
@@ -372,7 +370,11 @@ def decode_jointstates(
     CdrError
         A payload no decoder can read; the message says which (its index in the batch).
     """
-    buf = np.frombuffer(buffer, dtype=np.uint8) if isinstance(buffer, bytes | bytearray | memoryview) else buffer
+    buf = (
+        np.frombuffer(buffer, dtype=np.uint8)
+        if isinstance(buffer, bytes | bytearray | memoryview)
+        else buffer
+    )
     starts = np.asarray(starts, dtype=np.int64)
     lengths = np.asarray(lengths, dtype=np.int64)
     m = starts.shape[0]
@@ -388,7 +390,9 @@ def decode_jointstates(
                 return
             except CdrError:
                 if generic is None:
-                    raise CdrError(f"message {row} of the batch is not a readable JointState payload") from None
+                    raise CdrError(
+                        f"message {row} of the batch is not a readable JointState payload"
+                    ) from None
         if generic is None:
             raise CdrError("no generic decoder given")
         try:

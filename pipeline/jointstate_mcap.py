@@ -12,7 +12,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-
 from dynid.pipeline.atomic import atomic_path
 from dynid.pipeline.jointstate_cdr import JOINTSTATE_MSGDEF, JOINTSTATE_TYPE
 from dynid.pipeline.logdata import Log
@@ -56,7 +55,9 @@ def write_jointstate_mcap(
     recv = t_ns if log_time_ns is None else np.asarray(log_time_ns, dtype=np.int64)
     if recv.shape != t_ns.shape:
         raise ValueError(f"log_time_ns has shape {recv.shape}, expected {t_ns.shape}")
-    kind = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}[compression]
+    kind = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}[
+        compression
+    ]
     names = list(log.joint_names)
     # mcap_ros2 rejects numpy arrays for sequence fields: hand it Python lists, converted once.
     pos = np.asarray(log.position, dtype=np.float64).tolist()

@@ -199,13 +199,31 @@ Scalar = float | np.ndarray
 """A matrix entry that is either a constant or one value per sample."""
 
 
+def _snap(value: float) -> float:
+    # URDF rpy of ±π/2 leaves 6e-17 where the rotation has an exact 0 (and 1 - 1e-16 for 1):
+    # snapping them lets _madd skip the term; the geometry changes by less than 1e-15.
+    for exact in (0.0, 1.0, -1.0):
+        if abs(value - exact) < 1e-15:
+            return exact
+    return value
+
+
 def _madd(terms: list[tuple[Scalar, Scalar]]) -> Scalar:
-    """Σ a·b over pairs, skipping exact-zero constants (they are common: axes are mostly x, y or z)."""
+    """Σ a·b over pairs, skipping zero constants and unit factors (axes are mostly x, y or z)."""
     total: Scalar = 0.0
     for a, b in terms:
+        if isinstance(a, float) and isinstance(b, float):
+            total = total + a * b
+            continue
         if (isinstance(a, float) and a == 0.0) or (isinstance(b, float) and b == 0.0):
             continue
-        total = total + a * b
+        if isinstance(a, float) and abs(a) == 1.0:
+            product = b if a > 0 else -b
+        elif isinstance(b, float) and abs(b) == 1.0:
+            product = a if b > 0 else -a
+        else:
+            product = a * b
+        total = product if (isinstance(total, float) and total == 0.0) else total + product
     return total
 
 
@@ -263,15 +281,23 @@ def world_states(model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarr
             outer = np.outer(ax, ax)
             const_a, const_b, const_c = r0 @ outer, r0 @ (np.eye(3) - outer), r0 @ skew
             rel = [
-                [_madd([(float(const_a[r, k]), 1.0), (float(const_b[r, k]), c), (float(const_c[r, k]), s_)])
-                 for k in range(3)]
+                [
+                    _madd(
+                        [
+                            (_snap(float(const_a[r, k])), 1.0),
+                            (_snap(float(const_b[r, k])), c),
+                            (_snap(float(const_c[r, k])), s_),
+                        ]
+                    )
+                    for k in range(3)
+                ]
                 for r in range(3)
             ]
             p_rel: list[Scalar] = [float(v) for v in p0]
         else:
-            rel = [[float(r0[r, k]) for k in range(3)] for r in range(3)]
+            rel = [[_snap(float(r0[r, k])) for k in range(3)] for r in range(3)]
             moved = r0 @ ax
-            p_rel = [float(p0[r]) + float(moved[r]) * q[:, j] for r in range(3)]
+            p_rel = [float(p0[r]) + _snap(float(moved[r])) * q[:, j] for r in range(3)]
         parent = joint.parent
         if parent < 0:
             for r in range(3):
@@ -285,7 +311,7 @@ def world_states(model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarr
                     rot[r, k, :, j] = _madd([(rp[r, m], rel[m][k]) for m in range(3)])
                 pos[r, :, j] = pos[r, :, parent] + _madd([(rp[r, m], p_rel[m]) for m in range(3)])
         for r in range(3):
-            axis[r, :, j] = _madd([(rot[r, k, :, j], float(ax[k])) for k in range(3)])
+            axis[r, :, j] = _madd([(rot[r, k, :, j], _snap(float(ax[k]))) for k in range(3)])
         z = tuple(axis[r, :, j] for r in range(3))
         z_qd = tuple(zr * qd[:, j] for zr in z)
         z_qdd = tuple(zr * qdd[:, j] for zr in z)

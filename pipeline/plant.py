@@ -46,20 +46,20 @@ def _skew_axis(axis: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class _JointConstants:
-    """Per-joint constants: local rotation R(q) = A0 + sin q·A1 + (1 − cos q)·A2 (Rodrigues)."""
+    """Per-joint constants.
+
+    The body's rotation in the parent frame is R(q) = A0 + sin q·A1 + (1 − cos q)·A2
+    (Rodrigues about the joint axis, after the origin rotation A0). `rows` stacks, as rows
+    of one (14, 3) matrix, everything that is multiplied by the parent's base-frame rotation
+    R_p, so one BLAS call per joint gives R_p·A0, R_p·A1, R_p·A2 (as 3×3 blocks), the axis,
+    the origin offset and the three Rodrigues parts of the first moment.
+    """
 
     parent: int
     revolute: bool
-    a0: np.ndarray  # (3, 3, 1) origin rotation
-    a1: np.ndarray
-    a2: np.ndarray
-    offset: np.ndarray  # (3,) origin translation in the parent body frame
-    axis_parent: np.ndarray  # (3,) joint axis in the parent body frame (origin rotation applied)
+    rows: np.ndarray  # (14, 3)
     mass: float
-    first_moment: np.ndarray  # (3,) m·c in the body frame
-    inertia: np.ndarray  # (3, 3) about the body origin, body axes
-
-
+    inertia_t: np.ndarray  # (3, 3) transpose of the inertia about the body origin (body axes)
 @dataclass(frozen=True)
 class Placements:
     """Base-frame kinematics and inertias of every body at a batch of positions (component-first).
@@ -99,24 +99,24 @@ class Plant:
         self.gravity = np.asarray(model.gravity, dtype=float)
         self._joints: list[_JointConstants] = []
         for j, joint in enumerate(model.joints):
-            r0 = np.asarray(joint.origin, dtype=float)[:3, :3]
+            origin = np.asarray(joint.origin, dtype=float)
+            r0 = origin[:3, :3]
             axis = np.asarray(joint.axis, dtype=float)
             k = _skew_axis(axis)
+            a0, a1, a2 = r0, r0 @ k, r0 @ k @ k
+            if joint.kind is not JointKind.REVOLUTE:
+                a1 = a2 = np.zeros((3, 3))
             pi = np.asarray(model.inertials[j], dtype=float)
+            h_b = pi[1:4]
+            rows = np.vstack([a0.T, a1.T, a2.T, r0 @ axis, origin[:3, 3], a0 @ h_b, a1 @ h_b, a2 @ h_b])
+            inertia = np.array([[pi[4], pi[5], pi[6]], [pi[5], pi[7], pi[8]], [pi[6], pi[8], pi[9]]])
             self._joints.append(
                 _JointConstants(
                     parent=joint.parent,
                     revolute=joint.kind is JointKind.REVOLUTE,
-                    a0=r0[:, :, None],
-                    a1=(r0 @ k)[:, :, None],
-                    a2=(r0 @ k @ k)[:, :, None],
-                    offset=np.asarray(joint.origin, dtype=float)[:3, 3].copy(),
-                    axis_parent=r0 @ axis,
+                    rows=rows,
                     mass=float(pi[0]),
-                    first_moment=pi[1:4].copy(),
-                    inertia=np.array(
-                        [[pi[4], pi[5], pi[6]], [pi[5], pi[7], pi[8]], [pi[6], pi[8], pi[9]]], dtype=float
-                    ),
+                    inertia_t=inertia.T.copy(),
                 )
             )
         # Ancestors of each joint (itself included): the non-zero entries of column k of B.
@@ -141,23 +141,27 @@ class Plant:
         first: list[np.ndarray] = []
         for j, jc in enumerate(self._joints):
             qj = q[j]
-            if jc.revolute:
-                local = jc.a0 + jc.a1 * np.sin(qj) + jc.a2 * (1.0 - np.cos(qj))
             if jc.parent < 0:
-                r_j = local if jc.revolute else np.broadcast_to(jc.a0, (3, 3, n_samples))
-                p_j = np.broadcast_to(jc.offset[:, None], (3, n_samples))
-                z_j = np.broadcast_to(jc.axis_parent[:, None], (3, n_samples))
-                if not jc.revolute:
-                    p_j = p_j + jc.axis_parent[:, None] * qj
+                x = jc.rows.T[:, :, None]  # R_p = 1: the products are the constants themselves
+                p_p: np.ndarray | float = 0.0
             else:
-                r_p, p_p = rot[jc.parent], pos[jc.parent]
-                if jc.revolute:
-                    r_j = np.einsum("akn,kbn->abn", r_p, local)
-                    p_j = p_p + np.einsum("abn,b->an", r_p, jc.offset)
-                else:
-                    r_j = np.einsum("akn,kb->abn", r_p, jc.a0[:, :, 0])
-                    p_j = p_p + np.einsum("abn,bn->an", r_p, jc.offset[:, None] + jc.axis_parent[:, None] * qj)
-                z_j = np.einsum("abn,b->an", r_p, jc.axis_parent)
+                x = np.matmul(jc.rows, rot[jc.parent])  # (3, 14, N)
+                p_p = pos[jc.parent]
+            z_j = x[:, 9]
+            if jc.revolute:
+                s = np.sin(qj)
+                c1 = 1.0 - np.cos(qj)
+                r_j = x[:, 0:3] + x[:, 3:6] * s + x[:, 6:9] * c1
+                g = x[:, 11] + x[:, 12] * s + x[:, 13] * c1
+                p_j = p_p + x[:, 10]
+            else:
+                r_j = x[:, 0:3]
+                g = x[:, 11]
+                p_j = p_p + x[:, 10] + z_j * qj
+            r_j = np.broadcast_to(r_j, (3, 3, n_samples))
+            z_j = np.broadcast_to(z_j, (3, n_samples))
+            p_j = np.broadcast_to(p_j, (3, n_samples))
+            g = np.broadcast_to(g, (3, n_samples))
             rot.append(r_j)
             pos.append(p_j)
             if jc.revolute:
@@ -166,14 +170,14 @@ class Plant:
             else:
                 axes[j, 0:3] = 0.0
                 axes[j, 3:6] = z_j
-            # Inertia about the base origin (parallel-axis shift of R I Rᵀ) and first moment.
-            g = np.einsum("abn,b->an", r_j, jc.first_moment)
+            # Inertia about the base origin: R I Rᵀ shifted from the body origin (parallel axes).
             h = g + jc.mass * p_j
-            i_rot = np.einsum("akn,bkn->abn", np.einsum("akn,kb->abn", r_j, jc.inertia), r_j)
-            diag = 2.0 * np.einsum("an,an->n", p_j, g) + jc.mass * np.einsum("an,an->n", p_j, p_j)
-            i_o = i_rot - p_j[:, None, :] * h[None, :, :] - g[:, None, :] * p_j[None, :, :]
-            for a in range(3):
-                i_o[a, a] += diag
+            i_o = np.einsum("akn,ckn->acn", np.matmul(jc.inertia_t, r_j), r_j)
+            i_o -= p_j[:, None, :] * h[None, :, :]
+            i_o -= g[:, None, :] * p_j[None, :, :]
+            i_o.reshape(9, n_samples)[::4] += 2.0 * np.einsum("an,an->n", p_j, g) + jc.mass * np.einsum(
+                "an,an->n", p_j, p_j
+            )
             inertia.append(i_o)
             first.append(h)
         return Placements(axes, inertia, first, np.array([jc.mass for jc in self._joints]))
@@ -206,8 +210,8 @@ class Plant:
         out[idx, idx] += self.armature[:, None]
         return out
 
-    def bias(self, pl: Placements, qd: np.ndarray) -> np.ndarray:
-        """c(q, q̇) + g(q) + friction, shape (n, N), by Newton–Euler with q̈ = 0."""
+    def bias(self, pl: Placements, qd: np.ndarray, *, friction: bool = True) -> np.ndarray:
+        """c(q, q̇) + g(q) (+ friction), shape (n, N), by Newton–Euler with q̈ = 0."""
         n = self.n
         n_samples = qd.shape[1]
         vel: list[np.ndarray] = []
@@ -250,7 +254,11 @@ class Plant:
             p = self._joints[j].parent
             if p >= 0:
                 forces[p] += forces[j]
-        return tau + self.friction(qd)
+        return tau + self.friction(qd) if friction else tau
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """g(q), shape (n, N)."""
+        return self.bias(self.placements(q), np.zeros_like(q), friction=False)
 
     def friction(self, qd: np.ndarray) -> np.ndarray:
         """F_v q̇ + F_c tanh(q̇/ε) + F_o, shape (n, N)."""

@@ -13,7 +13,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-
 from dynid.pipeline.errors import RobotFileError
 from dynid.pipeline.model import JointKind, RobotModel, inertia_matrix
 
@@ -86,7 +85,7 @@ def describe(model: RobotModel) -> dict[str, object]:
     Returns
     -------
     dict
-        ``name``, ``source``, ``n_dof``, ``total_mass`` (kg, the moving bodies only),
+        ``name``, ``source``, ``n_dof``, ``n_revolute``, ``total_mass`` (kg, the moving bodies only),
         ``gravity`` (m/s², base frame) and ``joints``: one dict per joint with ``name``,
         ``kind``, ``parent`` (joint name or None), ``child_link``, ``continuous``, ``mass``
         and the limits ``lower``, ``upper``, ``velocity``, ``acceleration``, ``effort``
@@ -190,9 +189,9 @@ def check_rigid_body(
     # so massless bodies are only an error when a joint moves them.
     if moving and mass == 0.0:
         raise RobotFileError(
-            f"{what} has zero mass but is moved by a joint",
+            f"{what} has zero mass",
             path=path,
-            hint="Give the body its real (positive) mass and inertia, or make the joint fixed",
+            hint="A body a joint moves needs its real (positive) mass and inertia; or make the joint fixed",
         )
     moments = np.linalg.eigvalsh(0.5 * (inertia + inertia.T))
     scale = float(np.max(np.abs(moments)))

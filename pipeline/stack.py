@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import scipy.linalg
+from scipy.linalg import lapack
 
 from dynid.pipeline.atomic import atomic_path, to_jsonable
 from dynid.pipeline.base_params import BaseParameters, find_base_parameters
@@ -157,7 +157,8 @@ class _TraceBuffer:
         self.rows = np.empty((capacity, n, r))
         self.count = 0
 
-    def add(self, start: int, t: np.ndarray, tau: np.ndarray, rows: np.ndarray) -> None:
+    def add(self, start: int, t: np.ndarray, tau: np.ndarray, y: np.ndarray, columns: np.ndarray) -> None:
+        """Offer samples start, start+1, ... (global indices); y is (m, n, p), columns the base ones."""
         m = t.shape[0]
         while True:
             first = (-start) % self.stride
@@ -173,7 +174,7 @@ class _TraceBuffer:
         k = self.count
         self.t[k : k + idx.size] = t[idx]
         self.tau[k : k + idx.size] = tau[idx]
-        self.rows[k : k + idx.size] = rows[idx]
+        self.rows[k : k + idx.size] = y[idx][:, :, columns]
         self.count += idx.size
 
     def freeze(self) -> Trace:
@@ -254,7 +255,7 @@ class StackBuilder:
         for sl, rows in regressor_chunks(self.model, q, qd, qdd, self.options, chunk=self.chunk):
             y = rows.reshape(sl.stop - sl.start, n, -1)
             self._update(y, tau[sl])
-            self._trace.add(self.n_samples + sl.start, t_rel[sl], tau[sl], y[:, :, self._base_index])
+            self._trace.add(self.n_samples + sl.start, t_rel[sl], tau[sl], y, self._base_index)
         self.n_samples += m
         self.rows += m
 
@@ -263,13 +264,19 @@ class StackBuilder:
         for i, cols in enumerate(self._cols):
             r_old = self._r[i]
             k = cols.size
-            a = np.empty((r_old.shape[0] + m, k + 1))
-            a[: r_old.shape[0]] = r_old
-            a[r_old.shape[0] :, :k] = y[:, i, cols]
-            a[r_old.shape[0] :, k] = tau[:, i]
-            (raw, _tau), _ = scipy.linalg.qr(a, mode="raw", overwrite_a=True, check_finite=False)
-            keep = min(raw.shape[0], k + 1)
-            self._r[i] = np.triu(raw[:keep])
+            top = r_old.shape[0]
+            # Fortran order: LAPACK works in place without a transposed copy.
+            a = np.empty((top + m, k + 1), order="F")
+            a[:top] = r_old
+            a[top:, :k] = y[:, i, cols]
+            a[top:, k] = tau[:, i]
+            # geqrt (blocked Householder, compact WY) is several times faster than geqrf on these
+            # tall, narrow blocks; R is its upper triangle.
+            out, _t, info = lapack.dgeqrt(min(32, k + 1), a, overwrite_a=1)
+            if info != 0:  # pragma: no cover - LAPACK argument error
+                raise RuntimeError(f"dgeqrt failed with info={info}")
+            keep = min(out.shape[0], k + 1)
+            self._r[i] = np.triu(out[:keep])
 
     def finish(self) -> Stack:
         """The accumulated stack (raises SignalError when no samples were added)."""

@@ -20,10 +20,11 @@ What is read
   tool frames, may omit it. Masses must be ≥ 0, inertias physically consistent (positive
   semi-definite, triangle inequality), and each moved body must end up with m > 0 and a
   positive-definite inertia.
-- ``<limit lower upper velocity effort>`` give `JointLimits` (``inf`` where absent; a
-  continuous joint has no position limits). As a dynid extension, ``<limit acceleration=..>``
-  (rad/s² or m/s²) is read too; other URDF readers ignore the attribute. A zero velocity or
-  effort limit is read as "no limit" (many URDFs write 0 for "unspecified") with a warning.
+- ``<limit lower upper velocity effort>`` give `JointLimits` (``inf`` where absent, where
+  urdfdom would read an absent lower/upper as 0; a continuous joint has no position limits).
+  As a dynid extension, ``<limit acceleration=..>`` (rad/s² or m/s²) is read too; other URDF
+  readers ignore the attribute. A zero velocity or effort limit is read as "no limit" (many
+  URDFs write 0 for "unspecified") with a warning.
 - ``<dynamics damping friction>`` give the viscous and Coulomb friction of the joint's drive.
 - A single-joint ``<transmission>`` whose ``<actuator>`` has a ``<rotor_inertia>`` (kg·m²,
   motor side) gives the armature I_m·n_r², n_r being ``<mechanicalReduction>`` (default 1).
@@ -39,13 +40,12 @@ from __future__ import annotations
 
 import logging
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import defusedxml
 import defusedxml.ElementTree as SafeET
 import numpy as np
-
 from dynid.pipeline.errors import RobotFileError
 from dynid.pipeline.model import (
     Drive,
@@ -73,15 +73,13 @@ _MOVING_TYPES = {
 _UNSUPPORTED_TYPES = ("floating", "planar")
 
 
-@dataclass
+@dataclass(frozen=True)
 class _Link:
     name: str
     inertial: np.ndarray | None  # 10 standard parameters about the link origin, or None without <inertial>
-    mass: float = 0.0
-    inertia_link_axes: np.ndarray = field(default_factory=lambda: np.zeros((3, 3)))
 
 
-@dataclass
+@dataclass(frozen=True)
 class _UrdfJoint:
     name: str
     type: str
@@ -219,7 +217,7 @@ def _read_link(element: ET.Element, name: str, path: Path) -> _Link:
     rot = frame[:3, :3]
     inertia_link_axes = rot @ np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]) @ rot.T
     check_rigid_body(mass, inertia_link_axes, what=f"link {name!r}", path=path, moving=False)
-    return _Link(name, inertial_vector(mass, frame[:3, 3], inertia_link_axes), mass, inertia_link_axes)
+    return _Link(name, inertial_vector(mass, frame[:3, 3], inertia_link_axes))
 
 
 def _read_joints(root: ET.Element, path: Path, links: dict[str, _Link]) -> list[_UrdfJoint]:
@@ -269,7 +267,7 @@ def _read_joints(root: ET.Element, path: Path, links: dict[str, _Link]) -> list[
             raise RobotFileError(
                 f"link {child!r} is the child of two joints, {parent_of[child]!r} and {name!r}",
                 path=path,
-                hint="A URDF is a tree: each link has at most one parent joint (closed chains are not supported)",
+                hint="A URDF is a tree: a link has at most one parent joint (closed chains are unsupported)",
             )
         parent_of[child] = name
         origin = _origin(element.find("origin"), what=f"joint {name!r}", path=path)
@@ -392,87 +390,118 @@ def _armatures(root: ET.Element, path: Path, moving: dict[str, int]) -> dict[int
     return armature
 
 
+@dataclass
+class _Tree:
+    """The URDF tree reduced to moving joints: each link rigidly attached to one moving body."""
+
+    joints: list[Joint]
+    frictions: list[tuple[float, float]]
+    body_of: dict[str, int]  # moving-joint index whose body the link belongs to (-1: the base)
+    pose_in_body: dict[str, np.ndarray]  # (4, 4) pose of the link frame in that body's frame
+
+
 def _build(root: ET.Element, path: Path, links: dict[str, _Link], joints: list[_UrdfJoint]) -> RobotModel:
+    tree = _walk(path, links, joints)
+    inertials = _merge_inertials(path, links, tree)
+    armature = _armatures(root, path, {j.name: i for i, j in enumerate(tree.joints)})
+    drives = tuple(
+        Drive(armature=armature.get(i, 0.0), viscous=fv, coulomb=fc)
+        for i, (fv, fc) in enumerate(tree.frictions)
+    )
+    return RobotModel(
+        name=root.get("name") or path.stem,
+        joints=tuple(tree.joints),
+        inertials=inertials,
+        drives=drives,
+        gravity=np.array([0.0, 0.0, -9.81]),
+        source=str(path),
+    )
+
+
+def _walk(path: Path, links: dict[str, _Link], joints: list[_UrdfJoint]) -> _Tree:
+    """Number the moving joints depth first from the root and fold fixed joints into poses."""
     root_link = _root_link(path, links, joints)
     children: dict[str, list[_UrdfJoint]] = {name: [] for name in links}
     for joint in joints:
         children[joint.parent].append(joint)
-
-    # Each link is rigidly attached to one moving body (-1: the base) at a fixed pose in that body's frame.
-    body_of: dict[str, int] = {root_link: -1}
-    pose_in_body: dict[str, np.ndarray] = {root_link: np.eye(4)}
-    model_joints: list[Joint] = []
-    moved_link: list[str] = []
-    frictions: list[tuple[float, float]] = []
+    tree = _Tree([], [], {root_link: -1}, {root_link: np.eye(4)})
     stack = list(reversed(children[root_link]))
     while stack:
         joint = stack.pop()
-        parent_body = body_of[joint.parent]
-        to_joint = pose_in_body[joint.parent] @ joint.origin
+        parent_body = tree.body_of[joint.parent]
+        to_joint = tree.pose_in_body[joint.parent] @ joint.origin
         if joint.type == "fixed":
-            body_of[joint.child] = parent_body
-            pose_in_body[joint.child] = to_joint
+            tree.body_of[joint.child] = parent_body
+            tree.pose_in_body[joint.child] = to_joint
         else:
-            axis_el = joint.element.find("axis")
-            axis = _floats(
-                None if axis_el is None else axis_el.get("xyz"),
-                3,
-                what=f"joint {joint.name!r} <axis xyz>",
-                path=path,
-                default="1 0 0",
-            )
-            norm = float(np.linalg.norm(axis))
-            if norm < 1e-12:
-                raise RobotFileError(f"joint {joint.name!r} has a zero <axis>", path=path)
             to_joint.setflags(write=False)
-            unit_axis = axis / norm
-            unit_axis.setflags(write=False)
-            model_joints.append(
+            tree.joints.append(
                 Joint(
                     name=joint.name,
                     kind=_MOVING_TYPES[joint.type],
                     parent=parent_body,
                     origin=to_joint,
-                    axis=unit_axis,
+                    axis=_axis(joint, path),
                     limits=_limits(joint.element, joint.name, joint.type, path),
                     continuous=joint.type == "continuous",
                     child_link=joint.child,
                 )
             )
-            frictions.append(_friction(joint.element, joint.name, path))
-            moved_link.append(joint.child)
-            body_of[joint.child] = len(model_joints) - 1
-            pose_in_body[joint.child] = np.eye(4)
+            tree.frictions.append(_friction(joint.element, joint.name, path))
+            tree.body_of[joint.child] = len(tree.joints) - 1
+            tree.pose_in_body[joint.child] = np.eye(4)
         stack.extend(reversed(children[joint.child]))
 
-    unreached = [name for name in links if name not in body_of]
+    unreached = [name for name in links if name not in tree.body_of]
     if unreached:
         listed = ", ".join(repr(n) for n in unreached)
         raise RobotFileError(
-            f"links {listed} are not reachable from the root link {root_link!r}: their joints form a closed loop",
+            f"links {listed} are not reachable from the root link {root_link!r}: their joints form a "
+            "closed loop",
             path=path,
             hint="A URDF is a tree; closed kinematic chains are not supported",
         )
-    if not model_joints:
+    if not tree.joints:
         raise RobotFileError(
             "has no moving joints (revolute, continuous or prismatic)", path=path, hint="Nothing to identify"
         )
+    return tree
 
-    n = len(model_joints)
+
+def _axis(joint: _UrdfJoint, path: Path) -> np.ndarray:
+    axis_el = joint.element.find("axis")
+    axis = _floats(
+        None if axis_el is None else axis_el.get("xyz"),
+        3,
+        what=f"joint {joint.name!r} <axis xyz>",
+        path=path,
+        default="1 0 0",
+    )
+    norm = float(np.linalg.norm(axis))
+    if norm < 1e-12:
+        raise RobotFileError(f"joint {joint.name!r} has a zero <axis>", path=path)
+    unit = axis / norm
+    unit.setflags(write=False)
+    return unit
+
+
+def _merge_inertials(path: Path, links: dict[str, _Link], tree: _Tree) -> np.ndarray:
+    """Sum every link's inertial into the body it is fixed to; check each body is a physical one."""
+    n = len(tree.joints)
     inertials = np.zeros((n, 10))
     attached: list[list[str]] = [[] for _ in range(n)]
     has_inertial = [False] * n
     for name, link in links.items():
-        body = body_of[name]
+        body = tree.body_of[name]
         if body < 0:
-            continue
-        if name != moved_link[body]:
+            continue  # fixed to the base: never moves, never identified
+        if name != tree.joints[body].child_link:
             attached[body].append(name)
         if link.inertial is not None:
             has_inertial[body] = True
-            inertials[body] += transform_inertial(link.inertial, pose_in_body[name])
+            inertials[body] += transform_inertial(link.inertial, tree.pose_in_body[name])
 
-    for i, joint in enumerate(model_joints):
+    for i, joint in enumerate(tree.joints):
         what = f"link {joint.child_link!r} (moved by joint {joint.name!r})"
         if attached[i]:
             what += " with the links fixed to it (" + ", ".join(repr(a) for a in attached[i]) + ")"
@@ -485,18 +514,5 @@ def _build(root: ET.Element, path: Path, links: dict[str, _Link], joints: list[_
             )
         mass, _, inertia_com = com_inertia(inertials[i])
         check_rigid_body(mass, inertia_com, what=what, path=path, moving=True)
-
-    index_of = {j.name: i for i, j in enumerate(model_joints)}
-    armature = _armatures(root, path, index_of)
-    drives = tuple(
-        Drive(armature=armature.get(i, 0.0), viscous=fv, coulomb=fc) for i, (fv, fc) in enumerate(frictions)
-    )
     inertials.setflags(write=False)
-    return RobotModel(
-        name=root.get("name") or path.stem,
-        joints=tuple(model_joints),
-        inertials=inertials,
-        drives=drives,
-        gravity=np.array([0.0, 0.0, -9.81]),
-        source=str(path),
-    )
+    return inertials

@@ -8,13 +8,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy.spatial.transform import Rotation
-
 from dynid.pipeline.errors import RobotFileError
 from dynid.pipeline.model import JointKind, RobotModel
 from dynid.pipeline.urdf import robot_from_urdf
-
-pin = pytest.importorskip("pinocchio")
+from scipy.spatial.transform import Rotation
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = ROOT / "sample_data" / "robots"
@@ -55,11 +52,17 @@ def _body_poses(model: RobotModel, q: np.ndarray) -> list[np.ndarray]:
     return poses
 
 
+@pytest.fixture(scope="module")
+def pin():
+    """Pinocchio, the oracle of the comparison tests (a test-only dependency)."""
+    return pytest.importorskip("pinocchio")
+
+
 def _pin_index(pmodel, name: str) -> int:
     return int(pmodel.getJointId(name))
 
 
-def _pin_configuration(pmodel, model: RobotModel, q: np.ndarray) -> np.ndarray:
+def _pin_configuration(pin, pmodel, model: RobotModel, q: np.ndarray) -> np.ndarray:
     """Pinocchio's configuration vector for dynid's joint values (continuous joints are (cos, sin))."""
     qp = pin.neutral(pmodel)
     for name, qi in zip(model.joint_names, q, strict=True):
@@ -72,7 +75,7 @@ def _pin_configuration(pmodel, model: RobotModel, q: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.parametrize("path", PIN_URDFS)
-def test_inertials_placements_and_parents_match_pinocchio(path: Path) -> None:
+def test_inertials_placements_and_parents_match_pinocchio(pin, path: Path) -> None:
     model = robot_from_urdf(path)
     pmodel = pin.buildModelFromUrdf(str(path))
     assert sorted(model.joint_names) == sorted(pmodel.names[1:])
@@ -94,21 +97,21 @@ def test_inertials_placements_and_parents_match_pinocchio(path: Path) -> None:
 
 
 @pytest.mark.parametrize("path", PIN_URDFS)
-def test_forward_kinematics_matches_pinocchio_at_random_states(path: Path) -> None:
+def test_forward_kinematics_matches_pinocchio_at_random_states(pin, path: Path) -> None:
     model = robot_from_urdf(path)
     pmodel = pin.buildModelFromUrdf(str(path))
     pdata = pmodel.createData()
     rng = np.random.default_rng(7)
     for _ in range(20):
         q = rng.uniform(-np.pi, np.pi, model.n_dof)
-        pin.forwardKinematics(pmodel, pdata, _pin_configuration(pmodel, model, q))
+        pin.forwardKinematics(pmodel, pdata, _pin_configuration(pin, pmodel, model, q))
         for joint, pose in zip(model.joints, _body_poses(model, q), strict=True):
             expected = pdata.oMi[_pin_index(pmodel, joint.name)].homogeneous
             np.testing.assert_allclose(pose, expected, rtol=1e-12, atol=1e-12)
 
 
 @pytest.mark.parametrize("path", PIN_URDFS)
-def test_limits_and_friction_match_pinocchio(path: Path) -> None:
+def test_limits_and_friction_match_pinocchio(pin, path: Path) -> None:
     model = robot_from_urdf(path)
     pmodel = pin.buildModelFromUrdf(str(path))
     for joint, drive in zip(model.joints, model.drives, strict=True):
@@ -173,10 +176,11 @@ def test_kuka_fixed_base_links_vanish_and_transmissions_give_armature() -> None:
         assert model.drives[i].armature == pytest.approx(rotor * ratio**2, rel=1e-15)
 
 
-def _part(xyz, rpy, mass, ixx, ixy, ixz, iyy, iyz, izz, pose=np.eye(4)):
+def _part(xyz, rpy, mass, ixx, ixy, ixz, iyy, iyz, izz, pose=None):
     """Mass, COM and inertia about the COM of one URDF <inertial>, in the frame `pose` is given in."""
     r_in = Rotation.from_euler("xyz", rpy).as_matrix()  # URDF rpy: extrinsic x, y, z = Rz Ry Rx
     i_com = r_in @ np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]]) @ r_in.T
+    pose = np.eye(4) if pose is None else pose
     rot, p = pose[:3, :3], pose[:3, 3]
     return mass, rot @ np.asarray(xyz, float) + p, rot @ i_com @ rot.T
 
@@ -189,7 +193,7 @@ def _pose(xyz, rpy):
 
 
 def test_fixed_chain_merge_equals_parallel_axis_theorem_by_hand() -> None:
-    """link1 + bracket (fixed) + tool (no inertial) + payload (fixed to tool), numbers from fixed_tree.urdf."""
+    """link1 + bracket (fixed) + tool (no inertial) + payload (fixed to tool); numbers of fixed_tree.urdf."""
     model = robot_from_urdf(BAD / "fixed_tree.urdf")
     assert model.joint_names == ("j1", "j2", "j3", "j4")  # depth first, children in document order
     np.testing.assert_array_equal(model.parents, [-1, 0, 1, 0])
@@ -235,7 +239,8 @@ def test_joint_kinds_axes_limits_and_drives_of_fixed_tree() -> None:
     )
     np.testing.assert_allclose(j1.axis, [0, 0, 1])  # <axis xyz="0 0 2"> normalized
     np.testing.assert_allclose(j2.axis, [2**-0.5, 2**-0.5, 0], rtol=1e-15)
-    assert j3.continuous and not j1.continuous
+    assert j3.continuous
+    assert not j1.continuous
     assert (j1.limits.lower, j1.limits.upper, j1.limits.velocity, j1.limits.effort) == (-2.5, 2.5, 2.0, 40.0)
     assert j1.limits.acceleration == 9.0
     assert j2.limits.acceleration == np.inf
@@ -309,81 +314,83 @@ LINK = (
 )
 
 
+def _one_joint(inside: str = "", jtype: str = "revolute", child: str = "l1") -> str:
+    """A base, link l1 and joint j (base → child) with `inside` in the joint element."""
+    return (
+        '<link name="base"/>' + LINK.format("l1") + f'<joint name="j" type="{jtype}"><parent link="base"/>'
+        f'<child link="{child}"/>{inside}</joint>'
+    )
+
+
+TRANSMISSION = (
+    '<transmission name="t"><joint name="{0}"/><actuator name="m">'
+    "<mechanicalReduction>50</mechanicalReduction><rotor_inertia>{1}</rotor_inertia></actuator></transmission>"
+)
+
+
 @pytest.mark.parametrize(
     ("body", "problem"),
     [
+        (_one_joint(child="nowhere"), "joint 'j' names an undefined child link 'nowhere'"),
+        (_one_joint('<axis xyz="0 0 0"/>'), "joint 'j' has a zero <axis>"),
+        (_one_joint('<axis xyz="0 1"/>'), "joint 'j' <axis xyz> needs 3 number(s), got '0 1'"),
+        (_one_joint('<origin xyz="0 ${l} 0"/>'), "run xacro first"),
+        (_one_joint('<origin rpy="0 nan 0"/>'), "joint 'j' <origin rpy> must be finite"),
+        (_one_joint('<limit lower="1" upper="-1"/>'), "lower limit 1 above upper limit -1"),
+        (_one_joint('<limit velocity="-1"/>'), "joint 'j' <limit velocity> is negative"),
+        (_one_joint('<dynamics damping="-0.1"/>'), "negative <dynamics damping>"),
+        (_one_joint(jtype="fixed"), "has no moving joints"),
+        (_one_joint().replace('type="revolute"', ""), "joint 'j' has no type"),
+        (_one_joint() + LINK.format("l1"), "link 'l1' is defined twice"),
         (
-            '<link name="base"/>'
-            + LINK.format("l1")
-            + '<joint name="j" type="revolute"><parent link="base"/>'
-            '<child link="nowhere"/></joint>',
-            "joint 'j' names an undefined child link 'nowhere'",
+            _one_joint()
+            + LINK.format("l2")
+            + '<joint name="k" type="fixed"><parent link="l2"/><child link="l1"/>'
+            "</joint>",
+            "link 'l1' is the child of two joints, 'j' and 'k'",
         ),
         (
-            '<link name="base"/>'
-            + LINK.format("l1")
-            + '<joint name="j" type="revolute"><parent link="base"/>'
-            '<child link="l1"/><axis xyz="0 0 0"/></joint>',
-            "joint 'j' has a zero <axis>",
-        ),
-        (
-            '<link name="base"/>'
-            + LINK.format("l1")
-            + '<joint name="j" type="revolute"><parent link="base"/>'
-            '<child link="l1"/><origin xyz="0 ${l} 0"/></joint>',
-            "run xacro first",
-        ),
-        (
-            '<link name="base"/>'
-            + LINK.format("l1")
-            + '<joint name="j" type="revolute"><parent link="base"/>'
-            '<child link="l1"/><limit lower="1" upper="-1"/></joint>',
-            "lower limit 1 above upper limit -1",
-        ),
-        (
-            '<link name="base"/>'
-            + LINK.format("l1")
-            + '<joint name="j" type="revolute"><parent link="base"/>'
-            '<child link="l1"/><limit velocity="-1"/></joint>',
-            "joint 'j' <limit velocity> is negative",
-        ),
-        (
-            '<link name="base"/>'
-            + LINK.format("l1")
-            + '<joint name="j" type="revolute"><parent link="base"/>'
-            '<child link="l1"/><dynamics damping="-0.1"/></joint>',
-            "negative <dynamics damping>",
-        ),
-        (
-            '<link name="base"/>' + LINK.format("l1") + '<joint name="j" type="fixed"><parent link="base"/>'
-            '<child link="l1"/></joint>',
-            "has no moving joints",
-        ),
-        ('<link name="base"/>' + LINK.format("l1") + LINK.format("l1"), "link 'l1' is defined twice"),
-        (
-            '<link name="base"/><link name="l1"><inertial><inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/>'
-            "</inertial></link>",
+            '<link name="base"/><link name="l1"><inertial>'
+            '<inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial></link>',
             "link 'l1' <inertial> has no <mass>",
         ),
+        (_one_joint() + TRANSMISSION.format("other", "1e-5"), "transmission 't' names 'other', which is not"),
+        (_one_joint() + TRANSMISSION.format("j", "-1e-5"), "transmission 't' has negative <rotor_inertia>"),
     ],
 )
 def test_more_bad_urdfs(tmp_path: Path, body: str, problem: str) -> None:
     path = _write(tmp_path, body)
-    with pytest.raises(RobotFileError, match=None) as info:
+    with pytest.raises(RobotFileError) as info:
         robot_from_urdf(path)
     assert str(info.value).startswith(f"{path}: ")
     assert problem in str(info.value)
 
 
 def test_zero_velocity_limit_reads_as_no_limit_with_a_warning(tmp_path: Path, caplog) -> None:
-    body = (
-        '<link name="base"/>' + LINK.format("l1") + '<joint name="j" type="revolute"><parent link="base"/>'
-        '<child link="l1"/><limit lower="-1" upper="1" velocity="0" effort="3"/></joint>'
+    model = robot_from_urdf(
+        _write(tmp_path, _one_joint('<limit lower="-1" upper="1" velocity="0" effort="3"/>'))
     )
-    model = robot_from_urdf(_write(tmp_path, body))
     assert model.joints[0].limits.velocity == np.inf
     assert model.joints[0].limits.effort == 3.0
     assert "velocity limit 0" in caplog.text
+
+
+def test_transmission_rotor_inertia_becomes_armature_and_namespaces_are_ignored(tmp_path: Path) -> None:
+    body = _one_joint() + TRANSMISSION.format("j", "2e-5")
+    path = tmp_path / "ns.urdf"
+    path.write_text(f'<robot xmlns="http://example.org/urdf" name="ns">{body}</robot>', encoding="utf-8")
+    model = robot_from_urdf(path)
+    assert model.drives[0].armature == pytest.approx(2e-5 * 50**2, rel=1e-15)
+    assert model.name == "ns"
+
+
+def test_coupled_transmission_is_ignored_with_a_warning(tmp_path: Path, caplog) -> None:
+    coupled = TRANSMISSION.format("j", "1e-5").replace(
+        '<joint name="j"/>', '<joint name="j"/><joint name="j"/>'
+    )
+    model = robot_from_urdf(_write(tmp_path, _one_joint() + coupled))
+    assert model.drives[0].armature == 0.0
+    assert "couples several joints" in caplog.text
 
 
 def test_missing_file_and_non_robot_root(tmp_path: Path) -> None:

@@ -278,9 +278,12 @@ class TimeLaw:
         after = self.s[-1] * np.maximum(t - self.duration_s, 0.0)
         return inside + before + after
 
-    def smoothed(self, window_s: float) -> SmoothTimeLaw:
-        """The moving average of s(t) over `window_s`: s̈ becomes continuous (see `SmoothTimeLaw`)."""
-        return SmoothTimeLaw(self, float(window_s))
+    def smoothed(self, fraction: float) -> SmoothTimeLaw:
+        """The moving average of s(t) over `fraction` of its duration: s̈ becomes continuous.
+
+        See `SmoothTimeLaw`.
+        """
+        return SmoothTimeLaw(self, float(fraction) * self.duration_s)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,700 @@
+"""Differentiate: a `Log` → uniformly sampled states (q, q̇, q̈, τ) ready for the regressor.
+
+Steps, in order
+---------------
+1. **Unwrap** continuous joints (`numpy.unwrap`), so a ±π wrap is not read as a jump.
+2. **Refuse gaps** longer than `max_gap_s` (default max(20 ms, 3 periods)), listing them.
+3. **Resample** onto the uniform grid t₀ + k/rate (`pipeline/resample.py`: not-a-knot cubic spline,
+   or linear; samples already on the grid are used as they are). Default rate: the median rate.
+4. **Filter** zero-phase:
+
+   - ``butterworth`` (default): `scipy.signal.butter(order, cutoff, fs=rate, output="sos")` applied
+     forward and backward (`sosfiltfilt`, axis 0). Zero phase, magnitude |H(f)|² =
+     1/(1 + (f/f_c)^(2·order)) (bilinear-warped).
+     q̇ and q̈ are central differences of the filtered positions on the grid
+     (`numpy.gradient` for q̇, the 3-point second difference for q̈).
+   - ``savgol``: Savitzky–Golay fits of degree `savgol_polyorder` over `savgol_window` samples
+     (`scipy.signal.savgol_filter(deriv=0, 1, 2, delta=1/rate)`); exact on polynomials of that
+     degree. Default window: the shortest whose smoother attenuates the cutoff by 3 dB.
+
+   τ gets the same filter (Gautier's *parallel filtering*: q̈ and τ see the same phase-free
+   attenuation, so the regression is not biased by the filter). ``velocity="logged"`` filters the
+   log's own velocities instead of differentiating positions, and q̈ is their central difference.
+5. **Trim** the edge transients: `trim_s` at each end (default: Butterworth — the time for the
+   slowest pole of the filter to decay to 1e-5, ln(1e-5)/ln|p|max samples, ≈ 0.48 s for order 4 at
+   10 Hz; Savitzky–Golay — half a
+   window).
+6. **Decimate** by `decimate` (keep every K-th sample; the cutoff must lie below the new Nyquist
+   frequency rate/(2K), and by default it is at most 0.8 of it, as Gautier recommends).
+
+Defaults for real arms
+----------------------
+Excitation trajectories of industrial arms put their energy below ~2–3 Hz (Fourier fundamentals of
+0.05–0.2 Hz, a few harmonics), while encoder quantization and torque-sensor noise are broadband.
+Gautier's rule is a filter bandwidth well above the motion's (≥ 5× to keep q̈ undistorted in
+amplitude and phase) and below the noise: the default cutoff is **10 Hz** (≥ 3× the highest harmonic
+of a typical excitation), capped at 0.8 × rate / (2·decimate). Order 4: at 2 Hz the zero-phase
+attenuation is (0.2)⁸ ≈ 3e-6.
+
+Long logs: streaming
+--------------------
+`differentiate_stream` gives the same states as `differentiate` on the whole log (to ~1e-12
+relative) with flat memory. Samples are buffered; each block of grid points is computed with a
+margin of M grid points on both sides (M = samples for the filter's slowest pole to decay to 1e-16,
+or half a Savitzky–Golay window, plus a few) and `resample.SPLINE_MARGIN` raw samples for the spline;
+only the block's core is kept. Inside the core the zero-phase filter's dependence on the block's
+artificial ends is below 1e-16, so the core equals the whole-log result up to rounding. The first
+block starts at the log's first grid point, so the left edge is handled exactly as in the
+whole-log call; the last block ends at the last one. The rate (when not given) is the median of the
+first chunk's intervals; give `rate_hz` to make it independent of the chunking.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from dynid.pipeline.errors import DynidError, SignalError
+from dynid.pipeline.logdata import Log
+from dynid.pipeline.resample import (
+    RESAMPLE_METHODS,
+    SPLINE_MARGIN,
+    Gaps,
+    check_gaps,
+    default_max_gap_s,
+    grid_count,
+    grid_times_ns,
+    median_period_ns,
+    resample_block,
+)
+
+if TYPE_CHECKING:
+    from dynid.pipeline.model import RobotModel
+
+METHODS = ("butterworth", "savgol")
+VELOCITY_SOURCES = ("differentiate", "logged")
+DEFAULT_CUTOFF_HZ = 10.0
+"""Default low-pass cutoff (see the module docstring)."""
+TRIM_DECAY = 1e-5
+"""Default trim: the slowest filter pole's envelope has decayed to this (edge errors then match
+the interior's central-difference error on typical motion)."""
+STREAM_DECAY = 1e-16
+"""Streaming margin: the slowest filter pole's envelope has decayed to this."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class DifferentiationConfig:
+    """How states are made from a log.
+
+    Attributes
+    ----------
+    rate_hz : float or None
+        Grid rate; None: the median sampling rate of the log.
+    cutoff_hz : float or None
+        Low-pass cutoff; None: min(10 Hz, 0.8·rate/(2·decimate)). For Savitzky–Golay it sets the
+        default window.
+    order : int
+        Butterworth order (the forward-backward filter has twice this order).
+    method : {"butterworth", "savgol"}
+    savgol_window : int or None
+        Odd window length (samples); None: derived from the cutoff.
+    savgol_polyorder : int
+        Degree of the local polynomial (≥ 2 for q̈).
+    velocity : {"differentiate", "logged"}
+        Where q̇ comes from.
+    decimate : int
+        Keep every K-th sample after filtering.
+    trim_s : float or None
+        Seconds dropped at each end; None: from the filter (see module docstring).
+    max_gap_s : float or None
+        Longest interval between samples bridged by interpolation; None: max(20 ms, 3 periods).
+    resample : {"cubic", "linear"}
+    unwrap : bool
+        Unwrap continuous joints before filtering.
+    """
+
+    rate_hz: float | None = None
+    cutoff_hz: float | None = None
+    order: int = 4
+    method: str = "butterworth"
+    savgol_window: int | None = None
+    savgol_polyorder: int = 3
+    velocity: str = "differentiate"
+    decimate: int = 1
+    trim_s: float | None = None
+    max_gap_s: float | None = None
+    resample: str = "cubic"
+    unwrap: bool = True
+
+    def __post_init__(self) -> None:
+        def positive(name: str) -> None:
+            value = getattr(self, name)
+            if value is not None and not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a positive number, not {value!r}")
+
+        for name in ("rate_hz", "cutoff_hz", "max_gap_s"):
+            positive(name)
+        if self.method not in METHODS:
+            raise ValueError(f"method must be one of {', '.join(METHODS)}, not {self.method!r}")
+        if self.velocity not in VELOCITY_SOURCES:
+            raise ValueError(f"velocity must be one of {', '.join(VELOCITY_SOURCES)}, not {self.velocity!r}")
+        if self.resample not in RESAMPLE_METHODS:
+            raise ValueError(f"resample must be one of {', '.join(RESAMPLE_METHODS)}, not {self.resample!r}")
+        if not isinstance(self.order, int) or not 1 <= self.order <= 12:
+            raise ValueError(f"order must be an integer from 1 to 12, not {self.order!r}")
+        if not isinstance(self.decimate, int) or self.decimate < 1:
+            raise ValueError(f"decimate must be a positive integer, not {self.decimate!r}")
+        if not isinstance(self.savgol_polyorder, int) or self.savgol_polyorder < 2:
+            raise ValueError(f"savgol_polyorder must be an integer ≥ 2 (q̈ needs it), not {self.savgol_polyorder!r}")
+        if self.savgol_window is not None and (
+            not isinstance(self.savgol_window, int)
+            or self.savgol_window % 2 == 0
+            or self.savgol_window <= self.savgol_polyorder
+        ):
+            raise ValueError(
+                f"savgol_window must be an odd integer larger than savgol_polyorder, not {self.savgol_window!r}"
+            )
+        if self.trim_s is not None and not (math.isfinite(self.trim_s) and self.trim_s >= 0):
+            raise ValueError(f"trim_s must be ≥ 0, not {self.trim_s!r}")
+        if not isinstance(self.unwrap, bool):
+            raise ValueError(f"unwrap must be true or false, not {self.unwrap!r}")
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict of every field (for model.json and sidecars)."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], *, source: str | Path | None = None) -> DifferentiationConfig:
+        """Build from a dict (`-` may replace `_` in keys); raises DynidError naming `source`."""
+        fields = {f.name for f in dataclasses.fields(cls)}
+        norm = {str(k).replace("-", "_"): v for k, v in data.items()}
+        unknown = sorted(set(norm) - fields)
+        if unknown:
+            raise DynidError(
+                f"unknown differentiation setting(s) {', '.join(unknown)}",
+                path=source,
+                hint=f"Known settings: {', '.join(sorted(fields))}",
+            )
+        try:
+            return cls(**norm)
+        except (TypeError, ValueError) as exc:
+            raise DynidError(f"invalid differentiation setting: {exc}", path=source) from None
+
+
+# --------------------------------------------------------------------------- the resolved plan
+
+
+def _settle_samples(sos: np.ndarray, decay: float) -> int:
+    from scipy.signal import sos2zpk
+
+    _, poles, _ = sos2zpk(sos)
+    r = float(np.max(np.abs(poles))) if poles.size else 0.0
+    if r <= 0.0:
+        return 1
+    return int(math.ceil(math.log(decay) / math.log(r)))
+
+
+def savgol_window_for(cutoff_hz: float, rate_hz: float, polyorder: int) -> int:
+    """Shortest odd Savitzky–Golay window whose smoother's gain at `cutoff_hz` is ≤ 1/√2 (−3 dB)."""
+    from scipy.signal import savgol_coeffs
+
+    w = 2 * math.pi * cutoff_hz / rate_hz
+
+    def gain(half: int) -> float:
+        c = savgol_coeffs(2 * half + 1, polyorder)
+        k = np.arange(-half, half + 1)
+        return float(abs(np.sum(c * np.exp(-1j * w * k))))
+
+    lo = polyorder // 2 + 1
+    if gain(lo) <= 2**-0.5:
+        return 2 * lo + 1
+    hi = lo
+    while gain(hi) > 2**-0.5:
+        hi *= 2
+        if hi > 1_000_000:
+            raise SignalError(f"no Savitzky–Golay window reaches a {cutoff_hz:g} Hz cutoff at {rate_hz:g} Hz")
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if gain(mid) > 2**-0.5:
+            lo = mid
+        else:
+            hi = mid
+    return 2 * hi + 1
+
+
+@dataclass(frozen=True)
+class FilterPlan:
+    """Everything `differentiate` resolved from the config and the log's rate.
+
+    Attributes
+    ----------
+    rate_hz, period_ns : grid rate and spacing
+    cutoff_hz : float
+    sos : ndarray (sections, 6) or None (Savitzky–Golay)
+    window : int (Savitzky–Golay) or 0
+    trim_n : int
+        Grid samples dropped at each end.
+    margin_n : int
+        Streaming margin in grid samples (≥ trim_n).
+    min_samples : int
+        Shortest grid the filter accepts.
+    """
+
+    config: DifferentiationConfig
+    rate_hz: float
+    period_ns: float
+    cutoff_hz: float
+    sos: np.ndarray | None
+    window: int
+    trim_n: int
+    margin_n: int
+    min_samples: int
+    max_gap_s: float
+
+    @property
+    def dt(self) -> float:
+        return self.period_ns * 1e-9
+
+    def describe(self) -> dict[str, Any]:
+        c = self.config
+        d: dict[str, Any] = {
+            "rate_hz": self.rate_hz,
+            "method": c.method,
+            "cutoff_hz": self.cutoff_hz,
+            "resample": c.resample,
+            "velocity": c.velocity,
+            "decimate": c.decimate,
+            "output_rate_hz": self.rate_hz / c.decimate,
+            "trim_samples": self.trim_n,
+            "trim_s": self.trim_n * self.dt,
+            "max_gap_s": self.max_gap_s,
+            "config": c.to_dict(),
+        }
+        if c.method == "butterworth":
+            d["order"] = c.order
+            d["filter"] = f"Butterworth order {c.order}, {self.cutoff_hz:g} Hz, zero-phase (sosfiltfilt)"
+            d["derivatives"] = "central differences of the filtered positions"
+        else:
+            d["order"] = c.savgol_polyorder
+            d["savgol_window"] = self.window
+            d["savgol_polyorder"] = c.savgol_polyorder
+            d["filter"] = f"Savitzky–Golay degree {c.savgol_polyorder}, window {self.window}"
+            d["derivatives"] = "Savitzky–Golay derivative fits"
+        return d
+
+
+def make_plan(config: DifferentiationConfig, period_ns: float, *, path: str | Path | None = None) -> FilterPlan:
+    """Resolve defaults (rate, cutoff, window, trim) and check them against the rate."""
+    from scipy.signal import butter
+
+    rate = config.rate_hz if config.rate_hz is not None else 1e9 / period_ns
+    period_ns = 1e9 / rate
+    nyq = rate / 2.0
+    new_nyq = nyq / config.decimate
+    cutoff = config.cutoff_hz if config.cutoff_hz is not None else min(DEFAULT_CUTOFF_HZ, 0.8 * new_nyq)
+    if cutoff >= nyq:
+        raise SignalError(
+            f"cutoff {cutoff:g} Hz is not below the Nyquist frequency {nyq:g} Hz of the {rate:g} Hz grid",
+            path=path,
+            hint="Lower --cutoff or raise --rate",
+        )
+    if cutoff >= new_nyq:
+        raise SignalError(
+            f"cutoff {cutoff:g} Hz is not below {new_nyq:g} Hz, the Nyquist frequency after --decimate "
+            f"{config.decimate}: decimating would alias",
+            path=path,
+            hint=f"Lower --cutoff below {0.8 * new_nyq:g} Hz or decimate less",
+        )
+    sos = None
+    window = 0
+    if config.method == "butterworth":
+        sos = butter(config.order, cutoff, fs=rate, output="sos")
+        trim_auto = _settle_samples(sos, TRIM_DECAY)
+        margin = _settle_samples(sos, STREAM_DECAY) + 8
+        padlen = 3 * (2 * sos.shape[0] + 1)
+        min_core = padlen + 1
+    else:
+        window = config.savgol_window or savgol_window_for(cutoff, rate, config.savgol_polyorder)
+        trim_auto = window // 2
+        margin = window // 2 + 8
+        min_core = window
+    trim = trim_auto if config.trim_s is None else int(round(config.trim_s * rate))
+    margin = max(margin, trim) + 2
+    max_gap = config.max_gap_s if config.max_gap_s is not None else default_max_gap_s(period_ns * 1e-9)
+    return FilterPlan(
+        config=config,
+        rate_hz=rate,
+        period_ns=period_ns,
+        cutoff_hz=cutoff,
+        sos=sos,
+        window=window,
+        trim_n=trim,
+        margin_n=margin,
+        min_samples=2 * trim + max(min_core, 5),
+        max_gap_s=max_gap,
+    )
+
+
+# --------------------------------------------------------------------------- block computation
+
+
+def _filter_block(plan: FilterPlan, q: np.ndarray, qd: np.ndarray | None, tau: np.ndarray | None) -> tuple:
+    """Filter and differentiate one block of grid samples (rows = time)."""
+    from scipy.signal import savgol_filter, sosfiltfilt
+
+    dt = plan.dt
+    c = plan.config
+    if c.method == "butterworth":
+        qf = sosfiltfilt(plan.sos, q, axis=0)
+        if c.velocity == "logged":
+            assert qd is not None
+            v = sosfiltfilt(plan.sos, qd, axis=0)
+            a = np.gradient(v, dt, axis=0)
+        else:
+            v = np.gradient(qf, dt, axis=0)
+            a = np.empty_like(qf)
+            a[1:-1] = (qf[2:] - 2.0 * qf[1:-1] + qf[:-2]) / (dt * dt)
+            # The two end rows (always inside the trimmed part for a default trim) use the
+            # gradient of q̇, a second-order one-sided formula.
+            edge = np.gradient(v, dt, axis=0)
+            a[0], a[-1] = edge[0], edge[-1]
+        tf = None if tau is None else sosfiltfilt(plan.sos, tau, axis=0)
+    else:
+        w, p = plan.window, c.savgol_polyorder
+        qf = savgol_filter(q, w, p, deriv=0, delta=dt, axis=0, mode="interp")
+        if c.velocity == "logged":
+            assert qd is not None
+            v = savgol_filter(qd, w, p, deriv=0, delta=dt, axis=0, mode="interp")
+            a = savgol_filter(qd, w, p, deriv=1, delta=dt, axis=0, mode="interp")
+        else:
+            v = savgol_filter(q, w, p, deriv=1, delta=dt, axis=0, mode="interp")
+            a = savgol_filter(q, w, p, deriv=2, delta=dt, axis=0, mode="interp")
+        tf = None if tau is None else savgol_filter(tau, w, p, deriv=0, delta=dt, axis=0, mode="interp")
+    return qf, v, a, tf
+
+
+def _continuous_mask(continuous: Sequence[bool] | RobotModel | None, n: int) -> np.ndarray:
+    if continuous is None:
+        return np.zeros(n, dtype=bool)
+    if hasattr(continuous, "joints"):
+        mask = np.array([bool(j.continuous) for j in continuous.joints])  # type: ignore[union-attr]
+    else:
+        mask = np.asarray(continuous, dtype=bool)
+    if mask.shape != (n,):
+        raise ValueError(f"continuous mask has shape {mask.shape}, expected ({n},)")
+    return mask
+
+
+class _Unwrapper:
+    """`numpy.unwrap` of continuous joints, carried across pieces."""
+
+    def __init__(self, mask: np.ndarray) -> None:
+        self.mask = mask
+        self.last_raw: np.ndarray | None = None
+        self.last_out: np.ndarray | None = None
+
+    def __call__(self, q: np.ndarray) -> np.ndarray:
+        if not self.mask.any() or q.shape[0] == 0:
+            return q
+        q = np.array(q, dtype=np.float64, copy=True)
+        cols = q[:, self.mask]
+        if self.last_raw is None:
+            un = np.unwrap(cols, axis=0)
+        else:
+            assert self.last_out is not None
+            # Unwrap from the previous piece's last raw sample, then shift by the whole multiple
+            # of 2π the earlier pieces had accumulated: the same as unwrapping the whole log.
+            un = np.unwrap(np.vstack([self.last_raw, cols]), axis=0)[1:] + (self.last_out - self.last_raw)
+        self.last_raw = cols[-1:].copy()
+        self.last_out = un[-1:].copy()
+        q[:, self.mask] = un
+        return q
+
+
+# --------------------------------------------------------------------------- the stream engine
+
+
+class DifferentiationStream:
+    """Iterator of state pieces from an iterable of time-ordered `Log` pieces.
+
+    `meta` (the record written to the sidecar) is complete once the iterator is exhausted.
+    See the module docstring for the block design.
+    """
+
+    def __init__(
+        self,
+        chunks: Iterable[Log],
+        config: DifferentiationConfig,
+        *,
+        continuous: Sequence[bool] | RobotModel | None = None,
+        path: str | Path | None = None,
+        block_min: int = 8192,
+    ) -> None:
+        self._chunks = iter(chunks)
+        self.config = config
+        self._continuous = continuous
+        self.path = path
+        self.block_min = block_min
+        self.meta: dict[str, Any] = {}
+        self.plan: FilterPlan | None = None
+        self._iter = self._run()
+
+    def __iter__(self) -> Iterator[Log]:
+        return self._iter
+
+    def __next__(self) -> Log:
+        return next(self._iter)
+
+    def _check_piece(self, log: Log) -> None:
+        if self.config.velocity == "logged" and log.velocity is None:
+            raise SignalError(
+                "the log has no velocities",
+                path=self.path,
+                hint="Differentiate positions instead (--velocity differentiate)",
+            )
+        if log.n_samples and not np.all(np.diff(log.t_ns) > 0):
+            raise SignalError("time is not strictly increasing", path=self.path, hint="Ingest the log with dynid ingest")
+        for name, arr in (("position", log.position), ("velocity", log.velocity), ("effort", log.effort)):
+            if arr is not None and not np.all(np.isfinite(arr)):
+                raise SignalError(f"non-finite {name} values", path=self.path, hint="Ingest the log with dynid ingest")
+
+    def _run(self) -> Iterator[Log]:
+        cfg = self.config
+        first: Log | None = None
+        for piece in self._chunks:
+            if piece.n_samples:
+                first = piece
+                break
+        if first is None:
+            raise SignalError("the log has no samples", path=self.path)
+        n = len(first.joint_names)
+        unwrap = _Unwrapper(_continuous_mask(self._continuous, n) if cfg.unwrap else np.zeros(n, dtype=bool))
+        if cfg.rate_hz is None and first.n_samples < 2:
+            raise SignalError("the log has a single sample", path=self.path)
+        period_est = median_period_ns(first.t_ns) if first.n_samples > 1 else 1e9 / float(cfg.rate_hz or 1.0)
+        plan = make_plan(cfg, period_est, path=self.path)
+        self.plan = plan
+        t0 = int(first.t_ns[0])
+        use_v = cfg.velocity == "logged"
+        has_tau = first.effort is not None
+        buf_t = np.zeros(0, dtype=np.int64)
+        buf_q = np.zeros((0, n))
+        buf_v = np.zeros((0, n)) if use_v else None
+        buf_tau = np.zeros((0, n)) if has_tau else None
+        k_done = 0
+        last_t: int | None = None
+        gaps = Gaps(0.0, 0)
+        n_in = 0
+        n_out = 0
+        M = plan.margin_n
+        S = SPLINE_MARGIN
+        out_meta = {k: v for k, v in first.meta.items() if k != "differentiate"}
+        record = plan.describe()
+        record["rate_source"] = "given" if cfg.rate_hz is not None else "median sampling interval"
+        record["unwrapped_joints"] = [j for j, m in zip(first.joint_names, unwrap.mask, strict=True) if m]
+        out_meta["differentiate"] = record
+        self.meta = out_meta
+
+        def emit(k_lo: int, k_hi: int, core_lo: int, core_hi: int, total: int | None) -> Log | None:
+            nonlocal n_out
+            t_lo = grid_times_ns(t0, plan.period_ns, np.array([k_lo]))[0]
+            t_hi = grid_times_ns(t0, plan.period_ns, np.array([k_hi - 1]))[0]
+            i_lo = max(int(np.searchsorted(buf_t, t_lo, side="right")) - 1 - S, 0)
+            i_hi = min(int(np.searchsorted(buf_t, t_hi, side="left")) + 1 + S, buf_t.shape[0])
+            sl = slice(i_lo, i_hi)
+            qg, vg, taug = resample_block(
+                buf_t[sl],
+                [buf_q[sl], None if buf_v is None else buf_v[sl], None if buf_tau is None else buf_tau[sl]],
+                t0,
+                plan.period_ns,
+                k_lo,
+                k_hi,
+                cfg.resample,
+            )
+            assert qg is not None
+            qf, v, a, tf = _filter_block(plan, qg, vg, taug)
+            k = np.arange(core_lo, core_hi)
+            sel = k >= plan.trim_n
+            if total is not None:
+                sel &= k < total - plan.trim_n
+            sel &= (k - plan.trim_n) % cfg.decimate == 0
+            rows = (k - k_lo)[sel]
+            if rows.shape[0] == 0:
+                return None
+            n_out += int(rows.shape[0])
+            return Log(
+                t_ns=grid_times_ns(t0, plan.period_ns, k[sel]),
+                joint_names=first.joint_names,
+                position=np.ascontiguousarray(qf[rows]),
+                velocity=np.ascontiguousarray(v[rows]),
+                acceleration=np.ascontiguousarray(a[rows]),
+                effort=None if tf is None else np.ascontiguousarray(tf[rows]),
+                effort_kind=first.effort_kind,
+                source=first.source,
+                meta=out_meta,
+            )
+
+        pending: Iterator[Log] = iter([first])
+        while True:
+            piece = next(pending, None)
+            if piece is None:
+                pending = self._chunks
+                piece = next(pending, None)
+                if piece is None:
+                    break
+            if piece.n_samples == 0:
+                continue
+            self._check_piece(piece)
+            if (piece.effort is not None) != has_tau:
+                raise SignalError("effort is present in some pieces of the log only", path=self.path)
+            t = piece.t_ns
+            if last_t is not None and t[0] <= last_t:
+                raise SignalError("time goes backwards between pieces of the log", path=self.path)
+            with_prev = t if last_t is None else np.concatenate(([last_t], t))
+            gaps = gaps.merge(check_gaps(with_prev, plan.period_ns, plan.max_gap_s, t_origin_ns=t0, path=self.path))
+            last_t = int(t[-1])
+            n_in += piece.n_samples
+            buf_t = np.concatenate([buf_t, t])
+            buf_q = np.concatenate([buf_q, unwrap(piece.position)])
+            if buf_v is not None:
+                assert piece.velocity is not None
+                buf_v = np.concatenate([buf_v, piece.velocity])
+            if buf_tau is not None:
+                assert piece.effort is not None
+                buf_tau = np.concatenate([buf_tau, piece.effort])
+            k_avail = grid_count(t0, last_t, plan.period_ns)
+            # Grid points whose block, margins included, lies inside the samples read so far,
+            # with SPLINE_MARGIN samples beyond for the spline.
+            k_end = k_avail - M - S - 1
+            if k_end - k_done >= max(self.block_min, 2 * M):
+                k_lo = max(0, k_done - M)
+                out = emit(k_lo, k_end + M, k_done, k_end, None)
+                k_done = k_end
+                if out is not None:
+                    yield out
+                # Keep only the samples the next block can need.
+                t_keep = grid_times_ns(t0, plan.period_ns, np.array([max(0, k_done - M)]))[0]
+                i_keep = max(int(np.searchsorted(buf_t, t_keep, side="right")) - 1 - S, 0)
+                buf_t = buf_t[i_keep:]
+                buf_q = buf_q[i_keep:]
+                if buf_v is not None:
+                    buf_v = buf_v[i_keep:]
+                if buf_tau is not None:
+                    buf_tau = buf_tau[i_keep:]
+        assert last_t is not None
+        total = grid_count(t0, last_t, plan.period_ns)
+        if total < plan.min_samples:
+            raise SignalError(
+                f"the log is too short for the filter: {total} samples at {plan.rate_hz:.6g} Hz "
+                f"({total / plan.rate_hz:.3g} s), but {cfg.method} at {plan.cutoff_hz:g} Hz needs at least "
+                f"{plan.min_samples} ({plan.min_samples / plan.rate_hz:.3g} s, {plan.trim_n} trimmed at each end)",
+                path=self.path,
+                hint="Record a longer log, or lower --trim / raise --cutoff",
+            )
+        out = emit(max(0, k_done - M), total, k_done, total, total)
+        if out is not None:
+            yield out
+        record.update(
+            {
+                "n_input_samples": n_in,
+                "n_grid_samples": total,
+                "n_output_samples": n_out,
+                "trimmed_samples": [min(plan.trim_n, total), min(plan.trim_n, max(total - plan.trim_n, 0))],
+                "max_interval_s": gaps.max_interval_s,
+                "n_long_intervals": gaps.n_long,
+                "t0_ns": t0,
+            }
+        )
+
+
+def differentiate_stream(
+    chunks: Iterable[Log],
+    config: DifferentiationConfig,
+    *,
+    continuous: Sequence[bool] | RobotModel | None = None,
+    path: str | Path | None = None,
+    block_min: int = 8192,
+) -> DifferentiationStream:
+    """Differentiate a log given as time-ordered pieces, with flat memory.
+
+    Parameters
+    ----------
+    chunks : iterable of Log
+        Time-ordered pieces of one log (e.g. `ingest.iter_log_chunks`).
+    config : DifferentiationConfig
+    continuous : sequence of bool (n,) or RobotModel, optional
+        Continuous joints to unwrap.
+    path : file name for error messages
+    block_min : int
+        Smallest block core (grid samples) computed at once.
+
+    Returns
+    -------
+    DifferentiationStream
+        Iterate for state pieces (position, velocity, acceleration, effort on the uniform grid);
+        `.meta` records how they were made once exhausted.
+    """
+    return DifferentiationStream(chunks, config, continuous=continuous, path=path, block_min=block_min)
+
+
+def differentiate(
+    log: Log,
+    config: DifferentiationConfig | None = None,
+    *,
+    continuous: Sequence[bool] | RobotModel | None = None,
+    path: str | Path | None = None,
+) -> Log:
+    """Resample, filter and differentiate a whole log into states.
+
+    Parameters
+    ----------
+    log : Log
+        Strictly increasing times, finite values (what `ingest.read_log` returns).
+    config : DifferentiationConfig, optional
+    continuous : sequence of bool (n,) or RobotModel, optional
+        Continuous joints (unwrapped before filtering when `config.unwrap`).
+    path : file name for error messages
+
+    Returns
+    -------
+    Log
+        States on the uniform grid: position (filtered), velocity, acceleration, effort (filtered;
+        None when the log has none). `meta["differentiate"]` records rate, cutoff, order, method,
+        trimmed samples, gaps and decimation.
+
+    Raises
+    ------
+    SignalError
+        Gaps longer than allowed, a log shorter than the filter needs, a cutoff above Nyquist,
+        missing logged velocities.
+    """
+    config = config or DifferentiationConfig()
+    if log.n_samples < 2:
+        raise SignalError(f"the log has {log.n_samples} sample(s); differentiation needs many", path=path)
+    if config.rate_hz is None:
+        config_rate = 1e9 / median_period_ns(log.t_ns)
+        # One block: the median over the whole log, as documented.
+        stream = DifferentiationStream(
+            [log], dataclasses.replace(config, rate_hz=config_rate), continuous=continuous, path=path,
+            block_min=2**62,
+        )
+    else:
+        stream = DifferentiationStream([log], config, continuous=continuous, path=path, block_min=2**62)
+    pieces = list(stream)
+    meta = stream.meta
+    if config.rate_hz is None:
+        meta["differentiate"]["rate_source"] = "median sampling interval"
+        meta["differentiate"]["config"] = config.to_dict()
+    if not pieces:
+        raise SignalError("no samples left after trimming", path=path)
+    if len(pieces) == 1:
+        return pieces[0].replace(meta=meta)
+    from dynid.pipeline.ingest import concat_logs
+
+    return concat_logs(pieces, meta)

@@ -1,0 +1,340 @@
+"""The whole identification chain, and the file-to-file stages the commands call.
+
+``identify``: log (CSV or MCAP/rosbag2) → ingest → differentiate → regressor stack → OLS/WLS →
+model.json, report.md, report.html, states.csv. The log is streamed piece by piece through
+ingest, differentiation and the stack (whose memory does not depend on the log's length), and
+the states are appended to states.csv as they come, so an hour-long 1 kHz log runs in flat
+memory.
+
+Defaults (chosen for real logs; printed by the command):
+
+- friction viscous + Coulomb sign(q̇) + offset per joint: sensor and current offsets are the rule,
+  and an offset column costs one parameter per joint;
+- armature (rotor inertia) on: motor-side torques (currents, commanded torques) contain it. With
+  link-side torque sensors (KUKA LWR/iiwa, Franka τ_J) it is physically absent; the estimate then
+  shows it near zero with a large %σ, and `--no-armature` removes it;
+- WLS with per-joint weights from the OLS residuals (Gautier);
+- base parameters decided at random states seeded by `seed` (default 0): deterministic.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dynid.pipeline.atomic import atomic_path, write_json
+from dynid.pipeline.base_params import find_base_parameters
+from dynid.pipeline.errors import ModelFileError
+from dynid.pipeline.estimate import DATA_RTOL, Estimate, Weighting, solve
+from dynid.pipeline.logdata import Log, sidecar_path
+from dynid.pipeline.model import RobotModel
+from dynid.pipeline.modelfile import ModelFile, build_model_file, file_sha256, write_model
+from dynid.pipeline.regressor import RegressorOptions
+from dynid.pipeline.stack import Stack, StackBuilder, read_stack
+
+logger = logging.getLogger("dynid.identify")
+
+
+@dataclass(frozen=True, kw_only=True)
+class IdentifyConfig:
+    """Settings of the estimation part of `identify`.
+
+    options : regressor drive columns
+    weighting : OLS or Gautier's per-joint WLS
+    seed : seed of the random states of the structural base-parameter analysis
+    data_rtol : relative tolerance of the data-rank check
+    allow_rank_deficient : estimate only the excited base parameters instead of failing
+    chunk_rows : samples per piece read from the log
+    """
+
+    options: RegressorOptions
+    weighting: Weighting = Weighting.JOINT
+    seed: int = 0
+    data_rtol: float = DATA_RTOL
+    allow_rank_deficient: bool = False
+    chunk_rows: int = 100_000
+
+
+@dataclass(frozen=True)
+class IdentifyResult:
+    """What `identify` produced: the model (as written), the stack and the estimate."""
+
+    model_file: ModelFile
+    stack: Stack
+    estimate: Estimate
+    outputs: dict[str, Path]
+
+
+def robot_record(model: RobotModel, robot_path: str | Path) -> dict[str, str]:
+    """{path, name, sha256} of the robot file, for the stack and model.json."""
+    path = Path(robot_path)
+    return {"path": str(path), "name": model.name, "sha256": file_sha256(path) if path.is_file() else ""}
+
+
+# --------------------------------------------------------------------------- states CSV, streamed
+
+
+class StatesCsvWriter:
+    """Append state pieces to a canonical CSV (`t, q_*, qd_*, qdd_*, tau_*`) and its sidecar, atomically.
+
+    The same layout as `dynid.pipeline.logdata.write_log_csv`; values are written with 17
+    significant digits (exact round trip), so two runs give identical bytes.
+    """
+
+    def __init__(self, path: Path, joint_names: tuple[str, ...]) -> None:
+        self.path = path
+        self.joint_names = joint_names
+        self._ctx = atomic_path(path)
+        self._tmp = self._ctx.__enter__()
+        self._fh = open(self._tmp, "w", encoding="utf-8", newline="\n")  # noqa: SIM115 - closed in close()
+        cols = ["t"] + [f"{p}_{j}" for p in ("q", "qd", "qdd", "tau") for j in joint_names]
+        self._fh.write(",".join(cols) + "\n")
+        self._t0: int | None = None
+        self.meta: dict[str, Any] = {}
+
+    def add(self, piece: Log) -> None:
+        if piece.n_samples == 0:
+            return
+        if self._t0 is None:
+            self._t0 = int(piece.t_ns[0])
+        t = (piece.t_ns - self._t0).astype(np.float64) * 1e-9
+        block = np.hstack([t[:, None], piece.position, piece.velocity, piece.acceleration, piece.effort])
+        np.savetxt(self._fh, block, fmt="%.17g", delimiter=",")
+
+    def close(self, meta: dict[str, Any], *, ok: bool) -> None:
+        self._fh.close()
+        if not ok:
+            self._ctx.__exit__(RuntimeError, RuntimeError("aborted"), None)
+            return
+        self._ctx.__exit__(None, None, None)
+        full = dict(meta)
+        full.update({"joint_names": list(self.joint_names), "t0_ns": self._t0 or 0})
+        write_json(sidecar_path(self.path), full)
+
+
+# --------------------------------------------------------------------------- stages
+
+
+def stack_chunks_with_base(
+    model: RobotModel,
+    pieces: Iterable[Log],
+    options: RegressorOptions,
+    *,
+    seed: int = 0,
+    on_piece: Any = None,
+) -> Stack:
+    """Structural base parameters (seeded), then a streamed stack of `pieces`."""
+    base = find_base_parameters(model, options, rng=np.random.default_rng(seed))
+    builder = StackBuilder(model, options, base)
+    for piece in pieces:
+        builder.add(piece)
+        if on_piece is not None:
+            on_piece(piece)
+    return builder.finish()
+
+
+def stack_states_file(
+    model: RobotModel,
+    robot_path: str | Path,
+    states_path: str | Path,
+    options: RegressorOptions,
+    *,
+    seed: int = 0,
+    chunk_rows: int = 100_000,
+) -> Stack:
+    """The `regressor` stage: stack a canonical state CSV, streamed."""
+    from dynid.pipeline.ingest import IngestConfig, iter_log_chunks
+
+    stream = iter_log_chunks(
+        states_path, model.joint_names, IngestConfig(), chunk_rows=chunk_rows, revolute=model.revolute_mask
+    )
+    stack = stack_chunks_with_base(model, stream, options, seed=seed)
+    summary = dict(stack.summary)
+    summary["robot"] = robot_record(model, robot_path)
+    summary["seed"] = seed
+    return _with_summary(stack, summary)
+
+
+def _with_summary(stack: Stack, summary: dict[str, Any]) -> Stack:
+    from dataclasses import replace
+
+    return replace(stack, summary=summary)
+
+
+def differentiation_record(states_meta: dict[str, Any]) -> dict[str, Any] | None:
+    """The differentiation settings recorded in a state file's metadata (None when absent)."""
+    for key in ("differentiate", "differentiation"):
+        value = states_meta.get(key)
+        if isinstance(value, dict):
+            config = value.get("config", value)
+            return dict(config) if isinstance(config, dict) else None
+    return None
+
+
+def solve_stack_file(
+    stack_path: str | Path,
+    output: str | Path,
+    *,
+    weighting: Weighting = Weighting.JOINT,
+    allow_rank_deficient: bool = False,
+    data_rtol: float = DATA_RTOL,
+) -> ModelFile:
+    """The `solve` stage: read a regressor .npz, estimate, write model.json; returns the model."""
+    stack = read_stack(stack_path)
+    estimate = solve(stack, weighting=weighting, data_rtol=data_rtol, allow_rank_deficient=allow_rank_deficient)
+    robot = stack.summary.get("robot") or {}
+    if not isinstance(robot, dict):
+        raise ModelFileError("robot record is not an object", path=stack_path)
+    states = stack.summary.get("states") or {}
+    model_file = build_model_file(
+        robot_path=str(robot.get("path", "")),
+        robot_name=str(robot.get("name", "")),
+        stack=stack,
+        estimate=estimate,
+        differentiation=differentiation_record(states if isinstance(states, dict) else {}),
+        ingest=None,
+    )
+    if robot.get("sha256") and model_file.robot_sha256 != robot.get("sha256"):
+        from dataclasses import replace
+
+        logger.warning("the robot file %s changed since the regressor was built", robot.get("path"))
+        model_file = replace(model_file, robot_sha256=str(robot.get("sha256")))
+    write_model(output, model_file)
+    return model_file
+
+
+class _Segments:
+    """Shift the pieces of several logs onto one increasing time axis.
+
+    Log k + 1 starts one grid period after log k ended, so the states of several logs form one
+    canonical state file and one stack. Each log keeps its own differentiation (edge
+    transients are trimmed per log, never filtered across the junction).
+    """
+
+    def __init__(self) -> None:
+        self.offset_ns = 0
+        self.last_ns: int | None = None
+        self.period_ns = 0
+
+    def shift(self, piece: Log, first_of_log: bool) -> Log:
+        if first_of_log:
+            self.offset_ns = 0 if self.last_ns is None else self.last_ns + max(self.period_ns, 1) - int(piece.t_ns[0])
+        if piece.n_samples > 1:
+            self.period_ns = int(piece.t_ns[1] - piece.t_ns[0])
+        shifted = piece if self.offset_ns == 0 else piece.replace(t_ns=piece.t_ns + self.offset_ns)
+        self.last_ns = int(shifted.t_ns[-1])
+        return shifted
+
+
+def _states_of_log(
+    model: RobotModel, path: Path, ingest: Any, differentiation: Any, chunk_rows: int
+) -> tuple[Iterator[Log], Any, Any]:
+    """(state pieces, ingest stream, differentiation stream) of one raw log, streamed."""
+    from dynid.pipeline.differentiate import differentiate_stream
+    from dynid.pipeline.ingest import iter_log_chunks
+
+    raw = iter_log_chunks(path, model.joint_names, ingest, chunk_rows=chunk_rows, revolute=model.revolute_mask)
+    states = differentiate_stream(raw, differentiation, continuous=model, path=path)
+    return iter(states), raw, states
+
+
+def identify(
+    model: RobotModel,
+    robot_path: str | Path,
+    logs: list[Path],
+    outdir: str | Path,
+    *,
+    ingest: Any,
+    differentiation: Any,
+    config: IdentifyConfig,
+) -> IdentifyResult:
+    """Run ingest → differentiate → regressor → solve → report and write OUTDIR's four files.
+
+    Parameters
+    ----------
+    model : RobotModel
+    robot_path : the robot file (its path and SHA-256 go into model.json)
+    logs : one or more raw logs (CSV, MCAP, rosbag2) of the same robot; several logs are
+        differentiated separately and stacked together
+    outdir : folder for model.json, report.md, report.html, states.csv (+ states.csv.json)
+    ingest : IngestConfig
+    differentiation : DifferentiationConfig
+    config : IdentifyConfig
+
+    Returns
+    -------
+    IdentifyResult
+
+    Raises
+    ------
+    DynidError
+        Any stage's error; no output file is written (earlier outputs are left as they were).
+    """
+    from dynid.pipeline.report import write_report
+
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    outputs = {
+        "model": outdir / "model.json",
+        "report_md": outdir / "report.md",
+        "report_html": outdir / "report.html",
+        "states": outdir / "states.csv",
+    }
+    base = find_base_parameters(model, config.options, rng=np.random.default_rng(config.seed))
+    builder = StackBuilder(model, config.options, base)
+    writer = StatesCsvWriter(outputs["states"], model.joint_names)
+    segments = _Segments()
+    records: list[dict[str, Any]] = []
+    ok = False
+    try:
+        for path in logs:
+            pieces, raw, states = _states_of_log(model, Path(path), ingest, differentiation, config.chunk_rows)
+            n_before = builder.n_samples
+            first = True
+            for piece in pieces:
+                if piece.n_samples == 0:
+                    continue
+                piece = segments.shift(piece, first)
+                first = False
+                builder.add(piece)
+                writer.add(piece)
+            records.append(
+                {
+                    "path": str(path),
+                    "n_samples": builder.n_samples - n_before,
+                    "ingest": raw.meta.get("ingest", raw.meta),
+                    "differentiate": states.meta.get("differentiate", {}),
+                }
+            )
+        stack = builder.finish()
+        summary = dict(stack.summary)
+        summary["robot"] = robot_record(model, robot_path)
+        summary["seed"] = config.seed
+        summary["logs"] = records
+        summary["states"] = {"differentiate": records[0]["differentiate"]} if records else {}
+        stack = _with_summary(stack, summary)
+        estimate = solve(
+            stack, weighting=config.weighting, data_rtol=config.data_rtol,
+            allow_rank_deficient=config.allow_rank_deficient,
+        )
+        model_file = build_model_file(
+            robot_path=robot_path,
+            robot_name=model.name,
+            stack=stack,
+            estimate=estimate,
+            differentiation={"config": differentiation.to_dict(), "resolved": records[0]["differentiate"]},
+            ingest=ingest.to_dict(),
+        )
+        ok = True
+    finally:
+        writer.close({"source": ", ".join(str(p) for p in logs), "logs": records,
+                      "differentiate": records[0]["differentiate"] if records else {}}, ok=ok)
+    write_model(outputs["model"], model_file)
+    write_report(outputs["report_md"], model_file, "md")
+    write_report(outputs["report_html"], model_file, "html")
+    return IdentifyResult(model_file, stack, estimate, outputs)

@@ -1,0 +1,944 @@
+"""Read `sensor_msgs/msg/JointState` from MCAP files and rosbag2 bags (directories, `.db3`).
+
+Reading
+-------
+An MCAP file is read chunk by chunk. With a valid footer and summary, the chunk index says where
+the chunks are and which hold the JointState channel (others, e.g. camera chunks, are skipped);
+without one (a recorder killed mid-write, or an unchunked `fastwrite` file) the file is scanned
+record by record and every *complete* chunk is used: a warning says how many messages were kept,
+and the partly written last chunk is dropped. Every chunk's CRC is checked (the `mcap` package's
+reader does not by default); a mismatch, or a chunk that cannot be decompressed, is an error
+naming the byte offset. Chunk contents are walked with `struct` and the JointState payloads of a
+whole batch are decoded at once by `pipeline/jointstate_cdr.py` (fixed layouts as numpy views;
+per-message and schema-driven fallbacks).
+
+A rosbag2 directory with MCAP storage (Iron and later) is read the same way, file by file; sqlite3
+storage (`.db3`, Humble's default) and per-message compression go through `rosbags`.
+
+Time and order
+--------------
+Sample time is `header.stamp` (the controller's update time); a zero stamp falls back to the MCAP
+`log_time` (receive time), with a warning. Messages are sorted by stamp and repeated stamps are
+dropped (the first one recorded is kept). Streaming (`chunk_rows` given) sorts within a reorder
+window of `REORDER_WINDOW_NS` of stamps: a message more than that late is dropped with a warning.
+
+Joints
+------
+Matched by name; foreign joints are ignored and messages naming none of the robot's joints (a
+gripper's publisher on the same topic) are skipped. A robot joint that never appears is an error
+naming it. Velocity or effort that no message fills completely is treated as absent (warning); one
+that is present but missing in some messages masks those samples.
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from dynid.pipeline.errors import LogFormatError
+from dynid.pipeline.ingest import (
+    DISABLED,
+    MCAP_MAGIC,
+    IngestConfig,
+    LogStream,
+    MaskTracker,
+    convert_angles,
+    log_warning,
+    revolute_mask,
+)
+from dynid.pipeline.jointstate_cdr import (
+    JOINTSTATE_TYPE,
+    CdrError,
+    GenericDecoder,
+    JointStateMessage,
+    concat_payloads,
+    decode_jointstates,
+    jointstate_schema_is_standard,
+)
+from dynid.pipeline.jointstate_mcap import METADATA_NAME
+from dynid.pipeline.logdata import EffortKind, Log
+from dynid.pipeline.progress import track
+
+REORDER_WINDOW_NS = 1_000_000_000
+"""Streaming sorts stamps within this window (1 s, far above receive jitter of ms)."""
+
+BATCH_MESSAGES = 65_536
+"""Payloads decoded per vectorized batch."""
+
+_OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
+_OP_METADATA, _OP_DATA_END = 0x0C, 0x0F
+_REC = struct.Struct("<BQ")
+_MSG = struct.Struct("<HIQQ")
+_CHUNK_HEAD = struct.Struct("<QQQII")
+
+
+@dataclass(frozen=True)
+class ChannelInfo:
+    """A topic as stored in the file."""
+
+    topic: str
+    msgtype: str
+    schema_encoding: str
+    schema_data: bytes
+    message_encoding: str
+
+
+@dataclass
+class RawBatch:
+    """Undecoded payloads of one topic: `buffer[starts[k] : starts[k] + lengths[k]]`, with log times."""
+
+    buffer: np.ndarray
+    starts: np.ndarray
+    lengths: np.ndarray
+    log_time: np.ndarray
+
+
+@dataclass
+class _Collector:
+    """Accumulates payload spans from several chunk buffers into batches."""
+
+    limit: int = BATCH_MESSAGES
+    bufs: list[bytes] = field(default_factory=list)
+    starts: list[np.ndarray] = field(default_factory=list)
+    lengths: list[np.ndarray] = field(default_factory=list)
+    times: list[np.ndarray] = field(default_factory=list)
+    offset: int = 0
+    count: int = 0
+
+    def add(self, data: bytes, starts: list[int], lengths: list[int], times: list[int]) -> None:
+        if not starts:
+            return
+        self.bufs.append(data)
+        self.starts.append(np.asarray(starts, dtype=np.int64) + self.offset)
+        self.lengths.append(np.asarray(lengths, dtype=np.int64))
+        self.times.append(np.asarray(times, dtype=np.uint64).astype(np.int64))
+        self.offset += len(data)
+        self.count += len(starts)
+
+    def full(self) -> bool:
+        return self.count >= self.limit
+
+    def take(self) -> RawBatch | None:
+        if not self.count:
+            return None
+        batch = RawBatch(
+            buffer=np.frombuffer(b"".join(self.bufs), dtype=np.uint8),
+            starts=np.concatenate(self.starts),
+            lengths=np.concatenate(self.lengths),
+            log_time=np.concatenate(self.times),
+        )
+        self.bufs, self.starts, self.lengths, self.times = [], [], [], []
+        self.offset = self.count = 0
+        return batch
+
+
+def _read_schema(body: bytes) -> tuple[int, str, str, bytes]:
+    (sid,) = struct.unpack_from("<H", body, 0)
+    off = 2
+    (ln,) = struct.unpack_from("<I", body, off)
+    name = body[off + 4 : off + 4 + ln].decode("utf-8", "replace")
+    off += 4 + ln
+    (ln,) = struct.unpack_from("<I", body, off)
+    enc = body[off + 4 : off + 4 + ln].decode("utf-8", "replace")
+    off += 4 + ln
+    (ln,) = struct.unpack_from("<I", body, off)
+    return sid, name, enc, bytes(body[off + 4 : off + 4 + ln])
+
+
+def _read_channel(body: bytes) -> tuple[int, int, str, str]:
+    cid, sid = struct.unpack_from("<HH", body, 0)
+    off = 4
+    (ln,) = struct.unpack_from("<I", body, off)
+    topic = body[off + 4 : off + 4 + ln].decode("utf-8", "replace")
+    off += 4 + ln
+    (ln,) = struct.unpack_from("<I", body, off)
+    enc = body[off + 4 : off + 4 + ln].decode("utf-8", "replace")
+    return cid, sid, topic, enc
+
+
+def _read_metadata(body: bytes) -> tuple[str, dict[str, str]]:
+    (ln,) = struct.unpack_from("<I", body, 0)
+    name = body[4 : 4 + ln].decode("utf-8", "replace")
+    off = 4 + ln
+    (total,) = struct.unpack_from("<I", body, off)
+    off += 4
+    end = off + total
+    out: dict[str, str] = {}
+    while off < end:
+        (kl,) = struct.unpack_from("<I", body, off)
+        key = body[off + 4 : off + 4 + kl].decode("utf-8", "replace")
+        off += 4 + kl
+        (vl,) = struct.unpack_from("<I", body, off)
+        out[key] = body[off + 4 : off + 4 + vl].decode("utf-8", "replace")
+        off += 4 + vl
+    return name, out
+
+
+class McapFile:
+    """One MCAP file: its channels, and the raw JointState payloads of a topic, chunk by chunk."""
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.warnings: list[str] = []
+        self.truncated = False
+        self.schemas: dict[int, tuple[str, str, bytes]] = {}
+        self._channels: dict[int, tuple[int, str, str]] = {}  # id -> (schema id, topic, message encoding)
+        self.metadata: dict[str, dict[str, str]] = {}
+        self._chunk_offsets: list[tuple[int, int, set[int]]] | None = None
+        self.n_messages: dict[int, int] = {}
+        try:
+            with open(self.path, "rb") as fh:
+                if fh.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+                    raise LogFormatError("not an MCAP file (bad magic bytes)", path=self.path)
+        except OSError as exc:
+            raise LogFormatError(f"cannot read the file ({exc.strerror})", path=self.path) from None
+        if not self._load_summary():
+            # No usable index: one scan for channels and counts, complete chunks only.
+            for _ in self._scan(None, None):
+                pass
+
+    # ----------------------------------------------------------------- structure
+
+    def _load_summary(self) -> bool:
+        from mcap.reader import make_reader
+
+        try:
+            with open(self.path, "rb") as fh:
+                summary = make_reader(fh, validate_crcs=True).get_summary()
+                if summary is None or not summary.chunk_indexes:
+                    return False
+                metadata = {}
+                for index in summary.metadata_indexes:
+                    fh.seek(index.offset)
+                    head = fh.read(9)
+                    op, ln = _REC.unpack(head)
+                    if op == _OP_METADATA:
+                        name, values = _read_metadata(fh.read(ln))
+                        metadata[name] = values
+        except Exception:  # a truncated or damaged footer/summary: fall back to scanning
+            return False
+        self.schemas = {s.id: (s.name, s.encoding, bytes(s.data)) for s in summary.schemas.values()}
+        self._channels = {c.id: (c.schema_id, c.topic, c.message_encoding) for c in summary.channels.values()}
+        self.metadata = metadata
+        if summary.statistics is not None:
+            self.n_messages = dict(summary.statistics.channel_message_counts)
+        self._chunk_offsets = [
+            (ci.chunk_start_offset, ci.chunk_length, set(ci.message_index_offsets))
+            for ci in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+        ]
+        return True
+
+    @property
+    def channels(self) -> dict[str, ChannelInfo]:
+        """Topic → channel info (the last channel of a topic wins; rosbag2 writes one)."""
+        out = {}
+        for _cid, (sid, topic, enc) in sorted(self._channels.items()):
+            name, s_enc, data = self.schemas.get(sid, ("", "", b""))
+            out[topic] = ChannelInfo(topic, name, s_enc, data, enc)
+        return out
+
+    def channel_ids(self, topic: str) -> set[int]:
+        return {cid for cid, (_, t, _) in self._channels.items() if t == topic}
+
+    # ----------------------------------------------------------------- records
+
+    def _corrupt(self, offset: int, what: str) -> LogFormatError:
+        return LogFormatError(
+            f"the chunk at byte {offset} {what}: the file is corrupted",
+            path=self.path,
+            hint="Re-copy the file or re-record it; dynid does not guess around damaged data",
+        )
+
+    def _chunk_data(self, body: bytes, offset: int) -> bytes:
+        """Decompress a Chunk record body and check its CRC."""
+        try:
+            _start, _end, usize, crc, clen = _CHUNK_HEAD.unpack_from(body, 0)
+            comp = body[32 : 32 + clen].decode("ascii")
+            (dlen,) = struct.unpack_from("<Q", body, 32 + clen)
+            data = body[40 + clen : 40 + clen + dlen]
+            if len(data) != dlen:
+                raise ValueError("record shorter than its declared data")
+        except (struct.error, UnicodeDecodeError, ValueError) as exc:
+            raise self._corrupt(offset, f"has a malformed header ({exc})") from None
+        try:
+            if comp == "zstd":
+                import zstandard
+
+                data = zstandard.decompress(data, max_output_size=usize)
+            elif comp == "lz4":
+                import lz4.frame
+
+                data = lz4.frame.decompress(data)
+            elif comp != "":
+                raise LogFormatError(
+                    f"the chunk at byte {offset} uses unsupported compression {comp!r}", path=self.path
+                )
+        except LogFormatError:
+            raise
+        except Exception as exc:  # zstd/lz4 raise their own error types on damaged frames
+            raise self._corrupt(offset, f"cannot be decompressed ({type(exc).__name__})") from None
+        if len(data) != usize:
+            raise self._corrupt(offset, f"decompresses to {len(data)} bytes instead of {usize}")
+        if crc != 0 and zlib.crc32(data) != crc:
+            raise self._corrupt(offset, "fails its CRC check")
+        return data
+
+    def _walk(
+        self, data: bytes, wanted: set[int] | None, offset: int
+    ) -> tuple[list[int], list[int], list[int]]:
+        """Walk the records of a chunk: note schemas/channels, return wanted messages' spans."""
+        starts: list[int] = []
+        lengths: list[int] = []
+        times: list[int] = []
+        off, n = 0, len(data)
+        rec_unpack, msg_unpack = _REC.unpack_from, _MSG.unpack_from
+        counts = self.n_messages
+        try:
+            while off + 9 <= n:
+                op, ln = rec_unpack(data, off)
+                body = off + 9
+                if op == _OP_MESSAGE:
+                    cid, _seq, log_time, _pub = msg_unpack(data, body)
+                    if wanted is None:
+                        counts[cid] = counts.get(cid, 0) + 1
+                    elif cid in wanted:
+                        starts.append(body + 22)
+                        lengths.append(ln - 22)
+                        times.append(log_time)
+                elif op == _OP_SCHEMA:
+                    sid, name, enc, sdata = _read_schema(data[body : body + ln])
+                    self.schemas[sid] = (name, enc, sdata)
+                elif op == _OP_CHANNEL:
+                    cid, sid, topic, enc = _read_channel(data[body : body + ln])
+                    self._channels[cid] = (sid, topic, enc)
+                off = body + ln
+        except struct.error:
+            raise self._corrupt(offset, "holds a malformed record") from None
+        if off != n or (lengths and min(lengths) < 0):
+            raise self._corrupt(offset, "holds a malformed record")
+        return starts, lengths, times
+
+    def _scan(self, wanted: set[int] | None, collector: _Collector | None) -> Iterator[RawBatch]:
+        """Linear scan of the whole file (no usable index); stops cleanly at a truncation."""
+        size = self.path.stat().st_size
+        kept = 0
+        with open(self.path, "rb", buffering=1 << 20) as fh:
+            fh.seek(len(MCAP_MAGIC))
+            pos = len(MCAP_MAGIC)
+            complete = False
+            while True:
+                head = fh.read(9)
+                if len(head) < 9:
+                    break
+                op, ln = _REC.unpack(head)
+                if pos + 9 + ln > size:
+                    break
+                body = fh.read(ln)
+                if op == _OP_CHUNK:
+                    data = self._chunk_data(body, pos)
+                    spans = self._walk(data, wanted, pos)
+                    if collector is not None:
+                        collector.add(data, *spans)
+                        kept += len(spans[0])
+                        if collector.full():
+                            batch = collector.take()
+                            assert batch is not None
+                            yield batch
+                elif op == _OP_MESSAGE:
+                    try:
+                        cid, _seq, log_time, _pub = _MSG.unpack_from(body, 0)
+                    except struct.error:
+                        break
+                    if wanted is None:
+                        self.n_messages[cid] = self.n_messages.get(cid, 0) + 1
+                    elif cid in wanted and collector is not None:
+                        collector.add(body, [22], [ln - 22], [log_time])
+                        kept += 1
+                        if collector.full():
+                            batch = collector.take()
+                            assert batch is not None
+                            yield batch
+                elif op == _OP_SCHEMA:
+                    sid, name, enc, sdata = _read_schema(body)
+                    self.schemas[sid] = (name, enc, sdata)
+                elif op == _OP_CHANNEL:
+                    cid, sid, topic, enc = _read_channel(body)
+                    self._channels[cid] = (sid, topic, enc)
+                elif op == _OP_METADATA:
+                    name, values = _read_metadata(body)
+                    self.metadata[name] = values
+                elif op in (_OP_DATA_END, _OP_FOOTER):
+                    complete = True
+                    break
+                pos += 9 + ln
+            self.truncated = not complete
+        if collector is not None:
+            batch = collector.take()
+            if batch is not None:
+                yield batch
+            if self.truncated:
+                log_warning(
+                    self.warnings,
+                    f"{self.path}: the file is truncated (no end of data); kept the {kept} messages of the "
+                    "complete chunks, the partly written rest is lost",
+                )
+
+    def batches(self, topic: str) -> Iterator[RawBatch]:
+        """Raw payload batches of `topic`, in file order."""
+        wanted = self.channel_ids(topic)
+        collector = _Collector()
+        if self._chunk_offsets is None:
+            yield from self._scan(wanted, collector)
+            return
+        with open(self.path, "rb") as fh:
+            for offset, length, ids in self._chunk_offsets:
+                if ids and not (ids & wanted):
+                    continue
+                fh.seek(offset)
+                record = fh.read(length)
+                if len(record) != length:
+                    raise self._corrupt(offset, "is cut short")
+                op, ln = _REC.unpack_from(record, 0)
+                if op != _OP_CHUNK or 9 + ln != length:
+                    raise self._corrupt(offset, "is not where the index says")
+                data = self._chunk_data(record[9:], offset)
+                collector.add(data, *self._walk(data, wanted, offset))
+                if collector.full():
+                    batch = collector.take()
+                    assert batch is not None
+                    yield batch
+        batch = collector.take()
+        if batch is not None:
+            yield batch
+
+
+# --------------------------------------------------------------------------- generic decoders
+
+
+def _from_decoded(obj: Any) -> JointStateMessage:
+    stamp = obj.header.stamp
+    return JointStateMessage(
+        stamp_ns=int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec),
+        frame_id=str(obj.header.frame_id),
+        names=tuple(obj.name),
+        position=np.asarray(obj.position, dtype=np.float64).reshape(-1),
+        velocity=np.asarray(obj.velocity, dtype=np.float64).reshape(-1),
+        effort=np.asarray(obj.effort, dtype=np.float64).reshape(-1),
+    )
+
+
+def mcap_ros2_decoder(info: ChannelInfo) -> GenericDecoder | None:
+    """mcap-ros2-support's schema-driven decoder for a `ros2msg` channel (None otherwise)."""
+    if info.schema_encoding != "ros2msg" or info.message_encoding != "cdr":
+        return None
+    from mcap.records import Schema
+    from mcap_ros2.decoder import DecoderFactory
+
+    fn = DecoderFactory().decoder_for(
+        "cdr", Schema(id=1, name=info.msgtype, encoding="ros2msg", data=info.schema_data)
+    )
+    if fn is None:
+        return None
+    return lambda payload: _from_decoded(fn(payload))
+
+
+def rosbags_decoder(msgdef: str = "", fmt: str = "") -> GenericDecoder:
+    """rosbags' CDR deserializer (types from the stored definition, else the stock JointState)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    if msgdef:
+        try:
+            from rosbags.typesys import get_types_from_idl, get_types_from_msg
+
+            store = get_typestore(Stores.EMPTY)
+            types = (
+                get_types_from_idl(msgdef)
+                if fmt == "ros2idl"
+                else get_types_from_msg(msgdef, JOINTSTATE_TYPE)
+            )
+            store.register(types)
+        except Exception:  # a definition rosbags cannot parse: use the stock type
+            store = get_typestore(Stores.ROS2_HUMBLE)
+    return lambda payload: _from_decoded(store.deserialize_cdr(payload, JOINTSTATE_TYPE))
+
+
+# --------------------------------------------------------------------------- sources
+
+
+class _McapSource:
+    """One or several MCAP files of one recording (a rosbag2 directory is split into files)."""
+
+    def __init__(self, path: Path, files: Sequence[Path]) -> None:
+        self.path = path
+        self.files = [McapFile(f) for f in files]
+        self.warnings: list[str] = []
+
+    def topics(self) -> dict[str, ChannelInfo]:
+        out: dict[str, ChannelInfo] = {}
+        for f in self.files:
+            out.update(f.channels)
+        return out
+
+    def message_count(self) -> int | None:
+        return sum(sum(f.n_messages.values()) for f in self.files)
+
+    def topic_count(self, topic: str) -> int | None:
+        total = 0
+        for f in self.files:
+            total += sum(f.n_messages.get(cid, 0) for cid in f.channel_ids(topic))
+        return total
+
+    def metadata(self) -> dict[str, dict[str, str]]:
+        out: dict[str, dict[str, str]] = {}
+        for f in self.files:
+            out.update(f.metadata)
+        return out
+
+    def generic(self, info: ChannelInfo) -> GenericDecoder:
+        dec = mcap_ros2_decoder(info)
+        if dec is not None:
+            return dec
+        text = info.schema_data.decode("utf-8", "replace")
+        return rosbags_decoder(text, info.schema_encoding)
+
+    def batches(self, topic: str) -> Iterator[RawBatch]:
+        for f in self.files:
+            yield from f.batches(topic)
+            self.warnings.extend(f.warnings)
+            f.warnings = []
+
+
+class _RosbagsSource:
+    """A rosbag2 bag read through rosbags (sqlite3 storage, per-message compression)."""
+
+    def __init__(self, path: Path) -> None:
+        from rosbags.rosbag2 import Reader
+
+        self.path = path
+        self.warnings: list[str] = []
+        try:
+            self.reader = Reader(path)
+            self.reader.open()
+        except Exception as exc:  # rosbags raises ReaderError, KeyError, sqlite errors, ...
+            raise LogFormatError(f"cannot open the bag ({_first_line(exc)})", path=path) from None
+
+    def close(self) -> None:
+        try:
+            self.reader.close()
+        except Exception:
+            pass
+
+    def topics(self) -> dict[str, ChannelInfo]:
+        out = {}
+        for conn in self.reader.connections:
+            fmt = {1: "ros2msg", 2: "ros2idl"}.get(conn.msgdef.format.value, "")
+            enc = getattr(conn.ext, "serialization_format", "cdr")
+            out[conn.topic] = ChannelInfo(conn.topic, conn.msgtype, fmt, conn.msgdef.data.encode(), enc)
+        return out
+
+    def message_count(self) -> int | None:
+        return int(self.reader.message_count)
+
+    def topic_count(self, topic: str) -> int | None:
+        return sum(c.msgcount for c in self.reader.connections if c.topic == topic)
+
+    def metadata(self) -> dict[str, dict[str, str]]:
+        return {}
+
+    def generic(self, info: ChannelInfo) -> GenericDecoder:
+        return rosbags_decoder(info.schema_data.decode("utf-8", "replace"), info.schema_encoding)
+
+    def batches(self, topic: str) -> Iterator[RawBatch]:
+        conns = [c for c in self.reader.connections if c.topic == topic]
+        payloads: list[bytes] = []
+        times: list[int] = []
+        try:
+            for _conn, stamp, raw in self.reader.messages(connections=conns):
+                payloads.append(bytes(raw))
+                times.append(int(stamp))
+                if len(payloads) >= BATCH_MESSAGES:
+                    yield self._batch(payloads, times)
+                    payloads, times = [], []
+        except LogFormatError:
+            raise
+        except Exception as exc:
+            raise LogFormatError(f"cannot read the bag ({_first_line(exc)})", path=self.path) from None
+        if payloads:
+            yield self._batch(payloads, times)
+
+    @staticmethod
+    def _batch(payloads: list[bytes], times: list[int]) -> RawBatch:
+        buf, starts, lengths = concat_payloads(payloads)
+        return RawBatch(buf, starts, lengths, np.asarray(times, dtype=np.int64))
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
+
+
+def _bag_directory(path: Path) -> _McapSource | _RosbagsSource:
+    meta = path / "metadata.yaml"
+    if not meta.is_file():
+        raise LogFormatError(
+            "not a rosbag2 bag directory (no metadata.yaml)",
+            path=path,
+            hint="Pass the bag directory that `ros2 bag record` made, or one .mcap/.db3 file",
+        )
+    try:
+        from ruamel.yaml import YAML
+
+        info = YAML(typ="safe").load(meta.read_text(encoding="utf-8"))["rosbag2_bagfile_information"]
+        storage = str(info.get("storage_identifier", ""))
+        mode = str(info.get("compression_mode", "") or "").lower()
+        files = [path / Path(p).name for p in info.get("relative_file_paths", [])]
+    except Exception as exc:
+        raise LogFormatError(f"cannot read metadata.yaml ({_first_line(exc)})", path=meta) from None
+    missing = [f.name for f in files if not f.is_file()]
+    if missing:
+        raise LogFormatError(
+            f"bag files listed in metadata.yaml are missing: {', '.join(missing)}", path=path
+        )
+    if storage == "mcap" and mode in ("", "none") and files:
+        return _McapSource(path, files)
+    return _RosbagsSource(path)
+
+
+# --------------------------------------------------------------------------- the stream
+
+
+class _Assembler:
+    """Decoded batches → sorted, de-duplicated, masked `Log` pieces."""
+
+    def __init__(
+        self,
+        path: Path,
+        topic: str,
+        joint_names: tuple[str, ...],
+        config: IngestConfig,
+        revolute: np.ndarray,
+        kind: EffortKind,
+        window_ns: float,
+        chunk_rows: int | None,
+        warnings: list[str],
+        meta: dict[str, Any],
+    ) -> None:
+        self.path, self.topic, self.joint_names, self.config = path, topic, joint_names, config
+        self.revolute, self.kind, self.window, self.chunk_rows = revolute, kind, window_ns, chunk_rows
+        self.warnings, self.meta = warnings, meta
+        self.buf: list[dict[str, np.ndarray]] = []
+        self.n_buf = 0
+        self.max_stamp = -(2**63)
+        self.last_emitted: int | None = None
+        self.names_seen: set[str] = set()
+        self.n_zero_stamp = 0
+        self.n_foreign = 0
+        self.n_duplicate = 0
+        self.n_late = 0
+        self.has_vel: bool | None = None
+        self.has_eff: bool | None = None
+        self.tracker = MaskTracker(path, config.max_masked_gap_s, what="messages")
+
+    def push(self, batch: RawBatch, dec: Any) -> Iterator[Log]:
+        self.names_seen |= dec.names_seen
+        stamp = dec.stamp_ns.copy()
+        zero = stamp == 0
+        if zero.any():
+            stamp[zero] = batch.log_time[zero]
+            self.n_zero_stamp += int(zero.sum())
+        ours = dec.n_joints > 0
+        self.n_foreign += int((~ours).sum())
+        if ours.any():
+            part = {
+                "t": stamp[ours],
+                "pos": dec.position[ours],
+                "vel": np.where(dec.has_velocity[ours, None], dec.velocity[ours], np.nan),
+                "eff": np.where(dec.has_effort[ours, None], dec.effort[ours], np.nan),
+            }
+            self.buf.append(part)
+            self.n_buf += part["t"].shape[0]
+            self.max_stamp = max(self.max_stamp, int(part["t"].max()))
+        if self.chunk_rows is not None and self.n_buf >= self.chunk_rows:
+            yield from self._emit(final=False)
+
+    def finish(self) -> Iterator[Log]:
+        yield from self._emit(final=True)
+
+    def _decide(self, vel: np.ndarray, eff: np.ndarray) -> None:
+        missing = [j for j in self.joint_names if j not in self.names_seen]
+        if missing:
+            seen = sorted(self.names_seen)
+            raise LogFormatError(
+                f"robot joint(s) {', '.join(missing)} never appear on {self.topic} "
+                f"(names there: {', '.join(seen[:12]) or 'none'}{', …' if len(seen) > 12 else ''})",
+                path=self.path,
+                hint="Use the robot file this bag was recorded with",
+            )
+        for attr, arr, sig in (("has_vel", vel, "velocity"), ("has_eff", eff, "effort")):
+            if getattr(self.config, sig) is not None and getattr(self.config, sig).strip().lower() in (
+                "",
+                DISABLED,
+            ):
+                setattr(self, attr, False)
+                continue
+            complete = bool(np.isfinite(arr).all(axis=1).any()) if arr.shape[0] else False
+            setattr(self, attr, complete)
+            if not complete:
+                log_warning(
+                    self.warnings,
+                    f"{self.path}: no message on {self.topic} has a complete {sig} for the robot's joints; "
+                    f"{sig} ignored",
+                )
+
+    def _emit(self, final: bool) -> Iterator[Log]:
+        if not self.buf:
+            return
+        cat = {k: np.concatenate([b[k] for b in self.buf]) for k in self.buf[0]}
+        order = np.argsort(cat["t"], kind="stable")
+        t = cat["t"][order]
+        cut = t.shape[0] if final else int(np.searchsorted(t, self.max_stamp - self.window, side="right"))
+        if cut == 0:
+            return
+        rest = order[cut:]
+        take = order[:cut]
+        t = t[:cut]
+        first = np.ones(cut, dtype=bool)
+        first[1:] = t[1:] != t[:-1]
+        self.n_duplicate += int((~first).sum())
+        if self.last_emitted is not None:
+            late = t <= self.last_emitted
+            self.n_late += int((late & first).sum())
+            first &= ~late
+        take = take[first]
+        t = t[first]
+        self.buf = [{k: v[rest] for k, v in cat.items()}] if rest.shape[0] else []
+        self.n_buf = int(rest.shape[0])
+        if not take.shape[0]:
+            return
+        pos, vel, eff = cat["pos"][take], cat["vel"][take], cat["eff"][take]
+        if self.has_vel is None:
+            self._decide(vel, eff)
+        keep = np.isfinite(pos).all(axis=1)
+        if self.has_vel:
+            keep &= np.isfinite(vel).all(axis=1)
+        if self.has_eff:
+            keep &= np.isfinite(eff).all(axis=1)
+        idx = self.tracker.select(t, keep)
+        self.last_emitted = int(t[-1])
+        if not idx.shape[0]:
+            return
+        position = np.ascontiguousarray(pos[idx])
+        velocity = np.ascontiguousarray(vel[idx]) if self.has_vel else None
+        effort = np.ascontiguousarray(eff[idx]) if self.has_eff else None
+        convert_angles([position, velocity], self.revolute, self.config.angle_unit)
+        yield Log(
+            t_ns=t[idx],
+            joint_names=self.joint_names,
+            position=position,
+            velocity=velocity,
+            effort=effort,
+            effort_kind=self.kind,
+            source=f"{self.path}:{self.topic}",
+            meta=self.meta,
+        )
+
+
+def _choose_topic(path: Path, topics: dict[str, ChannelInfo], wanted: str | None) -> ChannelInfo:
+    js = sorted(t for t, info in topics.items() if info.msgtype == JOINTSTATE_TYPE)
+    listing = ", ".join(f"{t} ({topics[t].msgtype or 'no schema'})" for t in sorted(topics)) or "none"
+    if wanted is not None:
+        if wanted not in topics:
+            raise LogFormatError(
+                f"no topic {wanted!r} in the bag (topics: {listing})", path=path, hint="Pick one with --topic"
+            )
+        info = topics[wanted]
+        if info.msgtype != JOINTSTATE_TYPE:
+            raise LogFormatError(
+                f"topic {wanted} carries {info.msgtype or 'messages without a schema'}, not {JOINTSTATE_TYPE}",
+                path=path,
+                hint=f"JointState topics here: {', '.join(js) or 'none'}",
+            )
+        return info
+    if not topics:
+        raise LogFormatError("the bag is empty (no topics)", path=path, hint="Record /joint_states into it")
+    if not js:
+        raise LogFormatError(
+            f"no {JOINTSTATE_TYPE} topic in the bag (topics: {listing})",
+            path=path,
+            hint="Record the joint_state_broadcaster's /joint_states",
+        )
+    if len(js) > 1:
+        raise LogFormatError(
+            f"several JointState topics: {', '.join(js)}", path=path, hint="Choose one with --topic"
+        )
+    return topics[js[0]]
+
+
+def iter_bag(
+    path: str | Path,
+    joint_names: tuple[str, ...],
+    config: IngestConfig,
+    *,
+    chunk_rows: int | None,
+    revolute: Sequence[bool] | None,
+    fmt: str,
+    decoder: str = "fast",
+) -> LogStream:
+    """Read JointState samples from an MCAP file / rosbag2 bag as time-ordered `Log` pieces.
+
+    `chunk_rows=None` reads everything and sorts it globally (one piece). See the module
+    docstring and `dynid.pipeline.ingest.iter_log_chunks`.
+    """
+    if decoder not in ("fast", "generic"):
+        raise ValueError(f"decoder must be 'fast' or 'generic', not {decoder!r}")
+    path = Path(path)
+    rev = revolute_mask(joint_names, revolute)
+    source: _McapSource | _RosbagsSource
+    if fmt == "mcap":
+        source = _McapSource(path, [path])
+    elif fmt == "rosbag2":
+        source = _bag_directory(path)
+    else:
+        source = _RosbagsSource(path)
+    topics = source.topics()
+    total = source.message_count()
+    if not topics and not total:
+        raise LogFormatError("the bag is empty (no messages)", path=path, hint="Record /joint_states into it")
+    info = _choose_topic(path, topics, config.topic)
+    if info.message_encoding != "cdr":
+        raise LogFormatError(
+            f"topic {info.topic} is encoded as {info.message_encoding!r}, not CDR", path=path
+        )
+    standard = jointstate_schema_is_standard(info.schema_encoding, info.schema_data) or (
+        isinstance(source, _RosbagsSource) and not info.schema_data
+    )
+    vectorized = decoder == "fast" and standard
+    generic = source.generic(info)
+    file_meta = source.metadata().get(METADATA_NAME, {})
+    if config.effort_kind is not None:
+        kind = EffortKind(config.effort_kind)
+    elif file_meta.get("effort_kind") in ("torque", "current"):
+        kind = EffortKind(file_meta["effort_kind"])
+    else:
+        kind = EffortKind.TORQUE
+    warnings: list[str] = []
+    record: dict[str, Any] = {
+        "format": "mcap" if isinstance(source, _McapSource) and fmt == "mcap" else "rosbag2",
+        "path": str(path),
+        "topic": info.topic,
+        "schema_encoding": info.schema_encoding,
+        "decoder": "vectorized" if vectorized else "generic",
+        "effort_kind": kind.value,
+        "angle_unit": config.angle_unit,
+        "config": config.to_dict(),
+        "warnings": warnings,
+    }
+    meta: dict[str, Any] = {"ingest": record}
+    window = float("inf") if chunk_rows is None else float(REORDER_WINDOW_NS)
+    asm = _Assembler(path, info.topic, joint_names, config, rev, kind, window, chunk_rows, warnings, meta)
+
+    def pieces() -> Iterator[Log]:
+        stats = {"vectorized": 0, "struct": 0, "generic": 0, "messages": 0}
+        try:
+            for batch in track(source.batches(info.topic), desc="read bag", unit="batch"):
+                try:
+                    dec = decode_jointstates(
+                        batch.buffer,
+                        batch.starts,
+                        batch.lengths,
+                        joint_names,
+                        generic=generic,
+                        vectorized=vectorized,
+                    )
+                except CdrError as exc:
+                    raise LogFormatError(
+                        f"a message on {info.topic} is not a valid JointState ({exc})",
+                        path=path,
+                        hint="The bag may be damaged, or the topic's type is not the standard JointState",
+                    ) from None
+                stats["vectorized"] += dec.n_vectorized
+                stats["struct"] += dec.n_struct
+                stats["generic"] += dec.n_generic
+                stats["messages"] += int(batch.starts.shape[0])
+                yield from asm.push(batch, dec)
+            for text in source.warnings:
+                log_warning(warnings, text)
+            if stats["messages"] == 0:
+                truncated = any(getattr(f, "truncated", False) for f in getattr(source, "files", []))
+                if truncated:
+                    raise LogFormatError(
+                        "the file is truncated and holds no complete chunk of " + info.topic,
+                        path=path,
+                        hint="Nothing can be recovered; re-record",
+                    )
+                raise LogFormatError(
+                    f"topic {info.topic} has no messages", path=path, hint="Record /joint_states into it"
+                )
+            if asm.n_foreign and asm.n_foreign == stats["messages"]:
+                raise LogFormatError(
+                    f"no message on {info.topic} names a robot joint "
+                    f"(names there: {', '.join(sorted(asm.names_seen)[:12]) or 'none'})",
+                    path=path,
+                    hint="Use the robot file this bag was recorded with",
+                )
+            yield from asm.finish()
+        finally:
+            if isinstance(source, _RosbagsSource):
+                source.close()
+        record.update(asm.tracker.summary())
+        record.update(
+            {
+                "n_messages": stats["messages"],
+                "decoded": {k: stats[k] for k in ("vectorized", "struct", "generic")},
+            }
+        )
+        record.update(
+            {
+                "n_foreign": asm.n_foreign,
+                "n_duplicate_stamps": asm.n_duplicate,
+                "n_late": asm.n_late,
+                "n_zero_stamps": asm.n_zero_stamp,
+            }
+        )
+        if asm.n_zero_stamp:
+            log_warning(
+                warnings,
+                f"{path}: {asm.n_zero_stamp} messages on {info.topic} have header.stamp = 0; used their log_time "
+                "(receive time, with transport jitter) instead",
+            )
+        if asm.n_foreign:
+            log_warning(
+                warnings, f"{path}: skipped {asm.n_foreign} messages naming none of the robot's joints"
+            )
+        if asm.n_duplicate:
+            log_warning(
+                warnings, f"{path}: dropped {asm.n_duplicate} messages repeating an earlier header.stamp"
+            )
+        if asm.n_late:
+            log_warning(
+                warnings,
+                f"{path}: dropped {asm.n_late} messages arriving more than {REORDER_WINDOW_NS * 1e-9:g} s late",
+            )
+        summary = asm.tracker.summary()
+        if summary["n_masked"]:
+            log_warning(
+                warnings,
+                f"{path}: masked {summary['n_masked']} of {summary['n_read']} samples with empty or NaN arrays",
+            )
+        if summary["n_kept"] == 0:
+            raise LogFormatError(
+                f"no message on {info.topic} has finite positions (and efforts) for all robot joints",
+                path=path,
+                hint="Skip effort with --effort none if the driver does not fill it",
+            )
+
+    return LogStream(pieces(), meta)
+
+
+__all__ = ["REORDER_WINDOW_NS", "ChannelInfo", "McapFile", "iter_bag", "mcap_ros2_decoder", "rosbags_decoder"]

@@ -1,0 +1,219 @@
+"""Predict joint torques of a log with an identified model, and validate it on a log it was not fitted on.
+
+States for the prediction (`Derivatives`):
+
+- ``AUTO`` (default): the log's q̇ and q̈ when it has both (a state file, or a log with logged
+  accelerations), else the log is differentiated exactly as `identify` did (the settings are in
+  model.json), τ included (parallel filtering);
+- ``MODEL``: always differentiate like `identify` did, even when the log has q̇, q̈ (so measured
+  and predicted torques of a raw log see the same filter as the fit);
+- ``LOG``: the log's own q̇, q̈ (an error when they are missing).
+
+Everything streams: memory does not depend on the log's length.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dynid.pipeline.atomic import atomic_path
+from dynid.pipeline.errors import ModelFileError, SignalError
+from dynid.pipeline.estimate import JointErrors
+from dynid.pipeline.logdata import Log
+from dynid.pipeline.model import RobotModel
+from dynid.pipeline.modelfile import ModelFile, file_sha256
+from dynid.pipeline.regressor import column_names, regressor_chunks
+
+logger = logging.getLogger("dynid.predict")
+
+
+class Derivatives(enum.Enum):
+    """Where the q̇, q̈ of a prediction come from (see the module docstring)."""
+
+    AUTO = "auto"
+    MODEL = "model"
+    LOG = "log"
+
+
+@dataclass(frozen=True)
+class ValidationResult:
+    """Per-joint errors of a model on a log, and how the states were made."""
+
+    errors: JointErrors
+    states: dict[str, Any]
+    source: str
+
+
+def check_model_matches(model: RobotModel, mf: ModelFile, robot_path: str | Path, model_path: str | Path) -> None:
+    """Raise ModelFileError when the model was identified for another robot; warn when the file changed."""
+    if tuple(model.joint_names) != tuple(mf.joint_names):
+        raise ModelFileError(
+            f"was identified for joints {list(mf.joint_names)}, but {robot_path} has {list(model.joint_names)}",
+            path=model_path,
+            hint="Use the robot file the model was identified with",
+        )
+    if column_names(model, mf.options) != tuple(mf.base.column_names):
+        raise ModelFileError(
+            f"its regressor columns do not match {robot_path}", path=model_path,
+            hint="Use the robot file the model was identified with",
+        )
+    path = Path(robot_path)
+    if mf.robot_sha256 and path.is_file() and file_sha256(path) != mf.robot_sha256:
+        logger.warning(
+            "%s differs from the robot file the model was identified with (%s): predictions assume the "
+            "kinematics did not change", robot_path, mf.robot_path,
+        )
+
+
+def _differentiation_config(mf: ModelFile, model_path: str | Path) -> Any:
+    from dynid.pipeline.differentiate import DifferentiationConfig
+
+    record = mf.differentiation or {}
+    config = record.get("config", record) if isinstance(record, dict) else None
+    if not isinstance(config, dict) or not config:
+        raise ModelFileError(
+            "records no differentiation settings (it was fitted on ready-made states)",
+            path=model_path,
+            hint="Give a state file (t, q_*, qd_*, qdd_*, tau_*), e.g. from `dynid differentiate`",
+        )
+    return DifferentiationConfig.from_dict(config, source=model_path)
+
+
+def state_pieces(
+    model: RobotModel,
+    mf: ModelFile,
+    log_path: str | Path,
+    ingest: Any,
+    *,
+    derivatives: Derivatives = Derivatives.AUTO,
+    model_path: str | Path = "model.json",
+    chunk_rows: int = 100_000,
+    meta: dict[str, Any] | None = None,
+) -> Iterator[Log]:
+    """Yield state pieces (q, q̇, q̈, optional τ) of a log, made as `derivatives` says.
+
+    `meta`, when given, receives {"derivatives": "log"|"differentiated", "differentiate": record}.
+    """
+    from dynid.pipeline.ingest import iter_log_chunks
+
+    record = meta if meta is not None else {}
+    raw = iter(iter_log_chunks(log_path, model.joint_names, ingest, chunk_rows=chunk_rows,
+                               revolute=model.revolute_mask))
+    first = next((p for p in raw if p.n_samples), None)
+    if first is None:
+        raise SignalError("the log has no samples", path=log_path)
+    has_derivatives = first.velocity is not None and first.acceleration is not None
+    use_log = derivatives is Derivatives.LOG or (derivatives is Derivatives.AUTO and has_derivatives)
+    if use_log and not has_derivatives:
+        raise SignalError(
+            "the log has no velocities and accelerations", path=log_path,
+            hint="Use --derivatives model to differentiate it like identify did",
+        )
+
+    def chained() -> Iterator[Log]:
+        yield first
+        yield from raw
+
+    if use_log:
+        record["derivatives"] = "log"
+        yield from chained()
+        return
+    from dynid.pipeline.differentiate import differentiate_stream
+
+    stream = differentiate_stream(chained(), _differentiation_config(mf, model_path), continuous=model, path=log_path)
+    record["derivatives"] = "differentiated like identify"
+    yield from stream
+    record["differentiate"] = stream.meta.get("differentiate", {})
+
+
+def predict_piece(model: RobotModel, mf: ModelFile, piece: Log) -> np.ndarray:
+    """Predicted torques (m, n) of one state piece."""
+    assert piece.velocity is not None and piece.acceleration is not None
+    n = model.n_dof
+    out = np.empty((piece.n_samples, n))
+    cols = mf.standard_columns
+    for sl, rows in regressor_chunks(model, piece.position, piece.velocity, piece.acceleration, mf.options):
+        m = sl.stop - sl.start
+        out[sl] = (rows.reshape(m, n, -1)[:, :, cols] @ mf.values).reshape(m, n)
+    return out
+
+
+def predict_to_csv(
+    model: RobotModel,
+    mf: ModelFile,
+    log_path: str | Path,
+    output: str | Path,
+    ingest: Any,
+    *,
+    derivatives: Derivatives = Derivatives.AUTO,
+    model_path: str | Path = "model.json",
+) -> dict[str, Any]:
+    """Write `t, tau_<joint>` predicted for a log (atomically); returns how the states were made.
+
+    `t` is in seconds from the log's first sample (the grid's when it was differentiated).
+    """
+    record: dict[str, Any] = {}
+    t0: int | None = None
+    n_samples = 0
+    with atomic_path(output) as tmp, open(tmp, "w", encoding="utf-8", newline="\n") as fh:
+        fh.write(",".join(["t"] + [f"tau_{j}" for j in model.joint_names]) + "\n")
+        for piece in state_pieces(model, mf, log_path, ingest, derivatives=derivatives, model_path=model_path,
+                                  meta=record):
+            if piece.n_samples == 0:
+                continue
+            if t0 is None:
+                t0 = int(piece.t_ns[0])
+            tau = predict_piece(model, mf, piece)
+            t = (piece.t_ns - t0).astype(np.float64) * 1e-9
+            np.savetxt(fh, np.hstack([t[:, None], tau]), fmt="%.17g", delimiter=",")
+            n_samples += piece.n_samples
+        if n_samples == 0:
+            raise SignalError("no samples to predict", path=log_path)
+    record["n_samples"] = n_samples
+    return record
+
+
+def validate(
+    model: RobotModel,
+    mf: ModelFile,
+    log_path: str | Path,
+    ingest: Any,
+    *,
+    derivatives: Derivatives = Derivatives.AUTO,
+    model_path: str | Path = "model.json",
+) -> ValidationResult:
+    """Per-joint torque errors of the model on a log (which must have torques)."""
+    n = model.n_dof
+    ss = np.zeros(n)
+    uu = np.zeros(n)
+    peak = np.zeros(n)
+    rows = 0
+    record: dict[str, Any] = {}
+    for piece in state_pieces(model, mf, log_path, ingest, derivatives=derivatives, model_path=model_path,
+                              meta=record):
+        if piece.n_samples == 0:
+            continue
+        if piece.effort is None:
+            raise SignalError("the log has no torques to compare with", path=log_path,
+                              hint="Map the effort columns (--effort)")
+        err = piece.effort - predict_piece(model, mf, piece)
+        ss += np.einsum("ij,ij->j", err, err)
+        uu += np.einsum("ij,ij->j", piece.effort, piece.effort)
+        peak = np.maximum(peak, np.abs(err).max(axis=0))
+        rows += piece.n_samples
+    if rows == 0:
+        raise SignalError("no samples to validate on", path=log_path)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = np.where(uu > 0, np.sqrt(ss / uu), np.inf)
+    errors = JointErrors(
+        tuple(model.joint_names), np.sqrt(ss / rows), rel, peak, np.sqrt(uu / rows),
+        float(np.sqrt(ss.sum() / uu.sum())) if uu.sum() > 0 else float("inf"), rows,
+    )
+    return ValidationResult(errors, record, str(log_path))

@@ -1,0 +1,181 @@
+"""What the simulated robot's sensors report: encoders, an optional velocity channel, torque or current.
+
+Each function is a pure transformation of the simulated truth, drawing its randomness from
+a `numpy.random.Generator` it is handed (the simulator gives each effect its own spawned
+stream, so enabling one effect never changes the draws of another).
+
+- **Control instants.** A real control loop does not tick exactly every 1/rate: with
+  `jitter_s` > 0 the k-th instant is k/rate + δ_k, δ_k ~ N(0, jitter_s²) truncated to
+  ±0.4/rate so the order never changes. The controller samples *and* applies its command
+  at these instants and the log is stamped with them, so the stamps are true sample times
+  and `ingest`/`differentiate` must resample a non-uniform grid.
+- **Encoders** count 2^bits per revolution (revolute) or per metre (prismatic); the
+  position is rounded to the nearest count.
+- **Velocity channel** (optional): the true joint velocity (an ideal tachometer) or, as
+  most drives do, the backward difference of consecutive encoder readings over the actual
+  sample spacing.
+- **Effort**: the applied (saturated) joint torque plus white Gaussian noise, of a
+  standard deviation given either as a fraction of each joint's RMS torque over the log or
+  in N·m (N); or the motor current (torque / torque constant·gear ratio, one gain per joint).
+- **Dropped samples**: each sample but the first and last is lost with probability
+  `drop_fraction`, independently (a recorder missing messages).
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+
+from dynid.pipeline.errors import SimulationError
+
+
+class VelocityChannel(enum.Enum):
+    """Whether and how the log carries joint velocities."""
+
+    NONE = "none"
+    TRUE = "true"
+    DIFFERENCE = "difference"
+
+
+@dataclass(frozen=True, kw_only=True)
+class SensorConfig:
+    """Sensor settings of a simulated experiment.
+
+    Attributes
+    ----------
+    encoder_bits : int
+        Encoder resolution, 2^bits counts per revolution (per metre for prismatic joints);
+        0 logs the exact position.
+    velocity_channel : VelocityChannel
+    torque_noise : tuple of float
+        Standard deviation of the effort noise: one value for every joint or one per joint.
+    torque_noise_relative : bool
+        True: `torque_noise` is a fraction of each joint's RMS applied torque;
+        False: it is in N·m (N for prismatic joints).
+    current_gain : tuple of float, optional
+        Torque per ampere at the joint (N·m/A), one value or one per joint; when given the
+        log holds currents (effort kind "current") instead of torques.
+    jitter_s : float
+        Standard deviation of the control instants' timing jitter, in seconds.
+    drop_fraction : float
+        Probability that a sample is missing from the log, in [0, 1).
+    """
+
+    encoder_bits: int = 20
+    velocity_channel: VelocityChannel = VelocityChannel.NONE
+    torque_noise: tuple[float, ...] = (0.01,)
+    torque_noise_relative: bool = True
+    current_gain: tuple[float, ...] | None = None
+    jitter_s: float = 0.0
+    drop_fraction: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.encoder_bits <= 52:
+            raise SimulationError(f"encoder bits must be between 0 and 52, got {self.encoder_bits}")
+        if any(not (np.isfinite(s) and s >= 0) for s in self.torque_noise) or not self.torque_noise:
+            raise SimulationError(f"torque noise must be finite and non-negative, got {self.torque_noise}")
+        if self.current_gain is not None and any(not (np.isfinite(g) and g > 0) for g in self.current_gain):
+            raise SimulationError(f"current gains must be positive, got {self.current_gain}")
+        if not (np.isfinite(self.jitter_s) and self.jitter_s >= 0):
+            raise SimulationError(f"jitter must be a non-negative number of seconds, got {self.jitter_s}")
+        if not 0 <= self.drop_fraction < 1:
+            raise SimulationError(f"drop fraction must be in [0, 1), got {self.drop_fraction}")
+
+
+def per_joint(values: tuple[float, ...], n: int, label: str) -> np.ndarray:
+    """Broadcast one value, or check n values, for a per-joint setting; shape (n,)."""
+    arr = np.asarray(values, dtype=float).ravel()
+    if arr.size == 1:
+        return np.full(n, arr[0])
+    if arr.size != n:
+        raise SimulationError(f"{label} needs 1 or {n} values (one per joint), got {arr.size}")
+    return arr
+
+
+def control_instants(duration_s: float, rate_hz: float, jitter_s: float, rng: np.random.Generator) -> np.ndarray:
+    """Integer-nanosecond control instants from 0 to at most `duration_s`, strictly increasing.
+
+    Returns
+    -------
+    ndarray of int64, shape (K + 1,), K = ⌊duration·rate⌋ intervals; the first instant is 0.
+    """
+    if not (np.isfinite(rate_hz) and rate_hz > 0):
+        raise SimulationError(f"the control rate must be positive, got {rate_hz} Hz")
+    k = int(np.floor(duration_s * rate_hz + 1e-9))
+    if k < 1:
+        raise SimulationError(
+            f"the trajectory lasts {duration_s:g} s, shorter than one control period ({1 / rate_hz:g} s)",
+            hint="Use a longer trajectory or a higher --control-rate",
+        )
+    period_ns = 1e9 / rate_hz
+    nominal = np.round(np.arange(k + 1) * period_ns).astype(np.int64)
+    if jitter_s > 0:
+        bound = 0.4 * period_ns
+        delta = np.clip(rng.normal(0.0, jitter_s * 1e9, size=k + 1), -bound, bound)
+        delta[0] = 0.0
+        nominal = nominal + np.round(delta).astype(np.int64)
+        # The last instant must stay inside the trajectory.
+        nominal[-1] = min(nominal[-1], int(np.floor(duration_s * 1e9)))
+    if np.any(np.diff(nominal) <= 0):
+        raise SimulationError("the control instants are not increasing", hint="Lower --jitter")
+    return nominal
+
+
+def encoder_resolution(revolute: np.ndarray, bits: int) -> np.ndarray:
+    """One count in rad (revolute) or m (prismatic), shape (n,); zeros when bits = 0."""
+    if bits == 0:
+        return np.zeros(revolute.shape, dtype=float)
+    counts = float(2**bits)
+    return np.where(revolute, 2.0 * np.pi / counts, 1.0 / counts)
+
+
+def quantize(position: np.ndarray, resolution: np.ndarray) -> np.ndarray:
+    """Round positions (N, n) to whole encoder counts (a zero resolution leaves a joint exact)."""
+    res = np.asarray(resolution, dtype=float)
+    safe = np.where(res > 0, res, 1.0)
+    return np.where(res > 0, np.round(position / safe) * safe, position)
+
+
+def velocity_measurement(
+    channel: VelocityChannel, t_ns: np.ndarray, measured_position: np.ndarray, true_velocity: np.ndarray
+) -> np.ndarray | None:
+    """The logged velocity (N, n) for `channel`, or None."""
+    if channel is VelocityChannel.NONE:
+        return None
+    if channel is VelocityChannel.TRUE:
+        return np.array(true_velocity, dtype=float)
+    dt = np.diff(t_ns).astype(float) * 1e-9
+    out = np.empty_like(measured_position)
+    out[1:] = np.diff(measured_position, axis=0) / dt[:, None]
+    out[0] = out[1] if out.shape[0] > 1 else 0.0
+    return out
+
+
+def noise_std(torque: np.ndarray, config: SensorConfig) -> np.ndarray:
+    """Per-joint standard deviation (N·m or N) of the effort noise, shape (n,)."""
+    n = torque.shape[1]
+    level = per_joint(config.torque_noise, n, "--torque-noise")
+    if config.torque_noise_relative:
+        return level * np.sqrt(np.mean(np.square(torque), axis=0))
+    return level
+
+
+def effort_measurement(
+    torque: np.ndarray, config: SensorConfig, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """The logged effort (torque or current, (N, n)) and the torque noise std per joint (n,)."""
+    std = noise_std(torque, config)
+    noisy = torque + rng.standard_normal(torque.shape) * std
+    if config.current_gain is not None:
+        noisy = noisy / per_joint(config.current_gain, torque.shape[1], "--current-gain")
+    return noisy, std
+
+
+def kept_samples(n_samples: int, drop_fraction: float, rng: np.random.Generator) -> np.ndarray:
+    """Boolean mask (N,) of the samples that reach the log; the first and last always do."""
+    keep = np.ones(n_samples, dtype=bool)
+    if drop_fraction > 0 and n_samples > 2:
+        keep[1:-1] = rng.random(n_samples - 2) >= drop_fraction
+    return keep
