@@ -3,13 +3,12 @@
 `ingest`, `identify` and `predict` share `ingest_options`; `differentiate`, `identify` and `predict`
 share `differentiate_options`. Both sets can be combined on one command: no option name clashes.
 
-Ingest options (→ `IngestConfig`): ``--config FILE.toml`` (settings at top level or under
-``[ingest]``), ``--time COL``, ``--time-unit s|ms|us|ns``, ``--position/--velocity/--acceleration/
+Ingest options (→ `IngestConfig`): ``--config FILE.toml`` (see
+`dynid.pipeline.ingest.read_config_file`: ``[ingest]``/``[differentiate]`` tables or flat keys), ``--time COL``, ``--time-unit s|ms|us|ns``, ``--position/--velocity/--acceleration/
 --effort PATTERN`` (``{i}``, ``{i0}``, ``{joint}``; ``none`` skips), ``--angle-unit rad|deg``,
 ``--delimiter``, ``--topic``, ``--effort-kind torque|current``, ``--max-masked-gap SECONDS``.
 
-Differentiation options (→ `DifferentiationConfig`, from ``[differentiate]`` of the same
-``--config`` file, then the flags): ``--rate``, ``--cutoff``, ``--order``,
+Differentiation options (→ `DifferentiationConfig`, from the same ``--config`` file, then the flags): ``--rate``, ``--cutoff``, ``--order``,
 ``--filter butterworth|savgol``, ``--savgol-window``, ``--savgol-polyorder``,
 ``--velocity-source differentiate|logged`` (``dynid differentiate`` also spells it ``--velocity``),
 ``--decimate``, ``--trim``, ``--max-gap``, ``--resample cubic|linear``, ``--unwrap/--no-unwrap``.
@@ -79,7 +78,9 @@ def _stack(*decorators: F) -> F:
 
 _INGEST_DECORATORS = (
     config_option,
-    click.option("--time", "time", metavar="COL", default=None, help="CSV time column (default: t, time, …)."),
+    click.option(
+        "--time", "time", metavar="COL", default=None, help="CSV time column (default: t, time, …)."
+    ),
     click.option(
         "--time-unit",
         type=click.Choice(["s", "ms", "us", "ns"]),
@@ -92,11 +93,20 @@ _INGEST_DECORATORS = (
         default=None,
         help="Position columns, e.g. 'q{i}', 'actual_q_{i0}', 'pos_{joint}' (default: detected).",
     ),
-    click.option("--velocity", metavar="PATTERN", default=None, help="Velocity columns, e.g. 'dq{i}'; 'none' skips."),
-    click.option("--acceleration", metavar="PATTERN", default=None, help="Acceleration columns; 'none' skips."),
-    click.option("--effort", metavar="PATTERN", default=None, help="Effort columns, e.g. 'tau{i}'; 'none' skips."),
     click.option(
-        "--angle-unit", type=click.Choice(["rad", "deg"]), default=None, help="Unit of revolute positions [rad]."
+        "--velocity", metavar="PATTERN", default=None, help="Velocity columns, e.g. 'dq{i}'; 'none' skips."
+    ),
+    click.option(
+        "--acceleration", metavar="PATTERN", default=None, help="Acceleration columns; 'none' skips."
+    ),
+    click.option(
+        "--effort", metavar="PATTERN", default=None, help="Effort columns, e.g. 'tau{i}'; 'none' skips."
+    ),
+    click.option(
+        "--angle-unit",
+        type=click.Choice(["rad", "deg"]),
+        default=None,
+        help="Unit of revolute positions [rad].",
     ),
     click.option("--delimiter", default=None, help="CSV delimiter: , ; tab space (default: sniffed)."),
     click.option("--topic", default=None, help="JointState topic of a bag (default: the only one)."),
@@ -125,9 +135,15 @@ def make_differentiate_options(*, velocity_alias: bool = False, with_config: boo
     vel_names = ["--velocity-source"] + (["--velocity"] if velocity_alias else [])
     decorators: list[F] = [config_option] if with_config else []
     decorators += [
-        click.option("--rate", type=float, default=None, metavar="HZ", help="Grid rate [median rate of the log]."),
         click.option(
-            "--cutoff", type=float, default=None, metavar="HZ", help="Low-pass cutoff [min(10, 0.8·rate/(2·decimate))]."
+            "--rate", type=float, default=None, metavar="HZ", help="Grid rate [median rate of the log]."
+        ),
+        click.option(
+            "--cutoff",
+            type=float,
+            default=None,
+            metavar="HZ",
+            help="Low-pass cutoff [min(10, 0.8·rate/(2·decimate))].",
         ),
         click.option("--order", type=int, default=None, help="Butterworth order [4]."),
         click.option(
@@ -137,7 +153,9 @@ def make_differentiate_options(*, velocity_alias: bool = False, with_config: boo
             default=None,
             help="Zero-phase Butterworth + central differences, or Savitzky–Golay [butterworth].",
         ),
-        click.option("--savgol-window", type=int, default=None, help="Savitzky–Golay window (odd) [from --cutoff]."),
+        click.option(
+            "--savgol-window", type=int, default=None, help="Savitzky–Golay window (odd) [from --cutoff]."
+        ),
         click.option("--savgol-polyorder", type=int, default=None, help="Savitzky–Golay degree [3]."),
         click.option(
             *vel_names,
@@ -147,12 +165,21 @@ def make_differentiate_options(*, velocity_alias: bool = False, with_config: boo
             help="q̇ from differentiated positions or the log's velocities [differentiate].",
         ),
         click.option("--decimate", type=int, default=None, metavar="K", help="Keep every K-th sample [1]."),
-        click.option("--trim", type=float, default=None, metavar="SECONDS", help="Cut at each end [from the filter]."),
         click.option(
-            "--max-gap", type=float, default=None, metavar="SECONDS", help="Longest gap bridged [max(0.02, 3 periods)]."
+            "--trim", type=float, default=None, metavar="SECONDS", help="Cut at each end [from the filter]."
         ),
         click.option(
-            "--resample", type=click.Choice(["cubic", "linear"]), default=None, help="Interpolation [cubic spline]."
+            "--max-gap",
+            type=float,
+            default=None,
+            metavar="SECONDS",
+            help="Longest gap bridged [max(0.02, 3 periods)].",
+        ),
+        click.option(
+            "--resample",
+            type=click.Choice(["cubic", "linear"]),
+            default=None,
+            help="Interpolation [cubic spline].",
         ),
         click.option(
             "--unwrap/--no-unwrap", default=None, help="Unwrap continuous joints before filtering [unwrap]."
@@ -170,10 +197,10 @@ def ingest_config_from_options(**kw: Any) -> IngestConfig:
 
     Values from ``--config`` (top level or ``[ingest]``) are overridden by the flags given.
     """
-    from dynid.pipeline.ingest import IngestConfig, load_toml_table
+    from dynid.pipeline.ingest import IngestConfig, read_config_file
 
     path = kw.get("config_path")
-    data: dict[str, Any] = load_toml_table(path, "ingest") if path else {}
+    data: dict[str, Any] = read_config_file(path)["ingest"] if path else {}
     for opt, field in _INGEST_KEYS.items():
         if kw.get(opt) is not None:
             data[field] = kw[opt]
@@ -183,17 +210,10 @@ def ingest_config_from_options(**kw: Any) -> IngestConfig:
 def differentiate_config_from_options(**kw: Any) -> DifferentiationConfig:
     """A `DifferentiationConfig` from the parsed options (``[differentiate]`` of ``--config``, then flags)."""
     from dynid.pipeline.differentiate import DifferentiationConfig
-    from dynid.pipeline.ingest import load_toml_table
+    from dynid.pipeline.ingest import read_config_file
 
     path = kw.get("config_path")
-    data: dict[str, Any] = {}
-    if path:
-        import tomllib
-
-        with open(path, "rb") as fh:
-            has_table = "differentiate" in tomllib.load(fh)
-        # A mapping-only file (no [differentiate]) carries no differentiation settings.
-        data = load_toml_table(path, "differentiate") if has_table else {}
+    data: dict[str, Any] = read_config_file(path)["differentiate"] if path else {}
     for opt, field in _DIFF_KEYS.items():
         if kw.get(opt) is not None:
             data[field] = kw[opt]

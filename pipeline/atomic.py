@@ -31,7 +31,9 @@ def atomic_path(target: str | Path, suffix: str | None = None) -> Iterator[Path]
     folder = target.parent if str(target.parent) else Path(".")
     folder.mkdir(parents=True, exist_ok=True)
     fd, tmp_name = tempfile.mkstemp(
-        dir=folder, prefix=f".{target.name}.", suffix=(suffix if suffix is not None else target.suffix) + ".part"
+        dir=folder,
+        prefix=f".{target.name}.",
+        suffix=(suffix if suffix is not None else target.suffix) + ".part",
     )
     os.close(fd)
     tmp = Path(tmp_name)

@@ -142,7 +142,9 @@ class BaseParameters:
         combination = np.asarray(data["combination"], dtype=float)
         independent = tuple(int(k) for k in data["independent"])  # type: ignore[union-attr]
         if combination.shape != (len(independent), len(names)):
-            raise ValueError(f"combination has shape {combination.shape}, expected ({len(independent)}, {len(names)})")
+            raise ValueError(
+                f"combination has shape {combination.shape}, expected ({len(independent)}, {len(names)})"
+            )
         if any(not 0 <= k < len(names) for k in independent):
             raise ValueError("independent column index out of range")
         rms = np.asarray(data.get("column_rms", []), dtype=float)  # type: ignore[union-attr]
@@ -238,7 +240,9 @@ def base_parameters_from_matrix(
     if rtol is None:
         rtol = max(m, p) * np.finfo(float).eps
     if active.size == 0:
-        return BaseParameters(names, (), (), np.zeros((0, p)), unidentifiable, 0, 0.0, np.zeros(0), rtol, rms, m)
+        return BaseParameters(
+            names, (), (), np.zeros((0, p)), unidentifiable, 0, 0.0, np.zeros(0), rtol, rms, m
+        )
     ws = w[:, active] / norms[active]
     _, r_fac, piv = scipy.linalg.qr(ws, mode="economic", pivoting=True)
     diag = np.abs(np.diag(r_fac))
@@ -265,13 +269,32 @@ def base_parameters_from_matrix(
         combination[:, dep] = k_phys
     base_names = []
     provisional = BaseParameters(
-        names, tuple(independent), tuple(names[k] for k in independent), combination, unidentifiable, rank, tol,
-        singular, rtol, rms, m,
+        names,
+        tuple(independent),
+        tuple(names[k] for k in independent),
+        combination,
+        unidentifiable,
+        rank,
+        tol,
+        singular,
+        rtol,
+        rms,
+        m,
     )
     for i, k in enumerate(independent):
         base_names.append(names[k] + ("R" if provisional.regrouped(i) else ""))
     return BaseParameters(
-        names, tuple(independent), tuple(base_names), combination, unidentifiable, rank, tol, singular, rtol, rms, m
+        names,
+        tuple(independent),
+        tuple(base_names),
+        combination,
+        unidentifiable,
+        rank,
+        tol,
+        singular,
+        rtol,
+        rms,
+        m,
     )
 
 

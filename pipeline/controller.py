@@ -5,13 +5,29 @@ constant until the next one (zero-order hold)::
 
     u_k = sat( K_p (q_d − q) + K_D (q̇_d − q̇) + τ_ff(t_k) )
 
-- **Gains from a bandwidth.** Each joint is tuned as if it were a decoupled double
-  integrator with the inertia it sees at the start pose, b_ii = [B(q₀) + B_m]_ii of the
-  *nominal* model (the robot file, which is what a control engineer has before
-  identification): K_p,i = b_ii ω², K_D,i = 2 ζ b_ii ω with ω = 2π·bandwidth, so each
-  joint's error dynamics would be critically damped (ζ = 1) at that bandwidth. Coupling
-  and the pose dependence of B make the real loop differ; the simulator checks that the
-  sampled loop is stable at the start pose and reports the tracking error it achieves.
+- **Gains from a bandwidth.** With ω = 2π·bandwidth and the *nominal* inertia (robot file:
+  what a control engineer has before identification), the gains are inertia-shaped so that
+  the linearized error dynamics B ë + K_D ė + K_p e = 0 split into n identical critically
+  damped (ζ = 1) modes of bandwidth ω, whatever the inertial coupling:
+
+  - ``scheduled`` (default): K_p(t) = ω² B_nom(q_d(t)), K_D(t) = 2ζω B_nom(q_d(t)), the
+    nominal (B + B_m) along the *desired* trajectory (known before the run, like the
+    feedforward);
+  - ``full``: the constant matrices ω² B₀, 2ζω B₀ with B₀ = B_nom(q_d(0));
+  - ``diagonal``: the decentralized textbook rule K_p,i = ω² b_ii, K_D,i = 2ζω b_ii with
+    b_ii = [B₀]_ii.
+
+  Why scheduled by default: constant gains are only right near the pose they were computed
+  at. On arms modelled without rotor inertia (the shipped UR5 and Panda URDFs have none),
+  B(q) is far from diagonal and varies strongly, so a constant K makes some modes of
+  B(q)⁻¹K much faster than ω, and the loop sampled at the control rate goes unstable: on the
+  Panda at mid-range two nearly aligned axes give an eigenvalue 77 of B₀⁻¹ diag(B₀)
+  (diagonal gains, unstable at 10 Hz and 1 kHz), and moving 1 rad away from the start makes
+  B₀ up to 22 times B(q) in one direction (full constant gains, unstable too). Real
+  geared arms escape this because their large reflected rotor inertia makes B nearly
+  diagonal and constant; there `diagonal` is the realistic choice.
+  The simulator checks the sampled loop's stability along the trajectory before running
+  and reports the tracking error it achieves.
 - **Feedforward** uses the nominal model on the *desired* trajectory, so it is known
   before the run: `gravity` adds g(q_d) (the usual PD + gravity compensation of
   industrial arms during identification), `full` adds the nominal inverse dynamics
@@ -39,28 +55,85 @@ class Feedforward(enum.Enum):
     FULL = "full"
 
 
+class GainStructure(enum.Enum):
+    """How `--bandwidth` turns into gains (see the module docstring)."""
+
+    SCHEDULED = "scheduled"
+    FULL = "full"
+    DIAGONAL = "diagonal"
+
+
 @dataclass(frozen=True)
-class PDGains:
-    """Per-joint PD gains, shape (n,) each: K_p in N·m/rad (N/m), K_D in N·m·s/rad (N·s/m)."""
+class GainSchedule:
+    """PD gain matrices K_p, K_D (n, n) at every control instant (constant or scheduled).
 
-    kp: np.ndarray
-    kd: np.ndarray
+    Attributes
+    ----------
+    structure : GainStructure
+    omega, zeta : bandwidth (rad/s) and damping ratio of the bandwidth rule
+    nominal : Plant of the nominal robot (for the scheduled inertia)
+    b0 : (n, n) nominal (B + B_m) at the start pose
+    kp_fixed, kd_fixed : (n, n) explicit constant gains replacing the rule, or None
+    """
 
-    def matrix(self) -> np.ndarray:
-        """[diag(K_p), diag(K_D)], shape (n, 2n): u = K (x_d − x) with x = (q, q̇)."""
-        return np.hstack([np.diag(self.kp), np.diag(self.kd)])
+    structure: GainStructure
+    omega: float
+    zeta: float
+    nominal: Plant
+    b0: np.ndarray
+    kp_fixed: np.ndarray | None = None
+    kd_fixed: np.ndarray | None = None
+
+    @property
+    def is_zero(self) -> bool:
+        """True when both gains are explicitly zero (an open-loop run)."""
+        return (
+            self.kp_fixed is not None
+            and self.kd_fixed is not None
+            and not np.any(self.kp_fixed)
+            and not np.any(self.kd_fixed)
+        )
+
+    def at(self, q_des: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """K_p, K_D at desired positions q_des (n, W): shape (n, n, W), or (n, n, 1) when constant."""
+        inertia = None
+        if self.kp_fixed is None or self.kd_fixed is None:
+            if self.structure is GainStructure.SCHEDULED:
+                inertia = self.nominal.mass_matrix(self.nominal.placements(np.ascontiguousarray(q_des)))
+            elif self.structure is GainStructure.FULL:
+                inertia = self.b0[:, :, None]
+            else:
+                inertia = np.diag(np.diag(self.b0))[:, :, None]
+        kp = self.kp_fixed[:, :, None] if self.kp_fixed is not None else self.omega**2 * inertia
+        kd = self.kd_fixed[:, :, None] if self.kd_fixed is not None else 2.0 * self.zeta * self.omega * inertia
+        return kp, kd
 
 
-def bandwidth_gains(nominal: Plant, q0: np.ndarray, bandwidth_hz: float, damping_ratio: float) -> PDGains:
-    """K_p = b_ii ω², K_D = 2 ζ b_ii ω from the nominal (B + B_m) at the start pose q0 (n,)."""
+def gain_schedule(
+    nominal: Plant,
+    q0: np.ndarray,
+    bandwidth_hz: float,
+    damping_ratio: float,
+    structure: GainStructure = GainStructure.SCHEDULED,
+    *,
+    kp: np.ndarray | None = None,
+    kd: np.ndarray | None = None,
+) -> GainSchedule:
+    """The bandwidth rule at ω = 2π·bandwidth, with optional explicit per-joint gains kp, kd (n,)."""
     if not (np.isfinite(bandwidth_hz) and bandwidth_hz > 0):
         raise SimulationError(f"the bandwidth must be positive, got {bandwidth_hz} Hz")
     if not (np.isfinite(damping_ratio) and damping_ratio > 0):
         raise SimulationError(f"the damping ratio must be positive, got {damping_ratio}")
-    inertia = nominal.mass_matrix(nominal.placements(np.asarray(q0, dtype=float).reshape(-1, 1)))[:, :, 0]
-    b = np.diag(inertia).copy()
-    omega = 2.0 * np.pi * bandwidth_hz
-    return PDGains(kp=b * omega**2, kd=2.0 * damping_ratio * b * omega)
+    b0 = nominal.mass_matrix(nominal.placements(np.asarray(q0, dtype=float).reshape(-1, 1)))[:, :, 0]
+    return GainSchedule(
+        structure=structure,
+        omega=2.0 * np.pi * bandwidth_hz,
+        zeta=damping_ratio,
+        nominal=nominal,
+        b0=b0,
+        kp_fixed=None if kp is None else np.diag(np.asarray(kp, dtype=float)),
+        kd_fixed=None if kd is None else np.diag(np.asarray(kd, dtype=float)),
+    )
 
 
 def feedforward_torque(
@@ -76,7 +149,7 @@ def feedforward_torque(
     if kind is Feedforward.NONE:
         return np.zeros_like(q)
     if kind is Feedforward.GRAVITY:
-        return nominal.gravity(q)
+        return nominal.gravity_torque(q)
     if qdd is None:
         raise SimulationError(
             "--feedforward full needs the trajectory's accelerations (qdd_<joint> columns)",
@@ -87,10 +160,14 @@ def feedforward_torque(
 
 
 def pd_command(
-    gains: PDGains, q_des: np.ndarray, qd_des: np.ndarray, ff: np.ndarray, q: np.ndarray, qd: np.ndarray
+    kp: np.ndarray, kd: np.ndarray, q_des: np.ndarray, qd_des: np.ndarray, ff: np.ndarray, q: np.ndarray,
+    qd: np.ndarray,
 ) -> np.ndarray:
-    """Unsaturated command K_p (q_d − q) + K_D (q̇_d − q̇) + τ_ff, component-first (n, N)."""
-    return gains.kp[:, None] * (q_des - q) + gains.kd[:, None] * (qd_des - qd) + ff
+    """Unsaturated command K_p (q_d − q) + K_D (q̇_d − q̇) + τ_ff, component-first (n, W).
+
+    kp, kd : (n, n, W) or (n, n, 1) gain matrices at each instant.
+    """
+    return np.einsum("ijw,jw->iw", kp, q_des - q) + np.einsum("ijw,jw->iw", kd, qd_des - qd) + ff
 
 
 def saturate(u: np.ndarray, limit: np.ndarray) -> np.ndarray:

@@ -103,11 +103,12 @@ _DELIMITER_WORDS = {"comma": ",", "semicolon": ";", "tab": "\t", "space": " ", "
 _SIGNALS = ("position", "velocity", "acceleration", "effort")
 
 
-def expand_pattern(pattern: str, joint_names: Sequence[str]) -> list[str]:
+def expand_pattern(pattern: str, joint_names: Sequence[str], path: str | Path | None = None) -> list[str]:
     """Column names of a pattern for each joint. Raises LogFormatError without a placeholder."""
     if not _PLACEHOLDER.search(pattern):
         raise LogFormatError(
             f"column pattern {pattern!r} has no {{i}}, {{i0}} or {{joint}} placeholder",
+            path=path,
             hint="Write e.g. 'q{i}' for q1, q2, ... or 'pos_{joint}'",
         )
     return [
@@ -197,7 +198,7 @@ class _Mapping:
         if pattern is not None:
             if pattern.strip().lower() in ("", DISABLED):
                 return None, None
-            cols = expand_pattern(pattern, self.joint_names)
+            cols = expand_pattern(pattern, self.joint_names, self.path)
             missing = [c for c in cols if c not in self.raw]
             if missing:
                 raise LogFormatError(

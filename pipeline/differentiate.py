@@ -135,7 +135,9 @@ class DifferentiationConfig:
     def __post_init__(self) -> None:
         def positive(name: str) -> None:
             value = getattr(self, name)
-            if value is not None and not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+            if value is not None and not (
+                isinstance(value, int | float) and math.isfinite(value) and value > 0
+            ):
                 raise ValueError(f"{name} must be a positive number, not {value!r}")
 
         for name in ("rate_hz", "cutoff_hz", "max_gap_s"):
@@ -151,7 +153,9 @@ class DifferentiationConfig:
         if not isinstance(self.decimate, int) or self.decimate < 1:
             raise ValueError(f"decimate must be a positive integer, not {self.decimate!r}")
         if not isinstance(self.savgol_polyorder, int) or self.savgol_polyorder < 2:
-            raise ValueError(f"savgol_polyorder must be an integer ≥ 2 (q̈ needs it), not {self.savgol_polyorder!r}")
+            raise ValueError(
+                f"savgol_polyorder must be an integer ≥ 2 (q̈ needs it), not {self.savgol_polyorder!r}"
+            )
         if self.savgol_window is not None and (
             not isinstance(self.savgol_window, int)
             or self.savgol_window % 2 == 0
@@ -289,7 +293,9 @@ class FilterPlan:
         return d
 
 
-def make_plan(config: DifferentiationConfig, period_ns: float, *, path: str | Path | None = None) -> FilterPlan:
+def make_plan(
+    config: DifferentiationConfig, period_ns: float, *, path: str | Path | None = None
+) -> FilterPlan:
     """Resolve defaults (rate, cutoff, window, trim) and check them against the rate."""
     from scipy.signal import butter
 
@@ -459,10 +465,14 @@ class DifferentiationStream:
                 hint="Differentiate positions instead (--velocity differentiate)",
             )
         if log.n_samples and not np.all(np.diff(log.t_ns) > 0):
-            raise SignalError("time is not strictly increasing", path=self.path, hint="Ingest the log with dynid ingest")
+            raise SignalError(
+                "time is not strictly increasing", path=self.path, hint="Ingest the log with dynid ingest"
+            )
         for name, arr in (("position", log.position), ("velocity", log.velocity), ("effort", log.effort)):
             if arr is not None and not np.all(np.isfinite(arr)):
-                raise SignalError(f"non-finite {name} values", path=self.path, hint="Ingest the log with dynid ingest")
+                raise SignalError(
+                    f"non-finite {name} values", path=self.path, hint="Ingest the log with dynid ingest"
+                )
 
     def _run(self) -> Iterator[Log]:
         cfg = self.config
@@ -557,7 +567,9 @@ class DifferentiationStream:
             if last_t is not None and t[0] <= last_t:
                 raise SignalError("time goes backwards between pieces of the log", path=self.path)
             with_prev = t if last_t is None else np.concatenate(([last_t], t))
-            gaps = gaps.merge(check_gaps(with_prev, plan.period_ns, plan.max_gap_s, t_origin_ns=t0, path=self.path))
+            gaps = gaps.merge(
+                check_gaps(with_prev, plan.period_ns, plan.max_gap_s, t_origin_ns=t0, path=self.path)
+            )
             last_t = int(t[-1])
             n_in += piece.n_samples
             buf_t = np.concatenate([buf_t, t])
@@ -681,7 +693,10 @@ def differentiate(
         config_rate = 1e9 / median_period_ns(log.t_ns)
         # One block: the median over the whole log, as documented.
         stream = DifferentiationStream(
-            [log], dataclasses.replace(config, rate_hz=config_rate), continuous=continuous, path=path,
+            [log],
+            dataclasses.replace(config, rate_hz=config_rate),
+            continuous=continuous,
+            path=path,
             block_min=2**62,
         )
     else:

@@ -50,7 +50,9 @@ def coulomb_term(qd: np.ndarray, coulomb_eps: float | None) -> np.ndarray:
     return np.tanh(qd / coulomb_eps)
 
 
-def _rnea(model: RobotModel, motion: JointMotion, qd: np.ndarray, qdd: np.ndarray, gravity: bool) -> np.ndarray:
+def _rnea(
+    model: RobotModel, motion: JointMotion, qd: np.ndarray, qdd: np.ndarray, gravity: bool
+) -> np.ndarray:
     states = body_states(model, motion, qd, qdd, gravity=gravity)
     n_samples, n = qd.shape
     force = np.empty((n_samples, n, 3))
@@ -66,7 +68,9 @@ def _rnea(model: RobotModel, motion: JointMotion, qd: np.ndarray, qdd: np.ndarra
     parents = model.parents
     for j in range(n - 1, -1, -1):
         joint = model.joints[j]
-        tau[:, j] = force[:, j] @ joint.axis if joint.kind is JointKind.PRISMATIC else moment[:, j] @ joint.axis
+        tau[:, j] = (
+            force[:, j] @ joint.axis if joint.kind is JointKind.PRISMATIC else moment[:, j] @ joint.axis
+        )
         parent = parents[j]
         if parent >= 0:
             f_p = rotate(motion.rot[j], force[:, j])
@@ -148,7 +152,10 @@ def _world_inertials(model: RobotModel, rot_w: np.ndarray, pos_w: np.ndarray) ->
         - np.einsum("nbi,nbj->nbij", pos_w, h_rot)
         - np.einsum("nbi,nbj->nbij", h_rot, pos_w)
         + mass[None, :, None, None]
-        * (np.einsum("nbi,nbi->nb", pos_w, pos_w)[..., None, None] * eye - np.einsum("nbi,nbj->nbij", pos_w, pos_w))
+        * (
+            np.einsum("nbi,nbi->nb", pos_w, pos_w)[..., None, None] * eye
+            - np.einsum("nbi,nbj->nbij", pos_w, pos_w)
+        )
     )
     return mass, h_w, i_w
 
@@ -211,7 +218,9 @@ def dynamics_terms(
     inertia = _mass_matrix(model, motion)
     idx = np.arange(n)
     inertia[:, idx, idx] += model.drive_array()[:, 0]
-    bias = _rnea(model, motion, qd, np.zeros_like(qd), True) + friction_torque(model, qd, coulomb_eps=coulomb_eps)
+    bias = _rnea(model, motion, qd, np.zeros_like(qd), True) + friction_torque(
+        model, qd, coulomb_eps=coulomb_eps
+    )
     return inertia, bias
 
 

@@ -14,9 +14,15 @@
    the OLS residuals ρᵢ, so every joint counts by its own noise level, not by its torque
    scale. `Weighting.NONE` keeps OLS.
 4. **Uncertainty**: covariance C = (ȲᵀΣ⁻¹Ȳ)⁻¹ with Σ = diag(σᵢ²) (WLS), or σ²(ȲᵀȲ)⁻¹ with
-   σ² = ‖ρ‖²/(N·n − r) (OLS); σ = √diag C; %σ = 100·σ/|β|. The figures assume white
-   residuals; residuals of filtered, non-decimated logs are correlated, so %σ is then
-   optimistic (Gautier decimates after parallel filtering for this reason).
+   σ² = ‖ρ‖²/(N·n − r) (OLS): the textbook figures, which assume white residuals
+   (`std_white`). Residuals of filtered, oversampled logs — and model errors — are correlated
+   in time, which makes those figures optimistic by about √τ, τ the residuals' integrated
+   autocorrelation time in samples (Gautier decimates for this reason). τᵢ of each joint is
+   measured on contiguous runs of samples kept by the stack (Geyer's initial positive sequence,
+   lags < 128 samples), and the reported covariance is the sandwich
+   C = A⁻¹(Σᵢ τᵢ wᵢ² ȲᵢᵀȲᵢ)A⁻¹, A = Σᵢ wᵢ² ȲᵢᵀȲᵢ (exact when the regressor varies slowly over
+   τ samples; equal to the textbook C for white residuals, τᵢ = 1). σ = √diag C,
+   %σ = 100·σ/|β|.
 5. **Metrics**: condition number of the (weighted) base regressor raw and with unit-norm
    columns, its smallest singular value, residual RMS and relative RMS per joint, and the
    overall relative error ‖ū − Ȳβ‖/‖ū‖.
@@ -104,6 +110,10 @@ class Estimate:
     data_rank : DataRank
     dropped : tuple of str
         Base parameters not estimated because the data do not excite them.
+    std_white : ndarray, shape (r',)
+        σ under the white-residual assumption (the textbook figure).
+    residual_tau : ndarray, shape (n,)
+        Integrated autocorrelation time (samples) of each joint's residuals (1 = white).
     """
 
     names: tuple[str, ...]
@@ -128,6 +138,8 @@ class Estimate:
     n_rows: int
     data_rank: DataRank
     dropped: tuple[str, ...] = field(default_factory=tuple)
+    std_white: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    residual_tau: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     def flag(self, k: int) -> str:
         """'ok', 'caution' (%σ > 10) or 'poor' (%σ > 30) for parameter k."""
@@ -187,6 +199,42 @@ def data_rank(stack: Stack, *, rtol: float = DATA_RTOL) -> DataRank:
             unexcited |= {index[name] for name in lost if name in index}
             reasons.append(f"{joints} never move(s), so {', '.join(lost)} cannot be identified")
     return DataRank(rank, rtol, rel, tuple(sorted(unexcited)), tuple(reasons))
+
+
+def correlation_time(e: np.ndarray, max_lag: int) -> float:
+    """Integrated autocorrelation time of residual runs e (k, L) (samples; ≥ 1).
+
+    τ = 1 + 2 Σ ρ_l with ρ pooled over the runs, summed by Geyer's initial positive sequence
+    (pairs ρ_{2m} + ρ_{2m+1} while they stay positive), up to `max_lag`.
+    """
+    e = np.asarray(e, dtype=float)
+    denom = float(np.einsum("ij,ij->", e, e))
+    if denom <= 0 or e.shape[1] < 4:
+        return 1.0
+    max_lag = min(max_lag, e.shape[1] - 1)
+    rho = np.array([1.0] + [float(np.einsum("ij,ij->", e[:, :-k], e[:, k:])) / denom for k in range(1, max_lag + 1)])
+    total = -1.0
+    for m in range(0, (max_lag + 1) // 2):
+        pair = rho[2 * m] + rho[2 * m + 1]
+        if pair <= 0:
+            break
+        total += 2.0 * pair
+    return float(max(total, 1.0))
+
+
+def residual_correlation_times(stack: Stack, columns: list[int], beta: np.ndarray) -> np.ndarray:
+    """τᵢ per joint from the stack's contiguous blocks (ones when the stack has none)."""
+    from dynid.pipeline.stack import BLOCK_LEN
+
+    n = stack.n_dof
+    blocks = stack.blocks
+    if blocks is None or blocks.t.size < BLOCK_LEN:
+        return np.ones(n)
+    k = blocks.t.size // BLOCK_LEN
+    res = blocks.tau - blocks.rows[:, :, columns] @ beta  # (k·L, n)
+    res = res.reshape(k, BLOCK_LEN, n)
+    # Each block's own mean is not removed: an offset is part of the model, a residual mean is error.
+    return np.array([correlation_time(res[:, :, i], BLOCK_LEN // 2) for i in range(n)])
 
 
 def solve(
@@ -266,14 +314,21 @@ def solve(
         r_fit, beta = r_ols, beta_ols
     r_top = r_fit[:b, :b]
     r_inv = scipy.linalg.solve_triangular(r_top, np.eye(b))
-    covariance = r_inv @ r_inv.T
+    a_inv = r_inv @ r_inv.T
     ss = _joint_sumsq(factors, beta)
+    scale = 1.0
     if weights is not None or not weighted:
         # Common variance of the (weighted) residuals, estimated from the fit itself.
         scale = float(np.sum(ss * w**2) / max(n_rows - b, 1))
-        covariance = covariance * scale
+    cov_white = 0.5 * (a_inv + a_inv.T) * scale
+    tau = residual_correlation_times(stack, keep, beta)
+    # Sandwich A⁻¹ (Σ τᵢ wᵢ² GᵢᵀGᵢ) A⁻¹ through triangular factors: C = MᵀM, M = R_τ A⁻¹.
+    r_tau = _combine(factors, w * np.sqrt(tau))[:b, :b]
+    m_mat = r_tau @ a_inv
+    covariance = m_mat.T @ m_mat * scale
     covariance = 0.5 * (covariance + covariance.T)
     std = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
+    std_white = np.sqrt(np.clip(np.diag(cov_white), 0.0, None))
     with np.errstate(divide="ignore", invalid="ignore"):
         rel = np.where(beta != 0, 100.0 * std / np.abs(beta), np.inf)
 
@@ -307,6 +362,8 @@ def solve(
         n_rows=n_rows,
         data_rank=rank_info,
         dropped=tuple(stack.base.names[k] for k in rank_info.unexcited),
+        std_white=std_white,
+        residual_tau=tau,
     )
 
 
@@ -330,8 +387,9 @@ class JointErrors:
         """Rows {joint, rms, rel_rms, max_abs, torque_rms} for JSON and reports."""
         return [
             {"joint": j, "rms": float(a), "rel_rms": float(b), "max_abs": float(c), "torque_rms": float(d)}
-            for j, a, b, c, d in zip(self.joint_names, self.rms, self.rel_rms, self.max_abs, self.torque_rms,
-                                     strict=True)
+            for j, a, b, c, d in zip(
+                self.joint_names, self.rms, self.rel_rms, self.max_abs, self.torque_rms, strict=True
+            )
         ]
 
 
@@ -345,6 +403,11 @@ def joint_errors(joint_names: tuple[str, ...], measured: np.ndarray, predicted: 
     with np.errstate(divide="ignore", invalid="ignore"):
         rel = np.where(uu > 0, np.sqrt(ss / uu), np.inf)
     return JointErrors(
-        tuple(joint_names), np.sqrt(ss / rows), rel, np.abs(err).max(axis=0), np.sqrt(uu / rows),
-        float(np.sqrt(ss.sum() / uu.sum())) if uu.sum() > 0 else float("inf"), rows,
+        tuple(joint_names),
+        np.sqrt(ss / rows),
+        rel,
+        np.abs(err).max(axis=0),
+        np.sqrt(uu / rows),
+        float(np.sqrt(ss.sum() / uu.sum())) if uu.sum() > 0 else float("inf"),
+        rows,
     )

@@ -186,7 +186,9 @@ def solve_stack_file(
 ) -> ModelFile:
     """The `solve` stage: read a regressor .npz, estimate, write model.json; returns the model."""
     stack = read_stack(stack_path)
-    estimate = solve(stack, weighting=weighting, data_rtol=data_rtol, allow_rank_deficient=allow_rank_deficient)
+    estimate = solve(
+        stack, weighting=weighting, data_rtol=data_rtol, allow_rank_deficient=allow_rank_deficient
+    )
     robot = stack.summary.get("robot") or {}
     if not isinstance(robot, dict):
         raise ModelFileError("robot record is not an object", path=stack_path)
@@ -223,7 +225,9 @@ class _Segments:
 
     def shift(self, piece: Log, first_of_log: bool) -> Log:
         if first_of_log:
-            self.offset_ns = 0 if self.last_ns is None else self.last_ns + max(self.period_ns, 1) - int(piece.t_ns[0])
+            self.offset_ns = (
+                0 if self.last_ns is None else self.last_ns + max(self.period_ns, 1) - int(piece.t_ns[0])
+            )
         if piece.n_samples > 1:
             self.period_ns = int(piece.t_ns[1] - piece.t_ns[0])
         shifted = piece if self.offset_ns == 0 else piece.replace(t_ns=piece.t_ns + self.offset_ns)
@@ -238,7 +242,9 @@ def _states_of_log(
     from dynid.pipeline.differentiate import differentiate_stream
     from dynid.pipeline.ingest import iter_log_chunks
 
-    raw = iter_log_chunks(path, model.joint_names, ingest, chunk_rows=chunk_rows, revolute=model.revolute_mask)
+    raw = iter_log_chunks(
+        path, model.joint_names, ingest, chunk_rows=chunk_rows, revolute=model.revolute_mask
+    )
     states = differentiate_stream(raw, differentiation, continuous=model, path=path)
     return iter(states), raw, states
 
@@ -293,7 +299,9 @@ def identify(
     ok = False
     try:
         for path in logs:
-            pieces, raw, states = _states_of_log(model, Path(path), ingest, differentiation, config.chunk_rows)
+            pieces, raw, states = _states_of_log(
+                model, Path(path), ingest, differentiation, config.chunk_rows
+            )
             n_before = builder.n_samples
             first = True
             for piece in pieces:
@@ -319,7 +327,9 @@ def identify(
         summary["states"] = {"differentiate": records[0]["differentiate"]} if records else {}
         stack = _with_summary(stack, summary)
         estimate = solve(
-            stack, weighting=config.weighting, data_rtol=config.data_rtol,
+            stack,
+            weighting=config.weighting,
+            data_rtol=config.data_rtol,
             allow_rank_deficient=config.allow_rank_deficient,
         )
         model_file = build_model_file(
@@ -332,8 +342,14 @@ def identify(
         )
         ok = True
     finally:
-        writer.close({"source": ", ".join(str(p) for p in logs), "logs": records,
-                      "differentiate": records[0]["differentiate"] if records else {}}, ok=ok)
+        writer.close(
+            {
+                "source": ", ".join(str(p) for p in logs),
+                "logs": records,
+                "differentiate": records[0]["differentiate"] if records else {},
+            },
+            ok=ok,
+        )
     write_model(outputs["model"], model_file)
     write_report(outputs["report_md"], model_file, "md")
     write_report(outputs["report_html"], model_file, "html")

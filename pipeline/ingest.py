@@ -141,17 +141,21 @@ class IngestConfig:
         return EffortKind(self.effort_kind) if self.effort_kind else EffortKind.TORQUE
 
 
-def load_toml_table(path: str | Path, table: str) -> dict[str, Any]:
-    """Read one table of a TOML config file.
+def read_config_file(path: str | Path) -> dict[str, dict[str, Any]]:
+    """Split a TOML config file into ``{"ingest": {...}, "differentiate": {...}}``.
 
-    The file may hold the settings at top level or under ``[table]`` (so one `dynid.toml` can hold
-    ``[ingest]`` and ``[differentiate]``); with a ``[table]`` present, only it is used.
+    ``[ingest]`` and ``[differentiate]`` tables are used when present. Keys at the top level go to
+    whichever stage has a setting of that name (``velocity`` at top level is the ingest column
+    pattern; the differentiation's velocity source needs the ``[differentiate]`` table), so a lab's
+    mapping file can be flat. Other tables (e.g. ``[identify]``) are left to their commands.
 
     Raises
     ------
     LogFormatError
-        The file is missing or not valid TOML.
+        The file is missing, not valid TOML, or has a top-level key no stage knows.
     """
+    from dynid.pipeline.differentiate import DifferentiationConfig
+
     path = Path(path)
     try:
         with open(path, "rb") as fh:
@@ -160,18 +164,37 @@ def load_toml_table(path: str | Path, table: str) -> dict[str, Any]:
         raise LogFormatError("no such config file", path=path) from None
     except tomllib.TOMLDecodeError as exc:
         raise LogFormatError(f"not valid TOML ({exc})", path=path) from None
-    if table in data:
-        section = data[table]
-        if not isinstance(section, dict):
-            raise LogFormatError(f"[{table}] is not a table", path=path)
-        return dict(section)
-    known_tables = {"ingest", "differentiate", "identify", "tool"}
-    return {k: v for k, v in data.items() if not (isinstance(v, dict) and k in known_tables)}
+    out: dict[str, dict[str, Any]] = {"ingest": {}, "differentiate": {}}
+    fields = {
+        "ingest": {f.name for f in dataclasses.fields(IngestConfig)},
+        "differentiate": {f.name for f in dataclasses.fields(DifferentiationConfig)},
+    }
+    unknown = []
+    for key, value in data.items():
+        if isinstance(value, dict):
+            if key in out:
+                out[key].update(value)
+            continue
+        name = key.replace("-", "_")
+        if name in fields["ingest"]:
+            out["ingest"][name] = value
+        elif name in fields["differentiate"]:
+            out["differentiate"][name] = value
+        else:
+            unknown.append(key)
+    if unknown:
+        known = sorted(fields["ingest"] | fields["differentiate"])
+        raise LogFormatError(
+            f"unknown setting(s) {', '.join(sorted(unknown))}",
+            path=path,
+            hint=f"Known settings: {', '.join(known)}",
+        )
+    return out
 
 
 def load_ingest_config(path: str | Path, **overrides: Any) -> IngestConfig:
     """An `IngestConfig` from a TOML file (top level or ``[ingest]``), with non-None overrides."""
-    data = load_toml_table(path, "ingest")
+    data = read_config_file(path)["ingest"]
     data.update({k: v for k, v in overrides.items() if v is not None})
     return IngestConfig.from_dict(data, source=path)
 

@@ -317,8 +317,6 @@ def _decode_group(raw: np.ndarray, rows: np.ndarray, lay: _Layout, out: _Output)
     k = len(lay.names)
     src, dst = out.columns(lay.names)
     out.n_joints[rows] = len(dst)
-    if not len(dst):
-        return
     sel = np.ix_(rows, dst)
     for (_, start, cnt), target, flag in (
         (lay.pos, out.pos, None),
@@ -327,9 +325,10 @@ def _decode_group(raw: np.ndarray, rows: np.ndarray, lay: _Layout, out: _Output)
     ):
         if cnt != k or cnt == 0:
             continue
-        target[sel] = _view(raw, start, cnt, f8)[:, src]
         if flag is not None:
             flag[rows] = True
+        if len(dst):
+            target[sel] = _view(raw, start, cnt, f8)[:, src]
 
 
 _MAX_LAYOUTS_PER_LENGTH = 8

@@ -327,7 +327,9 @@ def world_states(model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarr
             lever = tuple(pos[r, :, j] - pos[r, :, parent] for r in range(3))
         a_j = [
             a_p[r] + t1 + t2
-            for r, t1, t2 in zip(range(3), _cross3(wd_p, lever), _cross3(w_p, _cross3(w_p, lever)), strict=True)
+            for r, t1, t2 in zip(
+                range(3), _cross3(wd_p, lever), _cross3(w_p, _cross3(w_p, lever)), strict=True
+            )
         ]
         if joint.kind is JointKind.REVOLUTE:
             w_cross = _cross3(w_p, z_qd)

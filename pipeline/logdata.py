@@ -180,7 +180,9 @@ def read_log_csv(path: str | Path, joint_names: tuple[str, ...] | None = None) -
             bad = ~np.isfinite(arr)
             if bad.any():
                 row, col = np.argwhere(bad)[0]
-                raise LogFormatError(f"non-finite value in column {cols[col]} at data row {row + 1}", path=path)
+                raise LogFormatError(
+                    f"non-finite value in column {cols[col]} at data row {row + 1}", path=path
+                )
             signals[attr] = arr
         elif any(present) and attr == "position":
             raise LogFormatError("incomplete position columns", path=path)
@@ -197,12 +199,18 @@ def read_log_csv(path: str | Path, joint_names: tuple[str, ...] | None = None) -
         try:
             meta = json.loads(side.read_text(encoding="utf-8"))
         except (json.JSONDecodeError, UnicodeDecodeError):
-            raise LogFormatError("sidecar JSON is not valid JSON", path=side, hint="Delete or fix it") from None
+            raise LogFormatError(
+                "sidecar JSON is not valid JSON", path=side, hint="Delete or fix it"
+            ) from None
         if not isinstance(meta, dict):
             raise LogFormatError("sidecar JSON is not an object", path=side)
     t0 = int(meta.get("t0_ns", 0)) if isinstance(meta.get("t0_ns", 0), int) else 0
     t_ns = t0 + np.round(t * 1e9).astype(np.int64)
-    kind = EffortKind(meta.get("effort_kind", "torque")) if meta.get("effort_kind") in ("torque", "current") else EffortKind.TORQUE
+    kind = (
+        EffortKind(meta.get("effort_kind", "torque"))
+        if meta.get("effort_kind") in ("torque", "current")
+        else EffortKind.TORQUE
+    )
     position = signals["position"]
     assert position is not None
     return Log(

@@ -110,8 +110,8 @@ class _Collector:
     offset: int = 0
     count: int = 0
 
-    def add(self, data: bytes, starts: list[int], lengths: list[int], times: list[int]) -> None:
-        if not starts:
+    def add(self, data: bytes, starts: np.ndarray, lengths: np.ndarray, times: np.ndarray) -> None:
+        if not len(starts):
             return
         self.bufs.append(data)
         self.starts.append(np.asarray(starts, dtype=np.int64) + self.offset)
@@ -177,6 +177,20 @@ def _read_metadata(body: bytes) -> tuple[str, dict[str, str]]:
         out[key] = body[off + 4 : off + 4 + vl].decode("utf-8", "replace")
         off += 4 + vl
     return name, out
+
+
+def _message_run(arr: np.ndarray, off: int, ln: int) -> tuple[int, np.ndarray]:
+    """How many records from `off` are messages of the same channel and length (≥ 1), and their
+    first 23 bytes (opcode, length, channel id, sequence, log_time) as an (k, 23) array."""
+    stride = 9 + ln
+    kmax = (arr.shape[0] - off) // stride
+    rec = np.lib.stride_tricks.as_strided(arr[off:], shape=(kmax, 23), strides=(stride, 1), writeable=False)
+    if kmax <= 1:
+        return 1, rec[:1]
+    # Same opcode, record length and channel id as the first record (bytes 0-10).
+    same = (rec[:, :11] == rec[0, :11]).all(axis=1)
+    k = kmax if same.all() else int(np.argmin(same))
+    return k, rec[:k]
 
 
 class McapFile:
@@ -288,13 +302,16 @@ class McapFile:
             raise self._corrupt(offset, "fails its CRC check")
         return data
 
-    def _walk(
-        self, data: bytes, wanted: set[int] | None, offset: int
-    ) -> tuple[list[int], list[int], list[int]]:
-        """Walk the records of a chunk: note schemas/channels, return wanted messages' spans."""
-        starts: list[int] = []
-        lengths: list[int] = []
-        times: list[int] = []
+    def _walk(self, data: bytes, wanted: set[int] | None, offset: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Walk the records of a chunk: note schemas/channels, return wanted messages' spans.
+
+        A chunk is mostly a run of equal-length messages of one channel; such runs are found and
+        read with numpy (`_message_run`) instead of record by record.
+        """
+        starts: list[np.ndarray] = []
+        lengths: list[np.ndarray] = []
+        times: list[np.ndarray] = []
+        arr = np.frombuffer(data, dtype=np.uint8)
         off, n = 0, len(data)
         rec_unpack, msg_unpack = _REC.unpack_from, _MSG.unpack_from
         counts = self.n_messages
@@ -302,15 +319,20 @@ class McapFile:
             while off + 9 <= n:
                 op, ln = rec_unpack(data, off)
                 body = off + 9
-                if op == _OP_MESSAGE:
-                    cid, _seq, log_time, _pub = msg_unpack(data, body)
+                if op == _OP_MESSAGE and ln >= 22:
+                    cid = msg_unpack(data, body)[0]
+                    k, rec = _message_run(arr, off, ln)
                     if wanted is None:
-                        counts[cid] = counts.get(cid, 0) + 1
+                        counts[cid] = counts.get(cid, 0) + k
                     elif cid in wanted:
-                        starts.append(body + 22)
-                        lengths.append(ln - 22)
-                        times.append(log_time)
-                elif op == _OP_SCHEMA:
+                        starts.append(off + 31 + (9 + ln) * np.arange(k, dtype=np.int64))
+                        lengths.append(np.full(k, ln - 22, dtype=np.int64))
+                        times.append(np.ascontiguousarray(rec[:, 15:23]).view("<u8").ravel().astype(np.int64))
+                    off += k * (9 + ln)
+                    continue
+                if op == _OP_MESSAGE:
+                    raise struct.error("message record shorter than its header")
+                if op == _OP_SCHEMA:
                     sid, name, enc, sdata = _read_schema(data[body : body + ln])
                     self.schemas[sid] = (name, enc, sdata)
                 elif op == _OP_CHANNEL:
@@ -319,9 +341,11 @@ class McapFile:
                 off = body + ln
         except struct.error:
             raise self._corrupt(offset, "holds a malformed record") from None
-        if off != n or (lengths and min(lengths) < 0):
+        if off != n:
             raise self._corrupt(offset, "holds a malformed record")
-        return starts, lengths, times
+        empty = np.zeros(0, dtype=np.int64)
+        cat = (lambda parts: np.concatenate(parts) if parts else empty)
+        return cat(starts), cat(lengths), cat(times)
 
     def _scan(self, wanted: set[int] | None, collector: _Collector | None) -> Iterator[RawBatch]:
         """Linear scan of the whole file (no usable index); stops cleanly at a truncation."""
@@ -388,10 +412,10 @@ class McapFile:
                     "complete chunks, the partly written rest is lost",
                 )
 
-    def batches(self, topic: str) -> Iterator[RawBatch]:
-        """Raw payload batches of `topic`, in file order."""
+    def batches(self, topic: str, limit: int = BATCH_MESSAGES) -> Iterator[RawBatch]:
+        """Raw payload batches of `topic` (about `limit` messages each), in file order."""
         wanted = self.channel_ids(topic)
-        collector = _Collector()
+        collector = _Collector(limit)
         if self._chunk_offsets is None:
             yield from self._scan(wanted, collector)
             return
@@ -507,9 +531,9 @@ class _McapSource:
         text = info.schema_data.decode("utf-8", "replace")
         return rosbags_decoder(text, info.schema_encoding)
 
-    def batches(self, topic: str) -> Iterator[RawBatch]:
+    def batches(self, topic: str, limit: int = BATCH_MESSAGES) -> Iterator[RawBatch]:
         for f in self.files:
-            yield from f.batches(topic)
+            yield from f.batches(topic, limit)
             self.warnings.extend(f.warnings)
             f.warnings = []
 
@@ -554,7 +578,7 @@ class _RosbagsSource:
     def generic(self, info: ChannelInfo) -> GenericDecoder:
         return rosbags_decoder(info.schema_data.decode("utf-8", "replace"), info.schema_encoding)
 
-    def batches(self, topic: str) -> Iterator[RawBatch]:
+    def batches(self, topic: str, limit: int = BATCH_MESSAGES) -> Iterator[RawBatch]:
         conns = [c for c in self.reader.connections if c.topic == topic]
         payloads: list[bytes] = []
         times: list[int] = []
@@ -562,7 +586,7 @@ class _RosbagsSource:
             for _conn, stamp, raw in self.reader.messages(connections=conns):
                 payloads.append(bytes(raw))
                 times.append(int(stamp))
-                if len(payloads) >= BATCH_MESSAGES:
+                if len(payloads) >= limit:
                     yield self._batch(payloads, times)
                     payloads, times = [], []
         except LogFormatError:
@@ -670,7 +694,8 @@ class _Assembler:
     def finish(self) -> Iterator[Log]:
         yield from self._emit(final=True)
 
-    def _decide(self, vel: np.ndarray, eff: np.ndarray) -> None:
+    def check_joints(self) -> None:
+        """Raise naming the robot joints no message has carried so far."""
         missing = [j for j in self.joint_names if j not in self.names_seen]
         if missing:
             seen = sorted(self.names_seen)
@@ -680,6 +705,9 @@ class _Assembler:
                 path=self.path,
                 hint="Use the robot file this bag was recorded with",
             )
+
+    def _decide(self, vel: np.ndarray, eff: np.ndarray) -> None:
+        self.check_joints()
         for attr, arr, sig in (("has_vel", vel, "velocity"), ("has_eff", eff, "effort")):
             if getattr(self.config, sig) is not None and getattr(self.config, sig).strip().lower() in (
                 "",
@@ -809,6 +837,10 @@ def iter_bag(
     topics = source.topics()
     total = source.message_count()
     if not topics and not total:
+        if any(f.truncated for f in getattr(source, "files", [])):
+            raise LogFormatError(
+                "the file is truncated and holds no complete chunk", path=path, hint="Nothing can be recovered; re-record"
+            )
         raise LogFormatError("the bag is empty (no messages)", path=path, hint="Record /joint_states into it")
     info = _choose_topic(path, topics, config.topic)
     if info.message_encoding != "cdr":
@@ -846,7 +878,8 @@ def iter_bag(
     def pieces() -> Iterator[Log]:
         stats = {"vectorized": 0, "struct": 0, "generic": 0, "messages": 0}
         try:
-            for batch in track(source.batches(info.topic), desc="read bag", unit="batch"):
+            limit = BATCH_MESSAGES if chunk_rows is None else max(256, min(BATCH_MESSAGES, chunk_rows))
+            for batch in track(source.batches(info.topic, limit), desc="read bag", unit="batch"):
                 try:
                     dec = decode_jointstates(
                         batch.buffer,
@@ -873,7 +906,7 @@ def iter_bag(
                 truncated = any(getattr(f, "truncated", False) for f in getattr(source, "files", []))
                 if truncated:
                     raise LogFormatError(
-                        "the file is truncated and holds no complete chunk of " + info.topic,
+                        f"the file is truncated and holds no complete chunk of {info.topic}",
                         path=path,
                         hint="Nothing can be recovered; re-record",
                     )
@@ -881,12 +914,7 @@ def iter_bag(
                     f"topic {info.topic} has no messages", path=path, hint="Record /joint_states into it"
                 )
             if asm.n_foreign and asm.n_foreign == stats["messages"]:
-                raise LogFormatError(
-                    f"no message on {info.topic} names a robot joint "
-                    f"(names there: {', '.join(sorted(asm.names_seen)[:12]) or 'none'})",
-                    path=path,
-                    hint="Use the robot file this bag was recorded with",
-                )
+                asm.check_joints()
             yield from asm.finish()
         finally:
             if isinstance(source, _RosbagsSource):

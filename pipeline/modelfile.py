@@ -154,7 +154,11 @@ def build_model_file(
     }
     trace_rows = stack.trace.rows[:, :, list(estimate.columns)]
     predicted = trace_rows @ estimate.values if trace_rows.size else np.zeros((0, n))
-    trace = {"t": _round6(stack.trace.t), "measured": _round6(stack.trace.tau), "predicted": _round6(predicted)}
+    trace = {
+        "t": _round6(stack.trace.t),
+        "measured": _round6(stack.trace.tau),
+        "predicted": _round6(predicted),
+    }
     return ModelFile(
         robot_path=str(robot_path),
         robot_sha256=sha,
@@ -237,7 +241,9 @@ def read_model(path: str | Path) -> ModelFile:
     """
     path = Path(path)
     if not path.is_file():
-        raise ModelFileError("no such file", path=path, hint="Create it with `dynid identify` or `dynid solve`")
+        raise ModelFileError(
+            "no such file", path=path, hint="Create it with `dynid identify` or `dynid solve`"
+        )
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:

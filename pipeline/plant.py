@@ -60,6 +60,8 @@ class _JointConstants:
     rows: np.ndarray  # (14, 3)
     mass: float
     inertia_t: np.ndarray  # (3, 3) transpose of the inertia about the body origin (body axes)
+
+
 @dataclass(frozen=True)
 class Placements:
     """Base-frame kinematics and inertias of every body at a batch of positions (component-first).
@@ -256,7 +258,7 @@ class Plant:
                 forces[p] += forces[j]
         return tau + self.friction(qd) if friction else tau
 
-    def gravity(self, q: np.ndarray) -> np.ndarray:
+    def gravity_torque(self, q: np.ndarray) -> np.ndarray:
         """g(q), shape (n, N)."""
         return self.bias(self.placements(q), np.zeros_like(q), friction=False)
 

@@ -27,7 +27,9 @@ def _png(fig) -> bytes:  # type: ignore[no-untyped-def]
     return buf.getvalue()
 
 
-def torque_plot(t: np.ndarray, measured: np.ndarray, predicted: np.ndarray, joint_names: tuple[str, ...]) -> bytes:
+def torque_plot(
+    t: np.ndarray, measured: np.ndarray, predicted: np.ndarray, joint_names: tuple[str, ...]
+) -> bytes:
     """Measured vs predicted torque of every joint over time (one panel per joint).
 
     t : (k,) s; measured, predicted : (k, n).

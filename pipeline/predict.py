@@ -51,7 +51,9 @@ class ValidationResult:
     source: str
 
 
-def check_model_matches(model: RobotModel, mf: ModelFile, robot_path: str | Path, model_path: str | Path) -> None:
+def check_model_matches(
+    model: RobotModel, mf: ModelFile, robot_path: str | Path, model_path: str | Path
+) -> None:
     """Raise ModelFileError when the model was identified for another robot; warn when the file changed."""
     if tuple(model.joint_names) != tuple(mf.joint_names):
         raise ModelFileError(
@@ -61,14 +63,17 @@ def check_model_matches(model: RobotModel, mf: ModelFile, robot_path: str | Path
         )
     if column_names(model, mf.options) != tuple(mf.base.column_names):
         raise ModelFileError(
-            f"its regressor columns do not match {robot_path}", path=model_path,
+            f"its regressor columns do not match {robot_path}",
+            path=model_path,
             hint="Use the robot file the model was identified with",
         )
     path = Path(robot_path)
     if mf.robot_sha256 and path.is_file() and file_sha256(path) != mf.robot_sha256:
         logger.warning(
             "%s differs from the robot file the model was identified with (%s): predictions assume the "
-            "kinematics did not change", robot_path, mf.robot_path,
+            "kinematics did not change",
+            robot_path,
+            mf.robot_path,
         )
 
 
@@ -104,8 +109,11 @@ def state_pieces(
     from dynid.pipeline.ingest import iter_log_chunks
 
     record = meta if meta is not None else {}
-    raw = iter(iter_log_chunks(log_path, model.joint_names, ingest, chunk_rows=chunk_rows,
-                               revolute=model.revolute_mask))
+    raw = iter(
+        iter_log_chunks(
+            log_path, model.joint_names, ingest, chunk_rows=chunk_rows, revolute=model.revolute_mask
+        )
+    )
     first = next((p for p in raw if p.n_samples), None)
     if first is None:
         raise SignalError("the log has no samples", path=log_path)
@@ -113,7 +121,8 @@ def state_pieces(
     use_log = derivatives is Derivatives.LOG or (derivatives is Derivatives.AUTO and has_derivatives)
     if use_log and not has_derivatives:
         raise SignalError(
-            "the log has no velocities and accelerations", path=log_path,
+            "the log has no velocities and accelerations",
+            path=log_path,
             hint="Use --derivatives model to differentiate it like identify did",
         )
 
@@ -127,7 +136,9 @@ def state_pieces(
         return
     from dynid.pipeline.differentiate import differentiate_stream
 
-    stream = differentiate_stream(chained(), _differentiation_config(mf, model_path), continuous=model, path=log_path)
+    stream = differentiate_stream(
+        chained(), _differentiation_config(mf, model_path), continuous=model, path=log_path
+    )
     record["derivatives"] = "differentiated like identify"
     yield from stream
     record["differentiate"] = stream.meta.get("differentiate", {})
@@ -164,8 +175,9 @@ def predict_to_csv(
     n_samples = 0
     with atomic_path(output) as tmp, open(tmp, "w", encoding="utf-8", newline="\n") as fh:
         fh.write(",".join(["t"] + [f"tau_{j}" for j in model.joint_names]) + "\n")
-        for piece in state_pieces(model, mf, log_path, ingest, derivatives=derivatives, model_path=model_path,
-                                  meta=record):
+        for piece in state_pieces(
+            model, mf, log_path, ingest, derivatives=derivatives, model_path=model_path, meta=record
+        ):
             if piece.n_samples == 0:
                 continue
             if t0 is None:
@@ -196,13 +208,17 @@ def validate(
     peak = np.zeros(n)
     rows = 0
     record: dict[str, Any] = {}
-    for piece in state_pieces(model, mf, log_path, ingest, derivatives=derivatives, model_path=model_path,
-                              meta=record):
+    for piece in state_pieces(
+        model, mf, log_path, ingest, derivatives=derivatives, model_path=model_path, meta=record
+    ):
         if piece.n_samples == 0:
             continue
         if piece.effort is None:
-            raise SignalError("the log has no torques to compare with", path=log_path,
-                              hint="Map the effort columns (--effort)")
+            raise SignalError(
+                "the log has no torques to compare with",
+                path=log_path,
+                hint="Map the effort columns (--effort)",
+            )
         err = piece.effort - predict_piece(model, mf, piece)
         ss += np.einsum("ij,ij->j", err, err)
         uu += np.einsum("ij,ij->j", piece.effort, piece.effort)
@@ -213,7 +229,12 @@ def validate(
     with np.errstate(divide="ignore", invalid="ignore"):
         rel = np.where(uu > 0, np.sqrt(ss / uu), np.inf)
     errors = JointErrors(
-        tuple(model.joint_names), np.sqrt(ss / rows), rel, peak, np.sqrt(uu / rows),
-        float(np.sqrt(ss.sum() / uu.sum())) if uu.sum() > 0 else float("inf"), rows,
+        tuple(model.joint_names),
+        np.sqrt(ss / rows),
+        rel,
+        peak,
+        np.sqrt(uu / rows),
+        float(np.sqrt(ss.sum() / uu.sum())) if uu.sum() > 0 else float("inf"),
+        rows,
     )
     return ValidationResult(errors, record, str(log_path))

@@ -22,7 +22,9 @@ def set_enabled(enabled: bool) -> None:
     _enabled.set(enabled)
 
 
-def track(iterable: Iterable[T], *, total: int | None = None, desc: str = "", unit: str = "it") -> Iterator[T]:
+def track(
+    iterable: Iterable[T], *, total: int | None = None, desc: str = "", unit: str = "it"
+) -> Iterator[T]:
     """Iterate with a tqdm bar on stderr, shown only when enabled and stderr is a terminal."""
     if not _enabled.get():
         yield from iterable

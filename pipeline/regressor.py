@@ -117,7 +117,9 @@ class _Structure:
         for i in range(n):
             carried = np.flatnonzero(carries[i])
             stops.append(int(carried.max()) + 1)
-        contiguous = all(carries[i, i : stops[i]].all() and carries[i].sum() == stops[i] - i for i in range(n))
+        contiguous = all(
+            carries[i, i : stops[i]].all() and carries[i].sum() == stops[i] - i for i in range(n)
+        )
         self.subtree_stop: list[int] | None = stops if contiguous else None
         self._world: np.ndarray | None = None
 
@@ -133,8 +135,15 @@ def _cross(a: tuple[np.ndarray, ...], b: tuple[np.ndarray, ...]) -> tuple[np.nda
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-def _inertial_block(model: RobotModel, structure: _Structure, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray,
-                    out: np.ndarray, world: np.ndarray) -> None:
+def _inertial_block(
+    model: RobotModel,
+    structure: _Structure,
+    q: np.ndarray,
+    qd: np.ndarray,
+    qdd: np.ndarray,
+    out: np.ndarray,
+    world: np.ndarray,
+) -> None:
     """Write the inertial part of the regressor, shape (N, n, 10 n), into `out`.
 
     For each body, the wrench (moment about the base origin; force) produced by each of its
@@ -201,7 +210,9 @@ def _inertial_block(model: RobotModel, structure: _Structure, q: np.ndarray, qd:
             stop = structure.subtree_stop[i]
             out[:, i, : 10 * i] = 0.0
             out[:, i, 10 * stop :] = 0.0
-            out[:, i, 10 * i : 10 * stop] = np.matmul(plucker[:, i, None, :], flat[:, :, 10 * i : 10 * stop])[:, 0]
+            out[:, i, 10 * i : 10 * stop] = np.matmul(plucker[:, i, None, :], flat[:, :, 10 * i : 10 * stop])[
+                :, 0
+            ]
     else:
         np.multiply(np.matmul(plucker, flat), structure.mask, out=out)
 
@@ -283,11 +294,15 @@ def regressor(
     structure = _Structure(model)
     for start in range(0, q.shape[0], chunk):
         stop = min(start + chunk, q.shape[0])
-        _fill_chunk(model, structure, options, q[start:stop], qd[start:stop], qdd[start:stop], out[start:stop])
+        _fill_chunk(
+            model, structure, options, q[start:stop], qd[start:stop], qdd[start:stop], out[start:stop]
+        )
     return out.reshape(q.shape[0] * n, p)
 
 
-def model_with_parameters(model: RobotModel, names: tuple[str, ...] | list[str], values: np.ndarray) -> RobotModel:
+def model_with_parameters(
+    model: RobotModel, names: tuple[str, ...] | list[str], values: np.ndarray
+) -> RobotModel:
     """A copy of `model` with the named parameters set (names as in `column_names`).
 
     Unnamed parameters keep the model's values. Raises ParameterFileError for a name that
@@ -319,8 +334,12 @@ def all_parameters(model: RobotModel) -> tuple[tuple[str, ...], np.ndarray]:
     return column_names(model, full), parameter_vector(model, full)
 
 
-def write_parameters(path: str | Path, model: RobotModel, names: tuple[str, ...] | None = None,
-                     values: np.ndarray | None = None) -> None:
+def write_parameters(
+    path: str | Path,
+    model: RobotModel,
+    names: tuple[str, ...] | None = None,
+    values: np.ndarray | None = None,
+) -> None:
     """Write a named parameter vector as JSON (default: all of the model's own parameters)."""
     if names is None or values is None:
         names, values = all_parameters(model)
@@ -328,7 +347,9 @@ def write_parameters(path: str | Path, model: RobotModel, names: tuple[str, ...]
         "format": "dynid-parameters",
         "version": 1,
         "robot": model.name,
-        "parameters": {name: float(v) for name, v in zip(names, np.asarray(values, dtype=float), strict=True)},
+        "parameters": {
+            name: float(v) for name, v in zip(names, np.asarray(values, dtype=float), strict=True)
+        },
     }
     write_json(path, payload)
 

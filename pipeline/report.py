@@ -44,8 +44,9 @@ def joint_error_rows(errors: JointErrors) -> list[list[str]]:
     """Rows of the per-joint error table: joint, RMS, relative RMS, max |error|, torque RMS."""
     return [
         [j, _g(a), _pct(100 * b), _g(c), _g(d)]
-        for j, a, b, c, d in zip(errors.joint_names, errors.rms, errors.rel_rms, errors.max_abs,
-                                 errors.torque_rms, strict=True)
+        for j, a, b, c, d in zip(
+            errors.joint_names, errors.rms, errors.rel_rms, errors.max_abs, errors.torque_rms, strict=True
+        )
     ]
 
 
@@ -94,10 +95,21 @@ class _Sections:
         opts = m.options
         friction = ", ".join(opts.friction) or "none"
         coulomb = "sign(q̇)" if opts.coulomb_eps is None else f"tanh(q̇/{opts.coulomb_eps:g})"
-        rows.append(("model", f"rigid body + friction: {friction} (Coulomb {coulomb}); armature "
-                              f"{'on' if opts.armature else 'off'}"))
-        rows.append(("weighting", {"joint": "WLS, per-joint weights 1/σᵢ from OLS residuals (Gautier)",
-                                    "none": "OLS"}.get(m.weighting, m.weighting)))
+        rows.append(
+            (
+                "model",
+                f"rigid body + friction: {friction} (Coulomb {coulomb}); armature "
+                f"{'on' if opts.armature else 'off'}",
+            )
+        )
+        rows.append(
+            (
+                "weighting",
+                {"joint": "WLS, per-joint weights 1/σᵢ from OLS residuals (Gautier)", "none": "OLS"}.get(
+                    m.weighting, m.weighting
+                ),
+            )
+        )
         rows.append(("dynid", m.dynid_version))
         return rows
 
@@ -106,11 +118,19 @@ class _Sections:
         unident = ", ".join(b.column_names[k] for k in b.unidentifiable) or "none"
         rows = [
             ("standard columns", str(b.n_columns)),
-            ("structural base parameters (rank)",
-             f"{b.rank} (pivoted QR at {b.n_states} random states, relative tolerance {b.rtol:.3g})"),
+            (
+                "structural base parameters (rank)",
+                f"{b.rank} (pivoted QR at {b.n_states} random states, relative tolerance {b.rtol:.3g})",
+            ),
             ("columns with no effect", unident),
-            ("data rank", f"{mt.get('data_rank')} of {b.rank} (relative tolerance {_g(mt.get('data_rtol'), 3)})"),
-            ("condition number", f"{_g(mt.get('cond'))} raw, {_g(mt.get('cond_scaled'))} with unit-norm columns"),
+            (
+                "data rank",
+                f"{mt.get('data_rank')} of {b.rank} (relative tolerance {_g(mt.get('data_rtol'), 3)})",
+            ),
+            (
+                "condition number",
+                f"{_g(mt.get('cond'))} raw, {_g(mt.get('cond_scaled'))} with unit-norm columns",
+            ),
             ("smallest singular value", f"{_g(mt.get('sv_min'))} raw, {_g(mt.get('sv_min_scaled'))} scaled"),
             ("relative error ‖ū − Ȳβ‖/‖ū‖", _pct(100 * float(mt.get("relative_error", np.nan)))),
         ]
@@ -125,8 +145,16 @@ class _Sections:
         rows = []
         for k, name in enumerate(m.names):
             flag = _FLAG_TEXT[m.flags()[k]]
-            rows.append([name, _g(m.values[k], 6), _g(m.std[k], 3), _pct(m.rel_std_pct[k]), flag,
-                         definitions[k].split(" = ", 1)[1]])
+            rows.append(
+                [
+                    name,
+                    _g(m.values[k], 6),
+                    _g(m.std[k], 3),
+                    _pct(m.rel_std_pct[k]),
+                    flag,
+                    definitions[k].split(" = ", 1)[1],
+                ]
+            )
         return rows
 
     parameter_header = ["parameter", "value", "σ", "%σ", "flag", "definition"]
@@ -134,26 +162,49 @@ class _Sections:
     def joint_rows(self) -> list[list[str]]:
         rows = []
         for r in self.metrics.get("per_joint", []):
-            rows.append([str(r["joint"]), _g(r["rms"]), _pct(100 * float(r["rel_rms"])), _g(r["torque_rms"]),
-                         _g(r["sigma"]), _g(r["weight"]), _g(r.get("q_range")), _g(r.get("qd_rms"))])
+            rows.append(
+                [
+                    str(r["joint"]),
+                    _g(r["rms"]),
+                    _pct(100 * float(r["rel_rms"])),
+                    _g(r["torque_rms"]),
+                    _g(r["sigma"]),
+                    _g(r["weight"]),
+                    _g(r.get("q_range")),
+                    _g(r.get("qd_rms")),
+                ]
+            )
         return rows
 
-    joint_header = ["joint", "residual RMS [N·m]", "relative RMS", "torque RMS [N·m]", "σ (OLS) [N·m]",
-                    "weight", "q range [rad]", "q̇ RMS [rad/s]"]
+    joint_header = [
+        "joint",
+        "residual RMS [N·m]",
+        "relative RMS",
+        "torque RMS [N·m]",
+        "σ (OLS) [N·m]",
+        "weight",
+        "q range [rad]",
+        "q̇ RMS [rad/s]",
+    ]
 
     def verdict(self) -> list[str]:
         flags = self.m.flags()
         poor = [n for n, f in zip(self.m.names, flags, strict=True) if f == "poor"]
         caution = [n for n, f in zip(self.m.names, flags, strict=True) if f == "caution"]
-        out = [f"{len(self.m.names) - len(poor) - len(caution)} of {len(self.m.names)} base parameters have "
-               f"%σ ≤ {CAUTION_PCT:g} %."]
+        out = [
+            f"{len(self.m.names) - len(poor) - len(caution)} of {len(self.m.names)} base parameters have "
+            f"%σ ≤ {CAUTION_PCT:g} %."
+        ]
         if caution:
             out.append(f"Caution (%σ > {CAUTION_PCT:g} %): {', '.join(caution)}.")
         if poor:
-            out.append(f"Poorly identified (%σ > {POOR_PCT:g} %): {', '.join(poor)}. These logs do not "
-                       f"determine them; their values are not physically meaningful on their own.")
-        out.append("%σ assumes uncorrelated residuals; for filtered logs that are not decimated it is "
-                   "optimistic.")
+            out.append(
+                f"Poorly identified (%σ > {POOR_PCT:g} %): {', '.join(poor)}. These logs do not "
+                f"determine them; their values are not physically meaningful on their own."
+            )
+        out.append(
+            "%σ assumes uncorrelated residuals; for filtered logs that are not decimated it is optimistic."
+        )
         return out
 
 
@@ -229,8 +280,10 @@ def render_html(model: ModelFile) -> str:
 
     s = _Sections(model)
     title = f"dynid identification report: {model.robot_name}"
-    parts = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
-             f"<style>{_CSS}</style></head><body><h1>{html.escape(title)}</h1>\n"]
+    parts = [
+        f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
+        f"<style>{_CSS}</style></head><body><h1>{html.escape(title)}</h1>\n"
+    ]
     parts.append("<h2>Data</h2>" + _html_table(["", ""], [[k, v] for k, v in s.summary()]))
     parts.append("<h2>Rank and condition</h2>" + _html_table(["", ""], [[k, v] for k, v in s.rank()]))
     parts.append("<h2>Base parameters</h2>" + "".join(f"<p>{html.escape(v)}</p>" for v in s.verdict()))
@@ -241,8 +294,10 @@ def render_html(model: ModelFile) -> str:
     if t.size:
         meas = np.asarray(trace["measured"], dtype=float).reshape(t.size, -1)
         pred = np.asarray(trace["predicted"], dtype=float).reshape(t.size, -1)
-        parts.append(f"<h2>Measured and predicted torques</h2><p>{t.size} samples spread over the log "
-                     "(every k-th sample).</p>")
+        parts.append(
+            f"<h2>Measured and predicted torques</h2><p>{t.size} samples spread over the log "
+            "(every k-th sample).</p>"
+        )
         parts.append(_img(plots.torque_plot(t, meas, pred, model.joint_names), "torques"))
         parts.append("<h2>Residual histograms</h2>")
         parts.append(_img(plots.residual_histograms(meas - pred, model.joint_names), "residual histograms"))
@@ -255,11 +310,16 @@ def render_html(model: ModelFile) -> str:
 def write_report(path: str | Path, model: ModelFile, fmt: str | None = None) -> str:
     """Write the report; the format comes from `fmt` or the extension (.md, .html/.htm). Returns it."""
     path = Path(path)
-    kind = fmt or {".md": "md", ".markdown": "md", ".html": "html", ".htm": "html"}.get(path.suffix.lower(), "")
+    kind = fmt or {".md": "md", ".markdown": "md", ".html": "html", ".htm": "html"}.get(
+        path.suffix.lower(), ""
+    )
     if kind not in ("md", "html"):
         from dynid.pipeline.errors import DynidError
 
-        raise DynidError(f"cannot tell the report format from '{path.suffix}'", path=path,
-                         hint="Use a .md or .html file name, or --format md|html")
+        raise DynidError(
+            f"cannot tell the report format from '{path.suffix}'",
+            path=path,
+            hint="Use a .md or .html file name, or --format md|html",
+        )
     write_text(path, render_markdown(model) if kind == "md" else render_html(model))
     return kind

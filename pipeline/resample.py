@@ -141,6 +141,8 @@ def resample_block(
         return out
     if method == "linear":
         for v in values:
-            out.append(None if v is None else np.column_stack([np.interp(xg, x, v[:, j]) for j in range(v.shape[1])]))
+            out.append(
+                None if v is None else np.column_stack([np.interp(xg, x, v[:, j]) for j in range(v.shape[1])])
+            )
         return out
     raise ValueError(f"unknown resampling method {method!r}")

@@ -94,7 +94,9 @@ def per_joint(values: tuple[float, ...], n: int, label: str) -> np.ndarray:
     return arr
 
 
-def control_instants(duration_s: float, rate_hz: float, jitter_s: float, rng: np.random.Generator) -> np.ndarray:
+def control_instants(
+    duration_s: float, rate_hz: float, jitter_s: float, rng: np.random.Generator
+) -> np.ndarray:
     """Integer-nanosecond control instants from 0 to at most `duration_s`, strictly increasing.
 
     Returns

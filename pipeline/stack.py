@@ -40,6 +40,12 @@ from dynid.pipeline.regressor import RegressorOptions, column_names, regressor, 
 TRACE_MAX = 1024
 """The decimated trace holds between TRACE_MAX/2 and TRACE_MAX samples, evenly strided."""
 
+BLOCK_LEN = 256
+"""Samples per contiguous block kept to estimate the residuals' autocorrelation."""
+
+BLOCK_MAX = 8
+"""At most this many contiguous blocks, spread over the log (stride doubling, like the trace)."""
+
 MIN_MOTION = 1e-3
 """A joint whose position range is below this (rad or m) is taken as never moving."""
 
@@ -96,12 +102,16 @@ class Stack:
         Number of rows (samples) of each joint.
     motion : JointMotion
     trace : Trace
+        Strided samples over the whole log, for plots.
     summary : dict
         Data summary: n_samples, duration_s, rate_hz, source, effort_kind, and the states'
         metadata (how they were differentiated/filtered).
     unexcited : dict
         Joint name → base parameters that cannot be identified because the joint never
         moves (empty when every joint moves).
+    blocks : Trace or None
+        Contiguous runs of `BLOCK_LEN` samples (t, tau and rows of shape (k·BLOCK_LEN, ...)),
+        spread over the log: `estimate` measures the residuals' autocorrelation on them.
     """
 
     joint_names: tuple[str, ...]
@@ -113,6 +123,7 @@ class Stack:
     trace: Trace
     summary: dict[str, Any] = field(default_factory=dict)
     unexcited: dict[str, list[str]] = field(default_factory=dict)
+    blocks: Trace | None = None
 
     @property
     def n_dof(self) -> int:
@@ -182,6 +193,56 @@ class _TraceBuffer:
         return Trace(self.t[:k].copy(), self.tau[:k].copy(), self.rows[:k].copy())
 
 
+class _BlockBuffer:
+    """Keep contiguous blocks of `length` samples, every `stride`-th block; thin out when full."""
+
+    def __init__(self, n: int, r: int, length: int = BLOCK_LEN, capacity: int = BLOCK_MAX) -> None:
+        self.length, self.capacity, self.stride = length, capacity, 1
+        self.t = np.empty((capacity, length))
+        self.tau = np.empty((capacity, length, n))
+        self.rows = np.empty((capacity, length, n, r))
+        self.count = 0
+        self.fill = 0  # samples already in the open block (index `count`), 0 when none is open
+        self.open_index = -1
+
+    def add(self, start: int, t: np.ndarray, tau: np.ndarray, y: np.ndarray, columns: np.ndarray) -> None:
+        m = t.shape[0]
+        pos = 0
+        while pos < m:
+            g = start + pos
+            block = g // self.length
+            within = g % self.length
+            take = min(self.length - within, m - pos)
+            if block % self.stride == 0:
+                if within == 0:
+                    if self.count == self.capacity:
+                        keep = np.arange(0, self.count, 2)
+                        for arr in (self.t, self.tau, self.rows):
+                            arr[: keep.size] = arr[keep]
+                        self.count = keep.size
+                        self.stride *= 2
+                        continue
+                    self.open_index = block
+                if self.open_index == block and block % self.stride == 0:
+                    sl = slice(pos, pos + take)
+                    self.t[self.count, within : within + take] = t[sl]
+                    self.tau[self.count, within : within + take] = tau[sl]
+                    self.rows[self.count, within : within + take] = y[sl][:, :, columns]
+                    if within + take == self.length:
+                        self.count += 1
+                        self.open_index = -1
+            pos += take
+
+    def freeze(self) -> Trace | None:
+        k = self.count
+        if k == 0:
+            return None
+        n, r = self.rows.shape[2], self.rows.shape[3]
+        return Trace(
+            self.t[:k].reshape(-1).copy(), self.tau[:k].reshape(-1, n).copy(), self.rows[:k].reshape(-1, n, r).copy()
+        )
+
+
 class StackBuilder:
     """Accumulate a `Stack` from chunks of states (streaming: memory independent of N).
 
@@ -212,6 +273,7 @@ class StackBuilder:
         self._qd_sq = np.zeros(n)
         self._qd_max = np.zeros(n)
         self._trace = _TraceBuffer(n, r)
+        self._blocks = _BlockBuffer(n, r)
         self._t0_ns: int | None = None
         self._t_last_ns = 0
         self._first_meta: dict[str, Any] = {}
@@ -222,8 +284,15 @@ class StackBuilder:
     def add(self, log: Log) -> None:
         """Add a chunk of states (q, q̇, q̈ and τ all present, joints in model order)."""
         if log.velocity is None or log.acceleration is None or log.effort is None:
-            missing = [n for n, a in (("velocity", log.velocity), ("acceleration", log.acceleration),
-                                      ("effort", log.effort)) if a is None]
+            missing = [
+                n
+                for n, a in (
+                    ("velocity", log.velocity),
+                    ("acceleration", log.acceleration),
+                    ("effort", log.effort),
+                )
+                if a is None
+            ]
             raise SignalError(
                 f"the states have no {', '.join(missing)}",
                 path=log.source or None,
@@ -256,6 +325,7 @@ class StackBuilder:
             y = rows.reshape(sl.stop - sl.start, n, -1)
             self._update(y, tau[sl])
             self._trace.add(self.n_samples + sl.start, t_rel[sl], tau[sl], y, self._base_index)
+            self._blocks.add(self.n_samples + sl.start, t_rel[sl], tau[sl], y, self._base_index)
         self.n_samples += m
         self.rows += m
 
@@ -303,8 +373,16 @@ class StackBuilder:
         }
         unexcited = unexcited_parameters(self.model, self.options, self.base, motion)
         return Stack(
-            self.model.joint_names, self.options, self.base, factors, self.rows.copy(), motion,
-            self._trace.freeze(), summary, unexcited,
+            self.model.joint_names,
+            self.options,
+            self.base,
+            factors,
+            self.rows.copy(),
+            motion,
+            self._trace.freeze(),
+            summary,
+            unexcited,
+            self._blocks.freeze(),
         )
 
 
@@ -377,8 +455,11 @@ def split_log(log: Log, size: int) -> Iterator[Log]:
     for start in range(0, log.n_samples, size):
         sl = slice(start, min(start + size, log.n_samples))
         yield log.replace(
-            t_ns=log.t_ns[sl], position=log.position[sl], velocity=part(log.velocity, sl),
-            acceleration=part(log.acceleration, sl), effort=part(log.effort, sl),
+            t_ns=log.t_ns[sl],
+            position=log.position[sl],
+            velocity=part(log.velocity, sl),
+            acceleration=part(log.acceleration, sl),
+            effort=part(log.effort, sl),
         )
 
 
@@ -409,6 +490,10 @@ def write_stack(path: str | Path, stack: Stack) -> None:
         "trace_tau": stack.trace.tau,
         "trace_rows": stack.trace.rows,
     }
+    if stack.blocks is not None:
+        arrays.update(
+            {"blocks_t": stack.blocks.t, "blocks_tau": stack.blocks.tau, "blocks_rows": stack.blocks.rows}
+        )
     with atomic_path(path, suffix=".npz") as tmp, open(tmp, "wb") as fh:
         np.savez_compressed(fh, **arrays)
 
@@ -425,7 +510,8 @@ def read_stack(path: str | Path) -> Stack:
     except (OSError, ValueError, KeyError, json.JSONDecodeError, EOFError) as exc:
         raise ModelFileError(
             f"not a dynid regressor .npz ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})",
-            path=path, hint="Create it with `dynid regressor`",
+            path=path,
+            hint="Create it with `dynid regressor`",
         ) from None
     if not isinstance(header, dict) or header.get("format") != NPZ_FORMAT:
         raise ModelFileError("not a dynid regressor .npz", path=path, hint="Create it with `dynid regressor`")
@@ -437,18 +523,35 @@ def read_stack(path: str | Path) -> Stack:
         factors = arrays["r_factors"].astype(float)
         rows = arrays["rows"].astype(np.int64)
         if factors.shape != (n, r + 1, r + 1) or rows.shape != (n,):
-            raise ValueError(f"r_factors shape {factors.shape} does not match {n} joints and {r} base columns")
+            raise ValueError(
+                f"r_factors shape {factors.shape} does not match {n} joints and {r} base columns"
+            )
         if not np.all(np.isfinite(factors)):
             raise ValueError("non-finite values in r_factors")
         motion = JointMotion(
-            arrays["motion_q_min"], arrays["motion_q_max"], arrays["motion_qd_rms"], arrays["motion_qd_max_abs"]
+            arrays["motion_q_min"],
+            arrays["motion_q_max"],
+            arrays["motion_qd_rms"],
+            arrays["motion_qd_max_abs"],
         )
         trace = Trace(arrays["trace_t"], arrays["trace_tau"], arrays["trace_rows"])
         if trace.rows.ndim != 3 or trace.rows.shape[1:] != (n, r):
             raise ValueError("trace rows have the wrong shape")
+        blocks = None
+        if "blocks_rows" in arrays:
+            blocks = Trace(arrays["blocks_t"], arrays["blocks_tau"], arrays["blocks_rows"])
+            if blocks.rows.ndim != 3 or blocks.rows.shape[1:] != (n, r) or blocks.rows.shape[0] % BLOCK_LEN:
+                raise ValueError("block rows have the wrong shape")
     except (KeyError, ValueError, TypeError) as exc:
         raise ModelFileError(f"malformed regressor .npz ({exc})", path=path) from None
     return Stack(
-        joint_names, options, base, factors, rows, motion, trace,
-        dict(header.get("summary", {})), {str(k): list(v) for k, v in dict(header.get("unexcited", {})).items()},
+        joint_names,
+        options,
+        base,
+        factors,
+        rows,
+        motion,
+        trace,
+        dict(header.get("summary", {})),
+        {str(k): list(v) for k, v in dict(header.get("unexcited", {})).items()},
     )

@@ -15,8 +15,9 @@ Both express them about the joint (= URDF link) frame origin, in that frame.
 Tolerance: 1e-9 relative, per sample, to the largest magnitude of the compared quantity at that
 sample (the issue's figure). Both libraries compute the same O(n) recursions in float64, so the
 expected discrepancy is a few ulps times the operation count (≈1e-14 relative); 1e-9 leaves room
-for the ill-conditioned solves of forward dynamics (cond(B) of the Panda reaches ~1e4, giving
-~1e-12) while any modelling error (a wrong frame, sign or lever arm) shows up at ≥1e-3.
+for forward dynamics, whose solve amplifies rounding by cond(B) (≤ 1e3 for the Panda at 1000
+random states, so ~1e-13), while any modelling error (a wrong frame, sign or lever arm) shows up
+at ≥ 1e-3.
 """
 
 from __future__ import annotations
@@ -402,7 +403,10 @@ def test_armature_and_friction_agree_with_pinocchio(pairs: dict[str, Pair], name
     viscous = rng.uniform(0.1, 2.0, n)
     coulomb = rng.uniform(0.1, 1.0, n)
     model = pair.model.with_drives(
-        tuple(Drive(armature=a, viscous=v, coulomb=c) for a, v, c in zip(armature, viscous, coulomb, strict=True))
+        tuple(
+            Drive(armature=a, viscous=v, coulomb=c)
+            for a, v, c in zip(armature, viscous, coulomb, strict=True)
+        )
     )
     pmodel = pin.Model(pair.pin_model)
     pmodel.armature = pair.to_pin(armature)

@@ -26,7 +26,7 @@ import numpy as np
 
 from dynid.pipeline.base_params import BaseParameters
 from dynid.pipeline.model import RobotModel
-from dynid.pipeline.regressor import RegressorOptions, regressor, regressor_chunks
+from dynid.pipeline.regressor import RegressorOptions, parameter_vector, regressor, regressor_chunks
 
 LOGDET_REGULARIZATION = 1e-6
 """δ of the regularized D-optimality criterion (relative to unit-RMS columns)."""
@@ -82,10 +82,56 @@ class ExcitationCriterion:
         eig = np.linalg.eigvalsh(phi + LOGDET_REGULARIZATION * np.eye(len(ref)))
         return float(-np.mean(np.log(np.maximum(eig, LOGDET_REGULARIZATION))))
 
-    def evaluate(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> float:
-        """The criterion over samples q, q̇, q̈ (N, n) (the optimizer's fast form)."""
+    def evaluate_with_torque(
+        self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, weights: np.ndarray | None = None
+    ) -> tuple[float, np.ndarray]:
+        """The criterion and the nominal torques τ (N, n) from one regressor evaluation.
+
+        τ = Y π with the model's own parameters (the identity the regressor is built on),
+        plus the drive terms the regressor options leave out, and with Coulomb friction
+        as sgn(q̇) like `inverse_dynamics`: the same torques, without a second pass.
+        """
+        y = regressor(self.model, q, qd, qdd, self.options)
+        n = self.model.n_dof
+        tau = (y @ parameter_vector(self.model, self.options)).reshape(-1, n)
+        tau += self._missing_drive_torque(np.asarray(qd).reshape(-1, n), np.asarray(qdd).reshape(-1, n))
+        w = y[:, self.columns]
+        if weights is None:
+            return self.value_from_gram(w.T @ w, w.shape[0]), tau
+        wts = np.repeat(np.asarray(weights, dtype=float) / np.mean(weights), n)
+        return self.value_from_gram(w.T @ (w * wts[:, None]), w.shape[0]), tau
+
+    def _missing_drive_torque(self, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        armature, viscous, coulomb, offset = self.model.drive_array().T
+        opts = self.options
+        extra = np.zeros_like(qd)
+        if not opts.armature:
+            extra += armature * qdd
+        if "viscous" not in opts.friction:
+            extra += viscous * qd
+        if "coulomb" not in opts.friction:
+            extra += coulomb * np.sign(qd)
+        elif opts.coulomb_eps is not None:
+            extra += coulomb * (np.sign(qd) - np.tanh(qd / opts.coulomb_eps))
+        if "offset" not in opts.friction:
+            extra += offset
+        return extra
+
+    def evaluate(
+        self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, weights: np.ndarray | None = None
+    ) -> float:
+        """The criterion over samples q, q̇, q̈ (N, n) (the optimizer's fast form).
+
+        `weights` (N,), e.g. the time each decimated sample stands for, make the Gram
+        matrix Σ w_k W_kᵀ W_k approximate the integral over the trajectory; the value is
+        then that of the (uniformly sampled) whole trajectory. Default: equal weights.
+        """
         w = self.base_regressor(q, qd, qdd)
-        return self.value_from_gram(w.T @ w, w.shape[0])
+        n = self.model.n_dof
+        if weights is None:
+            return self.value_from_gram(w.T @ w, w.shape[0])
+        wts = np.repeat(np.asarray(weights, dtype=float) / np.mean(weights), n)
+        return self.value_from_gram(w.T @ (w * wts[:, None]), w.shape[0])
 
     def objective(self, value: float) -> float:
         """What the optimizer minimizes: ln κ for cond (smoother), the value itself for logdet."""

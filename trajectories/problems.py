@@ -33,12 +33,12 @@ def _ratios_squared(values: np.ndarray, limit: np.ndarray) -> np.ndarray:
 
 @dataclass(frozen=True)
 class SampleSet:
-    """Decimated samples: q, q̇, q̈ (N, n) and which rows enter the criterion / the position check."""
+    """Decimated samples: q, q̇, q̈ (N, n), the time (s) each stands for, which need a position check."""
 
     q: np.ndarray
     qd: np.ndarray
     qdd: np.ndarray
-    in_criterion: np.ndarray
+    weights: np.ndarray
     check_position: np.ndarray
 
 
@@ -52,9 +52,15 @@ def tightened(limits: LimitSet, q_start: np.ndarray, tighten: float = TIGHTEN) -
     )
 
 
-def constraint_values(model: RobotModel, limits: LimitSet, samples: SampleSet) -> tuple[np.ndarray, np.ndarray]:
-    """g = 1 − (x / limit)² for every limited quantity at every sample, and the torques (N, n)."""
-    tau = inverse_dynamics(model, samples.q, samples.qd, samples.qdd)
+def constraint_values(
+    model: RobotModel, limits: LimitSet, samples: SampleSet, tau: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """g = 1 − (x / limit)² for every limited quantity at every sample, and the torques (N, n).
+
+    `tau` (nominal torques at the samples) is computed by inverse dynamics when not given.
+    """
+    if tau is None:
+        tau = inverse_dynamics(model, samples.q, samples.qd, samples.qdd)
     pos = samples.q[samples.check_position] - limits.middle
     parts = [
         _ratios_squared(pos, limits.half_range),
@@ -73,9 +79,10 @@ class FourierProblem:
     on its own: the offset in half-ranges about the middle, harmonic l in
     min(half-range, v / ω_l, a / ω_l²) with ω_l = 2π l / T_p.
 
-    Decimated samples: `samples_per_period` over one period (criterion and every limit) and
-    `ramp_samples` in each ramp (rate and torque limits; positions in the ramps are convex
-    combinations of q_s and the periodic motion, so they need no check).
+    Decimated samples: `samples_per_period` over one period and `ramp_samples` in each ramp,
+    weighted by the time they stand for in the criterion. All are checked against the rate
+    and torque limits; positions only on the period (in the ramps they are convex
+    combinations of q_s and the periodic motion, so they hold when the period's do).
     """
 
     def __init__(
@@ -107,6 +114,9 @@ class FourierProblem:
         in_period = np.zeros(t.shape[0], dtype=bool)
         in_period[:samples_per_period] = True
         self._in_period = in_period
+        # Time each sample stands for in the whole trajectory (K periods, two ramps), so the
+        # criterion of the decimated set approximates that of every output sample.
+        self._weights = np.where(in_period, timing.periods * tp / samples_per_period, tr / ramp_samples)
         omega = 2.0 * np.pi * np.arange(1, h + 1) / tp
         half, vel, acc = limits.half_range, limits.velocity, limits.acceleration
         unit = np.minimum(
@@ -140,21 +150,19 @@ class FourierProblem:
     def samples(self, coefficients: np.ndarray) -> SampleSet:
         """The decimated samples of coefficients X."""
         q, qd, qdd = self.basis.states(coefficients, self.q_start)
-        return SampleSet(q, qd, qdd, self._in_period, self._in_period)
+        return SampleSet(q, qd, qdd, self._weights, self._in_period)
 
     def evaluate(self, z: np.ndarray) -> tuple[float, np.ndarray]:
         """(objective, constraints g ≥ 0) of variables z."""
         s = self.samples(self.coefficients(z))
-        g, _ = constraint_values(self.model, self.tight, s)
-        m = s.in_criterion
-        value = self.criterion.evaluate(s.q[m], s.qd[m], s.qdd[m])
+        value, tau = self.criterion.evaluate_with_torque(s.q, s.qd, s.qdd, s.weights)
+        g, _ = constraint_values(self.model, self.tight, s, tau)
         return self.criterion.objective(value), g
 
     def criterion_value(self, coefficients: np.ndarray) -> float:
-        """The criterion (not its log) of coefficients X on the decimated period samples."""
+        """The criterion (not its log) of coefficients X on the decimated samples."""
         s = self.samples(coefficients)
-        m = s.in_criterion
-        return self.criterion.evaluate(s.q[m], s.qd[m], s.qdd[m])
+        return self.criterion.evaluate(s.q, s.qd, s.qdd, s.weights)
 
     def feasible(self, coefficients: np.ndarray) -> bool:
         """True when every decimated sample is within the tightened limits."""
@@ -296,7 +304,7 @@ class SplineProblem:
         t = traj.loop_s * (np.arange(self.samples_per_loop) + 0.5) / self.samples_per_loop
         q, qd, qdd = traj.states(t)
         every = np.ones(t.shape[0], dtype=bool)
-        return SampleSet(q, qd, qdd, every, every)
+        return SampleSet(q, qd, qdd, np.full(t.shape[0], traj.loop_s / t.shape[0]), every)
 
     def _assess(self, waypoints: np.ndarray) -> tuple[float, np.ndarray, float]:
         try:
@@ -304,8 +312,8 @@ class SplineProblem:
         except TrajectoryInfeasibleError:
             return FAILED_OBJECTIVE, -np.ones(self._n_constraints), np.inf
         s = self.samples(traj)
-        g, _ = constraint_values(self.model, self.tight, s)
-        value = self.criterion.evaluate(s.q, s.qd, s.qdd)
+        value, tau = self.criterion.evaluate_with_torque(s.q, s.qd, s.qdd)
+        g, _ = constraint_values(self.model, self.tight, s, tau)
         return self.criterion.objective(value), g, value
 
     def evaluate(self, z: np.ndarray) -> tuple[float, np.ndarray]:
@@ -316,6 +324,11 @@ class SplineProblem:
     def criterion_value(self, waypoints: np.ndarray) -> float:
         """The criterion of the timed spline through `waypoints` on its decimated samples."""
         return self._assess(waypoints)[2]
+
+    def criterion_of(self, traj: SplineTrajectory) -> float:
+        """The criterion of a timed trajectory on its decimated samples."""
+        s = self.samples(traj)
+        return self.criterion.evaluate(s.q, s.qd, s.qdd)
 
     def feasible(self, waypoints: np.ndarray) -> bool:
         """True when toppra times the path and every decimated sample is within the tightened limits."""

@@ -1,0 +1,48 @@
+"""`dynid predict`: torques predicted by an identified model for a log."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import click
+
+from dynid.cli.ingest_options import ingest_config_from_options, ingest_options
+from dynid.cli.options import load_robot, output_option, robot_argument
+
+derivatives_option = click.option(
+    "--derivatives",
+    type=click.Choice(["auto", "model", "log"]),
+    default="auto",
+    show_default=True,
+    help="auto: the log's q̇, q̈ when it has both, else differentiate like identify did (settings in "
+    "MODEL.json); model: always differentiate like identify did (τ filtered the same way); log: the "
+    "log's own q̇, q̈.",
+)
+
+
+@click.command(
+    epilog="""\b
+Example:
+  dynid predict ur5.urdf out/model.json other_log.mcap -o pred.csv
+"""
+)
+@robot_argument
+@click.argument("model", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="MODEL.json")
+@click.argument("log", type=click.Path(exists=True, path_type=Path), metavar="LOG")
+@output_option("Output CSV: t, tau_<joint> (N·m or N), t in s from the first state.")
+@ingest_options
+@derivatives_option
+def predict(robot: Path, model: Path, log: Path, output: Path, derivatives: str, **options: Any) -> None:
+    """Predict the joint torques of LOG with the model identified in MODEL.json."""
+    from dynid.pipeline.modelfile import read_model
+    from dynid.pipeline.predict import Derivatives, check_model_matches, predict_to_csv
+
+    robot_model = load_robot(robot)
+    mf = read_model(model)
+    check_model_matches(robot_model, mf, robot, model)
+    record = predict_to_csv(
+        robot_model, mf, log, output, ingest_config_from_options(**options),
+        derivatives=Derivatives(derivatives), model_path=model,
+    )
+    click.echo(f"{output}: {record['n_samples']} samples, states {record['derivatives']}", err=True)

@@ -1,0 +1,829 @@
+"""Simulate an identification experiment: a trajectory executed under PD control, measured by sensors.
+
+Steps 2 and 3 of the notes' experiment. The simulation runs the **true** robot (the robot
+file's parameters, optionally overridden by a parameter file and/or randomly perturbed),
+controlled by a PD loop tuned on the **nominal** robot (the robot file as given), and
+records what the sensors would (see `dynid.pipeline.sensors`).
+
+Model and numerics
+------------------
+- Plant: (B + B_m) q̈ + c + g + F_v q̇ + F_c tanh(q̇/ε) + F_o = u, solved with the full
+  (B + B_m) (`dynid.pipeline.plant`). **Near zero velocity** the Coulomb term is the smooth
+  tanh(q̇/ε), ε = `coulomb_eps` (default 0.01 rad/s ≈ 0.6°/s): within |q̇| ≲ 2ε it acts
+  as a steep viscous term of slope F_c/ε, elsewhere it equals F_c sgn(q̇) to within
+  2e^(−2|q̇|/ε) (below 0.1 % for |q̇| > 3.5ε). A stick–slip (Karnopp) model would need event
+  detection and a variable structure that a fixed-step batched integrator cannot carry,
+  while tanh keeps the right-hand side Lipschitz, so the fixed-step method converges at
+  its order; the price is a slow creep instead of true sticking when |u| < F_c, which an
+  exciting trajectory (always moving) rarely meets. ε is recorded in the log metadata and
+  the truth file so `regressor --coulomb tanh:ε` can use the identical model.
+- Integrator: classical 4th-order Runge–Kutta with a fixed step h = 1/`sim_rate_hz`, an
+  integer fraction of each control period, the command held constant over the period
+  (zero-order hold; with jitter, periods differ and so do their sub-steps). RK4 rather
+  than a symplectic scheme because the system is not Hamiltonian (the PD and friction
+  dissipate, the commands inject energy): what matters is a small local error on a
+  dissipative, velocity-dependent field, and RK4's is O(h⁵) per step with a stability
+  interval of 2.78/h on the real axis, which sets the limit on the friction slope F_c/ε
+  checked before the run. Its energy error without friction and control is bounded by the
+  order (see tests/test_simulate_physics.py).
+- Batched closed loop (why it is fast): stepping a single state through numpy would cost
+  tens of µs per call, too slow for 10⁵–10⁶ steps. Instead the loop is solved window by
+  window (a few thousand control periods) as a fixed-point problem in the states at the
+  control instants: with a guess of every state in the window, the exact RK4 flow over
+  each period is evaluated for all periods at once (batched dynamics), and a Newton-like
+  correction sweeps through the window with each period's linearized flow (a 2n×2n
+  matrix from the mass matrix, the friction slope and the PD gains), a cheap recursion of
+  small matrix–vector products. Starting from the desired trajectory, the guess converges
+  geometrically (the PD loop rejects the neglected nonlinearity) to the sequential
+  simulation's states within `tolerance` (1e-9 rad by default), typically in three
+  passes; a window that converges slowly is halved (a window of one period is exact after
+  one pass), so the result never depends on the guess. Saturated commands are handled
+  exactly in the sweep.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from dynid.pipeline import sensors as sens
+from dynid.pipeline.controller import (
+    Feedforward,
+    GainSchedule,
+    GainStructure,
+    gain_schedule,
+    feedforward_torque,
+    pd_command,
+    saturate,
+)
+from dynid.pipeline.errors import ParameterFileError, SimulationError
+from dynid.pipeline.logdata import EffortKind, Log
+from dynid.pipeline.model import Drive, RobotModel
+from dynid.pipeline.plant import Plant, cholesky, cholesky_solve
+from dynid.pipeline.progress import track
+
+RK4_REAL_STABILITY = 2.785
+"""RK4 is stable for h·λ ∈ [−2.785, 0] on the real axis."""
+
+_STIFFNESS_LIMIT = 2.5
+import os
+_JACOBIAN_STRIDE = int(os.environ.get('STRIDE', 8))
+
+
+@dataclass(frozen=True, kw_only=True)
+class SimulationConfig:
+    """Settings of a simulated experiment (all keyword-only).
+
+    Attributes
+    ----------
+    control_rate_hz : float
+        Rate of the PD loop (and of the log).
+    sim_rate_hz : float, optional
+        RK4 step rate; an integer multiple of the control rate (default: 2 × control rate).
+    feedforward : Feedforward
+    bandwidth_hz, damping_ratio : float
+        Gains K_p = ω² B₀, K_D = 2ζω B₀ (see `dynid.pipeline.controller`).
+    gain_structure : GainStructure
+        Nominal inertia along the desired trajectory, at the start pose, or its diagonal.
+    kp, kd : tuple of float, optional
+        Explicit diagonal gains (one value or one per joint), overriding the bandwidth rule.
+    coulomb_eps : float
+        ε of the Coulomb term F_c tanh(q̇/ε), rad/s.
+    truth_parameters : tuple of (name, value)
+        Named parameters (as in `regressor.column_names`) replacing the robot file's.
+    perturb_pct : float
+        Perturb every true parameter by a uniform random factor in ±perturb_pct % (physically
+        consistently: mass, center of mass, central second moments, drive parameters).
+    sensors : SensorConfig
+    tolerance : float
+        Convergence tolerance of the batched closed loop on positions (rad or m); velocities
+        use tolerance × control rate.
+    window : int
+        Largest number of control periods solved together.
+    """
+
+    control_rate_hz: float = 1000.0
+    sim_rate_hz: float | None = None
+    feedforward: Feedforward = Feedforward.GRAVITY
+    bandwidth_hz: float = 10.0
+    damping_ratio: float = 1.0
+    gain_structure: GainStructure = GainStructure.SCHEDULED
+    kp: tuple[float, ...] | None = None
+    kd: tuple[float, ...] | None = None
+    coulomb_eps: float = 0.01
+    truth_parameters: tuple[tuple[str, float], ...] = ()
+    perturb_pct: float = 0.0
+    sensors: sens.SensorConfig = field(default_factory=sens.SensorConfig)
+    tolerance: float = 1e-9
+    window: int = 2048
+
+    @property
+    def substeps(self) -> int:
+        """RK4 steps per control period."""
+        if self.sim_rate_hz is None:
+            return 2
+        ratio = self.sim_rate_hz / self.control_rate_hz
+        k = int(round(ratio))
+        if k < 1 or abs(ratio - k) > 1e-9 * max(1.0, ratio):
+            raise SimulationError(
+                f"--sim-rate {self.sim_rate_hz:g} Hz is not an integer multiple of --control-rate "
+                f"{self.control_rate_hz:g} Hz",
+                hint="Use e.g. --sim-rate equal to 1, 2 or 4 times the control rate",
+            )
+        return k
+
+    def validate(self) -> None:
+        """Raise SimulationError for settings that cannot be simulated."""
+        if not (np.isfinite(self.control_rate_hz) and self.control_rate_hz > 0):
+            raise SimulationError(f"the control rate must be positive, got {self.control_rate_hz} Hz")
+        _ = self.substeps
+        if not (np.isfinite(self.coulomb_eps) and self.coulomb_eps > 0):
+            raise SimulationError(f"--coulomb-eps must be positive, got {self.coulomb_eps}")
+        if not 0 <= self.perturb_pct < 100:
+            raise SimulationError(f"--perturb must be in [0, 100) %, got {self.perturb_pct}")
+        if not (self.tolerance > 0 and self.window >= 1):
+            raise SimulationError("tolerance must be positive and window at least 1")
+        for label, gains in (("--kp", self.kp), ("--kd", self.kd)):
+            if gains is not None and any(not (np.isfinite(g) and g >= 0) for g in gains):
+                raise SimulationError(f"{label} gains must be finite and non-negative, got {gains}")
+
+
+@dataclass(frozen=True)
+class SimulatedStates:
+    """The true closed-loop motion at the control instants (before any sensor).
+
+    t_ns : (K+1,) int64; q, qd : (K+1, n) true positions and velocities;
+    command : (K+1, n) applied (saturated) torque held from each instant to the next;
+    q_des, qd_des : (K+1, n) the desired trajectory at the same instants.
+    """
+
+    t_ns: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    command: np.ndarray
+    q_des: np.ndarray
+    qd_des: np.ndarray
+
+
+@dataclass(frozen=True)
+class SimulationSummary:
+    """Figures of one simulation (all JSON-ready through `to_dict`).
+
+    tracking_rms, tracking_max : per joint, |q_d − q| at the control instants (rad or m)
+    kp, kd : gain matrices at the first control instant (they change when scheduled)
+    saturated_fraction : per joint, fraction of control periods whose command was clipped
+    torque_rms : per joint RMS of the applied torque; noise_std : per joint effort noise std (N·m)
+    """
+
+    joint_names: tuple[str, ...]
+    duration_s: float
+    n_control_steps: int
+    n_samples: int
+    n_dropped: int
+    control_rate_hz: float
+    sim_rate_hz: float
+    substeps: int
+    feedforward: str
+    gain_structure: str
+    kp: tuple[tuple[float, ...], ...]
+    kd: tuple[tuple[float, ...], ...]
+    coulomb_eps: float
+    tracking_rms: tuple[float, ...]
+    tracking_max: tuple[float, ...]
+    saturated_fraction: tuple[float, ...]
+    torque_rms: tuple[float, ...]
+    noise_std: tuple[float, ...]
+    encoder_resolution: tuple[float, ...]
+    effort_kind: str
+    flow_evaluations: int
+    windows: int
+    perturb_pct: float
+    seed_note: str = ""
+    warnings: tuple[str, ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict for --json output and log metadata."""
+        per_joint = [
+            {
+                "joint": name,
+                "tracking_rms": self.tracking_rms[i],
+                "tracking_max": self.tracking_max[i],
+                "saturated_fraction": self.saturated_fraction[i],
+                "torque_rms": self.torque_rms[i],
+                "noise_std": self.noise_std[i],
+                "encoder_resolution": self.encoder_resolution[i],
+            }
+            for i, name in enumerate(self.joint_names)
+        ]
+        return {
+            "duration_s": self.duration_s,
+            "n_control_steps": self.n_control_steps,
+            "n_samples": self.n_samples,
+            "n_dropped": self.n_dropped,
+            "control_rate_hz": self.control_rate_hz,
+            "sim_rate_hz": self.sim_rate_hz,
+            "substeps": self.substeps,
+            "feedforward": self.feedforward,
+            "gain_structure": self.gain_structure,
+            "coulomb_eps": self.coulomb_eps,
+            "effort_kind": self.effort_kind,
+            "tracking_rms_max": max(self.tracking_rms) if self.tracking_rms else 0.0,
+            "tracking_max_max": max(self.tracking_max) if self.tracking_max else 0.0,
+            "flow_evaluations": self.flow_evaluations,
+            "windows": self.windows,
+            "perturb_pct": self.perturb_pct,
+            "kp": [list(row) for row in self.kp],
+            "kd": [list(row) for row in self.kd],
+            "per_joint": per_joint,
+            "warnings": list(self.warnings),
+        }
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """What `simulate` returns.
+
+    log : the sensor log (what a recorder would have written)
+    truth : the robot model that was simulated
+    states : the true motion at the control instants
+    summary : figures of the run
+    """
+
+    log: Log
+    truth: RobotModel
+    states: SimulatedStates
+    summary: SimulationSummary
+
+
+# --------------------------------------------------------------------------- truth
+def perturbed_model(model: RobotModel, pct: float, rng: np.random.Generator) -> RobotModel:
+    """A physically consistent random perturbation of every parameter by a factor in [1 − p, 1 + p].
+
+    Per body: the mass, each center-of-mass coordinate and each principal central second
+    moment Σ = ½ tr(I_c)·1 − I_c (the density's second moment, which must stay positive
+    semi-definite for a physical body) are scaled independently; the inertia about the
+    body origin is rebuilt from them. Drive parameters (armature, friction) are scaled
+    too. Massless bodies keep their zero parameters.
+    """
+    p = pct / 100.0
+    n = model.n_dof
+    inertials = np.array(model.inertials, dtype=float)
+    for j in range(n):
+        pi = inertials[j]
+        m = pi[0]
+        factors = 1.0 + p * rng.uniform(-1.0, 1.0, size=7)
+        if m <= 0:
+            continue
+        c = pi[1:4] / m
+        i_o = np.array([[pi[4], pi[5], pi[6]], [pi[5], pi[7], pi[8]], [pi[6], pi[8], pi[9]]])
+        i_c = i_o - m * (c @ c * np.eye(3) - np.outer(c, c))
+        sigma = 0.5 * np.trace(i_c) * np.eye(3) - i_c
+        values, vectors = np.linalg.eigh(0.5 * (sigma + sigma.T))
+        sigma_new = (vectors * (np.clip(values, 0.0, None) * factors[4:7])) @ vectors.T
+        m_new = m * factors[0]
+        c_new = c * factors[1:4]
+        i_c_new = np.trace(sigma_new) * np.eye(3) - sigma_new
+        i_o_new = i_c_new + m_new * (c_new @ c_new * np.eye(3) - np.outer(c_new, c_new))
+        inertials[j] = [
+            m_new,
+            *(m_new * c_new),
+            i_o_new[0, 0],
+            i_o_new[0, 1],
+            i_o_new[0, 2],
+            i_o_new[1, 1],
+            i_o_new[1, 2],
+            i_o_new[2, 2],
+        ]
+    drives = model.drive_array() * (1.0 + p * rng.uniform(-1.0, 1.0, size=(n, 4)))
+    return model.with_inertials(inertials).with_drives(tuple(Drive(*row) for row in drives))
+
+
+def true_model(
+    nominal: RobotModel,
+    overrides: tuple[tuple[str, float], ...],
+    perturb_pct: float,
+    rng: np.random.Generator,
+) -> RobotModel:
+    """The simulated robot: `nominal` with named `overrides`, then perturbed by ±`perturb_pct` %."""
+    from dynid.pipeline.regressor import model_with_parameters
+
+    model = nominal
+    if overrides:
+        names = tuple(name for name, _ in overrides)
+        model = model_with_parameters(model, names, np.array([v for _, v in overrides], dtype=float))
+    if perturb_pct > 0:
+        model = perturbed_model(model, perturb_pct, rng)
+    masses = np.asarray(model.inertials)[:, 0]
+    drives = model.drive_array()
+    bad = [f"{model.joint_names[j]}.m" for j in np.flatnonzero(masses < 0)]
+    bad += [
+        f"{model.joint_names[j]}.{k}"
+        for j, k in zip(*np.nonzero(drives[:, :3] < 0), strict=True)
+        for k in [("Ia", "Fv", "Fc")[k]]
+    ]
+    if bad:
+        raise ParameterFileError(
+            f"the true parameters {', '.join(bad)} are negative",
+            hint="Masses, rotor inertias and friction coefficients must be ≥ 0",
+        )
+    return model
+
+
+# --------------------------------------------------------------------------- trajectory
+_QUINTIC = np.array(
+    [
+        [1, 0, 0, -10, 15, -6],
+        [0, 1, 0, -6, 8, -3],
+        [0, 0, 0.5, -1.5, 1.5, -0.5],
+        [0, 0, 0, 10, -15, 6],
+        [0, 0, 0, -4, 7, -3],
+        [0, 0, 0, 0.5, -1, 0.5],
+    ],
+    dtype=float,
+)
+_CUBIC = np.array([[1, 0, -3, 2], [0, 1, -2, 1], [0, 0, 3, -2], [0, 0, -1, 1]], dtype=float)
+
+
+def desired_at(trajectory: Log, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Desired q, q̇ (and q̈) at times `t_s` (seconds from the trajectory's start), shape (M, n).
+
+    Piecewise Hermite interpolation of the trajectory's samples: quintic through (q, q̇, q̈)
+    when the file has accelerations (C², exact for the trajectory's own knots), cubic
+    through (q, q̇) otherwise.
+    """
+    knots = trajectory.t
+    q, v, a = trajectory.position, trajectory.velocity, trajectory.acceleration
+    assert v is not None
+    k = np.clip(np.searchsorted(knots, t_s, side="right") - 1, 0, knots.size - 2)
+    dt = (knots[k + 1] - knots[k])[:, None]
+    s = np.clip((t_s - knots[k])[:, None] / dt, 0.0, 1.0)
+    if a is not None:
+        basis, deg = _QUINTIC, 5
+        nodes = (q[k], v[k] * dt, a[k] * dt**2, q[k + 1], v[k + 1] * dt, a[k + 1] * dt**2)
+    else:
+        basis, deg = _CUBIC, 3
+        nodes = (q[k], v[k] * dt, q[k + 1], v[k + 1] * dt)
+    powers = np.arange(deg + 1)
+    sp = s ** powers[None, :]  # (M, deg+1) via broadcasting of s (M, 1)
+    dsp = np.zeros_like(sp)
+    dsp[:, 1:] = powers[1:] * s ** (powers[1:] - 1)
+    ddsp = np.zeros_like(sp)
+    ddsp[:, 2:] = powers[2:] * (powers[2:] - 1) * s ** (powers[2:] - 2)
+    out = []
+    for pw, scale in ((sp, 1.0), (dsp, 1.0 / dt), (ddsp, 1.0 / dt**2)):
+        weights = pw @ basis.T  # (M, number of nodes)
+        out.append(sum(weights[:, i, None] * node for i, node in enumerate(nodes)) * scale)
+    return out[0], out[1], (out[2] if a is not None else None)
+
+
+# --------------------------------------------------------------------------- closed loop
+@dataclass(frozen=True)
+class _Loop:
+    """Everything the batched closed loop needs, component-first."""
+
+    plant: Plant
+    schedule: GainSchedule
+    limit: np.ndarray  # (n,)
+    substeps: int
+    tol_q: float
+    tol_v: float
+
+
+def _columns(gain: np.ndarray, sl: slice) -> np.ndarray:
+    """Gain matrices (n, n, W) for the instants `sl` of a window; a constant (n, n, 1) stays as is."""
+    return gain if gain.shape[2] == 1 else gain[:, :, sl]
+
+
+def _feedback_rows(kp: np.ndarray, kd: np.ndarray, width: int) -> np.ndarray:
+    """[K_p, K_D] per instant, sample-major (width, n, 2n)."""
+    k = np.concatenate([kp, kd], axis=1).transpose(2, 0, 1)
+    return np.broadcast_to(k, (width, *k.shape[1:]))
+
+
+def _flow(loop: _Loop, q: np.ndarray, v: np.ndarray, u: np.ndarray, h: np.ndarray):
+    """RK4 flow over one control period for every column: the end states (q, q̇), each (n, W).
+
+    q, v, u : (n, W) start states and held commands; h : (W,) RK4 step of each period.
+    """
+    plant = loop.plant
+    for _ in range(loop.substeps):
+        a1 = plant.acceleration(q, v, u)
+        half = 0.5 * h
+        q2, v2 = q + half * v, v + half * a1
+        a2 = plant.acceleration(q2, v2, u)
+        q3, v3 = q + half * v2, v + half * a2
+        a3 = plant.acceleration(q3, v3, u)
+        q4, v4 = q + h * v3, v + h * a3
+        a4 = plant.acceleration(q4, v4, u)
+        sixth = h / 6.0
+        q = q + sixth * (v + 2.0 * v2 + 2.0 * v3 + v4)
+        v = v + sixth * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+    return q, v
+
+
+def _jacobian(loop: _Loop, q: np.ndarray, v: np.ndarray, u: np.ndarray, h: np.ndarray, k: np.ndarray,
+              stride: int = 1):
+    """Approximate Jacobians of each control period's RK4 flow, sample-major.
+
+    The plant is linearized at the periods' start states, ẋ ≈ A_c x + G u with
+    A_c = [[0, 1], [∂q̈/∂q, ∂q̈/∂q̇]] (forward differences of the true dynamics) and
+    G = [0; (B + B_m)⁻¹], evaluated every `stride`-th period and held in between (it varies
+    slowly along a trajectory; it only steers the iteration, never its fixed point). RK4
+    applied to the linear system gives exactly x⁺ = L δx + M δu per period, with
+    L = R(hA_c)^m and M = Σ R^i · h S(hA_c) G, R and S the RK4 polynomials. Returns
+    L (W, 2n, 2n), M (W, 2n, n) and the closed loop A = L − M K for feedback rows k (W, n, 2n).
+    """
+    plant = loop.plant
+    n, width = q.shape
+    pick = np.minimum(np.arange(0, width, stride) + stride // 2, width - 1)
+    qs, vs, us = (np.ascontiguousarray(a[:, pick]) for a in (q, v, u))
+    inertia, bias = plant.terms(qs, vs)
+    low = cholesky(inertia)
+    a0 = cholesky_solve(low, us - bias)
+    delta = 1e-7 * (1.0 + np.abs(np.concatenate([qs, vs])))  # (2n, S)
+    grad = np.empty((2 * n, 2 * n, pick.size))
+    grad[:n, :n] = 0.0
+    grad[:n, n:] = np.eye(n)[:, :, None]
+    for i in range(2 * n):
+        qp, vp = qs.copy(), vs.copy()
+        (qp if i < n else vp)[i % n] += delta[i]
+        grad[n:, i] = (plant.acceleration(qp, vp, us) - a0) / delta[i]
+    eye_n = np.ascontiguousarray(np.broadcast_to(np.eye(n)[:, :, None], (n, n, pick.size)))
+    winv = cholesky_solve(low, eye_n)
+    hold = np.arange(width) // stride
+    ac = grad.transpose(2, 0, 1)[hold]  # (W, 2n, 2n)
+    gu = np.zeros((width, 2 * n, n))
+    gu[:, n:] = winv.transpose(2, 0, 1)[hold]
+    eye = np.eye(2 * n)
+    z = h[:, None, None] * ac
+    # Horner: S = 1 + z/2 (1 + z/3 (1 + z/4)), R = 1 + z S.
+    s_poly = eye + (z / 2.0) @ (eye + (z / 3.0) @ (eye + z / 4.0))
+    r_poly = eye + z @ s_poly
+    m_step = h[:, None, None] * (s_poly @ gu)
+    big_l, big_m = r_poly, m_step
+    for _ in range(loop.substeps - 1):
+        big_l, big_m = r_poly @ big_l, r_poly @ big_m + m_step
+    return big_l, big_m, big_l - big_m @ k
+
+
+def _sweep(a, l_mat, m_mat, resid, ubar, u, k, limit, flags):
+    """Newton correction e (W+1, 2n) through a window; exact clipping on flagged periods.
+
+    a, l_mat, m_mat : (W, 2n, 2n), (W, 2n, 2n), (W, 2n, n); resid : (W, 2n); ubar, u : (W, n)
+    unsaturated and applied commands at the current guess; k : (W, n, 2n) feedback rows.
+    """
+    width, dim = resid.shape
+    out = np.zeros((width + 1, dim))
+    start = 0
+    while True:
+        e = out[start]
+        for i in range(start, width):
+            if flags[i]:
+                du = np.clip(ubar[i] - k[i] @ e, -limit, limit) - u[i]
+                e = resid[i] + l_mat[i] @ e + m_mat[i] @ du
+            else:
+                e = resid[i] + a[i] @ e
+            out[i + 1] = e
+        if not np.any(np.isfinite(limit)) or flags.all():
+            return out
+        # A period assumed unsaturated whose corrected command is clipped: redo from there.
+        new_cmd = ubar - np.einsum("wij,wj->wi", k, out[:-1])
+        wrong = ~flags & np.any(np.abs(new_cmd) > limit, axis=1)
+        if not wrong.any():
+            return out
+        flags |= wrong
+        start = int(np.argmax(wrong))
+
+
+def _solve_window(loop, x0, xd, ff, kp, kd, h, guess):
+    """Closed-loop states over one window by the batched fixed-point iteration.
+
+    x0 : (2n,) exact start state; xd, ff : desired states (2n, W+1) and feedforward (n, W+1);
+    kp, kd : gains (n, n, W+1) or (n, n, 1); h : (W,) RK4 step of each period;
+    guess : (2n, W+1) initial states.
+    Returns (states (2n, W+1), flow evaluations) or None when the window must be split.
+    """
+    n = loop.plant.n
+    width = h.size
+    x = guess.copy()
+    x[:, 0] = x0
+    body = slice(0, width)
+    kp_w, kd_w = _columns(kp, body), _columns(kd, body)
+    k = _feedback_rows(kp_w, kd_w, width)
+    limit = loop.limit
+    finite_limit = bool(np.any(np.isfinite(limit)))
+    prev = None
+    jac = None
+    for it in range(12):
+        q, v = x[:n, :-1], x[n:, :-1]
+        ubar = pd_command(kp_w, kd_w, xd[:n, :-1], xd[n:, :-1], ff[:, :-1], q, v)
+        u = saturate(ubar, limit)
+        q_end, v_end = _flow(loop, q, v, u, h)
+        if jac is None:
+            jac = _jacobian(loop, q, v, u, h, k, stride=_JACOBIAN_STRIDE)
+        resid = np.vstack([q_end, v_end]) - x[:, 1:]
+        if not np.all(np.isfinite(resid)):
+            return None
+        flags = np.any(np.abs(ubar) >= limit[:, None], axis=0) if finite_limit else np.zeros(width, bool)
+        corr = _sweep(jac[2], jac[0], jac[1], np.ascontiguousarray(resid.T), ubar.T, u.T, k, limit, flags)
+        x = x + corr.T
+        size = max(np.max(np.abs(corr[:, :n])) / loop.tol_q, np.max(np.abs(corr[:, n:])) / loop.tol_v)
+        import os
+        if os.environ.get("DBG"): print(width, it, np.max(np.abs(corr[:, :n])), np.max(np.abs(corr[:, n:])), size)
+        if not np.isfinite(size):
+            return None
+        if width == 1 or size <= 1.0:
+            return x, it + 1
+        if prev is not None:
+            rate = size / prev
+            if rate < 0.5 and rate / (1.0 - rate) * size <= 1.0:
+                return x, it + 1
+            if it >= 2 and rate > 0.7:
+                return None
+        prev = size
+    return None
+
+
+@dataclass(frozen=True)
+class _LoopResult:
+    states: np.ndarray  # (2n, K+1)
+    ubar: np.ndarray  # (n, K+1) unsaturated commands at the solved states
+    kp0: np.ndarray  # (n, n) gains at the first instant
+    kd0: np.ndarray
+    evaluations: int
+    windows: int
+
+
+def closed_loop(loop: _Loop, t_ns: np.ndarray, xd: np.ndarray, ff: np.ndarray, *, window: int) -> _LoopResult:
+    """Solve the closed loop at the control instants t_ns (K+1,) for desired states xd (2n, K+1)."""
+    n = loop.plant.n
+    steps = t_ns.size - 1
+    h_all = np.diff(t_ns).astype(float) * 1e-9 / loop.substeps
+    x = np.empty_like(xd)
+    x[:, 0] = xd[:, 0]
+    ubar = np.empty((n, steps + 1))
+    evaluations = 0
+    windows = 0
+    width = window
+    chunks = range(0, steps, window)
+    a = 0
+    kp0 = kd0 = None
+    for chunk_start in track(chunks, total=len(chunks), desc="simulate", unit="chunk"):
+        chunk_end = min(chunk_start + window, steps)
+        kp, kd = loop.schedule.at(xd[:n, chunk_start : chunk_end + 1])
+        if kp0 is None:
+            kp0, kd0 = kp[:, :, 0].copy(), kd[:, :, 0].copy()
+        while a < chunk_end:
+            b = min(a + width, chunk_end)
+            local = slice(a - chunk_start, b - chunk_start + 1)
+            kp_w, kd_w = _columns(kp, local), _columns(kd, local)
+            guess = xd[:, a : b + 1] + (x[:, a] - xd[:, a])[:, None]
+            solved = _solve_window(
+                loop, x[:, a], xd[:, a : b + 1], ff[:, a : b + 1], kp_w, kd_w, h_all[a:b], guess
+            )
+            if solved is None:
+                if b - a == 1:
+                    raise SimulationError(
+                        f"the simulation diverged at t = {t_ns[a] * 1e-9:.6g} s",
+                        hint="Check the gains (--bandwidth, --kp, --kd), --sim-rate and the truth parameters",
+                    )
+                width = max(1, (b - a) // 2)
+                continue
+            states, its = solved
+            evaluations += its
+            windows += 1
+            x[:, a : b + 1] = states
+            ubar[:, a : b + 1] = pd_command(kp_w, kd_w, xd[:n, a : b + 1], xd[n:, a : b + 1],
+                                            ff[:, a : b + 1], states[:n], states[n:])
+            a = b
+            if its <= 4:
+                width = min(window, 2 * width)
+    assert kp0 is not None and kd0 is not None
+    return _LoopResult(x, ubar, kp0, kd0, evaluations, windows)
+
+
+def _check_stiffness(plant: Plant, q0: np.ndarray, h: float, names: tuple[str, ...]) -> None:
+    """Refuse a friction slope F_c/ε that RK4 cannot integrate stably with step h."""
+    inertia = plant.mass_matrix(plant.placements(q0[:, None]))[:, :, 0]
+    slope = plant.viscous + plant.coulomb / plant.coulomb_eps
+    if not np.any(slope > 0):
+        return
+    # Eigenvalues of (B + B_m)⁻¹ D = those of D^½ (B + B_m)⁻¹ D^½ (symmetric).
+    root = np.sqrt(slope)
+    lam = np.linalg.eigvalsh(root[:, None] * np.linalg.inv(inertia) * root[None, :])
+    worst = float(lam.max()) * h
+    if worst > _STIFFNESS_LIMIT:
+        joint = names[int(np.argmax(slope / np.diag(inertia)))]
+        need = worst / _STIFFNESS_LIMIT / h
+        raise SimulationError(
+            f"the friction slope F_c/ε (joint {joint}) is too steep for the RK4 step "
+            f"h = {h:.3g} s (h·λ = {worst:.3g} > {_STIFFNESS_LIMIT})",
+            hint=f"Raise --sim-rate to at least {need:.0f} Hz or raise --coulomb-eps",
+        )
+
+
+def _check_loop_stability(loop: _Loop, t_ns: np.ndarray, xd: np.ndarray, h: float, poses: int = 64) -> None:
+    """Refuse gains whose sampled PD loop, linearized on the desired trajectory, is unstable."""
+    if loop.schedule.is_zero:
+        return
+    n = loop.plant.n
+    idx = np.unique(np.linspace(0, xd.shape[1] - 1, poses).round().astype(int))
+    q_s, v_s = np.ascontiguousarray(xd[:n, idx]), np.ascontiguousarray(xd[n:, idx])
+    kp, kd = loop.schedule.at(q_s)
+    k = _feedback_rows(kp, kd, idx.size)
+    ff = np.zeros_like(q_s)
+    u = pd_command(kp, kd, q_s, v_s, ff, q_s, v_s)
+    _, _, a = _jacobian(loop, q_s, v_s, loop.plant.bias(loop.plant.placements(q_s), v_s) + u, np.full(idx.size, h), k)
+    radius = np.max(np.abs(np.linalg.eigvals(a)), axis=1)
+    worst = int(np.argmax(radius))
+    if radius[worst] > 1.0 + 1e-9:
+        raise SimulationError(
+            f"the PD loop is unstable at this control rate (spectral radius {radius[worst]:.4g} > 1 "
+            f"on the desired trajectory at t = {t_ns[idx[worst]] * 1e-9:.4g} s)",
+            hint="Lower --bandwidth (or --kp/--kd), use --gains scheduled, or raise --control-rate",
+        )
+
+
+# --------------------------------------------------------------------------- public entry
+def simulate(
+    model: RobotModel, trajectory: Log, config: SimulationConfig, *, rng: np.random.Generator
+) -> SimulationResult:
+    """Execute `trajectory` on the true robot under PD control and measure it.
+
+    Parameters
+    ----------
+    model : RobotModel
+        The nominal robot (robot file): the controller's model and the truth's starting point.
+    trajectory : Log
+        Desired motion with positions and velocities (accelerations optional), e.g. from
+        `dynid trajectory`; joint names must be the robot's.
+    config : SimulationConfig
+    rng : numpy.random.Generator
+        The only source of randomness (truth perturbation, jitter, noise, drops each get a
+        spawned child stream).
+
+    Returns
+    -------
+    SimulationResult
+    """
+    config.validate()
+    n = model.n_dof
+    if tuple(trajectory.joint_names) != tuple(model.joint_names):
+        raise SimulationError(
+            f"the trajectory's joints {list(trajectory.joint_names)} are not the robot's {list(model.joint_names)}"
+        )
+    if trajectory.velocity is None:
+        raise SimulationError(
+            "the trajectory has no velocities (qd_<joint> columns)",
+            hint="Use a trajectory written by `dynid trajectory`",
+        )
+    if trajectory.n_samples < 2:
+        raise SimulationError("the trajectory needs at least two samples")
+    rng_truth, rng_jitter, rng_noise, rng_drop = rng.spawn(4)
+    truth = true_model(model, config.truth_parameters, config.perturb_pct, rng_truth)
+    sconf = config.sensors
+    duration = float(trajectory.t[-1])
+    t_ns = sens.control_instants(duration, config.control_rate_hz, sconf.jitter_s, rng_jitter)
+    q_des, qd_des, qdd_des = desired_at(trajectory, t_ns.astype(float) * 1e-9)
+
+    eps = config.coulomb_eps
+    nominal = Plant(model, coulomb_eps=eps)
+    plant = Plant(truth, coulomb_eps=eps)
+    substeps = config.substeps
+    schedule = gain_schedule(
+        nominal,
+        q_des[0],
+        config.bandwidth_hz,
+        config.damping_ratio,
+        config.gain_structure,
+        kp=None if config.kp is None else sens.per_joint(config.kp, n, "--kp"),
+        kd=None if config.kd is None else sens.per_joint(config.kd, n, "--kd"),
+    )
+    limit = model.limit_array("effort")
+    limit = np.where(limit > 0, limit, np.inf)
+    period = 1.0 / config.control_rate_hz
+    loop = _Loop(plant, schedule, limit, substeps, config.tolerance, config.tolerance * config.control_rate_hz)
+    xd = np.vstack([q_des.T, qd_des.T])
+    _check_stiffness(plant, xd[:n, 0], period / substeps, model.joint_names)
+    _check_loop_stability(loop, t_ns, xd, period / substeps)
+    ff = feedforward_torque(
+        nominal,
+        config.feedforward,
+        q_des.T.copy(),
+        qd_des.T.copy(),
+        None if qdd_des is None else qdd_des.T.copy(),
+    )
+
+    solved = closed_loop(loop, t_ns, xd, ff, window=config.window)
+    x, ubar = solved.states, solved.ubar
+    q, qd = x[:n].T, x[n:].T
+    command = saturate(ubar, limit).T
+    saturated = np.mean(np.abs(ubar) > limit[:, None], axis=1)
+
+    # Sensors.
+    keep = sens.kept_samples(t_ns.size, sconf.drop_fraction, rng_drop)
+    resolution = sens.encoder_resolution(model.revolute_mask, sconf.encoder_bits)
+    q_meas = sens.quantize(q, resolution)
+    qd_meas = sens.velocity_measurement(sconf.velocity_channel, t_ns, q_meas, qd)
+    effort, std = sens.effort_measurement(command, sconf, rng_noise)
+    kind = EffortKind.CURRENT if sconf.current_gain is not None else EffortKind.TORQUE
+
+    error = q_des - q
+    warnings: list[str] = []
+    if np.any(saturated > 0):
+        worst = int(np.argmax(saturated))
+        warnings.append(
+            f"joint {model.joint_names[worst]}: the command hit its effort limit in "
+            f"{100 * saturated[worst]:.2g} % of the control periods"
+        )
+    summary = SimulationSummary(
+        joint_names=model.joint_names,
+        duration_s=float((t_ns[-1] - t_ns[0]) * 1e-9),
+        n_control_steps=int(t_ns.size - 1),
+        n_samples=int(keep.sum()),
+        n_dropped=int((~keep).sum()),
+        control_rate_hz=float(config.control_rate_hz),
+        sim_rate_hz=float(config.control_rate_hz * substeps),
+        substeps=substeps,
+        feedforward=config.feedforward.value,
+        gain_structure=config.gain_structure.value if config.kp is None or config.kd is None else "explicit",
+        kp=tuple(tuple(float(k) for k in row) for row in solved.kp0),
+        kd=tuple(tuple(float(k) for k in row) for row in solved.kd0),
+        coulomb_eps=eps,
+        tracking_rms=tuple(float(e) for e in np.sqrt(np.mean(error**2, axis=0))),
+        tracking_max=tuple(float(e) for e in np.max(np.abs(error), axis=0)),
+        saturated_fraction=tuple(float(s) for s in saturated),
+        torque_rms=tuple(float(s) for s in np.sqrt(np.mean(command**2, axis=0))),
+        noise_std=tuple(float(s) for s in std),
+        encoder_resolution=tuple(float(r) for r in resolution),
+        effort_kind=kind.value,
+        flow_evaluations=solved.evaluations,
+        windows=solved.windows,
+        perturb_pct=config.perturb_pct,
+        warnings=tuple(warnings),
+    )
+    t0 = int(trajectory.t_ns[0])
+    meta = {
+        "simulation": {
+            "robot": model.name,
+            "control_rate_hz": config.control_rate_hz,
+            "sim_rate_hz": config.control_rate_hz * substeps,
+            "feedforward": config.feedforward.value,
+            "coulomb_eps": eps,
+            "encoder_bits": sconf.encoder_bits,
+            "velocity_channel": sconf.velocity_channel.value,
+            "torque_noise_std": [float(s) for s in std],
+            "jitter_s": sconf.jitter_s,
+            "drop_fraction": sconf.drop_fraction,
+            "perturb_pct": config.perturb_pct,
+        }
+    }
+    log = Log(
+        t_ns=t0 + t_ns[keep],
+        joint_names=model.joint_names,
+        position=q_meas[keep],
+        velocity=None if qd_meas is None else qd_meas[keep],
+        effort=effort[keep],
+        effort_kind=kind,
+        source=f"dynid simulate ({model.name})",
+        meta=meta,
+    )
+    states = SimulatedStates(t_ns=t0 + t_ns, q=q, qd=qd, command=command, q_des=q_des, qd_des=qd_des)
+    return SimulationResult(log=log, truth=truth, states=states, summary=summary)
+
+
+# --------------------------------------------------------------------------- truth file
+def truth_document(result: SimulationResult, *, rng: np.random.Generator | None = None) -> dict[str, Any]:
+    """The truth file's content: the named true parameter vector (the `write_parameters` format)
+    plus the true base parameters for the default regressor columns and the simulation settings.
+    """
+    from dynid.pipeline.base_params import find_base_parameters
+    from dynid.pipeline.regressor import RegressorOptions, all_parameters, column_names, parameter_vector
+
+    truth = result.truth
+    names, values = all_parameters(truth)
+    opts = RegressorOptions(coulomb_eps=result.summary.coulomb_eps)
+    base = find_base_parameters(truth, opts, rng=rng if rng is not None else np.random.default_rng(0))
+    pi = parameter_vector(truth, opts)
+    assert tuple(base.column_names) == column_names(truth, opts)
+    beta = base.combination @ pi
+    return {
+        "format": "dynid-parameters",
+        "version": 1,
+        "robot": truth.name,
+        "parameters": {name: float(v) for name, v in zip(names, values, strict=True)},
+        "base_parameters": {
+            "regressor_options": opts.to_dict(),
+            "values": {name: float(b) for name, b in zip(base.names, beta, strict=True)},
+            "definitions": {base.names[i]: base.describe(i) for i in range(base.n_base)},
+        },
+        "simulation": result.summary.to_dict(),
+    }
+
+
+def parse_truth_overrides(params: Mapping[str, float]) -> tuple[tuple[str, float], ...]:
+    """Named parameters from a parameter file as the frozen config form."""
+    return tuple((str(k), float(v)) for k, v in params.items())

@@ -1,0 +1,380 @@
+"""MCAP and rosbag2 ingest: identical arrays from CSV / mcap-ros2-support / rosbags, the fast decoder
+against the generic one, messy recordings, and damaged files."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _log_helpers import (  # noqa: E402
+    NS,
+    JsMessage,
+    SineMotion,
+    cdr_jointstate,
+    chunk_spans,
+    flip_byte,
+    jittered_times,
+    joint_names,
+    messages_from_log,
+    sine_log,
+    truncate_copy,
+    write_messages_mcap,
+    write_rosbags_bag,
+    write_urdf,
+)
+from click.testing import CliRunner  # noqa: E402
+
+from dynid.cli.main import cli  # noqa: E402
+from dynid.pipeline.errors import LogFormatError  # noqa: E402
+from dynid.pipeline.ingest import IngestConfig, iter_log_chunks, read_log  # noqa: E402
+from dynid.pipeline.jointstate_cdr import (  # noqa: E402
+    JOINTSTATE_MSGDEF,
+    concat_payloads,
+    decode_jointstates,
+    jointstate_schema_is_standard,
+    parse_jointstate,
+)
+from dynid.pipeline.jointstate_mcap import write_jointstate_mcap  # noqa: E402
+from dynid.pipeline.logdata import EffortKind, write_log_csv  # noqa: E402
+from dynid.pipeline.mcaplog import ChannelInfo, mcap_ros2_decoder  # noqa: E402
+
+ARM = joint_names(6, "arm")
+
+
+@pytest.fixture(scope="module")
+def base_log():
+    rng = np.random.default_rng(11)
+    motion = SineMotion.random(6, rng)
+    return sine_log(motion, jittered_times(3000, 1000.0, rng, jitter=0.2), ARM)
+
+
+def _equal_logs(a, b) -> None:
+    np.testing.assert_array_equal(a.t_ns, b.t_ns)
+    for attr in ("position", "velocity", "effort"):
+        x, y = getattr(a, attr), getattr(b, attr)
+        assert (x is None) == (y is None), attr
+        if x is not None:
+            np.testing.assert_array_equal(x, y, err_msg=attr)
+
+
+def _equal_nan(a: np.ndarray, b: np.ndarray) -> None:
+    np.testing.assert_array_equal(np.isnan(a), np.isnan(b))
+    np.testing.assert_array_equal(np.nan_to_num(a, nan=0.0), np.nan_to_num(b, nan=0.0))
+
+
+# --------------------------------------------------------------------------- same motion, four files
+
+
+def test_csv_mcap_and_rosbags_bags_give_identical_arrays(tmp_path, base_log):
+    """The same motion as a canonical CSV, an MCAP by mcap-ros2-support, and rosbag2 bags written by the
+    independent `rosbags` writer (MCAP and sqlite3 storage) ingests to identical arrays."""
+    csv = tmp_path / "log.csv"
+    write_log_csv(csv, base_log)
+    mcap = tmp_path / "log.mcap"
+    write_jointstate_mcap(mcap, base_log, frame_id="base_link")
+    bag_mcap = write_rosbags_bag(tmp_path / "bag_mcap", base_log, storage="mcap")
+    bag_db3 = write_rosbags_bag(tmp_path / "bag_db3", base_log, storage="sqlite3")
+    logs = {
+        "csv": read_log(csv, ARM),
+        "mcap": read_log(mcap, ARM),
+        "bag_mcap": read_log(bag_mcap, ARM),
+        "bag_db3": read_log(bag_db3, ARM),
+        "db3_file": read_log(bag_db3 / "bag_db3.db3", ARM),
+    }
+    for name, log in logs.items():
+        _equal_logs(log, base_log)
+        assert log.n_samples == 3000, name
+    assert logs["bag_mcap"].meta["ingest"]["decoder"] == "vectorized"
+    assert logs["mcap"].meta["ingest"]["decoded"]["vectorized"] == 3000
+
+
+def test_effort_kind_round_trips_through_mcap_metadata(tmp_path, base_log):
+    path = tmp_path / "cur.mcap"
+    write_jointstate_mcap(path, base_log.replace(effort_kind=EffortKind.CURRENT))
+    assert read_log(path, ARM).effort_kind is EffortKind.CURRENT
+    assert read_log(path, ARM, IngestConfig(effort_kind="torque")).effort_kind is EffortKind.TORQUE
+
+
+# --------------------------------------------------------------------------- decoders
+
+
+def test_schema_check():
+    assert jointstate_schema_is_standard("ros2msg", JOINTSTATE_MSGDEF.encode())
+    ros1 = JOINTSTATE_MSGDEF.replace("builtin_interfaces/Time stamp", "uint32 seq\nbuiltin_interfaces/Time stamp")
+    assert not jointstate_schema_is_standard("ros2msg", ros1.encode())
+    assert not jointstate_schema_is_standard("ros2msg", b"std_msgs/Header header\nstring[] name\nfloat32[] position")
+
+
+def test_vectorized_decoder_equals_generic_on_every_layout():
+    """Mixed layouts in one batch: LE and big-endian CDR, other frame_ids, reversed and foreign names,
+    empty and mismatched arrays. The numpy path, the struct path and mcap-ros2-support's generic
+    decoder give identical arrays."""
+    rng = np.random.default_rng(3)
+    names = ["a", "b", "c"]
+    payloads = []
+    for k in range(400):
+        pos, vel, eff = rng.normal(size=(3, 3))
+        kind = k % 8
+        if kind == 0:
+            payloads.append(cdr_jointstate(k * NS // 1000, names, pos, vel, eff))
+        elif kind == 1:
+            payloads.append(cdr_jointstate(k * NS // 1000, names, pos, vel, eff, big_endian=True))
+        elif kind == 2:
+            payloads.append(cdr_jointstate(k * NS // 1000, names[::-1], pos, vel, eff, frame_id="base_link"))
+        elif kind == 3:
+            payloads.append(cdr_jointstate(k * NS // 1000, ["finger_joint"], [0.1], [], [0.2]))
+        elif kind == 4:
+            payloads.append(cdr_jointstate(k * NS // 1000, names, pos, vel, []))  # no effort
+        elif kind == 5:
+            payloads.append(cdr_jointstate(k * NS // 1000, [*names, "extra"], [*pos, 9.0], [], [*eff, 1.0]))
+        elif kind == 6:
+            payloads.append(cdr_jointstate(k * NS // 1000, names, pos, vel[:2], eff))  # length mismatch
+        else:
+            v = vel.copy()
+            v[1] = np.nan
+            payloads.append(cdr_jointstate(k * NS // 1000, ["c", "a", "b"], pos, v, eff))
+    buf, starts, lengths = concat_payloads(payloads)
+    info = ChannelInfo("/js", "sensor_msgs/msg/JointState", "ros2msg", JOINTSTATE_MSGDEF.encode(), "cdr")
+    generic = mcap_ros2_decoder(info)
+    assert generic is not None
+    fast = decode_jointstates(buf, starts, lengths, ("b", "a", "c"), generic=generic)
+    ref = decode_jointstates(buf, starts, lengths, ("b", "a", "c"), generic=generic, vectorized=False)
+    assert ref.n_generic == 400
+    assert fast.n_vectorized == 400  # every layout here is a fixed layout of its own
+    np.testing.assert_array_equal(fast.stamp_ns, ref.stamp_ns)
+    for attr in ("position", "velocity", "effort"):
+        _equal_nan(getattr(fast, attr), getattr(ref, attr))
+    for attr in ("has_velocity", "has_effort", "n_joints"):
+        np.testing.assert_array_equal(getattr(fast, attr), getattr(ref, attr))
+    assert fast.names_seen == ref.names_seen == {"a", "b", "c", "finger_joint", "extra"}
+    # The per-message struct parser agrees too.
+    for p in payloads[:16]:
+        m = parse_jointstate(p)
+        g = generic(p)
+        assert m.names == g.names and m.stamp_ns == g.stamp_ns
+        _equal_nan(m.position, g.position)
+        _equal_nan(m.effort, g.effort)
+
+
+def _messy_messages(base) -> tuple[list[JsMessage], np.ndarray]:
+    """A real-recording mess: receive jitter (stamps go backwards in file order), a gripper publisher on
+    the same topic, a run of reversed joint order, empty effort arrays, NaN values, a repeated
+    message, a second frame_id. Returns the messages in file order and the expected kept rows."""
+    rng = np.random.default_rng(5)
+    msgs = messages_from_log(base)
+    keep = np.ones(base.n_samples, dtype=bool)
+    for i in range(1000, 1100):
+        m = msgs[i]
+        m.names, m.position, m.velocity, m.effort = (
+            m.names[::-1], m.position[::-1], m.velocity[::-1], m.effort[::-1]
+        )
+    for i in range(1500, 2400, 3):
+        msgs[i].effort = []
+        keep[i] = False
+    for i in (200, 201, 2600):
+        msgs[i].velocity = list(msgs[i].velocity)
+        msgs[i].velocity[2] = float("nan")
+        keep[i] = False
+    for i in range(2000, 2100):
+        msgs[i].frame_id = "world"
+    for m in msgs:
+        m.log_time_ns = m.stamp_ns + int(rng.uniform(0, 3e6))
+    gripper = [
+        JsMessage(int(base.t_ns[i]) + 500_000, ["finger_joint"], [0.01], [], [0.0], int(base.t_ns[i]) + 600_000)
+        for i in range(0, base.n_samples, 10)
+    ]
+    dup = JsMessage(**{**msgs[500].__dict__})
+    allm = [*msgs, *gripper, dup]
+    allm.sort(key=lambda m: m.log_time_ns)
+    return allm, keep
+
+
+@pytest.fixture(scope="module")
+def messy_bag(tmp_path_factory, base_log):
+    msgs, keep = _messy_messages(base_log)
+    path = write_messages_mcap(tmp_path_factory.mktemp("messy") / "messy.mcap", msgs, chunk_size=64 * 1024)
+    return path, keep
+
+
+def test_messy_bag_is_cleaned(messy_bag, base_log):
+    path, keep = messy_bag
+    log = read_log(path, ARM)
+    rec = log.meta["ingest"]
+    assert np.all(np.diff(log.t_ns) > 0)
+    np.testing.assert_array_equal(log.t_ns, base_log.t_ns[keep])
+    np.testing.assert_array_equal(log.position, base_log.position[keep])
+    np.testing.assert_array_equal(log.velocity, base_log.velocity[keep])
+    np.testing.assert_array_equal(log.effort, base_log.effort[keep])
+    assert rec["n_foreign"] == 300
+    assert rec["n_duplicate_stamps"] == 1
+    assert rec["n_masked"] == int((~keep).sum())
+    assert any("naming none of the robot's joints" in w for w in rec["warnings"])
+
+
+def test_messy_bag_fast_equals_generic(messy_bag):
+    path, _ = messy_bag
+    fast = read_log(path, ARM)
+    generic = read_log(path, ARM, decoder="generic")
+    assert generic.meta["ingest"]["decoded"]["generic"] == generic.meta["ingest"]["n_messages"]
+    _equal_logs(fast, generic)
+
+
+def test_messy_bag_streamed_equals_whole(messy_bag):
+    path, _ = messy_bag
+    whole = read_log(path, ARM)
+    stream = iter_log_chunks(path, ARM, chunk_rows=400)
+    pieces = list(stream)
+    assert len(pieces) > 3
+    np.testing.assert_array_equal(np.concatenate([p.t_ns for p in pieces]), whole.t_ns)
+    np.testing.assert_array_equal(np.concatenate([p.effort for p in pieces]), whole.effort)
+    assert stream.meta["ingest"]["n_late"] == 0
+
+
+def test_robot_subset_and_missing_joint(messy_bag):
+    path, _ = messy_bag
+    sub = read_log(path, ("arm_3", "arm_1"))
+    assert sub.position.shape[1] == 2
+    with pytest.raises(LogFormatError, match=r"robot joint\(s\) elbow never appear on /joint_states \(names there: "):
+        read_log(path, ("arm_1", "elbow"))
+
+
+def test_zero_stamps_fall_back_to_log_time(tmp_path, base_log):
+    msgs = messages_from_log(base_log)
+    for m in msgs:
+        m.log_time_ns, m.stamp_ns = m.stamp_ns, 0
+    path = write_messages_mcap(tmp_path / "zero.mcap", msgs)
+    log = read_log(path, ARM)
+    np.testing.assert_array_equal(log.t_ns, base_log.t_ns)
+    assert "3000 messages on /joint_states have header.stamp = 0" in log.meta["ingest"]["warnings"][0]
+
+
+def test_velocity_never_filled_is_dropped_and_effort_can_be_skipped(tmp_path, base_log):
+    msgs = messages_from_log(base_log)
+    for m in msgs:
+        m.velocity = [float("nan")] * 6  # joint_state_broadcaster fills NaN for a missing interface
+    path = write_messages_mcap(tmp_path / "novel.mcap", msgs)
+    log = read_log(path, ARM)
+    assert log.velocity is None and log.n_samples == 3000
+    assert "velocity ignored" in log.meta["ingest"]["warnings"][0]
+    assert read_log(path, ARM, IngestConfig(effort="none")).effort is None
+
+
+# --------------------------------------------------------------------------- damaged and wrong files
+
+
+def _run(args):
+    return CliRunner().invoke(cli, args)
+
+
+@pytest.fixture(scope="module")
+def plain_bag(tmp_path_factory, base_log):
+    folder = tmp_path_factory.mktemp("plain")
+    path = write_messages_mcap(folder / "plain.mcap", messages_from_log(base_log), chunk_size=32 * 1024, compression="none")
+    return path
+
+
+def test_truncated_mcap_recovers_complete_chunks(tmp_path, plain_bag, base_log):
+    spans = chunk_spans(plain_bag)
+    assert len(spans) > 8
+    cut = plain_bag.stat().st_size // 2
+    complete = [s for s in spans if s[0] + s[1] <= cut]
+    expected = sum(int(((base_log.t_ns >= a) & (base_log.t_ns <= b)).sum()) for _, _, a, b in complete)
+    cut_file = truncate_copy(plain_bag, tmp_path / "cut.mcap", cut)
+    log = read_log(cut_file, ARM)
+    assert log.n_samples == expected
+    np.testing.assert_array_equal(log.position, base_log.position[:expected])
+    assert f"kept the {expected} messages of the complete chunks" in log.meta["ingest"]["warnings"][0]
+    robot = write_urdf(tmp_path / "r.urdf", ARM)
+    res = _run(["ingest", str(cut_file), "-r", str(robot), "-o", str(tmp_path / "o.csv")])
+    assert res.exit_code == 0
+    assert "truncated" in res.stderr
+
+
+def _bad_bags(tmp_path: Path, plain_bag: Path, base_log) -> dict[str, tuple[Path, list[str], str]]:
+    spans = chunk_spans(plain_bag)
+    cases: dict[str, tuple[Path, list[str], str]] = {}
+    first_end = spans[0][0] + spans[0][1]
+    cases["truncated to nothing"] = (
+        truncate_copy(plain_bag, tmp_path / "stub.mcap", first_end - 10),
+        [],
+        "the file is truncated and holds no complete chunk",
+    )
+    off = spans[3][0] + spans[3][1] // 2
+    cases["flipped byte"] = (
+        flip_byte(plain_bag, tmp_path / "flip.mcap", off),
+        [],
+        f"the chunk at byte {spans[3][0]} fails its CRC check: the file is corrupted",
+    )
+    zpath = tmp_path / "z.mcap"
+    write_messages_mcap(zpath, messages_from_log(base_log), chunk_size=32 * 1024, compression="zstd")
+    zspan = chunk_spans(zpath)[2]
+    cases["flipped byte zstd"] = (
+        flip_byte(zpath, tmp_path / "zflip.mcap", zspan[0] + zspan[1] // 2),
+        [],
+        f"the chunk at byte {zspan[0]} ",
+    )
+    other = tmp_path / "other.mcap"
+    write_messages_mcap(other, messages_from_log(base_log)[:10], other_topics=["/chatter"])
+    cases["topic not JointState"] = (
+        other,
+        ["--topic", "/chatter"],
+        "topic /chatter carries std_msgs/msg/String, not sensor_msgs/msg/JointState",
+    )
+    cases["unknown topic"] = (other, ["--topic", "/js"], "no topic '/js' in the bag (topics: /chatter (std_msgs/msg/String), ")
+    two = tmp_path / "two.mcap"
+    write_messages_mcap(two, messages_from_log(base_log)[:10], jointstate_topics=["/gripper/joint_states"])
+    cases["two JointState topics"] = (two, [], "several JointState topics: /gripper/joint_states, /joint_states")
+    only = tmp_path / "only.mcap"
+    write_messages_mcap(only, [], other_topics=["/chatter"])
+    cases["no JointState topic"] = (only, [], "no sensor_msgs/msg/JointState topic in the bag (topics: /chatter")
+    empty = tmp_path / "empty.mcap"
+    write_messages_mcap(empty, [])
+    cases["empty bag"] = (empty, [], "the bag is empty")
+    garbage = tmp_path / "garbage.mcap"
+    garbage.write_bytes(b"not an mcap file at all")
+    cases["not mcap"] = (garbage, [], "not an MCAP file (bad magic bytes)")
+    nodir = tmp_path / "nobag"
+    nodir.mkdir()
+    cases["directory without metadata"] = (nodir, [], "not a rosbag2 bag directory (no metadata.yaml)")
+    return cases
+
+
+@pytest.mark.parametrize(
+    "case",
+    [
+        "truncated to nothing",
+        "flipped byte",
+        "flipped byte zstd",
+        "topic not JointState",
+        "unknown topic",
+        "two JointState topics",
+        "no JointState topic",
+        "empty bag",
+        "not mcap",
+        "directory without metadata",
+    ],
+)
+def test_bad_bags_fail_cleanly(tmp_path, plain_bag, base_log, case):
+    src, extra, message = _bad_bags(tmp_path, plain_bag, base_log)[case]
+    robot = write_urdf(tmp_path / "r.urdf", ARM)
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    res = _run(["ingest", str(src), "-r", str(robot), "-o", str(out_dir / "log.csv"), *extra])
+    assert res.exit_code == 1, res.output
+    assert res.stderr.startswith(f"Error: {src}: "), res.stderr
+    assert message in res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+    assert "Traceback" not in res.output
+    assert list(out_dir.iterdir()) == []
+
+
+def test_unknown_robot_joints_cli(tmp_path, plain_bag):
+    robot = write_urdf(tmp_path / "r.urdf", ("shoulder", "elbow"))
+    res = _run(["ingest", str(plain_bag), "-r", str(robot), "-o", str(tmp_path / "o.csv")])
+    assert res.exit_code == 1
+    assert "robot joint(s) shoulder, elbow never appear on /joint_states (names there: arm_1, arm_2" in res.stderr
+    assert not (tmp_path / "o.csv").exists()
