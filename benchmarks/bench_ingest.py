@@ -22,7 +22,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 from dynid.pipeline.ingest import read_log
 from dynid.pipeline.jointstate_cdr import decode_jointstates
 from dynid.pipeline.jointstate_mcap import write_jointstate_mcap
@@ -101,23 +100,31 @@ def main() -> None:
         path = Path(tmp) / "bench.mcap"
         t0 = time.perf_counter()
         n = make_bag(path, args.seconds)
-        print(f"bag: {n} JointState messages, 6 joints, 1 kHz, {path.stat().st_size / 1e6:.1f} MB "
-              f"(written in {time.perf_counter() - t0:.1f} s)")
+        print(
+            f"bag: {n} JointState messages, 6 joints, 1 kHz, {path.stat().st_size / 1e6:.1f} MB "
+            f"(written in {time.perf_counter() - t0:.1f} s)"
+        )
         # Same arrays from both paths (the test suite checks this in detail).
         a = read_log(path, NAMES)
         b = read_log(path, NAMES, decoder="generic")
-        assert np.array_equal(a.position, b.position) and np.array_equal(a.t_ns, b.t_ns)
+        assert np.array_equal(a.position, b.position)
+        assert np.array_equal(a.t_ns, b.t_ns)
         rows = [
             ("fast (read_log)", best(lambda: fast_read(path), args.repeat)),
             ("fast decode only", best(lambda: fast_decode(path), args.repeat)),
             ("generic (mcap + mcap_ros2)", best(lambda: generic_mcap(path), max(1, args.repeat - 1))),
-            ("generic (read_log decoder=generic)", best(lambda: generic_dynid(path), max(1, args.repeat - 1))),
+            (
+                "generic (read_log decoder=generic)",
+                best(lambda: generic_dynid(path), max(1, args.repeat - 1)),
+            ),
         ]
     ref = rows[2][1]
     for name, sec in rows:
         print(f"{name:36s} {sec:7.3f} s  {n / sec:10,.0f} msg/s  ×{ref / sec:5.2f} vs generic (mcap)")
     fast = n / rows[0][1]
-    print(f"target ≥ 200,000 msg/s for the fast path: {'met' if fast >= 200_000 else 'NOT met'} ({fast:,.0f})")
+    print(
+        f"target ≥ 200,000 msg/s for the fast path: {'met' if fast >= 200_000 else 'NOT met'} ({fast:,.0f})"
+    )
 
 
 if __name__ == "__main__":

@@ -6,7 +6,6 @@ from pathlib import Path
 from typing import Any
 
 import click
-
 from dynid.cli.ingest_options import differentiate_config_from_options, make_differentiate_options
 from dynid.cli.options import echo_json, json_option, load_robot, output_option
 
@@ -60,10 +59,13 @@ def differentiate(log: Path, output: Path, robot: Path | None, as_json: bool, **
     filt = d["filter"]
     click.echo(
         f"differentiate: {d['n_input_samples']} samples → {d['n_output_samples']} states at "
-        f"{d['output_rate_hz']:.6g} Hz (grid {d['rate_hz']:.6g} Hz, {d['rate_source']}; {d['resample']} resampling; "
-        f"{d['n_long_intervals']} intervals > 1.5 periods bridged, longest {d['max_interval_s'] * 1e3:.3g} ms); "
+        f"{d['output_rate_hz']:.6g} Hz (grid {d['rate_hz']:.6g} Hz, {d['rate_source']}; "
+        f"{d['resample']} resampling; "
+        f"{d['n_long_intervals']} intervals > 1.5 periods bridged, "
+        f"longest {d['max_interval_s'] * 1e3:.3g} ms); "
         f"{filt}; q̇ {'logged, filtered' if d['velocity'] == 'logged' else 'from positions'}; "
-        f"trimmed {d['trimmed_samples'][0]}+{d['trimmed_samples'][1]} samples ({d['trim_s']:.3g} s each end); "
+        f"trimmed {d['trimmed_samples'][0]}+{d['trimmed_samples'][1]} samples "
+        f"({d['trim_s']:.3g} s each end); "
         f"decimate {d['decimate']} → {output}",
         err=True,
     )

@@ -18,7 +18,9 @@ from dynid.cli.regressor import regressor_options, regressor_options_from
 from dynid.cli.solve import check_gates, echo_summary, solve_options, summary_json
 
 
-def describe_settings(options: Any, weighting: str, diff: Any, friction_given: bool, coulomb: str) -> str:
+def describe_settings(
+    options: Any, weighting: str, diff: Any, friction_given: bool, coulomb: str, velocity_auto: bool
+) -> str:
     """One line with the settings in effect, defaults marked."""
     fr = "+".join(options.friction) or "none"
     d = diff
@@ -28,8 +30,23 @@ def describe_settings(options: Any, weighting: str, diff: Any, friction_given: b
         f"identify: friction {fr}{'' if friction_given else ' (default)'}, Coulomb {coulomb}, "
         f"armature {'on' if options.armature else 'off'}, weighting {weighting}; "
         f"differentiation {d.method} order {d.order}, cutoff {cutoff}, rate {rate}, "
-        f"q̇ {'logged' if d.velocity == 'logged' else 'from positions'}, decimate {d.decimate}"
+        f"q̇ {'logged' if d.velocity == 'logged' else 'from positions'}"
+        f"{' (default: the log has velocities)' if velocity_auto and d.velocity == 'logged' else ''}"
+        f"{' (default: the log has no velocities)' if velocity_auto and d.velocity != 'logged' else ''}"
+        f", decimate {d.decimate}"
     )
+
+
+def _velocity_source_unset(options: dict[str, Any]) -> bool:
+    """True when neither --velocity-source nor the --config file chooses where q̇ comes from."""
+    if options.get("velocity_source") is not None:
+        return False
+    path = options.get("config_path")
+    if path is None:
+        return True
+    from dynid.pipeline.ingest import read_config_file
+
+    return "velocity" not in read_config_file(path)["differentiate"]
 
 
 @click.command(
@@ -37,19 +54,27 @@ def describe_settings(options: Any, weighting: str, diff: Any, friction_given: b
 Examples:
   dynid identify ur5.urdf log.mcap -o out/ --json
   dynid identify kuka_lwr4.urdf measurements_2.csv measurements_3.csv -o out/ \\
-      --time t --position 'q{i}' --velocity 'dq{i}' --effort 'tau{i}' --acceleration none \\
-      --velocity-source logged --cutoff 8 --max-cond 1000
+      --time t --position 'q{i}' --velocity 'dq{i}' --effort 'tau{i}' --cutoff 8 --max-cond 1000
 
 \b
 Defaults: friction viscous+coulomb+offset, Coulomb sign(q̇), armature on (use --no-armature
 for link-side torque sensors), WLS with per-joint weights (Gautier), zero-phase Butterworth
-order 4 at min(10 Hz, 0.8·Nyquist) on the log's median rate, q̇ and q̈ from the positions.
+order 4 at min(10 Hz, 0.8·Nyquist) on the log's median rate (τ filtered the same way), q̇ from
+the log's velocities when it has them (filtered), else from the positions; q̈ differentiated.
 """
 )
 @robot_argument
-@click.argument("logs", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path), metavar="LOG...")
-@click.option("-o", "--output", "outdir", required=True, type=click.Path(file_okay=False, path_type=Path),
-              help="Output folder (created): model.json, report.md, report.html, states.csv.")
+@click.argument(
+    "logs", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path), metavar="LOG..."
+)
+@click.option(
+    "-o",
+    "--output",
+    "outdir",
+    required=True,
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Output folder (created): model.json, report.md, report.html, states.csv.",
+)
 @ingest_options
 @differentiate_options
 @regressor_options
@@ -87,12 +112,21 @@ def identify(
     ingest = ingest_config_from_options(**options)
     diff = differentiate_config_from_options(**options)
     reg = regressor_options_from(friction, coulomb, armature)
-    click.echo(describe_settings(reg, weighting, diff, bool(friction), coulomb), err=True)
     model = load_robot(robot)
     config = IdentifyConfig(
-        options=reg, weighting=Weighting(weighting), seed=seed, allow_rank_deficient=allow_rank_deficient
+        options=reg,
+        weighting=Weighting(weighting),
+        seed=seed,
+        allow_rank_deficient=allow_rank_deficient,
+        velocity_auto=_velocity_source_unset(options),
     )
     result = run(model, robot, list(logs), outdir, ingest=ingest, differentiation=diff, config=config)
+    click.echo(
+        describe_settings(
+            reg, weighting, result.differentiation, bool(friction), coulomb, config.velocity_auto
+        ),
+        err=True,
+    )
     for reason in result.estimate.data_rank.reasons:
         click.echo(f"warning: {reason}; not estimated", err=True)
     echo_summary(result.model_file)

@@ -6,7 +6,6 @@ from pathlib import Path
 from typing import Any
 
 import click
-
 from dynid.cli.ingest_options import ingest_config_from_options, ingest_options
 from dynid.cli.options import echo_json, json_option, load_robot, output_option
 
@@ -33,7 +32,8 @@ def ingest(log: Path, robot: Path, output: Path, as_json: bool, **options: Any) 
 
     \b
     Examples:
-      dynid ingest kuka.csv -r kuka_lwr4.urdf --position 'q{i}' --velocity 'dq{i}' --effort 'tau{i}' -o log.csv
+      dynid ingest kuka.csv -r kuka_lwr4.urdf --position 'q{i}' --velocity 'dq{i}' \\
+          --effort 'tau{i}' -o log.csv
       dynid ingest rtde.csv -r ur5.urdf --time timestamp --position 'actual_q_{i0}' \\
           --effort 'actual_current_{i0}' --effort-kind current -o log.csv
       dynid ingest rosbag2_2024_05_01/ -r panda.urdf --topic /joint_states -o log.csv

@@ -4,14 +4,16 @@
 share `differentiate_options`. Both sets can be combined on one command: no option name clashes.
 
 Ingest options (→ `IngestConfig`): ``--config FILE.toml`` (see
-`dynid.pipeline.ingest.read_config_file`: ``[ingest]``/``[differentiate]`` tables or flat keys), ``--time COL``, ``--time-unit s|ms|us|ns``, ``--position/--velocity/--acceleration/
---effort PATTERN`` (``{i}``, ``{i0}``, ``{joint}``; ``none`` skips), ``--angle-unit rad|deg``,
-``--delimiter``, ``--topic``, ``--effort-kind torque|current``, ``--max-masked-gap SECONDS``.
+`dynid.pipeline.ingest.read_config_file`: ``[ingest]``/``[differentiate]`` tables or flat keys),
+``--time COL``, ``--time-unit s|ms|us|ns``, ``--position/--velocity/--acceleration/--effort PATTERN``
+(``{i}``, ``{i0}``, ``{joint}``; ``none`` skips), ``--angle-unit rad|deg``, ``--delimiter``,
+``--topic``, ``--effort-kind torque|current``, ``--max-masked-gap SECONDS``.
 
-Differentiation options (→ `DifferentiationConfig`, from the same ``--config`` file, then the flags): ``--rate``, ``--cutoff``, ``--order``,
-``--filter butterworth|savgol``, ``--savgol-window``, ``--savgol-polyorder``,
-``--velocity-source differentiate|logged`` (``dynid differentiate`` also spells it ``--velocity``),
-``--decimate``, ``--trim``, ``--max-gap``, ``--resample cubic|linear``, ``--unwrap/--no-unwrap``.
+Differentiation options (→ `DifferentiationConfig`, from the same ``--config`` file, then the
+flags): ``--rate``, ``--cutoff``, ``--order``, ``--filter butterworth|savgol``, ``--savgol-window``,
+``--savgol-polyorder``, ``--velocity-source differentiate|logged`` (``dynid differentiate`` also
+spells it ``--velocity``), ``--decimate``, ``--trim``, ``--max-gap``, ``--resample cubic|linear``,
+``--unwrap/--no-unwrap``.
 
 Precedence: flag > config file > built-in default.
 """

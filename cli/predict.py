@@ -42,7 +42,12 @@ def predict(robot: Path, model: Path, log: Path, output: Path, derivatives: str,
     mf = read_model(model)
     check_model_matches(robot_model, mf, robot, model)
     record = predict_to_csv(
-        robot_model, mf, log, output, ingest_config_from_options(**options),
-        derivatives=Derivatives(derivatives), model_path=model,
+        robot_model,
+        mf,
+        log,
+        output,
+        ingest_config_from_options(**options),
+        derivatives=Derivatives(derivatives),
+        model_path=model,
     )
     click.echo(f"{output}: {record['n_samples']} samples, states {record['derivatives']}", err=True)

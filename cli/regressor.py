@@ -80,7 +80,13 @@ Example:
 @regressor_options
 @seed_option
 def regressor(
-    robot: Path, states: Path, output: Path, friction: tuple[str, ...], coulomb: str, armature: bool, seed: int
+    robot: Path,
+    states: Path,
+    output: Path,
+    friction: tuple[str, ...],
+    coulomb: str,
+    armature: bool,
+    seed: int,
 ) -> None:
     """Stack the regressor Ȳ and torques ū of STATES.csv into a regressor .npz.
 

@@ -18,8 +18,13 @@ Examples:
 )
 @click.argument("model", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="MODEL.json")
 @output_option("Output report; .md (tables) or .html (tables and embedded plots).")
-@click.option("--format", "fmt", type=click.Choice(["md", "html"]), default=None,
-              help="Report format (default: from the output's extension).")
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["md", "html"]),
+    default=None,
+    help="Report format (default: from the output's extension).",
+)
 def report(model: Path, output: Path, fmt: str | None) -> None:
     """Write a human report of MODEL.json: data, rank and condition, parameters with %σ and flags,
     residuals per joint, and (HTML) torque and residual plots."""

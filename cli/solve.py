@@ -80,7 +80,9 @@ def summary_json(model_file: Any) -> dict[str, Any]:
         "sv_min": m.get("sv_min"),
         "relative_error": m.get("relative_error"),
         "weighting": model_file.weighting,
-        "per_joint": [{"joint": r["joint"], "rms": r["rms"], "rel_rms": r["rel_rms"]} for r in m.get("per_joint", [])],
+        "per_joint": [
+            {"joint": r["joint"], "rms": r["rms"], "rel_rms": r["rel_rms"]} for r in m.get("per_joint", [])
+        ],
         "parameters": [
             {
                 "name": name,

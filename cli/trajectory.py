@@ -2,13 +2,10 @@
 
 from __future__ import annotations
 
-import os
-import sys
 from pathlib import Path
 from typing import Any
 
 import click
-
 from dynid.cli.options import echo_json, json_option, load_robot, output_option, robot_argument, seed_option
 from dynid.cli.regressor import regressor_options, regressor_options_from
 
@@ -59,51 +56,128 @@ def _parse_start(text: str | None) -> tuple[float, ...] | None:
     try:
         return tuple(float(v) for v in text.split(","))
     except ValueError:
-        raise click.BadParameter(f"{text!r}: use 'mid' or comma-separated joint values", param_hint="--start") from None
+        raise click.BadParameter(
+            f"{text!r}: use 'mid' or comma-separated joint values", param_hint="--start"
+        ) from None
 
 
 def _limit_option(kind: str, unit: str) -> Any:
     metavar = "[JOINT=]LO:HI" if kind == "position" else "[JOINT=]VALUE"
     return click.option(
-        f"--{kind}-limit", f"{kind}_limits", multiple=True, metavar=metavar,
-        help=f"Override the robot file's {kind} limit ({unit}) of one joint or, without JOINT=, of all (repeatable).",
+        f"--{kind}-limit",
+        f"{kind}_limits",
+        multiple=True,
+        metavar=metavar,
+        help=f"Override the {kind} limit ({unit}) of one joint or, without JOINT=, of all (repeatable).",
     )
 
 
 @click.command(epilog=EPILOG, context_settings={"help_option_names": ["-h", "--help"]})
 @robot_argument
 @output_option("Output trajectory CSV (its summary goes to <file>.json).")
-@click.option("--mode", type=click.Choice(["fourier", "spline"]), default="fourier", show_default=True,
-              help="Fourier series per joint, or a closed spline through optimized waypoints.")
-@click.option("--rate", type=click.FloatRange(min=0, min_open=True), default=1000.0, show_default=True,
-              help="Output sample rate (Hz).")
-@click.option("--duration", type=click.FloatRange(min=0, min_open=True), default=None, help="Total duration (s).")
-@click.option("--base-frequency", type=click.FloatRange(min=0, min_open=True), default=None,
-              help="Fourier base frequency f (Hz); the period is 1/f.  [default: 0.1]")
-@click.option("--periods", type=click.IntRange(min=1), default=1, show_default=True,
-              help="Number of periods (fourier) or loops (spline), for averaging.")
-@click.option("--harmonics", type=click.IntRange(min=1), default=5, show_default=True, help="Harmonics per joint.")
-@click.option("--ramp", type=click.FloatRange(min=0, min_open=True), default=0.5, show_default=True,
-              help="Length of each rest-to-motion ramp, in periods (fourier).")
-@click.option("--waypoints", type=click.IntRange(min=1), default=4, show_default=True,
-              help="Optimized waypoints of the closed spline (spline).")
-@click.option("--start", default=None, metavar="mid|Q1,Q2,...",
-              help="Rest pose at both ends (rad or m, joint order).  [default: middle of the limits]")
-@click.option("--criterion", type=click.Choice(["cond", "logdet"]), default="cond", show_default=True,
-              help="cond: condition number of the column-scaled base regressor; logdet: regularized D-optimality.")
+@click.option(
+    "--mode",
+    type=click.Choice(["fourier", "spline"]),
+    default="fourier",
+    show_default=True,
+    help="Fourier series per joint, or a closed spline through optimized waypoints.",
+)
+@click.option(
+    "--rate",
+    type=click.FloatRange(min=0, min_open=True),
+    default=1000.0,
+    show_default=True,
+    help="Output sample rate (Hz).",
+)
+@click.option(
+    "--duration", type=click.FloatRange(min=0, min_open=True), default=None, help="Total duration (s)."
+)
+@click.option(
+    "--base-frequency",
+    type=click.FloatRange(min=0, min_open=True),
+    default=None,
+    help="Fourier base frequency f (Hz); the period is 1/f.  [default: 0.1]",
+)
+@click.option(
+    "--periods",
+    type=click.IntRange(min=1),
+    default=1,
+    show_default=True,
+    help="Number of periods (fourier) or loops (spline), for averaging.",
+)
+@click.option(
+    "--harmonics", type=click.IntRange(min=1), default=5, show_default=True, help="Harmonics per joint."
+)
+@click.option(
+    "--ramp",
+    type=click.FloatRange(min=0, min_open=True),
+    default=0.5,
+    show_default=True,
+    help="Length of each rest-to-motion ramp, in periods (fourier).",
+)
+@click.option(
+    "--waypoints",
+    type=click.IntRange(min=1),
+    default=4,
+    show_default=True,
+    help="Optimized waypoints of the closed spline (spline).",
+)
+@click.option(
+    "--start",
+    default=None,
+    metavar="mid|Q1,Q2,...",
+    help="Rest pose at both ends (rad or m, joint order).  [default: middle of the limits]",
+)
+@click.option(
+    "--criterion",
+    type=click.Choice(["cond", "logdet"]),
+    default="cond",
+    show_default=True,
+    help="cond: condition number of the column-scaled base regressor; logdet: regularized D-optimality.",
+)
 @seed_option
-@click.option("--max-evals", type=click.IntRange(min=1), default=None,
-              help="Evaluation budget of the optimizer.  [default: 3000 fourier, 1200 spline]")
-@click.option("--max-time", type=click.FloatRange(min=0, min_open=True), default=45.0, show_default=True,
-              help="Safety cap on optimization time (s).")
-@click.option("--starts", type=click.IntRange(min=1), default=2, show_default=True,
-              help="Optimizer starts (the best random trajectories).")
-@click.option("--random", "n_random", type=click.IntRange(min=1), default=20, show_default=True,
-              help="Random feasible trajectories in the baseline.")
-@click.option("--margin", type=click.FloatRange(min=0, max=1, max_open=True), default=0.1, show_default=True,
-              help="Fraction of every limit kept free (0.1: use 90 %).")
-@click.option("--accel-time", type=click.FloatRange(min=0, min_open=True), default=0.2, show_default=True,
-              help="For joints without an acceleration limit: limit = velocity limit / this (s).")
+@click.option(
+    "--max-evals",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Evaluation budget of the optimizer.  [default: 3000 fourier, 1200 spline]",
+)
+@click.option(
+    "--max-time",
+    type=click.FloatRange(min=0, min_open=True),
+    default=45.0,
+    show_default=True,
+    help="Safety cap on optimization time (s).",
+)
+@click.option(
+    "--starts",
+    type=click.IntRange(min=1),
+    default=2,
+    show_default=True,
+    help="Optimizer starts (the best random trajectories).",
+)
+@click.option(
+    "--random",
+    "n_random",
+    type=click.IntRange(min=1),
+    default=20,
+    show_default=True,
+    help="Random feasible trajectories in the baseline.",
+)
+@click.option(
+    "--margin",
+    type=click.FloatRange(min=0, max=1, max_open=True),
+    default=0.1,
+    show_default=True,
+    help="Fraction of every limit kept free (0.1: use 90 %).",
+)
+@click.option(
+    "--accel-time",
+    type=click.FloatRange(min=0, min_open=True),
+    default=0.2,
+    show_default=True,
+    help="For joints without an acceleration limit: limit = velocity limit / this (s).",
+)
 @_limit_option("position", "rad or m")
 @_limit_option("velocity", "rad/s or m/s")
 @_limit_option("acceleration", "rad/s² or m/s²")
@@ -117,10 +191,6 @@ def trajectory(robot: Path, output: Path, as_json: bool, **kw: Any) -> None:
     time-parametrized with toppra, and checked sample by sample against the position,
     velocity, acceleration and torque limits (torque by the robot's nominal model).
     """
-    if "numpy" not in sys.modules:
-        # The optimizer multiplies small matrices thousands of times: one BLAS thread is as
-        # fast on a quiet machine and far faster when other jobs share the cores (make -j).
-        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from dynid.pipeline.logdata import write_log_csv
     from dynid.trajectories.api import TrajectoryConfig, TrajectoryMode, generate_trajectory
     from dynid.trajectories.criterion import CriterionKind
@@ -133,12 +203,24 @@ def trajectory(robot: Path, output: Path, as_json: bool, **kw: Any) -> None:
         for text in kw[f"{kind}_limits"]
     )
     config = TrajectoryConfig(
-        mode=TrajectoryMode(kw["mode"]), rate_hz=kw["rate"], duration_s=kw["duration"],
-        base_frequency_hz=kw["base_frequency"], periods=kw["periods"], harmonics=kw["harmonics"],
-        ramp_fraction=kw["ramp"], waypoints=kw["waypoints"], start=_parse_start(kw["start"]),
-        criterion=CriterionKind(kw["criterion"]), seed=kw["seed"], max_evaluations=kw["max_evals"],
-        max_time_s=kw["max_time"], starts=kw["starts"], random_trajectories=kw["n_random"], margin=kw["margin"],
-        accel_time_s=kw["accel_time"], limit_overrides=overrides,
+        mode=TrajectoryMode(kw["mode"]),
+        rate_hz=kw["rate"],
+        duration_s=kw["duration"],
+        base_frequency_hz=kw["base_frequency"],
+        periods=kw["periods"],
+        harmonics=kw["harmonics"],
+        ramp_fraction=kw["ramp"],
+        waypoints=kw["waypoints"],
+        start=_parse_start(kw["start"]),
+        criterion=CriterionKind(kw["criterion"]),
+        seed=kw["seed"],
+        max_evaluations=kw["max_evals"],
+        max_time_s=kw["max_time"],
+        starts=kw["starts"],
+        random_trajectories=kw["n_random"],
+        margin=kw["margin"],
+        accel_time_s=kw["accel_time"],
+        limit_overrides=overrides,
         regressor=regressor_options_from(kw["friction"], kw["coulomb"], kw["armature"]),
     )
     result = generate_trajectory(load_robot(robot), config)
@@ -146,7 +228,8 @@ def trajectory(robot: Path, output: Path, as_json: bool, **kw: Any) -> None:
     s = result.summary
     crit = s["criterion"]
     click.echo(
-        f"wrote {output}: {s['samples']} samples, {s['duration_s']:.6g} s; {crit['kind']} {crit['value']:.4g} "
+        f"wrote {output}: {s['samples']} samples, {s['duration_s']:.6g} s; "
+        f"{crit['kind']} {crit['value']:.4g} "
         f"(best of {config.random_trajectories} random: {crit['random_best']:.4g}); cond {s['cond']:.4g}, "
         f"rank {s['rank']}/{s['n_base_parameters']}; {s['optimization']['evaluations']} evaluations "
         f"({s['optimization']['stopped_by']}) in {result.elapsed_s:.1f} s",

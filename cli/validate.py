@@ -9,7 +9,16 @@ import click
 
 from dynid.cli.ingest_options import ingest_config_from_options, ingest_options
 from dynid.cli.options import echo_json, json_option, load_robot, robot_argument
-from dynid.cli.predict import derivatives_option
+
+derivatives_option = click.option(
+    "--derivatives",
+    type=click.Choice(["auto", "model", "log"]),
+    default="auto",
+    show_default=True,
+    help="auto: a dynid state file as it is, any other log differentiated like identify did (settings "
+    "in MODEL.json; τ filtered the same way as in the fit); model: always differentiate like identify; "
+    "log: the log's own q̇, q̈.",
+)
 
 
 @click.command(
@@ -25,11 +34,21 @@ Examples:
 @click.argument("log", type=click.Path(exists=True, path_type=Path), metavar="LOG")
 @ingest_options
 @derivatives_option
-@click.option("--max-rel-error", type=click.FloatRange(min=0, min_open=True), default=None, metavar="PCT",
-              help="Quality gate: exit 3 if any joint's relative RMS error exceeds PCT.")
+@click.option(
+    "--max-rel-error",
+    type=click.FloatRange(min=0, min_open=True),
+    default=None,
+    metavar="PCT",
+    help="Quality gate: exit 3 if any joint's relative RMS error exceeds PCT.",
+)
 @json_option
 def validate(
-    robot: Path, model: Path, log: Path, derivatives: str, max_rel_error: float | None, as_json: bool,
+    robot: Path,
+    model: Path,
+    log: Path,
+    derivatives: str,
+    max_rel_error: float | None,
+    as_json: bool,
     **options: Any,
 ) -> None:
     """Print the per-joint torque error table of MODEL.json on LOG (the report's table).
@@ -45,16 +64,31 @@ def validate(
     robot_model = load_robot(robot)
     mf = read_model(model)
     check_model_matches(robot_model, mf, robot, model)
-    result = run(robot_model, mf, log, ingest_config_from_options(**options),
-                 derivatives=Derivatives(derivatives), model_path=model)
+    result = run(
+        robot_model,
+        mf,
+        log,
+        ingest_config_from_options(**options),
+        derivatives=Derivatives("as-fit" if derivatives == "auto" else derivatives),
+        model_path=model,
+    )
     e = result.errors
     if as_json:
-        echo_json({"log": str(log), "n_samples": e.n_samples, "relative_error": e.relative_error,
-                   "states": result.states.get("derivatives"), "per_joint": e.table()})
+        echo_json(
+            {
+                "log": str(log),
+                "n_samples": e.n_samples,
+                "relative_error": e.relative_error,
+                "states": result.states.get("derivatives"),
+                "per_joint": e.table(),
+            }
+        )
     else:
         click.echo(text_table(JOINT_ERROR_HEADER, joint_error_rows(e)), nl=False)
-        click.echo(f"overall relative error {100 * e.relative_error:.3g} % over {e.n_samples} samples "
-                   f"(states {result.states.get('derivatives')})")
+        click.echo(
+            f"overall relative error {100 * e.relative_error:.3g} % over {e.n_samples} samples "
+            f"(states {result.states.get('derivatives')})"
+        )
     if max_rel_error is not None:
         worst = max(range(len(e.rel_rms)), key=lambda k: float(e.rel_rms[k]))
         if not 100 * float(e.rel_rms[worst]) <= max_rel_error:

@@ -233,7 +233,7 @@ class _Mapping:
                     f"no position column for robot joint(s) {_short_list(missing, 6)} "
                     f"(pattern {cand!r} matches only {sum(present)} of {len(cols)} joints)",
                     path=self.path,
-                    hint="Use the robot file this log was recorded with, or map columns with --position PATTERN",
+                    hint="Use the robot file of the log, or map columns with --position PATTERN",
                 )
             found = sorted(c[2:] for c in self.raw if c.startswith("q_"))
             extra = f"; the file's q_ columns name joints {_short_list(found, 6)}" if found else ""
@@ -258,7 +258,8 @@ def _numeric(frame: Any, col: str, row0: int, path: Path) -> np.ndarray:
     if bad.any():
         k = int(np.argmax(bad))
         raise LogFormatError(
-            f"non-numeric value {str(series.iloc[k])[:40]!r} in column {col.strip()!r} at data row {row0 + k + 1}",
+            f"non-numeric value {str(series.iloc[k])[:40]!r} in column {col.strip()!r} "
+            f"at data row {row0 + k + 1}",
             path=path,
             hint="Fix or delete that cell (empty cells are allowed and mask the sample)",
         )
@@ -408,7 +409,8 @@ def iter_csv(
                     rel = tracker.t_first or int(t_ns[0])
                     if t_next == t_prev:
                         raise SignalError(
-                            f"duplicated time stamp t = {(t_next - rel) * 1e-9:.9g} s at data rows {row} and {row + 1}",
+                            f"duplicated time stamp t = {(t_next - rel) * 1e-9:.9g} s "
+                            f"at data rows {row} and {row + 1}",
                             path=path,
                             hint="Remove the repeated rows (each sample needs its own time)",
                         )

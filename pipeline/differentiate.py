@@ -45,8 +45,9 @@ or half a Savitzky–Golay window, plus a few) and `resample.SPLINE_MARGIN` raw 
 only the block's core is kept. Inside the core the zero-phase filter's dependence on the block's
 artificial ends is below 1e-16, so the core equals the whole-log result up to rounding. The first
 block starts at the log's first grid point, so the left edge is handled exactly as in the
-whole-log call; the last block ends at the last one. The rate (when not given) is the median of the
-first chunk's intervals; give `rate_hz` to make it independent of the chunking.
+whole-log call; the last block ends at the last one. The rate (when not given) is the median interval of the
+first `RATE_SAMPLES` samples (the whole log when shorter, which is what `differentiate` uses); give
+`rate_hz` to make it independent of the log's length.
 """
 
 from __future__ import annotations
@@ -59,7 +60,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-
 from dynid.pipeline.errors import DynidError, SignalError
 from dynid.pipeline.logdata import Log
 from dynid.pipeline.resample import (
@@ -84,6 +84,8 @@ DEFAULT_CUTOFF_HZ = 10.0
 TRIM_DECAY = 1e-5
 """Default trim: the slowest filter pole's envelope has decayed to this (edge errors then match
 the interior's central-difference error on typical motion)."""
+RATE_SAMPLES = 100_000
+"""Streaming without a given rate: the median interval of the first this many samples."""
 STREAM_DECAY = 1e-16
 """Streaming margin: the slowest filter pole's envelope has decayed to this."""
 
@@ -162,7 +164,8 @@ class DifferentiationConfig:
             or self.savgol_window <= self.savgol_polyorder
         ):
             raise ValueError(
-                f"savgol_window must be an odd integer larger than savgol_polyorder, not {self.savgol_window!r}"
+                "savgol_window must be an odd integer larger than savgol_polyorder, "
+                f"not {self.savgol_window!r}"
             )
         if self.trim_s is not None and not (math.isfinite(self.trim_s) and self.trim_s >= 0):
             raise ValueError(f"trim_s must be ≥ 0, not {self.trim_s!r}")
@@ -201,7 +204,7 @@ def _settle_samples(sos: np.ndarray, decay: float) -> int:
     r = float(np.max(np.abs(poles))) if poles.size else 0.0
     if r <= 0.0:
         return 1
-    return int(math.ceil(math.log(decay) / math.log(r)))
+    return math.ceil(math.log(decay) / math.log(r))
 
 
 def savgol_window_for(cutoff_hz: float, rate_hz: float, polyorder: int) -> int:
@@ -330,7 +333,7 @@ def make_plan(
         trim_auto = window // 2
         margin = window // 2 + 8
         min_core = window
-    trim = trim_auto if config.trim_s is None else int(round(config.trim_s * rate))
+    trim = trim_auto if config.trim_s is None else round(config.trim_s * rate)
     margin = max(margin, trim) + 2
     max_gap = config.max_gap_s if config.max_gap_s is not None else default_max_gap_s(period_ns * 1e-9)
     return FilterPlan(
@@ -398,28 +401,35 @@ def _continuous_mask(continuous: Sequence[bool] | RobotModel | None, n: int) -> 
 
 
 class _Unwrapper:
-    """`numpy.unwrap` of continuous joints, carried across pieces."""
+    """`numpy.unwrap` of continuous joints, carried across pieces.
+
+    Same arithmetic as `numpy.unwrap` (period 2π): the corrections' running sum is continued from
+    the previous piece, so the pieces give bit-identical results to unwrapping the whole log.
+    """
 
     def __init__(self, mask: np.ndarray) -> None:
         self.mask = mask
         self.last_raw: np.ndarray | None = None
-        self.last_out: np.ndarray | None = None
+        self.correction: np.ndarray | None = None
 
     def __call__(self, q: np.ndarray) -> np.ndarray:
         if not self.mask.any() or q.shape[0] == 0:
             return q
         q = np.array(q, dtype=np.float64, copy=True)
-        cols = q[:, self.mask]
+        p = q[:, self.mask]
         if self.last_raw is None:
-            un = np.unwrap(cols, axis=0)
-        else:
-            assert self.last_out is not None
-            # Unwrap from the previous piece's last raw sample, then shift by the whole multiple
-            # of 2π the earlier pieces had accumulated: the same as unwrapping the whole log.
-            un = np.unwrap(np.vstack([self.last_raw, cols]), axis=0)[1:] + (self.last_out - self.last_raw)
-        self.last_raw = cols[-1:].copy()
-        self.last_out = un[-1:].copy()
-        q[:, self.mask] = un
+            self.last_raw = p[:1].copy()
+            self.correction = np.zeros((1, p.shape[1]))
+        assert self.correction is not None
+        dd = np.diff(np.vstack([self.last_raw, p]), axis=0)
+        ddmod = np.mod(dd + np.pi, 2 * np.pi) - np.pi
+        np.copyto(ddmod, np.pi, where=(ddmod == -np.pi) & (dd > 0))
+        ph = ddmod - dd
+        np.copyto(ph, 0, where=np.abs(dd) < np.pi)
+        cum = np.cumsum(np.vstack([self.correction, ph]), axis=0)[1:]
+        self.last_raw = p[-1:].copy()
+        self.correction = cum[-1:].copy()
+        q[:, self.mask] = p + cum
         return q
 
 
@@ -476,18 +486,29 @@ class DifferentiationStream:
 
     def _run(self) -> Iterator[Log]:
         cfg = self.config
-        first: Log | None = None
+        head: list[Log] = []
+        n_head = 0
+        # Without a given rate, look at the first RATE_SAMPLES samples (or the whole log) for the
+        # median interval before anything is computed.
         for piece in self._chunks:
             if piece.n_samples:
-                first = piece
-                break
-        if first is None:
+                head.append(piece)
+                n_head += piece.n_samples
+                if cfg.rate_hz is not None or n_head >= RATE_SAMPLES:
+                    break
+        if not head:
             raise SignalError("the log has no samples", path=self.path)
+        first = head[0]
         n = len(first.joint_names)
         unwrap = _Unwrapper(_continuous_mask(self._continuous, n) if cfg.unwrap else np.zeros(n, dtype=bool))
-        if cfg.rate_hz is None and first.n_samples < 2:
+        head_t = np.concatenate([p.t_ns for p in head])
+        if cfg.rate_hz is None and head_t.shape[0] < 2:
             raise SignalError("the log has a single sample", path=self.path)
-        period_est = median_period_ns(first.t_ns) if first.n_samples > 1 else 1e9 / float(cfg.rate_hz or 1.0)
+        if cfg.rate_hz is None and np.any(np.diff(head_t) <= 0):
+            raise SignalError(
+                "time is not strictly increasing", path=self.path, hint="Ingest the log with dynid ingest"
+            )
+        period_est = median_period_ns(head_t) if head_t.shape[0] > 1 else 1e9 / float(cfg.rate_hz or 1.0)
         plan = make_plan(cfg, period_est, path=self.path)
         self.plan = plan
         t0 = int(first.t_ns[0])
@@ -506,7 +527,9 @@ class DifferentiationStream:
         S = SPLINE_MARGIN
         out_meta = {k: v for k, v in first.meta.items() if k != "differentiate"}
         record = plan.describe()
-        record["rate_source"] = "given" if cfg.rate_hz is not None else "median sampling interval"
+        record["rate_source"] = (
+            "given" if cfg.rate_hz is not None else f"median sampling interval of the first {n_head} samples"
+        )
         record["unwrapped_joints"] = [j for j, m in zip(first.joint_names, unwrap.mask, strict=True) if m]
         out_meta["differentiate"] = record
         self.meta = out_meta
@@ -550,7 +573,7 @@ class DifferentiationStream:
                 meta=out_meta,
             )
 
-        pending: Iterator[Log] = iter([first])
+        pending: Iterator[Log] = iter(head)
         while True:
             piece = next(pending, None)
             if piece is None:
@@ -605,7 +628,8 @@ class DifferentiationStream:
             raise SignalError(
                 f"the log is too short for the filter: {total} samples at {plan.rate_hz:.6g} Hz "
                 f"({total / plan.rate_hz:.3g} s), but {cfg.method} at {plan.cutoff_hz:g} Hz needs at least "
-                f"{plan.min_samples} ({plan.min_samples / plan.rate_hz:.3g} s, {plan.trim_n} trimmed at each end)",
+                f"{plan.min_samples} ({plan.min_samples / plan.rate_hz:.3g} s, "
+                f"{plan.trim_n} trimmed at each end)",
                 path=self.path,
                 hint="Record a longer log, or lower --trim / raise --cutoff",
             )

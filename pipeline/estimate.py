@@ -212,7 +212,9 @@ def correlation_time(e: np.ndarray, max_lag: int) -> float:
     if denom <= 0 or e.shape[1] < 4:
         return 1.0
     max_lag = min(max_lag, e.shape[1] - 1)
-    rho = np.array([1.0] + [float(np.einsum("ij,ij->", e[:, :-k], e[:, k:])) / denom for k in range(1, max_lag + 1)])
+    rho = np.array(
+        [1.0] + [float(np.einsum("ij,ij->", e[:, :-k], e[:, k:])) / denom for k in range(1, max_lag + 1)]
+    )
     total = -1.0
     for m in range(0, (max_lag + 1) // 2):
         pair = rho[2 * m] + rho[2 * m + 1]

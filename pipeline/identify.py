@@ -50,6 +50,8 @@ class IdentifyConfig:
     data_rtol : relative tolerance of the data-rank check
     allow_rank_deficient : estimate only the excited base parameters instead of failing
     chunk_rows : samples per piece read from the log
+    velocity_auto : when True, q̇ comes from the log's velocities whenever the (first) log has
+        them, else from the positions (the differentiation config's `velocity` is overridden)
     """
 
     options: RegressorOptions
@@ -58,6 +60,7 @@ class IdentifyConfig:
     data_rtol: float = DATA_RTOL
     allow_rank_deficient: bool = False
     chunk_rows: int = 100_000
+    velocity_auto: bool = False
 
 
 @dataclass(frozen=True)
@@ -68,6 +71,7 @@ class IdentifyResult:
     stack: Stack
     estimate: Estimate
     outputs: dict[str, Path]
+    differentiation: Any = None
 
 
 def robot_record(model: RobotModel, robot_path: str | Path) -> dict[str, str]:
@@ -249,6 +253,20 @@ def _states_of_log(
     return iter(states), raw, states
 
 
+def _peek_has_velocity(model: RobotModel, path: Path, ingest: Any) -> bool:
+    """Whether the log (its first piece) has velocities, reading only a small piece."""
+    from dynid.pipeline.ingest import iter_log_chunks
+
+    stream = iter(
+        iter_log_chunks(path, model.joint_names, ingest, chunk_rows=1000, revolute=model.revolute_mask)
+    )
+    first = next((p for p in stream if p.n_samples), None)
+    close = getattr(stream, "close", None)
+    if close is not None:
+        close()
+    return first is not None and first.velocity is not None
+
+
 def identify(
     model: RobotModel,
     robot_path: str | Path,
@@ -283,6 +301,11 @@ def identify(
     """
     from dynid.pipeline.report import write_report
 
+    if config.velocity_auto:
+        from dataclasses import replace
+
+        has_velocity = _peek_has_velocity(model, Path(logs[0]), ingest)
+        differentiation = replace(differentiation, velocity="logged" if has_velocity else "differentiate")
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     outputs = {
@@ -353,4 +376,4 @@ def identify(
     write_model(outputs["model"], model_file)
     write_report(outputs["report_md"], model_file, "md")
     write_report(outputs["report_html"], model_file, "html")
-    return IdentifyResult(model_file, stack, estimate, outputs)
+    return IdentifyResult(model_file, stack, estimate, outputs, differentiation)

@@ -331,7 +331,8 @@ def concat_logs(pieces: Sequence[Log], meta: dict[str, Any]) -> Log:
 
     t_ns = cat("t_ns")
     position = cat("position")
-    assert t_ns is not None and position is not None
+    assert t_ns is not None
+    assert position is not None
     return Log(
         t_ns=t_ns,
         joint_names=first.joint_names,

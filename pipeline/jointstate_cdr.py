@@ -331,6 +331,39 @@ def _decode_group(raw: np.ndarray, rows: np.ndarray, lay: _Layout, out: _Output)
             target[sel] = _view(raw, start, cnt, f8)[:, src]
 
 
+def _gather(buf: np.ndarray, starts: np.ndarray, length: int) -> np.ndarray:
+    """Copy equal-length payloads into an (m, length) array.
+
+    Payloads of one MCAP chunk follow each other at a fixed stride, so each run of equally spaced
+    starts is read as one strided view (a memcpy) instead of a per-byte fancy index.
+    """
+    m = starts.shape[0]
+    if m == 0:
+        return np.zeros((0, length), dtype=np.uint8)
+    d = np.diff(starts)
+    breaks = np.flatnonzero(d[1:] != d[:-1]) + 1 if m > 2 else np.zeros(0, dtype=np.intp)
+    edges = np.concatenate(([0], breaks + 1, [m])) if m > 2 else np.array([0, m])
+    if edges.shape[0] > 2 + m // 16:  # interleaved publishers: short runs, one fancy index is cheaper
+        return buf[starts[:, None] + np.arange(length)]
+    parts = []
+    a = 0
+    for b in edges[1:]:
+        b = int(b)
+        if b <= a:
+            continue
+        stride = int(starts[a + 1] - starts[a]) if b - a > 1 else length
+        if stride < length or int(starts[b - 1]) + length > buf.shape[0]:
+            parts.append(buf[starts[a:b][:, None] + np.arange(length)])
+        else:
+            parts.append(
+                np.lib.stride_tricks.as_strided(
+                    buf[int(starts[a]) :], shape=(b - a, length), strides=(stride, 1), writeable=False
+                )
+            )
+        a = b
+    return np.concatenate(parts) if len(parts) > 1 else np.array(parts[0])
+
+
 _MAX_LAYOUTS_PER_LENGTH = 8
 
 
@@ -411,7 +444,7 @@ def decode_jointstates(
                 for row in group:
                     one(int(row))
                 continue
-            raw = buf[starts[group][:, None] + np.arange(length)]
+            raw = _gather(buf, starts[group], int(length))
             pending = np.arange(group.shape[0])
             layouts = 0
             while pending.shape[0] and layouts < _MAX_LAYOUTS_PER_LENGTH:

@@ -59,13 +59,10 @@ def write_jointstate_mcap(
         compression
     ]
     names = list(log.joint_names)
-    # mcap_ros2 rejects numpy arrays for sequence fields: hand it Python lists, converted once.
-    pos = np.asarray(log.position, dtype=np.float64).tolist()
-    empty: list[list[float]] = [[] for _ in range(n)]
-    vel = np.asarray(log.velocity, dtype=np.float64).tolist() if log.velocity is not None else empty
-    eff = np.asarray(log.effort, dtype=np.float64).tolist() if log.effort is not None else empty
-    stamps = t_ns.tolist()
-    recv_list = recv.tolist()
+    pos_arr = np.asarray(log.position, dtype=np.float64)
+    vel_arr = None if log.velocity is None else np.asarray(log.velocity, dtype=np.float64)
+    eff_arr = None if log.effort is None else np.asarray(log.effort, dtype=np.float64)
+    block = 4096
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         writer = Writer(fh, compression=kind)
         schema = writer.register_msgdef(JOINTSTATE_TYPE, JOINTSTATE_MSGDEF)
@@ -73,16 +70,29 @@ def write_jointstate_mcap(
             METADATA_NAME,
             {"effort_kind": log.effort_kind.value, "source": log.source, "joint_names": ",".join(names)},
         )
-        for i in track(range(n), total=n, desc="write mcap", unit="msg"):
-            s = stamps[i]
-            message = {
-                "header": {"stamp": {"sec": s // _NS, "nanosec": s % _NS}, "frame_id": frame_id},
-                "name": names,
-                "position": pos[i],
-                "velocity": vel[i],
-                "effort": eff[i],
-            }
-            writer.write_message(
-                topic=topic, schema=schema, message=message, log_time=recv_list[i], publish_time=recv_list[i]
-            )
+        for start in track(range(0, n, block), total=-(-n // block), desc="write mcap", unit="block"):
+            stop = min(start + block, n)
+            # mcap_ros2 rejects numpy arrays for sequence fields: hand it Python lists, a block at a
+            # time so memory stays flat for long logs.
+            pos = pos_arr[start:stop].tolist()
+            empty: list[list[float]] = [[] for _ in range(stop - start)]
+            vel = vel_arr[start:stop].tolist() if vel_arr is not None else empty
+            eff = eff_arr[start:stop].tolist() if eff_arr is not None else empty
+            stamps = t_ns[start:stop].tolist()
+            recv_list = recv[start:stop].tolist()
+            for i, s in enumerate(stamps):
+                message = {
+                    "header": {"stamp": {"sec": s // _NS, "nanosec": s % _NS}, "frame_id": frame_id},
+                    "name": names,
+                    "position": pos[i],
+                    "velocity": vel[i],
+                    "effort": eff[i],
+                }
+                writer.write_message(
+                    topic=topic,
+                    schema=schema,
+                    message=message,
+                    log_time=recv_list[i],
+                    publish_time=recv_list[i],
+                )
         writer.finish()

@@ -32,6 +32,7 @@ that is present but missing in some messages masks those samples.
 
 from __future__ import annotations
 
+import contextlib
 import struct
 import zlib
 from collections.abc import Iterator, Sequence
@@ -302,7 +303,9 @@ class McapFile:
             raise self._corrupt(offset, "fails its CRC check")
         return data
 
-    def _walk(self, data: bytes, wanted: set[int] | None, offset: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _walk(
+        self, data: bytes, wanted: set[int] | None, offset: int
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Walk the records of a chunk: note schemas/channels, return wanted messages' spans.
 
         A chunk is mostly a run of equal-length messages of one channel; such runs are found and
@@ -344,7 +347,10 @@ class McapFile:
         if off != n:
             raise self._corrupt(offset, "holds a malformed record")
         empty = np.zeros(0, dtype=np.int64)
-        cat = (lambda parts: np.concatenate(parts) if parts else empty)
+
+        def cat(parts: list[np.ndarray]) -> np.ndarray:
+            return np.concatenate(parts) if parts else empty
+
         return cat(starts), cat(lengths), cat(times)
 
     def _scan(self, wanted: set[int] | None, collector: _Collector | None) -> Iterator[RawBatch]:
@@ -553,10 +559,9 @@ class _RosbagsSource:
             raise LogFormatError(f"cannot open the bag ({_first_line(exc)})", path=path) from None
 
     def close(self) -> None:
-        try:
+        # Closing a reader that failed mid-way may raise again; the first error is the one to report.
+        with contextlib.suppress(Exception):
             self.reader.close()
-        except Exception:
-            pass
 
     def topics(self) -> dict[str, ChannelInfo]:
         out = {}
@@ -740,9 +745,11 @@ class _Assembler:
         first[1:] = t[1:] != t[:-1]
         self.n_duplicate += int((~first).sum())
         if self.last_emitted is not None:
-            late = t <= self.last_emitted
-            self.n_late += int((late & first).sum())
-            first &= ~late
+            again = first & (t == self.last_emitted)
+            late = first & (t < self.last_emitted)
+            self.n_duplicate += int(again.sum())
+            self.n_late += int(late.sum())
+            first &= ~(again | late)
         take = take[first]
         t = t[first]
         self.buf = [{k: v[rest] for k, v in cat.items()}] if rest.shape[0] else []
@@ -788,7 +795,8 @@ def _choose_topic(path: Path, topics: dict[str, ChannelInfo], wanted: str | None
         info = topics[wanted]
         if info.msgtype != JOINTSTATE_TYPE:
             raise LogFormatError(
-                f"topic {wanted} carries {info.msgtype or 'messages without a schema'}, not {JOINTSTATE_TYPE}",
+                f"topic {wanted} carries {info.msgtype or 'messages without a schema'}, "
+                f"not {JOINTSTATE_TYPE}",
                 path=path,
                 hint=f"JointState topics here: {', '.join(js) or 'none'}",
             )
@@ -839,7 +847,9 @@ def iter_bag(
     if not topics and not total:
         if any(f.truncated for f in getattr(source, "files", [])):
             raise LogFormatError(
-                "the file is truncated and holds no complete chunk", path=path, hint="Nothing can be recovered; re-record"
+                "the file is truncated and holds no complete chunk",
+                path=path,
+                hint="Nothing can be recovered; re-record",
             )
         raise LogFormatError("the bag is empty (no messages)", path=path, hint="Record /joint_states into it")
     info = _choose_topic(path, topics, config.topic)
@@ -937,7 +947,8 @@ def iter_bag(
         if asm.n_zero_stamp:
             log_warning(
                 warnings,
-                f"{path}: {asm.n_zero_stamp} messages on {info.topic} have header.stamp = 0; used their log_time "
+                f"{path}: {asm.n_zero_stamp} messages on {info.topic} have header.stamp = 0; "
+                "used their log_time "
                 "(receive time, with transport jitter) instead",
             )
         if asm.n_foreign:
@@ -951,13 +962,15 @@ def iter_bag(
         if asm.n_late:
             log_warning(
                 warnings,
-                f"{path}: dropped {asm.n_late} messages arriving more than {REORDER_WINDOW_NS * 1e-9:g} s late",
+                f"{path}: dropped {asm.n_late} messages arriving more than "
+                f"{REORDER_WINDOW_NS * 1e-9:g} s late",
             )
         summary = asm.tracker.summary()
         if summary["n_masked"]:
             log_warning(
                 warnings,
-                f"{path}: masked {summary['n_masked']} of {summary['n_read']} samples with empty or NaN arrays",
+                f"{path}: masked {summary['n_masked']} of {summary['n_read']} samples "
+                "with empty or NaN arrays",
             )
         if summary["n_kept"] == 0:
             raise LogFormatError(

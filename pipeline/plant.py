@@ -31,13 +31,15 @@ import numpy as np
 from dynid.pipeline.errors import SimulationError
 from dynid.pipeline.model import JointKind, RobotModel
 
-_P1 = np.array([1, 2, 0])
-_P2 = np.array([2, 0, 1])
-
-
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a × b for component-first (3, N) arrays."""
-    return a[_P1] * b[_P2] - a[_P2] * b[_P1]
+    """a × b for component-first (3, N) arrays (written out with `out=`: fewer temporaries)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    tmp = np.empty(out.shape[1:])
+    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+        np.multiply(a[j], b[k], out=out[i])
+        np.multiply(a[k], b[j], out=tmp)
+        out[i] -= tmp
+    return out
 
 
 def _skew_axis(axis: np.ndarray) -> np.ndarray:

@@ -7,7 +7,11 @@ States for the prediction (`Derivatives`):
   model.json), τ included (parallel filtering);
 - ``MODEL``: always differentiate like `identify` did, even when the log has q̇, q̈ (so measured
   and predicted torques of a raw log see the same filter as the fit);
-- ``LOG``: the log's own q̇, q̈ (an error when they are missing).
+- ``LOG``: the log's own q̇, q̈ (an error when they are missing);
+- ``AS_FIT`` (what `validate` uses by default): a dynid state file (its metadata records a
+  differentiation) as it is; any other log differentiated like `identify` did, so measured and
+  predicted torques see the same processing as the fit; the log's own q̇, q̈ when the model
+  was fitted on ready-made states.
 
 Everything streams: memory does not depend on the log's length.
 """
@@ -40,6 +44,7 @@ class Derivatives(enum.Enum):
     AUTO = "auto"
     MODEL = "model"
     LOG = "log"
+    AS_FIT = "as-fit"
 
 
 @dataclass(frozen=True)
@@ -118,7 +123,12 @@ def state_pieces(
     if first is None:
         raise SignalError("the log has no samples", path=log_path)
     has_derivatives = first.velocity is not None and first.acceleration is not None
-    use_log = derivatives is Derivatives.LOG or (derivatives is Derivatives.AUTO and has_derivatives)
+    if derivatives is Derivatives.AS_FIT:
+        is_states = isinstance(first.meta.get("differentiate"), dict)
+        fitted_on_raw = bool(mf.differentiation)
+        use_log = has_derivatives and (is_states or not fitted_on_raw)
+    else:
+        use_log = derivatives is Derivatives.LOG or (derivatives is Derivatives.AUTO and has_derivatives)
     if use_log and not has_derivatives:
         raise SignalError(
             "the log has no velocities and accelerations",

@@ -21,7 +21,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
 from dynid.pipeline.errors import SignalError
 
 RESAMPLE_METHODS = ("cubic", "linear")
@@ -83,7 +82,8 @@ def check_gaps(
         parts = [f"{(t_ns[i] - t_origin_ns) * 1e-9:.6g} s (+{d[i] * 1e-9:.3g} s)" for i in bad[:5]]
         more = f" and {bad.shape[0] - 5} more" if bad.shape[0] > 5 else ""
         raise SignalError(
-            f"{bad.shape[0]} gap(s) longer than {max_gap_s:.3g} s in the samples, at t = {', '.join(parts)}{more}",
+            f"{bad.shape[0]} gap(s) longer than {max_gap_s:.3g} s in the samples, "
+            f"at t = {', '.join(parts)}{more}",
             path=path,
             hint="Split the log at the gaps, or allow longer gaps with --max-gap SECONDS",
         )

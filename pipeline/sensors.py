@@ -14,7 +14,16 @@ stream, so enabling one effect never changes the draws of another).
 - **Velocity channel** (optional): the true joint velocity (an ideal tachometer) or, as
   most drives do, the backward difference of consecutive encoder readings over the actual
   sample spacing.
-- **Effort**: the applied (saturated) joint torque plus white Gaussian noise, of a
+- **Effort**: the applied (saturated) joint torque, as a sensor reports it, plus white
+  Gaussian noise. The applied torque is a staircase (held from one control instant to the
+  next), so "the torque at t_k" needs a definition. `average` (default) is a box-car sensor
+  averaging over the period centered on t_k: (H_{k−1} u_{k−1} + H_k u_k)/(H_{k−1} + H_k)
+  with H the adjacent periods; this is the value the smooth, differentiated states of
+  `differentiate` correspond to. `command` reports the command u_k held from t_k on, as a
+  drive logging its set-point does; it leads the motion it causes by half a period, a
+  bias of about (h/2)·τ̇ that an identification then absorbs (measured on the shipped UR5:
+  0.04 % relative torque error and 84 % instead of 100 % of the base parameters within 3σ).
+  The noise has a
   standard deviation given either as a fraction of each joint's RMS torque over the log or
   in N·m (N); or the motor current (torque / torque constant·gear ratio, one gain per joint).
 - **Dropped samples**: each sample but the first and last is lost with probability
@@ -29,6 +38,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from dynid.pipeline.errors import SimulationError
+
+
+class TorqueSampling(enum.Enum):
+    """Which value of the held torque staircase a sample reports (see the module docstring)."""
+
+    AVERAGE = "average"
+    COMMAND = "command"
 
 
 class VelocityChannel(enum.Enum):
@@ -49,6 +65,7 @@ class SensorConfig:
         Encoder resolution, 2^bits counts per revolution (per metre for prismatic joints);
         0 logs the exact position.
     velocity_channel : VelocityChannel
+    torque_sampling : TorqueSampling
     torque_noise : tuple of float
         Standard deviation of the effort noise: one value for every joint or one per joint.
     torque_noise_relative : bool
@@ -65,6 +82,7 @@ class SensorConfig:
 
     encoder_bits: int = 20
     velocity_channel: VelocityChannel = VelocityChannel.NONE
+    torque_sampling: TorqueSampling = TorqueSampling.AVERAGE
     torque_noise: tuple[float, ...] = (0.01,)
     torque_noise_relative: bool = True
     current_gain: tuple[float, ...] | None = None
@@ -152,6 +170,23 @@ def velocity_measurement(
     out = np.empty_like(measured_position)
     out[1:] = np.diff(measured_position, axis=0) / dt[:, None]
     out[0] = out[1] if out.shape[0] > 1 else 0.0
+    return out
+
+
+def sampled_torque(t_ns: np.ndarray, command: np.ndarray, sampling: TorqueSampling) -> np.ndarray:
+    """The torque a sample at each control instant reports, (K+1, n), from the held commands (K+1, n).
+
+    command[k] is applied on [t_k, t_{k+1}); the last one is the command computed at the last
+    instant (never applied within the log).
+    """
+    if sampling is TorqueSampling.COMMAND or command.shape[0] < 2:
+        return np.array(command, dtype=float)
+    periods = np.diff(t_ns).astype(float)
+    out = np.array(command, dtype=float)
+    before = np.concatenate([periods, periods[-1:]])[1:]  # H_k for k = 1..K (H_K := H_{K-1})
+    after = periods  # H_{k-1} for k = 1..K
+    weight_prev = after / (after + before)
+    out[1:] = weight_prev[:, None] * command[:-1] + (1.0 - weight_prev)[:, None] * command[1:]
     return out
 
 

@@ -65,12 +65,15 @@ from dynid.pipeline.model import Drive, RobotModel
 from dynid.pipeline.plant import Plant, cholesky, cholesky_solve
 from dynid.pipeline.progress import track
 
-RK4_REAL_STABILITY = 2.785
-"""RK4 is stable for h·λ ∈ [−2.785, 0] on the real axis."""
+LOG_EPOCH_NS = 1_700_000_000 * 1_000_000_000
+"""Time stamp of a simulated log's first sample (2023-11-14 22:13:20 UTC): fixed, so runs are
+byte-identical, and non-zero, as a real recorder's wall clock is (ROS tools treat a zero
+header.stamp as "not set")."""
+
 
 _STIFFNESS_LIMIT = 2.5
-import os
-_JACOBIAN_STRIDE = int(os.environ.get('STRIDE', 8))
+_ACCURACY_TARGET = 0.25
+_JACOBIAN_STRIDE = 8
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -82,7 +85,10 @@ class SimulationConfig:
     control_rate_hz : float
         Rate of the PD loop (and of the log).
     sim_rate_hz : float, optional
-        RK4 step rate; an integer multiple of the control rate (default: 2 × control rate).
+        RK4 step rate, an integer multiple of the control rate. Default: the smallest multiple
+        whose step h keeps h·λ ≤ 0.25 for the plant's fastest mode λ (friction slope F_c/ε and
+        gravity stiffness, at the start pose), so RK4's local error is below λ⁵h⁵/120 ≈ 1e-5
+        relative on that mode and far smaller on the rest.
     feedforward : Feedforward
     bandwidth_hz, damping_ratio : float
         Gains K_p = ω² B₀, K_D = 2ζω B₀ (see `dynid.pipeline.controller`).
@@ -121,10 +127,10 @@ class SimulationConfig:
     window: int = 2048
 
     @property
-    def substeps(self) -> int:
-        """RK4 steps per control period."""
+    def substeps(self) -> int | None:
+        """RK4 steps per control period (None: chosen from the plant's stiffness)."""
         if self.sim_rate_hz is None:
-            return 2
+            return None
         ratio = self.sim_rate_hz / self.control_rate_hz
         k = int(round(ratio))
         if k < 1 or abs(ratio - k) > 1e-9 * max(1.0, ratio):
@@ -391,6 +397,11 @@ class _Loop:
     tol_q: float
     tol_v: float
 
+    @property
+    def coulomb(self) -> bool:
+        """True when some joint has Coulomb friction (its slope changes fast near q̇ = 0)."""
+        return bool(np.any(self.plant.coulomb > 0))
+
 
 def _columns(gain: np.ndarray, sl: slice) -> np.ndarray:
     """Gain matrices (n, n, W) for the instants `sl` of a window; a constant (n, n, 1) stays as is."""
@@ -424,39 +435,63 @@ def _flow(loop: _Loop, q: np.ndarray, v: np.ndarray, u: np.ndarray, h: np.ndarra
     return q, v
 
 
-def _jacobian(loop: _Loop, q: np.ndarray, v: np.ndarray, u: np.ndarray, h: np.ndarray, k: np.ndarray,
-              stride: int = 1):
-    """Approximate Jacobians of each control period's RK4 flow, sample-major.
+@dataclass(frozen=True)
+class _Linearization:
+    """The slowly varying part of the plant's linearization over a window (sample-major, held).
 
-    The plant is linearized at the periods' start states, ẋ ≈ A_c x + G u with
-    A_c = [[0, 1], [∂q̈/∂q, ∂q̈/∂q̇]] (forward differences of the true dynamics) and
-    G = [0; (B + B_m)⁻¹], evaluated every `stride`-th period and held in between (it varies
-    slowly along a trajectory; it only steers the iteration, never its fixed point). RK4
-    applied to the linear system gives exactly x⁺ = L δx + M δu per period, with
-    L = R(hA_c)^m and M = Σ R^i · h S(hA_c) G, R and S the RK4 polynomials. Returns
-    L (W, 2n, 2n), M (W, 2n, n) and the closed loop A = L − M K for feedback rows k (W, n, 2n).
+    grad : (W, n, 2n) ∂q̈/∂(q, q̇) without the friction slope; winv : (W, n, n) (B + B_m)⁻¹.
+    """
+
+    grad: np.ndarray
+    winv: np.ndarray
+
+
+def _linearize(loop: _Loop, q: np.ndarray, v: np.ndarray, u: np.ndarray, stride: int) -> _Linearization:
+    """∂q̈/∂(q, q̇) by forward differences of the true dynamics every `stride`-th period, held between.
+
+    The friction slope (F_c/ε) sech²(q̇/ε) changes within a few periods where a joint reverses,
+    so it is removed here and added back exactly per period by `_jacobian`.
     """
     plant = loop.plant
     n, width = q.shape
     pick = np.minimum(np.arange(0, width, stride) + stride // 2, width - 1)
     qs, vs, us = (np.ascontiguousarray(a[:, pick]) for a in (q, v, u))
+    size = pick.size
     inertia, bias = plant.terms(qs, vs)
     low = cholesky(inertia)
     a0 = cholesky_solve(low, us - bias)
     delta = 1e-7 * (1.0 + np.abs(np.concatenate([qs, vs])))  # (2n, S)
-    grad = np.empty((2 * n, 2 * n, pick.size))
-    grad[:n, :n] = 0.0
-    grad[:n, n:] = np.eye(n)[:, :, None]
+    # All 2n perturbed states in one batched call: column block i perturbs coordinate i.
+    qp = np.tile(qs, (1, 2 * n))
+    vp = np.tile(vs, (1, 2 * n))
     for i in range(2 * n):
-        qp, vp = qs.copy(), vs.copy()
-        (qp if i < n else vp)[i % n] += delta[i]
-        grad[n:, i] = (plant.acceleration(qp, vp, us) - a0) / delta[i]
-    eye_n = np.ascontiguousarray(np.broadcast_to(np.eye(n)[:, :, None], (n, n, pick.size)))
-    winv = cholesky_solve(low, eye_n)
+        (qp if i < n else vp)[i % n, i * size : (i + 1) * size] += delta[i]
+    ap = plant.acceleration(qp, vp, np.tile(us, (1, 2 * n))).reshape(n, 2 * n, size)
+    grad = (ap - a0[:, None, :]) / delta[None, :, :]  # (n, 2n, S)
+    winv = cholesky_solve(low, np.ascontiguousarray(np.broadcast_to(np.eye(n)[:, :, None], (n, n, size))))
+    grad[:, n:] += winv * plant.friction_slope(vs)[None, :, :]
     hold = np.arange(width) // stride
-    ac = grad.transpose(2, 0, 1)[hold]  # (W, 2n, 2n)
+    return _Linearization(grad.transpose(2, 0, 1)[hold], winv.transpose(2, 0, 1)[hold])
+
+
+def _jacobian(loop: _Loop, lin: _Linearization, v: np.ndarray, h: np.ndarray, k: np.ndarray):
+    """Approximate Jacobians of each control period's RK4 flow, sample-major.
+
+    The plant is linearized at the periods' start states, ẋ ≈ A_c x + G u with
+    A_c = [[0, 1], [∂q̈/∂q, ∂q̈/∂q̇]] and G = [0; (B + B_m)⁻¹] (`_linearize`, plus the exact
+    friction slope at the current velocities v (n, W)). It only steers the iteration, never
+    its fixed point. RK4 applied to the linear system gives exactly x⁺ = L δx + M δu per
+    period, with L = R(hA_c)^m and M = Σ R^i · h S(hA_c) G, R and S the RK4 polynomials.
+    Returns L (W, 2n, 2n), M (W, 2n, n) and the closed loop A = L − M K for the feedback rows
+    k (W, n, 2n).
+    """
+    n, width = v.shape
+    ac = np.zeros((width, 2 * n, 2 * n))
+    ac[:, np.arange(n), n + np.arange(n)] = 1.0
+    ac[:, n:] = lin.grad
+    ac[:, n:, n:] -= lin.winv * loop.plant.friction_slope(v).T[:, None, :]
     gu = np.zeros((width, 2 * n, n))
-    gu[:, n:] = winv.transpose(2, 0, 1)[hold]
+    gu[:, n:] = lin.winv
     eye = np.eye(2 * n)
     z = h[:, None, None] * ac
     # Horner: S = 1 + z/2 (1 + z/3 (1 + z/4)), R = 1 + z S.
@@ -516,23 +551,32 @@ def _solve_window(loop, x0, xd, ff, kp, kd, h, guess):
     limit = loop.limit
     finite_limit = bool(np.any(np.isfinite(limit)))
     prev = None
+    lin = None
     jac = None
     for it in range(12):
         q, v = x[:n, :-1], x[n:, :-1]
         ubar = pd_command(kp_w, kd_w, xd[:n, :-1], xd[n:, :-1], ff[:, :-1], q, v)
         u = saturate(ubar, limit)
-        q_end, v_end = _flow(loop, q, v, u, h)
-        if jac is None:
-            jac = _jacobian(loop, q, v, u, h, k, stride=_JACOBIAN_STRIDE)
+        try:
+            with np.errstate(all="ignore"):
+                q_end, v_end = _flow(loop, q, v, u, h)
+                if lin is None:
+                    lin = _linearize(loop, q, v, u, _JACOBIAN_STRIDE)
+                if jac is None or loop.coulomb:
+                    jac = _jacobian(loop, lin, v, h, k)
+        except SimulationError:
+            # A far-off guess can leave the physical domain; one exact period cannot.
+            if width == 1:
+                raise
+            return None
         resid = np.vstack([q_end, v_end]) - x[:, 1:]
         if not np.all(np.isfinite(resid)):
             return None
         flags = np.any(np.abs(ubar) >= limit[:, None], axis=0) if finite_limit else np.zeros(width, bool)
-        corr = _sweep(jac[2], jac[0], jac[1], np.ascontiguousarray(resid.T), ubar.T, u.T, k, limit, flags)
+        with np.errstate(all="ignore"):
+            corr = _sweep(jac[2], jac[0], jac[1], np.ascontiguousarray(resid.T), ubar.T, u.T, k, limit, flags)
         x = x + corr.T
         size = max(np.max(np.abs(corr[:, :n])) / loop.tol_q, np.max(np.abs(corr[:, n:])) / loop.tol_v)
-        import os
-        if os.environ.get("DBG"): print(width, it, np.max(np.abs(corr[:, :n])), np.max(np.abs(corr[:, n:])), size)
         if not np.isfinite(size):
             return None
         if width == 1 or size <= 1.0:
@@ -580,7 +624,12 @@ def closed_loop(loop: _Loop, t_ns: np.ndarray, xd: np.ndarray, ff: np.ndarray, *
             b = min(a + width, chunk_end)
             local = slice(a - chunk_start, b - chunk_start + 1)
             kp_w, kd_w = _columns(kp, local), _columns(kd, local)
-            guess = xd[:, a : b + 1] + (x[:, a] - xd[:, a])[:, None]
+            if loop.schedule.is_zero:
+                # Open loop: the desired path says nothing; extrapolate at constant velocity.
+                dt = (t_ns[a : b + 1] - t_ns[a]) * 1e-9
+                guess = np.vstack([x[:n, a, None] + x[n:, a, None] * dt, np.repeat(x[n:, a, None], dt.size, 1)])
+            else:
+                guess = xd[:, a : b + 1] + (x[:, a] - xd[:, a])[:, None]
             solved = _solve_window(
                 loop, x[:, a], xd[:, a : b + 1], ff[:, a : b + 1], kp_w, kd_w, h_all[a:b], guess
             )
@@ -605,24 +654,42 @@ def closed_loop(loop: _Loop, t_ns: np.ndarray, xd: np.ndarray, ff: np.ndarray, *
     return _LoopResult(x, ubar, kp0, kd0, evaluations, windows)
 
 
-def _check_stiffness(plant: Plant, q0: np.ndarray, h: float, names: tuple[str, ...]) -> None:
-    """Refuse a friction slope F_c/ε that RK4 cannot integrate stably with step h."""
+def _fastest_mode(plant: Plant, q0: np.ndarray) -> tuple[float, float]:
+    """Fastest rates (1/s) of the open-loop plant at rest at q0: friction slope and gravity stiffness.
+
+    Friction: eigenvalues of (B + B_m)⁻¹ D with D = diag(F_v + F_c/ε), the slope at q̇ = 0
+    (computed from the symmetric D^½ (B + B_m)⁻¹ D^½). Gravity: √|eig((B + B_m)⁻¹ ∂g/∂q)|.
+    """
+    n = plant.n
     inertia = plant.mass_matrix(plant.placements(q0[:, None]))[:, :, 0]
-    slope = plant.viscous + plant.coulomb / plant.coulomb_eps
-    if not np.any(slope > 0):
-        return
-    # Eigenvalues of (B + B_m)⁻¹ D = those of D^½ (B + B_m)⁻¹ D^½ (symmetric).
-    root = np.sqrt(slope)
-    lam = np.linalg.eigvalsh(root[:, None] * np.linalg.inv(inertia) * root[None, :])
-    worst = float(lam.max()) * h
-    if worst > _STIFFNESS_LIMIT:
-        joint = names[int(np.argmax(slope / np.diag(inertia)))]
-        need = worst / _STIFFNESS_LIMIT / h
+    winv = np.linalg.inv(inertia)
+    root = np.sqrt(np.maximum(plant.viscous + plant.coulomb / plant.coulomb_eps, 0.0))
+    friction = float(np.max(np.linalg.eigvalsh(root[:, None] * winv * root[None, :]), initial=0.0))
+    step = 1e-6
+    probe = q0[:, None] + step * np.hstack([np.zeros((n, 1)), np.eye(n)])
+    g = plant.gravity_torque(probe)
+    stiffness = (g[:, 1:] - g[:, :1]) / step
+    gravity = float(np.sqrt(np.max(np.abs(np.linalg.eigvals(winv @ stiffness)), initial=0.0)))
+    return friction, gravity
+
+
+def _choose_substeps(plant: Plant, q0: np.ndarray, period: float, requested: int | None,
+                     names: tuple[str, ...]) -> int:
+    """RK4 steps per control period: `requested`, or the smallest with h·λ ≤ 0.25; refuse unstable steps."""
+    friction, gravity = _fastest_mode(plant, q0)
+    lam = max(friction, gravity)
+    substeps = requested if requested is not None else max(1, int(np.ceil(period * lam / _ACCURACY_TARGET)))
+    h = period / substeps
+    if friction * h > _STIFFNESS_LIMIT:
+        slope = plant.viscous + plant.coulomb / plant.coulomb_eps
+        joint = names[int(np.argmax(slope))]
+        need = friction / _STIFFNESS_LIMIT
         raise SimulationError(
             f"the friction slope F_c/ε (joint {joint}) is too steep for the RK4 step "
-            f"h = {h:.3g} s (h·λ = {worst:.3g} > {_STIFFNESS_LIMIT})",
+            f"h = {h:.3g} s (h·λ = {friction * h:.3g} > {_STIFFNESS_LIMIT})",
             hint=f"Raise --sim-rate to at least {need:.0f} Hz or raise --coulomb-eps",
         )
+    return substeps
 
 
 def _check_loop_stability(loop: _Loop, t_ns: np.ndarray, xd: np.ndarray, h: float, poses: int = 64) -> None:
@@ -634,9 +701,9 @@ def _check_loop_stability(loop: _Loop, t_ns: np.ndarray, xd: np.ndarray, h: floa
     q_s, v_s = np.ascontiguousarray(xd[:n, idx]), np.ascontiguousarray(xd[n:, idx])
     kp, kd = loop.schedule.at(q_s)
     k = _feedback_rows(kp, kd, idx.size)
-    ff = np.zeros_like(q_s)
-    u = pd_command(kp, kd, q_s, v_s, ff, q_s, v_s)
-    _, _, a = _jacobian(loop, q_s, v_s, loop.plant.bias(loop.plant.placements(q_s), v_s) + u, np.full(idx.size, h), k)
+    u = loop.plant.bias(loop.plant.placements(q_s), v_s)  # a command holding the desired state
+    lin = _linearize(loop, q_s, v_s, u, 1)
+    _, _, a = _jacobian(loop, lin, v_s, np.full(idx.size, h), k)
     radius = np.max(np.abs(np.linalg.eigvals(a)), axis=1)
     worst = int(np.argmax(radius))
     if radius[worst] > 1.0 + 1e-9:
@@ -692,7 +759,8 @@ def simulate(
     eps = config.coulomb_eps
     nominal = Plant(model, coulomb_eps=eps)
     plant = Plant(truth, coulomb_eps=eps)
-    substeps = config.substeps
+    period = 1.0 / config.control_rate_hz
+    substeps = _choose_substeps(plant, q_des[0], period, config.substeps, model.joint_names)
     schedule = gain_schedule(
         nominal,
         q_des[0],
@@ -704,10 +772,8 @@ def simulate(
     )
     limit = model.limit_array("effort")
     limit = np.where(limit > 0, limit, np.inf)
-    period = 1.0 / config.control_rate_hz
     loop = _Loop(plant, schedule, limit, substeps, config.tolerance, config.tolerance * config.control_rate_hz)
     xd = np.vstack([q_des.T, qd_des.T])
-    _check_stiffness(plant, xd[:n, 0], period / substeps, model.joint_names)
     _check_loop_stability(loop, t_ns, xd, period / substeps)
     ff = feedforward_torque(
         nominal,
@@ -728,7 +794,9 @@ def simulate(
     resolution = sens.encoder_resolution(model.revolute_mask, sconf.encoder_bits)
     q_meas = sens.quantize(q, resolution)
     qd_meas = sens.velocity_measurement(sconf.velocity_channel, t_ns, q_meas, qd)
-    effort, std = sens.effort_measurement(command, sconf, rng_noise)
+    effort, std = sens.effort_measurement(
+        sens.sampled_torque(t_ns, command, sconf.torque_sampling), sconf, rng_noise
+    )
     kind = EffortKind.CURRENT if sconf.current_gain is not None else EffortKind.TORQUE
 
     error = q_des - q
@@ -765,7 +833,7 @@ def simulate(
         perturb_pct=config.perturb_pct,
         warnings=tuple(warnings),
     )
-    t0 = int(trajectory.t_ns[0])
+    t0 = LOG_EPOCH_NS
     meta = {
         "simulation": {
             "robot": model.name,
@@ -775,6 +843,7 @@ def simulate(
             "coulomb_eps": eps,
             "encoder_bits": sconf.encoder_bits,
             "velocity_channel": sconf.velocity_channel.value,
+            "torque_sampling": sconf.torque_sampling.value,
             "torque_noise_std": [float(s) for s in std],
             "jitter_s": sconf.jitter_s,
             "drop_fraction": sconf.drop_fraction,

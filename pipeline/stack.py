@@ -22,6 +22,7 @@ excitation check, and a summary of the data (duration, rate, how the states were
 from __future__ import annotations
 
 import json
+import zipfile
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -239,7 +240,9 @@ class _BlockBuffer:
             return None
         n, r = self.rows.shape[2], self.rows.shape[3]
         return Trace(
-            self.t[:k].reshape(-1).copy(), self.tau[:k].reshape(-1, n).copy(), self.rows[:k].reshape(-1, n, r).copy()
+            self.t[:k].reshape(-1).copy(),
+            self.tau[:k].reshape(-1, n).copy(),
+            self.rows[:k].reshape(-1, n, r).copy(),
         )
 
 
@@ -342,7 +345,7 @@ class StackBuilder:
             a[top:, k] = tau[:, i]
             # geqrt (blocked Householder, compact WY) is several times faster than geqrf on these
             # tall, narrow blocks; R is its upper triangle.
-            out, _t, info = lapack.dgeqrt(min(32, k + 1), a, overwrite_a=1)
+            out, _t, info = lapack.dgeqrt(max(1, min(32, k + 1, a.shape[0])), a, overwrite_a=1)
             if info != 0:  # pragma: no cover - LAPACK argument error
                 raise RuntimeError(f"dgeqrt failed with info={info}")
             keep = min(out.shape[0], k + 1)
@@ -507,7 +510,7 @@ def read_stack(path: str | Path) -> Stack:
         with np.load(path, allow_pickle=False) as data:
             header = json.loads(str(data["header"][()]))
             arrays = {k: np.array(data[k]) for k in data.files if k != "header"}
-    except (OSError, ValueError, KeyError, json.JSONDecodeError, EOFError) as exc:
+    except (OSError, ValueError, KeyError, json.JSONDecodeError, EOFError, zipfile.BadZipFile) as exc:
         raise ModelFileError(
             f"not a dynid regressor .npz ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})",
             path=path,

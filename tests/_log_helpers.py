@@ -16,7 +16,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
 from dynid.pipeline.jointstate_cdr import JOINTSTATE_MSGDEF, JOINTSTATE_TYPE
 from dynid.pipeline.logdata import EffortKind, Log
 from dynid.pipeline.model import Drive, Joint, JointKind, JointLimits, RobotModel
@@ -130,7 +129,9 @@ def make_robot(names: Sequence[str], continuous: Sequence[bool] | None = None) -
             )
         )
     inertials = np.tile(np.array([1.0, 0, 0, 0.05, 0.01, 0, 0, 0.01, 0, 0.01]), (n, 1))
-    return RobotModel(name="test", joints=tuple(joints), inertials=inertials, drives=tuple(Drive() for _ in names))
+    return RobotModel(
+        name="test", joints=tuple(joints), inertials=inertials, drives=tuple(Drive() for _ in names)
+    )
 
 
 def write_urdf(path: Path, names: Sequence[str], continuous: Sequence[bool] | None = None) -> Path:
@@ -146,7 +147,11 @@ def write_urdf(path: Path, names: Sequence[str], continuous: Sequence[bool] | No
             '<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>'
         )
         kind = "continuous" if cont[i] else "revolute"
-        limit = '<limit effort="100" velocity="3"/>' if cont[i] else '<limit lower="-3" upper="3" effort="100" velocity="3"/>'
+        limit = (
+            '<limit effort="100" velocity="3"/>'
+            if cont[i]
+            else '<limit lower="-3" upper="3" effort="100" velocity="3"/>'
+        )
         joints.append(
             f'<joint name="{name}" type="{kind}"><parent link="{parent}"/><child link="{child}"/>'
             f'<origin xyz="0 0 0.1"/><axis xyz="0 0 1"/>{limit}</joint>'
@@ -261,7 +266,9 @@ def write_messages_mcap(
     from mcap.writer import CompressionType
     from mcap_ros2.writer import Writer
 
-    kind = {"zstd": CompressionType.ZSTD, "none": CompressionType.NONE, "lz4": CompressionType.LZ4}[compression]
+    kind = {"zstd": CompressionType.ZSTD, "none": CompressionType.NONE, "lz4": CompressionType.LZ4}[
+        compression
+    ]
     with open(path, "wb") as fh:
         w = Writer(fh, chunk_size=chunk_size, compression=kind)
         schema = w.register_msgdef(JOINTSTATE_TYPE, JOINTSTATE_MSGDEF)
@@ -270,7 +277,10 @@ def write_messages_mcap(
                 topic=topic,
                 schema=schema,
                 message={
-                    "header": {"stamp": {"sec": m.stamp_ns // NS, "nanosec": m.stamp_ns % NS}, "frame_id": m.frame_id},
+                    "header": {
+                        "stamp": {"sec": m.stamp_ns // NS, "nanosec": m.stamp_ns % NS},
+                        "frame_id": m.frame_id,
+                    },
                     "name": m.names,
                     "position": m.position,
                     "velocity": m.velocity,

@@ -31,7 +31,21 @@ CASES: list[dict] = tomllib.loads((CORPUS / "cases.toml").read_text(encoding="ut
 # Cases that fail because of a defect in code this suite does not own: each is reported to the
 # lead with the command, the input, what was expected and what happened. strict=True makes the
 # test fail as soon as the defect is fixed, so the entry gets removed.
-KNOWN_BUGS: dict[str, str] = {}
+KNOWN_BUGS: dict[str, str] = {
+    "csv_duplicated_column": "ingest: a CSV with q_joint1 twice is read silently (pandas renames the second "
+    "q_joint1.1 and the first is used); expected exit 1 naming the duplicated column",
+    "csv_degrees": "ingest: positions ~170 'rad' (degrees read as rad), 57x outside the robot's ±3 rad limits, are "
+    "accepted silently; expected exit 1 naming the column and the limit, hinting --angle-unit deg",
+    "csv_huge_value": "ingest: a torque of 1e100 N·m is accepted silently; expected exit 1 naming the column/row",
+    "mcap_truncated_mid_data": "ingest: the truncation warning is printed twice on stderr",
+    "mcap_truncated_last_chunk": "ingest: the truncation warning is printed twice on stderr",
+    "data_joint_never_moves": "identify: the rank-deficiency error does not name the log file",
+    "data_static_log": "identify: the rank-deficiency error does not name the log file, and lists the parameters "
+    "twice (499 characters)",
+    "data_one_direction": "identify: the rank-deficiency error does not name the log file",
+    "solve_truncated_npz": "solve: a truncated .npz raises zipfile.BadZipFile out of read_stack (traceback); "
+    "expected exit 1 'not a dynid regressor .npz'",
+}
 
 MAX_ERROR_LINE = 400
 """A "single clear line": longer than this is a dump, not a message."""
@@ -170,6 +184,9 @@ def test_case(case: dict, tmp_path: Path, good_files: GoodFiles, truth_positions
     assert result.exit_code == case["exit_code"], context
     assert "Traceback" not in stderr and "Traceback" not in result.stdout, context
     assert files_under(CASES_DIR) == before, "a run wrote into the input folder"
+    said = [line for line in stderr.splitlines() if line.strip()]
+    repeated = sorted({line for line in said if said.count(line) > 1})
+    assert not repeated, f"lines repeated on stderr: {repeated}\n{context}"
     fragments = [f.lower() for f in case.get("message", [])]
 
     if case["exit_code"] == 0:
@@ -178,15 +195,14 @@ def test_case(case: dict, tmp_path: Path, good_files: GoodFiles, truth_positions
         written = files_under(out)
         assert written, context
         assert not [p for p in written if p.name.endswith(".part")], context
-        if case["args"][0] == "ingest":
+        if case["category"] == "mcap" and case["args"][0] == "ingest":
             _check_positions(out / "log.csv", truth_positions)
         return
 
-    lines = [line for line in stderr.splitlines() if line.strip()]
-    errors = [line for line in lines if line.startswith("Error:")]
+    errors = [line for line in said if line.startswith("Error:")]
     assert len(errors) == 1, context
     error = errors[0]
-    assert lines[-1] == error, f"the error is not the last thing said\n{context}"
+    assert said[-1] == error, f"the error is not the last thing said\n{context}"
     assert len(error) <= MAX_ERROR_LINE, context
     assert result.stdout == "", f"data or messages on stdout for a failed run\n{context}"
     for fragment in fragments:

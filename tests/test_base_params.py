@@ -90,7 +90,9 @@ def test_planar_2r_definitions_read_like_khalil(planar, robots_dir):
     assert bp.rank == 13
 
 
-@pytest.mark.parametrize("robot", ["planar_2r.toml", "pr.toml", "articulated_3r.toml", "ur5.urdf", "panda.urdf"])
+@pytest.mark.parametrize(
+    "robot", ["planar_2r.toml", "pr.toml", "articulated_3r.toml", "ur5.urdf", "panda.urdf"]
+)
 def test_base_regressor_reproduces_full_regressor(robots_dir, robot):
     model = load_robot(robots_dir / robot)
     bp = find_base_parameters(model, ALL_FRICTION, rng=np.random.default_rng(0))
@@ -173,7 +175,9 @@ def _pinocchio_rank(path, model, n_states, rng, options):
 
 
 @pytest.mark.parametrize("robot", ["ur5.urdf", "panda.urdf"])
-@pytest.mark.parametrize("options", [RIGID, ALL_FRICTION, RegressorOptions(friction=("viscous",), armature=True)])
+@pytest.mark.parametrize(
+    "options", [RIGID, ALL_FRICTION, RegressorOptions(friction=("viscous",), armature=True)]
+)
 def test_base_count_equals_pinocchio_rank(robots_dir, robot, options):
     model = load_robot(robots_dir / robot)
     bp = find_base_parameters(model, options, rng=np.random.default_rng(0))

@@ -11,7 +11,7 @@ import pytest
 
 # tests/ is not a package (import-mode=importlib): make the shared helpers importable.
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _log_helpers import (  # noqa: E402
+from _log_helpers import (
     NS,
     SineMotion,
     jittered_times,
@@ -20,12 +20,11 @@ from _log_helpers import (  # noqa: E402
     write_urdf,
     write_vendor_csv,
 )
-from click.testing import CliRunner  # noqa: E402
-
-from dynid.cli.main import cli  # noqa: E402
-from dynid.pipeline.errors import LogFormatError, SignalError  # noqa: E402
-from dynid.pipeline.ingest import IngestConfig, iter_log_chunks, read_config_file, read_log  # noqa: E402
-from dynid.pipeline.logdata import EffortKind, write_log_csv  # noqa: E402
+from click.testing import CliRunner
+from dynid.cli.main import cli
+from dynid.pipeline.errors import LogFormatError, SignalError
+from dynid.pipeline.ingest import IngestConfig, iter_log_chunks, read_config_file, read_log
+from dynid.pipeline.logdata import EffortKind, write_log_csv
 
 NAMES = joint_names(3)
 
@@ -212,7 +211,20 @@ def test_toml_mapping_file_via_cli(tmp_path, log):
     }
     robot = write_urdf(tmp_path / "r.urdf", NAMES)
     out = tmp_path / "out.csv"
-    res = _run(["ingest", str(path), "-r", str(robot), "--config", str(toml), "--effort-kind", "torque", "-o", str(out)])
+    res = _run(
+        [
+            "ingest",
+            str(path),
+            "-r",
+            str(robot),
+            "--config",
+            str(toml),
+            "--effort-kind",
+            "torque",
+            "-o",
+            str(out),
+        ]
+    )
     assert res.exit_code == 0, res.output
     side = json.loads((tmp_path / "out.csv.json").read_text())
     assert side["effort_kind"] == "torque"
@@ -279,7 +291,11 @@ def _bad_csv_cases(tmp_path: Path, log) -> dict[str, tuple[Path, list[str], str]
     p = write_vendor_csv(tmp_path / "notime.csv", log, time="clock")
     cases["no time column"] = (p, [], "no time column (tried t, time, timestamp")
     p = write_vendor_csv(tmp_path / "pat.csv", log)
-    cases["pattern without placeholder"] = (p, ["--position", "q"], "column pattern 'q' has no {i}, {i0} or {joint}")
+    cases["pattern without placeholder"] = (
+        p,
+        ["--position", "q"],
+        "column pattern 'q' has no {i}, {i0} or {joint}",
+    )
     return cases
 
 

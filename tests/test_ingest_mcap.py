@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _log_helpers import (  # noqa: E402
+from _log_helpers import (
     NS,
     JsMessage,
     SineMotion,
@@ -26,21 +26,20 @@ from _log_helpers import (  # noqa: E402
     write_rosbags_bag,
     write_urdf,
 )
-from click.testing import CliRunner  # noqa: E402
-
-from dynid.cli.main import cli  # noqa: E402
-from dynid.pipeline.errors import LogFormatError  # noqa: E402
-from dynid.pipeline.ingest import IngestConfig, iter_log_chunks, read_log  # noqa: E402
-from dynid.pipeline.jointstate_cdr import (  # noqa: E402
+from click.testing import CliRunner
+from dynid.cli.main import cli
+from dynid.pipeline.errors import LogFormatError
+from dynid.pipeline.ingest import IngestConfig, iter_log_chunks, read_log
+from dynid.pipeline.jointstate_cdr import (
     JOINTSTATE_MSGDEF,
     concat_payloads,
     decode_jointstates,
     jointstate_schema_is_standard,
     parse_jointstate,
 )
-from dynid.pipeline.jointstate_mcap import write_jointstate_mcap  # noqa: E402
-from dynid.pipeline.logdata import EffortKind, write_log_csv  # noqa: E402
-from dynid.pipeline.mcaplog import ChannelInfo, mcap_ros2_decoder  # noqa: E402
+from dynid.pipeline.jointstate_mcap import write_jointstate_mcap
+from dynid.pipeline.logdata import EffortKind, write_log_csv
+from dynid.pipeline.mcaplog import ChannelInfo, mcap_ros2_decoder
 
 ARM = joint_names(6, "arm")
 
@@ -104,9 +103,13 @@ def test_effort_kind_round_trips_through_mcap_metadata(tmp_path, base_log):
 
 def test_schema_check():
     assert jointstate_schema_is_standard("ros2msg", JOINTSTATE_MSGDEF.encode())
-    ros1 = JOINTSTATE_MSGDEF.replace("builtin_interfaces/Time stamp", "uint32 seq\nbuiltin_interfaces/Time stamp")
+    ros1 = JOINTSTATE_MSGDEF.replace(
+        "builtin_interfaces/Time stamp", "uint32 seq\nbuiltin_interfaces/Time stamp"
+    )
     assert not jointstate_schema_is_standard("ros2msg", ros1.encode())
-    assert not jointstate_schema_is_standard("ros2msg", b"std_msgs/Header header\nstring[] name\nfloat32[] position")
+    assert not jointstate_schema_is_standard(
+        "ros2msg", b"std_msgs/Header header\nstring[] name\nfloat32[] position"
+    )
 
 
 def test_vectorized_decoder_equals_generic_on_every_layout():
@@ -155,7 +158,7 @@ def test_vectorized_decoder_equals_generic_on_every_layout():
     for p in payloads[:16]:
         m = parse_jointstate(p)
         g = generic(p)
-        assert m.names == g.names and m.stamp_ns == g.stamp_ns
+        assert (m.names, m.stamp_ns) == (g.names, g.stamp_ns)
         _equal_nan(m.position, g.position)
         _equal_nan(m.effort, g.effort)
 
@@ -170,7 +173,10 @@ def _messy_messages(base) -> tuple[list[JsMessage], np.ndarray]:
     for i in range(1000, 1100):
         m = msgs[i]
         m.names, m.position, m.velocity, m.effort = (
-            m.names[::-1], m.position[::-1], m.velocity[::-1], m.effort[::-1]
+            m.names[::-1],
+            m.position[::-1],
+            m.velocity[::-1],
+            m.effort[::-1],
         )
     for i in range(1500, 2400, 3):
         msgs[i].effort = []
@@ -184,7 +190,9 @@ def _messy_messages(base) -> tuple[list[JsMessage], np.ndarray]:
     for m in msgs:
         m.log_time_ns = m.stamp_ns + int(rng.uniform(0, 3e6))
     gripper = [
-        JsMessage(int(base.t_ns[i]) + 500_000, ["finger_joint"], [0.01], [], [0.0], int(base.t_ns[i]) + 600_000)
+        JsMessage(
+            int(base.t_ns[i]) + 500_000, ["finger_joint"], [0.01], [], [0.0], int(base.t_ns[i]) + 600_000
+        )
         for i in range(0, base.n_samples, 10)
     ]
     dup = JsMessage(**{**msgs[500].__dict__})
@@ -238,7 +246,9 @@ def test_robot_subset_and_missing_joint(messy_bag):
     path, _ = messy_bag
     sub = read_log(path, ("arm_3", "arm_1"))
     assert sub.position.shape[1] == 2
-    with pytest.raises(LogFormatError, match=r"robot joint\(s\) elbow never appear on /joint_states \(names there: "):
+    with pytest.raises(
+        LogFormatError, match=r"robot joint\(s\) elbow never appear on /joint_states \(names there: "
+    ):
         read_log(path, ("arm_1", "elbow"))
 
 
@@ -258,7 +268,8 @@ def test_velocity_never_filled_is_dropped_and_effort_can_be_skipped(tmp_path, ba
         m.velocity = [float("nan")] * 6  # joint_state_broadcaster fills NaN for a missing interface
     path = write_messages_mcap(tmp_path / "novel.mcap", msgs)
     log = read_log(path, ARM)
-    assert log.velocity is None and log.n_samples == 3000
+    assert log.velocity is None
+    assert log.n_samples == 3000
     assert "velocity ignored" in log.meta["ingest"]["warnings"][0]
     assert read_log(path, ARM, IngestConfig(effort="none")).effort is None
 
@@ -273,7 +284,9 @@ def _run(args):
 @pytest.fixture(scope="module")
 def plain_bag(tmp_path_factory, base_log):
     folder = tmp_path_factory.mktemp("plain")
-    path = write_messages_mcap(folder / "plain.mcap", messages_from_log(base_log), chunk_size=32 * 1024, compression="none")
+    path = write_messages_mcap(
+        folder / "plain.mcap", messages_from_log(base_log), chunk_size=32 * 1024, compression="none"
+    )
     return path
 
 
@@ -324,13 +337,25 @@ def _bad_bags(tmp_path: Path, plain_bag: Path, base_log) -> dict[str, tuple[Path
         ["--topic", "/chatter"],
         "topic /chatter carries std_msgs/msg/String, not sensor_msgs/msg/JointState",
     )
-    cases["unknown topic"] = (other, ["--topic", "/js"], "no topic '/js' in the bag (topics: /chatter (std_msgs/msg/String), ")
+    cases["unknown topic"] = (
+        other,
+        ["--topic", "/js"],
+        "no topic '/js' in the bag (topics: /chatter (std_msgs/msg/String), ",
+    )
     two = tmp_path / "two.mcap"
     write_messages_mcap(two, messages_from_log(base_log)[:10], jointstate_topics=["/gripper/joint_states"])
-    cases["two JointState topics"] = (two, [], "several JointState topics: /gripper/joint_states, /joint_states")
+    cases["two JointState topics"] = (
+        two,
+        [],
+        "several JointState topics: /gripper/joint_states, /joint_states",
+    )
     only = tmp_path / "only.mcap"
     write_messages_mcap(only, [], other_topics=["/chatter"])
-    cases["no JointState topic"] = (only, [], "no sensor_msgs/msg/JointState topic in the bag (topics: /chatter")
+    cases["no JointState topic"] = (
+        only,
+        [],
+        "no sensor_msgs/msg/JointState topic in the bag (topics: /chatter",
+    )
     empty = tmp_path / "empty.mcap"
     write_messages_mcap(empty, [])
     cases["empty bag"] = (empty, [], "the bag is empty")
@@ -376,5 +401,48 @@ def test_unknown_robot_joints_cli(tmp_path, plain_bag):
     robot = write_urdf(tmp_path / "r.urdf", ("shoulder", "elbow"))
     res = _run(["ingest", str(plain_bag), "-r", str(robot), "-o", str(tmp_path / "o.csv")])
     assert res.exit_code == 1
-    assert "robot joint(s) shoulder, elbow never appear on /joint_states (names there: arm_1, arm_2" in res.stderr
+    assert (
+        "robot joint(s) shoulder, elbow never appear on /joint_states (names there: arm_1, arm_2"
+        in res.stderr
+    )
     assert not (tmp_path / "o.csv").exists()
+
+
+IDL = """================================================================================
+IDL: sensor_msgs/msg/JointState
+module sensor_msgs { module msg { struct JointState {
+  std_msgs::msg::Header header; sequence<string> name;
+  sequence<double> position; sequence<double> velocity; sequence<double> effort; }; }; };
+"""
+
+
+def test_ros2idl_schema_uses_fast_path_and_generic_fallback(tmp_path, base_log):
+    """A channel whose schema is `ros2idl` (mcap-ros2-support cannot decode it): the CDR layout is the
+    standard one, so the fast path reads it; the generic path goes through rosbags."""
+    from mcap.writer import Writer
+
+    path = tmp_path / "idl.mcap"
+    with open(path, "wb") as fh:
+        w = Writer(fh)
+        w.start(profile="ros2")
+        sid = w.register_schema("sensor_msgs/msg/JointState", "ros2idl", IDL.encode())
+        cid = w.register_channel("/joint_states", "cdr", sid)
+        for i in range(base_log.n_samples):
+            s = int(base_log.t_ns[i])
+            data = cdr_jointstate(s, ARM, base_log.position[i], base_log.velocity[i], base_log.effort[i])
+            w.add_message(cid, log_time=s, data=data, publish_time=s)
+        w.finish()
+    fast = read_log(path, ARM)
+    generic = read_log(path, ARM, decoder="generic")
+    assert fast.meta["ingest"]["schema_encoding"] == "ros2idl"
+    _equal_logs(fast, base_log)
+    _equal_logs(generic, base_log)
+
+
+def test_db3_bag_streams_like_it_reads(tmp_path, base_log):
+    bag = write_rosbags_bag(tmp_path / "bag", base_log, storage="sqlite3")
+    whole = read_log(bag, ARM)
+    pieces = list(iter_log_chunks(bag, ARM, chunk_rows=500))
+    assert len(pieces) > 1
+    np.testing.assert_array_equal(np.concatenate([p.position for p in pieces]), whole.position)
+    np.testing.assert_array_equal(np.concatenate([p.t_ns for p in pieces]), base_log.t_ns)

@@ -26,12 +26,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-
 from dynid.pipeline.base_params import find_base_parameters
 from dynid.pipeline.dynamics import inverse_dynamics
 from dynid.pipeline.errors import DynidError, TrajectoryInfeasibleError
 from dynid.pipeline.logdata import Log
 from dynid.pipeline.model import RobotModel
+from dynid.pipeline.progress import track
 from dynid.pipeline.regressor import RegressorOptions
 from dynid.trajectories.criterion import (
     Conditioning,
@@ -151,9 +151,15 @@ class TrajectoryConfig:
             (self.ramp_fraction > 0, f"ramp fraction must be positive, got {self.ramp_fraction}"),
             (self.waypoints >= 1, f"waypoints must be at least 1, got {self.waypoints}"),
             (self.starts >= 1, f"starts must be at least 1, got {self.starts}"),
-            (self.random_trajectories >= self.starts, "random trajectories must be at least the number of starts"),
+            (
+                self.random_trajectories >= self.starts,
+                "random trajectories must be at least the number of starts",
+            ),
             (self.samples_per_period >= 16, "samples per period must be at least 16"),
-            (self.duration_s is None or self.duration_s > 0, f"duration must be positive, got {self.duration_s}"),
+            (
+                self.duration_s is None or self.duration_s > 0,
+                f"duration must be positive, got {self.duration_s}",
+            ),
             (
                 self.base_frequency_hz is None or self.base_frequency_hz > 0,
                 f"base frequency must be positive, got {self.base_frequency_hz}",
@@ -167,7 +173,9 @@ class TrajectoryConfig:
     @property
     def evaluation_budget(self) -> int:
         """The evaluation budget in effect."""
-        return self.max_evaluations if self.max_evaluations is not None else DEFAULT_EVALUATIONS[self.mode.value]
+        return (
+            self.max_evaluations if self.max_evaluations is not None else DEFAULT_EVALUATIONS[self.mode.value]
+        )
 
     def fourier_timing(self) -> FourierTiming:
         """Period, number of periods and ramp length from duration / base frequency.
@@ -184,7 +192,8 @@ class TrajectoryConfig:
                 period, 1.0 / self.base_frequency_hz, rel_tol=1e-9
             ):
                 raise DynidError(
-                    f"--duration {self.duration_s:g} s and --base-frequency {self.base_frequency_hz:g} Hz disagree: "
+                    f"--duration {self.duration_s:g} s and --base-frequency {self.base_frequency_hz:g} Hz "
+                    "disagree: "
                     f"with --periods {k} and ramps of {rho:g} period the duration is (K + 2·{rho:g}) / f = "
                     f"{(k + 2.0 * rho) / self.base_frequency_hz:g} s",
                     hint="Give only one of them",
@@ -214,7 +223,11 @@ class TrajectoryConfig:
             "margin": self.margin,
             "accel_time_s": self.accel_time_s,
             "limit_overrides": [
-                {"kind": o.kind, "joint": o.joint, "value": list(o.value) if isinstance(o.value, tuple) else o.value}
+                {
+                    "kind": o.kind,
+                    "joint": o.joint,
+                    "value": list(o.value) if isinstance(o.value, tuple) else o.value,
+                }
                 for o in self.limit_overrides
             ],
             "regressor": self.regressor.to_dict(),
@@ -241,6 +254,8 @@ class TrajectoryResult:
     random_values : tuple of float
         Criterion of each random feasible trajectory of the baseline.
     optimization : OptimizationResult
+    trajectory : FourierTrajectory or SplineTrajectory
+        The analytic trajectory the samples come from (evaluate it at any time).
     elapsed_s : float
         Wall-clock time (not in the summary, which must not depend on the machine).
     """
@@ -253,12 +268,13 @@ class TrajectoryResult:
     criterion_value: float
     random_values: tuple[float, ...]
     optimization: OptimizationResult
+    trajectory: FourierTrajectory | SplineTrajectory
     elapsed_s: float
 
 
 def output_times_ns(duration_s: float, rate_hz: float) -> np.ndarray:
     """Uniform grid k / rate from 0 through the first sample at or after `duration_s`, int64 ns."""
-    n = int(math.ceil(duration_s * rate_hz - 1e-9)) + 1
+    n = math.ceil(duration_s * rate_hz - 1e-9) + 1
     k = np.arange(n, dtype=np.int64)
     step = 1e9 / rate_hz
     if float(step).is_integer():
@@ -338,12 +354,16 @@ def _finalize_fourier(
         path = FourierPath(traj)
         speed = uniform_speed_range(toppra_path(path, path.dof, (0.0, float(grid[-1]))), model, eff, grid)
         if speed.certifies(1.0):
-            return traj, (q, qd, qdd, tau), {
-                "certified_by": "toppra feasible sets of the uniform time law (s = t, ds/dt = 1)",
-                "uniform_speed_range": [speed.lowest, speed.highest],
-                "gridpoints": speed.n_gridpoints,
-                "excursion_shrink": shrink,
-            }
+            return (
+                traj,
+                (q, qd, qdd, tau),
+                {
+                    "certified_by": "toppra feasible sets of the uniform time law (s = t, ds/dt = 1)",
+                    "uniform_speed_range": [speed.lowest, speed.highest],
+                    "gridpoints": speed.n_gridpoints,
+                    "excursion_shrink": shrink,
+                },
+            )
         factor = min(0.999, speed.highest) if speed.highest > 0 else 0.5
         shrink *= factor
         traj = traj.scaled(factor)
@@ -363,12 +383,17 @@ def _finalize_spline(
         t_ns = output_times_ns(traj.duration_s if duration_s is None else duration_s, rate_hz)
         q, qd, qdd, tau = _states_and_torques(model, traj.states, t_ns.astype(np.float64) * 1e-9)
         if not violations(eff, q, qd, qdd, tau):
-            return traj, t_ns, (q, qd, qdd, tau), {
-                "certified_by": "toppra time-optimal law (TOPPRA, seidel), smoothed, checked on every sample",
-                "time_optimal_loop_s": traj.law.law.duration_s,
-                "excursion_shrink": shrink,
-                "slowdown": traj.law.stretch,
-            }
+            return (
+                traj,
+                t_ns,
+                (q, qd, qdd, tau),
+                {
+                    "certified_by": "toppra time-optimal law (TOPPRA), smoothed, checked on every sample",
+                    "time_optimal_loop_s": traj.law.law.duration_s,
+                    "excursion_shrink": shrink,
+                    "slowdown": traj.law.stretch,
+                },
+            )
         if duration_s is not None:
             # The loop already fills the requested time: make the path smaller instead.
             shrink *= 0.97
@@ -405,6 +430,16 @@ def generate_trajectory(model: RobotModel, config: TrajectoryConfig) -> Trajecto
     DynidError
         Inconsistent settings (e.g. duration and base frequency disagree).
     """
+    from threadpoolctl import threadpool_limits
+
+    # The optimizer multiplies small matrices thousands of times: one BLAS thread is as fast
+    # on a quiet machine, far faster when other jobs share the cores (make -j), and makes
+    # the floating-point reductions, hence the output bytes, independent of the core count.
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _generate(model, config)
+
+
+def _generate(model: RobotModel, config: TrajectoryConfig) -> TrajectoryResult:
     t0 = time.monotonic()
     center = None if config.start is None else np.asarray(config.start, dtype=float)
     if center is not None and center.shape != (model.n_dof,):
@@ -422,23 +457,43 @@ def generate_trajectory(model: RobotModel, config: TrajectoryConfig) -> Trajecto
     if config.mode is TrajectoryMode.FOURIER:
         timing = config.fourier_timing()
         problem = FourierProblem(
-            model, eff, criterion, timing, config.harmonics, q_start, samples_per_period=config.samples_per_period
+            model,
+            eff,
+            criterion,
+            timing,
+            config.harmonics,
+            q_start,
+            samples_per_period=config.samples_per_period,
         )
         duration = timing.duration_s
     else:
         loop_s = None if config.duration_s is None else config.duration_s / config.periods
         problem = SplineProblem(
-            model, eff, criterion, q_start, config.waypoints, loop_s=loop_s, loops=config.periods,
+            model,
+            eff,
+            criterion,
+            q_start,
+            config.waypoints,
+            loop_s=loop_s,
+            loops=config.periods,
             samples_per_loop=config.samples_per_period,
         )
 
-    randoms = [problem.random_coefficients(rng_random) for _ in range(config.random_trajectories)]
+    n_random = config.random_trajectories
+    randoms = [
+        problem.random_coefficients(rng_random)
+        for _ in track(range(n_random), total=n_random, desc="random baseline")
+    ]
     random_values = [problem.criterion_value(x) for x in randoms]
     order = np.argsort(random_values, kind="stable")
     starts = [problem.variables(randoms[k]) for k in order[: config.starts]]
     budget = Budget(config.evaluation_budget, config.max_time_s)
     result = minimize_multistart(
-        problem.evaluate, starts, problem.bounds, budget, desc=f"trajectory ({config.mode.value})",
+        problem.evaluate,
+        starts,
+        problem.bounds,
+        budget,
+        desc=f"trajectory ({config.mode.value})",
         step=1e-6 if config.mode is TrajectoryMode.FOURIER else 1e-5,
     )
     best = problem.coefficients(result.x)
@@ -451,13 +506,21 @@ def generate_trajectory(model: RobotModel, config: TrajectoryConfig) -> Trajecto
         final_value = problem.criterion_value(traj_f.coefficients)
         description = {"fourier": traj_f.to_dict(), "period_s": timing.period_s, "ramp_s": timing.ramp_s}
         motion_s = timing.duration_s
+        final_traj: FourierTrajectory | SplineTrajectory = traj_f
     else:
         traj_s, t_ns, arrays, details = _finalize_spline(problem, best, config.rate_hz, config.duration_s)
         final_value = problem.criterion_of(traj_s)
         description = {"spline": traj_s.to_dict()}
         motion_s = traj_s.duration_s
+        final_traj = traj_s
     q, qd, qdd, tau = arrays
     conditioning = regressor_conditioning(model, config.regressor, base, q, qd, qdd)
+    if conditioning.rank < base.n_base:
+        raise TrajectoryInfeasibleError(
+            f"the limits are too tight for this duration: the best trajectory within them excites only "
+            f"{conditioning.rank} of the {base.n_base} base parameters",
+            hint="Raise --duration (or lower --base-frequency), relax the limits or lower --margin",
+        )
     usage = limit_usage(limits.nominal, q, qd, qdd, tau)
     best_random = float(np.min(random_values))
     summary: dict[str, Any] = {
@@ -518,6 +581,7 @@ def generate_trajectory(model: RobotModel, config: TrajectoryConfig) -> Trajecto
         criterion_value=final_value,
         random_values=tuple(float(v) for v in random_values),
         optimization=result,
+        trajectory=final_traj,
         elapsed_s=time.monotonic() - t0,
     )
 

@@ -23,7 +23,6 @@ import enum
 from dataclasses import dataclass
 
 import numpy as np
-
 from dynid.pipeline.base_params import BaseParameters
 from dynid.pipeline.model import RobotModel
 from dynid.pipeline.regressor import RegressorOptions, parameter_vector, regressor, regressor_chunks

@@ -34,14 +34,20 @@ import numpy as np
 
 
 def smootherstep(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """S(x), S'(x), S''(x) of the septic smootherstep, for x clipped to [0, 1]."""
+    """S(x), S'(x), S''(x) of the septic smootherstep, for x clipped to [0, 1].
+
+    Evaluated as 1 − S(1 − x) above x = 1/2 (S is point-symmetric about (1/2, 1/2)), so that
+    0 ≤ S ≤ 1 holds in floating point too and the rest pose is reached exactly.
+    """
     x = np.clip(np.asarray(x, dtype=float), 0.0, 1.0)
-    x2 = x * x
-    one = 1.0 - x
-    s = x2 * x2 * (35.0 - 84.0 * x + 70.0 * x2 - 20.0 * x2 * x)
-    ds = 140.0 * x2 * x * one**3
-    dds = 420.0 * x2 * one * one * (1.0 - 2.0 * x)
-    return s, ds, dds
+    upper = x > 0.5
+    y = np.where(upper, 1.0 - x, x)
+    y2 = y * y
+    one = 1.0 - y
+    s = y2 * y2 * (35.0 - 84.0 * y + 70.0 * y2 - 20.0 * y2 * y)
+    ds = 140.0 * y2 * y * one**3
+    dds = 420.0 * y2 * one * one * (1.0 - 2.0 * y)
+    return np.where(upper, 1.0 - s, s), ds, np.where(upper, -dds, dds)
 
 
 @dataclass(frozen=True)
@@ -125,7 +131,9 @@ class FourierBasis:
         e2 = ddw[:, None] * b0 + 2.0 * dw[:, None] * b1 + w[:, None] * b2
         return cls(t, e0, e1, e2, 1.0 - w, -dw, -ddw)
 
-    def states(self, coefficients: np.ndarray, q_start: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def states(
+        self, coefficients: np.ndarray, q_start: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """q, q̇, q̈, each (N, n), for coefficients X (2H + 1, n) and rest pose q_s (n,)."""
         x = np.asarray(coefficients, dtype=float)
         qs = np.asarray(q_start, dtype=float)[None, :]

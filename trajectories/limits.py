@@ -24,7 +24,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-
 from dynid.pipeline.errors import DynidError, TrajectoryInfeasibleError
 from dynid.pipeline.model import RobotModel
 
@@ -224,7 +223,9 @@ def resolve_limits(
             hint="Fix the robot file or pass --position-limit JOINT=LO:HI",
         )
     nominal = LimitSet(names, **{k: np.asarray(v, dtype=float) for k, v in arrays.items()})
-    return ResolvedLimits(nominal=nominal, effective=nominal.shrunk(margin), margin=margin, notes=tuple(notes))
+    return ResolvedLimits(
+        nominal=nominal, effective=nominal.shrunk(margin), margin=margin, notes=tuple(notes)
+    )
 
 
 @dataclass(frozen=True)
@@ -325,7 +326,9 @@ def violations(
         for j in np.flatnonzero(np.isfinite(bound) & (np.nanmax(excess, axis=0) > 0)):
             k = int(np.argmax(excess[:, j]))
             limit = (
-                (limits.upper[j] if raw[k, j] > mid[j] else limits.lower[j]) if kind == "position" else bound[j]
+                (limits.upper[j] if raw[k, j] > mid[j] else limits.lower[j])
+                if kind == "position"
+                else bound[j]
             )
             ratio = magnitude[k, j] / bound[j]
             found.append((-ratio, Violation(names[j], kind, k, float(raw[k, j]), float(limit))))

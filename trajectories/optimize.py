@@ -20,13 +20,17 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
-
 from dynid.pipeline.progress import track
 
 Evaluate = Callable[[np.ndarray], tuple[float, np.ndarray]]
 
-FEASIBILITY_TOL = 0.0
-"""A point counts as feasible when min(g) ≥ this; the problems tighten their own limits instead."""
+FEASIBILITY_TOL = -1e-6
+"""A point counts as feasible when min(g) ≥ this.
+
+SLSQP converges onto active constraints to within round-off, on either side; the problems'
+constraints are tightened (1 %) well beyond this slack, and the final trajectory is checked
+on every sample against the real limits.
+"""
 
 
 @dataclass(frozen=True)
@@ -82,8 +86,9 @@ class _Tracker:
         self._grad_key: bytes | None = None
         self._grad: tuple[np.ndarray, np.ndarray] | None = None
         self._t0 = time.monotonic()
-        self._bar: Iterator[int] = iter(track(range(budget.max_evaluations), total=budget.max_evaluations,
-                                              desc=desc, unit="eval"))
+        self._bar: Iterator[int] = iter(
+            track(range(budget.max_evaluations), total=budget.max_evaluations, desc=desc, unit="eval")
+        )
 
     def close(self) -> None:
         close = getattr(self._bar, "close", None)
@@ -201,6 +206,11 @@ def minimize_multistart(
         tracker.close()
     if tracker.best_x is None:
         best = int(np.argmin(start_values)) if start_values else 0
-        return OptimizationResult(np.array(starts[best]), float(start_values[best]) if start_values else np.inf,
-                                  tracker.count, stopped_by, tuple(start_values))
+        return OptimizationResult(
+            np.array(starts[best]),
+            float(start_values[best]) if start_values else np.inf,
+            tracker.count,
+            stopped_by,
+            tuple(start_values),
+        )
     return OptimizationResult(tracker.best_x, tracker.best_f, tracker.count, stopped_by, tuple(start_values))

@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
-
 from dynid.pipeline.dynamics import inverse_dynamics
 from dynid.pipeline.errors import TrajectoryInfeasibleError
 from dynid.pipeline.model import RobotModel
@@ -182,7 +181,9 @@ class FourierProblem:
         exc = s.q[s.check_position] - self.q_start
         with np.errstate(divide="ignore", invalid="ignore"):
             a_pos = np.where(
-                exc > 0, (lim.upper - self.q_start) / exc, np.where(exc < 0, (lim.lower - self.q_start) / exc, np.inf)
+                exc > 0,
+                (lim.upper - self.q_start) / exc,
+                np.where(exc < 0, (lim.lower - self.q_start) / exc, np.inf),
             )
             a_vel = lim.velocity / np.abs(s.qd)
             a_acc = lim.acceleration / np.abs(s.qdd)
@@ -270,8 +271,8 @@ class SplineProblem:
         """Time the closed spline through `waypoints` with toppra, smooth it, slow it to fit the limits.
 
         The smoothed law can exceed the limits slightly where the time-optimal one touched
-        them; it is slowed (λ) until the decimated samples hold, then to the requested loop
-        duration (`slowdown` multiplies λ, for the caller's dense check).
+        them; it is slowed (λ) until the decimated samples hold, times `slowdown` (for the
+        caller's check on every sample), then to the requested loop duration.
 
         Raises
         ------
@@ -283,7 +284,7 @@ class SplineProblem:
         grid = np.linspace(0.0, path.length, n_grid)
         wrapped = toppra_path(path, path.dof, path.path_interval)
         law = time_optimal(wrapped, self.model, self.tight, grid).smoothed(self.smoothing)
-        stretch = slowdown
+        stretch = 1.0
         for _ in range(8):
             traj = SplineTrajectory(path, law.slowed(stretch), self.loops)
             s = self.samples(traj)
@@ -297,7 +298,7 @@ class SplineProblem:
             if need <= 1.0:
                 break
             stretch *= need * (1.0 + 1e-4)
-        return SplineTrajectory(path, loop_law(law.slowed(stretch), self.loop_s), self.loops)
+        return SplineTrajectory(path, loop_law(law.slowed(stretch * slowdown), self.loop_s), self.loops)
 
     def samples(self, traj: SplineTrajectory) -> SampleSet:
         """The decimated samples of one loop."""

@@ -17,7 +17,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
 from dynid.pipeline.errors import TrajectoryInfeasibleError
 from dynid.trajectories.timing import SmoothTimeLaw
 
@@ -102,10 +101,15 @@ class SplineTrajectory:
         k = np.minimum(np.floor(local / loop), self.loops - 1)
         local = local - k * loop
         s, sd, sdd = self.law.states(local)
+        # p is periodic: evaluate the end of the path as its start, which the spline holds exactly.
+        s = np.where(s >= self.path.length, s - self.path.length, s)
         p1 = self.path(s, 1)
         q = self.path(s, 0)
         qd = p1 * sd[:, None]
         qdd = self.path(s, 2) * (sd**2)[:, None] + p1 * sdd[:, None]
+        # Outside the motion the robot rests exactly at q_s (not at a rounded end of the last loop).
+        rest = (t <= 0.0) | (t >= self.duration_s)
+        q[rest], qd[rest], qdd[rest] = self.path.q_start, 0.0, 0.0
         return q, qd, qdd
 
     def to_dict(self) -> dict[str, object]:
@@ -131,7 +135,8 @@ def loop_law(raw: SmoothTimeLaw, loop_s: float | None) -> SmoothTimeLaw:
         return raw
     if raw.duration_s > loop_s * (1.0 + 1e-12):
         raise TrajectoryInfeasibleError(
-            f"the limits need {raw.duration_s:.4g} s per loop, more than the {loop_s:.4g} s the duration allows",
+            f"the limits need {raw.duration_s:.4g} s per loop, more than the {loop_s:.4g} s "
+            "the duration allows",
             hint="Raise --duration, lower --periods or relax the limits",
         )
     return raw.slowed(loop_s / raw.duration_s)

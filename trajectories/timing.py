@@ -38,7 +38,6 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
-
 from dynid.pipeline.dynamics import inverse_dynamics
 from dynid.pipeline.errors import TrajectoryInfeasibleError
 from dynid.pipeline.model import Drive, RobotModel
@@ -142,11 +141,15 @@ def make_constraints(model: RobotModel, limits: LimitSet) -> list[object]:
 
     constraints: list[object] = [
         tc.JointVelocityConstraint(limits.velocity),
-        tc.JointAccelerationConstraint(limits.acceleration, discretization_scheme=tc.DiscretizationType.Interpolation),
+        tc.JointAccelerationConstraint(
+            limits.acceleration, discretization_scheme=tc.DiscretizationType.Interpolation
+        ),
     ]
     if np.isfinite(limits.effort).any():
         constraints.append(
-            DynidTorqueConstraint(_toppra_model(model), torque_bounds(model, limits), model.drive_array()[:, 2])
+            DynidTorqueConstraint(
+                _toppra_model(model), torque_bounds(model, limits), model.drive_array()[:, 2]
+            )
         )
     return constraints
 
@@ -184,7 +187,9 @@ class UniformSpeedRange:
         return bool(self.lowest <= speed <= self.highest)
 
 
-def uniform_speed_range(path: object, model: RobotModel, limits: LimitSet, gridpoints: np.ndarray) -> UniformSpeedRange:
+def uniform_speed_range(
+    path: object, model: RobotModel, limits: LimitSet, gridpoints: np.ndarray
+) -> UniformSpeedRange:
     """The uniform speeds ṡ at which `path` satisfies every toppra constraint at every gridpoint.
 
     Parameters
@@ -323,6 +328,8 @@ class SmoothTimeLaw:
             sdd = (sd_hi - sd_lo) / w
         else:
             s, sd, sdd = self.law.states(hi)
+        # Outside the motion the average is exactly the end value (not a rounded difference).
+        s = np.where(hi <= 0.0, self.law.s[0], np.where(lo >= self.law.duration_s, self.law.s[-1], s))
         return s, sd / lam, sdd / lam**2
 
 

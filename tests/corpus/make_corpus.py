@@ -205,6 +205,18 @@ def mcap_bytes(
     return buf.getvalue()
 
 
+def mcap_records(data: bytes) -> list[tuple[int, int, int]]:
+    """(offset, opcode, body length) of each top-level record after the magic (to cut files at known places)."""
+    import struct
+
+    out, offset = [], 8
+    while offset + 9 <= len(data) - 8:
+        op, length = struct.unpack_from("<BQ", data, offset)
+        out.append((offset, op, length))
+        offset += 9 + length
+    return out
+
+
 def arm_messages(
     n: int = 200, rate: float = 100.0, *, t0_ns: int = 1_700_000_000_000_000_000, **kw
 ) -> tuple[list[tuple[str, int, bytes]], np.ndarray, np.ndarray]:
@@ -321,7 +333,7 @@ def build() -> tuple[list[Case], dict[str, bytes]]:
             "csv",
             "a CSV with a header and no samples",
             ingest("csv_header_only.csv"),
-            message=["no samples"],
+            message=["no data"],
         ),
         "csv_header_only.csv",
         ",".join(sh) + "\n",
@@ -395,7 +407,15 @@ def build() -> tuple[list[Case], dict[str, bytes]]:
         with_rows(nan_run),
     )
     add(
-        Case("csv_inf", "csv", "an inf torque", ingest("csv_inf.csv"), message=["tau_joint1"]),
+        Case(
+            "csv_inf",
+            "csv",
+            "an inf torque: the sample is masked, with a warning",
+            ingest("csv_inf.csv"),
+            exit_code=0,
+            message=["dropped"],
+            output="present",
+        ),
         "csv_inf.csv",
         cell(33, 3, "inf"),
     )
@@ -491,9 +511,11 @@ def build() -> tuple[list[Case], dict[str, bytes]]:
         Case(
             "csv_truncated_last_line",
             "csv",
-            "the last line is cut in the middle of a number",
+            "the last line is cut mid-number (a killed logger): that row is masked, with a warning",
             ingest("csv_truncated_last_line.csv"),
-            message=["line"],
+            exit_code=0,
+            message=["dropped"],
+            output="present",
         ),
         "csv_truncated_last_line.csv",
         truncated[: truncated.rstrip("\n").rfind(",") - 3],
@@ -577,35 +599,44 @@ def build() -> tuple[list[Case], dict[str, bytes]]:
     msgs, stamps, _ = arm_messages()
     good_mcap = mcap_bytes(msgs, [Topic("/joint_states")])
     data_start = 8
-    for frac in (0.02, 0.5, 0.97):
-        cut = int(len(good_mcap) * frac)
-        cid = f"mcap_truncated_{int(frac * 100):02d}"
-        if frac < 0.1:
-            add(
-                Case(
-                    cid,
-                    "mcap",
-                    f"an MCAP cut at {frac:.0%} of its length (no complete chunk)",
-                    ingest(f"{cid}.mcap"),
-                    message=["truncated"],
-                ),
-                f"{cid}.mcap",
-                good_mcap[:cut],
+    layout = mcap_records(good_mcap)
+    chunks = [(o, n) for (o, op, n) in layout if op == 0x06]
+    data_end = next(o for (o, op, _) in layout if op == 0x0F)
+    cuts = [
+        (
+            "first_chunk",
+            chunks[0][0] + chunks[0][1] // 2,
+            "in the middle of its first chunk (nothing complete)",
+        ),
+        ("mid_data", chunks[3][0] + chunks[3][1] // 2, "in the middle of its fourth chunk"),
+        ("last_chunk", chunks[-1][0] + chunks[-1][1] // 2, "in the middle of its last chunk"),
+        ("summary", data_end + 200, "in the summary section (every chunk complete)"),
+        ("footer", len(good_mcap) - 12, "in the footer"),
+    ]
+    for name, cut, where in cuts:
+        cid = f"mcap_truncated_{name}"
+        if name == "first_chunk":
+            case = Case(cid, "mcap", f"an MCAP cut {where}", ingest(f"{cid}.mcap"), message=["truncated"])
+        elif name in ("mid_data", "last_chunk"):
+            case = Case(
+                cid,
+                "mcap",
+                f"an MCAP cut {where}: the complete chunks are recovered, with a warning saying how many",
+                ingest(f"{cid}.mcap"),
+                exit_code=0,
+                message=["truncated", "messages"],
+                output="present",
             )
         else:
-            add(
-                Case(
-                    cid,
-                    "mcap",
-                    f"an MCAP cut at {frac:.0%} of its length: complete chunks recovered with a warning",
-                    ingest(f"{cid}.mcap"),
-                    exit_code=0,
-                    message=["messages"],
-                    output="present",
-                ),
-                f"{cid}.mcap",
-                good_mcap[:cut],
+            case = Case(
+                cid,
+                "mcap",
+                f"an MCAP cut {where}: every message is read",
+                ingest(f"{cid}.mcap"),
+                exit_code=0,
+                output="present",
             )
+        add(case, f"{cid}.mcap", good_mcap[:cut])
     add(
         Case("mcap_magic_only", "mcap", "only the 8-byte MCAP magic", ingest("mcap_magic_only.mcap")),
         "mcap_magic_only.mcap",
@@ -1097,7 +1128,7 @@ def build() -> tuple[list[Case], dict[str, bytes]]:
             "data",
             "a log with positions only: nothing to fit",
             identify("data_no_torque.csv"),
-            message=["tau"],
+            message=["effort"],
         ),
         "data_no_torque.csv",
         csv_text(header[:3], rows[:, :3]),
@@ -1132,7 +1163,7 @@ def build() -> tuple[list[Case], dict[str, bytes]]:
             "--cutoff 80 Hz on a 100 Hz log",
             ["differentiate", "{cases}/good_log.csv", "-o", "{out}/states.csv", "--cutoff", "80"],
             message=["cutoff"],
-            names=None,
+            names="",
         )
     )
 
@@ -1143,7 +1174,7 @@ def build() -> tuple[list[Case], dict[str, bytes]]:
             "stage",
             "a raw log (no qd_/qdd_) given to regressor",
             ["regressor", ROBOT, "{cases}/good_log.csv", "-o", "{out}/reg.npz"],
-            message=["qd"],
+            message=["velocity"],
             names="good_log.csv",
         )
     )
@@ -1289,7 +1320,7 @@ def build() -> tuple[list[Case], dict[str, bytes]]:
             "--start 5,0 is outside joint1's limits [-3, 3]",
             ["trajectory", ROBOT, "-o", "{out}/traj.csv", "--duration", "4", "--start", "5,0"],
             message=["joint1"],
-            names=None,
+            names="",
         )
     )
     add(
@@ -1299,7 +1330,7 @@ def build() -> tuple[list[Case], dict[str, bytes]]:
             "a 1e-4 rad/s velocity limit cannot excite anything",
             ["trajectory", ROBOT, "-o", "{out}/traj.csv", "--duration", "4", "--velocity-limit", "1e-4"],
             message=["limit"],
-            names=None,
+            names="",
         )
     )
     return cases, files

@@ -1,0 +1,167 @@
+"""`dynid simulate`: execute a trajectory under PD control and log what the sensors see."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import click
+from dynid.cli.options import echo_json, json_option, load_robot, output_option, robot_argument, seed_option
+
+EPILOG = """\b
+Examples:
+  dynid simulate ur5.urdf traj.csv -o log.mcap --perturb 10 --seed 1 --json
+  dynid simulate panda.urdf traj.csv -o log.csv --torque-noise 2% --encoder-bits 18 --jitter 2e-5 --drop 0.01
+  dynid simulate arm.toml traj.csv -o log.mcap --truth true_params.json --current-gain 0.5
+
+\b
+Outputs: LOG (canonical CSV, or a ROS 2 MCAP bag of sensor_msgs/msg/JointState on
+/joint_states, by the extension or --format) and LOG.truth.json next to it (LOG minus its
+extension): the true parameter vector in the format of a parameter file (usable as --truth),
+the true base parameters for the default regressor columns, and the simulation summary.
+
+\b
+Model: the true robot (ROBOT, then --truth, then --perturb) with viscous and Coulomb
+friction F_c·tanh(qd/eps), integrated by RK4 at --sim-rate; a PD loop at --control-rate
+with zero-order hold, gains from --bandwidth on the nominal inertia (ROBOT), optional
+feedforward, torque saturation at the effort limits. The log holds quantized encoder
+positions, the applied torque plus noise (or current with --current-gain), and optionally
+velocities.
+"""
+
+
+def _floats(text: str | None, option: str) -> tuple[float, ...] | None:
+    if text is None:
+        return None
+    try:
+        return tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise click.BadParameter(f"{text!r}: use one number or one per joint, comma-separated",
+                                 param_hint=option) from None
+
+
+def _noise(text: str) -> tuple[tuple[float, ...], bool]:
+    relative = text.strip().endswith("%")
+    values = _floats(text.strip().rstrip("%"), "--torque-noise")
+    assert values is not None
+    return (tuple(v / 100.0 for v in values) if relative else values), relative
+
+
+@click.command(epilog=EPILOG, context_settings={"help_option_names": ["-h", "--help"]})
+@robot_argument
+@click.argument("trajectory", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="TRAJ.csv")
+@output_option("Output log, .csv or .mcap (written atomically); LOG.truth.json goes next to it.")
+@click.option("--format", "fmt", type=click.Choice(["csv", "mcap"]), default=None,
+              help="Log format.  [default: from the output extension]")
+@click.option("--truth", "truth_file", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+              default=None, help="Parameter file (JSON name: value) overriding the robot file's true values.")
+@click.option("--perturb", type=click.FloatRange(min=0, max=100, max_open=True), default=0.0, show_default=True,
+              metavar="PCT", help="Perturb every true parameter by a random factor within ±PCT %.")
+@seed_option
+@click.option("--control-rate", type=click.FloatRange(min=0, min_open=True), default=1000.0, show_default=True,
+              help="PD loop and log rate (Hz).")
+@click.option("--sim-rate", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="RK4 step rate (Hz), a multiple of --control-rate.  [default: chosen from the plant's stiffness]")
+@click.option("--feedforward", type=click.Choice(["none", "gravity", "full"]), default="gravity",
+              show_default=True, help="Nominal-model torque added to the PD on the desired trajectory.")
+@click.option("--bandwidth", type=click.FloatRange(min=0, min_open=True), default=10.0, show_default=True,
+              help="Closed-loop bandwidth (Hz) of the gain rule.")
+@click.option("--damping", type=click.FloatRange(min=0, min_open=True), default=1.0, show_default=True,
+              help="Damping ratio of the gain rule.")
+@click.option("--gains", "gain_structure", type=click.Choice(["scheduled", "full", "diagonal"]),
+              default="scheduled", show_default=True,
+              help="Gain rule: nominal inertia along the desired path, at the start pose, or its diagonal.")
+@click.option("--kp", default=None, metavar="K[,K...]", help="Proportional gains (N·m/rad), replacing the rule.")
+@click.option("--kd", default=None, metavar="K[,K...]", help="Derivative gains (N·m·s/rad), replacing the rule.")
+@click.option("--coulomb-eps", type=click.FloatRange(min=0, min_open=True), default=0.01, show_default=True,
+              help="eps of the Coulomb friction tanh(qd/eps) (rad/s).")
+@click.option("--encoder-bits", type=click.IntRange(min=0, max=52), default=20, show_default=True,
+              help="Encoder counts per revolution (per metre for prismatic joints) = 2^bits; 0: exact.")
+@click.option("--velocity-channel", type=click.Choice(["none", "true", "difference"]), default="none",
+              show_default=True, help="Log velocities: none, the true ones, or encoder backward differences.")
+@click.option("--torque-sampling", type=click.Choice(["average", "command"]), default="average",
+              show_default=True,
+              help="Effort sample: the applied torque averaged over the period centred on it, or the held command.")
+@click.option("--torque-noise", default="1%", show_default=True, metavar="X%|NM[,NM...]",
+              help="Effort noise std: a percentage of each joint's RMS torque, or N·m (one or per joint).")
+@click.option("--current-gain", default=None, metavar="G[,G...]",
+              help="Log motor current = torque / G (N·m/A, one or per joint) instead of torque.")
+@click.option("--jitter", type=click.FloatRange(min=0), default=0.0, show_default=True,
+              help="Std of the control instants' timing jitter (s).")
+@click.option("--drop", type=click.FloatRange(min=0, max=1, max_open=True), default=0.0, show_default=True,
+              help="Probability that a sample is missing from the log.")
+@json_option
+def simulate(robot: Path, trajectory: Path, output: Path, fmt: str | None, truth_file: Path | None,
+             as_json: bool, seed: int, **kw: Any) -> None:
+    """Execute TRAJ.csv on a simulated ROBOT under PD control and write the sensor log.
+
+    Rehearse an identification (is the trajectory exciting enough for this noise?) or
+    test the pipeline end to end against known truth: the truth is written next to the log.
+    """
+    fmt = fmt or output.suffix.lower().lstrip(".")
+    if fmt not in ("csv", "mcap"):
+        raise click.UsageError(f"cannot tell the log format from {output.name!r}; use --format csv|mcap")
+    import numpy as np
+    from dynid.pipeline.atomic import write_json
+    from dynid.pipeline.controller import Feedforward, GainStructure
+    from dynid.pipeline.logdata import read_log_csv, write_log_csv
+    from dynid.pipeline.regressor import read_parameters
+    from dynid.pipeline.sensors import SensorConfig, TorqueSampling, VelocityChannel
+    from dynid.pipeline.simulate import SimulationConfig, parse_truth_overrides, simulate as run, truth_document
+
+    model = load_robot(robot)
+    traj = read_log_csv(trajectory, joint_names=model.joint_names)
+    noise, relative = _noise(kw["torque_noise"])
+    config = SimulationConfig(
+        control_rate_hz=kw["control_rate"],
+        sim_rate_hz=kw["sim_rate"],
+        feedforward=Feedforward(kw["feedforward"]),
+        bandwidth_hz=kw["bandwidth"],
+        damping_ratio=kw["damping"],
+        gain_structure=GainStructure(kw["gain_structure"]),
+        kp=_floats(kw["kp"], "--kp"),
+        kd=_floats(kw["kd"], "--kd"),
+        coulomb_eps=kw["coulomb_eps"],
+        truth_parameters=parse_truth_overrides(read_parameters(truth_file)) if truth_file else (),
+        perturb_pct=kw["perturb"],
+        sensors=SensorConfig(
+            encoder_bits=kw["encoder_bits"],
+            velocity_channel=VelocityChannel(kw["velocity_channel"]),
+            torque_sampling=TorqueSampling(kw["torque_sampling"]),
+            torque_noise=noise,
+            torque_noise_relative=relative,
+            current_gain=_floats(kw["current_gain"], "--current-gain"),
+            jitter_s=kw["jitter"],
+            drop_fraction=kw["drop"],
+        ),
+    )
+    result = run(model, traj, config, rng=np.random.default_rng(seed))
+    document = truth_document(result)
+    document["simulation"]["seed"] = seed
+    # The truth first: Make takes the log for the target, so it must be written last.
+    write_json(truth_path(output), document)
+    if fmt == "csv":
+        write_log_csv(output, result.log)
+    else:
+        from dynid.pipeline.jointstate_mcap import write_jointstate_mcap
+
+        write_jointstate_mcap(output, result.log)
+    summary = result.summary
+    worst = max(range(len(summary.joint_names)), key=lambda i: summary.tracking_max[i])
+    click.echo(
+        f"simulated {summary.duration_s:g} s at {summary.control_rate_hz:g} Hz (RK4 at {summary.sim_rate_hz:g} Hz): "
+        f"{summary.n_samples} samples to {output}; max tracking error "
+        f"{summary.tracking_max[worst]:.3g} ({summary.joint_names[worst]})",
+        err=True,
+    )
+    for warning in summary.warnings:
+        click.echo(f"warning: {warning}", err=True)
+    if as_json:
+        payload = summary.to_dict()
+        payload.update({"log": str(output), "truth": str(truth_path(output)), "seed": seed, "format": fmt})
+        echo_json(payload)
+
+
+def truth_path(log_path: Path) -> Path:
+    """LOG.truth.json next to LOG (log.mcap → log.truth.json)."""
+    return log_path.with_name(log_path.stem + ".truth.json")

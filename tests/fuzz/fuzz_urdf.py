@@ -1,0 +1,68 @@
+"""atheris fuzz target: dynid's URDF reader (`load_robot` on a .urdf file).
+
+Property: for any bytes, loading them as a URDF either returns a `RobotModel` whose inertials are
+finite or raises a `DynidError` (a `RobotFileError`). Anything else escaping is a crash:
+libFuzzer stops and writes the input to ``<artifact_prefix>crash-<sha1>``.
+
+Run through ``tests/fuzz/test_fuzz.py`` (``make fuzz``), or by hand::
+
+    .venv/bin/python tests/fuzz/fuzz_urdf.py -max_total_time=60 -dict=tests/fuzz/urdf.dict CORPUS_DIR
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+
+import atheris
+from _fuzz_common import is_known
+
+with atheris.instrument_imports(include=["dynid"]):
+    import dynid.pipeline.model
+    import dynid.pipeline.robot_io
+    import dynid.pipeline.urdf  # noqa: F401
+    from dynid.pipeline.errors import DynidError
+    from dynid.pipeline.robot_io import load_robot
+
+import numpy as np
+
+_PATH = os.path.join(tempfile.mkdtemp(prefix="dynid-fuzz-urdf-"), "input.urdf")
+
+
+KNOWN_BUGS: dict[tuple[str, str], str] = {
+    # An <?xml encoding="..."?> declaration naming an unknown codec makes expat raise LookupError,
+    # which pipeline/urdf.py's _parse does not catch (corpus case urdf_unknown_encoding).
+    ("LookupError", "_parse"): "urdf: an unknown XML encoding declaration escapes _parse",
+}
+"""(exception type, dynid function it escapes from) → reported defect; see _fuzz_common."""
+
+
+def fuzz_one_input(data: bytes) -> None:
+    try:
+        _check(data)
+    except Exception as exc:
+        if not is_known(exc, KNOWN_BUGS):
+            raise
+
+
+def _check(data: bytes) -> None:
+    with open(_PATH, "wb") as fh:
+        fh.write(data)
+    try:
+        model = load_robot(_PATH)
+    except DynidError:
+        return
+    if not np.all(np.isfinite(model.inertials)):
+        raise AssertionError("load_robot returned non-finite inertials")
+    if model.n_dof != len(model.joint_names):
+        raise AssertionError("inconsistent model")
+
+
+def main() -> None:
+    atheris.Setup(sys.argv, fuzz_one_input)
+    atheris.Fuzz()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,266 @@
+"""The identification commands through the CLI: outputs, JSON contract, exit codes 0/1/2/3."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _identify_helpers import sines, with_friction  # noqa: E402
+
+from dynid.cli.main import cli  # noqa: E402
+from dynid.pipeline.dynamics import inverse_dynamics  # noqa: E402
+from dynid.pipeline.logdata import Log, write_log_csv  # noqa: E402
+from dynid.pipeline.model import Drive  # noqa: E402
+from dynid.pipeline.robot_io import load_robot  # noqa: E402
+
+SUMMARY_KEYS = {"n_samples", "n_columns", "rank", "cond", "cond_scaled", "relative_error", "per_joint", "parameters"}
+
+
+def _run(*args: str):
+    return CliRunner().invoke(cli, [str(a) for a in args], catch_exceptions=False)
+
+
+@pytest.fixture(scope="module")
+def robot(robots_dir):
+    return robots_dir / "articulated_3r.toml"
+
+
+@pytest.fixture(scope="module")
+def raw_logs(tmp_path_factory, robot):
+    """Two raw logs (positions and noisy torques, no velocities) of the same arm, different motions."""
+    model = with_friction(load_robot(robot))
+    folder = tmp_path_factory.mktemp("logs")
+    out = []
+    for seed in (0, 1):
+        t, q, qd, qdd = sines(model, 20.0, 200.0, seed=seed)
+        tau = inverse_dynamics(model, q, qd, qdd)
+        tau += np.random.default_rng(seed + 10).normal(size=tau.shape) * 0.02
+        log = Log(np.round(t * 1e9).astype(np.int64) + 1_700_000_000_000_000_000, model.joint_names, q,
+                  effort=tau, source="test")
+        path = folder / f"log{seed}.csv"
+        write_log_csv(path, log)
+        out.append((path, log))
+    return out
+
+
+@pytest.fixture(scope="module")
+def identified(tmp_path_factory, robot, raw_logs):
+    outdir = tmp_path_factory.mktemp("out")
+    result = _run("identify", robot, raw_logs[0][0], "-o", outdir, "--json")
+    assert result.exit_code == 0, result.stderr
+    return outdir, json.loads(result.stdout), result
+
+
+def test_identify_writes_its_four_files_and_a_json_summary(identified):
+    outdir, summary, result = identified
+    for name in ("model.json", "report.md", "report.html", "states.csv", "states.csv.json"):
+        assert (outdir / name).is_file(), name
+    assert SUMMARY_KEYS <= set(summary)
+    assert summary["n_columns"] == 42 and summary["rank"] == len(summary["parameters"])
+    assert {"joint", "rms", "rel_rms"} <= set(summary["per_joint"][0])
+    assert {"name", "value", "std", "rel_std_pct"} <= set(summary["parameters"][0])
+    assert summary["relative_error"] < 0.05
+    # The settings in effect are printed, defaults marked.
+    assert "friction viscous+coulomb+offset (default)" in result.stderr
+    assert "q̇ from positions (default: the log has no velocities)" in result.stderr
+
+
+def test_model_json_is_readable_and_complete(identified, robot):
+    outdir, summary, _ = identified
+    doc = json.loads((outdir / "model.json").read_text())
+    import hashlib
+
+    assert doc["robot"]["sha256"] == hashlib.sha256(Path(robot).read_bytes()).hexdigest()
+    assert doc["joint_names"] == list(load_robot(robot).joint_names)
+    assert len(doc["regressor"]["columns"]) == 42
+    r = len(doc["parameters"])
+    assert np.array(doc["base"]["combination"]).shape == (r, 42)
+    assert np.array(doc["covariance"]).shape == (r, r)
+    assert doc["differentiation"]["config"]["method"] == "butterworth"
+    assert doc["dynid_version"]
+    assert doc["parameters"][0]["definition"].startswith(doc["parameters"][0]["name"] + " = ")
+
+
+def test_staged_commands_give_the_same_model(tmp_path, identified, robot):
+    outdir, summary, _ = identified
+    states = outdir / "states.csv"
+    assert _run("regressor", robot, states, "-o", tmp_path / "reg.npz").exit_code == 0
+    solved = _run("solve", tmp_path / "reg.npz", "-o", tmp_path / "model.json", "--json")
+    assert solved.exit_code == 0, solved.stderr
+    staged = json.loads(solved.stdout)
+    a = np.array([p["value"] for p in staged["parameters"]])
+    b = np.array([p["value"] for p in summary["parameters"]])
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-9 * np.abs(b).max())
+    for fmt in ("md", "html"):
+        rep = _run("report", tmp_path / "model.json", "-o", tmp_path / f"r.{fmt}")
+        assert rep.exit_code == 0, rep.stderr
+    assert "data:image/png;base64," in (tmp_path / "r.html").read_text()
+
+
+def test_identify_on_mcap_equals_csv(tmp_path, identified, robot, raw_logs):
+    from _log_helpers import messages_from_log, write_messages_mcap
+
+    _, summary, _ = identified
+    path, log = raw_logs[0]
+    mcap = write_messages_mcap(tmp_path / "log.mcap", messages_from_log(log))
+    result = _run("identify", robot, mcap, "-o", tmp_path / "out", "--json")
+    assert result.exit_code == 0, result.stderr
+    got = np.array([p["value"] for p in json.loads(result.stdout)["parameters"]])
+    want = np.array([p["value"] for p in summary["parameters"]])
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-9 * np.abs(want).max())
+
+
+def test_identify_on_two_logs(tmp_path, robot, raw_logs):
+    result = _run("identify", robot, raw_logs[0][0], raw_logs[1][0], "-o", tmp_path, "--json")
+    assert result.exit_code == 0, result.stderr
+    one = json.loads(result.stdout)
+    states = np.loadtxt(tmp_path / "states.csv", delimiter=",", skiprows=1)
+    assert one["n_samples"] == states.shape[0]
+    assert np.all(np.diff(states[:, 0]) > 0)
+
+
+def test_predict_and_validate_on_another_log(tmp_path, identified, robot, raw_logs):
+    outdir, _, _ = identified
+    other = raw_logs[1][0]
+    pred = _run("predict", robot, outdir / "model.json", other, "-o", tmp_path / "pred.csv")
+    assert pred.exit_code == 0, pred.stderr
+    header = (tmp_path / "pred.csv").read_text().splitlines()[0].split(",")
+    names = load_robot(robot).joint_names
+    assert header == ["t"] + [f"tau_{j}" for j in names]
+    val = _run("validate", robot, outdir / "model.json", other, "--json")
+    assert val.exit_code == 0, val.stderr
+    table = json.loads(val.stdout)
+    assert [r["joint"] for r in table["per_joint"]] == list(names)
+    # Noise 0.02 N·m on torques of several N·m: a good model validates to a few percent.
+    assert max(r["rel_rms"] for r in table["per_joint"]) < 0.05
+    text = _run("validate", robot, outdir / "model.json", other)
+    assert text.exit_code == 0 and "relative RMS" in text.stdout
+
+
+def test_predict_on_states_uses_their_derivatives(tmp_path, identified, robot):
+    outdir, _, _ = identified
+    states = outdir / "states.csv"
+    res = _run("predict", robot, outdir / "model.json", states, "-o", tmp_path / "p.csv")
+    assert res.exit_code == 0 and "states log" in res.stderr
+    pred = np.loadtxt(tmp_path / "p.csv", delimiter=",", skiprows=1)
+    st = np.loadtxt(states, delimiter=",", skiprows=1)
+    n = 3
+    measured = st[:, 1 + 3 * n : 1 + 4 * n]
+    rel = np.linalg.norm(measured - pred[:, 1:]) / np.linalg.norm(measured)
+    doc = json.loads((outdir / "model.json").read_text())
+    assert rel == pytest.approx(doc["metrics"]["relative_error"], rel=1e-6)
+
+
+def test_quality_gate_exits_3_after_writing(tmp_path, identified, robot, raw_logs):
+    outdir, _, _ = identified
+    assert _run("regressor", robot, outdir / "states.csv", "-o", tmp_path / "reg.npz").exit_code == 0
+    result = _run("solve", tmp_path / "reg.npz", "-o", tmp_path / "m.json", "--max-cond", "1.0001")
+    assert result.exit_code == 3
+    assert "quality gate failed" in result.stderr and "--max-cond" in result.stderr
+    assert (tmp_path / "m.json").is_file()
+    result = _run("solve", tmp_path / "reg.npz", "-o", tmp_path / "m2.json", "--max-rel-std", "1e-9")
+    assert result.exit_code == 3 and "--max-rel-std" in result.stderr
+    assert _run("solve", tmp_path / "reg.npz", "-o", tmp_path / "m3.json", "--max-cond", "1e6").exit_code == 0
+    result = _run("identify", robot, raw_logs[0][0], "-o", tmp_path / "id", "--max-cond", "1.0001")
+    assert result.exit_code == 3 and (tmp_path / "id" / "report.html").is_file()
+    res = _run("validate", robot, outdir / "model.json", raw_logs[1][0], "--max-rel-error", "1e-6")
+    assert res.exit_code == 3 and "--max-rel-error" in res.stderr
+
+
+def test_usage_errors_exit_2(tmp_path, robot, raw_logs):
+    assert _run("identify", robot, raw_logs[0][0], "-o", tmp_path, "--coulomb", "tanh:-1").exit_code == 2
+    assert _run("identify", robot, raw_logs[0][0], "-o", tmp_path, "--weighting", "magic").exit_code == 2
+    assert _run("identify", robot, "-o", tmp_path).exit_code == 2
+    assert not (tmp_path / "model.json").exists()
+
+
+def test_bad_input_exits_1_with_one_line_and_no_output(tmp_path, robot, raw_logs):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,x\n0,1\n0.1,2\n")
+    out = tmp_path / "out"
+    result = _run("identify", robot, bad, "-o", out)
+    assert result.exit_code == 1
+    assert result.stderr.startswith("Error: ") and len(result.stderr.strip().splitlines()) == 1
+    assert "Traceback" not in result.stderr
+    assert not (out / "model.json").exists() and not (out / "states.csv").exists()
+    bad_model = tmp_path / "m.json"
+    bad_model.write_text("{}")
+    res = _run("validate", robot, bad_model, raw_logs[1][0])
+    assert res.exit_code == 1 and "not a dynid model.json" in res.stderr
+
+
+def test_failed_run_leaves_previous_outputs_untouched(tmp_path, robot, raw_logs):
+    assert _run("identify", robot, raw_logs[0][0], "-o", tmp_path).exit_code == 0
+    before = (tmp_path / "model.json").read_bytes()
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,x\n0,1\n")
+    assert _run("identify", robot, bad, "-o", tmp_path).exit_code == 1
+    assert (tmp_path / "model.json").read_bytes() == before
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".part")]
+
+
+def test_a_joint_that_never_moves_is_named(tmp_path, robots_dir):
+    robot = robots_dir / "articulated_3r.toml"
+    model = with_friction(load_robot(robot))
+    t, q, qd, qdd = sines(model, 20.0, 200.0)
+    q[:, 1], qd[:, 1], qdd[:, 1] = 0.4, 0.0, 0.0
+    tau = inverse_dynamics(model, q, qd, qdd) + np.random.default_rng(0).normal(size=q.shape) * 0.01
+    t_ns = np.round(t * 1e9).astype(np.int64)
+    path = tmp_path / "still.csv"
+    write_log_csv(path, Log(t_ns, model.joint_names, q, effort=tau))
+    result = _run("identify", robot, path, "-o", tmp_path / "out")
+    assert result.exit_code == 1
+    j = model.joint_names[1]
+    assert f"{j} never move" in result.stderr and f"{j}.Fv" in result.stderr
+    assert "--allow-rank-deficient" in result.stderr
+    assert not (tmp_path / "out" / "model.json").exists()
+    states = tmp_path / "states.csv"
+    write_log_csv(states, Log(t_ns, model.joint_names, q, qd, qdd, tau))
+    assert _run("regressor", robot, states, "-o", tmp_path / "reg.npz").exit_code == 0
+    assert _run("solve", tmp_path / "reg.npz", "-o", tmp_path / "m.json").exit_code == 1
+    ok = _run("solve", tmp_path / "reg.npz", "-o", tmp_path / "m.json", "--allow-rank-deficient", "--json")
+    assert ok.exit_code == 0
+    assert f"{j}.Fv" in json.loads(ok.stdout)["dropped"]
+
+
+def test_commands_have_help_with_an_example():
+    for name in ("regressor", "solve", "report", "identify", "predict", "validate"):
+        res = _run(name, "--help")
+        assert res.exit_code == 0 and "Example" in res.stdout, name
+
+
+def test_friction_and_coulomb_options_change_the_columns(tmp_path, identified, robot):
+    outdir, _, _ = identified
+    res = _run("regressor", robot, outdir / "states.csv", "-o", tmp_path / "reg.npz", "--friction", "viscous",
+               "--no-armature", "--coulomb", "tanh:0.05")
+    assert res.exit_code == 0, res.stderr
+    solved = _run("solve", tmp_path / "reg.npz", "-o", tmp_path / "model.json", "--json")
+    assert json.loads(solved.stdout)["n_columns"] == 33
+    doc = json.loads((tmp_path / "model.json").read_text())
+    assert doc["regressor"]["options"] == {"friction": ["viscous"], "coulomb_eps": 0.05, "armature": False}
+    none = _run("regressor", robot, outdir / "states.csv", "-o", tmp_path / "r0.npz", "--friction", "none",
+                "--no-armature")
+    assert none.exit_code == 0
+    solved = _run("solve", tmp_path / "r0.npz", "-o", tmp_path / "m0.json", "--json")
+    assert json.loads(solved.stdout)["n_columns"] == 30
+
+
+def test_drive_free_model_recovers_the_urdf_free_truth(tmp_path, robots_dir):
+    # A model without friction: with no drive columns, the rigid-body base parameters are exact.
+    robot = robots_dir / "planar_2r.toml"
+    model = load_robot(robot).with_drives((Drive(), Drive()))
+    t, q, qd, qdd = sines(model, 15.0, 200.0)
+    tau = inverse_dynamics(model, q, qd, qdd)
+    path = tmp_path / "states.csv"
+    write_log_csv(path, Log(np.round(t * 1e9).astype(np.int64), model.joint_names, q, qd, qdd, tau))
+    assert _run("regressor", robot, path, "-o", tmp_path / "reg.npz", "--friction", "none",
+                "--no-armature").exit_code == 0
+    res = _run("solve", tmp_path / "reg.npz", "-o", tmp_path / "m.json", "--json")
+    assert res.exit_code == 0, res.stderr
+    assert json.loads(res.stdout)["relative_error"] < 1e-10

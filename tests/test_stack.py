@@ -1,0 +1,143 @@
+"""The chunked stack: exact per-joint factors, chunking invariance, the trace, the .npz form."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+# tests/ is not a package (import-mode=importlib): make the shared helpers importable.
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _identify_helpers import state_log, with_friction
+from dynid.pipeline.base_params import find_base_parameters
+from dynid.pipeline.errors import ModelFileError, SignalError
+from dynid.pipeline.estimate import Weighting, solve
+from dynid.pipeline.regressor import RegressorOptions, regressor
+from dynid.pipeline.robot_io import load_robot
+from dynid.pipeline.stack import (
+    TRACE_MAX,
+    StackBuilder,
+    read_stack,
+    split_log,
+    stack_chunks,
+    stack_log,
+    write_stack,
+)
+
+OPTS = RegressorOptions(friction=("viscous", "coulomb", "offset"), armature=True)
+
+
+@pytest.fixture(scope="module")
+def ur5(robots_dir):
+    return with_friction(load_robot(robots_dir / "ur5.urdf"))
+
+
+@pytest.fixture(scope="module")
+def ur5_base(ur5):
+    return find_base_parameters(ur5, OPTS, rng=np.random.default_rng(0))
+
+
+@pytest.fixture(scope="module")
+def noisy_log(ur5):
+    return state_log(ur5, 12.0, 100.0, noise=np.linspace(0.05, 0.3, ur5.n_dof))
+
+
+def test_factors_reproduce_the_normal_equations_of_each_joint(ur5, ur5_base, noisy_log):
+    stack = stack_log(ur5, noisy_log, OPTS, ur5_base)
+    y = regressor(ur5, noisy_log.position, noisy_log.velocity, noisy_log.acceleration, OPTS)
+    yb = y[:, list(ur5_base.independent)].reshape(noisy_log.n_samples, ur5.n_dof, -1)
+    for i in range(ur5.n_dof):
+        a = np.hstack([yb[:, i, :], noisy_log.effort[:, i : i + 1]])
+        gram = a.T @ a
+        got = stack.r_factors[i].T @ stack.r_factors[i]
+        np.testing.assert_allclose(got, gram, rtol=0, atol=1e-10 * np.abs(gram).max())
+    assert stack.rows.tolist() == [noisy_log.n_samples] * ur5.n_dof
+
+
+@pytest.mark.parametrize("piece", [1, 97, 1000])
+def test_chunked_equals_in_memory(ur5, ur5_base, noisy_log, piece):
+    whole = solve(stack_log(ur5, noisy_log, OPTS, ur5_base))
+    chunked_stack = stack_chunks(ur5, split_log(noisy_log, piece), OPTS, ur5_base, chunk=64)
+    chunked = solve(chunked_stack)
+    scale = np.linalg.norm(whole.values)
+    assert np.linalg.norm(chunked.values - whole.values) <= 1e-10 * scale
+    np.testing.assert_allclose(chunked.std, whole.std, rtol=1e-8)
+    np.testing.assert_allclose(chunked.residual_rms, whole.residual_rms, rtol=1e-10)
+    assert chunked.cond == pytest.approx(whole.cond, rel=1e-10)
+
+
+def test_in_memory_least_squares_agrees(ur5, ur5_base, noisy_log):
+    # Independent oracle: numpy's lstsq on the explicit stacked base regressor.
+    y = regressor(ur5, noisy_log.position, noisy_log.velocity, noisy_log.acceleration, OPTS)
+    yb = y[:, list(ur5_base.independent)]
+    beta = np.linalg.lstsq(yb, noisy_log.effort.reshape(-1), rcond=None)[0]
+    est = solve(stack_log(ur5, noisy_log, OPTS, ur5_base), weighting=Weighting.NONE)
+    assert np.linalg.norm(est.values - beta) <= 1e-10 * np.linalg.norm(beta)
+
+
+def test_trace_is_an_even_stride_independent_of_chunking(ur5, ur5_base):
+    log = state_log(ur5, 30.0, 100.0)  # 3000 samples > TRACE_MAX
+    a = stack_log(ur5, log, OPTS, ur5_base).trace
+    b = stack_chunks(ur5, split_log(log, 333), OPTS, ur5_base, chunk=50).trace
+    np.testing.assert_array_equal(a.t, b.t)
+    assert TRACE_MAX // 2 <= a.t.size <= TRACE_MAX
+    steps = np.diff(np.round(a.t * 100).astype(int))
+    assert np.all(steps == steps[0])
+    k = np.round(a.t * 100).astype(int)
+    np.testing.assert_array_equal(a.tau, log.effort[k])
+
+
+def test_short_log_keeps_every_sample_in_the_trace(ur5, ur5_base):
+    log = state_log(ur5, 3.0, 100.0)
+    trace = stack_log(ur5, log, OPTS, ur5_base).trace
+    assert trace.t.size == log.n_samples
+
+
+def test_contiguous_blocks_are_contiguous(ur5, ur5_base):
+    log = state_log(ur5, 40.0, 100.0)
+    blocks = stack_chunks(ur5, split_log(log, 777), OPTS, ur5_base).blocks
+    assert blocks is not None
+    k = np.round(blocks.t * 100).astype(int).reshape(-1, 256)
+    assert np.all(np.diff(k, axis=1) == 1)
+    np.testing.assert_array_equal(blocks.tau, log.effort[k.ravel()])
+
+
+def test_npz_round_trip_without_pickles(tmp_path, ur5, ur5_base, noisy_log):
+    stack = stack_log(ur5, noisy_log, OPTS, ur5_base)
+    path = tmp_path / "reg.npz"
+    write_stack(path, stack)
+    with np.load(path, allow_pickle=False) as data:  # must not need pickles
+        assert "r_factors" in data.files
+    back = read_stack(path)
+    np.testing.assert_array_equal(back.r_factors, stack.r_factors)
+    assert back.base.names == stack.base.names
+    assert back.options == stack.options
+    np.testing.assert_array_equal(solve(back).values, solve(stack).values)
+
+
+def test_npz_with_an_object_array_is_refused(tmp_path):
+    path = tmp_path / "evil.npz"
+    np.savez(path, header=np.array([{"format": "dynid-stack"}], dtype=object))
+    with pytest.raises(ModelFileError, match="not a dynid regressor"):
+        read_stack(path)
+
+
+def test_garbage_npz_is_refused(tmp_path):
+    path = tmp_path / "bad.npz"
+    path.write_bytes(b"PK\x03\x04 not really a zip")
+    with pytest.raises(ModelFileError):
+        read_stack(path)
+
+
+def test_states_without_accelerations_are_refused(ur5, ur5_base, noisy_log):
+    builder = StackBuilder(ur5, OPTS, ur5_base)
+    with pytest.raises(SignalError, match="acceleration"):
+        builder.add(noisy_log.replace(acceleration=None))
+
+
+def test_motion_statistics(ur5, ur5_base, noisy_log):
+    motion = stack_log(ur5, noisy_log, OPTS, ur5_base).motion
+    np.testing.assert_allclose(motion.q_range, np.ptp(noisy_log.position, axis=0))
+    np.testing.assert_allclose(motion.qd_rms, np.sqrt(np.mean(noisy_log.velocity**2, axis=0)))
