@@ -30,7 +30,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 from dynid.pipeline.base_params import find_base_parameters, random_states
 from dynid.pipeline.dynamics import inverse_dynamics
 from dynid.pipeline.estimate import solve
@@ -118,12 +117,14 @@ def part1(n_states: int) -> None:
         tau = inverse_dynamics(model, q, qd, qdd)
         tau = tau + 0.01 * tau.std(axis=0) * rng.normal(size=tau.shape)
         t0 = time.perf_counter()
-        beta, rel, base = run_dynid(model, q, qd, qdd, tau)
+        beta, _rel, base = run_dynid(model, q, qd, qdd, tau)
         t_dynid = time.perf_counter() - t0
         truth = base.base_values(parameter_vector(model, OPTIONS))
         err = np.abs(beta - truth).max() / np.abs(truth).max()
         print(f"{name}: N = {n_states}, {base.n_columns} columns, {base.rank} base parameters")
-        print(f"  dynid                       {t_dynid:7.3f} s   (max |β − β_true| / max|β_true| = {err:.1e})")
+        print(
+            f"  dynid                       {t_dynid:7.3f} s   (max |β − β_true| / max|β_true| = {err:.1e})"
+        )
         if pin is None:
             continue
         t0 = time.perf_counter()
@@ -148,7 +149,9 @@ def write_synthetic_log(path: Path, minutes: float, rate_hz: float = 1000.0) -> 
     coef *= (amp / np.abs(coef).sum(axis=1))[:, None]
     total = int(minutes * 60 * rate_hz)
     with open(path, "w", encoding="utf-8") as fh:
-        fh.write(",".join(["t"] + [f"q_{j}" for j in model.joint_names] + [f"tau_{j}" for j in model.joint_names]))
+        fh.write(
+            ",".join(["t"] + [f"q_{j}" for j in model.joint_names] + [f"tau_{j}" for j in model.joint_names])
+        )
         fh.write("\n")
         for start in range(0, total, 100_000):
             t = np.arange(start, min(start + 100_000, total)) / rate_hz
@@ -172,18 +175,26 @@ print(resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss)
 
 
 def part2(minutes_list: list[float]) -> None:
-    dynid = [sys.executable, "-m", "dynid.cli.main"]
+    dynid = [sys.executable, "-c", "from dynid.cli.main import cli; cli()"]
     with tempfile.TemporaryDirectory() as tmp:
         for minutes in minutes_list:
             log = Path(tmp) / f"panda_{minutes:g}min.csv"
             t0 = time.perf_counter()
             n = write_synthetic_log(log, minutes)
             t_gen = time.perf_counter() - t0
-            cmd = [*dynid, "-q", "identify", str(ROBOTS / "panda.urdf"), str(log), "-o", str(Path(tmp) / "out")]
+            cmd = [
+                *dynid,
+                "-q",
+                "identify",
+                str(ROBOTS / "panda.urdf"),
+                str(log),
+                "-o",
+                str(Path(tmp) / "out"),
+            ]
             t0 = time.perf_counter()
             out = subprocess.run([sys.executable, "-c", _PEAK, *cmd], capture_output=True, text=True)
             t_run = time.perf_counter() - t0
-            if out.returncode != 0:
+            if out.returncode != 0 or not (Path(tmp) / "out" / "model.json").is_file():
                 print(f"{minutes:g} min: identify failed: {out.stderr.strip()}")
                 continue
             peak_mb = int(out.stdout.strip()) / 1024

@@ -42,13 +42,14 @@ def main() -> None:
         elapsed = time.perf_counter() - t0
         s = result.summary
         crit = s["criterion"]
+        opt = s["optimization"]
+        ratio = crit["random_best"] / crit["value"]
         print(
-            f"{name:6s} {model.n_dof}-DOF {args.mode}: {elapsed:6.1f} s | {crit['kind']} {crit['value']:.4g} vs best "
-            f"of {len(crit['random_values'])} random {crit['random_best']:.4g} (median {crit['random_median']:.4g}, "
-            f"ratio {crit['random_best'] / crit['value']:.2f}x) | cond over all {s['samples']} samples "
-            f"{s['cond']:.4g}, rank {s['rank']}/{s['n_base_parameters']} | {s['optimization']['evaluations']} "
-            f"evaluations, stopped by {s['optimization']['stopped_by']} | max limit use "
-            f"{result.usage.worst():.3f}"
+            f"{name:6s} {model.n_dof}-DOF {args.mode}: {elapsed:6.1f} s | {crit['kind']} {crit['value']:.4g} "
+            f"vs best of {len(crit['random_values'])} random {crit['random_best']:.4g} "
+            f"(median {crit['random_median']:.4g}, ratio {ratio:.2f}x) | cond over all {s['samples']} "
+            f"samples {s['cond']:.4g}, rank {s['rank']}/{s['n_base_parameters']} | {opt['evaluations']} "
+            f"evaluations, stopped by {opt['stopped_by']} | max limit use {result.usage.worst():.3f}"
         )
         if model.n_dof == 6 and args.mode == "fourier":
             print(f"       6-DOF target 60 s: {'met' if elapsed <= 60.0 else 'MISSED'}")

@@ -6,7 +6,6 @@ from pathlib import Path
 from typing import Any
 
 import click
-
 from dynid.cli.ingest_options import (
     differentiate_config_from_options,
     differentiate_options,

@@ -6,7 +6,6 @@ from pathlib import Path
 from typing import Any
 
 import click
-
 from dynid.cli.ingest_options import ingest_config_from_options, ingest_options
 from dynid.cli.options import load_robot, output_option, robot_argument
 

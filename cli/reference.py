@@ -13,7 +13,6 @@ Usage::
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import click
@@ -50,7 +49,9 @@ def render_reference() -> str:
     from dynid.cli.main import COMMAND_SUMMARIES, COMMANDS, cli
 
     root = click.Context(
-        cli, info_name="dynid", **{**cli.context_settings, "terminal_width": WIDTH, "max_content_width": WIDTH}
+        cli,
+        info_name="dynid",
+        **{**cli.context_settings, "terminal_width": WIDTH, "max_content_width": WIDTH},
     )
     parts = [
         "<!-- Generated from the click commands by `make docs` "

@@ -11,7 +11,6 @@ from pathlib import Path
 from typing import Any
 
 import click
-
 from dynid.cli.options import output_option, robot_argument, seed_option
 
 FRICTION_CHOICES = ("viscous", "coulomb", "offset", "none")
@@ -39,8 +38,9 @@ def regressor_options(func: Callable[..., Any]) -> Callable[..., Any]:
         "--armature/--no-armature",
         default=True,
         show_default=True,
-        help="Rotor-inertia column per joint (off for link-side torque sensors, e.g. KUKA LWR/iiwa, "
-        "Franka tau_J, where rotor inertia does not appear in the measured torque).",
+        help="Rotor-inertia column per joint. With link-side torque sensors (KUKA LWR/iiwa, Franka tau_J) "
+        "rotor inertia is physically absent from the measured torque: it is then estimated near zero, "
+        "or leave it out with --no-armature.",
     )(func)
     func = click.option(
         "--coulomb",

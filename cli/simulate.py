@@ -56,7 +56,8 @@ def _noise(text: str) -> tuple[tuple[float, ...], bool]:
 @click.option("--truth", "truth_file", type=click.Path(exists=True, dir_okay=False, path_type=Path),
               default=None, help="Parameter file (JSON name: value) overriding the robot file's true values.")
 @click.option("--perturb", type=click.FloatRange(min=0, max=100, max_open=True), default=0.0, show_default=True,
-              metavar="PCT", help="Perturb every true parameter by a random factor within ±PCT %.")
+              metavar="PCT", help="Scale each true mass, center-of-mass coordinate, central second moment and "
+              "drive parameter by a random factor within ±PCT %.")
 @seed_option
 @click.option("--control-rate", type=click.FloatRange(min=0, min_open=True), default=1000.0, show_default=True,
               help="PD loop and log rate (Hz).")

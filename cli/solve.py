@@ -10,7 +10,6 @@ from pathlib import Path
 from typing import Any
 
 import click
-
 from dynid.cli.options import echo_json, json_option, output_option
 
 
@@ -102,7 +101,8 @@ def echo_summary(model_file: Any) -> None:
     m = model_file.metrics
     flags = model_file.flags()
     click.echo(
-        f"{len(model_file.names)} base parameters ({m.get('n_columns')} columns, data rank {m.get('data_rank')}), "
+        f"{len(model_file.names)} base parameters ({m.get('n_columns')} columns, "
+        f"data rank {m.get('data_rank')}), "
         f"cond {m.get('cond_scaled'):.4g} (scaled), relative error {100 * m.get('relative_error'):.3g} %; "
         f"{flags.count('caution')} with %σ > 10 %, {flags.count('poor')} with %σ > 30 %",
         err=True,

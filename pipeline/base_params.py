@@ -26,7 +26,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
-
 from dynid.pipeline.model import JointKind, RobotModel
 
 # Within one link: inertia and first moments are kept, then Iyy, mz, m are regrouped

@@ -35,7 +35,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
-
 from dynid.pipeline.errors import RankDeficientError
 from dynid.pipeline.stack import Stack
 

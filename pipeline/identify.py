@@ -26,7 +26,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from dynid.pipeline.atomic import atomic_path, write_json
 from dynid.pipeline.base_params import find_base_parameters
 from dynid.pipeline.errors import ModelFileError

@@ -32,7 +32,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from dynid.pipeline.atomic import write_json
 from dynid.pipeline.base_params import BaseParameters
 from dynid.pipeline.errors import ModelFileError
@@ -131,6 +130,7 @@ def build_model_file(
             "torque_rms": float(estimate.torque_rms[i]),
             "sigma": float(estimate.joint_sigma[i]),
             "weight": float(estimate.weights[i]),
+            "residual_tau": float(estimate.residual_tau[i]) if estimate.residual_tau.size else 1.0,
             "q_range": float(stack.motion.q_range[i]),
             "qd_rms": float(stack.motion.qd_rms[i]),
         }
@@ -177,6 +177,7 @@ def build_model_file(
         estimate_info={
             "weighting": estimate.weighting.value,
             "ols_values": estimate.ols_values.tolist(),
+            "std_white": estimate.std_white.tolist(),
             "joint_sigma": estimate.joint_sigma.tolist(),
             "weights": estimate.weights.tolist(),
             "dropped": list(estimate.dropped),

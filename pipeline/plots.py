@@ -38,8 +38,13 @@ def torque_plot(
     n = len(joint_names)
     fig = _figure(9.0, 1.7 * n + 0.6)
     axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
-    fig.subplots_adjust(left=0.12, right=0.98, top=1 - 0.25 / fig.get_figheight(),
-                        bottom=0.45 / fig.get_figheight(), hspace=0.12)
+    fig.subplots_adjust(
+        left=0.12,
+        right=0.98,
+        top=1 - 0.25 / fig.get_figheight(),
+        bottom=0.45 / fig.get_figheight(),
+        hspace=0.12,
+    )
     for i, ax in enumerate(axes):
         ax.plot(t, measured[:, i], lw=0.9, color="0.25", label="measured")
         ax.plot(t, predicted[:, i], lw=0.9, color="tab:orange", label="predicted")
@@ -58,8 +63,14 @@ def residual_histograms(residuals: np.ndarray, joint_names: tuple[str, ...]) -> 
     rows = int(np.ceil(n / cols))
     fig = _figure(2.4 * cols + 0.4, 2.0 * rows + 0.4)
     axes = fig.subplots(rows, cols, squeeze=False).ravel()
-    fig.subplots_adjust(left=0.07, right=0.98, top=1 - 0.3 / fig.get_figheight(),
-                        bottom=0.5 / fig.get_figheight(), wspace=0.3, hspace=0.6)
+    fig.subplots_adjust(
+        left=0.07,
+        right=0.98,
+        top=1 - 0.3 / fig.get_figheight(),
+        bottom=0.5 / fig.get_figheight(),
+        wspace=0.3,
+        hspace=0.6,
+    )
     for i, ax in enumerate(axes):
         if i >= n:
             ax.set_axis_off()
@@ -77,8 +88,9 @@ def rel_std_plot(names: tuple[str, ...], rel_std_pct: np.ndarray) -> bytes:
     k = len(names)
     fig = _figure(9.0, max(2.5, 0.16 * k + 1.0))
     ax = fig.subplots()
-    fig.subplots_adjust(left=0.28, right=0.98, top=1 - 0.2 / fig.get_figheight(),
-                        bottom=0.5 / fig.get_figheight())
+    fig.subplots_adjust(
+        left=0.28, right=0.98, top=1 - 0.2 / fig.get_figheight(), bottom=0.5 / fig.get_figheight()
+    )
     vals = np.clip(np.where(np.isfinite(rel_std_pct), rel_std_pct, 1e6), 1e-3, 1e6)
     colors = ["tab:green" if v <= 10 else "tab:orange" if v <= 30 else "tab:red" for v in vals]
     y = np.arange(k)

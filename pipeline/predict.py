@@ -26,7 +26,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from dynid.pipeline.atomic import atomic_path
 from dynid.pipeline.errors import ModelFileError, SignalError
 from dynid.pipeline.estimate import JointErrors
@@ -62,7 +61,8 @@ def check_model_matches(
     """Raise ModelFileError when the model was identified for another robot; warn when the file changed."""
     if tuple(model.joint_names) != tuple(mf.joint_names):
         raise ModelFileError(
-            f"was identified for joints {list(mf.joint_names)}, but {robot_path} has {list(model.joint_names)}",
+            f"was identified for joints {list(mf.joint_names)}, "
+            f"but {robot_path} has {list(model.joint_names)}",
             path=model_path,
             hint="Use the robot file the model was identified with",
         )
@@ -146,9 +146,16 @@ def state_pieces(
         return
     from dynid.pipeline.differentiate import differentiate_stream
 
-    stream = differentiate_stream(
-        chained(), _differentiation_config(mf, model_path), continuous=model, path=log_path
-    )
+    config = _differentiation_config(mf, model_path)
+    if config.velocity == "logged" and first.velocity is None:
+        from dataclasses import replace
+
+        logger.warning(
+            "%s has no velocities: q̇ is differentiated from the positions (the fit used logged velocities)",
+            log_path,
+        )
+        config = replace(config, velocity="differentiate")
+    stream = differentiate_stream(chained(), config, continuous=model, path=log_path)
     record["derivatives"] = "differentiated like identify"
     yield from stream
     record["differentiate"] = stream.meta.get("differentiate", {})
@@ -156,7 +163,8 @@ def state_pieces(
 
 def predict_piece(model: RobotModel, mf: ModelFile, piece: Log) -> np.ndarray:
     """Predicted torques (m, n) of one state piece."""
-    assert piece.velocity is not None and piece.acceleration is not None
+    assert piece.velocity is not None
+    assert piece.acceleration is not None
     n = model.n_dof
     out = np.empty((piece.n_samples, n))
     cols = mf.standard_columns

@@ -14,7 +14,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from dynid.pipeline.atomic import write_text
 from dynid.pipeline.estimate import CAUTION_PCT, POOR_PCT, JointErrors
 from dynid.pipeline.modelfile import ModelFile
@@ -92,6 +91,11 @@ class _Sections:
         how = _describe_states(states)
         if how:
             rows.append(("states", how))
+        logs = d.get("logs") or []
+        if len(logs) > 1:
+            rows.append(("logs", "; ".join(f"{g.get('path')} ({g.get('n_samples')} states)" for g in logs)))
+        if d.get("effort_kind") == "current":
+            rows.append(("note", "efforts are motor currents: parameters are in current units (A per unit)"))
         opts = m.options
         friction = ", ".join(opts.friction) or "none"
         coulomb = "sign(q̇)" if opts.coulomb_eps is None else f"tanh(q̇/{opts.coulomb_eps:g})"
@@ -157,7 +161,7 @@ class _Sections:
             )
         return rows
 
-    parameter_header = ["parameter", "value", "σ", "%σ", "flag", "definition"]
+    parameter_header: tuple[str, ...] = ("parameter", "value", "σ", "%σ", "flag", "definition")
 
     def joint_rows(self) -> list[list[str]]:
         rows = []
@@ -170,22 +174,24 @@ class _Sections:
                     _g(r["torque_rms"]),
                     _g(r["sigma"]),
                     _g(r["weight"]),
+                    _g(r.get("residual_tau"), 3),
                     _g(r.get("q_range")),
                     _g(r.get("qd_rms")),
                 ]
             )
         return rows
 
-    joint_header = [
+    joint_header: tuple[str, ...] = (
         "joint",
         "residual RMS [N·m]",
         "relative RMS",
         "torque RMS [N·m]",
         "σ (OLS) [N·m]",
         "weight",
+        "τ [samples]",
         "q range [rad]",
         "q̇ RMS [rad/s]",
-    ]
+    )
 
     def verdict(self) -> list[str]:
         flags = self.m.flags()
@@ -202,28 +208,36 @@ class _Sections:
                 f"Poorly identified (%σ > {POOR_PCT:g} %): {', '.join(poor)}. These logs do not "
                 f"determine them; their values are not physically meaningful on their own."
             )
-        out.append(
-            "%σ assumes uncorrelated residuals; for filtered logs that are not decimated it is optimistic."
-        )
+        taus = [float(r.get("residual_tau", 1.0)) for r in self.metrics.get("per_joint", [])]
+        if taus and max(taus) > 1.5:
+            out.append(
+                f"σ accounts for the residuals' correlation in time (integrated autocorrelation time τ of "
+                f"{min(taus):.3g}–{max(taus):.3g} samples per joint): the textbook σ, which assumes white "
+                f"residuals, would be smaller by about √τ and overstate what these logs determine."
+            )
         return out
 
 
 def _describe_states(states: dict[str, Any]) -> str:
-    """One line on how the states were made, from the states' sidecar metadata."""
-    if not states:
-        return ""
-    skip = {"joint_names", "source", "effort_kind", "t0_ns"}
-    parts = []
-    for key in sorted(states):
-        if key in skip:
-            continue
-        value = states[key]
-        if isinstance(value, dict):
-            inner = ", ".join(f"{k}={_short(v)}" for k, v in sorted(value.items()))
-            parts.append(f"{key}: {inner}")
-        else:
-            parts.append(f"{key}={_short(value)}")
-    return "; ".join(parts)
+    """One line on how the states were made, from the differentiation record."""
+    d = states.get("differentiate") if isinstance(states, dict) else None
+    if not isinstance(d, dict) or not d:
+        return "given as states (no differentiation record)" if states else ""
+    parts = [str(d.get("filter", d.get("method", "")))]
+    if d.get("rate_hz") is not None:
+        parts.append(
+            f"grid {_g(d['rate_hz'], 6)} Hz ({d.get('rate_source', '')}, {d.get('resample', '')} resampling)"
+        )
+    parts.append(
+        "q̇ from the log's velocities, filtered" if d.get("velocity") == "logged" else "q̇ from positions"
+    )
+    parts.append(str(d.get("derivatives", "")))
+    parts.append("τ filtered the same way (parallel filtering)")
+    if d.get("trim_s") is not None:
+        parts.append(f"{_g(d['trim_s'], 3)} s trimmed at each end")
+    if d.get("decimate", 1) != 1:
+        parts.append(f"decimated by {d['decimate']} to {_g(d.get('output_rate_hz'), 6)} Hz")
+    return "; ".join(p for p in parts if p)
 
 
 def _short(value: Any) -> str:
@@ -244,9 +258,9 @@ def render_markdown(model: ModelFile) -> str:
     out.append(markdown_table(["", ""], [[k, v] for k, v in s.rank()]))
     out.append("\n## Base parameters\n")
     out.append("\n".join(s.verdict()) + "\n\n")
-    out.append(markdown_table(s.parameter_header, s.parameter_rows()))
+    out.append(markdown_table(list(s.parameter_header), s.parameter_rows()))
     out.append("\n## Residuals per joint\n")
-    out.append(markdown_table(s.joint_header, s.joint_rows()))
+    out.append(markdown_table(list(s.joint_header), s.joint_rows()))
     out.append("\nPlots (torques over time, residual histograms, %σ) are in the HTML report.\n")
     return "".join(out)
 
@@ -271,7 +285,8 @@ def _html_table(header: list[str], rows: list[list[str]], row_classes: list[str]
 
 
 def _img(png: bytes, alt: str) -> str:
-    return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{base64.b64encode(png).decode("ascii")}">\n'
+    data = base64.b64encode(png).decode("ascii")
+    return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">\n'
 
 
 def render_html(model: ModelFile) -> str:
@@ -287,8 +302,8 @@ def render_html(model: ModelFile) -> str:
     parts.append("<h2>Data</h2>" + _html_table(["", ""], [[k, v] for k, v in s.summary()]))
     parts.append("<h2>Rank and condition</h2>" + _html_table(["", ""], [[k, v] for k, v in s.rank()]))
     parts.append("<h2>Base parameters</h2>" + "".join(f"<p>{html.escape(v)}</p>" for v in s.verdict()))
-    parts.append(_html_table(s.parameter_header, s.parameter_rows(), model.flags()))
-    parts.append("<h2>Residuals per joint</h2>" + _html_table(s.joint_header, s.joint_rows()))
+    parts.append(_html_table(list(s.parameter_header), s.parameter_rows(), model.flags()))
+    parts.append("<h2>Residuals per joint</h2>" + _html_table(list(s.joint_header), s.joint_rows()))
     trace = model.trace or {}
     t = np.asarray(trace.get("t", []), dtype=float)
     if t.size:

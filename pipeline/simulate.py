@@ -101,8 +101,9 @@ class SimulationConfig:
     truth_parameters : tuple of (name, value)
         Named parameters (as in `regressor.column_names`) replacing the robot file's.
     perturb_pct : float
-        Perturb every true parameter by a uniform random factor in ±perturb_pct % (physically
-        consistently: mass, center of mass, central second moments, drive parameters).
+        Scale each body's mass, center-of-mass coordinates and principal central second moments,
+        and each drive parameter, by independent uniform factors in [1 − p, 1 + p], p = pct/100
+        (physically consistent; see `perturbed_model`).
     sensors : SensorConfig
     tolerance : float
         Convergence tolerance of the batched closed loop on positions (rad or m); velocities

@@ -29,14 +29,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.linalg import lapack
-
 from dynid.pipeline.atomic import atomic_path, to_jsonable
 from dynid.pipeline.base_params import BaseParameters, find_base_parameters
 from dynid.pipeline.errors import ModelFileError, SignalError
 from dynid.pipeline.logdata import Log
 from dynid.pipeline.model import RobotModel
 from dynid.pipeline.regressor import RegressorOptions, column_names, regressor, regressor_chunks
+from scipy.linalg import lapack
 
 TRACE_MAX = 1024
 """The decimated trace holds between TRACE_MAX/2 and TRACE_MAX samples, evenly strided."""
@@ -501,6 +500,11 @@ def write_stack(path: str | Path, stack: Stack) -> None:
         np.savez_compressed(fh, **arrays)
 
 
+def _first_line(exc: BaseException) -> str:
+    text = str(exc)
+    return text.splitlines()[0] if text else ""
+
+
 def read_stack(path: str | Path) -> Stack:
     """Read a stack written by `write_stack` (ModelFileError when it is not one)."""
     path = Path(path)
@@ -512,7 +516,7 @@ def read_stack(path: str | Path) -> Stack:
             arrays = {k: np.array(data[k]) for k in data.files if k != "header"}
     except (OSError, ValueError, KeyError, json.JSONDecodeError, EOFError, zipfile.BadZipFile) as exc:
         raise ModelFileError(
-            f"not a dynid regressor .npz ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})",
+            f"not a dynid regressor .npz ({type(exc).__name__}: {_first_line(exc)})",
             path=path,
             hint="Create it with `dynid regressor`",
         ) from None

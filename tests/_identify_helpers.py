@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-
 from dynid.pipeline.dynamics import inverse_dynamics
 from dynid.pipeline.logdata import Log
 from dynid.pipeline.model import Drive, RobotModel
@@ -20,7 +19,13 @@ def with_friction(model: RobotModel) -> RobotModel:
 
 
 def sines(
-    model: RobotModel, duration_s: float, rate_hz: float, *, seed: int = 0, harmonics: int = 5, f0_hz: float = 0.1
+    model: RobotModel,
+    duration_s: float,
+    rate_hz: float,
+    *,
+    seed: int = 0,
+    harmonics: int = 5,
+    f0_hz: float = 0.1,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """t (N,) and analytic q, q̇, q̈ (N, n): a sum of sines per joint inside 35 % of its range."""
     rng = np.random.default_rng(seed)
@@ -45,8 +50,15 @@ def sines(
     return t, q, qd, qdd
 
 
-def state_log(model: RobotModel, duration_s: float = 20.0, rate_hz: float = 100.0, *, seed: int = 0,
-              noise: np.ndarray | float = 0.0, noise_seed: int = 1) -> Log:
+def state_log(
+    model: RobotModel,
+    duration_s: float = 20.0,
+    rate_hz: float = 100.0,
+    *,
+    seed: int = 0,
+    noise: np.ndarray | float = 0.0,
+    noise_seed: int = 1,
+) -> Log:
     """States with exact torques (+ Gaussian noise of std `noise`, per joint or scalar)."""
     t, q, qd, qdd = sines(model, duration_s, rate_hz, seed=seed)
     tau = inverse_dynamics(model, q, qd, qdd)

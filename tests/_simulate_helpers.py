@@ -26,8 +26,9 @@ def cosine_trajectory(
     n = model.n_dof
     rng = np.random.default_rng(seed)
     lo, hi = model.limit_array("lower"), model.limit_array("upper")
-    mid = np.where(np.isfinite(lo) & np.isfinite(hi), 0.5 * (lo + hi), 0.0)
-    half = np.where(np.isfinite(lo) & np.isfinite(hi), 0.5 * (hi - lo), np.pi)
+    bounded = np.isfinite(lo) & np.isfinite(hi)
+    mid = np.where(bounded, 0.5 * (np.where(bounded, lo, 0.0) + np.where(bounded, hi, 0.0)), 0.0)
+    half = np.where(bounded, 0.5 * (np.where(bounded, hi, 0.0) - np.where(bounded, lo, 0.0)), np.pi)
     q0 = mid if q0 is None else np.asarray(q0, dtype=float)
     amp = np.minimum(0.4, 0.2 * half) * rng.choice([-1.0, 1.0], n)
     vel = np.where(np.isfinite(model.limit_array("velocity")), model.limit_array("velocity"), 3.0)

@@ -18,7 +18,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
-
 from dynid.cli.main import cli
 
 HERE = Path(__file__).resolve().parent
@@ -32,19 +31,31 @@ CASES: list[dict] = tomllib.loads((CORPUS / "cases.toml").read_text(encoding="ut
 # lead with the command, the input, what was expected and what happened. strict=True makes the
 # test fail as soon as the defect is fixed, so the entry gets removed.
 KNOWN_BUGS: dict[str, str] = {
-    "csv_duplicated_column": "ingest: a CSV with q_joint1 twice is read silently (pandas renames the second "
-    "q_joint1.1 and the first is used); expected exit 1 naming the duplicated column",
-    "csv_degrees": "ingest: positions ~170 'rad' (degrees read as rad), 57x outside the robot's ±3 rad limits, are "
-    "accepted silently; expected exit 1 naming the column and the limit, hinting --angle-unit deg",
-    "csv_huge_value": "ingest: a torque of 1e100 N·m is accepted silently; expected exit 1 naming the column/row",
+    "csv_duplicated_column": "ingest: a CSV with q_joint1 twice is read silently (pandas renames the "
+    "second one q_joint1.1 and the first is used); expected exit 1 naming the duplicated column",
+    "csv_degrees": "ingest: positions of ~170 'rad' (degrees read as rad), 57x outside the robot's ±3 rad "
+    "limits, are accepted silently; expected exit 1 naming the column and the limit (hint --angle-unit deg)",
+    "csv_huge_value": "ingest: a torque of 1e100 N·m is accepted silently; expected exit 1 naming column/row",
     "mcap_truncated_mid_data": "ingest: the truncation warning is printed twice on stderr",
     "mcap_truncated_last_chunk": "ingest: the truncation warning is printed twice on stderr",
+    "mcap_empty_effort": "identify: the 'effort ignored' warning is printed twice on stderr (and the "
+    "error's hint 'Run `dynid differentiate` first' does not apply to a log without effort)",
+    "mcap_schema_record_cut": "ingest: struct.error escapes mcaplog._read_schema (traceback)",
+    "mcap_channel_record_cut": "ingest: struct.error escapes mcaplog._read_channel (traceback)",
+    "mcap_metadata_record_cut": "ingest: struct.error escapes mcaplog._read_metadata (traceback)",
+    "mcap_index_huge_chunk_length": "ingest: a chunk index claiming a 2**62-byte chunk makes "
+    "McapFile.batches call fh.read(2**62): MemoryError, reported as 'out of memory; process the log in "
+    "shorter pieces' without the file; expected a LogFormatError naming the file",
+    "mcap_bad_schema_text": "ingest: an unparsable stored ros2msg schema raises mcap_ros2's "
+    "InvalidResourceName out of mcaplog.mcap_ros2_decoder (traceback)",
+    "mcap_stamp_overflow": "ingest: stamps beyond int64 ns (an int64-sec schema) raise OverflowError in "
+    "jointstate_cdr._Output.put_message (traceback)",
+    "urdf_unknown_encoding": "robot loading: <?xml encoding='utf-4'?> raises LookupError out of "
+    "urdf._parse (traceback); expected RobotFileError",
     "data_joint_never_moves": "identify: the rank-deficiency error does not name the log file",
-    "data_static_log": "identify: the rank-deficiency error does not name the log file, and lists the parameters "
-    "twice (499 characters)",
+    "data_static_log": "identify: the rank-deficiency error does not name the log file, and lists the "
+    "parameters twice (499 characters)",
     "data_one_direction": "identify: the rank-deficiency error does not name the log file",
-    "solve_truncated_npz": "solve: a truncated .npz raises zipfile.BadZipFile out of read_stack (traceback); "
-    "expected exit 1 'not a dynid regressor .npz'",
 }
 
 MAX_ERROR_LINE = 400
@@ -57,7 +68,8 @@ def _load_make_corpus():
     # sys.modules while the module body runs).
     name = "dynid_tests_make_corpus"
     spec = importlib.util.spec_from_file_location(name, CORPUS / "make_corpus.py")
-    assert spec and spec.loader
+    assert spec
+    assert spec.loader
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module
     spec.loader.exec_module(module)
@@ -142,7 +154,8 @@ def test_manifest_is_well_formed() -> None:
     ids = [c["id"] for c in CASES]
     assert len(ids) == len(set(ids))
     for c in CASES:
-        assert c["description"] and "\n" not in c["description"], c["id"]
+        assert c["description"], c["id"]
+        assert "\n" not in c["description"], c["id"]
         assert c["exit_code"] in (0, 1, 2), c["id"]
         assert c["output"] in ("absent", "present"), c["id"]
         assert (c["exit_code"] == 0) == (c["output"] == "present"), c["id"]
@@ -182,7 +195,8 @@ def test_case(case: dict, tmp_path: Path, good_files: GoodFiles, truth_positions
     context = f"dynid {' '.join(args)}\n--- stderr:\n{stderr}\n--- stdout:\n{result.stdout}"
 
     assert result.exit_code == case["exit_code"], context
-    assert "Traceback" not in stderr and "Traceback" not in result.stdout, context
+    assert "Traceback" not in stderr, context
+    assert "Traceback" not in result.stdout, context
     assert files_under(CASES_DIR) == before, "a run wrote into the input folder"
     said = [line for line in stderr.splitlines() if line.strip()]
     repeated = sorted({line for line in said if said.count(line) > 1})

@@ -6,7 +6,6 @@ import re
 
 import numpy as np
 import pytest
-
 from dynid.pipeline.base_params import (
     BaseParameters,
     base_parameters_from_matrix,
@@ -195,7 +194,8 @@ def test_deterministic_for_a_seed(robots_dir):
 def test_dict_round_trip(planar):
     bp = find_base_parameters(planar, ALL_FRICTION, rng=np.random.default_rng(0))
     back = BaseParameters.from_dict(bp.to_dict())
-    assert back.names == bp.names and back.independent == bp.independent
+    assert back.names == bp.names
+    assert back.independent == bp.independent
     np.testing.assert_array_equal(back.combination, bp.combination)
     assert back.describe(0) == bp.describe(0)
 

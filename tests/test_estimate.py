@@ -9,14 +9,13 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _identify_helpers import state_log, with_friction  # noqa: E402
-
-from dynid.pipeline.base_params import find_base_parameters  # noqa: E402
-from dynid.pipeline.errors import RankDeficientError  # noqa: E402
-from dynid.pipeline.estimate import Weighting, correlation_time, quality_flag, solve  # noqa: E402
-from dynid.pipeline.regressor import RegressorOptions, parameter_vector, regressor  # noqa: E402
-from dynid.pipeline.robot_io import load_robot  # noqa: E402
-from dynid.pipeline.stack import stack_log  # noqa: E402
+from _identify_helpers import state_log, with_friction
+from dynid.pipeline.base_params import find_base_parameters
+from dynid.pipeline.errors import RankDeficientError
+from dynid.pipeline.estimate import Weighting, correlation_time, quality_flag, solve
+from dynid.pipeline.regressor import RegressorOptions, parameter_vector, regressor
+from dynid.pipeline.robot_io import load_robot
+from dynid.pipeline.stack import stack_log
 
 OPTS = RegressorOptions(friction=("viscous", "coulomb", "offset"), armature=True)
 
@@ -106,8 +105,9 @@ def test_metrics_match_explicit_linear_algebra(robots_dir):
     assert est.cond_scaled == pytest.approx(np.linalg.cond(yw / np.linalg.norm(yw, axis=0)), rel=1e-8)
     e = (u - yb @ beta).reshape(-1, n)
     np.testing.assert_allclose(est.residual_rms, np.sqrt((e**2).mean(axis=0)), rtol=1e-9)
-    np.testing.assert_allclose(est.relative_rms, np.linalg.norm(e, axis=0) / np.linalg.norm(log.effort, axis=0),
-                               rtol=1e-9)
+    np.testing.assert_allclose(
+        est.relative_rms, np.linalg.norm(e, axis=0) / np.linalg.norm(log.effort, axis=0), rtol=1e-9
+    )
     assert est.relative_error == pytest.approx(np.linalg.norm(e) / np.linalg.norm(u), rel=1e-9)
     cov = est.covariance
     np.testing.assert_array_equal(cov, cov.T)
@@ -127,9 +127,11 @@ def test_a_joint_that_never_moves_is_named(robots_dir):
     j = model.joint_names[2]
     with pytest.raises(RankDeficientError, match=rf"{j} never move") as info:
         solve(stack)
-    assert f"{j}.Fv" in str(info.value) and f"{j}.Fc" in str(info.value)
+    assert f"{j}.Fv" in str(info.value)
+    assert f"{j}.Fc" in str(info.value)
     est = solve(stack, allow_rank_deficient=True)
-    assert f"{j}.Fv" in est.dropped and f"{j}.Fv" not in est.names
+    assert f"{j}.Fv" in est.dropped
+    assert f"{j}.Fv" not in est.names
     assert len(est.names) + len(est.dropped) == base.n_base
 
 
@@ -169,7 +171,9 @@ def test_correlation_time_of_known_processes():
     assert correlation_time(x[:, 20:], 118) == pytest.approx((1 + phi) / (1 - phi), rel=0.15)
 
 
-@pytest.mark.parametrize(("pct", "flag"), [(5.0, "ok"), (10.0, "ok"), (10.1, "caution"), (30.0, "caution"),
-                                           (30.1, "poor"), (float("inf"), "poor")])
+@pytest.mark.parametrize(
+    ("pct", "flag"),
+    [(5.0, "ok"), (10.0, "ok"), (10.1, "caution"), (30.0, "caution"), (30.1, "poor"), (float("inf"), "poor")],
+)
 def test_flags(pct, flag):
     assert quality_flag(pct) == flag

@@ -11,15 +11,23 @@ import pytest
 from click.testing import CliRunner
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _identify_helpers import sines, with_friction  # noqa: E402
+from _identify_helpers import sines, with_friction
+from dynid.cli.main import cli
+from dynid.pipeline.dynamics import inverse_dynamics
+from dynid.pipeline.logdata import Log, write_log_csv
+from dynid.pipeline.model import Drive
+from dynid.pipeline.robot_io import load_robot
 
-from dynid.cli.main import cli  # noqa: E402
-from dynid.pipeline.dynamics import inverse_dynamics  # noqa: E402
-from dynid.pipeline.logdata import Log, write_log_csv  # noqa: E402
-from dynid.pipeline.model import Drive  # noqa: E402
-from dynid.pipeline.robot_io import load_robot  # noqa: E402
-
-SUMMARY_KEYS = {"n_samples", "n_columns", "rank", "cond", "cond_scaled", "relative_error", "per_joint", "parameters"}
+SUMMARY_KEYS = {
+    "n_samples",
+    "n_columns",
+    "rank",
+    "cond",
+    "cond_scaled",
+    "relative_error",
+    "per_joint",
+    "parameters",
+}
 
 
 def _run(*args: str):
@@ -41,8 +49,13 @@ def raw_logs(tmp_path_factory, robot):
         t, q, qd, qdd = sines(model, 20.0, 200.0, seed=seed)
         tau = inverse_dynamics(model, q, qd, qdd)
         tau += np.random.default_rng(seed + 10).normal(size=tau.shape) * 0.02
-        log = Log(np.round(t * 1e9).astype(np.int64) + 1_700_000_000_000_000_000, model.joint_names, q,
-                  effort=tau, source="test")
+        log = Log(
+            np.round(t * 1e9).astype(np.int64) + 1_700_000_000_000_000_000,
+            model.joint_names,
+            q,
+            effort=tau,
+            source="test",
+        )
         path = folder / f"log{seed}.csv"
         write_log_csv(path, log)
         out.append((path, log))
@@ -61,8 +74,9 @@ def test_identify_writes_its_four_files_and_a_json_summary(identified):
     outdir, summary, result = identified
     for name in ("model.json", "report.md", "report.html", "states.csv", "states.csv.json"):
         assert (outdir / name).is_file(), name
-    assert SUMMARY_KEYS <= set(summary)
-    assert summary["n_columns"] == 42 and summary["rank"] == len(summary["parameters"])
+    assert set(summary) >= SUMMARY_KEYS
+    assert summary["n_columns"] == 42
+    assert summary["rank"] == len(summary["parameters"])
     assert {"joint", "rms", "rel_rms"} <= set(summary["per_joint"][0])
     assert {"name", "value", "std", "rel_std_pct"} <= set(summary["parameters"][0])
     assert summary["relative_error"] < 0.05
@@ -72,7 +86,7 @@ def test_identify_writes_its_four_files_and_a_json_summary(identified):
 
 
 def test_model_json_is_readable_and_complete(identified, robot):
-    outdir, summary, _ = identified
+    outdir, _summary, _ = identified
     doc = json.loads((outdir / "model.json").read_text())
     import hashlib
 
@@ -107,7 +121,7 @@ def test_identify_on_mcap_equals_csv(tmp_path, identified, robot, raw_logs):
     from _log_helpers import messages_from_log, write_messages_mcap
 
     _, summary, _ = identified
-    path, log = raw_logs[0]
+    _path, log = raw_logs[0]
     mcap = write_messages_mcap(tmp_path / "log.mcap", messages_from_log(log))
     result = _run("identify", robot, mcap, "-o", tmp_path / "out", "--json")
     assert result.exit_code == 0, result.stderr
@@ -140,14 +154,16 @@ def test_predict_and_validate_on_another_log(tmp_path, identified, robot, raw_lo
     # Noise 0.02 N·m on torques of several N·m: a good model validates to a few percent.
     assert max(r["rel_rms"] for r in table["per_joint"]) < 0.05
     text = _run("validate", robot, outdir / "model.json", other)
-    assert text.exit_code == 0 and "relative RMS" in text.stdout
+    assert text.exit_code == 0
+    assert "relative RMS" in text.stdout
 
 
 def test_predict_on_states_uses_their_derivatives(tmp_path, identified, robot):
     outdir, _, _ = identified
     states = outdir / "states.csv"
     res = _run("predict", robot, outdir / "model.json", states, "-o", tmp_path / "p.csv")
-    assert res.exit_code == 0 and "states log" in res.stderr
+    assert res.exit_code == 0
+    assert "states log" in res.stderr
     pred = np.loadtxt(tmp_path / "p.csv", delimiter=",", skiprows=1)
     st = np.loadtxt(states, delimiter=",", skiprows=1)
     n = 3
@@ -162,15 +178,19 @@ def test_quality_gate_exits_3_after_writing(tmp_path, identified, robot, raw_log
     assert _run("regressor", robot, outdir / "states.csv", "-o", tmp_path / "reg.npz").exit_code == 0
     result = _run("solve", tmp_path / "reg.npz", "-o", tmp_path / "m.json", "--max-cond", "1.0001")
     assert result.exit_code == 3
-    assert "quality gate failed" in result.stderr and "--max-cond" in result.stderr
+    assert "quality gate failed" in result.stderr
+    assert "--max-cond" in result.stderr
     assert (tmp_path / "m.json").is_file()
     result = _run("solve", tmp_path / "reg.npz", "-o", tmp_path / "m2.json", "--max-rel-std", "1e-9")
-    assert result.exit_code == 3 and "--max-rel-std" in result.stderr
+    assert result.exit_code == 3
+    assert "--max-rel-std" in result.stderr
     assert _run("solve", tmp_path / "reg.npz", "-o", tmp_path / "m3.json", "--max-cond", "1e6").exit_code == 0
     result = _run("identify", robot, raw_logs[0][0], "-o", tmp_path / "id", "--max-cond", "1.0001")
-    assert result.exit_code == 3 and (tmp_path / "id" / "report.html").is_file()
+    assert result.exit_code == 3
+    assert (tmp_path / "id" / "report.html").is_file()
     res = _run("validate", robot, outdir / "model.json", raw_logs[1][0], "--max-rel-error", "1e-6")
-    assert res.exit_code == 3 and "--max-rel-error" in res.stderr
+    assert res.exit_code == 3
+    assert "--max-rel-error" in res.stderr
 
 
 def test_usage_errors_exit_2(tmp_path, robot, raw_logs):
@@ -186,13 +206,16 @@ def test_bad_input_exits_1_with_one_line_and_no_output(tmp_path, robot, raw_logs
     out = tmp_path / "out"
     result = _run("identify", robot, bad, "-o", out)
     assert result.exit_code == 1
-    assert result.stderr.startswith("Error: ") and len(result.stderr.strip().splitlines()) == 1
+    assert result.stderr.startswith("Error: ")
+    assert len(result.stderr.strip().splitlines()) == 1
     assert "Traceback" not in result.stderr
-    assert not (out / "model.json").exists() and not (out / "states.csv").exists()
+    assert not (out / "model.json").exists()
+    assert not (out / "states.csv").exists()
     bad_model = tmp_path / "m.json"
     bad_model.write_text("{}")
     res = _run("validate", robot, bad_model, raw_logs[1][0])
-    assert res.exit_code == 1 and "not a dynid model.json" in res.stderr
+    assert res.exit_code == 1
+    assert "not a dynid model.json" in res.stderr
 
 
 def test_failed_run_leaves_previous_outputs_untouched(tmp_path, robot, raw_logs):
@@ -217,7 +240,8 @@ def test_a_joint_that_never_moves_is_named(tmp_path, robots_dir):
     result = _run("identify", robot, path, "-o", tmp_path / "out")
     assert result.exit_code == 1
     j = model.joint_names[1]
-    assert f"{j} never move" in result.stderr and f"{j}.Fv" in result.stderr
+    assert f"{j} never move" in result.stderr
+    assert f"{j}.Fv" in result.stderr
     assert "--allow-rank-deficient" in result.stderr
     assert not (tmp_path / "out" / "model.json").exists()
     states = tmp_path / "states.csv"
@@ -232,20 +256,39 @@ def test_a_joint_that_never_moves_is_named(tmp_path, robots_dir):
 def test_commands_have_help_with_an_example():
     for name in ("regressor", "solve", "report", "identify", "predict", "validate"):
         res = _run(name, "--help")
-        assert res.exit_code == 0 and "Example" in res.stdout, name
+        assert res.exit_code == 0, name
+        assert "Example" in res.stdout, name
 
 
 def test_friction_and_coulomb_options_change_the_columns(tmp_path, identified, robot):
     outdir, _, _ = identified
-    res = _run("regressor", robot, outdir / "states.csv", "-o", tmp_path / "reg.npz", "--friction", "viscous",
-               "--no-armature", "--coulomb", "tanh:0.05")
+    res = _run(
+        "regressor",
+        robot,
+        outdir / "states.csv",
+        "-o",
+        tmp_path / "reg.npz",
+        "--friction",
+        "viscous",
+        "--no-armature",
+        "--coulomb",
+        "tanh:0.05",
+    )
     assert res.exit_code == 0, res.stderr
     solved = _run("solve", tmp_path / "reg.npz", "-o", tmp_path / "model.json", "--json")
     assert json.loads(solved.stdout)["n_columns"] == 33
     doc = json.loads((tmp_path / "model.json").read_text())
     assert doc["regressor"]["options"] == {"friction": ["viscous"], "coulomb_eps": 0.05, "armature": False}
-    none = _run("regressor", robot, outdir / "states.csv", "-o", tmp_path / "r0.npz", "--friction", "none",
-                "--no-armature")
+    none = _run(
+        "regressor",
+        robot,
+        outdir / "states.csv",
+        "-o",
+        tmp_path / "r0.npz",
+        "--friction",
+        "none",
+        "--no-armature",
+    )
     assert none.exit_code == 0
     solved = _run("solve", tmp_path / "r0.npz", "-o", tmp_path / "m0.json", "--json")
     assert json.loads(solved.stdout)["n_columns"] == 30
@@ -259,8 +302,12 @@ def test_drive_free_model_recovers_the_urdf_free_truth(tmp_path, robots_dir):
     tau = inverse_dynamics(model, q, qd, qdd)
     path = tmp_path / "states.csv"
     write_log_csv(path, Log(np.round(t * 1e9).astype(np.int64), model.joint_names, q, qd, qdd, tau))
-    assert _run("regressor", robot, path, "-o", tmp_path / "reg.npz", "--friction", "none",
-                "--no-armature").exit_code == 0
+    assert (
+        _run(
+            "regressor", robot, path, "-o", tmp_path / "reg.npz", "--friction", "none", "--no-armature"
+        ).exit_code
+        == 0
+    )
     res = _run("solve", tmp_path / "reg.npz", "-o", tmp_path / "m.json", "--json")
     assert res.exit_code == 0, res.stderr
     assert json.loads(res.stdout)["relative_error"] < 1e-10

@@ -11,6 +11,7 @@ Two kinds of property:
 
 from __future__ import annotations
 
+import contextlib
 import math
 import string
 import tempfile
@@ -18,9 +19,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
-from hypothesis import strategies as st
-
 from dynid.pipeline.errors import DynidError
 from dynid.pipeline.ingest import IngestConfig, read_log
 from dynid.pipeline.jointstate_cdr import (
@@ -31,6 +29,8 @@ from dynid.pipeline.jointstate_cdr import (
     parse_jointstate,
 )
 from dynid.pipeline.logdata import EffortKind, Log, read_log_csv, write_log_csv
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
 
 SETTINGS = settings(
     max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large]
@@ -43,7 +43,9 @@ joint_name = st.text(alphabet=string.ascii_letters + string.digits + "_", min_si
     lambda s: not s[0].isdigit()
 )
 joint_names = st.lists(joint_name, min_size=1, max_size=4, unique=True).map(tuple)
-finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False, allow_infinity=False, allow_subnormal=False)
+finite = st.floats(
+    min_value=-1e6, max_value=1e6, allow_nan=False, allow_infinity=False, allow_subnormal=False
+)
 
 
 @st.composite
@@ -57,7 +59,9 @@ def logs(draw: st.DrawFn, *, min_samples: int = 1, max_samples: int = 30) -> Log
     t_ns = np.array([t0, *(t0 + np.cumsum(steps, dtype=np.int64))], dtype=np.int64)[:m]
 
     def block() -> np.ndarray:
-        return np.array(draw(st.lists(finite, min_size=m * n, max_size=m * n)), dtype=np.float64).reshape(m, n)
+        return np.array(draw(st.lists(finite, min_size=m * n, max_size=m * n)), dtype=np.float64).reshape(
+            m, n
+        )
 
     return Log(
         t_ns=t_ns,
@@ -134,7 +138,9 @@ def test_vendor_csv_mapping_round_trip(
     names = log.joint_names
     n = len(names)
     # Integer times in the file's unit, so the expected nanoseconds are exact.
-    ticks = np.cumsum(data.draw(st.lists(st.integers(1, 10**6), min_size=log.n_samples, max_size=log.n_samples)))
+    ticks = np.cumsum(
+        data.draw(st.lists(st.integers(1, 10**6), min_size=log.n_samples, max_size=log.n_samples))
+    )
     t_ns = ticks.astype(np.int64) * UNIT_NS[unit]
     position = log.position
     file_pos = np.degrees(position) if degrees else position
@@ -177,10 +183,8 @@ def test_csv_reader_raises_only_dynid_errors_on_text(text: str) -> None:
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "x.csv"
         path.write_text(text, encoding="utf-8")
-        try:
+        with contextlib.suppress(DynidError):
             read_log(path, ("a", "b"))
-        except DynidError:
-            pass
 
 
 @st.composite
@@ -192,7 +196,7 @@ def damaged_csv(draw: st.DrawFn) -> bytes:
     for _ in range(draw(st.integers(1, 4))):
         pos = draw(st.integers(0, len(data)))
         op = draw(st.sampled_from(["replace", "insert", "delete"]))
-        byte = draw(st.sampled_from(list(b",;\n\t .-e0123456789nNaI\x00\xff\"")))
+        byte = draw(st.sampled_from(list(b',;\n\t .-e0123456789nNaI\x00\xff"')))
         if op == "insert" or pos == len(data):
             data.insert(pos, byte)
         elif op == "replace":
@@ -286,9 +290,7 @@ def test_parse_jointstate_round_trips_the_reference_encoder(msg: dict) -> None:
     ),
     empty_velocity=st.booleans(),
 )
-def test_batch_decoder_equals_message_by_message(
-    robot: list[str], msgs: list, empty_velocity: bool
-) -> None:
+def test_batch_decoder_equals_message_by_message(robot: list[str], msgs: list, empty_velocity: bool) -> None:
     """The vectorized batch path maps every message onto the robot's joints exactly as a per-message
     walk with `parse_jointstate` does (joint order, missing joints and missing arrays → NaN)."""
     payloads = []
@@ -321,10 +323,8 @@ def test_batch_decoder_equals_message_by_message(
 @SETTINGS
 @given(blob=st.binary(max_size=200))
 def test_parse_jointstate_raises_only_cdr_error_on_bytes(blob: bytes) -> None:
-    try:
+    with contextlib.suppress(CdrError):
         parse_jointstate(blob)
-    except CdrError:
-        pass
 
 
 @SETTINGS
@@ -336,15 +336,11 @@ def test_decoders_raise_only_cdr_error_on_damaged_payloads(msg: dict, data: st.D
     for pos, mask in flips:
         payload[pos] ^= mask
     damaged = bytes(payload[: max(cut, 0)] if data.draw(st.booleans()) else payload)
-    try:
+    with contextlib.suppress(CdrError):
         parse_jointstate(damaged)
-    except CdrError:
-        pass
     buf, starts, lengths = concat_payloads([damaged, ENCODE(msg)])
-    try:
+    with contextlib.suppress(CdrError):
         decode_jointstates(buf, starts, lengths, ["a", "b"])
-    except CdrError:
-        pass
 
 
 # ---------------------------------------------------------------------------------------------

@@ -12,16 +12,15 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _identify_helpers import state_log, with_friction  # noqa: E402
-
-from dynid.pipeline.base_params import find_base_parameters  # noqa: E402
-from dynid.pipeline.errors import DynidError, ModelFileError  # noqa: E402
-from dynid.pipeline.estimate import joint_errors, solve  # noqa: E402
-from dynid.pipeline.modelfile import build_model_file, read_model, write_model  # noqa: E402
-from dynid.pipeline.regressor import RegressorOptions  # noqa: E402
-from dynid.pipeline.report import render_html, render_markdown, text_table, write_report  # noqa: E402
-from dynid.pipeline.robot_io import load_robot  # noqa: E402
-from dynid.pipeline.stack import stack_log  # noqa: E402
+from _identify_helpers import state_log, with_friction
+from dynid.pipeline.base_params import find_base_parameters
+from dynid.pipeline.errors import DynidError, ModelFileError
+from dynid.pipeline.estimate import joint_errors, solve
+from dynid.pipeline.modelfile import build_model_file, read_model, write_model
+from dynid.pipeline.regressor import RegressorOptions
+from dynid.pipeline.report import render_html, render_markdown, text_table, write_report
+from dynid.pipeline.robot_io import load_robot
+from dynid.pipeline.stack import stack_log
 
 OPTS = RegressorOptions(friction=("viscous", "coulomb", "offset"), armature=True)
 
@@ -32,8 +31,14 @@ def model_file(robots_dir):
     model = with_friction(load_robot(path))
     base = find_base_parameters(model, OPTS, rng=np.random.default_rng(0))
     stack = stack_log(model, state_log(model, 10.0, 100.0, noise=0.05), OPTS, base)
-    return build_model_file(robot_path=path, robot_name=model.name, stack=stack, estimate=solve(stack),
-                            differentiation=None, ingest=None)
+    return build_model_file(
+        robot_path=path,
+        robot_name=model.name,
+        stack=stack,
+        estimate=solve(stack),
+        differentiation=None,
+        ingest=None,
+    )
 
 
 def test_markdown_has_the_tables_and_flags(model_file):
@@ -47,7 +52,8 @@ def test_markdown_has_the_tables_and_flags(model_file):
         assert f"| {name} |" in text
     row0 = next(line for line in text.splitlines() if line.startswith(f"| {mf.names[0]} |"))
     row1 = next(line for line in text.splitlines() if line.startswith(f"| {mf.names[1]} |"))
-    assert "| caution |" in row0 and "| poorly identified |" in row1
+    assert "| caution |" in row0
+    assert "| poorly identified |" in row1
     assert f"Poorly identified (%σ > 30 %): {mf.names[1]}." in text
     assert "joint1.IzzR = " not in text  # the definition column drops the name
     assert "joint1.Izz + 0.25·joint2.m" in text
@@ -60,7 +66,8 @@ def test_html_embeds_three_png_plots_and_is_deterministic(model_file):
     for img in images:
         assert base64.b64decode(img)[:8] == b"\x89PNG\r\n\x1a\n"
     assert render_html(model_file) == html
-    assert "<table>" in html and "Residual histograms" in html
+    assert "<table>" in html
+    assert "Residual histograms" in html
 
 
 def test_write_report_picks_the_format_from_the_extension(tmp_path, model_file):
@@ -77,14 +84,17 @@ def test_model_json_round_trip(tmp_path, model_file):
     back = read_model(tmp_path / "m.json")
     np.testing.assert_array_equal(back.values, model_file.values)
     np.testing.assert_array_equal(back.covariance, model_file.covariance)
-    assert back.names == model_file.names and back.options == model_file.options
+    assert back.names == model_file.names
+    assert back.options == model_file.options
     assert render_markdown(back) == render_markdown(model_file)
     write_model(tmp_path / "m2.json", back)
     assert (tmp_path / "m2.json").read_bytes() == (tmp_path / "m.json").read_bytes()
 
 
-@pytest.mark.parametrize("content", ["not json", '{"format": "something-else"}', '{"format": "dynid-model", '
-                                     '"version": 1, "base": {}}'])
+@pytest.mark.parametrize(
+    "content",
+    ["not json", '{"format": "something-else"}', '{"format": "dynid-model", "version": 1, "base": {}}'],
+)
 def test_bad_model_json_is_refused(tmp_path, content):
     path = tmp_path / "m.json"
     path.write_text(content)

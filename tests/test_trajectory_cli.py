@@ -13,7 +13,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from click.testing import CliRunner
-
 from dynid.cli.main import cli
 from dynid.pipeline.base_params import find_base_parameters
 from dynid.pipeline.dynamics import inverse_dynamics
@@ -55,7 +54,9 @@ def check_file(robot_path: Path, csv: Path, margin: float) -> dict:
     model = load_robot(robot_path)
     log = read_log_csv(csv, model.joint_names)
     q, qd, qdd, t = log.position, log.velocity, log.acceleration, log.t
-    assert qd is not None and qdd is not None and log.effort is None
+    assert qd is not None
+    assert qdd is not None
+    assert log.effort is None
     keep = 1.0 - margin
     lower, upper = model.limit_array("lower"), model.limit_array("upper")
     mid, half = 0.5 * (lower + upper), 0.5 * (upper - lower)
@@ -174,7 +175,8 @@ def test_optimized_beats_the_random_baseline_clearly(robots_dir, tmp_path):
     assert result.exit_code == 0, result.output
     summary = json.loads(result.stdout)
     crit = summary["criterion"]
-    assert len(crit["random_values"]) == 8 and crit["random_best"] == min(crit["random_values"])
+    assert len(crit["random_values"]) == 8
+    assert crit["random_best"] == min(crit["random_values"])
     assert crit["value"] < 0.75 * crit["random_best"]
     assert summary["cond"] < 0.75 * crit["random_best"]
     assert summary["rank"] == summary["n_base_parameters"]
@@ -193,7 +195,9 @@ def test_logdet_criterion_runs_and_reports(robots_dir, tmp_path):
     )
     assert result.exit_code == 0, result.output
     crit = json.loads(result.stdout)["criterion"]
-    assert crit["kind"] == "logdet" and crit["value"] <= crit["random_best"]
+    assert crit["kind"] == "logdet"
+    # ln det per parameter: 0.2 lower is a det(Φ) e^(0.2·13) ≈ 13 times larger.
+    assert crit["value"] < crit["random_best"] - 0.2
 
 
 def test_two_runs_are_byte_identical(robots_dir, tmp_path):
@@ -226,8 +230,10 @@ def test_infeasible_requests_exit_1_with_a_clear_message(robots_dir, tmp_path, e
     result = run([str(robots_dir / "planar_2r.toml"), "-o", str(out), *FAST, *extra])
     assert result.exit_code == 1, result.output
     assert message in result.stderr
-    assert result.stderr.startswith("Error: ") and len(result.stderr.strip().splitlines()) == 1
-    assert not out.exists() and not Path(str(out) + ".json").exists()
+    assert result.stderr.startswith("Error: ")
+    assert len(result.stderr.strip().splitlines()) == 1
+    assert not out.exists()
+    assert not Path(str(out) + ".json").exists()
 
 
 @pytest.mark.parametrize(
@@ -249,7 +255,8 @@ def test_limit_overrides_and_margin_bind_the_output(robots_dir, tmp_path):
     log = read_log_csv(out)
     assert np.abs(log.velocity[:, 0]).max() <= 1.0 * (1 + 1e-9)
     assert np.abs(log.velocity[:, 1]).max() <= 0.5 * (1 + 1e-9)
-    assert log.position[:, 0].min() >= -1.0 - 1e-9 and log.position[:, 0].max() <= 0.5 + 1e-9
+    assert log.position[:, 0].min() >= -1.0 - 1e-9
+    assert log.position[:, 0].max() <= 0.5 + 1e-9
     np.testing.assert_allclose(log.position[0], [-0.25, 0.0])  # default start: middle of the limits
     summary = json.loads(result.stdout)
     assert summary["limits"]["nominal"]["joint2"]["velocity"] == 0.5

@@ -6,7 +6,6 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-
 from dynid.pipeline.base_params import find_base_parameters
 from dynid.pipeline.dynamics import inverse_dynamics
 from dynid.pipeline.errors import DynidError, TrajectoryInfeasibleError
@@ -90,7 +89,9 @@ def test_smootherstep_ends_and_derivatives():
     # Central differences of S: error ≤ h² max|S'''| / 6 with |S'''| ≤ 840 · 0.25 · 1.
     np.testing.assert_allclose(np.gradient(s, h)[1:-1], ds[1:-1], atol=h**2 * 210 / 6 * 1.01)
     np.testing.assert_allclose(np.gradient(ds, h)[1:-1], dds[1:-1], atol=h**2 * 5000 / 6)
-    assert np.all(np.diff(s) >= -4e-16) and s.min() >= 0.0 and s.max() <= 1.0
+    assert np.all(np.diff(s) >= -4e-16)
+    assert s.min() >= 0.0
+    assert s.max() <= 1.0
 
 
 def _random_fourier(rng, n=3, h=4, periods=2):
@@ -223,18 +224,35 @@ def test_uniform_speed_range_matches_the_closed_form():
     expected = min(2.0 / (amplitude * w), np.sqrt(4.0 / (amplitude * w**2)))
     speed = uniform_speed_range(path, model, lim, grid)
     assert speed.highest == pytest.approx(expected, rel=1e-6)
-    assert speed.certifies(0.99 * expected) and not speed.certifies(1.01 * expected)
+    assert speed.certifies(0.99 * expected)
+    assert not speed.certifies(1.01 * expected)
 
-    # Torque bound (I + I_a) |p''| ṡ² ≤ τ, lowered by the viscous torque F_v·v (conservative).
-    model = single_joint(inertia=0.5, armature=0.1, viscous=0.2, velocity=50.0, acceleration=1e3, effort=3.0)
+    # Torque without friction: (I + I_a) |p''| ṡ² ≤ τ_max.
+    model = single_joint(inertia=0.5, armature=0.1, velocity=50.0, acceleration=1e3, effort=3.0)
     lim = resolve_limits(model, margin=0.0).effective
-    # Viscous friction at the velocity limit (0.2 · 50 N·m) exceeds the effort (3 N·m): refused.
-    with pytest.raises(TrajectoryInfeasibleError, match="viscous friction"):
-        uniform_speed_range(path, model, lim, grid)
-    model = single_joint(inertia=0.5, armature=0.1, viscous=0.02, velocity=5.0, acceleration=1e3, effort=3.0)
-    lim = resolve_limits(model, margin=0.0).effective
-    expected = np.sqrt((3.0 - 0.02 * 5.0) / (0.6 * amplitude * w**2))
+    expected = np.sqrt(3.0 / (0.6 * amplitude * w**2))
     assert uniform_speed_range(path, model, lim, grid).highest == pytest.approx(expected, rel=1e-6)
+
+
+def test_uniform_speed_range_is_exact_with_viscous_friction_at_the_certified_speed():
+    amplitude, period, speed = 0.8, 2.0, 1.3
+    path = sine_path(amplitude, period)
+    grid = np.linspace(0.0, period, 401)
+    model = single_joint(inertia=0.5, armature=0.1, viscous=0.4, velocity=50.0, acceleration=1e3, effort=3.0)
+    lim = resolve_limits(model, margin=0.0).effective
+    # At uniform speed ṡ*: τ(s) = 0.6 p''(s) x + 0.4 p'(s) ṡ*, |τ| ≤ 3 at every gridpoint, x = ṡ².
+    p1, p2 = path(grid, 1)[:, 0], path(grid, 2)[:, 0]
+    visc = 0.4 * p1 * speed
+    with np.errstate(divide="ignore"):
+        room = np.where(
+            p2 > 0, (3.0 - visc) / (0.6 * p2), np.where(p2 < 0, (-3.0 - visc) / (0.6 * p2), np.inf)
+        )
+    expected = np.sqrt(room.min())
+    got = uniform_speed_range(path, model, lim, grid, speed=speed).highest
+    assert got == pytest.approx(expected, rel=1e-6)
+    # The time-optimal constraints instead lower the limit by F_v·v, refused when that exceeds it.
+    with pytest.raises(TrajectoryInfeasibleError, match="viscous friction"):
+        time_optimal(path, model, lim, grid)
 
 
 def test_time_optimal_straight_line_is_bang_coast_bang():
@@ -250,7 +268,8 @@ def test_time_optimal_straight_line_is_bang_coast_bang():
     law = time_optimal(path, model, lim, np.linspace(0.0, length, 2001))
     expected = length / v + v / a  # accelerate, cruise at v, decelerate
     assert law.duration_s == pytest.approx(expected, rel=2e-3)
-    assert law.sd.max() <= v * (1 + 1e-9) and np.abs(law.sdd).max() <= a * (1 + 1e-6)
+    assert law.sd.max() <= v * (1 + 1e-9)
+    assert np.abs(law.sdd).max() <= a * (1 + 1e-6)
 
 
 def test_batched_torque_constraint_equals_toppras_own_loop(ur5):
@@ -291,12 +310,16 @@ def test_smoothed_time_law_is_consistent_and_bounded():
     t = np.linspace(0.0, smooth.duration_s, 20001)
     st, sdt, sddt = smooth.states(t)
     h = t[1] - t[0]
-    assert st[0] == pytest.approx(0.0, abs=1e-12) and st[-1] == pytest.approx(2.0, abs=1e-12)
-    assert sdt[0] == pytest.approx(0.0, abs=1e-12) and sdt[-1] == pytest.approx(0.0, abs=1e-12)
-    assert sddt[0] == pytest.approx(0.0, abs=1e-12) and sddt[-1] == pytest.approx(0.0, abs=1e-12)
+    assert st[0] == pytest.approx(0.0, abs=1e-12)
+    assert st[-1] == pytest.approx(2.0, abs=1e-12)
+    assert sdt[0] == pytest.approx(0.0, abs=1e-12)
+    assert sdt[-1] == pytest.approx(0.0, abs=1e-12)
+    assert sddt[0] == pytest.approx(0.0, abs=1e-12)
+    assert sddt[-1] == pytest.approx(0.0, abs=1e-12)
     # ds̃/dt is the derivative of s̃ (s̃'' bounded by max|s̈| = 1.5 gives the tolerance).
     np.testing.assert_allclose(np.gradient(st, h)[1:-1], sdt[1:-1], atol=1.5 * h)
-    assert np.all(sdt >= 0) and sdt.max() <= sd.max() + 1e-12
+    assert np.all(sdt >= 0)
+    assert sdt.max() <= sd.max() + 1e-12
     assert np.abs(sddt).max() <= np.abs(law.sdd).max() + 1e-9
     # s̃'' is continuous: consecutive samples differ by at most (jump of s̈)·h / w.
     jump = 2 * np.abs(law.sdd).max()
@@ -366,7 +389,8 @@ def test_logdet_criterion_and_rank_deficiency(ur5_criterion, ur5):
     qd[:, 5] = 0.0
     qdd[:, 5] = 0.0
     cond = regressor_conditioning(ur5, crit.options, crit.base, q, qd, qdd)
-    assert cond.rank < cond.n_base and cond.cond == np.inf
+    assert cond.rank < cond.n_base
+    assert cond.cond == np.inf
     assert ur5_criterion.evaluate(q, qd, qdd) == np.inf
 
 
@@ -401,5 +425,6 @@ def test_multistart_respects_constraints_budget_and_is_deterministic():
     again = minimize_multistart(evaluate, starts, bounds, Budget(200))
     np.testing.assert_array_equal(res.x, again.x)
     short = minimize_multistart(evaluate, starts, bounds, Budget(5))
-    assert short.n_evaluations == 5 and short.stopped_by == "budget"
+    assert short.n_evaluations == 5
+    assert short.stopped_by == "budget"
     assert 1.0 - short.x[0] >= 0  # the best *feasible* point, never an infeasible one

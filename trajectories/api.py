@@ -294,6 +294,8 @@ def _start_pose(model: RobotModel, config: TrajectoryConfig, limits: ResolvedLim
             )
         q_start = np.asarray(config.start, dtype=float)
     eff = limits.effective
+    if not np.all(np.isfinite(q_start)):
+        raise DynidError("--start values must be finite numbers")
     outside = np.flatnonzero((q_start < eff.lower) | (q_start > eff.upper))
     if outside.size:
         j = int(outside[0])
@@ -409,6 +411,24 @@ def _finalize_spline(
     )
 
 
+def _best_candidate(
+    problem: FourierProblem | SplineProblem, criterion: ExcitationCriterion, result: OptimizationResult
+) -> tuple[np.ndarray, bool]:
+    """The best feasible point, or a near-feasible iterate pulled inside the limits if that is better."""
+    best = problem.coefficients(result.x)
+    best_objective = criterion.objective(problem.criterion_value(best))
+    projected = False
+    for z in result.near_feasible:
+        try:
+            candidate = problem.scale_to_feasible(problem.coefficients(z))
+        except TrajectoryInfeasibleError:
+            continue
+        objective = criterion.objective(problem.criterion_value(candidate))
+        if objective < best_objective:
+            best, best_objective, projected = candidate, objective, True
+    return best, projected
+
+
 def generate_trajectory(model: RobotModel, config: TrajectoryConfig) -> TrajectoryResult:
     """Optimize an exciting trajectory of `model` within its limits.
 
@@ -496,7 +516,7 @@ def _generate(model: RobotModel, config: TrajectoryConfig) -> TrajectoryResult:
         desc=f"trajectory ({config.mode.value})",
         step=1e-6 if config.mode is TrajectoryMode.FOURIER else 1e-5,
     )
-    best = problem.coefficients(result.x)
+    best, projected = _best_candidate(problem, criterion, result)
 
     details: dict[str, Any]
     if isinstance(problem, FourierProblem):
@@ -522,47 +542,23 @@ def _generate(model: RobotModel, config: TrajectoryConfig) -> TrajectoryResult:
             hint="Raise --duration (or lower --base-frequency), relax the limits or lower --margin",
         )
     usage = limit_usage(limits.nominal, q, qd, qdd, tau)
-    best_random = float(np.min(random_values))
-    summary: dict[str, Any] = {
-        "robot": model.name,
-        "robot_file": model.source,
-        "joint_names": list(model.joint_names),
-        "mode": config.mode.value,
-        "criterion": {
-            "kind": config.criterion.value,
-            "value": final_value,
-            "random_best": best_random,
-            "random_median": float(np.median(random_values)),
-            "random_values": [float(v) for v in random_values],
-            "improvement": _improvement(config.criterion, final_value, best_random),
-            "evaluated_on": f"{config.samples_per_period} decimated samples per "
-            + ("period" if config.mode is TrajectoryMode.FOURIER else "loop"),
-        },
-        "cond": conditioning.cond,
-        "rank": conditioning.rank,
-        "n_base_parameters": base.n_base,
-        "base_parameters": list(base.names),
-        "limit_usage": usage.to_dict(),
-        "limits": {
-            "nominal": limits.nominal.to_dict(),
-            "effective": limits.effective.to_dict(),
-            "margin": limits.margin,
-            "defaults": list(limits.notes),
-        },
-        "start": q_start.tolist(),
-        "duration_s": float(t_ns[-1]) * 1e-9,
-        "motion_s": motion_s,
-        "samples": int(t_ns.shape[0]),
-        "seed": config.seed,
-        "settings": config.to_dict(),
-        "optimization": {
-            "evaluations": result.n_evaluations,
-            "stopped_by": result.stopped_by,
-            "start_objectives": list(result.start_objectives),
-        },
-        "timing": details,
-        "trajectory": description,
-    }
+    summary = _summary(
+        model,
+        config,
+        limits,
+        base.names,
+        q_start,
+        t_ns,
+        conditioning,
+        usage,
+        final_value,
+        random_values,
+        result,
+        projected,
+        details,
+        description,
+        motion_s,
+    )
     log = Log(
         t_ns=t_ns,
         joint_names=model.joint_names,
@@ -584,6 +580,73 @@ def _generate(model: RobotModel, config: TrajectoryConfig) -> TrajectoryResult:
         trajectory=final_traj,
         elapsed_s=time.monotonic() - t0,
     )
+
+
+def _summary(
+    model: RobotModel,
+    config: TrajectoryConfig,
+    limits: ResolvedLimits,
+    base_names: tuple[str, ...],
+    q_start: np.ndarray,
+    t_ns: np.ndarray,
+    conditioning: Conditioning,
+    usage: LimitUsage,
+    final_value: float,
+    random_values: list[float],
+    result: OptimizationResult,
+    projected: bool,
+    details: dict[str, Any],
+    description: dict[str, Any],
+    motion_s: float,
+) -> dict[str, Any]:
+    """The JSON-ready summary (sidecar and --json); nothing in it depends on the machine's speed."""
+    best_random = float(np.min(random_values))
+    summary: dict[str, Any] = {
+        "robot": model.name,
+        "robot_file": model.source,
+        "joint_names": list(model.joint_names),
+        "mode": config.mode.value,
+        "criterion": {
+            "kind": config.criterion.value,
+            "value": final_value,
+            "random_best": best_random,
+            "random_median": float(np.median(random_values)),
+            "random_values": [float(v) for v in random_values],
+            "improvement": _improvement(config.criterion, final_value, best_random),
+            "evaluated_on": f"{config.samples_per_period} decimated samples per "
+            + ("period (and its ramps), time-weighted" if config.mode is TrajectoryMode.FOURIER else "loop"),
+            "random_baseline": f"{config.random_trajectories} random members of the class, each scaled "
+            "toward the start pose until its decimated samples are within the limits",
+        },
+        "cond": conditioning.cond,
+        "rank": conditioning.rank,
+        "n_base_parameters": len(base_names),
+        "base_parameters": list(base_names),
+        "limit_usage": usage.to_dict(),
+        "limits": {
+            "nominal": limits.nominal.to_dict(),
+            "effective": limits.effective.to_dict(),
+            "margin": limits.margin,
+            "defaults": list(limits.notes),
+        },
+        "start": q_start.tolist(),
+        "duration_s": float(t_ns[-1]) * 1e-9,
+        "motion_s": motion_s,
+        "samples": int(t_ns.shape[0]),
+        "seed": config.seed,
+        "settings": config.to_dict(),
+        "optimization": {
+            "evaluations": result.n_evaluations,
+            "stopped_by": result.stopped_by,
+            "start_objectives": list(result.start_objectives),
+            "result_from": "a near-feasible iterate scaled inside the limits"
+            if projected
+            else "the best feasible point evaluated",
+        },
+        "timing": details,
+        "trajectory": description,
+    }
+    return summary
 
 
 def _improvement(kind: CriterionKind, value: float, random_best: float) -> float:

@@ -165,11 +165,20 @@ class FourierTrajectory:
         """H."""
         return (self.coefficients.shape[0] - 1) // 2
 
-    def states(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """q, q̇, q̈ (N, n) at times t (N,), seconds; at rest at q_s outside [0, D]."""
-        t = np.asarray(t, dtype=float).reshape(-1)
-        inside = np.clip(t, 0.0, self.timing.duration_s)
-        return FourierBasis.at(self.timing, self.harmonics, inside).states(self.coefficients, self.q_start)
+    def states(self, t: np.ndarray, *, chunk: int = 65536) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """q, q̇, q̈ (N, n) at times t (N,), seconds; at rest at q_s outside [0, D].
+
+        Evaluated `chunk` samples at a time, so temporaries stay O(chunk) for long trajectories.
+        """
+        t = np.clip(np.asarray(t, dtype=float).reshape(-1), 0.0, self.timing.duration_s)
+        n = self.q_start.shape[0]
+        out = tuple(np.empty((t.shape[0], n)) for _ in range(3))
+        for start in range(0, t.shape[0], chunk):
+            sl = slice(start, start + chunk)
+            part = FourierBasis.at(self.timing, self.harmonics, t[sl]).states(self.coefficients, self.q_start)
+            for target, values in zip(out, part, strict=True):
+                target[sl] = values
+        return out
 
     def scaled(self, alpha: float) -> FourierTrajectory:
         """The same motion with every excursion from q_s scaled by α: q_s + α (q − q_s).

@@ -24,6 +24,12 @@ from dynid.pipeline.progress import track
 
 Evaluate = Callable[[np.ndarray], tuple[float, np.ndarray]]
 
+NEAR_FEASIBLE = 0.25
+"""How far outside (in g = 1 − ratio²) an iterate may be to be kept as a `near_feasible` candidate."""
+
+NEAR_KEPT = 4
+"""How many near-feasible candidates are kept."""
+
 FEASIBILITY_TOL = -1e-6
 """A point counts as feasible when min(g) ≥ this.
 
@@ -56,6 +62,11 @@ class OptimizationResult:
         "converged" (every start ran to SLSQP's tolerance), "budget" or "max_time".
     start_objectives : tuple of float
         Objective at each start.
+    near_feasible : tuple of ndarray
+        Iterates slightly outside the constraints (min g ≥ −`NEAR_FEASIBLE`) with a better
+        objective than `x`, best first: a problem whose optimum lies on its constraints
+        (e.g. D-optimality, which rewards amplitude) may end a short budget on such points,
+        and the caller can pull them inside (see `FourierProblem.scale_to_feasible`).
     """
 
     x: np.ndarray
@@ -63,6 +74,7 @@ class OptimizationResult:
     n_evaluations: int
     stopped_by: str
     start_objectives: tuple[float, ...]
+    near_feasible: tuple[np.ndarray, ...] = ()
 
 
 class _Stop(Exception):
@@ -85,6 +97,8 @@ class _Tracker:
         self._order: list[bytes] = []
         self._grad_key: bytes | None = None
         self._grad: tuple[np.ndarray, np.ndarray] | None = None
+        self._in_gradient = False
+        self.near: list[tuple[float, int, np.ndarray]] = []
         self._t0 = time.monotonic()
         self._bar: Iterator[int] = iter(
             track(range(budget.max_evaluations), total=budget.max_evaluations, desc=desc, unit="eval")
@@ -108,8 +122,14 @@ class _Tracker:
         next(self._bar, None)
         f, g = self._evaluate(np.array(x, dtype=float))
         g = np.asarray(g, dtype=float)
-        if np.isfinite(f) and (g.size == 0 or g.min() >= FEASIBILITY_TOL) and f < self.best_f:
+        worst = g.min() if g.size else 0.0
+        if np.isfinite(f) and worst >= FEASIBILITY_TOL and f < self.best_f:
             self.best_f, self.best_x = float(f), np.array(x, dtype=float)
+        elif np.isfinite(f) and not self._in_gradient and worst >= -NEAR_FEASIBLE:
+            # Iterates and line-search points only: difference steps add nothing new.
+            self.near.append((float(f), self.count, np.array(x, dtype=float)))
+            self.near.sort(key=lambda item: (item[0], item[1]))
+            del self.near[NEAR_KEPT:]
         self._cache[key] = (float(f), g)
         self._order.append(key)
         if len(self._order) > 4 * (len(x) + 2):
@@ -123,12 +143,16 @@ class _Tracker:
         f0, g0 = self(x)
         df = np.empty(len(x))
         dg = np.empty((g0.size, len(x)))
-        for i in range(len(x)):
-            xi = np.array(x, dtype=float)
-            xi[i] += step
-            fi, gi = self(xi)
-            df[i] = (fi - f0) / step
-            dg[:, i] = (gi - g0) / step
+        self._in_gradient = True
+        try:
+            for i in range(len(x)):
+                xi = np.array(x, dtype=float)
+                xi[i] += step
+                fi, gi = self(xi)
+                df[i] = (fi - f0) / step
+                dg[:, i] = (gi - g0) / step
+        finally:
+            self._in_gradient = False
         self._grad_key, self._grad = key, (df, dg)
         return df, dg
 
@@ -213,4 +237,7 @@ def minimize_multistart(
             stopped_by,
             tuple(start_values),
         )
-    return OptimizationResult(tracker.best_x, tracker.best_f, tracker.count, stopped_by, tuple(start_values))
+    near = tuple(x for f, _, x in tracker.near if f < tracker.best_f)
+    return OptimizationResult(
+        tracker.best_x, tracker.best_f, tracker.count, stopped_by, tuple(start_values), near
+    )

@@ -14,8 +14,10 @@ Friction, decided so toppra's form a s̈ + b ṡ² + c stays exact or conservati
 - rotor inertia (armature) is linear in q̈: inside the inverse dynamics;
 - the constant offset F_o is a path-only term: inside c(s);
 - Coulomb friction F_c sgn(q̇) = F_c sgn(p'(s)) for ṡ > 0: toppra's `fs_coef` term;
-- viscous friction F_v q̇ = F_v p' ṡ is linear in ṡ, which toppra cannot express; since
-  |q̇| ≤ v is itself enforced, each torque limit is lowered by |F_v|·v (conservative).
+- viscous friction F_v q̇ = F_v p' ṡ is linear in ṡ, which toppra cannot express. For the
+  uniform law being certified, ṡ is known, so F_v p' ṡ is a path-only term in c(s) (exact);
+  for the time-optimal law, since |q̇| ≤ v is itself enforced, each torque limit is lowered
+  by |F_v|·v (conservative).
 
 The final trajectory is still checked sample by sample with the full model (friction
 included) by the caller; toppra certifies, the sample check confirms.
@@ -106,14 +108,24 @@ def torque_bounds(model: RobotModel, limits: LimitSet) -> np.ndarray:
     return bound
 
 
-def make_constraints(model: RobotModel, limits: LimitSet) -> list[object]:
-    """toppra constraints for the effective limits (velocity, acceleration, torque)."""
+def make_constraints(
+    model: RobotModel, limits: LimitSet, *, viscous_at_speed: float | None = None
+) -> list[object]:
+    """toppra constraints for the effective limits (velocity, acceleration, torque).
+
+    `viscous_at_speed`: None lowers each torque limit by |F_v|·v (valid at every speed, for
+    the time-optimal law); a path speed ṡ* instead adds the viscous torque F_v p'(s) ṡ* to
+    c(s), exact for the uniform law at ṡ* (the one being certified) and approximate away
+    from it.
+    """
     import toppra.constraint as tc
 
     class DynidTorqueConstraint(tc.JointTorqueConstraint):  # type: ignore[misc]
         """toppra's joint torque constraint with dynid's batched inverse dynamics."""
 
-        def __init__(self, id_model: RobotModel, tau_max: np.ndarray, coulomb: np.ndarray) -> None:
+        def __init__(
+            self, id_model: RobotModel, tau_max: np.ndarray, coulomb: np.ndarray, viscous: np.ndarray
+        ) -> None:
             def inv_dyn(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
                 return inverse_dynamics(id_model, q, qd, qdd)[0]
 
@@ -124,6 +136,7 @@ def make_constraints(model: RobotModel, limits: LimitSet) -> list[object]:
                 discretization_scheme=tc.DiscretizationType.Interpolation,
             )
             self._id_model = id_model
+            self._viscous = viscous
 
         def compute_constraint_params(self, path: object, gridpoints: np.ndarray) -> tuple[object, ...]:
             from toppra.constraint.linear_constraint import canlinear_colloc_to_interpolate
@@ -133,7 +146,7 @@ def make_constraints(model: RobotModel, limits: LimitSet) -> list[object]:
             c = inverse_dynamics(self._id_model, p, zero, zero)
             a = inverse_dynamics(self._id_model, p, zero, ps) - c
             b = inverse_dynamics(self._id_model, p, ps, pss) - c
-            c = c + self.fs_coef[None, :] * np.sign(ps)
+            c = c + self.fs_coef[None, :] * np.sign(ps) + self._viscous[None, :] * ps
             dof = self.dof
             f = np.vstack([np.eye(dof), -np.eye(dof)])
             g = np.concatenate([self.tau_lim[:, 1], -self.tau_lim[:, 0]])
@@ -146,10 +159,14 @@ def make_constraints(model: RobotModel, limits: LimitSet) -> list[object]:
         ),
     ]
     if np.isfinite(limits.effort).any():
+        viscous = model.drive_array()[:, 1]
+        if viscous_at_speed is None:
+            bounds, term = torque_bounds(model, limits), np.zeros(model.n_dof)
+        else:
+            bounds = np.where(np.isfinite(limits.effort), limits.effort, UNLIMITED_EFFORT)
+            term = viscous * viscous_at_speed
         constraints.append(
-            DynidTorqueConstraint(
-                _toppra_model(model), torque_bounds(model, limits), model.drive_array()[:, 2]
-            )
+            DynidTorqueConstraint(_toppra_model(model), bounds, model.drive_array()[:, 2], term)
         )
     return constraints
 
@@ -188,7 +205,7 @@ class UniformSpeedRange:
 
 
 def uniform_speed_range(
-    path: object, model: RobotModel, limits: LimitSet, gridpoints: np.ndarray
+    path: object, model: RobotModel, limits: LimitSet, gridpoints: np.ndarray, *, speed: float = 1.0
 ) -> UniformSpeedRange:
     """The uniform speeds ṡ at which `path` satisfies every toppra constraint at every gridpoint.
 
@@ -198,10 +215,12 @@ def uniform_speed_range(
     model : RobotModel, for the torque constraint
     limits : the effective limits
     gridpoints : ndarray, shape (N + 1,), from path_interval[0] to path_interval[1]
+    speed : the speed to certify; viscous friction is evaluated at it, so the range is
+        exact at `speed` and approximate elsewhere when the model has viscous friction
     """
     import toppra.algorithm as ta
 
-    constraints = [*make_constraints(model, limits), _uniform_constraint(model.n_dof)]
+    constraints = [*make_constraints(model, limits, viscous_at_speed=speed), _uniform_constraint(model.n_dof)]
     with _quiet_toppra():
         instance = ta.TOPPRA(constraints, path, gridpoints=np.asarray(gridpoints), solver_wrapper="seidel")
         feasible = instance.compute_feasible_sets()

@@ -188,6 +188,7 @@ def mcap_bytes(
     *,
     chunked: bool = True,
     chunk_size: int = 4096,
+    metadata: dict[str, str] | None = None,
 ) -> bytes:
     """An MCAP (ros2 profile, uncompressed chunks with CRCs) of (topic, log_time_ns, payload)."""
     from mcap.writer import CompressionType, Writer
@@ -199,6 +200,8 @@ def mcap_bytes(
     for topic in topics:
         sid = writer.register_schema(topic.schema, topic.encoding, topic.text.encode())
         ids[topic.name] = writer.register_channel(topic.name, "cdr", sid)
+    if metadata is not None:
+        writer.add_metadata("dynid", metadata)
     for seq, (name, log_time, payload) in enumerate(messages):
         writer.add_message(ids[name], log_time, payload, log_time, sequence=seq)
     writer.finish()
@@ -206,7 +209,7 @@ def mcap_bytes(
 
 
 def mcap_records(data: bytes) -> list[tuple[int, int, int]]:
-    """(offset, opcode, body length) of each top-level record after the magic (to cut files at known places)."""
+    """(offset, opcode, body length) of each top-level record after the magic: where to cut or patch."""
     import struct
 
     out, offset = [], 8
@@ -880,6 +883,80 @@ def build() -> tuple[list[Case], dict[str, bytes]]:
         "mcap_duplicated_messages.mcap",
         mcap_bytes(dup, [Topic("/joint_states")]),
     )
+
+    # ---- MCAP damage the fuzzer found (tests/fuzz): minimal, constructed reproductions
+    def patched(data: bytes, opcode: int, field_offset: int, value: bytes, *, nth: int = 0) -> bytes:
+        """`data` with bytes at `field_offset` of the body of the nth top-level record `opcode` replaced."""
+        offset = [o for (o, op, _) in mcap_records(data) if op == opcode][nth]
+        out = bytearray(data)
+        start = offset + 9 + field_offset
+        out[start : start + len(value)] = value
+        return bytes(out)
+
+    def without_summary_crc(data: bytes) -> bytes:
+        # Footer = opcode, length, summary_start, summary_offset_start, summary_crc; crc 0 = "not computed".
+        out = bytearray(data)
+        out[-8 - 4 : -8] = bytes(4)
+        return bytes(out)
+
+    unchunked = mcap_bytes(
+        msgs[:20], [Topic("/joint_states")], chunked=False, metadata={"effort_kind": "torque"}
+    )
+    huge = (0x7FFFFF00).to_bytes(4, "little")
+    for cid, opcode, field_offset, what in (
+        ("mcap_schema_record_cut", 0x03, 2, "a Schema record whose name length runs past the record"),
+        ("mcap_channel_record_cut", 0x04, 4, "a Channel record whose topic length runs past the record"),
+        ("mcap_metadata_record_cut", 0x0C, 0, "a Metadata record whose name length runs past the record"),
+    ):
+        add(
+            Case(cid, "mcap", what, ingest(f"{cid}.mcap")),
+            f"{cid}.mcap",
+            patched(unchunked, opcode, field_offset, huge),
+        )
+    # ChunkIndex body: message_start_time, message_end_time, chunk_start_offset, chunk_length (u64 each), ...
+    add(
+        Case(
+            "mcap_index_huge_chunk_length",
+            "mcap",
+            "the summary's chunk index claims a 2**62-byte chunk (a reader must not allocate it)",
+            ingest("mcap_index_huge_chunk_length.mcap"),
+        ),
+        "mcap_index_huge_chunk_length.mcap",
+        without_summary_crc(patched(good_mcap, 0x08, 24, (2**62).to_bytes(8, "little"))),
+    )
+    bad_schema = JOINTSTATE_MSGDEF.replace("uint32 nanosec", "uint32na nosec")
+    add(
+        Case(
+            "mcap_bad_schema_text",
+            "mcap",
+            "the stored JointState schema text does not parse ('uint32na nosec')",
+            ingest("mcap_bad_schema_text.mcap"),
+            message=["schema"],
+        ),
+        "mcap_bad_schema_text.mcap",
+        mcap_bytes(msgs[:20], [Topic("/joint_states", text=bad_schema)]),
+    )
+    wide = JOINTSTATE_MSGDEF.replace("int32 sec", "int64 sec")
+    wide_enc = _encoder("sensor_msgs/msg/JointState", wide)
+    overflow = [
+        ("/joint_states", int(s), wide_enc(jointstate(int(s), list(JOINTS), q_[k], qd_[k], tau_[k])))
+        for k, s in enumerate(stamps[:20])
+    ]
+    for k, (tp, lt, _) in enumerate(overflow):
+        msg = jointstate(0, list(JOINTS), q_[k], qd_[k], tau_[k])
+        msg["header"]["stamp"]["sec"] = 2**40 + k  # ns no longer fit in int64
+        overflow[k] = (tp, lt, wide_enc(msg))
+    add(
+        Case(
+            "mcap_stamp_overflow",
+            "mcap",
+            "a JointState variant with int64 sec whose stamps overflow int64 nanoseconds",
+            ingest("mcap_stamp_overflow.mcap"),
+            message=["stamp"],
+        ),
+        "mcap_stamp_overflow.mcap",
+        mcap_bytes(overflow, [Topic("/joint_states", text=wide)]),
+    )
     add(
         Case(
             "bag_no_metadata",
@@ -1061,6 +1138,13 @@ def build() -> tuple[list[Case], dict[str, bytes]]:
         "toml",
         toml_robot(override={"mass": '"heavy"'}),
         ["mass"],
+    )
+    robot_case(
+        "urdf_unknown_encoding",
+        "an XML declaration naming an unknown encoding (found by the fuzzer)",
+        "urdf",
+        urdf(TWO_JOINTS, TWO_LINKS).replace('version="1.0"?>', 'version="1.0" encoding="utf-4"?>'),
+        ["encoding"],
     )
     robot_case(
         "robot_unknown_extension", "a robot file with a .yaml extension", "yaml", "name: arm\n", ["yaml"]

@@ -37,6 +37,13 @@ KNOWN_BUGS: dict[tuple[str, str], str] = {
     # raise (InvalidResourceName, ...), which pipeline/mcaplog.py's mcap_ros2_decoder does not catch
     # (corpus case mcap_bad_schema_text).
     ("*", "mcap_ros2_decoder"): "mcaplog: an unparsable stored schema escapes mcap_ros2_decoder",
+    # Length fields of records are trusted (corpus cases mcap_*_record_cut, mcap_index_huge_chunk_length).
+    ("error", "_read_schema"): "mcaplog: struct.error from a Schema record's lengths",
+    ("error", "_read_channel"): "mcaplog: struct.error from a Channel record's lengths",
+    ("error", "_read_metadata"): "mcaplog: struct.error from a Metadata record's lengths",
+    ("MemoryError", "batches"): "mcaplog: a chunk index's length is read without checking the file size",
+    # A schema with `int64 sec` decodes to stamps beyond int64 ns (corpus case mcap_stamp_overflow).
+    ("OverflowError", "put_message"): "jointstate_cdr: stamps beyond int64 nanoseconds",
 }
 """(exception type, dynid function it escapes from) → reported defect; see _fuzz_common."""
 

@@ -1,0 +1,93 @@
+# A simulated identification experiment, stage by stage, through files.
+#
+#   trajectory ─► simulate (MCAP) ─► ingest ─► differentiate ─► regressor ─► solve ─► report
+#   validation trajectory ─► simulate (same true robot) ─► predict / validate with the model
+#
+# Run `make` here (or `make -C sample_data/experiment` from the top); outputs go to $(OUT).
+# Every target is a file with its real inputs as prerequisites, so `make` again does nothing
+# and changing one setting or file re-runs only what depends on it. Stages write their outputs
+# atomically and .DELETE_ON_ERROR removes the target of a failed recipe, so no half-written
+# file is ever taken for done; no two recipes write the same file, so `make -j2` is safe.
+#
+# Variables (override on the command line, e.g. `make ROBOT=../robots/panda.urdf SEED=3`):
+
+HERE := $(dir $(abspath $(lastword $(MAKEFILE_LIST))))
+
+DYNID ?= dynid
+ROBOT ?= $(HERE)../robots/ur5.urdf
+OUT ?= out
+
+# Trajectory: duration (s), optimizer budget and any other `dynid trajectory` option.
+SEED ?= 1
+VALIDATION_SEED ?= 2
+DURATION ?= 20
+TRAJECTORY_FLAGS ?= --max-evals 300
+
+# Simulation: truth perturbation (%), effort noise, friction smoothing, other `simulate` options.
+PERTURB ?= 10
+NOISE ?= 1%
+COULOMB_EPS ?= 0.01
+SIMULATE_FLAGS ?=
+
+# Differentiation (Butterworth low-pass, zero-phase) and the regressor's columns.
+CUTOFF ?= 10
+ORDER ?= 4
+DECIMATE ?= 1
+FRICTION ?= --friction viscous --friction coulomb
+REGRESSOR_FLAGS ?= --coulomb tanh:$(COULOMB_EPS)
+SOLVE_FLAGS ?= --weighting joint
+
+.DELETE_ON_ERROR:
+.SUFFIXES:
+.PHONY: all identification validation clean
+
+all: identification validation
+	@echo "report: $(abspath $(OUT)/report.html) (Markdown: $(abspath $(OUT)/report.md))"
+
+identification: $(OUT)/report.html $(OUT)/report.md
+validation: $(OUT)/validation.json $(OUT)/prediction.csv
+
+$(OUT)/trajectory.csv: $(ROBOT)
+	$(DYNID) trajectory $(ROBOT) -o $@ --duration $(DURATION) --seed $(SEED) $(TRAJECTORY_FLAGS)
+
+$(OUT)/validation_trajectory.csv: $(ROBOT)
+	$(DYNID) trajectory $(ROBOT) -o $@ --duration $(DURATION) --seed $(VALIDATION_SEED) $(TRAJECTORY_FLAGS)
+
+# The truth (identification.truth.json) is written before the log, in the same recipe.
+$(OUT)/identification.mcap: $(OUT)/trajectory.csv $(ROBOT)
+	$(DYNID) simulate $(ROBOT) $< -o $@ --perturb $(PERTURB) --seed $(SEED) --torque-noise $(NOISE) \
+	    --coulomb-eps $(COULOMB_EPS) $(SIMULATE_FLAGS)
+
+# The validation log runs the very same true robot (--truth) on another trajectory and noise draw.
+$(OUT)/validation.mcap: $(OUT)/validation_trajectory.csv $(OUT)/identification.mcap $(ROBOT)
+	$(DYNID) simulate $(ROBOT) $< -o $@ --truth $(OUT)/identification.truth.json --seed $(VALIDATION_SEED) \
+	    --torque-noise $(NOISE) --coulomb-eps $(COULOMB_EPS) $(SIMULATE_FLAGS)
+
+$(OUT)/log.csv: $(OUT)/identification.mcap $(ROBOT)
+	$(DYNID) ingest $< -r $(ROBOT) -o $@
+
+$(OUT)/states.csv: $(OUT)/log.csv $(ROBOT)
+	$(DYNID) differentiate $< -r $(ROBOT) -o $@ --cutoff $(CUTOFF) --order $(ORDER) --decimate $(DECIMATE)
+
+$(OUT)/regressor.npz: $(OUT)/states.csv $(ROBOT)
+	$(DYNID) regressor $(ROBOT) $< -o $@ $(FRICTION) $(REGRESSOR_FLAGS) --seed $(SEED)
+
+$(OUT)/model.json: $(OUT)/regressor.npz
+	$(DYNID) solve $< -o $@ $(SOLVE_FLAGS)
+
+$(OUT)/report.html: $(OUT)/model.json
+	$(DYNID) report $< -o $@
+
+$(OUT)/report.md: $(OUT)/model.json
+	$(DYNID) report $< -o $@
+
+$(OUT)/prediction.csv: $(OUT)/model.json $(OUT)/validation.mcap $(ROBOT)
+	$(DYNID) predict $(ROBOT) $(OUT)/model.json $(OUT)/validation.mcap -o $@
+
+# validate prints to stdout: write a temporary file and rename it, so the target is whole or absent.
+$(OUT)/validation.json: $(OUT)/model.json $(OUT)/validation.mcap $(ROBOT)
+	$(DYNID) validate $(ROBOT) $(OUT)/model.json $(OUT)/validation.mcap --json > $@.tmp
+	mv $@.tmp $@
+
+clean:
+	rm -rf $(OUT)

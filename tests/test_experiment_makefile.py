@@ -1,0 +1,83 @@
+"""The shipped experiment Makefile (sample_data/experiment) on a short trajectory of the planar 2R.
+
+One module-scoped run of `make -j2` builds every stage; the tests then check the files, that
+a second `make` has nothing to do, that touching a middle file re-runs exactly the stages
+downstream of it, and that a failing stage leaves no target behind (.DELETE_ON_ERROR).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+MAKEFILE = REPO / "sample_data" / "experiment" / "Makefile"
+DYNID = Path(sys.executable).with_name("dynid")
+
+pytestmark = pytest.mark.skipif(shutil.which("make") is None or not DYNID.exists(), reason="needs make and dynid")
+
+SETTINGS = [
+    f"DYNID={DYNID} -q",
+    f"ROBOT={REPO / 'sample_data' / 'robots' / 'planar_2r.toml'}",
+    "DURATION=3",
+    "TRAJECTORY_FLAGS=--max-evals 20 --random 2 --starts 1",
+]
+STAGES = ["trajectory", "simulate", "ingest", "differentiate", "regressor", "solve", "report", "predict", "validate"]
+
+
+def _make(cwd: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess[str]:
+    result = subprocess.run(
+        ["make", "-f", str(MAKEFILE), *SETTINGS, *args], cwd=cwd, capture_output=True, text=True, timeout=300
+    )
+    if check:
+        assert result.returncode == 0, result.stdout + result.stderr
+    return result
+
+
+def _stages_run(dry_run: str) -> set[str]:
+    return {stage for stage in STAGES if f" {stage} " in dry_run}
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    cwd = tmp_path_factory.mktemp("experiment")
+    result = _make(cwd, "-j2")
+    assert "report: " in result.stdout and str(cwd / "out" / "report.html") in result.stdout
+    return cwd
+
+
+def test_every_stage_produced_its_file(built: Path) -> None:
+    out = built / "out"
+    for name in ("trajectory.csv", "identification.mcap", "identification.truth.json", "log.csv", "states.csv",
+                 "regressor.npz", "model.json", "report.html", "report.md", "validation.mcap", "prediction.csv",
+                 "validation.json"):
+        assert (out / name).is_file() and (out / name).stat().st_size > 0, name
+    validation = json.loads((out / "validation.json").read_text())
+    assert validation  # validate's JSON summary parsed
+    assert not list(out.glob("*.tmp")) and not list(out.glob(".*.part"))
+
+
+def test_nothing_rebuilt_when_nothing_changed(built: Path) -> None:
+    assert _make(built, "-q", check=False).returncode == 0  # `make -q`: 0 means up to date
+    assert _stages_run(_make(built, "-n").stdout) == set()
+
+
+def test_touching_the_states_reruns_only_what_depends_on_them(built: Path) -> None:
+    (built / "out" / "states.csv").touch()
+    assert _stages_run(_make(built, "-n").stdout) == {"regressor", "solve", "report", "predict", "validate"}
+    _make(built)
+    assert _make(built, "-q", check=False).returncode == 0
+
+
+def test_a_failing_stage_leaves_no_target(built: Path) -> None:
+    out = built / "out"
+    (out / "log.csv").touch()
+    result = _make(built, "CUTOFF=-1", "out/states.csv", check=False)
+    assert result.returncode != 0
+    assert not (out / "states.csv").exists()
+    _make(built)  # and the experiment recovers
