@@ -23,6 +23,7 @@ Target: dynid ≥ 4× faster than the subset variant.
 from __future__ import annotations
 
 import argparse
+import os
 import subprocess
 import sys
 import tempfile
@@ -105,6 +106,7 @@ def run_pinocchio(pin, path, q, qd, qdd, tau, subset: int | None):
 
 
 def part1(n_states: int) -> None:
+    print(f"load average before the run: {os.getloadavg()[0]:.2f} (2-core machine)")
     try:
         import pinocchio as pin
     except ImportError:  # pragma: no cover

@@ -132,3 +132,7 @@ def cli(ctx: click.Context, verbose: int, quiet: int) -> None:
 
 def main() -> None:  # pragma: no cover - console entry point
     cli()
+
+
+if __name__ == "__main__":  # pragma: no cover - `python -m dynid.cli.main`
+    main()

@@ -36,8 +36,9 @@ def _floats(text: str | None, option: str) -> tuple[float, ...] | None:
     try:
         return tuple(float(v) for v in text.split(","))
     except ValueError:
-        raise click.BadParameter(f"{text!r}: use one number or one per joint, comma-separated",
-                                 param_hint=option) from None
+        raise click.BadParameter(
+            f"{text!r}: use one number or one per joint, comma-separated", param_hint=option
+        ) from None
 
 
 def _noise(text: str) -> tuple[tuple[float, ...], bool]:
@@ -49,51 +50,148 @@ def _noise(text: str) -> tuple[tuple[float, ...], bool]:
 
 @click.command(epilog=EPILOG, context_settings={"help_option_names": ["-h", "--help"]})
 @robot_argument
-@click.argument("trajectory", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="TRAJ.csv")
+@click.argument(
+    "trajectory", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="TRAJ.csv"
+)
 @output_option("Output log, .csv or .mcap (written atomically); LOG.truth.json goes next to it.")
-@click.option("--format", "fmt", type=click.Choice(["csv", "mcap"]), default=None,
-              help="Log format.  [default: from the output extension]")
-@click.option("--truth", "truth_file", type=click.Path(exists=True, dir_okay=False, path_type=Path),
-              default=None, help="Parameter file (JSON name: value) overriding the robot file's true values.")
-@click.option("--perturb", type=click.FloatRange(min=0, max=100, max_open=True), default=0.0, show_default=True,
-              metavar="PCT", help="Scale each true mass, center-of-mass coordinate, central second moment and "
-              "drive parameter by a random factor within ±PCT %.")
+@click.option(
+    "--format",
+    "fmt",
+    type=click.Choice(["csv", "mcap"]),
+    default=None,
+    help="Log format.  [default: from the output extension]",
+)
+@click.option(
+    "--truth",
+    "truth_file",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    default=None,
+    help="Parameter file (JSON name: value) overriding the robot file's true values.",
+)
+@click.option(
+    "--perturb",
+    type=click.FloatRange(min=0, max=100, max_open=True),
+    default=0.0,
+    show_default=True,
+    metavar="PCT",
+    help="Scale each true mass, center-of-mass coordinate, central second moment and "
+    "drive parameter by a random factor within ±PCT %.",
+)
 @seed_option
-@click.option("--control-rate", type=click.FloatRange(min=0, min_open=True), default=1000.0, show_default=True,
-              help="PD loop and log rate (Hz).")
-@click.option("--sim-rate", type=click.FloatRange(min=0, min_open=True), default=None,
-              help="RK4 step rate (Hz), a multiple of --control-rate.  [default: chosen from the plant's stiffness]")
-@click.option("--feedforward", type=click.Choice(["none", "gravity", "full"]), default="gravity",
-              show_default=True, help="Nominal-model torque added to the PD on the desired trajectory.")
-@click.option("--bandwidth", type=click.FloatRange(min=0, min_open=True), default=10.0, show_default=True,
-              help="Closed-loop bandwidth (Hz) of the gain rule.")
-@click.option("--damping", type=click.FloatRange(min=0, min_open=True), default=1.0, show_default=True,
-              help="Damping ratio of the gain rule.")
-@click.option("--gains", "gain_structure", type=click.Choice(["scheduled", "full", "diagonal"]),
-              default="scheduled", show_default=True,
-              help="Gain rule: nominal inertia along the desired path, at the start pose, or its diagonal.")
-@click.option("--kp", default=None, metavar="K[,K...]", help="Proportional gains (N·m/rad), replacing the rule.")
-@click.option("--kd", default=None, metavar="K[,K...]", help="Derivative gains (N·m·s/rad), replacing the rule.")
-@click.option("--coulomb-eps", type=click.FloatRange(min=0, min_open=True), default=0.01, show_default=True,
-              help="eps of the Coulomb friction tanh(qd/eps) (rad/s).")
-@click.option("--encoder-bits", type=click.IntRange(min=0, max=52), default=20, show_default=True,
-              help="Encoder counts per revolution (per metre for prismatic joints) = 2^bits; 0: exact.")
-@click.option("--velocity-channel", type=click.Choice(["none", "true", "difference"]), default="none",
-              show_default=True, help="Log velocities: none, the true ones, or encoder backward differences.")
-@click.option("--torque-sampling", type=click.Choice(["average", "command"]), default="average",
-              show_default=True,
-              help="Effort sample: the applied torque averaged over the period centred on it, or the held command.")
-@click.option("--torque-noise", default="1%", show_default=True, metavar="X%|NM[,NM...]",
-              help="Effort noise std: a percentage of each joint's RMS torque, or N·m (one or per joint).")
-@click.option("--current-gain", default=None, metavar="G[,G...]",
-              help="Log motor current = torque / G (N·m/A, one or per joint) instead of torque.")
-@click.option("--jitter", type=click.FloatRange(min=0), default=0.0, show_default=True,
-              help="Std of the control instants' timing jitter (s).")
-@click.option("--drop", type=click.FloatRange(min=0, max=1, max_open=True), default=0.0, show_default=True,
-              help="Probability that a sample is missing from the log.")
+@click.option(
+    "--control-rate",
+    type=click.FloatRange(min=0, min_open=True),
+    default=1000.0,
+    show_default=True,
+    help="PD loop and log rate (Hz).",
+)
+@click.option(
+    "--sim-rate",
+    type=click.FloatRange(min=0, min_open=True),
+    default=None,
+    help="RK4 step rate (Hz), a multiple of --control-rate.  [default: chosen from the plant's stiffness]",
+)
+@click.option(
+    "--feedforward",
+    type=click.Choice(["none", "gravity", "full"]),
+    default="gravity",
+    show_default=True,
+    help="Nominal-model torque added to the PD on the desired trajectory.",
+)
+@click.option(
+    "--bandwidth",
+    type=click.FloatRange(min=0, min_open=True),
+    default=10.0,
+    show_default=True,
+    help="Closed-loop bandwidth (Hz) of the gain rule.",
+)
+@click.option(
+    "--damping",
+    type=click.FloatRange(min=0, min_open=True),
+    default=1.0,
+    show_default=True,
+    help="Damping ratio of the gain rule.",
+)
+@click.option(
+    "--gains",
+    "gain_structure",
+    type=click.Choice(["scheduled", "full", "diagonal"]),
+    default="scheduled",
+    show_default=True,
+    help="Gain rule: nominal inertia along the desired path, at the start pose, or its diagonal.",
+)
+@click.option(
+    "--kp", default=None, metavar="K[,K...]", help="Proportional gains (N·m/rad), replacing the rule."
+)
+@click.option(
+    "--kd", default=None, metavar="K[,K...]", help="Derivative gains (N·m·s/rad), replacing the rule."
+)
+@click.option(
+    "--coulomb-eps",
+    type=click.FloatRange(min=0, min_open=True),
+    default=0.01,
+    show_default=True,
+    help="eps of the Coulomb friction tanh(qd/eps) (rad/s).",
+)
+@click.option(
+    "--encoder-bits",
+    type=click.IntRange(min=0, max=52),
+    default=20,
+    show_default=True,
+    help="Encoder counts per revolution (per metre for prismatic joints) = 2^bits; 0: exact.",
+)
+@click.option(
+    "--velocity-channel",
+    type=click.Choice(["none", "true", "difference"]),
+    default="none",
+    show_default=True,
+    help="Log velocities: none, the true ones, or encoder backward differences.",
+)
+@click.option(
+    "--torque-sampling",
+    type=click.Choice(["average", "command"]),
+    default="average",
+    show_default=True,
+    help="Effort sample: the applied torque averaged over the period centred on it, or the held command.",
+)
+@click.option(
+    "--torque-noise",
+    default="1%",
+    show_default=True,
+    metavar="X%|NM[,NM...]",
+    help="Effort noise std: a percentage of each joint's RMS torque, or N·m (one or per joint).",
+)
+@click.option(
+    "--current-gain",
+    default=None,
+    metavar="G[,G...]",
+    help="Log motor current = torque / G (N·m/A, one or per joint) instead of torque.",
+)
+@click.option(
+    "--jitter",
+    type=click.FloatRange(min=0),
+    default=0.0,
+    show_default=True,
+    help="Std of the control instants' timing jitter (s).",
+)
+@click.option(
+    "--drop",
+    type=click.FloatRange(min=0, max=1, max_open=True),
+    default=0.0,
+    show_default=True,
+    help="Probability that a sample is missing from the log.",
+)
 @json_option
-def simulate(robot: Path, trajectory: Path, output: Path, fmt: str | None, truth_file: Path | None,
-             as_json: bool, seed: int, **kw: Any) -> None:
+def simulate(
+    robot: Path,
+    trajectory: Path,
+    output: Path,
+    fmt: str | None,
+    truth_file: Path | None,
+    as_json: bool,
+    seed: int,
+    **kw: Any,
+) -> None:
     """Execute TRAJ.csv on a simulated ROBOT under PD control and write the sensor log.
 
     Rehearse an identification (is the trajectory exciting enough for this noise?) or
@@ -108,7 +206,12 @@ def simulate(robot: Path, trajectory: Path, output: Path, fmt: str | None, truth
     from dynid.pipeline.logdata import read_log_csv, write_log_csv
     from dynid.pipeline.regressor import read_parameters
     from dynid.pipeline.sensors import SensorConfig, TorqueSampling, VelocityChannel
-    from dynid.pipeline.simulate import SimulationConfig, parse_truth_overrides, simulate as run, truth_document
+    from dynid.pipeline.simulate import (
+        SimulationConfig,
+        parse_truth_overrides,
+        truth_document,
+    )
+    from dynid.pipeline.simulate import simulate as run
 
     model = load_robot(robot)
     traj = read_log_csv(trajectory, joint_names=model.joint_names)
@@ -150,7 +253,8 @@ def simulate(robot: Path, trajectory: Path, output: Path, fmt: str | None, truth
     summary = result.summary
     worst = max(range(len(summary.joint_names)), key=lambda i: summary.tracking_max[i])
     click.echo(
-        f"simulated {summary.duration_s:g} s at {summary.control_rate_hz:g} Hz (RK4 at {summary.sim_rate_hz:g} Hz): "
+        f"simulated {summary.duration_s:g} s at {summary.control_rate_hz:g} Hz "
+        f"(RK4 at {summary.sim_rate_hz:g} Hz): "
         f"{summary.n_samples} samples to {output}; max tracking error "
         f"{summary.tracking_max[worst]:.3g} ({summary.joint_names[worst]})",
         err=True,

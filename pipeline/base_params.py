@@ -22,7 +22,11 @@ the base parameters are β = C·π with ``C[:, I] = 1``, ``C[:, D] = K``.
 
 from __future__ import annotations
 
+import contextlib
+import functools
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from typing import TypeVar
 
 import numpy as np
 import scipy.linalg
@@ -35,6 +39,41 @@ _DRIVE_PRIORITY: tuple[str, ...] = ("Fv", "Fc", "Fo", "Ia")
 
 _DISPLAY_TOL = 1e-9
 """Coefficients smaller than this (in column-normalized units) are numerical noise: not displayed."""
+
+
+T = TypeVar("T")
+_CONTROLLER = None
+
+
+@contextlib.contextmanager
+def single_threaded_blas() -> Iterator[None]:
+    """Run BLAS/LAPACK on one thread inside the block.
+
+    The least-squares work here is on narrow matrices (≤ ~100 columns), where threads gain
+    little; on a busy 2-core machine OpenBLAS's threaded QR was measured 10–100× slower than
+    its single-threaded one (threads spinning against other processes).
+    """
+    global _CONTROLLER
+    try:
+        from threadpoolctl import ThreadpoolController
+    except ImportError:  # pragma: no cover - threadpoolctl is a dependency
+        yield
+        return
+    if _CONTROLLER is None:
+        _CONTROLLER = ThreadpoolController()
+    with _CONTROLLER.limit(limits=1, user_api="blas"):
+        yield
+
+
+def blas_single_threaded(func: Callable[..., T]) -> Callable[..., T]:
+    """Decorator: run `func` inside `single_threaded_blas()`."""
+
+    @functools.wraps(func)
+    def wrapper(*args: object, **kwargs: object) -> T:
+        with single_threaded_blas():
+            return func(*args, **kwargs)
+
+    return wrapper
 
 
 @dataclass(frozen=True)
@@ -199,6 +238,7 @@ def priority_order(column_names: tuple[str, ...]) -> list[int]:
     return sorted(range(len(column_names)), key=key)
 
 
+@blas_single_threaded
 def base_parameters_from_matrix(
     w: np.ndarray,
     column_names: tuple[str, ...] | list[str],
@@ -347,6 +387,7 @@ def random_states(
     return q, qd, qdd
 
 
+@blas_single_threaded
 def find_base_parameters(
     model: RobotModel,
     options: object = None,

@@ -42,7 +42,6 @@ import enum
 from dataclasses import dataclass
 
 import numpy as np
-
 from dynid.pipeline.errors import SimulationError
 from dynid.pipeline.plant import Plant
 
@@ -105,7 +104,9 @@ class GainSchedule:
             else:
                 inertia = np.diag(np.diag(self.b0))[:, :, None]
         kp = self.kp_fixed[:, :, None] if self.kp_fixed is not None else self.omega**2 * inertia
-        kd = self.kd_fixed[:, :, None] if self.kd_fixed is not None else 2.0 * self.zeta * self.omega * inertia
+        kd = (
+            self.kd_fixed[:, :, None] if self.kd_fixed is not None else 2.0 * self.zeta * self.omega * inertia
+        )
         return kp, kd
 
 
@@ -160,7 +161,12 @@ def feedforward_torque(
 
 
 def pd_command(
-    kp: np.ndarray, kd: np.ndarray, q_des: np.ndarray, qd_des: np.ndarray, ff: np.ndarray, q: np.ndarray,
+    kp: np.ndarray,
+    kd: np.ndarray,
+    q_des: np.ndarray,
+    qd_des: np.ndarray,
+    ff: np.ndarray,
+    q: np.ndarray,
     qd: np.ndarray,
 ) -> np.ndarray:
     """Unsaturated command K_p (q_d − q) + K_D (q̇_d − q̇) + τ_ff, component-first (n, W).

@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
+from dynid.pipeline.base_params import blas_single_threaded
 from dynid.pipeline.errors import RankDeficientError
 from dynid.pipeline.stack import Stack
 
@@ -174,6 +175,7 @@ def _joint_sumsq(factors: np.ndarray, beta: np.ndarray) -> np.ndarray:
     return np.einsum("ij,ij->i", res, res)
 
 
+@blas_single_threaded
 def data_rank(stack: Stack, *, rtol: float = DATA_RTOL) -> DataRank:
     """Check which base parameters the data excite (see the module docstring)."""
     r = stack.n_base
@@ -238,6 +240,7 @@ def residual_correlation_times(stack: Stack, columns: list[int], beta: np.ndarra
     return np.array([correlation_time(res[:, :, i], BLOCK_LEN // 2) for i in range(n)])
 
 
+@blas_single_threaded
 def solve(
     stack: Stack,
     *,

@@ -256,10 +256,16 @@ def _peek_has_velocity(model: RobotModel, path: Path, ingest: Any) -> bool:
     """Whether the log (its first piece) has velocities, reading only a small piece."""
     from dynid.pipeline.ingest import iter_log_chunks
 
-    stream = iter(
-        iter_log_chunks(path, model.joint_names, ingest, chunk_rows=1000, revolute=model.revolute_mask)
-    )
-    first = next((p for p in stream if p.n_samples), None)
+    # The real read repeats any warning of the ingest: keep the peek quiet.
+    ingest_logger = logging.getLogger("dynid.ingest")
+    was_disabled, ingest_logger.disabled = ingest_logger.disabled, True
+    try:
+        stream = iter(
+            iter_log_chunks(path, model.joint_names, ingest, chunk_rows=1000, revolute=model.revolute_mask)
+        )
+        first = next((p for p in stream if p.n_samples), None)
+    finally:
+        ingest_logger.disabled = was_disabled
     close = getattr(stream, "close", None)
     if close is not None:
         close()

@@ -27,9 +27,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
 from dynid.pipeline.errors import SimulationError
 from dynid.pipeline.model import JointKind, RobotModel
+
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """a × b for component-first (3, N) arrays (written out with `out=`: fewer temporaries)."""

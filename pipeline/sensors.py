@@ -36,7 +36,6 @@ import enum
 from dataclasses import dataclass
 
 import numpy as np
-
 from dynid.pipeline.errors import SimulationError
 
 

@@ -17,28 +17,33 @@ Model and numerics
   its order; the price is a slow creep instead of true sticking when |u| < F_c, which an
   exciting trajectory (always moving) rarely meets. ε is recorded in the log metadata and
   the truth file so `regressor --coulomb tanh:ε` can use the identical model.
-- Integrator: classical 4th-order Runge–Kutta with a fixed step h = 1/`sim_rate_hz`, an
-  integer fraction of each control period, the command held constant over the period
-  (zero-order hold; with jitter, periods differ and so do their sub-steps). RK4 rather
-  than a symplectic scheme because the system is not Hamiltonian (the PD and friction
-  dissipate, the commands inject energy): what matters is a small local error on a
-  dissipative, velocity-dependent field, and RK4's is O(h⁵) per step with a stability
-  interval of 2.78/h on the real axis, which sets the limit on the friction slope F_c/ε
-  checked before the run. Its energy error without friction and control is bounded by the
-  order (see tests/test_simulate_physics.py).
+- Integrator: classical 4th-order Runge–Kutta with a fixed step h, an integer fraction of
+  each control period, the command held constant over the period (zero-order hold; with
+  jitter, periods differ and so do their sub-steps). RK4 rather than a symplectic scheme
+  because the system is not Hamiltonian (the PD and friction dissipate, the commands inject
+  energy): what matters is a small local error on a dissipative, velocity-dependent field,
+  and RK4's is O(h⁵) per step, with a stability interval of 2.78/h on the real axis that
+  bounds the friction slope F_c/ε (checked before the run). By default h is the largest
+  fraction of the control period with h·λ ≤ 0.25 for the plant's fastest open-loop mode λ
+  (friction slope, gravity stiffness at the start pose): one step per period for the shipped
+  arms at 1 kHz, where the PD modes are slow too (ωh = 0.063 at 10 Hz); on the Panda, 60 s at
+  1 kHz with one RK4 step per period differ from four steps per period by 2e-11 rad. Without
+  friction and control its energy error follows the bound derived in
+  tests/test_simulate_physics.py.
 - Batched closed loop (why it is fast): stepping a single state through numpy would cost
   tens of µs per call, too slow for 10⁵–10⁶ steps. Instead the loop is solved window by
-  window (a few thousand control periods) as a fixed-point problem in the states at the
-  control instants: with a guess of every state in the window, the exact RK4 flow over
-  each period is evaluated for all periods at once (batched dynamics), and a Newton-like
-  correction sweeps through the window with each period's linearized flow (a 2n×2n
-  matrix from the mass matrix, the friction slope and the PD gains), a cheap recursion of
-  small matrix–vector products. Starting from the desired trajectory, the guess converges
-  geometrically (the PD loop rejects the neglected nonlinearity) to the sequential
-  simulation's states within `tolerance` (1e-9 rad by default), typically in three
-  passes; a window that converges slowly is halved (a window of one period is exact after
-  one pass), so the result never depends on the guess. Saturated commands are handled
-  exactly in the sweep.
+  window (up to 2048 control periods) as a fixed-point problem in the states at the control
+  instants: with a guess of every state in the window, the exact RK4 flow over each period
+  is evaluated for all periods at once (batched dynamics), and a Newton correction sweeps
+  through the window with each period's linearized flow, a 2n×2n matrix built from forward
+  differences of the dynamics (every 8th period, held between; the fast-varying friction
+  slope exactly per period) and the PD gains, a cheap recursion of small matrix–vector
+  products. Starting from the desired trajectory, the guess converges to the sequential
+  simulation's states within `tolerance` (1e-9 rad by default) in 2–5 passes (3 on
+  average for the shipped arms); a window that converges slowly is halved, and a window of
+  one period is exact after one pass, so the result never depends on the guess. Saturated
+  commands are handled exactly in the sweep. Tests compare the result with a naive
+  step-by-step simulation built on `dynamics` (to 1e-9 rad).
 """
 
 from __future__ import annotations
@@ -48,14 +53,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-
 from dynid.pipeline import sensors as sens
 from dynid.pipeline.controller import (
     Feedforward,
     GainSchedule,
     GainStructure,
-    gain_schedule,
     feedforward_torque,
+    gain_schedule,
     pd_command,
     saturate,
 )
@@ -133,7 +137,7 @@ class SimulationConfig:
         if self.sim_rate_hz is None:
             return None
         ratio = self.sim_rate_hz / self.control_rate_hz
-        k = int(round(ratio))
+        k = round(ratio)
         if k < 1 or abs(ratio - k) > 1e-9 * max(1.0, ratio):
             raise SimulationError(
                 f"--sim-rate {self.sim_rate_hz:g} Hz is not an integer multiple of --control-rate "
@@ -208,7 +212,6 @@ class SimulationSummary:
     flow_evaluations: int
     windows: int
     perturb_pct: float
-    seed_note: str = ""
     warnings: tuple[str, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
@@ -326,11 +329,8 @@ def true_model(
     masses = np.asarray(model.inertials)[:, 0]
     drives = model.drive_array()
     bad = [f"{model.joint_names[j]}.m" for j in np.flatnonzero(masses < 0)]
-    bad += [
-        f"{model.joint_names[j]}.{k}"
-        for j, k in zip(*np.nonzero(drives[:, :3] < 0), strict=True)
-        for k in [("Ia", "Fv", "Fc")[k]]
-    ]
+    rows, cols = np.nonzero(drives[:, :3] < 0)
+    bad += [f"{model.joint_names[r]}.{('Ia', 'Fv', 'Fc')[c]}" for r, c in zip(rows, cols, strict=True)]
     if bad:
         raise ParameterFileError(
             f"the true parameters {', '.join(bad)} are negative",
@@ -628,7 +628,9 @@ def closed_loop(loop: _Loop, t_ns: np.ndarray, xd: np.ndarray, ff: np.ndarray, *
             if loop.schedule.is_zero:
                 # Open loop: the desired path says nothing; extrapolate at constant velocity.
                 dt = (t_ns[a : b + 1] - t_ns[a]) * 1e-9
-                guess = np.vstack([x[:n, a, None] + x[n:, a, None] * dt, np.repeat(x[n:, a, None], dt.size, 1)])
+                guess = np.vstack(
+                    [x[:n, a, None] + x[n:, a, None] * dt, np.repeat(x[n:, a, None], dt.size, 1)]
+                )
             else:
                 guess = xd[:, a : b + 1] + (x[:, a] - xd[:, a])[:, None]
             solved = _solve_window(
@@ -646,12 +648,14 @@ def closed_loop(loop: _Loop, t_ns: np.ndarray, xd: np.ndarray, ff: np.ndarray, *
             evaluations += its
             windows += 1
             x[:, a : b + 1] = states
-            ubar[:, a : b + 1] = pd_command(kp_w, kd_w, xd[:n, a : b + 1], xd[n:, a : b + 1],
-                                            ff[:, a : b + 1], states[:n], states[n:])
+            ubar[:, a : b + 1] = pd_command(
+                kp_w, kd_w, xd[:n, a : b + 1], xd[n:, a : b + 1], ff[:, a : b + 1], states[:n], states[n:]
+            )
             a = b
             if its <= 4:
                 width = min(window, 2 * width)
-    assert kp0 is not None and kd0 is not None
+    assert kp0 is not None
+    assert kd0 is not None
     return _LoopResult(x, ubar, kp0, kd0, evaluations, windows)
 
 
@@ -674,8 +678,9 @@ def _fastest_mode(plant: Plant, q0: np.ndarray) -> tuple[float, float]:
     return friction, gravity
 
 
-def _choose_substeps(plant: Plant, q0: np.ndarray, period: float, requested: int | None,
-                     names: tuple[str, ...]) -> int:
+def _choose_substeps(
+    plant: Plant, q0: np.ndarray, period: float, requested: int | None, names: tuple[str, ...]
+) -> int:
     """RK4 steps per control period: `requested`, or the smallest with h·λ ≤ 0.25; refuse unstable steps."""
     friction, gravity = _fastest_mode(plant, q0)
     lam = max(friction, gravity)
@@ -741,7 +746,8 @@ def simulate(
     n = model.n_dof
     if tuple(trajectory.joint_names) != tuple(model.joint_names):
         raise SimulationError(
-            f"the trajectory's joints {list(trajectory.joint_names)} are not the robot's {list(model.joint_names)}"
+            f"the trajectory's joints {list(trajectory.joint_names)} are not the robot's "
+            f"{list(model.joint_names)}"
         )
     if trajectory.velocity is None:
         raise SimulationError(
@@ -773,7 +779,9 @@ def simulate(
     )
     limit = model.limit_array("effort")
     limit = np.where(limit > 0, limit, np.inf)
-    loop = _Loop(plant, schedule, limit, substeps, config.tolerance, config.tolerance * config.control_rate_hz)
+    loop = _Loop(
+        plant, schedule, limit, substeps, config.tolerance, config.tolerance * config.control_rate_hz
+    )
     xd = np.vstack([q_des.T, qd_des.T])
     _check_loop_stability(loop, t_ns, xd, period / substeps)
     ff = feedforward_torque(

@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 from dynid.pipeline.atomic import atomic_path, to_jsonable
-from dynid.pipeline.base_params import BaseParameters, find_base_parameters
+from dynid.pipeline.base_params import BaseParameters, blas_single_threaded, find_base_parameters
 from dynid.pipeline.errors import ModelFileError, SignalError
 from dynid.pipeline.logdata import Log
 from dynid.pipeline.model import RobotModel
@@ -283,6 +283,7 @@ class StackBuilder:
         self._effort_kind = "torque"
         self._base_index = np.asarray(base.independent)
 
+    @blas_single_threaded
     def add(self, log: Log) -> None:
         """Add a chunk of states (q, q̇, q̈ and τ all present, joints in model order)."""
         if log.velocity is None or log.acceleration is None or log.effort is None:

@@ -15,8 +15,14 @@ from dynid.pipeline.model import RobotModel
 
 
 def cosine_trajectory(
-    model: RobotModel, duration: float, rate: float = 1000.0, *, q0: np.ndarray | None = None,
-    v0: np.ndarray | None = None, seed: int = 0, fraction: float = 0.4,
+    model: RobotModel,
+    duration: float,
+    rate: float = 1000.0,
+    *,
+    q0: np.ndarray | None = None,
+    v0: np.ndarray | None = None,
+    seed: int = 0,
+    fraction: float = 0.4,
 ) -> Log:
     """q_j(t) = q0_j + A_j (1 − cos ω_j t) + v0_j t, at rest at q0 when v0 is None.
 
@@ -35,14 +41,17 @@ def cosine_trajectory(
     acc = np.where(np.isfinite(model.limit_array("acceleration")), model.limit_array("acceleration"), 10.0)
     omega = 2 * np.pi * rng.uniform(0.15, 0.4, n)
     omega = np.minimum(omega, np.minimum(fraction * vel / np.abs(amp), np.sqrt(fraction * acc / np.abs(amp))))
-    t = np.arange(int(round(duration * rate)) + 1) / rate
+    t = np.arange(round(duration * rate) + 1) / rate
     wt = np.outer(t, omega)
     v0 = np.zeros(n) if v0 is None else np.asarray(v0, dtype=float)
     q = q0 + amp * (1 - np.cos(wt)) + v0 * t[:, None]
     qd = amp * omega * np.sin(wt) + v0
     qdd = amp * omega**2 * np.cos(wt)
     return Log(
-        t_ns=np.round(t * 1e9).astype(np.int64), joint_names=model.joint_names, position=q, velocity=qd,
+        t_ns=np.round(t * 1e9).astype(np.int64),
+        joint_names=model.joint_names,
+        position=q,
+        velocity=qd,
         acceleration=qdd,
     )
 
@@ -95,7 +104,8 @@ def reference_run(
             v = v + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
         out_q.append(q.copy())
         out_v.append(v.copy())
-    assert len(out_q) == steps + 1 and out_u[0].shape == (n,)
+    assert len(out_q) == steps + 1
+    assert out_u[0].shape == (n,)
     return np.array(out_q), np.array(out_v), np.array(out_u)
 
 
@@ -107,5 +117,7 @@ def mechanical_energy(model: RobotModel, q: np.ndarray, qd: np.ndarray) -> np.nd
     kinetic = 0.5 * np.einsum("ni,nij,nj->n", qd, inertia, qd)
     poses = forward_kinematics(model, q)
     pis = np.asarray(model.inertials)
-    first_moment = poses[:, :, :3, 3] * pis[None, :, 0, None] + np.einsum("nbij,bj->nbi", poses[:, :, :3, :3], pis[:, 1:4])
+    first_moment = poses[:, :, :3, 3] * pis[None, :, 0, None] + np.einsum(
+        "nbij,bj->nbi", poses[:, :, :3, :3], pis[:, 1:4]
+    )
     return kinetic - np.einsum("i,nbi->n", np.asarray(model.gravity), first_moment)

@@ -38,8 +38,6 @@ KNOWN_BUGS: dict[str, str] = {
     "csv_huge_value": "ingest: a torque of 1e100 N·m is accepted silently; expected exit 1 naming column/row",
     "mcap_truncated_mid_data": "ingest: the truncation warning is printed twice on stderr",
     "mcap_truncated_last_chunk": "ingest: the truncation warning is printed twice on stderr",
-    "mcap_empty_effort": "identify: the 'effort ignored' warning is printed twice on stderr (and the "
-    "error's hint 'Run `dynid differentiate` first' does not apply to a log without effort)",
     "mcap_schema_record_cut": "ingest: struct.error escapes mcaplog._read_schema (traceback)",
     "mcap_channel_record_cut": "ingest: struct.error escapes mcaplog._read_channel (traceback)",
     "mcap_metadata_record_cut": "ingest: struct.error escapes mcaplog._read_metadata (traceback)",
@@ -52,6 +50,9 @@ KNOWN_BUGS: dict[str, str] = {
     "jointstate_cdr._Output.put_message (traceback)",
     "urdf_unknown_encoding": "robot loading: <?xml encoding='utf-4'?> raises LookupError out of "
     "urdf._parse (traceback); expected RobotFileError",
+    "output_parent_is_a_file": "atomic_path's mkdir raises FileExistsError when -o is under a regular "
+    "file, and the CLI does not turn OSError into 'Error: <path>: ...' (traceback); seen on every "
+    "command (trajectory fails this way only after its whole optimization)",
     "data_joint_never_moves": "identify: the rank-deficiency error does not name the log file",
     "data_static_log": "identify: the rank-deficiency error does not name the log file, and lists the "
     "parameters twice (499 characters)",
@@ -162,9 +163,10 @@ def test_manifest_is_well_formed() -> None:
         assert c["args"][0] in cli.list_commands(None), c["id"]  # type: ignore[arg-type]
         for arg in c["args"]:
             if arg.startswith("{cases}/"):
-                assert (CASES_DIR / arg.removeprefix("{cases}/")).exists(), (c["id"], arg)
+                first = arg.removeprefix("{cases}/").split("/")[0]
+                assert (CASES_DIR / first).exists(), (c["id"], arg)
     categories = {c["category"] for c in CASES}
-    assert {"csv", "mcap", "robot", "data", "stage"} <= categories
+    assert {"csv", "mcap", "robot", "data", "stage", "output"} <= categories
 
 
 def _named_file(case: dict) -> str | None:

@@ -11,11 +11,11 @@ import pytest
 from click.testing import CliRunner
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _simulate_helpers import cosine_trajectory  # noqa: E402
-from dynid.cli.main import cli  # noqa: E402
-from dynid.pipeline.logdata import read_log_csv, write_log_csv  # noqa: E402
-from dynid.pipeline.regressor import all_parameters, read_parameters  # noqa: E402
-from dynid.pipeline.robot_io import load_robot  # noqa: E402
+from _simulate_helpers import cosine_trajectory
+from dynid.cli.main import cli
+from dynid.pipeline.logdata import read_log_csv, write_log_csv
+from dynid.pipeline.regressor import all_parameters, read_parameters
+from dynid.pipeline.robot_io import load_robot
 
 ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"
 UR5 = ROBOTS / "ur5.urdf"
@@ -34,14 +34,28 @@ def _run(*args: str):
 
 def test_csv_log_truth_file_and_json(traj: Path, tmp_path: Path) -> None:
     out = tmp_path / "log.csv"
-    result = _run(str(UR5), str(traj), "-o", str(out), "--perturb", "10", "--seed", "4", "--velocity-channel",
-                  "true", "--json")
+    result = _run(
+        str(UR5),
+        str(traj),
+        "-o",
+        str(out),
+        "--perturb",
+        "10",
+        "--seed",
+        "4",
+        "--velocity-channel",
+        "true",
+        "--json",
+    )
     assert result.exit_code == 0, result.output
     summary = json.loads(result.stdout)
-    assert summary["n_samples"] == 1001 and summary["truth"] == str(tmp_path / "log.truth.json")
+    assert summary["n_samples"] == 1001
+    assert summary["truth"] == str(tmp_path / "log.truth.json")
     assert summary["tracking_max_max"] < 5e-3
     log = read_log_csv(out)
-    assert log.position.shape == (1001, 6) and log.velocity is not None and log.effort is not None
+    assert log.position.shape == (1001, 6)
+    assert log.velocity is not None
+    assert log.effort is not None
     truth = read_parameters(tmp_path / "log.truth.json")
     model = load_robot(UR5)
     names, _ = all_parameters(model)
@@ -52,18 +66,37 @@ def test_csv_log_truth_file_and_json(traj: Path, tmp_path: Path) -> None:
     nominal_com = np.asarray(model.inertials)[:, 1:4] / np.asarray(model.inertials)[:, :1]
     moved = np.abs(nominal_com) > 1e-9
     for ratio in (mass / np.asarray(model.inertials)[:, 0], com[moved] / nominal_com[moved]):
-        assert np.all(np.abs(ratio - 1) <= 0.1 + 1e-9) and np.any(np.abs(ratio - 1) > 0.03)
+        assert np.all(np.abs(ratio - 1) <= 0.1 + 1e-9)
+        assert np.any(np.abs(ratio - 1) > 0.03)
     document = json.loads((tmp_path / "log.truth.json").read_text())
-    assert document["format"] == "dynid-parameters" and document["base_parameters"]["values"]
+    assert document["format"] == "dynid-parameters"
+    assert document["base_parameters"]["values"]
 
 
 def test_truth_file_round_trip(traj: Path, tmp_path: Path) -> None:
     """The truth written by one run, given as --truth to another, is the same robot (same torques)."""
     first, second = tmp_path / "a.csv", tmp_path / "b.csv"
-    assert _run(str(UR5), str(traj), "-o", str(first), "--perturb", "20", "--seed", "1",
-                "--torque-noise", "0").exit_code == 0
-    assert _run(str(UR5), str(traj), "-o", str(second), "--truth", str(tmp_path / "a.truth.json"),
-                "--seed", "9", "--torque-noise", "0").exit_code == 0
+    assert (
+        _run(
+            str(UR5), str(traj), "-o", str(first), "--perturb", "20", "--seed", "1", "--torque-noise", "0"
+        ).exit_code
+        == 0
+    )
+    assert (
+        _run(
+            str(UR5),
+            str(traj),
+            "-o",
+            str(second),
+            "--truth",
+            str(tmp_path / "a.truth.json"),
+            "--seed",
+            "9",
+            "--torque-noise",
+            "0",
+        ).exit_code
+        == 0
+    )
     np.testing.assert_array_equal(read_log_csv(first).effort, read_log_csv(second).effort)
 
 
@@ -82,10 +115,12 @@ def test_mcap_is_a_ros2_bag_readable_by_mcap_rosbags_and_ingest(traj: Path, tmp_
         reader = make_reader(fh, decoder_factories=[DecoderFactory()])
         messages = list(reader.iter_decoded_messages(topics=["/joint_states"]))
     assert len(messages) == reference.n_samples
-    schema, channel, message, decoded = messages[5]
-    assert schema.name == "sensor_msgs/msg/JointState" and channel.message_encoding == "cdr"
+    schema, channel, _message, decoded = messages[5]
+    assert schema.name == "sensor_msgs/msg/JointState"
+    assert channel.message_encoding == "cdr"
     stamp = decoded.header.stamp.sec * 10**9 + decoded.header.stamp.nanosec
-    assert stamp == reference.t_ns[5] and list(decoded.name) == list(reference.joint_names)
+    assert stamp == reference.t_ns[5]
+    assert list(decoded.name) == list(reference.joint_names)
     np.testing.assert_array_equal(decoded.position, reference.position[5])
     with AnyReader([out]) as bag:
         connections = [c for c in bag.connections if c.topic == "/joint_states"]
@@ -119,7 +154,9 @@ def test_same_seed_byte_identical_outputs(traj: Path, tmp_path: Path) -> None:
         (["-o", "{tmp}/log.csv", "--sim-rate", "1500"], 1, "not an integer multiple"),
     ],
 )
-def test_bad_input_one_line_no_output(traj: Path, tmp_path: Path, args: list[str], code: int, message: str) -> None:
+def test_bad_input_one_line_no_output(
+    traj: Path, tmp_path: Path, args: list[str], code: int, message: str
+) -> None:
     (tmp_path / "bad.json").write_text(json.dumps({"parameters": {"elbow.m": 1.0}}))
     result = _run(str(UR5), str(traj), *[a.format(tmp=tmp_path) for a in args])
     assert result.exit_code == code, result.output

@@ -1,4 +1,4 @@
-"""End to end on the shipped UR5: trajectory → simulate → identify recovers the truth; predict on a second log.
+"""End to end on the shipped UR5: trajectory → simulate → identify recovers the truth; predict on a 2nd log.
 
 The truth is the UR5 file perturbed by ±10 % (seeded), the log an MCAP bag with 20-bit
 encoders and torque noise of 1 % of each joint's RMS; identification uses the simulator's
@@ -43,10 +43,32 @@ def experiment(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("e2e")
     for name, seed in (("fit", "1"), ("check", "2")):
         _invoke("trajectory", UR5, "-o", str(out / f"{name}_traj.csv"), "--seed", seed, *TRAJECTORY)
-    _invoke("simulate", UR5, str(out / "fit_traj.csv"), "-o", str(out / "fit.mcap"), "--perturb", "10", "--seed", "1",
-            "--torque-noise", f"{100 * NOISE:g}%")
-    _invoke("simulate", UR5, str(out / "check_traj.csv"), "-o", str(out / "check.csv"), "--truth",
-            str(out / "fit.truth.json"), "--seed", "2", "--torque-noise", f"{100 * NOISE:g}%")
+    _invoke(
+        "simulate",
+        UR5,
+        str(out / "fit_traj.csv"),
+        "-o",
+        str(out / "fit.mcap"),
+        "--perturb",
+        "10",
+        "--seed",
+        "1",
+        "--torque-noise",
+        f"{100 * NOISE:g}%",
+    )
+    _invoke(
+        "simulate",
+        UR5,
+        str(out / "check_traj.csv"),
+        "-o",
+        str(out / "check.csv"),
+        "--truth",
+        str(out / "fit.truth.json"),
+        "--seed",
+        "2",
+        "--torque-noise",
+        f"{100 * NOISE:g}%",
+    )
     _invoke("identify", UR5, str(out / "fit.mcap"), "-o", str(out / "id"), "--coulomb", "tanh:0.01", "--json")
     return out
 
@@ -63,7 +85,14 @@ def test_identify_recovers_the_simulated_base_parameters(experiment: Path) -> No
 
 def test_predict_on_a_second_log_is_within_twice_the_noise(experiment: Path) -> None:
     pred_path = experiment / "pred.csv"
-    _invoke("predict", UR5, str(experiment / "id" / "model.json"), str(experiment / "check.csv"), "-o", str(pred_path))
+    _invoke(
+        "predict",
+        UR5,
+        str(experiment / "id" / "model.json"),
+        str(experiment / "check.csv"),
+        "-o",
+        str(pred_path),
+    )
     log = read_log_csv(experiment / "check.csv")
     traj = read_log_csv(experiment / "check_traj.csv")
     names = log.joint_names
@@ -86,5 +115,6 @@ def test_predict_on_a_second_log_is_within_twice_the_noise(experiment: Path) -> 
 
 def test_truth_file_lists_base_parameters_with_the_simulation_settings(experiment: Path) -> None:
     document = json.loads((experiment / "fit.truth.json").read_text())
-    assert document["simulation"]["perturb_pct"] == 10.0 and document["simulation"]["seed"] == 1
+    assert document["simulation"]["perturb_pct"] == 10.0
+    assert document["simulation"]["seed"] == 1
     assert len(document["base_parameters"]["values"]) == len(document["base_parameters"]["definitions"])

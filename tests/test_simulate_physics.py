@@ -1,4 +1,4 @@
-"""Physics of the simulator: energy, the full-inverse coupling, the batched loop vs a sequential one, tracking."""
+"""Simulator physics: energy, the full-inverse coupling, the batched loop vs a sequential one, tracking."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _simulate_helpers import cosine_trajectory, mechanical_energy, reference_run  # noqa: E402
+from _simulate_helpers import cosine_trajectory, mechanical_energy, reference_run
 from dynid.pipeline.controller import Feedforward, GainStructure
 from dynid.pipeline.dynamics import gravity_vector
 from dynid.pipeline.errors import SimulationError
@@ -25,8 +25,13 @@ EXACT = SensorConfig(encoder_bits=0, torque_noise=(0.0,))
 
 def _open_loop(rate: float, sim_rate: float, tol: float = 1e-13) -> SimulationConfig:
     return SimulationConfig(
-        control_rate_hz=rate, sim_rate_hz=sim_rate, kp=(0.0,), kd=(0.0,), feedforward=Feedforward.NONE,
-        tolerance=tol, sensors=EXACT,
+        control_rate_hz=rate,
+        sim_rate_hz=sim_rate,
+        kp=(0.0,),
+        kd=(0.0,),
+        feedforward=Feedforward.NONE,
+        tolerance=tol,
+        sensors=EXACT,
     )
 
 
@@ -35,7 +40,7 @@ def _frictionless(model: RobotModel, armature: float = 0.0) -> RobotModel:
 
 
 def test_pendulum_energy_decays_exactly_as_rk4_predicts() -> None:
-    """RK4's energy error on a small-amplitude pendulum equals the value derived from its stability polynomial.
+    """RK4's energy error on a small-amplitude pendulum equals the value derived from its polynomial.
 
     Derivation: linearized, the pendulum is ẍ = −Ω² x with Ω² = m g d / (I_o + I_a). One RK4
     step multiplies the complex amplitude x − i ẋ/Ω by R(iy), y = Ωh, with
@@ -48,15 +53,20 @@ def test_pendulum_energy_decays_exactly_as_rk4_predicts() -> None:
     mass, d, inertia_c, armature = 2.0, 0.3, 0.01, 0.05
     joint = Joint("swing", JointKind.REVOLUTE, -1, np.eye(4), np.array([0.0, 0.0, 1.0]))
     model = RobotModel(
-        "pendulum", (joint,), inertial_vector(mass, [d, 0.0, 0.0], np.eye(3) * inertia_c)[None, :],
-        (Drive(armature=armature),), gravity=np.array([0.0, -9.81, 0.0]),
+        "pendulum",
+        (joint,),
+        inertial_vector(mass, [d, 0.0, 0.0], np.eye(3) * inertia_c)[None, :],
+        (Drive(armature=armature),),
+        gravity=np.array([0.0, -9.81, 0.0]),
     )
     i_total = inertia_c + mass * d**2 + armature
     omega = np.sqrt(mass * 9.81 * d / i_total)
     rate = omega / 0.2  # y = Ω h = 0.2
     q_rest = -np.pi / 2  # hanging down along −y
     traj = cosine_trajectory(model, 400 / rate, rate, q0=np.array([q_rest + 0.01]), seed=0)
-    traj = traj.replace(velocity=np.zeros_like(traj.velocity), position=np.full_like(traj.position, q_rest + 0.01))
+    traj = traj.replace(
+        velocity=np.zeros_like(traj.velocity), position=np.full_like(traj.position, q_rest + 0.01)
+    )
     result = simulate(model, traj, _open_loop(rate, rate), rng=np.random.default_rng(0))
     energy = mechanical_energy(model, result.states.q, result.states.qd)
     e0 = energy[0] - mechanical_energy(model, np.array([[q_rest]]), np.zeros((1, 1)))[0]
@@ -116,7 +126,18 @@ def test_full_inverse_matches_the_sequential_reference_and_the_diagonal_one_does
     result = simulate(model, traj, _open_loop(rate, rate), rng=np.random.default_rng(0))
     q_des, qd_des = traj.position, traj.velocity
     zeros = np.zeros((q_des.shape[0], 2))
-    args = (model, q_des, qd_des, zeros, np.zeros((2, 2)), np.zeros((2, 2)), np.full(2, np.inf), 1 / rate, 1, 0.01)
+    args = (
+        model,
+        q_des,
+        qd_des,
+        zeros,
+        np.zeros((2, 2)),
+        np.zeros((2, 2)),
+        np.full(2, np.inf),
+        1 / rate,
+        1,
+        0.01,
+    )
     q_full, v_full, _ = reference_run(*args)
     q_diag, v_diag, _ = reference_run(*args, diagonal_inverse=True)
     assert np.max(np.abs(result.states.q - q_full)) < 1e-9
@@ -142,21 +163,36 @@ def test_batched_closed_loop_equals_sequential_pd_with_friction_and_saturation()
     traj = cosine_trajectory(nominal, 0.25, 1000.0, seed=4, fraction=0.9)
     kp, kd = (400.0, 150.0), (40.0, 12.0)
     config = SimulationConfig(
-        sim_rate_hz=2000.0, kp=kp, kd=kd, feedforward=Feedforward.GRAVITY, sensors=EXACT, tolerance=1e-12,
+        sim_rate_hz=2000.0,
+        kp=kp,
+        kd=kd,
+        feedforward=Feedforward.GRAVITY,
+        sensors=EXACT,
+        tolerance=1e-12,
         perturb_pct=20.0,
     )
     result = simulate(nominal, traj, config, rng=np.random.default_rng(5))
     assert max(result.summary.saturated_fraction) > 0.05
     ff = gravity_vector(nominal, traj.position)
-    q, v, u = reference_run(
-        result.truth, traj.position, traj.velocity, ff, np.diag(kp), np.diag(kd), np.array([60.0, 3.0]),
-        1e-3, 2, config.coulomb_eps,
+    q, _v, u = reference_run(
+        result.truth,
+        traj.position,
+        traj.velocity,
+        ff,
+        np.diag(kp),
+        np.diag(kd),
+        np.array([60.0, 3.0]),
+        1e-3,
+        2,
+        config.coulomb_eps,
     )
     assert np.max(np.abs(result.states.q - q)) < 1e-9
     assert np.max(np.abs(result.states.command - u)) < 1e-6
 
 
-@pytest.mark.parametrize("name", ["planar_2r.toml", "pr.toml", "articulated_3r.toml", "ur5.urdf", "panda.urdf"])
+@pytest.mark.parametrize(
+    "name", ["planar_2r.toml", "pr.toml", "articulated_3r.toml", "ur5.urdf", "panda.urdf"]
+)
 def test_default_gains_track_within_a_few_mrad(name: str) -> None:
     """Default controller (scheduled gains, 10 Hz, gravity feedforward) on a 10 %-perturbed truth."""
     model = load_robot(ROBOTS / name)
@@ -182,6 +218,10 @@ def test_steep_friction_is_refused_for_a_too_coarse_step() -> None:
     with pytest.raises(SimulationError, match="too steep"):
         simulate(model, traj, config, rng=np.random.default_rng(0))
     # The automatic step choice takes enough sub-steps instead.
-    auto = simulate(model, cosine_trajectory(model, 0.05), SimulationConfig(coulomb_eps=1e-3),
-                    rng=np.random.default_rng(0))
+    auto = simulate(
+        model,
+        cosine_trajectory(model, 0.05),
+        SimulationConfig(coulomb_eps=1e-3),
+        rng=np.random.default_rng(0),
+    )
     assert auto.summary.substeps > 1

@@ -59,7 +59,13 @@ def _random_tree() -> RobotModel:
     """Five joints, two branches, two prismatic joints on skew axes, full inertia tensors."""
     rng = np.random.default_rng(7)
     parents = [-1, 0, 1, 0, 3]
-    kinds = [JointKind.REVOLUTE, JointKind.PRISMATIC, JointKind.REVOLUTE, JointKind.REVOLUTE, JointKind.PRISMATIC]
+    kinds = [
+        JointKind.REVOLUTE,
+        JointKind.PRISMATIC,
+        JointKind.REVOLUTE,
+        JointKind.REVOLUTE,
+        JointKind.PRISMATIC,
+    ]
     joints, inertials = [], []
     for i, (parent, kind) in enumerate(zip(parents, kinds, strict=True)):
         rot, _ = np.linalg.qr(rng.normal(size=(3, 3)))
@@ -86,7 +92,10 @@ def test_terms_equal_reference_dynamics(name: str) -> None:
     b2, c2 = plant.terms(q.T.copy(), qd.T.copy())
     assert _rel_err(b2.transpose(2, 0, 1), inertia) < 1e-12
     assert _rel_err(c2.T, bias) < 1e-12
-    assert _rel_err(plant.forward_dynamics(q, qd, tau), forward_dynamics(model, q, qd, tau, coulomb_eps=EPS)) < 1e-10
+    assert (
+        _rel_err(plant.forward_dynamics(q, qd, tau), forward_dynamics(model, q, qd, tau, coulomb_eps=EPS))
+        < 1e-10
+    )
     assert _rel_err(plant.gravity_torque(q.T.copy()).T, gravity_vector(model, q)) < 1e-12
 
 
@@ -127,7 +136,9 @@ def test_cholesky_solve_matches_numpy() -> None:
     x = cholesky_solve(cholesky(np.ascontiguousarray(a.transpose(1, 2, 0))), np.ascontiguousarray(b.T)).T
     np.testing.assert_allclose(x, np.linalg.solve(a, b[..., None])[..., 0], rtol=1e-12, atol=1e-14)
     rhs = rng.normal(size=(50, 6, 3))
-    xm = cholesky_solve(cholesky(np.ascontiguousarray(a.transpose(1, 2, 0))), np.ascontiguousarray(rhs.transpose(1, 2, 0)))
+    xm = cholesky_solve(
+        cholesky(np.ascontiguousarray(a.transpose(1, 2, 0))), np.ascontiguousarray(rhs.transpose(1, 2, 0))
+    )
     np.testing.assert_allclose(xm.transpose(2, 0, 1), np.linalg.solve(a, rhs), rtol=1e-12, atol=1e-14)
 
 

@@ -9,20 +9,21 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _simulate_helpers import cosine_trajectory  # noqa: E402
-from dynid.pipeline import sensors  # noqa: E402
-from dynid.pipeline.errors import SimulationError  # noqa: E402
-from dynid.pipeline.logdata import EffortKind  # noqa: E402
-from dynid.pipeline.robot_io import load_robot  # noqa: E402
-from dynid.pipeline.sensors import SensorConfig, TorqueSampling, VelocityChannel  # noqa: E402
-from dynid.pipeline.simulate import LOG_EPOCH_NS, SimulationConfig, simulate  # noqa: E402
+from _simulate_helpers import cosine_trajectory
+from dynid.pipeline import sensors
+from dynid.pipeline.errors import SimulationError
+from dynid.pipeline.logdata import EffortKind
+from dynid.pipeline.robot_io import load_robot
+from dynid.pipeline.sensors import SensorConfig, TorqueSampling, VelocityChannel
+from dynid.pipeline.simulate import LOG_EPOCH_NS, SimulationConfig, simulate
 
 ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"
 
 
 def test_encoder_counts_per_revolution_and_per_metre() -> None:
     res = sensors.encoder_resolution(np.array([True, False]), 12)
-    assert res[0] == 2 * np.pi / 4096 and res[1] == 1 / 4096
+    assert res[0] == 2 * np.pi / 4096
+    assert res[1] == 1 / 4096
     q = np.array([[0.3 * res[0], 2.6 * res[1]], [-1.49 * res[0], 1000.5001 * res[1]]])
     out = sensors.quantize(q, res)
     np.testing.assert_array_equal(np.round(out / res), [[0, 3], [-1, 1001]])
@@ -31,21 +32,30 @@ def test_encoder_counts_per_revolution_and_per_metre() -> None:
 
 def test_relative_and_absolute_noise_levels() -> None:
     rng = np.random.default_rng(0)
-    torque = np.column_stack([np.full(200_000, 10.0), np.sin(np.linspace(0, 32 * np.pi, 200_000, endpoint=False)) * 4.0])
+    torque = np.column_stack(
+        [np.full(200_000, 10.0), np.sin(np.linspace(0, 32 * np.pi, 200_000, endpoint=False)) * 4.0]
+    )
     noisy, std = sensors.effort_measurement(torque, SensorConfig(torque_noise=(0.01,)), rng)
     np.testing.assert_allclose(std, [0.1, 0.01 * 4.0 / np.sqrt(2)], rtol=1e-3)
     # Sample std of 2e5 draws: relative standard error 1/√(2N) = 0.16 %; allow 5 standard errors.
     np.testing.assert_allclose(np.std(noisy - torque, axis=0), std, rtol=0.008)
-    noisy, std = sensors.effort_measurement(torque, SensorConfig(torque_noise=(0.5, 0.2), torque_noise_relative=False), rng)
+    noisy, std = sensors.effort_measurement(
+        torque, SensorConfig(torque_noise=(0.5, 0.2), torque_noise_relative=False), rng
+    )
     np.testing.assert_allclose(np.std(noisy - torque, axis=0), [0.5, 0.2], rtol=0.008)
-    current, _ = sensors.effort_measurement(torque, SensorConfig(torque_noise=(0.0,), current_gain=(2.0, 0.5)), rng)
+    current, _ = sensors.effort_measurement(
+        torque, SensorConfig(torque_noise=(0.0,), current_gain=(2.0, 0.5)), rng
+    )
     np.testing.assert_allclose(current, torque / [2.0, 0.5])
 
 
 def test_control_instants_jitter_and_order() -> None:
     rng = np.random.default_rng(1)
     t = sensors.control_instants(20.0, 1000.0, 5e-5, rng)
-    assert t[0] == 0 and t.size == 20001 and np.all(np.diff(t) > 0) and t[-1] <= 20 * 10**9
+    assert t[0] == 0
+    assert t.size == 20001
+    assert np.all(np.diff(t) > 0)
+    assert t[-1] <= 20 * 10**9
     deviation = (t - np.round(np.arange(t.size) * 1e6)) * 1e-9
     assert np.std(deviation[1:]) == pytest.approx(5e-5, rel=0.03)
     exact = sensors.control_instants(1.0, 1000.0, 0.0, rng)
@@ -56,12 +66,13 @@ def test_control_instants_jitter_and_order() -> None:
 
 def test_dropped_samples_keep_the_ends() -> None:
     keep = sensors.kept_samples(100_000, 0.1, np.random.default_rng(2))
-    assert keep[0] and keep[-1]
+    assert keep[0]
+    assert keep[-1]
     assert (~keep).mean() == pytest.approx(0.1, abs=0.005)
 
 
 def test_averaged_torque_is_the_box_car_of_the_staircase() -> None:
-    """A box-car over [t_k − H_{k−1}/2, t_k + H_k/2] of a staircase weights the two steps by the half periods."""
+    """A box-car over [t_k − H_{k−1}/2, t_k + H_k/2] of a staircase weights the steps by the half periods."""
     t = np.array([0, 10, 30, 40])
     u = np.array([[1.0], [2.0], [5.0], [7.0]])
     out = sensors.sampled_torque(t, u, TorqueSampling.AVERAGE)
@@ -81,17 +92,26 @@ def test_velocity_channels() -> None:
 def _run(seed: int, **sensor: object):
     model = load_robot(ROBOTS / "planar_2r.toml")
     traj = cosine_trajectory(model, 1.0)
-    return simulate(model, traj, SimulationConfig(sensors=SensorConfig(**sensor)), rng=np.random.default_rng(seed))
+    return simulate(
+        model, traj, SimulationConfig(sensors=SensorConfig(**sensor)), rng=np.random.default_rng(seed)
+    )
 
 
 def test_simulated_log_carries_the_sensors() -> None:
-    result = _run(3, encoder_bits=14, velocity_channel=VelocityChannel.DIFFERENCE, jitter_s=1e-4, drop_fraction=0.05,
-                  current_gain=(4.0,))
+    result = _run(
+        3,
+        encoder_bits=14,
+        velocity_channel=VelocityChannel.DIFFERENCE,
+        jitter_s=1e-4,
+        drop_fraction=0.05,
+        current_gain=(4.0,),
+    )
     log, states = result.log, result.states
     res = 2 * np.pi / 2**14
     counts = log.position / res
     np.testing.assert_allclose(counts, np.round(counts), atol=1e-6)
-    assert log.t_ns[0] == LOG_EPOCH_NS and np.all(np.diff(log.t_ns) > 0)
+    assert log.t_ns[0] == LOG_EPOCH_NS
+    assert np.all(np.diff(log.t_ns) > 0)
     assert np.std(np.diff(log.t_ns)) > 0
     assert log.effort_kind is EffortKind.CURRENT
     assert result.summary.n_dropped == states.t_ns.size - log.n_samples > 0

@@ -36,6 +36,8 @@ DECIMATE ?= 1
 FRICTION ?= --friction viscous --friction coulomb
 REGRESSOR_FLAGS ?= --coulomb tanh:$(COULOMB_EPS)
 SOLVE_FLAGS ?= --weighting joint
+# e.g. a quality gate: VALIDATE_FLAGS='--max-rel-error 5' fails the run (exit 3) above 5 %.
+VALIDATE_FLAGS ?=
 
 .DELETE_ON_ERROR:
 .SUFFIXES:
@@ -84,10 +86,10 @@ $(OUT)/report.md: $(OUT)/model.json
 $(OUT)/prediction.csv: $(OUT)/model.json $(OUT)/validation.mcap $(ROBOT)
 	$(DYNID) predict $(ROBOT) $(OUT)/model.json $(OUT)/validation.mcap -o $@
 
-# validate prints to stdout: write a temporary file and rename it, so the target is whole or absent.
+# validate prints its table as JSON on stdout; if it fails (or is interrupted) make deletes
+# the half-written target (.DELETE_ON_ERROR).
 $(OUT)/validation.json: $(OUT)/model.json $(OUT)/validation.mcap $(ROBOT)
-	$(DYNID) validate $(ROBOT) $(OUT)/model.json $(OUT)/validation.mcap --json > $@.tmp
-	mv $@.tmp $@
+	$(DYNID) validate $(ROBOT) $(OUT)/model.json $(OUT)/validation.mcap --json $(VALIDATE_FLAGS) > $@
 
 clean:
 	rm -rf $(OUT)

@@ -1417,6 +1417,39 @@ def build() -> tuple[list[Case], dict[str, bytes]]:
             names="",
         )
     )
+    # ---- output paths that cannot be written
+    add(
+        Case(
+            "output_parent_is_a_file",
+            "output",
+            "-o under a path that is a regular file (good_log.csv/log.csv)",
+            ["ingest", "{cases}/good_log.csv", "-r", ROBOT, "-o", "{cases}/good_log.csv/log.csv"],
+            message=["good_log.csv"],
+            names="",
+        )
+    )
+    add(
+        Case(
+            "output_is_a_directory",
+            "output",
+            "-o names an existing folder (usage error, exit 2)",
+            ["ingest", "{cases}/good_log.csv", "-r", ROBOT, "-o", "{out}"],
+            exit_code=2,
+            message=["directory"],
+            names="",
+        )
+    )
+    add(
+        Case(
+            "identify_output_is_a_file",
+            "output",
+            "identify -o names an existing file, not a folder (usage error, exit 2)",
+            ["identify", ROBOT, "{cases}/good_log.csv", "-o", "{cases}/good_log.csv"],
+            exit_code=2,
+            message=["file"],
+            names="good_log.csv",
+        )
+    )
     return cases, files
 
 
