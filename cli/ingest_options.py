@@ -44,6 +44,7 @@ _INGEST_KEYS = {
     "topic": "topic",
     "effort_kind": "effort_kind",
     "max_masked_gap": "max_masked_gap_s",
+    "torque_constants": "torque_constants",
 }
 _DIFF_KEYS = {
     "rate": "rate_hz",
@@ -117,6 +118,13 @@ _INGEST_DECORATORS = (
         type=click.Choice(["torque", "current"]),
         default=None,
         help="What effort holds (UR's ROS driver: current) [file's own record, else torque].",
+    ),
+    click.option(
+        "--torque-constants",
+        metavar="K1,K2,...",
+        default=None,
+        help="Joint-side torque per unit of current, k_t·n_r in N·m/A per joint (or one value for all): "
+        "converts current efforts to joint torques, which identification needs.",
     ),
     click.option(
         "--max-masked-gap",

@@ -72,6 +72,10 @@ class IngestConfig:
         file says (canonical sidecar / dynid MCAP metadata), else torque.
     max_masked_gap_s : float or None
         Longest hole (s) that masked samples may leave; None: max(20 ms, 3 sampling periods).
+    torque_constants : str, tuple of float, or None
+        Joint-side torque per unit of current (k_t·n_r, N·m/A), one per joint or one for all,
+        as a tuple or a comma-separated string. When given, the effort channel is read as motor
+        current and converted to joint torque (τ = k·i), so the log can be identified.
     """
 
     time: str | None = None
@@ -85,8 +89,11 @@ class IngestConfig:
     topic: str | None = None
     effort_kind: str | None = None
     max_masked_gap_s: float | None = None
+    torque_constants: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
+        if self.torque_constants is not None:
+            object.__setattr__(self, "torque_constants", _parse_constants(self.torque_constants))
         if self.time_unit is not None and self.time_unit not in TIME_UNITS:
             raise ValueError(f"time_unit must be one of {', '.join(TIME_UNITS)}, not {self.time_unit!r}")
         if self.angle_unit not in ANGLE_UNITS:
@@ -136,9 +143,35 @@ class IngestConfig:
         except (TypeError, ValueError) as exc:
             raise LogFormatError(f"invalid ingest setting: {exc}", path=source) from None
 
+    def to_torque(self, log: Log) -> Log:
+        """Convert a piece's current efforts to joint torques with `torque_constants` (if set)."""
+        if self.torque_constants is None or log.effort is None:
+            return log
+        gains = np.asarray(self.torque_constants, dtype=float)
+        if gains.size == 1:
+            gains = np.full(len(log.joint_names), gains[0])
+        if gains.size != len(log.joint_names):
+            raise LogFormatError(
+                f"{gains.size} torque constants for {len(log.joint_names)} joints",
+                path=log.source or None,
+                hint="Give one value per joint, in the robot's joint order, or a single value",
+            )
+        return log.replace(effort=log.effort * gains, effort_kind=EffortKind.TORQUE)
+
     @property
     def effort_kind_or_default(self) -> EffortKind:
         return EffortKind(self.effort_kind) if self.effort_kind else EffortKind.TORQUE
+
+
+def _parse_constants(value: object) -> tuple[float, ...]:
+    items = value.split(",") if isinstance(value, str) else value
+    try:
+        gains = tuple(float(v) for v in items)  # type: ignore[union-attr]
+    except (TypeError, ValueError):
+        raise ValueError(f"torque_constants must be numbers separated by commas, not {value!r}") from None
+    if not gains or not all(np.isfinite(g) and g > 0 for g in gains):
+        raise ValueError(f"torque_constants must be positive numbers, not {value!r}")
+    return gains
 
 
 def read_config_file(path: str | Path) -> dict[str, dict[str, Any]]:
@@ -422,10 +455,14 @@ def iter_log_chunks(
     if fmt == "csv":
         from dynid.pipeline.csvlog import iter_csv
 
-        return iter_csv(path, joint_names, config, chunk_rows=chunk_rows, revolute=revolute)
-    from dynid.pipeline.mcaplog import iter_bag
+        stream = iter_csv(path, joint_names, config, chunk_rows=chunk_rows, revolute=revolute)
+    else:
+        from dynid.pipeline.mcaplog import iter_bag
 
-    return iter_bag(path, joint_names, config, chunk_rows=chunk_rows, revolute=revolute, fmt=fmt)
+        stream = iter_bag(path, joint_names, config, chunk_rows=chunk_rows, revolute=revolute, fmt=fmt)
+    if config.torque_constants is None:
+        return stream
+    return LogStream((config.to_torque(piece) for piece in stream), stream.meta)
 
 
 def read_log(
@@ -476,7 +513,7 @@ def read_log(
         stream = iter_bag(
             path, joint_names, config, chunk_rows=None, revolute=revolute, fmt=fmt, decoder=decoder
         )
-    pieces = list(stream)
+    pieces = [config.to_torque(piece) for piece in stream]
     if not pieces:
         raise LogFormatError("no usable samples", path=path)
     return concat_logs(pieces, stream.meta)

@@ -32,7 +32,7 @@ import numpy as np
 from dynid.pipeline.atomic import atomic_path, to_jsonable
 from dynid.pipeline.base_params import BaseParameters, blas_single_threaded, find_base_parameters
 from dynid.pipeline.errors import ModelFileError, SignalError
-from dynid.pipeline.logdata import Log
+from dynid.pipeline.logdata import EffortKind, Log
 from dynid.pipeline.model import RobotModel
 from dynid.pipeline.regressor import RegressorOptions, column_names, regressor, regressor_chunks
 from scipy.linalg import lapack
@@ -305,6 +305,14 @@ class StackBuilder:
             raise SignalError(
                 f"joints {list(log.joint_names)} do not match the robot's {list(self.model.joint_names)}",
                 path=log.source or None,
+            )
+        if log.effort_kind is EffortKind.CURRENT:
+            # One parameter vector serves every joint only in torque units: currents scale each
+            # joint's rows by its own unknown k_t·n_r, so a fit on them would be silently wrong.
+            raise SignalError(
+                "the efforts are motor currents, not joint torques",
+                path=log.source or None,
+                hint="Give --torque-constants K1,...,Kn (k_t·n_r in N·m/A per joint) to convert them",
             )
         m = log.n_samples
         if m == 0:

@@ -325,4 +325,6 @@ def test_progress_on_a_terminal_and_q_silences_it(pipeline: dict[str, Path], tmp
     assert re.search(r"\d+%\|", shown), f"no progress bar on a terminal:\n{shown!r}"
     quiet = _stderr_on_a_pty(["-q", *args], tmp_path)
     assert not re.search(r"\d+%\|", quiet), f"-q did not silence the progress bar:\n{quiet!r}"
-    assert "\r" not in quiet
+    assert not re.search(r"\r(?!\n)", quiet), (
+        "carriage returns (a redrawn line) with -q"
+    )  # the pty maps \n to \r\n
