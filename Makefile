@@ -14,10 +14,9 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $@
 
-## demo: trajectory → simulate → identify → report on the shipped sample arm
+## demo: trajectory → simulate → identify → report on the shipped sample arm (UR5)
 demo: $(STAMP)
 	$(MAKE) -C sample_data/experiment DYNID=$(abspath $(BIN)/dynid) all
-	@echo "Report: $(abspath sample_data/experiment/out/report.html)"
 
 ## test: the whole test suite (what CI runs)
 test: $(STAMP)

@@ -303,13 +303,8 @@ def test_ingest_refuses_to_overwrite_its_input(tmp_path: Path) -> None:
     assert log.read_bytes() == data
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="pipeline/atomic.py: atomic_path creates its temporary with tempfile.mkstemp (mode 0600) and "
-    "renames it, so every dynid output is readable by its owner only; expected 0666 & ~umask like any "
-    "other tool's output (chmod the temporary before os.replace)",
-)
 def test_outputs_get_the_usual_permissions(tmp_path: Path) -> None:
+    """Outputs get 0666 & ~umask like any tool's (a mkstemp temporary alone would make them 0600)."""
     umask = os.umask(0)
     os.umask(umask)
     result = run(["ingest", CASES / "good_log.csv", "-r", ROBOT, "-o", tmp_path / "log.csv"])

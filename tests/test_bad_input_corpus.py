@@ -13,6 +13,7 @@ import importlib.util
 import sys
 import tomllib
 import traceback
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -78,11 +79,23 @@ def _load_make_corpus():
 
 
 def run_cli(args: list[str]):
-    """Invoke dynid in-process; a Python exception escaping the CLI is reported as a failure."""
-    result = CliRunner().invoke(cli, args, catch_exceptions=True)
+    """Invoke dynid in-process; a Python exception escaping the CLI is reported as a failure, and so is
+    a Python warning (in a real process it would print two more lines of noise on the user's stderr)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = CliRunner().invoke(cli, args, catch_exceptions=True)
     if result.exception is not None and not isinstance(result.exception, SystemExit):
         tb = "".join(traceback.format_exception(*result.exc_info))
         pytest.fail(f"dynid {' '.join(args)} raised (a traceback for the user):\n{tb}")
+    # ResourceWarnings are emitted by the garbage collector at random later moments (numpy's np.load
+    # leaks its file when the zip is bad): not attributable to the case being run.
+    quiet = DeprecationWarning | PendingDeprecationWarning | ResourceWarning
+    noise = [w for w in caught if not issubclass(w.category, quiet)]
+    if noise:
+        shown = "; ".join(
+            f"{w.category.__name__}: {w.message} ({Path(w.filename).name}:{w.lineno})" for w in noise
+        )
+        pytest.fail(f"dynid {' '.join(args)} printed Python warnings: {shown}")
     return result
 
 

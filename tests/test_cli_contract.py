@@ -84,7 +84,7 @@ def test_readme_reference_is_current() -> None:
     proc = subprocess.run(
         [sys.executable, "-m", "dynid.cli.reference", "--check", str(README)], capture_output=True, text=True
     )
-    assert proc.returncode == 0, f"{proc.stderr.strip()} — run `make docs`"
+    assert proc.returncode == 0, proc.stderr.strip()
 
 
 def test_reference_check_fails_when_stale_and_write_fixes_it(tmp_path: Path) -> None:

@@ -41,13 +41,15 @@ VALIDATE_FLAGS ?=
 
 .DELETE_ON_ERROR:
 .SUFFIXES:
-.PHONY: all identification validation clean
+.PHONY: all identification validation oneshot clean
 
-all: identification validation
+all: identification validation oneshot
 	@echo "report: $(abspath $(OUT)/report.html) (Markdown: $(abspath $(OUT)/report.md))"
+	@echo "one-shot identify report: $(abspath $(OUT)/identify/report.html)"
 
 identification: $(OUT)/report.html $(OUT)/report.md
 validation: $(OUT)/validation.json $(OUT)/prediction.csv
+oneshot: $(OUT)/identify/model.json
 
 $(OUT)/trajectory.csv: $(ROBOT)
 	$(DYNID) trajectory $(ROBOT) -o $@ --duration $(DURATION) --seed $(SEED) $(TRAJECTORY_FLAGS)
@@ -82,6 +84,12 @@ $(OUT)/report.html: $(OUT)/model.json
 
 $(OUT)/report.md: $(OUT)/model.json
 	$(DYNID) report $< -o $@
+
+# The same identification in one command (ingest → differentiate → regressor → solve → report).
+# identify writes model.json last, so it stands for the whole folder.
+$(OUT)/identify/model.json: $(OUT)/identification.mcap $(ROBOT)
+	$(DYNID) identify $(ROBOT) $< -o $(dir $@) --cutoff $(CUTOFF) --order $(ORDER) --decimate $(DECIMATE) \
+	    $(FRICTION) $(REGRESSOR_FLAGS) --seed $(SEED) $(SOLVE_FLAGS)
 
 $(OUT)/prediction.csv: $(OUT)/model.json $(OUT)/validation.mcap $(ROBOT)
 	$(DYNID) predict $(ROBOT) $(OUT)/model.json $(OUT)/validation.mcap -o $@

@@ -970,6 +970,16 @@ def build() -> tuple[list[Case], dict[str, bytes]]:
     )
     add(
         Case(
+            "bag_db3_garbage",
+            "mcap",
+            "random bytes named .db3 (a rosbag2 sqlite3 file)",
+            ingest("bag_db3_garbage.db3"),
+        ),
+        "bag_db3_garbage.db3",
+        np.random.default_rng(8).integers(0, 256, 2048, dtype=np.uint8).tobytes(),
+    )
+    add(
+        Case(
             "bag_bad_metadata",
             "mcap",
             "a rosbag2 folder whose metadata.yaml is not YAML",
