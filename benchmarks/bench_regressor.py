@@ -3,20 +3,22 @@
 Both produce the same (N·n, 10n + 2n) matrix for N random states: the inertial columns
 plus viscous and Coulomb friction columns. Pinocchio's loop fills a preallocated array
 row block by row block (the obvious way to stack its regressor); dynid's call allocates
-its own output. Each side is timed best of `--repeat` runs.
+its own output. The two sides alternate `--repeat` times and each keeps its best run, so a
+load change on this shared machine hits both; wall-clock and CPU (process) times are shown.
+A last, untimed dynid run under tracemalloc measures its peak memory beyond the output.
 
-    python benchmarks/bench_regressor.py [--samples 100000] [--repeat 3]
+    python benchmarks/bench_regressor.py [--samples 100000] [--repeat 5]
 """
 
 from __future__ import annotations
 
 import argparse
 import time
+import tracemalloc
 from pathlib import Path
 
 import numpy as np
-
-from dynid.pipeline.regressor import RegressorOptions, regressor
+from dynid.pipeline.regressor import _PROGRAMS, RegressorOptions, regressor
 from dynid.pipeline.robot_io import load_robot
 
 ROBOTS = Path(__file__).resolve().parent.parent / "sample_data" / "robots"
@@ -47,37 +49,62 @@ def pinocchio_loop(path: Path, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -
     return out
 
 
-def best_time(fn, repeat: int) -> tuple[float, object]:
-    best, result = np.inf, None
+def timed(fn) -> tuple[float, float, np.ndarray]:
+    """(wall s, CPU s, result) of one call."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    result = fn()
+    return time.perf_counter() - wall, time.process_time() - cpu, result
+
+
+def compare(
+    path: Path, options: RegressorOptions, n_samples: int, repeat: int, rng: np.random.Generator
+) -> str:
+    """One line: both sides' best wall and CPU times, their ratios, agreement and dynid's memory."""
+    model = load_robot(path)
+    n = model.n_dof
+    q, qd, qdd = random_states(model, n_samples, rng)
+    runs = {
+        "dynid": lambda: regressor(model, q, qd, qdd, options),
+        "pinocchio": lambda: pinocchio_loop(path, q, qd, qdd),
+    }
+    best = {side: [np.inf, np.inf] for side in runs}
+    results = {}
     for _ in range(repeat):
-        start = time.perf_counter()
-        result = fn()
-        best = min(best, time.perf_counter() - start)
-    return best, result
+        for side, fn in runs.items():
+            wall, cpu, results[side] = timed(fn)
+            best[side] = [min(best[side][0], wall), min(best[side][1], cpu)]
+    # Pinocchio orders a body's inertia Ixx, Ixy, Iyy, Ixz, Iyz, Izz; dynid Ixx, Ixy, Ixz, Iyy, ...
+    perm = np.concatenate([10 * j + np.array([0, 1, 2, 3, 4, 5, 7, 6, 8, 9]) for j in range(n)])
+    y_pin = results.pop("pinocchio")
+    y_pin = np.concatenate([y_pin[:, perm], y_pin[:, 10 * n :]], axis=1)
+    y_dynid = results.pop("dynid")
+    err = np.abs(y_dynid - y_pin).max() / np.abs(y_pin).max()
+    output_mb = y_dynid.nbytes / 1e6
+    del y_pin, y_dynid
+    # Peak memory of a call, its cached per-block buffers included (hence the cleared cache).
+    _PROGRAMS.clear()
+    tracemalloc.start()
+    regressor(model, q, qd, qdd, options)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    (t_dynid, c_dynid), (t_pin, c_pin) = best["dynid"], best["pinocchio"]
+    return (
+        f"{path.name:11s} N={n_samples} n={n}: dynid {t_dynid:.3f} s (CPU {c_dynid:.3f} s), "
+        f"pinocchio loop {t_pin:.3f} s (CPU {c_pin:.3f} s), ratio {t_pin / t_dynid:.2f}x "
+        f"(CPU {c_pin / c_dynid:.2f}x), max rel. difference {err:.1e}, "
+        f"memory: output {output_mb:.0f} MB + {peak / 1e6 - output_mb:.1f} MB"
+    )
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=100_000)
-    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--repeat", type=int, default=5)
     args = parser.parse_args()
     options = RegressorOptions(friction=("viscous", "coulomb"), armature=False)
     rng = np.random.default_rng(0)
     for name in ("ur5.urdf", "panda.urdf"):
-        path = ROBOTS / name
-        model = load_robot(path)
-        q, qd, qdd = random_states(model, args.samples, rng)
-        t_dynid, y_dynid = best_time(lambda: regressor(model, q, qd, qdd, options), args.repeat)
-        t_pin, y_pin = best_time(lambda: pinocchio_loop(path, q, qd, qdd), args.repeat)
-        n = model.n_dof
-        # Pinocchio orders each body's inertia as Ixx, Ixy, Iyy, Ixz, Iyz, Izz; dynid as Ixx, Ixy, Ixz, Iyy, ...
-        perm = np.concatenate([10 * j + np.array([0, 1, 2, 3, 4, 5, 7, 6, 8, 9]) for j in range(n)])
-        y_pin_reordered = np.concatenate([y_pin[:, perm], y_pin[:, 10 * n :]], axis=1)
-        err = np.abs(y_dynid - y_pin_reordered).max() / np.abs(y_pin_reordered).max()
-        print(
-            f"{name:11s} N={args.samples} n={n}: dynid {t_dynid:.3f} s, pinocchio loop {t_pin:.3f} s, "
-            f"ratio {t_pin / t_dynid:.2f}x, max rel. difference {err:.1e}"
-        )
+        print(compare(ROBOTS / name, options, args.samples, args.repeat, rng))
 
 
 if __name__ == "__main__":

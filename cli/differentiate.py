@@ -40,20 +40,24 @@ def differentiate(log: Path, output: Path, robot: Path | None, as_json: bool, **
       dynid differentiate log.csv -o states.csv --velocity logged
     """
     from dynid.pipeline.differentiate import differentiate as run
-    from dynid.pipeline.ingest import IngestConfig, read_log
+    from dynid.pipeline.ingest import IngestConfig, position_limits, read_log
     from dynid.pipeline.logdata import write_log_csv
 
     if output.resolve() == log.resolve():
         raise click.BadParameter("the output would overwrite the input log", param_hint="-o/--output")
     config = differentiate_config_from_options(**options)
     continuous = None
+    limits = revolute = None
     if robot is not None:
         model = load_robot(robot)
         names = model.joint_names
         continuous = tuple(bool(j.continuous) for j in model.joints)
+        limits = position_limits(model)
+        revolute = tuple(bool(x) for x in model.revolute_mask)
     else:
         names = _header_joints(log)
-    states = run(read_log(log, names, IngestConfig()), config, continuous=continuous, path=log)
+    raw = read_log(log, names, IngestConfig(), revolute=revolute, limits=limits)
+    states = run(raw, config, continuous=continuous, path=log)
     write_log_csv(output, states)
     d = states.meta["differentiate"]
     filt = d["filter"]

@@ -14,7 +14,7 @@ from dynid.cli.ingest_options import (
 )
 from dynid.cli.options import echo_json, json_option, load_robot, robot_argument, seed_option
 from dynid.cli.regressor import regressor_options, regressor_options_from
-from dynid.cli.solve import check_gates, echo_summary, solve_options, summary_json
+from dynid.cli.solve import check_gates, echo_summary, info, solve_options, summary_json
 
 
 def describe_settings(
@@ -120,16 +120,15 @@ def identify(
         velocity_auto=_velocity_source_unset(options),
     )
     result = run(model, robot, list(logs), outdir, ingest=ingest, differentiation=diff, config=config)
-    click.echo(
+    info(
         describe_settings(
             reg, weighting, result.differentiation, bool(friction), coulomb, config.velocity_auto
-        ),
-        err=True,
+        )
     )
     for reason in result.estimate.data_rank.reasons:
-        click.echo(f"warning: {reason}; not estimated", err=True)
+        click.echo(f"warning: {reason}: estimated the other {len(result.estimate.names)} only", err=True)
     echo_summary(result.model_file)
-    click.echo(f"wrote {', '.join(str(p) for p in result.outputs.values())}", err=True)
+    info(f"wrote {', '.join(str(p) for p in result.outputs.values())}")
     if as_json:
         summary = summary_json(result.model_file)
         summary["outputs"] = {k: str(v) for k, v in result.outputs.items()}

@@ -29,6 +29,8 @@ def ingest(log: Path, robot: Path, output: Path, as_json: bool, **options: Any) 
     {joint} (joint name); without them the usual layouts are detected. Bags are read from the
     sensor_msgs/msg/JointState topic, joints matched by name; sample time is header.stamp.
     Empty or NaN values mask their sample (never zero); warnings go to stderr and OUT.json.
+    Absurd values (|x| > 1e6 in SI units) and positions far outside the robot's joint limits
+    (degrees read as radians: use --angle-unit deg) are refused, naming the column and row.
 
     \b
     Examples:
@@ -39,14 +41,20 @@ def ingest(log: Path, robot: Path, output: Path, as_json: bool, **options: Any) 
       dynid ingest rosbag2_2024_05_01/ -r panda.urdf --topic /joint_states -o log.csv
       dynid ingest vendor.csv -r robot.urdf --config lab_mapping.toml -o log.csv
     """
-    from dynid.pipeline.ingest import read_log
+    from dynid.pipeline.ingest import position_limits, read_log
     from dynid.pipeline.logdata import write_log_csv
 
     if output.resolve() == log.resolve():
         raise click.BadParameter("the output would overwrite the input log", param_hint="-o/--output")
     config = ingest_config_from_options(**options)
     model = load_robot(robot)
-    result = read_log(log, model.joint_names, config, revolute=tuple(bool(x) for x in model.revolute_mask))
+    result = read_log(
+        log,
+        model.joint_names,
+        config,
+        revolute=tuple(bool(x) for x in model.revolute_mask),
+        limits=position_limits(model),
+    )
     write_log_csv(output, result)
     rec = result.meta.get("read", result.meta.get("ingest", {}))
     duration = (result.t_ns[-1] - result.t_ns[0]) * 1e-9

@@ -7,7 +7,8 @@ Ingest options (→ `IngestConfig`): ``--config FILE.toml`` (see
 `dynid.pipeline.ingest.read_config_file`: ``[ingest]``/``[differentiate]`` tables or flat keys),
 ``--time COL``, ``--time-unit s|ms|us|ns``, ``--position/--velocity/--acceleration/--effort PATTERN``
 (``{i}``, ``{i0}``, ``{joint}``; ``none`` skips), ``--angle-unit rad|deg``, ``--delimiter``,
-``--topic``, ``--effort-kind torque|current``, ``--max-masked-gap SECONDS``.
+``--topic``, ``--effort-kind torque|current``, ``--torque-constants``, ``--limit-check/--no-limit-check``,
+``--max-masked-gap SECONDS``.
 
 Differentiation options (→ `DifferentiationConfig`, from the same ``--config`` file, then the
 flags): ``--rate``, ``--cutoff``, ``--order``, ``--filter butterworth|savgol``, ``--savgol-window``,
@@ -45,6 +46,7 @@ _INGEST_KEYS = {
     "effort_kind": "effort_kind",
     "max_masked_gap": "max_masked_gap_s",
     "torque_constants": "torque_constants",
+    "limit_check": "check_limits",
 }
 _DIFF_KEYS = {
     "rate": "rate_hz",
@@ -125,6 +127,12 @@ _INGEST_DECORATORS = (
         default=None,
         help="Joint-side torque per unit of current, k_t·n_r in N·m/A per joint (or one value for all): "
         "converts current efforts to joint torques, which identification needs.",
+    ),
+    click.option(
+        "--limit-check/--no-limit-check",
+        default=None,
+        help="Refuse positions far outside the robot's joint limits (degrees read as rad, wrong "
+        "mapping) [check].",
     ),
     click.option(
         "--max-masked-gap",

@@ -87,6 +87,11 @@ class LazyGroup(click.Group):
             raise click.ClickException(str(exc)) from None
         except MemoryError:
             raise click.ClickException("out of memory; process the log in shorter pieces") from None
+        except OSError as exc:
+            # A file system refusal the stages did not anticipate (disk full, permissions):
+            # still one line naming the file, never a traceback.
+            where = f"{exc.filename}: " if exc.filename else ""
+            raise click.ClickException(f"{where}{exc.strerror or exc}") from None
 
 
 class QualityGateFailed(click.ClickException):

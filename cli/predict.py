@@ -29,11 +29,21 @@ Example:
 @robot_argument
 @click.argument("model", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="MODEL.json")
 @click.argument("log", type=click.Path(exists=True, path_type=Path), metavar="LOG")
-@output_option("Output CSV: t, tau_<joint> (N·m or N), t in s from the first state.")
+@output_option(
+    "Output CSV: t, tau_<joint> (N·m or N); t in s on LOG's own time axis (a CSV's time column; an MCAP's "
+    "first message is 0)."
+)
 @ingest_options
 @derivatives_option
 def predict(robot: Path, model: Path, log: Path, output: Path, derivatives: str, **options: Any) -> None:
-    """Predict the joint torques of LOG with the model identified in MODEL.json."""
+    """Predict the joint torques of LOG with the model identified in MODEL.json.
+
+    PRED.csv's t (s) is LOG's own time axis: for a CSV, its time column at each predicted
+    sample (a dynid CSV's own t); for an MCAP/rosbag2 log, seconds from its first message (the
+    t that `dynid ingest` writes). Samples the differentiation trims at the ends are left out,
+    the others keep their times, so PRED.csv and LOG line up by t.
+    """
+    from dynid.cli.solve import info
     from dynid.pipeline.modelfile import read_model
     from dynid.pipeline.predict import Derivatives, check_model_matches, predict_to_csv
 
@@ -49,4 +59,4 @@ def predict(robot: Path, model: Path, log: Path, output: Path, derivatives: str,
         derivatives=Derivatives(derivatives),
         model_path=model,
     )
-    click.echo(f"{output}: {record['n_samples']} samples, states {record['derivatives']}", err=True)
+    info(f"{output}: {record['n_samples']} samples, states {record['derivatives']}")

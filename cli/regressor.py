@@ -96,6 +96,7 @@ def regressor(
     chunk to one triangular factor per joint, so memory does not grow with the log.
     """
     from dynid.cli.options import load_robot
+    from dynid.cli.solve import info
     from dynid.pipeline.identify import stack_states_file
     from dynid.pipeline.stack import write_stack
 
@@ -104,8 +105,7 @@ def regressor(
     stack = stack_states_file(model, robot, states, options, seed=seed)
     write_stack(output, stack)
     b = stack.base
-    click.echo(
+    info(
         f"{output}: {stack.n_samples} samples × {stack.n_dof} joints, {b.n_columns} columns, "
-        f"{b.rank} base parameters ({len(b.unidentifiable)} columns with no effect)",
-        err=True,
+        f"{b.rank} base parameters ({len(b.unidentifiable)} columns with no effect)"
     )

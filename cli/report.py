@@ -27,8 +27,9 @@ Examples:
 def report(model: Path, output: Path, fmt: str | None) -> None:
     """Write a human report of MODEL.json: data, rank and condition, parameters with %σ and flags,
     residuals per joint, and (HTML) torque and residual plots."""
+    from dynid.cli.solve import info
     from dynid.pipeline.modelfile import read_model
     from dynid.pipeline.report import write_report
 
     kind = write_report(output, read_model(model), fmt)
-    click.echo(f"wrote {output} ({kind})", err=True)
+    info(f"wrote {output} ({kind})")

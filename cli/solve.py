@@ -45,6 +45,14 @@ def solve_options(func: Callable[..., Any]) -> Callable[..., Any]:
     return func
 
 
+def info(message: str) -> None:
+    """A message for people on stderr, unless -q was given (warnings and errors never go through here)."""
+    ctx = click.get_current_context(silent=True)
+    if ctx is not None and (ctx.find_root().obj or {}).get("quiet"):
+        return
+    click.echo(message, err=True)
+
+
 def check_gates(model_file: Any, max_cond: float | None, max_rel_std: float | None) -> None:
     """Raise QualityGateFailed (exit 3) when a requested gate fails (the outputs are already written)."""
     from dynid.cli.main import QualityGateFailed
@@ -97,15 +105,14 @@ def summary_json(model_file: Any) -> dict[str, Any]:
 
 
 def echo_summary(model_file: Any) -> None:
-    """A short human summary on stderr."""
+    """A short human summary on stderr (silenced by -q)."""
     m = model_file.metrics
     flags = model_file.flags()
-    click.echo(
+    info(
         f"{len(model_file.names)} base parameters ({m.get('n_columns')} columns, "
         f"data rank {m.get('data_rank')}), "
         f"cond {m.get('cond_scaled'):.4g} (scaled), relative error {100 * m.get('relative_error'):.3g} %; "
-        f"{flags.count('caution')} with %σ > 10 %, {flags.count('poor')} with %σ > 30 %",
-        err=True,
+        f"{flags.count('caution')} with %σ > 10 %, {flags.count('poor')} with %σ > 30 %"
     )
 
 
@@ -140,6 +147,8 @@ def solve(
     model_file = solve_stack_file(
         stack, output, weighting=Weighting(weighting), allow_rank_deficient=allow_rank_deficient
     )
+    for reason in model_file.estimate_info.get("data_rank_reasons", []):
+        click.echo(f"warning: {reason}: estimated the other {len(model_file.names)} only", err=True)
     echo_summary(model_file)
     if as_json:
         echo_json(summary_json(model_file))

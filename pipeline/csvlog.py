@@ -24,8 +24,10 @@ from dynid.pipeline.ingest import (
     DISABLED,
     TIME_UNITS,
     IngestConfig,
+    LimitChecker,
     LogStream,
     MaskTracker,
+    check_magnitudes,
     convert_angles,
     log_warning,
     revolute_mask,
@@ -151,13 +153,19 @@ class _Mapping:
     """The columns a CSV's header provides for the robot's joints."""
 
     def __init__(
-        self, path: Path, columns: list[str], joint_names: tuple[str, ...], config: IngestConfig
+        self,
+        path: Path,
+        columns: list[str],
+        joint_names: tuple[str, ...],
+        config: IngestConfig,
+        header: list[str] | None = None,
     ) -> None:
         self.path = path
         self.raw = {c.strip(): c for c in columns}
-        stripped = [c.strip() for c in columns]
-        dups = sorted({c for c in stripped if stripped.count(c) > 1})
-        self.duplicates = set(dups)
+        # pandas renames a repeated name ("q1", "q1.1"): duplicates are found in the header as written.
+        stripped = [c.strip() for c in (columns if header is None else header)]
+        seen: set[str] = set()
+        self.duplicates = {c for c in stripped if c in seen or seen.add(c)}
         self.joint_names = joint_names
         self.time_col, self.time_unit_hint = self._time(config)
         self.signals: dict[str, list[str] | None] = {}
@@ -170,7 +178,9 @@ class _Mapping:
         clash = sorted(set(used) & self.duplicates)
         if clash:
             raise LogFormatError(
-                f"column(s) {', '.join(clash)} appear more than once in the header", path=path
+                f"column(s) {', '.join(clash)} appear more than once in the header",
+                path=path,
+                hint="Rename or delete the repeated column(s): dynid does not guess which one is meant",
             )
 
     def _time(self, config: IngestConfig) -> tuple[str, str | None]:
@@ -322,6 +332,8 @@ def iter_csv(
     *,
     chunk_rows: int | None = 200_000,
     revolute: Sequence[bool] | None = None,
+    limits: tuple[Any, Any] | None = None,
+    require_effort: bool = False,
 ) -> LogStream:
     """Read a CSV log as time-ordered pieces (one piece when `chunk_rows` is None).
 
@@ -339,7 +351,18 @@ def iter_csv(
         raise LogFormatError("the file is empty (no header line)", path=path) from None
     except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as exc:
         raise LogFormatError(f"cannot parse the CSV header ({str(exc).splitlines()[0]})", path=path) from None
-    mapping = _Mapping(path, list(header.columns), joint_names, config)
+    try:
+        written = pd.read_csv(path, header=None, nrows=1, dtype=str, keep_default_na=False, **read_kw)
+        names = [str(c) for c in written.iloc[0].tolist()] if written.shape[0] else None
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, ValueError):
+        names = None
+    mapping = _Mapping(path, list(header.columns), joint_names, config, header=names)
+    if require_effort and mapping.signals["effort"] is None:
+        raise LogFormatError(
+            "the log has no effort columns (joint torques), which identification needs",
+            path=path,
+            hint="Map them with --effort PATTERN, e.g. 'tau{i}' (motor currents: add --torque-constants)",
+        )
     sidecar = _read_sidecar(path)
     warnings: list[str] = []
     if config.effort_kind is not None:
@@ -377,6 +400,15 @@ def iter_csv(
         mapping.raw[c] for cols in mapping.signals.values() if cols for c in cols
     ]
     tracker = MaskTracker(path, config.max_masked_gap_s, what="samples")
+    position_cols = mapping.signals["position"]
+    assert position_cols is not None
+    limit_checker = (
+        LimitChecker(
+            path, limits, joint_names, [f"column {c!r}" for c in position_cols], rev, config.angle_unit
+        )
+        if limits is not None and config.check_limits
+        else None
+    )
 
     def pieces() -> Iterator[Log]:
         last_t: int | None = None
@@ -427,8 +459,19 @@ def iter_csv(
                         arrays[sig] = None
                         continue
                     arrays[sig] = np.column_stack([_numeric(frame, c, row0, path) for c in cols]).astype(
-                        np.float64, copy=False
+                        np.float64, copy=True
                     )
+                convert_angles(
+                    [arrays["position"], arrays["velocity"], arrays["acceleration"]], rev, config.angle_unit
+                )
+
+                def data_row(k: int, first: int = row0 + 1) -> str:
+                    return f"data row {first + k}"
+
+                for sig, cols in mapping.signals.items():
+                    values = arrays[sig]
+                    if cols is not None and values is not None:
+                        check_magnitudes(path, values, [f"column {c!r}" for c in cols], data_row)
                 keep = np.ones(m, dtype=bool)
                 for arr in arrays.values():
                     if arr is not None:
@@ -438,11 +481,10 @@ def iter_csv(
                 if idx.shape[0] == 0:
                     continue
                 sel = {k: (None if v is None else np.ascontiguousarray(v[idx])) for k, v in arrays.items()}
-                convert_angles(
-                    [sel["position"], sel["velocity"], sel["acceleration"]], rev, config.angle_unit
-                )
                 position = sel["position"]
                 assert position is not None
+                if limit_checker is not None:
+                    limit_checker.check(position, lambda k, idx=idx: data_row(int(idx[k])))
                 yield Log(
                     t_ns=t_ns[idx],
                     joint_names=joint_names,
@@ -460,6 +502,8 @@ def iter_csv(
             raise LogFormatError("the file is not UTF-8 text", path=path) from None
         summary = tracker.summary()
         record.update(summary)
+        if limit_checker is not None:
+            limit_checker.finish(warnings)
         if summary["n_read"] == 0:
             raise LogFormatError("the file has a header but no data rows", path=path)
         if summary["n_kept"] == 0:

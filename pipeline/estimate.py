@@ -56,6 +56,10 @@ class Weighting(enum.Enum):
     JOINT = "joint"
 
 
+NAMES_BUDGET = 110
+"""Characters of parameter names a message lists before it abbreviates ("a, b and N more")."""
+
+
 @dataclass(frozen=True)
 class DataRank:
     """The rank of the data's base regressor.
@@ -65,7 +69,9 @@ class DataRank:
     relative_singular_values : (r,) singular values of the normalized regressor over the largest
     unexcited : base-parameter indices the data do not excite (beyond the rank, or of joints
         that never move)
-    reasons : one human-readable sentence per cause
+    reasons : () when every base parameter is excited, else one sentence saying which are not
+        and why (the same text as `problem`)
+    hint : how to excite them (empty when nothing is missing)
     """
 
     rank: int
@@ -73,6 +79,77 @@ class DataRank:
     relative_singular_values: np.ndarray
     unexcited: tuple[int, ...]
     reasons: tuple[str, ...] = ()
+    hint: str = ""
+
+    @property
+    def problem(self) -> str:
+        """The one-sentence diagnosis ('' when the data excite every base parameter)."""
+        return self.reasons[0] if self.reasons else ""
+
+
+def name_list(names: list[str], budget: int = NAMES_BUDGET) -> str:
+    """'a, b, c', or for a list longer than `budget` characters the first few and 'and N more'."""
+    if len(", ".join(names)) <= budget:
+        return ", ".join(names)
+    shown = 1
+    while len(", ".join(names[: shown + 1])) <= budget - len(" and 999 more"):
+        shown += 1
+    return f"{', '.join(names[:shown])} and {len(names) - shown} more"
+
+
+def _joint_of(name: str, joint_names: tuple[str, ...]) -> str | None:
+    """The joint a '<joint>.<param>' name belongs to (the longest matching joint name)."""
+    owners = [j for j in joint_names if name.startswith(j + ".")]
+    return max(owners, key=len) if owners else None
+
+
+def _joint_list(joints: list[str]) -> str:
+    return joints[0] if len(joints) == 1 else f"{', '.join(joints[:-1])} and {joints[-1]}"
+
+
+def _diagnose(stack: Stack, unexcited: set[int]) -> tuple[str, str]:
+    """(problem, hint) for unexcited base parameters: which, why (still / one-way joints), what to do."""
+    from dynid.pipeline.stack import MIN_MOTION
+
+    joints = stack.joint_names
+    names = [stack.base.names[k] for k in sorted(unexcited)]
+    owners = {_joint_of(name, joints) for name in names}
+    still = [j for j, rng in zip(joints, stack.motion.q_range, strict=True) if rng < MIN_MOTION]
+    one_way = [j for j, w in zip(joints, stack.motion.one_way(), strict=True) if w and j in owners]
+    others = [j for j in joints if j in owners and j not in still and j not in one_way]
+    causes = []
+    everything_still = len(still) == len(joints)
+    if everything_still:
+        causes.append("no joint moves")
+    elif still:
+        causes.append(f"{_joint_list(still)} never {'moves' if len(still) == 1 else 'move'}")
+    if one_way:
+        causes.append(
+            f"{_joint_list(one_way)} {'moves' if len(one_way) == 1 else 'move'} in one direction only"
+        )
+    problem = f"the log does not excite {len(names)} of {stack.n_base} base parameters ({name_list(names)})"
+    if causes:
+        problem += "; " + "; ".join(causes)
+    todo = []
+    if everything_still:
+        todo.append("moves every joint")
+    elif still:
+        todo.append(f"moves {_joint_list(still)}")
+    if one_way:
+        todo.append(f"moves {_joint_list(one_way)} in both directions")
+    if others:
+        todo.append(f"excites {_joint_list(others)} more (varied speeds and directions)")
+    fixes = []
+    if todo:
+        fixes.append(f"Record a trajectory that {' and '.join(todo)} (see `dynid trajectory`)")
+    else:  # the deficiency is not tied to a joint (a combination the motion cannot separate)
+        fixes.append("Record a richer trajectory (see `dynid trajectory`)")
+    coulomb_offset_only = all(n.endswith((".Fc", ".Fo")) for n in names)
+    if one_way and not still and not others and coulomb_offset_only and "offset" in stack.options.friction:
+        fixes.append("leave out the offset column (--friction viscous --friction coulomb)")
+    fixes.append("pass --allow-rank-deficient to estimate the others")
+    hint = ", ".join(fixes[:-1]) + ", or " + fixes[-1]
+    return problem, hint
 
 
 @dataclass(frozen=True)
@@ -190,16 +267,13 @@ def data_rank(stack: Stack, *, rtol: float = DATA_RTOL) -> DataRank:
     diag = np.abs(np.diag(rr))
     rank = int(np.sum(diag > rtol * (diag[0] if diag.size else 0.0)))
     unexcited = {int(k) for k in piv[rank:]}
-    reasons = []
-    if unexcited:
-        names = ", ".join(stack.base.names[k] for k in sorted(unexcited))
-        reasons.append(f"the log does not excite {names} (data rank {rank} of {r})")
     index = {name: k for k, name in enumerate(stack.base.names)}
-    for joints, lost in stack.unexcited.items():
-        if lost:
-            unexcited |= {index[name] for name in lost if name in index}
-            reasons.append(f"{joints} never move(s), so {', '.join(lost)} cannot be identified")
-    return DataRank(rank, rtol, rel, tuple(sorted(unexcited)), tuple(reasons))
+    for lost in stack.unexcited.values():
+        unexcited |= {index[name] for name in lost if name in index}
+    if not unexcited:
+        return DataRank(rank, rtol, rel, ())
+    problem, hint = _diagnose(stack, unexcited)
+    return DataRank(rank, rtol, rel, tuple(sorted(unexcited)), (problem,), hint)
 
 
 def correlation_time(e: np.ndarray, max_lag: int) -> float:
@@ -248,6 +322,7 @@ def solve(
     data_rtol: float = DATA_RTOL,
     allow_rank_deficient: bool = False,
     weights: np.ndarray | None = None,
+    source: str | None = None,
 ) -> Estimate:
     """OLS then (optionally) WLS on a stack; covariance, %σ and metrics.
 
@@ -263,6 +338,8 @@ def solve(
     weights : ndarray, shape (n,), optional
         Explicit per-joint row weights (overrides `weighting`'s choice of 1/σᵢ); the
         covariance then assumes the weighted residuals have a common variance.
+    source : str, optional
+        The file(s) the data came from, named in errors.
 
     Raises
     ------
@@ -275,15 +352,12 @@ def solve(
     if n_rows <= r:
         raise RankDeficientError(
             f"{stack.n_samples} samples × {n} joints give {n_rows} equations for {r} base parameters",
+            path=source,
             hint="Record a longer log",
         )
     rank_info = data_rank(stack, rtol=data_rtol)
     if rank_info.unexcited and not allow_rank_deficient:
-        raise RankDeficientError(
-            "; ".join(rank_info.reasons),
-            hint="Excite every joint (see `dynid trajectory`), drop columns (--friction, --no-armature), "
-            "or pass --allow-rank-deficient to estimate only the excited parameters",
-        )
+        raise RankDeficientError(rank_info.problem, path=source, hint=rank_info.hint)
     keep = [k for k in range(r) if k not in set(rank_info.unexcited)]
     cols = [*keep, r]
     factors = stack.r_factors[:, :, cols]

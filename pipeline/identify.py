@@ -189,8 +189,13 @@ def solve_stack_file(
 ) -> ModelFile:
     """The `solve` stage: read a regressor .npz, estimate, write model.json; returns the model."""
     stack = read_stack(stack_path)
+    source = str(stack.summary.get("source") or "")
     estimate = solve(
-        stack, weighting=weighting, data_rtol=data_rtol, allow_rank_deficient=allow_rank_deficient
+        stack,
+        weighting=weighting,
+        data_rtol=data_rtol,
+        allow_rank_deficient=allow_rank_deficient,
+        source=f"{stack_path} (stacked from {source})" if source else str(stack_path),
     )
     robot = stack.summary.get("robot") or {}
     if not isinstance(robot, dict):
@@ -359,6 +364,7 @@ def identify(
             weighting=config.weighting,
             data_rtol=config.data_rtol,
             allow_rank_deficient=config.allow_rank_deficient,
+            source=", ".join(str(p) for p in logs),
         )
         model_file = build_model_file(
             robot_path=robot_path,

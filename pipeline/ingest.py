@@ -12,8 +12,11 @@ What every reader guarantees: times are int64 nanoseconds, strictly increasing; 
 robot's, in the robot's order, matched by name or by the mapping; missing values (empty cells, NaN,
 empty ROS arrays) are *masked* — the sample is dropped, never filled with zero — and a run of masked
 samples longer than `max_masked_gap_s` is refused with its location, rather than leaving a hole the
-differentiator would have to bridge. `Log.meta["ingest"]` records the file, the mapping actually
-used and every warning.
+differentiator would have to bridge. Values no joint signal can have (|x| > `MAX_ABS_VALUE` in SI
+units) are refused naming the column and row, and so are positions far outside the robot's joint
+limits when the caller passes them (`limits=position_limits(model)`, see `LimitChecker`): the usual
+cause is degrees read as radians. `Log.meta["ingest"]` records the file, the mapping actually used
+and every warning.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 import tomllib
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -76,6 +79,9 @@ class IngestConfig:
         Joint-side torque per unit of current (k_t·n_r, N·m/A), one per joint or one for all,
         as a tuple or a comma-separated string. When given, the effort channel is read as motor
         current and converted to joint torque (τ = k·i), so the log can be identified.
+    check_limits : bool
+        Refuse positions far outside the robot's joint limits when the reader is given them
+        (see `LimitChecker`); False skips the check (a robot file with wrong limits).
     """
 
     time: str | None = None
@@ -90,8 +96,11 @@ class IngestConfig:
     effort_kind: str | None = None
     max_masked_gap_s: float | None = None
     torque_constants: tuple[float, ...] | None = None
+    check_limits: bool = True
 
     def __post_init__(self) -> None:
+        if not isinstance(self.check_limits, bool):
+            raise ValueError(f"check_limits must be true or false, not {self.check_limits!r}")
         if self.torque_constants is not None:
             object.__setattr__(self, "torque_constants", _parse_constants(self.torque_constants))
         if self.time_unit is not None and self.time_unit not in TIME_UNITS:
@@ -350,6 +359,214 @@ def revolute_mask(joint_names: Sequence[str], revolute: Sequence[bool] | None) -
     return mask
 
 
+MAX_ABS_VALUE = 1e6
+"""Largest believable |value| of any joint signal in SI units (rad, m, rad/s, N·m, A, ...): the
+biggest industrial joints reach ~1e4 N·m, so anything past 1e6 is a corrupt cell or a unit slip."""
+
+
+def check_magnitudes(
+    path: str | Path,
+    values: np.ndarray,
+    labels: Sequence[str],
+    where: Callable[[int], str],
+) -> None:
+    """Refuse a physically absurd finite value (|x| > `MAX_ABS_VALUE`); NaN and ±inf are left to masking.
+
+    Parameters
+    ----------
+    path : the log, for the message
+    values : ndarray, shape (m, n)
+        One signal of a piece, in SI units.
+    labels : n names of the columns ("column 'tau1'", "effort of joint1 on /joint_states")
+    where : row index in the piece → its location ("data row 12", "t = 0.5 s")
+
+    Raises
+    ------
+    SignalError
+        Naming the column, the value and the row.
+    """
+    with np.errstate(invalid="ignore"):
+        bad = np.isfinite(values) & (np.abs(values) > MAX_ABS_VALUE)
+    if not bad.any():
+        return
+    k, j = (int(x) for x in np.argwhere(bad)[0])
+    raise SignalError(
+        f"{labels[j]} holds {values[k, j]:.6g} at {where(k)}: no joint signal is that large "
+        f"(|value| > {MAX_ABS_VALUE:g} in SI units)",
+        path=path,
+        hint="Fix or delete that row, and check the column mapping and units",
+    )
+
+
+LIMIT_TOLERANCE_REL = 0.1
+"""Positions may pass a joint limit by this fraction of the joint's range ..."""
+LIMIT_TOLERANCE_ABS = (0.1, 0.01)
+"""... or by this much (rad for revolute, m for prismatic joints), whichever is larger."""
+LIMIT_OUTLIERS_ALLOWED = 5
+"""Samples per joint beyond the tolerance that are only warned about (an encoder glitch); more fail."""
+
+
+def position_limits(model: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(lower, upper) position limits of a `RobotModel` for `read_log(limits=...)`, each shape (n,).
+
+    Continuous joints get ±inf (they may turn any number of times).
+    """
+    lower = np.asarray(model.limit_array("lower"), dtype=float).copy()
+    upper = np.asarray(model.limit_array("upper"), dtype=float).copy()
+    cont = np.array([bool(j.continuous) for j in model.joints], dtype=bool)
+    lower[cont], upper[cont] = -np.inf, np.inf
+    return lower, upper
+
+
+class LimitChecker:
+    """Refuses positions far outside the robot's joint limits: degrees read as radians, a wrong
+    column mapping or a log of another robot.
+
+    Real logs sit inside their limits, save encoders reading slightly past them; so a sample only
+    counts when it is beyond a limit by more than max(`LIMIT_TOLERANCE_ABS`, `LIMIT_TOLERANCE_REL`
+    × range), and up to `LIMIT_OUTLIERS_ALLOWED` such samples per joint are a warning, not an
+    error. Joints without limits (continuous joints, absent limits, or a zero-width range, which
+    some URDFs write to mean "none") are not checked. Counts carry across the pieces of a stream.
+
+    Parameters
+    ----------
+    path : the log, for messages
+    limits : (lower, upper), each shape (n,), in rad or m (±inf where there is none)
+    joint_names, labels : n joint names, and the n names of the position columns for messages
+    revolute : shape (n,) bool; sets the tolerance unit and the degrees hint
+    angle_unit : the unit the log was read with ("rad" or "deg")
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        limits: tuple[Any, Any],
+        joint_names: Sequence[str],
+        labels: Sequence[str],
+        revolute: np.ndarray,
+        angle_unit: str = "rad",
+    ) -> None:
+        n = len(joint_names)
+        lower = np.asarray(limits[0], dtype=float).reshape(-1)
+        upper = np.asarray(limits[1], dtype=float).reshape(-1)
+        if lower.shape != (n,) or upper.shape != (n,):
+            raise ValueError(f"limits have shapes {lower.shape}, {upper.shape}, expected ({n},)")
+        self.path, self.joint_names, self.labels = path, tuple(joint_names), tuple(labels)
+        self.revolute = np.asarray(revolute, dtype=bool)
+        self.angle_unit = angle_unit
+        self.lower, self.upper = lower, upper
+        span = upper - lower
+        bounded = np.isfinite(span)
+        abs_tol = np.where(self.revolute, LIMIT_TOLERANCE_ABS[0], LIMIT_TOLERANCE_ABS[1])
+        self.tol = np.where(
+            bounded, np.maximum(abs_tol, LIMIT_TOLERANCE_REL * np.where(bounded, span, 0)), abs_tol
+        )
+        degenerate = ~(span > 0)
+        self.lo = np.where(degenerate, -np.inf, lower - self.tol)
+        self.hi = np.where(degenerate, np.inf, upper + self.tol)
+        self.active = bool((np.isfinite(self.lo) | np.isfinite(self.hi)).any())
+        self.count = np.zeros(n, dtype=np.int64)
+        self.first: list[tuple[float, str] | None] = [None] * n
+
+    def _limits_text(self, j: int) -> str:
+        unit = "rad" if self.revolute[j] else "m"
+        return (
+            f"{self.joint_names[j]}'s limits [{self.lower[j]:.4g}, {self.upper[j]:.4g}] {unit} "
+            f"by more than {self.tol[j]:.3g} {unit}"
+        )
+
+    def check(self, position: np.ndarray, where: Callable[[int], str]) -> None:
+        """Count this piece's far-out samples (shape (m, n) positions, in rad/m); raise past the allowance.
+
+        Raises
+        ------
+        SignalError
+            Naming the column, the value seen and the limit, with a degrees hint when the values
+            would fit as degrees.
+        """
+        if not self.active or position.shape[0] == 0:
+            return
+        with np.errstate(invalid="ignore"):
+            out = (position < self.lo) | (position > self.hi)
+        if not out.any():
+            return
+        for j in np.flatnonzero(out.any(axis=0)):
+            idx = np.flatnonzero(out[:, j])
+            self.count[j] += idx.shape[0]
+            if self.first[j] is None:
+                beyond = np.maximum(self.lo[j] - position[idx, j], position[idx, j] - self.hi[j])
+                k = int(idx[np.argmax(beyond)])
+                self.first[j] = (float(position[k, j]), where(k))
+            if self.count[j] > LIMIT_OUTLIERS_ALLOWED:
+                raise self._error(int(j), position[:, j])
+
+    def _error(self, j: int, column: np.ndarray) -> SignalError:
+        first = self.first[j]
+        assert first is not None
+        value, at = first
+        as_deg = column[np.isfinite(column)] * (np.pi / 180.0)
+        looks_deg = (
+            self.revolute[j]
+            and self.angle_unit == "rad"
+            and bool(np.all((as_deg >= self.lo[j]) & (as_deg <= self.hi[j])))
+        )
+        hint = (
+            "The values look like degrees: add --angle-unit deg"
+            if looks_deg
+            else "Check the column mapping, the units and that the robot file is the log's"
+        )
+        return SignalError(
+            f"{self.labels[j]} holds {value:.6g} at {at}, outside {self._limits_text(j)} "
+            f"(at least {self.count[j]} samples that far out)",
+            path=self.path,
+            hint=hint + " (--no-limit-check skips this check)",
+        )
+
+    def finish(self, warnings: list[str]) -> None:
+        """Warn about the joints with a few far-out samples (an error was raised for more)."""
+        for j in np.flatnonzero(self.count):
+            first = self.first[j]
+            assert first is not None
+            log_warning(
+                warnings,
+                f"{self.path}: {self.count[j]} sample(s) of {self.labels[j]} outside "
+                f"{self._limits_text(j)} (e.g. {first[0]:.6g} at {first[1]}); kept",
+            )
+
+
+def check_positions_within_limits(log: Log, model: Any, *, path: str | Path | None = None) -> list[str]:
+    """Check a whole `Log`'s positions against a `RobotModel`'s joint limits (see `LimitChecker`).
+
+    For logs read without `limits=`; joints are matched by name. Returns the warnings (a few
+    far-out samples), also sent to the `dynid.ingest` logger.
+
+    Raises
+    ------
+    SignalError
+        More than `LIMIT_OUTLIERS_ALLOWED` samples of a joint far outside its limits.
+    """
+    lower, upper = position_limits(model)
+    index = {name: k for k, name in enumerate(model.joint_names)}
+    missing = [j for j in log.joint_names if j not in index]
+    if missing:
+        raise LogFormatError(
+            f"log joint(s) {', '.join(missing)} are not joints of the robot", path=path or log.source or None
+        )
+    cols = [index[j] for j in log.joint_names]
+    checker = LimitChecker(
+        path or log.source or "log",
+        (lower[cols], upper[cols]),
+        log.joint_names,
+        [f"q_{j}" for j in log.joint_names],
+        np.asarray(model.revolute_mask)[cols],
+    )
+    t0 = int(log.t_ns[0]) if log.n_samples else 0
+    checker.check(log.position, lambda k: f"t = {(int(log.t_ns[k]) - t0) * 1e-9:.6g} s")
+    warnings: list[str] = []
+    checker.finish(warnings)
+    return warnings
+
+
 def concat_logs(pieces: Sequence[Log], meta: dict[str, Any]) -> Log:
     """Join time-ordered pieces of one log."""
     if not pieces:
@@ -426,6 +643,8 @@ def iter_log_chunks(
     *,
     chunk_rows: int = 200_000,
     revolute: Sequence[bool] | None = None,
+    limits: tuple[Any, Any] | None = None,
+    require_effort: bool = False,
 ) -> LogStream:
     """Read a log as time-ordered pieces of about `chunk_rows` samples, with flat memory.
 
@@ -443,6 +662,12 @@ def iter_log_chunks(
         Samples per piece (approximate for MCAP).
     revolute : sequence of bool, optional
         Which joints are revolute (for `angle_unit="deg"`); default all.
+    limits : (lower, upper) arrays, each shape (n,), optional
+        Joint position limits in rad/m (`position_limits(model)`): positions far outside them
+        (degrees read as radians, a wrong mapping) are refused, see `LimitChecker`. None: no check.
+    require_effort : bool
+        Fail, naming the file, when the log has no efforts (identification needs them) instead
+        of returning pieces without `effort`.
 
     Returns
     -------
@@ -455,11 +680,28 @@ def iter_log_chunks(
     if fmt == "csv":
         from dynid.pipeline.csvlog import iter_csv
 
-        stream = iter_csv(path, joint_names, config, chunk_rows=chunk_rows, revolute=revolute)
+        stream = iter_csv(
+            path,
+            joint_names,
+            config,
+            chunk_rows=chunk_rows,
+            revolute=revolute,
+            limits=limits,
+            require_effort=require_effort,
+        )
     else:
         from dynid.pipeline.mcaplog import iter_bag
 
-        stream = iter_bag(path, joint_names, config, chunk_rows=chunk_rows, revolute=revolute, fmt=fmt)
+        stream = iter_bag(
+            path,
+            joint_names,
+            config,
+            chunk_rows=chunk_rows,
+            revolute=revolute,
+            fmt=fmt,
+            limits=limits,
+            require_effort=require_effort,
+        )
     if config.torque_constants is None:
         return stream
     return LogStream((config.to_torque(piece) for piece in stream), stream.meta)
@@ -472,6 +714,8 @@ def read_log(
     *,
     revolute: Sequence[bool] | None = None,
     decoder: str = "fast",
+    limits: tuple[Any, Any] | None = None,
+    require_effort: bool = False,
 ) -> Log:
     """Read a whole log (CSV, MCAP, rosbag2 bag) into a canonical `Log`.
 
@@ -486,6 +730,10 @@ def read_log(
     decoder : {"fast", "generic"}
         JointState decoding path for bags; "generic" uses the schema-driven decoder for every
         message (the reference for tests and the benchmark).
+    limits : (lower, upper) arrays, each shape (n,), optional
+        Joint position limits (`position_limits(model)`); see `iter_log_chunks`.
+    require_effort : bool
+        Fail when the log has no efforts; see `iter_log_chunks`.
 
     Returns
     -------
@@ -498,7 +746,8 @@ def read_log(
         The file cannot be read or mapped (missing column, non-numeric cell, unknown joints,
         truncated/corrupted bag, wrong topic, ...).
     SignalError
-        Time going backwards or repeated (CSV), masked holes longer than allowed.
+        Time going backwards or repeated (CSV), masked holes longer than allowed, absurd values
+        (|x| > `MAX_ABS_VALUE`), positions far outside `limits`.
     """
     config = config or IngestConfig()
     fmt = log_format(path)
@@ -506,12 +755,28 @@ def read_log(
     if fmt == "csv":
         from dynid.pipeline.csvlog import iter_csv
 
-        stream = iter_csv(path, joint_names, config, chunk_rows=None, revolute=revolute)
+        stream = iter_csv(
+            path,
+            joint_names,
+            config,
+            chunk_rows=None,
+            revolute=revolute,
+            limits=limits,
+            require_effort=require_effort,
+        )
     else:
         from dynid.pipeline.mcaplog import iter_bag
 
         stream = iter_bag(
-            path, joint_names, config, chunk_rows=None, revolute=revolute, fmt=fmt, decoder=decoder
+            path,
+            joint_names,
+            config,
+            chunk_rows=None,
+            revolute=revolute,
+            fmt=fmt,
+            decoder=decoder,
+            limits=limits,
+            require_effort=require_effort,
         )
     pieces = [config.to_torque(piece) for piece in stream]
     if not pieces:

@@ -60,6 +60,9 @@ _HEADER_TYPES = ("std_msgs/Header", "std_msgs/msg/Header", "Header")
 _NS = 1_000_000_000
 
 
+_INT64_MIN, _INT64_MAX = -(2**63), 2**63 - 1
+
+
 class CdrError(ValueError):
     """A payload this module cannot decode (unsupported encapsulation or malformed data)."""
 
@@ -281,6 +284,8 @@ class _Output:
     def put_message(self, row: int, msg: JointStateMessage) -> None:
         src, dst = self.columns(msg.names)
         k = len(msg.names)
+        if not _INT64_MIN <= msg.stamp_ns <= _INT64_MAX:
+            raise CdrError(f"header.stamp of {msg.stamp_ns} ns is beyond int64 nanoseconds (year 2262)")
         self.stamp[row] = msg.stamp_ns
         self.n_joints[row] = len(dst)
         if msg.position.shape[0] == k:

@@ -8,11 +8,14 @@ so that gravity enters every body's acceleration (the usual Newton–Euler trick
 
 from __future__ import annotations
 
+import threading
+from collections.abc import Callable, Hashable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import Generic, TypeVar
 
 import numpy as np
-
-from dynid.pipeline.model import JointKind, RobotModel
+from dynid.pipeline.model import Joint, JointKind, RobotModel
 
 
 def as_batch(values: np.ndarray | list[float] | list[list[float]], n: int, label: str) -> np.ndarray:
@@ -195,6 +198,8 @@ def body_states(
     return BodyStates(omega, omega_dot, vel, acc)
 
 
+T = TypeVar("T")
+
 Scalar = float | np.ndarray
 """A matrix entry that is either a constant or one value per sample."""
 
@@ -344,3 +349,394 @@ def world_states(model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarr
                 omega_dot[r, :, j] = wd_p[r]
                 acc[r, :, j] = a_j[r] + z_qdd[r] + 2.0 * w_cross[r]
     return WorldStates(rot, pos, axis, omega, omega_dot, acc)
+
+
+# --- Recorded body-frame recursion -----------------------------------------------------------
+#
+# For blocks of a few hundred samples, numpy's per-call cost (~0.5 µs) is as large as the
+# arithmetic, and the recursion over joints is a long chain of small operations whose shape
+# never changes. So it is recorded once per model and block size as a `Tape` of numpy calls on
+# preallocated buffers, with the model's exact zeros and unit factors folded away while
+# recording, and replayed for every block.
+
+
+class Tape:
+    """A straight-line program of numpy calls on fixed buffers, recorded once and replayed.
+
+    Parameters
+    ----------
+    temps : ndarray, shape (k, m)
+        Scratch rows handed out by `temp` (one block of m samples each) until `release_temps`.
+
+    Values while recording are `Scalar`: a Python float is a constant known at recording time
+    (it costs nothing at replay), an array is a buffer filled at replay.
+    """
+
+    def __init__(self, temps: np.ndarray) -> None:
+        self.steps: list[tuple[object, tuple[object, ...]]] = []
+        self._temps = temps
+        self._next = 0
+
+    def run(self) -> None:
+        """Replay every recorded call."""
+        for func, args in self.steps:
+            func(*args)  # type: ignore[operator]
+
+    def emit(self, func: object, *args: object) -> None:
+        """Record `func(*args)` (numpy ufuncs take their output as the last positional argument)."""
+        self.steps.append((func, args))
+
+    def temp(self) -> np.ndarray:
+        """A scratch row, valid until `release_temps`."""
+        if self._next == self._temps.shape[0]:
+            raise RuntimeError("tape scratch exhausted")  # a recording bug, not a user error
+        row = self._temps[self._next]
+        self._next += 1
+        return row
+
+    def release_temps(self) -> None:
+        """Make every scratch row available again (the values recorded so far stay valid)."""
+        self._next = 0
+
+    def lin(
+        self,
+        terms: list[tuple[float, Scalar] | tuple[float, Scalar, Scalar]],
+        out: np.ndarray | None = None,
+        scratch: np.ndarray | None = None,
+    ) -> Scalar:
+        """Record Σ coef·x·factor over `terms` ((coef, x) or (coef, x, factor)) with few calls.
+
+        Constant parts are summed now; unit coefficients become add/subtract; the first product
+        is computed straight into the result. The result goes to `out` if given (which may be
+        the first term's own buffer, for accumulation), else to a temp, else, for a lone unit
+        term, it is that term itself. Later non-trivial products use `scratch` (default: a temp).
+        """
+        const = 0.0
+        arrays: list[tuple[float, np.ndarray, np.ndarray | None]] = []
+        for term in terms:
+            coef, x = term[0], term[1]
+            factor = term[2] if len(term) > 2 else 1.0  # type: ignore[misc]
+            if isinstance(factor, float):
+                coef, factor = coef * factor, None
+            if isinstance(x, float):
+                if factor is None:
+                    const += coef * x
+                    continue
+                coef, x, factor = coef * x, factor, None
+            if coef != 0.0:
+                arrays.append((coef, x, factor))
+        if not arrays:
+            if out is None:
+                return const
+            self.emit(out.fill, const)
+            return out
+        if out is None and const == 0.0 and len(arrays) == 1 and arrays[0][0] == 1.0 and arrays[0][2] is None:
+            return arrays[0][1]
+        arrays.sort(key=lambda t: t[0] < 0)  # stable: an accumulated `out` given first stays first
+        negate = arrays[0][0] < 0
+        if negate:  # all terms negative: sum their magnitudes, then flip once
+            arrays = [(-c, x, f) for c, x, f in arrays]
+            const = -const
+        dst = out if out is not None else self.temp()
+        coef, x, factor = arrays[0]
+        if factor is not None:
+            self.emit(np.multiply, x, factor, dst)
+            if coef != 1.0:
+                self.emit(np.multiply, dst, coef, dst)
+        elif coef != 1.0:
+            self.emit(np.multiply, x, coef, dst)
+        elif x is not dst:
+            self.emit(np.copyto, dst, x)
+        for coef, x, factor in arrays[1:]:
+            if factor is not None or abs(coef) != 1.0:
+                tmp = scratch if scratch is not None else self.temp()
+                if factor is None:
+                    self.emit(np.multiply, x, abs(coef), tmp)
+                else:
+                    self.emit(np.multiply, x, factor, tmp)
+                    if abs(coef) != 1.0:
+                        self.emit(np.multiply, tmp, abs(coef), tmp)
+                x = tmp
+            self.emit(np.add if coef > 0 else np.subtract, dst, x, dst)
+        if const != 0.0:
+            self.emit(np.add, dst, const, dst)
+        if negate:
+            self.emit(np.negative, dst, dst)
+        return dst
+
+    def mul(self, a: Scalar, b: Scalar, out: np.ndarray | None = None) -> Scalar:
+        """Record a·b."""
+        return self.lin([(1.0, a, b)], out)
+
+    def cross(self, a: list[Scalar], b: list[Scalar]) -> list[Scalar]:
+        """Record a × b for 3-vectors given as component lists."""
+        return [
+            self.lin([(1.0, a[1], b[2]), (-1.0, a[2], b[1])]),
+            self.lin([(1.0, a[2], b[0]), (-1.0, a[0], b[2])]),
+            self.lin([(1.0, a[0], b[1]), (-1.0, a[1], b[0])]),
+        ]
+
+
+class JointStep:
+    """The constant part of one joint's parent → child transform, prepared for recording.
+
+    The child frame's rotation in the parent frame is R = r0·Rot(e, q) (revolute) or r0
+    (prismatic); its origin is at d = p0 (+ r0·e·q when prismatic). Vectors move into the child
+    frame by Rᵀ = Rot(e, q)ᵀ r0ᵀ, applied in that order: r0ᵀ is nearly always a signed
+    permutation (URDF rpy in multiples of π/2), which costs nothing once folded, and Rot(e, q)ᵀ
+    about a coordinate axis touches two components with cos q and sin q.
+    """
+
+    def __init__(self, joint: Joint) -> None:
+        self.revolute = joint.kind is JointKind.REVOLUTE
+        self.parent = joint.parent
+        axis = np.array([_snap(float(v)) for v in joint.axis])
+        self.axis = [float(v) for v in axis]
+        r0 = np.array([[_snap(float(v)) for v in row] for row in joint.origin[:3, :3]])
+        self.offset = [float(v) for v in joint.origin[:3, 3]]
+        self.slide = [_snap(float(v)) for v in r0 @ axis]  # d's rate with q (prismatic)
+        self.r0t = [[float(v) for v in row] for row in r0.T]
+        outer = np.outer(axis, axis)
+        skew = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+        # Rot(e, q)ᵀ = e eᵀ + cos q (1 − e eᵀ) − sin q [e]×, as one matrix per factor (1, cos, sin).
+        if self.revolute:
+            factors = (outer, np.eye(3) - outer, -skew)
+        else:
+            factors = (np.eye(3), np.zeros((3, 3)), np.zeros((3, 3)))
+        self.rot_t = [[[_snap(float(v)) for v in row] for row in mat] for mat in factors]
+
+    def lever(self, tape: Tape, q: np.ndarray) -> list[Scalar]:
+        """Record d, the child origin in the parent frame."""
+        if self.revolute:
+            return list(self.offset)
+        return [tape.lin([(1.0, self.offset[k]), (self.slide[k], q)]) for k in range(3)]
+
+    def rotate(
+        self,
+        tape: Tape,
+        src: list[Scalar],
+        trig: tuple[Scalar, Scalar, Scalar],
+        dst: list[np.ndarray],
+        spare: list[np.ndarray],
+    ) -> None:
+        """Record dst = Rᵀ src, component by component.
+
+        src and dst are 3 components (arrays of one shape, or constants for src); trig is
+        (1.0, cos q, sin q) with (m,) arrays that broadcast over them; spare holds at least 9
+        buffers shaped like a component of dst.
+        """
+        # y = r0ᵀ x as linear forms; a single (signed) term stays an alias of x.
+        forms: list[list[tuple[float, Scalar]]] = []
+        for r, row in enumerate(self.r0t):
+            terms: list[tuple[float, Scalar]] = [(c, src[k]) for k, c in enumerate(row) if c != 0.0]
+            if len(terms) > 1 and not all(isinstance(x, float) for _, x in terms):
+                terms = [(1.0, tape.lin(terms, spare[r], spare[3]))]
+            forms.append(terms)
+        for r in range(3):
+            parts: list[tuple[float, Scalar] | tuple[float, Scalar, Scalar]] = []
+            free = iter(spare[4:])
+            for f, mat in enumerate(self.rot_t):
+                form = [(coef * c, x) for k, c in enumerate(mat[r]) if c != 0.0 for coef, x in forms[k]]
+                if not form:
+                    continue
+                if f == 0:
+                    parts.extend(form)
+                elif len(form) == 1:
+                    parts.append((form[0][0], form[0][1], trig[f]))
+                else:
+                    if all(isinstance(x, float) for _, x in form):
+                        parts.append((1.0, tape.lin(form), trig[f]))
+                    else:
+                        parts.append((1.0, tape.lin(form, next(free), next(free)), trig[f]))
+            tape.lin(parts, dst[r], next(free))
+
+
+FEATURES: tuple[str, ...] = ("ax", "ay", "az", "dx", "dy", "dz", "wxy", "wxz", "wyz", "wxx", "wyy", "wzz")
+"""The 12 features of a body's motion in its own frame, in `BodyRecursion.features` order:
+a − g (ax, ay, az), ω̇ (dx, dy, dz), ω_x ω_y, ω_x ω_z, ω_y ω_z, ω_x², ω_y², ω_z². A body's
+wrench is linear in them for fixed inertial parameters, and bilinear in them and the parameters."""
+
+_ACC, _WD, _W01, _W02, _W12, _W00, _W11, _W22 = 0, 3, 6, 7, 8, 9, 10, 11
+
+
+class BodyRecursion:
+    """The forward recursion over a robot's joints for blocks of exactly m samples, recorded once.
+
+    After `run(q, qd, qdd)` (each (m, n)), the buffers hold, with the sample index last:
+
+    kin : (n, 3, 3, m)
+        ω, ω̇ and a − g of every body in its own frame, as [body, axis, quantity].
+    features : (n, 12, m)
+        `FEATURES` of every body.
+    twists : (n, 3, 2, n, m)
+        Zᵢⱼ, the unit twist of joint i expressed in body j's frame (angular part; linear
+        velocity of the point at j's origin), as [j, axis, angular/linear, i]; zero unless
+        joint i carries body j. Joint i's torque is Σⱼ Zᵢⱼ · Wⱼ for body wrenches Wⱼ (moment
+        about j's origin; force) in frame j, and the mass matrix is Σⱼ Zⱼᵀ Mⱼ Zⱼ.
+
+    Twists depend on q only, features on q, q̇, q̈ and gravity.
+    """
+
+    def __init__(self, model: RobotModel, m: int) -> None:
+        n = model.n_dof
+        self.n, self.m = n, m
+        steps = [JointStep(joint) for joint in model.joints]
+        self.q, self.qd, self.qdd = np.empty((n, m)), np.empty((n, m)), np.empty((n, m))
+        self.cos, self.sin = np.empty((n, m)), np.empty((n, m))
+        self.kin = np.zeros((n, 3, 3, m))
+        self.twists = np.zeros((n, 3, 2, n, m))
+        for j, step in enumerate(steps):
+            # Zⱼⱼ: the joint's own axis, through the body origin.
+            self.twists[j, :, 0 if step.revolute else 1, j] = np.array(step.axis)[:, None]
+        self.features = np.zeros((n, 12, m))
+        self.tape = Tape(np.empty((48, m)))
+        self._record(model, steps)
+
+    def run(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> None:
+        """Compute every buffer for samples q, qd, qdd, each (m, n) (sample-major)."""
+        np.copyto(self.q, q.T)
+        np.copyto(self.qd, qd.T)
+        np.copyto(self.qdd, qdd.T)
+        self.tape.run()
+
+    def _record(self, model: RobotModel, steps: list[JointStep]) -> None:
+        tape, n, m = self.tape, self.n, self.m
+        moved_in = np.empty((3, 3, m))  # ω, ω̇ and a of the parent, at the child origin
+        ancestors = np.empty((3, 2, n, m))  # the parent's twists, moved to the child origin
+        spare = np.empty((9, 2 * n * m))
+        tape.emit(np.cos, self.q, self.cos)
+        tape.emit(np.sin, self.q, self.sin)
+        first = list(range(n))  # first[j]: the root of j's branch; rows first[j]..j hold Zᵢⱼ
+        for j, step in enumerate(steps):
+            tape.release_temps()
+            kin = self.kin[j]
+            trig = (1.0, self.cos[j], self.sin[j]) if step.revolute else (1.0, 0.0, 0.0)
+            d = step.lever(tape, self.q[j])
+            e_qd = [tape.mul(step.axis[k], self.qd[j]) for k in range(3)]
+            e_qdd = [tape.mul(step.axis[k], self.qdd[j]) for k in range(3)]
+            p = step.parent
+            if p < 0:
+                # The base does not move and "accelerates" with −g.
+                rows = [spare[s, :m] for s in range(9)]
+                base_acc = [float(-g) for g in model.gravity]
+                step.rotate(tape, base_acc, trig, [kin[k, 2] for k in range(3)], rows)
+                w_in: list[Scalar] = [0.0, 0.0, 0.0]
+                tape.emit(kin[:, 0:2].fill, 0.0)
+            else:
+                first[j] = first[p]
+                parent = self.kin[p]
+                w_p, wd_p = [parent[k, 0] for k in range(3)], [parent[k, 1] for k in range(3)]
+                t1 = tape.cross(wd_p, d)
+                t2 = tape.cross(w_p, tape.cross(w_p, d))
+                for k in range(3):
+                    tape.lin([(1.0, parent[k, 2]), (1.0, t1[k]), (1.0, t2[k])], moved_in[k, 2])
+                tape.emit(np.copyto, moved_in[:, 0:2], parent[:, 0:2])
+                rows = [spare[s, : 3 * m].reshape(3, m) for s in range(9)]
+                step.rotate(tape, list(moved_in), trig, list(kin), rows)
+                # The ancestors' twists (u, v) become (u, v + u × d) at the child origin, then turn.
+                lo, count = first[j], p + 1 - first[p]
+                zp = self.twists[p][:, :, lo : p + 1]
+                z_in = ancestors[:, :, :count]
+                tape.emit(np.copyto, z_in[:, 0], zp[:, 0])
+                scratch = spare[0, : count * m].reshape(count, m)
+                for r in range(3):
+                    k1, k2 = (r + 1) % 3, (r + 2) % 3
+                    terms = [(1.0, zp[r, 1]), (1.0, zp[k1, 0], d[k2]), (-1.0, zp[k2, 0], d[k1])]
+                    tape.lin(terms, z_in[r, 1], scratch)
+                rows = [spare[s, : 2 * count * m].reshape(2, count, m) for s in range(9)]
+                step.rotate(tape, list(z_in), trig, list(self.twists[j][:, :, lo : p + 1]), rows)
+                w_in = [kin[k, 0] for k in range(3)]
+            # The joint's own motion (after the parent's has been moved in).
+            w_x_e = tape.cross(w_in, e_qd)
+            if step.revolute:
+                for k in range(3):
+                    tape.lin([(1.0, kin[k, 1]), (1.0, e_qdd[k]), (1.0, w_x_e[k])], kin[k, 1])
+                for k in range(3):
+                    tape.lin([(1.0, kin[k, 0]), (1.0, e_qd[k])], kin[k, 0])
+            else:
+                for k in range(3):
+                    tape.lin([(1.0, kin[k, 2]), (1.0, e_qdd[k]), (2.0, w_x_e[k])], kin[k, 2])
+            b, w = self.features[j], kin[:, 0]
+            tape.emit(np.copyto, b[_ACC : _ACC + 3], kin[:, 2])
+            tape.emit(np.copyto, b[_WD : _WD + 3], kin[:, 1])
+            tape.emit(np.multiply, w[0], w[1], b[_W01])
+            tape.emit(np.multiply, w[0], w[2], b[_W02])
+            tape.emit(np.multiply, w[1], w[2], b[_W12])
+            tape.emit(np.multiply, w, w, b[_W00 : _W22 + 1])
+
+
+# Aⱼ: the coefficient of each twist coordinate in each parameter's column of Yᵢⱼ = Zᵢⱼᵀ Aⱼ.
+# With u, v the angular and linear parts of the twist and ω, ω̇, a in the body frame:
+#   m: v·a;  (mx, my, mz): a × u + Kᵀv, K = [ω̇]× + [ω]×²;  inertia: uᵀ(L(ω̇) + [ω]× L(ω)),
+# where I ω = L(ω) (Ixx, Ixy, Ixz, Iyy, Iyz, Izz). Columns: m mx my mz Ixx Ixy Ixz Iyy Iyz Izz.
+_BODY_MATRIX = {
+    "ux": ("", "", "az", "-ay", "dx", "dy -wxz", "dz +wxy", "-wyz", "wyy -wzz", "wyz"),
+    "uy": ("", "-az", "", "ax", "wxz", "dx +wyz", "wzz -wxx", "dy", "dz -wxy", "-wxz"),
+    "uz": ("", "ay", "-ax", "", "-wxy", "wxx -wyy", "dx -wyz", "wxy", "dy +wxz", "dz"),
+    "vx": ("ax", "-wyy -wzz", "wxy -dz", "wxz +dy", "", "", "", "", "", ""),
+    "vy": ("ay", "wxy +dz", "-wxx -wzz", "wyz -dx", "", "", "", "", "", ""),
+    "vz": ("az", "wxz -dy", "wyz +dx", "-wxx -wyy", "", "", "", "", "", ""),
+}
+
+
+def wrench_map() -> np.ndarray:
+    """G, shape (12, 10, 6): body j's Aⱼᵀ = Σ_f b_f G[f] for its features b (see `FEATURES`).
+
+    Aⱼ (6 twist coordinates × 10 standard parameters) maps body j's parameters to its wrench in
+    its frame, in the coordinates dual to the twists: twist coordinate r = 2·k + 0 is the
+    angular part along axis k, 2·k + 1 the linear part (the order of `BodyRecursion.twists`).
+    So Zᵀ Aⱼ are the regressor columns of body j for a twist Z, and Aⱼ πⱼ is its wrench.
+    """
+    g = np.zeros((12, 10, 3, 2))
+    for row, entries in _BODY_MATRIX.items():
+        axis, part = "xyz".index(row[1]), "uv".index(row[0])
+        for param, entry in enumerate(entries):
+            for term in entry.split():
+                sign = -1.0 if term[0] == "-" else 1.0
+                g[FEATURES.index(term.lstrip("+-")), param, axis, part] += sign
+    return g.reshape(12, 10, 6)
+
+
+def fingerprint(model: RobotModel) -> bytes:
+    """What a `BodyRecursion` depends on (joint kinds, tree, origins, axes, gravity), as a key."""
+    parts = [np.asarray(model.gravity, dtype=float).tobytes()]
+    for joint in model.joints:
+        parts += [joint.kind.value.encode(), str(joint.parent).encode()]
+        parts += [np.asarray(joint.origin, float).tobytes(), np.asarray(joint.axis, float).tobytes()]
+    return b"|".join(parts)
+
+
+class ProgramCache(Generic[T]):
+    """Recorded programs kept between calls, keyed by (fingerprint, block size).
+
+    `take` lends a program to one user at a time (concurrent users get their own), so the
+    buffers of a program are never shared between threads.
+    """
+
+    def __init__(self, max_keys: int = 8) -> None:
+        self._free: dict[Hashable, list[T]] = {}
+        self._lock = threading.Lock()
+        self._max = max_keys
+
+    @contextmanager
+    def take(self, key: Hashable, build: Callable[[], T]) -> Iterator[T]:
+        """A program for `key`, built by `build()` if none is free, returned to the cache after use."""
+        with self._lock:
+            free = self._free.get(key)
+            program = free.pop() if free else None
+        if program is None:
+            program = build()
+        try:
+            yield program
+        finally:
+            with self._lock:
+                if key not in self._free and len(self._free) >= self._max:
+                    self._free.pop(next(iter(self._free)))
+                free = self._free.setdefault(key, [])
+                if len(free) < self._max:
+                    free.append(program)
+
+    def clear(self) -> None:
+        """Drop every kept program (their buffers are freed once no call uses them)."""
+        with self._lock:
+            self._free.clear()

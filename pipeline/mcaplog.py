@@ -26,13 +26,21 @@ Joints
 ------
 Matched by name; foreign joints are ignored and messages naming none of the robot's joints (a
 gripper's publisher on the same topic) are skipped. A robot joint that never appears is an error
-naming it. Velocity or effort that no message fills completely is treated as absent (warning); one
-that is present but missing in some messages masks those samples.
+naming it. Velocity or effort that no message fills completely is treated as absent: an info note
+for velocity (empty arrays are how a JointState says "not measured"), a warning for effort (an
+error with `require_effort`); one that is present but missing in some messages masks those samples.
+
+Values
+------
+Absurd magnitudes and positions far outside the robot's joint limits (when given) are refused as
+in `pipeline/ingest.py` (`check_magnitudes`, `LimitChecker`), naming the joint and the time.
 """
 
 from __future__ import annotations
 
 import contextlib
+import io
+import logging
 import struct
 import zlib
 from collections.abc import Iterator, Sequence
@@ -46,8 +54,10 @@ from dynid.pipeline.ingest import (
     DISABLED,
     MCAP_MAGIC,
     IngestConfig,
+    LimitChecker,
     LogStream,
     MaskTracker,
+    check_magnitudes,
     convert_angles,
     log_warning,
     revolute_mask,
@@ -64,6 +74,8 @@ from dynid.pipeline.jointstate_cdr import (
 from dynid.pipeline.jointstate_mcap import METADATA_NAME
 from dynid.pipeline.logdata import EffortKind, Log
 from dynid.pipeline.progress import track
+
+logger = logging.getLogger("dynid.ingest")
 
 REORDER_WINDOW_NS = 1_000_000_000
 """Streaming sorts stamps within this window (1 s, far above receive jitter of ms)."""
@@ -138,46 +150,45 @@ class _Collector:
         return batch
 
 
+def _field(body: bytes, off: int) -> tuple[bytes, int]:
+    """A uint32-length-prefixed field at `off` and the offset after it; struct.error if it runs past."""
+    (ln,) = struct.unpack_from("<I", body, off)
+    end = off + 4 + ln
+    if end > len(body):
+        raise struct.error(f"a field of {ln} bytes runs past the end of its record")
+    return bytes(body[off + 4 : end]), end
+
+
 def _read_schema(body: bytes) -> tuple[int, str, str, bytes]:
     (sid,) = struct.unpack_from("<H", body, 0)
-    off = 2
-    (ln,) = struct.unpack_from("<I", body, off)
-    name = body[off + 4 : off + 4 + ln].decode("utf-8", "replace")
-    off += 4 + ln
-    (ln,) = struct.unpack_from("<I", body, off)
-    enc = body[off + 4 : off + 4 + ln].decode("utf-8", "replace")
-    off += 4 + ln
-    (ln,) = struct.unpack_from("<I", body, off)
-    return sid, name, enc, bytes(body[off + 4 : off + 4 + ln])
+    name, off = _field(body, 2)
+    enc, off = _field(body, off)
+    data, _ = _field(body, off)
+    return sid, name.decode("utf-8", "replace"), enc.decode("utf-8", "replace"), data
 
 
 def _read_channel(body: bytes) -> tuple[int, int, str, str]:
     cid, sid = struct.unpack_from("<HH", body, 0)
-    off = 4
-    (ln,) = struct.unpack_from("<I", body, off)
-    topic = body[off + 4 : off + 4 + ln].decode("utf-8", "replace")
-    off += 4 + ln
-    (ln,) = struct.unpack_from("<I", body, off)
-    enc = body[off + 4 : off + 4 + ln].decode("utf-8", "replace")
-    return cid, sid, topic, enc
+    topic, off = _field(body, 4)
+    enc, _ = _field(body, off)
+    return cid, sid, topic.decode("utf-8", "replace"), enc.decode("utf-8", "replace")
 
 
 def _read_metadata(body: bytes) -> tuple[str, dict[str, str]]:
-    (ln,) = struct.unpack_from("<I", body, 0)
-    name = body[4 : 4 + ln].decode("utf-8", "replace")
-    off = 4 + ln
+    name, off = _field(body, 0)
     (total,) = struct.unpack_from("<I", body, off)
     off += 4
     end = off + total
+    if end > len(body):
+        raise struct.error(f"a map of {total} bytes runs past the end of its record")
     out: dict[str, str] = {}
     while off < end:
-        (kl,) = struct.unpack_from("<I", body, off)
-        key = body[off + 4 : off + 4 + kl].decode("utf-8", "replace")
-        off += 4 + kl
-        (vl,) = struct.unpack_from("<I", body, off)
-        out[key] = body[off + 4 : off + 4 + vl].decode("utf-8", "replace")
-        off += 4 + vl
-    return name, out
+        key, off = _field(body, off)
+        value, off = _field(body, off)
+        out[key.decode("utf-8", "replace")] = value.decode("utf-8", "replace")
+    if off != end:
+        raise struct.error("the map's entries overrun its length")
+    return name.decode("utf-8", "replace"), out
 
 
 def _message_run(arr: np.ndarray, off: int, ln: int) -> tuple[int, np.ndarray]:
@@ -393,15 +404,8 @@ class McapFile:
                             batch = collector.take()
                             assert batch is not None
                             yield batch
-                elif op == _OP_SCHEMA:
-                    sid, name, enc, sdata = _read_schema(body)
-                    self.schemas[sid] = (name, enc, sdata)
-                elif op == _OP_CHANNEL:
-                    cid, sid, topic, enc = _read_channel(body)
-                    self._channels[cid] = (sid, topic, enc)
-                elif op == _OP_METADATA:
-                    name, values = _read_metadata(body)
-                    self.metadata[name] = values
+                elif op in (_OP_SCHEMA, _OP_CHANNEL, _OP_METADATA):
+                    self._top_level_record(op, body, pos)
                 elif op in (_OP_DATA_END, _OP_FOOTER):
                     complete = True
                     break
@@ -412,11 +416,31 @@ class McapFile:
             if batch is not None:
                 yield batch
             if self.truncated:
-                log_warning(
-                    self.warnings,
+                # Only recorded: iter_bag logs the file's warnings once, with the others.
+                self.warnings.append(
                     f"{self.path}: the file is truncated (no end of data); kept the {kept} messages of the "
-                    "complete chunks, the partly written rest is lost",
+                    "complete chunks, the partly written rest is lost"
                 )
+
+    def _top_level_record(self, op: int, body: bytes, pos: int) -> None:
+        """Note a Schema, Channel or Metadata record met outside chunks by the linear scan."""
+        kind = {_OP_SCHEMA: "Schema", _OP_CHANNEL: "Channel", _OP_METADATA: "Metadata"}[op]
+        try:
+            if op == _OP_SCHEMA:
+                sid, name, enc, sdata = _read_schema(body)
+                self.schemas[sid] = (name, enc, sdata)
+            elif op == _OP_CHANNEL:
+                cid, sid, topic, enc = _read_channel(body)
+                self._channels[cid] = (sid, topic, enc)
+            else:
+                key, values = _read_metadata(body)
+                self.metadata[key] = values
+        except struct.error as exc:
+            raise LogFormatError(
+                f"the {kind} record at byte {pos} is malformed ({exc}): the file is corrupted",
+                path=self.path,
+                hint="Re-copy the file or re-record it; dynid does not guess around damaged data",
+            ) from None
 
     def batches(self, topic: str, limit: int = BATCH_MESSAGES) -> Iterator[RawBatch]:
         """Raw payload batches of `topic` (about `limit` messages each), in file order."""
@@ -425,10 +449,16 @@ class McapFile:
         if self._chunk_offsets is None:
             yield from self._scan(wanted, collector)
             return
+        size = self.path.stat().st_size
         with open(self.path, "rb") as fh:
             for offset, length, ids in self._chunk_offsets:
                 if ids and not (ids & wanted):
                     continue
+                if offset < len(MCAP_MAGIC) or length < 9 or offset + length > size:
+                    # Checked before reading: a damaged index must not make us allocate its claim.
+                    raise self._corrupt(
+                        offset, f"is {length} bytes long by the chunk index, past the end of the file"
+                    )
                 fh.seek(offset)
                 record = fh.read(length)
                 if len(record) != length:
@@ -462,16 +492,28 @@ def _from_decoded(obj: Any) -> JointStateMessage:
     )
 
 
-def mcap_ros2_decoder(info: ChannelInfo) -> GenericDecoder | None:
-    """mcap-ros2-support's schema-driven decoder for a `ros2msg` channel (None otherwise)."""
+def mcap_ros2_decoder(info: ChannelInfo, path: str | Path | None = None) -> GenericDecoder | None:
+    """mcap-ros2-support's schema-driven decoder for a `ros2msg` channel (None otherwise).
+
+    Raises LogFormatError (naming `path`) when the stored schema text does not parse.
+    """
     if info.schema_encoding != "ros2msg" or info.message_encoding != "cdr":
         return None
     from mcap.records import Schema
     from mcap_ros2.decoder import DecoderFactory
 
-    fn = DecoderFactory().decoder_for(
-        "cdr", Schema(id=1, name=info.msgtype, encoding="ros2msg", data=info.schema_data)
-    )
+    try:
+        # Its parser prints each error to stderr before raising: the message below says it once.
+        with contextlib.redirect_stderr(io.StringIO()):
+            fn = DecoderFactory().decoder_for(
+                "cdr", Schema(id=1, name=info.msgtype, encoding="ros2msg", data=info.schema_data)
+            )
+    except Exception as exc:  # mcap_ros2's message parser raises its own error types
+        raise LogFormatError(
+            f"the stored {info.msgtype} schema of topic {info.topic} does not parse ({_first_line(exc)})",
+            path=path,
+            hint="The recording's schema record is damaged; re-record or re-copy the file",
+        ) from None
     if fn is None:
         return None
     return lambda payload: _from_decoded(fn(payload))
@@ -531,7 +573,7 @@ class _McapSource:
         return out
 
     def generic(self, info: ChannelInfo) -> GenericDecoder:
-        dec = mcap_ros2_decoder(info)
+        dec = mcap_ros2_decoder(info, self.path)
         if dec is not None:
             return dec
         text = info.schema_data.decode("utf-8", "replace")
@@ -657,10 +699,27 @@ class _Assembler:
         chunk_rows: int | None,
         warnings: list[str],
         meta: dict[str, Any],
+        limits: tuple[Any, Any] | None = None,
+        require_effort: bool = False,
     ) -> None:
         self.path, self.topic, self.joint_names, self.config = path, topic, joint_names, config
         self.revolute, self.kind, self.window, self.chunk_rows = revolute, kind, window_ns, chunk_rows
         self.warnings, self.meta = warnings, meta
+        self.notes: list[str] = []
+        self.require_effort = require_effort
+        self.limit_checker = (
+            LimitChecker(
+                path,
+                limits,
+                joint_names,
+                [f"the position of {j} on {topic}" for j in joint_names],
+                revolute,
+                config.angle_unit,
+            )
+            if limits is not None and config.check_limits
+            else None
+        )
+        self.t0: int | None = None
         self.buf: list[dict[str, np.ndarray]] = []
         self.n_buf = 0
         self.max_stamp = -(2**63)
@@ -712,22 +771,40 @@ class _Assembler:
             )
 
     def _decide(self, vel: np.ndarray, eff: np.ndarray) -> None:
+        """Whether velocity and effort are present, from the first messages emitted."""
         self.check_joints()
         for attr, arr, sig in (("has_vel", vel, "velocity"), ("has_eff", eff, "effort")):
-            if getattr(self.config, sig) is not None and getattr(self.config, sig).strip().lower() in (
-                "",
-                DISABLED,
-            ):
-                setattr(self, attr, False)
-                continue
-            complete = bool(np.isfinite(arr).all(axis=1).any()) if arr.shape[0] else False
+            pattern = getattr(self.config, sig)
+            disabled = pattern is not None and pattern.strip().lower() in ("", DISABLED)
+            complete = not disabled and (bool(np.isfinite(arr).all(axis=1).any()) if arr.shape[0] else False)
             setattr(self, attr, complete)
-            if not complete:
-                log_warning(
-                    self.warnings,
-                    f"{self.path}: no message on {self.topic} has a complete {sig} for the robot's joints; "
-                    f"{sig} ignored",
+            if complete:
+                continue
+            if sig == "effort" and self.require_effort:
+                why = (
+                    "effort is disabled (--effort none)"
+                    if disabled
+                    else f"no message on {self.topic} has efforts for all the robot's joints "
+                    "(the effort arrays are empty or NaN)"
                 )
+                raise LogFormatError(
+                    f"{why}: the bag has no joint torques, which identification needs",
+                    path=self.path,
+                    hint="Record the joints' effort interface, or identify from a log with torques",
+                )
+            if disabled:
+                continue
+            text = (
+                f"{self.path}: no message on {self.topic} has a complete {sig} for the robot's joints; "
+                f"{sig} ignored"
+            )
+            if sig == "velocity":
+                # Empty velocity arrays are how a JointState says "not measured": q̇ comes from
+                # differentiating positions anyway, so this is a note, not a warning.
+                self.notes.append(text)
+                logger.info(text)
+            else:
+                log_warning(self.warnings, text)
 
     def _emit(self, final: bool) -> Iterator[Log]:
         if not self.buf:
@@ -759,6 +836,23 @@ class _Assembler:
         pos, vel, eff = cat["pos"][take], cat["vel"][take], cat["eff"][take]
         if self.has_vel is None:
             self._decide(vel, eff)
+        if self.t0 is None:
+            self.t0 = int(t[0])
+        convert_angles([pos, vel], self.revolute, self.config.angle_unit)
+        t0 = self.t0
+
+        def at(k: int) -> str:
+            return f"t = {(int(t[k]) - t0) * 1e-9:.6g} s"
+
+        for sig, arr, used in (
+            ("position", pos, True),
+            ("velocity", vel, self.has_vel),
+            ("effort", eff, self.has_eff),
+        ):
+            if used:
+                check_magnitudes(
+                    self.path, arr, [f"the {sig} of {j} on {self.topic}" for j in self.joint_names], at
+                )
         keep = np.isfinite(pos).all(axis=1)
         if self.has_vel:
             keep &= np.isfinite(vel).all(axis=1)
@@ -771,7 +865,8 @@ class _Assembler:
         position = np.ascontiguousarray(pos[idx])
         velocity = np.ascontiguousarray(vel[idx]) if self.has_vel else None
         effort = np.ascontiguousarray(eff[idx]) if self.has_eff else None
-        convert_angles([position, velocity], self.revolute, self.config.angle_unit)
+        if self.limit_checker is not None:
+            self.limit_checker.check(position, lambda k: at(int(idx[k])))
         yield Log(
             t_ns=t[idx],
             joint_names=self.joint_names,
@@ -825,6 +920,8 @@ def iter_bag(
     revolute: Sequence[bool] | None,
     fmt: str,
     decoder: str = "fast",
+    limits: tuple[Any, Any] | None = None,
+    require_effort: bool = False,
 ) -> LogStream:
     """Read JointState samples from an MCAP file / rosbag2 bag as time-ordered `Log` pieces.
 
@@ -883,7 +980,21 @@ def iter_bag(
     }
     meta: dict[str, Any] = {"ingest": record}
     window = float("inf") if chunk_rows is None else float(REORDER_WINDOW_NS)
-    asm = _Assembler(path, info.topic, joint_names, config, rev, kind, window, chunk_rows, warnings, meta)
+    asm = _Assembler(
+        path,
+        info.topic,
+        joint_names,
+        config,
+        rev,
+        kind,
+        window,
+        chunk_rows,
+        warnings,
+        meta,
+        limits=limits,
+        require_effort=require_effort,
+    )
+    record["notes"] = asm.notes
 
     def pieces() -> Iterator[Log]:
         stats = {"vectorized": 0, "struct": 0, "generic": 0, "messages": 0}
@@ -965,6 +1076,8 @@ def iter_bag(
                 f"{path}: dropped {asm.n_late} messages arriving more than "
                 f"{REORDER_WINDOW_NS * 1e-9:g} s late",
             )
+        if asm.limit_checker is not None:
+            asm.limit_checker.finish(warnings)
         summary = asm.tracker.summary()
         if summary["n_masked"]:
             log_warning(

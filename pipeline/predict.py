@@ -96,6 +96,34 @@ def _differentiation_config(mf: ModelFile, model_path: str | Path) -> Any:
     return DifferentiationConfig.from_dict(config, source=model_path)
 
 
+def time_origin_ns(log_path: str | Path, first: Log, ingest: Any) -> int:
+    """The zero (int ns, on the clock of `Log.t_ns`) of a log's own time axis.
+
+    - a dynid canonical CSV (time column ``t`` in s, sidecar with ``t0_ns``): its ``t0_ns``, so
+      times are the file's own ``t`` values;
+    - any other CSV: 0, so times are the file's time column (converted to seconds);
+    - an MCAP/rosbag2 log (no time column to read): its first message, so times are the ``t``
+      that `dynid ingest` writes for it.
+    """
+    import json
+
+    from dynid.pipeline.logdata import sidecar_path
+
+    record = first.meta.get("read") or first.meta.get("ingest") or {}
+    if not isinstance(record, dict) or record.get("format") != "csv":
+        return int(first.t_ns[0])
+    side = sidecar_path(log_path)
+    t0 = None
+    if record.get("time") == "t" and getattr(ingest, "time_unit", None) in (None, "s") and side.is_file():
+        try:
+            doc = json.loads(side.read_text(encoding="utf-8"))
+        except (OSError, ValueError):  # ingest already refused an unreadable sidecar
+            doc = {}
+        t0 = doc.get("t0_ns") if isinstance(doc, dict) else None
+    # Same rule as the CSV reader: only an integer t0_ns makes `t` relative to it.
+    return t0 if isinstance(t0, int) and not isinstance(t0, bool) else 0
+
+
 def state_pieces(
     model: RobotModel,
     mf: ModelFile,
@@ -109,7 +137,8 @@ def state_pieces(
 ) -> Iterator[Log]:
     """Yield state pieces (q, q̇, q̈, optional τ) of a log, made as `derivatives` says.
 
-    `meta`, when given, receives {"derivatives": "log"|"differentiated", "differentiate": record}.
+    `meta`, when given, receives {"derivatives": "log"|"differentiated", "differentiate": record,
+    "t_origin_ns": the zero of the log's own time axis (see `time_origin_ns`)}.
     """
     from dynid.pipeline.ingest import iter_log_chunks
 
@@ -122,6 +151,7 @@ def state_pieces(
     first = next((p for p in raw if p.n_samples), None)
     if first is None:
         raise SignalError("the log has no samples", path=log_path)
+    record["t_origin_ns"] = time_origin_ns(log_path, first, ingest)
     has_derivatives = first.velocity is not None and first.acceleration is not None
     if derivatives is Derivatives.AS_FIT:
         is_states = isinstance(first.meta.get("differentiate"), dict)
@@ -186,10 +216,11 @@ def predict_to_csv(
 ) -> dict[str, Any]:
     """Write `t, tau_<joint>` predicted for a log (atomically); returns how the states were made.
 
-    `t` is in seconds from the log's first sample (the grid's when it was differentiated).
+    `t` (s) is on the log's own time axis (`time_origin_ns`): for a CSV log it equals the
+    log's time column at the same sample, so predicted and measured torques line up by `t`
+    (samples the differentiation trims at the ends are absent, they are not renumbered).
     """
     record: dict[str, Any] = {}
-    t0: int | None = None
     n_samples = 0
     with atomic_path(output) as tmp, open(tmp, "w", encoding="utf-8", newline="\n") as fh:
         fh.write(",".join(["t"] + [f"tau_{j}" for j in model.joint_names]) + "\n")
@@ -198,10 +229,9 @@ def predict_to_csv(
         ):
             if piece.n_samples == 0:
                 continue
-            if t0 is None:
-                t0 = int(piece.t_ns[0])
             tau = predict_piece(model, mf, piece)
-            t = (piece.t_ns - t0).astype(np.float64) * 1e-9
+            # The canonical CSV's own formula (ns · 1e-9), so t reproduces its values exactly.
+            t = (piece.t_ns - record["t_origin_ns"]).astype(np.float64) * 1e-9
             np.savetxt(fh, np.hstack([t[:, None], tau]), fmt="%.17g", delimiter=",")
             n_samples += piece.n_samples
         if n_samples == 0:

@@ -15,27 +15,33 @@ Rows are sample-major: row k·n + i is joint i at sample k.
 
 How it is computed
 ------------------
-The torque of joint i is the projection on its axis of the wrenches of all bodies j it
-carries. Body j's wrench about its origin is linear in its 10 parameters with a (6, 10)
-coefficient matrix built from its velocity and acceleration; projecting it on axis i needs
-only axis i and the lever arm o_j − o_i expressed in frame j. So each (ancestor i, body j)
-pair gives 10 entries by a handful of vector products, vectorized over samples and pairs,
-in chunks of samples so temporaries stay in cache and memory stays bounded.
+The torque of joint i is the projection of the wrenches of the bodies j it carries on its
+axis. In body j's frame, body j's wrench (moment about its origin; force) is linear in its 10
+parameters, Wⱼ = Aⱼ πⱼ, with a (6, 10) matrix Aⱼ whose entries are linear in 12 features of the
+body's motion (linear acceleration a − g, ω̇, and the products ωₖωₗ). Joint i's axis, as a unit
+twist Zᵢⱼ expressed in frame j, then gives row i's block of body j: Yᵢⱼ = Zᵢⱼᵀ Aⱼ.
+
+Samples are processed in blocks. One recursion over the joints, vectorized over the block's
+samples and recorded once per model as a `Tape` of numpy calls, computes every body's features
+and every ancestor twist Zᵢⱼ (each joint moves its parent's twists into its own frame). BLAS
+then does the rest per sample: Aⱼ from the features (one product with a constant matrix) and
+Yᵢⱼ for all ancestors i at once, written straight into the output.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import threading
 from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
 from dynid.pipeline.atomic import write_json
-from dynid.pipeline.dynamics import coulomb_term
 from dynid.pipeline.errors import ParameterFileError
-from dynid.pipeline.kinematics import as_batch, cross, world_states
+from dynid.pipeline.kinematics import BodyRecursion, ProgramCache, as_batch, fingerprint, wrench_map
 from dynid.pipeline.model import DRIVE_NAMES, INERTIAL_NAMES, Drive, RobotModel
 
 FRICTION_KINDS: tuple[str, ...] = ("viscous", "coulomb", "offset")
@@ -99,148 +105,149 @@ def parameter_vector(model: RobotModel, options: RegressorOptions) -> np.ndarray
     return np.concatenate([np.asarray(model.inertials, dtype=float).ravel(), drives[:, selected].ravel()])
 
 
-class _Structure:
-    """Fixed per-model arrays: joint axes, revolute flags and the ancestry mask of the regressor."""
+_BLOCK = 512
+"""Samples per replay of the recorded recursion: large enough to amortize numpy's per-call cost."""
 
-    def __init__(self, model: RobotModel) -> None:
+_SUB = 128
+"""Samples per BLAS contraction: keeps the (n, 10, 6) and (n, 6, n) operands of a block in cache."""
+
+_FEATURE_MAP = wrench_map().reshape(12, 60)
+
+
+class _Program:
+    """The regressor of one robot for blocks of exactly m samples: a recorded `BodyRecursion`,
+    then BLAS per sub-block of samples (sample index first) into a staging block."""
+
+    def __init__(self, model: RobotModel, m: int) -> None:
         n = model.n_dof
-        self.axes = np.array([jt.axis for jt in model.joints], dtype=float).reshape(n, 3)
-        self.revolute = model.revolute_mask
-        carries = np.zeros((n, n), dtype=bool)  # carries[i, j]: joint i moves body j
-        for j in range(n):
-            i = j
-            while i >= 0:
-                carries[i, j] = True
-                i = model.joints[i].parent
-        self.mask = np.repeat(carries, 10, axis=1).astype(float)  # (n, 10 n)
-        stops = []
-        for i in range(n):
-            carried = np.flatnonzero(carries[i])
-            stops.append(int(carried.max()) + 1)
-        contiguous = all(
-            carries[i, i : stops[i]].all() and carries[i].sum() == stops[i] - i for i in range(n)
-        )
-        self.subtree_stop: list[int] | None = stops if contiguous else None
-        self._world: np.ndarray | None = None
+        self.n, self.m, self.sub = n, m, min(_SUB, m)
+        self.recursion = BodyRecursion(model, m)
+        self.z_sub = np.zeros((self.sub, n, 6, n))  # [k, j, r, i]
+        self.a_sub = np.zeros((self.sub, n, 10, 6))  # [k, j, parameter, r]
+        self._a_rows = self.a_sub.transpose(1, 0, 2, 3).reshape(n, self.sub, 60)
+        self._stages: dict[int, np.ndarray] = {}
 
-    def world_buffer(self, n_samples: int) -> np.ndarray:
-        """A reusable (N, 6, n, 10) work array whose never-written entries are zero."""
-        n = len(self.revolute)
-        if self._world is None or self._world.shape[0] < n_samples:
-            self._world = np.zeros((n_samples, 6, n, 10))
-        return self._world[:n_samples]
+    def fill(
+        self, options: RegressorOptions, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, out: np.ndarray
+    ) -> None:
+        """Write every column of the rows of samples q, qd, qdd (m, n) into out (m, n, p)."""
+        n, m = self.n, self.m
+        self.recursion.run(q, qd, qdd)
+        twists = self.recursion.twists.reshape(6 * n * n, m)
+        features = self.recursion.features.transpose(0, 2, 1)
+        stage = self._stage(out.shape[2])
+        columns = options.drive_columns
+        for start in range(0, m, self.sub):
+            stop = min(start + self.sub, m)
+            size = stop - start
+            z, a, rows = self.z_sub[:size], self.a_sub[:size], stage[:size]
+            np.copyto(z.reshape(size, 6 * n * n), twists[:, start:stop].T)
+            np.matmul(features[:, start:stop], _FEATURE_MAP, out=self._a_rows[:, :size])
+            # rows[k, i, 10 j + c] = Σ_r A[k, j, c, r] Z[k, j, r, i]
+            np.matmul(a, z, out=rows[:, :, : 10 * n].reshape(size, n, n, 10).transpose(0, 2, 3, 1))
+            for c, name in enumerate(columns):
+                view = _drive_view(rows, n, len(columns), c)
+                _drive_signal(name, options.coulomb_eps, qd[start:stop], qdd[start:stop], view)
+            # One sequential copy per sub-block: the output is written once, in order.
+            np.copyto(out[start:stop], rows)
+
+    def _stage(self, p: int) -> np.ndarray:
+        """A (sub, n, p) staging block whose entries off the written ones stay zero."""
+        if p not in self._stages:
+            self._stages[p] = np.zeros((self.sub, self.n, p))
+        return self._stages[p]
 
 
-def _cross(a: tuple[np.ndarray, ...], b: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+_PROGRAMS: ProgramCache[_Program] = ProgramCache()
 
 
-def _inertial_block(
-    model: RobotModel,
-    structure: _Structure,
-    q: np.ndarray,
-    qd: np.ndarray,
-    qdd: np.ndarray,
-    out: np.ndarray,
-    world: np.ndarray,
-) -> None:
-    """Write the inertial part of the regressor, shape (N, n, 10 n), into `out`.
+_POOL: ThreadPoolExecutor | None = None
+_POOL_LOCK = threading.Lock()
 
-    For each body, the wrench (moment about the base origin; force) produced by each of its
-    10 parameters is built directly in the base frame, giving W (N, 6, 10 n). Joint i's
-    rows are then its Plücker axis (z_i, o_i × z_i) (or (0, z_i) when prismatic) times the
-    blocks of the bodies it carries.
-    """
-    n_samples, n = q.shape
-    ws = world_states(model, q, qd, qdd)
-    w = tuple(ws.omega)
-    wd = tuple(ws.omega_dot)
-    a = tuple(ws.acc)
-    origin = tuple(ws.pos)
-    axes = [tuple(ws.rot[:, c]) for c in range(3)]  # body axis c in the base frame
-    # Body-frame components of ω and ω̇ (the inertia tensor is constant in the body frame).
-    w_b = [axes[c][0] * w[0] + axes[c][1] * w[1] + axes[c][2] * w[2] for c in range(3)]
-    wd_b = [axes[c][0] * wd[0] + axes[c][1] * wd[1] + axes[c][2] * wd[2] for c in range(3)]
-    # `world` is reused between chunks; the force rows of the inertia columns stay zero.
 
-    def put(col: int, moment: tuple[np.ndarray, ...], force: tuple[np.ndarray, ...] | None) -> None:
-        # Shift the moment from the body origin to the base origin: + o × f.
-        if force is None:
-            for k in range(3):
-                world[:, k, :, col] = moment[k]
-            return
-        shift = _cross(origin, force)
-        for k in range(3):
-            world[:, k, :, col] = moment[k] + shift[k]
-            world[:, 3 + k, :, col] = force[k]
+def default_workers() -> int:
+    """Threads the regressor uses by default: the CPUs this process may run on, at most 4."""
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cpus = os.cpu_count() or 1
+    return max(1, min(4, cpus))
 
-    shift = _cross(origin, a)
-    for k in range(3):
-        world[:, k, :, 0] = shift[k]
-        world[:, 3 + k, :, 0] = a[k]
-    w_sq = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
-    for c in range(3):
-        r_c = axes[c]
-        w_dot_r = w[0] * r_c[0] + w[1] * r_c[1] + w[2] * r_c[2]
-        wd_x_r = _cross(wd, r_c)
-        # ω × (ω × r) = ω (ω·r) − r |ω|²
-        force = tuple(wd_x_r[k] + w[k] * w_dot_r - r_c[k] * w_sq for k in range(3))
-        put(1 + c, _cross(r_c, a), force)
-    for c, (r1, r2) in enumerate(((0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2))):
-        col1, col2 = axes[r1], axes[r2]
-        if r1 == r2:
-            lin_wd = tuple(col1[k] * wd_b[r1] for k in range(3))
-            lin_w = tuple(col1[k] * w_b[r1] for k in range(3))
-        else:
-            lin_wd = tuple(col1[k] * wd_b[r2] + col2[k] * wd_b[r1] for k in range(3))
-            lin_w = tuple(col1[k] * w_b[r2] + col2[k] * w_b[r1] for k in range(3))
-        turn = _cross(w, lin_w)
-        put(4 + c, tuple(lin_wd[k] + turn[k] for k in range(3)), None)
-    plucker = np.empty((n_samples, n, 6))
-    rev = structure.revolute
-    z = ws.axis
-    lin = _cross(origin, tuple(z))
-    for k in range(3):
-        plucker[:, :, k] = np.where(rev, z[k], 0.0)
-        plucker[:, :, 3 + k] = np.where(rev, lin[k], z[k])
-    flat = world.reshape(n_samples, 6, n * 10)
-    if structure.subtree_stop is not None:
-        # Depth-first joint order: the bodies joint i carries are the contiguous block i..stop.
-        for i in range(n):
-            stop = structure.subtree_stop[i]
-            out[:, i, : 10 * i] = 0.0
-            out[:, i, 10 * stop :] = 0.0
-            out[:, i, 10 * i : 10 * stop] = np.matmul(plucker[:, i, None, :], flat[:, :, 10 * i : 10 * stop])[
-                :, 0
-            ]
+
+def _pool() -> ThreadPoolExecutor:
+    global _POOL
+    with _POOL_LOCK:
+        if _POOL is None:
+            _POOL = ThreadPoolExecutor(max_workers=4, thread_name_prefix="dynid-regressor")
+        return _POOL
+
+
+def _drive_view(rows: np.ndarray, n: int, k: int, c: int) -> np.ndarray:
+    """(m, n) view of rows (m, n, p) at [s, i, 10 n + k i + c]: drive column c of joint i, on row i."""
+    return np.lib.stride_tricks.as_strided(
+        rows[:, 0, 10 * n + c],
+        shape=(rows.shape[0], n),
+        strides=(rows.strides[0], rows.strides[1] + k * rows.strides[2]),
+    )
+
+
+def _drive_signal(name: str, eps: float | None, qd: np.ndarray, qdd: np.ndarray, out: np.ndarray) -> None:
+    """The signal of drive column `name` (q̈, q̇, sgn q̇ or tanh(q̇/ε), 1) into out."""
+    if name == "Ia":
+        np.copyto(out, qdd)
+    elif name == "Fv":
+        np.copyto(out, qd)
+    elif name == "Fo":
+        out.fill(1.0)
+    elif eps is None:
+        np.sign(qd, out=out)
     else:
-        np.multiply(np.matmul(plucker, flat), structure.mask, out=out)
+        np.divide(qd, eps, out=out)  # as coulomb_term: tanh(q̇ / ε)
+        np.tanh(out, out=out)
 
 
-def _fill_chunk(
+def _fill(
     model: RobotModel,
-    structure: _Structure,
     options: RegressorOptions,
     q: np.ndarray,
     qd: np.ndarray,
     qdd: np.ndarray,
     out: np.ndarray,
+    workers: int | None,
 ) -> None:
-    """Write the regressor rows of samples q (m, n) into out (m, n, p)."""
-    n = model.n_dof
-    world = structure.world_buffer(q.shape[0])
-    _inertial_block(model, structure, q, qd, qdd, out[:, :, : 10 * n], world)
-    columns = options.drive_columns
-    if not columns:
+    """Write the regressor rows of samples q, qd, qdd (m, n) into out (m, n, p).
+
+    Blocks are independent and each is computed the same way whatever thread runs it, so the
+    result does not depend on `workers`; numpy and BLAS release the GIL inside each call.
+    """
+    m = q.shape[0]
+    key = fingerprint(model)
+    blocks = [(start, min(start + _BLOCK, m)) for start in range(0, m, _BLOCK)]
+
+    def run(part: list[tuple[int, int]]) -> None:
+        for start, stop in part:
+            with _PROGRAMS.take((key, stop - start), lambda m=stop - start: _Program(model, m)) as program:
+                program.fill(options, q[start:stop], qd[start:stop], qdd[start:stop], out[start:stop])
+
+    threads = min(default_workers() if workers is None else max(1, workers), len(blocks))
+    if threads <= 1:
+        run(blocks)
         return
-    k = len(columns)
-    out[:, :, 10 * n :] = 0.0
-    diag = np.arange(n)
-    signals = {"Ia": qdd, "Fv": qd, "Fo": np.ones_like(qd)}
-    if "Fc" in columns:
-        signals["Fc"] = coulomb_term(qd, options.coulomb_eps)
-    for c, name in enumerate(columns):
-        out[:, diag, 10 * n + diag * k + c] = signals[name]
+    # Contiguous runs of blocks, so each thread writes its part of the output in order.
+    bounds = np.linspace(0, len(blocks), threads + 1).round().astype(int)
+    parts = [blocks[bounds[t] : bounds[t + 1]] for t in range(threads)]
+    futures = [_pool().submit(run, part) for part in parts[1:]]
+    run(parts[0])
+    for future in futures:
+        future.result()
+
+
+def _states(model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> tuple[np.ndarray, ...]:
+    n = model.n_dof
+    q, qd, qdd = as_batch(q, n, "q"), as_batch(qd, n, "qd"), as_batch(qdd, n, "qdd")
+    if not (q.shape == qd.shape == qdd.shape):
+        raise ValueError(f"q, qd, qdd shapes differ: {q.shape}, {qd.shape}, {qdd.shape}")
+    return q, qd, qdd
 
 
 def regressor_chunks(
@@ -251,22 +258,21 @@ def regressor_chunks(
     options: RegressorOptions,
     *,
     chunk: int = 2048,
+    workers: int | None = None,
 ) -> Iterator[tuple[slice, np.ndarray]]:
     """Yield (sample slice, regressor rows (m·n, p)) chunk by chunk; memory is O(chunk), not O(N).
 
-    The yielded array is reused between iterations: copy it if you keep it.
+    The yielded array is reused between iterations: copy it if you keep it. `workers` as in
+    `regressor`.
     """
-    n = model.n_dof
-    q, qd, qdd = as_batch(q, n, "q"), as_batch(qd, n, "qd"), as_batch(qdd, n, "qdd")
-    if not (q.shape == qd.shape == qdd.shape):
-        raise ValueError(f"q, qd, qdd shapes differ: {q.shape}, {qd.shape}, {qdd.shape}")
-    structure = _Structure(model)
+    q, qd, qdd = _states(model, q, qd, qdd)
+    n, n_samples = model.n_dof, q.shape[0]
     p = len(column_names(model, options))
-    buffer = np.empty((min(chunk, q.shape[0]), n, p))
-    for start in range(0, q.shape[0], chunk):
-        stop = min(start + chunk, q.shape[0])
+    buffer = np.empty((min(chunk, n_samples), n, p))
+    for start in range(0, n_samples, chunk):
+        stop = min(start + chunk, n_samples)
         view = buffer[: stop - start]
-        _fill_chunk(model, structure, options, q[start:stop], qd[start:stop], qdd[start:stop], view)
+        _fill(model, options, q[start:stop], qd[start:stop], qdd[start:stop], view, workers)
         yield slice(start, stop), view.reshape((stop - start) * n, p)
 
 
@@ -278,6 +284,7 @@ def regressor(
     options: RegressorOptions | None = None,
     *,
     chunk: int = 2048,
+    workers: int | None = None,
 ) -> np.ndarray:
     """The stacked regressor Ȳ, shape (N·n, p), rows sample-major.
 
@@ -285,19 +292,18 @@ def regressor(
     ----------
     q, qd, qdd : array-like, shape (N, n) or (n,)
     options : which drive columns (default: armature, viscous, Coulomb)
+    chunk : samples handed to the threads at a time
+    workers : threads (default `default_workers()`); the result is the same for any number
     """
     options = options or RegressorOptions()
-    n = model.n_dof
-    q, qd, qdd = as_batch(q, n, "q"), as_batch(qd, n, "qd"), as_batch(qdd, n, "qdd")
+    q, qd, qdd = _states(model, q, qd, qdd)
+    n, n_samples = model.n_dof, q.shape[0]
     p = len(column_names(model, options))
-    out = np.empty((q.shape[0], n, p))
-    structure = _Structure(model)
-    for start in range(0, q.shape[0], chunk):
-        stop = min(start + chunk, q.shape[0])
-        _fill_chunk(
-            model, structure, options, q[start:stop], qd[start:stop], qdd[start:stop], out[start:stop]
-        )
-    return out.reshape(q.shape[0] * n, p)
+    out = np.empty((n_samples, n, p))  # every entry is written, block by block
+    for start in range(0, n_samples, chunk):
+        stop = min(start + chunk, n_samples)
+        _fill(model, options, q[start:stop], qd[start:stop], qdd[start:stop], out[start:stop], workers)
+    return out.reshape(n_samples * n, p)
 
 
 def model_with_parameters(
@@ -361,6 +367,10 @@ def read_parameters(path: str | Path) -> dict[str, float]:
         data = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ParameterFileError("no such file", path=path) from None
+    except IsADirectoryError:
+        raise ParameterFileError("is a folder, not a parameter file", path=path) from None
+    except OSError as exc:
+        raise ParameterFileError(f"cannot read it ({exc.strerror or exc})", path=path) from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ParameterFileError(f"not valid JSON ({exc})", path=path) from None
     params = data.get("parameters", data) if isinstance(data, dict) else None

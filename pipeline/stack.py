@@ -22,7 +22,9 @@ excitation check, and a summary of the data (duration, rate, how the states were
 from __future__ import annotations
 
 import json
+import struct
 import zipfile
+import zlib
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,11 +32,16 @@ from typing import Any
 
 import numpy as np
 from dynid.pipeline.atomic import atomic_path, to_jsonable
-from dynid.pipeline.base_params import BaseParameters, blas_single_threaded, find_base_parameters
+from dynid.pipeline.base_params import (
+    BaseParameters,
+    blas_single_threaded,
+    find_base_parameters,
+    single_threaded_blas,
+)
 from dynid.pipeline.errors import ModelFileError, SignalError
 from dynid.pipeline.logdata import EffortKind, Log
 from dynid.pipeline.model import RobotModel
-from dynid.pipeline.regressor import RegressorOptions, column_names, regressor, regressor_chunks
+from dynid.pipeline.regressor import RegressorOptions, column_names, regressor
 from scipy.linalg import lapack
 
 TRACE_MAX = 1024
@@ -59,17 +66,35 @@ class JointMotion:
 
     q_min, q_max : position range (rad or m)
     qd_rms, qd_max_abs : velocity RMS and peak magnitude (rad/s or m/s)
+    qd_min, qd_max : smallest and largest velocity (rad/s or m/s); NaN when unknown (a
+        regressor .npz written before they were recorded)
     """
 
     q_min: np.ndarray
     q_max: np.ndarray
     qd_rms: np.ndarray
     qd_max_abs: np.ndarray
+    qd_min: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    qd_max: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def q_range(self) -> np.ndarray:
         """max − min of each joint's position."""
         return self.q_max - self.q_min
+
+    def one_way(self, rtol: float = 0.01) -> np.ndarray:
+        """(n,) bool: joints that move but (nearly) only in one direction.
+
+        The velocity never goes beyond `rtol`·max|q̇| the other way, so sign(q̇) is (nearly)
+        constant and the Coulomb column (nearly) equals the offset column. False when the
+        extremes are unknown.
+        """
+        if self.qd_min.shape != self.q_min.shape or self.qd_max.shape != self.q_min.shape:
+            return np.zeros(self.q_min.shape, dtype=bool)
+        moving = self.q_range >= MIN_MOTION
+        slack = rtol * self.qd_max_abs
+        with np.errstate(invalid="ignore"):
+            return moving & ((self.qd_min >= -slack) | (self.qd_max <= slack))
 
 
 @dataclass(frozen=True)
@@ -274,6 +299,11 @@ class StackBuilder:
         self._q_max = np.full(n, -np.inf)
         self._qd_sq = np.zeros(n)
         self._qd_max = np.zeros(n)
+        self._qd_min = np.full(n, np.inf)
+        self._qd_max_signed = np.full(n, -np.inf)
+        self._pending: list[tuple[np.ndarray, ...]] = []
+        self._pending_n = 0
+        self._done = 0
         self._trace = _TraceBuffer(n, r)
         self._blocks = _BlockBuffer(n, r)
         self._t0_ns: int | None = None
@@ -325,20 +355,53 @@ class StackBuilder:
         elif int(log.t_ns[0]) <= self._t_last_ns:
             raise SignalError("chunks overlap or go back in time", path=log.source or None)
         self._t_last_ns = int(log.t_ns[-1])
-        q, qd, qdd, tau = log.position, log.velocity, log.acceleration, log.effort
+        t_rel = (log.t_ns - self._t0_ns).astype(np.float64) * 1e-9
+        signals = (t_rel, log.position, log.velocity, log.acceleration, log.effort)
+        pos = 0
+        if self._pending_n:
+            take = min(self.chunk - self._pending_n, m)
+            self._pending.append(tuple(a[:take].copy() for a in signals))
+            self._pending_n += take
+            pos = take
+            if self._pending_n == self.chunk:
+                self._flush()
+        while m - pos >= self.chunk:
+            self._process(*(a[pos : pos + self.chunk] for a in signals))
+            pos += self.chunk
+        if pos < m:
+            # A copy, so a view does not keep the caller's whole piece alive.
+            self._pending.append(tuple(a[pos:].copy() for a in signals))
+            self._pending_n += m - pos
+        self.n_samples += m
+        self.rows += m
+
+    def _flush(self) -> None:
+        if self._pending_n:
+            joined = [np.concatenate(parts) for parts in zip(*self._pending, strict=True)]
+            self._pending, self._pending_n = [], 0
+            self._process(*joined)
+
+    def _process(
+        self, t_rel: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, tau: np.ndarray
+    ) -> None:
+        """Reduce one block of samples that starts at global sample `self._done`.
+
+        Blocks are cut at multiples of `chunk` samples from the first sample, whatever the
+        pieces the caller adds: the same samples give bit-identical factors however the log
+        was split (a streamed `identify` and `regressor` on its states.csv agree exactly).
+        """
+        start = self._done
         self._q_min = np.minimum(self._q_min, q.min(axis=0))
         self._q_max = np.maximum(self._q_max, q.max(axis=0))
         self._qd_sq += np.einsum("ij,ij->j", qd, qd)
         self._qd_max = np.maximum(self._qd_max, np.abs(qd).max(axis=0))
-        t_rel = (log.t_ns - self._t0_ns).astype(np.float64) * 1e-9
-        n = self.model.n_dof
-        for sl, rows in regressor_chunks(self.model, q, qd, qdd, self.options, chunk=self.chunk):
-            y = rows.reshape(sl.stop - sl.start, n, -1)
-            self._update(y, tau[sl])
-            self._trace.add(self.n_samples + sl.start, t_rel[sl], tau[sl], y, self._base_index)
-            self._blocks.add(self.n_samples + sl.start, t_rel[sl], tau[sl], y, self._base_index)
-        self.n_samples += m
-        self.rows += m
+        self._qd_min = np.minimum(self._qd_min, qd.min(axis=0))
+        self._qd_max_signed = np.maximum(self._qd_max_signed, qd.max(axis=0))
+        y = regressor(self.model, q, qd, qdd, self.options).reshape(q.shape[0], self.model.n_dof, -1)
+        self._update(y, tau)
+        self._trace.add(start, t_rel, tau, y, self._base_index)
+        self._blocks.add(start, t_rel, tau, y, self._base_index)
+        self._done += q.shape[0]
 
     def _update(self, y: np.ndarray, tau: np.ndarray) -> None:
         m = y.shape[0]
@@ -363,6 +426,8 @@ class StackBuilder:
         """The accumulated stack (raises SignalError when no samples were added)."""
         if self.n_samples == 0:
             raise SignalError("the log has no samples")
+        with single_threaded_blas():
+            self._flush()
         n, r = self.model.n_dof, self.base.n_base
         factors = np.zeros((n, r + 1, r + 1))
         for i, sup in enumerate(self.supports):
@@ -371,7 +436,12 @@ class StackBuilder:
             # Mixed basic/advanced indexing puts the advanced axis first: the value is rf transposed.
             factors[i, : rf.shape[0], cols] = rf.T
         motion = JointMotion(
-            self._q_min.copy(), self._q_max.copy(), np.sqrt(self._qd_sq / self.n_samples), self._qd_max.copy()
+            self._q_min.copy(),
+            self._q_max.copy(),
+            np.sqrt(self._qd_sq / self.n_samples),
+            self._qd_max.copy(),
+            self._qd_min.copy(),
+            self._qd_max_signed.copy(),
         )
         duration = (self._t_last_ns - (self._t0_ns or 0)) * 1e-9
         summary = {
@@ -497,6 +567,8 @@ def write_stack(path: str | Path, stack: Stack) -> None:
         "motion_q_max": stack.motion.q_max,
         "motion_qd_rms": stack.motion.qd_rms,
         "motion_qd_max_abs": stack.motion.qd_max_abs,
+        "motion_qd_min": stack.motion.qd_min,
+        "motion_qd_max": stack.motion.qd_max,
         "trace_t": stack.trace.t,
         "trace_tau": stack.trace.tau,
         "trace_rows": stack.trace.rows,
@@ -514,6 +586,24 @@ def _first_line(exc: BaseException) -> str:
     return text.splitlines()[0] if text else ""
 
 
+# What a damaged or foreign .npz raises from numpy/zipfile/zlib while it is read: a cut file
+# (BadZipFile, EOFError), corrupt compressed data (zlib.error), a mangled local header (an
+# "unsupported compression method": NotImplementedError; struct.error), an encrypted member
+# (RuntimeError), an array header claiming a huge shape (MemoryError).
+_UNREADABLE = (
+    OSError,
+    ValueError,
+    KeyError,
+    EOFError,
+    zipfile.BadZipFile,
+    zlib.error,
+    struct.error,
+    NotImplementedError,
+    RuntimeError,
+    MemoryError,
+)
+
+
 def read_stack(path: str | Path) -> Stack:
     """Read a stack written by `write_stack` (ModelFileError when it is not one)."""
     path = Path(path)
@@ -523,7 +613,7 @@ def read_stack(path: str | Path) -> Stack:
         with np.load(path, allow_pickle=False) as data:
             header = json.loads(str(data["header"][()]))
             arrays = {k: np.array(data[k]) for k in data.files if k != "header"}
-    except (OSError, ValueError, KeyError, json.JSONDecodeError, EOFError, zipfile.BadZipFile) as exc:
+    except _UNREADABLE as exc:
         raise ModelFileError(
             f"not a dynid regressor .npz ({type(exc).__name__}: {_first_line(exc)})",
             path=path,
@@ -549,7 +639,12 @@ def read_stack(path: str | Path) -> Stack:
             arrays["motion_q_max"],
             arrays["motion_qd_rms"],
             arrays["motion_qd_max_abs"],
+            arrays.get("motion_qd_min", np.full(n, np.nan)),
+            arrays.get("motion_qd_max", np.full(n, np.nan)),
         )
+        for name, arr in vars(motion).items():
+            if arr.shape != (n,):
+                raise ValueError(f"motion {name} has shape {arr.shape}, expected ({n},)")
         trace = Trace(arrays["trace_t"], arrays["trace_tau"], arrays["trace_rows"])
         if trace.rows.ndim != 3 or trace.rows.shape[1:] != (n, r):
             raise ValueError("trace rows have the wrong shape")
@@ -570,4 +665,5 @@ def read_stack(path: str | Path) -> Stack:
         trace,
         dict(header.get("summary", {})),
         {str(k): list(v) for k, v in dict(header.get("unexcited", {})).items()},
+        blocks,
     )

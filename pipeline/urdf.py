@@ -131,6 +131,13 @@ def _parse(path: Path) -> ET.Element:
         raise RobotFileError(f"is not well-formed XML ({exc})", path=path) from None
     except (OSError, UnicodeError) as exc:
         raise RobotFileError(f"cannot be read ({exc})", path=path) from None
+    except (LookupError, ValueError) as exc:
+        # expat raises these for an unknown or multi-byte encoding declaration (utf-4, shift_jis).
+        raise RobotFileError(
+            f"declares an encoding dynid cannot read ({exc})",
+            path=path,
+            hint='Save it as UTF-8 with <?xml version="1.0" encoding="UTF-8"?>',
+        ) from None
     root = tree.getroot()
     for element in root.iter():
         if not isinstance(element.tag, str):

@@ -32,32 +32,13 @@ CASES: list[dict] = tomllib.loads((CORPUS / "cases.toml").read_text(encoding="ut
 # lead with the command, the input, what was expected and what happened. strict=True makes the
 # test fail as soon as the defect is fixed, so the entry gets removed.
 KNOWN_BUGS: dict[str, str] = {
-    "csv_duplicated_column": "ingest: a CSV with q_joint1 twice is read silently (pandas renames the "
-    "second one q_joint1.1 and the first is used); expected exit 1 naming the duplicated column",
-    "csv_degrees": "ingest: positions of ~170 'rad' (degrees read as rad), 57x outside the robot's ±3 rad "
-    "limits, are accepted silently; expected exit 1 naming the column and the limit (hint --angle-unit deg)",
-    "csv_huge_value": "ingest: a torque of 1e100 N·m is accepted silently; expected exit 1 naming column/row",
-    "mcap_truncated_mid_data": "ingest: the truncation warning is printed twice on stderr",
-    "mcap_truncated_last_chunk": "ingest: the truncation warning is printed twice on stderr",
-    "mcap_schema_record_cut": "ingest: struct.error escapes mcaplog._read_schema (traceback)",
-    "mcap_channel_record_cut": "ingest: struct.error escapes mcaplog._read_channel (traceback)",
-    "mcap_metadata_record_cut": "ingest: struct.error escapes mcaplog._read_metadata (traceback)",
-    "mcap_index_huge_chunk_length": "ingest: a chunk index claiming a 2**62-byte chunk makes "
-    "McapFile.batches call fh.read(2**62): MemoryError, reported as 'out of memory; process the log in "
-    "shorter pieces' without the file; expected a LogFormatError naming the file",
-    "mcap_bad_schema_text": "ingest: an unparsable stored ros2msg schema raises mcap_ros2's "
-    "InvalidResourceName out of mcaplog.mcap_ros2_decoder (traceback)",
-    "mcap_stamp_overflow": "ingest: stamps beyond int64 ns (an int64-sec schema) raise OverflowError in "
-    "jointstate_cdr._Output.put_message (traceback)",
-    "urdf_unknown_encoding": "robot loading: <?xml encoding='utf-4'?> raises LookupError out of "
-    "urdf._parse (traceback); expected RobotFileError",
-    "output_parent_is_a_file": "atomic_path's mkdir raises FileExistsError when -o is under a regular "
-    "file, and the CLI does not turn OSError into 'Error: <path>: ...' (traceback); seen on every "
-    "command (trajectory fails this way only after its whole optimization)",
-    "data_joint_never_moves": "identify: the rank-deficiency error does not name the log file",
-    "data_static_log": "identify: the rank-deficiency error does not name the log file, and lists the "
-    "parameters twice (499 characters)",
-    "data_one_direction": "identify: the rank-deficiency error does not name the log file",
+    "data_no_torque": "identify on a log without torques says 'Run `dynid differentiate` first', which "
+    "does not help (identify differentiates itself; the log has no effort column to fit)",
+    "mcap_empty_effort": "identify on a bag with empty effort arrays says 'Run `dynid differentiate` "
+    "first', which does not help (the bag has no effort to fit)",
+    "solve_text_npz": "solve on a file that is not a numpy archive passes on numpy's advice to 'load it "
+    "unsafely using the `allow_pickle=` keyword argument or `pickle.load()`': never tell a user to "
+    "unpickle an untrusted file",
 }
 
 MAX_ERROR_LINE = 400
@@ -137,8 +118,8 @@ def good_files(tmp_path_factory: pytest.TempPathFactory) -> GoodFiles:
 
 @pytest.fixture(scope="module")
 def truth_positions() -> np.ndarray:
-    """Positions of the 200-message motion every valid corpus MCAP was written from."""
-    return _load_make_corpus().motion(200, 100.0)[1]
+    """Positions of the 120-message motion every valid corpus MCAP was written from."""
+    return _load_make_corpus().motion(120, 100.0)[1]
 
 
 def expand(args: list[str], out: Path, good: GoodFiles) -> list[str]:
@@ -232,10 +213,18 @@ def test_case(case: dict, tmp_path: Path, good_files: GoodFiles, truth_positions
     assert len(errors) == 1, context
     error = errors[0]
     assert said[-1] == error, f"the error is not the last thing said\n{context}"
+    # click's own usage errors (exit 2) come with its "Usage:" and "Try ... --help" lines.
+    allowed = ("WARNING: ", "Usage: ", "Try ") if case["exit_code"] == 2 else ("WARNING: ",)
+    chatter = [line for line in said if line != error and not line.startswith(allowed)]
+    assert not chatter, f"a failed run said more than its error and warnings: {chatter}\n{context}"
     assert len(error) <= MAX_ERROR_LINE, context
     assert result.stdout == "", f"data or messages on stdout for a failed run\n{context}"
     for fragment in fragments:
         assert fragment in error.lower(), f"{fragment!r} not in the error line\n{context}"
+    for fragment in case.get("forbid", []):
+        assert fragment.lower() not in error.lower(), (
+            f"{fragment!r} (wrong advice) in the error line\n{context}"
+        )
     named = _named_file(case)
     if named:
         assert named in error, f"the error does not name {named}\n{context}"

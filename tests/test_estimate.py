@@ -12,7 +12,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _identify_helpers import state_log, with_friction
 from dynid.pipeline.base_params import find_base_parameters
 from dynid.pipeline.errors import RankDeficientError
-from dynid.pipeline.estimate import Weighting, correlation_time, quality_flag, solve
+from dynid.pipeline.estimate import Weighting, correlation_time, name_list, quality_flag, solve
 from dynid.pipeline.regressor import RegressorOptions, parameter_vector, regressor
 from dynid.pipeline.robot_io import load_robot
 from dynid.pipeline.stack import stack_log
@@ -149,8 +149,13 @@ def test_one_way_motion_cannot_separate_coulomb_from_offset(robots_dir):
 
     tau = inverse_dynamics(model, q, qd, qdd)
     stack = stack_log(model, log.replace(position=q, velocity=qd, acceleration=qdd, effort=tau), OPTS, base)
-    with pytest.raises(RankDeficientError, match=r"joint2\.F[co]"):
-        solve(stack)
+    with pytest.raises(RankDeficientError, match=r"joint2\.F[co]") as info:
+        solve(stack, source="run.csv")
+    message = str(info.value)
+    assert message.startswith("run.csv: ")
+    assert "joint2 moves in one direction only" in message
+    # Only the Coulomb/offset pair is lost: dropping the offset column is a fix too.
+    assert "--friction viscous --friction coulomb" in message
 
 
 def test_too_few_samples(robots_dir):
@@ -177,3 +182,14 @@ def test_correlation_time_of_known_processes():
 )
 def test_flags(pct, flag):
     assert quality_flag(pct) == flag
+
+
+def test_long_name_lists_are_abbreviated():
+    names = [f"joint{k}.Fv" for k in range(1, 31)]
+    short = name_list(names[:3])
+    assert short == "joint1.Fv, joint2.Fv, joint3.Fv"
+    text = name_list(names)
+    shown = text.split(" and ")[0].split(", ")
+    assert shown == names[: len(shown)]
+    assert text.endswith(f" and {30 - len(shown)} more")
+    assert len(text) <= 110

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import sys
 from pathlib import Path
 
@@ -311,3 +312,228 @@ def test_drive_free_model_recovers_the_urdf_free_truth(tmp_path, robots_dir):
     res = _run("solve", tmp_path / "reg.npz", "-o", tmp_path / "m.json", "--json")
     assert res.exit_code == 0, res.stderr
     assert json.loads(res.stdout)["relative_error"] < 1e-10
+
+
+# --------------------------------------------------------------------------- staged path ≡ identify
+
+
+def _numbers(doc: dict) -> dict:
+    """The estimate's numbers in a model.json: everything but the data/provenance records."""
+    return {
+        "parameters": [(p["name"], p["value"], p["std"], p["rel_std_pct"]) for p in doc["parameters"]],
+        "covariance": doc["covariance"],
+        "estimate": {k: v for k, v in doc["estimate"].items()},
+        "metrics": doc["metrics"],
+        "base": doc["base"],
+    }
+
+
+def _assert_same_numbers(a, b, path="") -> None:
+    if isinstance(a, dict):
+        assert set(a) == set(b), path
+        for k in a:
+            _assert_same_numbers(a[k], b[k], f"{path}.{k}")
+    elif isinstance(a, list | tuple):
+        assert len(a) == len(b), path
+        for k, (x, y) in enumerate(zip(a, b, strict=True)):
+            _assert_same_numbers(x, y, f"{path}[{k}]")
+    elif isinstance(a, float) and isinstance(b, float):
+        assert a == b, path  # bit for bit: the two paths reduce the same samples the same way
+    else:
+        assert a == b, path
+
+
+def test_regressor_then_solve_gives_identify_s_model_std_included(tmp_path, identified, robot):
+    outdir, _summary, _ = identified
+    assert _run("regressor", robot, outdir / "states.csv", "-o", tmp_path / "reg.npz").exit_code == 0
+    assert _run("solve", tmp_path / "reg.npz", "-o", tmp_path / "model.json").exit_code == 0
+    staged = json.loads((tmp_path / "model.json").read_text())
+    one_shot = json.loads((outdir / "model.json").read_text())
+    # The states are low-pass filtered, so the residuals are correlated (τ > 1) and the σ that
+    # accounts for it is larger than the white-noise σ: a real difference for the paths to agree on.
+    std = np.array([p["std"] for p in one_shot["parameters"]])
+    assert np.median(std / np.array(one_shot["estimate"]["std_white"])) > 1.5
+    _assert_same_numbers(_numbers(staged), _numbers(one_shot))
+
+
+# --------------------------------------------------------------------------- predict's time axis
+
+
+def _true_torque(robot, log_seed: int, t: np.ndarray) -> np.ndarray:
+    """The noise-free torques of raw log `log_seed` of the `raw_logs` fixture, at times t (s)."""
+    model = with_friction(load_robot(robot))
+    t_all, q, qd, qdd = sines(model, 20.0, 200.0, seed=log_seed)
+    tau = inverse_dynamics(model, q, qd, qdd)
+    return np.column_stack([np.interp(t, t_all, tau[:, j]) for j in range(model.n_dof)])
+
+
+def test_predict_times_are_the_input_log_s_own_times(tmp_path, identified, robot, raw_logs):
+    outdir, _, _ = identified
+    path, _log = raw_logs[1]
+    assert _run("predict", robot, outdir / "model.json", path, "-o", tmp_path / "p.csv").exit_code == 0
+    pred = np.loadtxt(tmp_path / "p.csv", delimiter=",", skiprows=1)
+    t_in = np.loadtxt(path, delimiter=",", skiprows=1, usecols=0)
+    # The filter's edge trim drops samples at both ends: the first prediction is not at t = 0 but
+    # at the input's own time of that sample.
+    assert pred[0, 0] > 0.1
+    k = np.searchsorted(t_in, pred[:, 0])
+    np.testing.assert_array_equal(t_in[k], pred[:, 0])
+    assert np.all(np.diff(k) == 1)
+    # Aligned: the prediction matches the true torque at those times (off by 0.1 s it would not).
+    truth = _true_torque(robot, 1, pred[:, 0])
+    aligned = np.linalg.norm(pred[:, 1:] - truth)
+    assert aligned <= 0.02 * np.linalg.norm(truth)
+    # Counted from the first kept sample instead, the same predictions miss by far more.
+    early = _true_torque(robot, 1, pred[:, 0] - pred[0, 0])
+    assert np.linalg.norm(pred[:, 1:] - early) > 3 * aligned
+
+
+def test_predict_times_follow_a_csv_s_own_clock(tmp_path, identified, robot, raw_logs):
+    # A vendor CSV (no sidecar) whose time column starts at 100 s: t keeps that clock.
+    outdir, _, _ = identified
+    _path, log = raw_logs[1]
+    names = log.joint_names
+    t = 100.0 + np.arange(log.n_samples) / 200.0
+    vendor = tmp_path / "vendor.csv"
+    header = ["time"] + [f"pos_{j}" for j in names] + [f"eff_{j}" for j in names]
+    rows = np.column_stack([t, log.position, log.effort])
+    vendor.write_text(",".join(header) + "\n" + "\n".join(",".join(map(repr, r)) for r in rows.tolist()))
+    res = _run(
+        "predict", robot, outdir / "model.json", vendor, "-o", tmp_path / "p.csv",
+        "--position", "pos_{joint}", "--effort", "eff_{joint}",
+    )  # fmt: skip
+    assert res.exit_code == 0, res.stderr
+    pred = np.loadtxt(tmp_path / "p.csv", delimiter=",", skiprows=1)
+    k = np.searchsorted(t, pred[:, 0] - 1e-9)
+    np.testing.assert_allclose(pred[:, 0], t[k], rtol=0, atol=1e-9)
+    truth = _true_torque(robot, 1, pred[:, 0] - 100.0)
+    assert np.linalg.norm(pred[:, 1:] - truth) <= 0.02 * np.linalg.norm(truth)
+
+
+def test_predict_times_of_an_mcap_count_from_its_first_message(tmp_path, identified, robot, raw_logs):
+    # An MCAP has no time column: t counts from its first message, as `dynid ingest` writes it.
+    from _log_helpers import messages_from_log, write_messages_mcap
+
+    outdir, _, _ = identified
+    path, log = raw_logs[1]
+    mcap = write_messages_mcap(tmp_path / "log.mcap", messages_from_log(log))
+    assert _run("predict", robot, outdir / "model.json", mcap, "-o", tmp_path / "m.csv").exit_code == 0
+    assert _run("predict", robot, outdir / "model.json", path, "-o", tmp_path / "c.csv").exit_code == 0
+    from_mcap = np.loadtxt(tmp_path / "m.csv", delimiter=",", skiprows=1)
+    from_csv = np.loadtxt(tmp_path / "c.csv", delimiter=",", skiprows=1)
+    np.testing.assert_array_equal(from_mcap[:, 0], from_csv[:, 0])
+    assert _run("ingest", mcap, "-r", robot, "-o", tmp_path / "ingested.csv").exit_code == 0
+    t_ingested = np.loadtxt(tmp_path / "ingested.csv", delimiter=",", skiprows=1, usecols=0)
+    assert np.all(np.isin(from_mcap[:, 0], t_ingested))
+
+
+# --------------------------------------------------------------------------- rank-deficiency message
+
+
+def _error_line(result) -> str:
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith("Error: ")
+    return lines[0]
+
+
+def test_rank_deficiency_is_one_line_naming_the_log_and_each_parameter_once(tmp_path, robots_dir):
+    robot = robots_dir / "articulated_3r.toml"
+    model = with_friction(load_robot(robot))
+    t, q, qd, qdd = sines(model, 20.0, 200.0)
+    q[:, 1], qd[:, 1], qdd[:, 1] = 0.4, 0.0, 0.0
+    tau = inverse_dynamics(model, q, qd, qdd) + np.random.default_rng(0).normal(size=q.shape) * 0.01
+    path = tmp_path / "still_joint.csv"
+    write_log_csv(path, Log(np.round(t * 1e9).astype(np.int64), model.joint_names, q, effort=tau))
+    result = _run("identify", robot, path, "-o", tmp_path / "out")
+    assert result.exit_code == 1
+    line = _error_line(result)
+    j = model.joint_names[1]
+    assert str(path) in line
+    for name in (f"{j}.Fv", f"{j}.Fc", f"{j}.Fo"):
+        assert line.count(name) == 1, line
+    assert f"moves {j}" in line
+    assert "--allow-rank-deficient" in line
+    assert len(line) - len(str(path)) <= 330, line
+
+
+def test_a_long_list_of_unexcited_parameters_is_abbreviated(tmp_path, robots_dir):
+    # Nothing moves: almost every base parameter is unexcited; the line lists a few and counts the rest.
+    robot = robots_dir / "articulated_3r.toml"
+    model = with_friction(load_robot(robot))
+    t = np.arange(0, 10, 0.005)
+    q = np.tile([0.1, 0.4, -0.3], (t.size, 1))
+    tau = inverse_dynamics(model, q, 0 * q, 0 * q) + np.random.default_rng(0).normal(size=q.shape) * 0.01
+    logs = [tmp_path / "a.csv", tmp_path / "b.csv"]
+    for k, path in enumerate(logs):
+        t_ns = np.round((t + 20 * k) * 1e9).astype(np.int64)
+        write_log_csv(path, Log(t_ns, model.joint_names, q, effort=tau))
+    result = _run("identify", robot, *logs, "-o", tmp_path / "out")
+    assert result.exit_code == 1
+    line = _error_line(result)
+    assert all(str(p) in line for p in logs)
+    assert re.search(r"and \d+ more", line), line
+    assert "no joint moves" in line
+    assert "moves every joint" in line
+    assert len(line) - sum(len(str(p)) for p in logs) <= 330, line
+
+
+def test_one_way_motion_is_diagnosed(tmp_path, robots_dir):
+    # q̇₂ > 0 throughout: Coulomb and offset friction of joint 2 coincide.
+    robot = robots_dir / "planar_2r.toml"
+    model = with_friction(load_robot(robot))
+    t, q, qd, qdd = sines(model, 10.0, 200.0)
+    q[:, 1] = -1.5 + 0.25 * t + 0.05 * np.sin(t)
+    qd[:, 1] = 0.25 + 0.05 * np.cos(t)
+    qdd[:, 1] = -0.05 * np.sin(t)
+    tau = inverse_dynamics(model, q, qd, qdd)
+    path = tmp_path / "states.csv"
+    write_log_csv(path, Log(np.round(t * 1e9).astype(np.int64), model.joint_names, q, qd, qdd, tau))
+    assert _run("regressor", robot, path, "-o", tmp_path / "reg.npz").exit_code == 0
+    result = _run("solve", tmp_path / "reg.npz", "-o", tmp_path / "m.json")
+    assert result.exit_code == 1
+    line = _error_line(result)
+    assert str(tmp_path / "reg.npz") in line
+    assert "joint2 moves in one direction only" in line
+    assert "both directions" in line
+    assert not (tmp_path / "m.json").exists()
+
+
+def test_allow_rank_deficient_warns_once_even_when_quiet(tmp_path, robots_dir):
+    robot = robots_dir / "articulated_3r.toml"
+    model = with_friction(load_robot(robot))
+    t, q, qd, qdd = sines(model, 20.0, 200.0)
+    q[:, 2], qd[:, 2], qdd[:, 2] = 0.3, 0.0, 0.0
+    tau = inverse_dynamics(model, q, qd, qdd) + np.random.default_rng(0).normal(size=q.shape) * 0.01
+    path = tmp_path / "log.csv"
+    write_log_csv(path, Log(np.round(t * 1e9).astype(np.int64), model.joint_names, q, effort=tau))
+    result = _run("-q", "identify", robot, path, "-o", tmp_path / "out", "--allow-rank-deficient")
+    assert result.exit_code == 0, result.stderr
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith("warning: ")
+    assert f"{model.joint_names[2]}.Fv" in lines[0]
+
+
+# --------------------------------------------------------------------------- -q
+
+
+def test_quiet_silences_the_summary_lines(tmp_path, robot, raw_logs, identified):
+    outdir, _, _ = identified
+    runs = {
+        "identify": ["identify", robot, raw_logs[0][0], "-o", tmp_path / "id"],
+        "regressor": ["regressor", robot, outdir / "states.csv", "-o", tmp_path / "reg.npz"],
+        "solve": ["solve", tmp_path / "reg.npz", "-o", tmp_path / "m.json"],
+        "report": ["report", tmp_path / "m.json", "-o", tmp_path / "r.md"],
+        "predict": ["predict", robot, outdir / "model.json", raw_logs[1][0], "-o", tmp_path / "p.csv"],
+    }
+    for name, args in runs.items():
+        loud = _run(*args)
+        assert loud.exit_code == 0, (name, loud.stderr)
+        assert loud.stderr.strip(), name  # without -q the command says what it did
+        quiet = _run("-q", *args)
+        assert quiet.exit_code == 0, (name, quiet.stderr)
+        assert quiet.stderr == "", (name, quiet.stderr)
+    res = _run("-q", "identify", robot, raw_logs[0][0], "-o", tmp_path / "id2", "--json")
+    assert res.stderr == ""
+    assert set(json.loads(res.stdout)) >= SUMMARY_KEYS

@@ -354,3 +354,168 @@ def test_masked_gap_limit_can_be_raised(tmp_path, log):
     back = read_log(path, NAMES, IngestConfig(max_masked_gap_s=0.5))
     assert back.n_samples == 460
     assert (back.t_ns[100] - back.t_ns[99]) > 40 * NS / 500 * 0.9
+
+
+# --------------------------------------------------------------- values: duplicates, magnitudes, limits
+
+LIMITS3 = (np.full(3, -3.0), np.full(3, 3.0))
+"""The ±3 rad limits `write_urdf` gives every joint: range 6 rad, so the tolerance is
+max(0.1 rad, 10 % · 6 rad) = 0.6 rad, i.e. samples count beyond ±3.6 rad."""
+
+
+def _csv_with_positions(tmp_path: Path, log, q: np.ndarray, name: str = "q.csv") -> Path:
+    return write_vendor_csv(tmp_path / name, log.replace(position=q))
+
+
+def test_duplicated_column_is_refused_naming_it(tmp_path, log):
+    """pandas would rename the second q1 to q1.1 and read the first silently: dynid refuses."""
+    src = write_vendor_csv(tmp_path / "dup.csv", log, extra_columns={"q1": log.position[:, 1]})
+    assert src.read_text().splitlines()[0] == "t,q1,q2,q3,dq1,dq2,dq3,tau1,tau2,tau3,q1"
+    robot = write_urdf(tmp_path / "r.urdf", NAMES)
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    res = _run(["ingest", str(src), "-r", str(robot), "-o", str(out_dir / "log.csv")])
+    assert res.exit_code == 1, res.output
+    assert res.stderr.startswith(f"Error: {src}: column(s) q1 appear more than once in the header"), (
+        res.stderr
+    )
+    assert len(res.stderr.strip().splitlines()) == 1
+    assert list(out_dir.iterdir()) == []
+    with pytest.raises(LogFormatError, match=r"column\(s\) q1 appear more than once"):
+        read_log(src, NAMES, IngestConfig(position="q{i}"))
+
+
+def test_duplicated_unused_column_is_harmless(tmp_path, log):
+    note = np.zeros(log.n_samples)
+    src = write_vendor_csv(tmp_path / "dup.csv", log, extra_columns={"mode": note})
+    lines = src.read_text().splitlines()
+    src.write_text("\n".join([lines[0] + ",mode"] + [line + ",7" for line in lines[1:]]) + "\n")
+    back = read_log(src, NAMES)
+    np.testing.assert_array_equal(back.position, log.position)
+
+
+def test_degrees_read_as_radians_are_refused_with_a_hint(tmp_path, log):
+    """Positions written in degrees (57× the rad values) against ±3 rad limits: exit 1 naming the column,
+    the value and the limit, hinting --angle-unit deg; with --angle-unit deg the same file reads."""
+    src = write_vendor_csv(tmp_path / "deg.csv", log, angle_scale=180 / np.pi)
+    assert np.abs(log.position).max() < 3.6  # in rad the motion is within the tolerance
+    robot = write_urdf(tmp_path / "r.urdf", NAMES)
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    res = _run(["ingest", str(src), "-r", str(robot), "-o", str(out_dir / "log.csv")])
+    assert res.exit_code == 1, res.output
+    # Joint 1 is checked first; the value named is its farthest one (farthest from ±3.6 = largest |q|).
+    deg = log.position[:, 0] * 180 / np.pi
+    k = int(np.argmax(np.abs(deg)))
+    n_far = int((np.abs(deg) > 3.6).sum())
+    assert n_far > 5
+    expected = (
+        f"Error: {src}: column 'q1' holds {float(repr(float(deg[k]))):.6g} at data row {k + 1}, outside "
+        f"joint_1's limits [-3, 3] rad by more than 0.6 rad (at least {n_far} samples that far out). "
+        "The values look like degrees: add --angle-unit deg"
+    )
+    assert res.stderr.startswith(expected), res.stderr
+    assert len(res.stderr.strip().splitlines()) == 1
+    assert list(out_dir.iterdir()) == []
+    out = out_dir / "log.csv"
+    res = _run(["ingest", str(src), "-r", str(robot), "--angle-unit", "deg", "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    np.testing.assert_allclose(read_log(out, NAMES).position, log.position, rtol=1e-14, atol=1e-14)
+    # The escape hatch for a robot file with wrong limits.
+    res = _run(["ingest", str(src), "-r", str(robot), "--no-limit-check", "-o", str(out)])
+    assert res.exit_code == 0, res.output
+
+
+def test_limit_tolerance_and_allowance(tmp_path, log):
+    """Inside the 0.6 rad tolerance: silent. Up to 5 samples beyond it: kept with a warning. 6: refused."""
+    q = log.position.copy()
+    q[10:110, 1] = 3.59  # an encoder slightly past its limit, within tolerance
+    back = read_log(_csv_with_positions(tmp_path, log, q, "a.csv"), NAMES, limits=LIMITS3)
+    assert back.meta["ingest"]["warnings"] == []
+    np.testing.assert_array_equal(back.position, q)
+    q[[200, 250, 300, 350, 400], 2] = -3.61
+    back = read_log(_csv_with_positions(tmp_path, log, q, "b.csv"), NAMES, limits=LIMITS3)
+    (warning,) = back.meta["ingest"]["warnings"]
+    assert "5 sample(s) of column 'q3' outside joint_3's limits [-3, 3] rad by more than 0.6 rad" in warning
+    assert "(e.g. -3.61 at data row 201); kept" in warning
+    q[450, 2] = 3.7
+    with pytest.raises(SignalError, match=r"column 'q3' holds 3.7 at data row 451, outside joint_3's limits"):
+        read_log(_csv_with_positions(tmp_path, log, q, "c.csv"), NAMES, limits=LIMITS3)
+    # Without limits (or with the check off) nothing is checked.
+    assert read_log(_csv_with_positions(tmp_path, log, q, "c.csv"), NAMES).n_samples == log.n_samples
+    off = IngestConfig(check_limits=False)
+    assert read_log(tmp_path / "c.csv", NAMES, off, limits=LIMITS3).n_samples == log.n_samples
+
+
+def test_limit_allowance_counts_across_streamed_chunks(tmp_path, log):
+    q = log.position.copy()
+    rows = [20, 90, 160, 230, 300, 370]  # one per 61-row chunk
+    q[rows, 0] = 9.0
+    path = _csv_with_positions(tmp_path, log, q)
+    stream = iter_log_chunks(path, NAMES, chunk_rows=61, limits=LIMITS3)
+    with pytest.raises(
+        SignalError, match=r"column 'q1' holds 9 at data row 21, .*at least 6 samples that far out"
+    ):
+        list(stream)
+    q[rows[-1], 0] = 0.0
+    stream = iter_log_chunks(
+        _csv_with_positions(tmp_path, log, q, "five.csv"), NAMES, chunk_rows=61, limits=LIMITS3
+    )
+    assert sum(p.n_samples for p in stream) == log.n_samples
+    assert "5 sample(s) of column 'q1'" in stream.meta["ingest"]["warnings"][0]
+
+
+def test_unlimited_degenerate_and_prismatic_limits(tmp_path, log):
+    """±inf (continuous / absent) and zero-width (a URDF's way to say none) limits are not checked; a
+    prismatic joint's tolerance is in metres and gets no degrees hint."""
+    q = log.position.copy()
+    q[:, 0] += 100.0
+    q[:, 1] = 0.3 + 20.0 * np.sin(np.arange(log.n_samples) * 0.01)
+    path = _csv_with_positions(tmp_path, log, q)
+    free = (np.array([-np.inf, 0.0, -3.0]), np.array([np.inf, 0.0, 3.0]))
+    assert read_log(path, NAMES, limits=free).n_samples == log.n_samples
+    slide = (np.array([-np.inf, 0.0, -3.0]), np.array([np.inf, 0.5, 3.0]))
+    with pytest.raises(SignalError) as err:
+        read_log(path, NAMES, limits=slide, revolute=(True, False, True))
+    text = str(err.value)
+    # range 0.5 m → tolerance max(0.01 m, 0.05 m) = 0.05 m
+    assert "outside joint_2's limits [0, 0.5] m by more than 0.05 m" in text
+    assert "degrees" not in text
+
+
+def test_absurd_magnitudes_are_refused_naming_column_and_row(tmp_path, log):
+    eff = log.effort.copy()
+    eff[36, 1] = 1e100
+    src = write_vendor_csv(tmp_path / "huge.csv", log.replace(effort=eff))
+    robot = write_urdf(tmp_path / "r.urdf", NAMES)
+    out_dir = tmp_path / "out"
+    out_dir.mkdir()
+    res = _run(["ingest", str(src), "-r", str(robot), "-o", str(out_dir / "log.csv")])
+    assert res.exit_code == 1, res.output
+    assert res.stderr.startswith(f"Error: {src}: column 'tau2' holds 1e+100 at data row 37: "), res.stderr
+    assert list(out_dir.iterdir()) == []
+    q = log.position.copy()
+    q[400, 2] = -1e7  # beyond any limit too: the magnitude is what is reported
+    with pytest.raises(SignalError, match=r"column 'q3' holds -1e\+07 at data row 401: no joint signal"):
+        read_log(_csv_with_positions(tmp_path, log, q), NAMES, limits=LIMITS3)
+    # Up to 1e6 is believable (a big joint's torque), and ±inf stays a masked sample.
+    eff[36, 1] = 9.9e5
+    eff[40, 0] = -np.inf
+    back = read_log(write_vendor_csv(tmp_path / "ok.csv", log.replace(effort=eff)), NAMES)
+    assert back.n_samples == log.n_samples - 1
+    assert back.effort[36, 1] == 9.9e5
+
+
+def test_require_effort_and_check_positions_helper(tmp_path, log):
+    from dynid.pipeline.ingest import check_positions_within_limits
+    from dynid.pipeline.robot_io import load_robot
+
+    src = write_vendor_csv(tmp_path / "noeff.csv", log, effort=None)
+    assert read_log(src, NAMES).effort is None
+    with pytest.raises(LogFormatError, match="the log has no effort columns") as err:
+        read_log(src, NAMES, require_effort=True)
+    assert str(err.value).startswith(f"{src}: ")
+    model = load_robot(write_urdf(tmp_path / "r.urdf", NAMES))
+    assert check_positions_within_limits(log, model) == []
+    with pytest.raises(SignalError, match=r"q_joint_1 holds .* outside joint_1's limits \[-3, 3\] rad"):
+        check_positions_within_limits(log.replace(position=log.position * 180 / np.pi), model)

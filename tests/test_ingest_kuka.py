@@ -46,6 +46,8 @@ def test_kuka_ingest_differentiate_matches_logged_velocity(tmp_path, kuka_dir, k
     assert d["rate_hz"] == pytest.approx(200.0, rel=1e-3)
     assert d["max_interval_s"] < 0.0069  # README: dt from 3.2 to 6.8 ms
     assert meta["ingest"]["patterns"]["position"] == "q{i}"
+    # Checked against the URDF's joint limits (ingest passes them): the real motion is well inside.
+    assert meta["ingest"]["warnings"] == []
 
     log = read_log(log_csv, names)
     states = read_log(states_csv, names)

@@ -3,6 +3,7 @@ against the generic one, messy recordings, and damaged files."""
 
 from __future__ import annotations
 
+import struct
 import sys
 from pathlib import Path
 
@@ -28,7 +29,7 @@ from _log_helpers import (
 )
 from click.testing import CliRunner
 from dynid.cli.main import cli
-from dynid.pipeline.errors import LogFormatError
+from dynid.pipeline.errors import LogFormatError, SignalError
 from dynid.pipeline.ingest import IngestConfig, iter_log_chunks, read_log
 from dynid.pipeline.jointstate_cdr import (
     JOINTSTATE_MSGDEF,
@@ -270,7 +271,9 @@ def test_velocity_never_filled_is_dropped_and_effort_can_be_skipped(tmp_path, ba
     log = read_log(path, ARM)
     assert log.velocity is None
     assert log.n_samples == 3000
-    assert "velocity ignored" in log.meta["ingest"]["warnings"][0]
+    # A JointState without velocity is normal (q̇ is differentiated anyway): a note, not a warning.
+    assert log.meta["ingest"]["warnings"] == []
+    assert "velocity ignored" in log.meta["ingest"]["notes"][0]
     assert read_log(path, ARM, IngestConfig(effort="none")).effort is None
 
 
@@ -304,7 +307,9 @@ def test_truncated_mcap_recovers_complete_chunks(tmp_path, plain_bag, base_log):
     robot = write_urdf(tmp_path / "r.urdf", ARM)
     res = _run(["ingest", str(cut_file), "-r", str(robot), "-o", str(tmp_path / "o.csv")])
     assert res.exit_code == 0
-    assert "truncated" in res.stderr
+    # Said once (it was logged both where it was found and where the file's warnings are collected).
+    assert res.stderr.count("the file is truncated") == 1, res.stderr
+    assert sum("truncated" in w for w in log.meta["ingest"]["warnings"]) == 1
 
 
 def _bad_bags(tmp_path: Path, plain_bag: Path, base_log) -> dict[str, tuple[Path, list[str], str]]:
@@ -446,3 +451,158 @@ def test_db3_bag_streams_like_it_reads(tmp_path, base_log):
     assert len(pieces) > 1
     np.testing.assert_array_equal(np.concatenate([p.position for p in pieces]), whole.position)
     np.testing.assert_array_equal(np.concatenate([p.t_ns for p in pieces]), base_log.t_ns)
+
+
+# --------------------------------------------------------------- absent signals, values, damaged records
+
+
+def _planar_bag(path: Path, *, velocity: bool, effort: bool) -> Path:
+    """A 10 s, 200 Hz exciting motion of sample_data's planar 2R arm as a JointState MCAP (torques from
+    the nominal inverse dynamics), with empty velocity and/or effort arrays when asked."""
+    from dynid.pipeline.dynamics import inverse_dynamics
+    from dynid.pipeline.robot_io import load_robot
+
+    model = load_robot(PLANAR)
+    motion = SineMotion.random(2, np.random.default_rng(21), f_max=1.0)
+    t_ns = jittered_times(2000, 200.0)
+    t = (t_ns - t_ns[0]) * 1e-9
+    q, qd, qdd = motion.q(t) * 0.8, motion.qd(t) * 0.8, motion.qdd(t) * 0.8
+    log = sine_log(motion, t_ns, model.joint_names).replace(
+        position=q,
+        velocity=qd if velocity else None,
+        effort=inverse_dynamics(model, q, qd, qdd) if effort else None,
+    )
+    return write_messages_mcap(path, messages_from_log(log))
+
+
+PLANAR = Path(__file__).resolve().parent.parent / "sample_data" / "robots" / "planar_2r.toml"
+
+
+def test_empty_velocity_arrays_are_an_info_note_said_once(tmp_path):
+    """Empty velocity arrays are how a JointState says "not measured": no warning; at -v one INFO line,
+    also through `identify`, which reads the log twice (a peek for velocities, then the real read)."""
+    bag = _planar_bag(tmp_path / "novel.mcap", velocity=False, effort=True)
+    res = _run(["ingest", str(bag), "-r", str(PLANAR), "-o", str(tmp_path / "log.csv")])
+    assert res.exit_code == 0, res.output
+    assert "velocity ignored" not in res.stderr, res.stderr
+    assert "WARNING" not in res.stderr, res.stderr
+    res = _run(["-v", "ingest", str(bag), "-r", str(PLANAR), "-o", str(tmp_path / "log.csv")])
+    assert res.exit_code == 0, res.output
+    assert res.stderr.count("velocity ignored") == 1, res.stderr
+    assert "INFO: " in res.stderr
+    res = _run(["-v", "identify", str(PLANAR), str(bag), "-o", str(tmp_path / "run")])
+    assert res.exit_code == 0, res.output
+    assert res.stderr.count("velocity ignored") == 1, res.stderr
+    assert "WARNING" not in res.stderr, res.stderr
+
+
+def test_empty_effort_arrays_ingest_with_a_warning_but_cannot_be_identified(tmp_path):
+    bag = _planar_bag(tmp_path / "noeff.mcap", velocity=True, effort=False)
+    out = tmp_path / "log.csv"
+    res = _run(["ingest", str(bag), "-r", str(PLANAR), "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    assert res.stderr.count("has a complete effort for the robot's joints; effort ignored") == 1, res.stderr
+    assert "tau_" not in out.read_text().splitlines()[0]
+    names = ("joint1", "joint2")
+    for read in (
+        lambda: read_log(bag, names, require_effort=True),
+        lambda: list(iter_log_chunks(bag, names, chunk_rows=300, require_effort=True)),
+    ):
+        with pytest.raises(LogFormatError) as err:
+            read()
+        assert str(err.value).startswith(
+            f"{bag}: no message on /joint_states has efforts for all the robot's joints (the effort arrays "
+            "are empty or NaN): the bag has no joint torques, which identification needs"
+        )
+    run = tmp_path / "run"
+    res = _run(["identify", str(PLANAR), str(bag), "-o", str(run)])
+    assert res.exit_code == 1, res.output
+    (error,) = [line for line in res.stderr.splitlines() if line.startswith("Error:")]
+    assert str(bag) in error
+    assert "effort" in error
+    assert not run.exists() or not any(run.iterdir())
+
+
+def test_degrees_and_absurd_values_in_a_bag_are_refused(tmp_path, base_log):
+    deg = base_log.replace(position=base_log.position * 180 / np.pi, velocity=base_log.velocity * 180 / np.pi)
+    path = write_messages_mcap(tmp_path / "deg.mcap", messages_from_log(deg))
+    limits = (np.full(6, -3.0), np.full(6, 3.0))
+    with pytest.raises(SignalError) as err:
+        read_log(path, ARM, limits=limits)
+    text = str(err.value)
+    assert text.startswith(f"{path}: the position of arm_1 on /joint_states holds "), text
+    assert "outside arm_1's limits [-3, 3] rad by more than 0.6 rad" in text
+    assert "add --angle-unit deg" in text
+    back = read_log(path, ARM, IngestConfig(angle_unit="deg"), limits=limits)
+    np.testing.assert_allclose(back.position, base_log.position, rtol=1e-14, atol=1e-14)
+    # One torque of 1e100 N·m, in message 1234 (its time from the first stamp names it).
+    msgs = messages_from_log(base_log)
+    msgs[1234].effort[1] = 1e100
+    path = write_messages_mcap(tmp_path / "huge.mcap", msgs)
+    t_rel = (base_log.t_ns[1234] - base_log.t_ns[0]) * 1e-9
+    with pytest.raises(SignalError) as err:
+        read_log(path, ARM)
+    assert str(err.value).startswith(
+        f"{path}: the effort of arm_2 on /joint_states holds 1e+100 at t = {t_rel:.6g} s: no joint signal"
+    )
+
+
+def test_damaged_records_and_schemas_fail_cleanly(tmp_path, base_log):
+    """Lengths inside records that run past them, a chunk index claiming an impossible chunk, and a schema
+    text that does not parse: each one LogFormatError naming the file (never struct.error, MemoryError or
+    the schema parser's own exception)."""
+    from mcap.writer import Writer
+
+    # An unchunked file keeps its Schema record at top level, where the linear scan meets it.
+    flat = tmp_path / "flat.mcap"
+    with open(flat, "wb") as fh:
+        w = Writer(fh, use_chunking=False)
+        w.start(profile="ros2")
+        sid = w.register_schema("sensor_msgs/msg/JointState", "ros2msg", JOINTSTATE_MSGDEF.encode())
+        cid = w.register_channel("/joint_states", "cdr", sid)
+        for i in range(50):
+            s = int(base_log.t_ns[i])
+            data = cdr_jointstate(s, ARM, base_log.position[i], base_log.velocity[i], base_log.effort[i])
+            w.add_message(cid, log_time=s, data=data, publish_time=s)
+        w.finish()
+    raw = bytearray(flat.read_bytes())
+    name = b"sensor_msgs/msg/JointState"
+    at = raw.index(struct.pack("<I", len(name)) + name)  # the Schema record's name length field
+    raw[at : at + 4] = struct.pack("<I", 2**31)
+    cut = tmp_path / "cut_schema.mcap"
+    cut.write_bytes(bytes(raw))
+    with pytest.raises(
+        LogFormatError, match=r"the Schema record at byte \d+ is malformed .*corrupted"
+    ) as err:
+        read_log(cut, ARM)
+    assert str(err.value).startswith(f"{cut}: ")
+
+    spans = chunk_spans(
+        plain_bag_path := write_messages_mcap(tmp_path / "p.mcap", messages_from_log(base_log))
+    )
+    start, length, t_first, t_last = spans[0]
+    raw = bytearray(plain_bag_path.read_bytes())
+    at = raw.index(struct.pack("<QQQ", t_first, t_last, start)) + 24  # ChunkIndex.chunk_length
+    assert struct.unpack_from("<Q", raw, at)[0] == length
+    raw[at : at + 8] = struct.pack("<Q", 2**62)
+    huge = tmp_path / "huge_index.mcap"
+    huge.write_bytes(bytes(raw))
+    with pytest.raises(
+        LogFormatError, match=f"the chunk at byte {start} is {2**62} bytes long by the chunk index"
+    ):
+        read_log(huge, ARM)
+
+    bad = tmp_path / "bad_schema.mcap"
+    with open(bad, "wb") as fh:
+        w = Writer(fh)
+        w.start(profile="ros2")
+        text = JOINTSTATE_MSGDEF.replace("uint32 nanosec", "uint32na nosec")
+        assert text != JOINTSTATE_MSGDEF
+        sid = w.register_schema("sensor_msgs/msg/JointState", "ros2msg", text.encode())
+        cid = w.register_channel("/joint_states", "cdr", sid)
+        s = int(base_log.t_ns[0])
+        w.add_message(cid, log_time=s, data=cdr_jointstate(s, ARM, base_log.position[0]), publish_time=s)
+        w.finish()
+    with pytest.raises(LogFormatError, match="schema of topic /joint_states does not parse") as err:
+        read_log(bad, ARM)
+    assert str(err.value).startswith(f"{bad}: ")

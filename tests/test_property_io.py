@@ -43,8 +43,9 @@ joint_name = st.text(alphabet=string.ascii_letters + string.digits + "_", min_si
     lambda s: not s[0].isdigit()
 )
 joint_names = st.lists(joint_name, min_size=1, max_size=4, unique=True).map(tuple)
+# Physical magnitudes: ingest refuses |x| > 1e6 (SI) as a corrupt cell, so stay well inside.
 finite = st.floats(
-    min_value=-1e6, max_value=1e6, allow_nan=False, allow_infinity=False, allow_subnormal=False
+    min_value=-1e4, max_value=1e4, allow_nan=False, allow_infinity=False, allow_subnormal=False
 )
 
 

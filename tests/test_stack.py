@@ -141,3 +141,92 @@ def test_motion_statistics(ur5, ur5_base, noisy_log):
     motion = stack_log(ur5, noisy_log, OPTS, ur5_base).motion
     np.testing.assert_allclose(motion.q_range, np.ptp(noisy_log.position, axis=0))
     np.testing.assert_allclose(motion.qd_rms, np.sqrt(np.mean(noisy_log.velocity**2, axis=0)))
+
+
+def _ar1(shape: tuple[int, int], phi: float, sigma: float, seed: int) -> np.ndarray:
+    """AR(1) noise of unit-free correlation φ and stationary std σ (τ_int = (1+φ)/(1-φ))."""
+    white = np.random.default_rng(seed).normal(size=shape) * sigma * np.sqrt(1 - phi**2)
+    out = np.empty(shape)
+    out[0] = white[0] / np.sqrt(1 - phi**2)
+    for k in range(1, shape[0]):
+        out[k] = phi * out[k - 1] + white[k]
+    return out
+
+
+def test_npz_keeps_what_the_autocorrelation_correction_needs(tmp_path, ur5, ur5_base):
+    # Correlated residuals (AR(1), φ = 0.8: τ = 9 samples) make σ differ from the white-noise σ;
+    # the .npz must give the very same σ as the in-memory stack, not the white one.
+    log = state_log(ur5, 40.0, 100.0)
+    log = log.replace(effort=log.effort + _ar1(log.effort.shape, 0.8, 0.1, seed=3))
+    stack = stack_log(ur5, log, OPTS, ur5_base)
+    path = tmp_path / "reg.npz"
+    write_stack(path, stack)
+    back = read_stack(path)
+    assert back.blocks is not None
+    np.testing.assert_array_equal(back.blocks.rows, stack.blocks.rows)
+    mem, disk = solve(stack), solve(back)
+    assert np.all(mem.residual_tau > 4.0)  # the oracle: (1 + 0.8) / (1 - 0.8) = 9
+    assert np.all(mem.std > 1.5 * mem.std_white)
+    np.testing.assert_array_equal(disk.residual_tau, mem.residual_tau)
+    np.testing.assert_array_equal(disk.std, mem.std)
+    np.testing.assert_array_equal(disk.covariance, mem.covariance)
+
+
+@pytest.mark.parametrize("keep", [0.02, 0.5, 0.9, 0.999])
+def test_truncated_npz_is_refused_naming_the_file(tmp_path, ur5, ur5_base, noisy_log, keep):
+    good = tmp_path / "good.npz"
+    write_stack(good, stack_log(ur5, noisy_log, OPTS, ur5_base))
+    data = good.read_bytes()
+    cut = tmp_path / "cut.npz"
+    cut.write_bytes(data[: int(len(data) * keep)])
+    with pytest.raises(ModelFileError) as info:
+        read_stack(cut)
+    message = str(info.value)
+    assert message.startswith(f"{cut}: ")
+    assert "\n" not in message
+
+
+def test_corrupt_npz_is_refused_naming_the_file(tmp_path, robots_dir):
+    # Random bytes overwritten anywhere (compressed members, headers, the zip directory): every
+    # damaged file is either refused with a ModelFileError naming it or (a byte the CRC does not
+    # cover, e.g. a timestamp) read as it was; nothing else escapes.
+    model = with_friction(load_robot(robots_dir / "planar_2r.toml"))
+    good = tmp_path / "good.npz"
+    write_stack(good, stack_log(model, state_log(model, 5.0, 100.0), OPTS))
+    data = good.read_bytes()
+    rng = np.random.default_rng(7)
+    bad = tmp_path / "bad.npz"
+    messages = []
+    for _ in range(300):
+        damaged = bytearray(data)
+        k = int(rng.integers(0, len(data)))
+        damaged[k : k + 8] = rng.integers(0, 256, size=len(damaged[k : k + 8]), dtype=np.uint8).tobytes()
+        bad.write_bytes(bytes(damaged))
+        try:
+            read_stack(bad)
+        except ModelFileError as exc:
+            messages.append(str(exc))
+    assert len(messages) > 250
+    assert all(m.startswith(f"{bad}: ") and "\n" not in m for m in messages)
+
+
+@pytest.mark.parametrize("piece", [1, 333, 2048, 5000])
+def test_how_the_log_is_split_does_not_change_a_bit(ur5, ur5_base, noisy_log, piece):
+    # The reduction is cut at fixed sample counts from the first sample, so a streamed
+    # `identify` and `regressor` on its states.csv (other piece sizes) give the same bytes.
+    whole = stack_log(ur5, noisy_log, OPTS, ur5_base)
+    split = stack_chunks(ur5, split_log(noisy_log, piece), OPTS, ur5_base)
+    np.testing.assert_array_equal(split.r_factors, whole.r_factors)
+    np.testing.assert_array_equal(split.motion.qd_rms, whole.motion.qd_rms)
+    a, b = solve(whole), solve(split)
+    np.testing.assert_array_equal(a.values, b.values)
+    np.testing.assert_array_equal(a.std, b.std)
+
+
+def test_velocity_extremes_and_one_way_joints(ur5, ur5_base, noisy_log):
+    qd = noisy_log.velocity.copy()
+    qd[:, 2] = np.abs(qd[:, 2]) + 0.1  # joint 2 only ever turns one way
+    motion = stack_log(ur5, noisy_log.replace(velocity=qd), OPTS, ur5_base).motion
+    np.testing.assert_array_equal(motion.qd_min, qd.min(axis=0))
+    np.testing.assert_array_equal(motion.qd_max, qd.max(axis=0))
+    assert motion.one_way().tolist() == [k == 2 for k in range(ur5.n_dof)]

@@ -17,7 +17,8 @@ table in ``cases.toml``:
   0: an awkward file dynid must read, e.g. an unchunked MCAP);
 - ``message``: fragments (case-insensitive) the ``Error:`` line (or, for exit 0, stderr) must
   contain; ``names``: the file name the error line must name;
-- ``output``: "absent" (no file may be left under ``{out}``) or "present" (exit-0 cases).
+- ``output``: "absent" (no file may be left under ``{out}``) or "present" (exit-0 cases);
+- ``forbid`` (optional): fragments the error line must not contain (wrong or unsafe advice).
 
 Only numpy, the mcap writer and dynid's nominal inverse dynamics (for consistent torques) are
 used to make the files, so they do not depend on the readers under test.
@@ -54,6 +55,7 @@ class Case:
     message: list[str] = field(default_factory=list)
     names: str | None = None
     output: str = "absent"
+    forbid: list[str] = field(default_factory=list)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -221,7 +223,7 @@ def mcap_records(data: bytes) -> list[tuple[int, int, int]]:
 
 
 def arm_messages(
-    n: int = 200, rate: float = 100.0, *, t0_ns: int = 1_700_000_000_000_000_000, **kw
+    n: int = 120, rate: float = 100.0, *, t0_ns: int = 1_700_000_000_000_000_000, **kw
 ) -> tuple[list[tuple[str, int, bytes]], np.ndarray, np.ndarray]:
     """JointState messages of the 2R motion (position, velocity, effort); returns the arrays too."""
     t, q, qd, qdd = motion(n, rate)
@@ -736,7 +738,7 @@ def build() -> tuple[list[Case], dict[str, bytes]]:
         mcap_bytes(two, [Topic("/left/joint_states"), Topic("/right/joint_states")]),
     )
     enc = _encoder("sensor_msgs/msg/JointState", JOINTSTATE_MSGDEF)
-    _, q_, qd_, qdd_ = motion(200, 100.0)
+    _, q_, qd_, qdd_ = motion(120, 100.0)
     tau_ = torques(q_, qd_, qdd_)
     mixed = []
     for k, s in enumerate(stamps):
@@ -792,6 +794,7 @@ def build() -> tuple[list[Case], dict[str, bytes]]:
             "mcap",
             "every effort array is empty: identify has no torque to fit",
             identify("mcap_empty_effort.mcap"),
+            forbid=["dynid differentiate"],
             message=["effort"],
         ),
         "mcap_empty_effort.mcap",
@@ -826,7 +829,7 @@ def build() -> tuple[list[Case], dict[str, bytes]]:
     nan_pos = []
     for k, s in enumerate(stamps):
         pos_k = q_[k].copy()
-        if 50 <= k < 150:
+        if 30 <= k < 100:
             pos_k[1] = np.nan
         nan_pos.append(
             ("/joint_states", int(s), enc(jointstate(int(s), list(JOINTS), pos_k, qd_[k], tau_[k])))
@@ -1157,6 +1160,13 @@ def build() -> tuple[list[Case], dict[str, bytes]]:
         ["encoding"],
     )
     robot_case(
+        "urdf_multibyte_encoding",
+        "a URDF declared as shift_jis, which expat cannot read (found by the fuzzer)",
+        "urdf",
+        urdf(TWO_JOINTS, TWO_LINKS).replace('version="1.0"?>', 'version="1.0" encoding="shift_jis"?>'),
+        ["encoding"],
+    )
+    robot_case(
         "robot_unknown_extension", "a robot file with a .yaml extension", "yaml", "name: arm\n", ["yaml"]
     )
 
@@ -1222,6 +1232,7 @@ def build() -> tuple[list[Case], dict[str, bytes]]:
             "data",
             "a log with positions only: nothing to fit",
             identify("data_no_torque.csv"),
+            forbid=["dynid differentiate"],
             message=["effort"],
         ),
         "data_no_torque.csv",
@@ -1293,6 +1304,7 @@ def build() -> tuple[list[Case], dict[str, bytes]]:
             "stage",
             "a text file named .npz",
             ["solve", "{cases}/solve_text_npz.npz", "-o", "{out}/model.json"],
+            forbid=["allow_pickle"],
             message=["npz"],
         ),
         "solve_text_npz.npz",
@@ -1487,9 +1499,19 @@ def manifest_text(cases: list[Case]) -> str:
     ]
     for c in cases:
         lines.append("[[case]]")
-        for key in ("id", "category", "description", "args", "exit_code", "message", "names", "output"):
+        for key in (
+            "id",
+            "category",
+            "description",
+            "args",
+            "exit_code",
+            "message",
+            "names",
+            "output",
+            "forbid",
+        ):
             value = getattr(c, key)
-            if value is None:
+            if value is None or (key == "forbid" and not value):
                 continue
             lines.append(f"{key} = {_toml_value(value)}")
         lines.append("")

@@ -32,19 +32,10 @@ JOINTS = ("joint1", "joint2")
 _PATH = os.path.join(tempfile.mkdtemp(prefix="dynid-fuzz-mcap-"), "input.mcap")
 
 
-KNOWN_BUGS: dict[tuple[str, str], str] = {
-    # A stored ros2msg schema text that does not parse makes mcap_ros2's vendored rosidl parser
-    # raise (InvalidResourceName, ...), which pipeline/mcaplog.py's mcap_ros2_decoder does not catch
-    # (corpus case mcap_bad_schema_text).
-    ("*", "mcap_ros2_decoder"): "mcaplog: an unparsable stored schema escapes mcap_ros2_decoder",
-    # Length fields of records are trusted (corpus cases mcap_*_record_cut, mcap_index_huge_chunk_length).
-    ("error", "_read_schema"): "mcaplog: struct.error from a Schema record's lengths",
-    ("error", "_read_channel"): "mcaplog: struct.error from a Channel record's lengths",
-    ("error", "_read_metadata"): "mcaplog: struct.error from a Metadata record's lengths",
-    ("MemoryError", "batches"): "mcaplog: a chunk index's length is read without checking the file size",
-    # A schema with `int64 sec` decodes to stamps beyond int64 ns (corpus case mcap_stamp_overflow).
-    ("OverflowError", "put_message"): "jointstate_cdr: stamps beyond int64 nanoseconds",
-}
+# Found and since fixed (each has a corpus case): struct.error from the lengths of Schema, Channel and
+# Metadata records; MemoryError from a chunk index length beyond the file; mcap_ros2's parser errors
+# on a damaged stored schema; OverflowError from stamps beyond int64 nanoseconds.
+KNOWN_BUGS: dict[tuple[str, str], str] = {}
 """(exception type, dynid function it escapes from) → reported defect; see _fuzz_common."""
 
 

@@ -30,11 +30,7 @@ import numpy as np
 _PATH = os.path.join(tempfile.mkdtemp(prefix="dynid-fuzz-urdf-"), "input.urdf")
 
 
-KNOWN_BUGS: dict[tuple[str, str], str] = {
-    # An <?xml encoding="..."?> declaration naming an unknown codec makes expat raise LookupError,
-    # which pipeline/urdf.py's _parse does not catch (corpus case urdf_unknown_encoding).
-    ("LookupError", "_parse"): "urdf: an unknown XML encoding declaration escapes _parse",
-}
+KNOWN_BUGS: dict[tuple[str, str], str] = {}
 """(exception type, dynid function it escapes from) → reported defect; see _fuzz_common."""
 
 
