@@ -7,7 +7,7 @@ from typing import Any
 
 import click
 from dynid.cli.ingest_options import differentiate_config_from_options, make_differentiate_options
-from dynid.cli.options import echo_json, json_option, load_robot, output_option
+from dynid.cli.options import echo_json, info, json_option, load_robot, output_option
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
@@ -61,7 +61,7 @@ def differentiate(log: Path, output: Path, robot: Path | None, as_json: bool, **
     write_log_csv(output, states)
     d = states.meta["differentiate"]
     filt = d["filter"]
-    click.echo(
+    info(
         f"differentiate: {d['n_input_samples']} samples → {d['n_output_samples']} states at "
         f"{d['output_rate_hz']:.6g} Hz (grid {d['rate_hz']:.6g} Hz, {d['rate_source']}; "
         f"{d['resample']} resampling; "
@@ -71,7 +71,6 @@ def differentiate(log: Path, output: Path, robot: Path | None, as_json: bool, **
         f"trimmed {d['trimmed_samples'][0]}+{d['trimmed_samples'][1]} samples "
         f"({d['trim_s']:.3g} s each end); "
         f"decimate {d['decimate']} → {output}",
-        err=True,
     )
     if as_json:
         echo_json({"schema_version": 1, "output": str(output), "differentiate": d})

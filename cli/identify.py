@@ -12,9 +12,9 @@ from dynid.cli.ingest_options import (
     ingest_config_from_options,
     ingest_options,
 )
-from dynid.cli.options import echo_json, json_option, load_robot, robot_argument, seed_option
+from dynid.cli.options import echo_json, info, json_option, load_robot, robot_argument, seed_option
 from dynid.cli.regressor import regressor_options, regressor_options_from
-from dynid.cli.solve import check_gates, echo_summary, info, solve_options, summary_json
+from dynid.cli.solve import check_gates, echo_summary, solve_options, summary_json
 
 
 def describe_settings(

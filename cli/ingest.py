@@ -7,7 +7,7 @@ from typing import Any
 
 import click
 from dynid.cli.ingest_options import ingest_config_from_options, ingest_options
-from dynid.cli.options import echo_json, json_option, load_robot, output_option
+from dynid.cli.options import echo_json, info, json_option, load_robot, output_option
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
@@ -69,11 +69,10 @@ def ingest(log: Path, robot: Path, output: Path, as_json: bool, **options: Any) 
         )
         if arr is not None
     ]
-    click.echo(
+    info(
         f"ingest: {result.n_samples} samples × {len(result.joint_names)} joints ({', '.join(signals)}), "
         f"{duration:.6g} s at {rate:.6g} Hz mean, effort = {result.effort_kind.value}, "
         f"{rec.get('n_masked', 0)} masked, {len(rec.get('warnings', []))} warning(s) → {output}",
-        err=True,
     )
     if as_json:
         echo_json(

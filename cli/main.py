@@ -101,7 +101,8 @@ class QualityGateFailed(click.ClickException):
 
 
 def _configure_logging(verbose: int, quiet: int) -> None:
-    level = logging.WARNING - 10 * verbose + 10 * quiet
+    # -q silences progress and summaries but keeps warnings; -qq keeps errors only.
+    level = logging.WARNING - 10 * verbose + 10 * max(0, quiet - 1)
     handler = logging.StreamHandler(sys.stderr)
     handler.setFormatter(logging.Formatter("%(levelname)s: %(message)s"))
     root = logging.getLogger("dynid")

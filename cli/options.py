@@ -24,12 +24,19 @@ robot_argument = click.argument(
 
 def output_option(help_text: str = "Output file (written atomically; overwritten).") -> click.decorators.FC:
     return click.option(
-        "-o", "--output", "output", required=True, type=click.Path(dir_okay=False, path_type=Path), help=help_text
+        "-o",
+        "--output",
+        "output",
+        required=True,
+        type=click.Path(dir_okay=False, path_type=Path),
+        help=help_text,
     )
 
 
 json_option = click.option("--json", "as_json", is_flag=True, help="Print one JSON summary on stdout.")
-seed_option = click.option("--seed", type=int, default=0, show_default=True, help="Seed of the random generator.")
+seed_option = click.option(
+    "--seed", type=int, default=0, show_default=True, help="Seed of the random generator."
+)
 
 
 def load_robot(path: Path) -> RobotModel:
@@ -37,6 +44,14 @@ def load_robot(path: Path) -> RobotModel:
     from dynid.pipeline.robot_io import load_robot as _load
 
     return _load(path)
+
+
+def info(message: str) -> None:
+    """A message for people on stderr, unless -q was given (warnings and errors never go through here)."""
+    ctx = click.get_current_context(silent=True)
+    if ctx is not None and (ctx.find_root().obj or {}).get("quiet"):
+        return
+    click.echo(message, err=True)
 
 
 def echo_json(data: object) -> None:

@@ -43,7 +43,7 @@ def predict(robot: Path, model: Path, log: Path, output: Path, derivatives: str,
     t that `dynid ingest` writes). Samples the differentiation trims at the ends are left out,
     the others keep their times, so PRED.csv and LOG line up by t.
     """
-    from dynid.cli.solve import info
+    from dynid.cli.options import info
     from dynid.pipeline.modelfile import read_model
     from dynid.pipeline.predict import Derivatives, check_model_matches, predict_to_csv
 

@@ -95,8 +95,7 @@ def regressor(
     states within the joint limits, seeded by --seed); the stack is then reduced chunk by
     chunk to one triangular factor per joint, so memory does not grow with the log.
     """
-    from dynid.cli.options import load_robot
-    from dynid.cli.solve import info
+    from dynid.cli.options import info, load_robot
     from dynid.pipeline.identify import stack_states_file
     from dynid.pipeline.stack import write_stack
 

@@ -27,7 +27,7 @@ Examples:
 def report(model: Path, output: Path, fmt: str | None) -> None:
     """Write a human report of MODEL.json: data, rank and condition, parameters with %σ and flags,
     residuals per joint, and (HTML) torque and residual plots."""
-    from dynid.cli.solve import info
+    from dynid.cli.options import info
     from dynid.pipeline.modelfile import read_model
     from dynid.pipeline.report import write_report
 

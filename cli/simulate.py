@@ -6,7 +6,15 @@ from pathlib import Path
 from typing import Any
 
 import click
-from dynid.cli.options import echo_json, json_option, load_robot, output_option, robot_argument, seed_option
+from dynid.cli.options import (
+    echo_json,
+    info,
+    json_option,
+    load_robot,
+    output_option,
+    robot_argument,
+    seed_option,
+)
 
 EPILOG = """\b
 Examples:
@@ -252,12 +260,11 @@ def simulate(
         write_jointstate_mcap(output, result.log)
     summary = result.summary
     worst = max(range(len(summary.joint_names)), key=lambda i: summary.tracking_max[i])
-    click.echo(
+    info(
         f"simulated {summary.duration_s:g} s at {summary.control_rate_hz:g} Hz "
         f"(RK4 at {summary.sim_rate_hz:g} Hz): "
         f"{summary.n_samples} samples to {output}; max tracking error "
         f"{summary.tracking_max[worst]:.3g} ({summary.joint_names[worst]})",
-        err=True,
     )
     for warning in summary.warnings:
         click.echo(f"warning: {warning}", err=True)

@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import Any
 
 import click
-from dynid.cli.options import echo_json, json_option, output_option
+from dynid.cli.options import echo_json, info, json_option, output_option
 
 
 def solve_options(func: Callable[..., Any]) -> Callable[..., Any]:
@@ -43,14 +43,6 @@ def solve_options(func: Callable[..., Any]) -> Callable[..., Any]:
         help="joint: WLS with per-joint weights 1/σᵢ from the OLS residuals (Gautier); none: OLS.",
     )(func)
     return func
-
-
-def info(message: str) -> None:
-    """A message for people on stderr, unless -q was given (warnings and errors never go through here)."""
-    ctx = click.get_current_context(silent=True)
-    if ctx is not None and (ctx.find_root().obj or {}).get("quiet"):
-        return
-    click.echo(message, err=True)
 
 
 def check_gates(model_file: Any, max_cond: float | None, max_rel_std: float | None) -> None:

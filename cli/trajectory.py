@@ -6,7 +6,15 @@ from pathlib import Path
 from typing import Any
 
 import click
-from dynid.cli.options import echo_json, json_option, load_robot, output_option, robot_argument, seed_option
+from dynid.cli.options import (
+    echo_json,
+    info,
+    json_option,
+    load_robot,
+    output_option,
+    robot_argument,
+    seed_option,
+)
 from dynid.cli.regressor import regressor_options, regressor_options_from
 
 EPILOG = """\b
@@ -227,13 +235,12 @@ def trajectory(robot: Path, output: Path, as_json: bool, **kw: Any) -> None:
     write_log_csv(output, result.log)
     s = result.summary
     crit = s["criterion"]
-    click.echo(
+    info(
         f"wrote {output}: {s['samples']} samples, {s['duration_s']:.6g} s; "
         f"{crit['kind']} {crit['value']:.4g} "
         f"(best of {config.random_trajectories} random: {crit['random_best']:.4g}); cond {s['cond']:.4g}, "
         f"rank {s['rank']}/{s['n_base_parameters']}; {s['optimization']['evaluations']} evaluations "
         f"({s['optimization']['stopped_by']}) in {result.elapsed_s:.1f} s",
-        err=True,
     )
     if as_json:
         echo_json(s)

@@ -13,17 +13,22 @@ its diagonal ("realizzazione scorretta") violates the coupling the model describ
 
 from __future__ import annotations
 
-import numpy as np
+import functools
 
+import numpy as np
 from dynid.pipeline.kinematics import (
+    BodyRecursion,
     JointMotion,
+    ProgramCache,
     as_batch,
     body_states,
     cross,
+    fingerprint,
     forward_kinematics,
     joint_motion,
     rotate,
     world_placements,
+    wrench_map,
 )
 from dynid.pipeline.model import JointKind, RobotModel
 
@@ -210,18 +215,83 @@ def dynamics_terms(
 ) -> tuple[np.ndarray, np.ndarray]:
     """(B + B_m, bias) with bias = c + g + friction, so that (B + B_m) q̈ + bias = τ.
 
-    One kinematic pass serves both terms; this is what a simulator calls each step.
+    One kinematic pass serves both terms; this is what a simulator calls each step, so it runs
+    as a recorded recursion (`BodyRecursion`, a few hundred numpy calls whatever the batch).
     """
     n = model.n_dof
     q, qd = as_batch(q, n, "q"), as_batch(qd, n, "qd")
-    motion = joint_motion(model, q)
-    inertia = _mass_matrix(model, motion)
+    if q.shape != qd.shape:
+        raise ValueError(f"q and qd shapes differ: {q.shape}, {qd.shape}")
+    bias, inertia = _body_jacobian_terms(model, q, qd, np.zeros_like(qd))
+    drives = model.drive_array()
     idx = np.arange(n)
-    inertia[:, idx, idx] += model.drive_array()[:, 0]
-    bias = _rnea(model, motion, qd, np.zeros_like(qd), True) + friction_torque(
-        model, qd, coulomb_eps=coulomb_eps
-    )
+    inertia[:, idx, idx] += drives[:, 0]
+    bias += drives[:, 1] * qd + drives[:, 2] * coulomb_term(qd, coulomb_eps) + drives[:, 3]
     return inertia, bias
+
+
+_BLOCK = 512
+"""Samples per replay of a recorded recursion (bounds its buffers)."""
+
+_RECURSIONS: ProgramCache[BodyRecursion] = ProgramCache()
+_WRENCH_MAP = wrench_map()
+
+
+def _body_constants(model: RobotModel) -> tuple[np.ndarray, np.ndarray]:
+    """Per body, in the twist coordinates of `BodyRecursion`: the wrench map (n, 12, 6) from its
+    features (W = bᵀ H) and the spatial inertia (n, 6, 6) (kinetic energy ½ ξᵀ M ξ)."""
+    return _body_constants_of(np.asarray(model.inertials, dtype=float).reshape(model.n_dof, 10).tobytes())
+
+
+@functools.lru_cache(maxsize=16)
+def _body_constants_of(inertials: bytes) -> tuple[np.ndarray, np.ndarray]:
+    pis = np.frombuffer(inertials).reshape(-1, 10)
+    n = pis.shape[0]
+    wrench = np.einsum("fcr,jc->jfr", _WRENCH_MAP, pis)
+    mass, h = pis[:, 0], pis[:, 1:4]
+    inertia = pis[:, [4, 5, 6, 5, 7, 8, 6, 8, 9]].reshape(n, 3, 3)
+    h_cross = np.zeros((n, 3, 3))  # [h]×, so that [h]× v = h × v
+    h_cross[:, 0, 1], h_cross[:, 0, 2], h_cross[:, 1, 2] = -h[:, 2], h[:, 1], -h[:, 0]
+    h_cross -= h_cross.transpose(0, 2, 1)
+    spatial = np.zeros((n, 3, 2, 3, 2))  # [body, axis, angular/linear, axis, angular/linear]
+    # Angular momentum about the origin I ω + h × v; linear momentum m v − h × ω.
+    spatial[:, :, 0, :, 0] = inertia
+    spatial[:, :, 0, :, 1] = h_cross
+    spatial[:, :, 1, :, 0] = -h_cross
+    spatial[:, :, 1, :, 1] = mass[:, None, None] * np.eye(3)
+    wrench.flags.writeable = False  # shared by every call with these parameters
+    spatial.flags.writeable = False
+    return wrench, spatial.reshape(n, 6, 6)
+
+
+def _body_jacobian_terms(
+    model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Rigid-body τ (N, n) and B (N, n, n) from body-frame twists: τᵢ = Σⱼ Zᵢⱼ·Wⱼ, B = Σⱼ Zⱼᵀ Mⱼ Zⱼ.
+
+    Wⱼ is body j's wrench (gravity included) and Mⱼ its spatial inertia, both in its own frame;
+    Zᵢⱼ is joint i's unit twist in that frame (zero unless joint i carries body j).
+    """
+    n, n_samples = model.n_dof, q.shape[0]
+    wrench, spatial = _body_constants(model)
+    key = fingerprint(model)
+    tau = np.empty((n_samples, n))
+    inertia = np.empty((n_samples, n, n))
+    for start in range(0, n_samples, _BLOCK):
+        stop = min(start + _BLOCK, n_samples)
+        m = stop - start
+        with _RECURSIONS.take((key, m), lambda m=m: BodyRecursion(model, m)) as recursion:
+            recursion.run(q[start:stop], qd[start:stop], qdd[start:stop])
+            twists = np.empty((m, n, 6, n))  # [sample, body j, coordinate, joint i]
+            np.copyto(twists.reshape(m, 6 * n * n), recursion.twists.reshape(6 * n * n, m).T)
+            body_wrench = np.matmul(recursion.features.transpose(0, 2, 1), wrench)  # (n, m, 6)
+        per_body = np.matmul(body_wrench.transpose(1, 0, 2)[:, :, None, :], twists)  # (m, n, 1, n)
+        tau[start:stop] = per_body.sum(axis=1)[:, 0]
+        per_body = np.matmul(twists.transpose(0, 1, 3, 2), np.matmul(spatial, twists))  # (m, n, n, n)
+        block = per_body.sum(axis=1)
+        np.add(block, block.transpose(0, 2, 1), out=inertia[start:stop])
+        inertia[start:stop] *= 0.5  # exactly symmetric, as the composite-body algorithm's
+    return tau, inertia
 
 
 def forward_dynamics(

@@ -26,11 +26,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from dynid.pipeline.atomic import atomic_path, write_json
 from dynid.pipeline.base_params import find_base_parameters
 from dynid.pipeline.errors import ModelFileError
 from dynid.pipeline.estimate import DATA_RTOL, Estimate, Weighting, solve
-from dynid.pipeline.logdata import Log, sidecar_path
+from dynid.pipeline.logdata import Log, LogCsvWriter
 from dynid.pipeline.model import RobotModel
 from dynid.pipeline.modelfile import ModelFile, build_model_file, file_sha256, write_model
 from dynid.pipeline.regressor import RegressorOptions
@@ -82,44 +81,6 @@ def robot_record(model: RobotModel, robot_path: str | Path) -> dict[str, str]:
 # --------------------------------------------------------------------------- states CSV, streamed
 
 
-class StatesCsvWriter:
-    """Append state pieces to a canonical CSV (`t, q_*, qd_*, qdd_*, tau_*`) and its sidecar, atomically.
-
-    The same layout as `dynid.pipeline.logdata.write_log_csv`; values are written with 17
-    significant digits (exact round trip), so two runs give identical bytes.
-    """
-
-    def __init__(self, path: Path, joint_names: tuple[str, ...]) -> None:
-        self.path = path
-        self.joint_names = joint_names
-        self._ctx = atomic_path(path)
-        self._tmp = self._ctx.__enter__()
-        self._fh = open(self._tmp, "w", encoding="utf-8", newline="\n")  # noqa: SIM115 - closed in close()
-        cols = ["t"] + [f"{p}_{j}" for p in ("q", "qd", "qdd", "tau") for j in joint_names]
-        self._fh.write(",".join(cols) + "\n")
-        self._t0: int | None = None
-        self.meta: dict[str, Any] = {}
-
-    def add(self, piece: Log) -> None:
-        if piece.n_samples == 0:
-            return
-        if self._t0 is None:
-            self._t0 = int(piece.t_ns[0])
-        t = (piece.t_ns - self._t0).astype(np.float64) * 1e-9
-        block = np.hstack([t[:, None], piece.position, piece.velocity, piece.acceleration, piece.effort])
-        np.savetxt(self._fh, block, fmt="%.17g", delimiter=",")
-
-    def close(self, meta: dict[str, Any], *, ok: bool) -> None:
-        self._fh.close()
-        if not ok:
-            self._ctx.__exit__(RuntimeError, RuntimeError("aborted"), None)
-            return
-        self._ctx.__exit__(None, None, None)
-        full = dict(meta)
-        full.update({"joint_names": list(self.joint_names), "t0_ns": self._t0 or 0})
-        write_json(sidecar_path(self.path), full)
-
-
 # --------------------------------------------------------------------------- stages
 
 
@@ -151,10 +112,16 @@ def stack_states_file(
     chunk_rows: int = 100_000,
 ) -> Stack:
     """The `regressor` stage: stack a canonical state CSV, streamed."""
-    from dynid.pipeline.ingest import IngestConfig, iter_log_chunks
+    from dynid.pipeline.ingest import IngestConfig, iter_log_chunks, position_limits
 
     stream = iter_log_chunks(
-        states_path, model.joint_names, IngestConfig(), chunk_rows=chunk_rows, revolute=model.revolute_mask
+        states_path,
+        model.joint_names,
+        IngestConfig(),
+        chunk_rows=chunk_rows,
+        revolute=model.revolute_mask,
+        limits=position_limits(model),
+        require_effort=True,
     )
     stack = stack_chunks_with_base(model, stream, options, seed=seed)
     summary = dict(stack.summary)
@@ -248,10 +215,16 @@ def _states_of_log(
 ) -> tuple[Iterator[Log], Any, Any]:
     """(state pieces, ingest stream, differentiation stream) of one raw log, streamed."""
     from dynid.pipeline.differentiate import differentiate_stream
-    from dynid.pipeline.ingest import iter_log_chunks
+    from dynid.pipeline.ingest import iter_log_chunks, position_limits
 
     raw = iter_log_chunks(
-        path, model.joint_names, ingest, chunk_rows=chunk_rows, revolute=model.revolute_mask
+        path,
+        model.joint_names,
+        ingest,
+        chunk_rows=chunk_rows,
+        revolute=model.revolute_mask,
+        limits=position_limits(model),
+        require_effort=True,
     )
     states = differentiate_stream(raw, differentiation, continuous=model, path=path)
     return iter(states), raw, states
@@ -326,10 +299,11 @@ def identify(
     }
     base = find_base_parameters(model, config.options, rng=np.random.default_rng(config.seed))
     builder = StackBuilder(model, config.options, base)
-    writer = StatesCsvWriter(outputs["states"], model.joint_names)
+    writer = LogCsvWriter(
+        outputs["states"], model.joint_names, ("position", "velocity", "acceleration", "effort")
+    )
     segments = _Segments()
     records: list[dict[str, Any]] = []
-    ok = False
     try:
         for path in logs:
             pieces, raw, states = _states_of_log(
@@ -374,17 +348,18 @@ def identify(
             differentiation={"config": differentiation.to_dict(), "resolved": records[0]["differentiate"]},
             ingest=ingest.to_dict(),
         )
-        ok = True
-    finally:
-        writer.close(
+        writer.commit(
             {
                 "source": ", ".join(str(p) for p in logs),
                 "logs": records,
                 "differentiate": records[0]["differentiate"] if records else {},
-            },
-            ok=ok,
+                "effort_kind": "torque",
+            }
         )
-    write_model(outputs["model"], model_file)
+    finally:
+        writer.abort()
+    # model.json last: it stands for the whole folder (e.g. as a Make target).
     write_report(outputs["report_md"], model_file, "md")
     write_report(outputs["report_html"], model_file, "html")
+    write_model(outputs["model"], model_file)
     return IdentifyResult(model_file, stack, estimate, outputs, differentiation)

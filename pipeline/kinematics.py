@@ -9,6 +9,7 @@ so that gravity enters every body's acceleration (the usual Newton–Euler trick
 from __future__ import annotations
 
 import threading
+import weakref
 from collections.abc import Callable, Hashable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -438,26 +439,29 @@ class Tape:
             arrays = [(-c, x, f) for c, x, f in arrays]
             const = -const
         dst = out if out is not None else self.temp()
-        coef, x, factor = arrays[0]
-        if factor is not None:
-            self.emit(np.multiply, x, factor, dst)
-            if coef != 1.0:
-                self.emit(np.multiply, dst, coef, dst)
-        elif coef != 1.0:
-            self.emit(np.multiply, x, coef, dst)
-        elif x is not dst:
-            self.emit(np.copyto, dst, x)
-        for coef, x, factor in arrays[1:]:
+        pending: np.ndarray | None = None  # a plain first term, added to the second in one call
+        written = False
+        for coef, x, factor in arrays:
+            operand = x
             if factor is not None or abs(coef) != 1.0:
-                tmp = scratch if scratch is not None else self.temp()
-                if factor is None:
-                    self.emit(np.multiply, x, abs(coef), tmp)
+                if not written and pending is None:
+                    operand = dst
                 else:
-                    self.emit(np.multiply, x, factor, tmp)
-                    if abs(coef) != 1.0:
-                        self.emit(np.multiply, tmp, abs(coef), tmp)
-                x = tmp
-            self.emit(np.add if coef > 0 else np.subtract, dst, x, dst)
+                    operand = self.temp() if scratch is None else scratch
+                self.emit(np.multiply, x, abs(coef) if factor is None else factor, operand)
+                if factor is not None and abs(coef) != 1.0:
+                    self.emit(np.multiply, operand, abs(coef), operand)
+            if written:
+                self.emit(np.add if coef > 0 else np.subtract, dst, operand, dst)
+            elif pending is not None:
+                self.emit(np.add if coef > 0 else np.subtract, pending, operand, dst)
+                pending, written = None, True
+            elif operand is dst:
+                written = True
+            else:
+                pending = operand
+        if pending is not None:
+            self.emit(np.copyto, dst, pending)
         if const != 0.0:
             self.emit(np.add, dst, const, dst)
         if negate:
@@ -581,7 +585,7 @@ class BodyRecursion:
         n = model.n_dof
         self.n, self.m = n, m
         steps = [JointStep(joint) for joint in model.joints]
-        self.q, self.qd, self.qdd = np.empty((n, m)), np.empty((n, m)), np.empty((n, m))
+        self.q, self.qd, self.qdd = np.zeros((n, m)), np.zeros((n, m)), np.zeros((n, m))
         self.cos, self.sin = np.empty((n, m)), np.empty((n, m))
         self.kin = np.zeros((n, 3, 3, m))
         self.twists = np.zeros((n, 3, 2, n, m))
@@ -697,13 +701,26 @@ def wrench_map() -> np.ndarray:
     return g.reshape(12, 10, 6)
 
 
+_FINGERPRINTS: dict[int, tuple[weakref.ref[RobotModel], bytes]] = {}
+
+
 def fingerprint(model: RobotModel) -> bytes:
-    """What a `BodyRecursion` depends on (joint kinds, tree, origins, axes, gravity), as a key."""
+    """What a `BodyRecursion` depends on (joint kinds, tree, origins, axes, gravity), as a key.
+
+    Remembered per model object: a simulator asks for it at every step.
+    """
+    known = _FINGERPRINTS.get(id(model))
+    if known is not None and known[0]() is model:
+        return known[1]
     parts = [np.asarray(model.gravity, dtype=float).tobytes()]
     for joint in model.joints:
         parts += [joint.kind.value.encode(), str(joint.parent).encode()]
         parts += [np.asarray(joint.origin, float).tobytes(), np.asarray(joint.axis, float).tobytes()]
-    return b"|".join(parts)
+    key = b"|".join(parts)
+    if len(_FINGERPRINTS) > 64:
+        _FINGERPRINTS.clear()
+    _FINGERPRINTS[id(model)] = (weakref.ref(model), key)
+    return key
 
 
 class ProgramCache(Generic[T]):

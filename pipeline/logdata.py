@@ -21,7 +21,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from dynid.pipeline.atomic import atomic_path, write_json
 from dynid.pipeline.errors import LogFormatError
 
@@ -89,45 +88,92 @@ def sidecar_path(path: str | Path) -> Path:
     return Path(str(path) + ".json")
 
 
-def _format_block(arr: np.ndarray) -> np.ndarray:
-    # repr() of a float is the shortest string that round-trips: deterministic and exact.
-    return np.vectorize(repr, otypes=[object])(arr)
+class LogCsvWriter:
+    """Stream the pieces of one log into a canonical CSV and its sidecar, atomically.
+
+    Memory stays that of one piece, whatever the log's length. Values are written with 17
+    significant digits, which round-trips float64 exactly and is deterministic. On `commit`
+    the sidecar is written first and the CSV renamed into place last, so a CSV never exists
+    without the record of how it was made; on `abort` (or an exception inside a ``with``
+    block) nothing is left behind.
+
+    Parameters
+    ----------
+    path : the CSV to write
+    joint_names : joint order of the columns
+    signals : which per-joint signals the file has, among "position", "velocity",
+        "acceleration", "effort" (every piece must carry them)
+    """
+
+    def __init__(self, path: str | Path, joint_names: tuple[str, ...], signals: tuple[str, ...]) -> None:
+        self.path = Path(path)
+        self.joint_names = tuple(joint_names)
+        self.signals = tuple(attr for attr, _ in SIGNALS if attr in signals)
+        prefix = dict(SIGNALS)
+        columns = ["t"] + [f"{prefix[attr]}_{j}" for attr in self.signals for j in self.joint_names]
+        self._ctx = atomic_path(self.path)
+        self._tmp = self._ctx.__enter__()
+        self._fh = open(self._tmp, "w", encoding="utf-8", newline="\n")  # noqa: SIM115 - closed in commit/abort
+        self._fh.write(",".join(columns) + "\n")
+        self.t0_ns: int | None = None
+        self._done = False
+
+    def add(self, piece: Log) -> None:
+        """Append a time-ordered piece (times after the previous piece's)."""
+        if piece.n_samples == 0:
+            return
+        if self.t0_ns is None:
+            self.t0_ns = int(piece.t_ns[0])
+        blocks = [((piece.t_ns - self.t0_ns).astype(np.float64) * 1e-9)[:, None]]
+        for attr in self.signals:
+            arr = getattr(piece, attr)
+            if arr is None:
+                raise ValueError(f"piece has no {attr}, which {self.path} has columns for")
+            blocks.append(np.asarray(arr, dtype=float))
+        np.savetxt(self._fh, np.hstack(blocks), fmt="%.17g", delimiter=",")
+
+    def commit(self, meta: dict[str, Any]) -> None:
+        """Write the sidecar (with `joint_names` and `t0_ns` added), then put the CSV in place."""
+        full = dict(meta)
+        full.update({"joint_names": list(self.joint_names), "t0_ns": self.t0_ns or 0})
+        self._fh.close()
+        try:
+            write_json(sidecar_path(self.path), full)
+        except BaseException as exc:
+            self._done = True
+            self._ctx.__exit__(type(exc), exc, exc.__traceback__)
+            raise
+        self._done = True
+        self._ctx.__exit__(None, None, None)
+
+    def abort(self) -> None:
+        """Discard everything written so far."""
+        if self._done:
+            return
+        self._done = True
+        self._fh.close()
+        self._ctx.__exit__(RuntimeError, RuntimeError("aborted"), None)
+
+    def __enter__(self) -> LogCsvWriter:
+        return self
+
+    def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
+        if exc_type is not None or not self._done:
+            self.abort()
 
 
-def write_log_csv(path: str | Path, log: Log, *, chunk_rows: int = 100_000) -> None:
+def write_log_csv(path: str | Path, log: Log) -> None:
     """Write `log` in the canonical CSV form plus its sidecar JSON, both atomically.
 
-    Values are written with Python's shortest round-trip float formatting, so reading the
-    file back gives bit-identical arrays and two runs give byte-identical files.
+    Values are written with 17 significant digits, so reading the file back gives
+    bit-identical arrays and two runs give byte-identical files.
     """
-    names = log.joint_names
-    columns = ["t"]
-    blocks: list[np.ndarray] = []
-    for attr, prefix in SIGNALS:
-        arr = getattr(log, attr)
-        if arr is not None:
-            columns += [f"{prefix}_{j}" for j in names]
-            blocks.append(np.asarray(arr, dtype=float))
-    t_rel = (log.t_ns - log.t_ns[0]) if log.n_samples else log.t_ns
+    signals = tuple(attr for attr, _ in SIGNALS if getattr(log, attr) is not None)
     meta = dict(log.meta)
-    meta.update(
-        {
-            "joint_names": list(names),
-            "effort_kind": log.effort_kind.value,
-            "source": log.source,
-            "t0_ns": int(log.t_ns[0]) if log.n_samples else 0,
-        }
-    )
-    with atomic_path(path) as tmp:
-        with open(tmp, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(",".join(columns) + "\n")
-            for start in range(0, log.n_samples, chunk_rows):
-                stop = min(start + chunk_rows, log.n_samples)
-                t_s = t_rel[start:stop].astype(np.float64) * 1e-9
-                parts = [t_s[:, None]] + [b[start:stop] for b in blocks]
-                text = _format_block(np.hstack(parts))
-                fh.write("\n".join(",".join(row) for row in text) + ("\n" if stop > start else ""))
-        write_json(sidecar_path(path), meta)
+    meta.update({"effort_kind": log.effort_kind.value, "source": log.source})
+    with LogCsvWriter(path, log.joint_names, signals) as writer:
+        writer.add(log)
+        writer.commit(meta)
 
 
 def read_log_csv(path: str | Path, joint_names: tuple[str, ...] | None = None) -> Log:

@@ -140,12 +140,17 @@ def state_pieces(
     `meta`, when given, receives {"derivatives": "log"|"differentiated", "differentiate": record,
     "t_origin_ns": the zero of the log's own time axis (see `time_origin_ns`)}.
     """
-    from dynid.pipeline.ingest import iter_log_chunks
+    from dynid.pipeline.ingest import iter_log_chunks, position_limits
 
     record = meta if meta is not None else {}
     raw = iter(
         iter_log_chunks(
-            log_path, model.joint_names, ingest, chunk_rows=chunk_rows, revolute=model.revolute_mask
+            log_path,
+            model.joint_names,
+            ingest,
+            chunk_rows=chunk_rows,
+            revolute=model.revolute_mask,
+            limits=position_limits(model),
         )
     )
     first = next((p for p in raw if p.n_samples), None)

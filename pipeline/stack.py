@@ -316,20 +316,22 @@ class StackBuilder:
     @blas_single_threaded
     def add(self, log: Log) -> None:
         """Add a chunk of states (q, q̇, q̈ and τ all present, joints in model order)."""
-        if log.velocity is None or log.acceleration is None or log.effort is None:
+        if log.effort is None:
+            # Checked first: differentiating cannot make torques, so that advice would not help.
+            raise SignalError(
+                "the log has no joint torques (effort) to fit",
+                path=log.source or None,
+                hint="Map its effort columns (--effort PATTERN of identify or ingest, e.g. 'tau{i}'); "
+                "motor currents work too, with --effort-kind current --torque-constants",
+            )
+        if log.velocity is None or log.acceleration is None:
             missing = [
-                n
-                for n, a in (
-                    ("velocity", log.velocity),
-                    ("acceleration", log.acceleration),
-                    ("effort", log.effort),
-                )
-                if a is None
+                n for n, a in (("velocity", log.velocity), ("acceleration", log.acceleration)) if a is None
             ]
             raise SignalError(
-                f"the states have no {', '.join(missing)}",
+                f"the states have no {' or '.join(missing)}",
                 path=log.source or None,
-                hint="Run `dynid differentiate` first (or give a log with torques)",
+                hint="Run `dynid differentiate` first, or `dynid identify` on the raw log",
             )
         if tuple(log.joint_names) != self.model.joint_names:
             raise SignalError(
@@ -586,6 +588,35 @@ def _first_line(exc: BaseException) -> str:
     return text.splitlines()[0] if text else ""
 
 
+_ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")
+"""An .npz is a zip archive: a local file header, or the end record of an empty archive."""
+
+
+def _why_unreadable(path: Path, exc: BaseException) -> str:
+    """What is wrong with an .npz numpy or zipfile refused, in dynid's words.
+
+    numpy's own messages are not passed on as they are: for a file that is not an archive, or
+    that holds object arrays, they advise loading it with pickles, which must never be done
+    with a file from elsewhere.
+    """
+    with open(path, "rb") as fh:
+        magic = fh.read(4)
+    if magic not in _ZIP_MAGIC:
+        return "not a zip archive (an .npz starts with the bytes PK)"
+    text = _first_line(exc)
+    if "pickle" in text.lower():
+        return "it holds pickled Python objects, which dynid never loads"
+    if isinstance(exc, zipfile.BadZipFile | EOFError):
+        return "the archive is truncated or damaged"
+    if isinstance(exc, zlib.error | NotImplementedError | struct.error):
+        return "the archive is damaged (its compressed data cannot be read)"
+    if isinstance(exc, MemoryError):
+        return "an array in it claims an impossible size"
+    if isinstance(exc, KeyError):
+        return "it lacks the header dynid writes (somebody else's .npz)"
+    return f"{type(exc).__name__}: {text}"
+
+
 # What a damaged or foreign .npz raises from numpy/zipfile/zlib while it is read: a cut file
 # (BadZipFile, EOFError), corrupt compressed data (zlib.error), a mangled local header (an
 # "unsupported compression method": NotImplementedError; struct.error), an encrypted member
@@ -615,7 +646,7 @@ def read_stack(path: str | Path) -> Stack:
             arrays = {k: np.array(data[k]) for k in data.files if k != "header"}
     except _UNREADABLE as exc:
         raise ModelFileError(
-            f"not a dynid regressor .npz ({type(exc).__name__}: {_first_line(exc)})",
+            f"not a dynid regressor .npz: {_why_unreadable(path, exc)}",
             path=path,
             hint="Create it with `dynid regressor`",
         ) from None

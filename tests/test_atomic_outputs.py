@@ -313,21 +313,15 @@ def test_outputs_get_the_usual_permissions(tmp_path: Path) -> None:
         assert p.stat().st_mode & 0o777 == 0o666 & ~umask, f"{p.name}: {oct(p.stat().st_mode & 0o777)}"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="pipeline/identify.py StatesCsvWriter.close renames states.csv into place first and writes its "
-    "sidecar states.csv.json afterwards, so a crash (or SIGKILL) in between leaves a complete-looking "
-    "states.csv without its sidecar (seen after a SIGKILL too); write the sidecar first, as "
-    "logdata.write_log_csv does, so the main file is the last to appear",
-)
 def test_states_never_appear_without_their_sidecar(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """A crash at the last step of writing the states (the sidecar) must not leave states.csv alone."""
-    import dynid.pipeline.identify as identify_module
+    import dynid.pipeline.logdata as logdata_module
 
     def crash(*args, **kwargs):
         raise RuntimeError("simulated crash while writing the sidecar")
 
-    monkeypatch.setattr(identify_module, "write_json", crash)
+    # The states' sidecar is written by the canonical CSV writer.
+    monkeypatch.setattr(logdata_module, "write_json", crash)
     out = tmp_path / "run"
     result = CliRunner().invoke(cli, ["identify", str(ROBOT), str(CASES / "good_log.csv"), "-o", str(out)])
     assert isinstance(result.exception, RuntimeError)

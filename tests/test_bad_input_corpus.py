@@ -31,15 +31,7 @@ CASES: list[dict] = tomllib.loads((CORPUS / "cases.toml").read_text(encoding="ut
 # Cases that fail because of a defect in code this suite does not own: each is reported to the
 # lead with the command, the input, what was expected and what happened. strict=True makes the
 # test fail as soon as the defect is fixed, so the entry gets removed.
-KNOWN_BUGS: dict[str, str] = {
-    "data_no_torque": "identify on a log without torques says 'Run `dynid differentiate` first', which "
-    "does not help (identify differentiates itself; the log has no effort column to fit)",
-    "mcap_empty_effort": "identify on a bag with empty effort arrays says 'Run `dynid differentiate` "
-    "first', which does not help (the bag has no effort to fit)",
-    "solve_text_npz": "solve on a file that is not a numpy archive passes on numpy's advice to 'load it "
-    "unsafely using the `allow_pickle=` keyword argument or `pickle.load()`': never tell a user to "
-    "unpickle an untrusted file",
-}
+KNOWN_BUGS: dict[str, str] = {}
 
 MAX_ERROR_LINE = 400
 """A "single clear line": longer than this is a dump, not a message."""

@@ -98,12 +98,8 @@ def test_predict_on_a_second_log_is_within_twice_the_noise(experiment: Path) -> 
     names = log.joint_names
     pred = np.genfromtxt(pred_path, delimiter=",", names=True)
     t = log.t
-    # pred.csv counts t from its first sample, which the differentiation's edge trim moves
-    # into the log; find that offset (a whole number of samples) as the best-matching shift.
-    shifts = np.arange(0, log.n_samples - pred.size + 1)
-    lift = pred[f"tau_{names[1]}"]
-    mismatch = [np.sum((log.effort[k : k + pred.size, 1] - lift) ** 2) for k in shifts]
-    t_pred = pred["t"] + t[int(shifts[int(np.argmin(mismatch))])]
+    # pred.csv's t is the input log's own time axis (trimmed edge samples are absent).
+    t_pred = pred["t"]
     for j, name in enumerate(names):
         measured = np.interp(t_pred, t, log.effort[:, j])
         speed = np.abs(np.interp(t_pred, traj.t, traj.velocity[:, j]))

@@ -230,3 +230,38 @@ def test_velocity_extremes_and_one_way_joints(ur5, ur5_base, noisy_log):
     np.testing.assert_array_equal(motion.qd_min, qd.min(axis=0))
     np.testing.assert_array_equal(motion.qd_max, qd.max(axis=0))
     assert motion.one_way().tolist() == [k == 2 for k in range(ur5.n_dof)]
+
+
+def test_a_text_file_named_npz_is_refused_without_unsafe_advice(tmp_path):
+    # numpy's own message for a non-archive suggests allow_pickle=True / pickle.load(): dynid
+    # must never pass that on for a file it did not write.
+    path = tmp_path / "reg.npz"
+    path.write_text("t,q_joint1\n0,1\n")
+    with pytest.raises(ModelFileError) as info:
+        read_stack(path)
+    message = str(info.value)
+    assert message.startswith(f"{path}: not a dynid regressor .npz")
+    assert "pickle" not in message.lower()
+    assert "dynid regressor" in message
+
+
+def test_a_pickled_npz_is_named_as_such_and_never_loaded(tmp_path):
+    path = tmp_path / "evil.npz"
+    header = np.array('{"format": "dynid-stack", "version": 1}')
+    np.savez(path, header=header, r_factors=np.array([{"x": 1}], dtype=object))
+    with pytest.raises(ModelFileError) as info:
+        read_stack(path)
+    message = str(info.value)
+    assert "pickled" in message
+    assert "allow_pickle" not in message
+    assert "pickle.load" not in message
+
+
+def test_states_without_torques_ask_for_the_effort_columns(ur5, ur5_base, noisy_log):
+    builder = StackBuilder(ur5, OPTS, ur5_base)
+    with pytest.raises(SignalError) as info:
+        builder.add(noisy_log.replace(effort=None, velocity=None, acceleration=None, source="raw.csv"))
+    message = str(info.value)
+    assert message.startswith("raw.csv: ")
+    assert "--effort" in message
+    assert "differentiate" not in message
