@@ -302,7 +302,11 @@ class _TimeConverter:
         unit = self.resolve(values)
         scale = TIME_UNITS[unit]
         if values.dtype.kind in "iu":
-            return values.astype(np.int64) * np.int64(scale)
+            if self.first is None:
+                return values.astype(np.int64) * np.int64(scale)
+            # A float time axis (or a canonical file's relative t) whose chunk happens to hold only
+            # integral values (pandas types each chunk on its own): stay on the relative axis.
+            values = values.astype(np.float64)
         if self.first is None:
             self.first = float(values[0])
             self.base_ns = round(self.first * scale)

@@ -433,6 +433,8 @@ class Tape:
             return out
         if out is None and const == 0.0 and len(arrays) == 1 and arrays[0][0] == 1.0 and arrays[0][2] is None:
             return arrays[0][1]
+        if out is None or out.shape == self._temps.shape[1:]:
+            arrays = self._group(arrays)
         arrays.sort(key=lambda t: t[0] < 0)  # stable: an accumulated `out` given first stays first
         negate = arrays[0][0] < 0
         if negate:  # all terms negative: sum their magnitudes, then flip once
@@ -468,16 +470,36 @@ class Tape:
             self.emit(np.negative, dst, dst)
         return dst
 
+    def _group(
+        self, arrays: list[tuple[float, np.ndarray, np.ndarray | None]]
+    ) -> list[tuple[float, np.ndarray, np.ndarray | None]]:
+        """Fold plain terms sharing a non-unit |coef| into one: c·x + c·y costs 3 calls, not 4."""
+        groups: dict[float, list[tuple[float, np.ndarray]]] = {}
+        for coef, x, factor in arrays:
+            if factor is None and abs(coef) != 1.0:
+                groups.setdefault(abs(coef), []).append((coef, x))
+        folded = []
+        for coef, x, factor in arrays:
+            members = groups.get(abs(coef), []) if factor is None else []
+            if len(members) < 2:
+                folded.append((coef, x, factor))
+            elif members[0][1] is x:  # the group's first member stands for all of them
+                sign = 1.0 if coef > 0 else -1.0
+                total = self.lin([(sign * c / abs(c), y) for c, y in members])
+                folded.append((coef, total, None))  # type: ignore[arg-type]
+        return folded
+
     def mul(self, a: Scalar, b: Scalar, out: np.ndarray | None = None) -> Scalar:
         """Record a·b."""
         return self.lin([(1.0, a, b)], out)
 
-    def cross(self, a: list[Scalar], b: list[Scalar]) -> list[Scalar]:
-        """Record a × b for 3-vectors given as component lists."""
+    @staticmethod
+    def cross_terms(a: list[Scalar], b: list[Scalar]) -> list[list[tuple[float, Scalar, Scalar]]]:
+        """a × b as `lin` terms per component (nothing recorded: the caller sums them in)."""
         return [
-            self.lin([(1.0, a[1], b[2]), (-1.0, a[2], b[1])]),
-            self.lin([(1.0, a[2], b[0]), (-1.0, a[0], b[2])]),
-            self.lin([(1.0, a[0], b[1]), (-1.0, a[1], b[0])]),
+            [(1.0, a[1], b[2]), (-1.0, a[2], b[1])],
+            [(1.0, a[2], b[0]), (-1.0, a[0], b[2])],
+            [(1.0, a[0], b[1]), (-1.0, a[1], b[0])],
         ]
 
 
@@ -593,6 +615,7 @@ class BodyRecursion:
             # Zⱼⱼ: the joint's own axis, through the body origin.
             self.twists[j, :, 0 if step.revolute else 1, j] = np.array(step.axis)[:, None]
         self.features = np.zeros((n, 12, m))
+        self.first = list(range(n))  # rows first[j]..j of twists[j] can be non-zero
         self.tape = Tape(np.empty((48, m)))
         self._record(model, steps)
 
@@ -610,7 +633,7 @@ class BodyRecursion:
         spare = np.empty((9, 2 * n * m))
         tape.emit(np.cos, self.q, self.cos)
         tape.emit(np.sin, self.q, self.sin)
-        first = list(range(n))  # first[j]: the root of j's branch; rows first[j]..j hold Zᵢⱼ
+        first = self.first  # first[j]: the root of j's branch; rows first[j]..j hold Zᵢⱼ
         for j, step in enumerate(steps):
             tape.release_temps()
             kin = self.kin[j]
@@ -629,11 +652,16 @@ class BodyRecursion:
             else:
                 first[j] = first[p]
                 parent = self.kin[p]
-                w_p, wd_p = [parent[k, 0] for k in range(3)], [parent[k, 1] for k in range(3)]
-                t1 = tape.cross(wd_p, d)
-                t2 = tape.cross(w_p, tape.cross(w_p, d))
+                xy, xz, yz, xx, yy, zz = (self.features[p, i] for i in (_W01, _W02, _W12, _W00, _W11, _W22))
+                # a_p + ω̇ × d + ω × (ω × d), the last from the parent's products ωₖωₗ.
+                spin = [
+                    [(-1.0, yy, d[0]), (-1.0, zz, d[0]), (1.0, xy, d[1]), (1.0, xz, d[2])],
+                    [(1.0, xy, d[0]), (-1.0, xx, d[1]), (-1.0, zz, d[1]), (1.0, yz, d[2])],
+                    [(1.0, xz, d[0]), (1.0, yz, d[1]), (-1.0, xx, d[2]), (-1.0, yy, d[2])],
+                ]
+                turn = tape.cross_terms([parent[k, 1] for k in range(3)], d)
                 for k in range(3):
-                    tape.lin([(1.0, parent[k, 2]), (1.0, t1[k]), (1.0, t2[k])], moved_in[k, 2])
+                    tape.lin([(1.0, parent[k, 2]), *turn[k], *spin[k]], moved_in[k, 2])
                 tape.emit(np.copyto, moved_in[:, 0:2], parent[:, 0:2])
                 rows = [spare[s, : 3 * m].reshape(3, m) for s in range(9)]
                 step.rotate(tape, list(moved_in), trig, list(kin), rows)
@@ -651,15 +679,16 @@ class BodyRecursion:
                 step.rotate(tape, list(z_in), trig, list(self.twists[j][:, :, lo : p + 1]), rows)
                 w_in = [kin[k, 0] for k in range(3)]
             # The joint's own motion (after the parent's has been moved in).
-            w_x_e = tape.cross(w_in, e_qd)
+            w_x_e = tape.cross_terms(w_in, e_qd)
             if step.revolute:
                 for k in range(3):
-                    tape.lin([(1.0, kin[k, 1]), (1.0, e_qdd[k]), (1.0, w_x_e[k])], kin[k, 1])
+                    tape.lin([(1.0, kin[k, 1]), (1.0, e_qdd[k]), *w_x_e[k]], kin[k, 1])
                 for k in range(3):
                     tape.lin([(1.0, kin[k, 0]), (1.0, e_qd[k])], kin[k, 0])
             else:
                 for k in range(3):
-                    tape.lin([(1.0, kin[k, 2]), (1.0, e_qdd[k]), (2.0, w_x_e[k])], kin[k, 2])
+                    coriolis = [(2.0 * c, x, y) for c, x, y in w_x_e[k]]
+                    tape.lin([(1.0, kin[k, 2]), (1.0, e_qdd[k]), *coriolis], kin[k, 2])
             b, w = self.features[j], kin[:, 0]
             tape.emit(np.copyto, b[_ACC : _ACC + 3], kin[:, 2])
             tape.emit(np.copyto, b[_WD : _WD + 3], kin[:, 1])

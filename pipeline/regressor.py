@@ -31,10 +31,7 @@ Yᵢⱼ for all ancestors i at once, written straight into the output.
 from __future__ import annotations
 
 import json
-import os
-import threading
 from collections.abc import Iterator
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -105,7 +102,7 @@ def parameter_vector(model: RobotModel, options: RegressorOptions) -> np.ndarray
     return np.concatenate([np.asarray(model.inertials, dtype=float).ravel(), drives[:, selected].ravel()])
 
 
-_BLOCK = 512
+_BLOCK = 1024
 """Samples per replay of the recorded recursion: large enough to amortize numpy's per-call cost."""
 
 _SUB = 128
@@ -126,6 +123,7 @@ class _Program:
         self.a_sub = np.zeros((self.sub, n, 10, 6))  # [k, j, parameter, r]
         self._a_rows = self.a_sub.transpose(1, 0, 2, 3).reshape(n, self.sub, 60)
         self._stages: dict[int, np.ndarray] = {}
+        self._drive_blocks: dict[int, np.ndarray] = {}
 
     def fill(
         self, options: RegressorOptions, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, out: np.ndarray
@@ -133,7 +131,10 @@ class _Program:
         """Write every column of the rows of samples q, qd, qdd (m, n) into out (m, n, p)."""
         n, m = self.n, self.m
         self.recursion.run(q, qd, qdd)
-        twists = self.recursion.twists.reshape(6 * n * n, m)
+        twists = [
+            self.recursion.twists[j][:, :, lo : j + 1].reshape(6, j + 1 - lo, m)
+            for j, lo in enumerate(self.recursion.first)
+        ]
         features = self.recursion.features.transpose(0, 2, 1)
         stage = self._stage(out.shape[2])
         columns = options.drive_columns
@@ -141,15 +142,24 @@ class _Program:
             stop = min(start + self.sub, m)
             size = stop - start
             z, a, rows = self.z_sub[:size], self.a_sub[:size], stage[:size]
-            np.copyto(z.reshape(size, 6 * n * n), twists[:, start:stop].T)
+            for j, lo in enumerate(self.recursion.first):  # only the rows that can be non-zero
+                np.copyto(z[:, j, :, lo : j + 1], twists[j][:, :, start:stop].transpose(2, 0, 1))
             np.matmul(features[:, start:stop], _FEATURE_MAP, out=self._a_rows[:, :size])
             # rows[k, i, 10 j + c] = Σ_r A[k, j, c, r] Z[k, j, r, i]
             np.matmul(a, z, out=rows[:, :, : 10 * n].reshape(size, n, n, 10).transpose(0, 2, 3, 1))
-            for c, name in enumerate(columns):
-                view = _drive_view(rows, n, len(columns), c)
-                _drive_signal(name, options.coulomb_eps, qd[start:stop], qdd[start:stop], view)
+            if columns:
+                drives = self._drives(len(columns))[:size]
+                for c, name in enumerate(columns):
+                    _drive_signal(name, options.coulomb_eps, qd[start:stop], qdd[start:stop], drives[:, :, c])
+                np.copyto(_drive_view(rows, n, len(columns)), drives)
             # One sequential copy per sub-block: the output is written once, in order.
             np.copyto(out[start:stop], rows)
+
+    def _drives(self, k: int) -> np.ndarray:
+        """A (sub, n, k) block for the drive signals of a sub-block."""
+        if k not in self._drive_blocks:
+            self._drive_blocks[k] = np.empty((self.sub, self.n, k))
+        return self._drive_blocks[k]
 
     def _stage(self, p: int) -> np.ndarray:
         """A (sub, n, p) staging block whose entries off the written ones stay zero."""
@@ -161,33 +171,12 @@ class _Program:
 _PROGRAMS: ProgramCache[_Program] = ProgramCache()
 
 
-_POOL: ThreadPoolExecutor | None = None
-_POOL_LOCK = threading.Lock()
-
-
-def default_workers() -> int:
-    """Threads the regressor uses by default: the CPUs this process may run on, at most 4."""
-    try:
-        cpus = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        cpus = os.cpu_count() or 1
-    return max(1, min(4, cpus))
-
-
-def _pool() -> ThreadPoolExecutor:
-    global _POOL
-    with _POOL_LOCK:
-        if _POOL is None:
-            _POOL = ThreadPoolExecutor(max_workers=4, thread_name_prefix="dynid-regressor")
-        return _POOL
-
-
-def _drive_view(rows: np.ndarray, n: int, k: int, c: int) -> np.ndarray:
-    """(m, n) view of rows (m, n, p) at [s, i, 10 n + k i + c]: drive column c of joint i, on row i."""
+def _drive_view(rows: np.ndarray, n: int, k: int) -> np.ndarray:
+    """(m, n, k) view of rows (m, n, p) at [s, i, 10 n + k i + c]: joint i's drive columns, on row i."""
     return np.lib.stride_tricks.as_strided(
-        rows[:, 0, 10 * n + c],
-        shape=(rows.shape[0], n),
-        strides=(rows.strides[0], rows.strides[1] + k * rows.strides[2]),
+        rows[:, 0, 10 * n :],
+        shape=(rows.shape[0], n, k),
+        strides=(rows.strides[0], rows.strides[1] + k * rows.strides[2], rows.strides[2]),
     )
 
 
@@ -213,33 +202,15 @@ def _fill(
     qd: np.ndarray,
     qdd: np.ndarray,
     out: np.ndarray,
-    workers: int | None,
 ) -> None:
-    """Write the regressor rows of samples q, qd, qdd (m, n) into out (m, n, p).
-
-    Blocks are independent and each is computed the same way whatever thread runs it, so the
-    result does not depend on `workers`; numpy and BLAS release the GIL inside each call.
-    """
+    """Write the regressor rows of samples q, qd, qdd (m, n) into out (m, n, p), block by block."""
     m = q.shape[0]
     key = fingerprint(model)
-    blocks = [(start, min(start + _BLOCK, m)) for start in range(0, m, _BLOCK)]
-
-    def run(part: list[tuple[int, int]]) -> None:
-        for start, stop in part:
-            with _PROGRAMS.take((key, stop - start), lambda m=stop - start: _Program(model, m)) as program:
-                program.fill(options, q[start:stop], qd[start:stop], qdd[start:stop], out[start:stop])
-
-    threads = min(default_workers() if workers is None else max(1, workers), len(blocks))
-    if threads <= 1:
-        run(blocks)
-        return
-    # Contiguous runs of blocks, so each thread writes its part of the output in order.
-    bounds = np.linspace(0, len(blocks), threads + 1).round().astype(int)
-    parts = [blocks[bounds[t] : bounds[t + 1]] for t in range(threads)]
-    futures = [_pool().submit(run, part) for part in parts[1:]]
-    run(parts[0])
-    for future in futures:
-        future.result()
+    for start in range(0, m, _BLOCK):
+        stop = min(start + _BLOCK, m)
+        size = stop - start
+        with _PROGRAMS.take((key, size), lambda size=size: _Program(model, size)) as program:
+            program.fill(options, q[start:stop], qd[start:stop], qdd[start:stop], out[start:stop])
 
 
 def _states(model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -258,12 +229,10 @@ def regressor_chunks(
     options: RegressorOptions,
     *,
     chunk: int = 2048,
-    workers: int | None = None,
 ) -> Iterator[tuple[slice, np.ndarray]]:
     """Yield (sample slice, regressor rows (m·n, p)) chunk by chunk; memory is O(chunk), not O(N).
 
-    The yielded array is reused between iterations: copy it if you keep it. `workers` as in
-    `regressor`.
+    The yielded array is reused between iterations: copy it if you keep it.
     """
     q, qd, qdd = _states(model, q, qd, qdd)
     n, n_samples = model.n_dof, q.shape[0]
@@ -272,7 +241,7 @@ def regressor_chunks(
     for start in range(0, n_samples, chunk):
         stop = min(start + chunk, n_samples)
         view = buffer[: stop - start]
-        _fill(model, options, q[start:stop], qd[start:stop], qdd[start:stop], view, workers)
+        _fill(model, options, q[start:stop], qd[start:stop], qdd[start:stop], view)
         yield slice(start, stop), view.reshape((stop - start) * n, p)
 
 
@@ -284,7 +253,6 @@ def regressor(
     options: RegressorOptions | None = None,
     *,
     chunk: int = 2048,
-    workers: int | None = None,
 ) -> np.ndarray:
     """The stacked regressor Ȳ, shape (N·n, p), rows sample-major.
 
@@ -292,8 +260,7 @@ def regressor(
     ----------
     q, qd, qdd : array-like, shape (N, n) or (n,)
     options : which drive columns (default: armature, viscous, Coulomb)
-    chunk : samples handed to the threads at a time
-    workers : threads (default `default_workers()`); the result is the same for any number
+    chunk : samples per step of the computation (its temporaries are O(min(chunk, 512)) samples)
     """
     options = options or RegressorOptions()
     q, qd, qdd = _states(model, q, qd, qdd)
@@ -302,7 +269,7 @@ def regressor(
     out = np.empty((n_samples, n, p))  # every entry is written, block by block
     for start in range(0, n_samples, chunk):
         stop = min(start + chunk, n_samples)
-        _fill(model, options, q[start:stop], qd[start:stop], qdd[start:stop], out[start:stop], workers)
+        _fill(model, options, q[start:stop], qd[start:stop], qdd[start:stop], out[start:stop])
     return out.reshape(n_samples * n, p)
 
 
