@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import tracemalloc
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -16,7 +17,8 @@ from scipy.spatial.transform import Rotation
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = ROOT / "sample_data" / "robots"
 BAD = Path(__file__).resolve().parent / "data" / "robots"
-KUKA = Path("/work/shared/data/kuka_lwr4/kuka_lwr4.urdf")
+# CI clones the project next to a copy of the workplace's shared/ folder (see conftest.py).
+KUKA = Path(os.environ.get("DYNID_SHARED", ROOT.parent / "shared")) / "data" / "kuka_lwr4" / "kuka_lwr4.urdf"
 
 PIN_URDFS = [
     pytest.param(ROBOTS / "ur5.urdf", id="ur5"),
