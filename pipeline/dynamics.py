@@ -9,6 +9,12 @@ arrays with a leading N. Loops run over joints, never over samples.
 
 Forward dynamics solves with the whole (B + B_m): the notes warn that inverting only
 its diagonal ("realizzazione scorretta") violates the coupling the model describes.
+
+`dynamics_terms` and `forward_dynamics`, which a simulator calls at every step for small
+batches, take another route to the same terms: the body-frame twists of
+`kinematics.BodyRecursion`, τ = Σⱼ Zⱼᵀ Wⱼ and B = Σⱼ Zⱼᵀ Mⱼ Zⱼ, replayed from a recording
+(a few hundred numpy calls whatever the batch size). The other functions keep recursive
+Newton–Euler and the composite-rigid-body algorithm, so each route checks the other.
 """
 
 from __future__ import annotations
@@ -282,8 +288,8 @@ def _body_jacobian_terms(
         m = stop - start
         with _RECURSIONS.take((key, m), lambda m=m: BodyRecursion(model, m)) as recursion:
             recursion.run(q[start:stop], qd[start:stop], qdd[start:stop])
-            twists = np.empty((m, n, 6, n))  # [sample, body j, coordinate, joint i]
-            np.copyto(twists.reshape(m, 6 * n * n), recursion.twists.reshape(6 * n * n, m).T)
+            # [sample, body j, coordinate, joint i], copied out: the buffers go back to the cache.
+            twists = recursion.twists.reshape(n, 6, n, m).transpose(3, 0, 1, 2).copy()
             body_wrench = np.matmul(recursion.features.transpose(0, 2, 1), wrench)  # (n, m, 6)
         per_body = np.matmul(body_wrench.transpose(1, 0, 2)[:, :, None, :], twists)  # (m, n, 1, n)
         tau[start:stop] = per_body.sum(axis=1)[:, 0]

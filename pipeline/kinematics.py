@@ -4,6 +4,11 @@ Everything here is vectorized over samples: arrays have a leading axis N and the
 Python loop runs over the joints (in topological order). Each body's velocity and
 acceleration are expressed in its own body frame; the base "accelerates" with −gravity
 so that gravity enters every body's acceleration (the usual Newton–Euler trick).
+
+`BodyRecursion` is the same forward recursion for fixed-size blocks of samples, recorded
+once per model as a `Tape` of numpy calls (sample index last, constants folded), and
+extended with every joint's unit twist in every body frame it carries: the regressor and
+the simulator's dynamics terms are built on it.
 """
 
 from __future__ import annotations
@@ -396,7 +401,7 @@ class Tape:
         return row
 
     def release_temps(self) -> None:
-        """Make every scratch row available again (the values recorded so far stay valid)."""
+        """Make every scratch row available again: later steps may overwrite what temps held."""
         self._next = 0
 
     def lin(
@@ -759,10 +764,10 @@ class ProgramCache(Generic[T]):
     buffers of a program are never shared between threads.
     """
 
-    def __init__(self, max_keys: int = 8) -> None:
+    def __init__(self, max_keys: int = 8, per_key: int = 2) -> None:
         self._free: dict[Hashable, list[T]] = {}
         self._lock = threading.Lock()
-        self._max = max_keys
+        self._max_keys, self._per_key = max_keys, per_key
 
     @contextmanager
     def take(self, key: Hashable, build: Callable[[], T]) -> Iterator[T]:
@@ -776,10 +781,10 @@ class ProgramCache(Generic[T]):
             yield program
         finally:
             with self._lock:
-                if key not in self._free and len(self._free) >= self._max:
-                    self._free.pop(next(iter(self._free)))
+                if key not in self._free and len(self._free) >= self._max_keys:
+                    self._free.pop(next(iter(self._free)))  # the oldest key goes
                 free = self._free.setdefault(key, [])
-                if len(free) < self._max:
+                if len(free) < self._per_key:
                     free.append(program)
 
     def clear(self) -> None:

@@ -23,9 +23,10 @@ twist Zᵢⱼ expressed in frame j, then gives row i's block of body j: Yᵢⱼ 
 
 Samples are processed in blocks. One recursion over the joints, vectorized over the block's
 samples and recorded once per model as a `Tape` of numpy calls, computes every body's features
-and every ancestor twist Zᵢⱼ (each joint moves its parent's twists into its own frame). BLAS
-then does the rest per sample: Aⱼ from the features (one product with a constant matrix) and
-Yᵢⱼ for all ancestors i at once, written straight into the output.
+and every ancestor twist Zᵢⱼ (each joint moves its parent's twists into its own frame). Batched
+matrix products then do the rest per sample: Aⱼ from the features (one product with a constant
+matrix) and Yᵢⱼ for all ancestors i at once, into a small staging block of rows that is copied
+to the output in order (so the output, the only large array, is written once, sequentially).
 """
 
 from __future__ import annotations
@@ -106,20 +107,23 @@ _BLOCK = 1024
 """Samples per replay of the recorded recursion: large enough to amortize numpy's per-call cost."""
 
 _SUB = 128
-"""Samples per BLAS contraction: keeps the (n, 10, 6) and (n, 6, n) operands of a block in cache."""
+"""Samples per contraction step: its body matrices and staged rows stay in cache."""
 
 _FEATURE_MAP = wrench_map().reshape(12, 60)
 
 
 class _Program:
-    """The regressor of one robot for blocks of exactly m samples: a recorded `BodyRecursion`,
-    then BLAS per sub-block of samples (sample index first) into a staging block."""
+    """The regressor of one robot for blocks of exactly m samples.
+
+    A recorded `BodyRecursion` gives the features and twists (sample index last); then, per
+    sub-block of samples, BLAS makes the body matrices Aⱼ (sample index first), their products
+    with the twists fill a staging block of output rows, and one sequential copy moves it out.
+    """
 
     def __init__(self, model: RobotModel, m: int) -> None:
         n = model.n_dof
         self.n, self.m, self.sub = n, m, min(_SUB, m)
         self.recursion = BodyRecursion(model, m)
-        self.z_sub = np.zeros((self.sub, n, 6, n))  # [k, j, r, i]
         self.a_sub = np.zeros((self.sub, n, 10, 6))  # [k, j, parameter, r]
         self._a_rows = self.a_sub.transpose(1, 0, 2, 3).reshape(n, self.sub, 60)
         self._stages: dict[int, np.ndarray] = {}
@@ -131,22 +135,21 @@ class _Program:
         """Write every column of the rows of samples q, qd, qdd (m, n) into out (m, n, p)."""
         n, m = self.n, self.m
         self.recursion.run(q, qd, qdd)
-        twists = [
-            self.recursion.twists[j][:, :, lo : j + 1].reshape(6, j + 1 - lo, m)
-            for j, lo in enumerate(self.recursion.first)
-        ]
+        # Zᵢⱼ as [sample, j, r, i], read in place: no unit stride, so numpy's own loop runs the
+        # product below instead of BLAS, which for these (10, 6)·(6, n) items is faster than
+        # copying the twists out first.
+        twists = self.recursion.twists.reshape(n, 6, n, m).transpose(3, 0, 1, 2)
         features = self.recursion.features.transpose(0, 2, 1)
         stage = self._stage(out.shape[2])
         columns = options.drive_columns
         for start in range(0, m, self.sub):
             stop = min(start + self.sub, m)
             size = stop - start
-            z, a, rows = self.z_sub[:size], self.a_sub[:size], stage[:size]
-            for j, lo in enumerate(self.recursion.first):  # only the rows that can be non-zero
-                np.copyto(z[:, j, :, lo : j + 1], twists[j][:, :, start:stop].transpose(2, 0, 1))
+            a, rows = self.a_sub[:size], stage[:size]
             np.matmul(features[:, start:stop], _FEATURE_MAP, out=self._a_rows[:, :size])
             # rows[k, i, 10 j + c] = Σ_r A[k, j, c, r] Z[k, j, r, i]
-            np.matmul(a, z, out=rows[:, :, : 10 * n].reshape(size, n, n, 10).transpose(0, 2, 3, 1))
+            inertial = rows[:, :, : 10 * n].reshape(size, n, n, 10).transpose(0, 2, 3, 1)
+            np.matmul(a, twists[start:stop], out=inertial)
             if columns:
                 drives = self._drives(len(columns))[:size]
                 for c, name in enumerate(columns):
@@ -168,7 +171,7 @@ class _Program:
         return self._stages[p]
 
 
-_PROGRAMS: ProgramCache[_Program] = ProgramCache()
+_PROGRAMS: ProgramCache[_Program] = ProgramCache(max_keys=4)  # a block and a tail size, two robots
 
 
 def _drive_view(rows: np.ndarray, n: int, k: int) -> np.ndarray:

@@ -433,15 +433,3 @@ def test_body_parameters_match_pinocchio(pairs: dict[str, Pair], name: str) -> N
         np.testing.assert_allclose(
             pair.model.inertials[i], expected, rtol=1e-12, atol=1e-12 * expected[0], err_msg=joint.name
         )
-
-
-def test_breadth_first_tree_takes_the_mask_path(pairs: dict[str, Pair]) -> None:
-    """The re-ordered tree really exercises the regressor's fallback (and the loader's order its fast path).
-
-    This reads a private attribute on purpose: without it, nothing would show that the fallback
-    branch is the one compared with Pinocchio above.
-    """
-    from dynid.pipeline.regressor import _Structure
-
-    assert _Structure(pairs["tree_depth_first"].model).subtree_stop is not None
-    assert _Structure(pairs["tree_breadth_first"].model).subtree_stop is None
