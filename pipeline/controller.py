@@ -42,6 +42,7 @@ import enum
 from dataclasses import dataclass
 
 import numpy as np
+from dynid.pipeline import dynamics
 from dynid.pipeline.errors import SimulationError
 from dynid.pipeline.plant import Plant
 
@@ -98,7 +99,7 @@ class GainSchedule:
         inertia = None
         if self.kp_fixed is None or self.kd_fixed is None:
             if self.structure is GainStructure.SCHEDULED:
-                inertia = self.nominal.mass_matrix(self.nominal.placements(np.ascontiguousarray(q_des)))
+                inertia = self.nominal.mass_matrix(np.ascontiguousarray(q_des))
             elif self.structure is GainStructure.FULL:
                 inertia = self.b0[:, :, None]
             else:
@@ -125,7 +126,7 @@ def gain_schedule(
         raise SimulationError(f"the bandwidth must be positive, got {bandwidth_hz} Hz")
     if not (np.isfinite(damping_ratio) and damping_ratio > 0):
         raise SimulationError(f"the damping ratio must be positive, got {damping_ratio}")
-    b0 = nominal.mass_matrix(nominal.placements(np.asarray(q0, dtype=float).reshape(-1, 1)))[:, :, 0]
+    b0 = nominal.mass_matrix(np.asarray(q0, dtype=float).reshape(-1, 1))[:, :, 0]
     return GainSchedule(
         structure=structure,
         omega=2.0 * np.pi * bandwidth_hz,
@@ -156,8 +157,9 @@ def feedforward_torque(
             "--feedforward full needs the trajectory's accelerations (qdd_<joint> columns)",
             hint="Use a trajectory written by `dynid trajectory`, or --feedforward gravity",
         )
-    pl = nominal.placements(q)
-    return np.einsum("ijn,jn->in", nominal.mass_matrix(pl), qdd) + nominal.bias(pl, qd)
+    return np.ascontiguousarray(
+        dynamics.inverse_dynamics(nominal.model, q.T, qd.T, qdd.T, coulomb_eps=nominal.coulomb_eps).T
+    )
 
 
 def pd_command(

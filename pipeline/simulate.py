@@ -666,7 +666,7 @@ def _fastest_mode(plant: Plant, q0: np.ndarray) -> tuple[float, float]:
     (computed from the symmetric D^½ (B + B_m)⁻¹ D^½). Gravity: √|eig((B + B_m)⁻¹ ∂g/∂q)|.
     """
     n = plant.n
-    inertia = plant.mass_matrix(plant.placements(q0[:, None]))[:, :, 0]
+    inertia = plant.mass_matrix(q0[:, None])[:, :, 0]
     winv = np.linalg.inv(inertia)
     root = np.sqrt(np.maximum(plant.viscous + plant.coulomb / plant.coulomb_eps, 0.0))
     friction = float(np.max(np.linalg.eigvalsh(root[:, None] * winv * root[None, :]), initial=0.0))
@@ -707,7 +707,7 @@ def _check_loop_stability(loop: _Loop, t_ns: np.ndarray, xd: np.ndarray, h: floa
     q_s, v_s = np.ascontiguousarray(xd[:n, idx]), np.ascontiguousarray(xd[n:, idx])
     kp, kd = loop.schedule.at(q_s)
     k = _feedback_rows(kp, kd, idx.size)
-    u = loop.plant.bias(loop.plant.placements(q_s), v_s)  # a command holding the desired state
+    u = loop.plant.bias(q_s, v_s)  # a command holding the desired state
     lin = _linearize(loop, q_s, v_s, u, 1)
     _, _, a = _jacobian(loop, lin, v_s, np.full(idx.size, h), k)
     radius = np.max(np.abs(np.linalg.eigvals(a)), axis=1)

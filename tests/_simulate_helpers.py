@@ -2,7 +2,7 @@
 
 The reference simulator is deliberately the obvious loop (one state, one step at a time)
 built on the lead's `dynamics.dynamics_terms`, so the batched closed loop of
-`pipeline/simulate.py` and the lean `pipeline/plant.py` are checked against code that
+`pipeline/simulate.py` and `pipeline/plant.py` are checked against code that
 shares neither their algorithm nor their dynamics implementation.
 """
 

@@ -1,9 +1,10 @@
-"""The simulator's lean dynamics (`pipeline/plant.py`) against dynid's reference dynamics and Pinocchio.
+"""The simulator's plant (`pipeline/plant.py`) against dynid's RNEA/CRBA and Pinocchio.
 
-The plant is a second implementation of the model for speed; these tests pin it to the
-reference (`dynamics.dynamics_terms`, the lead's RNEA/CRBA) on every shipped robot and on a
-random tree with prismatic joints, and its accelerations to Pinocchio's ABA (an independent
-O(n) algorithm that never forms B) at random states. Tolerances: both sides compute the same
+The plant adapts `dynamics.dynamics_terms` (the recorded base-frame recursion) to the
+simulator's component-first layout and solves with its own batched Cholesky; these tests pin
+its terms to the other path inside `dynamics` (RNEA for the bias, CRBA for B) on every shipped
+robot and on a random tree with prismatic joints, and its accelerations to Pinocchio's ABA (an
+independent O(n) algorithm that never forms B) at random states. Tolerances: both sides compute the same
 quantities in float64 with O(10³) operations, so agreement is a few ulps times that
 (≈1e-13 relative to the sample's largest entry); 1e-9 (the issue's figure) leaves room for the
 solve, which amplifies rounding by cond(B + B_m), while a wrong frame, sign or lever arm would
@@ -16,7 +17,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from dynid.pipeline.dynamics import dynamics_terms, forward_dynamics, gravity_vector
+from dynid.pipeline.dynamics import (
+    forward_dynamics,
+    friction_torque,
+    gravity_vector,
+    mass_matrix,
+    rigid_body_torque,
+)
 from dynid.pipeline.errors import SimulationError
 from dynid.pipeline.model import Drive, Joint, JointKind, RobotModel, inertial_vector
 from dynid.pipeline.plant import Plant, cholesky, cholesky_solve
@@ -84,10 +91,11 @@ MODELS = {name: lambda name=name: load_robot(ROBOTS / name) for name in SHIPPED}
 
 @pytest.mark.parametrize("name", list(MODELS))
 def test_terms_equal_reference_dynamics(name: str) -> None:
-    """(B + B_m) and the bias c + g + friction equal `dynamics.dynamics_terms` at random states."""
+    """(B + B_m) and the bias c + g + friction equal CRBA and RNEA (+ friction) at random states."""
     model = _with_drives(MODELS[name](), seed=1)
     q, qd, tau = _states(model, 200, seed=2)
-    inertia, bias = dynamics_terms(model, q, qd, coulomb_eps=EPS)
+    inertia = mass_matrix(model, q, armature=True)
+    bias = rigid_body_torque(model, q, qd, np.zeros_like(qd)) + friction_torque(model, qd, coulomb_eps=EPS)
     plant = Plant(model, coulomb_eps=EPS)
     b2, c2 = plant.terms(q.T.copy(), qd.T.copy())
     assert _rel_err(b2.transpose(2, 0, 1), inertia) < 1e-12
