@@ -104,7 +104,8 @@ def echo_summary(model_file: Any) -> None:
         f"{len(model_file.names)} base parameters ({m.get('n_columns')} columns, "
         f"data rank {m.get('data_rank')}), "
         f"cond {m.get('cond_scaled'):.4g} (scaled), relative error {100 * m.get('relative_error'):.3g} %; "
-        f"{flags.count('caution')} with %σ > 10 %, {flags.count('poor')} with %σ > 30 %"
+        f"{flags.count('caution')} with 10 % < %σ ≤ 30 % (caution), "
+        f"{flags.count('poor')} with %σ > 30 % (poor)"
     )
 
 
