@@ -212,149 +212,11 @@ Scalar = float | np.ndarray
 
 def _snap(value: float) -> float:
     # URDF rpy of ±π/2 leaves 6e-17 where the rotation has an exact 0 (and 1 - 1e-16 for 1):
-    # snapping them lets _madd skip the term; the geometry changes by less than 1e-15.
+    # snapping them lets the recorded recursion skip the term; the geometry changes by less than 1e-15.
     for exact in (0.0, 1.0, -1.0):
         if abs(value - exact) < 1e-15:
             return exact
     return value
-
-
-def _madd(terms: list[tuple[Scalar, Scalar]]) -> Scalar:
-    """Σ a·b over pairs, skipping zero constants and unit factors (axes are mostly x, y or z)."""
-    total: Scalar = 0.0
-    for a, b in terms:
-        if isinstance(a, float) and isinstance(b, float):
-            total = total + a * b
-            continue
-        if (isinstance(a, float) and a == 0.0) or (isinstance(b, float) and b == 0.0):
-            continue
-        if isinstance(a, float) and abs(a) == 1.0:
-            product = b if a > 0 else -b
-        elif isinstance(b, float) and abs(b) == 1.0:
-            product = a if b > 0 else -a
-        else:
-            product = a * b
-        total = product if (isinstance(total, float) and total == 0.0) else total + product
-    return total
-
-
-def _dense(value: Scalar, shape: tuple[int, ...]) -> np.ndarray:
-    return np.broadcast_to(value, shape) if isinstance(value, float) else value
-
-
-@dataclass(frozen=True)
-class WorldStates:
-    """Placement and motion of every body in the base frame, **component-first** for speed.
-
-    rot (3, 3, N, n), pos (3, N, n): body frame poses (rot[:, c] is body axis c)
-    axis (3, N, n): joint axes
-    omega, omega_dot (3, N, n): angular velocity and acceleration
-    acc (3, N, n): linear acceleration of the body origin minus gravity
-
-    Each component is a contiguous (N, n) block, so the elementwise arithmetic on them
-    runs at memory speed instead of on stride-3 views.
-    """
-
-    rot: np.ndarray
-    pos: np.ndarray
-    axis: np.ndarray
-    omega: np.ndarray
-    omega_dot: np.ndarray
-    acc: np.ndarray
-
-
-def _cross3(a: tuple[Scalar, ...], b: tuple[Scalar, ...]) -> tuple[Scalar, Scalar, Scalar]:
-    return (
-        _madd([(a[1], b[2])]) - _madd([(a[2], b[1])]),
-        _madd([(a[2], b[0])]) - _madd([(a[0], b[2])]),
-        _madd([(a[0], b[1])]) - _madd([(a[1], b[0])]),
-    )
-
-
-def world_states(model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> WorldStates:
-    """Forward recursion in the base frame over joints, vectorized over samples."""
-    n_samples, n = q.shape
-    shape = (n_samples, n)
-    rot = np.empty((3, 3, *shape))
-    pos = np.empty((3, *shape))
-    axis = np.empty((3, *shape))
-    omega = np.empty((3, *shape))
-    omega_dot = np.empty((3, *shape))
-    acc = np.empty((3, *shape))
-    gravity = [float(-g) for g in model.gravity]
-    for j, joint in enumerate(model.joints):
-        r0 = joint.origin[:3, :3]
-        p0 = joint.origin[:3, 3]
-        ax = np.asarray(joint.axis, dtype=float)
-        if joint.kind is JointKind.REVOLUTE:
-            c, s_ = np.cos(q[:, j]), np.sin(q[:, j])
-            skew = np.array([[0.0, -ax[2], ax[1]], [ax[2], 0.0, -ax[0]], [-ax[1], ax[0], 0.0]])
-            outer = np.outer(ax, ax)
-            const_a, const_b, const_c = r0 @ outer, r0 @ (np.eye(3) - outer), r0 @ skew
-            rel = [
-                [
-                    _madd(
-                        [
-                            (_snap(float(const_a[r, k])), 1.0),
-                            (_snap(float(const_b[r, k])), c),
-                            (_snap(float(const_c[r, k])), s_),
-                        ]
-                    )
-                    for k in range(3)
-                ]
-                for r in range(3)
-            ]
-            p_rel: list[Scalar] = [float(v) for v in p0]
-        else:
-            rel = [[_snap(float(r0[r, k])) for k in range(3)] for r in range(3)]
-            moved = r0 @ ax
-            p_rel = [float(p0[r]) + _snap(float(moved[r])) * q[:, j] for r in range(3)]
-        parent = joint.parent
-        if parent < 0:
-            for r in range(3):
-                for k in range(3):
-                    rot[r, k, :, j] = rel[r][k]
-                pos[r, :, j] = p_rel[r]
-        else:
-            rp = rot[:, :, :, parent]
-            for r in range(3):
-                for k in range(3):
-                    rot[r, k, :, j] = _madd([(rp[r, m], rel[m][k]) for m in range(3)])
-                pos[r, :, j] = pos[r, :, parent] + _madd([(rp[r, m], p_rel[m]) for m in range(3)])
-        for r in range(3):
-            axis[r, :, j] = _madd([(rot[r, k, :, j], _snap(float(ax[k]))) for k in range(3)])
-        z = tuple(axis[r, :, j] for r in range(3))
-        z_qd = tuple(zr * qd[:, j] for zr in z)
-        z_qdd = tuple(zr * qdd[:, j] for zr in z)
-        if parent < 0:
-            w_p: tuple[Scalar, ...] = (0.0, 0.0, 0.0)
-            wd_p: tuple[Scalar, ...] = (0.0, 0.0, 0.0)
-            a_p: tuple[Scalar, ...] = tuple(gravity)
-            lever: tuple[Scalar, ...] = tuple(pos[r, :, j] for r in range(3))
-        else:
-            w_p = tuple(omega[r, :, parent] for r in range(3))
-            wd_p = tuple(omega_dot[r, :, parent] for r in range(3))
-            a_p = tuple(acc[r, :, parent] for r in range(3))
-            lever = tuple(pos[r, :, j] - pos[r, :, parent] for r in range(3))
-        a_j = [
-            a_p[r] + t1 + t2
-            for r, t1, t2 in zip(
-                range(3), _cross3(wd_p, lever), _cross3(w_p, _cross3(w_p, lever)), strict=True
-            )
-        ]
-        if joint.kind is JointKind.REVOLUTE:
-            w_cross = _cross3(w_p, z_qd)
-            for r in range(3):
-                omega[r, :, j] = w_p[r] + z_qd[r]
-                omega_dot[r, :, j] = wd_p[r] + z_qdd[r] + w_cross[r]
-                acc[r, :, j] = a_j[r]
-        else:
-            w_cross = _cross3(w_p, z_qd)
-            for r in range(3):
-                omega[r, :, j] = w_p[r]
-                omega_dot[r, :, j] = wd_p[r]
-                acc[r, :, j] = a_j[r] + z_qdd[r] + 2.0 * w_cross[r]
-    return WorldStates(rot, pos, axis, omega, omega_dot, acc)
 
 
 # --- Recorded body-frame recursion -----------------------------------------------------------
@@ -364,8 +226,6 @@ def world_states(model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarr
 # never changes. So it is recorded once per model and block size as a `Tape` of numpy calls on
 # preallocated buffers, with the model's exact zeros and unit factors folded away while
 # recording, and replayed for every block.
-
-
 class Tape:
     """A straight-line program of numpy calls on fixed buffers, recorded once and replayed.
 
