@@ -23,6 +23,7 @@ the base parameters are β = C·π with ``C[:, I] = 1``, ``C[:, D] = K``.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -306,7 +307,6 @@ def base_parameters_from_matrix(
         dep = active[dependent_local]
         k_phys = k_scaled / norms[independent][:, None] * norms[dep][None, :]
         combination[:, dep] = k_phys
-    base_names = []
     provisional = BaseParameters(
         names,
         tuple(independent),
@@ -320,21 +320,11 @@ def base_parameters_from_matrix(
         rms,
         m,
     )
-    for i, k in enumerate(independent):
-        base_names.append(names[k] + ("R" if provisional.regrouped(i) else ""))
-    return BaseParameters(
-        names,
-        tuple(independent),
-        tuple(base_names),
-        combination,
-        unidentifiable,
-        rank,
-        tol,
-        singular,
-        rtol,
-        rms,
-        m,
+    # Khalil's naming: a base parameter that regroups others gets the suffix R.
+    base_names = tuple(
+        names[k] + ("R" if provisional.regrouped(i) else "") for i, k in enumerate(independent)
     )
+    return dataclasses.replace(provisional, names=base_names)
 
 
 def _greedy(ws: np.ndarray, order: list[int], rank: int, tol: float) -> list[int] | None:

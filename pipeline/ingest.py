@@ -636,6 +636,45 @@ def log_format(path: str | Path) -> str:
     return "mcap" if head == MCAP_MAGIC else "csv"
 
 
+def _open_stream(
+    path: str | Path,
+    joint_names: tuple[str, ...],
+    config: IngestConfig,
+    chunk_rows: int | None,
+    revolute: Sequence[bool] | None,
+    limits: tuple[Any, Any] | None,
+    require_effort: bool,
+    decoder: str,
+) -> LogStream:
+    """The reader for `path`'s format (CSV, or MCAP / rosbag2 / .db3), before any unit conversion."""
+    fmt = log_format(path)
+    if fmt == "csv":
+        from dynid.pipeline.csvlog import iter_csv
+
+        return iter_csv(
+            path,
+            joint_names,
+            config,
+            chunk_rows=chunk_rows,
+            revolute=revolute,
+            limits=limits,
+            require_effort=require_effort,
+        )
+    from dynid.pipeline.mcaplog import iter_bag
+
+    return iter_bag(
+        path,
+        joint_names,
+        config,
+        chunk_rows=chunk_rows,
+        revolute=revolute,
+        fmt=fmt,
+        decoder=decoder,
+        limits=limits,
+        require_effort=require_effort,
+    )
+
+
 def iter_log_chunks(
     path: str | Path,
     joint_names: Sequence[str],
@@ -675,33 +714,9 @@ def iter_log_chunks(
         Iterate it for `Log` pieces; `stream.meta` holds the ingest record once exhausted.
     """
     config = config or IngestConfig()
-    fmt = log_format(path)
-    joint_names = tuple(joint_names)
-    if fmt == "csv":
-        from dynid.pipeline.csvlog import iter_csv
-
-        stream = iter_csv(
-            path,
-            joint_names,
-            config,
-            chunk_rows=chunk_rows,
-            revolute=revolute,
-            limits=limits,
-            require_effort=require_effort,
-        )
-    else:
-        from dynid.pipeline.mcaplog import iter_bag
-
-        stream = iter_bag(
-            path,
-            joint_names,
-            config,
-            chunk_rows=chunk_rows,
-            revolute=revolute,
-            fmt=fmt,
-            limits=limits,
-            require_effort=require_effort,
-        )
+    stream = _open_stream(
+        path, tuple(joint_names), config, chunk_rows, revolute, limits, require_effort, "fast"
+    )
     if config.torque_constants is None:
         return stream
     return LogStream((config.to_torque(piece) for piece in stream), stream.meta)
@@ -750,34 +765,7 @@ def read_log(
         (|x| > `MAX_ABS_VALUE`), positions far outside `limits`.
     """
     config = config or IngestConfig()
-    fmt = log_format(path)
-    joint_names = tuple(joint_names)
-    if fmt == "csv":
-        from dynid.pipeline.csvlog import iter_csv
-
-        stream = iter_csv(
-            path,
-            joint_names,
-            config,
-            chunk_rows=None,
-            revolute=revolute,
-            limits=limits,
-            require_effort=require_effort,
-        )
-    else:
-        from dynid.pipeline.mcaplog import iter_bag
-
-        stream = iter_bag(
-            path,
-            joint_names,
-            config,
-            chunk_rows=None,
-            revolute=revolute,
-            fmt=fmt,
-            decoder=decoder,
-            limits=limits,
-            require_effort=require_effort,
-        )
+    stream = _open_stream(path, tuple(joint_names), config, None, revolute, limits, require_effort, decoder)
     pieces = [config.to_torque(piece) for piece in stream]
     if not pieces:
         raise LogFormatError("no usable samples", path=path)
