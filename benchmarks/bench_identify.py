@@ -5,7 +5,7 @@ joint limits, torques from dynid's inverse dynamics plus 1 % noise), viscous + C
 and armature columns:
 
 - ``dynid``: structural base parameters (pivoted QR at random states), the chunked per-joint
-  QR stack, OLS then Gautier's WLS, covariance and %σ (`dynid.pipeline.stack` + `estimate`);
+  QR stack, OLS then Gautier's WLS, covariance and %σ (`dynid.pipeline.estimation.stack` + `estimate`);
 - ``pinocchio, full``: the obvious alternative — a `pinocchio.computeJointTorqueRegressor` loop plus
   the same drive columns into one (N·n, p) array, `scipy.linalg.qr(pivoting=True)` on the whole
   stack for the rank and base columns, `numpy.linalg.lstsq` OLS, per-joint weights from its
@@ -31,14 +31,14 @@ import time
 from pathlib import Path
 
 import numpy as np
-from dynid.pipeline.base_params import find_base_parameters, random_states
-from dynid.pipeline.dynamics import inverse_dynamics
-from dynid.pipeline.estimate import solve
-from dynid.pipeline.logdata import Log
-from dynid.pipeline.model import Drive
-from dynid.pipeline.regressor import RegressorOptions, parameter_vector
-from dynid.pipeline.robot_io import load_robot
-from dynid.pipeline.stack import StackBuilder
+from dynid.pipeline.estimation.base_params import find_base_parameters, random_states
+from dynid.pipeline.dynamics.equations import inverse_dynamics
+from dynid.pipeline.estimation.estimate import solve
+from dynid.pipeline.logs.log import Log
+from dynid.pipeline.model.robot import Drive
+from dynid.pipeline.dynamics.regressor import RegressorOptions, parameter_vector
+from dynid.pipeline.model.load import load_robot
+from dynid.pipeline.estimation.stack import StackBuilder
 
 ROBOTS = Path(__file__).resolve().parent.parent / "sample_data" / "robots"
 OPTIONS = RegressorOptions(friction=("viscous", "coulomb"), armature=True)

@@ -3,7 +3,7 @@
 Generates a 6-joint, 1 kHz ROS 2 bag (sensor_msgs/msg/JointState, zstd chunks, receive-time
 jitter so stamps are not in file order) with mcap-ros2-support, then times, best of `--repeat`:
 
-- ``fast``: `dynid.pipeline.ingest.read_log` — chunk walk + vectorized CDR decode + sort/dedupe/mask
+- ``fast``: `dynid.pipeline.logs.ingest.read_log` — chunk walk + vectorized CDR decode + sort/dedupe/mask
   into a `Log` (everything `dynid ingest` does before writing);
 - ``fast decode only``: the same without building the Log (chunk walk + `decode_jointstates`);
 - ``generic (mcap)``: `mcap.reader.make_reader(validate_crcs=True).iter_decoded_messages()` with
@@ -22,11 +22,11 @@ import time
 from pathlib import Path
 
 import numpy as np
-from dynid.pipeline.ingest import read_log
-from dynid.pipeline.jointstate_cdr import decode_jointstates
-from dynid.pipeline.jointstate_mcap import write_jointstate_mcap
-from dynid.pipeline.logdata import Log
-from dynid.pipeline.mcaplog import McapFile
+from dynid.pipeline.logs.ingest import read_log
+from dynid.pipeline.logs.cdr import decode_jointstates
+from dynid.pipeline.logs.mcap_writer import write_jointstate_mcap
+from dynid.pipeline.logs.log import Log
+from dynid.pipeline.logs.bag_reader import McapFile
 
 NAMES = tuple(f"joint_{i + 1}" for i in range(6))
 

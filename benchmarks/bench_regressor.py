@@ -18,8 +18,8 @@ import tracemalloc
 from pathlib import Path
 
 import numpy as np
-from dynid.pipeline.regressor import _PROGRAMS, RegressorOptions, regressor
-from dynid.pipeline.robot_io import load_robot
+from dynid.pipeline.dynamics.regressor import _PROGRAMS, RegressorOptions, regressor
+from dynid.pipeline.model.load import load_robot
 
 ROBOTS = Path(__file__).resolve().parent.parent / "sample_data" / "robots"
 

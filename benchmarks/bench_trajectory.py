@@ -17,8 +17,8 @@ import argparse
 import time
 from pathlib import Path
 
-from dynid.pipeline.regressor import RegressorOptions
-from dynid.pipeline.robot_io import load_robot
+from dynid.pipeline.dynamics.regressor import RegressorOptions
+from dynid.pipeline.model.load import load_robot
 from dynid.trajectories.api import TrajectoryConfig, TrajectoryMode, generate_trajectory
 
 ROBOTS = Path(__file__).resolve().parent.parent / "sample_data" / "robots"

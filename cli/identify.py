@@ -43,7 +43,7 @@ def _velocity_source_unset(options: dict[str, Any]) -> bool:
     path = options.get("config_path")
     if path is None:
         return True
-    from dynid.pipeline.ingest import read_config_file
+    from dynid.pipeline.logs.ingest import read_config_file
 
     return "velocity" not in read_config_file(path)["differentiate"]
 
@@ -104,9 +104,9 @@ def identify(
     OUTDIR/model.json, OUTDIR/report.md, OUTDIR/report.html and OUTDIR/states.csv. Quality
     gates (--max-cond, --max-rel-std) exit with status 3 after writing the outputs.
     """
-    from dynid.pipeline.estimate import Weighting
-    from dynid.pipeline.identify import IdentifyConfig
-    from dynid.pipeline.identify import identify as run
+    from dynid.pipeline.estimation.estimate import Weighting
+    from dynid.pipeline.stages.identify import IdentifyConfig
+    from dynid.pipeline.stages.identify import identify as run
 
     ingest = ingest_config_from_options(**options)
     diff = differentiate_config_from_options(**options)

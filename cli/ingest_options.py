@@ -4,7 +4,7 @@
 share `differentiate_options`. Both sets can be combined on one command: no option name clashes.
 
 Ingest options (→ `IngestConfig`): ``--config FILE.toml`` (see
-`dynid.pipeline.ingest.read_config_file`: ``[ingest]``/``[differentiate]`` tables or flat keys),
+`dynid.pipeline.logs.ingest.read_config_file`: ``[ingest]``/``[differentiate]`` tables or flat keys),
 ``--time COL``, ``--time-unit s|ms|us|ns``, ``--position/--velocity/--acceleration/--effort PATTERN``
 (``{i}``, ``{i0}``, ``{joint}``; ``none`` skips), ``--angle-unit rad|deg``, ``--delimiter``,
 ``--topic``, ``--effort-kind torque|current``, ``--torque-constants``, ``--limit-check/--no-limit-check``,
@@ -28,8 +28,8 @@ from typing import TYPE_CHECKING, Any
 import click
 
 if TYPE_CHECKING:
-    from dynid.pipeline.differentiate import DifferentiationConfig
-    from dynid.pipeline.ingest import IngestConfig
+    from dynid.pipeline.signal.differentiate import DifferentiationConfig
+    from dynid.pipeline.logs.ingest import IngestConfig
 
 F = Callable[..., Any]
 
@@ -215,7 +215,7 @@ def ingest_config_from_options(**kw: Any) -> IngestConfig:
 
     Values from ``--config`` (top level or ``[ingest]``) are overridden by the flags given.
     """
-    from dynid.pipeline.ingest import IngestConfig, read_config_file
+    from dynid.pipeline.logs.ingest import IngestConfig, read_config_file
 
     path = kw.get("config_path")
     data: dict[str, Any] = read_config_file(path)["ingest"] if path else {}
@@ -227,8 +227,8 @@ def ingest_config_from_options(**kw: Any) -> IngestConfig:
 
 def differentiate_config_from_options(**kw: Any) -> DifferentiationConfig:
     """A `DifferentiationConfig` from the parsed options (``[differentiate]`` of ``--config``, then flags)."""
-    from dynid.pipeline.differentiate import DifferentiationConfig
-    from dynid.pipeline.ingest import read_config_file
+    from dynid.pipeline.signal.differentiate import DifferentiationConfig
+    from dynid.pipeline.logs.ingest import read_config_file
 
     path = kw.get("config_path")
     data: dict[str, Any] = read_config_file(path)["differentiate"] if path else {}

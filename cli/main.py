@@ -127,7 +127,7 @@ def cli(ctx: click.Context, verbose: int, quiet: int) -> None:
     Example:
       dynid identify robot.urdf log.mcap -o out/ --json
     """
-    from dynid.pipeline import progress
+    from dynid.pipeline.common import progress
 
     _configure_logging(verbose, quiet)
     progress.set_enabled(quiet == 0)

@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 import click
 
 if TYPE_CHECKING:
-    from dynid.pipeline.model import RobotModel
+    from dynid.pipeline.model.robot import RobotModel
 
 robot_argument = click.argument(
     "robot", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="ROBOT"
@@ -41,7 +41,7 @@ seed_option = click.option(
 
 def load_robot(path: Path) -> RobotModel:
     """Load a robot by extension (.urdf/.xml → URDF, .toml → DH/MDH TOML)."""
-    from dynid.pipeline.robot_io import load_robot as _load
+    from dynid.pipeline.model.load import load_robot as _load
 
     return _load(path)
 
@@ -56,6 +56,6 @@ def info(message: str) -> None:
 
 def echo_json(data: object) -> None:
     """Print deterministic JSON on stdout."""
-    from dynid.pipeline.atomic import dumps_json
+    from dynid.pipeline.common.atomic import dumps_json
 
     click.echo(dumps_json(data), nl=False)

@@ -44,8 +44,8 @@ def predict(robot: Path, model: Path, log: Path, output: Path, derivatives: str,
     the others keep their times, so PRED.csv and LOG line up by t.
     """
     from dynid.cli.options import info
-    from dynid.pipeline.modelfile import read_model
-    from dynid.pipeline.predict import Derivatives, check_model_matches, predict_to_csv
+    from dynid.pipeline.estimation.model_file import read_model
+    from dynid.pipeline.stages.predict import Derivatives, check_model_matches, predict_to_csv
 
     robot_model = load_robot(robot)
     mf = read_model(model)

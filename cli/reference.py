@@ -122,7 +122,7 @@ def main(readme: Path | None, mode: str | None) -> None:
         click.echo(f"{readme}: the command reference is up to date", err=True)
         return
     if new != text:
-        from dynid.pipeline.atomic import write_text
+        from dynid.pipeline.common.atomic import write_text
 
         write_text(readme, new)
         click.echo(f"{readme}: command reference rewritten", err=True)

@@ -60,7 +60,7 @@ def regressor_options(func: Callable[..., Any]) -> Callable[..., Any]:
 
 def regressor_options_from(friction: tuple[str, ...], coulomb: str, armature: bool) -> Any:
     """A `RegressorOptions` from the parsed click values."""
-    from dynid.pipeline.regressor import RegressorOptions
+    from dynid.pipeline.dynamics.regressor import RegressorOptions
 
     kinds = DEFAULT_FRICTION if not friction else tuple(f for f in friction if f != "none")
     if "none" in friction and len(set(friction)) > 1:
@@ -96,8 +96,8 @@ def regressor(
     chunk to one triangular factor per joint, so memory does not grow with the log.
     """
     from dynid.cli.options import info, load_robot
-    from dynid.pipeline.identify import stack_states_file
-    from dynid.pipeline.stack import write_stack
+    from dynid.pipeline.stages.identify import stack_states_file
+    from dynid.pipeline.estimation.stack import write_stack
 
     options = regressor_options_from(friction, coulomb, armature)
     model = load_robot(robot)

@@ -28,8 +28,8 @@ def report(model: Path, output: Path, fmt: str | None) -> None:
     """Write a human report of MODEL.json: data, rank and condition, parameters with %σ and flags,
     residuals per joint, and (HTML) torque and residual plots."""
     from dynid.cli.options import info
-    from dynid.pipeline.modelfile import read_model
-    from dynid.pipeline.report import write_report
+    from dynid.pipeline.estimation.model_file import read_model
+    from dynid.pipeline.report.render import write_report
 
     kind = write_report(output, read_model(model), fmt)
     info(f"wrote {output} ({kind})")

@@ -209,17 +209,17 @@ def simulate(
     if fmt not in ("csv", "mcap"):
         raise click.UsageError(f"cannot tell the log format from {output.name!r}; use --format csv|mcap")
     import numpy as np
-    from dynid.pipeline.atomic import write_json
-    from dynid.pipeline.controller import Feedforward, GainStructure
-    from dynid.pipeline.logdata import read_log_csv, write_log_csv
-    from dynid.pipeline.regressor import read_parameters
-    from dynid.pipeline.sensors import SensorConfig, TorqueSampling, VelocityChannel
-    from dynid.pipeline.simulate import (
+    from dynid.pipeline.common.atomic import write_json
+    from dynid.pipeline.sim.controller import Feedforward, GainStructure
+    from dynid.pipeline.logs.log import read_log_csv, write_log_csv
+    from dynid.pipeline.dynamics.regressor import read_parameters
+    from dynid.pipeline.sim.sensors import SensorConfig, TorqueSampling, VelocityChannel
+    from dynid.pipeline.sim.simulate import (
         SimulationConfig,
         parse_truth_overrides,
         truth_document,
     )
-    from dynid.pipeline.simulate import simulate as run
+    from dynid.pipeline.sim.simulate import simulate as run
 
     model = load_robot(robot)
     traj = read_log_csv(trajectory, joint_names=model.joint_names)
@@ -255,7 +255,7 @@ def simulate(
     if fmt == "csv":
         write_log_csv(output, result.log)
     else:
-        from dynid.pipeline.jointstate_mcap import write_jointstate_mcap
+        from dynid.pipeline.logs.mcap_writer import write_jointstate_mcap
 
         write_jointstate_mcap(output, result.log)
     summary = result.summary

@@ -134,8 +134,8 @@ def solve(
     covariance, σ and %σ of each base parameter, condition numbers, residuals per joint. The
     model is written even when a quality gate fails (exit status 3).
     """
-    from dynid.pipeline.estimate import Weighting
-    from dynid.pipeline.identify import solve_stack_file
+    from dynid.pipeline.estimation.estimate import Weighting
+    from dynid.pipeline.stages.identify import solve_stack_file
 
     model_file = solve_stack_file(
         stack, output, weighting=Weighting(weighting), allow_rank_deficient=allow_rank_deficient

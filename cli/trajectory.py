@@ -199,7 +199,7 @@ def trajectory(robot: Path, output: Path, as_json: bool, **kw: Any) -> None:
     time-parametrized with toppra, and checked sample by sample against the position,
     velocity, acceleration and torque limits (torque by the robot's nominal model).
     """
-    from dynid.pipeline.logdata import write_log_csv
+    from dynid.pipeline.logs.log import write_log_csv
     from dynid.trajectories.api import TrajectoryConfig, TrajectoryMode, generate_trajectory
     from dynid.trajectories.criterion import CriterionKind
 

@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
-from dynid.pipeline.dynamics import inverse_dynamics
-from dynid.pipeline.logdata import Log
-from dynid.pipeline.model import Drive, RobotModel
+from dynid.pipeline.dynamics.equations import inverse_dynamics
+from dynid.pipeline.logs.log import Log
+from dynid.pipeline.model.robot import Drive, RobotModel
 
 
 def with_friction(model: RobotModel) -> RobotModel:

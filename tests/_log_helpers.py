@@ -16,9 +16,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from dynid.pipeline.jointstate_cdr import JOINTSTATE_MSGDEF, JOINTSTATE_TYPE
-from dynid.pipeline.logdata import EffortKind, Log
-from dynid.pipeline.model import Drive, Joint, JointKind, JointLimits, RobotModel
+from dynid.pipeline.logs.cdr import JOINTSTATE_MSGDEF, JOINTSTATE_TYPE
+from dynid.pipeline.logs.log import EffortKind, Log
+from dynid.pipeline.model.robot import Drive, Joint, JointKind, JointLimits, RobotModel
 
 NS = 1_000_000_000
 T0_NS = 1_700_000_000_123_456_789

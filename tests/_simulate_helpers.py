@@ -2,16 +2,16 @@
 
 The reference simulator is deliberately the obvious loop (one state, one step at a time)
 built on the lead's `dynamics.dynamics_terms`, so the batched closed loop of
-`pipeline/simulate.py` and `pipeline/plant.py` are checked against code that
+`pipeline/sim/simulate.py` and `pipeline/sim/plant.py` are checked against code that
 shares neither their algorithm nor their dynamics implementation.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from dynid.pipeline.dynamics import dynamics_terms
-from dynid.pipeline.logdata import Log
-from dynid.pipeline.model import RobotModel
+from dynid.pipeline.dynamics.equations import dynamics_terms
+from dynid.pipeline.logs.log import Log
+from dynid.pipeline.model.robot import RobotModel
 
 
 def cosine_trajectory(
@@ -111,7 +111,7 @@ def reference_run(
 
 def mechanical_energy(model: RobotModel, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
     """½ q̇ᵀ (B + B_m) q̇ − Σ m_i gᵀ c_i (N,), from the lead's mass matrix and forward kinematics."""
-    from dynid.pipeline.dynamics import forward_kinematics, mass_matrix
+    from dynid.pipeline.dynamics.equations import forward_kinematics, mass_matrix
 
     inertia = mass_matrix(model, q, armature=True)
     kinetic = 0.5 * np.einsum("ni,nij,nj->n", qd, inertia, qd)

@@ -50,9 +50,9 @@ def snapshot(folder: Path) -> dict[str, tuple[bytes, int]]:
 @pytest.fixture(scope="module")
 def long_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """30 s of the 2R arm at 1 kHz (30,000 samples, ~2.6 MB): identify takes a couple of seconds on it."""
-    from dynid.pipeline.dynamics import inverse_dynamics
-    from dynid.pipeline.logdata import Log, write_log_csv
-    from dynid.pipeline.robot_io import load_robot
+    from dynid.pipeline.dynamics.equations import inverse_dynamics
+    from dynid.pipeline.logs.log import Log, write_log_csv
+    from dynid.pipeline.model.load import load_robot
 
     model = load_robot(ROBOT)
     n = 30_000
@@ -315,7 +315,7 @@ def test_outputs_get_the_usual_permissions(tmp_path: Path) -> None:
 
 def test_states_never_appear_without_their_sidecar(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """A crash at the last step of writing the states (the sidecar) must not leave states.csv alone."""
-    import dynid.pipeline.logdata as logdata_module
+    import dynid.pipeline.logs.log as logdata_module
 
     def crash(*args, **kwargs):
         raise RuntimeError("simulated crash while writing the sidecar")

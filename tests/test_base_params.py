@@ -6,14 +6,14 @@ import re
 
 import numpy as np
 import pytest
-from dynid.pipeline.base_params import (
+from dynid.pipeline.estimation.base_params import (
     BaseParameters,
     base_parameters_from_matrix,
     find_base_parameters,
     random_states,
 )
-from dynid.pipeline.regressor import RegressorOptions, column_names, regressor
-from dynid.pipeline.robot_io import load_robot
+from dynid.pipeline.dynamics.regressor import RegressorOptions, column_names, regressor
+from dynid.pipeline.model.load import load_robot
 
 ALL_FRICTION = RegressorOptions(friction=("viscous", "coulomb", "offset"), armature=True)
 RIGID = RegressorOptions(friction=(), armature=False)

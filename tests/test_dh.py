@@ -7,9 +7,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from dynid.pipeline.dh import robot_from_toml
+from dynid.pipeline.model.dh import robot_from_toml
 from dynid.pipeline.errors import RobotFileError
-from dynid.pipeline.model import JointKind, RobotModel
+from dynid.pipeline.model.robot import JointKind, RobotModel
 from scipy.spatial.transform import Rotation
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -24,14 +24,14 @@ from _log_helpers import (
 )
 from click.testing import CliRunner
 from dynid.cli.main import cli
-from dynid.pipeline.differentiate import (
+from dynid.pipeline.signal.differentiate import (
     DifferentiationConfig,
     differentiate,
     differentiate_stream,
     savgol_window_for,
 )
 from dynid.pipeline.errors import DynidError, SignalError
-from dynid.pipeline.logdata import Log, write_log_csv
+from dynid.pipeline.logs.log import Log, write_log_csv
 
 NAMES = joint_names(3)
 
@@ -393,7 +393,7 @@ def test_cli_differentiate_writes_states_and_summary(tmp_path, canonical):
     assert "qdd_joint_3" in header
     assert header[-1] == "tau_joint_3"
     ref = differentiate(log, DifferentiationConfig(cutoff_hz=8.0, decimate=2))
-    from dynid.pipeline.ingest import read_log
+    from dynid.pipeline.logs.ingest import read_log
 
     back = read_log(out, NAMES)
     np.testing.assert_allclose(

@@ -25,21 +25,21 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from dynid.pipeline.dynamics import (
+from dynid.pipeline.dynamics.equations import (
     coriolis_vector,
     gravity_vector,
     inverse_dynamics,
     mass_matrix,
 )
-from dynid.pipeline.model import INERTIAL_NAMES, RobotModel
-from dynid.pipeline.regressor import (
+from dynid.pipeline.model.robot import INERTIAL_NAMES, RobotModel
+from dynid.pipeline.dynamics.regressor import (
     RegressorOptions,
     column_names,
     model_with_parameters,
     parameter_vector,
     regressor,
 )
-from dynid.pipeline.robot_io import load_robot
+from dynid.pipeline.model.load import load_robot
 
 ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"
 RTOL = 1e-12

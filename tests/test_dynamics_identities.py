@@ -57,16 +57,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from dynid.pipeline.dynamics import (
+from dynid.pipeline.dynamics.equations import (
     coriolis_vector,
     forward_dynamics,
     gravity_vector,
     inverse_dynamics,
     mass_matrix,
 )
-from dynid.pipeline.model import Drive, RobotModel
-from dynid.pipeline.regressor import RegressorOptions, parameter_vector, regressor
-from dynid.pipeline.robot_io import load_robot
+from dynid.pipeline.model.robot import Drive, RobotModel
+from dynid.pipeline.dynamics.regressor import RegressorOptions, parameter_vector, regressor
+from dynid.pipeline.model.load import load_robot
 
 ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"
 EPS = np.finfo(float).eps

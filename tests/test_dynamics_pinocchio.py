@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from dynid.pipeline.dynamics import (
+from dynid.pipeline.dynamics.equations import (
     coriolis_vector,
     forward_dynamics,
     forward_kinematics,
@@ -36,9 +36,9 @@ from dynid.pipeline.dynamics import (
     inverse_dynamics,
     mass_matrix,
 )
-from dynid.pipeline.model import Drive, RobotModel
-from dynid.pipeline.regressor import RegressorOptions, regressor
-from dynid.pipeline.robot_io import load_robot
+from dynid.pipeline.model.robot import Drive, RobotModel
+from dynid.pipeline.dynamics.regressor import RegressorOptions, regressor
+from dynid.pipeline.model.load import load_robot
 
 pin = pytest.importorskip("pinocchio")
 

@@ -10,12 +10,12 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _identify_helpers import state_log, with_friction
-from dynid.pipeline.base_params import find_base_parameters
+from dynid.pipeline.estimation.base_params import find_base_parameters
 from dynid.pipeline.errors import RankDeficientError
-from dynid.pipeline.estimate import Weighting, correlation_time, name_list, quality_flag, solve
-from dynid.pipeline.regressor import RegressorOptions, parameter_vector, regressor
-from dynid.pipeline.robot_io import load_robot
-from dynid.pipeline.stack import stack_log
+from dynid.pipeline.estimation.estimate import Weighting, correlation_time, name_list, quality_flag, solve
+from dynid.pipeline.dynamics.regressor import RegressorOptions, parameter_vector, regressor
+from dynid.pipeline.model.load import load_robot
+from dynid.pipeline.estimation.stack import stack_log
 
 OPTS = RegressorOptions(friction=("viscous", "coulomb", "offset"), armature=True)
 
@@ -145,7 +145,7 @@ def test_one_way_motion_cannot_separate_coulomb_from_offset(robots_dir):
     q[:, 1] = -2.0 + 0.3 * t + 0.05 * np.sin(t)
     qd[:, 1] = 0.3 + 0.05 * np.cos(t)
     qdd[:, 1] = -0.05 * np.sin(t)
-    from dynid.pipeline.dynamics import inverse_dynamics
+    from dynid.pipeline.dynamics.equations import inverse_dynamics
 
     tau = inverse_dynamics(model, q, qd, qdd)
     stack = stack_log(model, log.replace(position=q, velocity=qd, acceleration=qdd, effort=tau), OPTS, base)

@@ -14,10 +14,10 @@ from click.testing import CliRunner
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _identify_helpers import sines, with_friction
 from dynid.cli.main import cli
-from dynid.pipeline.dynamics import inverse_dynamics
-from dynid.pipeline.logdata import Log, write_log_csv
-from dynid.pipeline.model import Drive
-from dynid.pipeline.robot_io import load_robot
+from dynid.pipeline.dynamics.equations import inverse_dynamics
+from dynid.pipeline.logs.log import Log, write_log_csv
+from dynid.pipeline.model.robot import Drive
+from dynid.pipeline.model.load import load_robot
 
 SUMMARY_KEYS = {
     "n_samples",

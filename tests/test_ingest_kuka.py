@@ -22,8 +22,8 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 from dynid.cli.main import cli
-from dynid.pipeline.ingest import read_log
-from dynid.pipeline.robot_io import load_robot
+from dynid.pipeline.logs.ingest import read_log
+from dynid.pipeline.model.load import load_robot
 from scipy.interpolate import CubicSpline
 
 MAPPING = ["--position", "q{i}", "--velocity", "dq{i}", "--effort", "tau{i}", "--acceleration", "none"]

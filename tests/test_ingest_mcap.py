@@ -30,17 +30,17 @@ from _log_helpers import (
 from click.testing import CliRunner
 from dynid.cli.main import cli
 from dynid.pipeline.errors import LogFormatError, SignalError
-from dynid.pipeline.ingest import IngestConfig, iter_log_chunks, read_log
-from dynid.pipeline.jointstate_cdr import (
+from dynid.pipeline.logs.ingest import IngestConfig, iter_log_chunks, read_log
+from dynid.pipeline.logs.cdr import (
     JOINTSTATE_MSGDEF,
     concat_payloads,
     decode_jointstates,
     jointstate_schema_is_standard,
     parse_jointstate,
 )
-from dynid.pipeline.jointstate_mcap import write_jointstate_mcap
-from dynid.pipeline.logdata import EffortKind, write_log_csv
-from dynid.pipeline.mcaplog import ChannelInfo, mcap_ros2_decoder
+from dynid.pipeline.logs.mcap_writer import write_jointstate_mcap
+from dynid.pipeline.logs.log import EffortKind, write_log_csv
+from dynid.pipeline.logs.bag_reader import ChannelInfo, mcap_ros2_decoder
 
 ARM = joint_names(6, "arm")
 
@@ -459,8 +459,8 @@ def test_db3_bag_streams_like_it_reads(tmp_path, base_log):
 def _planar_bag(path: Path, *, velocity: bool, effort: bool) -> Path:
     """A 10 s, 200 Hz exciting motion of sample_data's planar 2R arm as a JointState MCAP (torques from
     the nominal inverse dynamics), with empty velocity and/or effort arrays when asked."""
-    from dynid.pipeline.dynamics import inverse_dynamics
-    from dynid.pipeline.robot_io import load_robot
+    from dynid.pipeline.dynamics.equations import inverse_dynamics
+    from dynid.pipeline.model.load import load_robot
 
     model = load_robot(PLANAR)
     motion = SineMotion.random(2, np.random.default_rng(21), f_max=1.0)

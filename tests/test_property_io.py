@@ -20,15 +20,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 from dynid.pipeline.errors import DynidError
-from dynid.pipeline.ingest import IngestConfig, read_log
-from dynid.pipeline.jointstate_cdr import (
+from dynid.pipeline.logs.ingest import IngestConfig, read_log
+from dynid.pipeline.logs.cdr import (
     JOINTSTATE_MSGDEF,
     CdrError,
     concat_payloads,
     decode_jointstates,
     parse_jointstate,
 )
-from dynid.pipeline.logdata import EffortKind, Log, read_log_csv, write_log_csv
+from dynid.pipeline.logs.log import EffortKind, Log, read_log_csv, write_log_csv
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
@@ -352,7 +352,7 @@ def test_decoders_raise_only_cdr_error_on_damaged_payloads(msg: dict, data: st.D
 @given(log=logs(max_samples=25), decoder=st.sampled_from(["fast", "generic"]))
 def test_mcap_round_trip_is_exact(log: Log, decoder: str) -> None:
     """write_jointstate_mcap (mcap-ros2-support's encoder) → read_log gives back the same bits."""
-    from dynid.pipeline.jointstate_mcap import write_jointstate_mcap
+    from dynid.pipeline.logs.mcap_writer import write_jointstate_mcap
 
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "log.mcap"
@@ -362,7 +362,7 @@ def test_mcap_round_trip_is_exact(log: Log, decoder: str) -> None:
 
 
 def _valid_mcap() -> bytes:
-    from dynid.pipeline.jointstate_mcap import write_jointstate_mcap
+    from dynid.pipeline.logs.mcap_writer import write_jointstate_mcap
 
     m = 40
     t = np.arange(m, dtype=np.int64) * 10_000_000 + 10**18
@@ -409,7 +409,7 @@ def test_mcap_reader_raises_only_dynid_errors_on_damaged_files(data: st.DataObje
 @pytest.mark.parametrize("n_messages", [1, 3])
 def test_tiny_mcap_round_trip(tmp_path: Path, n_messages: int) -> None:
     """The smallest logs (one and three messages) survive the round trip too."""
-    from dynid.pipeline.jointstate_mcap import write_jointstate_mcap
+    from dynid.pipeline.logs.mcap_writer import write_jointstate_mcap
 
     t = np.arange(n_messages, dtype=np.int64) * 1_000_000 + 5
     log = Log(t_ns=t, joint_names=("j",), position=np.full((n_messages, 1), math.pi))

@@ -17,10 +17,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from dynid.pipeline.dynamics import inverse_dynamics, mass_matrix
+from dynid.pipeline.dynamics.equations import inverse_dynamics, mass_matrix
 from dynid.pipeline.errors import DynidError, ParameterFileError
-from dynid.pipeline.model import Drive, RobotModel
-from dynid.pipeline.regressor import (
+from dynid.pipeline.model.robot import Drive, RobotModel
+from dynid.pipeline.dynamics.regressor import (
     RegressorOptions,
     column_names,
     model_with_parameters,
@@ -30,7 +30,7 @@ from dynid.pipeline.regressor import (
     regressor_chunks,
     write_parameters,
 )
-from dynid.pipeline.robot_io import load_robot
+from dynid.pipeline.model.load import load_robot
 
 ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"
 EPS = np.finfo(float).eps

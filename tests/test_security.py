@@ -25,7 +25,7 @@ import pytest
 from click.testing import CliRunner
 from dynid.cli.main import cli
 from dynid.pipeline.errors import RobotFileError
-from dynid.pipeline.robot_io import load_robot
+from dynid.pipeline.model.load import load_robot
 
 REPO = Path(__file__).resolve().parent.parent
 ROBOT = REPO / "sample_data" / "robots" / "planar_2r.toml"

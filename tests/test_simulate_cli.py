@@ -13,9 +13,9 @@ from click.testing import CliRunner
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _simulate_helpers import cosine_trajectory
 from dynid.cli.main import cli
-from dynid.pipeline.logdata import read_log_csv, write_log_csv
-from dynid.pipeline.regressor import all_parameters, read_parameters
-from dynid.pipeline.robot_io import load_robot
+from dynid.pipeline.logs.log import read_log_csv, write_log_csv
+from dynid.pipeline.dynamics.regressor import all_parameters, read_parameters
+from dynid.pipeline.model.load import load_robot
 
 ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"
 UR5 = ROBOTS / "ur5.urdf"
@@ -101,7 +101,7 @@ def test_truth_file_round_trip(traj: Path, tmp_path: Path) -> None:
 
 
 def test_mcap_is_a_ros2_bag_readable_by_mcap_rosbags_and_ingest(traj: Path, tmp_path: Path) -> None:
-    from dynid.pipeline.ingest import read_log
+    from dynid.pipeline.logs.ingest import read_log
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
     from rosbags.highlevel import AnyReader

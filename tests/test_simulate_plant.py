@@ -1,4 +1,4 @@
-"""The simulator's plant (`pipeline/plant.py`) against dynid's RNEA/CRBA and Pinocchio.
+"""The simulator's plant (`pipeline/sim/plant.py`) against dynid's RNEA/CRBA and Pinocchio.
 
 The plant adapts `dynamics.dynamics_terms` (the recorded base-frame recursion) to the
 simulator's component-first layout and solves with its own batched Cholesky; these tests pin
@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from dynid.pipeline.dynamics import (
+from dynid.pipeline.dynamics.equations import (
     forward_dynamics,
     friction_torque,
     gravity_vector,
@@ -25,9 +25,9 @@ from dynid.pipeline.dynamics import (
     rigid_body_torque,
 )
 from dynid.pipeline.errors import SimulationError
-from dynid.pipeline.model import Drive, Joint, JointKind, RobotModel, inertial_vector
-from dynid.pipeline.plant import Plant, cholesky, cholesky_solve
-from dynid.pipeline.robot_io import load_robot
+from dynid.pipeline.model.robot import Drive, Joint, JointKind, RobotModel, inertial_vector
+from dynid.pipeline.sim.plant import Plant, cholesky, cholesky_solve
+from dynid.pipeline.model.load import load_robot
 
 ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"
 SHIPPED = ["planar_2r.toml", "pr.toml", "articulated_3r.toml", "ur5.urdf", "panda.urdf"]

@@ -10,12 +10,12 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _simulate_helpers import cosine_trajectory
-from dynid.pipeline import sensors
+from dynid.pipeline.sim import sensors
 from dynid.pipeline.errors import SimulationError
-from dynid.pipeline.logdata import EffortKind
-from dynid.pipeline.robot_io import load_robot
-from dynid.pipeline.sensors import SensorConfig, TorqueSampling, VelocityChannel
-from dynid.pipeline.simulate import LOG_EPOCH_NS, SimulationConfig, simulate
+from dynid.pipeline.logs.log import EffortKind
+from dynid.pipeline.model.load import load_robot
+from dynid.pipeline.sim.sensors import SensorConfig, TorqueSampling, VelocityChannel
+from dynid.pipeline.sim.simulate import LOG_EPOCH_NS, SimulationConfig, simulate
 
 ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"
 

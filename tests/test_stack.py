@@ -11,12 +11,12 @@ import pytest
 # tests/ is not a package (import-mode=importlib): make the shared helpers importable.
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _identify_helpers import state_log, with_friction
-from dynid.pipeline.base_params import find_base_parameters
+from dynid.pipeline.estimation.base_params import find_base_parameters
 from dynid.pipeline.errors import ModelFileError, SignalError
-from dynid.pipeline.estimate import Weighting, solve
-from dynid.pipeline.regressor import RegressorOptions, regressor
-from dynid.pipeline.robot_io import load_robot
-from dynid.pipeline.stack import (
+from dynid.pipeline.estimation.estimate import Weighting, solve
+from dynid.pipeline.dynamics.regressor import RegressorOptions, regressor
+from dynid.pipeline.model.load import load_robot
+from dynid.pipeline.estimation.stack import (
     TRACE_MAX,
     StackBuilder,
     read_stack,

@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from dynid.pipeline.errors import RobotFileError
-from dynid.pipeline.model import JointKind, RobotModel
-from dynid.pipeline.urdf import robot_from_urdf
+from dynid.pipeline.model.robot import JointKind, RobotModel
+from dynid.pipeline.model.urdf import robot_from_urdf
 from scipy.spatial.transform import Rotation
 
 ROOT = Path(__file__).resolve().parents[1]

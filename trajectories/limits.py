@@ -25,7 +25,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 from dynid.pipeline.errors import DynidError, TrajectoryInfeasibleError
-from dynid.pipeline.model import RobotModel
+from dynid.pipeline.model.robot import RobotModel
 
 LIMIT_KINDS: tuple[str, ...] = ("position", "velocity", "acceleration", "effort")
 """Kinds of limits an override can set."""

@@ -20,7 +20,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
-from dynid.pipeline.progress import track
+from dynid.pipeline.common.progress import track
 
 Evaluate = Callable[[np.ndarray], tuple[float, np.ndarray]]
 

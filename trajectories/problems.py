@@ -12,9 +12,9 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
-from dynid.pipeline.dynamics import inverse_dynamics
+from dynid.pipeline.dynamics.equations import inverse_dynamics
 from dynid.pipeline.errors import TrajectoryInfeasibleError
-from dynid.pipeline.model import RobotModel
+from dynid.pipeline.model.robot import RobotModel
 from dynid.trajectories.criterion import ExcitationCriterion
 from dynid.trajectories.fourier import FourierBasis, FourierTiming, FourierTrajectory
 from dynid.trajectories.limits import LimitSet, limit_usage

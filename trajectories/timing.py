@@ -40,9 +40,9 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
-from dynid.pipeline.dynamics import inverse_dynamics
+from dynid.pipeline.dynamics.equations import inverse_dynamics
 from dynid.pipeline.errors import TrajectoryInfeasibleError
-from dynid.pipeline.model import Drive, RobotModel
+from dynid.pipeline.model.robot import Drive, RobotModel
 from dynid.trajectories.limits import LimitSet
 
 UNLIMITED_EFFORT = 1e9

@@ -79,8 +79,8 @@ def motion(n: int, rate: float, *, seed: int = 7) -> tuple[np.ndarray, np.ndarra
 
 def torques(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, *, seed: int = 11) -> np.ndarray:
     """Nominal torques of the shipped planar 2R plus 1 % seeded Gaussian noise."""
-    from dynid.pipeline.dynamics import inverse_dynamics
-    from dynid.pipeline.robot_io import load_robot
+    from dynid.pipeline.dynamics.equations import inverse_dynamics
+    from dynid.pipeline.model.load import load_robot
 
     model = load_robot(REPO / "sample_data" / "robots" / "planar_2r.toml")
     tau = inverse_dynamics(model, q, qd, qdd)

@@ -19,11 +19,11 @@ import atheris
 from _fuzz_common import is_known
 
 with atheris.instrument_imports(include=["dynid"]):
-    import dynid.pipeline.model
-    import dynid.pipeline.robot_io
-    import dynid.pipeline.urdf  # noqa: F401
+    import dynid.pipeline.model.robot
+    import dynid.pipeline.model.load
+    import dynid.pipeline.model.urdf  # noqa: F401
     from dynid.pipeline.errors import DynidError
-    from dynid.pipeline.robot_io import load_robot
+    from dynid.pipeline.model.load import load_robot
 
 import numpy as np
 

@@ -40,8 +40,8 @@ def _make_corpus():
 
 
 def _mcap_seeds(folder: Path) -> None:
-    from dynid.pipeline.jointstate_mcap import write_jointstate_mcap
-    from dynid.pipeline.logdata import Log
+    from dynid.pipeline.logs.mcap_writer import write_jointstate_mcap
+    from dynid.pipeline.logs.log import Log
 
     mc = _make_corpus()
     msgs, stamps, q = mc.arm_messages(12)

@@ -6,7 +6,7 @@
    (`BaseParameters.column_rms`, so the test is unit-free and compares "how much the log
    excites a column" with "how much it can be excited"), and QR with column pivoting gives
    the numerical rank with the relative tolerance `DATA_RTOL`. Parameters beyond the rank
-   (and those of joints that never move, see `dynid.pipeline.stack`) are named in a
+   (and those of joints that never move, see `dynid.pipeline.estimation.stack`) are named in a
    `RankDeficientError`, or dropped from the estimate on request.
 2. **OLS** by the pseudo-inverse Ȳ⁺ū, computed from the triangular factor (R⁻¹Qᵀū, the same
    vector for a full-column-rank Ȳ, without squaring the condition number).
@@ -35,9 +35,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
-from dynid.pipeline.base_params import blas_single_threaded
+from dynid.pipeline.estimation.base_params import blas_single_threaded
 from dynid.pipeline.errors import RankDeficientError
-from dynid.pipeline.stack import Stack
+from dynid.pipeline.estimation.stack import Stack
 
 DATA_RTOL = float(np.sqrt(np.finfo(float).eps))
 """Relative tolerance of the data-rank check on the reference-normalized base regressor."""
@@ -109,7 +109,7 @@ def _joint_list(joints: list[str]) -> str:
 
 def _diagnose(stack: Stack, unexcited: set[int]) -> tuple[str, str]:
     """(problem, hint) for unexcited base parameters: which, why (still / one-way joints), what to do."""
-    from dynid.pipeline.stack import MIN_MOTION
+    from dynid.pipeline.estimation.stack import MIN_MOTION
 
     joints = stack.joint_names
     names = [stack.base.names[k] for k in sorted(unexcited)]
@@ -301,7 +301,7 @@ def correlation_time(e: np.ndarray, max_lag: int) -> float:
 
 def residual_correlation_times(stack: Stack, columns: list[int], beta: np.ndarray) -> np.ndarray:
     """τᵢ per joint from the stack's contiguous blocks (ones when the stack has none)."""
-    from dynid.pipeline.stack import BLOCK_LEN
+    from dynid.pipeline.estimation.stack import BLOCK_LEN
 
     n = stack.n_dof
     blocks = stack.blocks

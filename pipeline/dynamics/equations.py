@@ -22,7 +22,7 @@ from __future__ import annotations
 import functools
 
 import numpy as np
-from dynid.pipeline.kinematics import (
+from dynid.pipeline.dynamics.kinematics import (
     BodyRecursion,
     JointMotion,
     ProgramCache,
@@ -36,7 +36,7 @@ from dynid.pipeline.kinematics import (
     world_placements,
     wrench_map,
 )
-from dynid.pipeline.model import JointKind, RobotModel
+from dynid.pipeline.model.robot import JointKind, RobotModel
 
 __all__ = [
     "coriolis_vector",

@@ -8,7 +8,7 @@ is interpolated at the grid times with a **not-a-knot cubic spline** through the
 polynomials and its error on smooth motion is O(h⁴)·max|q⁗| (≈ 5/384·h⁴·max|q⁗|), far below
 encoder resolution at robot rates; its dependence on a sample decays by ≈ 0.27 per knot, so a block
 of a long log interpolated with a few dozen extra samples on each side gives the same values as
-the whole log (what `pipeline/differentiate.py` relies on for streaming). When the samples already
+the whole log (what `pipeline/signal/differentiate.py` relies on for streaming). When the samples already
 sit on the grid (a simulated or hardware-timed log), they are used as they are.
 
 Holes longer than a threshold (default: max(20 ms, 3 periods)) are not interpolated across: they

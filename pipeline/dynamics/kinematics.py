@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from typing import Generic, TypeVar
 
 import numpy as np
-from dynid.pipeline.model import Joint, JointKind, RobotModel
+from dynid.pipeline.model.robot import Joint, JointKind, RobotModel
 
 
 def as_batch(values: np.ndarray | list[float] | list[list[float]], n: int, label: str) -> np.ndarray:

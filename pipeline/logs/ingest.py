@@ -4,9 +4,9 @@
 sequence of time-ordered pieces with flat memory, for hour-long recordings. Both dispatch on the
 path:
 
-- a directory → a rosbag2 bag (MCAP or sqlite3 storage, `pipeline/mcaplog.py`);
-- `.mcap` (or a file starting with the MCAP magic) and `.db3` → `pipeline/mcaplog.py`;
-- anything else → a CSV of any layout, mapped with patterns (`pipeline/csvlog.py`).
+- a directory → a rosbag2 bag (MCAP or sqlite3 storage, `pipeline/logs/bag_reader.py`);
+- `.mcap` (or a file starting with the MCAP magic) and `.db3` → `pipeline/logs/bag_reader.py`;
+- anything else → a CSV of any layout, mapped with patterns (`pipeline/logs/csv_reader.py`).
 
 What every reader guarantees: times are int64 nanoseconds, strictly increasing; joints are the
 robot's, in the robot's order, matched by name or by the mapping; missing values (empty cells, NaN,
@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 from dynid.pipeline.errors import LogFormatError, SignalError
-from dynid.pipeline.logdata import EffortKind, Log
+from dynid.pipeline.logs.log import EffortKind, Log
 
 logger = logging.getLogger("dynid.ingest")
 
@@ -196,7 +196,7 @@ def read_config_file(path: str | Path) -> dict[str, dict[str, Any]]:
     LogFormatError
         The file is missing, not valid TOML, or has a top-level key no stage knows.
     """
-    from dynid.pipeline.differentiate import DifferentiationConfig
+    from dynid.pipeline.signal.differentiate import DifferentiationConfig
 
     path = Path(path)
     try:
@@ -649,7 +649,7 @@ def _open_stream(
     """The reader for `path`'s format (CSV, or MCAP / rosbag2 / .db3), before any unit conversion."""
     fmt = log_format(path)
     if fmt == "csv":
-        from dynid.pipeline.csvlog import iter_csv
+        from dynid.pipeline.logs.csv_reader import iter_csv
 
         return iter_csv(
             path,
@@ -660,7 +660,7 @@ def _open_stream(
             limits=limits,
             require_effort=require_effort,
         )
-    from dynid.pipeline.mcaplog import iter_bag
+    from dynid.pipeline.logs.bag_reader import iter_bag
 
     return iter_bag(
         path,

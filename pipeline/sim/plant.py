@@ -1,13 +1,13 @@
 """The simulator's plant: batched forward dynamics of the true robot, component-first.
 
-The physics is `dynid.pipeline.dynamics` (one implementation for every stage: the
+The physics is `dynid.pipeline.dynamics.equations` (one implementation for every stage: the
 simulator integrates the same model `identify` fits). This module only adapts it to the
 simulator's layout and needs:
 
 - arrays are component-first, q, q̇, τ of shape (n, N) and matrices (n, n, N), so the
   integrator's per-joint rows are contiguous;
 - Coulomb friction is F_c·tanh(q̇/ε) with a user-given ε, so the right-hand side is
-  Lipschitz and a fixed-step explicit integrator applies (see `dynid.pipeline.simulate`),
+  Lipschitz and a fixed-step explicit integrator applies (see `dynid.pipeline.sim.simulate`),
   and its slope ∂friction/∂q̇ is available for the step-size and stability checks;
 - the solve uses a batched Cholesky factorization written out over the joints (LAPACK's
   per-matrix call overhead dominates for 7×7 matrices), always with the full (B + B_m):
@@ -18,9 +18,9 @@ simulator's layout and needs:
 from __future__ import annotations
 
 import numpy as np
-from dynid.pipeline import dynamics
+from dynid.pipeline.dynamics import equations as dynamics
 from dynid.pipeline.errors import SimulationError
-from dynid.pipeline.model import RobotModel
+from dynid.pipeline.model.robot import RobotModel
 
 
 class Plant:

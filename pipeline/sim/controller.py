@@ -42,9 +42,9 @@ import enum
 from dataclasses import dataclass
 
 import numpy as np
-from dynid.pipeline import dynamics
+from dynid.pipeline.dynamics import equations as dynamics
 from dynid.pipeline.errors import SimulationError
-from dynid.pipeline.plant import Plant
+from dynid.pipeline.sim.plant import Plant
 
 
 class Feedforward(enum.Enum):

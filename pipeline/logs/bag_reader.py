@@ -9,7 +9,7 @@ record by record and every *complete* chunk is used: a warning says how many mes
 and the partly written last chunk is dropped. Every chunk's CRC is checked (the `mcap` package's
 reader does not by default); a mismatch, or a chunk that cannot be decompressed, is an error
 naming the byte offset. Chunk contents are walked with `struct` and the JointState payloads of a
-whole batch are decoded at once by `pipeline/jointstate_cdr.py` (fixed layouts as numpy views;
+whole batch are decoded at once by `pipeline/logs/cdr.py` (fixed layouts as numpy views;
 per-message and schema-driven fallbacks).
 
 A rosbag2 directory with MCAP storage (Iron and later) is read the same way, file by file; sqlite3
@@ -33,7 +33,7 @@ error with `require_effort`); one that is present but missing in some messages m
 Values
 ------
 Absurd magnitudes and positions far outside the robot's joint limits (when given) are refused as
-in `pipeline/ingest.py` (`check_magnitudes`, `LimitChecker`), naming the joint and the time.
+in `pipeline/logs/ingest.py` (`check_magnitudes`, `LimitChecker`), naming the joint and the time.
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ from typing import Any
 
 import numpy as np
 from dynid.pipeline.errors import LogFormatError
-from dynid.pipeline.ingest import (
+from dynid.pipeline.logs.ingest import (
     DISABLED,
     MCAP_MAGIC,
     IngestConfig,
@@ -62,7 +62,7 @@ from dynid.pipeline.ingest import (
     log_warning,
     revolute_mask,
 )
-from dynid.pipeline.jointstate_cdr import (
+from dynid.pipeline.logs.cdr import (
     JOINTSTATE_TYPE,
     CdrError,
     GenericDecoder,
@@ -71,9 +71,9 @@ from dynid.pipeline.jointstate_cdr import (
     decode_jointstates,
     jointstate_schema_is_standard,
 )
-from dynid.pipeline.jointstate_mcap import METADATA_NAME
-from dynid.pipeline.logdata import EffortKind, Log
-from dynid.pipeline.progress import track
+from dynid.pipeline.logs.mcap_writer import METADATA_NAME
+from dynid.pipeline.logs.log import EffortKind, Log
+from dynid.pipeline.common.progress import track
 
 logger = logging.getLogger("dynid.ingest")
 
@@ -926,7 +926,7 @@ def iter_bag(
     """Read JointState samples from an MCAP file / rosbag2 bag as time-ordered `Log` pieces.
 
     `chunk_rows=None` reads everything and sorts it globally (one piece). See the module
-    docstring and `dynid.pipeline.ingest.iter_log_chunks`.
+    docstring and `dynid.pipeline.logs.ingest.iter_log_chunks`.
     """
     if decoder not in ("fast", "generic"):
         raise ValueError(f"decoder must be 'fast' or 'generic', not {decoder!r}")

@@ -7,7 +7,7 @@ joints. The delimiter is sniffed from the header (UR's RTDE client writes spaces
 
 Strictness: a CSV is a controller's own record, so time going backwards or a repeated time stamp
 is an error naming the row (unlike bags, whose receive order is legitimately jittered). Empty or
-NaN cells mask their sample (see `pipeline/ingest.py`).
+NaN cells mask their sample (see `pipeline/logs/ingest.py`).
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 from dynid.pipeline.errors import LogFormatError, SignalError
-from dynid.pipeline.ingest import (
+from dynid.pipeline.logs.ingest import (
     DISABLED,
     TIME_UNITS,
     IngestConfig,
@@ -32,8 +32,8 @@ from dynid.pipeline.ingest import (
     log_warning,
     revolute_mask,
 )
-from dynid.pipeline.logdata import EffortKind, Log, sidecar_path
-from dynid.pipeline.progress import track
+from dynid.pipeline.logs.log import EffortKind, Log, sidecar_path
+from dynid.pipeline.common.progress import track
 
 TIME_CANDIDATES = (
     "t",
@@ -341,7 +341,7 @@ def iter_csv(
 ) -> LogStream:
     """Read a CSV log as time-ordered pieces (one piece when `chunk_rows` is None).
 
-    See `dynid.pipeline.ingest.iter_log_chunks` for the contract.
+    See `dynid.pipeline.logs.ingest.iter_log_chunks` for the contract.
     """
     import pandas as pd
 

@@ -5,7 +5,7 @@ Columns
 First 10 standard inertial parameters per body (joint order), named
 ``<joint>.m, <joint>.mx, <joint>.my, <joint>.mz, <joint>.Ixx, <joint>.Ixy, <joint>.Ixz,
 <joint>.Iyy, <joint>.Iyz, <joint>.Izz`` — mass, first moments m·c and the inertia tensor
-**about the body frame origin**, in the body frame (see `dynid.pipeline.model`). Pinocchio's
+**about the body frame origin**, in the body frame (see `dynid.pipeline.model.robot`). Pinocchio's
 ``computeJointTorqueRegressor`` uses the order m, mx, my, mz, Ixx, Ixy, Iyy, Ixz, Iyz, Izz
 (Iyy and Ixz swapped) in the same frames. Then, per joint (joint-major), the drive columns
 the caller selects: ``<joint>.Ia`` (rotor inertia, q̈_i), ``<joint>.Fv`` (viscous, q̇_i),
@@ -37,10 +37,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from dynid.pipeline.atomic import write_json
+from dynid.pipeline.common.atomic import write_json
 from dynid.pipeline.errors import ParameterFileError
-from dynid.pipeline.kinematics import BodyRecursion, ProgramCache, as_batch, fingerprint, wrench_map
-from dynid.pipeline.model import DRIVE_NAMES, INERTIAL_NAMES, Drive, RobotModel
+from dynid.pipeline.dynamics.kinematics import BodyRecursion, ProgramCache, as_batch, fingerprint, wrench_map
+from dynid.pipeline.model.robot import DRIVE_NAMES, INERTIAL_NAMES, Drive, RobotModel
 
 FRICTION_KINDS: tuple[str, ...] = ("viscous", "coulomb", "offset")
 _DRIVE_COLUMN = {"viscous": "Fv", "coulomb": "Fc", "offset": "Fo"}

@@ -12,10 +12,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from dynid.pipeline.atomic import atomic_path
-from dynid.pipeline.jointstate_cdr import JOINTSTATE_MSGDEF, JOINTSTATE_TYPE
-from dynid.pipeline.logdata import Log
-from dynid.pipeline.progress import track
+from dynid.pipeline.common.atomic import atomic_path
+from dynid.pipeline.logs.cdr import JOINTSTATE_MSGDEF, JOINTSTATE_TYPE
+from dynid.pipeline.logs.log import Log
+from dynid.pipeline.common.progress import track
 
 METADATA_NAME = "dynid"
 _NS = 1_000_000_000

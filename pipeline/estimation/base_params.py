@@ -31,7 +31,7 @@ from typing import TypeVar
 
 import numpy as np
 import scipy.linalg
-from dynid.pipeline.model import JointKind, RobotModel
+from dynid.pipeline.model.robot import JointKind, RobotModel
 
 # Within one link: inertia and first moments are kept, then Iyy, mz, m are regrouped
 # (Khalil & Dombre, "Modeling, identification and control of robots", §12.5).
@@ -84,7 +84,7 @@ class BaseParameters:
     Attributes
     ----------
     column_names : tuple of str, length p
-        The standard columns (`dynid.pipeline.regressor.column_names`).
+        The standard columns (`dynid.pipeline.dynamics.regressor.column_names`).
     independent : tuple of int, length r
         Indices of the columns that carry the base parameters, in selection order.
     names : tuple of str, length r
@@ -408,7 +408,7 @@ def find_base_parameters(
     -------
     BaseParameters
     """
-    from dynid.pipeline.regressor import RegressorOptions, column_names, regressor
+    from dynid.pipeline.dynamics.regressor import RegressorOptions, column_names, regressor
 
     opts = options if options is not None else RegressorOptions()
     names = column_names(model, opts)  # type: ignore[arg-type]

@@ -31,17 +31,17 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from dynid.pipeline.atomic import atomic_path, to_jsonable
-from dynid.pipeline.base_params import (
+from dynid.pipeline.common.atomic import atomic_path, to_jsonable
+from dynid.pipeline.estimation.base_params import (
     BaseParameters,
     blas_single_threaded,
     find_base_parameters,
     single_threaded_blas,
 )
 from dynid.pipeline.errors import ModelFileError, SignalError
-from dynid.pipeline.logdata import EffortKind, Log
-from dynid.pipeline.model import RobotModel
-from dynid.pipeline.regressor import RegressorOptions, column_names, regressor
+from dynid.pipeline.logs.log import EffortKind, Log
+from dynid.pipeline.model.robot import RobotModel
+from dynid.pipeline.dynamics.regressor import RegressorOptions, column_names, regressor
 from scipy.linalg import lapack
 
 TRACE_MAX = 1024
@@ -172,7 +172,7 @@ def joint_supports(model: RobotModel, options: RegressorOptions, base: BaseParam
     Decided on the regressor at a few generic states (structural zeros are exact zeros).
     """
     rng = np.random.default_rng(12345)
-    from dynid.pipeline.base_params import random_states
+    from dynid.pipeline.estimation.base_params import random_states
 
     q, qd, qdd = random_states(model, 64, rng)
     y = regressor(model, q, qd, qdd, options).reshape(64, model.n_dof, -1)[:, :, list(base.independent)]
@@ -481,7 +481,7 @@ def unexcited_parameters(
     still = tuple(int(j) for j in np.flatnonzero(motion.q_range < MIN_MOTION))
     if not still:
         return {}
-    from dynid.pipeline.base_params import base_parameters_from_matrix, random_states
+    from dynid.pipeline.estimation.base_params import base_parameters_from_matrix, random_states
 
     rng = np.random.default_rng(2024)
     n_states = max(200, int(np.ceil(4 * base.n_columns / model.n_dof)))

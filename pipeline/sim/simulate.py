@@ -3,12 +3,12 @@
 Steps 2 and 3 of the notes' experiment. The simulation runs the **true** robot (the robot
 file's parameters, optionally overridden by a parameter file and/or randomly perturbed),
 controlled by a PD loop tuned on the **nominal** robot (the robot file as given), and
-records what the sensors would (see `dynid.pipeline.sensors`).
+records what the sensors would (see `dynid.pipeline.sim.sensors`).
 
 Model and numerics
 ------------------
 - Plant: (B + B_m) q̈ + c + g + F_v q̇ + F_c tanh(q̇/ε) + F_o = u, solved with the full
-  (B + B_m) (`dynid.pipeline.plant`). **Near zero velocity** the Coulomb term is the smooth
+  (B + B_m) (`dynid.pipeline.sim.plant`). **Near zero velocity** the Coulomb term is the smooth
   tanh(q̇/ε), ε = `coulomb_eps` (default 0.01 rad/s ≈ 0.6°/s): within |q̇| ≲ 2ε it acts
   as a steep viscous term of slope F_c/ε, elsewhere it equals F_c sgn(q̇) to within
   2e^(−2|q̇|/ε) (below 0.1 % for |q̇| > 3.5ε). A stick–slip (Karnopp) model would need event
@@ -53,8 +53,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from dynid.pipeline import sensors as sens
-from dynid.pipeline.controller import (
+from dynid.pipeline.sim import sensors as sens
+from dynid.pipeline.sim.controller import (
     Feedforward,
     GainSchedule,
     GainStructure,
@@ -64,10 +64,10 @@ from dynid.pipeline.controller import (
     saturate,
 )
 from dynid.pipeline.errors import ParameterFileError, SimulationError
-from dynid.pipeline.logdata import EffortKind, Log
-from dynid.pipeline.model import Drive, RobotModel
-from dynid.pipeline.plant import Plant, cholesky, cholesky_solve
-from dynid.pipeline.progress import track
+from dynid.pipeline.logs.log import EffortKind, Log
+from dynid.pipeline.model.robot import Drive, RobotModel
+from dynid.pipeline.sim.plant import Plant, cholesky, cholesky_solve
+from dynid.pipeline.common.progress import track
 
 LOG_EPOCH_NS = 1_700_000_000 * 1_000_000_000
 """Time stamp of a simulated log's first sample (2023-11-14 22:13:20 UTC): fixed, so runs are
@@ -95,7 +95,7 @@ class SimulationConfig:
         relative on that mode and far smaller on the rest.
     feedforward : Feedforward
     bandwidth_hz, damping_ratio : float
-        Gains K_p = ω² B₀, K_D = 2ζω B₀ (see `dynid.pipeline.controller`).
+        Gains K_p = ω² B₀, K_D = 2ζω B₀ (see `dynid.pipeline.sim.controller`).
     gain_structure : GainStructure
         Nominal inertia along the desired trajectory, at the start pose, or its diagonal.
     kp, kd : tuple of float, optional
@@ -318,7 +318,7 @@ def true_model(
     rng: np.random.Generator,
 ) -> RobotModel:
     """The simulated robot: `nominal` with named `overrides`, then perturbed by ±`perturb_pct` %."""
-    from dynid.pipeline.regressor import model_with_parameters
+    from dynid.pipeline.dynamics.regressor import model_with_parameters
 
     model = nominal
     if overrides:
@@ -878,8 +878,8 @@ def truth_document(result: SimulationResult, *, rng: np.random.Generator | None 
     """The truth file's content: the named true parameter vector (the `write_parameters` format)
     plus the true base parameters for the default regressor columns and the simulation settings.
     """
-    from dynid.pipeline.base_params import find_base_parameters
-    from dynid.pipeline.regressor import RegressorOptions, all_parameters, column_names, parameter_vector
+    from dynid.pipeline.estimation.base_params import find_base_parameters
+    from dynid.pipeline.dynamics.regressor import RegressorOptions, all_parameters, column_names, parameter_vector
 
     truth = result.truth
     names, values = all_parameters(truth)

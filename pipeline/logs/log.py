@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from dynid.pipeline.atomic import atomic_path, write_json
+from dynid.pipeline.common.atomic import atomic_path, write_json
 from dynid.pipeline.errors import LogFormatError
 
 SIGNALS: tuple[tuple[str, str], ...] = (

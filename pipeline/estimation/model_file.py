@@ -32,12 +32,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from dynid.pipeline.atomic import write_json
-from dynid.pipeline.base_params import BaseParameters
+from dynid.pipeline.common.atomic import write_json
+from dynid.pipeline.estimation.base_params import BaseParameters
 from dynid.pipeline.errors import ModelFileError
-from dynid.pipeline.estimate import Estimate, quality_flag
-from dynid.pipeline.regressor import RegressorOptions
-from dynid.pipeline.stack import Stack
+from dynid.pipeline.estimation.estimate import Estimate, quality_flag
+from dynid.pipeline.dynamics.regressor import RegressorOptions
+from dynid.pipeline.estimation.stack import Stack
 
 MODEL_FORMAT = "dynid-model"
 MODEL_VERSION = 1

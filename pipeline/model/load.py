@@ -1,7 +1,7 @@
 """Load a robot file by its extension, and the checks and transforms both loaders share.
 
 `load_robot` dispatches on the file name: ``.urdf`` and ``.xml`` go to
-`dynid.pipeline.urdf.robot_from_urdf`, ``.toml`` to `dynid.pipeline.dh.robot_from_toml`.
+`dynid.pipeline.model.urdf.robot_from_urdf`, ``.toml`` to `dynid.pipeline.model.dh.robot_from_toml`.
 `describe` summarizes a loaded model as plain data (for ``--json`` output and reports).
 
 The helpers below (elementary transforms and the physical-consistency check of a rigid
@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 from dynid.pipeline.errors import RobotFileError
-from dynid.pipeline.model import JointKind, RobotModel, inertia_matrix
+from dynid.pipeline.model.robot import JointKind, RobotModel, inertia_matrix
 
 URDF_SUFFIXES: tuple[str, ...] = (".urdf", ".xml")
 """File name endings read as URDF."""
@@ -55,11 +55,11 @@ def load_robot(path: str | Path) -> RobotModel:
         raise RobotFileError("not a file", path=path, hint="Give a .urdf or .toml robot file, not a folder")
     suffix = path.suffix.lower()
     if suffix in URDF_SUFFIXES:
-        from dynid.pipeline.urdf import robot_from_urdf
+        from dynid.pipeline.model.urdf import robot_from_urdf
 
         return robot_from_urdf(path)
     if suffix in TOML_SUFFIXES:
-        from dynid.pipeline.dh import robot_from_toml
+        from dynid.pipeline.model.dh import robot_from_toml
 
         return robot_from_toml(path)
     if suffix == ".xacro":

@@ -14,9 +14,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from dynid.pipeline.atomic import write_text
-from dynid.pipeline.estimate import CAUTION_PCT, POOR_PCT, JointErrors
-from dynid.pipeline.modelfile import ModelFile
+from dynid.pipeline.common.atomic import write_text
+from dynid.pipeline.estimation.estimate import CAUTION_PCT, POOR_PCT, JointErrors
+from dynid.pipeline.estimation.model_file import ModelFile
 
 _FLAG_TEXT = {"ok": "", "caution": "caution", "poor": "poorly identified"}
 
@@ -291,7 +291,7 @@ def _img(png: bytes, alt: str) -> str:
 
 def render_html(model: ModelFile) -> str:
     """The report as one self-contained HTML page (plots embedded as base64 PNG)."""
-    from dynid.pipeline import plots
+    from dynid.pipeline.report import plots
 
     s = _Sections(model)
     title = f"dynid identification report: {model.robot_name}"

@@ -26,13 +26,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from dynid.pipeline.atomic import atomic_path
+from dynid.pipeline.common.atomic import atomic_path
 from dynid.pipeline.errors import ModelFileError, SignalError
-from dynid.pipeline.estimate import JointErrors
-from dynid.pipeline.logdata import Log
-from dynid.pipeline.model import RobotModel
-from dynid.pipeline.modelfile import ModelFile, file_sha256
-from dynid.pipeline.regressor import column_names, regressor_chunks
+from dynid.pipeline.estimation.estimate import JointErrors
+from dynid.pipeline.logs.log import Log
+from dynid.pipeline.model.robot import RobotModel
+from dynid.pipeline.estimation.model_file import ModelFile, file_sha256
+from dynid.pipeline.dynamics.regressor import column_names, regressor_chunks
 
 logger = logging.getLogger("dynid.predict")
 
@@ -83,7 +83,7 @@ def check_model_matches(
 
 
 def _differentiation_config(mf: ModelFile, model_path: str | Path) -> Any:
-    from dynid.pipeline.differentiate import DifferentiationConfig
+    from dynid.pipeline.signal.differentiate import DifferentiationConfig
 
     record = mf.differentiation or {}
     config = record.get("config", record) if isinstance(record, dict) else None
@@ -107,7 +107,7 @@ def time_origin_ns(log_path: str | Path, first: Log, ingest: Any) -> int:
     """
     import json
 
-    from dynid.pipeline.logdata import sidecar_path
+    from dynid.pipeline.logs.log import sidecar_path
 
     record = first.meta.get("read") or first.meta.get("ingest") or {}
     if not isinstance(record, dict) or record.get("format") != "csv":
@@ -140,7 +140,7 @@ def state_pieces(
     `meta`, when given, receives {"derivatives": "log"|"differentiated", "differentiate": record,
     "t_origin_ns": the zero of the log's own time axis (see `time_origin_ns`)}.
     """
-    from dynid.pipeline.ingest import iter_log_chunks, position_limits
+    from dynid.pipeline.logs.ingest import iter_log_chunks, position_limits
 
     record = meta if meta is not None else {}
     raw = iter(
@@ -179,7 +179,7 @@ def state_pieces(
         record["derivatives"] = "log"
         yield from chained()
         return
-    from dynid.pipeline.differentiate import differentiate_stream
+    from dynid.pipeline.signal.differentiate import differentiate_stream
 
     config = _differentiation_config(mf, model_path)
     if config.velocity == "logged" and first.velocity is None:

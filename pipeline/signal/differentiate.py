@@ -4,7 +4,7 @@ Steps, in order
 ---------------
 1. **Unwrap** continuous joints (`numpy.unwrap`), so a ±π wrap is not read as a jump.
 2. **Refuse gaps** longer than `max_gap_s` (default max(20 ms, 3 periods)), listing them.
-3. **Resample** onto the uniform grid t₀ + k/rate (`pipeline/resample.py`: not-a-knot cubic spline,
+3. **Resample** onto the uniform grid t₀ + k/rate (`pipeline/signal/resample.py`: not-a-knot cubic spline,
    or linear; samples already on the grid are used as they are). Default rate: the median rate.
 4. **Filter** zero-phase:
 
@@ -61,8 +61,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from dynid.pipeline.errors import DynidError, SignalError
-from dynid.pipeline.logdata import Log
-from dynid.pipeline.resample import (
+from dynid.pipeline.logs.log import Log
+from dynid.pipeline.signal.resample import (
     RESAMPLE_METHODS,
     SPLINE_MARGIN,
     Gaps,
@@ -75,7 +75,7 @@ from dynid.pipeline.resample import (
 )
 
 if TYPE_CHECKING:
-    from dynid.pipeline.model import RobotModel
+    from dynid.pipeline.model.robot import RobotModel
 
 METHODS = ("butterworth", "savgol")
 VELOCITY_SOURCES = ("differentiate", "logged")
@@ -734,6 +734,6 @@ def differentiate(
         raise SignalError("no samples left after trimming", path=path)
     if len(pieces) == 1:
         return pieces[0].replace(meta=meta)
-    from dynid.pipeline.ingest import concat_logs
+    from dynid.pipeline.logs.ingest import concat_logs
 
     return concat_logs(pieces, meta)

@@ -47,7 +47,7 @@ import defusedxml
 import defusedxml.ElementTree as SafeET
 import numpy as np
 from dynid.pipeline.errors import RobotFileError
-from dynid.pipeline.model import (
+from dynid.pipeline.model.robot import (
     Drive,
     Joint,
     JointKind,
@@ -56,7 +56,7 @@ from dynid.pipeline.model import (
     inertial_vector,
     transform_inertial,
 )
-from dynid.pipeline.robot_io import check_rigid_body, com_inertia, homogeneous, rot_x, rot_y, rot_z
+from dynid.pipeline.model.load import check_rigid_body, com_inertia, homogeneous, rot_x, rot_y, rot_z
 
 _log = logging.getLogger(__name__)
 

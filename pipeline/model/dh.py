@@ -27,7 +27,7 @@ Each ``[[joint]]`` table holds, flat (no sub-tables):
 
 Unknown keys are errors, so a misspelt field cannot be silently ignored.
 
-Mapping to dynid's model (see `dynid.pipeline.model` for its frames)
+Mapping to dynid's model (see `dynid.pipeline.model.robot` for its frames)
 --------------------------------------------------------------------
 Modified DH (Craig): ``T_{i-1,i} = Rx(α_{i-1}) Tx(a_{i-1}) Rz(θ_i) Tz(d_i)``; a table's α and
 a are those *before* its joint (α_{i-1}, a_{i-1}). The motion is last, so DH frame i is the
@@ -55,7 +55,7 @@ from pathlib import Path
 
 import numpy as np
 from dynid.pipeline.errors import RobotFileError
-from dynid.pipeline.model import (
+from dynid.pipeline.model.robot import (
     Drive,
     Joint,
     JointKind,
@@ -64,7 +64,7 @@ from dynid.pipeline.model import (
     inertial_vector,
     transform_inertial,
 )
-from dynid.pipeline.robot_io import check_rigid_body, homogeneous, rot_x, rot_z
+from dynid.pipeline.model.load import check_rigid_body, homogeneous, rot_x, rot_z
 
 CONVENTIONS: tuple[str, ...] = ("standard", "modified")
 """Accepted values of the top-level ``convention`` key."""

@@ -1,0 +1,18 @@
+"""Package discovery for the one `dynid` namespace (metadata lives in pyproject.toml).
+
+The top-level folders `cli/`, `pipeline/` and `trajectories/` install as `dynid.cli`,
+`dynid.pipeline` and `dynid.trajectories`. pyproject's static `packages.find` cannot add the
+`dynid.` prefix, so every sub-package found under the three folders is listed here; a new
+sub-package needs no edit anywhere.
+"""
+
+from setuptools import find_packages, setup
+
+ROOTS = ("cli", "pipeline", "trajectories")
+
+packages = [
+    f"dynid.{name}"
+    for name in find_packages(include=[f"{root}*" for root in ROOTS])
+    if name.split(".")[0] in ROOTS
+]
+setup(packages=packages, package_dir={f"dynid.{root}": root for root in ROOTS})
