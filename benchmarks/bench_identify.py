@@ -31,14 +31,14 @@ import time
 from pathlib import Path
 
 import numpy as np
-from dynid.pipeline.estimation.base_params import find_base_parameters, random_states
 from dynid.pipeline.dynamics.equations import inverse_dynamics
-from dynid.pipeline.estimation.estimate import solve
-from dynid.pipeline.logs.log import Log
-from dynid.pipeline.model.robot import Drive
 from dynid.pipeline.dynamics.regressor import RegressorOptions, parameter_vector
-from dynid.pipeline.model.load import load_robot
+from dynid.pipeline.estimation.base_params import find_base_parameters, random_states
+from dynid.pipeline.estimation.estimate import solve
 from dynid.pipeline.estimation.stack import StackBuilder
+from dynid.pipeline.logs.log import Log
+from dynid.pipeline.model.load import load_robot
+from dynid.pipeline.model.robot import Drive
 
 ROBOTS = Path(__file__).resolve().parent.parent / "sample_data" / "robots"
 OPTIONS = RegressorOptions(friction=("viscous", "coulomb"), armature=True)

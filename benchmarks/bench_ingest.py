@@ -22,11 +22,11 @@ import time
 from pathlib import Path
 
 import numpy as np
-from dynid.pipeline.logs.ingest import read_log
-from dynid.pipeline.logs.cdr import decode_jointstates
-from dynid.pipeline.logs.mcap_writer import write_jointstate_mcap
-from dynid.pipeline.logs.log import Log
 from dynid.pipeline.logs.bag_reader import McapFile
+from dynid.pipeline.logs.cdr import decode_jointstates
+from dynid.pipeline.logs.ingest import read_log
+from dynid.pipeline.logs.log import Log
+from dynid.pipeline.logs.mcap_writer import write_jointstate_mcap
 
 NAMES = tuple(f"joint_{i + 1}" for i in range(6))
 

@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 from dynid.pipeline.dynamics.equations import forward_dynamics
 from dynid.pipeline.logs.log import Log
-from dynid.pipeline.sim.plant import Plant
 from dynid.pipeline.model.load import load_robot
+from dynid.pipeline.sim.plant import Plant
 from dynid.pipeline.sim.simulate import SimulationConfig, simulate
 
 ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"

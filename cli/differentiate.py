@@ -39,9 +39,11 @@ def differentiate(log: Path, output: Path, robot: Path | None, as_json: bool, **
       dynid differentiate log.csv -o states.csv --filter savgol --savgol-window 51 -r robot.urdf
       dynid differentiate log.csv -o states.csv --velocity logged
     """
-    from dynid.pipeline.signal.differentiate import differentiate as run
-    from dynid.pipeline.logs.ingest import IngestConfig, position_limits, read_log
+    from dynid.pipeline.logs.checks import position_limits
+    from dynid.pipeline.logs.config import IngestConfig
+    from dynid.pipeline.logs.ingest import read_log
     from dynid.pipeline.logs.log import write_log_csv
+    from dynid.pipeline.signal.differentiate import differentiate as run
 
     if output.resolve() == log.resolve():
         raise click.BadParameter("the output would overwrite the input log", param_hint="-o/--output")

@@ -43,7 +43,7 @@ def _velocity_source_unset(options: dict[str, Any]) -> bool:
     path = options.get("config_path")
     if path is None:
         return True
-    from dynid.pipeline.logs.ingest import read_config_file
+    from dynid.pipeline.stages.config import read_config_file
 
     return "velocity" not in read_config_file(path)["differentiate"]
 

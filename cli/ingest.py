@@ -41,7 +41,8 @@ def ingest(log: Path, robot: Path, output: Path, as_json: bool, **options: Any) 
       dynid ingest rosbag2_2024_05_01/ -r panda.urdf --topic /joint_states -o log.csv
       dynid ingest vendor.csv -r robot.urdf --config lab_mapping.toml -o log.csv
     """
-    from dynid.pipeline.logs.ingest import position_limits, read_log
+    from dynid.pipeline.logs.checks import position_limits
+    from dynid.pipeline.logs.ingest import read_log
     from dynid.pipeline.logs.log import write_log_csv
 
     if output.resolve() == log.resolve():

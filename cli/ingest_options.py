@@ -28,8 +28,8 @@ from typing import TYPE_CHECKING, Any
 import click
 
 if TYPE_CHECKING:
+    from dynid.pipeline.logs.config import IngestConfig
     from dynid.pipeline.signal.differentiate import DifferentiationConfig
-    from dynid.pipeline.logs.ingest import IngestConfig
 
 F = Callable[..., Any]
 
@@ -215,7 +215,8 @@ def ingest_config_from_options(**kw: Any) -> IngestConfig:
 
     Values from ``--config`` (top level or ``[ingest]``) are overridden by the flags given.
     """
-    from dynid.pipeline.logs.ingest import IngestConfig, read_config_file
+    from dynid.pipeline.logs.config import IngestConfig
+    from dynid.pipeline.stages.config import read_config_file
 
     path = kw.get("config_path")
     data: dict[str, Any] = read_config_file(path)["ingest"] if path else {}
@@ -228,7 +229,7 @@ def ingest_config_from_options(**kw: Any) -> IngestConfig:
 def differentiate_config_from_options(**kw: Any) -> DifferentiationConfig:
     """A `DifferentiationConfig` from the parsed options (``[differentiate]`` of ``--config``, then flags)."""
     from dynid.pipeline.signal.differentiate import DifferentiationConfig
-    from dynid.pipeline.logs.ingest import read_config_file
+    from dynid.pipeline.stages.config import read_config_file
 
     path = kw.get("config_path")
     data: dict[str, Any] = read_config_file(path)["differentiate"] if path else {}

@@ -96,8 +96,8 @@ def regressor(
     chunk to one triangular factor per joint, so memory does not grow with the log.
     """
     from dynid.cli.options import info, load_robot
-    from dynid.pipeline.stages.identify import stack_states_file
     from dynid.pipeline.estimation.stack import write_stack
+    from dynid.pipeline.stages.identify import stack_states_file
 
     options = regressor_options_from(friction, coulomb, armature)
     model = load_robot(robot)

@@ -210,9 +210,9 @@ def simulate(
         raise click.UsageError(f"cannot tell the log format from {output.name!r}; use --format csv|mcap")
     import numpy as np
     from dynid.pipeline.common.atomic import write_json
-    from dynid.pipeline.sim.controller import Feedforward, GainStructure
-    from dynid.pipeline.logs.log import read_log_csv, write_log_csv
     from dynid.pipeline.dynamics.regressor import read_parameters
+    from dynid.pipeline.logs.log import read_log_csv, write_log_csv
+    from dynid.pipeline.sim.controller import Feedforward, GainStructure
     from dynid.pipeline.sim.sensors import SensorConfig, TorqueSampling, VelocityChannel
     from dynid.pipeline.sim.simulate import (
         SimulationConfig,

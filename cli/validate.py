@@ -56,9 +56,9 @@ def validate(
     torque's RMS.
     """
     from dynid.pipeline.estimation.model_file import read_model
+    from dynid.pipeline.report.render import JOINT_ERROR_HEADER, joint_error_rows, text_table
     from dynid.pipeline.stages.predict import Derivatives, check_model_matches
     from dynid.pipeline.stages.predict import validate as run
-    from dynid.pipeline.report.render import JOINT_ERROR_HEADER, joint_error_rows, text_table
 
     robot_model = load_robot(robot)
     mf = read_model(model)

@@ -6,13 +6,13 @@ import re
 
 import numpy as np
 import pytest
+from dynid.pipeline.dynamics.regressor import RegressorOptions, column_names, regressor
 from dynid.pipeline.estimation.base_params import (
     BaseParameters,
     base_parameters_from_matrix,
     find_base_parameters,
     random_states,
 )
-from dynid.pipeline.dynamics.regressor import RegressorOptions, column_names, regressor
 from dynid.pipeline.model.load import load_robot
 
 ALL_FRICTION = RegressorOptions(friction=("viscous", "coulomb", "offset"), armature=True)

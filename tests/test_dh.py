@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from dynid.pipeline.model.dh import robot_from_toml
 from dynid.pipeline.errors import RobotFileError
+from dynid.pipeline.model.dh import robot_from_toml
 from dynid.pipeline.model.robot import JointKind, RobotModel
 from scipy.spatial.transform import Rotation
 

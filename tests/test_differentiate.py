@@ -24,14 +24,14 @@ from _log_helpers import (
 )
 from click.testing import CliRunner
 from dynid.cli.main import cli
+from dynid.pipeline.errors import DynidError, SignalError
+from dynid.pipeline.logs.log import Log, write_log_csv
 from dynid.pipeline.signal.differentiate import (
     DifferentiationConfig,
     differentiate,
     differentiate_stream,
     savgol_window_for,
 )
-from dynid.pipeline.errors import DynidError, SignalError
-from dynid.pipeline.logs.log import Log, write_log_csv
 
 NAMES = joint_names(3)
 

@@ -31,7 +31,6 @@ from dynid.pipeline.dynamics.equations import (
     inverse_dynamics,
     mass_matrix,
 )
-from dynid.pipeline.model.robot import INERTIAL_NAMES, RobotModel
 from dynid.pipeline.dynamics.regressor import (
     RegressorOptions,
     column_names,
@@ -40,6 +39,7 @@ from dynid.pipeline.dynamics.regressor import (
     regressor,
 )
 from dynid.pipeline.model.load import load_robot
+from dynid.pipeline.model.robot import INERTIAL_NAMES, RobotModel
 
 ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"
 RTOL = 1e-12

@@ -64,9 +64,9 @@ from dynid.pipeline.dynamics.equations import (
     inverse_dynamics,
     mass_matrix,
 )
-from dynid.pipeline.model.robot import Drive, RobotModel
 from dynid.pipeline.dynamics.regressor import RegressorOptions, parameter_vector, regressor
 from dynid.pipeline.model.load import load_robot
+from dynid.pipeline.model.robot import Drive, RobotModel
 
 ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"
 EPS = np.finfo(float).eps

@@ -36,9 +36,9 @@ from dynid.pipeline.dynamics.equations import (
     inverse_dynamics,
     mass_matrix,
 )
-from dynid.pipeline.model.robot import Drive, RobotModel
 from dynid.pipeline.dynamics.regressor import RegressorOptions, regressor
 from dynid.pipeline.model.load import load_robot
+from dynid.pipeline.model.robot import Drive, RobotModel
 
 pin = pytest.importorskip("pinocchio")
 

@@ -16,8 +16,8 @@ from _identify_helpers import sines, with_friction
 from dynid.cli.main import cli
 from dynid.pipeline.dynamics.equations import inverse_dynamics
 from dynid.pipeline.logs.log import Log, write_log_csv
-from dynid.pipeline.model.robot import Drive
 from dynid.pipeline.model.load import load_robot
+from dynid.pipeline.model.robot import Drive
 
 SUMMARY_KEYS = {
     "n_samples",

@@ -23,8 +23,10 @@ from _log_helpers import (
 from click.testing import CliRunner
 from dynid.cli.main import cli
 from dynid.pipeline.errors import LogFormatError, SignalError
-from dynid.pipeline.logs.ingest import IngestConfig, iter_log_chunks, read_config_file, read_log
+from dynid.pipeline.logs.config import IngestConfig
+from dynid.pipeline.logs.ingest import iter_log_chunks, read_log
 from dynid.pipeline.logs.log import EffortKind, write_log_csv
+from dynid.pipeline.stages.config import read_config_file
 
 NAMES = joint_names(3)
 
@@ -507,7 +509,7 @@ def test_absurd_magnitudes_are_refused_naming_column_and_row(tmp_path, log):
 
 
 def test_require_effort_and_check_positions_helper(tmp_path, log):
-    from dynid.pipeline.logs.ingest import check_positions_within_limits
+    from dynid.pipeline.logs.checks import check_positions_within_limits
     from dynid.pipeline.model.load import load_robot
 
     src = write_vendor_csv(tmp_path / "noeff.csv", log, effort=None)

@@ -30,7 +30,7 @@ from _log_helpers import (
 from click.testing import CliRunner
 from dynid.cli.main import cli
 from dynid.pipeline.errors import LogFormatError, SignalError
-from dynid.pipeline.logs.ingest import IngestConfig, iter_log_chunks, read_log
+from dynid.pipeline.logs.bag_reader import ChannelInfo, mcap_ros2_decoder
 from dynid.pipeline.logs.cdr import (
     JOINTSTATE_MSGDEF,
     concat_payloads,
@@ -38,9 +38,10 @@ from dynid.pipeline.logs.cdr import (
     jointstate_schema_is_standard,
     parse_jointstate,
 )
-from dynid.pipeline.logs.mcap_writer import write_jointstate_mcap
+from dynid.pipeline.logs.config import IngestConfig
+from dynid.pipeline.logs.ingest import iter_log_chunks, read_log
 from dynid.pipeline.logs.log import EffortKind, write_log_csv
-from dynid.pipeline.logs.bag_reader import ChannelInfo, mcap_ros2_decoder
+from dynid.pipeline.logs.mcap_writer import write_jointstate_mcap
 
 ARM = joint_names(6, "arm")
 

@@ -9,7 +9,7 @@ buffers.
 from __future__ import annotations
 
 import numpy as np
-from dynid.pipeline.dynamics.kinematics import Tape
+from dynid.pipeline.dynamics.tape import Tape
 
 
 def test_lin_replays_random_linear_combinations():

@@ -20,7 +20,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from dynid.pipeline.errors import DynidError
-from dynid.pipeline.logs.ingest import IngestConfig, read_log
 from dynid.pipeline.logs.cdr import (
     JOINTSTATE_MSGDEF,
     CdrError,
@@ -28,6 +27,8 @@ from dynid.pipeline.logs.cdr import (
     decode_jointstates,
     parse_jointstate,
 )
+from dynid.pipeline.logs.config import IngestConfig
+from dynid.pipeline.logs.ingest import read_log
 from dynid.pipeline.logs.log import EffortKind, Log, read_log_csv, write_log_csv
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st

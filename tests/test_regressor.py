@@ -18,8 +18,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from dynid.pipeline.dynamics.equations import inverse_dynamics, mass_matrix
-from dynid.pipeline.errors import DynidError, ParameterFileError
-from dynid.pipeline.model.robot import Drive, RobotModel
 from dynid.pipeline.dynamics.regressor import (
     RegressorOptions,
     column_names,
@@ -30,7 +28,9 @@ from dynid.pipeline.dynamics.regressor import (
     regressor_chunks,
     write_parameters,
 )
+from dynid.pipeline.errors import DynidError, ParameterFileError
 from dynid.pipeline.model.load import load_robot
+from dynid.pipeline.model.robot import Drive, RobotModel
 
 ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"
 EPS = np.finfo(float).eps

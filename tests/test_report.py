@@ -13,14 +13,14 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _identify_helpers import state_log, with_friction
-from dynid.pipeline.estimation.base_params import find_base_parameters
+from dynid.pipeline.dynamics.regressor import RegressorOptions
 from dynid.pipeline.errors import DynidError, ModelFileError
+from dynid.pipeline.estimation.base_params import find_base_parameters
 from dynid.pipeline.estimation.estimate import joint_errors, solve
 from dynid.pipeline.estimation.model_file import build_model_file, read_model, write_model
-from dynid.pipeline.dynamics.regressor import RegressorOptions
-from dynid.pipeline.report.render import render_html, render_markdown, text_table, write_report
-from dynid.pipeline.model.load import load_robot
 from dynid.pipeline.estimation.stack import stack_log
+from dynid.pipeline.model.load import load_robot
+from dynid.pipeline.report.render import render_html, render_markdown, text_table, write_report
 
 OPTS = RegressorOptions(friction=("viscous", "coulomb", "offset"), armature=True)
 

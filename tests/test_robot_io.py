@@ -9,8 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 from dynid.pipeline.errors import RobotFileError
+from dynid.pipeline.model.geometry import check_rigid_body
+from dynid.pipeline.model.load import describe, load_robot
 from dynid.pipeline.model.robot import JointKind
-from dynid.pipeline.model.load import check_rigid_body, describe, load_robot
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = ROOT / "sample_data" / "robots"

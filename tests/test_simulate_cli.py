@@ -13,8 +13,8 @@ from click.testing import CliRunner
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _simulate_helpers import cosine_trajectory
 from dynid.cli.main import cli
-from dynid.pipeline.logs.log import read_log_csv, write_log_csv
 from dynid.pipeline.dynamics.regressor import all_parameters, read_parameters
+from dynid.pipeline.logs.log import read_log_csv, write_log_csv
 from dynid.pipeline.model.load import load_robot
 
 ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"

@@ -11,11 +11,11 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _simulate_helpers import cosine_trajectory, mechanical_energy, reference_run
-from dynid.pipeline.sim.controller import Feedforward, GainStructure
 from dynid.pipeline.dynamics.equations import gravity_vector
 from dynid.pipeline.errors import SimulationError
-from dynid.pipeline.model.robot import Drive, Joint, JointKind, RobotModel, inertial_vector
 from dynid.pipeline.model.load import load_robot
+from dynid.pipeline.model.robot import Drive, Joint, JointKind, RobotModel, inertial_vector
+from dynid.pipeline.sim.controller import Feedforward, GainStructure
 from dynid.pipeline.sim.sensors import SensorConfig
 from dynid.pipeline.sim.simulate import SimulationConfig, simulate
 

@@ -25,9 +25,9 @@ from dynid.pipeline.dynamics.equations import (
     rigid_body_torque,
 )
 from dynid.pipeline.errors import SimulationError
+from dynid.pipeline.model.load import load_robot
 from dynid.pipeline.model.robot import Drive, Joint, JointKind, RobotModel, inertial_vector
 from dynid.pipeline.sim.plant import Plant, cholesky, cholesky_solve
-from dynid.pipeline.model.load import load_robot
 
 ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"
 SHIPPED = ["planar_2r.toml", "pr.toml", "articulated_3r.toml", "ur5.urdf", "panda.urdf"]

@@ -11,11 +11,10 @@ import pytest
 # tests/ is not a package (import-mode=importlib): make the shared helpers importable.
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _identify_helpers import state_log, with_friction
-from dynid.pipeline.estimation.base_params import find_base_parameters
-from dynid.pipeline.errors import ModelFileError, SignalError
-from dynid.pipeline.estimation.estimate import Weighting, solve
 from dynid.pipeline.dynamics.regressor import RegressorOptions, regressor
-from dynid.pipeline.model.load import load_robot
+from dynid.pipeline.errors import ModelFileError, SignalError
+from dynid.pipeline.estimation.base_params import find_base_parameters
+from dynid.pipeline.estimation.estimate import Weighting, solve
 from dynid.pipeline.estimation.stack import (
     TRACE_MAX,
     StackBuilder,
@@ -25,6 +24,7 @@ from dynid.pipeline.estimation.stack import (
     stack_log,
     write_stack,
 )
+from dynid.pipeline.model.load import load_robot
 
 OPTS = RegressorOptions(friction=("viscous", "coulomb", "offset"), armature=True)
 

@@ -7,7 +7,8 @@ import pytest
 from click.testing import CliRunner
 from dynid.cli.main import cli
 from dynid.pipeline.errors import SignalError
-from dynid.pipeline.logs.ingest import IngestConfig, read_log
+from dynid.pipeline.logs.config import IngestConfig
+from dynid.pipeline.logs.ingest import read_log
 from dynid.pipeline.logs.log import EffortKind, Log, read_log_csv, write_log_csv
 
 JOINTS = ("joint1", "joint2")
@@ -63,10 +64,10 @@ def test_ingest_cli_converts_currents(tmp_path):
 
 
 def test_stack_refuses_raw_currents():
-    from dynid.pipeline.estimation.base_params import find_base_parameters
     from dynid.pipeline.dynamics.regressor import RegressorOptions
-    from dynid.pipeline.model.load import load_robot
+    from dynid.pipeline.estimation.base_params import find_base_parameters
     from dynid.pipeline.estimation.stack import StackBuilder
+    from dynid.pipeline.model.load import load_robot
 
     model = load_robot("sample_data/robots/planar_2r.toml")
     options = RegressorOptions()

@@ -6,12 +6,12 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from dynid.pipeline.estimation.base_params import find_base_parameters
 from dynid.pipeline.dynamics.equations import inverse_dynamics
-from dynid.pipeline.errors import DynidError, TrajectoryInfeasibleError
-from dynid.pipeline.model.robot import Drive, Joint, JointKind, JointLimits, RobotModel
 from dynid.pipeline.dynamics.regressor import RegressorOptions, regressor
+from dynid.pipeline.errors import DynidError, TrajectoryInfeasibleError
+from dynid.pipeline.estimation.base_params import find_base_parameters
 from dynid.pipeline.model.load import load_robot
+from dynid.pipeline.model.robot import Drive, Joint, JointKind, JointLimits, RobotModel
 from dynid.trajectories.criterion import (
     CriterionKind,
     ExcitationCriterion,

@@ -26,13 +26,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from dynid.pipeline.estimation.base_params import find_base_parameters
+from dynid.pipeline.common.progress import track
 from dynid.pipeline.dynamics.equations import inverse_dynamics
+from dynid.pipeline.dynamics.regressor import RegressorOptions
 from dynid.pipeline.errors import DynidError, TrajectoryInfeasibleError
+from dynid.pipeline.estimation.base_params import find_base_parameters
 from dynid.pipeline.logs.log import Log
 from dynid.pipeline.model.robot import RobotModel
-from dynid.pipeline.common.progress import track
-from dynid.pipeline.dynamics.regressor import RegressorOptions
 from dynid.trajectories.criterion import (
     Conditioning,
     CriterionKind,

@@ -23,9 +23,9 @@ import enum
 from dataclasses import dataclass
 
 import numpy as np
+from dynid.pipeline.dynamics.regressor import RegressorOptions, parameter_vector, regressor, regressor_chunks
 from dynid.pipeline.estimation.base_params import BaseParameters
 from dynid.pipeline.model.robot import RobotModel
-from dynid.pipeline.dynamics.regressor import RegressorOptions, parameter_vector, regressor, regressor_chunks
 
 LOGDET_REGULARIZATION = 1e-6
 """δ of the regularized D-optimality criterion (relative to unit-RMS columns)."""

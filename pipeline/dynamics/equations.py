@@ -12,7 +12,7 @@ its diagonal ("realizzazione scorretta") violates the coupling the model describ
 
 `dynamics_terms` and `forward_dynamics`, which a simulator calls at every step for small
 batches, take another route to the same terms: the body-frame twists of
-`kinematics.BodyRecursion`, τ = Σⱼ Zⱼᵀ Wⱼ and B = Σⱼ Zⱼᵀ Mⱼ Zⱼ, replayed from a recording
+`recursion.BodyRecursion`, τ = Σⱼ Zⱼᵀ Wⱼ and B = Σⱼ Zⱼᵀ Mⱼ Zⱼ, replayed from a recording
 (a few hundred numpy calls whatever the batch size). The other functions keep recursive
 Newton–Euler and the composite-rigid-body algorithm, so each route checks the other.
 """
@@ -23,19 +23,17 @@ import functools
 
 import numpy as np
 from dynid.pipeline.dynamics.kinematics import (
-    BodyRecursion,
     JointMotion,
-    ProgramCache,
     as_batch,
     body_states,
     cross,
-    fingerprint,
     forward_kinematics,
     joint_motion,
     rotate,
     world_placements,
-    wrench_map,
 )
+from dynid.pipeline.dynamics.recursion import BodyRecursion, fingerprint, wrench_map
+from dynid.pipeline.dynamics.tape import ProgramCache
 from dynid.pipeline.model.robot import JointKind, RobotModel
 
 __all__ = [

@@ -38,8 +38,10 @@ from pathlib import Path
 
 import numpy as np
 from dynid.pipeline.common.atomic import write_json
+from dynid.pipeline.dynamics.kinematics import as_batch
+from dynid.pipeline.dynamics.recursion import BodyRecursion, fingerprint, wrench_map
+from dynid.pipeline.dynamics.tape import ProgramCache
 from dynid.pipeline.errors import ParameterFileError
-from dynid.pipeline.dynamics.kinematics import BodyRecursion, ProgramCache, as_batch, fingerprint, wrench_map
 from dynid.pipeline.model.robot import DRIVE_NAMES, INERTIAL_NAMES, Drive, RobotModel
 
 FRICTION_KINDS: tuple[str, ...] = ("viscous", "coulomb", "offset")

@@ -22,15 +22,13 @@ the base parameters are β = C·π with ``C[:, I] = 1``, ``C[:, D] = K``.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
-import functools
-from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import TypeVar
 
 import numpy as np
 import scipy.linalg
+from dynid.pipeline.common.blas import blas_single_threaded
+from dynid.pipeline.dynamics.regressor import RegressorOptions, column_names, regressor
 from dynid.pipeline.model.robot import JointKind, RobotModel
 
 # Within one link: inertia and first moments are kept, then Iyy, mz, m are regrouped
@@ -40,41 +38,6 @@ _DRIVE_PRIORITY: tuple[str, ...] = ("Fv", "Fc", "Fo", "Ia")
 
 _DISPLAY_TOL = 1e-9
 """Coefficients smaller than this (in column-normalized units) are numerical noise: not displayed."""
-
-
-T = TypeVar("T")
-_CONTROLLER = None
-
-
-@contextlib.contextmanager
-def single_threaded_blas() -> Iterator[None]:
-    """Run BLAS/LAPACK on one thread inside the block.
-
-    The least-squares work here is on narrow matrices (≤ ~100 columns), where threads gain
-    little; on a busy 2-core machine OpenBLAS's threaded QR was measured 10–100× slower than
-    its single-threaded one (threads spinning against other processes).
-    """
-    global _CONTROLLER
-    try:
-        from threadpoolctl import ThreadpoolController
-    except ImportError:  # pragma: no cover - threadpoolctl is a dependency
-        yield
-        return
-    if _CONTROLLER is None:
-        _CONTROLLER = ThreadpoolController()
-    with _CONTROLLER.limit(limits=1, user_api="blas"):
-        yield
-
-
-def blas_single_threaded(func: Callable[..., T]) -> Callable[..., T]:
-    """Decorator: run `func` inside `single_threaded_blas()`."""
-
-    @functools.wraps(func)
-    def wrapper(*args: object, **kwargs: object) -> T:
-        with single_threaded_blas():
-            return func(*args, **kwargs)
-
-    return wrapper
 
 
 @dataclass(frozen=True)
@@ -408,8 +371,6 @@ def find_base_parameters(
     -------
     BaseParameters
     """
-    from dynid.pipeline.dynamics.regressor import RegressorOptions, column_names, regressor
-
     opts = options if options is not None else RegressorOptions()
     names = column_names(model, opts)  # type: ignore[arg-type]
     n = model.n_dof

@@ -35,9 +35,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
-from dynid.pipeline.estimation.base_params import blas_single_threaded
+from dynid.pipeline.common.blas import blas_single_threaded
 from dynid.pipeline.errors import RankDeficientError
-from dynid.pipeline.estimation.stack import Stack
+from dynid.pipeline.estimation.stack import BLOCK_LEN, MIN_MOTION, Stack
 
 DATA_RTOL = float(np.sqrt(np.finfo(float).eps))
 """Relative tolerance of the data-rank check on the reference-normalized base regressor."""
@@ -109,8 +109,6 @@ def _joint_list(joints: list[str]) -> str:
 
 def _diagnose(stack: Stack, unexcited: set[int]) -> tuple[str, str]:
     """(problem, hint) for unexcited base parameters: which, why (still / one-way joints), what to do."""
-    from dynid.pipeline.estimation.stack import MIN_MOTION
-
     joints = stack.joint_names
     names = [stack.base.names[k] for k in sorted(unexcited)]
     owners = {_joint_of(name, joints) for name in names}
@@ -301,8 +299,6 @@ def correlation_time(e: np.ndarray, max_lag: int) -> float:
 
 def residual_correlation_times(stack: Stack, columns: list[int], beta: np.ndarray) -> np.ndarray:
     """τᵢ per joint from the stack's contiguous blocks (ones when the stack has none)."""
-    from dynid.pipeline.estimation.stack import BLOCK_LEN
-
     n = stack.n_dof
     blocks = stack.blocks
     if blocks is None or blocks.t.size < BLOCK_LEN:

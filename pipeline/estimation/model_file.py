@@ -33,10 +33,10 @@ from typing import Any
 
 import numpy as np
 from dynid.pipeline.common.atomic import write_json
-from dynid.pipeline.estimation.base_params import BaseParameters
-from dynid.pipeline.errors import ModelFileError
-from dynid.pipeline.estimation.estimate import Estimate, quality_flag
 from dynid.pipeline.dynamics.regressor import RegressorOptions
+from dynid.pipeline.errors import ModelFileError
+from dynid.pipeline.estimation.base_params import BaseParameters
+from dynid.pipeline.estimation.estimate import Estimate, quality_flag
 from dynid.pipeline.estimation.stack import Stack
 
 MODEL_FORMAT = "dynid-model"

@@ -32,16 +32,17 @@ from typing import Any
 
 import numpy as np
 from dynid.pipeline.common.atomic import atomic_path, to_jsonable
+from dynid.pipeline.common.blas import blas_single_threaded, single_threaded_blas
+from dynid.pipeline.dynamics.regressor import RegressorOptions, column_names, regressor
+from dynid.pipeline.errors import ModelFileError, SignalError
 from dynid.pipeline.estimation.base_params import (
     BaseParameters,
-    blas_single_threaded,
+    base_parameters_from_matrix,
     find_base_parameters,
-    single_threaded_blas,
+    random_states,
 )
-from dynid.pipeline.errors import ModelFileError, SignalError
 from dynid.pipeline.logs.log import EffortKind, Log
 from dynid.pipeline.model.robot import RobotModel
-from dynid.pipeline.dynamics.regressor import RegressorOptions, column_names, regressor
 from scipy.linalg import lapack
 
 TRACE_MAX = 1024
@@ -172,8 +173,6 @@ def joint_supports(model: RobotModel, options: RegressorOptions, base: BaseParam
     Decided on the regressor at a few generic states (structural zeros are exact zeros).
     """
     rng = np.random.default_rng(12345)
-    from dynid.pipeline.estimation.base_params import random_states
-
     q, qd, qdd = random_states(model, 64, rng)
     y = regressor(model, q, qd, qdd, options).reshape(64, model.n_dof, -1)[:, :, list(base.independent)]
     scale = np.abs(y).max(axis=(0, 1))
@@ -481,8 +480,6 @@ def unexcited_parameters(
     still = tuple(int(j) for j in np.flatnonzero(motion.q_range < MIN_MOTION))
     if not still:
         return {}
-    from dynid.pipeline.estimation.base_params import base_parameters_from_matrix, random_states
-
     rng = np.random.default_rng(2024)
     n_states = max(200, int(np.ceil(4 * base.n_columns / model.n_dof)))
     q, qd, qdd = random_states(model, n_states, rng)

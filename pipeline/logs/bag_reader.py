@@ -49,19 +49,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from dynid.pipeline.common.progress import track
 from dynid.pipeline.errors import LogFormatError
-from dynid.pipeline.logs.ingest import (
-    DISABLED,
-    MCAP_MAGIC,
-    IngestConfig,
-    LimitChecker,
-    LogStream,
-    MaskTracker,
-    check_magnitudes,
-    convert_angles,
-    log_warning,
-    revolute_mask,
-)
 from dynid.pipeline.logs.cdr import (
     JOINTSTATE_TYPE,
     CdrError,
@@ -71,9 +60,17 @@ from dynid.pipeline.logs.cdr import (
     decode_jointstates,
     jointstate_schema_is_standard,
 )
+from dynid.pipeline.logs.checks import (
+    LimitChecker,
+    MaskTracker,
+    check_magnitudes,
+    convert_angles,
+    log_warning,
+    revolute_mask,
+)
+from dynid.pipeline.logs.config import DISABLED, MCAP_MAGIC, IngestConfig
+from dynid.pipeline.logs.log import EffortKind, Log, LogStream
 from dynid.pipeline.logs.mcap_writer import METADATA_NAME
-from dynid.pipeline.logs.log import EffortKind, Log
-from dynid.pipeline.common.progress import track
 
 logger = logging.getLogger("dynid.ingest")
 

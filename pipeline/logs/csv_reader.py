@@ -19,21 +19,18 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from dynid.pipeline.common.progress import track
 from dynid.pipeline.errors import LogFormatError, SignalError
-from dynid.pipeline.logs.ingest import (
-    DISABLED,
-    TIME_UNITS,
-    IngestConfig,
+from dynid.pipeline.logs.checks import (
     LimitChecker,
-    LogStream,
     MaskTracker,
     check_magnitudes,
     convert_angles,
     log_warning,
     revolute_mask,
 )
-from dynid.pipeline.logs.log import EffortKind, Log, sidecar_path
-from dynid.pipeline.common.progress import track
+from dynid.pipeline.logs.config import DISABLED, TIME_UNITS, IngestConfig
+from dynid.pipeline.logs.log import EffortKind, Log, LogStream, sidecar_path
 
 TIME_CANDIDATES = (
     "t",

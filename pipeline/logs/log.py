@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import enum
 import json
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -270,3 +271,43 @@ def read_log_csv(path: str | Path, joint_names: tuple[str, ...] | None = None) -
         source=str(meta.get("source", str(path))),
         meta=meta,
     )
+
+
+def concat_logs(pieces: Sequence[Log], meta: dict[str, Any]) -> Log:
+    """Join time-ordered pieces of one log."""
+    if not pieces:
+        raise ValueError("no pieces")
+    first = pieces[0]
+
+    def cat(attr: str) -> np.ndarray | None:
+        arrs = [getattr(p, attr) for p in pieces]
+        if any(a is None for a in arrs):
+            return None
+        return np.concatenate(arrs, axis=0) if len(arrs) > 1 else arrs[0]
+
+    t_ns = cat("t_ns")
+    position = cat("position")
+    assert t_ns is not None
+    assert position is not None
+    return Log(
+        t_ns=t_ns,
+        joint_names=first.joint_names,
+        position=position,
+        velocity=cat("velocity"),
+        acceleration=cat("acceleration"),
+        effort=cat("effort"),
+        effort_kind=first.effort_kind,
+        source=first.source,
+        meta=meta,
+    )
+
+
+class LogStream:
+    """An iterable of time-ordered `Log` pieces; `meta` is complete once it is exhausted."""
+
+    def __init__(self, pieces: Iterator[Log], meta: dict[str, Any]) -> None:
+        self._pieces = pieces
+        self.meta = meta
+
+    def __iter__(self) -> Iterator[Log]:
+        return self._pieces

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 from dynid.pipeline.common.atomic import atomic_path
+from dynid.pipeline.common.progress import track
 from dynid.pipeline.logs.cdr import JOINTSTATE_MSGDEF, JOINTSTATE_TYPE
 from dynid.pipeline.logs.log import Log
-from dynid.pipeline.common.progress import track
 
 METADATA_NAME = "dynid"
 _NS = 1_000_000_000

@@ -55,6 +55,7 @@ from pathlib import Path
 
 import numpy as np
 from dynid.pipeline.errors import RobotFileError
+from dynid.pipeline.model.geometry import check_rigid_body, homogeneous, rot_x, rot_z
 from dynid.pipeline.model.robot import (
     Drive,
     Joint,
@@ -64,7 +65,6 @@ from dynid.pipeline.model.robot import (
     inertial_vector,
     transform_inertial,
 )
-from dynid.pipeline.model.load import check_rigid_body, homogeneous, rot_x, rot_z
 
 CONVENTIONS: tuple[str, ...] = ("standard", "modified")
 """Accepted values of the top-level ``convention`` key."""

@@ -47,6 +47,7 @@ import defusedxml
 import defusedxml.ElementTree as SafeET
 import numpy as np
 from dynid.pipeline.errors import RobotFileError
+from dynid.pipeline.model.geometry import check_rigid_body, com_inertia, homogeneous, rot_x, rot_y, rot_z
 from dynid.pipeline.model.robot import (
     Drive,
     Joint,
@@ -56,7 +57,6 @@ from dynid.pipeline.model.robot import (
     inertial_vector,
     transform_inertial,
 )
-from dynid.pipeline.model.load import check_rigid_body, com_inertia, homogeneous, rot_x, rot_y, rot_z
 
 _log = logging.getLogger(__name__)
 

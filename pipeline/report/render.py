@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 from dynid.pipeline.common.atomic import write_text
+from dynid.pipeline.errors import DynidError
 from dynid.pipeline.estimation.estimate import CAUTION_PCT, POOR_PCT, JointErrors
 from dynid.pipeline.estimation.model_file import ModelFile
 
@@ -329,8 +330,6 @@ def write_report(path: str | Path, model: ModelFile, fmt: str | None = None) -> 
         path.suffix.lower(), ""
     )
     if kind not in ("md", "html"):
-        from dynid.pipeline.errors import DynidError
-
         raise DynidError(
             f"cannot tell the report format from '{path.suffix}'",
             path=path,

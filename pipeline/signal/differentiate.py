@@ -57,11 +57,12 @@ import math
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from dynid.pipeline.errors import DynidError, SignalError
-from dynid.pipeline.logs.log import Log
+from dynid.pipeline.logs.log import Log, concat_logs
+from dynid.pipeline.model.robot import RobotModel
 from dynid.pipeline.signal.resample import (
     RESAMPLE_METHODS,
     SPLINE_MARGIN,
@@ -73,9 +74,6 @@ from dynid.pipeline.signal.resample import (
     median_period_ns,
     resample_block,
 )
-
-if TYPE_CHECKING:
-    from dynid.pipeline.model.robot import RobotModel
 
 METHODS = ("butterworth", "savgol")
 VELOCITY_SOURCES = ("differentiate", "logged")
@@ -734,6 +732,4 @@ def differentiate(
         raise SignalError("no samples left after trimming", path=path)
     if len(pieces) == 1:
         return pieces[0].replace(meta=meta)
-    from dynid.pipeline.logs.ingest import concat_logs
-
     return concat_logs(pieces, meta)

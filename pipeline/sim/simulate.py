@@ -53,6 +53,18 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from dynid.pipeline.common.progress import track
+from dynid.pipeline.dynamics.regressor import (
+    RegressorOptions,
+    all_parameters,
+    column_names,
+    model_with_parameters,
+    parameter_vector,
+)
+from dynid.pipeline.errors import ParameterFileError, SimulationError
+from dynid.pipeline.estimation.base_params import find_base_parameters
+from dynid.pipeline.logs.log import EffortKind, Log
+from dynid.pipeline.model.robot import Drive, RobotModel
 from dynid.pipeline.sim import sensors as sens
 from dynid.pipeline.sim.controller import (
     Feedforward,
@@ -63,11 +75,7 @@ from dynid.pipeline.sim.controller import (
     pd_command,
     saturate,
 )
-from dynid.pipeline.errors import ParameterFileError, SimulationError
-from dynid.pipeline.logs.log import EffortKind, Log
-from dynid.pipeline.model.robot import Drive, RobotModel
 from dynid.pipeline.sim.plant import Plant, cholesky, cholesky_solve
-from dynid.pipeline.common.progress import track
 
 LOG_EPOCH_NS = 1_700_000_000 * 1_000_000_000
 """Time stamp of a simulated log's first sample (2023-11-14 22:13:20 UTC): fixed, so runs are
@@ -318,8 +326,6 @@ def true_model(
     rng: np.random.Generator,
 ) -> RobotModel:
     """The simulated robot: `nominal` with named `overrides`, then perturbed by ±`perturb_pct` %."""
-    from dynid.pipeline.dynamics.regressor import model_with_parameters
-
     model = nominal
     if overrides:
         names = tuple(name for name, _ in overrides)
@@ -878,9 +884,6 @@ def truth_document(result: SimulationResult, *, rng: np.random.Generator | None 
     """The truth file's content: the named true parameter vector (the `write_parameters` format)
     plus the true base parameters for the default regressor columns and the simulation settings.
     """
-    from dynid.pipeline.estimation.base_params import find_base_parameters
-    from dynid.pipeline.dynamics.regressor import RegressorOptions, all_parameters, column_names, parameter_vector
-
     truth = result.truth
     names, values = all_parameters(truth)
     opts = RegressorOptions(coulomb_eps=result.summary.coulomb_eps)

@@ -26,14 +26,19 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from dynid.pipeline.estimation.base_params import find_base_parameters
+from dynid.pipeline.dynamics.regressor import RegressorOptions
 from dynid.pipeline.errors import ModelFileError
+from dynid.pipeline.estimation.base_params import find_base_parameters
 from dynid.pipeline.estimation.estimate import DATA_RTOL, Estimate, Weighting, solve
+from dynid.pipeline.estimation.model_file import ModelFile, build_model_file, file_sha256, write_model
+from dynid.pipeline.estimation.stack import Stack, StackBuilder, read_stack
+from dynid.pipeline.logs.checks import position_limits
+from dynid.pipeline.logs.config import IngestConfig
+from dynid.pipeline.logs.ingest import iter_log_chunks
 from dynid.pipeline.logs.log import Log, LogCsvWriter
 from dynid.pipeline.model.robot import RobotModel
-from dynid.pipeline.estimation.model_file import ModelFile, build_model_file, file_sha256, write_model
-from dynid.pipeline.dynamics.regressor import RegressorOptions
-from dynid.pipeline.estimation.stack import Stack, StackBuilder, read_stack
+from dynid.pipeline.report.render import write_report
+from dynid.pipeline.signal.differentiate import differentiate_stream
 
 logger = logging.getLogger("dynid.identify")
 
@@ -112,8 +117,6 @@ def stack_states_file(
     chunk_rows: int = 100_000,
 ) -> Stack:
     """The `regressor` stage: stack a canonical state CSV, streamed."""
-    from dynid.pipeline.logs.ingest import IngestConfig, iter_log_chunks, position_limits
-
     stream = iter_log_chunks(
         states_path,
         model.joint_names,
@@ -214,9 +217,6 @@ def _states_of_log(
     model: RobotModel, path: Path, ingest: Any, differentiation: Any, chunk_rows: int
 ) -> tuple[Iterator[Log], Any, Any]:
     """(state pieces, ingest stream, differentiation stream) of one raw log, streamed."""
-    from dynid.pipeline.signal.differentiate import differentiate_stream
-    from dynid.pipeline.logs.ingest import iter_log_chunks, position_limits
-
     raw = iter_log_chunks(
         path,
         model.joint_names,
@@ -232,8 +232,6 @@ def _states_of_log(
 
 def _peek_has_velocity(model: RobotModel, path: Path, ingest: Any) -> bool:
     """Whether the log (its first piece) has velocities, reading only a small piece."""
-    from dynid.pipeline.logs.ingest import iter_log_chunks
-
     # The real read repeats any warning of the ingest: keep the peek quiet.
     ingest_logger = logging.getLogger("dynid.ingest")
     was_disabled, ingest_logger.disabled = ingest_logger.disabled, True
@@ -282,8 +280,6 @@ def identify(
     DynidError
         Any stage's error; no output file is written (earlier outputs are left as they were).
     """
-    from dynid.pipeline.report.render import write_report
-
     if config.velocity_auto:
         from dataclasses import replace
 

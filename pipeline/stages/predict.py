@@ -27,12 +27,15 @@ from typing import Any
 
 import numpy as np
 from dynid.pipeline.common.atomic import atomic_path
+from dynid.pipeline.dynamics.regressor import column_names, regressor_chunks
 from dynid.pipeline.errors import ModelFileError, SignalError
 from dynid.pipeline.estimation.estimate import JointErrors
-from dynid.pipeline.logs.log import Log
-from dynid.pipeline.model.robot import RobotModel
 from dynid.pipeline.estimation.model_file import ModelFile, file_sha256
-from dynid.pipeline.dynamics.regressor import column_names, regressor_chunks
+from dynid.pipeline.logs.checks import position_limits
+from dynid.pipeline.logs.ingest import iter_log_chunks
+from dynid.pipeline.logs.log import Log, sidecar_path
+from dynid.pipeline.model.robot import RobotModel
+from dynid.pipeline.signal.differentiate import DifferentiationConfig, differentiate_stream
 
 logger = logging.getLogger("dynid.predict")
 
@@ -83,8 +86,6 @@ def check_model_matches(
 
 
 def _differentiation_config(mf: ModelFile, model_path: str | Path) -> Any:
-    from dynid.pipeline.signal.differentiate import DifferentiationConfig
-
     record = mf.differentiation or {}
     config = record.get("config", record) if isinstance(record, dict) else None
     if not isinstance(config, dict) or not config:
@@ -106,8 +107,6 @@ def time_origin_ns(log_path: str | Path, first: Log, ingest: Any) -> int:
       that `dynid ingest` writes for it.
     """
     import json
-
-    from dynid.pipeline.logs.log import sidecar_path
 
     record = first.meta.get("read") or first.meta.get("ingest") or {}
     if not isinstance(record, dict) or record.get("format") != "csv":
@@ -140,8 +139,6 @@ def state_pieces(
     `meta`, when given, receives {"derivatives": "log"|"differentiated", "differentiate": record,
     "t_origin_ns": the zero of the log's own time axis (see `time_origin_ns`)}.
     """
-    from dynid.pipeline.logs.ingest import iter_log_chunks, position_limits
-
     record = meta if meta is not None else {}
     raw = iter(
         iter_log_chunks(
@@ -179,8 +176,6 @@ def state_pieces(
         record["derivatives"] = "log"
         yield from chained()
         return
-    from dynid.pipeline.signal.differentiate import differentiate_stream
-
     config = _differentiation_config(mf, model_path)
     if config.velocity == "logged" and first.velocity is None:
         from dataclasses import replace

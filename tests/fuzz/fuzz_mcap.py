@@ -20,8 +20,6 @@ from _fuzz_common import is_known
 
 with atheris.instrument_imports(include=["dynid"]):
     # Import every module the reader reaches: later lazy imports would not be instrumented.
-    import dynid.pipeline.logs.ingest
-    import dynid.pipeline.logs.cdr
     import dynid.pipeline.logs.bag_reader  # noqa: F401
     from dynid.pipeline.errors import DynidError
     from dynid.pipeline.logs.ingest import read_log

@@ -19,8 +19,8 @@ import atheris
 from _fuzz_common import is_known
 
 with atheris.instrument_imports(include=["dynid"]):
-    import dynid.pipeline.model.robot
     import dynid.pipeline.model.load
+    import dynid.pipeline.model.robot
     import dynid.pipeline.model.urdf  # noqa: F401
     from dynid.pipeline.errors import DynidError
     from dynid.pipeline.model.load import load_robot

@@ -40,8 +40,8 @@ def _make_corpus():
 
 
 def _mcap_seeds(folder: Path) -> None:
-    from dynid.pipeline.logs.mcap_writer import write_jointstate_mcap
     from dynid.pipeline.logs.log import Log
+    from dynid.pipeline.logs.mcap_writer import write_jointstate_mcap
 
     mc = _make_corpus()
     msgs, stamps, q = mc.arm_messages(12)
