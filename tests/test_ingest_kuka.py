@@ -56,12 +56,12 @@ def test_kuka_ingest_differentiate_matches_logged_velocity(tmp_path, kuka_dir, k
     dq = CubicSpline((log.t_ns - log.t_ns[0]) * 1e-9, log.velocity)((states.t_ns - log.t_ns[0]) * 1e-9)
     err = np.sqrt(np.mean((states.velocity - dq) ** 2, axis=0))
     scale = np.sqrt(np.mean(dq**2, axis=0))
-    print(
+    figures = (
         f"measurements_{k}: RMS(qd - dq_logged) = {np.array2string(err, precision=4)} rad/s, "
         f"relative {np.array2string(err / scale, precision=4)}"
     )
-    assert np.all(err < 0.017)
-    assert np.all(err / scale < 0.06)
+    assert np.all(err < 0.017), figures
+    assert np.all(err / scale < 0.06), figures
     # Positions are only low-passed: they stay within encoder-level distance of the raw ones.
     q = CubicSpline((log.t_ns - log.t_ns[0]) * 1e-9, log.position)((states.t_ns - log.t_ns[0]) * 1e-9)
     assert np.abs(states.position - q).max() < 2e-3
