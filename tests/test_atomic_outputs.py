@@ -16,7 +16,6 @@ import os
 import shutil
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -24,11 +23,11 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 from dynid.cli.main import cli
+from helpers.oracles import DYNID, dynid_script
 
 REPO = Path(__file__).resolve().parent.parent
 ROBOT = REPO / "sample_data" / "robots" / "planar_2r.toml"
 CASES = REPO / "tests" / "corpus" / "cases"
-DYNID = Path(sys.executable).with_name("dynid")
 IDENTIFY_TARGETS = ("states.csv", "states.csv.json", "model.json", "report.md", "report.html")
 
 
@@ -82,8 +81,7 @@ def long_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="module")
 def reference(long_log: Path, tmp_path_factory: pytest.TempPathFactory) -> dict[str, bytes]:
     """What a complete `identify` run on the long log writes."""
-    if not DYNID.exists():
-        pytest.skip(f"no dynid console script next to {sys.executable}")
+    dynid_script()
     out = tmp_path_factory.mktemp("ref") / "run"
     proc = subprocess.run(
         [DYNID, "-q", "identify", ROBOT, long_log, "-o", out], capture_output=True, text=True

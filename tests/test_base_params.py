@@ -14,6 +14,7 @@ from dynid.pipeline.estimation.base_params import (
     random_states,
 )
 from dynid.pipeline.model.load import load_robot
+from helpers.oracles import require_pinocchio
 
 ALL_FRICTION = RegressorOptions(friction=("viscous", "coulomb", "offset"), armature=True)
 RIGID = RegressorOptions(friction=(), armature=False)
@@ -148,7 +149,7 @@ def test_known_dependency_is_regrouped_with_its_coefficient():
 
 def _pinocchio_rank(path, model, n_states, rng, options):
     """Rank of Pinocchio's joint-torque regressor plus the same drive columns, by SVD."""
-    pin = pytest.importorskip("pinocchio")
+    pin = require_pinocchio()
     pm = pin.buildModelFromUrdf(str(path))
     data = pm.createData()
     q, qd, qdd = random_states(model, n_states, rng)

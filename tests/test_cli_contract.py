@@ -28,12 +28,12 @@ import pytest
 from click.testing import CliRunner
 from dynid.cli import reference
 from dynid.cli.main import COMMANDS, cli
+from helpers.oracles import DYNID, dynid_script
 
 REPO = Path(__file__).resolve().parent.parent
 README = REPO / "README.md"
 ROBOT = REPO / "sample_data" / "robots" / "planar_2r.toml"
 CASES = REPO / "tests" / "corpus" / "cases"
-DYNID = Path(sys.executable).with_name("dynid")
 
 
 def invoke(args: list) -> click.testing.Result:
@@ -282,8 +282,7 @@ def test_identify_json_has_the_documented_keys(pipeline: dict[str, Path], tmp_pa
 
 def _stderr_on_a_pty(args: list, cwd: Path) -> str:
     """Run dynid with stderr on a pseudo-terminal (as a user at a shell) and return what it showed."""
-    if not DYNID.exists():
-        pytest.skip(f"no dynid console script next to {sys.executable}")
+    dynid_script()
     master, slave = pty.openpty()
     # A fresh pty is 0x0; a terminal a user types in has a size (tqdm draws nothing at width 0).
     fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 40, 120, 0, 0))

@@ -13,16 +13,15 @@ import csv
 import json
 import os
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
 from dynid.cli.main import cli
+from helpers.oracles import DYNID, dynid_script
 
 REPO = Path(__file__).resolve().parent.parent
 ROBOT = REPO / "sample_data" / "robots" / "planar_2r.toml"
-DYNID = Path(sys.executable).with_name("dynid")
 TRAJ_ARGS = ["--duration", "4", "--rate", "250", "--max-evals", "60", "--random", "3", "--starts", "1"]
 SIM_ARGS = [
     "--control-rate",
@@ -50,8 +49,7 @@ def in_process(args: list) -> str:
 
 
 def in_subprocess(args: list, cwd: Path, hash_seed: str) -> str:
-    if not DYNID.exists():
-        pytest.skip(f"no dynid console script next to {sys.executable}")
+    dynid_script()
     env = {**os.environ, "PYTHONHASHSEED": hash_seed}
     proc = subprocess.run(
         [DYNID, "-q", *map(str, args)], cwd=cwd, env=env, capture_output=True, text=True, check=False

@@ -5,23 +5,9 @@ from __future__ import annotations
 
 import json
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
-from scipy import signal
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _log_helpers import (
-    NS,
-    SineMotion,
-    jittered_times,
-    joint_names,
-    make_robot,
-    sine_log,
-    write_urdf,
-)
 from click.testing import CliRunner
 from dynid.cli.main import cli
 from dynid.pipeline.errors import DynidError, SignalError
@@ -32,6 +18,16 @@ from dynid.pipeline.signal.differentiate import (
     differentiate_stream,
     savgol_window_for,
 )
+from helpers.logs import (
+    NS,
+    SineMotion,
+    jittered_times,
+    joint_names,
+    make_robot,
+    sine_log,
+    write_urdf,
+)
+from scipy import signal
 
 NAMES = joint_names(3)
 

@@ -39,8 +39,9 @@ from dynid.pipeline.dynamics.equations import (
 from dynid.pipeline.dynamics.regressor import RegressorOptions, regressor
 from dynid.pipeline.model.load import load_robot
 from dynid.pipeline.model.robot import Drive, RobotModel
+from helpers.oracles import require_pinocchio
 
-pin = pytest.importorskip("pinocchio")
+pin = require_pinocchio()
 
 ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"
 RTOL = 1e-9

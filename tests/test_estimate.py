@@ -2,20 +2,15 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _identify_helpers import state_log, with_friction
 from dynid.pipeline.dynamics.regressor import RegressorOptions, parameter_vector, regressor
 from dynid.pipeline.errors import RankDeficientError
 from dynid.pipeline.estimation.base_params import find_base_parameters
 from dynid.pipeline.estimation.estimate import Weighting, correlation_time, name_list, quality_flag, solve
 from dynid.pipeline.estimation.stack import stack_log
 from dynid.pipeline.model.load import load_robot
+from helpers.identify import state_log, with_friction
 
 OPTS = RegressorOptions(friction=("viscous", "coulomb", "offset"), armature=True)
 

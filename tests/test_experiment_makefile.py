@@ -8,20 +8,15 @@ downstream of it, and that a failing stage leaves no target behind (.DELETE_ON_E
 from __future__ import annotations
 
 import json
-import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from helpers.oracles import dynid_script
 
 REPO = Path(__file__).resolve().parents[1]
 MAKEFILE = REPO / "sample_data" / "experiment" / "Makefile"
-DYNID = Path(sys.executable).with_name("dynid")
-
-pytestmark = pytest.mark.skipif(
-    shutil.which("make") is None or not DYNID.exists(), reason="needs make and dynid"
-)
+DYNID = dynid_script()
 
 SETTINGS = [
     f"DYNID={DYNID} -q",

@@ -4,20 +4,17 @@ from __future__ import annotations
 
 import json
 import re
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 from click.testing import CliRunner
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _identify_helpers import sines, with_friction
 from dynid.cli.main import cli
 from dynid.pipeline.dynamics.equations import inverse_dynamics
 from dynid.pipeline.logs.log import Log, write_log_csv
 from dynid.pipeline.model.load import load_robot
 from dynid.pipeline.model.robot import Drive
+from helpers.identify import sines, with_friction
 
 SUMMARY_KEYS = {
     "n_samples",
@@ -119,7 +116,7 @@ def test_staged_commands_give_the_same_model(tmp_path, identified, robot):
 
 
 def test_identify_on_mcap_equals_csv(tmp_path, identified, robot, raw_logs):
-    from _log_helpers import messages_from_log, write_messages_mcap
+    from helpers.logs import messages_from_log, write_messages_mcap
 
     _, summary, _ = identified
     _path, log = raw_logs[0]
@@ -412,7 +409,7 @@ def test_predict_times_follow_a_csv_s_own_clock(tmp_path, identified, robot, raw
 
 def test_predict_times_of_an_mcap_count_from_its_first_message(tmp_path, identified, robot, raw_logs):
     # An MCAP has no time column: t counts from its first message, as `dynid ingest` writes it.
-    from _log_helpers import messages_from_log, write_messages_mcap
+    from helpers.logs import messages_from_log, write_messages_mcap
 
     outdir, _, _ = identified
     path, log = raw_logs[1]

@@ -3,15 +3,20 @@
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from click.testing import CliRunner
+from dynid.cli.main import cli
+from dynid.pipeline.errors import LogFormatError, SignalError
+from dynid.pipeline.logs.config import IngestConfig
+from dynid.pipeline.logs.ingest import iter_log_chunks, read_log
+from dynid.pipeline.logs.log import EffortKind, write_log_csv
+from dynid.pipeline.stages.config import read_config_file
 
 # tests/ is not a package (import-mode=importlib): make the shared helpers importable.
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _log_helpers import (
+from helpers.logs import (
     NS,
     SineMotion,
     jittered_times,
@@ -20,13 +25,6 @@ from _log_helpers import (
     write_urdf,
     write_vendor_csv,
 )
-from click.testing import CliRunner
-from dynid.cli.main import cli
-from dynid.pipeline.errors import LogFormatError, SignalError
-from dynid.pipeline.logs.config import IngestConfig
-from dynid.pipeline.logs.ingest import iter_log_chunks, read_log
-from dynid.pipeline.logs.log import EffortKind, write_log_csv
-from dynid.pipeline.stages.config import read_config_file
 
 NAMES = joint_names(3)
 

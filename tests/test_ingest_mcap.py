@@ -4,29 +4,10 @@ against the generic one, messy recordings, and damaged files."""
 from __future__ import annotations
 
 import struct
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _log_helpers import (
-    NS,
-    JsMessage,
-    SineMotion,
-    cdr_jointstate,
-    chunk_spans,
-    flip_byte,
-    jittered_times,
-    joint_names,
-    messages_from_log,
-    sine_log,
-    truncate_copy,
-    write_messages_mcap,
-    write_rosbags_bag,
-    write_urdf,
-)
 from click.testing import CliRunner
 from dynid.cli.main import cli
 from dynid.pipeline.errors import LogFormatError, SignalError
@@ -42,6 +23,22 @@ from dynid.pipeline.logs.config import IngestConfig
 from dynid.pipeline.logs.ingest import iter_log_chunks, read_log
 from dynid.pipeline.logs.log import EffortKind, write_log_csv
 from dynid.pipeline.logs.mcap_writer import write_jointstate_mcap
+from helpers.logs import (
+    NS,
+    JsMessage,
+    SineMotion,
+    cdr_jointstate,
+    chunk_spans,
+    flip_byte,
+    jittered_times,
+    joint_names,
+    messages_from_log,
+    sine_log,
+    truncate_copy,
+    write_messages_mcap,
+    write_rosbags_bag,
+    write_urdf,
+)
 
 ARM = joint_names(6, "arm")
 

@@ -5,14 +5,9 @@ from __future__ import annotations
 import base64
 import dataclasses
 import re
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _identify_helpers import state_log, with_friction
 from dynid.pipeline.dynamics.regressor import RegressorOptions
 from dynid.pipeline.errors import DynidError, ModelFileError
 from dynid.pipeline.estimation.base_params import find_base_parameters
@@ -21,6 +16,7 @@ from dynid.pipeline.estimation.model_file import build_model_file, read_model, w
 from dynid.pipeline.estimation.stack import stack_log
 from dynid.pipeline.model.load import load_robot
 from dynid.pipeline.report.render import render_html, render_markdown, text_table, write_report
+from helpers.identify import state_log, with_friction
 
 OPTS = RegressorOptions(friction=("viscous", "coulomb", "offset"), armature=True)
 

@@ -2,15 +2,11 @@
 
 from __future__ import annotations
 
-import sys
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _simulate_helpers import cosine_trajectory, mechanical_energy, reference_run
 from dynid.pipeline.dynamics.equations import gravity_vector
 from dynid.pipeline.errors import SimulationError
 from dynid.pipeline.model.load import load_robot
@@ -18,6 +14,7 @@ from dynid.pipeline.model.robot import Drive, Joint, JointKind, RobotModel, iner
 from dynid.pipeline.sim.controller import Feedforward, GainStructure
 from dynid.pipeline.sim.sensors import SensorConfig
 from dynid.pipeline.sim.simulate import SimulationConfig, simulate
+from helpers.simulate import cosine_trajectory, mechanical_energy, reference_run
 
 ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"
 EXACT = SensorConfig(encoder_bits=0, torque_noise=(0.0,))

@@ -28,6 +28,7 @@ from dynid.pipeline.errors import SimulationError
 from dynid.pipeline.model.load import load_robot
 from dynid.pipeline.model.robot import Drive, Joint, JointKind, RobotModel, inertial_vector
 from dynid.pipeline.sim.plant import Plant, cholesky, cholesky_solve
+from helpers.oracles import require_pinocchio
 
 ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"
 SHIPPED = ["planar_2r.toml", "pr.toml", "articulated_3r.toml", "ur5.urdf", "panda.urdf"]
@@ -122,7 +123,7 @@ def test_forward_dynamics_matches_pinocchio_aba(name: str) -> None:
     ABA knows no friction, so Pinocchio gets τ − friction(q̇); armature goes into
     `model.armature`. Joint order: both follow the URDF chain, checked by name.
     """
-    pin = pytest.importorskip("pinocchio")
+    pin = require_pinocchio()
     model = _with_drives(load_robot(ROBOTS / name), seed=4)
     pmodel = pin.buildModelFromUrdf(str(ROBOTS / name))
     assert tuple(pmodel.names[1:]) == model.joint_names

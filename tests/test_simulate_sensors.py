@@ -2,20 +2,17 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _simulate_helpers import cosine_trajectory
 from dynid.pipeline.errors import SimulationError
 from dynid.pipeline.logs.log import EffortKind
 from dynid.pipeline.model.load import load_robot
 from dynid.pipeline.sim import sensors
 from dynid.pipeline.sim.sensors import SensorConfig, TorqueSampling, VelocityChannel
 from dynid.pipeline.sim.simulate import LOG_EPOCH_NS, SimulationConfig, simulate
+from helpers.simulate import cosine_trajectory
 
 ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"
 

@@ -2,15 +2,8 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
-
-# tests/ is not a package (import-mode=importlib): make the shared helpers importable.
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _identify_helpers import state_log, with_friction
 from dynid.pipeline.dynamics.regressor import RegressorOptions, regressor
 from dynid.pipeline.errors import ModelFileError, SignalError
 from dynid.pipeline.estimation.base_params import find_base_parameters
@@ -25,6 +18,9 @@ from dynid.pipeline.estimation.stack import (
     write_stack,
 )
 from dynid.pipeline.model.load import load_robot
+
+# tests/ is not a package (import-mode=importlib): make the shared helpers importable.
+from helpers.identify import state_log, with_friction
 
 OPTS = RegressorOptions(friction=("viscous", "coulomb", "offset"), armature=True)
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import tracemalloc
 import xml.etree.ElementTree as ET
 from pathlib import Path
@@ -12,13 +11,14 @@ import pytest
 from dynid.pipeline.errors import RobotFileError
 from dynid.pipeline.model.robot import JointKind, RobotModel
 from dynid.pipeline.model.urdf import robot_from_urdf
+from helpers.oracles import KUKA as KUKA_DIR
+from helpers.oracles import SKIP_KUKA, require_kuka
 from scipy.spatial.transform import Rotation
 
 ROOT = Path(__file__).resolve().parents[1]
 ROBOTS = ROOT / "sample_data" / "robots"
 BAD = Path(__file__).resolve().parent / "data" / "robots"
-# CI clones the project next to a copy of the workplace's shared/ folder (see conftest.py).
-KUKA = Path(os.environ.get("DYNID_SHARED", ROOT.parent / "shared")) / "data" / "kuka_lwr4" / "kuka_lwr4.urdf"
+KUKA = KUKA_DIR / "kuka_lwr4.urdf"
 
 PIN_URDFS = [
     pytest.param(ROBOTS / "ur5.urdf", id="ur5"),
@@ -27,7 +27,9 @@ PIN_URDFS = [
     pytest.param(
         KUKA,
         id="kuka_lwr4",
-        marks=pytest.mark.skipif(not KUKA.exists(), reason="shared KUKA data not present"),
+        marks=pytest.mark.skipif(
+            SKIP_KUKA, reason="DYNID_SKIP_KUKA=1: the real KUKA LWR4+ data are not used"
+        ),
     ),
 ]
 
@@ -52,12 +54,6 @@ def _body_poses(model: RobotModel, q: np.ndarray) -> list[np.ndarray]:
         parent = np.eye(4) if joint.parent < 0 else poses[joint.parent]
         poses.append(parent @ joint.origin @ _motion(joint.kind, joint.axis, qi))
     return poses
-
-
-@pytest.fixture(scope="module")
-def pin():
-    """Pinocchio, the oracle of the comparison tests (a test-only dependency)."""
-    return pytest.importorskip("pinocchio")
 
 
 def _pin_index(pmodel, name: str) -> int:
@@ -162,8 +158,7 @@ def test_panda_hand_is_merged_into_link7() -> None:
 
 
 def test_kuka_fixed_base_links_vanish_and_transmissions_give_armature() -> None:
-    if not KUKA.exists():
-        pytest.skip("shared KUKA data not present")
+    require_kuka()
     model = robot_from_urdf(KUKA)
     assert model.n_dof == 7
     assert model.name == "kuka-lwr"

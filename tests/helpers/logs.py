@@ -1,7 +1,6 @@
 """Helpers to synthesize logs and write them as CSV, MCAP and rosbag2 bags in tests.
 
-The suite runs with ``--import-mode=importlib`` and tests/ is not a package, so a test module
-imports this file after ``sys.path.insert(0, str(Path(__file__).resolve().parent))``.
+Test modules import it as ``helpers.logs`` (pytest's ``pythonpath = ["tests"]``).
 
 Writers here are deliberately independent of dynid's readers: CSV through the `csv` module with
 `repr` floats, MCAP through mcap-ros2-support's own CDR encoder, bags through `rosbags`.

@@ -1,0 +1,11 @@
+"""Helpers shared by the test modules, one copy each (pytest's `pythonpath = ["tests"]` makes
+`helpers` importable; tests/ itself is not a package).
+
+- `helpers.oracles`: where the shipped robots, the real KUKA logs and the console script are;
+  Pinocchio as a required oracle (see conftest.py for the opt-outs).
+- `helpers.kinematics`: forward kinematics written out with scipy rotations, independent of dynid.
+- `helpers.logs`: synthetic logs and writers for CSV, MCAP and rosbag2 bags.
+- `helpers.identify`: known-truth sums of sines and exact torques for the identification tests.
+- `helpers.simulate`: analytic trajectories and a naive sequential reference simulator.
+- `helpers.cli`: the one-line-error contract of a failing command.
+"""
