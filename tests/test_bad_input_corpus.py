@@ -8,9 +8,6 @@ positions read must be the ones written.
 
 from __future__ import annotations
 
-import functools
-import importlib.util
-import sys
 import tomllib
 import traceback
 import warnings
@@ -20,6 +17,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 from dynid.cli.main import cli
+from helpers.corpus import make_corpus
 
 HERE = Path(__file__).resolve().parent
 CORPUS = HERE / "corpus"
@@ -35,20 +33,6 @@ KNOWN_BUGS: dict[str, str] = {}
 
 MAX_ERROR_LINE = 400
 """A "single clear line": longer than this is a dump, not a message."""
-
-
-@functools.cache
-def _load_make_corpus():
-    # The generator is a script, not a package module: load it by path (dataclasses need it in
-    # sys.modules while the module body runs).
-    name = "dynid_tests_make_corpus"
-    spec = importlib.util.spec_from_file_location(name, CORPUS / "make_corpus.py")
-    assert spec
-    assert spec.loader
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
 
 
 def run_cli(args: list[str]):
@@ -111,7 +95,7 @@ def good_files(tmp_path_factory: pytest.TempPathFactory) -> GoodFiles:
 @pytest.fixture(scope="module")
 def truth_positions() -> np.ndarray:
     """Positions of the 120-message motion every valid corpus MCAP was written from."""
-    return _load_make_corpus().motion(120, 100.0)[1]
+    return make_corpus().motion(120, 100.0)[1]
 
 
 def expand(args: list[str], out: Path, good: GoodFiles) -> list[str]:
@@ -134,7 +118,7 @@ def files_under(folder: Path) -> list[Path]:
 def test_corpus_is_generated_and_current() -> None:
     """The committed corpus is exactly what make_corpus.py generates (no hand edits, no drift)."""
     assert len(CASES) >= 40
-    assert _load_make_corpus().main(["--check"]) == 0, "run tests/corpus/make_corpus.py"
+    assert make_corpus().main(["--check"]) == 0, "run tests/corpus/make_corpus.py"
 
 
 def test_manifest_is_well_formed() -> None:

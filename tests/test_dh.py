@@ -10,6 +10,8 @@ import pytest
 from dynid.pipeline.errors import RobotFileError
 from dynid.pipeline.model.dh import robot_from_toml
 from dynid.pipeline.model.robot import JointKind, RobotModel
+from helpers.errors import assert_one_line_error
+from helpers.kinematics import body_poses, rot, trans
 from scipy.spatial.transform import Rotation
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -17,33 +19,7 @@ ROBOTS = ROOT / "sample_data" / "robots"
 BAD = Path(__file__).resolve().parent / "data" / "robots"
 
 
-# --- an independent kinematics oracle (scipy rotations, the DH formulas written out) --------------
-
-
-def _rot(axis: str, angle: float) -> np.ndarray:
-    t = np.eye(4)
-    t[:3, :3] = Rotation.from_euler(axis, angle).as_matrix()
-    return t
-
-
-def _trans(x: float = 0.0, y: float = 0.0, z: float = 0.0) -> np.ndarray:
-    t = np.eye(4)
-    t[:3, 3] = (x, y, z)
-    return t
-
-
-def _body_poses(model: RobotModel, q: np.ndarray) -> list[np.ndarray]:
-    """Compose Joint.origin and the joint motion (about/along the joint axis) from the base out."""
-    poses: list[np.ndarray] = []
-    for joint, qi in zip(model.joints, q, strict=True):
-        motion = np.eye(4)
-        if joint.kind is JointKind.REVOLUTE:
-            motion[:3, :3] = Rotation.from_rotvec(qi * joint.axis).as_matrix()
-        else:
-            motion[:3, 3] = qi * joint.axis
-        parent = np.eye(4) if joint.parent < 0 else poses[joint.parent]
-        poses.append(parent @ joint.origin @ motion)
-    return poses
+# --- an independent kinematics oracle (helpers.kinematics, the DH formulas written out) ------------
 
 
 def _standard_frames(rows: list[dict], q: np.ndarray) -> list[np.ndarray]:
@@ -52,7 +28,7 @@ def _standard_frames(rows: list[dict], q: np.ndarray) -> list[np.ndarray]:
     for row, qi in zip(rows, q, strict=True):
         theta = row["theta"] + (qi if row["type"] == "revolute" else 0.0)
         d = row["d"] + (qi if row["type"] == "prismatic" else 0.0)
-        t = t @ _rot("z", theta) @ _trans(z=d) @ _trans(x=row["a"]) @ _rot("x", row["alpha"])
+        t = t @ rot("z", theta) @ trans(z=d) @ trans(x=row["a"]) @ rot("x", row["alpha"])
         frames.append(t)
     return frames
 
@@ -60,7 +36,7 @@ def _standard_frames(rows: list[dict], q: np.ndarray) -> list[np.ndarray]:
 def _com_and_inertia_in_base(model: RobotModel, q: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
     """Total mass, COM and locked inertia about the base origin, from the model's 10-vectors."""
     total_m, first, inertia = 0.0, np.zeros(3), np.zeros((3, 3))
-    for pi, pose in zip(model.inertials, _body_poses(model, q), strict=True):
+    for pi, pose in zip(model.inertials, body_poses(model, q), strict=True):
         m, h = pi[0], pi[1:4]
         c = h / m
         i_o = np.array([[pi[4], pi[5], pi[6]], [pi[5], pi[7], pi[8]], [pi[6], pi[8], pi[9]]])
@@ -115,7 +91,7 @@ def equivalent_arms(tmp_path_factory) -> tuple[RobotModel, RobotModel, list[dict
         # MDH joint i takes α, a of standard joint i-1; DH frame i (std) = MDH frame i · Tx(a_i) Rx(α_i).
         prev = STD_ROWS[i - 1] if i else {"a": 0.0, "alpha": 0.0}
         mrow = dict(row, a=prev["a"], alpha=prev["alpha"])
-        offset = _trans(x=row["a"]) @ _rot("x", row["alpha"])
+        offset = trans(x=row["a"]) @ rot("x", row["alpha"])
         com_m = (offset @ np.append(com, 1.0))[:3]
         inertia_m = offset[:3, :3] @ inertia @ offset[:3, :3].T
         mdh += _toml_joint(mrow, m, com_m, inertia_m, f"j{i + 1}")
@@ -133,16 +109,14 @@ def test_standard_and_modified_dh_give_the_same_end_effector_pose(equivalent_arm
     last = rows[-1]
     # Flange: std DH frame n sits at Tz(d) Rz(θ) Tx(a) Rx(α) from dynid's last body frame (revolute joint),
     # and at Tx(a_n) Rx(α_n) from MDH frame n.
-    std_flange = (
-        _trans(z=last["d"]) @ _rot("z", last["theta"]) @ _trans(x=last["a"]) @ _rot("x", last["alpha"])
-    )
-    mdh_flange = _trans(x=last["a"]) @ _rot("x", last["alpha"])
+    std_flange = trans(z=last["d"]) @ rot("z", last["theta"]) @ trans(x=last["a"]) @ rot("x", last["alpha"])
+    mdh_flange = trans(x=last["a"]) @ rot("x", last["alpha"])
     rng = np.random.default_rng(11)
     for _ in range(25):
         q = rng.uniform(-2.0, 2.0, len(rows))
         oracle = _standard_frames(rows, q)[-1]
-        np.testing.assert_allclose(_body_poses(std, q)[-1] @ std_flange, oracle, atol=1e-12)
-        np.testing.assert_allclose(_body_poses(mdh, q)[-1] @ mdh_flange, oracle, atol=1e-12)
+        np.testing.assert_allclose(body_poses(std, q)[-1] @ std_flange, oracle, atol=1e-12)
+        np.testing.assert_allclose(body_poses(mdh, q)[-1] @ mdh_flange, oracle, atol=1e-12)
 
 
 def test_standard_and_modified_dh_give_the_same_mass_distribution(equivalent_arms) -> None:
@@ -171,7 +145,7 @@ def test_modified_dh_origins_are_craig_transforms(equivalent_arms) -> None:
     for i, joint in enumerate(mdh.joints):
         prev = STD_ROWS[i - 1] if i else {"a": 0.0, "alpha": 0.0}
         row = STD_ROWS[i]
-        craig = _rot("x", prev["alpha"]) @ _trans(x=prev["a"]) @ _rot("z", row["theta"]) @ _trans(z=row["d"])
+        craig = rot("x", prev["alpha"]) @ trans(x=prev["a"]) @ rot("z", row["theta"]) @ trans(z=row["d"])
         np.testing.assert_allclose(joint.origin, craig, atol=1e-15)
         np.testing.assert_array_equal(joint.axis, [0.0, 0.0, 1.0])
         assert joint.parent == i - 1
@@ -185,7 +159,7 @@ def test_modified_dh_origins_are_craig_transforms(equivalent_arms) -> None:
 def _com_positions(model: RobotModel, q: np.ndarray) -> list[np.ndarray]:
     return [
         (pose @ np.append(pi[1:4] / pi[0], 1.0))[:3]
-        for pi, pose in zip(model.inertials, _body_poses(model, q), strict=True)
+        for pi, pose in zip(model.inertials, body_poses(model, q), strict=True)
     ]
 
 
@@ -278,7 +252,7 @@ def test_defaults_names_gravity_and_degrees(tmp_path: Path) -> None:
     assert model.name == "robot"
     assert model.joint_names == ("joint1", "joint2")
     np.testing.assert_array_equal(model.gravity, [0.0, 0.0, -9.81])
-    np.testing.assert_allclose(model.joints[1].origin, _rot("x", math.pi / 2), atol=1e-15)
+    np.testing.assert_allclose(model.joints[1].origin, rot("x", math.pi / 2), atol=1e-15)
     assert model.joints[0].limits.velocity == np.inf
     assert model.drives[0].armature == 0.0
     assert model.source == str(path)
@@ -288,7 +262,7 @@ def test_standard_dh_first_origin_is_identity_and_inertials_move_to_the_body_fra
     text = 'convention = "standard"\n' + _joint(a="0.3", d="0.2") + JOINT
     model = robot_from_toml(_toml(tmp_path, text))
     np.testing.assert_array_equal(model.joints[0].origin, np.eye(4))
-    np.testing.assert_allclose(model.joints[1].origin, _trans(z=0.2) @ _trans(x=0.3), atol=1e-15)
+    np.testing.assert_allclose(model.joints[1].origin, trans(z=0.2) @ trans(x=0.3), atol=1e-15)
     # COM [0.1, 0, 0] in DH frame 1 is [0.4, 0, 0.2] in the body frame (DH frame 0 turned by q1).
     np.testing.assert_allclose(model.inertials[0, 1:4], [0.4, 0.0, 0.2], atol=1e-15)
     np.testing.assert_allclose(model.inertials[1, 1:4], [0.1, 0.0, 0.0], atol=1e-15)
@@ -303,13 +277,7 @@ BAD_TOML = [
 
 @pytest.mark.parametrize(("name", "problem"), BAD_TOML)
 def test_bad_toml_files_raise_one_clear_error(name: str, problem: str) -> None:
-    path = BAD / name
-    with pytest.raises(RobotFileError) as info:
-        robot_from_toml(path)
-    message = str(info.value)
-    assert message.startswith(f"{path}: ")
-    assert problem in message
-    assert "\n" not in message
+    assert_one_line_error(robot_from_toml, BAD / name, problem, RobotFileError)
 
 
 @pytest.mark.parametrize(

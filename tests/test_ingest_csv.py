@@ -16,6 +16,7 @@ from dynid.pipeline.logs.log import EffortKind, write_log_csv
 from dynid.pipeline.stages.config import read_config_file
 
 # tests/ is not a package (import-mode=importlib): make the shared helpers importable.
+from helpers.cli import assert_fails_cleanly
 from helpers.logs import (
     NS,
     SineMotion,
@@ -320,12 +321,7 @@ def test_bad_csv_fails_cleanly(tmp_path, log, case):
     out_dir = tmp_path / "out"
     out_dir.mkdir()
     res = _run(["ingest", str(src), "-r", str(robot), "-o", str(out_dir / "log.csv"), *extra])
-    assert res.exit_code == 1, res.output
-    assert res.stderr.startswith(f"Error: {src}: "), res.stderr
-    assert message in res.stderr
-    assert len(res.stderr.strip().splitlines()) == 1
-    assert "Traceback" not in res.output
-    assert list(out_dir.iterdir()) == []
+    assert_fails_cleanly(res, src, message, out_dir)
 
 
 def test_library_errors_are_typed(tmp_path, log):

@@ -23,10 +23,12 @@ from dynid.pipeline.logs.config import IngestConfig
 from dynid.pipeline.logs.ingest import iter_log_chunks, read_log
 from dynid.pipeline.logs.log import EffortKind, write_log_csv
 from dynid.pipeline.logs.mcap_writer import write_jointstate_mcap
+from helpers.cli import assert_fails_cleanly
 from helpers.logs import (
     NS,
     JsMessage,
     SineMotion,
+    assert_same_log,
     cdr_jointstate,
     chunk_spans,
     flip_byte,
@@ -48,15 +50,6 @@ def base_log():
     rng = np.random.default_rng(11)
     motion = SineMotion.random(6, rng)
     return sine_log(motion, jittered_times(3000, 1000.0, rng, jitter=0.2), ARM)
-
-
-def _equal_logs(a, b) -> None:
-    np.testing.assert_array_equal(a.t_ns, b.t_ns)
-    for attr in ("position", "velocity", "effort"):
-        x, y = getattr(a, attr), getattr(b, attr)
-        assert (x is None) == (y is None), attr
-        if x is not None:
-            np.testing.assert_array_equal(x, y, err_msg=attr)
 
 
 def _equal_nan(a: np.ndarray, b: np.ndarray) -> None:
@@ -84,7 +77,7 @@ def test_csv_mcap_and_rosbags_bags_give_identical_arrays(tmp_path, base_log):
         "db3_file": read_log(bag_db3 / "bag_db3.db3", ARM),
     }
     for name, log in logs.items():
-        _equal_logs(log, base_log)
+        assert_same_log(log, base_log)
         assert log.n_samples == 3000, name
     assert logs["bag_mcap"].meta["ingest"]["decoder"] == "vectorized"
     assert logs["mcap"].meta["ingest"]["decoded"]["vectorized"] == 3000
@@ -227,7 +220,7 @@ def test_messy_bag_fast_equals_generic(messy_bag):
     fast = read_log(path, ARM)
     generic = read_log(path, ARM, decoder="generic")
     assert generic.meta["ingest"]["decoded"]["generic"] == generic.meta["ingest"]["n_messages"]
-    _equal_logs(fast, generic)
+    assert_same_log(fast, generic)
 
 
 def test_messy_bag_streamed_equals_whole(messy_bag):
@@ -392,12 +385,7 @@ def test_bad_bags_fail_cleanly(tmp_path, plain_bag, base_log, case):
     out_dir = tmp_path / "out"
     out_dir.mkdir()
     res = _run(["ingest", str(src), "-r", str(robot), "-o", str(out_dir / "log.csv"), *extra])
-    assert res.exit_code == 1, res.output
-    assert res.stderr.startswith(f"Error: {src}: "), res.stderr
-    assert message in res.stderr
-    assert len(res.stderr.strip().splitlines()) == 1
-    assert "Traceback" not in res.output
-    assert list(out_dir.iterdir()) == []
+    assert_fails_cleanly(res, src, message, out_dir)
 
 
 def test_unknown_robot_joints_cli(tmp_path, plain_bag):
@@ -438,8 +426,8 @@ def test_ros2idl_schema_uses_fast_path_and_generic_fallback(tmp_path, base_log):
     fast = read_log(path, ARM)
     generic = read_log(path, ARM, decoder="generic")
     assert fast.meta["ingest"]["schema_encoding"] == "ros2idl"
-    _equal_logs(fast, base_log)
-    _equal_logs(generic, base_log)
+    assert_same_log(fast, base_log)
+    assert_same_log(generic, base_log)
 
 
 def test_db3_bag_streams_like_it_reads(tmp_path, base_log):

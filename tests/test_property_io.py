@@ -30,6 +30,7 @@ from dynid.pipeline.logs.cdr import (
 from dynid.pipeline.logs.config import IngestConfig
 from dynid.pipeline.logs.ingest import read_log
 from dynid.pipeline.logs.log import EffortKind, Log, read_log_csv, write_log_csv
+from helpers.logs import assert_same_log
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
@@ -74,17 +75,6 @@ def logs(draw: st.DrawFn, *, min_samples: int = 1, max_samples: int = 30) -> Log
         effort_kind=draw(st.sampled_from(list(EffortKind))),
         source="hypothesis",
     )
-
-
-def assert_same_log(got: Log, want: Log) -> None:
-    assert got.joint_names == want.joint_names
-    np.testing.assert_array_equal(got.t_ns, want.t_ns)
-    for attr in ("position", "velocity", "effort"):
-        a, b = getattr(got, attr), getattr(want, attr)
-        assert (a is None) == (b is None), attr
-        if b is not None:
-            np.testing.assert_array_equal(a, b, err_msg=attr)
-    assert got.effort_kind == want.effort_kind
 
 
 # ---------------------------------------------------------------------------------------------

@@ -31,6 +31,7 @@ from dynid.pipeline.dynamics.regressor import (
 from dynid.pipeline.errors import DynidError, ParameterFileError
 from dynid.pipeline.model.load import load_robot
 from dynid.pipeline.model.robot import Drive, RobotModel
+from helpers.errors import assert_one_line_error
 
 ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"
 EPS = np.finfo(float).eps
@@ -349,12 +350,7 @@ def test_bad_parameter_files(tmp_path: Path, content: str, message: str) -> None
     """One ParameterFileError per defect; a single line that starts with the file's path."""
     path = tmp_path / "bad.json"
     path.write_text(content, encoding="utf-8")
-    with pytest.raises(ParameterFileError) as info:
-        read_parameters(path)
-    text = str(info.value)
-    assert text.startswith(f"{path}: ")
-    assert message in text
-    assert "\n" not in text
+    assert_one_line_error(read_parameters, path, message, ParameterFileError)
 
 
 def test_bad_parameter_file_not_utf8(tmp_path: Path) -> None:

@@ -11,6 +11,8 @@ import pytest
 from dynid.pipeline.errors import RobotFileError
 from dynid.pipeline.model.robot import JointKind, RobotModel
 from dynid.pipeline.model.urdf import robot_from_urdf
+from helpers.errors import assert_one_line_error
+from helpers.kinematics import body_poses
 from helpers.oracles import KUKA as KUKA_DIR
 from helpers.oracles import SKIP_KUKA, require_kuka
 from scipy.spatial.transform import Rotation
@@ -35,25 +37,6 @@ PIN_URDFS = [
 
 # Pinocchio's dynamic parameters are (m, mx, my, mz, Ixx, Ixy, Iyy, Ixz, Iyz, Izz); dynid swaps Iyy and Ixz.
 PIN_TO_DYNID = [0, 1, 2, 3, 4, 5, 7, 6, 8, 9]
-
-
-def _motion(kind: JointKind, axis: np.ndarray, q: float) -> np.ndarray:
-    """Joint motion as a (4, 4) transform, built with scipy's rotation vectors (independent of dynid)."""
-    t = np.eye(4)
-    if kind is JointKind.REVOLUTE:
-        t[:3, :3] = Rotation.from_rotvec(q * np.asarray(axis)).as_matrix()
-    else:
-        t[:3, 3] = q * np.asarray(axis)
-    return t
-
-
-def _body_poses(model: RobotModel, q: np.ndarray) -> list[np.ndarray]:
-    """Pose of every body frame in the base: parent pose · origin · motion."""
-    poses: list[np.ndarray] = []
-    for joint, qi in zip(model.joints, q, strict=True):
-        parent = np.eye(4) if joint.parent < 0 else poses[joint.parent]
-        poses.append(parent @ joint.origin @ _motion(joint.kind, joint.axis, qi))
-    return poses
 
 
 def _pin_index(pmodel, name: str) -> int:
@@ -103,7 +86,7 @@ def test_forward_kinematics_matches_pinocchio_at_random_states(pin, path: Path) 
     for _ in range(20):
         q = rng.uniform(-np.pi, np.pi, model.n_dof)
         pin.forwardKinematics(pmodel, pdata, _pin_configuration(pin, pmodel, model, q))
-        for joint, pose in zip(model.joints, _body_poses(model, q), strict=True):
+        for joint, pose in zip(model.joints, body_poses(model, q), strict=True):
             expected = pdata.oMi[_pin_index(pmodel, joint.name)].homogeneous
             np.testing.assert_allclose(pose, expected, rtol=1e-12, atol=1e-12)
 
@@ -271,13 +254,7 @@ BAD_URDFS = [
 
 @pytest.mark.parametrize(("name", "problem"), BAD_URDFS)
 def test_bad_urdf_raises_one_clear_error(name: str, problem: str) -> None:
-    path = BAD / name
-    with pytest.raises(RobotFileError) as info:
-        robot_from_urdf(path)
-    message = str(info.value)
-    assert message.startswith(f"{path}: ")
-    assert problem in message
-    assert "\n" not in message
+    assert_one_line_error(robot_from_urdf, BAD / name, problem, RobotFileError)
 
 
 def test_entity_bomb_is_refused_before_expansion() -> None:

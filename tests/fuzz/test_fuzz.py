@@ -9,8 +9,6 @@ offending input; libFuzzer's final statistics are printed either way.
 
 from __future__ import annotations
 
-import functools
-import importlib.util
 import os
 import re
 import subprocess
@@ -19,31 +17,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers.corpus import make_corpus
 
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent.parent
 SECONDS = max(1, round(float(os.environ.get("DYNID_FUZZ_SECONDS", "3"))))
 
 
-@functools.cache
-def _make_corpus():
-    name = "dynid_tests_make_corpus"
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, REPO / "tests" / "corpus" / "make_corpus.py")
-    assert spec
-    assert spec.loader
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
-
-
 def _mcap_seeds(folder: Path) -> None:
     from dynid.pipeline.logs.log import Log
     from dynid.pipeline.logs.mcap_writer import write_jointstate_mcap
 
-    mc = _make_corpus()
+    mc = make_corpus()
     msgs, stamps, q = mc.arm_messages(12)
     topic = mc.Topic("/joint_states")
     (folder / "chunked.mcap").write_bytes(mc.mcap_bytes(msgs, [topic], chunk_size=512))
@@ -56,7 +41,7 @@ def _mcap_seeds(folder: Path) -> None:
 
 
 def _urdf_seeds(folder: Path) -> None:
-    mc = _make_corpus()
+    mc = make_corpus()
     for path in sorted((REPO / "sample_data" / "robots").glob("*.urdf")):
         (folder / path.name).write_bytes(path.read_bytes())
     (folder / "two_link.urdf").write_text(mc.urdf(mc.TWO_JOINTS, mc.TWO_LINKS), encoding="utf-8")

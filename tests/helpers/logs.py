@@ -392,3 +392,15 @@ def flip_byte(src: Path, dst: Path, offset: int) -> Path:
     data[offset] ^= 0xFF
     dst.write_bytes(bytes(data))
     return dst
+
+
+def assert_same_log(got: Log, want: Log) -> None:
+    """Same joints, the same integer times, bit-identical channels and the same effort kind."""
+    assert got.joint_names == want.joint_names
+    np.testing.assert_array_equal(got.t_ns, want.t_ns)
+    for attr in ("position", "velocity", "effort"):
+        a, b = getattr(got, attr), getattr(want, attr)
+        assert (a is None) == (b is None), attr
+        if b is not None:
+            np.testing.assert_array_equal(a, b, err_msg=attr)
+    assert got.effort_kind == want.effort_kind
