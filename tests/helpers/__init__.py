@@ -7,5 +7,7 @@
 - `helpers.logs`: synthetic logs and writers for CSV, MCAP and rosbag2 bags.
 - `helpers.identify`: known-truth sums of sines and exact torques for the identification tests.
 - `helpers.simulate`: analytic trajectories and a naive sequential reference simulator.
-- `helpers.cli`: the one-line-error contract of a failing command.
+- `helpers.cli`: the bad-input contract of a failing command (exit 1, one line, no output).
+- `helpers.errors`: the same contract for a library call (one typed error, one line).
+- `helpers.corpus`: the bad-input corpus generator, loaded once by path.
 """
