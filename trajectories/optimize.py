@@ -6,7 +6,7 @@ forward differences computed together (one evaluation gives both), so a gradient
 len(x) + 1 evaluations.
 
 Stopping. The *evaluation budget* (`Budget.max_evaluations`) is the stopping criterion: it
-makes the result a function of the seed and the settings only, so two runs give the same
+makes the result a function of the random seed and the settings only, so two runs give the same
 trajectory. `Budget.max_time_s` is a safety cap for slow machines: when it stops the run
 first, the result depends on the machine's speed, and the summary says so
 (``stopped_by: "max_time"``). The best *feasible* point evaluated so far is always the

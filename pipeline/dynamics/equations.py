@@ -1,14 +1,16 @@
 """Batched rigid-body dynamics: recursive Newton–Euler, mass matrix, forward dynamics.
 
-The model is the one in the notes::
+The joint-space model of Siciliano et al., "Robotics: Modelling, Planning and Control"
+(Springer 2009), Sec. 7.1 (motor inertia in B_m) and 7.1.3 (friction), plus a torque offset::
 
     (B(q) + B_m) q̈ + c(q, q̇) + g(q) + F_v q̇ + F_c sgn(q̇) + F_o = τ
 
 with B_m = diag(armature). Every function takes (n,) or (N, n) arrays and returns
 arrays with a leading N. Loops run over joints, never over samples.
 
-Forward dynamics solves with the whole (B + B_m): the notes warn that inverting only
-its diagonal ("realizzazione scorretta") violates the coupling the model describes.
+Forward dynamics solves with the whole (B + B_m): inverting only its diagonal would drop
+the inertial coupling between the joints that the off-diagonal terms describe, and
+integrate another, non-physical motion.
 
 `dynamics_terms` and `forward_dynamics`, which a simulator calls at every step for small
 batches, take another route to the same terms: the body-frame twists of

@@ -11,8 +11,8 @@ simulator's layout and needs:
   and its slope ∂friction/∂q̇ is available for the step-size and stability checks;
 - the solve uses a batched Cholesky factorization written out over the joints (LAPACK's
   per-matrix call overhead dominates for 7×7 matrices), always with the full (B + B_m):
-  inverting only its diagonal ignores the inertial coupling between joints (the notes'
-  "realizzazione scorretta").
+  inverting only its diagonal ignores the inertial coupling between joints and integrates
+  another, non-physical motion.
 """
 
 from __future__ import annotations

@@ -1,9 +1,10 @@
 """Simulate an identification experiment: a trajectory executed under PD control, measured by sensors.
 
-Steps 2 and 3 of the notes' experiment. The simulation runs the **true** robot (the robot
-file's parameters, optionally overridden by a parameter file and/or randomly perturbed),
-controlled by a PD loop tuned on the **nominal** robot (the robot file as given), and
-records what the sensors would (see `dynid.pipeline.sim.sensors`).
+The execution and measurement steps of an identification experiment (Siciliano et al.,
+"Robotics: Modelling, Planning and Control", 2009, Sec. 7.4): the simulation runs the **true**
+robot (the robot file's parameters, optionally overridden by a parameter file and/or randomly
+perturbed), controlled by a PD loop tuned on the **nominal** robot (the robot file as given),
+and records what the sensors would (see `dynid.pipeline.sim.sensors`).
 
 Model and numerics
 ------------------
