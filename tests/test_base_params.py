@@ -1,4 +1,4 @@
-"""Base parameters (Gautier's numerical method): oracles are closed forms, the seed notes and Pinocchio."""
+"""Base parameters (Gautier's numerical method): oracles are closed forms of the planar 2R and Pinocchio."""
 
 from __future__ import annotations
 
@@ -33,8 +33,9 @@ def _toml_lengths(path):
     return float(data["joint"][1]["a"]), -float(data["gravity"][1])
 
 
-def test_seed_2r_closed_form_regressor_has_five_coefficients():
-    # The seed's 2×5 regressor with a1..a5 treated as unknowns (ℓ1, g0 unknown): all five are
+def test_2r_closed_form_regressor_has_five_coefficients():
+    # The 2R's closed-form 2×5 regressor (test_dynamics_closed_form.py) with a1..a5 treated as
+    # unknowns (ℓ1, g0 unknown): all five are
     # base parameters, none regrouped.
     rng = np.random.default_rng(1)
     q1, q2, qd1, qd2, qdd1, qdd2 = rng.uniform(-2, 2, size=(6, 300))
@@ -50,10 +51,10 @@ def test_seed_2r_closed_form_regressor_has_five_coefficients():
     np.testing.assert_array_equal(bp.combination, np.eye(5))
 
 
-def test_seed_2r_with_known_lengths_has_four_coefficients(planar, robots_dir):
-    # With the kinematics known and the centers of mass on the link axes (the seed's m_i, d_i,
-    # I_i,zz), dynid's columns m, mx, Izz per link give 4 base parameters whose span is the seed's
-    # {a1, a2' = m2 d2, a3, a4/g0}.
+def test_2r_with_known_lengths_has_four_coefficients(planar, robots_dir):
+    # With the kinematics known and the centers of mass on the link axes (parameters m_i, d_i,
+    # I_i,zz), dynid's columns m, mx, Izz per link give 4 base parameters whose span is that of
+    # the minimal coefficients {a1, a2' = m2 d2, a3, a4/g0}: a2 = ℓ1 a2' and a5 = g0 a2'.
     l1, _ = _toml_lengths(robots_dir / "planar_2r.toml")
     names = column_names(planar, RIGID)
     keep = [names.index(f"{j}.{p}") for j in ("joint1", "joint2") for p in ("m", "mx", "Izz")]
@@ -61,9 +62,9 @@ def test_seed_2r_with_known_lengths_has_four_coefficients(planar, robots_dir):
     w = regressor(planar, q, qd, qdd, RIGID)[:, keep]
     bp = base_parameters_from_matrix(w, [names[k] for k in keep])
     assert bp.rank == 4
-    # Seed coefficients in the standard parameters (m1, mx1, Izz1, m2, mx2, Izz2), inertias about
+    # The minimal coefficients in the standard parameters (m1, mx1, Izz1, m2, mx2, Izz2), inertias about
     # the joint axes: a1 = Izz1 + Izz2 + m2 ℓ1², a2' = mx2, a3 = Izz2, a4/g0 = mx1 + m2 ℓ1.
-    seed = np.array(
+    minimal = np.array(
         [
             [0, 0, 1, l1**2, 0, 1],
             [0, 0, 0, 0, 1, 0],
@@ -71,8 +72,8 @@ def test_seed_2r_with_known_lengths_has_four_coefficients(planar, robots_dir):
             [0, 1, 0, l1, 0, 0],
         ]
     )
-    assert np.linalg.matrix_rank(np.vstack([bp.combination, seed]), tol=1e-9) == 4
-    assert np.linalg.matrix_rank(seed) == 4
+    assert np.linalg.matrix_rank(np.vstack([bp.combination, minimal]), tol=1e-9) == 4
+    assert np.linalg.matrix_rank(minimal) == 4
     assert bp.unidentifiable == (0,)  # m1: its frame origin sits on joint 1's axis
 
 

@@ -153,7 +153,7 @@ def test_modified_dh_origins_are_craig_transforms(equivalent_arms) -> None:
     assert mdh.joint_names == ("j1", "j2", "j3", "j4", "j5")
 
 
-# --- the shipped sample arms encode the seed's robots -----------------------------------------------
+# --- the shipped sample arms encode their textbook geometry --------------------------------------
 
 
 def _com_positions(model: RobotModel, q: np.ndarray) -> list[np.ndarray]:
@@ -163,9 +163,9 @@ def _com_positions(model: RobotModel, q: np.ndarray) -> list[np.ndarray]:
     ]
 
 
-def test_planar_2r_matches_the_seed_geometry() -> None:
+def test_planar_2r_matches_the_textbook_geometry() -> None:
     model = robot_from_toml(ROBOTS / "planar_2r.toml")
-    l1, d1, d2 = 0.5, 0.22, 0.18  # from the file's header (the seed's ℓ1, d1, d2)
+    l1, d1, d2 = 0.5, 0.22, 0.18  # from the file's header (link length ℓ1, COM distances d1, d2)
     np.testing.assert_array_equal(model.gravity, [0.0, -9.81, 0.0])
     rng = np.random.default_rng(3)
     for q1, q2 in rng.uniform(-3, 3, (10, 2)):

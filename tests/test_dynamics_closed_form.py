@@ -1,13 +1,18 @@
-"""dynid against the seed notes' closed forms (De Luca, "Modello dinamico dei robot").
+"""dynid against textbook closed forms of three small arms.
 
-- The planar 2R ("ESEMPIO 2R"): dynid's regressor reduced to the seed's coefficients a1…a5
-  equals the closed-form 2×5 matrix Y(q, q̇, q̈), and the coefficients computed from the robot's
-  parameters equal the seed's expressions.
+The arms and their coefficient notation are those of A. De Luca, "Modello dinamico dei robot"
+(Robotica 2 lecture slides, Sapienza University of Rome), which follow Siciliano et al.,
+"Robotics: Modelling, Planning and Control" (Springer 2009), Ch. 7.
+
+- The planar 2R in a vertical plane (Siciliano et al. Sec. 7.3.2, without motors): dynid's
+  regressor reduced to the dynamic coefficients a1…a5 equals the closed-form 2×5 matrix
+  Y(q, q̇, q̈), and the coefficients computed from the robot's parameters equal their expressions.
 - The PR arm: B(q) = [[b11, b12(q2)], [b12(q2), b22]] by numerical dependence, plus its closed
   form derived below.
 - The articulated 3R arm: B(q) = [[b11(q2, q3), 0, 0], [0, b22(q3), b23(q3)], [0, b23(q3), b33]].
-- The notes' remark that B is constant and c ≡ 0 when the arm's COM lies on its joint axis
-  ("d = 0 in PR, d2 = 0 in 2R").
+- B is constant, hence c ≡ 0 (every Christoffel symbol is a derivative of B; Siciliano et al.
+  Sec. 7.1.3), when the last link's COM lies on its joint axis (d = 0 in the PR, d2 = 0 in
+  the 2R).
 
 Every number of the oracles is read from the robot's TOML with `tomllib` (not through dynid's
 loader); the geometric assumptions each derivation rests on are asserted first, so an edited
@@ -73,8 +78,8 @@ def _planar_2r_geometry() -> dict[str, float]:
     Frames (checked here): modified DH with α = θ = d = 0 for both joints, so all axes are the
     base z and DH frame i has x_i along link i; a of joint 2 is ℓ1 (modified DH: a_{i-1} comes
     before joint i). The COMs are [d_i, 0, 0] in frame i. Gravity is (0, −g0, 0): q1 is link 1's
-    angle from the horizontal x axis and U rises with y, as in the seed's U_i = m_i g0 y_ci
-    (hence the seed's c1 and c12 in the gravity torques).
+    angle from the horizontal x axis and U rises with y: U_i = m_i g0 y_ci, hence the c1 and
+    c12 of the gravity torques (Siciliano et al. 2009, Sec. 7.3.2).
     """
     data = _toml("planar_2r.toml")
     j1, j2 = data["joint"]
@@ -106,13 +111,13 @@ def _planar_2r_geometry() -> dict[str, float]:
     }
 
 
-def seed_y_2r(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
-    """The seed's closed-form regressor, shape (N, 2, 5), columns a1…a5.
+def y_2r_closed_form(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+    """The 2R's closed-form regressor, shape (N, 2, 5), columns a1…a5.
 
     Row 1: [q̈1, c2(2q̈1 + q̈2) − s2(q̇2² + 2q̇1q̇2), q̈2, c1, c12]
     Row 2: [0,  c2 q̈1 + s2 q̇1²,                  q̈1 + q̈2, 0, c12]
 
-    The notes print row 2, column 3 as "q̈2"; that is a second typo (besides I3zz in a3): row 1
+    De Luca's slides print row 2, column 3 as "q̈2", a typo (like "I3zz" in their a3): row 1
     gives b12 = a3 + a2 c2, and B's symmetry requires the same b21 in row 2, i.e. a3 (q̈1 + q̈2).
     """
     c1, c2, s2 = np.cos(q[:, 0]), np.cos(q[:, 1]), np.sin(q[:, 1])
@@ -133,12 +138,12 @@ def _reduction_2r(names: tuple[str, ...], geo: dict[str, float]) -> np.ndarray:
     """The linear map Ψ (5, 20) from dynid's 20 standard parameters to a1…a5.
 
     dynid's parameters are about the frame origins: Izz_i = I_i,zz + m_i d_i² and mx_i = m_i d_i.
-    Substituting in the seed's coefficients:
+    Substituting in the 2R's coefficients:
 
         a1 = Izz_1 + Izz_2 + ℓ1² m_2      a2 = ℓ1 mx_2      a3 = Izz_2
         a4 = g0 (mx_1 + ℓ1 m_2)            a5 = g0 mx_2
 
-    (my_i = 0 by the seed's assumption that the COMs lie on the links' axes; their columns are
+    (my_i = 0 when the COMs lie on the links' axes, as the closed form assumes; their columns are
     checked separately.)
     """
     l1, g0 = geo["l1"], geo["g0"]
@@ -163,10 +168,10 @@ def planar_2r() -> RobotModel:
     return load_robot(ROBOTS / "planar_2r.toml")
 
 
-def test_2r_regressor_reduces_to_the_seed_closed_form(planar_2r: RobotModel) -> None:
-    """Column by column: dynid's Y = Y_seed Ψ, and the m·c_y columns are the m·c_x ones turned by 90°.
+def test_2r_regressor_reduces_to_the_closed_form(planar_2r: RobotModel) -> None:
+    """Column by column: dynid's Y = Y_2r Ψ, and the m·c_y columns are the m·c_x ones turned by 90°.
 
-    The seed's parametrization drops my_i (COM on the link axis). With my_i ≠ 0 the COM angle is
+    The closed form's parametrization drops my_i (COM on the link axis). With my_i ≠ 0 the COM angle is
     shifted: mx cos φ − my sin φ = mx cos φ + my cos(φ + π/2), so the my_2 column is the mx_2 column
     (ℓ1 a2-column + g0 a5-column) at q2 + π/2, and the my_1 column the mx_1 column (g0 a4-column)
     at q1 + π/2. The other 12 inertial columns (mz, Ixx, Ixy, Ixz, Iyy, Iyz of both links and m_1)
@@ -179,11 +184,11 @@ def test_2r_regressor_reduces_to_the_seed_closed_form(planar_2r: RobotModel) -> 
     y = regressor(planar_2r, q, qd, qdd, opts).reshape(500, 2, -1)
 
     psi = _reduction_2r(names, geo)
-    y_seed = seed_y_2r(q, qd, qdd)
-    expected = np.einsum("nra,ap->nrp", y_seed, psi)
+    y_closed = y_2r_closed_form(q, qd, qdd)
+    expected = np.einsum("nra,ap->nrp", y_closed, psi)
     quarter = np.array([np.pi / 2, 0.0])
-    expected[:, :, names.index("joint1.my")] = geo["g0"] * seed_y_2r(q + quarter, qd, qdd)[:, :, 3]
-    shifted = seed_y_2r(q + quarter[::-1], qd, qdd)
+    expected[:, :, names.index("joint1.my")] = geo["g0"] * y_2r_closed_form(q + quarter, qd, qdd)[:, :, 3]
+    shifted = y_2r_closed_form(q + quarter[::-1], qd, qdd)
     expected[:, :, names.index("joint2.my")] = geo["l1"] * shifted[:, :, 1] + geo["g0"] * shifted[:, :, 4]
     # Drive columns: I_a q̈_i, F_v q̇_i, F_c sgn(q̇_i), each on its own joint's row only.
     for i, joint in enumerate(("joint1", "joint2")):
@@ -199,10 +204,10 @@ def test_2r_regressor_reduces_to_the_seed_closed_form(planar_2r: RobotModel) -> 
         assert np.all(y[:, :, names.index(name)] == 0.0), name
 
 
-def test_2r_coefficients_equal_the_seed_expressions(planar_2r: RobotModel) -> None:
-    """Ψ π (π: dynid's parameters loaded from the TOML) = the seed's a1…a5 from the TOML's numbers.
+def test_2r_coefficients_equal_their_closed_form_expressions(planar_2r: RobotModel) -> None:
+    """Ψ π (π: dynid's parameters loaded from the TOML) = the 2R's a1…a5 from the TOML's numbers.
 
-    a1 = I1zz + m1 d1² + I2zz + m2 d2² + m2 ℓ1², a2 = m2 ℓ1 d2, a3 = I2zz + m2 d2² (the notes'
+    a1 = I1zz + m1 d1² + I2zz + m2 d2² + m2 ℓ1², a2 = m2 ℓ1 d2, a3 = I2zz + m2 d2² (De Luca's
     "I3zz" is a typo: the 2R has no link 3), a4 = g0 (m1 d1 + m2 ℓ1), a5 = g0 m2 d2, with the
     inertias about the COMs.
     """
@@ -217,14 +222,14 @@ def test_2r_coefficients_equal_the_seed_expressions(planar_2r: RobotModel) -> No
         g["g0"] * g["m2"] * g["d2"],
     ]
     np.testing.assert_allclose(a, expected, rtol=RTOL)
-    # The seed's assumption my_i = 0 holds for this robot, so Y_seed a is the whole model.
+    # The closed form's assumption my_i = 0 holds for this robot, so Y_2r a is the whole model.
     names = column_names(planar_2r, opts)
     pi = parameter_vector(planar_2r, opts)
     assert pi[names.index("joint1.my")] == pi[names.index("joint2.my")] == 0.0
 
 
-def test_2r_inverse_dynamics_is_the_seed_model(planar_2r: RobotModel) -> None:
-    """τ = Y_seed(q, q̇, q̈) a + I_a q̈ + F_v q̇ + F_c sgn(q̇), all numbers from the TOML."""
+def test_2r_inverse_dynamics_is_the_closed_form_model(planar_2r: RobotModel) -> None:
+    """τ = Y_2r(q, q̇, q̈) a + I_a q̈ + F_v q̇ + F_c sgn(q̇), all numbers from the TOML."""
     g = _planar_2r_geometry()
     a = np.array(
         [
@@ -236,7 +241,7 @@ def test_2r_inverse_dynamics_is_the_seed_model(planar_2r: RobotModel) -> None:
         ]
     )
     q, qd, qdd = _random_states(2, 500, seed=1)
-    rigid = seed_y_2r(q, qd, qdd) @ a
+    rigid = y_2r_closed_form(q, qd, qdd) @ a
     _assert_close(inverse_dynamics(planar_2r, q, qd, qdd, drives=False), rigid)
     drives = (
         np.array([g["Ia1"], g["Ia2"]]) * qdd
@@ -353,7 +358,7 @@ def test_articulated_3r_mass_matrix_structure() -> None:
     [("pr.toml", ("arm.mx",)), ("planar_2r.toml", ("joint2.mx", "joint2.my"))],
 )
 def test_com_on_the_joint_axis_makes_b_constant_and_c_zero(robot: str, centered: tuple[str, ...]) -> None:
-    """The notes: with d = 0 (PR) or d2 = 0 (2R) B is constant, so c ≡ 0.
+    """With d = 0 (PR) or d2 = 0 (2R) B is constant, so c ≡ 0 (c is made of B's derivatives).
 
     Moving the last link's COM onto its joint axis sets its first moments m·c to 0 (its inertia
     about the origin is then any value; it stays constant). B at random states must then equal B

@@ -13,7 +13,7 @@ order is (m, mx, my, mz, Ixx, Ixy, Ixz, Iyy, Iyz, Izz): the column permutation s
 Both express them about the joint (= URDF link) frame origin, in that frame.
 
 Tolerance: 1e-9 relative, per sample, to the largest magnitude of the compared quantity at that
-sample (the issue's figure). Both libraries compute the same O(n) recursions in float64, so the
+sample. Both libraries compute the same O(n) recursions in float64, so the
 expected discrepancy is a few ulps times the operation count (≈1e-14 relative); 1e-9 leaves room
 for forward dynamics, whose solve amplifies rounding by cond(B) (≤ 1e3 for the Panda at 1000
 random states, so ~1e-13), while any modelling error (a wrong frame, sign or lever arm) shows up

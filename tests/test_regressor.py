@@ -1,7 +1,7 @@
 """The regressor's contract: shapes, column names and order, chunking, drive columns, named parameters.
 
-The numerical correctness of the inertial columns is proven elsewhere (Pinocchio, the seed's closed
-form, Y·π = τ in test_dynamics_identities.py); here the oracles are the documented layout itself:
+The numerical correctness of the inertial columns is proven elsewhere (Pinocchio, the planar 2R's
+closed form, Y·π = τ in test_dynamics_identities.py); here the oracles are the documented layout itself:
 names written out by hand, drive columns equal to the signals they stand for (q̈_i, q̇_i, sgn q̇_i or
 tanh(q̇_i/ε), 1), sample-major rows, and exact round trips of the named parameter vector.
 

@@ -110,7 +110,7 @@ def _two_link_swing(duration: float, rate: float):
 
 
 def test_full_inverse_matches_the_sequential_reference_and_the_diagonal_one_does_not() -> None:
-    """The notes' "realizzazione scorretta": inverting only diag(B) gives another, non-physical motion.
+    """Inverting only diag(B) drops the inertial coupling and gives another, non-physical motion.
 
     A free swing of the planar 2R (no friction, no control). The batched simulator equals a
     naive step-by-step RK4 with the full solve (to 1e-9 rad, the tolerance of its fixed point is

@@ -6,7 +6,7 @@ its terms to the other path inside `dynamics` (RNEA for the bias, CRBA for B) on
 robot and on a random tree with prismatic joints, and its accelerations to Pinocchio's ABA (an
 independent O(n) algorithm that never forms B) at random states. Tolerances: both sides compute the same
 quantities in float64 with O(10³) operations, so agreement is a few ulps times that
-(≈1e-13 relative to the sample's largest entry); 1e-9 (the issue's figure) leaves room for the
+(≈1e-13 relative to the sample's largest entry); 1e-9 leaves room for the
 solve, which amplifies rounding by cond(B + B_m), while a wrong frame, sign or lever arm would
 show at ≥ 1e-3.
 """

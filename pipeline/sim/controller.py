@@ -1,8 +1,8 @@
 """The simulated joint controller: decentralized PD with optional feedforward and torque saturation.
 
 The PD law that executes an identification trajectory (Siciliano et al., "Robotics: Modelling,
-Planning and Control", 2009, Sec. 7.4 and 8.5.1), at every control instant t_k and held
-constant until the next one (zero-order hold)::
+Planning and Control", 2009, Sec. 7.4; PD with feedforward, Ch. 8), at every control instant
+t_k and held constant until the next one (zero-order hold)::
 
     u_k = sat( K_p (q_d − q) + K_D (q̇_d − q̇) + τ_ff(t_k) )
 

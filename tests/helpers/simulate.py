@@ -72,8 +72,8 @@ def reference_run(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Step the PD loop one control period at a time with RK4; returns q, q̇, u at the instants.
 
-    `diagonal_inverse` replaces (B + B_m)⁻¹ by the inverse of its diagonal: the notes'
-    "realizzazione scorretta".
+    `diagonal_inverse` replaces (B + B_m)⁻¹ by the inverse of its diagonal: a wrong simulator
+    that drops the inertial coupling between the joints.
     """
     steps = q_des.shape[0] - 1
     n = truth.n_dof
