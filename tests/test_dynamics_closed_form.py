@@ -45,6 +45,7 @@ from dynid.pipeline.dynamics.regressor import (
 )
 from dynid.pipeline.model.load import load_robot
 from dynid.pipeline.model.robot import INERTIAL_NAMES, RobotModel
+from helpers.robots import pr_toml
 
 ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"
 RTOL = 1e-12
@@ -302,13 +303,7 @@ def test_pr_closed_form() -> None:
 
     plus the armature on B's diagonal and F_v q̇ + F_c sgn(q̇) in τ.
     """
-    data = _toml("pr.toml")
-    rail, arm = data["joint"]
-    assert data["convention"] == "modified"
-    assert (rail["type"], arm["type"]) == ("prismatic", "revolute")
-    assert rail["a"] == rail["alpha"] == rail["d"] == rail["theta"] == 0.0
-    assert arm["a"] == arm["d"] == arm["theta"] == 0.0
-    assert arm["alpha_deg"] == -90.0
+    data, rail, arm = pr_toml()
     assert arm["com"][1] == arm["com"][2] == 0.0
     gx, gy, gz = data["gravity"]
     assert gy == gz == 0.0

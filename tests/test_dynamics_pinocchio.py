@@ -40,6 +40,7 @@ from dynid.pipeline.dynamics.regressor import RegressorOptions, regressor
 from dynid.pipeline.model.load import load_robot
 from dynid.pipeline.model.robot import Drive, RobotModel
 from helpers.oracles import require_pinocchio
+from helpers.robots import pr_toml
 
 pin = require_pinocchio()
 
@@ -194,13 +195,7 @@ def _pr_equivalent_urdf() -> str:
     its URDF origin is rpy = (−π/2, 0, 0) and it turns about its own z. The COMs and the inertias
     (about the COM) are given in DH frame i = the URDF link frame, so they are copied as they are.
     """
-    data = tomllib.loads((ROBOTS / "pr.toml").read_text(encoding="utf-8"))
-    rail, arm = data["joint"]
-    assert data["convention"] == "modified"
-    assert (rail["type"], arm["type"]) == ("prismatic", "revolute")
-    assert rail["a"] == rail["alpha"] == rail["d"] == rail["theta"] == 0.0
-    assert arm["a"] == arm["d"] == arm["theta"] == 0.0
-    assert arm["alpha_deg"] == -90.0
+    _, rail, arm = pr_toml()
 
     def inertial(link: dict) -> str:
         ixx, ixy, ixz, iyy, iyz, izz = link["inertia"]

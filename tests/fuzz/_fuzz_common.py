@@ -8,7 +8,9 @@ new ones. With DYNID_FUZZ_STRICT=1 the targets stop on known defects too.
 from __future__ import annotations
 
 import os
+import sys
 import traceback
+from collections.abc import Callable
 from pathlib import Path
 
 PIPELINE = str(Path(__file__).resolve().parents[2] / "pipeline")
@@ -35,3 +37,24 @@ def is_known(exc: BaseException, known: dict[tuple[str, str], str]) -> bool:
     where = escaped_from(exc)
     keys = {(type(exc).__name__, where), ("*", where)}
     return bool(keys & (set(known) | EXTRA))
+
+
+def guarded(check: Callable[[bytes], None], known: dict[tuple[str, str], str]) -> Callable[[bytes], None]:
+    """The fuzz entry point: `check(data)`, letting through only the exceptions of known defects."""
+
+    def fuzz_one_input(data: bytes) -> None:
+        try:
+            check(data)
+        except Exception as exc:
+            if not is_known(exc, known):
+                raise
+
+    return fuzz_one_input
+
+
+def fuzz(check: Callable[[bytes], None], known: dict[tuple[str, str], str]) -> None:
+    """Run libFuzzer (atheris) on `check` with the command line's libFuzzer flags."""
+    import atheris
+
+    atheris.Setup(sys.argv, guarded(check, known))
+    atheris.Fuzz()

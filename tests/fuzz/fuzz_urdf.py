@@ -12,11 +12,10 @@ Run through ``tests/fuzz/test_fuzz.py`` (``make fuzz``), or by hand::
 from __future__ import annotations
 
 import os
-import sys
 import tempfile
 
 import atheris
-from _fuzz_common import is_known
+from _fuzz_common import fuzz
 
 with atheris.instrument_imports(include=["dynid"]):
     import dynid.pipeline.model.load
@@ -34,14 +33,6 @@ KNOWN_BUGS: dict[tuple[str, str], str] = {}
 """(exception type, dynid function it escapes from) → reported defect; see _fuzz_common."""
 
 
-def fuzz_one_input(data: bytes) -> None:
-    try:
-        _check(data)
-    except Exception as exc:
-        if not is_known(exc, KNOWN_BUGS):
-            raise
-
-
 def _check(data: bytes) -> None:
     with open(_PATH, "wb") as fh:
         fh.write(data)
@@ -56,8 +47,7 @@ def _check(data: bytes) -> None:
 
 
 def main() -> None:
-    atheris.Setup(sys.argv, fuzz_one_input)
-    atheris.Fuzz()
+    fuzz(_check, KNOWN_BUGS)
 
 
 if __name__ == "__main__":

@@ -10,4 +10,5 @@
 - `helpers.cli`: the bad-input contract of a failing command (exit 1, one line, no output).
 - `helpers.errors`: the same contract for a library call (one typed error, one line).
 - `helpers.corpus`: the bad-input corpus generator, loaded once by path.
+- `helpers.robots`: the sample robots read as plain TOML, their assumed geometry checked.
 """
