@@ -6,46 +6,25 @@ from pathlib import Path
 from typing import Any
 
 import click
-from dynid.cli.ingest_options import (
+from dynid.cli.options import (
+    config_option,
     differentiate_config_from_options,
     differentiate_options,
+    echo_json,
+    fail_gates,
+    friction_given,
+    info,
     ingest_config_from_options,
     ingest_options,
+    json_option,
+    load_robot,
+    regressor_options,
+    regressor_options_from,
+    robot_argument,
+    seed_option,
+    solve_options,
+    warn,
 )
-from dynid.cli.options import echo_json, info, json_option, load_robot, robot_argument, seed_option
-from dynid.cli.regressor import regressor_options, regressor_options_from
-from dynid.cli.solve import check_gates, echo_summary, solve_options, summary_json
-
-
-def describe_settings(
-    options: Any, weighting: str, diff: Any, friction_given: bool, coulomb: str, velocity_auto: bool
-) -> str:
-    """One line with the settings in effect, defaults marked."""
-    fr = "+".join(options.friction) or "none"
-    d = diff
-    cutoff = f"{d.cutoff_hz:g} Hz" if d.cutoff_hz is not None else "min(10 Hz, 0.8·Nyquist) (default)"
-    rate = f"{d.rate_hz:g} Hz" if d.rate_hz is not None else "median rate (default)"
-    return (
-        f"identify: friction {fr}{'' if friction_given else ' (default)'}, Coulomb {coulomb}, "
-        f"armature {'on' if options.armature else 'off'}, weighting {weighting}; "
-        f"differentiation {d.method} order {d.order}, cutoff {cutoff}, rate {rate}, "
-        f"q̇ {'logged' if d.velocity == 'logged' else 'from positions'}"
-        f"{' (default: the log has velocities)' if velocity_auto and d.velocity == 'logged' else ''}"
-        f"{' (default: the log has no velocities)' if velocity_auto and d.velocity != 'logged' else ''}"
-        f", decimate {d.decimate}"
-    )
-
-
-def _velocity_source_unset(options: dict[str, Any]) -> bool:
-    """True when neither --velocity-source nor the --config file chooses where q̇ comes from."""
-    if options.get("velocity_source") is not None:
-        return False
-    path = options.get("config_path")
-    if path is None:
-        return True
-    from dynid.pipeline.stages.config import read_config_file
-
-    return "velocity" not in read_config_file(path)["differentiate"]
 
 
 @click.command(
@@ -74,6 +53,7 @@ the log's velocities when it has them (filtered), else from the positions; q̈ d
     type=click.Path(file_okay=False, path_type=Path),
     help="Output folder (created): model.json, report.md, report.html, states.csv.",
 )
+@config_option
 @ingest_options
 @differentiate_options
 @regressor_options
@@ -81,19 +61,7 @@ the log's velocities when it has them (filtered), else from the positions; q̈ d
 @seed_option
 @json_option
 def identify(
-    robot: Path,
-    logs: tuple[Path, ...],
-    outdir: Path,
-    friction: tuple[str, ...],
-    coulomb: str,
-    armature: bool,
-    weighting: str,
-    allow_rank_deficient: bool,
-    max_cond: float | None,
-    max_rel_std: float | None,
-    seed: int,
-    as_json: bool,
-    **options: Any,
+    robot: Path, logs: tuple[Path, ...], outdir: Path, seed: int, as_json: bool, **options: Any
 ) -> None:
     """Identify the base parameters of ROBOT from one or more logs (CSV, MCAP, rosbag2).
 
@@ -105,32 +73,45 @@ def identify(
     gates (--max-cond, --max-rel-std) exit with status 3 after writing the outputs.
     """
     from dynid.pipeline.estimation.estimate import Weighting
+    from dynid.pipeline.estimation.summary import (
+        model_gate_failures,
+        model_summary,
+        rank_warnings,
+        summary_line,
+    )
     from dynid.pipeline.stages.identify import IdentifyConfig
     from dynid.pipeline.stages.identify import identify as run
+    from dynid.pipeline.stages.settings import identify_settings_line
 
-    ingest = ingest_config_from_options(**options)
-    diff = differentiate_config_from_options(**options)
-    reg = regressor_options_from(friction, coulomb, armature)
+    ingest = ingest_config_from_options(options)
+    diff = differentiate_config_from_options(options)
+    reg = regressor_options_from(options)
     model = load_robot(robot)
     config = IdentifyConfig(
         options=reg,
-        weighting=Weighting(weighting),
+        weighting=Weighting(options["weighting"]),
         seed=seed,
-        allow_rank_deficient=allow_rank_deficient,
-        velocity_auto=_velocity_source_unset(options),
+        allow_rank_deficient=options["allow_rank_deficient"],
+        velocity_auto=options.get("velocity_source") is None,
     )
     result = run(model, robot, list(logs), outdir, ingest=ingest, differentiation=diff, config=config)
+    resolved = result.model_file.differentiation.get("resolved") or {}
     info(
-        describe_settings(
-            reg, weighting, result.differentiation, bool(friction), coulomb, config.velocity_auto
+        identify_settings_line(
+            reg,
+            config.weighting,
+            resolved,
+            diff.to_dict(),
+            friction_given=friction_given(options),
+            velocity_chosen=not config.velocity_auto,
         )
     )
-    for reason in result.estimate.data_rank.reasons:
-        click.echo(f"warning: {reason}: estimated the other {len(result.estimate.names)} only", err=True)
-    echo_summary(result.model_file)
+    for warning in rank_warnings(result.model_file):
+        warn(warning)
+    info(summary_line(result.model_file))
     info(f"wrote {', '.join(str(p) for p in result.outputs.values())}")
     if as_json:
-        summary = summary_json(result.model_file)
+        summary = model_summary(result.model_file)
         summary["outputs"] = {k: str(v) for k, v in result.outputs.items()}
         echo_json(summary)
-    check_gates(result.model_file, max_cond, max_rel_std)
+    fail_gates(model_gate_failures(result.model_file, options["max_cond"], options["max_rel_std"]))

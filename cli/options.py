@@ -1,28 +1,100 @@
-"""Options shared by several commands.
+"""Every option shared by several commands, in one place, and the --config file that sets them.
 
-- `robot_argument` (ROBOT: a URDF or DH/TOML file): trajectory, simulate, ingest, differentiate,
-  regressor, identify, predict, validate.
-- `output_option` (-o/--output, required): every command that writes a file.
-- `json_option` (--json: one JSON summary on stdout): trajectory, simulate, solve, identify, validate.
-- `seed_option` (--seed, int): trajectory, simulate.
+Arguments and options, with the commands that take them:
+
+- ROBOT (`robot_argument`, a URDF or DH/TOML file): every command that needs the robot —
+  trajectory, simulate, ingest, differentiate, regressor, identify, predict, validate.
+- ``-o/--output`` (`output_option`): every command that writes one file.
+- ``--json`` (`json_option`): one JSON summary on stdout — trajectory, simulate, ingest,
+  differentiate, solve, identify, validate.
+- ``--seed`` (`seed_option`): trajectory, simulate, regressor, identify.
+- ``--config FILE`` (`config_option`): every command (see "Config files" below).
+- Log mapping (`ingest_options` → `IngestConfig`): ``--time``, ``--time-unit``, ``--position``,
+  ``--velocity``, ``--acceleration``, ``--effort`` (column patterns with ``{i}``, ``{i0}``,
+  ``{joint}``; ``none`` skips), ``--angle-unit``, ``--delimiter``, ``--topic``, ``--effort-kind``,
+  ``--torque-constants``, ``--limit-check/--no-limit-check``, ``--max-masked-gap`` — ingest,
+  identify, predict, validate.
+- Differentiation (`differentiate_options` → `DifferentiationConfig`): ``--rate``, ``--cutoff``,
+  ``--order``, ``--filter``, ``--savgol-window``, ``--savgol-polyorder``, ``--velocity-source``,
+  ``--decimate``, ``--trim``, ``--max-gap``, ``--resample``, ``--unwrap/--no-unwrap`` —
+  differentiate, identify.
+- Regressor columns (`regressor_options` → `RegressorOptions`): ``--friction`` (comma list or
+  repeated), ``--coulomb``, ``--armature/--no-armature`` — trajectory, regressor, identify.
+- Estimation (`solve_options`): ``--weighting``, ``--allow-rank-deficient``, ``--max-cond``,
+  ``--max-rel-std`` — solve, identify.
+- ``--derivatives`` (`derivatives_option`): predict, validate.
+
+One word, one meaning: ``--velocity`` is always a column pattern; where q̇ comes from is
+``--velocity-source``. Choices are the pipeline's own registries, never copies.
+
+Config files: ``--config FILE.toml`` sets any option of the command by its option name (``cutoff``,
+``time-unit`` or ``time_unit``, ``friction = ["viscous", "coulomb"]``, ``limit-check = false``).
+Keys may sit at the top level or in tables: ``[ingest]`` and ``[differentiate]`` (groups of
+options, for a lab's mapping file shared by several commands) and ``[<command>]`` (e.g.
+``[identify]``), which wins over the others. A key no dynid command knows is refused; a key the
+running command does not have is ignored (one file serves a whole Makefile). Precedence: flag >
+``[<command>]`` > top level and group tables > built-in default.
 """
 
 from __future__ import annotations
 
+import enum
+import tomllib
+from collections.abc import Callable, Iterable
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import click
 
 if TYPE_CHECKING:
+    from dynid.pipeline.dynamics.regressor import RegressorOptions
+    from dynid.pipeline.logs.config import IngestConfig
     from dynid.pipeline.model.robot import RobotModel
+    from dynid.pipeline.signal.differentiate import DifferentiationConfig
+
+F = Callable[..., Any]
+
+
+def choice(values: Iterable[Any]) -> click.Choice:
+    """A click.Choice over a pipeline registry: an Enum class (its values) or a collection of names."""
+    if isinstance(values, type) and issubclass(values, enum.Enum):
+        return click.Choice([str(member.value) for member in values])
+    return click.Choice([str(v) for v in values])
+
+
+def stack(*decorators: F) -> F:
+    """Apply click decorators in the order listed (the first is outermost in --help)."""
+
+    def apply(func: F) -> F:
+        for decorator in reversed(decorators):
+            func = decorator(func)
+        return func
+
+    return apply
+
+
+# --------------------------------------------------------------------------- the basics
 
 robot_argument = click.argument(
     "robot", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="ROBOT"
 )
 
 
-def output_option(help_text: str = "Output file (written atomically; overwritten).") -> click.decorators.FC:
+def _robot_moved(ctx: click.Context, _param: click.Parameter, value: str | None) -> None:
+    if value is not None:
+        raise click.UsageError(
+            f"-r/--robot is gone: the robot file comes first, as in every command "
+            f"(dynid {ctx.info_name} ROBOT LOG -o OUT)"
+        )
+
+
+moved_robot_option = click.option(
+    "-r", "--robot", "moved_robot", hidden=True, expose_value=False, callback=_robot_moved, is_eager=True
+)
+"""Earlier versions of ingest and differentiate took the robot as -r: say where it went."""
+
+
+def output_option(help_text: str = "Output file (written atomically; overwritten).") -> F:
     return click.option(
         "-o",
         "--output",
@@ -54,8 +126,500 @@ def info(message: str) -> None:
     click.echo(message, err=True)
 
 
+def warn(message: str) -> None:
+    """A warning on stderr (kept under -q)."""
+    click.echo(f"warning: {message}", err=True)
+
+
 def echo_json(data: object) -> None:
     """Print deterministic JSON on stdout."""
     from dynid.pipeline.common.atomic import dumps_json
 
     click.echo(dumps_json(data), nl=False)
+
+
+def comma_list(values: tuple[str, ...] | list[str] | str | None) -> tuple[str, ...]:
+    """Items of a repeatable option that also takes comma lists (``--friction viscous,coulomb``)."""
+    if values is None:
+        return ()
+    if isinstance(values, str):
+        values = (values,)
+    return tuple(item.strip() for value in values for item in str(value).split(",") if item.strip())
+
+
+# --------------------------------------------------------------------------- --config
+
+GROUP_TABLES = ("ingest", "differentiate")
+"""Tables of a config file that hold a group of options rather than one command's."""
+
+RENAMED_KEYS = {
+    "time_unit_s": "time-unit",
+    "max_masked_gap_s": "max-masked-gap",
+    "check_limits": "limit-check",
+    "rate_hz": "rate",
+    "cutoff_hz": "cutoff",
+    "method": "filter",
+    "trim_s": "trim",
+    "max_gap_s": "max-gap",
+}
+"""Setting names of earlier versions (dataclass field names) → the option names used now."""
+
+
+def _param_key(key: str) -> str:
+    return key.strip().replace("-", "_")
+
+
+def _option_params(command: click.Command) -> dict[str, click.Parameter]:
+    """The command's options by every name a config key may use (``cutoff``, ``filter``, ``limit_check``)."""
+    out: dict[str, click.Parameter] = {}
+    for param in command.params:
+        if not isinstance(param, click.Option) or param.hidden or param.name in (None, "config_path", "help"):
+            continue
+        for opt in (*param.opts, *param.secondary_opts):
+            name = opt.lstrip("-")
+            if name.startswith("no-") and opt in param.secondary_opts:
+                continue
+            out[_param_key(name)] = param
+        out[param.name] = param  # type: ignore[index]
+    return out
+
+
+def _known_everywhere(ctx: click.Context) -> set[str]:
+    """Option names of every dynid command (to tell a typo from a key meant for another command)."""
+    root = ctx.find_root().command
+    known: set[str] = set()
+    if isinstance(root, click.Group):
+        for name in root.list_commands(ctx):
+            command = root.get_command(ctx, name)
+            if command is not None:
+                known.update(_option_params(command))
+    return known
+
+
+def config_file_defaults(ctx: click.Context, path: Path) -> dict[str, Any]:
+    """The default_map a config file gives the running command.
+
+    Raises
+    ------
+    click.ClickException
+        The file is not valid TOML, or holds a key no dynid command has (exit 1, naming the file).
+    """
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except OSError as exc:
+        raise click.ClickException(f"{path}: cannot read the config file ({exc.strerror or exc})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise click.ClickException(f"{path}: not valid TOML ({exc}); fix the file or drop --config") from None
+    command = ctx.command
+    params = _option_params(command)
+    command_name = ctx.info_name or command.name or ""
+    layers: list[tuple[str, dict[str, Any]]] = [("top level", {})]
+    for key, value in data.items():
+        if isinstance(value, dict):
+            if key in GROUP_TABLES:
+                layers.append((f"[{key}]", value))
+            elif key == command_name:
+                continue  # applied last, below
+            # tables for other commands are theirs
+        else:
+            layers[0][1][key] = value
+    if isinstance(data.get(command_name), dict):
+        layers.append((f"[{command_name}]", data[command_name]))
+    known: set[str] | None = None
+    defaults: dict[str, Any] = {}
+    for where, table in layers:
+        for key, value in table.items():
+            name = _param_key(key)
+            if where == "[differentiate]" and name == "velocity":
+                raise click.ClickException(
+                    f"{path}: 'velocity' in [differentiate] is now 'velocity-source' (where q̇ comes from); "
+                    "'velocity' is the velocity column pattern"
+                )
+            param = params.get(name)
+            if param is None:
+                if where == f"[{command_name}]":
+                    raise click.ClickException(f"{path}: {where} has no setting {key!r}" + _hint(key, params))
+                if name in RENAMED_KEYS or _param_key(RENAMED_KEYS.get(name, name)) not in (
+                    known := known if known is not None else _known_everywhere(ctx)
+                ):
+                    raise click.ClickException(
+                        f"{path}: unknown setting {key!r} in {where}" + _hint(key, params)
+                    )
+                continue
+            if param.multiple and not isinstance(value, list):
+                value = [value]
+            defaults[param.name] = value  # type: ignore[index]
+    return defaults
+
+
+def _hint(key: str, params: dict[str, click.Parameter]) -> str:
+    renamed = RENAMED_KEYS.get(_param_key(key))
+    if renamed:
+        return f"; it is now called {renamed!r}"
+    names = sorted(
+        {
+            max(p.opts, key=len).lstrip("-")
+            for p in params.values()
+            if isinstance(p, click.Option) and not p.hidden and p.name not in ("as_json", "output")
+        }
+    )
+    return f"; settings of this command: {', '.join(names)}"
+
+
+def _apply_config(ctx: click.Context, _param: click.Parameter, value: Path | None) -> Path | None:
+    if value is not None:
+        ctx.default_map = {**(ctx.default_map or {}), **config_file_defaults(ctx, value)}
+    return value
+
+
+config_option = click.option(
+    "--config",
+    "config_path",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    default=None,
+    is_eager=True,
+    expose_value=False,
+    callback=_apply_config,
+    help="TOML file setting any of this command's options by name (top level, [ingest], "
+    "[differentiate] or a table named after the command); flags win.",
+)
+
+
+# --------------------------------------------------------------------------- log mapping (ingest)
+
+
+def _ingest_decorators() -> tuple[F, ...]:
+    from dynid.pipeline.logs.config import ANGLE_UNITS, TIME_UNITS
+    from dynid.pipeline.logs.log import EffortKind
+
+    return (
+        click.option(
+            "--time", "time", metavar="COL", default=None, help="CSV time column (default: t, time, …)."
+        ),
+        click.option(
+            "--time-unit",
+            type=choice(TIME_UNITS),
+            default=None,
+            help="Unit of the time column (default: from a _ns/_us/_ms suffix, else s).",
+        ),
+        click.option(
+            "--position",
+            metavar="PATTERN",
+            default=None,
+            help="Position columns, e.g. 'q{i}', 'actual_q_{i0}', 'pos_{joint}' (default: detected).",
+        ),
+        click.option(
+            "--velocity",
+            metavar="PATTERN",
+            default=None,
+            help="Velocity columns, e.g. 'dq{i}'; 'none' skips.",
+        ),
+        click.option(
+            "--acceleration", metavar="PATTERN", default=None, help="Acceleration columns; 'none' skips."
+        ),
+        click.option(
+            "--effort", metavar="PATTERN", default=None, help="Effort columns, e.g. 'tau{i}'; 'none' skips."
+        ),
+        click.option(
+            "--angle-unit", type=choice(ANGLE_UNITS), default=None, help="Unit of revolute positions [rad]."
+        ),
+        click.option("--delimiter", default=None, help="CSV delimiter: , ; tab space (default: sniffed)."),
+        click.option("--topic", default=None, help="JointState topic of a bag (default: the only one)."),
+        click.option(
+            "--effort-kind",
+            type=choice(EffortKind),
+            default=None,
+            help="What effort holds (UR's ROS driver: current) [file's own record, else torque].",
+        ),
+        click.option(
+            "--torque-constants",
+            metavar="K1,K2,...",
+            default=None,
+            help="Joint-side torque per unit of current, k_t·n_r in N·m/A per joint (or one value for "
+            "all): converts current efforts to joint torques, which identification needs.",
+        ),
+        click.option(
+            "--limit-check/--no-limit-check",
+            default=None,
+            help="Refuse positions far outside the robot's joint limits (degrees read as rad, wrong "
+            "mapping) [check].",
+        ),
+        click.option(
+            "--max-masked-gap",
+            type=float,
+            default=None,
+            metavar="SECONDS",
+            help="Longest hole masked (NaN/empty) samples may leave [max(0.02, 3 periods)].",
+        ),
+    )
+
+
+_INGEST_FIELDS = {
+    "time": "time",
+    "time_unit": "time_unit",
+    "position": "position",
+    "velocity": "velocity",
+    "acceleration": "acceleration",
+    "effort": "effort",
+    "angle_unit": "angle_unit",
+    "delimiter": "delimiter",
+    "topic": "topic",
+    "effort_kind": "effort_kind",
+    "max_masked_gap": "max_masked_gap_s",
+    "torque_constants": "torque_constants",
+    "limit_check": "check_limits",
+}
+
+
+def ingest_options(func: F) -> F:
+    """Add the log-mapping options to a command."""
+    return stack(*_ingest_decorators())(func)
+
+
+def ingest_config_from_options(options: dict[str, Any]) -> IngestConfig:
+    """An `IngestConfig` from the parsed log-mapping options (other keys are ignored)."""
+    from dynid.pipeline.logs.config import IngestConfig
+
+    data = {field: options[opt] for opt, field in _INGEST_FIELDS.items() if options.get(opt) is not None}
+    try:
+        return IngestConfig.from_dict(data)
+    except ValueError as exc:
+        raise click.UsageError(str(exc)) from None
+
+
+# --------------------------------------------------------------------------- differentiation
+
+
+def _differentiate_decorators() -> tuple[F, ...]:
+    from dynid.pipeline.signal.differentiate import METHODS, VELOCITY_SOURCES
+    from dynid.pipeline.signal.resample import RESAMPLE_METHODS
+
+    return (
+        click.option(
+            "--rate", type=float, default=None, metavar="HZ", help="Grid rate [median rate of the log]."
+        ),
+        click.option(
+            "--cutoff",
+            type=float,
+            default=None,
+            metavar="HZ",
+            help="Low-pass cutoff [min(10, 0.8·rate/(2·decimate))].",
+        ),
+        click.option("--order", type=int, default=None, help="Butterworth order [4]."),
+        click.option(
+            "--filter",
+            "filter_method",
+            type=choice(METHODS),
+            default=None,
+            help="Zero-phase Butterworth + central differences, or Savitzky–Golay [butterworth].",
+        ),
+        click.option(
+            "--savgol-window", type=int, default=None, help="Savitzky–Golay window (odd) [from --cutoff]."
+        ),
+        click.option("--savgol-polyorder", type=int, default=None, help="Savitzky–Golay degree [3]."),
+        click.option(
+            "--velocity-source",
+            "velocity_source",
+            type=choice(VELOCITY_SOURCES),
+            default=None,
+            help="q̇ from differentiated positions or the log's velocities [logged when the log has them, "
+            "else differentiate].",
+        ),
+        click.option("--decimate", type=int, default=None, metavar="K", help="Keep every K-th sample [1]."),
+        click.option(
+            "--trim", type=float, default=None, metavar="SECONDS", help="Cut at each end [from the filter]."
+        ),
+        click.option(
+            "--max-gap",
+            type=float,
+            default=None,
+            metavar="SECONDS",
+            help="Longest gap bridged [max(0.02, 3 periods)].",
+        ),
+        click.option(
+            "--resample", type=choice(RESAMPLE_METHODS), default=None, help="Interpolation [cubic spline]."
+        ),
+        click.option(
+            "--unwrap/--no-unwrap", default=None, help="Unwrap continuous joints before filtering [unwrap]."
+        ),
+    )
+
+
+_DIFFERENTIATE_FIELDS = {
+    "rate": "rate_hz",
+    "cutoff": "cutoff_hz",
+    "order": "order",
+    "filter_method": "method",
+    "savgol_window": "savgol_window",
+    "savgol_polyorder": "savgol_polyorder",
+    "velocity_source": "velocity",
+    "decimate": "decimate",
+    "trim": "trim_s",
+    "max_gap": "max_gap_s",
+    "resample": "resample",
+    "unwrap": "unwrap",
+}
+
+
+def differentiate_options(func: F) -> F:
+    """Add the differentiation options to a command."""
+    return stack(*_differentiate_decorators())(func)
+
+
+def differentiate_config_from_options(options: dict[str, Any]) -> DifferentiationConfig:
+    """A `DifferentiationConfig` from the parsed differentiation options (other keys are ignored)."""
+    from dynid.pipeline.signal.differentiate import DifferentiationConfig
+
+    data = {
+        field: options[opt] for opt, field in _DIFFERENTIATE_FIELDS.items() if options.get(opt) is not None
+    }
+    try:
+        return DifferentiationConfig.from_dict(data)
+    except ValueError as exc:
+        raise click.UsageError(str(exc)) from None
+
+
+# --------------------------------------------------------------------------- regressor columns
+
+
+def _parse_coulomb(value: str) -> float | None:
+    """'sign' → None; 'tanh:EPS' → EPS (rad/s, positive)."""
+    text = value.strip().lower()
+    if text == "sign":
+        return None
+    if text.startswith("tanh:"):
+        try:
+            eps = float(text[5:])
+        except ValueError:
+            eps = float("nan")
+        if eps > 0:
+            return eps
+    raise click.BadParameter(
+        f"{value!r}: use 'sign' or 'tanh:EPS' with EPS > 0 in rad/s (e.g. tanh:0.01)", param_hint="--coulomb"
+    )
+
+
+def _regressor_decorators() -> tuple[F, ...]:
+    from dynid.pipeline.dynamics.regressor import DEFAULT_FRICTION, FRICTION_KINDS
+
+    return (
+        click.option(
+            "--friction",
+            multiple=True,
+            metavar="KIND[,KIND...]",
+            help=f"Friction columns per joint, of {', '.join(FRICTION_KINDS)} (comma list or repeated; "
+            f"'none' for none). [default: {','.join(DEFAULT_FRICTION)}]",
+        ),
+        click.option(
+            "--coulomb",
+            default="sign",
+            show_default=True,
+            metavar="sign|tanh:EPS",
+            help="Coulomb friction column: sign(q̇), or the smooth tanh(q̇/EPS) (EPS in rad/s).",
+        ),
+        click.option(
+            "--armature/--no-armature",
+            default=True,
+            show_default=True,
+            help="Rotor-inertia column per joint. With link-side torque sensors (KUKA LWR/iiwa, Franka "
+            "tau_J) rotor inertia is physically absent from the measured torque: it is then estimated "
+            "near zero, or leave it out with --no-armature.",
+        ),
+    )
+
+
+def regressor_options(func: F) -> F:
+    """Add --friction, --coulomb, --armature to a command."""
+    return stack(*_regressor_decorators())(func)
+
+
+def regressor_options_from(options: dict[str, Any]) -> RegressorOptions:
+    """A `RegressorOptions` from the parsed --friction, --coulomb, --armature values."""
+    from dynid.pipeline.dynamics.regressor import DEFAULT_FRICTION, FRICTION_KINDS, RegressorOptions
+
+    kinds = comma_list(options.get("friction"))
+    unknown = sorted(set(kinds) - {*FRICTION_KINDS, "none"})
+    if unknown:
+        raise click.BadParameter(
+            f"unknown friction kind(s) {', '.join(unknown)}; choose from {', '.join(FRICTION_KINDS)} or none",
+            param_hint="--friction",
+        )
+    if "none" in kinds and len(set(kinds)) > 1:
+        raise click.BadParameter("'none' cannot be combined with other kinds", param_hint="--friction")
+    friction = DEFAULT_FRICTION if not kinds else tuple(k for k in kinds if k != "none")
+    return RegressorOptions(
+        friction=friction,
+        coulomb_eps=_parse_coulomb(options.get("coulomb", "sign")),
+        armature=options["armature"],
+    )
+
+
+def friction_given(options: dict[str, Any]) -> bool:
+    """True when --friction (or the config file) chose the friction columns."""
+    return bool(comma_list(options.get("friction")))
+
+
+# --------------------------------------------------------------------------- estimation
+
+
+def _solve_decorators() -> tuple[F, ...]:
+    from dynid.pipeline.estimation.estimate import Weighting
+
+    return (
+        click.option(
+            "--weighting",
+            type=choice(Weighting),
+            default=Weighting.JOINT.value,
+            show_default=True,
+            help="joint: WLS with per-joint weights 1/σᵢ from the OLS residuals (Gautier); none: OLS.",
+        ),
+        click.option(
+            "--allow-rank-deficient",
+            is_flag=True,
+            help="Estimate only the base parameters the log excites (the others are reported, not "
+            "estimated) instead of failing.",
+        ),
+        click.option(
+            "--max-cond",
+            type=click.FloatRange(min=1),
+            default=None,
+            help="Quality gate: exit 3 if the condition number of the column-scaled (weighted) base "
+            "regressor exceeds this.",
+        ),
+        click.option(
+            "--max-rel-std",
+            type=click.FloatRange(min=0, min_open=True),
+            default=None,
+            metavar="PCT",
+            help="Quality gate: exit 3 if any base parameter's %σ exceeds PCT.",
+        ),
+    )
+
+
+def solve_options(func: F) -> F:
+    """Add --weighting, --allow-rank-deficient, --max-cond, --max-rel-std to a command."""
+    return stack(*_solve_decorators())(func)
+
+
+def derivatives_option(func: F) -> F:
+    """Add --derivatives (predict, validate): where the states of a log come from."""
+    from dynid.pipeline.stages.predict import Derivatives
+
+    return click.option(
+        "--derivatives",
+        type=choice(Derivatives),
+        default=Derivatives.AUTO.value,
+        show_default=True,
+        help="auto: a dynid states file as it is, any other log differentiated like identify did "
+        "(settings in MODEL.json; τ filtered the same way); model: always differentiate like identify; "
+        "log: the log's own q̇, q̈.",
+    )(func)
+
+
+def fail_gates(failures: list[str]) -> None:
+    """Exit with status 3 naming every failed quality gate (the outputs are already written)."""
+    if failures:
+        from dynid.cli.main import QualityGateFailed
+
+        raise QualityGateFailed("quality gate failed: " + "; ".join(failures))

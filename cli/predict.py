@@ -6,17 +6,15 @@ from pathlib import Path
 from typing import Any
 
 import click
-from dynid.cli.ingest_options import ingest_config_from_options, ingest_options
-from dynid.cli.options import load_robot, output_option, robot_argument
-
-derivatives_option = click.option(
-    "--derivatives",
-    type=click.Choice(["auto", "model", "log"]),
-    default="auto",
-    show_default=True,
-    help="auto: the log's q̇, q̈ when it has both, else differentiate like identify did (settings in "
-    "MODEL.json); model: always differentiate like identify did (τ filtered the same way); log: the "
-    "log's own q̇, q̈.",
+from dynid.cli.options import (
+    config_option,
+    derivatives_option,
+    info,
+    ingest_config_from_options,
+    ingest_options,
+    load_robot,
+    output_option,
+    robot_argument,
 )
 
 
@@ -33,6 +31,7 @@ Example:
     "Output CSV: t, tau_<joint> (N·m or N); t in s on LOG's own time axis (a CSV's time column; an MCAP's "
     "first message is 0)."
 )
+@config_option
 @ingest_options
 @derivatives_option
 def predict(robot: Path, model: Path, log: Path, output: Path, derivatives: str, **options: Any) -> None:
@@ -43,7 +42,6 @@ def predict(robot: Path, model: Path, log: Path, output: Path, derivatives: str,
     t that `dynid ingest` writes). Samples the differentiation trims at the ends are left out,
     the others keep their times, so PRED.csv and LOG line up by t.
     """
-    from dynid.cli.options import info
     from dynid.pipeline.estimation.model_file import read_model
     from dynid.pipeline.stages.predict import Derivatives, check_model_matches, predict_to_csv
 
@@ -55,7 +53,7 @@ def predict(robot: Path, model: Path, log: Path, output: Path, derivatives: str,
         mf,
         log,
         output,
-        ingest_config_from_options(**options),
+        ingest_config_from_options(options),
         derivatives=Derivatives(derivatives),
         model_path=model,
     )

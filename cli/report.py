@@ -5,7 +5,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
-from dynid.cli.options import output_option
+from dynid.cli.options import choice, config_option, info, output_option
+
+
+def _formats() -> click.Choice:
+    from dynid.pipeline.report.render import REPORT_FORMATS
+
+    return choice(REPORT_FORMATS)
 
 
 @click.command(
@@ -17,17 +23,17 @@ Examples:
 )
 @click.argument("model", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="MODEL.json")
 @output_option("Output report; .md (tables) or .html (tables and embedded plots).")
+@config_option
 @click.option(
     "--format",
     "fmt",
-    type=click.Choice(["md", "html"]),
+    type=_formats(),
     default=None,
     help="Report format (default: from the output's extension).",
 )
 def report(model: Path, output: Path, fmt: str | None) -> None:
     """Write a human report of MODEL.json: data, rank and condition, parameters with %σ and flags,
     residuals per joint, and (HTML) torque and residual plots."""
-    from dynid.cli.options import info
     from dynid.pipeline.estimation.model_file import read_model
     from dynid.pipeline.report.render import write_report
 

@@ -7,6 +7,8 @@ from typing import Any
 
 import click
 from dynid.cli.options import (
+    choice,
+    config_option,
     echo_json,
     info,
     json_option,
@@ -14,7 +16,11 @@ from dynid.cli.options import (
     output_option,
     robot_argument,
     seed_option,
+    warn,
 )
+from dynid.pipeline.sim.controller import Feedforward, GainStructure
+from dynid.pipeline.sim.sensors import TorqueSampling, VelocityChannel
+from dynid.pipeline.stages.simulate import LOG_FORMATS
 
 EPILOG = """\b
 Examples:
@@ -62,10 +68,11 @@ def _noise(text: str) -> tuple[tuple[float, ...], bool]:
     "trajectory", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="TRAJ.csv"
 )
 @output_option("Output log, .csv or .mcap (written atomically); LOG.truth.json goes next to it.")
+@config_option
 @click.option(
     "--format",
     "fmt",
-    type=click.Choice(["csv", "mcap"]),
+    type=choice(LOG_FORMATS),
     default=None,
     help="Log format.  [default: from the output extension]",
 )
@@ -101,7 +108,7 @@ def _noise(text: str) -> tuple[tuple[float, ...], bool]:
 )
 @click.option(
     "--feedforward",
-    type=click.Choice(["none", "gravity", "full"]),
+    type=choice(Feedforward),
     default="gravity",
     show_default=True,
     help="Nominal-model torque added to the PD on the desired trajectory.",
@@ -123,7 +130,7 @@ def _noise(text: str) -> tuple[tuple[float, ...], bool]:
 @click.option(
     "--gains",
     "gain_structure",
-    type=click.Choice(["scheduled", "full", "diagonal"]),
+    type=choice(GainStructure),
     default="scheduled",
     show_default=True,
     help="Gain rule: nominal inertia along the desired path, at the start pose, or its diagonal.",
@@ -150,14 +157,14 @@ def _noise(text: str) -> tuple[tuple[float, ...], bool]:
 )
 @click.option(
     "--velocity-channel",
-    type=click.Choice(["none", "true", "difference"]),
+    type=choice(VelocityChannel),
     default="none",
     show_default=True,
     help="Log velocities: none, the true ones, or encoder backward differences.",
 )
 @click.option(
     "--torque-sampling",
-    type=click.Choice(["average", "command"]),
+    type=choice(TorqueSampling),
     default="average",
     show_default=True,
     help="Effort sample: the applied torque averaged over the period centred on it, or the held command.",
@@ -205,24 +212,19 @@ def simulate(
     Rehearse an identification (is the trajectory exciting enough for this noise?) or
     test the pipeline end to end against known truth: the truth is written next to the log.
     """
-    fmt = fmt or output.suffix.lower().lstrip(".")
-    if fmt not in ("csv", "mcap"):
-        raise click.UsageError(f"cannot tell the log format from {output.name!r}; use --format csv|mcap")
-    import numpy as np
-    from dynid.pipeline.common.atomic import write_json
     from dynid.pipeline.dynamics.regressor import read_parameters
-    from dynid.pipeline.logs.log import read_log_csv, write_log_csv
-    from dynid.pipeline.sim.controller import Feedforward, GainStructure
-    from dynid.pipeline.sim.sensors import SensorConfig, TorqueSampling, VelocityChannel
-    from dynid.pipeline.sim.simulate import (
-        SimulationConfig,
-        parse_truth_overrides,
-        truth_document,
-    )
-    from dynid.pipeline.sim.simulate import simulate as run
+    from dynid.pipeline.errors import LogFormatError
+    from dynid.pipeline.sim.sensors import SensorConfig
+    from dynid.pipeline.sim.simulate import SimulationConfig, parse_truth_overrides
+    from dynid.pipeline.stages.simulate import log_format, simulate_to_files
 
+    try:
+        fmt = log_format(output, fmt)
+    except LogFormatError:
+        raise click.UsageError(
+            f"cannot tell the log format from {output.name!r}; use --format csv|mcap"
+        ) from None
     model = load_robot(robot)
-    traj = read_log_csv(trajectory, joint_names=model.joint_names)
     noise, relative = _noise(kw["torque_noise"])
     config = SimulationConfig(
         control_rate_hz=kw["control_rate"],
@@ -247,18 +249,8 @@ def simulate(
             drop_fraction=kw["drop"],
         ),
     )
-    result = run(model, traj, config, rng=np.random.default_rng(seed))
-    document = truth_document(result)
-    document["simulation"]["seed"] = seed
-    # The truth first: Make takes the log for the target, so it must be written last.
-    write_json(truth_path(output), document)
-    if fmt == "csv":
-        write_log_csv(output, result.log)
-    else:
-        from dynid.pipeline.logs.mcap_writer import write_jointstate_mcap
-
-        write_jointstate_mcap(output, result.log)
-    summary = result.summary
+    files = simulate_to_files(model, trajectory, output, config, seed=seed, fmt=fmt)
+    summary = files.result.summary
     worst = max(range(len(summary.joint_names)), key=lambda i: summary.tracking_max[i])
     info(
         f"simulated {summary.duration_s:g} s at {summary.control_rate_hz:g} Hz "
@@ -267,13 +259,8 @@ def simulate(
         f"{summary.tracking_max[worst]:.3g} ({summary.joint_names[worst]})",
     )
     for warning in summary.warnings:
-        click.echo(f"warning: {warning}", err=True)
+        warn(warning)
     if as_json:
         payload = summary.to_dict()
-        payload.update({"log": str(output), "truth": str(truth_path(output)), "seed": seed, "format": fmt})
+        payload.update({"log": str(output), "truth": str(files.truth), "seed": seed, "format": fmt})
         echo_json(payload)
-
-
-def truth_path(log_path: Path) -> Path:
-    """LOG.truth.json next to LOG (log.mcap → log.truth.json)."""
-    return log_path.with_name(log_path.stem + ".truth.json")

@@ -7,15 +7,20 @@ from typing import Any
 
 import click
 from dynid.cli.options import (
+    choice,
+    config_option,
     echo_json,
     info,
     json_option,
     load_robot,
     output_option,
+    regressor_options,
+    regressor_options_from,
     robot_argument,
     seed_option,
 )
-from dynid.cli.regressor import regressor_options, regressor_options_from
+from dynid.trajectories.api import TrajectoryMode
+from dynid.trajectories.criterion import CriterionKind
 
 EPILOG = """\b
 Examples:
@@ -83,9 +88,10 @@ def _limit_option(kind: str, unit: str) -> Any:
 @click.command(epilog=EPILOG, context_settings={"help_option_names": ["-h", "--help"]})
 @robot_argument
 @output_option("Output trajectory CSV (its summary goes to <file>.json).")
+@config_option
 @click.option(
     "--mode",
-    type=click.Choice(["fourier", "spline"]),
+    type=choice(TrajectoryMode),
     default="fourier",
     show_default=True,
     help="Fourier series per joint, or a closed spline through optimized waypoints.",
@@ -138,7 +144,7 @@ def _limit_option(kind: str, unit: str) -> Any:
 )
 @click.option(
     "--criterion",
-    type=click.Choice(["cond", "logdet"]),
+    type=choice(CriterionKind),
     default="cond",
     show_default=True,
     help="cond: condition number of the column-scaled base regressor; logdet: regularized D-optimality.",
@@ -200,8 +206,7 @@ def trajectory(robot: Path, output: Path, as_json: bool, **kw: Any) -> None:
     velocity, acceleration and torque limits (torque by the robot's nominal model).
     """
     from dynid.pipeline.logs.log import write_log_csv
-    from dynid.trajectories.api import TrajectoryConfig, TrajectoryMode, generate_trajectory
-    from dynid.trajectories.criterion import CriterionKind
+    from dynid.trajectories.api import TrajectoryConfig, generate_trajectory
 
     if kw["n_random"] < kw["starts"]:
         raise click.BadParameter("must be at least --starts", param_hint="--random")
@@ -229,7 +234,7 @@ def trajectory(robot: Path, output: Path, as_json: bool, **kw: Any) -> None:
         margin=kw["margin"],
         accel_time_s=kw["accel_time"],
         limit_overrides=overrides,
-        regressor=regressor_options_from(kw["friction"], kw["coulomb"], kw["armature"]),
+        regressor=regressor_options_from(kw),
     )
     result = generate_trajectory(load_robot(robot), config)
     write_log_csv(output, result.log)

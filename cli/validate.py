@@ -6,17 +6,16 @@ from pathlib import Path
 from typing import Any
 
 import click
-from dynid.cli.ingest_options import ingest_config_from_options, ingest_options
-from dynid.cli.options import echo_json, json_option, load_robot, robot_argument
-
-derivatives_option = click.option(
-    "--derivatives",
-    type=click.Choice(["auto", "model", "log"]),
-    default="auto",
-    show_default=True,
-    help="auto: a dynid state file as it is, any other log differentiated like identify did (settings "
-    "in MODEL.json; τ filtered the same way as in the fit); model: always differentiate like identify; "
-    "log: the log's own q̇, q̈.",
+from dynid.cli.options import (
+    config_option,
+    derivatives_option,
+    echo_json,
+    fail_gates,
+    ingest_config_from_options,
+    ingest_options,
+    json_option,
+    load_robot,
+    robot_argument,
 )
 
 
@@ -31,6 +30,7 @@ Examples:
 @robot_argument
 @click.argument("model", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="MODEL.json")
 @click.argument("log", type=click.Path(exists=True, path_type=Path), metavar="LOG")
+@config_option
 @ingest_options
 @derivatives_option
 @click.option(
@@ -56,7 +56,7 @@ def validate(
     torque's RMS.
     """
     from dynid.pipeline.estimation.model_file import read_model
-    from dynid.pipeline.report.render import JOINT_ERROR_HEADER, joint_error_rows, text_table
+    from dynid.pipeline.estimation.summary import validation_gate_failures
     from dynid.pipeline.stages.predict import Derivatives, check_model_matches
     from dynid.pipeline.stages.predict import validate as run
 
@@ -67,33 +67,12 @@ def validate(
         robot_model,
         mf,
         log,
-        ingest_config_from_options(**options),
-        derivatives=Derivatives("as-fit" if derivatives == "auto" else derivatives),
+        ingest_config_from_options(options),
+        derivatives=Derivatives(derivatives),
         model_path=model,
     )
-    e = result.errors
     if as_json:
-        echo_json(
-            {
-                "log": str(log),
-                "n_samples": e.n_samples,
-                "relative_error": e.relative_error,
-                "states": result.states.get("derivatives"),
-                "per_joint": e.table(),
-            }
-        )
+        echo_json(result.to_dict(log))
     else:
-        click.echo(text_table(JOINT_ERROR_HEADER, joint_error_rows(e)), nl=False)
-        click.echo(
-            f"overall relative error {100 * e.relative_error:.3g} % over {e.n_samples} samples "
-            f"(states {result.states.get('derivatives')})"
-        )
-    if max_rel_error is not None:
-        worst = max(range(len(e.rel_rms)), key=lambda k: float(e.rel_rms[k]))
-        if not 100 * float(e.rel_rms[worst]) <= max_rel_error:
-            from dynid.cli.main import QualityGateFailed
-
-            raise QualityGateFailed(
-                f"quality gate failed: {e.joint_names[worst]} relative RMS error "
-                f"{100 * float(e.rel_rms[worst]):.4g} % > --max-rel-error {max_rel_error:g}"
-            )
+        click.echo(result.text(), nl=False)
+    fail_gates(validation_gate_failures(result.errors, max_rel_error))

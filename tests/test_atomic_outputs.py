@@ -166,7 +166,7 @@ def good(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
             "--starts",
             "1",
         ],
-        ["differentiate", log, "-o", d / "states.csv"],
+        ["differentiate", ROBOT, log, "-o", d / "states.csv"],
         ["regressor", ROBOT, d / "states.csv", "-o", d / "reg.npz"],
         ["solve", d / "reg.npz", "-o", d / "model.json"],
     ]
@@ -213,12 +213,12 @@ COMMANDS = {
         ["simulate", ROBOT, CASES / "simulate_traj_nan.csv", "-o", "{o}/log.mcap"],
     ),
     "ingest": (
-        ["ingest", "{log}", "-r", ROBOT, "-o", "{o}/log.csv"],
-        ["ingest", CASES / "csv_non_numeric.csv", "-r", ROBOT, "-o", "{o}/log.csv"],
+        ["ingest", ROBOT, "{log}", "-o", "{o}/log.csv"],
+        ["ingest", ROBOT, CASES / "csv_non_numeric.csv", "-o", "{o}/log.csv"],
     ),
     "differentiate": (
-        ["differentiate", "{log}", "-o", "{o}/states.csv"],
-        ["differentiate", CASES / "data_huge_gap.csv", "-o", "{o}/states.csv"],
+        ["differentiate", ROBOT, "{log}", "-o", "{o}/states.csv"],
+        ["differentiate", ROBOT, CASES / "data_huge_gap.csv", "-o", "{o}/states.csv"],
     ),
     "regressor": (
         ["regressor", ROBOT, "{states}", "-o", "{o}/reg.npz"],
@@ -295,7 +295,7 @@ def test_ingest_refuses_to_overwrite_its_input(tmp_path: Path) -> None:
     log = tmp_path / "log.csv"
     shutil.copy(CASES / "good_log.csv", log)
     data = log.read_bytes()
-    result = run(["ingest", log, "-r", ROBOT, "-o", log])
+    result = run(["ingest", ROBOT, log, "-o", log])
     assert result.exit_code in (1, 2), result.stderr
     assert "Error:" in result.stderr
     assert log.read_bytes() == data
@@ -305,7 +305,7 @@ def test_outputs_get_the_usual_permissions(tmp_path: Path) -> None:
     """Outputs get 0666 & ~umask like any tool's (a mkstemp temporary alone would make them 0600)."""
     umask = os.umask(0)
     os.umask(umask)
-    result = run(["ingest", CASES / "good_log.csv", "-r", ROBOT, "-o", tmp_path / "log.csv"])
+    result = run(["ingest", ROBOT, CASES / "good_log.csv", "-o", tmp_path / "log.csv"])
     assert result.exit_code == 0, result.stderr
     for p in (tmp_path / "log.csv", tmp_path / "log.csv.json"):
         assert p.stat().st_mode & 0o777 == 0o666 & ~umask, f"{p.name}: {oct(p.stat().st_mode & 0o777)}"

@@ -76,7 +76,15 @@ class GoodFiles:
             self._run(["identify", robot, str(CASES_DIR / "good_log.csv"), "-o", str(f / "run")])
             path = f / "run" / "model.json"
         elif name == "good_states":
-            self._run(["differentiate", str(CASES_DIR / "good_log.csv"), "-o", str(f / "states.csv")])
+            self._run(
+                [
+                    "differentiate",
+                    str(ROBOTS / "planar_2r.toml"),
+                    str(CASES_DIR / "good_log.csv"),
+                    "-o",
+                    str(f / "states.csv"),
+                ]
+            )
             path = f / "states.csv"
         elif name == "good_stack":
             self._run(["regressor", robot, str(self.get("good_states")), "-o", str(f / "reg.npz")])

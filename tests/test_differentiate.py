@@ -375,8 +375,9 @@ def canonical(tmp_path):
 def test_cli_differentiate_writes_states_and_summary(tmp_path, canonical):
     path, log = canonical
     out = tmp_path / "states.csv"
+    robot = write_urdf(tmp_path / "r.urdf", NAMES)
     res = CliRunner().invoke(
-        cli, ["differentiate", str(path), "-o", str(out), "--cutoff", "8", "--decimate", "2"]
+        cli, ["differentiate", str(robot), str(path), "-o", str(out), "--cutoff", "8", "--decimate", "2"]
     )
     assert res.exit_code == 0, res.output
     assert "differentiate: 5000 samples →" in res.stderr
@@ -401,16 +402,15 @@ def test_cli_velocity_logged_and_robot_and_config(tmp_path, canonical):
     path, _ = canonical
     robot = write_urdf(tmp_path / "r.urdf", NAMES, continuous=(True, False, False))
     toml = tmp_path / "d.toml"
-    toml.write_text("[differentiate]\ncutoff_hz = 6.0\nmethod = 'savgol'\n")
+    toml.write_text("[differentiate]\ncutoff = 6.0\nfilter = 'savgol'\n")
     out = tmp_path / "s.csv"
     args = [
         "differentiate",
+        str(robot),
         str(path),
         "-o",
         str(out),
-        "-r",
-        str(robot),
-        "--velocity",
+        "--velocity-source",
         "logged",
         "--config",
         str(toml),
@@ -428,7 +428,7 @@ def test_cli_velocity_logged_and_robot_and_config(tmp_path, canonical):
         ("short", "the log is too short for the filter"),
         ("gap", "gap(s) longer than"),
         ("nyquist", "cutoff 400 Hz is not below the Nyquist frequency"),
-        ("not canonical", "no q_<joint> columns: not a canonical log"),
+        ("not canonical", "no position columns for the robot's joints"),
     ],
 )
 def test_cli_bad_inputs(tmp_path, canonical, case, message):
@@ -461,7 +461,10 @@ def test_cli_bad_inputs(tmp_path, canonical, case, message):
         path.write_text("time,a,b\n0,1,2\n")
     out_dir = tmp_path / "out"
     out_dir.mkdir()
-    res = CliRunner().invoke(cli, ["differentiate", str(path), "-o", str(out_dir / "s.csv"), *extra])
+    robot = write_urdf(tmp_path / "r.urdf", NAMES)
+    res = CliRunner().invoke(
+        cli, ["differentiate", str(robot), str(path), "-o", str(out_dir / "s.csv"), *extra]
+    )
     assert res.exit_code == 1, res.output
     assert res.stderr.startswith(f"Error: {path}: ")
     assert message in res.stderr

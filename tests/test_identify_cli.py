@@ -419,7 +419,7 @@ def test_predict_times_of_an_mcap_count_from_its_first_message(tmp_path, identif
     from_mcap = np.loadtxt(tmp_path / "m.csv", delimiter=",", skiprows=1)
     from_csv = np.loadtxt(tmp_path / "c.csv", delimiter=",", skiprows=1)
     np.testing.assert_array_equal(from_mcap[:, 0], from_csv[:, 0])
-    assert _run("ingest", mcap, "-r", robot, "-o", tmp_path / "ingested.csv").exit_code == 0
+    assert _run("ingest", robot, mcap, "-o", tmp_path / "ingested.csv").exit_code == 0
     t_ingested = np.loadtxt(tmp_path / "ingested.csv", delimiter=",", skiprows=1, usecols=0)
     assert np.all(np.isin(from_mcap[:, 0], t_ingested))
 

@@ -13,9 +13,7 @@ from dynid.pipeline.errors import LogFormatError, SignalError
 from dynid.pipeline.logs.config import IngestConfig
 from dynid.pipeline.logs.ingest import iter_log_chunks, read_log
 from dynid.pipeline.logs.log import EffortKind, write_log_csv
-from dynid.pipeline.stages.config import read_config_file
 
-# tests/ is not a package (import-mode=importlib): make the shared helpers importable.
 from helpers.cli import assert_fails_cleanly
 from helpers.logs import (
     NS,
@@ -202,22 +200,17 @@ def test_toml_mapping_file_via_cli(tmp_path, log):
     path = write_vendor_csv(tmp_path / "kuka.csv", log, position="q{i}", velocity="dq{i}", effort="tau{i}")
     toml = tmp_path / "mapping.toml"
     toml.write_text(
-        'position = "q{i}"\nvelocity = "dq{i}"\neffort = "tau{i}"\neffort_kind = "current"\n'
-        "[differentiate]\ncutoff_hz = 8.0\n",
+        'position = "q{i}"\nvelocity = "dq{i}"\neffort = "tau{i}"\neffort-kind = "current"\n'
+        "[differentiate]\ncutoff = 8.0\n",
         encoding="utf-8",
     )
-    assert read_config_file(toml) == {
-        "ingest": {"position": "q{i}", "velocity": "dq{i}", "effort": "tau{i}", "effort_kind": "current"},
-        "differentiate": {"cutoff_hz": 8.0},
-    }
     robot = write_urdf(tmp_path / "r.urdf", NAMES)
     out = tmp_path / "out.csv"
     res = _run(
         [
             "ingest",
-            str(path),
-            "-r",
             str(robot),
+            str(path),
             "--config",
             str(toml),
             "--effort-kind",
@@ -238,7 +231,7 @@ def test_toml_mapping_file_via_cli(tmp_path, log):
 def test_cli_json_summary(tmp_path, log):
     path = write_vendor_csv(tmp_path / "kuka.csv", log)
     robot = write_urdf(tmp_path / "r.urdf", NAMES)
-    res = _run(["ingest", str(path), "-r", str(robot), "-o", str(tmp_path / "o.csv"), "--json"])
+    res = _run(["ingest", str(robot), str(path), "-o", str(tmp_path / "o.csv"), "--json"])
     assert res.exit_code == 0, res.output
     data = json.loads(res.stdout)
     assert data["n_samples"] == 500
@@ -320,7 +313,7 @@ def test_bad_csv_fails_cleanly(tmp_path, log, case):
     robot = write_urdf(tmp_path / "r.urdf", NAMES)
     out_dir = tmp_path / "out"
     out_dir.mkdir()
-    res = _run(["ingest", str(src), "-r", str(robot), "-o", str(out_dir / "log.csv"), *extra])
+    res = _run(["ingest", str(robot), str(src), "-o", str(out_dir / "log.csv"), *extra])
     assert_fails_cleanly(res, src, message, out_dir)
 
 
@@ -338,7 +331,7 @@ def test_output_may_not_overwrite_input(tmp_path, log):
     path = write_vendor_csv(tmp_path / "x.csv", log)
     robot = write_urdf(tmp_path / "r.urdf", NAMES)
     before = path.read_bytes()
-    res = _run(["ingest", str(path), "-r", str(robot), "-o", str(path)])
+    res = _run(["ingest", str(robot), str(path), "-o", str(path)])
     assert res.exit_code == 2
     assert path.read_bytes() == before
 
@@ -370,7 +363,7 @@ def test_duplicated_column_is_refused_naming_it(tmp_path, log):
     robot = write_urdf(tmp_path / "r.urdf", NAMES)
     out_dir = tmp_path / "out"
     out_dir.mkdir()
-    res = _run(["ingest", str(src), "-r", str(robot), "-o", str(out_dir / "log.csv")])
+    res = _run(["ingest", str(robot), str(src), "-o", str(out_dir / "log.csv")])
     assert res.exit_code == 1, res.output
     assert res.stderr.startswith(f"Error: {src}: column(s) q1 appear more than once in the header"), (
         res.stderr
@@ -398,7 +391,7 @@ def test_degrees_read_as_radians_are_refused_with_a_hint(tmp_path, log):
     robot = write_urdf(tmp_path / "r.urdf", NAMES)
     out_dir = tmp_path / "out"
     out_dir.mkdir()
-    res = _run(["ingest", str(src), "-r", str(robot), "-o", str(out_dir / "log.csv")])
+    res = _run(["ingest", str(robot), str(src), "-o", str(out_dir / "log.csv")])
     assert res.exit_code == 1, res.output
     # Joint 1 is checked first; the value named is its farthest one (farthest from ±3.6 = largest |q|).
     deg = log.position[:, 0] * 180 / np.pi
@@ -414,11 +407,11 @@ def test_degrees_read_as_radians_are_refused_with_a_hint(tmp_path, log):
     assert len(res.stderr.strip().splitlines()) == 1
     assert list(out_dir.iterdir()) == []
     out = out_dir / "log.csv"
-    res = _run(["ingest", str(src), "-r", str(robot), "--angle-unit", "deg", "-o", str(out)])
+    res = _run(["ingest", str(robot), str(src), "--angle-unit", "deg", "-o", str(out)])
     assert res.exit_code == 0, res.output
     np.testing.assert_allclose(read_log(out, NAMES).position, log.position, rtol=1e-14, atol=1e-14)
     # The escape hatch for a robot file with wrong limits.
-    res = _run(["ingest", str(src), "-r", str(robot), "--no-limit-check", "-o", str(out)])
+    res = _run(["ingest", str(robot), str(src), "--no-limit-check", "-o", str(out)])
     assert res.exit_code == 0, res.output
 
 
@@ -486,7 +479,7 @@ def test_absurd_magnitudes_are_refused_naming_column_and_row(tmp_path, log):
     robot = write_urdf(tmp_path / "r.urdf", NAMES)
     out_dir = tmp_path / "out"
     out_dir.mkdir()
-    res = _run(["ingest", str(src), "-r", str(robot), "-o", str(out_dir / "log.csv")])
+    res = _run(["ingest", str(robot), str(src), "-o", str(out_dir / "log.csv")])
     assert res.exit_code == 1, res.output
     assert res.stderr.startswith(f"Error: {src}: column 'tau2' holds 1e+100 at data row 37: "), res.stderr
     assert list(out_dir.iterdir()) == []

@@ -36,10 +36,10 @@ def test_kuka_ingest_differentiate_matches_logged_velocity(tmp_path, kuka_dir, k
     names = load_robot(urdf).joint_names
     log_csv, states_csv = tmp_path / "log.csv", tmp_path / "states.csv"
     runner = CliRunner()
-    res = runner.invoke(cli, ["ingest", str(src), "-r", str(urdf), *MAPPING, "-o", str(log_csv)])
+    res = runner.invoke(cli, ["ingest", str(urdf), str(src), *MAPPING, "-o", str(log_csv)])
     assert res.exit_code == 0, res.output
     assert "ingest: 5027 samples × 7 joints (q, qd, tau)" in res.stderr
-    res = runner.invoke(cli, ["differentiate", str(log_csv), "-r", str(urdf), "-o", str(states_csv)])
+    res = runner.invoke(cli, ["differentiate", str(urdf), str(log_csv), "-o", str(states_csv)])
     assert res.exit_code == 0, res.output
     meta = json.loads(Path(str(states_csv) + ".json").read_text())
     d = meta["differentiate"]

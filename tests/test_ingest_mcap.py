@@ -296,7 +296,7 @@ def test_truncated_mcap_recovers_complete_chunks(tmp_path, plain_bag, base_log):
     np.testing.assert_array_equal(log.position, base_log.position[:expected])
     assert f"kept the {expected} messages of the complete chunks" in log.meta["ingest"]["warnings"][0]
     robot = write_urdf(tmp_path / "r.urdf", ARM)
-    res = _run(["ingest", str(cut_file), "-r", str(robot), "-o", str(tmp_path / "o.csv")])
+    res = _run(["ingest", str(robot), str(cut_file), "-o", str(tmp_path / "o.csv")])
     assert res.exit_code == 0
     # Said once (it was logged both where it was found and where the file's warnings are collected).
     assert res.stderr.count("the file is truncated") == 1, res.stderr
@@ -384,13 +384,13 @@ def test_bad_bags_fail_cleanly(tmp_path, plain_bag, base_log, case):
     robot = write_urdf(tmp_path / "r.urdf", ARM)
     out_dir = tmp_path / "out"
     out_dir.mkdir()
-    res = _run(["ingest", str(src), "-r", str(robot), "-o", str(out_dir / "log.csv"), *extra])
+    res = _run(["ingest", str(robot), str(src), "-o", str(out_dir / "log.csv"), *extra])
     assert_fails_cleanly(res, src, message, out_dir)
 
 
 def test_unknown_robot_joints_cli(tmp_path, plain_bag):
     robot = write_urdf(tmp_path / "r.urdf", ("shoulder", "elbow"))
-    res = _run(["ingest", str(plain_bag), "-r", str(robot), "-o", str(tmp_path / "o.csv")])
+    res = _run(["ingest", str(robot), str(plain_bag), "-o", str(tmp_path / "o.csv")])
     assert res.exit_code == 1
     assert (
         "robot joint(s) shoulder, elbow never appear on /joint_states (names there: arm_1, arm_2"
@@ -468,11 +468,11 @@ def test_empty_velocity_arrays_are_an_info_note_said_once(tmp_path):
     """Empty velocity arrays are how a JointState says "not measured": no warning; at -v one INFO line,
     also through `identify`, which reads the log twice (a peek for velocities, then the real read)."""
     bag = _planar_bag(tmp_path / "novel.mcap", velocity=False, effort=True)
-    res = _run(["ingest", str(bag), "-r", str(PLANAR), "-o", str(tmp_path / "log.csv")])
+    res = _run(["ingest", str(PLANAR), str(bag), "-o", str(tmp_path / "log.csv")])
     assert res.exit_code == 0, res.output
     assert "velocity ignored" not in res.stderr, res.stderr
     assert "WARNING" not in res.stderr, res.stderr
-    res = _run(["-v", "ingest", str(bag), "-r", str(PLANAR), "-o", str(tmp_path / "log.csv")])
+    res = _run(["-v", "ingest", str(PLANAR), str(bag), "-o", str(tmp_path / "log.csv")])
     assert res.exit_code == 0, res.output
     assert res.stderr.count("velocity ignored") == 1, res.stderr
     assert "INFO: " in res.stderr
@@ -485,7 +485,7 @@ def test_empty_velocity_arrays_are_an_info_note_said_once(tmp_path):
 def test_empty_effort_arrays_ingest_with_a_warning_but_cannot_be_identified(tmp_path):
     bag = _planar_bag(tmp_path / "noeff.mcap", velocity=True, effort=False)
     out = tmp_path / "log.csv"
-    res = _run(["ingest", str(bag), "-r", str(PLANAR), "-o", str(out)])
+    res = _run(["ingest", str(PLANAR), str(bag), "-o", str(out)])
     assert res.exit_code == 0, res.output
     assert res.stderr.count("has a complete effort for the robot's joints; effort ignored") == 1, res.stderr
     assert "tau_" not in out.read_text().splitlines()[0]

@@ -134,7 +134,7 @@ def test_external_entity_is_not_read(tmp_path: Path) -> None:
         load_robot(path)
     assert "CANARY" not in str(info.value)
     result = CliRunner().invoke(
-        cli, ["ingest", str(CASES / "good_log.csv"), "-r", str(path), "-o", str(tmp_path / "o.csv")]
+        cli, ["ingest", str(path), str(CASES / "good_log.csv"), "-o", str(tmp_path / "o.csv")]
     )
     assert result.exit_code == 1
     assert "CANARY" not in result.output
@@ -180,7 +180,9 @@ class _Payload:
 def real_stack(tmp_path_factory: pytest.TempPathFactory) -> Path:
     d = tmp_path_factory.mktemp("stack")
     runner = CliRunner()
-    r = runner.invoke(cli, ["differentiate", str(CASES / "good_log.csv"), "-o", str(d / "states.csv")])
+    r = runner.invoke(
+        cli, ["differentiate", str(ROBOT), str(CASES / "good_log.csv"), "-o", str(d / "states.csv")]
+    )
     assert r.exit_code == 0, r.stderr
     r = runner.invoke(cli, ["regressor", str(ROBOT), str(d / "states.csv"), "-o", str(d / "reg.npz")])
     assert r.exit_code == 0, r.stderr

@@ -55,7 +55,7 @@ def test_ingest_cli_converts_currents(tmp_path):
     robot = "sample_data/robots/planar_2r.toml"
     out = tmp_path / "log.csv"
     result = CliRunner().invoke(
-        cli, ["ingest", str(path), "-r", robot, "--torque-constants", "2,4", "-o", str(out)]
+        cli, ["ingest", robot, str(path), "--torque-constants", "2,4", "-o", str(out)]
     )
     assert result.exit_code == 0, result.output
     log = read_log_csv(out)

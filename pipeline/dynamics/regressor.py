@@ -45,6 +45,8 @@ from dynid.pipeline.errors import ParameterFileError
 from dynid.pipeline.model.robot import DRIVE_NAMES, INERTIAL_NAMES, Drive, RobotModel
 
 FRICTION_KINDS: tuple[str, ...] = ("viscous", "coulomb", "offset")
+DEFAULT_FRICTION: tuple[str, ...] = FRICTION_KINDS
+"""The friction columns every dynid command uses unless told otherwise."""
 _DRIVE_COLUMN = {"viscous": "Fv", "coulomb": "Fc", "offset": "Fo"}
 
 

@@ -323,13 +323,17 @@ def render_html(model: ModelFile) -> str:
     return "".join(parts)
 
 
+REPORT_FORMATS: tuple[str, ...] = ("md", "html")
+"""Report formats: Markdown tables, or HTML with embedded plots."""
+
+
 def write_report(path: str | Path, model: ModelFile, fmt: str | None = None) -> str:
     """Write the report; the format comes from `fmt` or the extension (.md, .html/.htm). Returns it."""
     path = Path(path)
     kind = fmt or {".md": "md", ".markdown": "md", ".html": "html", ".htm": "html"}.get(
         path.suffix.lower(), ""
     )
-    if kind not in ("md", "html"):
+    if kind not in REPORT_FORMATS:
         raise DynidError(
             f"cannot tell the report format from '{path.suffix}'",
             path=path,

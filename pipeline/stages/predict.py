@@ -2,16 +2,12 @@
 
 States for the prediction (`Derivatives`):
 
-- ``AUTO`` (default): the log's q̇ and q̈ when it has both (a state file, or a log with logged
-  accelerations), else the log is differentiated exactly as `identify` did (the settings are in
-  model.json), τ included (parallel filtering);
-- ``MODEL``: always differentiate like `identify` did, even when the log has q̇, q̈ (so measured
-  and predicted torques of a raw log see the same filter as the fit);
-- ``LOG``: the log's own q̇, q̈ (an error when they are missing);
-- ``AS_FIT`` (what `validate` uses by default): a dynid state file (its metadata records a
-  differentiation) as it is; any other log differentiated like `identify` did, so measured and
-  predicted torques see the same processing as the fit; the log's own q̇, q̈ when the model
-  was fitted on ready-made states.
+- ``AUTO`` (default of `predict` and `validate`): a dynid state file (its metadata records a
+  differentiation) as it is; any other log differentiated exactly as `identify` did (the settings
+  are in model.json, τ filtered the same way), so measured and predicted torques see the same
+  processing as the fit; the log's own q̇, q̈ when the model was fitted on ready-made states;
+- ``MODEL``: always differentiate like `identify` did, even when the log has q̇, q̈;
+- ``LOG``: the log's own q̇, q̈ (an error when they are missing).
 
 Everything streams: memory does not depend on the log's length.
 """
@@ -35,6 +31,7 @@ from dynid.pipeline.logs.checks import position_limits
 from dynid.pipeline.logs.ingest import iter_log_chunks
 from dynid.pipeline.logs.log import Log, sidecar_path
 from dynid.pipeline.model.robot import RobotModel
+from dynid.pipeline.report.render import JOINT_ERROR_HEADER, joint_error_rows, text_table
 from dynid.pipeline.signal.differentiate import DifferentiationConfig, differentiate_stream
 
 logger = logging.getLogger("dynid.predict")
@@ -46,7 +43,6 @@ class Derivatives(enum.Enum):
     AUTO = "auto"
     MODEL = "model"
     LOG = "log"
-    AS_FIT = "as-fit"
 
 
 @dataclass(frozen=True)
@@ -56,6 +52,25 @@ class ValidationResult:
     errors: JointErrors
     states: dict[str, Any]
     source: str
+
+    def to_dict(self, log_path: str | Path) -> dict[str, Any]:
+        """The --json summary of `validate`."""
+        e = self.errors
+        return {
+            "log": str(log_path),
+            "n_samples": e.n_samples,
+            "relative_error": e.relative_error,
+            "states": self.states.get("derivatives"),
+            "per_joint": e.table(),
+        }
+
+    def text(self) -> str:
+        """The per-joint error table and the overall line, for people."""
+        e = self.errors
+        return text_table(JOINT_ERROR_HEADER, joint_error_rows(e)) + (
+            f"overall relative error {100 * e.relative_error:.3g} % over {e.n_samples} samples "
+            f"(states {self.states.get('derivatives')})\n"
+        )
 
 
 def check_model_matches(
@@ -155,12 +170,12 @@ def state_pieces(
         raise SignalError("the log has no samples", path=log_path)
     record["t_origin_ns"] = time_origin_ns(log_path, first, ingest)
     has_derivatives = first.velocity is not None and first.acceleration is not None
-    if derivatives is Derivatives.AS_FIT:
+    if derivatives is Derivatives.AUTO:
         is_states = isinstance(first.meta.get("differentiate"), dict)
         fitted_on_raw = bool(mf.differentiation)
         use_log = has_derivatives and (is_states or not fitted_on_raw)
     else:
-        use_log = derivatives is Derivatives.LOG or (derivatives is Derivatives.AUTO and has_derivatives)
+        use_log = derivatives is Derivatives.LOG
     if use_log and not has_derivatives:
         raise SignalError(
             "the log has no velocities and accelerations",

@@ -33,7 +33,7 @@ SIMULATE_FLAGS ?=
 CUTOFF ?= 10
 ORDER ?= 4
 DECIMATE ?= 1
-FRICTION ?= --friction viscous --friction coulomb
+FRICTION ?= --friction viscous,coulomb
 REGRESSOR_FLAGS ?= --coulomb tanh:$(COULOMB_EPS)
 SOLVE_FLAGS ?= --weighting joint
 # e.g. a quality gate: VALIDATE_FLAGS='--max-rel-error 5' fails the run (exit 3) above 5 %.
@@ -68,10 +68,10 @@ $(OUT)/validation.mcap: $(OUT)/validation_trajectory.csv $(OUT)/identification.m
 	    --torque-noise $(NOISE) --coulomb-eps $(COULOMB_EPS) $(SIMULATE_FLAGS)
 
 $(OUT)/log.csv: $(OUT)/identification.mcap $(ROBOT)
-	$(DYNID) ingest $< -r $(ROBOT) -o $@
+	$(DYNID) ingest $(ROBOT) $< -o $@
 
 $(OUT)/states.csv: $(OUT)/log.csv $(ROBOT)
-	$(DYNID) differentiate $< -r $(ROBOT) -o $@ --cutoff $(CUTOFF) --order $(ORDER) --decimate $(DECIMATE)
+	$(DYNID) differentiate $(ROBOT) $< -o $@ --cutoff $(CUTOFF) --order $(ORDER) --decimate $(DECIMATE)
 
 $(OUT)/regressor.npz: $(OUT)/states.csv $(ROBOT)
 	$(DYNID) regressor $(ROBOT) $< -o $@ $(FRICTION) $(REGRESSOR_FLAGS) --seed $(SEED)

@@ -306,7 +306,7 @@ def build() -> tuple[list[Case], dict[str, bytes]]:
             files[name] = data.encode() if isinstance(data, str) else data
 
     def ingest(src: str, *extra: str) -> list[str]:
-        return ["ingest", f"{{cases}}/{src}", "-r", ROBOT, "-o", "{out}/log.csv", *extra]
+        return ["ingest", ROBOT, f"{{cases}}/{src}", "-o", "{out}/log.csv", *extra]
 
     def identify(src: str, *extra: str, robot: str = ROBOT) -> list[str]:
         return ["identify", robot, f"{{cases}}/{src}", "-o", "{out}/run", *extra]
@@ -1003,7 +1003,7 @@ def build() -> tuple[list[Case], dict[str, bytes]]:
         if command == "trajectory":
             args = ["trajectory", path, "-o", "{out}/traj.csv", "--duration", "4"]
         elif command == "ingest":
-            args = ["ingest", "{cases}/good_log.csv", "-r", path, "-o", "{out}/log.csv"]
+            args = ["ingest", path, "{cases}/good_log.csv", "-o", "{out}/log.csv"]
         else:
             args = identify("good_log.csv", robot=path)
         add(Case(cid, "robot", desc, args, message=message, names=f"{cid}.{ext}"), f"{cid}.{ext}", text)
@@ -1245,7 +1245,13 @@ def build() -> tuple[list[Case], dict[str, bytes]]:
             "data_huge_gap",
             "data",
             "a 5 s hole in the middle of the log (refused, not interpolated)",
-            ["differentiate", "{cases}/data_huge_gap.csv", "-o", "{out}/states.csv"],
+            [
+                "differentiate",
+                "{robots}/planar_2r.toml",
+                "{cases}/data_huge_gap.csv",
+                "-o",
+                "{out}/states.csv",
+            ],
             message=["gap"],
         ),
         "data_huge_gap.csv",
@@ -1256,7 +1262,13 @@ def build() -> tuple[list[Case], dict[str, bytes]]:
             "data_differentiate_short",
             "data",
             "differentiate a 12-sample log",
-            ["differentiate", "{cases}/data_shorter_than_filter.csv", "-o", "{out}/states.csv"],
+            [
+                "differentiate",
+                "{robots}/planar_2r.toml",
+                "{cases}/data_shorter_than_filter.csv",
+                "-o",
+                "{out}/states.csv",
+            ],
             message=["short"],
             names="data_shorter_than_filter.csv",
         )
@@ -1266,7 +1278,15 @@ def build() -> tuple[list[Case], dict[str, bytes]]:
             "data_cutoff_above_nyquist",
             "data",
             "--cutoff 80 Hz on a 100 Hz log",
-            ["differentiate", "{cases}/good_log.csv", "-o", "{out}/states.csv", "--cutoff", "80"],
+            [
+                "differentiate",
+                "{robots}/planar_2r.toml",
+                "{cases}/good_log.csv",
+                "-o",
+                "{out}/states.csv",
+                "--cutoff",
+                "80",
+            ],
             message=["cutoff"],
             names="",
         )
@@ -1445,7 +1465,7 @@ def build() -> tuple[list[Case], dict[str, bytes]]:
             "output_parent_is_a_file",
             "output",
             "-o under a path that is a regular file (good_log.csv/log.csv)",
-            ["ingest", "{cases}/good_log.csv", "-r", ROBOT, "-o", "{cases}/good_log.csv/log.csv"],
+            ["ingest", ROBOT, "{cases}/good_log.csv", "-o", "{cases}/good_log.csv/log.csv"],
             message=["good_log.csv"],
             names="",
         )
@@ -1455,7 +1475,7 @@ def build() -> tuple[list[Case], dict[str, bytes]]:
             "output_is_a_directory",
             "output",
             "-o names an existing folder (usage error, exit 2)",
-            ["ingest", "{cases}/good_log.csv", "-r", ROBOT, "-o", "{out}"],
+            ["ingest", ROBOT, "{cases}/good_log.csv", "-o", "{out}"],
             exit_code=2,
             message=["directory"],
             names="",

@@ -1,0 +1,132 @@
+"""The `ingest` and `differentiate` stages, file to file.
+
+`ingest_file`: any log (CSV, MCAP, rosbag2) → the canonical log CSV (+ sidecar);
+`differentiate_file`: a canonical log → the states CSV (+ sidecar saying how they were made).
+Each returns the log or states it wrote and a summary for people and for ``--json``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from dynid.pipeline.errors import LogFormatError
+from dynid.pipeline.logs.checks import position_limits
+from dynid.pipeline.logs.config import IngestConfig
+from dynid.pipeline.logs.ingest import read_log
+from dynid.pipeline.logs.log import Log, write_log_csv
+from dynid.pipeline.model.robot import RobotModel
+from dynid.pipeline.signal.differentiate import DifferentiationConfig, differentiate
+
+
+def _refuse_overwrite(output: Path, log_path: Path) -> None:
+    if output.resolve() == log_path.resolve():
+        raise LogFormatError(
+            "the output would overwrite the input log", path=output, hint="Write to another file with -o"
+        )
+
+
+@dataclass(frozen=True)
+class IngestSummary:
+    """What `ingest_file` read and wrote."""
+
+    output: Path
+    log: Log
+
+    @property
+    def record(self) -> dict[str, Any]:
+        return dict(self.log.meta.get("read", self.log.meta.get("ingest", {})))
+
+    @property
+    def duration_s(self) -> float:
+        return float((self.log.t_ns[-1] - self.log.t_ns[0]) * 1e-9) if self.log.n_samples else 0.0
+
+    @property
+    def signals(self) -> list[str]:
+        log = self.log
+        pairs = (("q", log.position), ("qd", log.velocity), ("qdd", log.acceleration), ("tau", log.effort))
+        return [name for name, arr in pairs if arr is not None]
+
+    def line(self) -> str:
+        log, rec = self.log, self.record
+        duration = self.duration_s
+        rate = (log.n_samples - 1) / duration if duration > 0 else float("nan")
+        return (
+            f"ingest: {log.n_samples} samples × {len(log.joint_names)} joints ({', '.join(self.signals)}), "
+            f"{duration:.6g} s at {rate:.6g} Hz mean, effort = {log.effort_kind.value}, "
+            f"{rec.get('n_masked', 0)} masked, {len(rec.get('warnings', []))} warning(s) → {self.output}"
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "schema_version": 1,
+            "output": str(self.output),
+            "n_samples": self.log.n_samples,
+            "duration_s": self.duration_s,
+            "joint_names": list(self.log.joint_names),
+            "signals": self.signals,
+            "effort_kind": self.log.effort_kind.value,
+            "ingest": self.record,
+        }
+
+
+def ingest_file(model: RobotModel, log_path: Path, output: Path, config: IngestConfig) -> IngestSummary:
+    """Read LOG with the robot's joints (by name or mapping) and write the canonical CSV."""
+    _refuse_overwrite(output, log_path)
+    log = read_log(
+        log_path,
+        model.joint_names,
+        config,
+        revolute=tuple(bool(x) for x in model.revolute_mask),
+        limits=position_limits(model),
+    )
+    write_log_csv(output, log)
+    return IngestSummary(output, log)
+
+
+@dataclass(frozen=True)
+class DifferentiateSummary:
+    """What `differentiate_file` wrote: the states and the record of how they were made."""
+
+    output: Path
+    states: Log
+
+    @property
+    def record(self) -> dict[str, Any]:
+        return dict(self.states.meta["differentiate"])
+
+    def line(self) -> str:
+        d = self.record
+        return (
+            f"differentiate: {d['n_input_samples']} samples → {d['n_output_samples']} states at "
+            f"{d['output_rate_hz']:.6g} Hz (grid {d['rate_hz']:.6g} Hz, {d['rate_source']}; "
+            f"{d['resample']} resampling; "
+            f"{d['n_long_intervals']} intervals > 1.5 periods bridged, "
+            f"longest {d['max_interval_s'] * 1e3:.3g} ms); "
+            f"{d['filter']}; q̇ {'logged, filtered' if d['velocity'] == 'logged' else 'from positions'}; "
+            f"trimmed {d['trimmed_samples'][0]}+{d['trimmed_samples'][1]} samples "
+            f"({d['trim_s']:.3g} s each end); "
+            f"decimate {d['decimate']} → {self.output}"
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"schema_version": 1, "output": str(self.output), "differentiate": self.record}
+
+
+def differentiate_file(
+    model: RobotModel, log_path: Path, output: Path, config: DifferentiationConfig
+) -> DifferentiateSummary:
+    """Resample, zero-phase filter and differentiate a canonical log of the robot into states."""
+    _refuse_overwrite(output, log_path)
+    raw = read_log(
+        log_path,
+        model.joint_names,
+        IngestConfig(),
+        revolute=tuple(bool(x) for x in model.revolute_mask),
+        limits=position_limits(model),
+    )
+    continuous = tuple(bool(j.continuous) for j in model.joints)
+    states = differentiate(raw, config, continuous=continuous, path=log_path)
+    write_log_csv(output, states)
+    return DifferentiateSummary(output, states)

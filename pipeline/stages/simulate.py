@@ -1,0 +1,79 @@
+"""The `simulate` stage, file to file: trajectory CSV → sensor log (CSV or MCAP) + its truth JSON."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from dynid.pipeline.common.atomic import write_json
+from dynid.pipeline.errors import LogFormatError
+from dynid.pipeline.logs.log import read_log_csv, write_log_csv
+from dynid.pipeline.logs.mcap_writer import write_jointstate_mcap
+from dynid.pipeline.model.robot import RobotModel
+from dynid.pipeline.sim.simulate import SimulationConfig, SimulationResult, simulate, truth_document
+
+LOG_FORMATS: tuple[str, ...] = ("csv", "mcap")
+"""Formats of a simulated log: the canonical CSV, or a ROS 2 bag of sensor_msgs/msg/JointState."""
+
+
+def truth_path(log_path: str | Path) -> Path:
+    """LOG.truth.json next to LOG (log.mcap → log.truth.json)."""
+    path = Path(log_path)
+    return path.with_name(path.stem + ".truth.json")
+
+
+def log_format(output: str | Path, fmt: str | None) -> str:
+    """The format to write: `fmt` when given, else from the output's extension.
+
+    Raises
+    ------
+    LogFormatError
+        Neither says csv or mcap.
+    """
+    kind = fmt or Path(output).suffix.lower().lstrip(".")
+    if kind not in LOG_FORMATS:
+        raise LogFormatError(
+            "cannot tell the log format from the file name",
+            path=output,
+            hint="Use a .csv or .mcap name, or --format",
+        )
+    return kind
+
+
+@dataclass(frozen=True)
+class SimulationFiles:
+    """What `simulate_to_files` wrote: the log, its truth file, its format, and the run's result."""
+
+    log: Path
+    truth: Path
+    fmt: str
+    result: SimulationResult
+
+
+def simulate_to_files(
+    model: RobotModel,
+    trajectory_path: str | Path,
+    output: str | Path,
+    config: SimulationConfig,
+    *,
+    seed: int,
+    fmt: str | None = None,
+) -> SimulationFiles:
+    """Run the trajectory file on the simulated robot and write the log and LOG.truth.json.
+
+    The truth is written first: Make takes the log for the target, so the log comes last and a
+    failed run never leaves a log without its truth.
+    """
+    kind = log_format(output, fmt)
+    output = Path(output)
+    trajectory = read_log_csv(trajectory_path, joint_names=model.joint_names)
+    result = simulate(model, trajectory, config, rng=np.random.default_rng(seed))
+    document = truth_document(result)
+    document["simulation"]["seed"] = seed
+    write_json(truth_path(output), document)
+    if kind == "csv":
+        write_log_csv(output, result.log)
+    else:
+        write_jointstate_mcap(output, result.log)
+    return SimulationFiles(output, truth_path(output), kind, result)
