@@ -35,7 +35,8 @@ def test_robot_is_the_first_argument_wherever_a_command_takes_one(name: str) -> 
     params = command(name).params
     arguments = [p for p in params if isinstance(p, click.Argument)]
     options = {opt for p in params if isinstance(p, click.Option) and not p.hidden for opt in p.opts}
-    assert "--robot" not in options and "-r" not in options, f"{name}: the robot is an argument, not -r"
+    assert "--robot" not in options, f"{name}: the robot is an argument, not --robot"
+    assert "-r" not in options, f"{name}: the robot is an argument, not -r"
     if any(p.name == "robot" for p in arguments):
         assert arguments[0].name == "robot", f"{name}: ROBOT must come first"
 

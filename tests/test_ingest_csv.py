@@ -13,7 +13,6 @@ from dynid.pipeline.errors import LogFormatError, SignalError
 from dynid.pipeline.logs.config import IngestConfig
 from dynid.pipeline.logs.ingest import iter_log_chunks, read_log
 from dynid.pipeline.logs.log import EffortKind, write_log_csv
-
 from helpers.cli import assert_fails_cleanly
 from helpers.logs import (
     NS,
