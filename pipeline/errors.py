@@ -71,5 +71,9 @@ class OutputError(DynidError):
     """An output file cannot be written where the user asked (a parent is a file, no permission)."""
 
 
+class ConfigurationError(DynidError):
+    """A joint configuration or state cannot be analyzed: wrong length, outside the limits, singular."""
+
+
 class ModelFileError(DynidError):
     """A model.json or regressor .npz file is malformed or does not match the robot/log."""

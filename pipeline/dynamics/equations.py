@@ -8,6 +8,10 @@ The joint-space model of Siciliano et al., "Robotics: Modelling, Planning and Co
 with B_m = diag(armature). Every function takes (n,) or (N, n) arrays and returns
 arrays with a leading N. Loops run over joints, never over samples.
 
+A closed chain (`RobotModel.closure`) is evaluated on its spanning tree at θ = T q and projected
+back with Tᵀ (the constraint forces do no work on motions with θ = T q, d'Alembert); the drives
+act on q.
+
 Forward dynamics solves with the whole (B + B_m): inverting only its diagonal would drop
 the inertial coupling between the joints that the off-diagonal terms describe, and
 integrate another, non-physical motion.
@@ -61,13 +65,23 @@ def coulomb_term(qd: np.ndarray, coulomb_eps: float | None) -> np.ndarray:
     return np.tanh(qd / coulomb_eps)
 
 
+def _closed(model: RobotModel, *arrays: np.ndarray) -> tuple[RobotModel, np.ndarray, list[np.ndarray]]:
+    """A closed chain's tree, T and the (N, n) arrays mapped to tree coordinates θ = T q."""
+    coupling = np.asarray(model.closure.coupling, dtype=float)  # type: ignore[union-attr]
+    n = model.n_dof
+    mapped = [as_batch(a, n, "q") @ coupling.T for a in arrays]
+    return model.tree(), coupling, mapped
+
+
 def _rnea(
     model: RobotModel, motion: JointMotion, qd: np.ndarray, qdd: np.ndarray, gravity: bool
 ) -> np.ndarray:
     states = body_states(model, motion, qd, qdd, gravity=gravity)
     n_samples, n = qd.shape
-    force = np.empty((n_samples, n, 3))
-    moment = np.empty((n_samples, n, 3))
+    # complex when differentiated by complex step (dynid.pipeline.dynamics.derivatives)
+    dtype = np.result_type(states.acc, motion.rot[0] if n else 0.0)
+    force = np.empty((n_samples, n, 3), dtype=dtype)
+    moment = np.empty((n_samples, n, 3), dtype=dtype)
     for j in range(n):
         pi = model.inertials[j]
         mass, h = pi[0], pi[1:4]
@@ -75,7 +89,7 @@ def _rnea(
         w, wd, a = states.omega[:, j], states.omega_dot[:, j], states.acc[:, j]
         force[:, j] = mass * a + cross(wd, h) + cross(w, cross(w, h))
         moment[:, j] = wd @ inertia + cross(w, w @ inertia) + cross(h, a)
-    tau = np.empty((n_samples, n))
+    tau = np.empty((n_samples, n), dtype=dtype)
     parents = model.parents
     for j in range(n - 1, -1, -1):
         joint = model.joints[j]
@@ -94,6 +108,9 @@ def rigid_body_torque(
     model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, *, gravity: bool = True
 ) -> np.ndarray:
     """B(q) q̈ + c(q, q̇) (+ g(q)) by recursive Newton–Euler, without drives; shape (N, n)."""
+    if model.closure is not None:
+        tree, coupling, (th, thd, thdd) = _closed(model, q, qd, qdd)
+        return rigid_body_torque(tree, th, thd, thdd, gravity=gravity) @ coupling
     n = model.n_dof
     q, qd, qdd = as_batch(q, n, "q"), as_batch(qd, n, "qd"), as_batch(qdd, n, "qdd")
     return _rnea(model, joint_motion(model, q), qd, qdd, gravity)
@@ -125,7 +142,7 @@ def inverse_dynamics(
     """
     n = model.n_dof
     q, qd, qdd = as_batch(q, n, "q"), as_batch(qd, n, "qd"), as_batch(qdd, n, "qdd")
-    tau = _rnea(model, joint_motion(model, q), qd, qdd, True)
+    tau = rigid_body_torque(model, q, qd, qdd)
     if drives:
         tau += model.drive_array()[:, 0] * qdd + friction_torque(model, qd, coulomb_eps=coulomb_eps)
     return tau
@@ -135,14 +152,14 @@ def gravity_vector(model: RobotModel, q: np.ndarray) -> np.ndarray:
     """g(q) = ∂U/∂q; shape (N, n)."""
     q = as_batch(q, model.n_dof, "q")
     zeros = np.zeros_like(q)
-    return _rnea(model, joint_motion(model, q), zeros, zeros, True)
+    return rigid_body_torque(model, q, zeros, zeros)
 
 
 def coriolis_vector(model: RobotModel, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
     """c(q, q̇), the centrifugal and Coriolis torques; shape (N, n)."""
     n = model.n_dof
     q, qd = as_batch(q, n, "q"), as_batch(qd, n, "qd")
-    return _rnea(model, joint_motion(model, q), qd, np.zeros_like(qd), False)
+    return rigid_body_torque(model, q, qd, np.zeros_like(qd), gravity=False)
 
 
 def _world_inertials(model: RobotModel, rot_w: np.ndarray, pos_w: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -209,7 +226,11 @@ def _mass_matrix(model: RobotModel, motion: JointMotion) -> np.ndarray:
 def mass_matrix(model: RobotModel, q: np.ndarray, *, armature: bool = False) -> np.ndarray:
     """B(q) (plus B_m = diag(armature) when asked); shape (N, n, n)."""
     q = as_batch(q, model.n_dof, "q")
-    out = _mass_matrix(model, joint_motion(model, q))
+    if model.closure is not None:
+        tree, coupling, (th,) = _closed(model, q)
+        out = coupling.T @ _mass_matrix(tree, joint_motion(tree, th)) @ coupling
+    else:
+        out = _mass_matrix(model, joint_motion(model, q))
     if armature:
         idx = np.arange(model.n_dof)
         out[:, idx, idx] += model.drive_array()[:, 0]
@@ -228,7 +249,12 @@ def dynamics_terms(
     q, qd = as_batch(q, n, "q"), as_batch(qd, n, "qd")
     if q.shape != qd.shape:
         raise ValueError(f"q and qd shapes differ: {q.shape}, {qd.shape}")
-    bias, inertia = _body_jacobian_terms(model, q, qd, np.zeros_like(qd))
+    if model.closure is not None:
+        tree, coupling, (th, thd) = _closed(model, q, qd)
+        bias, inertia = _body_jacobian_terms(tree, th, thd, np.zeros_like(thd))
+        bias, inertia = bias @ coupling, coupling.T @ inertia @ coupling
+    else:
+        bias, inertia = _body_jacobian_terms(model, q, qd, np.zeros_like(qd))
     drives = model.drive_array()
     idx = np.arange(n)
     inertia[:, idx, idx] += drives[:, 0]

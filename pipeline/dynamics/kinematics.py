@@ -36,7 +36,7 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Cross product over the last axis (size 3), broadcasting; faster than np.cross for small batches."""
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape), dtype=np.result_type(a, b))
     np.subtract(a1 * b2, a2 * b1, out=out[..., 0])
     np.subtract(a2 * b0, a0 * b2, out=out[..., 1])
     np.subtract(a0 * b1, a1 * b0, out=out[..., 2])
@@ -60,7 +60,7 @@ def axis_rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     )
     s = np.sin(angle)
     c = np.cos(angle)
-    out = np.empty((angle.shape[0], 3, 3))
+    out = np.empty((angle.shape[0], 3, 3), dtype=np.result_type(angle, np.float64))
     outer = np.outer(axis, axis)
     # R = cos·1 + sin·[a]× + (1 − cos)·a aᵀ, entry by entry to avoid (N, 3, 3) temporaries.
     for r in range(3):
@@ -125,8 +125,9 @@ def forward_kinematics(model: RobotModel, q: np.ndarray) -> np.ndarray:
 def world_placements(model: RobotModel, motion: JointMotion) -> tuple[np.ndarray, np.ndarray]:
     """World rotations (N, n, 3, 3) and origins (N, n, 3) of every body from relative motions."""
     n_samples = motion.rot[0].shape[0] if model.n_dof else 0
-    rot_w = np.empty((n_samples, model.n_dof, 3, 3))
-    pos_w = np.empty((n_samples, model.n_dof, 3))
+    dtype = np.result_type(*(motion.rot[:1] + motion.pos[:1])) if model.n_dof else np.float64
+    rot_w = np.empty((n_samples, model.n_dof, 3, 3), dtype=dtype)
+    pos_w = np.empty((n_samples, model.n_dof, 3), dtype=dtype)
     for j, parent in enumerate(model.parents):
         if parent < 0:
             rot_w[:, j] = motion.rot[j]
@@ -163,10 +164,12 @@ def body_states(
     """Forward Newton–Euler recursion: body velocities and accelerations in body frames."""
     n_samples = qd.shape[0]
     n = model.n_dof
-    omega = np.empty((n_samples, n, 3))
-    omega_dot = np.empty((n_samples, n, 3))
-    vel = np.empty((n_samples, n, 3))
-    acc = np.empty((n_samples, n, 3))
+    # complex when differentiated by complex step (dynid.pipeline.dynamics.derivatives)
+    dtype = np.result_type(qd, qdd, *(motion.rot[:1] + motion.pos[:1]))
+    omega = np.empty((n_samples, n, 3), dtype=dtype)
+    omega_dot = np.empty((n_samples, n, 3), dtype=dtype)
+    vel = np.empty((n_samples, n, 3), dtype=dtype)
+    acc = np.empty((n_samples, n, 3), dtype=dtype)
     base_acc = -np.asarray(model.gravity, dtype=np.float64) if gravity else np.zeros(3)
     zero = np.zeros((n_samples, 3))
     for j, joint in enumerate(model.joints):

@@ -13,6 +13,11 @@ the caller selects: ``<joint>.Ia`` (rotor inertia, q̈_i), ``<joint>.Fv`` (visco
 
 Rows are sample-major: row k·n + i is joint i at sample k.
 
+A closed chain (`RobotModel.closure`, e.g. the parallelogram arm) has one block of 10 columns
+per body of its spanning tree, named by the body (``link3.mx``), and its drive columns per
+independent joint; its rows are Tᵀ times the tree's rows at θ = T q (one implementation with
+`dynid.pipeline.dynamics.equations`, which projects the tree's dynamics the same way).
+
 How it is computed
 ------------------
 The torque of joint i is the projection of the wrenches of the bodies j it carries on its
@@ -95,7 +100,7 @@ class RegressorOptions:
 
 def column_names(model: RobotModel, options: RegressorOptions) -> tuple[str, ...]:
     """Names of the regressor's columns, in order (see the module docstring)."""
-    inertial = [f"{j}.{p}" for j in model.joint_names for p in INERTIAL_NAMES]
+    inertial = [f"{j}.{p}" for j in model.body_names for p in INERTIAL_NAMES]
     drive = [f"{j}.{d}" for j in model.joint_names for d in options.drive_columns]
     return tuple(inertial + drive)
 
@@ -211,6 +216,9 @@ def _fill(
     out: np.ndarray,
 ) -> None:
     """Write the regressor rows of samples q, qd, qdd (m, n) into out (m, n, p), block by block."""
+    if model.closure is not None:
+        _fill_closed(model, options, q, qd, qdd, out)
+        return
     m = q.shape[0]
     key = fingerprint(model)
     for start in range(0, m, _BLOCK):
@@ -218,6 +226,34 @@ def _fill(
         size = stop - start
         with _PROGRAMS.take((key, size), lambda size=size: _Program(model, size)) as program:
             program.fill(options, q[start:stop], qd[start:stop], qdd[start:stop], out[start:stop])
+
+
+def _fill_closed(
+    model: RobotModel,
+    options: RegressorOptions,
+    q: np.ndarray,
+    qd: np.ndarray,
+    qdd: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """`_fill` for a closed chain: Tᵀ times the tree's inertial rows at θ = T q, drives on q."""
+    coupling = np.asarray(model.closure.coupling, dtype=float)  # type: ignore[union-attr]
+    tree = model.tree()
+    n, b, m = model.n_dof, tree.n_dof, q.shape[0]
+    rows = np.empty((m, b, 10 * b))
+    _fill(tree, _INERTIAL_ONLY, q @ coupling.T, qd @ coupling.T, qdd @ coupling.T, rows)
+    np.matmul(coupling.T, rows, out=out[:, :, : 10 * b])
+    columns = options.drive_columns
+    k = len(columns)
+    out[:, :, 10 * b :] = 0.0
+    for c, name in enumerate(columns):
+        signal = np.empty((m, n))
+        _drive_signal(name, options.coulomb_eps, qd, qdd, signal)
+        for i in range(n):
+            out[:, i, 10 * b + k * i + c] = signal[:, i]
+
+
+_INERTIAL_ONLY = RegressorOptions(friction=(), armature=False)
 
 
 def _states(model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -292,17 +328,19 @@ def model_with_parameters(
     if len(names) != values.size:
         raise ParameterFileError(f"{len(names)} names but {values.size} values")
     index = {name: k for k, name in enumerate(model.joint_names)}
+    body_index = {name: k for k, name in enumerate(model.body_names)}
     inertials = np.array(model.inertials, dtype=float)
     drives = model.drive_array()
     for name, value in zip(names, values, strict=True):
         joint, _, param = name.rpartition(".")
-        if joint not in index or (param not in INERTIAL_NAMES and param not in DRIVE_NAMES):
+        known = (param in INERTIAL_NAMES and joint in body_index) or (param in DRIVE_NAMES and joint in index)
+        if not known:
             raise ParameterFileError(
                 f"'{name}' is not a parameter of robot '{model.name}'",
-                hint=f"Names look like {model.joint_names[0]}.m or {model.joint_names[0]}.Fv",
+                hint=f"Names look like {model.body_names[0]}.m or {model.joint_names[0]}.Fv",
             )
         if param in INERTIAL_NAMES:
-            inertials[index[joint], INERTIAL_NAMES.index(param)] = value
+            inertials[body_index[joint], INERTIAL_NAMES.index(param)] = value
         else:
             drives[index[joint], DRIVE_NAMES.index(param)] = value
     return model.with_inertials(inertials).with_drives(tuple(Drive(*row) for row in drives))

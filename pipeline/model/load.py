@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 from dynid.pipeline.errors import RobotFileError
 from dynid.pipeline.model.dh import robot_from_toml
+from dynid.pipeline.model.parallelogram import is_parallelogram_file, parallelogram_from_toml
 from dynid.pipeline.model.robot import JointKind, RobotModel
 from dynid.pipeline.model.urdf import robot_from_urdf
 
@@ -50,6 +51,8 @@ def load_robot(path: str | Path) -> RobotModel:
     if suffix in URDF_SUFFIXES:
         return robot_from_urdf(path)
     if suffix in TOML_SUFFIXES:
+        if is_parallelogram_file(path):
+            return parallelogram_from_toml(path)
         return robot_from_toml(path)
     if suffix == ".xacro":
         raise RobotFileError(
@@ -85,7 +88,8 @@ def describe(model: RobotModel) -> dict[str, object]:
         return float(value) if np.isfinite(value) else None
 
     joints = []
-    for joint, pi in zip(model.joints, model.inertials, strict=True):
+    body_mass = dict(zip(model.body_names, np.asarray(model.inertials)[:, 0], strict=True))
+    for joint in model.joints:
         lim = joint.limits
         joints.append(
             {
@@ -94,7 +98,7 @@ def describe(model: RobotModel) -> dict[str, object]:
                 "parent": None if joint.parent < 0 else model.joints[joint.parent].name,
                 "child_link": joint.child_link,
                 "continuous": bool(joint.continuous),
-                "mass": float(pi[0]),
+                "mass": float(body_mass.get(joint.child_link if model.closure else joint.name, 0.0)),
                 "lower": finite_or_none(lim.lower),
                 "upper": finite_or_none(lim.upper),
                 "velocity": finite_or_none(lim.velocity),
@@ -102,7 +106,17 @@ def describe(model: RobotModel) -> dict[str, object]:
                 "effort": finite_or_none(lim.effort),
             }
         )
+    closure = model.closure
+    extra: dict[str, object] = {}
+    if closure is not None:
+        extra["closure"] = {
+            "kind": closure.kind,
+            "bodies": list(model.body_names),
+            "coupling": np.asarray(closure.coupling).tolist(),
+            "geometry": dict(closure.geometry),
+        }
     return {
+        **extra,
         "name": model.name,
         "source": model.source,
         "n_dof": model.n_dof,

@@ -21,6 +21,13 @@ Conventions
 - Each joint has a drive: rotor inertia reflected to the joint (`armature` = I_m·n_r², kg·m²),
   viscous friction F_v (N·m·s/rad), Coulomb friction F_c (N·m) and a constant offset F_o (N·m).
 - Gravity is the acceleration vector of gravity in the base frame, e.g. (0, 0, -9.81).
+- A closed chain whose loop-closure constraints are linear in the joint coordinates (the
+  planar parallelogram arm, Siciliano et al. §7.3.3) is a spanning tree of its bodies plus a
+  constant map θ = T q from the independent coordinates q to the tree's joint coordinates θ
+  (`Closure`). Then `joints`, `drives` and the limits are those of q; `inertials` has one row
+  per tree body. The constraint forces do no work on motions that respect θ = T q, so the
+  model in q is the tree's projected by T (d'Alembert): B = Tᵀ B_θ T, c = Tᵀ c_θ, g = Tᵀ g_θ,
+  Y = Tᵀ Y_θ; since T is constant, θ̈ = T q̈ with no velocity term.
 """
 
 from __future__ import annotations
@@ -134,6 +141,28 @@ def transform_inertial(pi: np.ndarray, transform: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class Closure:
+    """A closed chain as a spanning tree of its bodies and a constant coordinate map θ = T q.
+
+    Attributes
+    ----------
+    kind : str
+        What the chain is (e.g. ``"parallelogram"``), for messages and reports.
+    bodies : tuple of Joint, length b
+        The tree: one joint per body in topological order (parents index this tuple).
+    coupling : ndarray, shape (b, n)
+        T, with the tree coordinates θ = T q of the n independent coordinates q.
+    geometry : tuple of (str, float) pairs
+        The lengths that define the chain (m), for reports (e.g. ``(("l1", 0.5), ...)``).
+    """
+
+    kind: str
+    bodies: tuple[Joint, ...]
+    coupling: np.ndarray
+    geometry: tuple[tuple[str, float], ...] = ()
+
+
+@dataclass(frozen=True)
 class RobotModel:
     """An immutable robot: joints in topological order, one body and one drive per joint, gravity.
 
@@ -147,6 +176,9 @@ class RobotModel:
     gravity : ndarray, shape (3,)
     source : str
         The file the model was loaded from (for messages and model.json).
+    closure : Closure or None
+        For a closed chain: its spanning tree and θ = T q (then `inertials` has one row per
+        tree body, see the module docstring); None for serial chains and trees.
     """
 
     name: str
@@ -155,6 +187,7 @@ class RobotModel:
     drives: tuple[Drive, ...]
     gravity: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -9.81]))
     source: str = ""
+    closure: Closure | None = None
 
     @property
     def n_dof(self) -> int:
@@ -165,6 +198,30 @@ class RobotModel:
     def joint_names(self) -> tuple[str, ...]:
         """Joint names in model order."""
         return tuple(j.name for j in self.joints)
+
+    @property
+    def body_names(self) -> tuple[str, ...]:
+        """Name of each body's row in `inertials`: the joint moving it (its tree joint in a closed chain)."""
+        if self.closure is None:
+            return self.joint_names
+        return tuple(b.name for b in self.closure.bodies)
+
+    def tree(self) -> RobotModel:
+        """The spanning tree of a closed chain as a RobotModel in θ (no drives: they act on q).
+
+        For a model without closure, the model itself.
+        """
+        if self.closure is None:
+            return self
+        bodies = self.closure.bodies
+        return RobotModel(
+            name=self.name,
+            joints=bodies,
+            inertials=self.inertials,
+            drives=tuple(Drive() for _ in bodies),
+            gravity=self.gravity,
+            source=self.source,
+        )
 
     @property
     def parents(self) -> np.ndarray:
@@ -186,7 +243,7 @@ class RobotModel:
 
     def with_inertials(self, inertials: np.ndarray) -> RobotModel:
         """A copy with other standard parameters (shape (n, 10))."""
-        arr = np.array(inertials, dtype=float).reshape(self.n_dof, 10)
+        arr = np.array(inertials, dtype=float).reshape(len(self.body_names), 10)
         arr.setflags(write=False)
         return replace(self, inertials=arr)
 

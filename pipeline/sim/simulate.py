@@ -290,7 +290,7 @@ def perturbed_model(model: RobotModel, pct: float, rng: np.random.Generator) -> 
     p = pct / 100.0
     n = model.n_dof
     inertials = np.array(model.inertials, dtype=float)
-    for j in range(n):
+    for j in range(inertials.shape[0]):
         pi = inertials[j]
         m = pi[0]
         factors = 1.0 + p * rng.uniform(-1.0, 1.0, size=7)
@@ -335,7 +335,7 @@ def true_model(
         model = perturbed_model(model, perturb_pct, rng)
     masses = np.asarray(model.inertials)[:, 0]
     drives = model.drive_array()
-    bad = [f"{model.joint_names[j]}.m" for j in np.flatnonzero(masses < 0)]
+    bad = [f"{model.body_names[j]}.m" for j in np.flatnonzero(masses < 0)]
     rows, cols = np.nonzero(drives[:, :3] < 0)
     bad += [f"{model.joint_names[r]}.{('Ia', 'Fv', 'Fc')[c]}" for r, c in zip(rows, cols, strict=True)]
     if bad:

@@ -1,0 +1,1 @@
+"""What the model is for: linearization, the operational-space model, coupling and gravity analysis."""

@@ -1,0 +1,163 @@
+"""Exact derivatives of dynid's own dynamics, and frame Jacobians.
+
+`torque_derivatives` differentiates the recursive Newton–Euler torque of
+`dynid.pipeline.dynamics.equations` by complex step (Squire & Trapp, SIAM Review 1998;
+Martins, Sturdza & Alonso, ACM TOMS 2003): for a real-analytic f, f'(x) = Im f(x + i h)/h + O(h²),
+with no subtractive cancellation, so h = 1e-30 gives the derivative to round-off. The same code
+that `identify` fits and `simulate` integrates is evaluated on complex arrays; nothing is
+re-derived by hand and no step size has to be tuned.
+
+For τ(q, q̇, q̈) = B(q) q̈ + c(q, q̇) + g(q) (Siciliano et al. §7.5, linearization along a
+trajectory)::
+
+    ∂τ/∂q  = G + C₁ + Σᵢ (∂bᵢ/∂q) q̈ eᵢᵀ = D,        ∂τ/∂q̇ = C₂,
+
+and at rest (q̇ = q̈ = 0) ∂τ/∂q = G = ∂g/∂q.
+
+`frame_jacobian` gives the geometric Jacobian of a body frame's origin, linear rows first, in
+base-aligned axes, and J̇ q̇ (the frame's acceleration at q̈ = 0), from the Newton–Euler forward
+recursion: the columns are the frame's velocities for unit joint rates.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from dynid.pipeline.dynamics.equations import _rnea
+from dynid.pipeline.dynamics.kinematics import as_batch, body_states, joint_motion, rotate, world_placements
+from dynid.pipeline.model.robot import RobotModel
+
+COMPLEX_STEP = 1e-30
+"""The complex step h: the O(h²) error is far below round-off of any torque."""
+
+_CHUNK = 256
+"""Samples per complex evaluation (each carries n perturbed copies): bounds memory."""
+
+
+def _tree(model: RobotModel) -> tuple[RobotModel, np.ndarray]:
+    """The model to evaluate (the spanning tree of a closed chain) and T (identity for a tree)."""
+    if model.closure is None:
+        return model, np.eye(model.n_dof)
+    return model.tree(), np.asarray(model.closure.coupling, dtype=float)
+
+
+@dataclass(frozen=True)
+class TorqueDerivatives:
+    """Rigid-body torque and its exact partial derivatives at N states (drives excluded).
+
+    tau : ndarray, shape (N, n)     B q̈ + c + g (N·m or N)
+    d_q : ndarray, shape (N, n, n)  ∂τ/∂q, [sample, torque i, coordinate k]
+    d_qd : ndarray, shape (N, n, n) ∂τ/∂q̇, same layout
+    """
+
+    tau: np.ndarray
+    d_q: np.ndarray
+    d_qd: np.ndarray
+
+
+def torque_derivatives(model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> TorqueDerivatives:
+    """∂τ/∂q and ∂τ/∂q̇ of the rigid-body torque by complex step (module docstring).
+
+    Parameters
+    ----------
+    q, qd, qdd : array-like, shape (N, n) or (n,)
+
+    Returns
+    -------
+    TorqueDerivatives
+    """
+    n = model.n_dof
+    q, qd, qdd = as_batch(q, n, "q"), as_batch(qd, n, "qd"), as_batch(qdd, n, "qdd")
+    tree, coupling = _tree(model)
+    th, thd, thdd = q @ coupling.T, qd @ coupling.T, qdd @ coupling.T
+    n_samples, b = th.shape
+    tau = np.empty((n_samples, n))
+    d_q = np.empty((n_samples, n, n))
+    d_qd = np.empty((n_samples, n, n))
+    step = 1j * COMPLEX_STEP * coupling.T  # row k: the perturbation of θ for a step in q_k
+    for start in range(0, n_samples, _CHUNK):
+        stop = min(start + _CHUNK, n_samples)
+        m = stop - start
+        base = [np.repeat(a[start:stop, None, :], n, axis=1).astype(complex) for a in (th, thd, thdd)]
+        for which, out in ((0, d_q), (1, d_qd)):
+            args = [a.copy() if k == which else a for k, a in enumerate(base)]
+            args[which] += step[None]
+            flat = [a.reshape(m * n, b) for a in args]
+            tau_c = _rnea(tree, joint_motion(tree, flat[0]), flat[1], flat[2], True) @ coupling
+            # [sample, perturbed k, torque i] → [sample, i, k]
+            out[start:stop] = (tau_c.imag / COMPLEX_STEP).reshape(m, n, n).transpose(0, 2, 1)
+            if which == 0:
+                tau[start:stop] = tau_c.real.reshape(m, n, n)[:, 0]
+    return TorqueDerivatives(tau=tau, d_q=d_q, d_qd=d_qd)
+
+
+@dataclass(frozen=True)
+class FrameKinematics:
+    """A body frame's pose, Jacobian and bias acceleration at N states.
+
+    position : ndarray, shape (N, 3)      origin in the base frame (m)
+    rotation : ndarray, shape (N, 3, 3)   axes in the base frame
+    jacobian : ndarray, shape (N, 6, n)   rows (v_x, v_y, v_z, ω_x, ω_y, ω_z) of the origin, base-aligned axes
+    jdot_qd : ndarray, shape (N, 6)       J̇ q̇: the origin's linear and the frame's angular
+                                           acceleration at q̈ = 0, same axes
+    """
+
+    position: np.ndarray
+    rotation: np.ndarray
+    jacobian: np.ndarray
+    jdot_qd: np.ndarray
+
+
+def frame_names(model: RobotModel) -> tuple[str, ...]:
+    """Names a frame can be chosen by: each body's link name (or its joint's name)."""
+    tree, _ = _tree(model)
+    return tuple(j.child_link or j.name for j in tree.joints)
+
+
+def frame_index(model: RobotModel, frame: str | None) -> int:
+    """Index of a body in the (tree) model by link or joint name; None → the last body.
+
+    Raises
+    ------
+    KeyError
+        The name is neither a link nor a joint of the model.
+    """
+    tree, _ = _tree(model)
+    if frame is None:
+        return tree.n_dof - 1
+    for k, joint in enumerate(tree.joints):
+        if frame in (joint.child_link, joint.name):
+            return k
+    raise KeyError(frame)
+
+
+def frame_kinematics(model: RobotModel, q: np.ndarray, qd: np.ndarray, body: int) -> FrameKinematics:
+    """Pose, geometric Jacobian and J̇ q̇ of body `body`'s frame (see `FrameKinematics`).
+
+    Parameters
+    ----------
+    q, qd : array-like, shape (N, n) or (n,)
+    body : int
+        Index of the body (of the spanning tree for a closed chain), e.g. from `frame_index`.
+    """
+    n = model.n_dof
+    q, qd = as_batch(q, n, "q"), as_batch(qd, n, "qd")
+    tree, coupling = _tree(model)
+    th, thd = q @ coupling.T, qd @ coupling.T
+    n_samples, b = th.shape
+    motion = joint_motion(tree, th)
+    rot_w, pos_w = world_placements(tree, motion)
+    rot = rot_w[:, body]
+    # Columns: the frame's velocity for a unit rate of each independent coordinate (θ̇ = T eₖ).
+    rep = np.repeat(np.arange(n_samples), n)
+    unit = np.tile(coupling.T, (n_samples, 1))
+    motion_rep = joint_motion(tree, th[rep])
+    states = body_states(tree, motion_rep, unit, np.zeros_like(unit), gravity=False)
+    rot_rep = rot[rep]
+    v = rotate(rot_rep, states.vel[:, body]).reshape(n_samples, n, 3)
+    w = rotate(rot_rep, states.omega[:, body]).reshape(n_samples, n, 3)
+    jac = np.concatenate([v, w], axis=2).transpose(0, 2, 1)
+    bias = body_states(tree, motion, thd, np.zeros_like(thd), gravity=False)
+    jdot = np.concatenate([rotate(rot, bias.acc[:, body]), rotate(rot, bias.omega_dot[:, body])], axis=1)
+    return FrameKinematics(position=pos_w[:, body], rotation=rot, jacobian=jac, jdot_qd=jdot)
