@@ -28,6 +28,10 @@ COMMANDS: dict[str, str] = {
     "identify": "dynid.cli.identify:identify",
     "predict": "dynid.cli.predict:predict",
     "validate": "dynid.cli.validate:validate",
+    "torques": "dynid.cli.torques:torques",
+    "linearize": "dynid.cli.linearize:linearize",
+    "cartesian": "dynid.cli.cartesian:cartesian",
+    "analyze": "dynid.cli.analyze:analyze",
 }
 
 COMMAND_SUMMARIES: dict[str, str] = {
@@ -41,6 +45,10 @@ COMMAND_SUMMARIES: dict[str, str] = {
     "identify": "Run ingest → differentiate → regressor → solve → report in one go.",
     "predict": "Predict joint torques of a log with an identified model.",
     "validate": "Print per-joint torque errors of a model on a log it was not fitted on.",
+    "torques": "Feedforward joint torques of a desired trajectory, checked against effort limits.",
+    "linearize": "Linear model A, B at an equilibrium or along a trajectory.",
+    "cartesian": "Operational-space model (J, Λ, μ, g_p) of a frame at a configuration.",
+    "analyze": "Inertial coupling and gravity over the workspace (md/html report, JSON).",
 }
 
 EXIT_CODES_HELP = """
@@ -49,7 +57,7 @@ Exit codes:
   0  success
   1  bad input or failed stage (one line on stderr names the file and the fix)
   2  usage error (unknown option, missing argument)
-  3  the run finished but a quality gate you asked for failed (--max-cond, --max-rel-std)
+  3  the run finished but a quality gate you asked for failed (--max-cond, --max-rel-std, --check-limits)
 """
 
 

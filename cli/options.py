@@ -623,3 +623,25 @@ def fail_gates(failures: list[str]) -> None:
         from dynid.cli.main import QualityGateFailed
 
         raise QualityGateFailed("quality gate failed: " + "; ".join(failures))
+
+
+# Options of the commands that use a model (torques, linearize, cartesian, analyze).
+model_option = click.option(
+    "--model",
+    "model_path",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    default=None,
+    metavar="MODEL.json",
+    help="Identified model: its consistent standard parameters when it has them, else its base "
+    "parameters (exact for torques, B, c, g). Default: the robot file's nominal parameters.",
+)
+
+
+def float_list(text: str | None, option: str) -> tuple[float, ...] | None:
+    """Parse 'a,b,c' into floats; a usage error (exit 2) naming the option otherwise."""
+    if text is None:
+        return None
+    try:
+        return tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise click.BadParameter(f"expected comma-separated numbers, got {text!r}", param_hint=option) from None

@@ -10,7 +10,9 @@ LIMIT_SLACK = 1e-9
 """A position this far (rad or m) beyond a limit still counts as within it (round-off of typed values)."""
 
 
-def check_configuration(model: RobotModel, values: object, *, what: str = "configuration", limits: bool = True) -> np.ndarray:
+def check_configuration(
+    model: RobotModel, values: object, *, what: str = "configuration", limits: bool = True
+) -> np.ndarray:
     """`values` as a float array (n,), refused when of the wrong length, not finite or outside the limits.
 
     Parameters
@@ -36,7 +38,9 @@ def check_configuration(model: RobotModel, values: object, *, what: str = "confi
             hint=f"Give {n} comma-separated numbers, one per joint in that order",
         )
     if not np.all(np.isfinite(arr)):
-        raise ConfigurationError(f"{what} has a value that is not a finite number", hint="Give finite numbers")
+        raise ConfigurationError(
+            f"{what} has a value that is not a finite number", hint="Give finite numbers"
+        )
     if limits:
         lower, upper = model.limit_array("lower"), model.limit_array("upper")
         outside = np.flatnonzero((arr < lower - LIMIT_SLACK) | (arr > upper + LIMIT_SLACK))

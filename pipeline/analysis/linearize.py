@@ -71,7 +71,9 @@ def _state_matrices(
     inertia = mass_matrix(model, q, armature=True)
     try:
         # M⁻¹ [D, C₂ + F_v, I] with one factorization per sample
-        rhs = np.concatenate([d_q, d_qd + np.diag(model.drive_array()[:, 1]), np.broadcast_to(np.eye(n), d_q.shape)], axis=2)
+        rhs = np.concatenate(
+            [d_q, d_qd + np.diag(model.drive_array()[:, 1]), np.broadcast_to(np.eye(n), d_q.shape)], axis=2
+        )
         sol = np.linalg.solve(inertia, rhs)
     except np.linalg.LinAlgError:
         raise ConfigurationError(

@@ -56,7 +56,9 @@ class TorqueDerivatives:
     d_qd: np.ndarray
 
 
-def torque_derivatives(model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> TorqueDerivatives:
+def torque_derivatives(
+    model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
+) -> TorqueDerivatives:
     """∂τ/∂q and ∂τ/∂q̇ of the rigid-body torque by complex step (module docstring).
 
     Parameters
@@ -132,7 +134,9 @@ def frame_index(model: RobotModel, frame: str | None) -> int:
     raise KeyError(frame)
 
 
-def frame_kinematics(model: RobotModel, q: np.ndarray, qd: np.ndarray, body: int) -> FrameKinematics:
+def frame_kinematics(
+    model: RobotModel, q: np.ndarray, qd: np.ndarray, body: int, point: np.ndarray | None = None
+) -> FrameKinematics:
     """Pose, geometric Jacobian and J̇ q̇ of body `body`'s frame (see `FrameKinematics`).
 
     Parameters
@@ -140,6 +144,9 @@ def frame_kinematics(model: RobotModel, q: np.ndarray, qd: np.ndarray, body: int
     q, qd : array-like, shape (N, n) or (n,)
     body : int
         Index of the body (of the spanning tree for a closed chain), e.g. from `frame_index`.
+    point : array-like, shape (3,), optional
+        A point fixed in the body, in its frame (m): the frame is moved there (same axes), so
+        `position`, the linear rows and J̇ q̇ are the point's.
     """
     n = model.n_dof
     q, qd = as_batch(q, n, "q"), as_batch(qd, n, "qd")
@@ -159,5 +166,15 @@ def frame_kinematics(model: RobotModel, q: np.ndarray, qd: np.ndarray, body: int
     w = rotate(rot_rep, states.omega[:, body]).reshape(n_samples, n, 3)
     jac = np.concatenate([v, w], axis=2).transpose(0, 2, 1)
     bias = body_states(tree, motion, thd, np.zeros_like(thd), gravity=False)
-    jdot = np.concatenate([rotate(rot, bias.acc[:, body]), rotate(rot, bias.omega_dot[:, body])], axis=1)
-    return FrameKinematics(position=pos_w[:, body], rotation=rot, jacobian=jac, jdot_qd=jdot)
+    acc = rotate(rot, bias.acc[:, body])
+    omega_dot = rotate(rot, bias.omega_dot[:, body])
+    position = pos_w[:, body]
+    if point is not None:
+        # Rigid-body transport: v_p = v_o + ω × r, a_p = a_o + ω̇ × r + ω × (ω × r), r = R p.
+        r = rotate(rot, np.broadcast_to(np.asarray(point, dtype=float), (n_samples, 3)))
+        position = position + r
+        jac[:, :3] += np.cross(jac[:, 3:].transpose(0, 2, 1), r[:, None, :]).transpose(0, 2, 1)
+        omega = rotate(rot, bias.omega[:, body])
+        acc = acc + np.cross(omega_dot, r) + np.cross(omega, np.cross(omega, r))
+    jdot = np.concatenate([acc, omega_dot], axis=1)
+    return FrameKinematics(position=position, rotation=rot, jacobian=jac, jdot_qd=jdot)

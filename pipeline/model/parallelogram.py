@@ -132,7 +132,9 @@ def _joint(table: object, index: int, path: Path) -> tuple[str, JointLimits, Dri
         if key in opt and opt[key] < 0:
             raise RobotFileError(f"{label}: '{key}' must be ≥ 0, got {opt[key]}", path=path)
     if "armature" in opt and ("rotor_inertia" in opt or "gear_ratio" in opt):
-        raise RobotFileError(f"{label}: give 'armature' or 'rotor_inertia' with 'gear_ratio', not both", path=path)
+        raise RobotFileError(
+            f"{label}: give 'armature' or 'rotor_inertia' with 'gear_ratio', not both", path=path
+        )
     if ("rotor_inertia" in opt) != ("gear_ratio" in opt):
         raise RobotFileError(
             f"{label}: 'rotor_inertia' and 'gear_ratio' go together (armature = rotor_inertia·gear_ratio²)",
@@ -212,11 +214,15 @@ def parallelogram_from_toml(path: str | Path) -> RobotModel:
     gravity_raw = data.get("gravity", 9.81)
     if isinstance(gravity_raw, list):
         if len(gravity_raw) != 3:
-            raise RobotFileError(f"'gravity' must be g0 or a list of 3 numbers, got {gravity_raw!r}", path=path)
+            raise RobotFileError(
+                f"'gravity' must be g0 or a list of 3 numbers, got {gravity_raw!r}", path=path
+            )
         gravity = np.array([_number({"g": v}, "g", path, what="'gravity'") for v in gravity_raw])
     else:
-        gravity = np.array([0.0, -_number(data, "gravity", path), 0.0]) if "gravity" in data else np.array(
-            [0.0, -9.81, 0.0]
+        gravity = (
+            np.array([0.0, -_number(data, "gravity", path), 0.0])
+            if "gravity" in data
+            else np.array([0.0, -9.81, 0.0])
         )
 
     tables = data.get("joint", [])
@@ -317,4 +323,10 @@ def decoupling(model: RobotModel) -> dict[str, float | bool]:
     b12_sin = geo["l2"] * pi[2, 2] + geo["l1"] * pi[3, 2]
     scale = max(float(pi[:, 9].sum() + pi[:, 0].sum() * max(geo["l1"], geo["l2"]) ** 2), 1e-300)
     holds = abs(lhs - rhs) <= 1e-12 * scale and abs(b12_sin) <= 1e-12 * scale
-    return {"lhs": float(lhs), "rhs": float(rhs), "b12_cos": float(lhs - rhs), "b12_sin": float(b12_sin), "holds": holds}
+    return {
+        "lhs": float(lhs),
+        "rhs": float(rhs),
+        "b12_cos": float(lhs - rhs),
+        "b12_sin": float(b12_sin),
+        "holds": holds,
+    }

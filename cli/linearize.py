@@ -1,0 +1,72 @@
+"""`dynid linearize`: the linear model at an equilibrium or along a trajectory."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+from dynid.cli.options import echo_json, float_list, info, json_option, model_option, robot_argument
+
+
+@click.command(
+    epilog="""\b
+Examples:
+  dynid linearize planar_2r.toml --at 0.3,-0.5 --json
+  dynid linearize ur5.urdf --along traj.csv -o lin.npz
+"""
+)
+@robot_argument
+@click.option(
+    "--at", "at", metavar="Q1,...,Qn", help="Equilibrium configuration (rad or m), one value per joint."
+)
+@click.option(
+    "--along",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    metavar="TRAJ.csv",
+    help="Desired trajectory (t, q_, qd_, qdd_ per joint) to linearize along.",
+)
+@model_option
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="With --along: the .npz to write (t, q, u, A (N, 2n, 2n), B (N, 2n, n), joints).",
+)
+@json_option
+def linearize(
+    robot: Path,
+    at: str | None,
+    along: Path | None,
+    model_path: Path | None,
+    output: Path | None,
+    as_json: bool,
+) -> None:
+    """Linearize ROBOT's dynamics: Δẋ = A Δx + B Δu with Δx = (Δq, Δq̇).
+
+    At an equilibrium (--at): A = [[0, I], [−M⁻¹G, −M⁻¹F_v]], B = [[0], [M⁻¹]], M = B(q) + B_m,
+    G = ∂g/∂q, u = g(q). Along a trajectory (--along): A(t) = [[0, I], [−M⁻¹D, −M⁻¹(C₂ + F_v)]],
+    D = ∂τ/∂q, C₂ = ∂c/∂q̇. Derivatives are exact (complex step of dynid's own dynamics).
+    """
+    from dynid.pipeline.stages.use import linearize_equilibrium, linearize_trajectory
+
+    if (at is None) == (along is None):
+        raise click.UsageError("give exactly one of --at Q1,...,Qn or --along TRAJ.csv")
+    if along is not None:
+        if output is None:
+            raise click.UsageError("--along needs -o/--output LIN.npz")
+        result = linearize_trajectory(robot, along, output, model_path)
+        info(
+            f"{output}: A(t), B(t) at {result.n_samples} samples; largest Re(eig A) {result.max_real_eigenvalue:.4g}"
+        )
+        if as_json:
+            echo_json(result.to_dict())
+        return
+    if output is not None:
+        raise click.UsageError("-o/--output goes with --along; --at prints its result (use --json)")
+    lin = linearize_equilibrium(robot, float_list(at, "--at"), model_path)
+    data = lin.to_dict()
+    if as_json:
+        echo_json(data)
+        return
+    click.echo(f"u = {', '.join(f'{v:.6g}' for v in data['u'])}")
+    click.echo("eigenvalues of A: " + ", ".join(f"{re:.6g}{im:+.6g}j" for re, im in data["eigenvalues"]))

@@ -1,0 +1,55 @@
+"""`dynid torques`: feedforward joint torques of a desired trajectory."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+from dynid.cli.options import echo_json, info, json_option, model_option, output_option, robot_argument
+
+
+@click.command(
+    epilog="""\b
+Example:
+  dynid torques ur5.urdf traj.csv --model out/model.json -o tau.csv --check-limits
+"""
+)
+@robot_argument
+@click.argument(
+    "trajectory", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="TRAJ.csv"
+)
+@model_option
+@output_option("Output CSV: the trajectory's t, q_, qd_, qdd_ and tau_<joint> (N·m or N) per joint.")
+@click.option(
+    "--check-limits",
+    is_flag=True,
+    help="Exit with status 3 when a torque exceeds its joint's effort limit (else only a warning).",
+)
+@json_option
+def torques(
+    robot: Path, trajectory: Path, model_path: Path | None, output: Path, check_limits: bool, as_json: bool
+) -> None:
+    """Torques u_d = (B + B_m) q̈_d + c + g + friction that execute TRAJ.csv (its q̇_d, q̈_d).
+
+    The output keeps the trajectory's time axis; each torque is checked against the
+    robot's effort limits.
+    """
+    from dynid.cli.main import QualityGateFailed
+    from dynid.pipeline.stages.use import feedforward_torques
+
+    result = feedforward_torques(robot, trajectory, output, model_path)
+    worst = int(result.peak.argmax()) if len(result.joints) else 0
+    info(
+        f"{output}: {result.n_samples} samples ({result.parameters} parameters); largest torque "
+        f"{result.peak[worst]:.4g} ({result.joints[worst]} at t = {result.peak_t_s[worst]:.4g} s)"
+    )
+    messages = [
+        f"{e.joint} needs {e.torque:.4g} at t = {e.t_s:.4g} s, beyond its effort limit {e.limit:.4g}"
+        for e in result.excess
+    ]
+    if as_json:
+        echo_json(result.to_dict())
+    if messages and check_limits:
+        raise QualityGateFailed("; ".join(messages))
+    for message in messages:
+        click.echo(f"warning: {message}", err=True)
