@@ -322,7 +322,7 @@ def decoupling(model: RobotModel) -> dict[str, float | bool]:
     rhs = geo["l1"] * pi[3, 1]
     b12_sin = geo["l2"] * pi[2, 2] + geo["l1"] * pi[3, 2]
     scale = max(float(pi[:, 9].sum() + pi[:, 0].sum() * max(geo["l1"], geo["l2"]) ** 2), 1e-300)
-    holds = abs(lhs - rhs) <= 1e-12 * scale and abs(b12_sin) <= 1e-12 * scale
+    holds = bool(abs(lhs - rhs) <= 1e-12 * scale and abs(b12_sin) <= 1e-12 * scale)
     return {
         "lhs": float(lhs),
         "rhs": float(rhs),

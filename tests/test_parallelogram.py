@@ -1,0 +1,236 @@
+"""The planar parallelogram arm (Siciliano et al. §7.3.3): closed forms, energy, analysis, identification.
+
+Oracles are the textbook's closed forms in (q1, q2), written here from the link lengths and masses
+of the TOML (never from dynid's output):
+
+    b11 = I1 + m1 lc1² + I3 + m3 lc3² + m4 l1²,   b22 = I2 + m2 lc2² + I4 + m4 lc4² + m3 l2²,
+    b12 = (m3 l2 lc3 − m4 l1 lc4) cos(q2 − q1),
+    g = g0 ((m1 lc1 + m3 lc3 + m4 l1) c1, (m2 lc2 + m3 l2 − m4 lc4) c2),
+
+and, from the Christoffel symbols of that B, c = k sin(q2 − q1) (−q̇2², q̇1²) with k the b12 amplitude.
+"""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from dynid.cli.main import cli
+from dynid.pipeline.analysis.coupling import analyze_coupling
+from dynid.pipeline.dynamics.equations import (
+    coriolis_vector,
+    dynamics_terms,
+    forward_dynamics,
+    gravity_vector,
+    inverse_dynamics,
+    mass_matrix,
+)
+from dynid.pipeline.dynamics.regressor import RegressorOptions, parameter_vector, regressor
+from dynid.pipeline.errors import RobotFileError
+from dynid.pipeline.model.load import describe, load_robot
+from dynid.pipeline.model.robot import Drive
+
+ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"
+DECOUPLED = ROBOTS / "parallelogram.toml"
+COUPLED = ROBOTS / "parallelogram_coupled.toml"
+
+
+def _params(path: Path) -> dict[str, float]:
+    with path.open("rb") as fh:
+        data = tomllib.load(fh)
+    return {k: v for k, v in data.items() if isinstance(v, float)}
+
+
+def _closed_forms(p: dict[str, float], q: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    b11 = p["I1"] + p["m1"] * p["lc1"] ** 2 + p["I3"] + p["m3"] * p["lc3"] ** 2 + p["m4"] * p["l1"] ** 2
+    b22 = p["I2"] + p["m2"] * p["lc2"] ** 2 + p["I4"] + p["m4"] * p["lc4"] ** 2 + p["m3"] * p["l2"] ** 2
+    k = p["m3"] * p["l2"] * p["lc3"] - p["m4"] * p["l1"] * p["lc4"]
+    b12 = k * np.cos(q[:, 1] - q[:, 0])
+    b = np.empty((len(q), 2, 2))
+    b[:, 0, 0], b[:, 1, 1], b[:, 0, 1], b[:, 1, 0] = b11, b22, b12, b12
+    g0 = p["gravity"]
+    g = g0 * np.column_stack(
+        [
+            (p["m1"] * p["lc1"] + p["m3"] * p["lc3"] + p["m4"] * p["l1"]) * np.cos(q[:, 0]),
+            (p["m2"] * p["lc2"] + p["m3"] * p["l2"] - p["m4"] * p["lc4"]) * np.cos(q[:, 1]),
+        ]
+    )
+    return b, g, k
+
+
+@pytest.mark.parametrize("path", [DECOUPLED, COUPLED])
+def test_b_c_g_are_the_textbook_closed_forms(path: Path) -> None:
+    model = load_robot(path)
+    p = _params(path)
+    rng = np.random.default_rng(0)
+    q = rng.uniform(-np.pi, np.pi, (200, 2))
+    qd = rng.uniform(-3, 3, (200, 2))
+    b, g, k = _closed_forms(p, q)
+    np.testing.assert_allclose(mass_matrix(model, q), b, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(gravity_vector(model, q), g, rtol=0, atol=1e-12)
+    s = np.sin(q[:, 1] - q[:, 0])
+    c = k * np.column_stack([-s * qd[:, 1] ** 2, s * qd[:, 0] ** 2])
+    np.testing.assert_allclose(coriolis_vector(model, q, qd), c, rtol=0, atol=1e-12)
+
+
+def test_regressor_and_simulator_terms_are_one_model() -> None:
+    """Y π = τ (the regressor identify fits) and the simulator's (B + B_m, bias) equal RNEA's."""
+    model = load_robot(COUPLED)
+    rng = np.random.default_rng(1)
+    q, qd, qdd = rng.uniform(-2, 2, (3, 100, 2))
+    for options in (RegressorOptions(), RegressorOptions(friction=("viscous", "coulomb", "offset"))):
+        y = regressor(model, q, qd, qdd, options)
+        tau = inverse_dynamics(model, q, qd, qdd)
+        np.testing.assert_allclose(y @ parameter_vector(model, options), tau.ravel(), rtol=0, atol=1e-12)
+    inertia, bias = dynamics_terms(model, q, qd)
+    np.testing.assert_allclose(inertia, mass_matrix(model, q, armature=True), rtol=0, atol=1e-14)
+    np.testing.assert_allclose(bias, inverse_dynamics(model, q, qd, np.zeros_like(qd)), rtol=0, atol=1e-12)
+    tau = inverse_dynamics(model, q, qd, qdd)
+    np.testing.assert_allclose(forward_dynamics(model, q, qd, tau), qdd, rtol=0, atol=1e-11)
+
+
+def test_decoupled_arm_has_b_diagonal_and_constant_and_the_coupled_one_not() -> None:
+    rng = np.random.default_rng(2)
+    decoupled = analyze_coupling(load_robot(DECOUPLED), 300, rng)
+    b = mass_matrix(load_robot(DECOUPLED), decoupled.q)
+    assert np.abs(b[:, 0, 1]).max() <= 1e-12
+    assert np.ptp(b[:, 0, 0]) <= 1e-12 and np.ptp(b[:, 1, 1]) <= 1e-12
+    assert decoupled.diagonal_inertia and decoupled.constant_inertia
+    assert decoupled.coriolis_max <= 1e-12
+    assert decoupled.gravity_depends == (("joint1",), ("joint2",))
+    assert decoupled.closure is not None and decoupled.closure["holds"] is True
+    assert any("holds" in s and "diagonal and constant" in s for s in decoupled.statements())
+
+    coupled = analyze_coupling(load_robot(COUPLED), 300, rng)
+    b = mass_matrix(load_robot(COUPLED), coupled.q)
+    # |b12| = 0.1125·|cos(q2 − q1)| over q2 − q1 ∈ [0.4, 2.8]: up to 0.1125·cos(0.4) ≈ 0.104
+    assert np.abs(b[:, 0, 1]).max() > 0.05
+    assert not coupled.diagonal_inertia and not coupled.constant_inertia
+    assert coupled.entry_kind[0][1] == "varying" and coupled.entry_kind[0][0] == "constant"
+    assert coupled.closure is not None and coupled.closure["holds"] is False
+    np.testing.assert_allclose(coupled.closure["b12_cos"], 2.0 * 0.3 * 0.25 - 1.5 * 0.5 * 0.35)
+
+
+def _energy(model, q: np.ndarray, qd: np.ndarray, p: dict[str, float]) -> np.ndarray:  # type: ignore[no-untyped-def]
+    kinetic = 0.5 * np.einsum("ni,nij,nj->n", qd, mass_matrix(model, q, armature=True), qd)
+    s1, s2 = np.sin(q[:, 0]), np.sin(q[:, 1])
+    # U from the COM heights (Siciliano §7.3.3): y_c1 = lc1 s1, y_c2 = lc2 s2, y_c3 = l2 s2 + lc3 s1,
+    # y_c4 = l1 s1 − lc4 s2
+    height = (
+        p["m1"] * p["lc1"] * s1
+        + p["m2"] * p["lc2"] * s2
+        + p["m3"] * (p["l2"] * s2 + p["lc3"] * s1)
+        + p["m4"] * (p["l1"] * s1 - p["lc4"] * s2)
+    )
+    return kinetic + p["gravity"] * height
+
+
+def _rk4_drift(model, p: dict[str, float], h: float, duration: float) -> float:  # type: ignore[no-untyped-def]
+    q = np.array([[0.4, 2.2]])
+    qd = np.array([[1.5, -2.0]])
+    e0 = _energy(model, q, qd, p)[0]
+    zero = np.zeros_like(q)
+
+    def f(x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return v, forward_dynamics(model, x, v, zero)
+
+    drift = 0.0
+    for _ in range(round(duration / h)):
+        k1 = f(q, qd)
+        k2 = f(q + 0.5 * h * k1[0], qd + 0.5 * h * k1[1])
+        k3 = f(q + 0.5 * h * k2[0], qd + 0.5 * h * k2[1])
+        k4 = f(q + h * k3[0], qd + h * k3[1])
+        q = q + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+        qd = qd + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+        drift = max(drift, abs(_energy(model, q, qd, p)[0] - e0))
+    return drift
+
+
+def test_energy_is_conserved_unforced_and_frictionless_to_the_integrators_order() -> None:
+    """RK4's energy error is O(h⁴): halving h must divide the drift by ≈ 16 (≥ 10 here), and the
+    drift at h = 2 ms over 2 s stays below 1e-7 of the energy scale."""
+    model = load_robot(COUPLED)
+    model = model.with_drives(tuple(Drive(armature=d.armature) for d in model.drives))
+    p = _params(COUPLED)
+    coarse = _rk4_drift(model, p, 4e-3, 2.0)
+    fine = _rk4_drift(model, p, 2e-3, 2.0)
+    scale = 0.5 * 0.9 * 2.0**2 + p["gravity"] * 4.0  # ~ kinetic + potential magnitudes (J)
+    assert fine <= 1e-7 * scale
+    assert coarse / fine >= 10.0
+
+
+def test_bad_parallelogram_files_are_one_clear_error(tmp_path: Path) -> None:
+    text = DECOUPLED.read_text(encoding="utf-8")
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace("l5 = 0.7", "l5 = 0.7\nl3 = 0.45"), encoding="utf-8")
+    with pytest.raises(RobotFileError, match=r"l3 = 0.45 differs from l1 = 0.5: the links do not form a parallelogram"):
+        load_robot(bad)
+    bad.write_text(text.replace("l5 = 0.7", "l5 = 0.7\nl4 = 0.31"), encoding="utf-8")
+    with pytest.raises(RobotFileError, match=r"l4 = 0.31 differs from l2 = 0.3"):
+        load_robot(bad)
+    bad.write_text(text.replace("m3 = 2.0\n", ""), encoding="utf-8")
+    with pytest.raises(RobotFileError, match=r"'m3' is missing"):
+        load_robot(bad)
+    bad.write_text(text.replace("I2 = 0.015", "I2 = -0.015"), encoding="utf-8")
+    with pytest.raises(RobotFileError, match="link 2"):
+        load_robot(bad)
+    bad.write_text("foo = 1\n" + text, encoding="utf-8")
+    with pytest.raises(RobotFileError, match="unknown key"):
+        load_robot(bad)
+    result = CliRunner().invoke(cli, ["analyze", str(bad), "--json"])
+    assert result.exit_code == 1
+    assert result.stderr.count("\n") == 1 and "bad.toml: unknown key(s) 'foo'" in result.stderr
+
+
+def test_describe_names_the_bodies_and_the_closure() -> None:
+    info = describe(load_robot(DECOUPLED))
+    assert info["n_dof"] == 2
+    assert info["closure"]["bodies"] == ["link1", "link2", "link3", "link4"]
+    assert info["closure"]["geometry"]["l3"] == 0.5
+    assert info["total_mass"] == pytest.approx(8.5)
+
+
+@pytest.fixture(scope="module")
+def identified(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """trajectory → simulate (no noise, true velocities) → identify on the coupled arm, from the CLI."""
+    out = tmp_path_factory.mktemp("para")
+    runner = CliRunner()
+    robot = str(COUPLED)
+    steps = [
+        ["-q", "trajectory", robot, "-o", str(out / "traj.csv"), "--rate", "200", "--max-evals", "200",
+         "--base-frequency", "0.2", "--seed", "1"],
+        ["-q", "simulate", robot, str(out / "traj.csv"), "-o", str(out / "log.csv"), "--torque-noise", "0",
+         "--velocity-channel", "true", "--coulomb-eps", "0.1"],
+        # the simulator's Coulomb friction is F_c·tanh(q̇/ε) (ε = 0.1 rad/s: a transition the 10 Hz
+        # differentiation filter resolves on this 0.2 Hz motion), and it has no offset
+        ["-q", "identify", robot, str(out / "log.csv"), "-o", str(out / "id"), "--coulomb", "tanh:0.1",
+         "--friction", "viscous", "--friction", "coulomb"],
+    ]  # fmt: skip
+    for args in steps:
+        result = runner.invoke(cli, args)
+        assert result.exit_code == 0, (args[1], result.stderr)
+    return out
+
+
+def test_identification_on_a_simulated_log_recovers_the_base_parameters(identified: Path) -> None:
+    truth = json.loads((identified / "log.truth.json").read_text())["base_parameters"]["values"]
+    model = json.loads((identified / "id" / "model.json").read_text())
+    got = {p["name"]: (p["value"], p["rel_std_pct"]) for p in model["parameters"]}
+    compared = 0
+    for name, value in truth.items():
+        if name not in got:
+            continue
+        estimate, rel = got[name]
+        # Noise-free log with the true velocities: what remains is the zero-phase filter's error on
+        # q̈ and τ and the filtered Coulomb transitions (friction), measured ≤ 1.3e-4 and ≤ 1.1 %.
+        if abs(value) > 0.05:
+            friction = name.endswith((".Fv", ".Fc"))
+            assert estimate == pytest.approx(value, rel=0.02 if friction else 1e-3), name
+            compared += 1
+        else:
+            assert abs(estimate) < 1e-3, name
+    assert compared >= 8
