@@ -234,3 +234,74 @@ def test_identification_on_a_simulated_log_recovers_the_base_parameters(identifi
         else:
             assert abs(estimate) < 1e-3, name
     assert compared >= 8
+
+
+def _run(*args: str):  # type: ignore[no-untyped-def]
+    return CliRunner().invoke(cli, [*args])
+
+
+def test_torques_with_the_base_model_equal_the_identified_prediction(identified: Path, tmp_path: Path) -> None:
+    """`torques --model` (base parameters folded into the nominal π) gives Y_b·β of model.json, which
+    `predict` evaluates; here computed from model.json's own columns and values."""
+    from dynid.pipeline.dynamics.regressor import regressor as stacked
+    from dynid.pipeline.estimation.model_file import read_model
+    from dynid.pipeline.logs.log import read_log_csv
+
+    model_json = identified / "id" / "model.json"
+    out = tmp_path / "tau.csv"
+    result = _run("-q", "torques", str(COUPLED), str(identified / "traj.csv"), "--model", str(model_json), "-o", str(out), "--json")
+    assert result.exit_code == 0, result.output
+    assert json.loads(result.stdout)["parameters"] == "base"
+    mf = read_model(model_json)
+    traj = read_log_csv(identified / "traj.csv")
+    y = stacked(load_robot(COUPLED), traj.position, traj.velocity, traj.acceleration, mf.options)
+    expected = mf.predict_from_regressor(y).reshape(-1, 2)
+    np.testing.assert_allclose(read_log_csv(out).effort, expected, rtol=0, atol=1e-9 * np.abs(expected).max())
+    for args in (["linearize", "--at", "0.5,2.0", "--json"], ["analyze", "--samples", "30", "--json"]):
+        ran = _run("-q", args[0], str(COUPLED), *args[1:], "--model", str(model_json))
+        assert ran.exit_code == 0, ran.output
+
+
+def test_consistent_parameters_in_model_json_are_used(identified: Path, tmp_path: Path) -> None:
+    truth = json.loads((identified / "log.truth.json").read_text())["parameters"]
+    doc = json.loads((identified / "id" / "model.json").read_text())
+    doc["consistent"] = {"parameters": truth}
+    path = tmp_path / "model.json"
+    path.write_text(json.dumps(doc), encoding="utf-8")
+    from dynid.pipeline.dynamics.regressor import model_with_parameters
+    from dynid.pipeline.stages.use import model_in_use
+
+    use = model_in_use(COUPLED, path)
+    assert use.parameters == "consistent"
+    expected = model_with_parameters(load_robot(COUPLED), tuple(truth), np.array(list(truth.values())))
+    np.testing.assert_array_equal(use.model.inertials, expected.inertials)
+    doc["consistent"] = {"parameters": {"link9.m": 1.0}}
+    path.write_text(json.dumps(doc), encoding="utf-8")
+    result = _run("linearize", str(COUPLED), "--at", "0.5,2.0", "--model", str(path))
+    assert result.exit_code == 1 and "its consistent parameters do not fit" in result.stderr
+
+
+def test_a_model_json_of_another_robot_is_refused(identified: Path, tmp_path: Path) -> None:
+    model_json = str(identified / "id" / "model.json")
+    for args in (
+        ["linearize", str(ROBOTS / "planar_2r.toml"), "--at", "0.1,0.2"],
+        ["analyze", str(ROBOTS / "ur5.urdf"), "--json"],
+        ["torques", str(ROBOTS / "pr.toml"), str(identified / "traj.csv"), "-o", str(tmp_path / "t.csv")],
+    ):
+        result = _run(*args, "--model", model_json)
+        assert result.exit_code == 1, result.output
+        assert result.stderr.count("\n") == 1
+        assert "model.json:" in result.stderr and "Use the robot file the model was identified with" in result.stderr
+    assert not (tmp_path / "t.csv").exists()
+
+
+def test_cartesian_end_effector_of_the_parallelogram(identified: Path) -> None:
+    """The end effector l5 beyond link 4's hinge: p = l1 (c1, s1) − l5 (c2, s2), J = [[−l1 s1, l5 s2], [l1 c1, −l5 c2]]."""
+    q = np.array([0.5, 2.0])
+    result = _run("cartesian", str(DECOUPLED), "--at", "0.5,2.0", "--frame", "link4", "--point", "0.7,0,0",
+                  "--task", "x,y", "--json")  # fmt: skip
+    assert result.exit_code == 0, result.output
+    jac = np.array(json.loads(result.stdout)["J"])[:2]
+    l1, l5 = 0.5, 0.7
+    expected = np.array([[-l1 * np.sin(q[0]), l5 * np.sin(q[1])], [l1 * np.cos(q[0]), -l5 * np.cos(q[1])]])
+    np.testing.assert_allclose(jac, expected, atol=1e-15)

@@ -106,7 +106,13 @@ def linearize_at(model: RobotModel, q_e: np.ndarray) -> Linearization:
 
 
 def linearize_along(
-    model: RobotModel, t: np.ndarray, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
+    model: RobotModel,
+    t: np.ndarray,
+    q: np.ndarray,
+    qd: np.ndarray,
+    qdd: np.ndarray,
+    *,
+    coulomb_eps: float | None = None,
 ) -> Linearization:
     """The time-varying linear model along a desired trajectory (module docstring).
 
@@ -114,6 +120,7 @@ def linearize_along(
     ----------
     t : array-like, shape (N,)   s
     q, qd, qdd : array-like, shape (N, n)
+    coulomb_eps : None for sgn(q̇) in the reference torque u_d, else the ε of tanh(q̇/ε)
     """
     q, qd, qdd = (np.asarray(x, dtype=float) for x in (q, qd, qdd))
     n_samples, n = q.shape
@@ -123,5 +130,5 @@ def linearize_along(
         sl = slice(start, min(start + _BLOCK, n_samples))
         der = torque_derivatives(model, q[sl], qd[sl], qdd[sl])
         a[sl], b[sl] = _state_matrices(model, q[sl], der.d_q, der.d_qd)
-    u = inverse_dynamics(model, q, qd, qdd)
+    u = inverse_dynamics(model, q, qd, qdd, coulomb_eps=coulomb_eps)
     return Linearization(model.joint_names, np.asarray(t, dtype=float), q, u, a, b)

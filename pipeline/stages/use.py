@@ -44,11 +44,15 @@ class ModelInUse:
     model : RobotModel
     parameters : str   "nominal" (the robot file's), "consistent" or "base" (from model.json)
     source : str       the file the parameters came from
+    coulomb_eps : float or None
+        The Coulomb friction shape the model was identified with: None for sgn(q̇), else the ε of
+        tanh(q̇/ε) (rad/s), so torques use the friction law the parameters belong to.
     """
 
     model: RobotModel
     parameters: str
     source: str
+    coulomb_eps: float | None = None
 
 
 def _consistent_parameters(doc: dict[str, Any], path: Path) -> tuple[list[str], list[float]] | None:
@@ -87,14 +91,14 @@ def model_in_use(robot_path: str | Path, model_path: str | Path | None = None) -
             raise ModelFileError(
                 f"its consistent parameters do not fit {robot_path} ({exc.problem})", path=model_path
             ) from None
-        return ModelInUse(model, "consistent", str(model_path))
+        return ModelInUse(model, "consistent", str(model_path), mf.options.coulomb_eps)
     base = mf.base
     nominal = parameter_vector(robot, mf.options)
     target = base.base_values(nominal)
     target[list(mf.columns)] = mf.values
     correction, *_ = np.linalg.lstsq(base.combination, target - base.combination @ nominal, rcond=None)
     model = model_with_parameters(robot, base.column_names, nominal + correction)
-    return ModelInUse(model, "base", str(model_path))
+    return ModelInUse(model, "base", str(model_path), mf.options.coulomb_eps)
 
 
 def _trajectory(model: RobotModel, path: str | Path) -> Log:
@@ -172,7 +176,7 @@ def feedforward_torques(
     use = model_in_use(robot_path, model_path)
     model = use.model
     traj = _trajectory(model, trajectory_path)
-    tau = inverse_dynamics(model, traj.position, traj.velocity, traj.acceleration)
+    tau = inverse_dynamics(model, traj.position, traj.velocity, traj.acceleration, coulomb_eps=use.coulomb_eps)
     t = traj.t
     effort = model.limit_array("effort")
     over = np.abs(tau) > effort
@@ -237,9 +241,12 @@ def linearize_trajectory(
     model_path: str | Path | None = None,
 ) -> TrajectoryLinearizationResult:
     """A(t), B(t) along TRAJ.csv, written to an .npz (t, q, u, A, B, joints; no pickles)."""
-    model = model_in_use(robot_path, model_path).model
+    use = model_in_use(robot_path, model_path)
+    model = use.model
     traj = _trajectory(model, trajectory_path)
-    lin = linearize_along(model, traj.t, traj.position, traj.velocity, traj.acceleration)
+    lin = linearize_along(
+        model, traj.t, traj.position, traj.velocity, traj.acceleration, coulomb_eps=use.coulomb_eps
+    )
     with atomic_path(output) as tmp, open(tmp, "wb") as handle:
         np.savez(handle, t=lin.t, q=lin.q, u=lin.u, A=lin.A, B=lin.B, joints=np.array(lin.joints))
     eig = np.linalg.eigvals(lin.A) if lin.A.shape[0] else np.zeros((0, 1))
