@@ -56,7 +56,8 @@ def linearize(
             raise click.UsageError("--along needs -o/--output LIN.npz")
         result = linearize_trajectory(robot, along, output, model_path)
         info(
-            f"{output}: A(t), B(t) at {result.n_samples} samples; largest Re(eig A) {result.max_real_eigenvalue:.4g}"
+            f"{output}: A(t), B(t) at {result.n_samples} samples; "
+            f"largest Re(eig A) {result.max_real_eigenvalue:.4g}"
         )
         if as_json:
             echo_json(result.to_dict())

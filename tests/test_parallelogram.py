@@ -98,20 +98,26 @@ def test_decoupled_arm_has_b_diagonal_and_constant_and_the_coupled_one_not() -> 
     decoupled = analyze_coupling(load_robot(DECOUPLED), 300, rng)
     b = mass_matrix(load_robot(DECOUPLED), decoupled.q)
     assert np.abs(b[:, 0, 1]).max() <= 1e-12
-    assert np.ptp(b[:, 0, 0]) <= 1e-12 and np.ptp(b[:, 1, 1]) <= 1e-12
-    assert decoupled.diagonal_inertia and decoupled.constant_inertia
+    assert np.ptp(b[:, 0, 0]) <= 1e-12
+    assert np.ptp(b[:, 1, 1]) <= 1e-12
+    assert decoupled.diagonal_inertia
+    assert decoupled.constant_inertia
     assert decoupled.coriolis_max <= 1e-12
     assert decoupled.gravity_depends == (("joint1",), ("joint2",))
-    assert decoupled.closure is not None and decoupled.closure["holds"] is True
+    assert decoupled.closure is not None
+    assert decoupled.closure["holds"] is True
     assert any("holds" in s and "diagonal and constant" in s for s in decoupled.statements())
 
     coupled = analyze_coupling(load_robot(COUPLED), 300, rng)
     b = mass_matrix(load_robot(COUPLED), coupled.q)
     # |b12| = 0.1125·|cos(q2 − q1)| over q2 − q1 ∈ [0.4, 2.8]: up to 0.1125·cos(0.4) ≈ 0.104
     assert np.abs(b[:, 0, 1]).max() > 0.05
-    assert not coupled.diagonal_inertia and not coupled.constant_inertia
-    assert coupled.entry_kind[0][1] == "varying" and coupled.entry_kind[0][0] == "constant"
-    assert coupled.closure is not None and coupled.closure["holds"] is False
+    assert not coupled.diagonal_inertia
+    assert not coupled.constant_inertia
+    assert coupled.entry_kind[0][1] == "varying"
+    assert coupled.entry_kind[0][0] == "constant"
+    assert coupled.closure is not None
+    assert coupled.closure["holds"] is False
     np.testing.assert_allclose(coupled.closure["b12_cos"], 2.0 * 0.3 * 0.25 - 1.5 * 0.5 * 0.35)
 
 
@@ -167,7 +173,9 @@ def test_bad_parallelogram_files_are_one_clear_error(tmp_path: Path) -> None:
     text = DECOUPLED.read_text(encoding="utf-8")
     bad = tmp_path / "bad.toml"
     bad.write_text(text.replace("l5 = 0.7", "l5 = 0.7\nl3 = 0.45"), encoding="utf-8")
-    with pytest.raises(RobotFileError, match=r"l3 = 0.45 differs from l1 = 0.5: the links do not form a parallelogram"):
+    with pytest.raises(
+        RobotFileError, match=r"l3 = 0.45 differs from l1 = 0.5: the links do not form a parallelogram"
+    ):
         load_robot(bad)
     bad.write_text(text.replace("l5 = 0.7", "l5 = 0.7\nl4 = 0.31"), encoding="utf-8")
     with pytest.raises(RobotFileError, match=r"l4 = 0.31 differs from l2 = 0.3"):
@@ -183,7 +191,8 @@ def test_bad_parallelogram_files_are_one_clear_error(tmp_path: Path) -> None:
         load_robot(bad)
     result = CliRunner().invoke(cli, ["analyze", str(bad), "--json"])
     assert result.exit_code == 1
-    assert result.stderr.count("\n") == 1 and "bad.toml: unknown key(s) 'foo'" in result.stderr
+    assert result.stderr.count("\n") == 1
+    assert "bad.toml: unknown key(s) 'foo'" in result.stderr
 
 
 def test_describe_names_the_bodies_and_the_closure() -> None:
@@ -224,7 +233,7 @@ def test_identification_on_a_simulated_log_recovers_the_base_parameters(identifi
     for name, value in truth.items():
         if name not in got:
             continue
-        estimate, rel = got[name]
+        estimate, _ = got[name]
         # Noise-free log with the true velocities: what remains is the zero-phase filter's error on
         # q̈ and τ and the filtered Coulomb transitions (friction), measured ≤ 1.3e-4 and ≤ 1.1 %.
         if abs(value) > 0.05:
@@ -240,7 +249,9 @@ def _run(*args: str):  # type: ignore[no-untyped-def]
     return CliRunner().invoke(cli, [*args])
 
 
-def test_torques_with_the_base_model_equal_the_identified_prediction(identified: Path, tmp_path: Path) -> None:
+def test_torques_with_the_base_model_equal_the_identified_prediction(
+    identified: Path, tmp_path: Path
+) -> None:
     """`torques --model` (base parameters folded into the nominal π) gives Y_b·β of model.json, which
     `predict` evaluates; here computed from model.json's own columns and values."""
     from dynid.pipeline.dynamics.regressor import regressor as stacked
@@ -249,7 +260,17 @@ def test_torques_with_the_base_model_equal_the_identified_prediction(identified:
 
     model_json = identified / "id" / "model.json"
     out = tmp_path / "tau.csv"
-    result = _run("-q", "torques", str(COUPLED), str(identified / "traj.csv"), "--model", str(model_json), "-o", str(out), "--json")
+    result = _run(
+        "-q",
+        "torques",
+        str(COUPLED),
+        str(identified / "traj.csv"),
+        "--model",
+        str(model_json),
+        "-o",
+        str(out),
+        "--json",
+    )
     assert result.exit_code == 0, result.output
     assert json.loads(result.stdout)["parameters"] == "base"
     mf = read_model(model_json)
@@ -278,7 +299,8 @@ def test_consistent_parameters_in_model_json_are_used(identified: Path, tmp_path
     doc["consistent"] = {"parameters": {"link9.m": 1.0}}
     path.write_text(json.dumps(doc), encoding="utf-8")
     result = _run("linearize", str(COUPLED), "--at", "0.5,2.0", "--model", str(path))
-    assert result.exit_code == 1 and "its consistent parameters do not fit" in result.stderr
+    assert result.exit_code == 1
+    assert "its consistent parameters do not fit" in result.stderr
 
 
 def test_a_model_json_of_another_robot_is_refused(identified: Path, tmp_path: Path) -> None:
@@ -291,12 +313,14 @@ def test_a_model_json_of_another_robot_is_refused(identified: Path, tmp_path: Pa
         result = _run(*args, "--model", model_json)
         assert result.exit_code == 1, result.output
         assert result.stderr.count("\n") == 1
-        assert "model.json:" in result.stderr and "Use the robot file the model was identified with" in result.stderr
+        assert "model.json:" in result.stderr
+        assert "Use the robot file the model was identified with" in result.stderr
     assert not (tmp_path / "t.csv").exists()
 
 
 def test_cartesian_end_effector_of_the_parallelogram(identified: Path) -> None:
-    """The end effector l5 beyond link 4's hinge: p = l1 (c1, s1) − l5 (c2, s2), J = [[−l1 s1, l5 s2], [l1 c1, −l5 c2]]."""
+    """The end effector l5 beyond link 4's hinge: p = l1 (c1, s1) − l5 (c2, s2), so
+    J = [[−l1 s1, l5 s2], [l1 c1, −l5 c2]]."""
     q = np.array([0.5, 2.0])
     result = _run("cartesian", str(DECOUPLED), "--at", "0.5,2.0", "--frame", "link4", "--point", "0.7,0,0",
                   "--task", "x,y", "--json")  # fmt: skip

@@ -46,8 +46,18 @@ def test_torques_writes_the_inverse_dynamics_on_the_trajectorys_time_axis(traj: 
     result = _run("-q", "torques", str(TWO_R), str(traj), "-o", str(out), "--json")
     assert result.exit_code == 0, result.output
     summary = json.loads(result.stdout)
-    assert set(summary) == {"joints", "n_samples", "duration_s", "peak", "peak_t", "effort", "exceeded", "parameters"}
-    assert summary["parameters"] == "nominal" and summary["exceeded"] == []
+    assert set(summary) == {
+        "joints",
+        "n_samples",
+        "duration_s",
+        "peak",
+        "peak_t",
+        "effort",
+        "exceeded",
+        "parameters",
+    }
+    assert summary["parameters"] == "nominal"
+    assert summary["exceeded"] == []
     written, desired = read_log_csv(out), read_log_csv(traj)
     np.testing.assert_array_equal(written.t_ns, desired.t_ns)
     model = load_robot(TWO_R)
@@ -62,7 +72,8 @@ def test_torques_over_the_effort_limit_warn_or_fail_the_gate(traj: Path, tmp_pat
     out = tmp_path / "tau.csv"
     warned = _run("torques", str(weak), str(traj), "-o", str(out))
     assert warned.exit_code == 0
-    assert "warning: joint2 needs" in warned.stderr and "beyond its effort limit 0.5" in warned.stderr
+    assert "warning: joint2 needs" in warned.stderr
+    assert "beyond its effort limit 0.5" in warned.stderr
     gated = _run("torques", str(weak), str(traj), "-o", str(tmp_path / "gated.csv"), "--check-limits")
     _one_error(gated, 3, "joint2 needs")
     assert "at t = " in gated.stderr
@@ -83,7 +94,8 @@ def test_linearize_at_json_contract() -> None:
     assert result.exit_code == 0, result.output
     data = json.loads(result.stdout)
     assert set(data) == {"joints", "q", "u", "A", "B", "eigenvalues"}
-    assert np.shape(data["A"]) == (4, 4) and np.shape(data["B"]) == (4, 2)
+    assert np.shape(data["A"]) == (4, 4)
+    assert np.shape(data["B"]) == (4, 2)
     assert np.shape(data["eigenvalues"]) == (4, 2)
     model = load_robot(TWO_R)
     np.testing.assert_allclose(data["u"], inverse_dynamics(model, [0.3, -0.5], [0, 0], [0, 0])[0], rtol=1e-14)
@@ -96,7 +108,8 @@ def test_linearize_along_writes_the_npz(traj: Path, tmp_path: Path) -> None:
     with np.load(out) as data:
         assert set(data.files) == {"t", "q", "u", "A", "B", "joints"}
         n = len(read_log_csv(traj).t_ns)
-        assert data["A"].shape == (n, 4, 4) and data["B"].shape == (n, 4, 2)
+        assert data["A"].shape == (n, 4, 4)
+        assert data["B"].shape == (n, 4, 2)
         np.testing.assert_array_equal(data["joints"], ["joint1", "joint2"])
 
 
@@ -121,12 +134,16 @@ def test_linearize_along_needs_an_output(traj: Path) -> None:
 
 
 def test_cartesian_json_contract() -> None:
-    result = _run("cartesian", str(UR5), "--at", "0.1,-1.2,1.5,-1.8,-1.6,0.3", "--velocity", "0.2,0,0,0,0,0.1", "--json")
+    result = _run(
+        "cartesian", str(UR5), "--at", "0.1,-1.2,1.5,-1.8,-1.6,0.3", "--velocity", "0.2,0,0,0,0,0.1", "--json"
+    )
     assert result.exit_code == 0, result.output
     data = json.loads(result.stdout)
     assert {"frame", "J", "Lambda", "mu", "g_p"} <= set(data)
-    assert data["frame"] == "wrist_3_link" and data["damping"] == 0.0
-    assert np.shape(data["J"]) == (6, 6) and np.shape(data["Lambda"]) == (6, 6)
+    assert data["frame"] == "wrist_3_link"
+    assert data["damping"] == 0.0
+    assert np.shape(data["J"]) == (6, 6)
+    assert np.shape(data["Lambda"]) == (6, 6)
 
 
 @pytest.mark.parametrize(
@@ -134,7 +151,10 @@ def test_cartesian_json_contract() -> None:
     [
         (["--at", "0.3,0.0", "--point", "0.4,0,0", "--task", "x,y"], "is at a singular configuration"),
         (["--at", "0.3,1.0", "--point", "0.4,0,0"], "the task has 6 rows"),
-        (["--at", "0.3,1.0", "--frame", "hand"], "robot 'planar_2r' has no frame 'hand'. Choose --frame from link1, link2"),
+        (
+            ["--at", "0.3,1.0", "--frame", "hand"],
+            "robot 'planar_2r' has no frame 'hand'. Choose --frame from link1, link2",
+        ),
         (["--at", "0.3,1.0", "--task", "x,w"], "task rows x,w are not distinct names"),
         (["--at", "0.3,1.0", "--point", "1,2"], "--point needs 3 finite numbers"),
         (["--at", "0.3,1.0", "--velocity", "1"], "--velocity has 1 value(s)"),
@@ -147,28 +167,58 @@ def test_cartesian_bad_input(args: list[str], text: str) -> None:
 
 def test_cartesian_damping_passes_a_singularity_and_is_reported() -> None:
     """At q2 = 0 (arm stretched) J of the tool point has rank 1; with λ the inverse exists and is reported."""
-    result = _run("cartesian", str(TWO_R), "--at", "0.3,0", "--point", "0.4,0,0", "--task", "x,y", "--damping", "0.1", "--json")
+    result = _run(
+        "cartesian",
+        str(TWO_R),
+        "--at",
+        "0.3,0",
+        "--point",
+        "0.4,0,0",
+        "--task",
+        "x,y",
+        "--damping",
+        "0.1",
+        "--json",
+    )
     assert result.exit_code == 0, result.output
     data = json.loads(result.stdout)
-    assert data["damping"] == 0.1 and data["singular_values"][-1] < 1e-12
+    assert data["damping"] == 0.1
+    assert data["singular_values"][-1] < 1e-12
     assert np.all(np.isfinite(data["Lambda"]))
 
 
 def test_analyze_writes_markdown_html_and_json(tmp_path: Path) -> None:
     md, page = tmp_path / "a.md", tmp_path / "a.html"
-    result = _run("-q", "analyze", str(ROBOTS / "articulated_3r.toml"), "--samples", "60", "-o", str(md), "--json")
+    result = _run(
+        "-q", "analyze", str(ROBOTS / "articulated_3r.toml"), "--samples", "60", "-o", str(md), "--json"
+    )
     assert result.exit_code == 0, result.output
     data = json.loads(result.stdout)
-    assert {"joints", "coupling", "entries", "constant_inertia", "diagonal_inertia", "closure", "statements"} <= set(data)
+    assert {
+        "joints",
+        "coupling",
+        "entries",
+        "constant_inertia",
+        "diagonal_inertia",
+        "closure",
+        "statements",
+    } <= set(data)
     kinds = {(e["row"], e["col"]): (e["kind"], e["depends_on"]) for e in data["entries"]}
-    # the textbook's structure of the articulated 3R arm: b11(q2, q3), b12 = b13 = 0, b22(q3), b23(q3), b33 constant
+    # the textbook's structure of the articulated 3R arm: b11(q2, q3), b12 = b13 = 0, b22(q3), b23(q3),
+    # b33 constant
     assert kinds[("joint1", "joint1")] == ("varying", ["joint2", "joint3"])
-    assert kinds[("joint1", "joint2")][0] == "zero" and kinds[("joint1", "joint3")][0] == "zero"
+    assert kinds[("joint1", "joint2")][0] == "zero"
+    assert kinds[("joint1", "joint3")][0] == "zero"
     assert kinds[("joint2", "joint2")] == ("varying", ["joint3"])
     assert kinds[("joint2", "joint3")] == ("varying", ["joint3"])
     assert kinds[("joint3", "joint3")] == ("constant", [])
     assert "# dynid coupling and gravity analysis: articulated_3r" in md.read_text()
-    assert _run("-q", "analyze", str(ROBOTS / "articulated_3r.toml"), "--samples", "20", "-o", str(page)).exit_code == 0
+    assert (
+        _run(
+            "-q", "analyze", str(ROBOTS / "articulated_3r.toml"), "--samples", "20", "-o", str(page)
+        ).exit_code
+        == 0
+    )
     assert page.read_text().count("<img") == 3
 
 
@@ -180,7 +230,9 @@ def test_analyze_2r_structure_and_parallelogram_statement() -> None:
     assert kinds[("joint2", "joint2")] == ("constant", [])  # a3
     result = _run("analyze", str(ROBOTS / "parallelogram.toml"), "--samples", "40", "--json")
     data = json.loads(result.stdout)
-    assert data["closure"]["holds"] is True and data["diagonal_inertia"] and data["constant_inertia"]
+    assert data["closure"]["holds"] is True
+    assert data["diagonal_inertia"]
+    assert data["constant_inertia"]
     assert "m3·l2·lc3 = m4·l1·lc4 holds" in result.stderr
 
 

@@ -140,7 +140,8 @@ def test_linearization_along_a_trajectory_matches_differences_of_pinocchio_aba(n
     q = _configurations(model, rng, 5)
     qd, qdd = rng.uniform(-1.5, 1.5, q.shape), rng.uniform(-4, 4, q.shape)
     lin = linearize_along(model, np.arange(5) * 0.01, q, qd, qdd)
-    assert lin.A.shape == (5, 2 * n, 2 * n) and lin.B.shape == (5, 2 * n, n)
+    assert lin.A.shape == (5, 2 * n, 2 * n)
+    assert lin.B.shape == (5, 2 * n, n)
     for k in range(5):
         u = pin.rnea(pmodel, data, q[k], qd[k], qdd[k]) + model.drive_array()[:, 1] * qd[k]
         np.testing.assert_allclose(lin.u[k], u, rtol=0, atol=RTOL * np.abs(u).max())
@@ -178,7 +179,7 @@ def test_complex_step_derivatives_agree_with_central_differences() -> None:
         der = torque_derivatives(model, q, qd, qdd)
         eye = np.eye(n)
 
-        def tau(qq, vv):  # type: ignore[no-untyped-def]
+        def tau(qq, vv, model=model, qdd=qdd):  # type: ignore[no-untyped-def]
             return rigid_body_torque(model, qq, vv, qdd)[0]
 
         fd_q = np.column_stack([(tau(q + H * e, qd) - tau(q - H * e, qd)) / (2 * H) for e in eye])
@@ -211,7 +212,11 @@ def test_operational_space_matches_pinocchio(name: str) -> None:
         # Pinocchio's own operational-space inertia: the inverse of the Delassus matrix J M⁻¹ Jᵀ of a
         # 6D contact at the last joint, in the joint's LOCAL axes (rotated to base-aligned axes here)
         contact = pin.RigidConstraintModel(
-            pin.ContactType.CONTACT_6D, pmodel, pmodel.njoints - 1, pin.SE3.Identity(), pin.ReferenceFrame.LOCAL
+            pin.ContactType.CONTACT_6D,
+            pmodel,
+            pmodel.njoints - 1,
+            pin.SE3.Identity(),
+            pin.ReferenceFrame.LOCAL,
         )
         delassus = pin.computeDelassusMatrix(pmodel, data, q, [contact], [contact.createData()], 0.0)
         rot = data.oMi[pmodel.njoints - 1].rotation

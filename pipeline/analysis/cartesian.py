@@ -1,4 +1,6 @@
-"""The dynamic model in operational space (Siciliano et al., "Robotics: Modelling, Planning and Control", §7.8).
+"""The dynamic model in operational space.
+
+Siciliano et al., "Robotics: Modelling, Planning and Control", §7.8.
 
 For a frame with geometric Jacobian J (linear rows first, base-aligned axes at the frame's origin, or
 at a point fixed in the frame),
@@ -117,7 +119,8 @@ def operational_space(
         raise ConfigurationError(
             f"the task has {len(rows)} rows ({','.join(rows)}) but robot '{model.name}' has {n} joints: "
             "J M⁻¹ Jᵀ is singular everywhere",
-            hint=f"Choose at most {n} rows with --task (e.g. --task {','.join(TASK_ROWS[:n])}) or pass --damping",
+            hint=f"Choose at most {n} rows with --task (e.g. --task {','.join(TASK_ROWS[:n])}) "
+            "or pass --damping",
         )
     if damping == 0 and not sv[-1] > singular_rtol * sv[0]:
         raise ConfigurationError(
@@ -131,7 +134,8 @@ def operational_space(
     except np.linalg.LinAlgError:
         raise ConfigurationError(
             "the mass matrix B(q) + B_m is not positive definite at this configuration",
-            hint="The model needs physically consistent parameters (a model.json with consistent standard parameters)",
+            hint="The model needs physically consistent parameters "
+            "(a model.json with consistent standard parameters)",
         ) from None
     c = coriolis_vector(model, q, qd)[0]
     g = gravity_vector(model, q)[0]

@@ -47,7 +47,8 @@ def check_configuration(
         if outside.size:
             j = int(outside[0])
             raise ConfigurationError(
-                f"{what}: {model.joint_names[j]} = {arr[j]:g} is outside its limits [{lower[j]:g}, {upper[j]:g}]",
+                f"{what}: {model.joint_names[j]} = {arr[j]:g} is outside its limits "
+                f"[{lower[j]:g}, {upper[j]:g}]",
                 hint="Give a configuration within the robot file's joint limits",
             )
     return arr

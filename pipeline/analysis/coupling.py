@@ -20,6 +20,7 @@ it). For the parallelogram arm the design condition m3·l2·lc3 = m4·l1·lc4 is
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -94,7 +95,8 @@ class CouplingAnalysis:
         out = []
         if self.constant_inertia and self.diagonal_inertia:
             out.append(
-                "B is diagonal and constant over the workspace: c ≡ 0 and the joints are inertially decoupled."
+                "B is diagonal and constant over the workspace: c ≡ 0 and the joints are "
+                "inertially decoupled."
             )
         elif self.constant_inertia:
             out.append("B is constant over the workspace (so c ≡ 0), but not diagonal.")
@@ -192,9 +194,14 @@ class CouplingAnalysis:
 
 
 def _depends(
-    func, q: np.ndarray, alt: np.ndarray, base: np.ndarray, tol: float, names: tuple[str, ...]
-) -> list[list[list[str]]] | list[list[str]]:  # type: ignore[no-untyped-def]
-    """For each entry of func(q), the joints whose redrawing changes it by more than tol."""
+    func: Callable[[np.ndarray], np.ndarray],
+    q: np.ndarray,
+    alt: np.ndarray,
+    base: np.ndarray,
+    tol: float,
+    names: tuple[str, ...],
+) -> list[tuple[str, ...]]:
+    """Per entry of func(q) (row-major), the joints whose redrawing changes it by more than tol."""
     changed = []
     for k in range(q.shape[1]):
         moved = q.copy()

@@ -78,7 +78,8 @@ def _state_matrices(
     except np.linalg.LinAlgError:
         raise ConfigurationError(
             "the mass matrix B(q) + B_m is singular at a reference state",
-            hint="Check the robot's masses and inertias (or the identified model: it needs physically consistent parameters)",
+            hint="Check the robot's masses and inertias (an identified model needs physically "
+            "consistent parameters)",
         ) from None
     a = np.zeros((n_samples, 2 * n, 2 * n))
     a[:, :n, n:] = np.eye(n)

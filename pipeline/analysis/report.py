@@ -74,7 +74,8 @@ def _tables(result: CouplingAnalysis) -> list[tuple[str, list[str], list[list[st
 def _intro(result: CouplingAnalysis) -> list[str]:
     return [
         f"{result.samples} configurations drawn uniformly within the joint limits; M = B(q) + B_m; "
-        f"tolerance of zero/constant {result.tol:.3g}; max |c(q, q̇)| at random rates {result.coriolis_max:.3g}.",
+        f"tolerance of zero/constant {result.tol:.3g}; "
+        f"max |c(q, q̇)| at random rates {result.coriolis_max:.3g}.",
         *result.statements(),
     ]
 
@@ -98,7 +99,8 @@ def _table_html(header: list[str], rows: list[list[str]]) -> str:
 
 
 def _img(png: bytes, alt: str) -> str:
-    return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{base64.b64encode(png).decode("ascii")}">\n'
+    data = base64.b64encode(png).decode("ascii")
+    return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">\n'
 
 
 _CSS = (

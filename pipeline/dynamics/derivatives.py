@@ -152,7 +152,7 @@ def frame_kinematics(
     q, qd = as_batch(q, n, "q"), as_batch(qd, n, "qd")
     tree, coupling = _tree(model)
     th, thd = q @ coupling.T, qd @ coupling.T
-    n_samples, b = th.shape
+    n_samples = th.shape[0]
     motion = joint_motion(tree, th)
     rot_w, pos_w = world_placements(tree, motion)
     rot = rot_w[:, body]

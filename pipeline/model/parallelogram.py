@@ -91,7 +91,10 @@ _CLOSURE_RTOL = 1e-9
 
 
 def is_parallelogram_file(path: str | Path) -> bool:
-    """True when a TOML file declares ``kind = "parallelogram"`` (False if unreadable: the DH reader reports it)."""
+    """True when a TOML file declares ``kind = "parallelogram"``.
+
+    False when it cannot be read: the DH reader then reports why.
+    """
     try:
         with Path(path).open("rb") as handle:
             data = tomllib.load(handle)
@@ -203,7 +206,8 @@ def parallelogram_from_toml(path: str | Path) -> RobotModel:
         length[key] = _number(data, key, path) if key in data else length[ref]
         if abs(length[key] - length[ref]) > _CLOSURE_RTOL * max(abs(length[ref]), 1e-300):
             raise RobotFileError(
-                f"{key} = {length[key]} differs from {ref} = {length[ref]}: the links do not form a parallelogram",
+                f"{key} = {length[key]} differs from {ref} = {length[ref]}: "
+                "the links do not form a parallelogram",
                 path=path,
                 hint=f"A parallelogram arm needs l3 = l1 and l4 = l2; set {key} = {length[ref]} or omit it",
             )

@@ -27,7 +27,10 @@ def inertia_ranges(inertia: np.ndarray, armature: np.ndarray, joint_names: tuple
 
 
 def coupling_matrix(coupling: np.ndarray, joint_names: tuple[str, ...]) -> bytes:
-    """The largest normalized coupling |M_ij| / √(M_ii M_jj) of each pair over the workspace. coupling (S, n, n)."""
+    """The largest normalized coupling |M_ij| / √(M_ii M_jj) of each pair over the workspace.
+
+    coupling : (S, n, n).
+    """
     n = len(joint_names)
     worst = coupling.max(axis=0) if coupling.size else np.zeros((n, n))
     fig = _figure(max(3.5, 0.7 * n + 2.0), max(3.0, 0.6 * n + 1.6))

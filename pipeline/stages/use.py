@@ -176,7 +176,9 @@ def feedforward_torques(
     use = model_in_use(robot_path, model_path)
     model = use.model
     traj = _trajectory(model, trajectory_path)
-    tau = inverse_dynamics(model, traj.position, traj.velocity, traj.acceleration, coulomb_eps=use.coulomb_eps)
+    tau = inverse_dynamics(
+        model, traj.position, traj.velocity, traj.acceleration, coulomb_eps=use.coulomb_eps
+    )
     t = traj.t
     effort = model.limit_array("effort")
     over = np.abs(tau) > effort
@@ -283,7 +285,7 @@ def coupling_analysis(
     output: str | Path | None = None,
     model_path: str | Path | None = None,
 ) -> CouplingAnalysis:
-    """Analyze coupling and gravity over the workspace; write the report when `output` is given (.md/.html)."""
+    """Analyze coupling and gravity over the workspace; write the report (.md/.html) to `output` if given."""
     from dynid.pipeline.analysis.report import write_analysis
 
     model = model_in_use(robot_path, model_path).model
