@@ -244,6 +244,22 @@ COMMANDS = {
         ["validate", ROBOT, "{model}", "{log}"],
         ["validate", ROBOT, "{model}", CASES / "csv_non_numeric.csv"],
     ),
+    "torques": (
+        ["torques", ROBOT, "{traj}", "-o", "{o}/tau.csv"],
+        ["torques", ROBOT, CASES / "simulate_traj_nan.csv", "-o", "{o}/tau.csv"],
+    ),
+    "linearize": (
+        ["linearize", ROBOT, "--along", "{traj}", "-o", "{o}/lin.npz"],
+        ["linearize", ROBOT, "--along", CASES / "simulate_traj_nan.csv", "-o", "{o}/lin.npz"],
+    ),
+    "cartesian": (
+        ["cartesian", ROBOT, "--at", "0.3,1.0", "--point", "0.4,0,0", "--task", "x,y"],
+        ["cartesian", ROBOT, "--at", "0.3,0.0", "--point", "0.4,0,0", "--task", "x,y"],
+    ),
+    "analyze": (
+        ["analyze", ROBOT, "--samples", "20", "-o", "{o}/analysis.html"],
+        ["analyze", ROBOT, "--model", CASES / "report_foreign_json.json", "-o", "{o}/analysis.html"],
+    ),
 }
 
 
@@ -274,8 +290,8 @@ def test_failing_run_leaves_previous_output_untouched(
     first = run(_fill(good_args, out, good))
     assert first.exit_code == 0, first.stderr
     before = snapshot(out)
-    if command == "validate":
-        assert before == {}, "validate wrote files"
+    if command in ("validate", "cartesian"):
+        assert before == {}, f"{command} wrote files"
     else:
         assert before, f"{command} wrote nothing"
     time.sleep(0.01)  # so a rewrite would show in the mtime even on coarse clocks

@@ -228,6 +228,10 @@ def _runs(d: Path, out: Path) -> dict[str, list]:
         "identify": ["identify", ROBOT, d / "log.mcap", "-o", out / "run"],
         "predict": ["predict", ROBOT, d / "model.json", d / "log.csv", "-o", out / "p.csv"],
         "validate": ["validate", ROBOT, d / "model.json", d / "log.csv"],
+        "torques": ["torques", ROBOT, d / "traj.csv", "-o", out / "tau.csv"],
+        "linearize": ["linearize", ROBOT, "--along", d / "traj.csv", "-o", out / "lin.npz"],
+        "cartesian": ["cartesian", ROBOT, "--at", "0.3,1.0", "--point", "0.4,0,0", "--task", "x,y"],
+        "analyze": ["analyze", ROBOT, "--samples", "20", "-o", out / "a.md"],
     }
 
 
@@ -244,6 +248,9 @@ def test_data_on_stdout_messages_on_stderr(name: str, pipeline: dict[str, Path],
         # validate's table is its data: on stdout, one row per joint.
         for joint in ("joint1", "joint2"):
             assert joint in plain.stdout
+    elif name == "cartesian":
+        # cartesian writes no file: Λ, μ, g_p are its data, on stdout.
+        assert "Lambda =" in plain.stdout
     else:
         assert plain.stdout == "", f"dynid {name} printed on stdout without --json: {plain.stdout[:200]!r}"
     if _has_json_option(name):

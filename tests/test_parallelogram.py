@@ -189,6 +189,14 @@ def test_bad_parallelogram_files_are_one_clear_error(tmp_path: Path) -> None:
     bad.write_text("foo = 1\n" + text, encoding="utf-8")
     with pytest.raises(RobotFileError, match="unknown key"):
         load_robot(bad)
+    bad.write_text(text.replace("l5 = 0.7", "l5 = 0.7\nl3 = 0.45"), encoding="utf-8")
+    result = CliRunner().invoke(cli, ["linearize", str(bad), "--at", "0.5,2.0", "--json"])
+    assert result.exit_code == 1
+    assert result.stderr.count("\n") == 1
+    assert "bad.toml: l3 = 0.45 differs from l1 = 0.5" in result.stderr
+    assert "A parallelogram arm needs l3 = l1 and l4 = l2" in result.stderr
+    assert result.stdout == ""
+    bad.write_text("foo = 1\n" + text, encoding="utf-8")
     result = CliRunner().invoke(cli, ["analyze", str(bad), "--json"])
     assert result.exit_code == 1
     assert result.stderr.count("\n") == 1
@@ -329,3 +337,47 @@ def test_cartesian_end_effector_of_the_parallelogram(identified: Path) -> None:
     l1, l5 = 0.5, 0.7
     expected = np.array([[-l1 * np.sin(q[0]), l5 * np.sin(q[1])], [l1 * np.cos(q[0]), -l5 * np.cos(q[1])]])
     np.testing.assert_allclose(jac, expected, atol=1e-15)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "message"),
+    [
+        ("l1 = 0.5", "l1 = -0.5", "'l1' must be positive"),
+        ("l2 = 0.3", 'l2 = "a"', "'l2' must be a finite number"),
+        ("gravity = 9.81", "gravity = [0.0, -9.81]", "'gravity' must be g0 or a list of 3 numbers"),
+        ('name = "parallelogram"', 'name = ""', "'name' must be a non-empty string"),
+        ('name = "joint2"', 'name = "joint1"', "joint name 'joint1' used twice"),
+        ("lower = 1.6", "lower = 3.0", "[[joint]] 2: 'lower' (3.0) must be below 'upper' (2.8)"),
+        ("velocity = 2.0\nacceleration = 8.0\neffort = 60", "velocity = 0.0\nacceleration = 8.0\neffort = 60",
+         "[[joint]] 1: 'velocity' must be positive"),
+        ("viscous = 0.8", "viscous = -0.8", "[[joint]] 1: 'viscous' must be ≥ 0"),
+        ("viscous = 0.8", "viscous = 0.8\narmature = 0.1", "give 'armature' or 'rotor_inertia' with"),
+        ("gear_ratio = 100.0\nviscous = 0.8", "viscous = 0.8", "'rotor_inertia' and 'gear_ratio' go"),
+        ("viscous = 0.8", "viscous = 0.8\nstiffness = 3.0", "[[joint]] 1: unknown key(s) 'stiffness'"),
+    ],
+)  # fmt: skip
+def test_parallelogram_file_errors(old: str, new: str, message: str, tmp_path: Path) -> None:
+    text = DECOUPLED.read_text(encoding="utf-8")
+    assert old in text
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace(old, new, 1), encoding="utf-8")
+    with pytest.raises(RobotFileError) as info:
+        load_robot(bad)
+    assert message in str(info.value)
+    assert str(info.value).startswith(str(bad))
+
+
+def test_parallelogram_needs_two_joint_tables_or_none(tmp_path: Path) -> None:
+    text = DECOUPLED.read_text(encoding="utf-8")
+    head = text.split("[[joint]]")[0]
+    bad = tmp_path / "one.toml"
+    bad.write_text(head + "[[joint]]\nname = 'a'\n", encoding="utf-8")
+    with pytest.raises(RobotFileError, match=r"needs exactly two \[\[joint\]\] tables"):
+        load_robot(bad)
+    bare = tmp_path / "bare.toml"
+    bare.write_text(head, encoding="utf-8")
+    model = load_robot(bare)
+    assert model.joint_names == ("joint1", "joint2")
+    assert np.all(model.drive_array() == 0)
+    np.testing.assert_array_equal(model.limit_array("lower"), -np.inf)
+    np.testing.assert_array_equal(model.gravity, [0.0, -9.81, 0.0])

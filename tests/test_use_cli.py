@@ -242,3 +242,40 @@ def test_analyze_bad_input(tmp_path: Path) -> None:
     assert not out.exists()
     _one_error(_run("analyze", str(TWO_R)), 2, "give -o/--output")
     _one_error(_run("analyze", str(TWO_R), "--json", "--samples", "1"), 2, "")
+
+
+def test_linearize_refuses_non_finite_values() -> None:
+    _one_error(
+        _run("linearize", str(TWO_R), "--at", "nan,0"), 1, "--at has a value that is not a finite number"
+    )
+
+
+def test_unphysical_models_are_one_clear_error() -> None:
+    """M = B + B_m not positive definite (Λ) or singular (linearization): the message says what is needed."""
+    from dynid.pipeline.analysis.cartesian import operational_space
+    from dynid.pipeline.errors import ConfigurationError
+    from dynid.pipeline.model.robot import Drive
+
+    model = load_robot(TWO_R).with_drives((Drive(), Drive()))
+    negative = model.with_inertials(-np.asarray(model.inertials))
+    with pytest.raises(ConfigurationError, match=r"not positive definite.*physically consistent parameters"):
+        operational_space(negative, np.array([0.3, 1.0]), np.zeros(2), point=(0.4, 0, 0), rows=("x", "y"))
+    empty = model.with_inertials(np.zeros_like(model.inertials))
+    from dynid.pipeline.analysis.linearize import linearize_at
+
+    with pytest.raises(ConfigurationError, match=r"mass matrix B\(q\) \+ B_m is singular"):
+        linearize_at(empty, np.array([0.3, 1.0]))
+
+
+def test_malformed_consistent_block_is_refused(tmp_path: Path) -> None:
+    """The model.json hook: a `consistent` block that is not name → value pairs is one clear error."""
+    from dynid.pipeline.errors import ModelFileError
+    from dynid.pipeline.stages.use import _consistent_parameters
+
+    assert _consistent_parameters({}, tmp_path) is None
+    assert _consistent_parameters({"consistent": {"parameters": [{"name": "a", "value": 1}]}}, tmp_path) == (
+        ["a"],
+        [1.0],
+    )
+    with pytest.raises(ModelFileError, match="malformed 'consistent' parameters"):
+        _consistent_parameters({"consistent": {"parameters": [{"name": "a"}]}}, tmp_path)
