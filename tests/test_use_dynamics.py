@@ -255,3 +255,23 @@ def test_point_jacobian_of_the_2r_tool_is_the_closed_form() -> None:
     w1, w12 = qd[0], qd.sum()
     jdot_qd = [-l1 * c1 * w1**2 - l2 * c12 * w12**2, -l1 * s1 * w1**2 - l2 * s12 * w12**2]
     np.testing.assert_allclose(kin.jdot_qd[0, :2], jdot_qd, atol=1e-14)
+
+
+@pytest.mark.parametrize("name", URDFS)
+def test_linearization_equals_pinocchios_analytic_aba_derivatives(name: str) -> None:
+    """Pinocchio's `computeABADerivatives` (Carpentier & Mansard, RSS 2018) is exact, so the
+    comparison is to 1e-9 of each block (both sides at round-off, ~1e-14)."""
+    rng = np.random.default_rng(8)
+    model = _with_drives(load_robot(ROBOTS / name), rng, coulomb=False)
+    pmodel, data = _pinocchio(name, model)
+    n = model.n_dof
+    q = _configurations(model, rng, 20)
+    qd, qdd = rng.uniform(-2, 2, q.shape), rng.uniform(-5, 5, q.shape)
+    lin = linearize_along(model, np.zeros(20), q, qd, qdd)
+    viscous = model.drive_array()[:, 1]
+    for k in range(20):
+        pin.computeABADerivatives(pmodel, data, q[k], qd[k], pin.rnea(pmodel, data, q[k], qd[k], qdd[k]))
+        m_inv = np.triu(data.Minv) + np.triu(data.Minv, 1).T
+        _assert_close(lin.A[k, n:, :n], data.ddq_dq, RTOL)
+        _assert_close(lin.A[k, n:, n:], data.ddq_dv - m_inv * viscous, RTOL)
+        _assert_close(lin.B[k, n:], m_inv, RTOL)

@@ -93,9 +93,9 @@ def _rnea(
     parents = model.parents
     for j in range(n - 1, -1, -1):
         joint = model.joints[j]
-        tau[:, j] = (
-            force[:, j] @ joint.axis if joint.kind is JointKind.PRISMATIC else moment[:, j] @ joint.axis
-        )
+        # einsum, not `@`: matmul of a strided complex (N, 3) view is ~100× slower than this
+        side = force[:, j] if joint.kind is JointKind.PRISMATIC else moment[:, j]
+        tau[:, j] = np.einsum("ni,i->n", side, joint.axis)
         parent = parents[j]
         if parent >= 0:
             f_p = rotate(motion.rot[j], force[:, j])
