@@ -45,6 +45,13 @@ Examples:
     metavar="λ",
     help="Damped inverse Λ = (J M⁻¹ Jᵀ + λ² I)⁻¹, usable at singularities (0: exact, refused there).",
 )
+@click.option(
+    "--singular-tol",
+    type=click.FloatRange(min=0.0, min_open=True),
+    default=1e-4,
+    show_default=True,
+    help="Refuse (without --damping) when J's smallest singular value is below this fraction of its largest.",
+)
 @model_option
 @json_option
 def cartesian(
@@ -55,6 +62,7 @@ def cartesian(
     point: str | None,
     task: str,
     damping: float,
+    singular_tol: float,
     model_path: Path | None,
     as_json: bool,
 ) -> None:
@@ -73,6 +81,7 @@ def cartesian(
         point=float_list(point, "--point"),
         rows=tuple(r.strip() for r in task.split(",")),
         damping=damping,
+        singular_rtol=singular_tol,
         model_path=model_path,
     )
     data = result.to_dict()

@@ -21,10 +21,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from dynid.pipeline.analysis.cartesian import operational_space
+from dynid.pipeline.analysis.cartesian import SINGULAR_RTOL, operational_space
 from dynid.pipeline.analysis.linearize import linearize_along, linearize_at
 from dynid.pipeline.dynamics.derivatives import frame_kinematics, torque_derivatives
 from dynid.pipeline.dynamics.equations import inverse_dynamics, mass_matrix, rigid_body_torque
+from dynid.pipeline.errors import ConfigurationError
 from dynid.pipeline.model.load import load_robot
 from dynid.pipeline.model.robot import Drive, RobotModel
 
@@ -196,17 +197,28 @@ def test_operational_space_matches_pinocchio(name: str) -> None:
     pmodel, data = _pinocchio(name, model)
     frame = model.joints[-1].child_link
     fid = pmodel.getFrameId(frame)
-    for q in _configurations(model, rng, 10):
+    refused = 0
+    for q in _configurations(model, rng, 40):
         qd = rng.uniform(-1, 1, model.n_dof)
-        op = operational_space(model, q, qd)
-        assert op.frame == frame
         pin.computeJointJacobians(pmodel, data, q)
         pin.updateFramePlacements(pmodel, data)
         jac = pin.getFrameJacobian(pmodel, data, fid, pin.LOCAL_WORLD_ALIGNED)
+        sv = np.linalg.svd(jac, compute_uv=False)
+        if sv[-1] <= SINGULAR_RTOL * sv[0]:
+            # near a singularity by Pinocchio's Jacobian: dynid must refuse
+            with pytest.raises(ConfigurationError, match="singular configuration"):
+                operational_space(model, q, qd)
+            refused += 1
+            continue
+        op = operational_space(model, q, qd)
+        assert op.frame == frame
         _assert_close(op.J, jac, RTOL)
         m = _mass(pmodel, data, q)
         lam = np.linalg.inv(jac @ np.linalg.solve(m, jac.T))
-        _assert_close(op.Lambda, lam, RTOL)
+        # both inversions lose digits as cond(Λ) grows (up to ~1e8 at the singularity threshold):
+        # the bound is round-off times that amplification
+        tol = max(RTOL, np.finfo(float).eps * np.linalg.cond(lam))
+        _assert_close(op.Lambda, lam, tol)
         np.testing.assert_array_equal(op.Lambda, op.Lambda.T)
         assert np.all(np.linalg.eigvalsh(op.Lambda) > 0)
         # Pinocchio's own operational-space inertia: the inverse of the Delassus matrix J M⁻¹ Jᵀ of a
@@ -221,14 +233,15 @@ def test_operational_space_matches_pinocchio(name: str) -> None:
         delassus = pin.computeDelassusMatrix(pmodel, data, q, [contact], [contact.createData()], 0.0)
         rot = data.oMi[pmodel.njoints - 1].rotation
         x = np.kron(np.eye(2), rot)
-        _assert_close(op.Lambda, x @ np.linalg.inv(delassus) @ x.T, RTOL)
+        _assert_close(op.Lambda, x @ np.linalg.inv(delassus) @ x.T, tol)
         pin.forwardKinematics(pmodel, data, q, qd, np.zeros_like(qd))
         pin.updateFramePlacements(pmodel, data)
         jdot_qd = pin.getFrameClassicalAcceleration(pmodel, data, fid, pin.LOCAL_WORLD_ALIGNED).vector
         g = pin.computeGeneralizedGravity(pmodel, data, q)
         c = pin.nonLinearEffects(pmodel, data, q, qd) - g
-        _assert_close(op.mu, lam @ (jac @ np.linalg.solve(m, c) - jdot_qd), RTOL * 10)
-        _assert_close(op.g_p, lam @ jac @ np.linalg.solve(m, g), RTOL * 10)
+        _assert_close(op.mu, lam @ (jac @ np.linalg.solve(m, c) - jdot_qd), 10 * tol)
+        _assert_close(op.g_p, lam @ jac @ np.linalg.solve(m, g), 10 * tol)
+    assert refused < 40
 
 
 def test_square_jacobian_lambda_is_j_inverse_transpose_m_j_inverse() -> None:
@@ -238,7 +251,8 @@ def test_square_jacobian_lambda_is_j_inverse_transpose_m_j_inverse() -> None:
         op = operational_space(model, q, np.zeros(6))
         j_inv = np.linalg.inv(op.J)
         expected = j_inv.T @ mass_matrix(model, q, armature=True)[0] @ j_inv
-        _assert_close(op.Lambda, expected, 1e-9)
+        # 1e-9, or round-off times cond(Λ) where the configuration is close to the singularity threshold
+        _assert_close(op.Lambda, expected, max(1e-9, np.finfo(float).eps * np.linalg.cond(expected)))
 
 
 def test_point_jacobian_of_the_2r_tool_is_the_closed_form() -> None:

@@ -28,8 +28,11 @@ from dynid.pipeline.model.robot import RobotModel
 TASK_ROWS: tuple[str, ...] = ("x", "y", "z", "rx", "ry", "rz")
 """Names of the six rows of J: linear velocity along x, y, z, then angular velocity about them."""
 
-SINGULAR_RTOL = 1e-6
-"""Default: J is singular when its smallest singular value is below this fraction of its largest."""
+SINGULAR_RTOL = 1e-4
+"""Default: J is singular when its smallest singular value is below this fraction of its largest.
+
+Λ's condition number grows as the square of J's: at 1e-4 it reaches ~1e8 (times the spread of M),
+where Λ loses half of float64's digits and a task-space controller built on it is useless."""
 
 
 @dataclass(frozen=True)

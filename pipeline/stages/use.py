@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from dynid.pipeline.analysis.cartesian import TASK_ROWS, OperationalSpace, operational_space
+from dynid.pipeline.analysis.cartesian import SINGULAR_RTOL, TASK_ROWS, OperationalSpace, operational_space
 from dynid.pipeline.analysis.configuration import check_configuration
 from dynid.pipeline.analysis.coupling import CouplingAnalysis, analyze_coupling
 from dynid.pipeline.analysis.linearize import Linearization, linearize_along, linearize_at
@@ -264,6 +264,7 @@ def cartesian_model(
     point: tuple[float, ...] | None = None,
     rows: tuple[str, ...] = TASK_ROWS,
     damping: float = 0.0,
+    singular_rtol: float = SINGULAR_RTOL,
     model_path: str | Path | None = None,
 ) -> OperationalSpace:
     """The operational-space model of a frame at (q, q̇) (q̇ = 0 when not given)."""
@@ -274,7 +275,9 @@ def cartesian_model(
         if qd is None
         else check_configuration(model, qd, what="--velocity", limits=False)
     )
-    return operational_space(model, qv, qdv, frame=frame, point=point, rows=rows, damping=damping)
+    return operational_space(
+        model, qv, qdv, frame=frame, point=point, rows=rows, damping=damping, singular_rtol=singular_rtol
+    )
 
 
 def coupling_analysis(
