@@ -381,3 +381,20 @@ def test_parallelogram_needs_two_joint_tables_or_none(tmp_path: Path) -> None:
     assert np.all(model.drive_array() == 0)
     np.testing.assert_array_equal(model.limit_array("lower"), -np.inf)
     np.testing.assert_array_equal(model.gravity, [0.0, -9.81, 0.0])
+
+
+def test_forward_kinematics_places_the_four_links() -> None:
+    """Hinges of the closed chain: link 3 at l2 (c2, s2) along (c1, s1); link 4 at l1 (c1, s1) along
+    −(c2, s2); link 3's far end (l3 = l1 along it) meets link 4's (l4 = l2 back along it): the chain closes."""
+    from dynid.pipeline.dynamics.equations import forward_kinematics
+
+    q = np.array([[0.3, 2.1]])
+    frames = forward_kinematics(load_robot(COUPLED), q)[0]
+    e1, e2 = np.array([np.cos(0.3), np.sin(0.3), 0]), np.array([np.cos(2.1), np.sin(2.1), 0])
+    np.testing.assert_allclose(frames[2, :3, 3], 0.3 * e2, atol=1e-15)
+    np.testing.assert_allclose(frames[2, :3, 0], e1, atol=1e-15)
+    np.testing.assert_allclose(frames[3, :3, 3], 0.5 * e1, atol=1e-15)
+    np.testing.assert_allclose(frames[3, :3, 0], -e2, atol=1e-15)
+    np.testing.assert_allclose(
+        frames[2, :3, 3] + 0.5 * frames[2, :3, 0], frames[3, :3, 3] - 0.3 * frames[3, :3, 0], atol=1e-15
+    )

@@ -111,9 +111,11 @@ def forward_kinematics(model: RobotModel, q: np.ndarray) -> np.ndarray:
     Returns
     -------
     ndarray, shape (N, n, 4, 4)
-        Homogeneous transforms base → body j.
+        Homogeneous transforms base → body j (for a closed chain: its b tree bodies, (N, b, 4, 4)).
     """
     q = as_batch(q, model.n_dof, "q")
+    if model.closure is not None:
+        q, model = q @ np.asarray(model.closure.coupling, dtype=float).T, model.tree()
     rot_w, pos_w = world_placements(model, joint_motion(model, q))
     out = np.zeros((q.shape[0], model.n_dof, 4, 4))
     out[:, :, :3, :3] = rot_w
