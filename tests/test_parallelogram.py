@@ -385,7 +385,8 @@ def test_parallelogram_needs_two_joint_tables_or_none(tmp_path: Path) -> None:
 
 def test_forward_kinematics_places_the_four_links() -> None:
     """Hinges of the closed chain: link 3 at l2 (c2, s2) along (c1, s1); link 4 at l1 (c1, s1) along
-    −(c2, s2); link 3's far end (l3 = l1 along it) meets link 4's (l4 = l2 back along it): the chain closes."""
+    −(c2, s2); link 3's far end (l3 = l1 along it) meets link 4's (l4 = l2 back along it): the chain
+    closes."""
     from dynid.pipeline.dynamics.equations import forward_kinematics
 
     q = np.array([[0.3, 2.1]])
