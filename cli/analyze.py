@@ -5,7 +5,15 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
-from dynid.cli.options import echo_json, info, json_option, model_option, robot_argument, seed_option
+from dynid.cli.options import (
+    config_option,
+    echo_json,
+    info,
+    json_option,
+    model_option,
+    robot_argument,
+    seed_option,
+)
 
 
 @click.command(
@@ -16,6 +24,7 @@ Examples:
 """
 )
 @robot_argument
+@config_option
 @model_option
 @click.option(
     "--samples",

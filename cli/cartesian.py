@@ -5,13 +5,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
-from dynid.cli.options import echo_json, float_list, json_option, model_option, robot_argument
+from dynid.cli.options import config_option, echo_json, float_list, json_option, model_option, robot_argument
 
 
 @click.command(
     epilog="""\b
 Examples:
-  dynid cartesian ur5.urdf --at 0,-1.2,1.5,-1.8,-1.6,0.3 --json
+  dynid cartesian ur5.urdf --at 0,-1.2,1.5,-1.8,-1.6,0.3 --qd 0.1,0,0,0,0,0 --json
   dynid cartesian planar_2r.toml --at 0.3,1.0 --point 0.4,0,0 --task x,y --json
 """
 )
@@ -20,7 +20,7 @@ Examples:
     "--at", "at", required=True, metavar="Q1,...,Qn", help="Configuration (rad or m), one value per joint."
 )
 @click.option(
-    "--velocity", metavar="QD1,...,QDn", help="Joint velocities for μ (rad/s or m/s).  [default: 0]"
+    "--qd", "qd", metavar="QD1,...,QDn", help="Joint velocities q̇ for μ (rad/s or m/s).  [default: 0]"
 )
 @click.option(
     "--frame", metavar="LINK", help="The link whose frame origin is the task point.  [default: the last link]"
@@ -52,12 +52,13 @@ Examples:
     show_default=True,
     help="Refuse (without --damping) when J's smallest singular value is below this fraction of its largest.",
 )
+@config_option
 @model_option
 @json_option
 def cartesian(
     robot: Path,
     at: str,
-    velocity: str | None,
+    qd: str | None,
     frame: str | None,
     point: str | None,
     task: str,
@@ -76,7 +77,7 @@ def cartesian(
     result = cartesian_model(
         robot,
         float_list(at, "--at"),
-        float_list(velocity, "--velocity"),
+        float_list(qd, "--qd"),
         frame=frame,
         point=float_list(point, "--point"),
         rows=tuple(r.strip() for r in task.split(",")),

@@ -5,7 +5,15 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
-from dynid.cli.options import echo_json, float_list, info, json_option, model_option, robot_argument
+from dynid.cli.options import (
+    config_option,
+    echo_json,
+    float_list,
+    info,
+    json_option,
+    model_option,
+    robot_argument,
+)
 
 
 @click.command(
@@ -25,6 +33,7 @@ Examples:
     metavar="TRAJ.csv",
     help="Desired trajectory (t, q_, qd_, qdd_ per joint) to linearize along.",
 )
+@config_option
 @model_option
 @click.option(
     "-o",

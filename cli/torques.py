@@ -5,13 +5,23 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
-from dynid.cli.options import echo_json, info, json_option, model_option, output_option, robot_argument
+from dynid.cli.options import (
+    config_option,
+    echo_json,
+    fail_gates,
+    info,
+    json_option,
+    model_option,
+    output_option,
+    robot_argument,
+    warn,
+)
 
 
 @click.command(
     epilog="""\b
 Example:
-  dynid torques ur5.urdf traj.csv --model out/model.json -o tau.csv --check-limits
+  dynid torques ur5.urdf traj.csv --model out/model.json -o tau.csv --limit-gate
 """
 )
 @robot_argument
@@ -21,20 +31,20 @@ Example:
 @model_option
 @output_option("Output CSV: the trajectory's t, q_, qd_, qdd_ and tau_<joint> (N·m or N) per joint.")
 @click.option(
-    "--check-limits",
+    "--limit-gate",
     is_flag=True,
     help="Exit with status 3 when a torque exceeds its joint's effort limit (else only a warning).",
 )
+@config_option
 @json_option
 def torques(
-    robot: Path, trajectory: Path, model_path: Path | None, output: Path, check_limits: bool, as_json: bool
+    robot: Path, trajectory: Path, model_path: Path | None, output: Path, limit_gate: bool, as_json: bool
 ) -> None:
     """Torques u_d = (B + B_m) q̈_d + c + g + friction that execute TRAJ.csv (its q̇_d, q̈_d).
 
     The output keeps the trajectory's time axis; each torque is checked against the
     robot's effort limits.
     """
-    from dynid.cli.main import QualityGateFailed
     from dynid.pipeline.stages.use import feedforward_torques
 
     result = feedforward_torques(robot, trajectory, output, model_path)
@@ -43,13 +53,10 @@ def torques(
         f"{output}: {result.n_samples} samples ({result.parameters} parameters); largest torque "
         f"{result.peak[worst]:.4g} ({result.joints[worst]} at t = {result.peak_t_s[worst]:.4g} s)"
     )
-    messages = [
-        f"{e.joint} needs {e.torque:.4g} at t = {e.t_s:.4g} s, beyond its effort limit {e.limit:.4g}"
-        for e in result.excess
-    ]
     if as_json:
         echo_json(result.to_dict())
-    if messages and check_limits:
-        raise QualityGateFailed("; ".join(messages))
+    messages = result.limit_messages()
+    if limit_gate:
+        fail_gates(messages)
     for message in messages:
-        click.echo(f"warning: {message}", err=True)
+        warn(message)

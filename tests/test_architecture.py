@@ -27,6 +27,7 @@ PIPELINE_LAYERS: tuple[tuple[str, ...], ...] = (
     ("signal",),
     ("estimation",),
     ("report", "sim"),
+    ("analysis",),
     ("stages",),
 )
 

@@ -3,19 +3,16 @@
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 from click.testing import CliRunner
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _simulate_helpers import cosine_trajectory
 from dynid.cli.main import cli
 from dynid.pipeline.dynamics.equations import inverse_dynamics
 from dynid.pipeline.logs.log import read_log_csv, write_log_csv
 from dynid.pipeline.model.load import load_robot
+from helpers.simulate import cosine_trajectory
 
 ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"
 TWO_R = ROBOTS / "planar_2r.toml"
@@ -74,7 +71,7 @@ def test_torques_over_the_effort_limit_warn_or_fail_the_gate(traj: Path, tmp_pat
     assert warned.exit_code == 0
     assert "warning: joint2 needs" in warned.stderr
     assert "beyond its effort limit 0.5" in warned.stderr
-    gated = _run("torques", str(weak), str(traj), "-o", str(tmp_path / "gated.csv"), "--check-limits")
+    gated = _run("torques", str(weak), str(traj), "-o", str(tmp_path / "gated.csv"), "--limit-gate")
     _one_error(gated, 3, "joint2 needs")
     assert "at t = " in gated.stderr
     assert (tmp_path / "gated.csv").exists()  # the run finished: the file is complete, the gate failed
@@ -135,7 +132,7 @@ def test_linearize_along_needs_an_output(traj: Path) -> None:
 
 def test_cartesian_json_contract() -> None:
     result = _run(
-        "cartesian", str(UR5), "--at", "0.1,-1.2,1.5,-1.8,-1.6,0.3", "--velocity", "0.2,0,0,0,0,0.1", "--json"
+        "cartesian", str(UR5), "--at", "0.1,-1.2,1.5,-1.8,-1.6,0.3", "--qd", "0.2,0,0,0,0,0.1", "--json"
     )
     assert result.exit_code == 0, result.output
     data = json.loads(result.stdout)
@@ -157,7 +154,7 @@ def test_cartesian_json_contract() -> None:
         ),
         (["--at", "0.3,1.0", "--task", "x,w"], "task rows x,w are not distinct names"),
         (["--at", "0.3,1.0", "--point", "1,2"], "--point needs 3 finite numbers"),
-        (["--at", "0.3,1.0", "--velocity", "1"], "--velocity has 1 value(s)"),
+        (["--at", "0.3,1.0", "--qd", "1"], "--qd has 1 value(s)"),
         (["--at", "3.5,1.0"], "joint1 = 3.5 is outside its limits"),
     ],
 )

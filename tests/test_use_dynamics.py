@@ -28,8 +28,9 @@ from dynid.pipeline.dynamics.equations import inverse_dynamics, mass_matrix, rig
 from dynid.pipeline.errors import ConfigurationError
 from dynid.pipeline.model.load import load_robot
 from dynid.pipeline.model.robot import Drive, RobotModel
+from helpers.oracles import require_pinocchio
 
-pin = pytest.importorskip("pinocchio")
+pin = require_pinocchio()
 
 ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"
 URDFS = ("ur5.urdf", "panda.urdf")

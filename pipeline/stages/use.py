@@ -149,6 +149,13 @@ class TorqueResult:
     excess: tuple[LimitExcess, ...]
     parameters: str
 
+    def limit_messages(self) -> list[str]:
+        """One sentence per joint whose torque exceeds its effort limit (the --limit-gate gate)."""
+        return [
+            f"{e.joint} needs {e.torque:.4g} at t = {e.t_s:.4g} s, beyond its effort limit {e.limit:.4g}"
+            for e in self.excess
+        ]
+
     def to_dict(self) -> dict[str, object]:
         """JSON-ready summary."""
         return {
@@ -270,11 +277,7 @@ def cartesian_model(
     """The operational-space model of a frame at (q, q̇) (q̇ = 0 when not given)."""
     model = model_in_use(robot_path, model_path).model
     qv = check_configuration(model, q, what="--at")
-    qdv = (
-        np.zeros(model.n_dof)
-        if qd is None
-        else check_configuration(model, qd, what="--velocity", limits=False)
-    )
+    qdv = np.zeros(model.n_dof) if qd is None else check_configuration(model, qd, what="--qd", limits=False)
     return operational_space(
         model, qv, qdv, frame=frame, point=point, rows=rows, damping=damping, singular_rtol=singular_rtol
     )
