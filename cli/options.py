@@ -3,11 +3,12 @@
 Arguments and options, with the commands that take them:
 
 - ROBOT (`robot_argument`, a URDF or DH/TOML file): every command that needs the robot —
-  trajectory, simulate, ingest, differentiate, regressor, identify, predict, validate.
+  trajectory, simulate, ingest, differentiate, regressor, identify, predict, validate, torques,
+  linearize, cartesian, analyze.
 - ``-o/--output`` (`output_option`): every command that writes one file.
 - ``--json`` (`json_option`): one JSON summary on stdout — trajectory, simulate, ingest,
-  differentiate, solve, identify, validate.
-- ``--seed`` (`seed_option`): trajectory, simulate, regressor, identify.
+  differentiate, solve, identify, validate, torques, linearize, cartesian, analyze.
+- ``--seed`` (`seed_option`): trajectory, simulate, regressor, identify, analyze.
 - ``--config FILE`` (`config_option`): every command (see "Config files" below).
 - Log mapping (`ingest_options` → `IngestConfig`): ``--time``, ``--time-unit``, ``--position``,
   ``--velocity``, ``--acceleration``, ``--effort`` (column patterns with ``{i}``, ``{i0}``,
@@ -23,6 +24,9 @@ Arguments and options, with the commands that take them:
 - Estimation (`solve_options`): ``--weighting``, ``--allow-rank-deficient``, ``--max-cond``,
   ``--max-rel-std`` — solve, identify.
 - ``--derivatives`` (`derivatives_option`): predict, validate.
+- ``--model MODEL.json`` (`model_option`): torques, linearize, cartesian, analyze (the identified
+  parameters to use instead of the robot file's nominal ones).
+- Comma-separated numbers (`float_list`): ``--at``, ``--qd``, ``--point`` (linearize, cartesian).
 
 One word, one meaning: ``--velocity`` is always a column pattern; where q̇ comes from is
 ``--velocity-source``. Choices are the pipeline's own registries, never copies.
