@@ -276,3 +276,15 @@ def test_malformed_consistent_block_is_refused(tmp_path: Path) -> None:
     )
     with pytest.raises(ModelFileError, match="malformed 'consistent' parameters"):
         _consistent_parameters({"consistent": {"parameters": [{"name": "a"}]}}, tmp_path)
+
+
+def test_config_file_sets_the_new_commands_options(tmp_path: Path) -> None:
+    config = tmp_path / "lab.toml"
+    config.write_text(
+        "[analyze]\nsamples = 7\n[cartesian]\ntask = 'x,y'\npoint = '0.4,0,0'\n", encoding="utf-8"
+    )
+    data = json.loads(_run("-q", "analyze", str(TWO_R), "--config", str(config), "--json").stdout)
+    assert data["samples"] == 7
+    result = _run("cartesian", str(TWO_R), "--at", "0.3,1.0", "--config", str(config), "--json")
+    assert result.exit_code == 0, result.output
+    assert json.loads(result.stdout)["rows"] == ["x", "y"]
