@@ -1,5 +1,8 @@
-"""Linearization of the dynamic model (Siciliano et al., "Robotics: Modelling, Planning and Control", §7.5 and
-De Luca's course notes on approximate linearization).
+"""Linearization of the dynamic model.
+
+Siciliano et al., "Robotics: Modelling, Planning and Control" (Springer 2009), Sec. 7.5, and the
+"Linearizzazione approssimata" slides of A. De Luca's Robotica 2 course (at an equilibrium and
+along a trajectory).
 
 With M(q) = B(q) + B_m, the model M(q) q̈ + c(q, q̇) + g(q) + F_v q̇ + F_c sgn(q̇) + F_o = u, and the state
 Δx = (Δq, Δq̇) around a reference:
