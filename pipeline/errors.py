@@ -67,9 +67,5 @@ class SimulationError(DynidError):
     """A simulation diverged or was asked for something impossible."""
 
 
-class OutputError(DynidError):
-    """An output file cannot be written where the user asked (a parent is a file, no permission)."""
-
-
 class ModelFileError(DynidError):
     """A model.json or regressor .npz file is malformed or does not match the robot/log."""

@@ -29,7 +29,7 @@ import numpy as np
 import scipy.linalg
 from dynid.pipeline.common.blas import blas_single_threaded
 from dynid.pipeline.dynamics.regressor import RegressorOptions, column_names, regressor
-from dynid.pipeline.model.robot import JointKind, RobotModel
+from dynid.pipeline.model.robot import RobotModel
 
 # Within one link: inertia and first moments are kept, then Iyy, mz, m are regrouped
 # (Khalil & Dombre, "Modeling, identification and control of robots", §12.5).
@@ -383,8 +383,3 @@ def find_base_parameters(
         qdd[:, j] = 0.0
     w = regressor(model, q, qd, qdd, opts)  # type: ignore[arg-type]
     return base_parameters_from_matrix(w, names, rtol=rtol)
-
-
-def prismatic_or_revolute(model: RobotModel) -> tuple[str, ...]:
-    """'R'/'P' per joint (for reports)."""
-    return tuple("R" if j.kind is JointKind.REVOLUTE else "P" for j in model.joints)

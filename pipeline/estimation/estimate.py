@@ -220,12 +220,6 @@ class Estimate:
         """'ok', 'caution' (%σ > 10) or 'poor' (%σ > 30) for parameter k."""
         return quality_flag(float(self.rel_std_pct[k]))
 
-    def full_values(self, r: int) -> np.ndarray:
-        """β over all r base columns, with NaN for dropped ones."""
-        out = np.full(r, np.nan)
-        out[list(self.columns)] = self.values
-        return out
-
 
 def quality_flag(rel_std_pct: float) -> str:
     """Flag of one %σ value: 'ok', 'caution' (> 10 %) or 'poor' (> 30 %, or not finite)."""

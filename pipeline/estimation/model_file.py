@@ -94,10 +94,6 @@ class ModelFile:
         """Indices of the standard regressor columns that multiply `values`, shape (r',)."""
         return np.asarray(self.base.independent, dtype=int)[list(self.columns)]
 
-    def predict_from_regressor(self, y: np.ndarray) -> np.ndarray:
-        """Torques (rows,) from standard regressor rows (rows, p)."""
-        return np.asarray(y)[:, self.standard_columns] @ self.values
-
     def flags(self) -> list[str]:
         """Quality flag of each parameter ('ok', 'caution', 'poor')."""
         return [quality_flag(float(v)) for v in self.rel_std_pct]

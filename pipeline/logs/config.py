@@ -143,10 +143,6 @@ class IngestConfig:
             )
         return log.replace(effort=log.effort * gains, effort_kind=EffortKind.TORQUE)
 
-    @property
-    def effort_kind_or_default(self) -> EffortKind:
-        return EffortKind(self.effort_kind) if self.effort_kind else EffortKind.TORQUE
-
 
 def _parse_constants(value: object) -> tuple[float, ...]:
     items = value.split(",") if isinstance(value, str) else value

@@ -95,8 +95,6 @@ class _Sections:
         logs = d.get("logs") or []
         if len(logs) > 1:
             rows.append(("logs", "; ".join(f"{g.get('path')} ({g.get('n_samples')} states)" for g in logs)))
-        if d.get("effort_kind") == "current":
-            rows.append(("note", "efforts are motor currents: parameters are in current units (A per unit)"))
         opts = m.options
         friction = ", ".join(opts.friction) or "none"
         coulomb = "sign(q̇)" if opts.coulomb_eps is None else f"tanh(q̇/{opts.coulomb_eps:g})"
@@ -239,14 +237,6 @@ def _describe_states(states: dict[str, Any]) -> str:
     if d.get("decimate", 1) != 1:
         parts.append(f"decimated by {d['decimate']} to {_g(d.get('output_rate_hz'), 6)} Hz")
     return "; ".join(p for p in parts if p)
-
-
-def _short(value: Any) -> str:
-    if isinstance(value, float):
-        return _g(value, 5)
-    if isinstance(value, list) and len(value) > 6:
-        return f"[{len(value)} items]"
-    return str(value)
 
 
 def render_markdown(model: ModelFile) -> str:
