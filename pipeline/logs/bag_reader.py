@@ -1089,7 +1089,14 @@ def iter_bag(
                 hint="Skip effort with --effort none if the driver does not fill it",
             )
 
-    return LogStream(pieces(), meta)
+    def with_origin() -> Iterator[Log]:
+        # The zero of the log's own time axis: its first message (see `log.log_time_origin_ns`).
+        for piece in pieces():
+            if piece.n_samples and "t_origin_ns" not in record:
+                record["t_origin_ns"] = int(piece.t_ns[0])
+            yield piece
+
+    return LogStream(with_origin(), meta)
 
 
 __all__ = ["REORDER_WINDOW_NS", "ChannelInfo", "McapFile", "iter_bag", "mcap_ros2_decoder", "rosbags_decoder"]

@@ -374,7 +374,8 @@ def iter_csv(
         kind = EffortKind.TORQUE
     t0_side = sidecar.get("t0_ns") if isinstance(sidecar.get("t0_ns"), int) else None
     time_conv = _TimeConverter(config.time_unit, mapping.time_col)
-    if t0_side is not None and mapping.time_col == "t" and config.time_unit in (None, "s"):
+    canonical = t0_side is not None and mapping.time_col == "t" and config.time_unit in (None, "s")
+    if canonical:
         # Canonical file: `t` is relative to the sidecar's t0 (see logdata.write_log_csv).
         time_conv.unit = "s"
         time_conv.first = 0.0
@@ -389,6 +390,8 @@ def iter_csv(
         "angle_unit": config.angle_unit,
         "config": config.to_dict(),
         "warnings": warnings,
+        # The zero of the file's own time axis (see `log.log_time_origin_ns`).
+        "t_origin_ns": time_conv.base_ns if canonical else 0,
     }
     meta: dict[str, Any] = {k: v for k, v in sidecar.items() if k not in _SIDECAR_RESERVED}
     if "ingest" in meta:

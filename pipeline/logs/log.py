@@ -104,9 +104,19 @@ class LogCsvWriter:
     joint_names : joint order of the columns
     signals : which per-joint signals the file has, among "position", "velocity",
         "acceleration", "effort" (every piece must carry them)
+    t0_ns : the zero of the file's time axis (int ns on the clock of `Log.t_ns`), written to the
+        sidecar as ``t0_ns``; None: the first sample's time. States pass the origin of the log
+        they came from, so a log and its states line up by `t` when read as plain CSV.
     """
 
-    def __init__(self, path: str | Path, joint_names: tuple[str, ...], signals: tuple[str, ...]) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        joint_names: tuple[str, ...],
+        signals: tuple[str, ...],
+        *,
+        t0_ns: int | None = None,
+    ) -> None:
         self.path = Path(path)
         self.joint_names = tuple(joint_names)
         self.signals = tuple(attr for attr, _ in SIGNALS if attr in signals)
@@ -116,15 +126,18 @@ class LogCsvWriter:
         self._tmp = self._ctx.__enter__()
         self._fh = open(self._tmp, "w", encoding="utf-8", newline="\n")  # noqa: SIM115 - closed in commit/abort
         self._fh.write(",".join(columns) + "\n")
-        self.t0_ns: int | None = None
+        self.t0_ns: int | None = None if t0_ns is None else int(t0_ns)
         self._done = False
 
-    def add(self, piece: Log) -> None:
-        """Append a time-ordered piece (times after the previous piece's)."""
+    def add(self, piece: Log, *, t0_ns: int | None = None) -> None:
+        """Append a time-ordered piece (times after the previous piece's).
+
+        `t0_ns` sets the time origin when none is set yet (None: this piece's first sample).
+        """
         if piece.n_samples == 0:
             return
         if self.t0_ns is None:
-            self.t0_ns = int(piece.t_ns[0])
+            self.t0_ns = int(piece.t_ns[0]) if t0_ns is None else int(t0_ns)
         blocks = [((piece.t_ns - self.t0_ns).astype(np.float64) * 1e-9)[:, None]]
         for attr in self.signals:
             arr = getattr(piece, attr)
@@ -163,18 +176,52 @@ class LogCsvWriter:
             self.abort()
 
 
-def write_log_csv(path: str | Path, log: Log) -> None:
+def write_log_csv(path: str | Path, log: Log, *, t0_ns: int | None = None) -> None:
     """Write `log` in the canonical CSV form plus its sidecar JSON, both atomically.
 
     Values are written with 17 significant digits, so reading the file back gives
-    bit-identical arrays and two runs give byte-identical files.
+    bit-identical arrays and two runs give byte-identical files. `t0_ns` is the zero of the
+    file's `t` (see `LogCsvWriter`); None: the origin of the log the states came from
+    (`states_time_origin_ns`) for states, else the first sample.
     """
     signals = tuple(attr for attr, _ in SIGNALS if getattr(log, attr) is not None)
     meta = dict(log.meta)
     meta.update({"effort_kind": log.effort_kind.value, "source": log.source})
-    with LogCsvWriter(path, log.joint_names, signals) as writer:
+    if t0_ns is None:
+        t0_ns = states_time_origin_ns(log.meta)
+    with LogCsvWriter(path, log.joint_names, signals, t0_ns=t0_ns) as writer:
         writer.add(log)
         writer.commit(meta)
+
+
+def ingest_record(meta: dict[str, Any]) -> dict[str, Any]:
+    """The record of the latest read of a log: ``meta["read"]`` when a canonical file was re-read
+    (its sidecar's ``ingest`` then is the first ingest's, e.g. the vendor mapping), else
+    ``meta["ingest"]``; {} when neither is a dict."""
+    for key in ("read", "ingest"):
+        value = meta.get(key)
+        if isinstance(value, dict):
+            return value
+    return {}
+
+
+def log_time_origin_ns(meta: dict[str, Any], first_t_ns: int) -> int:
+    """The zero (int ns, on the clock of `Log.t_ns`) of a log's own time axis.
+
+    The readers record it as ``t_origin_ns`` (`ingest_record`): a dynid canonical CSV's
+    sidecar ``t0_ns`` (times are the file's own ``t``); 0 for any other CSV (times are its time
+    column, in seconds); an MCAP/rosbag2 log's first message (the ``t`` that `dynid ingest`
+    writes). An in-memory log without a record: its first sample, `first_t_ns`.
+    """
+    origin = ingest_record(meta).get("t_origin_ns")
+    return origin if isinstance(origin, int) and not isinstance(origin, bool) else int(first_t_ns)
+
+
+def states_time_origin_ns(meta: dict[str, Any]) -> int | None:
+    """The time origin of the log a state set came from (recorded by differentiation), or None."""
+    record = meta.get("differentiate")
+    origin = record.get("t_origin_ns") if isinstance(record, dict) else None
+    return origin if isinstance(origin, int) and not isinstance(origin, bool) else None
 
 
 def read_log_csv(path: str | Path, joint_names: tuple[str, ...] | None = None) -> Log:

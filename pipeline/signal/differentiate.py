@@ -61,7 +61,7 @@ from typing import Any
 
 import numpy as np
 from dynid.pipeline.errors import DynidError, SignalError
-from dynid.pipeline.logs.log import Log, concat_logs
+from dynid.pipeline.logs.log import Log, concat_logs, log_time_origin_ns
 from dynid.pipeline.model.robot import RobotModel
 from dynid.pipeline.signal.resample import (
     RESAMPLE_METHODS,
@@ -529,6 +529,8 @@ class DifferentiationStream:
             "given" if cfg.rate_hz is not None else f"median sampling interval of the first {n_head} samples"
         )
         record["unwrapped_joints"] = [j for j, m in zip(first.joint_names, unwrap.mask, strict=True) if m]
+        # States keep the time axis of the log they came from (their `t` is the log's `t`).
+        record["t_origin_ns"] = log_time_origin_ns(first.meta, t0)
         out_meta["differentiate"] = record
         self.meta = out_meta
 

@@ -35,7 +35,7 @@ from dynid.pipeline.estimation.stack import Stack, StackBuilder, read_stack
 from dynid.pipeline.logs.checks import position_limits
 from dynid.pipeline.logs.config import IngestConfig
 from dynid.pipeline.logs.ingest import iter_log_chunks
-from dynid.pipeline.logs.log import Log, LogCsvWriter
+from dynid.pipeline.logs.log import Log, LogCsvWriter, states_time_origin_ns
 from dynid.pipeline.model.robot import RobotModel
 from dynid.pipeline.report.render import write_report
 from dynid.pipeline.signal.differentiate import differentiate_stream
@@ -313,7 +313,8 @@ def identify(
                 piece = segments.shift(piece, first)
                 first = False
                 builder.add(piece)
-                writer.add(piece)
+                # The file keeps the first log's time axis (later logs follow it, shifted).
+                writer.add(piece, t0_ns=states_time_origin_ns(states.meta))
             records.append(
                 {
                     "path": str(path),

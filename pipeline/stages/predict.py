@@ -29,7 +29,7 @@ from dynid.pipeline.estimation.estimate import JointErrors
 from dynid.pipeline.estimation.model_file import ModelFile, file_sha256
 from dynid.pipeline.logs.checks import position_limits
 from dynid.pipeline.logs.ingest import iter_log_chunks
-from dynid.pipeline.logs.log import Log, sidecar_path
+from dynid.pipeline.logs.log import Log, log_time_origin_ns
 from dynid.pipeline.model.robot import RobotModel
 from dynid.pipeline.report.render import JOINT_ERROR_HEADER, joint_error_rows, text_table
 from dynid.pipeline.signal.differentiate import DifferentiationConfig, differentiate_stream
@@ -112,32 +112,6 @@ def _differentiation_config(mf: ModelFile, model_path: str | Path) -> Any:
     return DifferentiationConfig.from_dict(config, source=model_path)
 
 
-def time_origin_ns(log_path: str | Path, first: Log, ingest: Any) -> int:
-    """The zero (int ns, on the clock of `Log.t_ns`) of a log's own time axis.
-
-    - a dynid canonical CSV (time column ``t`` in s, sidecar with ``t0_ns``): its ``t0_ns``, so
-      times are the file's own ``t`` values;
-    - any other CSV: 0, so times are the file's time column (converted to seconds);
-    - an MCAP/rosbag2 log (no time column to read): its first message, so times are the ``t``
-      that `dynid ingest` writes for it.
-    """
-    import json
-
-    record = first.meta.get("read") or first.meta.get("ingest") or {}
-    if not isinstance(record, dict) or record.get("format") != "csv":
-        return int(first.t_ns[0])
-    side = sidecar_path(log_path)
-    t0 = None
-    if record.get("time") == "t" and getattr(ingest, "time_unit", None) in (None, "s") and side.is_file():
-        try:
-            doc = json.loads(side.read_text(encoding="utf-8"))
-        except (OSError, ValueError):  # ingest already refused an unreadable sidecar
-            doc = {}
-        t0 = doc.get("t0_ns") if isinstance(doc, dict) else None
-    # Same rule as the CSV reader: only an integer t0_ns makes `t` relative to it.
-    return t0 if isinstance(t0, int) and not isinstance(t0, bool) else 0
-
-
 def state_pieces(
     model: RobotModel,
     mf: ModelFile,
@@ -152,7 +126,7 @@ def state_pieces(
     """Yield state pieces (q, q̇, q̈, optional τ) of a log, made as `derivatives` says.
 
     `meta`, when given, receives {"derivatives": "log"|"differentiated", "differentiate": record,
-    "t_origin_ns": the zero of the log's own time axis (see `time_origin_ns`)}.
+    "t_origin_ns": the zero of the log's own time axis (see `log.log_time_origin_ns`)}.
     """
     record = meta if meta is not None else {}
     raw = iter(
@@ -168,7 +142,7 @@ def state_pieces(
     first = next((p for p in raw if p.n_samples), None)
     if first is None:
         raise SignalError("the log has no samples", path=log_path)
-    record["t_origin_ns"] = time_origin_ns(log_path, first, ingest)
+    record["t_origin_ns"] = log_time_origin_ns(first.meta, int(first.t_ns[0]))
     has_derivatives = first.velocity is not None and first.acceleration is not None
     if derivatives is Derivatives.AUTO:
         is_states = isinstance(first.meta.get("differentiate"), dict)
@@ -231,7 +205,7 @@ def predict_to_csv(
 ) -> dict[str, Any]:
     """Write `t, tau_<joint>` predicted for a log (atomically); returns how the states were made.
 
-    `t` (s) is on the log's own time axis (`time_origin_ns`): for a CSV log it equals the
+    `t` (s) is on the log's own time axis (`log.log_time_origin_ns`): for a CSV log it equals the
     log's time column at the same sample, so predicted and measured torques line up by `t`
     (samples the differentiation trims at the ends are absent, they are not renumbered).
     """
