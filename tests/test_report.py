@@ -106,3 +106,39 @@ def test_joint_error_table():
     np.testing.assert_allclose(e.rel_rms, [0.1, 0.0])
     table = text_table(["joint", "x"], [["a", "1"], ["bb", "22"]])
     assert table.splitlines()[0].startswith("joint")
+
+
+@pytest.mark.parametrize(
+    ("schema", "message"),
+    [(None, "has no schema version"), (2, "has schema 2, but this dynid reads schema 1 only")],
+)
+def test_model_json_schema_is_checked(tmp_path, model_file, schema, message):
+    """model.json says its layout version; a missing or unknown one is refused in one line."""
+    import json as _json
+
+    write_model(tmp_path / "m.json", model_file)
+    doc = _json.loads((tmp_path / "m.json").read_text())
+    assert doc["schema"] == 1
+    if schema is None:
+        del doc["schema"]
+    else:
+        doc["schema"] = schema
+    (tmp_path / "m.json").write_text(_json.dumps(doc))
+    with pytest.raises(ModelFileError) as info:
+        read_model(tmp_path / "m.json")
+    text = str(info.value)
+    assert text.startswith(f"{tmp_path / 'm.json'}: {message}")
+    assert "Re-run `dynid identify` or `dynid solve`" in text
+    assert "\n" not in text
+
+
+def test_model_file_typed_views(model_file):
+    """The attributes the commands read are the metrics and estimate record written to model.json."""
+    assert model_file.cond_scaled == model_file.metrics["cond_scaled"]
+    assert model_file.cond == model_file.metrics["cond"]
+    assert model_file.relative_error == model_file.metrics["relative_error"]
+    assert model_file.rank == model_file.base.rank
+    assert model_file.n_columns == model_file.base.n_columns
+    assert model_file.data_rank == len(model_file.names)
+    assert [r["joint"] for r in model_file.per_joint] == list(model_file.joint_names)
+    assert model_file.dropped == ()

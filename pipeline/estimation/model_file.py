@@ -2,7 +2,7 @@
 
 Layout (keys sorted on disk)::
 
-    format, version, dynid_version
+    format, schema, dynid_version    "dynid-model", the layout version (this is schema 1)
     robot            {path, name, sha256}                 the robot file the model was fitted with
     joint_names      [...]
     regressor        {columns: [...], options: {friction, coulomb_eps, armature}}
@@ -14,7 +14,9 @@ Layout (keys sorted on disk)::
     metrics          {cond, cond_scaled, sv_min, sv_min_scaled, relative_error, rank, data_rank,
                       data_rtol, n_rows, per_joint: [{joint, rms, rel_rms, torque_rms, sigma, weight}]}
     data             {n_samples, duration_s, rate_hz, source, effort_kind, states: {how they were made}}
-    differentiation  the settings `predict` replays on a raw log (null when the states were given)
+    differentiation  {config, resolved}: the settings `predict` replays on a raw log (`config`, a
+                     DifferentiationConfig) and what they resolved to (rate, cutoff, trim, ...);
+                     null when the states were given without a differentiation record
     ingest           the CSV mapping used (null for canonical input)
     trace            {t, measured, predicted}: a strided subset of samples for the report's plots,
                      rounded to 6 significant digits (display data only)
@@ -38,9 +40,11 @@ from dynid.pipeline.errors import ModelFileError
 from dynid.pipeline.estimation.base_params import BaseParameters
 from dynid.pipeline.estimation.estimate import Estimate, quality_flag
 from dynid.pipeline.estimation.stack import Stack
+from dynid.pipeline.signal.differentiate import DifferentiationConfig
 
 MODEL_FORMAT = "dynid-model"
-MODEL_VERSION = 1
+MODEL_SCHEMA = 1
+"""The model.json layout this dynid writes and reads (the ``schema`` key)."""
 
 
 def dynid_version() -> str:
@@ -89,6 +93,72 @@ class ModelFile:
     trace: dict[str, Any] | None = None
     dynid_version: str = ""
 
+    # Typed views of the metrics and the estimate record (what the commands print and gate on).
+
+    @property
+    def cond(self) -> float:
+        """Condition number of the (weighted) base regressor."""
+        return _float(self.metrics.get("cond"))
+
+    @property
+    def cond_scaled(self) -> float:
+        """Condition number of the column-scaled (weighted) base regressor (inf when unknown)."""
+        return _float(self.metrics.get("cond_scaled"))
+
+    @property
+    def sv_min(self) -> float:
+        """Smallest singular value of the (weighted) base regressor."""
+        return _float(self.metrics.get("sv_min"))
+
+    @property
+    def relative_error(self) -> float:
+        """‖ū − Ȳβ‖ / ‖ū‖ of the fit."""
+        return _float(self.metrics.get("relative_error"))
+
+    @property
+    def rank(self) -> int:
+        """Number of structural base parameters r."""
+        return int(self.metrics.get("rank", self.base.rank))
+
+    @property
+    def n_columns(self) -> int:
+        """Number of standard regressor columns p."""
+        return int(self.metrics.get("n_columns", self.base.n_columns))
+
+    @property
+    def data_rank(self) -> int:
+        """Rank of the base regressor on the data (≤ rank)."""
+        return int(self.metrics.get("data_rank", len(self.names)))
+
+    @property
+    def n_samples(self) -> int:
+        """Samples the model was fitted on."""
+        return int(self.metrics.get("n_samples", self.data.get("n_samples", 0)))
+
+    @property
+    def per_joint(self) -> tuple[dict[str, Any], ...]:
+        """Per-joint fit rows {joint, rms, rel_rms, torque_rms, sigma, weight, ...}."""
+        return tuple(dict(r) for r in self.metrics.get("per_joint", []))
+
+    @property
+    def dropped(self) -> tuple[str, ...]:
+        """Base parameters not estimated (unexcited, with --allow-rank-deficient)."""
+        return tuple(str(d) for d in self.estimate_info.get("dropped", []))
+
+    @property
+    def data_rank_reasons(self) -> tuple[str, ...]:
+        """Why the data rank is below the structural rank (one sentence each)."""
+        return tuple(str(r) for r in self.estimate_info.get("data_rank_reasons", []))
+
+    def differentiation_config(self, source: str | Path | None = None) -> DifferentiationConfig | None:
+        """The differentiation `predict` replays on a raw log (None: fitted on ready-made states).
+
+        Raises DynidError naming `source` (the model.json) when the settings are invalid.
+        """
+        if not self.differentiation:
+            return None
+        return DifferentiationConfig.from_dict(self.differentiation["config"], source=source)
+
     @property
     def standard_columns(self) -> np.ndarray:
         """Indices of the standard regressor columns that multiply `values`, shape (r',)."""
@@ -97,6 +167,10 @@ class ModelFile:
     def flags(self) -> list[str]:
         """Quality flag of each parameter ('ok', 'caution', 'poor')."""
         return [quality_flag(float(v)) for v in self.rel_std_pct]
+
+
+def _float(value: Any) -> float:
+    return float("inf") if value is None else float(value)
 
 
 def _round6(arr: np.ndarray) -> list[Any]:
@@ -187,6 +261,26 @@ def build_model_file(
     )
 
 
+def _differentiation(value: Any, path: Path) -> dict[str, Any] | None:
+    if value is None:
+        return None
+    if not isinstance(value, dict) or not isinstance(value.get("config"), dict):
+        raise ModelFileError(
+            "malformed model.json (differentiation must be null or {config, resolved})",
+            path=path,
+            hint="Re-run `dynid identify` or `dynid solve` to rewrite it",
+        )
+    return value
+
+
+def differentiation_entry(record: dict[str, Any] | None) -> dict[str, Any] | None:
+    """model.json's ``differentiation`` from a differentiation record (a states sidecar's
+    ``differentiate``, which holds the `config` it resolved): ``{config, resolved}``, or None."""
+    if not isinstance(record, dict) or not isinstance(record.get("config"), dict):
+        return None
+    return {"config": dict(record["config"]), "resolved": dict(record)}
+
+
 def model_to_dict(model: ModelFile) -> dict[str, Any]:
     """The JSON document of a model (see the module docstring)."""
     base = model.base.to_dict()
@@ -206,7 +300,7 @@ def model_to_dict(model: ModelFile) -> dict[str, Any]:
         )
     return {
         "format": MODEL_FORMAT,
-        "version": MODEL_VERSION,
+        "schema": MODEL_SCHEMA,
         "dynid_version": model.dynid_version,
         "robot": {"path": model.robot_path, "name": model.robot_name, "sha256": model.robot_sha256},
         "joint_names": list(model.joint_names),
@@ -247,8 +341,19 @@ def read_model(path: str | Path) -> ModelFile:
         raise ModelFileError(f"not valid JSON ({exc})", path=path) from None
     if not isinstance(doc, dict) or doc.get("format") != MODEL_FORMAT:
         raise ModelFileError("not a dynid model.json", path=path, hint="Create it with `dynid identify`")
-    if doc.get("version") != MODEL_VERSION:
-        raise ModelFileError(f"unsupported model.json version {doc.get('version')!r}", path=path)
+    schema = doc.get("schema")
+    if schema is None:
+        raise ModelFileError(
+            "has no schema version (written by an older dynid)",
+            path=path,
+            hint="Re-run `dynid identify` or `dynid solve` to rewrite it",
+        )
+    if schema != MODEL_SCHEMA or isinstance(schema, bool):
+        raise ModelFileError(
+            f"has schema {schema!r}, but this dynid reads schema {MODEL_SCHEMA} only",
+            path=path,
+            hint="Re-run `dynid identify` or `dynid solve` with this dynid, or use the dynid that wrote it",
+        )
     try:
         base = BaseParameters.from_dict(doc["base"])
         options = RegressorOptions.from_dict(doc["regressor"]["options"])
@@ -284,7 +389,7 @@ def read_model(path: str | Path) -> ModelFile:
         metrics=dict(doc.get("metrics") or {}),
         estimate_info={k: v for k, v in dict(doc.get("estimate") or {}).items() if k != "columns"},
         data=dict(doc.get("data") or {}),
-        differentiation=doc.get("differentiation"),
+        differentiation=_differentiation(doc.get("differentiation"), path),
         ingest=doc.get("ingest"),
         trace=doc.get("trace"),
         dynid_version=str(doc.get("dynid_version", "")),

@@ -30,7 +30,13 @@ from dynid.pipeline.dynamics.regressor import RegressorOptions
 from dynid.pipeline.errors import ModelFileError
 from dynid.pipeline.estimation.base_params import find_base_parameters
 from dynid.pipeline.estimation.estimate import DATA_RTOL, Estimate, Weighting, solve
-from dynid.pipeline.estimation.model_file import ModelFile, build_model_file, file_sha256, write_model
+from dynid.pipeline.estimation.model_file import (
+    ModelFile,
+    build_model_file,
+    differentiation_entry,
+    file_sha256,
+    write_model,
+)
 from dynid.pipeline.estimation.stack import Stack, StackBuilder, read_stack
 from dynid.pipeline.logs.checks import position_limits
 from dynid.pipeline.logs.config import IngestConfig
@@ -139,16 +145,6 @@ def _with_summary(stack: Stack, summary: dict[str, Any]) -> Stack:
     return replace(stack, summary=summary)
 
 
-def differentiation_record(states_meta: dict[str, Any]) -> dict[str, Any] | None:
-    """The differentiation settings recorded in a state file's metadata (None when absent)."""
-    for key in ("differentiate", "differentiation"):
-        value = states_meta.get(key)
-        if isinstance(value, dict):
-            config = value.get("config", value)
-            return dict(config) if isinstance(config, dict) else None
-    return None
-
-
 def solve_stack_file(
     stack_path: str | Path,
     output: str | Path,
@@ -176,7 +172,9 @@ def solve_stack_file(
         robot_name=str(robot.get("name", "")),
         stack=stack,
         estimate=estimate,
-        differentiation=differentiation_record(states if isinstance(states, dict) else {}),
+        differentiation=differentiation_entry(
+            states.get("differentiate") if isinstance(states, dict) else None
+        ),
         ingest=None,
     )
     if robot.get("sha256") and model_file.robot_sha256 != robot.get("sha256"):
@@ -342,7 +340,7 @@ def identify(
             robot_name=model.name,
             stack=stack,
             estimate=estimate,
-            differentiation={"config": differentiation.to_dict(), "resolved": records[0]["differentiate"]},
+            differentiation=differentiation_entry(records[0]["differentiate"]),
             ingest=ingest.to_dict(),
         )
         writer.commit(

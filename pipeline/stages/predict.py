@@ -100,16 +100,15 @@ def check_model_matches(
         )
 
 
-def _differentiation_config(mf: ModelFile, model_path: str | Path) -> Any:
-    record = mf.differentiation or {}
-    config = record.get("config", record) if isinstance(record, dict) else None
-    if not isinstance(config, dict) or not config:
+def _differentiation_config(mf: ModelFile, model_path: str | Path) -> DifferentiationConfig:
+    config = mf.differentiation_config(source=model_path)
+    if config is None:
         raise ModelFileError(
             "records no differentiation settings (it was fitted on ready-made states)",
             path=model_path,
             hint="Give a state file (t, q_*, qd_*, qdd_*, tau_*), e.g. from `dynid differentiate`",
         )
-    return DifferentiationConfig.from_dict(config, source=model_path)
+    return config
 
 
 def state_pieces(
