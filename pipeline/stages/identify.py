@@ -19,9 +19,10 @@ Defaults (chosen for real logs; printed by the command):
 
 from __future__ import annotations
 
+import itertools
 import logging
 from collections.abc import Iterable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -41,10 +42,14 @@ from dynid.pipeline.estimation.stack import Stack, StackBuilder, read_stack
 from dynid.pipeline.logs.checks import position_limits
 from dynid.pipeline.logs.config import IngestConfig
 from dynid.pipeline.logs.ingest import iter_log_chunks
-from dynid.pipeline.logs.log import Log, LogCsvWriter, states_time_origin_ns
+from dynid.pipeline.logs.log import Log, LogCsvWriter, LogStream, states_time_origin_ns
 from dynid.pipeline.model.robot import RobotModel
 from dynid.pipeline.report.render import write_report
-from dynid.pipeline.signal.differentiate import differentiate_stream
+from dynid.pipeline.signal.differentiate import (
+    DifferentiationConfig,
+    DifferentiationStream,
+    differentiate_stream,
+)
 
 logger = logging.getLogger("dynid.identify")
 
@@ -80,7 +85,7 @@ class IdentifyResult:
     stack: Stack
     estimate: Estimate
     outputs: dict[str, Path]
-    differentiation: Any = None
+    differentiation: DifferentiationConfig | None = None
 
 
 def robot_record(model: RobotModel, robot_path: str | Path) -> dict[str, str]:
@@ -140,8 +145,6 @@ def stack_states_file(
 
 
 def _with_summary(stack: Stack, summary: dict[str, Any]) -> Stack:
-    from dataclasses import replace
-
     return replace(stack, summary=summary)
 
 
@@ -178,8 +181,6 @@ def solve_stack_file(
         ingest=None,
     )
     if robot.get("sha256") and model_file.robot_sha256 != robot.get("sha256"):
-        from dataclasses import replace
-
         logger.warning("the robot file %s changed since the regressor was built", robot.get("path"))
         model_file = replace(model_file, robot_sha256=str(robot.get("sha256")))
     write_model(output, model_file)
@@ -211,10 +212,31 @@ class _Segments:
         return shifted
 
 
+def choose_velocity_source(
+    differentiation: DifferentiationConfig, first: Log, *, auto: bool
+) -> DifferentiationConfig:
+    """Where q̇ comes from: with `auto` (neither an option nor the config chose), the log's own
+    velocities when its first piece has them (filtered like τ), else the positions; otherwise
+    `differentiation` as given."""
+    if not auto:
+        return differentiation
+    return replace(differentiation, velocity="logged" if first.velocity is not None else "differentiate")
+
+
 def _states_of_log(
-    model: RobotModel, path: Path, ingest: Any, differentiation: Any, chunk_rows: int
-) -> tuple[Iterator[Log], Any, Any]:
-    """(state pieces, ingest stream, differentiation stream) of one raw log, streamed."""
+    model: RobotModel,
+    path: Path,
+    ingest: IngestConfig,
+    differentiation: DifferentiationConfig,
+    chunk_rows: int,
+    *,
+    velocity_auto: bool = False,
+) -> tuple[Iterator[Log], LogStream, DifferentiationStream]:
+    """(state pieces, ingest stream, differentiation stream) of one raw log, streamed.
+
+    With `velocity_auto`, the velocity source is chosen from the log's first piece
+    (`choose_velocity_source`); the stream's `config` is the one used.
+    """
     raw = iter_log_chunks(
         path,
         model.joint_names,
@@ -224,26 +246,14 @@ def _states_of_log(
         limits=position_limits(model),
         require_effort=True,
     )
-    states = differentiate_stream(raw, differentiation, continuous=model, path=path)
+    pieces = iter(raw)
+    if velocity_auto:
+        first = next((p for p in pieces if p.n_samples), None)
+        if first is not None:
+            differentiation = choose_velocity_source(differentiation, first, auto=True)
+            pieces = itertools.chain([first], pieces)
+    states = differentiate_stream(pieces, differentiation, continuous=model, path=path)
     return iter(states), raw, states
-
-
-def _peek_has_velocity(model: RobotModel, path: Path, ingest: Any) -> bool:
-    """Whether the log (its first piece) has velocities, reading only a small piece."""
-    # The real read repeats any warning of the ingest: keep the peek quiet.
-    ingest_logger = logging.getLogger("dynid.ingest")
-    was_disabled, ingest_logger.disabled = ingest_logger.disabled, True
-    try:
-        stream = iter(
-            iter_log_chunks(path, model.joint_names, ingest, chunk_rows=1000, revolute=model.revolute_mask)
-        )
-        first = next((p for p in stream if p.n_samples), None)
-    finally:
-        ingest_logger.disabled = was_disabled
-    close = getattr(stream, "close", None)
-    if close is not None:
-        close()
-    return first is not None and first.velocity is not None
 
 
 def identify(
@@ -252,8 +262,8 @@ def identify(
     logs: list[Path],
     outdir: str | Path,
     *,
-    ingest: Any,
-    differentiation: Any,
+    ingest: IngestConfig,
+    differentiation: DifferentiationConfig,
     config: IdentifyConfig,
 ) -> IdentifyResult:
     """Run ingest → differentiate → regressor → solve → report and write OUTDIR's four files.
@@ -278,11 +288,6 @@ def identify(
     DynidError
         Any stage's error; no output file is written (earlier outputs are left as they were).
     """
-    if config.velocity_auto:
-        from dataclasses import replace
-
-        has_velocity = _peek_has_velocity(model, Path(logs[0]), ingest)
-        differentiation = replace(differentiation, velocity="logged" if has_velocity else "differentiate")
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     outputs = {
@@ -301,8 +306,15 @@ def identify(
     try:
         for path in logs:
             pieces, raw, states = _states_of_log(
-                model, Path(path), ingest, differentiation, config.chunk_rows
+                model,
+                Path(path),
+                ingest,
+                differentiation,
+                config.chunk_rows,
+                # The first log decides; the others are differentiated the same way.
+                velocity_auto=config.velocity_auto and not records,
             )
+            differentiation = states.config
             n_before = builder.n_samples
             first = True
             for piece in pieces:
