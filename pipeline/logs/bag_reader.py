@@ -55,6 +55,7 @@ from dynid.pipeline.logs.cdr import (
     JOINTSTATE_TYPE,
     CdrError,
     GenericDecoder,
+    JointStateBatch,
     JointStateMessage,
     concat_payloads,
     decode_jointstates,
@@ -696,7 +697,7 @@ class _Assembler:
         chunk_rows: int | None,
         warnings: list[str],
         meta: dict[str, Any],
-        limits: tuple[Any, Any] | None = None,
+        limits: tuple[np.ndarray, np.ndarray] | None = None,
         require_effort: bool = False,
     ) -> None:
         self.path, self.topic, self.joint_names, self.config = path, topic, joint_names, config
@@ -730,7 +731,7 @@ class _Assembler:
         self.has_eff: bool | None = None
         self.tracker = MaskTracker(path, config.max_masked_gap_s, what="messages")
 
-    def push(self, batch: RawBatch, dec: Any) -> Iterator[Log]:
+    def push(self, batch: RawBatch, dec: JointStateBatch) -> Iterator[Log]:
         self.names_seen |= dec.names_seen
         stamp = dec.stamp_ns.copy()
         zero = stamp == 0
@@ -917,7 +918,7 @@ def iter_bag(
     revolute: Sequence[bool] | None,
     fmt: str,
     decoder: str = "fast",
-    limits: tuple[Any, Any] | None = None,
+    limits: tuple[np.ndarray, np.ndarray] | None = None,
     require_effort: bool = False,
 ) -> LogStream:
     """Read JointState samples from an MCAP file / rosbag2 bag as time-ordered `Log` pieces.

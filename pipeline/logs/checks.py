@@ -5,11 +5,11 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from dynid.pipeline.errors import LogFormatError, SignalError
 from dynid.pipeline.logs.log import Log
+from dynid.pipeline.model.robot import RobotModel
 
 logger = logging.getLogger("dynid.ingest")
 
@@ -176,7 +176,7 @@ LIMIT_OUTLIERS_ALLOWED = 5
 """Samples per joint beyond the tolerance that are only warned about (an encoder glitch); more fail."""
 
 
-def position_limits(model: Any) -> tuple[np.ndarray, np.ndarray]:
+def position_limits(model: RobotModel) -> tuple[np.ndarray, np.ndarray]:
     """(lower, upper) position limits of a `RobotModel` for `read_log(limits=...)`, each shape (n,).
 
     Continuous joints get ±inf (they may turn any number of times).
@@ -210,7 +210,7 @@ class LimitChecker:
     def __init__(
         self,
         path: str | Path,
-        limits: tuple[Any, Any],
+        limits: tuple[np.ndarray, np.ndarray],
         joint_names: Sequence[str],
         labels: Sequence[str],
         revolute: np.ndarray,
@@ -304,7 +304,9 @@ class LimitChecker:
             )
 
 
-def check_positions_within_limits(log: Log, model: Any, *, path: str | Path | None = None) -> list[str]:
+def check_positions_within_limits(
+    log: Log, model: RobotModel, *, path: str | Path | None = None
+) -> list[str]:
     """Check a whole `Log`'s positions against a `RobotModel`'s joint limits (see `LimitChecker`).
 
     For logs read without `limits=`; joints are matched by name. Returns the warnings (a few

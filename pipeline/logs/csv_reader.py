@@ -16,7 +16,7 @@ import json
 import re
 from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from dynid.pipeline.common.progress import track
@@ -31,6 +31,9 @@ from dynid.pipeline.logs.checks import (
 )
 from dynid.pipeline.logs.config import DISABLED, TIME_UNITS, IngestConfig
 from dynid.pipeline.logs.log import EffortKind, Log, LogStream, sidecar_path
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 TIME_CANDIDATES = (
     "t",
@@ -252,7 +255,7 @@ class _Mapping:
         return None, None
 
 
-def _numeric(frame: Any, col: str, row0: int, path: Path) -> np.ndarray:
+def _numeric(frame: pd.DataFrame, col: str, row0: int, path: Path) -> np.ndarray:
     """A column as a numpy array; a non-numeric cell raises LogFormatError naming it."""
     import pandas as pd
 
@@ -333,7 +336,7 @@ def iter_csv(
     *,
     chunk_rows: int | None = 200_000,
     revolute: Sequence[bool] | None = None,
-    limits: tuple[Any, Any] | None = None,
+    limits: tuple[np.ndarray, np.ndarray] | None = None,
     require_effort: bool = False,
 ) -> LogStream:
     """Read a CSV log as time-ordered pieces (one piece when `chunk_rows` is None).

@@ -24,8 +24,8 @@ from __future__ import annotations
 import logging
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
 
+import numpy as np
 from dynid.pipeline.errors import LogFormatError
 from dynid.pipeline.logs.bag_reader import iter_bag
 from dynid.pipeline.logs.config import MCAP_MAGIC, IngestConfig
@@ -69,7 +69,7 @@ def _open_stream(
     config: IngestConfig,
     chunk_rows: int | None,
     revolute: Sequence[bool] | None,
-    limits: tuple[Any, Any] | None,
+    limits: tuple[np.ndarray, np.ndarray] | None,
     require_effort: bool,
     decoder: str,
 ) -> LogStream:
@@ -106,7 +106,7 @@ def iter_log_chunks(
     *,
     chunk_rows: int = 200_000,
     revolute: Sequence[bool] | None = None,
-    limits: tuple[Any, Any] | None = None,
+    limits: tuple[np.ndarray, np.ndarray] | None = None,
     require_effort: bool = False,
 ) -> LogStream:
     """Read a log as time-ordered pieces of about `chunk_rows` samples, with flat memory.
@@ -153,7 +153,7 @@ def read_log(
     *,
     revolute: Sequence[bool] | None = None,
     decoder: str = "fast",
-    limits: tuple[Any, Any] | None = None,
+    limits: tuple[np.ndarray, np.ndarray] | None = None,
     require_effort: bool = False,
 ) -> Log:
     """Read a whole log (CSV, MCAP, rosbag2 bag) into a canonical `Log`.

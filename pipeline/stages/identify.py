@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import itertools
 import logging
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -106,7 +106,7 @@ def stack_chunks_with_base(
     options: RegressorOptions,
     *,
     seed: int = 0,
-    on_piece: Any = None,
+    on_piece: Callable[[Log], None] | None = None,
 ) -> Stack:
     """Structural base parameters (seeded), then a streamed stack of `pieces`."""
     base = find_base_parameters(model, options, rng=np.random.default_rng(seed))

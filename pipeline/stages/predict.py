@@ -28,6 +28,7 @@ from dynid.pipeline.errors import ModelFileError, SignalError
 from dynid.pipeline.estimation.estimate import JointErrors
 from dynid.pipeline.estimation.model_file import ModelFile, file_sha256
 from dynid.pipeline.logs.checks import position_limits
+from dynid.pipeline.logs.config import IngestConfig
 from dynid.pipeline.logs.ingest import iter_log_chunks
 from dynid.pipeline.logs.log import Log, log_time_origin_ns
 from dynid.pipeline.model.robot import RobotModel
@@ -115,7 +116,7 @@ def state_pieces(
     model: RobotModel,
     mf: ModelFile,
     log_path: str | Path,
-    ingest: Any,
+    ingest: IngestConfig,
     *,
     derivatives: Derivatives = Derivatives.AUTO,
     model_path: str | Path = "model.json",
@@ -197,7 +198,7 @@ def predict_to_csv(
     mf: ModelFile,
     log_path: str | Path,
     output: str | Path,
-    ingest: Any,
+    ingest: IngestConfig,
     *,
     derivatives: Derivatives = Derivatives.AUTO,
     model_path: str | Path = "model.json",
@@ -232,7 +233,7 @@ def validate(
     model: RobotModel,
     mf: ModelFile,
     log_path: str | Path,
-    ingest: Any,
+    ingest: IngestConfig,
     *,
     derivatives: Derivatives = Derivatives.AUTO,
     model_path: str | Path = "model.json",
