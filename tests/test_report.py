@@ -142,3 +142,13 @@ def test_model_file_typed_views(model_file):
     assert model_file.data_rank == len(model_file.names)
     assert [r["joint"] for r in model_file.per_joint] == list(model_file.joint_names)
     assert model_file.dropped == ()
+
+
+def test_model_files_compare_by_value(tmp_path, model_file):
+    write_model(tmp_path / "m.json", model_file)
+    a, b = read_model(tmp_path / "m.json"), read_model(tmp_path / "m.json")
+    assert a == b
+    assert hash(a) == hash(b)
+    assert a.base == model_file.base
+    assert hash(a.base) == hash(model_file.base)
+    assert a != dataclasses.replace(a, values=a.values * 2)

@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 from dynid.pipeline.common.blas import blas_single_threaded
+from dynid.pipeline.common.values import ArrayValue
 from dynid.pipeline.dynamics.regressor import RegressorOptions, column_names, regressor
 from dynid.pipeline.model.robot import RobotModel
 
@@ -40,8 +41,8 @@ _DISPLAY_TOL = 1e-9
 """Coefficients smaller than this (in column-normalized units) are numerical noise: not displayed."""
 
 
-@dataclass(frozen=True)
-class BaseParameters:
+@dataclass(frozen=True, eq=False)
+class BaseParameters(ArrayValue):
     """The map from the p standard parameters π to the r base parameters β = C·π.
 
     Attributes

@@ -36,6 +36,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg
 from dynid.pipeline.common.blas import blas_single_threaded
+from dynid.pipeline.common.values import ArrayValue
 from dynid.pipeline.errors import RankDeficientError
 from dynid.pipeline.estimation.stack import BLOCK_LEN, MIN_MOTION, Stack
 
@@ -60,8 +61,8 @@ NAMES_BUDGET = 110
 """Characters of parameter names a message lists before it abbreviates ("a, b and N more")."""
 
 
-@dataclass(frozen=True)
-class DataRank:
+@dataclass(frozen=True, eq=False)
+class DataRank(ArrayValue):
     """The rank of the data's base regressor.
 
     rank : numerical rank of the reference-normalized base regressor
@@ -150,8 +151,8 @@ def _diagnose(stack: Stack, unexcited: set[int]) -> tuple[str, str]:
     return problem, hint
 
 
-@dataclass(frozen=True)
-class Estimate:
+@dataclass(frozen=True, eq=False)
+class Estimate(ArrayValue):
     """Identified base parameters and quality figures.
 
     Attributes
@@ -435,8 +436,8 @@ def solve(
     )
 
 
-@dataclass(frozen=True)
-class JointErrors:
+@dataclass(frozen=True, eq=False)
+class JointErrors(ArrayValue):
     """Per-joint torque errors of a model on a log (arrays of shape (n,)).
 
     rms : RMS of τ_measured − τ_predicted; rel_rms : that over the RMS of τ_measured;

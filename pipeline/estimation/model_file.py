@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 from dynid.pipeline.common.atomic import write_json
+from dynid.pipeline.common.values import ArrayValue
 from dynid.pipeline.dynamics.regressor import RegressorOptions
 from dynid.pipeline.errors import ModelFileError
 from dynid.pipeline.estimation.base_params import BaseParameters
@@ -64,8 +65,8 @@ def file_sha256(path: str | Path) -> str:
     return digest.hexdigest()
 
 
-@dataclass(frozen=True)
-class ModelFile:
+@dataclass(frozen=True, eq=False)
+class ModelFile(ArrayValue):
     """An identified model, as read from or written to model.json.
 
     `columns` are indices into `base.independent` of the estimated parameters (all r unless

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 from dynid.pipeline.common.atomic import atomic_path, to_jsonable
 from dynid.pipeline.common.blas import blas_single_threaded, single_threaded_blas
+from dynid.pipeline.common.values import ArrayValue
 from dynid.pipeline.dynamics.regressor import RegressorOptions, column_names, regressor
 from dynid.pipeline.errors import ModelFileError, SignalError
 from dynid.pipeline.estimation.base_params import (
@@ -61,8 +62,8 @@ NPZ_FORMAT = "dynid-stack"
 NPZ_VERSION = 1
 
 
-@dataclass(frozen=True)
-class JointMotion:
+@dataclass(frozen=True, eq=False)
+class JointMotion(ArrayValue):
     """Per-joint motion statistics of a log (arrays of shape (n,)).
 
     q_min, q_max : position range (rad or m)
@@ -98,8 +99,8 @@ class JointMotion:
             return moving & ((self.qd_min >= -slack) | (self.qd_max <= slack))
 
 
-@dataclass(frozen=True)
-class Trace:
+@dataclass(frozen=True, eq=False)
+class Trace(ArrayValue):
     """A strided subset of samples kept for plots.
 
     t : (k,) seconds from the first sample; tau : (k, n) measured torques;
@@ -111,8 +112,8 @@ class Trace:
     rows: np.ndarray
 
 
-@dataclass(frozen=True)
-class Stack:
+@dataclass(frozen=True, eq=False)
+class Stack(ArrayValue):
     """The stacked base regressor and torques of one log, reduced for least squares.
 
     Attributes

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 from dynid.pipeline.common.atomic import atomic_path, write_json
+from dynid.pipeline.common.values import ArrayValue
 from dynid.pipeline.errors import LogFormatError
 
 SIGNALS: tuple[tuple[str, str], ...] = (
@@ -41,8 +42,8 @@ class EffortKind(enum.Enum):
     CURRENT = "current"
 
 
-@dataclass(frozen=True)
-class Log:
+@dataclass(frozen=True, eq=False)
+class Log(ArrayValue):
     """A recording or a state set.
 
     Attributes

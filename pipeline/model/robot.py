@@ -29,6 +29,7 @@ import enum
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from dynid.pipeline.common.values import ArrayValue
 
 INERTIAL_NAMES: tuple[str, ...] = ("m", "mx", "my", "mz", "Ixx", "Ixy", "Ixz", "Iyy", "Iyz", "Izz")
 """Names of the 10 standard parameters of one body, in dynid's order."""
@@ -58,8 +59,8 @@ class JointLimits:
     effort: float = np.inf
 
 
-@dataclass(frozen=True)
-class Joint:
+@dataclass(frozen=True, eq=False)
+class Joint(ArrayValue):
     """One moving joint. See the module docstring for frames."""
 
     name: str
@@ -133,8 +134,8 @@ def transform_inertial(pi: np.ndarray, transform: np.ndarray) -> np.ndarray:
     return np.array([m, *h_a, i_a[0, 0], i_a[0, 1], i_a[0, 2], i_a[1, 1], i_a[1, 2], i_a[2, 2]])
 
 
-@dataclass(frozen=True)
-class RobotModel:
+@dataclass(frozen=True, eq=False)
+class RobotModel(ArrayValue):
     """An immutable robot: joints in topological order, one body and one drive per joint, gravity.
 
     Attributes

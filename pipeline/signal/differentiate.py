@@ -60,6 +60,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from dynid.pipeline.common.values import ArrayValue
 from dynid.pipeline.errors import DynidError, SignalError
 from dynid.pipeline.logs.log import Log, concat_logs, log_time_origin_ns
 from dynid.pipeline.model.robot import RobotModel
@@ -233,8 +234,8 @@ def savgol_window_for(cutoff_hz: float, rate_hz: float, polyorder: int) -> int:
     return 2 * hi + 1
 
 
-@dataclass(frozen=True)
-class FilterPlan:
+@dataclass(frozen=True, eq=False)
+class FilterPlan(ArrayValue):
     """Everything `differentiate` resolved from the config and the log's rate.
 
     Attributes
