@@ -321,7 +321,9 @@ def test_pr_closed_form() -> None:
     c = np.stack([m2 * d * s2 * qd[:, 1] ** 2, np.zeros(300)], axis=1)
     grav = np.stack([np.zeros(300), -m2 * g0 * d * s2], axis=1)
 
-    _assert_close(mass_matrix(model, q), b)
+    _assert_close(mass_matrix(model, q, armature=False), b)
+    # The default is the matrix inverse_dynamics multiplies q̈ by: links plus rotor inertia.
+    _assert_close(mass_matrix(model, q), b + np.diag(ia))
     _assert_close(mass_matrix(model, q, armature=True), b + np.diag(ia))
     _assert_close(coriolis_vector(model, q, qd), c)
     _assert_close(gravity_vector(model, q), grav)

@@ -413,7 +413,7 @@ def test_mass_matrix_is_the_hessian_of_kinetic_energy(robot: tuple[RobotModel, M
     dv = _stencil_error(lev * omega**5, lev)
     dw = _stencil_error(omega**5, 1.0)
     tol = SAFETY * (mech.total_mass * lev * omega * dv + mech.total_inertia * omega * dw)
-    err = np.abs(mass_matrix(model, q) - hessian).max()
+    err = np.abs(mass_matrix(model, q, armature=False) - hessian).max()
     assert err <= tol, f"max |B − ∂²T/∂q̇²| = {err:.3e} > {tol:.3e}"
     # The oracle is not trivially small: B is well above the tolerance.
     assert np.abs(hessian).max() > 1e4 * tol
@@ -447,7 +447,9 @@ def test_christoffel_coriolis_reproduces_c(robot: tuple[RobotModel, Mechanism]) 
     model, mech = robot
     n = model.n_dof
     q, qd, _ = _states(model, 8, seed=3)
-    d_b = np.stack([_stencil(lambda x: mass_matrix(model, x), q, np.eye(n)[k]) for k in range(n)], axis=1)
+    d_b = np.stack(
+        [_stencil(lambda x: mass_matrix(model, x, armature=False), q, np.eye(n)[k]) for k in range(n)], axis=1
+    )
     d_err = _b_derivative_error(mech)
     # d_b[m, k, i, j] = ∂b_ij/∂q_k
     christoffel = 0.5 * (
@@ -470,7 +472,7 @@ def test_power_balance_bdot_minus_2c(robot: tuple[RobotModel, Mechanism]) -> Non
     model, mech = robot
     q, qd, _ = _states(model, 16, seed=4)
     omega = np.abs(qd).sum(axis=1, keepdims=True)
-    b_dot = omega[:, :, None] * _stencil(lambda x: mass_matrix(model, x), q, qd / omega)
+    b_dot = omega[:, :, None] * _stencil(lambda x: mass_matrix(model, x, armature=False), q, qd / omega)
     tol = SAFETY * omega[:, 0] ** 3 * _b_derivative_error(mech)
     power_b = np.einsum("mi,mij,mj->m", qd, b_dot, qd)
     power_c = 2.0 * np.einsum("mi,mi->m", qd, coriolis_vector(model, q, qd))
@@ -536,7 +538,8 @@ def test_inverse_dynamics_splits_into_b_c_g_and_drives(robot: tuple[RobotModel, 
     q, qd, qdd = _states(model, 100, seed=10)
     d = model.drive_array()
     expected = (
-        np.einsum("mij,mj->mi", mass_matrix(model, q, armature=True), qdd)
+        # mass_matrix's default is the (B + B_m) that inverse_dynamics's default uses.
+        np.einsum("mij,mj->mi", mass_matrix(model, q), qdd)
         + coriolis_vector(model, q, qd)
         + gravity_vector(model, q)
         + d[:, 1] * qd

@@ -416,8 +416,10 @@ def test_armature_and_friction_agree_with_pinocchio(pairs: dict[str, Pair], name
     _assert_rel(mass_matrix(model, q, armature=True), ref["B"])
     _assert_rel(inverse_dynamics(model, q, qd, qdd), ref["tau"] + friction)
     _assert_rel(forward_dynamics(model, q, qd, tau_in), ref["qdd"])
-    # Without the flag, B is the links' own inertia: it differs from Pinocchio's by exactly B_m.
-    _assert_rel(mass_matrix(model, q) + np.diag(armature), ref["B"])
+    # The default is the matrix inverse_dynamics uses (B + B_m); without the rotor inertia, B is
+    # the links' own inertia: it differs from Pinocchio's by exactly B_m.
+    _assert_rel(mass_matrix(model, q), ref["B"])
+    _assert_rel(mass_matrix(model, q, armature=False) + np.diag(armature), ref["B"])
 
 
 @pytest.mark.parametrize("name", ["ur5", "panda", "prismatic", "pr_toml", "tree_depth_first"])

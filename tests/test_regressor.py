@@ -77,7 +77,8 @@ def _with_all_drives(model: RobotModel) -> RobotModel:
     ("opts", "per_joint"),
     [
         (NONE, 0),
-        (RegressorOptions(), 3),
+        (RegressorOptions(), 4),
+        (RegressorOptions(friction=("viscous", "coulomb")), 3),
         (RegressorOptions(friction=("offset",), armature=False), 1),
         (FULL, 4),
     ],
@@ -102,10 +103,12 @@ def test_column_names_written_out(planar_2r: RobotModel) -> None:
         for p in ("m", "mx", "my", "mz", "Ixx", "Ixy", "Ixz", "Iyy", "Iyz", "Izz")
     ]
     assert column_names(planar_2r, NONE) == tuple(inertial)
-    assert column_names(planar_2r, RegressorOptions()) == (
+    assert column_names(planar_2r, RegressorOptions(friction=("viscous", "coulomb"))) == (
         *inertial,
         *("joint1.Ia", "joint1.Fv", "joint1.Fc", "joint2.Ia", "joint2.Fv", "joint2.Fc"),
     )
+    # The default: armature, viscous, Coulomb and offset (`DEFAULT_FRICTION`), as the commands use.
+    assert column_names(planar_2r, RegressorOptions()) == column_names(planar_2r, FULL)
     assert column_names(planar_2r, FULL)[20:] == (
         *("joint1.Ia", "joint1.Fv", "joint1.Fc", "joint1.Fo"),
         *("joint2.Ia", "joint2.Fv", "joint2.Fc", "joint2.Fo"),
@@ -259,7 +262,9 @@ def test_armature_column_matches_mass_matrix_diagonal(planar_2r: RobotModel) -> 
     opts = RegressorOptions(friction=(), armature=True)
     y = regressor(m, q, qd, qdd, opts)
     ia = y[:, 20:] @ m.drive_array()[:, 0]
-    added = np.einsum("nij,nj->ni", mass_matrix(m, q, armature=True) - mass_matrix(m, q), qdd).ravel()
+    added = np.einsum(
+        "nij,nj->ni", mass_matrix(m, q, armature=True) - mass_matrix(m, q, armature=False), qdd
+    ).ravel()
     _assert_same(ia, added)
 
 
@@ -373,3 +378,13 @@ def test_parameter_path_is_a_folder(tmp_path: Path) -> None:
         read_parameters(tmp_path)
     assert isinstance(info.value, ParameterFileError)
     assert str(info.value).startswith(str(tmp_path))
+
+
+def test_one_friction_default_for_library_and_commands() -> None:
+    """The --friction default of the commands is `DEFAULT_FRICTION`, as is `RegressorOptions()`."""
+    from dynid.cli import regressor as cli_regressor
+    from dynid.pipeline.dynamics.regressor import DEFAULT_FRICTION
+
+    assert RegressorOptions().friction == DEFAULT_FRICTION == ("viscous", "coulomb", "offset")
+    assert tuple(cli_regressor.DEFAULT_FRICTION) == DEFAULT_FRICTION
+    assert cli_regressor.regressor_options_from((), "sign", True) == RegressorOptions()

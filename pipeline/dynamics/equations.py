@@ -206,8 +206,14 @@ def _mass_matrix(model: RobotModel, motion: JointMotion) -> np.ndarray:
     return out
 
 
-def mass_matrix(model: RobotModel, q: np.ndarray, *, armature: bool = False) -> np.ndarray:
-    """B(q) (plus B_m = diag(armature) when asked); shape (N, n, n)."""
+def mass_matrix(model: RobotModel, q: np.ndarray, *, armature: bool = True) -> np.ndarray:
+    """The joint-space inertia of the model, B(q) + B_m with B_m = diag(armature); shape (N, n, n).
+
+    By default the matrix that multiplies q̈ in `inverse_dynamics` (whose `drives=True` includes
+    the rotor inertia reflected to the joints, Siciliano et al. §7.1.3), so
+    τ = mass_matrix(q) q̈ + c(q, q̇) + g(q) + friction(q̇) = inverse_dynamics(q, q̇, q̈).
+    ``armature=False`` gives the links' B(q) alone (the Hessian of their kinetic energy).
+    """
     q = as_batch(q, model.n_dof, "q")
     out = _mass_matrix(model, joint_motion(model, q))
     if armature:

@@ -45,8 +45,10 @@ from dynid.pipeline.errors import ParameterFileError
 from dynid.pipeline.model.robot import DRIVE_NAMES, INERTIAL_NAMES, Drive, RobotModel
 
 FRICTION_KINDS: tuple[str, ...] = ("viscous", "coulomb", "offset")
-DEFAULT_FRICTION: tuple[str, ...] = FRICTION_KINDS
-"""The friction columns every dynid command uses unless told otherwise."""
+DEFAULT_FRICTION: tuple[str, ...] = ("viscous", "coulomb", "offset")
+"""The friction columns when none are chosen, everywhere (library and commands): viscous, Coulomb
+and a constant offset per joint. Sensor and current offsets are the rule on real arms, and an
+offset column costs one parameter per joint (Gautier, Khalil & Dombre ch. 12)."""
 _DRIVE_COLUMN = {"viscous": "Fv", "coulomb": "Fc", "offset": "Fo"}
 
 
@@ -54,12 +56,12 @@ _DRIVE_COLUMN = {"viscous": "Fv", "coulomb": "Fc", "offset": "Fo"}
 class RegressorOptions:
     """Which drive columns the regressor has.
 
-    friction : subset of ("viscous", "coulomb", "offset")
+    friction : subset of ("viscous", "coulomb", "offset"); default `DEFAULT_FRICTION`
     coulomb_eps : None for sgn(q̇); else the ε of the smooth tanh(q̇/ε) (rad/s)
     armature : add a rotor-inertia column per joint
     """
 
-    friction: tuple[str, ...] = ("viscous", "coulomb")
+    friction: tuple[str, ...] = DEFAULT_FRICTION
     coulomb_eps: float | None = None
     armature: bool = True
 
@@ -266,7 +268,7 @@ def regressor(
     Parameters
     ----------
     q, qd, qdd : array-like, shape (N, n) or (n,)
-    options : which drive columns (default: armature, viscous, Coulomb)
+    options : which drive columns (default `RegressorOptions()`: armature, viscous, Coulomb, offset)
     chunk : samples per step of the computation (its temporaries are O(min(chunk, 512)) samples)
     """
     options = options or RegressorOptions()

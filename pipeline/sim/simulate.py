@@ -887,7 +887,9 @@ def truth_document(result: SimulationResult, *, rng: np.random.Generator | None 
     """
     truth = result.truth
     names, values = all_parameters(truth)
-    opts = RegressorOptions(coulomb_eps=result.summary.coulomb_eps)
+    # The truth file's base parameters keep their columns (armature, viscous, Coulomb) whatever
+    # the identification default (`DEFAULT_FRICTION`) is, so truth files stay comparable.
+    opts = RegressorOptions(friction=("viscous", "coulomb"), coulomb_eps=result.summary.coulomb_eps)
     base = find_base_parameters(truth, opts, rng=rng if rng is not None else np.random.default_rng(0))
     pi = parameter_vector(truth, opts)
     assert tuple(base.column_names) == column_names(truth, opts)
