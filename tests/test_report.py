@@ -152,3 +152,21 @@ def test_model_files_compare_by_value(tmp_path, model_file):
     assert a.base == model_file.base
     assert hash(a.base) == hash(model_file.base)
     assert a != dataclasses.replace(a, values=a.values * 2)
+
+
+def test_joint_errors_streamed_equal_one_shot():
+    """validate's piece-by-piece sums give the figures of the whole log (one implementation)."""
+    from dynid.pipeline.estimation.estimate import JointErrorSums
+
+    rng = np.random.default_rng(3)
+    measured = rng.normal(size=(50, 2))
+    predicted = measured + rng.normal(scale=0.1, size=(50, 2))
+    sums = JointErrorSums(("a", "b"))
+    sums.add(measured[:20], predicted[:20])
+    sums.add(measured[20:20], predicted[20:20])
+    sums.add(measured[20:], predicted[20:])
+    streamed, whole = sums.result(), joint_errors(("a", "b"), measured, predicted)
+    np.testing.assert_allclose(streamed.rms, whole.rms, rtol=1e-14)
+    np.testing.assert_array_equal(streamed.max_abs, np.abs(measured - predicted).max(axis=0))
+    np.testing.assert_allclose(whole.rms, np.sqrt(((measured - predicted) ** 2).mean(axis=0)), rtol=1e-14)
+    assert streamed.n_samples == 50

@@ -462,21 +462,46 @@ class JointErrors(ArrayValue):
         ]
 
 
+class JointErrorSums:
+    """Accumulates the sums behind `JointErrors` piece by piece (flat memory in log length)."""
+
+    def __init__(self, joint_names: tuple[str, ...]) -> None:
+        n = len(joint_names)
+        self.joint_names = tuple(joint_names)
+        self.ss = np.zeros(n)
+        self.uu = np.zeros(n)
+        self.peak = np.zeros(n)
+        self.rows = 0
+
+    def add(self, measured: np.ndarray, predicted: np.ndarray) -> None:
+        """Add a piece of measured and predicted torques, each (m, n)."""
+        meas = np.asarray(measured, float)
+        err = meas - np.asarray(predicted, float)
+        if err.shape[0] == 0:
+            return
+        self.ss += np.einsum("ij,ij->j", err, err)
+        self.uu += np.einsum("ij,ij->j", meas, meas)
+        self.peak = np.maximum(self.peak, np.abs(err).max(axis=0))
+        self.rows += err.shape[0]
+
+    def result(self) -> JointErrors:
+        """The figures over every piece added (at least one row)."""
+        ss, uu, rows = self.ss, self.uu, self.rows
+        with np.errstate(divide="ignore", invalid="ignore"):
+            rel = np.where(uu > 0, np.sqrt(ss / uu), np.inf)
+        return JointErrors(
+            self.joint_names,
+            np.sqrt(ss / rows),
+            rel,
+            self.peak.copy(),
+            np.sqrt(uu / rows),
+            float(np.sqrt(ss.sum() / uu.sum())) if uu.sum() > 0 else float("inf"),
+            rows,
+        )
+
+
 def joint_errors(joint_names: tuple[str, ...], measured: np.ndarray, predicted: np.ndarray) -> JointErrors:
     """Torque error figures per joint; `measured`, `predicted` of shape (N, n)."""
-    err = np.asarray(measured, float) - np.asarray(predicted, float)
-    meas = np.asarray(measured, float)
-    ss = np.einsum("ij,ij->j", err, err)
-    uu = np.einsum("ij,ij->j", meas, meas)
-    rows = err.shape[0]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        rel = np.where(uu > 0, np.sqrt(ss / uu), np.inf)
-    return JointErrors(
-        tuple(joint_names),
-        np.sqrt(ss / rows),
-        rel,
-        np.abs(err).max(axis=0),
-        np.sqrt(uu / rows),
-        float(np.sqrt(ss.sum() / uu.sum())) if uu.sum() > 0 else float("inf"),
-        rows,
-    )
+    sums = JointErrorSums(joint_names)
+    sums.add(measured, predicted)
+    return sums.result()

@@ -25,7 +25,7 @@ import numpy as np
 from dynid.pipeline.common.atomic import atomic_path
 from dynid.pipeline.dynamics.regressor import column_names, regressor_chunks
 from dynid.pipeline.errors import ModelFileError, SignalError
-from dynid.pipeline.estimation.estimate import JointErrors
+from dynid.pipeline.estimation.estimate import JointErrors, JointErrorSums
 from dynid.pipeline.estimation.model_file import ModelFile, file_sha256
 from dynid.pipeline.logs.checks import position_limits
 from dynid.pipeline.logs.config import IngestConfig
@@ -239,11 +239,7 @@ def validate(
     model_path: str | Path = "model.json",
 ) -> ValidationResult:
     """Per-joint torque errors of the model on a log (which must have torques)."""
-    n = model.n_dof
-    ss = np.zeros(n)
-    uu = np.zeros(n)
-    peak = np.zeros(n)
-    rows = 0
+    sums = JointErrorSums(tuple(model.joint_names))
     record: dict[str, Any] = {}
     for piece in state_pieces(
         model, mf, log_path, ingest, derivatives=derivatives, model_path=model_path, meta=record
@@ -256,22 +252,8 @@ def validate(
                 path=log_path,
                 hint="Map the effort columns (--effort)",
             )
-        err = piece.effort - predict_piece(model, mf, piece)
-        ss += np.einsum("ij,ij->j", err, err)
-        uu += np.einsum("ij,ij->j", piece.effort, piece.effort)
-        peak = np.maximum(peak, np.abs(err).max(axis=0))
-        rows += piece.n_samples
-    if rows == 0:
+        sums.add(piece.effort, predict_piece(model, mf, piece))
+    if sums.rows == 0:
         raise SignalError("no samples to validate on", path=log_path)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        rel = np.where(uu > 0, np.sqrt(ss / uu), np.inf)
-    errors = JointErrors(
-        tuple(model.joint_names),
-        np.sqrt(ss / rows),
-        rel,
-        peak,
-        np.sqrt(uu / rows),
-        float(np.sqrt(ss.sum() / uu.sum())) if uu.sum() > 0 else float("inf"),
-        rows,
-    )
+    errors = sums.result()
     return ValidationResult(errors, record, str(log_path))
