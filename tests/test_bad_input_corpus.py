@@ -218,7 +218,7 @@ def test_case(case: dict, tmp_path: Path, good_files: GoodFiles, truth_positions
 
 def _check_positions(path: Path, truth: np.ndarray) -> None:
     """The positions read from a valid MCAP are the ones written, at the times written (100 Hz)."""
-    from dynid.pipeline.logs.log import read_log_csv
+    from dynid.pipeline.logs.ingest import read_log_csv
 
     log = read_log_csv(path)
     assert log.joint_names == ("joint1", "joint2")

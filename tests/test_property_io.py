@@ -28,8 +28,8 @@ from dynid.pipeline.logs.cdr import (
     parse_jointstate,
 )
 from dynid.pipeline.logs.config import IngestConfig
-from dynid.pipeline.logs.ingest import read_log
-from dynid.pipeline.logs.log import EffortKind, Log, read_log_csv, write_log_csv
+from dynid.pipeline.logs.ingest import read_log, read_log_csv
+from dynid.pipeline.logs.log import EffortKind, Log, write_log_csv
 from helpers.logs import assert_same_log
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st

@@ -10,7 +10,8 @@ import pytest
 from click.testing import CliRunner
 from dynid.cli.main import cli
 from dynid.pipeline.dynamics.regressor import all_parameters, read_parameters
-from dynid.pipeline.logs.log import read_log_csv, write_log_csv
+from dynid.pipeline.logs.ingest import read_log_csv
+from dynid.pipeline.logs.log import write_log_csv
 from dynid.pipeline.model.load import load_robot
 from helpers.simulate import cosine_trajectory
 
@@ -167,5 +168,7 @@ def test_trajectory_of_another_robot_is_refused(tmp_path: Path) -> None:
     write_log_csv(path, cosine_trajectory(load_robot(ROBOTS / "planar_2r.toml"), 0.5))
     result = _run(str(UR5), str(path), "-o", str(tmp_path / "log.csv"))
     assert result.exit_code == 1
-    assert "q_shoulder_pan_joint" in result.stderr
+    # The message names the robot's joints it looked for and the joints the file has.
+    assert "shoulder_pan_joint" in result.stderr
+    assert "joint1, joint2" in result.stderr
     assert not (tmp_path / "log.csv").exists()

@@ -24,7 +24,7 @@ from click.testing import CliRunner
 from dynid.cli.main import cli
 from dynid.pipeline.dynamics.regressor import read_parameters
 from dynid.pipeline.estimation.model_file import read_model
-from dynid.pipeline.logs.log import read_log_csv
+from dynid.pipeline.logs.ingest import read_log_csv
 
 ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"
 UR5 = str(ROBOTS / "ur5.urdf")

@@ -8,8 +8,8 @@ from click.testing import CliRunner
 from dynid.cli.main import cli
 from dynid.pipeline.errors import SignalError
 from dynid.pipeline.logs.config import IngestConfig
-from dynid.pipeline.logs.ingest import read_log
-from dynid.pipeline.logs.log import EffortKind, Log, read_log_csv, write_log_csv
+from dynid.pipeline.logs.ingest import read_log, read_log_csv
+from dynid.pipeline.logs.log import EffortKind, Log, write_log_csv
 
 JOINTS = ("joint1", "joint2")
 

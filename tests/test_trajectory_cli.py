@@ -17,7 +17,7 @@ from dynid.cli.main import cli
 from dynid.pipeline.dynamics.equations import inverse_dynamics
 from dynid.pipeline.dynamics.regressor import RegressorOptions, regressor
 from dynid.pipeline.estimation.base_params import find_base_parameters
-from dynid.pipeline.logs.log import read_log_csv
+from dynid.pipeline.logs.ingest import read_log_csv
 from dynid.pipeline.model.load import load_robot
 
 FAST = ["--max-evals", "60", "--random", "4", "--starts", "1", "--harmonics", "3"]

@@ -70,7 +70,7 @@ from dynid.pipeline.logs.checks import (
     revolute_mask,
 )
 from dynid.pipeline.logs.config import DISABLED, MCAP_MAGIC, IngestConfig
-from dynid.pipeline.logs.log import EffortKind, Log, LogStream
+from dynid.pipeline.logs.log import EffortKind, Log, LogStream, resolve_effort_kind
 from dynid.pipeline.logs.mcap_writer import METADATA_NAME
 
 logger = logging.getLogger("dynid.ingest")
@@ -958,12 +958,7 @@ def iter_bag(
     vectorized = decoder == "fast" and standard
     generic = source.generic(info)
     file_meta = source.metadata().get(METADATA_NAME, {})
-    if config.effort_kind is not None:
-        kind = EffortKind(config.effort_kind)
-    elif file_meta.get("effort_kind") in ("torque", "current"):
-        kind = EffortKind(file_meta["effort_kind"])
-    else:
-        kind = EffortKind.TORQUE
+    kind = resolve_effort_kind(config.effort_kind, file_meta.get("effort_kind"))
     warnings: list[str] = []
     record: dict[str, Any] = {
         "format": "mcap" if isinstance(source, _McapSource) and fmt == "mcap" else "rosbag2",

@@ -12,7 +12,6 @@ NaN cells mask their sample (see `pipeline/logs/ingest.py`).
 
 from __future__ import annotations
 
-import json
 import re
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -30,7 +29,7 @@ from dynid.pipeline.logs.checks import (
     revolute_mask,
 )
 from dynid.pipeline.logs.config import DISABLED, TIME_UNITS, IngestConfig
-from dynid.pipeline.logs.log import EffortKind, Log, LogStream, sidecar_path
+from dynid.pipeline.logs.log import Log, LogStream, read_sidecar, resolve_effort_kind
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -315,17 +314,6 @@ class _TimeConverter:
         return self.base_ns + np.rint((values - self.first) * scale).astype(np.int64)
 
 
-def _read_sidecar(path: Path) -> dict[str, Any]:
-    side = sidecar_path(path)
-    if not side.is_file():
-        return {}
-    try:
-        meta = json.loads(side.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError):
-        raise LogFormatError("sidecar JSON is not valid JSON", path=side, hint="Delete or fix it") from None
-    return meta if isinstance(meta, dict) else {}
-
-
 _SIDECAR_RESERVED = ("joint_names", "effort_kind", "source", "t0_ns")
 
 
@@ -338,10 +326,13 @@ def iter_csv(
     revolute: Sequence[bool] | None = None,
     limits: tuple[np.ndarray, np.ndarray] | None = None,
     require_effort: bool = False,
+    refuse_missing: bool = False,
 ) -> LogStream:
     """Read a CSV log as time-ordered pieces (one piece when `chunk_rows` is None).
 
-    See `dynid.pipeline.logs.ingest.iter_log_chunks` for the contract.
+    See `dynid.pipeline.logs.ingest.iter_log_chunks` for the contract. `refuse_missing`: an
+    empty or NaN cell in a used column is an error naming it instead of a masked row (for files
+    that must be complete, e.g. a trajectory to execute).
     """
     import pandas as pd
 
@@ -367,14 +358,9 @@ def iter_csv(
             path=path,
             hint="Map them with --effort PATTERN, e.g. 'tau{i}' (motor currents: add --torque-constants)",
         )
-    sidecar = _read_sidecar(path)
+    sidecar = read_sidecar(path)
     warnings: list[str] = []
-    if config.effort_kind is not None:
-        kind = EffortKind(config.effort_kind)
-    elif sidecar.get("effort_kind") in ("torque", "current"):
-        kind = EffortKind(sidecar["effort_kind"])
-    else:
-        kind = EffortKind.TORQUE
+    kind = resolve_effort_kind(config.effort_kind, sidecar.get("effort_kind"))
     t0_side = sidecar.get("t0_ns") if isinstance(sidecar.get("t0_ns"), int) else None
     time_conv = _TimeConverter(config.time_unit, mapping.time_col)
     canonical = t0_side is not None and mapping.time_col == "t" and config.time_unit in (None, "s")
@@ -480,9 +466,19 @@ def iter_csv(
                     if cols is not None and values is not None:
                         check_magnitudes(path, values, [f"column {c!r}" for c in cols], data_row)
                 keep = np.ones(m, dtype=bool)
-                for arr in arrays.values():
+                for sig, arr in arrays.items():
                     if arr is not None:
-                        keep &= np.isfinite(arr).all(axis=1)
+                        finite = np.isfinite(arr)
+                        if refuse_missing and not finite.all():
+                            row, col = np.argwhere(~finite)[0]
+                            cols = mapping.signals[sig]
+                            assert cols is not None
+                            raise LogFormatError(
+                                f"empty or non-finite value in column {cols[col]} at {data_row(int(row))}",
+                                path=path,
+                                hint="A trajectory must be complete: regenerate it",
+                            )
+                        keep &= finite.all(axis=1)
                 idx = tracker.select(t_ns, keep, rows=np.arange(row0 + 1, row0 + m + 1))
                 row0 += m
                 if idx.shape[0] == 0:

@@ -30,7 +30,7 @@ from dynid.pipeline.errors import LogFormatError
 from dynid.pipeline.logs.bag_reader import iter_bag
 from dynid.pipeline.logs.config import MCAP_MAGIC, IngestConfig
 from dynid.pipeline.logs.csv_reader import iter_csv
-from dynid.pipeline.logs.log import Log, LogStream, concat_logs
+from dynid.pipeline.logs.log import Log, LogStream, canonical_joint_names, concat_logs
 
 logger = logging.getLogger("dynid.ingest")
 
@@ -191,6 +191,44 @@ def read_log(
     config = config or IngestConfig()
     stream = _open_stream(path, tuple(joint_names), config, None, revolute, limits, require_effort, decoder)
     pieces = [config.to_torque(piece) for piece in stream]
+    if not pieces:
+        raise LogFormatError("no usable samples", path=path)
+    return concat_logs(pieces, stream.meta)
+
+
+def read_log_csv(
+    path: str | Path, joint_names: tuple[str, ...] | None = None, *, refuse_missing: bool = False
+) -> Log:
+    """Read a canonical CSV (and its sidecar) whole: `read_log` with the canonical mapping.
+
+    The one canonical-CSV reader, so canonical files follow the ingest contract: rows with an
+    empty or NaN cell are masked (with a warning; a masked hole longer than the
+    `IngestConfig.max_masked_gap_s` default is refused), times must increase.
+
+    Parameters
+    ----------
+    path : path to the CSV
+    joint_names : the robot's joint names; when given, the file must have a `q_<joint>`
+        column for each, and only those joints are read, in that order. None: the joints of the
+        file's ``q_<joint>`` columns (`canonical_joint_names`).
+    refuse_missing : an empty or NaN cell is an error naming its column and row instead of a
+        masked row (for a file that must be complete, such as a trajectory to execute).
+
+    Raises
+    ------
+    LogFormatError, SignalError
+        Missing `t` or joint columns, non-numeric cells, time not increasing, nothing left.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise LogFormatError("no such file", path=path, hint="Check the path")
+    if joint_names is None:
+        joint_names = canonical_joint_names(path)
+    names = tuple(joint_names)
+    stream = iter_csv(
+        path, names, IngestConfig(time_unit="s"), chunk_rows=None, refuse_missing=refuse_missing
+    )
+    pieces = [p for p in stream if p.n_samples]
     if not pieces:
         raise LogFormatError("no usable samples", path=path)
     return concat_logs(pieces, stream.meta)

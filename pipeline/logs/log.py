@@ -85,6 +85,17 @@ class Log(ArrayValue):
         return replace(self, **changes)
 
 
+def resolve_effort_kind(configured: str | None, recorded: object) -> EffortKind:
+    """What a log's effort channel holds: the kind the user configured (``--effort-kind``),
+    else the kind the file records (a sidecar's or an MCAP metadata's ``effort_kind``), else
+    joint torque. The one rule of every reader."""
+    if configured is not None:
+        return EffortKind(configured)
+    if recorded in ("torque", "current"):
+        return EffortKind(recorded)
+    return EffortKind.TORQUE
+
+
 def sidecar_path(path: str | Path) -> Path:
     """The metadata JSON that goes with a canonical CSV."""
     return Path(str(path) + ".json")
@@ -225,100 +236,40 @@ def states_time_origin_ns(meta: dict[str, Any]) -> int | None:
     return origin if isinstance(origin, int) and not isinstance(origin, bool) else None
 
 
-def read_log_csv(path: str | Path, joint_names: tuple[str, ...] | None = None) -> Log:
-    """Read a canonical CSV (and its sidecar, when present).
+def read_sidecar(path: str | Path) -> dict[str, Any]:
+    """The sidecar JSON of a canonical CSV (`sidecar_path`), {} when there is none.
 
-    Parameters
-    ----------
-    path : path to the CSV
-    joint_names : the robot's joint names; when given, the file must have a `q_<joint>`
-        column for each, and only those joints are read, in that order.
-
-    Raises
-    ------
-    LogFormatError
-        Missing `t` or joint columns, non-numeric cells, NaN, or time not increasing.
+    The one reader of sidecars. Raises LogFormatError (naming the sidecar) when it is not
+    valid JSON or not a JSON object.
     """
-    import pandas as pd
-
-    path = Path(path)
-    if not path.is_file():
-        raise LogFormatError("no such file", path=path, hint="Check the path")
-    try:
-        frame = pd.read_csv(path, engine="c", dtype=np.float64)
-    except ValueError as exc:
-        raise LogFormatError(f"not a numeric canonical CSV ({str(exc).splitlines()[0]})", path=path) from None
-    except pd.errors.EmptyDataError:
-        raise LogFormatError("the file is empty", path=path) from None
-    except pd.errors.ParserError as exc:
-        raise LogFormatError(f"cannot parse CSV ({str(exc).splitlines()[0]})", path=path) from None
-    if "t" not in frame.columns:
-        raise LogFormatError("no 't' column", path=path, hint="The canonical form starts with t (seconds)")
-    if joint_names is None:
-        joint_names = tuple(c[2:] for c in frame.columns if c.startswith("q_"))
-    missing = [f"q_{j}" for j in joint_names if f"q_{j}" not in frame.columns]
-    if missing or not joint_names:
-        raise LogFormatError(
-            f"missing position columns {', '.join(missing) or 'q_<joint>'}",
-            path=path,
-            hint="Columns must be named q_<joint> with the robot's joint names",
-        )
-    t = frame["t"].to_numpy()
-    if frame.shape[0] == 0:
-        raise LogFormatError("the file has a header but no samples", path=path)
-    signals: dict[str, np.ndarray | None] = {}
-    for attr, prefix in SIGNALS:
-        cols = [f"{prefix}_{j}" for j in joint_names]
-        present = [c in frame.columns for c in cols]
-        if all(present):
-            arr = frame[cols].to_numpy(dtype=np.float64)
-            bad = ~np.isfinite(arr)
-            if bad.any():
-                row, col = np.argwhere(bad)[0]
-                raise LogFormatError(
-                    f"non-finite value in column {cols[col]} at data row {row + 1}", path=path
-                )
-            signals[attr] = arr
-        elif any(present) and attr == "position":
-            raise LogFormatError("incomplete position columns", path=path)
-        else:
-            signals[attr] = None
-    if not np.all(np.isfinite(t)):
-        raise LogFormatError("non-finite time value", path=path)
-    if np.any(np.diff(t) <= 0):
-        k = int(np.argmax(np.diff(t) <= 0))
-        raise LogFormatError(f"time does not increase at data row {k + 2} (t = {t[k + 1]!r} s)", path=path)
-    meta: dict[str, Any] = {}
     side = sidecar_path(path)
-    if side.is_file():
-        try:
-            meta = json.loads(side.read_text(encoding="utf-8"))
-        except (json.JSONDecodeError, UnicodeDecodeError):
-            raise LogFormatError(
-                "sidecar JSON is not valid JSON", path=side, hint="Delete or fix it"
-            ) from None
-        if not isinstance(meta, dict):
-            raise LogFormatError("sidecar JSON is not an object", path=side)
-    t0 = int(meta.get("t0_ns", 0)) if isinstance(meta.get("t0_ns", 0), int) else 0
-    t_ns = t0 + np.round(t * 1e9).astype(np.int64)
-    kind = (
-        EffortKind(meta.get("effort_kind", "torque"))
-        if meta.get("effort_kind") in ("torque", "current")
-        else EffortKind.TORQUE
-    )
-    position = signals["position"]
-    assert position is not None
-    return Log(
-        t_ns=t_ns,
-        joint_names=tuple(joint_names),
-        position=position,
-        velocity=signals["velocity"],
-        acceleration=signals["acceleration"],
-        effort=signals["effort"],
-        effort_kind=kind,
-        source=str(meta.get("source", str(path))),
-        meta=meta,
-    )
+    if not side.is_file():
+        return {}
+    try:
+        meta = json.loads(side.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        raise LogFormatError("sidecar JSON is not valid JSON", path=side, hint="Delete or fix it") from None
+    if not isinstance(meta, dict):
+        raise LogFormatError("sidecar JSON is not an object", path=side, hint="Delete or fix it")
+    return meta
+
+
+def canonical_joint_names(path: str | Path) -> tuple[str, ...]:
+    """Joint names of a canonical CSV, from the ``q_<joint>`` columns of its header line."""
+    path = Path(path)
+    try:
+        with open(path, encoding="utf-8-sig") as fh:
+            header = fh.readline()
+    except (OSError, UnicodeDecodeError):
+        raise LogFormatError("cannot read the header line", path=path) from None
+    names = tuple(c.strip()[2:] for c in header.strip().split(",") if c.strip().startswith("q_"))
+    if not names:
+        raise LogFormatError(
+            "no q_<joint> columns: not a canonical log",
+            path=path,
+            hint="Run dynid ingest on it first, or pass -r ROBOT",
+        )
+    return names
 
 
 def concat_logs(pieces: Sequence[Log], meta: dict[str, Any]) -> Log:

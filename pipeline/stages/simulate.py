@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 from dynid.pipeline.common.atomic import write_json
 from dynid.pipeline.errors import LogFormatError
-from dynid.pipeline.logs.log import read_log_csv, write_log_csv
+from dynid.pipeline.logs.ingest import read_log_csv
+from dynid.pipeline.logs.log import write_log_csv
 from dynid.pipeline.logs.mcap_writer import write_jointstate_mcap
 from dynid.pipeline.model.robot import RobotModel
 from dynid.pipeline.sim.simulate import SimulationConfig, SimulationResult, simulate, truth_document
@@ -67,7 +68,7 @@ def simulate_to_files(
     """
     kind = log_format(output, fmt)
     output = Path(output)
-    trajectory = read_log_csv(trajectory_path, joint_names=model.joint_names)
+    trajectory = read_log_csv(trajectory_path, joint_names=model.joint_names, refuse_missing=True)
     result = simulate(model, trajectory, config, rng=np.random.default_rng(seed))
     document = truth_document(result)
     document["simulation"]["seed"] = seed
