@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import itertools
 import logging
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -38,7 +38,7 @@ from dynid.pipeline.estimation.model_file import (
     file_sha256,
     write_model,
 )
-from dynid.pipeline.estimation.stack import Stack, StackBuilder, read_stack
+from dynid.pipeline.estimation.stack import Stack, StackBuilder, read_stack, stack_chunks
 from dynid.pipeline.logs.checks import position_limits
 from dynid.pipeline.logs.config import IngestConfig
 from dynid.pipeline.logs.ingest import iter_log_chunks
@@ -100,24 +100,6 @@ def robot_record(model: RobotModel, robot_path: str | Path) -> dict[str, str]:
 # --------------------------------------------------------------------------- stages
 
 
-def stack_chunks_with_base(
-    model: RobotModel,
-    pieces: Iterable[Log],
-    options: RegressorOptions,
-    *,
-    seed: int = 0,
-    on_piece: Callable[[Log], None] | None = None,
-) -> Stack:
-    """Structural base parameters (seeded), then a streamed stack of `pieces`."""
-    base = find_base_parameters(model, options, rng=np.random.default_rng(seed))
-    builder = StackBuilder(model, options, base)
-    for piece in pieces:
-        builder.add(piece)
-        if on_piece is not None:
-            on_piece(piece)
-    return builder.finish()
-
-
 def stack_states_file(
     model: RobotModel,
     robot_path: str | Path,
@@ -137,7 +119,7 @@ def stack_states_file(
         limits=position_limits(model),
         require_effort=True,
     )
-    stack = stack_chunks_with_base(model, stream, options, seed=seed)
+    stack = stack_chunks(model, stream, options, rng=np.random.default_rng(seed))
     summary = dict(stack.summary)
     summary["robot"] = robot_record(model, robot_path)
     summary["seed"] = seed
@@ -296,6 +278,8 @@ def identify(
         "report_html": outdir / "report.html",
         "states": outdir / "states.csv",
     }
+    # The one stack builder (`estimation.stack`), fed here piece by piece because the same
+    # pieces also go to states.csv.
     base = find_base_parameters(model, config.options, rng=np.random.default_rng(config.seed))
     builder = StackBuilder(model, config.options, base)
     writer = LogCsvWriter(
