@@ -188,3 +188,23 @@ def test_long_name_lists_are_abbreviated():
     assert shown == names[: len(shown)]
     assert text.endswith(f" and {30 - len(shown)} more")
     assert len(text) <= 110
+
+
+def test_one_conditioning_routine_for_solve_and_trajectory():
+    """κ of W and of W D from a factor R (RᵀR = WᵀW); the rank follows numpy.linalg.matrix_rank."""
+    from dynid.pipeline.estimation.estimate import conditioning
+
+    rng = np.random.default_rng(0)
+    w = rng.normal(size=(40, 3)) * np.array([1.0, 100.0, 0.01])
+    r_factor = np.linalg.qr(w, mode="r")
+    c = conditioning(r_factor, 40)
+    d = w / np.linalg.norm(w, axis=0)
+    assert c.cond == pytest.approx(np.linalg.cond(d), rel=1e-10)
+    assert c.cond_unscaled == pytest.approx(np.linalg.cond(w), rel=1e-10)
+    assert c.rank == np.linalg.matrix_rank(d) == 3
+    # A dependent column: rank 2 and κ = inf, by the same rule.
+    w2 = np.column_stack([w[:, 0], w[:, 1], 2.0 * w[:, 0]])
+    c2 = conditioning(np.linalg.qr(w2, mode="r"), 40)
+    assert c2.rank == np.linalg.matrix_rank(w2 / np.linalg.norm(w2, axis=0)) == 2
+    assert c2.cond == np.inf
+    assert c2.cond_unscaled == np.inf

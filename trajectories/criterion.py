@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 from dynid.pipeline.dynamics.regressor import RegressorOptions, parameter_vector, regressor, regressor_chunks
 from dynid.pipeline.estimation.base_params import BaseParameters
+from dynid.pipeline.estimation.estimate import Conditioning, conditioning
 from dynid.pipeline.model.robot import RobotModel
 
 LOGDET_REGULARIZATION = 1e-6
@@ -139,30 +140,6 @@ class ExcitationCriterion:
         return value
 
 
-@dataclass(frozen=True)
-class Conditioning:
-    """Exact conditioning of a whole trajectory's column-scaled base regressor.
-
-    Attributes
-    ----------
-    cond : float
-        κ(W D) (inf when rank-deficient).
-    rank : int
-        Numerical rank with tol = σ_max · max(rows, r) · eps.
-    n_base : int
-        r, the number of base parameters.
-    singular_values : ndarray, shape (r,)
-        Of W D, largest first.
-    rows : int
-    """
-
-    cond: float
-    rank: int
-    n_base: int
-    singular_values: np.ndarray
-    rows: int
-
-
 def regressor_conditioning(
     model: RobotModel,
     options: RegressorOptions,
@@ -173,7 +150,8 @@ def regressor_conditioning(
     *,
     chunk: int = 2048,
 ) -> Conditioning:
-    """κ and rank of the column-scaled base regressor over every sample of q, q̇, q̈ (N, n)."""
+    """κ and rank of the column-scaled base regressor over every sample of q, q̇, q̈ (N, n)
+    (`estimation.estimate.conditioning` of its R factor)."""
     cols = list(base.independent)
     r = len(cols)
     r_factor = np.zeros((0, r))
@@ -182,13 +160,5 @@ def regressor_conditioning(
         w = block[:, cols]
         rows += w.shape[0]
         r_factor = np.linalg.qr(np.vstack([r_factor, w]), mode="r")
-    norms = np.sqrt(np.einsum("ij,ij->j", r_factor, r_factor))
-    if r == 0:
-        return Conditioning(float("nan"), 0, 0, np.zeros(0), rows)
-    scaled = r_factor / np.where(norms > 0, norms, 1.0)
-    sv = np.linalg.svd(scaled, compute_uv=False)
-    tol = sv[0] * max(rows, r) * np.finfo(float).eps
-    # A column that is zero over the trajectory scales to zero and drops out of the rank.
-    rank = int(np.sum(sv > tol))
-    cond = float(sv[0] / sv[-1]) if rank == r and sv[-1] > 0 else float("inf")
-    return Conditioning(cond, rank, r, sv, rows)
+    # The same routine (and rank rule) as `solve` reports for an identified model.
+    return conditioning(r_factor, rows)

@@ -246,6 +246,80 @@ def _joint_sumsq(factors: np.ndarray, beta: np.ndarray) -> np.ndarray:
 
 
 @blas_single_threaded
+@dataclass(frozen=True, eq=False)
+class Conditioning(ArrayValue):
+    """How well a base regressor W determines its parameters: κ and numerical rank.
+
+    Computed from any factor R with RᵀR = WᵀW (e.g. the R factor of W), so a long log's W is
+    never formed. D scales every column of W to unit norm (the scaled figures do not depend
+    on the parameters' units).
+
+    Attributes
+    ----------
+    cond : float
+        κ(W D), column-scaled (inf when W is rank-deficient).
+    rank : int
+        Numerical rank of W D, with the `numpy.linalg.matrix_rank` rule: singular values above
+        σ_max · max(rows, r) · eps count (`rank_tol`).
+    n_base : int
+        r, the number of columns.
+    singular_values : ndarray, shape (r,)
+        Of W D, largest first.
+    rows : int
+        Rows of W.
+    cond_unscaled : float
+        κ(W) (inf when rank-deficient).
+    singular_values_unscaled : ndarray, shape (r,)
+        Of W, largest first.
+    rank_tol : float
+        The singular-value threshold of `rank`.
+    """
+
+    cond: float
+    rank: int
+    n_base: int
+    singular_values: np.ndarray
+    rows: int
+    cond_unscaled: float = float("nan")
+    singular_values_unscaled: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    rank_tol: float = 0.0
+
+
+def conditioning(factor: np.ndarray, rows: int) -> Conditioning:
+    """κ and rank of the base regressor W whose factor is `factor` (k, r), RᵀR = WᵀW.
+
+    The one conditioning routine: `solve` reports it for the fit, `trajectory` for the
+    excitation it designs (Gautier & Khalil's criterion κ of the base regressor).
+    """
+    factor = np.asarray(factor, dtype=float)
+    r = factor.shape[1]
+    if r == 0:
+        return Conditioning(float("nan"), 0, 0, np.zeros(0), rows)
+    sv_unscaled = scipy.linalg.svdvals(factor)
+    col_norm = np.linalg.norm(factor, axis=0)
+    # A column that is zero over the data scales to zero and drops out of the rank.
+    sv = scipy.linalg.svdvals(factor / np.where(col_norm > 0, col_norm, 1.0))
+    tol = float(sv[0]) * max(rows, r) * np.finfo(float).eps
+    rank = int(np.sum(sv > tol))
+    full = rank == r
+
+    def kappa(values: np.ndarray) -> float:
+        return float(values[0] / values[-1]) if full and values[-1] > 0 else float("inf")
+
+    return Conditioning(
+        cond=kappa(sv),
+        rank=rank,
+        n_base=r,
+        singular_values=sv,
+        rows=rows,
+        cond_unscaled=float(sv_unscaled[0] / sv_unscaled[-1])
+        if full and sv_unscaled[-1] > 0
+        else float("inf"),
+        singular_values_unscaled=sv_unscaled,
+        rank_tol=tol,
+    )
+
+
 def data_rank(stack: Stack, *, rtol: float = DATA_RTOL) -> DataRank:
     """Check which base parameters the data excite (see the module docstring)."""
     r = stack.n_base
@@ -401,9 +475,8 @@ def solve(
     with np.errstate(divide="ignore", invalid="ignore"):
         rel = np.where(beta != 0, 100.0 * std / np.abs(beta), np.inf)
 
-    sv = scipy.linalg.svdvals(r_top)
-    col_norm = np.linalg.norm(r_top, axis=0)
-    sv_scaled = scipy.linalg.svdvals(r_top / np.where(col_norm > 0, col_norm, 1.0))
+    cond_info = conditioning(r_top, n_rows)
+    sv, sv_scaled = cond_info.singular_values_unscaled, cond_info.singular_values
     torque_rms = np.sqrt(u_norm_sq / rows)
     with np.errstate(divide="ignore", invalid="ignore"):
         relative_rms = np.where(u_norm_sq > 0, np.sqrt(ss / u_norm_sq), np.inf)
@@ -423,8 +496,8 @@ def solve(
         relative_rms=relative_rms,
         torque_rms=torque_rms,
         relative_error=float(np.sqrt(ss.sum() / total_u)) if total_u > 0 else float("inf"),
-        cond=float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf"),
-        cond_scaled=float(sv_scaled[0] / sv_scaled[-1]) if sv_scaled[-1] > 0 else float("inf"),
+        cond=cond_info.cond_unscaled,
+        cond_scaled=cond_info.cond,
         sv_min=float(sv[-1]),
         sv_min_scaled=float(sv_scaled[-1]),
         singular_values=sv,
