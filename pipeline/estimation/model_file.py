@@ -42,6 +42,7 @@ from dynid.pipeline.estimation.base_params import BaseParameters
 from dynid.pipeline.estimation.estimate import Estimate, quality_flag
 from dynid.pipeline.estimation.stack import Stack
 from dynid.pipeline.signal.differentiate import DifferentiationConfig
+from dynid.pipeline.signal.records import DifferentiationRecord
 
 MODEL_FORMAT = "dynid-model"
 MODEL_SCHEMA = 1
@@ -150,6 +151,15 @@ class ModelFile(ArrayValue):
     def data_rank_reasons(self) -> tuple[str, ...]:
         """Why the data rank is below the structural rank (one sentence each)."""
         return tuple(str(r) for r in self.estimate_info.get("data_rank_reasons", []))
+
+    def differentiation_record(self, source: str | Path | None = None) -> DifferentiationRecord | None:
+        """What the differentiation of the fitted log resolved to (cutoff, rate, trim actually
+        used), or None when the model was fitted on ready-made states."""
+        if not self.differentiation or not isinstance(self.differentiation.get("resolved"), dict):
+            return None
+        return DifferentiationRecord.from_dict(
+            self.differentiation["resolved"], source=None if source is None else str(source)
+        )
 
     def differentiation_config(self, source: str | Path | None = None) -> DifferentiationConfig | None:
         """The differentiation `predict` replays on a raw log (None: fitted on ready-made states).

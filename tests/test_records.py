@@ -1,0 +1,89 @@
+"""The typed stage records convert to and from the JSON documents the stages write, exactly."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from dynid.cli.main import cli
+from dynid.pipeline.errors import DynidError
+from dynid.pipeline.estimation.model_file import read_model
+from dynid.pipeline.logs.ingest import read_log
+from dynid.pipeline.logs.records import IngestRecord
+from dynid.pipeline.model.load import load_robot
+from dynid.pipeline.signal.differentiate import DifferentiationConfig, differentiate
+from dynid.pipeline.signal.records import DifferentiationRecord
+
+
+def _run(*args: object) -> None:
+    result = CliRunner().invoke(cli, ["-q", *map(str, args)], catch_exceptions=False)
+    assert result.exit_code == 0, result.stderr
+
+
+@pytest.fixture(scope="module")
+def chain(tmp_path_factory, robots_dir):
+    """A simulated CSV and MCAP log of planar_2r, its states, and a model identified on it."""
+    robot = robots_dir / "planar_2r.toml"
+    out = tmp_path_factory.mktemp("records")
+    _run("trajectory", robot, "-o", out / "traj.csv", "--duration", "3", "--rate", "200", "--max-evals", "20")
+    for name in ("log.csv", "log.mcap"):
+        _run("simulate", robot, out / "traj.csv", "-o", out / name, "--seed", "1")
+    _run("differentiate", out / "log.csv", "-o", out / "states.csv", "--cutoff", "8")
+    _run("identify", robot, out / "log.csv", "-o", out / "id")
+    return robot, out
+
+
+def test_differentiation_record_round_trips_the_sidecar(chain):
+    _, out = chain
+    doc = json.loads((out / "states.csv.json").read_text())["differentiate"]
+    record = DifferentiationRecord.from_dict(doc)
+    assert record.to_dict() == doc
+    assert record.cutoff_hz == 8.0
+    assert record.config == DifferentiationConfig(cutoff_hz=8.0)
+    assert record.trimmed_samples == (record.trim_samples, record.trim_samples)
+    assert record.n_output_samples == len((out / "states.csv").read_text().splitlines()) - 1
+
+
+def test_model_file_gives_the_resolved_differentiation(chain):
+    _, out = chain
+    mf = read_model(out / "id" / "model.json")
+    record = mf.differentiation_record()
+    assert record is not None
+    assert record.config == mf.differentiation_config()
+    # The cutoff actually used: the default min(10 Hz, 0.8·Nyquist) resolved at the log's rate.
+    assert record.cutoff_hz == pytest.approx(min(10.0, 0.8 * record.rate_hz / 2))
+    assert record.to_dict() == mf.differentiation["resolved"]
+
+
+@pytest.mark.parametrize("name", ["log.csv", "log.mcap", "states.csv"])
+def test_ingest_record_round_trips_what_the_reader_wrote(chain, name):
+    robot, out = chain
+    log = read_log(out / name, load_robot(robot).joint_names)
+    record = IngestRecord.of(log.meta)
+    assert record is not None
+    doc = log.meta.get("read") or log.meta["ingest"]
+    assert record.to_dict() == doc
+    assert IngestRecord.from_dict(record.to_dict()) == record
+    assert record.format == ("mcap" if name.endswith(".mcap") else "csv")
+    # The time origin the reader recorded is the zero of the file's own t.
+    side = out / f"{name}.json"
+    if side.is_file():
+        assert record.t_origin_ns == json.loads(side.read_text())["t0_ns"]
+    else:
+        assert record.t_origin_ns == int(log.t_ns[0])
+
+
+def test_differentiation_record_of_an_in_memory_log_and_bad_input(robots_dir):
+    model = load_robot(robots_dir / "planar_2r.toml")
+    t = np.arange(0, 4, 0.002)
+    q = np.column_stack([np.sin(t), np.cos(t)])
+    from dynid.pipeline.logs.log import Log
+
+    states = differentiate(Log((t * 1e9).round().astype(np.int64), model.joint_names, q, effort=q))
+    record = DifferentiationRecord.from_dict(states.meta["differentiate"])
+    assert record.t_origin_ns == record.t0_ns == 0
+    assert record.velocity == "differentiate"
+    with pytest.raises(DynidError, match="lacks cutoff_hz"):
+        DifferentiationRecord.from_dict({"rate_hz": 1.0, "method": "butterworth", "config": {}})
