@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
@@ -180,7 +181,7 @@ class ModelFile(ArrayValue):
         return [quality_flag(float(v)) for v in self.rel_std_pct]
 
 
-def _float(value: Any) -> float:
+def _float(value: object) -> float:
     return float("inf") if value is None else float(value)
 
 
@@ -196,8 +197,8 @@ def build_model_file(
     robot_name: str,
     stack: Stack,
     estimate: Estimate,
-    differentiation: dict[str, Any] | None,
-    ingest: dict[str, Any] | None,
+    differentiation: dict[str, object] | None,
+    ingest: dict[str, object] | None,
 ) -> ModelFile:
     """Assemble the model of an estimate on a stack (the trace predictions are computed here)."""
     robot_path = Path(robot_path)
@@ -272,7 +273,7 @@ def build_model_file(
     )
 
 
-def _differentiation(value: Any, path: Path) -> dict[str, Any] | None:
+def _differentiation(value: object, path: Path) -> dict[str, Any] | None:
     if value is None:
         return None
     if not isinstance(value, dict) or not isinstance(value.get("config"), dict):
@@ -284,7 +285,7 @@ def _differentiation(value: Any, path: Path) -> dict[str, Any] | None:
     return value
 
 
-def differentiation_entry(record: dict[str, Any] | None) -> dict[str, Any] | None:
+def differentiation_entry(record: Mapping[str, object] | None) -> dict[str, Any] | None:
     """model.json's ``differentiation`` from a differentiation record (a states sidecar's
     ``differentiate``, which holds the `config` it resolved): ``{config, resolved}``, or None."""
     if not isinstance(record, dict) or not isinstance(record.get("config"), dict):

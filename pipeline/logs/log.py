@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import enum
 import json
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -206,7 +206,7 @@ def write_log_csv(path: str | Path, log: Log, *, t0_ns: int | None = None) -> No
         writer.commit(meta)
 
 
-def ingest_record(meta: dict[str, Any]) -> dict[str, Any]:
+def ingest_record(meta: Mapping[str, object]) -> dict[str, Any]:
     """The record of the latest read of a log: ``meta["read"]`` when a canonical file was re-read
     (its sidecar's ``ingest`` then is the first ingest's, e.g. the vendor mapping), else
     ``meta["ingest"]``; {} when neither is a dict."""
@@ -217,7 +217,7 @@ def ingest_record(meta: dict[str, Any]) -> dict[str, Any]:
     return {}
 
 
-def log_time_origin_ns(meta: dict[str, Any], first_t_ns: int) -> int:
+def log_time_origin_ns(meta: Mapping[str, object], first_t_ns: int) -> int:
     """The zero (int ns, on the clock of `Log.t_ns`) of a log's own time axis.
 
     The readers record it as ``t_origin_ns`` (`ingest_record`): a dynid canonical CSV's
@@ -229,7 +229,7 @@ def log_time_origin_ns(meta: dict[str, Any], first_t_ns: int) -> int:
     return origin if isinstance(origin, int) and not isinstance(origin, bool) else int(first_t_ns)
 
 
-def states_time_origin_ns(meta: dict[str, Any]) -> int | None:
+def states_time_origin_ns(meta: Mapping[str, object]) -> int | None:
     """The time origin of the log a state set came from (recorded by differentiation), or None."""
     record = meta.get("differentiate")
     origin = record.get("t_origin_ns") if isinstance(record, dict) else None

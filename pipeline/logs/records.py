@@ -64,7 +64,7 @@ class IngestRecord(ArrayValue):
     details: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> IngestRecord:
+    def from_dict(cls, data: Mapping[str, object]) -> IngestRecord:
         """From a sidecar's or model.json's ``ingest`` document."""
         origin = data.get("t_origin_ns")
         return cls(
@@ -82,7 +82,7 @@ class IngestRecord(ArrayValue):
         )
 
     @classmethod
-    def of(cls, meta: Mapping[str, Any]) -> IngestRecord | None:
+    def of(cls, meta: Mapping[str, object]) -> IngestRecord | None:
         """The record of the latest read of a log from its `Log.meta` (`ingest_record`), or None."""
         record = ingest_record(dict(meta))
         return cls.from_dict(record) if record else None

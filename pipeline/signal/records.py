@@ -73,7 +73,7 @@ class DifferentiationRecord(ArrayValue):
     n_long_intervals: int | None = None
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any], *, source: str | None = None) -> DifferentiationRecord:
+    def from_dict(cls, data: Mapping[str, object], *, source: str | None = None) -> DifferentiationRecord:
         """From a sidecar's ``differentiate`` or model.json's ``differentiation.resolved``.
 
         Raises DynidError (naming `source`) when a required key is missing or the config is invalid.
