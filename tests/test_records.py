@@ -87,3 +87,40 @@ def test_differentiation_record_of_an_in_memory_log_and_bad_input(robots_dir):
     assert record.velocity == "differentiate"
     with pytest.raises(DynidError, match="lacks cutoff_hz"):
         DifferentiationRecord.from_dict({"rate_hz": 1.0, "method": "butterworth", "config": {}})
+
+
+@pytest.mark.parametrize("with_robot", [False, True])
+def test_differentiate_stage_writes_what_the_command_writes(chain, tmp_path, with_robot):
+    """`stages.differentiate.differentiate_file` gives the bytes `dynid differentiate` gives."""
+    from dynid.pipeline.stages.differentiate import differentiate_file
+
+    robot, out = chain
+    args = ["-r", robot] if with_robot else []
+    _run("differentiate", out / "log.csv", "-o", tmp_path / "cli.csv", "--cutoff", "8", *args)
+    states = differentiate_file(
+        out / "log.csv",
+        tmp_path / "stage.csv",
+        DifferentiationConfig(cutoff_hz=8.0),
+        model=load_robot(robot) if with_robot else None,
+    )
+    for suffix in ("", ".json"):
+        assert (tmp_path / f"stage.csv{suffix}").read_bytes() == (tmp_path / f"cli.csv{suffix}").read_bytes()
+    assert states.differentiation is not None
+    assert states.differentiation.cutoff_hz == 8.0
+    # The states' t is the log's own time axis: the CSV's first t is the trim.
+    first_t = float((tmp_path / "stage.csv").read_text().splitlines()[1].split(",")[0])
+    assert first_t == states.t[0] == pytest.approx(states.differentiation.trim_s, abs=1e-12)
+
+
+def test_states_record_round_trips_a_state_file(chain):
+    from dynid.pipeline.logs.ingest import read_log_csv
+    from dynid.pipeline.signal.records import States
+
+    robot, out = chain
+    log = read_log_csv(out / "states.csv", load_robot(robot).joint_names)
+    states = States.from_log(log)
+    assert states.differentiation == DifferentiationRecord.from_dict(log.meta["differentiate"])
+    assert states.to_log() == log
+    assert states.t_origin_ns == json.loads((out / "states.csv.json").read_text())["t0_ns"]
+    with pytest.raises(DynidError, match="not a state set"):
+        States.from_log(log.replace(acceleration=None), path="x.csv")

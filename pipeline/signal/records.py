@@ -1,4 +1,4 @@
-"""`DifferentiationRecord`: how a state set was made from a log.
+"""`DifferentiationRecord`: how a state set was made from a log; `States`: the state set.
 
 Written by `DifferentiationStream` (the resolved `FilterPlan` first, the counts once the log is
 exhausted) into states sidecars (``differentiate``) and model.json (``differentiation.resolved``);
@@ -9,12 +9,18 @@ documents exactly (keys written only for the filter they apply to stay absent ot
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
+import numpy as np
 from dynid.pipeline.common.values import ArrayValue
-from dynid.pipeline.signal.differentiate import DifferentiationConfig
+from dynid.pipeline.errors import DynidError, SignalError
+from dynid.pipeline.logs.log import EffortKind, Log, write_log_csv
+from dynid.pipeline.logs.records import IngestRecord
+from dynid.pipeline.model.robot import RobotModel
+from dynid.pipeline.signal.differentiate import DifferentiationConfig, differentiate
 
 _REQUIRED = ("rate_hz", "method", "cutoff_hz", "config")
 
@@ -78,8 +84,6 @@ class DifferentiationRecord(ArrayValue):
 
         Raises DynidError (naming `source`) when a required key is missing or the config is invalid.
         """
-        from dynid.pipeline.errors import DynidError
-
         missing = [k for k in _REQUIRED if k not in data]
         if missing:
             raise DynidError(f"differentiation record lacks {', '.join(missing)}", path=source)
@@ -104,3 +108,124 @@ class DifferentiationRecord(ArrayValue):
                 value = list(value)
             out[f.name] = value
         return out
+
+
+@dataclass(frozen=True, eq=False)
+class States(ArrayValue):
+    """Uniformly sampled states ready for the regressor, and how they were made.
+
+    Attributes
+    ----------
+    t_ns : ndarray of int64, shape (N,)
+        Sample times (ns, on the clock of the log they came from), on a uniform grid.
+    joint_names : tuple of str, length n
+    position, velocity, acceleration : ndarray, shape (N, n)
+        q (rad or m), q̇, q̈ (filtered / differentiated).
+    effort : ndarray, shape (N, n), or None
+        τ (N·m or N), filtered like q̈ (parallel filtering).
+    effort_kind : EffortKind
+    differentiation : DifferentiationRecord or None
+        How they were made; None for states given ready-made (e.g. a simulator's).
+    ingest : IngestRecord or None
+        How the log they came from was read.
+    source : str
+        Where the log came from (file, topic).
+    meta : dict
+        The source log's other metadata (its sidecar's keys, the reader's records as written),
+        kept so the states file records everything its log did.
+    """
+
+    t_ns: np.ndarray
+    joint_names: tuple[str, ...]
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    effort: np.ndarray | None
+    effort_kind: EffortKind
+    differentiation: DifferentiationRecord | None = None
+    ingest: IngestRecord | None = None
+    source: str = ""
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples N."""
+        return int(self.t_ns.shape[0])
+
+    @property
+    def t_origin_ns(self) -> int:
+        """The zero of the time axis of the log the states came from (`log.log_time_origin_ns`)."""
+        if self.differentiation is not None and self.differentiation.t_origin_ns is not None:
+            return self.differentiation.t_origin_ns
+        if self.ingest is not None and self.ingest.t_origin_ns is not None:
+            return self.ingest.t_origin_ns
+        return int(self.t_ns[0]) if self.n_samples else 0
+
+    @property
+    def t(self) -> np.ndarray:
+        """Sample times in seconds on the source log's own time axis, float64 (N,)."""
+        return (self.t_ns - self.t_origin_ns).astype(np.float64) * 1e-9
+
+    @classmethod
+    def from_log(cls, log: Log, *, path: str | Path | None = None) -> States:
+        """The states a `Log` carries (a differentiation's output or a state file read back).
+
+        Raises SignalError naming `path` when the log has no q̇ or q̈.
+        """
+        if log.velocity is None or log.acceleration is None:
+            raise SignalError(
+                "the log has no velocities and accelerations: not a state set",
+                path=path,
+                hint="Differentiate it first (dynid differentiate)",
+            )
+        record = log.meta.get("differentiate")
+        return cls(
+            t_ns=log.t_ns,
+            joint_names=tuple(log.joint_names),
+            position=log.position,
+            velocity=log.velocity,
+            acceleration=log.acceleration,
+            effort=log.effort,
+            effort_kind=log.effort_kind,
+            differentiation=(
+                DifferentiationRecord.from_dict(record, source=None if path is None else str(path))
+                if isinstance(record, dict)
+                else None
+            ),
+            ingest=IngestRecord.of(log.meta),
+            source=log.source,
+            meta={k: v for k, v in log.meta.items() if k != "differentiate"},
+        )
+
+    def to_log(self) -> Log:
+        """The canonical `Log` form (for the writers and the regressor), records in `meta`."""
+        meta: dict[str, Any] = dict(self.meta)
+        if self.differentiation is not None:
+            meta["differentiate"] = self.differentiation.to_dict()
+        return Log(
+            t_ns=self.t_ns,
+            joint_names=self.joint_names,
+            position=self.position,
+            velocity=self.velocity,
+            acceleration=self.acceleration,
+            effort=self.effort,
+            effort_kind=self.effort_kind,
+            source=self.source,
+            meta=meta,
+        )
+
+
+def differentiate_states(
+    log: Log,
+    config: DifferentiationConfig | None = None,
+    *,
+    continuous: Sequence[bool] | RobotModel | None = None,
+    path: str | Path | None = None,
+) -> States:
+    """`differentiate` a whole log, as a typed `States` record (see `differentiate`)."""
+    return States.from_log(differentiate(log, config, continuous=continuous, path=path), path=path)
+
+
+def write_states_csv(path: str | Path, states: States) -> None:
+    """Write states as a canonical CSV plus sidecar, on the time axis of the log they came from."""
+    write_log_csv(path, states.to_log(), t0_ns=states.t_origin_ns)
