@@ -2,13 +2,7 @@
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _identify_helpers import sines, with_friction
 from dynid.pipeline.dynamics.equations import inverse_dynamics
 from dynid.pipeline.dynamics.regressor import RegressorOptions
 from dynid.pipeline.logs.config import IngestConfig
@@ -16,6 +10,7 @@ from dynid.pipeline.logs.log import Log, write_log_csv
 from dynid.pipeline.model.load import load_robot
 from dynid.pipeline.signal.differentiate import DifferentiationConfig
 from dynid.pipeline.stages import identify as stage
+from helpers.identify import sines, with_friction
 
 
 def _log(model, *, velocity: bool) -> Log:
