@@ -696,7 +696,7 @@ class _Assembler:
         window_ns: float,
         chunk_rows: int | None,
         warnings: list[str],
-        meta: dict[str, Any],
+        meta: dict[str, object],
         limits: tuple[np.ndarray, np.ndarray] | None = None,
         require_effort: bool = False,
     ) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -106,7 +107,7 @@ class IngestConfig:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any], *, source: str | Path | None = None) -> IngestConfig:
+    def from_dict(cls, data: Mapping[str, object], *, source: str | Path | None = None) -> IngestConfig:
         """Build from a dict (keys as the fields; `-` may replace `_`).
 
         Raises

@@ -158,7 +158,7 @@ class LogCsvWriter:
             blocks.append(np.asarray(arr, dtype=float))
         np.savetxt(self._fh, np.hstack(blocks), fmt="%.17g", delimiter=",")
 
-    def commit(self, meta: dict[str, Any]) -> None:
+    def commit(self, meta: Mapping[str, object]) -> None:
         """Write the sidecar (with `joint_names` and `t0_ns` added), then put the CSV in place."""
         full = dict(meta)
         full.update({"joint_names": list(self.joint_names), "t0_ns": self.t0_ns or 0})
@@ -272,7 +272,7 @@ def canonical_joint_names(path: str | Path) -> tuple[str, ...]:
     return names
 
 
-def concat_logs(pieces: Sequence[Log], meta: dict[str, Any]) -> Log:
+def concat_logs(pieces: Sequence[Log], meta: dict[str, object]) -> Log:
     """Join time-ordered pieces of one log."""
     if not pieces:
         raise ValueError("no pieces")
@@ -304,7 +304,7 @@ def concat_logs(pieces: Sequence[Log], meta: dict[str, Any]) -> Log:
 class LogStream:
     """An iterable of time-ordered `Log` pieces; `meta` is complete once it is exhausted."""
 
-    def __init__(self, pieces: Iterator[Log], meta: dict[str, Any]) -> None:
+    def __init__(self, pieces: Iterator[Log], meta: dict[str, object]) -> None:
         self._pieces = pieces
         self.meta = meta
 

@@ -54,7 +54,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -176,7 +176,9 @@ class DifferentiationConfig:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any], *, source: str | Path | None = None) -> DifferentiationConfig:
+    def from_dict(
+        cls, data: Mapping[str, object], *, source: str | Path | None = None
+    ) -> DifferentiationConfig:
         """Build from a dict (`-` may replace `_` in keys); raises DynidError naming `source`."""
         fields = {f.name for f in dataclasses.fields(cls)}
         norm = {str(k).replace("-", "_"): v for k, v in data.items()}

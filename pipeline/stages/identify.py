@@ -126,7 +126,7 @@ def stack_states_file(
     return _with_summary(stack, summary)
 
 
-def _with_summary(stack: Stack, summary: dict[str, Any]) -> Stack:
+def _with_summary(stack: Stack, summary: dict[str, object]) -> Stack:
     return replace(stack, summary=summary)
 
 

@@ -121,7 +121,7 @@ def state_pieces(
     derivatives: Derivatives = Derivatives.AUTO,
     model_path: str | Path = "model.json",
     chunk_rows: int = 100_000,
-    meta: dict[str, Any] | None = None,
+    meta: dict[str, object] | None = None,
 ) -> Iterator[Log]:
     """Yield state pieces (q, q̇, q̈, optional τ) of a log, made as `derivatives` says.
 
