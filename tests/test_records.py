@@ -30,7 +30,7 @@ def chain(tmp_path_factory, robots_dir):
     _run("trajectory", robot, "-o", out / "traj.csv", "--duration", "3", "--rate", "200", "--max-evals", "20")
     for name in ("log.csv", "log.mcap"):
         _run("simulate", robot, out / "traj.csv", "-o", out / name, "--seed", "1")
-    _run("differentiate", out / "log.csv", "-o", out / "states.csv", "--cutoff", "8")
+    _run("differentiate", robot, out / "log.csv", "-o", out / "states.csv", "--cutoff", "8")
     _run("identify", robot, out / "log.csv", "-o", out / "id")
     return robot, out
 
@@ -89,26 +89,23 @@ def test_differentiation_record_of_an_in_memory_log_and_bad_input(robots_dir):
         DifferentiationRecord.from_dict({"rate_hz": 1.0, "method": "butterworth", "config": {}})
 
 
-@pytest.mark.parametrize("with_robot", [False, True])
-def test_differentiate_stage_writes_what_the_command_writes(chain, tmp_path, with_robot):
-    """`stages.differentiate.differentiate_file` gives the bytes `dynid differentiate` gives."""
-    from dynid.pipeline.stages.differentiate import differentiate_file
+def test_states_written_through_the_record_are_the_commands_bytes(chain, tmp_path):
+    """`differentiate_states` + `write_states_csv` give the bytes `dynid differentiate` gives."""
+    from dynid.pipeline.logs.ingest import read_log
+    from dynid.pipeline.signal.records import differentiate_states, write_states_csv
 
     robot, out = chain
-    args = ["-r", robot] if with_robot else []
-    _run("differentiate", out / "log.csv", "-o", tmp_path / "cli.csv", "--cutoff", "8", *args)
-    states = differentiate_file(
-        out / "log.csv",
-        tmp_path / "stage.csv",
-        DifferentiationConfig(cutoff_hz=8.0),
-        model=load_robot(robot) if with_robot else None,
-    )
+    model = load_robot(robot)
+    _run("differentiate", robot, out / "log.csv", "-o", tmp_path / "cli.csv", "--cutoff", "8")
+    raw = read_log(out / "log.csv", model.joint_names, revolute=model.revolute_mask)
+    states = differentiate_states(raw, DifferentiationConfig(cutoff_hz=8.0), continuous=model)
+    write_states_csv(tmp_path / "record.csv", states)
     for suffix in ("", ".json"):
-        assert (tmp_path / f"stage.csv{suffix}").read_bytes() == (tmp_path / f"cli.csv{suffix}").read_bytes()
+        assert (tmp_path / f"record.csv{suffix}").read_bytes() == (tmp_path / f"cli.csv{suffix}").read_bytes()
     assert states.differentiation is not None
     assert states.differentiation.cutoff_hz == 8.0
     # The states' t is the log's own time axis: the CSV's first t is the trim.
-    first_t = float((tmp_path / "stage.csv").read_text().splitlines()[1].split(",")[0])
+    first_t = float((tmp_path / "record.csv").read_text().splitlines()[1].split(",")[0])
     assert first_t == states.t[0] == pytest.approx(states.differentiation.trim_s, abs=1e-12)
 
 

@@ -382,9 +382,9 @@ def test_parameter_path_is_a_folder(tmp_path: Path) -> None:
 
 def test_one_friction_default_for_library_and_commands() -> None:
     """The --friction default of the commands is `DEFAULT_FRICTION`, as is `RegressorOptions()`."""
-    from dynid.cli import regressor as cli_regressor
+    from dynid.cli.options import regressor_options_from
     from dynid.pipeline.dynamics.regressor import DEFAULT_FRICTION
 
     assert RegressorOptions().friction == DEFAULT_FRICTION == ("viscous", "coulomb", "offset")
-    assert tuple(cli_regressor.DEFAULT_FRICTION) == DEFAULT_FRICTION
-    assert cli_regressor.regressor_options_from((), "sign", True) == RegressorOptions()
+    given = regressor_options_from({"friction": (), "coulomb": "sign", "armature": True})
+    assert given == RegressorOptions()

@@ -48,7 +48,7 @@ def chain(tmp_path_factory, robots_dir):
     log = folder / "log.csv"
     write_log_csv(log, Log(t_ns, model.joint_names, q, effort=tau, source="test"))
     states = folder / "states.csv"
-    _run("differentiate", log, "-o", states, "-r", robot)
+    _run("differentiate", robot, log, "-o", states)
     _run("identify", robot, log, "-o", folder / "id")
     _run("predict", robot, folder / "id" / "model.json", log, "-o", folder / "pred.csv")
     _run("predict", robot, folder / "id" / "model.json", states, "-o", folder / "pred_states.csv")
