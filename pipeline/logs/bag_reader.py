@@ -55,6 +55,7 @@ from dynid.pipeline.logs.cdr import (
     JOINTSTATE_TYPE,
     CdrError,
     GenericDecoder,
+    JointStateBatch,
     JointStateMessage,
     concat_payloads,
     decode_jointstates,
@@ -69,7 +70,7 @@ from dynid.pipeline.logs.checks import (
     revolute_mask,
 )
 from dynid.pipeline.logs.config import DISABLED, MCAP_MAGIC, IngestConfig
-from dynid.pipeline.logs.log import EffortKind, Log, LogStream
+from dynid.pipeline.logs.log import EffortKind, Log, LogStream, resolve_effort_kind
 from dynid.pipeline.logs.mcap_writer import METADATA_NAME
 
 logger = logging.getLogger("dynid.ingest")
@@ -695,8 +696,8 @@ class _Assembler:
         window_ns: float,
         chunk_rows: int | None,
         warnings: list[str],
-        meta: dict[str, Any],
-        limits: tuple[Any, Any] | None = None,
+        meta: dict[str, object],
+        limits: tuple[np.ndarray, np.ndarray] | None = None,
         require_effort: bool = False,
     ) -> None:
         self.path, self.topic, self.joint_names, self.config = path, topic, joint_names, config
@@ -730,7 +731,7 @@ class _Assembler:
         self.has_eff: bool | None = None
         self.tracker = MaskTracker(path, config.max_masked_gap_s, what="messages")
 
-    def push(self, batch: RawBatch, dec: Any) -> Iterator[Log]:
+    def push(self, batch: RawBatch, dec: JointStateBatch) -> Iterator[Log]:
         self.names_seen |= dec.names_seen
         stamp = dec.stamp_ns.copy()
         zero = stamp == 0
@@ -917,7 +918,7 @@ def iter_bag(
     revolute: Sequence[bool] | None,
     fmt: str,
     decoder: str = "fast",
-    limits: tuple[Any, Any] | None = None,
+    limits: tuple[np.ndarray, np.ndarray] | None = None,
     require_effort: bool = False,
 ) -> LogStream:
     """Read JointState samples from an MCAP file / rosbag2 bag as time-ordered `Log` pieces.
@@ -957,12 +958,7 @@ def iter_bag(
     vectorized = decoder == "fast" and standard
     generic = source.generic(info)
     file_meta = source.metadata().get(METADATA_NAME, {})
-    if config.effort_kind is not None:
-        kind = EffortKind(config.effort_kind)
-    elif file_meta.get("effort_kind") in ("torque", "current"):
-        kind = EffortKind(file_meta["effort_kind"])
-    else:
-        kind = EffortKind.TORQUE
+    kind = resolve_effort_kind(config.effort_kind, file_meta.get("effort_kind"))
     warnings: list[str] = []
     record: dict[str, Any] = {
         "format": "mcap" if isinstance(source, _McapSource) and fmt == "mcap" else "rosbag2",
@@ -1089,7 +1085,14 @@ def iter_bag(
                 hint="Skip effort with --effort none if the driver does not fill it",
             )
 
-    return LogStream(pieces(), meta)
+    def with_origin() -> Iterator[Log]:
+        # The zero of the log's own time axis: its first message (see `log.log_time_origin_ns`).
+        for piece in pieces():
+            if piece.n_samples and "t_origin_ns" not in record:
+                record["t_origin_ns"] = int(piece.t_ns[0])
+            yield piece
+
+    return LogStream(with_origin(), meta)
 
 
 __all__ = ["REORDER_WINDOW_NS", "ChannelInfo", "McapFile", "iter_bag", "mcap_ros2_decoder", "rosbags_decoder"]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -106,7 +107,7 @@ class IngestConfig:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any], *, source: str | Path | None = None) -> IngestConfig:
+    def from_dict(cls, data: Mapping[str, object], *, source: str | Path | None = None) -> IngestConfig:
         """Build from a dict (keys as the fields; `-` may replace `_`).
 
         Raises
@@ -142,10 +143,6 @@ class IngestConfig:
                 hint="Give one value per joint, in the robot's joint order, or a single value",
             )
         return log.replace(effort=log.effort * gains, effort_kind=EffortKind.TORQUE)
-
-    @property
-    def effort_kind_or_default(self) -> EffortKind:
-        return EffortKind(self.effort_kind) if self.effort_kind else EffortKind.TORQUE
 
 
 def _parse_constants(value: object) -> tuple[float, ...]:

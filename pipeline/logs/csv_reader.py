@@ -12,11 +12,10 @@ NaN cells mask their sample (see `pipeline/logs/ingest.py`).
 
 from __future__ import annotations
 
-import json
 import re
 from collections.abc import Iterator, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from dynid.pipeline.common.progress import track
@@ -30,7 +29,10 @@ from dynid.pipeline.logs.checks import (
     revolute_mask,
 )
 from dynid.pipeline.logs.config import DISABLED, TIME_UNITS, IngestConfig
-from dynid.pipeline.logs.log import EffortKind, Log, LogStream, sidecar_path
+from dynid.pipeline.logs.log import Log, LogStream, read_sidecar, resolve_effort_kind
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 TIME_CANDIDATES = (
     "t",
@@ -252,7 +254,7 @@ class _Mapping:
         return None, None
 
 
-def _numeric(frame: Any, col: str, row0: int, path: Path) -> np.ndarray:
+def _numeric(frame: pd.DataFrame, col: str, row0: int, path: Path) -> np.ndarray:
     """A column as a numpy array; a non-numeric cell raises LogFormatError naming it."""
     import pandas as pd
 
@@ -312,17 +314,6 @@ class _TimeConverter:
         return self.base_ns + np.rint((values - self.first) * scale).astype(np.int64)
 
 
-def _read_sidecar(path: Path) -> dict[str, Any]:
-    side = sidecar_path(path)
-    if not side.is_file():
-        return {}
-    try:
-        meta = json.loads(side.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError):
-        raise LogFormatError("sidecar JSON is not valid JSON", path=side, hint="Delete or fix it") from None
-    return meta if isinstance(meta, dict) else {}
-
-
 _SIDECAR_RESERVED = ("joint_names", "effort_kind", "source", "t0_ns")
 
 
@@ -333,12 +324,15 @@ def iter_csv(
     *,
     chunk_rows: int | None = 200_000,
     revolute: Sequence[bool] | None = None,
-    limits: tuple[Any, Any] | None = None,
+    limits: tuple[np.ndarray, np.ndarray] | None = None,
     require_effort: bool = False,
+    refuse_missing: bool = False,
 ) -> LogStream:
     """Read a CSV log as time-ordered pieces (one piece when `chunk_rows` is None).
 
-    See `dynid.pipeline.logs.ingest.iter_log_chunks` for the contract.
+    See `dynid.pipeline.logs.ingest.iter_log_chunks` for the contract. `refuse_missing`: an
+    empty or NaN cell in a used column is an error naming it instead of a masked row (for files
+    that must be complete, e.g. a trajectory to execute).
     """
     import pandas as pd
 
@@ -364,17 +358,13 @@ def iter_csv(
             path=path,
             hint="Map them with --effort PATTERN, e.g. 'tau{i}' (motor currents: add --torque-constants)",
         )
-    sidecar = _read_sidecar(path)
+    sidecar = read_sidecar(path)
     warnings: list[str] = []
-    if config.effort_kind is not None:
-        kind = EffortKind(config.effort_kind)
-    elif sidecar.get("effort_kind") in ("torque", "current"):
-        kind = EffortKind(sidecar["effort_kind"])
-    else:
-        kind = EffortKind.TORQUE
+    kind = resolve_effort_kind(config.effort_kind, sidecar.get("effort_kind"))
     t0_side = sidecar.get("t0_ns") if isinstance(sidecar.get("t0_ns"), int) else None
     time_conv = _TimeConverter(config.time_unit, mapping.time_col)
-    if t0_side is not None and mapping.time_col == "t" and config.time_unit in (None, "s"):
+    canonical = t0_side is not None and mapping.time_col == "t" and config.time_unit in (None, "s")
+    if canonical:
         # Canonical file: `t` is relative to the sidecar's t0 (see logdata.write_log_csv).
         time_conv.unit = "s"
         time_conv.first = 0.0
@@ -389,6 +379,8 @@ def iter_csv(
         "angle_unit": config.angle_unit,
         "config": config.to_dict(),
         "warnings": warnings,
+        # The zero of the file's own time axis (see `log.log_time_origin_ns`).
+        "t_origin_ns": time_conv.base_ns if canonical else 0,
     }
     meta: dict[str, Any] = {k: v for k, v in sidecar.items() if k not in _SIDECAR_RESERVED}
     if "ingest" in meta:
@@ -474,9 +466,19 @@ def iter_csv(
                     if cols is not None and values is not None:
                         check_magnitudes(path, values, [f"column {c!r}" for c in cols], data_row)
                 keep = np.ones(m, dtype=bool)
-                for arr in arrays.values():
+                for sig, arr in arrays.items():
                     if arr is not None:
-                        keep &= np.isfinite(arr).all(axis=1)
+                        finite = np.isfinite(arr)
+                        if refuse_missing and not finite.all():
+                            row, col = np.argwhere(~finite)[0]
+                            cols = mapping.signals[sig]
+                            assert cols is not None
+                            raise LogFormatError(
+                                f"empty or non-finite value in column {cols[col]} at {data_row(int(row))}",
+                                path=path,
+                                hint="A trajectory must be complete: regenerate it",
+                            )
+                        keep &= finite.all(axis=1)
                 idx = tracker.select(t_ns, keep, rows=np.arange(row0 + 1, row0 + m + 1))
                 row0 += m
                 if idx.shape[0] == 0:

@@ -16,13 +16,14 @@ from __future__ import annotations
 
 import enum
 import json
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from dynid.pipeline.common.atomic import atomic_path, write_json
+from dynid.pipeline.common.values import ArrayValue
 from dynid.pipeline.errors import LogFormatError
 
 SIGNALS: tuple[tuple[str, str], ...] = (
@@ -41,8 +42,8 @@ class EffortKind(enum.Enum):
     CURRENT = "current"
 
 
-@dataclass(frozen=True)
-class Log:
+@dataclass(frozen=True, eq=False)
+class Log(ArrayValue):
     """A recording or a state set.
 
     Attributes
@@ -84,6 +85,17 @@ class Log:
         return replace(self, **changes)
 
 
+def resolve_effort_kind(configured: str | None, recorded: object) -> EffortKind:
+    """What a log's effort channel holds: the kind the user configured (``--effort-kind``),
+    else the kind the file records (a sidecar's or an MCAP metadata's ``effort_kind``), else
+    joint torque. The one rule of every reader."""
+    if configured is not None:
+        return EffortKind(configured)
+    if recorded in ("torque", "current"):
+        return EffortKind(recorded)
+    return EffortKind.TORQUE
+
+
 def sidecar_path(path: str | Path) -> Path:
     """The metadata JSON that goes with a canonical CSV."""
     return Path(str(path) + ".json")
@@ -104,9 +116,19 @@ class LogCsvWriter:
     joint_names : joint order of the columns
     signals : which per-joint signals the file has, among "position", "velocity",
         "acceleration", "effort" (every piece must carry them)
+    t0_ns : the zero of the file's time axis (int ns on the clock of `Log.t_ns`), written to the
+        sidecar as ``t0_ns``; None: the first sample's time. States pass the origin of the log
+        they came from, so a log and its states line up by `t` when read as plain CSV.
     """
 
-    def __init__(self, path: str | Path, joint_names: tuple[str, ...], signals: tuple[str, ...]) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        joint_names: tuple[str, ...],
+        signals: tuple[str, ...],
+        *,
+        t0_ns: int | None = None,
+    ) -> None:
         self.path = Path(path)
         self.joint_names = tuple(joint_names)
         self.signals = tuple(attr for attr, _ in SIGNALS if attr in signals)
@@ -116,15 +138,18 @@ class LogCsvWriter:
         self._tmp = self._ctx.__enter__()
         self._fh = open(self._tmp, "w", encoding="utf-8", newline="\n")  # noqa: SIM115 - closed in commit/abort
         self._fh.write(",".join(columns) + "\n")
-        self.t0_ns: int | None = None
+        self.t0_ns: int | None = None if t0_ns is None else int(t0_ns)
         self._done = False
 
-    def add(self, piece: Log) -> None:
-        """Append a time-ordered piece (times after the previous piece's)."""
+    def add(self, piece: Log, *, t0_ns: int | None = None) -> None:
+        """Append a time-ordered piece (times after the previous piece's).
+
+        `t0_ns` sets the time origin when none is set yet (None: this piece's first sample).
+        """
         if piece.n_samples == 0:
             return
         if self.t0_ns is None:
-            self.t0_ns = int(piece.t_ns[0])
+            self.t0_ns = int(piece.t_ns[0]) if t0_ns is None else int(t0_ns)
         blocks = [((piece.t_ns - self.t0_ns).astype(np.float64) * 1e-9)[:, None]]
         for attr in self.signals:
             arr = getattr(piece, attr)
@@ -133,7 +158,7 @@ class LogCsvWriter:
             blocks.append(np.asarray(arr, dtype=float))
         np.savetxt(self._fh, np.hstack(blocks), fmt="%.17g", delimiter=",")
 
-    def commit(self, meta: dict[str, Any]) -> None:
+    def commit(self, meta: Mapping[str, object]) -> None:
         """Write the sidecar (with `joint_names` and `t0_ns` added), then put the CSV in place."""
         full = dict(meta)
         full.update({"joint_names": list(self.joint_names), "t0_ns": self.t0_ns or 0})
@@ -163,117 +188,91 @@ class LogCsvWriter:
             self.abort()
 
 
-def write_log_csv(path: str | Path, log: Log) -> None:
+def write_log_csv(path: str | Path, log: Log, *, t0_ns: int | None = None) -> None:
     """Write `log` in the canonical CSV form plus its sidecar JSON, both atomically.
 
     Values are written with 17 significant digits, so reading the file back gives
-    bit-identical arrays and two runs give byte-identical files.
+    bit-identical arrays and two runs give byte-identical files. `t0_ns` is the zero of the
+    file's `t` (see `LogCsvWriter`); None: the origin of the log the states came from
+    (`states_time_origin_ns`) for states, else the first sample.
     """
     signals = tuple(attr for attr, _ in SIGNALS if getattr(log, attr) is not None)
     meta = dict(log.meta)
     meta.update({"effort_kind": log.effort_kind.value, "source": log.source})
-    with LogCsvWriter(path, log.joint_names, signals) as writer:
+    if t0_ns is None:
+        t0_ns = states_time_origin_ns(log.meta)
+    with LogCsvWriter(path, log.joint_names, signals, t0_ns=t0_ns) as writer:
         writer.add(log)
         writer.commit(meta)
 
 
-def read_log_csv(path: str | Path, joint_names: tuple[str, ...] | None = None) -> Log:
-    """Read a canonical CSV (and its sidecar, when present).
+def ingest_record(meta: Mapping[str, object]) -> dict[str, Any]:
+    """The record of the latest read of a log: ``meta["read"]`` when a canonical file was re-read
+    (its sidecar's ``ingest`` then is the first ingest's, e.g. the vendor mapping), else
+    ``meta["ingest"]``; {} when neither is a dict."""
+    for key in ("read", "ingest"):
+        value = meta.get(key)
+        if isinstance(value, dict):
+            return value
+    return {}
 
-    Parameters
-    ----------
-    path : path to the CSV
-    joint_names : the robot's joint names; when given, the file must have a `q_<joint>`
-        column for each, and only those joints are read, in that order.
 
-    Raises
-    ------
-    LogFormatError
-        Missing `t` or joint columns, non-numeric cells, NaN, or time not increasing.
+def log_time_origin_ns(meta: Mapping[str, object], first_t_ns: int) -> int:
+    """The zero (int ns, on the clock of `Log.t_ns`) of a log's own time axis.
+
+    The readers record it as ``t_origin_ns`` (`ingest_record`): a dynid canonical CSV's
+    sidecar ``t0_ns`` (times are the file's own ``t``); 0 for any other CSV (times are its time
+    column, in seconds); an MCAP/rosbag2 log's first message (the ``t`` that `dynid ingest`
+    writes). An in-memory log without a record: its first sample, `first_t_ns`.
     """
-    import pandas as pd
+    origin = ingest_record(meta).get("t_origin_ns")
+    return origin if isinstance(origin, int) and not isinstance(origin, bool) else int(first_t_ns)
 
-    path = Path(path)
-    if not path.is_file():
-        raise LogFormatError("no such file", path=path, hint="Check the path")
-    try:
-        frame = pd.read_csv(path, engine="c", dtype=np.float64)
-    except ValueError as exc:
-        raise LogFormatError(f"not a numeric canonical CSV ({str(exc).splitlines()[0]})", path=path) from None
-    except pd.errors.EmptyDataError:
-        raise LogFormatError("the file is empty", path=path) from None
-    except pd.errors.ParserError as exc:
-        raise LogFormatError(f"cannot parse CSV ({str(exc).splitlines()[0]})", path=path) from None
-    if "t" not in frame.columns:
-        raise LogFormatError("no 't' column", path=path, hint="The canonical form starts with t (seconds)")
-    if joint_names is None:
-        joint_names = tuple(c[2:] for c in frame.columns if c.startswith("q_"))
-    missing = [f"q_{j}" for j in joint_names if f"q_{j}" not in frame.columns]
-    if missing or not joint_names:
-        raise LogFormatError(
-            f"missing position columns {', '.join(missing) or 'q_<joint>'}",
-            path=path,
-            hint="Columns must be named q_<joint> with the robot's joint names",
-        )
-    t = frame["t"].to_numpy()
-    if frame.shape[0] == 0:
-        raise LogFormatError("the file has a header but no samples", path=path)
-    signals: dict[str, np.ndarray | None] = {}
-    for attr, prefix in SIGNALS:
-        cols = [f"{prefix}_{j}" for j in joint_names]
-        present = [c in frame.columns for c in cols]
-        if all(present):
-            arr = frame[cols].to_numpy(dtype=np.float64)
-            bad = ~np.isfinite(arr)
-            if bad.any():
-                row, col = np.argwhere(bad)[0]
-                raise LogFormatError(
-                    f"non-finite value in column {cols[col]} at data row {row + 1}", path=path
-                )
-            signals[attr] = arr
-        elif any(present) and attr == "position":
-            raise LogFormatError("incomplete position columns", path=path)
-        else:
-            signals[attr] = None
-    if not np.all(np.isfinite(t)):
-        raise LogFormatError("non-finite time value", path=path)
-    if np.any(np.diff(t) <= 0):
-        k = int(np.argmax(np.diff(t) <= 0))
-        raise LogFormatError(f"time does not increase at data row {k + 2} (t = {t[k + 1]!r} s)", path=path)
-    meta: dict[str, Any] = {}
+
+def states_time_origin_ns(meta: Mapping[str, object]) -> int | None:
+    """The time origin of the log a state set came from (recorded by differentiation), or None."""
+    record = meta.get("differentiate")
+    origin = record.get("t_origin_ns") if isinstance(record, dict) else None
+    return origin if isinstance(origin, int) and not isinstance(origin, bool) else None
+
+
+def read_sidecar(path: str | Path) -> dict[str, Any]:
+    """The sidecar JSON of a canonical CSV (`sidecar_path`), {} when there is none.
+
+    The one reader of sidecars. Raises LogFormatError (naming the sidecar) when it is not
+    valid JSON or not a JSON object.
+    """
     side = sidecar_path(path)
-    if side.is_file():
-        try:
-            meta = json.loads(side.read_text(encoding="utf-8"))
-        except (json.JSONDecodeError, UnicodeDecodeError):
-            raise LogFormatError(
-                "sidecar JSON is not valid JSON", path=side, hint="Delete or fix it"
-            ) from None
-        if not isinstance(meta, dict):
-            raise LogFormatError("sidecar JSON is not an object", path=side)
-    t0 = int(meta.get("t0_ns", 0)) if isinstance(meta.get("t0_ns", 0), int) else 0
-    t_ns = t0 + np.round(t * 1e9).astype(np.int64)
-    kind = (
-        EffortKind(meta.get("effort_kind", "torque"))
-        if meta.get("effort_kind") in ("torque", "current")
-        else EffortKind.TORQUE
-    )
-    position = signals["position"]
-    assert position is not None
-    return Log(
-        t_ns=t_ns,
-        joint_names=tuple(joint_names),
-        position=position,
-        velocity=signals["velocity"],
-        acceleration=signals["acceleration"],
-        effort=signals["effort"],
-        effort_kind=kind,
-        source=str(meta.get("source", str(path))),
-        meta=meta,
-    )
+    if not side.is_file():
+        return {}
+    try:
+        meta = json.loads(side.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        raise LogFormatError("sidecar JSON is not valid JSON", path=side, hint="Delete or fix it") from None
+    if not isinstance(meta, dict):
+        raise LogFormatError("sidecar JSON is not an object", path=side, hint="Delete or fix it")
+    return meta
 
 
-def concat_logs(pieces: Sequence[Log], meta: dict[str, Any]) -> Log:
+def canonical_joint_names(path: str | Path) -> tuple[str, ...]:
+    """Joint names of a canonical CSV, from the ``q_<joint>`` columns of its header line."""
+    path = Path(path)
+    try:
+        with open(path, encoding="utf-8-sig") as fh:
+            header = fh.readline()
+    except (OSError, UnicodeDecodeError):
+        raise LogFormatError("cannot read the header line", path=path) from None
+    names = tuple(c.strip()[2:] for c in header.strip().split(",") if c.strip().startswith("q_"))
+    if not names:
+        raise LogFormatError(
+            "no q_<joint> columns: not a canonical log",
+            path=path,
+            hint="Run dynid ingest on it first, or pass -r ROBOT",
+        )
+    return names
+
+
+def concat_logs(pieces: Sequence[Log], meta: dict[str, object]) -> Log:
     """Join time-ordered pieces of one log."""
     if not pieces:
         raise ValueError("no pieces")
@@ -305,7 +304,7 @@ def concat_logs(pieces: Sequence[Log], meta: dict[str, Any]) -> Log:
 class LogStream:
     """An iterable of time-ordered `Log` pieces; `meta` is complete once it is exhausted."""
 
-    def __init__(self, pieces: Iterator[Log], meta: dict[str, Any]) -> None:
+    def __init__(self, pieces: Iterator[Log], meta: dict[str, object]) -> None:
         self._pieces = pieces
         self.meta = meta
 

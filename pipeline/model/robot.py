@@ -36,6 +36,7 @@ import enum
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from dynid.pipeline.common.values import ArrayValue
 
 INERTIAL_NAMES: tuple[str, ...] = ("m", "mx", "my", "mz", "Ixx", "Ixy", "Ixz", "Iyy", "Iyz", "Izz")
 """Names of the 10 standard parameters of one body, in dynid's order."""
@@ -65,8 +66,8 @@ class JointLimits:
     effort: float = np.inf
 
 
-@dataclass(frozen=True)
-class Joint:
+@dataclass(frozen=True, eq=False)
+class Joint(ArrayValue):
     """One moving joint. See the module docstring for frames."""
 
     name: str
@@ -140,8 +141,8 @@ def transform_inertial(pi: np.ndarray, transform: np.ndarray) -> np.ndarray:
     return np.array([m, *h_a, i_a[0, 0], i_a[0, 1], i_a[0, 2], i_a[1, 1], i_a[1, 2], i_a[2, 2]])
 
 
-@dataclass(frozen=True)
-class Closure:
+@dataclass(frozen=True, eq=False)
+class Closure(ArrayValue):
     """A closed chain as a spanning tree of its bodies and a constant coordinate map θ = T q.
 
     Attributes
@@ -162,8 +163,8 @@ class Closure:
     geometry: tuple[tuple[str, float], ...] = ()
 
 
-@dataclass(frozen=True)
-class RobotModel:
+@dataclass(frozen=True, eq=False)
+class RobotModel(ArrayValue):
     """An immutable robot: joints in topological order, one body and one drive per joint, gravity.
 
     Attributes

@@ -54,14 +54,15 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from dynid.pipeline.common.values import ArrayValue
 from dynid.pipeline.errors import DynidError, SignalError
-from dynid.pipeline.logs.log import Log, concat_logs
+from dynid.pipeline.logs.log import Log, concat_logs, log_time_origin_ns
 from dynid.pipeline.model.robot import RobotModel
 from dynid.pipeline.signal.resample import (
     RESAMPLE_METHODS,
@@ -175,7 +176,9 @@ class DifferentiationConfig:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any], *, source: str | Path | None = None) -> DifferentiationConfig:
+    def from_dict(
+        cls, data: Mapping[str, object], *, source: str | Path | None = None
+    ) -> DifferentiationConfig:
         """Build from a dict (`-` may replace `_` in keys); raises DynidError naming `source`."""
         fields = {f.name for f in dataclasses.fields(cls)}
         norm = {str(k).replace("-", "_"): v for k, v in data.items()}
@@ -233,8 +236,8 @@ def savgol_window_for(cutoff_hz: float, rate_hz: float, polyorder: int) -> int:
     return 2 * hi + 1
 
 
-@dataclass(frozen=True)
-class FilterPlan:
+@dataclass(frozen=True, eq=False)
+class FilterPlan(ArrayValue):
     """Everything `differentiate` resolved from the config and the log's rate.
 
     Attributes
@@ -529,6 +532,8 @@ class DifferentiationStream:
             "given" if cfg.rate_hz is not None else f"median sampling interval of the first {n_head} samples"
         )
         record["unwrapped_joints"] = [j for j, m in zip(first.joint_names, unwrap.mask, strict=True) if m]
+        # States keep the time axis of the log they came from (their `t` is the log's `t`).
+        record["t_origin_ns"] = log_time_origin_ns(first.meta, t0)
         out_meta["differentiate"] = record
         self.meta = out_meta
 

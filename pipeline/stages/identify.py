@@ -19,9 +19,10 @@ Defaults (chosen for real logs; printed by the command):
 
 from __future__ import annotations
 
+import itertools
 import logging
-from collections.abc import Iterable, Iterator
-from dataclasses import dataclass
+from collections.abc import Iterator
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -30,15 +31,25 @@ from dynid.pipeline.dynamics.regressor import RegressorOptions
 from dynid.pipeline.errors import ModelFileError
 from dynid.pipeline.estimation.base_params import find_base_parameters
 from dynid.pipeline.estimation.estimate import DATA_RTOL, Estimate, Weighting, solve
-from dynid.pipeline.estimation.model_file import ModelFile, build_model_file, file_sha256, write_model
-from dynid.pipeline.estimation.stack import Stack, StackBuilder, read_stack
+from dynid.pipeline.estimation.model_file import (
+    ModelFile,
+    build_model_file,
+    differentiation_entry,
+    file_sha256,
+    write_model,
+)
+from dynid.pipeline.estimation.stack import Stack, StackBuilder, read_stack, stack_chunks
 from dynid.pipeline.logs.checks import position_limits
 from dynid.pipeline.logs.config import IngestConfig
 from dynid.pipeline.logs.ingest import iter_log_chunks
-from dynid.pipeline.logs.log import Log, LogCsvWriter
+from dynid.pipeline.logs.log import Log, LogCsvWriter, LogStream, states_time_origin_ns
 from dynid.pipeline.model.robot import RobotModel
 from dynid.pipeline.report.render import write_report
-from dynid.pipeline.signal.differentiate import differentiate_stream
+from dynid.pipeline.signal.differentiate import (
+    DifferentiationConfig,
+    DifferentiationStream,
+    differentiate_stream,
+)
 
 logger = logging.getLogger("dynid.identify")
 
@@ -74,7 +85,7 @@ class IdentifyResult:
     stack: Stack
     estimate: Estimate
     outputs: dict[str, Path]
-    differentiation: Any = None
+    differentiation: DifferentiationConfig | None = None
 
 
 def robot_record(model: RobotModel, robot_path: str | Path) -> dict[str, str]:
@@ -87,24 +98,6 @@ def robot_record(model: RobotModel, robot_path: str | Path) -> dict[str, str]:
 
 
 # --------------------------------------------------------------------------- stages
-
-
-def stack_chunks_with_base(
-    model: RobotModel,
-    pieces: Iterable[Log],
-    options: RegressorOptions,
-    *,
-    seed: int = 0,
-    on_piece: Any = None,
-) -> Stack:
-    """Structural base parameters (seeded), then a streamed stack of `pieces`."""
-    base = find_base_parameters(model, options, rng=np.random.default_rng(seed))
-    builder = StackBuilder(model, options, base)
-    for piece in pieces:
-        builder.add(piece)
-        if on_piece is not None:
-            on_piece(piece)
-    return builder.finish()
 
 
 def stack_states_file(
@@ -126,27 +119,15 @@ def stack_states_file(
         limits=position_limits(model),
         require_effort=True,
     )
-    stack = stack_chunks_with_base(model, stream, options, seed=seed)
+    stack = stack_chunks(model, stream, options, rng=np.random.default_rng(seed))
     summary = dict(stack.summary)
     summary["robot"] = robot_record(model, robot_path)
     summary["seed"] = seed
     return _with_summary(stack, summary)
 
 
-def _with_summary(stack: Stack, summary: dict[str, Any]) -> Stack:
-    from dataclasses import replace
-
+def _with_summary(stack: Stack, summary: dict[str, object]) -> Stack:
     return replace(stack, summary=summary)
-
-
-def differentiation_record(states_meta: dict[str, Any]) -> dict[str, Any] | None:
-    """The differentiation settings recorded in a state file's metadata (None when absent)."""
-    for key in ("differentiate", "differentiation"):
-        value = states_meta.get(key)
-        if isinstance(value, dict):
-            config = value.get("config", value)
-            return dict(config) if isinstance(config, dict) else None
-    return None
 
 
 def solve_stack_file(
@@ -176,12 +157,12 @@ def solve_stack_file(
         robot_name=str(robot.get("name", "")),
         stack=stack,
         estimate=estimate,
-        differentiation=differentiation_record(states if isinstance(states, dict) else {}),
+        differentiation=differentiation_entry(
+            states.get("differentiate") if isinstance(states, dict) else None
+        ),
         ingest=None,
     )
     if robot.get("sha256") and model_file.robot_sha256 != robot.get("sha256"):
-        from dataclasses import replace
-
         logger.warning("the robot file %s changed since the regressor was built", robot.get("path"))
         model_file = replace(model_file, robot_sha256=str(robot.get("sha256")))
     write_model(output, model_file)
@@ -213,10 +194,31 @@ class _Segments:
         return shifted
 
 
+def choose_velocity_source(
+    differentiation: DifferentiationConfig, first: Log, *, auto: bool
+) -> DifferentiationConfig:
+    """Where q̇ comes from: with `auto` (neither an option nor the config chose), the log's own
+    velocities when its first piece has them (filtered like τ), else the positions; otherwise
+    `differentiation` as given."""
+    if not auto:
+        return differentiation
+    return replace(differentiation, velocity="logged" if first.velocity is not None else "differentiate")
+
+
 def _states_of_log(
-    model: RobotModel, path: Path, ingest: Any, differentiation: Any, chunk_rows: int
-) -> tuple[Iterator[Log], Any, Any]:
-    """(state pieces, ingest stream, differentiation stream) of one raw log, streamed."""
+    model: RobotModel,
+    path: Path,
+    ingest: IngestConfig,
+    differentiation: DifferentiationConfig,
+    chunk_rows: int,
+    *,
+    velocity_auto: bool = False,
+) -> tuple[Iterator[Log], LogStream, DifferentiationStream]:
+    """(state pieces, ingest stream, differentiation stream) of one raw log, streamed.
+
+    With `velocity_auto`, the velocity source is chosen from the log's first piece
+    (`choose_velocity_source`); the stream's `config` is the one used.
+    """
     raw = iter_log_chunks(
         path,
         model.joint_names,
@@ -226,26 +228,14 @@ def _states_of_log(
         limits=position_limits(model),
         require_effort=True,
     )
-    states = differentiate_stream(raw, differentiation, continuous=model, path=path)
+    pieces = iter(raw)
+    if velocity_auto:
+        first = next((p for p in pieces if p.n_samples), None)
+        if first is not None:
+            differentiation = choose_velocity_source(differentiation, first, auto=True)
+            pieces = itertools.chain([first], pieces)
+    states = differentiate_stream(pieces, differentiation, continuous=model, path=path)
     return iter(states), raw, states
-
-
-def _peek_has_velocity(model: RobotModel, path: Path, ingest: Any) -> bool:
-    """Whether the log (its first piece) has velocities, reading only a small piece."""
-    # The real read repeats any warning of the ingest: keep the peek quiet.
-    ingest_logger = logging.getLogger("dynid.ingest")
-    was_disabled, ingest_logger.disabled = ingest_logger.disabled, True
-    try:
-        stream = iter(
-            iter_log_chunks(path, model.joint_names, ingest, chunk_rows=1000, revolute=model.revolute_mask)
-        )
-        first = next((p for p in stream if p.n_samples), None)
-    finally:
-        ingest_logger.disabled = was_disabled
-    close = getattr(stream, "close", None)
-    if close is not None:
-        close()
-    return first is not None and first.velocity is not None
 
 
 def identify(
@@ -254,8 +244,8 @@ def identify(
     logs: list[Path],
     outdir: str | Path,
     *,
-    ingest: Any,
-    differentiation: Any,
+    ingest: IngestConfig,
+    differentiation: DifferentiationConfig,
     config: IdentifyConfig,
 ) -> IdentifyResult:
     """Run ingest → differentiate → regressor → solve → report and write OUTDIR's four files.
@@ -280,11 +270,6 @@ def identify(
     DynidError
         Any stage's error; no output file is written (earlier outputs are left as they were).
     """
-    if config.velocity_auto:
-        from dataclasses import replace
-
-        has_velocity = _peek_has_velocity(model, Path(logs[0]), ingest)
-        differentiation = replace(differentiation, velocity="logged" if has_velocity else "differentiate")
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     outputs = {
@@ -293,6 +278,8 @@ def identify(
         "report_html": outdir / "report.html",
         "states": outdir / "states.csv",
     }
+    # The one stack builder (`estimation.stack`), fed here piece by piece because the same
+    # pieces also go to states.csv.
     base = find_base_parameters(model, config.options, rng=np.random.default_rng(config.seed))
     builder = StackBuilder(model, config.options, base)
     writer = LogCsvWriter(
@@ -303,8 +290,15 @@ def identify(
     try:
         for path in logs:
             pieces, raw, states = _states_of_log(
-                model, Path(path), ingest, differentiation, config.chunk_rows
+                model,
+                Path(path),
+                ingest,
+                differentiation,
+                config.chunk_rows,
+                # The first log decides; the others are differentiated the same way.
+                velocity_auto=config.velocity_auto and not records,
             )
+            differentiation = states.config
             n_before = builder.n_samples
             first = True
             for piece in pieces:
@@ -313,7 +307,8 @@ def identify(
                 piece = segments.shift(piece, first)
                 first = False
                 builder.add(piece)
-                writer.add(piece)
+                # The file keeps the first log's time axis (later logs follow it, shifted).
+                writer.add(piece, t0_ns=states_time_origin_ns(states.meta))
             records.append(
                 {
                     "path": str(path),
@@ -341,7 +336,7 @@ def identify(
             robot_name=model.name,
             stack=stack,
             estimate=estimate,
-            differentiation={"config": differentiation.to_dict(), "resolved": records[0]["differentiate"]},
+            differentiation=differentiation_entry(records[0]["differentiate"]),
             ingest=ingest.to_dict(),
         )
         writer.commit(

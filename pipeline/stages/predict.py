@@ -25,11 +25,12 @@ import numpy as np
 from dynid.pipeline.common.atomic import atomic_path
 from dynid.pipeline.dynamics.regressor import column_names, regressor_chunks
 from dynid.pipeline.errors import ModelFileError, SignalError
-from dynid.pipeline.estimation.estimate import JointErrors
+from dynid.pipeline.estimation.estimate import JointErrors, JointErrorSums
 from dynid.pipeline.estimation.model_file import ModelFile, file_sha256
 from dynid.pipeline.logs.checks import position_limits
+from dynid.pipeline.logs.config import IngestConfig
 from dynid.pipeline.logs.ingest import iter_log_chunks
-from dynid.pipeline.logs.log import Log, sidecar_path
+from dynid.pipeline.logs.log import Log, log_time_origin_ns
 from dynid.pipeline.model.robot import RobotModel
 from dynid.pipeline.report.render import JOINT_ERROR_HEADER, joint_error_rows, text_table
 from dynid.pipeline.signal.differentiate import DifferentiationConfig, differentiate_stream
@@ -100,59 +101,32 @@ def check_model_matches(
         )
 
 
-def _differentiation_config(mf: ModelFile, model_path: str | Path) -> Any:
-    record = mf.differentiation or {}
-    config = record.get("config", record) if isinstance(record, dict) else None
-    if not isinstance(config, dict) or not config:
+def _differentiation_config(mf: ModelFile, model_path: str | Path) -> DifferentiationConfig:
+    config = mf.differentiation_config(source=model_path)
+    if config is None:
         raise ModelFileError(
             "records no differentiation settings (it was fitted on ready-made states)",
             path=model_path,
             hint="Give a state file (t, q_*, qd_*, qdd_*, tau_*), e.g. from `dynid differentiate`",
         )
-    return DifferentiationConfig.from_dict(config, source=model_path)
-
-
-def time_origin_ns(log_path: str | Path, first: Log, ingest: Any) -> int:
-    """The zero (int ns, on the clock of `Log.t_ns`) of a log's own time axis.
-
-    - a dynid canonical CSV (time column ``t`` in s, sidecar with ``t0_ns``): its ``t0_ns``, so
-      times are the file's own ``t`` values;
-    - any other CSV: 0, so times are the file's time column (converted to seconds);
-    - an MCAP/rosbag2 log (no time column to read): its first message, so times are the ``t``
-      that `dynid ingest` writes for it.
-    """
-    import json
-
-    record = first.meta.get("read") or first.meta.get("ingest") or {}
-    if not isinstance(record, dict) or record.get("format") != "csv":
-        return int(first.t_ns[0])
-    side = sidecar_path(log_path)
-    t0 = None
-    if record.get("time") == "t" and getattr(ingest, "time_unit", None) in (None, "s") and side.is_file():
-        try:
-            doc = json.loads(side.read_text(encoding="utf-8"))
-        except (OSError, ValueError):  # ingest already refused an unreadable sidecar
-            doc = {}
-        t0 = doc.get("t0_ns") if isinstance(doc, dict) else None
-    # Same rule as the CSV reader: only an integer t0_ns makes `t` relative to it.
-    return t0 if isinstance(t0, int) and not isinstance(t0, bool) else 0
+    return config
 
 
 def state_pieces(
     model: RobotModel,
     mf: ModelFile,
     log_path: str | Path,
-    ingest: Any,
+    ingest: IngestConfig,
     *,
     derivatives: Derivatives = Derivatives.AUTO,
     model_path: str | Path = "model.json",
     chunk_rows: int = 100_000,
-    meta: dict[str, Any] | None = None,
+    meta: dict[str, object] | None = None,
 ) -> Iterator[Log]:
     """Yield state pieces (q, q̇, q̈, optional τ) of a log, made as `derivatives` says.
 
     `meta`, when given, receives {"derivatives": "log"|"differentiated", "differentiate": record,
-    "t_origin_ns": the zero of the log's own time axis (see `time_origin_ns`)}.
+    "t_origin_ns": the zero of the log's own time axis (see `log.log_time_origin_ns`)}.
     """
     record = meta if meta is not None else {}
     raw = iter(
@@ -168,7 +142,7 @@ def state_pieces(
     first = next((p for p in raw if p.n_samples), None)
     if first is None:
         raise SignalError("the log has no samples", path=log_path)
-    record["t_origin_ns"] = time_origin_ns(log_path, first, ingest)
+    record["t_origin_ns"] = log_time_origin_ns(first.meta, int(first.t_ns[0]))
     has_derivatives = first.velocity is not None and first.acceleration is not None
     if derivatives is Derivatives.AUTO:
         is_states = isinstance(first.meta.get("differentiate"), dict)
@@ -224,14 +198,14 @@ def predict_to_csv(
     mf: ModelFile,
     log_path: str | Path,
     output: str | Path,
-    ingest: Any,
+    ingest: IngestConfig,
     *,
     derivatives: Derivatives = Derivatives.AUTO,
     model_path: str | Path = "model.json",
 ) -> dict[str, Any]:
     """Write `t, tau_<joint>` predicted for a log (atomically); returns how the states were made.
 
-    `t` (s) is on the log's own time axis (`time_origin_ns`): for a CSV log it equals the
+    `t` (s) is on the log's own time axis (`log.log_time_origin_ns`): for a CSV log it equals the
     log's time column at the same sample, so predicted and measured torques line up by `t`
     (samples the differentiation trims at the ends are absent, they are not renumbered).
     """
@@ -259,17 +233,13 @@ def validate(
     model: RobotModel,
     mf: ModelFile,
     log_path: str | Path,
-    ingest: Any,
+    ingest: IngestConfig,
     *,
     derivatives: Derivatives = Derivatives.AUTO,
     model_path: str | Path = "model.json",
 ) -> ValidationResult:
     """Per-joint torque errors of the model on a log (which must have torques)."""
-    n = model.n_dof
-    ss = np.zeros(n)
-    uu = np.zeros(n)
-    peak = np.zeros(n)
-    rows = 0
+    sums = JointErrorSums(tuple(model.joint_names))
     record: dict[str, Any] = {}
     for piece in state_pieces(
         model, mf, log_path, ingest, derivatives=derivatives, model_path=model_path, meta=record
@@ -282,22 +252,8 @@ def validate(
                 path=log_path,
                 hint="Map the effort columns (--effort)",
             )
-        err = piece.effort - predict_piece(model, mf, piece)
-        ss += np.einsum("ij,ij->j", err, err)
-        uu += np.einsum("ij,ij->j", piece.effort, piece.effort)
-        peak = np.maximum(peak, np.abs(err).max(axis=0))
-        rows += piece.n_samples
-    if rows == 0:
+        sums.add(piece.effort, predict_piece(model, mf, piece))
+    if sums.rows == 0:
         raise SignalError("no samples to validate on", path=log_path)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        rel = np.where(uu > 0, np.sqrt(ss / uu), np.inf)
-    errors = JointErrors(
-        tuple(model.joint_names),
-        np.sqrt(ss / rows),
-        rel,
-        peak,
-        np.sqrt(uu / rows),
-        float(np.sqrt(ss.sum() / uu.sum())) if uu.sum() > 0 else float("inf"),
-        rows,
-    )
+    errors = sums.result()
     return ValidationResult(errors, record, str(log_path))
