@@ -95,13 +95,12 @@ def identify(
         velocity_auto=options.get("velocity_source") is None,
     )
     result = run(model, robot, list(logs), outdir, ingest=ingest, differentiation=diff, config=config)
-    resolved = result.model_file.differentiation.get("resolved") or {}
     info(
         identify_settings_line(
             reg,
             config.weighting,
-            resolved,
-            diff.to_dict(),
+            result.model_file.differentiation_record(),
+            diff,
             friction_given=friction_given(options),
             velocity_chosen=not config.velocity_auto,
         )

@@ -264,7 +264,7 @@ def test_torques_with_the_base_model_equal_the_identified_prediction(
     `predict` evaluates; here computed from model.json's own columns and values."""
     from dynid.pipeline.dynamics.regressor import regressor as stacked
     from dynid.pipeline.estimation.model_file import read_model
-    from dynid.pipeline.logs.log import read_log_csv
+    from dynid.pipeline.logs.ingest import read_log_csv
 
     model_json = identified / "id" / "model.json"
     out = tmp_path / "tau.csv"

@@ -10,7 +10,8 @@ import pytest
 from click.testing import CliRunner
 from dynid.cli.main import cli
 from dynid.pipeline.dynamics.equations import inverse_dynamics
-from dynid.pipeline.logs.log import read_log_csv, write_log_csv
+from dynid.pipeline.logs.ingest import read_log_csv
+from dynid.pipeline.logs.log import write_log_csv
 from dynid.pipeline.model.load import load_robot
 from helpers.simulate import cosine_trajectory
 

@@ -16,8 +16,15 @@ from dynid.pipeline.logs.checks import position_limits
 from dynid.pipeline.logs.config import IngestConfig
 from dynid.pipeline.logs.ingest import read_log
 from dynid.pipeline.logs.log import Log, write_log_csv
+from dynid.pipeline.logs.records import IngestRecord
 from dynid.pipeline.model.robot import RobotModel
-from dynid.pipeline.signal.differentiate import DifferentiationConfig, differentiate
+from dynid.pipeline.signal.differentiate import DifferentiationConfig
+from dynid.pipeline.signal.records import (
+    DifferentiationRecord,
+    States,
+    differentiate_states,
+    write_states_csv,
+)
 
 
 def _refuse_overwrite(output: Path, log_path: Path) -> None:
@@ -35,8 +42,9 @@ class IngestSummary:
     log: Log
 
     @property
-    def record(self) -> dict[str, Any]:
-        return dict(self.log.meta.get("read", self.log.meta.get("ingest", {})))
+    def record(self) -> IngestRecord | None:
+        """How the log was read (None only for a log no reader produced)."""
+        return IngestRecord.of(self.log.meta)
 
     @property
     def duration_s(self) -> float:
@@ -52,10 +60,12 @@ class IngestSummary:
         log, rec = self.log, self.record
         duration = self.duration_s
         rate = (log.n_samples - 1) / duration if duration > 0 else float("nan")
+        masked = rec.details.get("n_masked", 0) if rec is not None else 0
+        warnings = len(rec.warnings) if rec is not None else 0
         return (
             f"ingest: {log.n_samples} samples × {len(log.joint_names)} joints ({', '.join(self.signals)}), "
             f"{duration:.6g} s at {rate:.6g} Hz mean, effort = {log.effort_kind.value}, "
-            f"{rec.get('n_masked', 0)} masked, {len(rec.get('warnings', []))} warning(s) → {self.output}"
+            f"{masked} masked, {warnings} warning(s) → {self.output}"
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -67,7 +77,7 @@ class IngestSummary:
             "joint_names": list(self.log.joint_names),
             "signals": self.signals,
             "effort_kind": self.log.effort_kind.value,
-            "ingest": self.record,
+            "ingest": self.record.to_dict() if self.record is not None else {},
         }
 
 
@@ -90,14 +100,16 @@ class DifferentiateSummary:
     """What `differentiate_file` wrote: the states and the record of how they were made."""
 
     output: Path
-    states: Log
+    states: States
 
     @property
-    def record(self) -> dict[str, Any]:
-        return dict(self.states.meta["differentiate"])
+    def record(self) -> DifferentiationRecord:
+        """How the states were made."""
+        assert self.states.differentiation is not None  # differentiate_states always records it
+        return self.states.differentiation
 
     def line(self) -> str:
-        d = self.record
+        d = self.record.to_dict()
         return (
             f"differentiate: {d['n_input_samples']} samples → {d['n_output_samples']} states at "
             f"{d['output_rate_hz']:.6g} Hz (grid {d['rate_hz']:.6g} Hz, {d['rate_source']}; "
@@ -111,7 +123,7 @@ class DifferentiateSummary:
         )
 
     def to_dict(self) -> dict[str, Any]:
-        return {"schema_version": 1, "output": str(self.output), "differentiate": self.record}
+        return {"schema_version": 1, "output": str(self.output), "differentiate": self.record.to_dict()}
 
 
 def differentiate_file(
@@ -127,6 +139,6 @@ def differentiate_file(
         limits=position_limits(model),
     )
     continuous = tuple(bool(j.continuous) for j in model.joints)
-    states = differentiate(raw, config, continuous=continuous, path=log_path)
-    write_log_csv(output, states)
+    states = differentiate_states(raw, config, continuous=continuous, path=log_path)
+    write_states_csv(output, states)
     return DifferentiateSummary(output, states)

@@ -2,54 +2,51 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import Any
-
 from dynid.pipeline.dynamics.regressor import RegressorOptions
 from dynid.pipeline.estimation.estimate import Weighting
+from dynid.pipeline.signal.differentiate import DifferentiationConfig
+from dynid.pipeline.signal.records import DifferentiationRecord
 
 
 def _coulomb(options: RegressorOptions) -> str:
     return "sign" if options.coulomb_eps is None else f"tanh:{options.coulomb_eps:g}"
 
 
-def _cutoff(resolved: Mapping[str, Any]) -> str:
-    cutoff = resolved.get("cutoff_hz")
-    if isinstance(cutoff, (list, tuple)):
-        return "cutoff " + "/".join(f"{float(c):.3g}" for c in cutoff) + " Hz"
-    return f"cutoff {float(cutoff):.4g} Hz" if cutoff is not None else "no low-pass"
+def _cutoff(value: object) -> str:
+    if isinstance(value, list | tuple):
+        return "cutoff " + "/".join(f"{float(c):.3g}" for c in value) + " Hz"
+    return f"cutoff {float(value):.4g} Hz" if isinstance(value, int | float) else "no low-pass"
 
 
 def identify_settings_line(
     options: RegressorOptions,
     weighting: Weighting,
-    resolved: Mapping[str, Any],
-    requested: Mapping[str, Any],
+    resolved: DifferentiationRecord | None,
+    requested: DifferentiationConfig,
     *,
     friction_given: bool,
     velocity_chosen: bool,
 ) -> str:
     """One line: regressor columns, weighting, and the differentiation actually applied.
 
-    `resolved` is the differentiation record of the (first) log — the values in effect;
-    `requested` the configuration as given, where None marks a default the data decided.
+    `resolved` is the differentiation record of the (first) log — the values in effect (None:
+    fitted on ready-made states); `requested` the configuration as given, where None marks a
+    setting the data decided.
     """
-
-    def default(key: str) -> str:
-        return " (default)" if requested.get(key) is None else ""
-
-    friction = "+".join(options.friction) or "none"
-    velocity = "logged" if resolved.get("velocity") == "logged" else "from positions"
+    head = (
+        f"identify: friction {'+'.join(options.friction) or 'none'}{'' if friction_given else ' (default)'}, "
+        f"Coulomb {_coulomb(options)}, armature {'on' if options.armature else 'off'}, "
+        f"weighting {weighting.value}; "
+    )
+    if resolved is None:
+        return head + "states as given (no differentiation)"
+    velocity = "logged" if resolved.velocity == "logged" else "from positions"
     why = ""
     if not velocity_chosen:
-        has = "has" if velocity == "logged" else "has no"
-        why = f" (default: the log {has} velocities)"
-    return (
-        f"identify: friction {friction}{'' if friction_given else ' (default)'}, "
-        f"Coulomb {_coulomb(options)}, "
-        f"armature {'on' if options.armature else 'off'}, weighting {weighting.value}; "
-        f"differentiation {resolved.get('method')} order {resolved.get('order')}, "
-        f"{_cutoff(resolved)}{default('cutoff_hz')}, "
-        f"rate {float(resolved.get('rate_hz', float('nan'))):.6g} Hz{default('rate_hz')}, "
-        f"q̇ {velocity}{why}, decimate {resolved.get('decimate')}"
+        why = f" (default: the log {'has' if velocity == 'logged' else 'has no'} velocities)"
+    return head + (
+        f"differentiation {resolved.method} order {resolved.order}, "
+        f"{_cutoff(resolved.cutoff_hz)}{' (default)' if requested.cutoff_hz is None else ''}, "
+        f"rate {resolved.rate_hz:.6g} Hz{' (default)' if requested.rate_hz is None else ''}, "
+        f"q̇ {velocity}{why}, decimate {resolved.decimate}"
     )

@@ -31,7 +31,8 @@ from dynid.pipeline.dynamics.equations import inverse_dynamics
 from dynid.pipeline.dynamics.regressor import model_with_parameters, parameter_vector
 from dynid.pipeline.errors import LogFormatError, ModelFileError, ParameterFileError
 from dynid.pipeline.estimation.model_file import read_model
-from dynid.pipeline.logs.log import Log, read_log_csv, write_log_csv
+from dynid.pipeline.logs.ingest import read_log_csv
+from dynid.pipeline.logs.log import Log, write_log_csv
 from dynid.pipeline.model.load import load_robot
 from dynid.pipeline.model.robot import RobotModel
 from dynid.pipeline.stages.predict import check_model_matches
