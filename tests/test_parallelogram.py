@@ -70,7 +70,7 @@ def test_b_c_g_are_the_textbook_closed_forms(path: Path) -> None:
     q = rng.uniform(-np.pi, np.pi, (200, 2))
     qd = rng.uniform(-3, 3, (200, 2))
     b, g, k = _closed_forms(p, q)
-    np.testing.assert_allclose(mass_matrix(model, q), b, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(mass_matrix(model, q, armature=False), b, rtol=0, atol=1e-13)
     np.testing.assert_allclose(gravity_vector(model, q), g, rtol=0, atol=1e-12)
     s = np.sin(q[:, 1] - q[:, 0])
     c = k * np.column_stack([-s * qd[:, 1] ** 2, s * qd[:, 0] ** 2])
@@ -284,7 +284,8 @@ def test_torques_with_the_base_model_equal_the_identified_prediction(
     mf = read_model(model_json)
     traj = read_log_csv(identified / "traj.csv")
     y = stacked(load_robot(COUPLED), traj.position, traj.velocity, traj.acceleration, mf.options)
-    expected = mf.predict_from_regressor(y).reshape(-1, 2)
+    n = load_robot(COUPLED).n_dof
+    expected = (y.reshape(-1, n, y.shape[1])[:, :, mf.standard_columns] @ mf.values).reshape(-1, 2)
     np.testing.assert_allclose(read_log_csv(out).effort, expected, rtol=0, atol=1e-9 * np.abs(expected).max())
     for args in (["linearize", "--at", "0.5,2.0", "--json"], ["analyze", "--samples", "30", "--json"]):
         ran = _run("-q", args[0], str(COUPLED), *args[1:], "--model", str(model_json))

@@ -227,7 +227,7 @@ def analyze_coupling(model: RobotModel, n_samples: int, rng: np.random.Generator
     names = model.joint_names
     q, qd, _ = random_states(model, n_samples, rng)
     alt, _, _ = random_states(model, n_samples, rng)
-    rigid = mass_matrix(model, q)
+    rigid = mass_matrix(model, q, armature=False)
     armature = model.drive_array()[:, 0]
     idx = np.arange(n)
     full = rigid.copy()
@@ -237,7 +237,7 @@ def analyze_coupling(model: RobotModel, n_samples: int, rng: np.random.Generator
     coupling = np.abs(full) / np.sqrt(diag[:, :, None] * diag[:, None, :])
     coupling[:, idx, idx] = 0.0
     low, high = rigid.min(axis=0), rigid.max(axis=0)
-    depends = _depends(lambda x: mass_matrix(model, x), q, alt, rigid, tol, names)
+    depends = _depends(lambda x: mass_matrix(model, x, armature=False), q, alt, rigid, tol, names)
     kinds = []
     dep_rows = []
     for i in range(n):

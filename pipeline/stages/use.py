@@ -103,7 +103,7 @@ def model_in_use(robot_path: str | Path, model_path: str | Path | None = None) -
 
 
 def _trajectory(model: RobotModel, path: str | Path) -> Log:
-    traj = read_log_csv(path, joint_names=model.joint_names)
+    traj = read_log_csv(path, joint_names=model.joint_names, refuse_missing=True)
     if traj.velocity is None or traj.acceleration is None:
         raise LogFormatError(
             "the trajectory needs qd_<joint> and qdd_<joint> columns",
