@@ -57,7 +57,7 @@ Exit codes:
   0  success
   1  bad input or failed stage (one line on stderr names the file and the fix)
   2  usage error (unknown option, missing argument)
-  3  the run finished but a quality gate you asked for failed (--max-cond, --max-rel-std, --limit-gate)
+  3  the run finished but a quality gate you asked for failed (--max-cond, --max-rel-std, --check-limits)
 """
 
 

@@ -159,7 +159,6 @@ GROUP_TABLES = ("ingest", "differentiate")
 RENAMED_KEYS = {
     "time_unit_s": "time-unit",
     "max_masked_gap_s": "max-masked-gap",
-    "check_limits": "limit-check",
     "rate_hz": "rate",
     "cutoff_hz": "cutoff",
     "method": "filter",

@@ -72,7 +72,7 @@ def test_torques_over_the_effort_limit_warn_or_fail_the_gate(traj: Path, tmp_pat
     assert warned.exit_code == 0
     assert "warning: joint2 needs" in warned.stderr
     assert "beyond its effort limit 0.5" in warned.stderr
-    gated = _run("torques", str(weak), str(traj), "-o", str(tmp_path / "gated.csv"), "--limit-gate")
+    gated = _run("torques", str(weak), str(traj), "-o", str(tmp_path / "gated.csv"), "--check-limits")
     _one_error(gated, 3, "joint2 needs")
     assert "at t = " in gated.stderr
     assert (tmp_path / "gated.csv").exists()  # the run finished: the file is complete, the gate failed

@@ -151,7 +151,7 @@ class TorqueResult:
     parameters: str
 
     def limit_messages(self) -> list[str]:
-        """One sentence per joint whose torque exceeds its effort limit (the --limit-gate gate)."""
+        """One sentence per joint whose torque exceeds its effort limit (the --check-limits gate)."""
         return [
             f"{e.joint} needs {e.torque:.4g} at t = {e.t_s:.4g} s, beyond its effort limit {e.limit:.4g}"
             for e in self.excess
