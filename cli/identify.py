@@ -10,6 +10,8 @@ from dynid.cli.options import (
     config_option,
     differentiate_config_from_options,
     differentiate_options,
+    drive_gain_config_from_options,
+    drive_gain_options,
     echo_json,
     fail_gates,
     friction_given,
@@ -18,6 +20,7 @@ from dynid.cli.options import (
     ingest_options,
     json_option,
     load_robot,
+    max_misfit_option,
     regressor_options,
     regressor_options_from,
     robot_argument,
@@ -58,6 +61,13 @@ the log's velocities when it has them (filtered), else from the positions; q̈ d
 @differentiate_options
 @regressor_options
 @solve_options
+@click.option(
+    "--consistent",
+    is_flag=True,
+    help="Also find physically consistent standard parameters (as `dynid physical`) into model.json.",
+)
+@max_misfit_option
+@drive_gain_options
 @seed_option
 @json_option
 def identify(
@@ -72,6 +82,7 @@ def identify(
     OUTDIR/model.json, OUTDIR/report.md, OUTDIR/report.html and OUTDIR/states.csv. Quality
     gates (--max-cond, --max-rel-std) exit with status 3 after writing the outputs.
     """
+    from dynid.pipeline.estimation.drive_gains import drive_gain_line
     from dynid.pipeline.estimation.estimate import Weighting
     from dynid.pipeline.estimation.summary import (
         model_gate_failures,
@@ -81,6 +92,7 @@ def identify(
     )
     from dynid.pipeline.stages.identify import IdentifyConfig
     from dynid.pipeline.stages.identify import identify as run
+    from dynid.pipeline.stages.physical import consistency_summary, physical_lines
     from dynid.pipeline.stages.settings import identify_settings_line
 
     ingest = ingest_config_from_options(options)
@@ -93,6 +105,9 @@ def identify(
         seed=seed,
         allow_rank_deficient=options["allow_rank_deficient"],
         velocity_auto=options.get("velocity_source") is None,
+        consistent=options["consistent"],
+        max_misfit_sigma=options["max_misfit"],
+        drive_gains=drive_gain_config_from_options(options),
     )
     result = run(model, robot, list(logs), outdir, ingest=ingest, differentiation=diff, config=config)
     info(
@@ -108,9 +123,15 @@ def identify(
     for warning in rank_warnings(result.model_file):
         warn(warning)
     info(summary_line(result.model_file))
+    if result.model_file.drive_gains is not None:
+        info(drive_gain_line(result.model_file.drive_gains))
+    if result.model_file.consistent is not None:
+        for line in physical_lines(result.model_file.consistent):
+            info(line)
     info(f"wrote {', '.join(str(p) for p in result.outputs.values())}")
     if as_json:
         summary = model_summary(result.model_file)
         summary["outputs"] = {k: str(v) for k, v in result.outputs.items()}
+        summary.update(consistency_summary(result.model_file))
         echo_json(summary)
     fail_gates(model_gate_failures(result.model_file, options["max_cond"], options["max_rel_std"]))

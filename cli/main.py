@@ -32,6 +32,9 @@ COMMANDS: dict[str, str] = {
     "linearize": "dynid.cli.linearize:linearize",
     "cartesian": "dynid.cli.cartesian:cartesian",
     "analyze": "dynid.cli.analyze:analyze",
+    "physical": "dynid.cli.physical:physical",
+    "export": "dynid.cli.export:export",
+    "payload": "dynid.cli.payload:payload",
 }
 
 COMMAND_SUMMARIES: dict[str, str] = {
@@ -49,6 +52,9 @@ COMMAND_SUMMARIES: dict[str, str] = {
     "linearize": "Linear model A, B at an equilibrium or along a trajectory.",
     "cartesian": "Operational-space model (J, Λ, μ, g_p) of a frame at a configuration.",
     "analyze": "Inertial coupling and gravity over the workspace (md/html report, JSON).",
+    "physical": "Physically consistent standard parameters reproducing a model's base parameters.",
+    "export": "Write a consistent model as a URDF with identified inertials, or params.yaml/.json.",
+    "payload": "Identify a payload's mass, COM and inertia with the arm's model fixed.",
 }
 
 EXIT_CODES_HELP = """

@@ -4,17 +4,18 @@ Arguments and options, with the commands that take them:
 
 - ROBOT (`robot_argument`, a URDF or DH/TOML file): every command that needs the robot —
   trajectory, simulate, ingest, differentiate, regressor, identify, predict, validate, torques,
-  linearize, cartesian, analyze.
+  linearize, cartesian, analyze, physical, export, payload.
 - ``-o/--output`` (`output_option`): every command that writes one file.
 - ``--json`` (`json_option`): one JSON summary on stdout — trajectory, simulate, ingest,
-  differentiate, solve, identify, validate, torques, linearize, cartesian, analyze.
+  differentiate, solve, identify, validate, torques, linearize, cartesian, analyze, physical, export,
+  payload.
 - ``--seed`` (`seed_option`): trajectory, simulate, regressor, identify, analyze.
 - ``--config FILE`` (`config_option`): every command (see "Config files" below).
 - Log mapping (`ingest_options` → `IngestConfig`): ``--time``, ``--time-unit``, ``--position``,
   ``--velocity``, ``--acceleration``, ``--effort`` (column patterns with ``{i}``, ``{i0}``,
   ``{joint}``; ``none`` skips), ``--angle-unit``, ``--delimiter``, ``--topic``, ``--effort-kind``,
   ``--torque-constants``, ``--limit-check/--no-limit-check``, ``--max-masked-gap`` — ingest,
-  identify, predict, validate.
+  identify, predict, validate, physical, payload.
 - Differentiation (`differentiate_options` → `DifferentiationConfig`): ``--rate``, ``--cutoff``,
   ``--order``, ``--filter``, ``--savgol-window``, ``--savgol-polyorder``, ``--velocity-source``,
   ``--decimate``, ``--trim``, ``--max-gap``, ``--resample``, ``--unwrap/--no-unwrap`` —
@@ -27,6 +28,9 @@ Arguments and options, with the commands that take them:
 - ``--model MODEL.json`` (`model_option`): torques, linearize, cartesian, analyze (the identified
   parameters to use instead of the robot file's nominal ones).
 - Comma-separated numbers (`float_list`): ``--at``, ``--qd``, ``--point`` (linearize, cartesian).
+- ``--max-misfit`` (`max_misfit_option`): physical, identify.
+- Drive gains (`drive_gain_options` → `DriveGainConfig`): ``--drive-gains``, ``--payload-log``,
+  ``--payload-mass``, ``--payload-com`` — identify.
 
 One word, one meaning: ``--velocity`` is always a column pattern; where q̇ comes from is
 ``--velocity-source``. Choices are the pipeline's own registries, never copies.
@@ -650,3 +654,86 @@ def float_list(text: str | None, option: str) -> tuple[float, ...] | None:
         raise click.BadParameter(
             f"expected comma-separated numbers, got {text!r}", param_hint=option
         ) from None
+
+
+# --------------------------------------------------------------------------- physical consistency
+
+
+def max_misfit_option(func: F) -> F:
+    """Add --max-misfit (physical, identify): the gate on the consistent parameters' misfit."""
+    from dynid.pipeline.estimation.consistent import MAX_MISFIT_SIGMA
+
+    return click.option(
+        "--max-misfit",
+        "max_misfit",
+        type=click.FloatRange(min=0, min_open=True),
+        default=MAX_MISFIT_SIGMA,
+        show_default=True,
+        metavar="SIGMA",
+        help="Refuse (exit 1) when the closest physically consistent parameters miss the estimate by "
+        "more than SIGMA (RMS over the base parameters, in σ of the estimate); 'inf' accepts any misfit.",
+    )(func)
+
+
+def _drive_gain_decorators() -> tuple[F, ...]:
+    return (
+        click.option(
+            "--drive-gains",
+            type=click.Choice(["given", "identify"]),
+            default="given",
+            show_default=True,
+            help="given: efforts are torques, or currents times --torque-constants; identify: efforts "
+            "are motor currents and the current-to-torque gains are identified from LOG and "
+            "--payload-log (Gautier's known added mass).",
+        ),
+        click.option(
+            "--payload-log",
+            type=click.Path(exists=True, path_type=Path),
+            default=None,
+            metavar="LOADED_LOG",
+            help="The same motion as LOG, recorded with the known payload on the last link.",
+        ),
+        click.option(
+            "--payload-mass",
+            type=click.FloatRange(min=0, min_open=True),
+            default=None,
+            metavar="KG",
+            help="Mass of the known payload of --payload-log (kg).",
+        ),
+        click.option(
+            "--payload-com",
+            default=None,
+            metavar="X,Y,Z",
+            help="Known payload's center of mass in the last link's frame (m).  [default: 0,0,0]",
+        ),
+    )
+
+
+def drive_gain_options(func: F) -> F:
+    """Add --drive-gains, --payload-log, --payload-mass, --payload-com (identify)."""
+    return stack(*_drive_gain_decorators())(func)
+
+
+def drive_gain_config_from_options(options: dict[str, Any]) -> Any:
+    """A `DriveGainConfig`, or None for --drive-gains given (usage errors exit 2)."""
+    payload_log, payload_mass = options.get("payload_log"), options.get("payload_mass")
+    if options.get("drive_gains", "given") == "given":
+        for name, value in (("--payload-log", payload_log), ("--payload-mass", payload_mass)):
+            if value is not None:
+                raise click.UsageError(f"{name} needs --drive-gains identify")
+        return None
+    if payload_log is None or payload_mass is None:
+        raise click.UsageError("--drive-gains identify needs --payload-log LOADED_LOG and --payload-mass KG")
+    com: tuple[float, ...] = (0.0, 0.0, 0.0)
+    if options.get("payload_com") is not None:
+        try:
+            com = tuple(float(v) for v in comma_list(options["payload_com"]))
+        except ValueError:
+            com = ()
+        if len(com) != 3:
+            raise click.BadParameter(
+                f"{options['payload_com']!r}: give X,Y,Z in metres", param_hint="--payload-com"
+            )
+    from dynid.pipeline.estimation.drive_gains import DriveGainConfig
+
+    return DriveGainConfig(payload_log=Path(payload_log), payload_mass_kg=payload_mass, payload_com_m=com)

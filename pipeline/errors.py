@@ -77,3 +77,15 @@ class ConfigurationError(DynidError):
 
 class ModelFileError(DynidError):
     """A model.json or regressor .npz file is malformed or does not match the robot/log."""
+
+
+class ConsistencyError(DynidError):
+    """No physically consistent standard parameters reproduce an identified model's base parameters."""
+
+
+class PayloadError(DynidError):
+    """A payload file that cannot be read or used."""
+
+
+class DriveGainError(DynidError):
+    """Drive gains cannot be identified from the given logs (motion, payload, effort kind)."""

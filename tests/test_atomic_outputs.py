@@ -169,6 +169,7 @@ def good(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         ["differentiate", ROBOT, log, "-o", d / "states.csv"],
         ["regressor", ROBOT, d / "states.csv", "-o", d / "reg.npz"],
         ["solve", d / "reg.npz", "-o", d / "model.json"],
+        ["physical", ROBOT, d / "model.json", "-o", d / "phys.json"],
     ]
     for args in steps:
         result = run(args)
@@ -179,6 +180,7 @@ def good(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         "states": d / "states.csv",
         "reg": d / "reg.npz",
         "model": d / "model.json",
+        "phys": d / "phys.json",
     }
 
 
@@ -260,7 +262,17 @@ COMMANDS = {
         ["analyze", ROBOT, "--samples", "20", "-o", "{o}/analysis.html"],
         ["analyze", ROBOT, "--model", CASES / "report_foreign_json.json", "-o", "{o}/analysis.html"],
     ),
+    "physical": (
+        ["physical", ROBOT, "{model}", "-o", "{o}/model.json"],
+        ["physical", ROBOT, CASES / "report_foreign_json.json", "-o", "{o}/model.json"],
+    ),
+    "export": (
+        ["export", ROBOT, "{phys}", "-o", "{o}/params.json"],
+        ["export", ROBOT, "{model}", "-o", "{o}/params.json"],
+    ),
 }
+
+COVERED_ELSEWHERE = {"payload": "test_payload.py: a planar arm cannot carry an identifiable payload"}
 
 
 def _fill(args: list, out: Path, good: dict[str, Path]) -> list[str]:
@@ -277,7 +289,7 @@ def _fill(args: list, out: Path, good: dict[str, Path]) -> list[str]:
 def test_every_writing_command_is_covered() -> None:
     from dynid.cli.main import COMMANDS as GROUP
 
-    assert {name.split("-")[0] for name in COMMANDS} == set(GROUP)
+    assert {name.split("-")[0] for name in COMMANDS} | set(COVERED_ELSEWHERE) == set(GROUP)
 
 
 @pytest.mark.parametrize("command", sorted(COMMANDS))

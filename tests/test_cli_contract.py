@@ -168,6 +168,7 @@ def pipeline(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
         ["differentiate", ROBOT, d / "log.csv", "-o", d / "states.csv"],
         ["regressor", ROBOT, d / "states.csv", "-o", d / "reg.npz"],
         ["solve", d / "reg.npz", "-o", d / "model.json"],
+        ["physical", ROBOT, d / "model.json", "-o", d / "phys.json"],
     ]
     for args in steps:
         result = invoke(args)
@@ -232,6 +233,10 @@ def _runs(d: Path, out: Path) -> dict[str, list]:
         "linearize": ["linearize", ROBOT, "--along", d / "traj.csv", "-o", out / "lin.npz"],
         "cartesian": ["cartesian", ROBOT, "--at", "0.3,1.0", "--point", "0.4,0,0", "--task", "x,y"],
         "analyze": ["analyze", ROBOT, "--samples", "20", "-o", out / "a.md"],
+        "physical": ["physical", ROBOT, d / "model.json", "-o", out / "m.json"],
+        "export": ["export", ROBOT, d / "phys.json", "-o", out / "params.json"],
+        # A planar arm cannot carry an identifiable payload: test_payload.py checks its streams.
+        "payload": None,
     }
 
 
@@ -242,6 +247,8 @@ def _has_json_option(name: str) -> bool:
 @pytest.mark.parametrize("name", list(COMMANDS))
 def test_data_on_stdout_messages_on_stderr(name: str, pipeline: dict[str, Path], tmp_path: Path) -> None:
     args = _runs(pipeline["dir"], tmp_path)[name]
+    if args is None:
+        pytest.skip(f"{name} is checked on a 6-joint arm in its own tests")
     plain = invoke(args)
     assert plain.exit_code == 0, plain.stderr
     if name == "validate":

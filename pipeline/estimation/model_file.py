@@ -20,6 +20,9 @@ Layout (keys sorted on disk)::
     ingest           the CSV mapping used (null for canonical input)
     trace            {t, measured, predicted}: a strided subset of samples for the report's plots,
                      rounded to 6 significant digits (display data only)
+    consistent       (optional) physically consistent standard parameters: `parameters` {name:
+                     value}, links, drives, misfit, torque cost (`dynid physical`, `--consistent`)
+    drive_gains      (optional) identified current-to-torque gains with σ (`--drive-gains identify`)
 
 β for the estimated parameters gives predicted torques τ = Ȳ[:, base.independent][:, columns]·β.
 """
@@ -95,6 +98,10 @@ class ModelFile(ArrayValue):
     ingest: dict[str, Any] | None = None
     trace: dict[str, Any] | None = None
     dynid_version: str = ""
+    consistent: dict[str, Any] | None = None
+    """Physically consistent standard parameters (`dynid.pipeline.stages.physical`), or None."""
+    drive_gains: dict[str, Any] | None = None
+    """Identified current-to-torque gains (`dynid.pipeline.estimation.drive_gains`), or None."""
 
     # Typed views of the metrics and the estimate record (what the commands print and gate on).
 
@@ -326,6 +333,8 @@ def model_to_dict(model: ModelFile) -> dict[str, Any]:
         "differentiation": model.differentiation,
         "ingest": model.ingest,
         "trace": model.trace,
+        **({"consistent": model.consistent} if model.consistent is not None else {}),
+        **({"drive_gains": model.drive_gains} if model.drive_gains is not None else {}),
     }
 
 
@@ -405,4 +414,6 @@ def read_model(path: str | Path) -> ModelFile:
         ingest=doc.get("ingest"),
         trace=doc.get("trace"),
         dynid_version=str(doc.get("dynid_version", "")),
+        consistent=doc.get("consistent") if isinstance(doc.get("consistent"), dict) else None,
+        drive_gains=doc.get("drive_gains") if isinstance(doc.get("drive_gains"), dict) else None,
     )

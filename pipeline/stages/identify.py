@@ -30,6 +30,8 @@ import numpy as np
 from dynid.pipeline.dynamics.regressor import RegressorOptions
 from dynid.pipeline.errors import ModelFileError
 from dynid.pipeline.estimation.base_params import find_base_parameters
+from dynid.pipeline.estimation.consistent import MAX_MISFIT_SIGMA
+from dynid.pipeline.estimation.drive_gains import DriveGainConfig, identify_drive_gains
 from dynid.pipeline.estimation.estimate import DATA_RTOL, Estimate, Weighting, solve
 from dynid.pipeline.estimation.model_file import (
     ModelFile,
@@ -50,6 +52,7 @@ from dynid.pipeline.signal.differentiate import (
     DifferentiationStream,
     differentiate_stream,
 )
+from dynid.pipeline.stages.physical import make_physical
 
 logger = logging.getLogger("dynid.identify")
 
@@ -66,6 +69,10 @@ class IdentifyConfig:
     chunk_rows : samples per piece read from the log
     velocity_auto : when True, q̇ comes from the log's velocities whenever the (first) log has
         them, else from the positions (the differentiation config's `velocity` is overridden)
+    consistent : also find physically consistent standard parameters (`stages.physical`),
+        refusing when they miss the estimate by more than `max_misfit_sigma` σ
+    drive_gains : a `DriveGainConfig` to identify current-to-torque gains from the logs (currents)
+        and a loaded log first (`estimation.drive_gains`), or None
     """
 
     options: RegressorOptions
@@ -75,6 +82,9 @@ class IdentifyConfig:
     allow_rank_deficient: bool = False
     chunk_rows: int = 100_000
     velocity_auto: bool = False
+    consistent: bool = False
+    max_misfit_sigma: float = MAX_MISFIT_SIGMA
+    drive_gains: DriveGainConfig | None = None
 
 
 @dataclass(frozen=True)
@@ -270,6 +280,25 @@ def identify(
     DynidError
         Any stage's error; no output file is written (earlier outputs are left as they were).
     """
+    gains = None
+    if config.drive_gains is not None:
+
+        def states_of(path: Path, current: IngestConfig) -> Iterator[Log]:
+            # The logs' states exactly as identify makes them (velocity source included).
+            return _states_of_log(
+                model, path, current, differentiation, config.chunk_rows, velocity_auto=config.velocity_auto
+            )[0]
+
+        gains = identify_drive_gains(
+            model,
+            list(logs),
+            config.drive_gains,
+            ingest=ingest,
+            states_of=states_of,
+            options=config.options,
+            seed=config.seed,
+        )
+        ingest = replace(ingest, torque_constants=tuple(float(k) for k in gains.gains))
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     outputs = {
@@ -339,6 +368,13 @@ def identify(
             differentiation=differentiation_entry(records[0]["differentiate"]),
             ingest=ingest.to_dict(),
         )
+        if gains is not None:
+            model_file = replace(model_file, drive_gains=gains.to_dict())
+        if config.consistent:
+            physical = make_physical(
+                model, robot_path, model_file, stack=stack, max_misfit_sigma=config.max_misfit_sigma
+            )
+            model_file = physical.model_file
         writer.commit(
             {
                 "source": ", ".join(str(p) for p in logs),

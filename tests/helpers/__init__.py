@@ -6,6 +6,8 @@
 - `helpers.kinematics`: forward kinematics written out with scipy rotations, independent of dynid.
 - `helpers.logs`: synthetic logs and writers for CSV, MCAP and rosbag2 bags.
 - `helpers.identify`: known-truth sums of sines and exact torques for the identification tests.
+- `helpers.physical`: perturbed, physically consistent truths, payloads and current logs for the
+  consistency, export, payload and drive-gain tests.
 - `helpers.simulate`: analytic trajectories and a naive sequential reference simulator.
 - `helpers.cli`: the bad-input contract of a failing command (exit 1, one line, no output).
 - `helpers.errors`: the same contract for a library call (one typed error, one line).
