@@ -1,7 +1,8 @@
 """Package discovery for the one `dynid` namespace (metadata lives in pyproject.toml).
 
 The top-level folders `cli/`, `pipeline/` and `trajectories/` install as `dynid.cli`,
-`dynid.pipeline` and `dynid.trajectories`. pyproject's static `packages.find` cannot add the
+`dynid.pipeline` and `dynid.trajectories`; the folder `dynid/` is the root package itself (only
+`__main__`, for ``python -m dynid``). pyproject's static `packages.find` cannot add the
 `dynid.` prefix, so every sub-package found under the three folders is listed here; a new
 sub-package needs no edit anywhere.
 """
@@ -15,4 +16,6 @@ packages = [
     for name in find_packages(include=[f"{root}*" for root in ROOTS])
     if name.split(".")[0] in ROOTS
 ]
-setup(packages=packages, package_dir={f"dynid.{root}": root for root in ROOTS})
+package_dir = {f"dynid.{root}": root for root in ROOTS}
+package_dir["dynid"] = "dynid"
+setup(packages=["dynid", *packages], package_dir=package_dir)

@@ -17,16 +17,24 @@ from dynid.cli.options import (
     moved_robot_option,
     output_option,
     robot_argument,
+    window_options,
 )
+from dynid.cli.stdio import input_path, output_path
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
 @robot_argument
-@click.argument("log", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="LOG.csv")
-@output_option("States CSV to write (t, q_, qd_, qdd_, tau_ per joint; plus OUT.json saying how).")
+@click.argument(
+    "log", type=click.Path(exists=True, dir_okay=False, allow_dash=True, path_type=Path), metavar="LOG.csv"
+)
+@output_option(
+    "States to write: CSV (t, q_, qd_, qdd_, tau_ per joint; plus OUT.json saying how), Parquet for a "
+    ".parquet name, '-' for CSV on stdout."
+)
 @config_option
 @moved_robot_option
 @differentiate_options
+@window_options
 @json_option
 def differentiate(robot: Path, log: Path, output: Path, as_json: bool, **options: Any) -> None:
     """Resample LOG.csv to a uniform grid, low-pass it zero-phase and differentiate it.
@@ -38,7 +46,8 @@ def differentiate(robot: Path, log: Path, output: Path, as_json: bool, **options
     sections); q̇ and q̈ are central differences of the filtered positions (or Savitzky–Golay
     fits with --filter savgol). τ gets the same filter, then every signal is decimated by
     --decimate and the filter's edge transients are trimmed. The summary goes to stderr and to
-    OUT.json.
+    OUT.json. With --window (repeatable) each window is differentiated on its own. LOG.csv may
+    be a canonical .parquet, or '-' for stdin.
 
     \b
     Examples:
@@ -47,11 +56,21 @@ def differentiate(robot: Path, log: Path, output: Path, as_json: bool, **options
       dynid differentiate robot.urdf log.csv -o states.csv --filter savgol --savgol-window 51
       dynid differentiate robot.urdf log.csv -o states.csv --velocity-source logged
     """
+    from dynid.pipeline.logs.config import IngestConfig
     from dynid.pipeline.stages.convert import differentiate_file
 
-    if output.resolve() == log.resolve():
+    if str(output) != "-" and str(log) != "-" and output.resolve() == log.resolve():
         raise click.BadParameter("the output would overwrite the input log", param_hint="-o/--output")
-    summary = differentiate_file(load_robot(robot), log, output, differentiate_config_from_options(options))
-    info(summary.line())
+    if str(output) == "-" and as_json:
+        raise click.UsageError("-o - writes the states to stdout: drop --json")
+    try:
+        windows = IngestConfig(window=options.get("window") or (), window_abs=options.get("window_abs") or ())
+    except ValueError as exc:
+        raise click.UsageError(str(exc)) from None
+    config = differentiate_config_from_options(options)
+    model = load_robot(robot)
+    with input_path(log) as src, output_path(output) as dst:
+        summary = differentiate_file(model, src, dst, config, windows=windows)
+    info(summary.line().replace(str(dst), str(output)))
     if as_json:
         echo_json(summary.to_dict())

@@ -53,6 +53,14 @@ the log's velocities when it has them (filtered), else from the positions; q̈ d
     type=click.Path(file_okay=False, path_type=Path),
     help="Output folder (created): model.json, report.md, report.html, states.csv.",
 )
+@click.option(
+    "--states",
+    "states",
+    metavar="PATH|none",
+    default="auto",
+    help="Where the states go (.csv or .parquet), or 'none' [OUTDIR/states.csv up to 600 000 "
+    "samples (10 min at 1 kHz); longer logs: not written].",
+)
 @config_option
 @ingest_options
 @differentiate_options
@@ -93,6 +101,7 @@ def identify(
         seed=seed,
         allow_rank_deficient=options["allow_rank_deficient"],
         velocity_auto=options.get("velocity_source") is None,
+        states=options.get("states") or "auto",
     )
     result = run(model, robot, list(logs), outdir, ingest=ingest, differentiation=diff, config=config)
     info(
@@ -108,6 +117,8 @@ def identify(
     for warning in rank_warnings(result.model_file):
         warn(warning)
     info(summary_line(result.model_file))
+    for note in result.notes:
+        info(f"identify: {note}")
     info(f"wrote {', '.join(str(p) for p in result.outputs.values())}")
     if as_json:
         summary = model_summary(result.model_file)

@@ -18,23 +18,31 @@ from dynid.cli.options import (
     output_option,
     robot_argument,
 )
+from dynid.cli.stdio import input_path, output_path
 
 
 @click.command(context_settings={"help_option_names": ["-h", "--help"]})
 @robot_argument
-@click.argument("log", type=click.Path(exists=True, path_type=Path), metavar="LOG")
-@output_option("Canonical CSV to write (t, q_<joint>, qd_<joint>, tau_<joint>; plus OUT.json).")
+@click.argument("log", type=click.Path(exists=True, allow_dash=True, path_type=Path), metavar="LOG")
+@output_option(
+    "Canonical log to write: CSV (t, q_<joint>, qd_<joint>, tau_<joint>; plus OUT.json), Parquet for "
+    "a .parquet name, '-' for CSV on stdout."
+)
 @config_option
 @moved_robot_option
 @ingest_options
 @json_option
 def ingest(robot: Path, log: Path, output: Path, as_json: bool, **options: Any) -> None:
-    """Read LOG (CSV of any layout, .mcap, .db3 or a rosbag2 bag directory) into the canonical CSV.
+    """Read LOG (CSV of any layout, .mcap, .db3, a rosbag2 bag directory, a ROS 1 .bag, a canonical
+    .parquet; '-' for stdin) into the canonical CSV (or Parquet).
 
     ROBOT's joint names select and order the log's joints. CSV columns are mapped with patterns
     taking {i} (1-based joint index), {i0} (0-based) or {joint} (joint name); without them the
     usual layouts are detected. Bags are read from the sensor_msgs/msg/JointState topic, joints
-    matched by name; sample time is header.stamp. Empty or NaN values mask their sample (never
+    matched by name; sample time is header.stamp. Any other message type is read through field
+    paths (--position-field feedback.positions ...); control_msgs/msg/DynamicJointState by
+    interface name (--effort-field current). A CSV without a header row needs --columns;
+    --window T0:T1 keeps a time segment. Empty or NaN values mask their sample (never
     zero); warnings go to stderr and OUT.json. Absurd values (|x| > 1e6 in SI units) and
     positions far outside the robot's joint limits (degrees read as radians: use --angle-unit
     deg) are refused, naming the column and row.
@@ -47,12 +55,22 @@ def ingest(robot: Path, log: Path, output: Path, as_json: bool, **options: Any) 
           --effort 'actual_current_{i0}' --effort-kind current -o log.csv
       dynid ingest panda.urdf rosbag2_2024_05_01/ --topic /joint_states -o log.csv
       dynid ingest robot.urdf vendor.csv --config lab_mapping.toml -o log.csv
+      dynid ingest ur10e.urdf ur10e.csv --columns @columns.txt --time-unit s \\
+          --effort 'actual_current_{i0}' --effort-kind current --window 12:44 -o log.parquet
+      dynid ingest panda.urdf lab.bag --topic /franka_robot_state_broadcaster/robot_state \\
+          --position-field measured_joint_state.position \\
+          --effort-field measured_joint_state.effort -o log.csv
     """
     from dynid.pipeline.stages.convert import ingest_file
 
-    if output.resolve() == log.resolve():
+    if str(output) != "-" and str(log) != "-" and output.resolve() == log.resolve():
         raise click.BadParameter("the output would overwrite the input log", param_hint="-o/--output")
-    summary = ingest_file(load_robot(robot), log, output, ingest_config_from_options(options))
-    info(summary.line())
+    if str(output) == "-" and as_json:
+        raise click.UsageError("-o - writes the log to stdout: drop --json")
+    config = ingest_config_from_options(options)
+    model = load_robot(robot)
+    with input_path(log) as src, output_path(output) as dst:
+        summary = ingest_file(model, src, dst, config)
+    info(summary.line().replace(str(dst), str(output)))
     if as_json:
         echo_json(summary.to_dict())

@@ -20,6 +20,7 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree wi
 COMMANDS: dict[str, str] = {
     "trajectory": "dynid.cli.trajectory:trajectory",
     "simulate": "dynid.cli.simulate:simulate",
+    "info": "dynid.cli.info:info",
     "ingest": "dynid.cli.ingest:ingest",
     "differentiate": "dynid.cli.differentiate:differentiate",
     "regressor": "dynid.cli.regressor:regressor",
@@ -37,6 +38,7 @@ COMMANDS: dict[str, str] = {
 COMMAND_SUMMARIES: dict[str, str] = {
     "trajectory": "Generate an exciting, limit-respecting periodic trajectory.",
     "simulate": "Execute a trajectory under PD control and log sensors (CSV or MCAP).",
+    "info": "Describe logs: topics, joints, rate, gaps, static/saturated segments.",
     "ingest": "Turn a CSV, MCAP or rosbag2 log into the canonical CSV.",
     "differentiate": "Resample, zero-phase filter and differentiate a log into states.",
     "regressor": "Stack the regressor and torques of a state file into an .npz.",

@@ -13,8 +13,10 @@ Arguments and options, with the commands that take them:
 - Log mapping (`ingest_options` → `IngestConfig`): ``--time``, ``--time-unit``, ``--position``,
   ``--velocity``, ``--acceleration``, ``--effort`` (column patterns with ``{i}``, ``{i0}``,
   ``{joint}``; ``none`` skips), ``--angle-unit``, ``--delimiter``, ``--topic``, ``--effort-kind``,
-  ``--torque-constants``, ``--limit-check/--no-limit-check``, ``--max-masked-gap`` — ingest,
-  identify, predict, validate.
+  ``--torque-constants``, ``--limit-check/--no-limit-check``, ``--max-masked-gap``, ``--window`` /
+  ``--window-abs`` (repeatable), ``--columns`` (headerless CSV), ``--position-field``,
+  ``--velocity-field``, ``--effort-field``, ``--name-field`` (bag messages of any type) — info,
+  ingest, identify, predict, validate (``--window`` also differentiate, through `window_options`).
 - Differentiation (`differentiate_options` → `DifferentiationConfig`): ``--rate``, ``--cutoff``,
   ``--order``, ``--filter``, ``--savgol-window``, ``--savgol-polyorder``, ``--velocity-source``,
   ``--decimate``, ``--trim``, ``--max-gap``, ``--resample``, ``--unwrap/--no-unwrap`` —
@@ -355,7 +357,63 @@ def _ingest_decorators() -> tuple[F, ...]:
             metavar="SECONDS",
             help="Longest hole masked (NaN/empty) samples may leave [max(0.02, 3 periods)].",
         ),
+        *_window_decorators(),
+        click.option(
+            "--columns",
+            metavar="NAMES|@FILE",
+            default=None,
+            help="Column names of a CSV without a header row, in file order, comma-separated "
+            "(or @FILE: a text file with the names).",
+        ),
+        click.option(
+            "--position-field",
+            metavar="PATH",
+            default=None,
+            help="Bag topic of any type: dotted path of the positions, e.g. 'feedback.positions', "
+            "'measured_joint_state.position' (DynamicJointState: an interface name).",
+        ),
+        click.option(
+            "--velocity-field", metavar="PATH", default=None, help="Like --position-field, velocities."
+        ),
+        click.option(
+            "--effort-field",
+            metavar="PATH",
+            default=None,
+            help="Like --position-field, efforts (DynamicJointState: e.g. 'current', read as current).",
+        ),
+        click.option(
+            "--name-field",
+            metavar="PATH",
+            default=None,
+            help="Joint names' field [the name/joint_names next to the positions, else robot order].",
+        ),
     )
+
+
+def _window_decorators() -> tuple[F, ...]:
+    return (
+        click.option(
+            "--window",
+            "window",
+            metavar="T0:T1",
+            multiple=True,
+            help="Keep only T0 ≤ t ≤ T1, in seconds from the log's first sample (either side may be "
+            "empty: '5:', ':30'); repeat for several segments, each differentiated on its own "
+            "[whole log].",
+        ),
+        click.option(
+            "--window-abs",
+            "window_abs",
+            metavar="T0:T1",
+            multiple=True,
+            help="Like --window, in seconds of the log's own clock (CSV time column, bag header.stamp).",
+        ),
+    )
+
+
+def window_options(func: F) -> F:
+    """Only --window/--window-abs (differentiate: reads canonical logs, no mapping options)."""
+    return stack(*_window_decorators())(func)
 
 
 _INGEST_FIELDS = {
@@ -372,6 +430,13 @@ _INGEST_FIELDS = {
     "max_masked_gap": "max_masked_gap_s",
     "torque_constants": "torque_constants",
     "limit_check": "check_limits",
+    "window": "window",
+    "window_abs": "window_abs",
+    "columns": "columns",
+    "position_field": "position_field",
+    "velocity_field": "velocity_field",
+    "effort_field": "effort_field",
+    "name_field": "name_field",
 }
 
 
@@ -382,13 +447,21 @@ def ingest_options(func: F) -> F:
 
 def ingest_config_from_options(options: dict[str, Any]) -> IngestConfig:
     """An `IngestConfig` from the parsed log-mapping options (other keys are ignored)."""
+    from dynid.pipeline.errors import LogFormatError
     from dynid.pipeline.logs.config import IngestConfig
 
-    data = {field: options[opt] for opt, field in _INGEST_FIELDS.items() if options.get(opt) is not None}
+    # An unused repeatable option (--window) gives ().
+    data = {
+        field: options[opt]
+        for opt, field in _INGEST_FIELDS.items()
+        if options.get(opt) is not None and options.get(opt) != ()
+    }
     try:
         return IngestConfig.from_dict(data)
     except ValueError as exc:
         raise click.UsageError(str(exc)) from None
+    except LogFormatError as exc:  # a bad option value is a usage error, not a bad file
+        raise click.UsageError(exc.problem.removeprefix("invalid ingest setting: ")) from None
 
 
 # --------------------------------------------------------------------------- differentiation

@@ -16,6 +16,7 @@ from dynid.cli.options import (
     output_option,
     robot_argument,
 )
+from dynid.cli.stdio import input_path, output_path
 
 
 @click.command(
@@ -26,10 +27,10 @@ Example:
 )
 @robot_argument
 @click.argument("model", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="MODEL.json")
-@click.argument("log", type=click.Path(exists=True, path_type=Path), metavar="LOG")
+@click.argument("log", type=click.Path(exists=True, allow_dash=True, path_type=Path), metavar="LOG")
 @output_option(
     "Output CSV: t, tau_<joint> (N·m or N); t in s on LOG's own time axis (a CSV's time column; an MCAP's "
-    "first message is 0)."
+    "first message is 0); '-' for stdout."
 )
 @config_option
 @ingest_options
@@ -48,13 +49,14 @@ def predict(robot: Path, model: Path, log: Path, output: Path, derivatives: str,
     robot_model = load_robot(robot)
     mf = read_model(model)
     check_model_matches(robot_model, mf, robot, model)
-    record = predict_to_csv(
-        robot_model,
-        mf,
-        log,
-        output,
-        ingest_config_from_options(options),
-        derivatives=Derivatives(derivatives),
-        model_path=model,
-    )
+    with input_path(log) as src, output_path(output) as dst:
+        record = predict_to_csv(
+            robot_model,
+            mf,
+            src,
+            dst,
+            ingest_config_from_options(options),
+            derivatives=Derivatives(derivatives),
+            model_path=model,
+        )
     info(f"{output}: {record['n_samples']} samples, states {record['derivatives']}")

@@ -260,6 +260,10 @@ COMMANDS = {
         ["analyze", ROBOT, "--samples", "20", "-o", "{o}/analysis.html"],
         ["analyze", ROBOT, "--model", CASES / "report_foreign_json.json", "-o", "{o}/analysis.html"],
     ),
+    "info": (
+        ["info", "{log}"],
+        ["info", CASES / "csv_non_numeric.csv"],
+    ),
 }
 
 
@@ -290,7 +294,7 @@ def test_failing_run_leaves_previous_output_untouched(
     first = run(_fill(good_args, out, good))
     assert first.exit_code == 0, first.stderr
     before = snapshot(out)
-    if command in ("validate", "cartesian"):
+    if command in ("validate", "cartesian", "info"):
         assert before == {}, f"{command} wrote files"
     else:
         assert before, f"{command} wrote nothing"

@@ -222,6 +222,7 @@ def _runs(d: Path, out: Path) -> dict[str, list]:
         "simulate": ["simulate", ROBOT, d / "traj.csv", "-o", out / "l.csv", "--control-rate", "250"],
         "ingest": ["ingest", ROBOT, d / "log.mcap", "-o", out / "l.csv"],
         "differentiate": ["differentiate", ROBOT, d / "log.csv", "-o", out / "s.csv"],
+        "info": ["info", d / "log.mcap"],
         "regressor": ["regressor", ROBOT, d / "states.csv", "-o", out / "r.npz"],
         "solve": ["solve", d / "reg.npz", "-o", out / "m.json"],
         "report": ["report", d / "model.json", "-o", out / "r.html"],
@@ -244,8 +245,8 @@ def test_data_on_stdout_messages_on_stderr(name: str, pipeline: dict[str, Path],
     args = _runs(pipeline["dir"], tmp_path)[name]
     plain = invoke(args)
     assert plain.exit_code == 0, plain.stderr
-    if name == "validate":
-        # validate's table is its data: on stdout, one row per joint.
+    if name in ("validate", "info"):
+        # validate's table and info's summary are their data: on stdout, naming every joint.
         for joint in ("joint1", "joint2"):
             assert joint in plain.stdout
     elif name == "cartesian":

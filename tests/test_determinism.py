@@ -70,14 +70,17 @@ def assert_same_files(a: Path, b: Path) -> None:
 
 
 def assert_stable_float_cells(path: Path) -> None:
-    """Every numeric cell is repr(x) or '%.17g' % x of its own value x (no locale, no precision drift)."""
+    """Every numeric cell is repr(x), '%.17g' % x or (dynid's vectorized canonical CSV writer)
+    '%+.16e' % x of its own value x (no locale, no precision drift)."""
     with open(path, newline="", encoding="utf-8") as fh:
         rows = list(csv.reader(fh))
     assert len(rows) > 1
     for row in rows[1:]:
         for cell in row:
             x = float(cell)
-            assert cell in (repr(x), f"{x:.17g}"), f"{path.name}: {cell!r} is not a canonical float"
+            assert cell in (repr(x), f"{x:.17g}", f"{x:+.16e}"), (
+                f"{path.name}: {cell!r} is not a canonical float"
+            )
 
 
 @pytest.fixture(scope="module")

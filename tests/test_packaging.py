@@ -26,8 +26,12 @@ BUILD_INPUTS = ("pyproject.toml", "setup.py", "README.md", "LICENSE")
 
 
 def _source_modules() -> dict[str, str]:
-    """Module name → path inside the wheel, for every .py file under the three folders."""
+    """Module name → path inside the wheel, for every .py file under the three folders and the
+    root package's own folder `dynid/` (`__main__` for ``python -m dynid``)."""
     modules: dict[str, str] = {}
+    for path in sorted((REPO / "dynid").glob("*.py")):
+        name = "dynid" if path.stem == "__init__" else f"dynid.{path.stem}"
+        modules[name] = f"dynid/{path.name}"
     for root in ROOTS:
         for path in sorted((REPO / root).rglob("*.py")):
             rel = path.relative_to(REPO)
@@ -45,7 +49,7 @@ def wheel(tmp_path_factory: pytest.TempPathFactory) -> Path:
     src.mkdir()
     for name in BUILD_INPUTS:
         shutil.copy2(REPO / name, src / name)
-    for root in ROOTS:
+    for root in (*ROOTS, "dynid"):
         shutil.copytree(REPO / root, src / root, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
     out = work / "dist"
     # No build isolation: the venv's own setuptools (a test dependency) builds offline.

@@ -70,6 +70,13 @@ from dynid.pipeline.logs.checks import (
     revolute_mask,
 )
 from dynid.pipeline.logs.config import DISABLED, MCAP_MAGIC, IngestConfig
+from dynid.pipeline.logs.fields import (
+    FieldDecoder,
+    choose_topic,
+    deserializer_for,
+    effort_is_current,
+    uses_fields,
+)
 from dynid.pipeline.logs.log import EffortKind, Log, LogStream, resolve_effort_kind
 from dynid.pipeline.logs.mcap_writer import METADATA_NAME
 
@@ -891,7 +898,8 @@ def _choose_topic(path: Path, topics: dict[str, ChannelInfo], wanted: str | None
                 f"topic {wanted} carries {info.msgtype or 'messages without a schema'}, "
                 f"not {JOINTSTATE_TYPE}",
                 path=path,
-                hint=f"JointState topics here: {', '.join(js) or 'none'}",
+                hint="Read it with field paths, e.g. --position-field feedback.positions "
+                f"(JointState topics here: {', '.join(js) or 'none'})",
             )
         return info
     if not topics:
@@ -920,18 +928,22 @@ def iter_bag(
     decoder: str = "fast",
     limits: tuple[np.ndarray, np.ndarray] | None = None,
     require_effort: bool = False,
+    source: Any = None,
 ) -> LogStream:
     """Read JointState samples from an MCAP file / rosbag2 bag as time-ordered `Log` pieces.
 
-    `chunk_rows=None` reads everything and sorts it globally (one piece). See the module
-    docstring and `dynid.pipeline.logs.ingest.iter_log_chunks`.
+    `chunk_rows=None` reads everything and sorts it globally (one piece). A topic of another
+    type is read through the config's field paths (`pipeline/logs/fields.py`). `source` is an
+    already opened source of another bag format (`pipeline/logs/ros1.Ros1Source`). See the
+    module docstring and `dynid.pipeline.logs.ingest.iter_log_chunks`.
     """
     if decoder not in ("fast", "generic"):
         raise ValueError(f"decoder must be 'fast' or 'generic', not {decoder!r}")
     path = Path(path)
     rev = revolute_mask(joint_names, revolute)
-    source: _McapSource | _RosbagsSource
-    if fmt == "mcap":
+    if source is not None:
+        pass
+    elif fmt == "mcap":
         source = _McapSource(path, [path])
     elif fmt == "rosbag2":
         source = _bag_directory(path)
@@ -947,24 +959,44 @@ def iter_bag(
                 hint="Nothing can be recovered; re-record",
             )
         raise LogFormatError("the bag is empty (no messages)", path=path, hint="Record /joint_states into it")
-    info = _choose_topic(path, topics, config.topic)
-    if info.message_encoding != "cdr":
+    paths = config.field_paths
+    info = choose_topic(path, topics, config.topic, paths) or _choose_topic(path, topics, config.topic)
+    source_kind = getattr(source, "kind", "mcap" if isinstance(source, _McapSource) else "rosbags")
+    if info.message_encoding not in ("cdr", "ros1"):
         raise LogFormatError(
             f"topic {info.topic} is encoded as {info.message_encoding!r}, not CDR", path=path
         )
-    standard = jointstate_schema_is_standard(info.schema_encoding, info.schema_data) or (
-        isinstance(source, _RosbagsSource) and not info.schema_data
-    )
-    vectorized = decoder == "fast" and standard
-    generic = source.generic(info)
+    fielded = uses_fields(info.msgtype, paths)
+    field_decoder: FieldDecoder | None = None
+    if fielded:
+        deserialize = (
+            source.deserializer(info) if source_kind == "ros1" else deserializer_for(info, source_kind, path)
+        )
+        try:
+            field_decoder = FieldDecoder(deserialize, info.msgtype, paths, joint_names)
+        except LogFormatError as exc:
+            raise LogFormatError(exc.problem, path=path, hint=exc.hint) from None
+        generic = field_decoder
+        vectorized = False
+    else:
+        standard = jointstate_schema_is_standard(info.schema_encoding, info.schema_data) or (
+            isinstance(source, _RosbagsSource) and not info.schema_data
+        )
+        vectorized = decoder == "fast" and standard
+        generic = source.generic(info)
     file_meta = source.metadata().get(METADATA_NAME, {})
-    kind = resolve_effort_kind(config.effort_kind, file_meta.get("effort_kind"))
+    # A DynamicJointState's `current` interface is motor current, unless the user or file says.
+    recorded = file_meta.get("effort_kind") or ("current" if effort_is_current(info.msgtype, paths) else None)
+    kind = resolve_effort_kind(config.effort_kind, recorded)
     warnings: list[str] = []
     record: dict[str, Any] = {
-        "format": "mcap" if isinstance(source, _McapSource) and fmt == "mcap" else "rosbag2",
+        "format": "ros1"
+        if source_kind == "ros1"
+        else ("mcap" if isinstance(source, _McapSource) and fmt == "mcap" else "rosbag2"),
         "path": str(path),
         "topic": info.topic,
         "schema_encoding": info.schema_encoding,
+        "msgtype": info.msgtype,
         "decoder": "vectorized" if vectorized else "generic",
         "effort_kind": kind.value,
         "angle_unit": config.angle_unit,
@@ -1004,6 +1036,12 @@ def iter_bag(
                         vectorized=vectorized,
                     )
                 except CdrError as exc:
+                    if fielded:
+                        raise LogFormatError(
+                            f"topic {info.topic}: {exc}",
+                            path=path,
+                            hint="Check the field paths (--position-field, ...) against the message type",
+                        ) from None
                     raise LogFormatError(
                         f"a message on {info.topic} is not a valid JointState ({exc})",
                         path=path,
@@ -1031,8 +1069,10 @@ def iter_bag(
                 asm.check_joints()
             yield from asm.finish()
         finally:
-            if isinstance(source, _RosbagsSource):
+            if hasattr(source, "close"):
                 source.close()
+        if field_decoder is not None:
+            record["fields"] = field_decoder.describe()
         record.update(asm.tracker.summary())
         record.update(
             {
@@ -1048,7 +1088,13 @@ def iter_bag(
                 "n_zero_stamps": asm.n_zero_stamp,
             }
         )
-        if asm.n_zero_stamp:
+        if asm.n_zero_stamp and field_decoder is not None and field_decoder.stamp_source == "log_time":
+            log_warning(
+                warnings,
+                f"{path}: {info.msgtype} has no header: sample times on {info.topic} are the bag's "
+                "log_time (receive time, with transport jitter)",
+            )
+        elif asm.n_zero_stamp:
             log_warning(
                 warnings,
                 f"{path}: {asm.n_zero_stamp} messages on {info.topic} have header.stamp = 0; "

@@ -434,6 +434,8 @@ def decode_jointstates(
             raise CdrError("no generic decoder given")
         try:
             msg = generic(payload)
+        except CdrError:
+            raise  # says what is wrong with the message (a field-path decoder's own checks)
         except Exception as exc:  # the generic decoders raise many types on bad bytes
             raise CdrError(f"message {row} of the batch cannot be decoded ({type(exc).__name__})") from None
         out.put_message(row, msg)

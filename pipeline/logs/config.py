@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 from dynid.pipeline.errors import LogFormatError
 from dynid.pipeline.logs.log import EffortKind, Log
+from dynid.pipeline.logs.windows import WindowSpec, parse_windows
 
 TIME_UNITS: dict[str, int] = {"s": 1_000_000_000, "ms": 1_000_000, "us": 1_000, "ns": 1}
 """Nanoseconds per unit of a time column."""
@@ -59,6 +60,16 @@ class IngestConfig:
     check_limits : bool
         Refuse positions far outside the robot's joint limits when the reader is given them
         (see `LimitChecker`); False skips the check (a robot file with wrong limits).
+    window, window_abs : tuple of str
+        Time windows ``T0:T1`` to keep, in seconds from the log's first sample (`window`) or of
+        the log's own clock (`window_abs`); see `pipeline/logs/windows.py`. Empty: the whole log.
+    columns : tuple of str or None
+        Column names of a CSV without a header row, in file order (a comma-separated string, or
+        ``@FILE`` naming a text file with the names separated by commas or newlines).
+    position_field, velocity_field, effort_field, name_field : str or None
+        Dotted paths into the messages of a bag topic of any type (``feedback.positions``,
+        ``measured_joint_state.effort``); for ``control_msgs/msg/DynamicJointState`` the name
+        of an interface (``position``, ``current``). See `pipeline/logs/fields.py`.
     """
 
     time: str | None = None
@@ -74,8 +85,24 @@ class IngestConfig:
     max_masked_gap_s: float | None = None
     torque_constants: tuple[float, ...] | None = None
     check_limits: bool = True
+    window: tuple[str, ...] = ()
+    window_abs: tuple[str, ...] = ()
+    columns: tuple[str, ...] | None = None
+    position_field: str | None = None
+    velocity_field: str | None = None
+    effort_field: str | None = None
+    name_field: str | None = None
 
     def __post_init__(self) -> None:
+        for name in ("window", "window_abs"):
+            value = getattr(self, name)
+            items = (value,) if isinstance(value, str) else tuple(value or ())
+            if not all(isinstance(v, str) for v in items):
+                raise ValueError(f"{name} must be START:END strings, not {value!r}")
+            object.__setattr__(self, name, items)
+        parse_windows(self.window, self.window_abs)  # raises ValueError on a bad spelling
+        if self.columns is not None:
+            object.__setattr__(self, "columns", parse_columns(self.columns))
         if not isinstance(self.check_limits, bool):
             raise ValueError(f"check_limits must be true or false, not {self.check_limits!r}")
         if self.torque_constants is not None:
@@ -97,6 +124,10 @@ class IngestConfig:
             "effort",
             "delimiter",
             "topic",
+            "position_field",
+            "velocity_field",
+            "effort_field",
+            "name_field",
         ):
             value = getattr(self, name)
             if value is not None and not isinstance(value, str):
@@ -143,6 +174,65 @@ class IngestConfig:
                 hint="Give one value per joint, in the robot's joint order, or a single value",
             )
         return log.replace(effort=log.effort * gains, effort_kind=EffortKind.TORQUE)
+
+    @property
+    def windows(self) -> tuple[WindowSpec, ...]:
+        """The parsed time windows (relative first); empty: the whole log."""
+        return parse_windows(self.window, self.window_abs)
+
+    def per_window(self) -> list[IngestConfig]:
+        """One config per window (itself when there is at most one): each window is a segment."""
+        if len(self.window) + len(self.window_abs) <= 1:
+            return [self]
+        return [dataclasses.replace(self, window=(w,), window_abs=()) for w in self.window] + [
+            dataclasses.replace(self, window=(), window_abs=(w,)) for w in self.window_abs
+        ]
+
+    @property
+    def field_paths(self) -> dict[str, str]:
+        """The message field paths given ({"position": ..., ...}), empty for JointState topics."""
+        out = {}
+        for sig in ("position", "velocity", "effort", "name"):
+            value = getattr(self, f"{sig}_field")
+            if value is not None and value.strip():
+                out[sig] = value.strip()
+        return out
+
+
+def parse_columns(value: object) -> tuple[str, ...]:
+    """Column names from ``a,b,c``, ``@FILE`` (names separated by commas or newlines) or a list.
+
+    Raises
+    ------
+    ValueError
+        No names, an empty or repeated name, or an unreadable ``@FILE``.
+    """
+    if isinstance(value, str):
+        text = value.strip()
+        if text.startswith("@"):
+            where = Path(text[1:]).expanduser()
+            try:
+                text = where.read_text(encoding="utf-8-sig")
+            except OSError as exc:
+                raise ValueError(f"columns file {where}: cannot read it ({exc.strerror})") from None
+            except UnicodeDecodeError:
+                raise ValueError(f"columns file {where}: not UTF-8 text") from None
+        items = [v.strip() for v in text.replace("\r", "\n").replace("\n", ",").split(",")]
+        while items and items[-1] == "":
+            items.pop()
+    elif isinstance(value, list | tuple):
+        items = [str(v).strip() for v in value]
+    else:
+        raise ValueError(f"columns must be names separated by commas, not {value!r}")
+    if not items:
+        raise ValueError("columns: no column names given")
+    if any(not v for v in items):
+        raise ValueError("columns: an empty column name (two commas in a row?)")
+    seen: set[str] = set()
+    dup = sorted({v for v in items if v in seen or seen.add(v)})
+    if dup:
+        raise ValueError(f"columns: repeated name(s) {', '.join(dup)}")
+    return tuple(items)
 
 
 def _parse_constants(value: object) -> tuple[float, ...]:

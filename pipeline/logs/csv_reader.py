@@ -30,6 +30,7 @@ from dynid.pipeline.logs.checks import (
 )
 from dynid.pipeline.logs.config import DISABLED, TIME_UNITS, IngestConfig
 from dynid.pipeline.logs.log import Log, LogStream, read_sidecar, resolve_effort_kind
+from dynid.pipeline.logs.timeunits import infer_time_unit
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -278,23 +279,23 @@ def _numeric(frame: pd.DataFrame, col: str, row0: int, path: Path) -> np.ndarray
 class _TimeConverter:
     """Time column → int64 ns, exact for integers; floats relative to the first value."""
 
-    def __init__(self, unit: str | None, hint_col: str) -> None:
+    def __init__(self, unit: str | None, hint_col: str, path: Path | None = None) -> None:
         self.unit = unit
         self.hint_col = hint_col
+        self.path = path
         self.base_ns: int | None = None
         self.first: float | None = None
+        self.inferred: str | None = None
 
     def resolve(self, values: np.ndarray) -> str:
         if self.unit is None:
             name = self.hint_col.lower()
-            for suffix, unit in (("_ns", "ns"), ("_us", "us"), ("_ms", "ms")):
+            for suffix, unit in (("_ns", "ns"), ("_us", "us"), ("_ms", "ms"), ("_s", "s")):
                 if name.endswith(suffix):
                     self.unit = unit
                     break
             else:
-                finite = values[np.isfinite(values)] if values.dtype.kind == "f" else values
-                big = finite.shape[0] and np.abs(finite[0]) > 1e17
-                self.unit = "ns" if big else "s"
+                self.unit, self.inferred = infer_time_unit(values, self.hint_col, self.path)
         return self.unit
 
     def __call__(self, values: np.ndarray) -> np.ndarray:
@@ -312,6 +313,33 @@ class _TimeConverter:
         assert self.base_ns is not None
         # Relative to the first value: keeps ns resolution for epoch-second floats.
         return self.base_ns + np.rint((values - self.first) * scale).astype(np.int64)
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
+def check_headerless(path: Path, first_row: list[str] | None, columns: list[str]) -> None:
+    """Refuse --columns for a file that has a header, or whose rows have another field count."""
+    if first_row is None:
+        raise LogFormatError("the file is empty", path=path)
+    if not all(_is_number(c) or not c.strip() for c in first_row):
+        raise LogFormatError(
+            f"--columns is for files without a header, but the first line holds names "
+            f"({', '.join(c.strip() for c in first_row[:3])}, …)",
+            path=path,
+            hint="Drop --columns: the header names the columns",
+        )
+    if len(first_row) != len(columns):
+        raise LogFormatError(
+            f"--columns names {len(columns)} columns but the rows have {len(first_row)} fields",
+            path=path,
+            hint="Give one name per column, in file order",
+        )
 
 
 _SIDECAR_RESERVED = ("joint_names", "effort_kind", "source", "t0_ns")
@@ -341,17 +369,33 @@ def iter_csv(
     sep, sep_name = _sniff_delimiter(path, config.delimiter)
     read_kw: dict[str, Any] = {"sep": sep, "encoding": "utf-8-sig", "engine": "c"}
     try:
-        header = pd.read_csv(path, nrows=0, **read_kw)
-    except pd.errors.EmptyDataError:
-        raise LogFormatError("the file is empty (no header line)", path=path) from None
-    except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as exc:
-        raise LogFormatError(f"cannot parse the CSV header ({str(exc).splitlines()[0]})", path=path) from None
-    try:
         written = pd.read_csv(path, header=None, nrows=1, dtype=str, keep_default_na=False, **read_kw)
         names = [str(c) for c in written.iloc[0].tolist()] if written.shape[0] else None
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, ValueError):
         names = None
-    mapping = _Mapping(path, list(header.columns), joint_names, config, header=names)
+    if config.columns is not None:
+        columns = list(config.columns)
+        check_headerless(path, names, columns)
+        read_kw.update(header=None, names=columns)
+        mapping = _Mapping(path, columns, joint_names, config)
+    else:
+        try:
+            header = pd.read_csv(path, nrows=0, **read_kw)
+        except pd.errors.EmptyDataError:
+            raise LogFormatError("the file is empty (no header line)", path=path) from None
+        except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as exc:
+            raise LogFormatError(
+                f"cannot parse the CSV header ({str(exc).splitlines()[0]})", path=path
+            ) from None
+        if names and all(_is_number(c) for c in names):
+            raise LogFormatError(
+                f"the first line holds numbers ({', '.join(n.strip() for n in names[:3])}, …), not column "
+                "names: the file has no header row",
+                path=path,
+                hint="Name the columns with --columns NAME,NAME,... (or --columns @FILE), e.g. "
+                "--columns t,q1,q2,...,tau1,tau2,...",
+            )
+        mapping = _Mapping(path, list(header.columns), joint_names, config, header=names)
     if require_effort and mapping.signals["effort"] is None:
         raise LogFormatError(
             "the log has no effort columns (joint torques), which identification needs",
@@ -362,7 +406,7 @@ def iter_csv(
     warnings: list[str] = []
     kind = resolve_effort_kind(config.effort_kind, sidecar.get("effort_kind"))
     t0_side = sidecar.get("t0_ns") if isinstance(sidecar.get("t0_ns"), int) else None
-    time_conv = _TimeConverter(config.time_unit, mapping.time_col)
+    time_conv = _TimeConverter(config.time_unit, mapping.time_col, path)
     canonical = t0_side is not None and mapping.time_col == "t" and config.time_unit in (None, "s")
     if canonical:
         # Canonical file: `t` is relative to the sidecar's t0 (see logdata.write_log_csv).
@@ -373,6 +417,7 @@ def iter_csv(
         "format": "csv",
         "path": str(path),
         "delimiter": sep_name,
+        "columns": list(config.columns) if config.columns is not None else None,
         "time": mapping.time_col,
         "patterns": dict(mapping.patterns),
         "effort_kind": kind.value,
@@ -423,6 +468,13 @@ def iter_csv(
                     )
                 if time_conv.unit is None:
                     record["time_unit"] = time_conv.resolve(t_raw)
+                    if time_conv.inferred:
+                        record["time_unit_inferred"] = time_conv.inferred
+                        log_warning(
+                            warnings,
+                            f"{path}: time column {mapping.time_col!r} read as {time_conv.unit} "
+                            f"({time_conv.inferred}); say --time-unit if that is wrong",
+                        )
                 t_ns = time_conv(t_raw)
                 record["time_unit"] = time_conv.unit
                 full = t_ns if last_t is None else np.concatenate(([last_t], t_ns))

@@ -31,6 +31,8 @@ from dynid.pipeline.logs.bag_reader import iter_bag
 from dynid.pipeline.logs.config import MCAP_MAGIC, IngestConfig
 from dynid.pipeline.logs.csv_reader import iter_csv
 from dynid.pipeline.logs.log import Log, LogStream, canonical_joint_names, concat_logs
+from dynid.pipeline.logs.ros1 import ROS1_MAGIC, Ros1Source
+from dynid.pipeline.logs.windows import apply_windows
 
 logger = logging.getLogger("dynid.ingest")
 
@@ -38,7 +40,8 @@ logger = logging.getLogger("dynid.ingest")
 
 
 def log_format(path: str | Path) -> str:
-    """ "csv", "mcap", "rosbag2" (bag directory) or "db3", from the path and the file's magic."""
+    """ "csv", "mcap", "rosbag2" (bag directory), "db3", "ros1" (.bag) or "parquet", from the path
+    and the file's magic."""
     path = Path(path)
     if path.is_dir():
         return "rosbag2"
@@ -55,12 +58,20 @@ def log_format(path: str | Path) -> str:
         return "db3"
     if path.suffix.lower() == ".mcap":
         return "mcap"
+    if path.suffix.lower() == ".bag":
+        return "ros1"
+    if path.suffix.lower() == ".parquet":
+        return "parquet"
     try:
         with open(path, "rb") as fh:
-            head = fh.read(len(MCAP_MAGIC))
+            head = fh.read(max(len(MCAP_MAGIC), len(ROS1_MAGIC)))
     except OSError as exc:
         raise LogFormatError(f"cannot read the file ({exc.strerror})", path=path) from None
-    return "mcap" if head == MCAP_MAGIC else "csv"
+    if head.startswith(MCAP_MAGIC):
+        return "mcap"
+    if head.startswith(b"PAR1"):
+        return "parquet"
+    return "ros1" if head.startswith(ROS1_MAGIC) else "csv"
 
 
 def _open_stream(
@@ -73,8 +84,30 @@ def _open_stream(
     require_effort: bool,
     decoder: str,
 ) -> LogStream:
-    """The reader for `path`'s format (CSV, or MCAP / rosbag2 / .db3), before any unit conversion."""
+    """The reader for `path`'s format, with the config's time windows applied."""
+    return apply_windows(
+        _open_reader(path, joint_names, config, chunk_rows, revolute, limits, require_effort, decoder),
+        config.windows,
+        path,
+    )
+
+
+def _open_reader(
+    path: str | Path,
+    joint_names: tuple[str, ...],
+    config: IngestConfig,
+    chunk_rows: int | None,
+    revolute: Sequence[bool] | None,
+    limits: tuple[np.ndarray, np.ndarray] | None,
+    require_effort: bool,
+    decoder: str,
+) -> LogStream:
+    """The reader for `path`'s format (CSV, Parquet, or MCAP / rosbag2 / .db3 / ROS 1 .bag)."""
     fmt = log_format(path)
+    if fmt == "parquet":
+        from dynid.pipeline.logs.parquet import iter_parquet
+
+        return iter_parquet(path, joint_names, chunk_rows=chunk_rows, require_effort=require_effort)
     if fmt == "csv":
         return iter_csv(
             path,
@@ -96,6 +129,7 @@ def _open_stream(
         decoder=decoder,
         limits=limits,
         require_effort=require_effort,
+        source=Ros1Source(path) if fmt == "ros1" else None,
     )
 
 

@@ -4,7 +4,7 @@ File form (CSV, comma-separated, one header line)::
 
     t, q_<joint>..., [qd_<joint>...], [qdd_<joint>...], [tau_<joint>...]
 
-`t` is in seconds (float, shortest round-trip formatting); joint columns use the robot's
+`t` is in seconds (float, 17 significant digits: exact round trip); joint columns use the robot's
 joint names. A sidecar JSON `<file>.json` (e.g. `states.csv.json`) records how the file
 was made (source, effort kind, filter settings), so later stages and reports can say so.
 
@@ -25,6 +25,7 @@ import numpy as np
 from dynid.pipeline.common.atomic import atomic_path, write_json
 from dynid.pipeline.common.values import ArrayValue
 from dynid.pipeline.errors import LogFormatError
+from dynid.pipeline.logs.fastcsv import format_rows
 
 SIGNALS: tuple[tuple[str, str], ...] = (
     ("position", "q"),
@@ -104,8 +105,9 @@ def sidecar_path(path: str | Path) -> Path:
 class LogCsvWriter:
     """Stream the pieces of one log into a canonical CSV and its sidecar, atomically.
 
-    Memory stays that of one piece, whatever the log's length. Values are written with 17
-    significant digits, which round-trips float64 exactly and is deterministic. On `commit`
+    Memory stays that of one piece, whatever the log's length. Values are written as C's
+    ``%+.16e`` (17 significant digits, `pipeline/logs/fastcsv.py`, vectorized), which round-trips
+    float64 exactly and is deterministic. On `commit`
     the sidecar is written first and the CSV renamed into place last, so a CSV never exists
     without the record of how it was made; on `abort` (or an exception inside a ``with``
     block) nothing is left behind.
@@ -136,8 +138,8 @@ class LogCsvWriter:
         columns = ["t"] + [f"{prefix[attr]}_{j}" for attr in self.signals for j in self.joint_names]
         self._ctx = atomic_path(self.path)
         self._tmp = self._ctx.__enter__()
-        self._fh = open(self._tmp, "w", encoding="utf-8", newline="\n")  # noqa: SIM115 - closed in commit/abort
-        self._fh.write(",".join(columns) + "\n")
+        self._fh = open(self._tmp, "wb")  # noqa: SIM115 - closed in commit/abort
+        self._fh.write((",".join(columns) + "\n").encode("utf-8"))
         self.t0_ns: int | None = None if t0_ns is None else int(t0_ns)
         self._done = False
 
@@ -156,7 +158,7 @@ class LogCsvWriter:
             if arr is None:
                 raise ValueError(f"piece has no {attr}, which {self.path} has columns for")
             blocks.append(np.asarray(arr, dtype=float))
-        np.savetxt(self._fh, np.hstack(blocks), fmt="%.17g", delimiter=",")
+        self._fh.write(format_rows(np.hstack(blocks)))
 
     def commit(self, meta: Mapping[str, object]) -> None:
         """Write the sidecar (with `joint_names` and `t0_ns` added), then put the CSV in place."""

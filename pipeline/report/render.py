@@ -70,6 +70,42 @@ def text_table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _segments_text(segs: list[dict[str, Any]]) -> str:
+    shown = [
+        f"{_g(g.get('start_s'))}–{_g(g.get('end_s'))} s"
+        + (f" ({g['joint']} at {_g(g.get('value'))})" if g.get("joint") else "")
+        for g in segs[:8]
+    ]
+    return ", ".join(shown) + (f", … ({len(segs)} in all)" if len(segs) > 8 else "")
+
+
+def _window_rows(ingest: dict[str, Any] | None, logs: list[dict[str, Any]]) -> list[tuple[str, str]]:
+    """Rows naming the time windows used and the static / saturated segments of the data."""
+    rows: list[tuple[str, str]] = []
+    ingest = ingest or {}
+    spec = [f"--window {w}" for w in ingest.get("window") or []] + [
+        f"--window-abs {w}" for w in ingest.get("window_abs") or []
+    ]
+    if spec:
+        rows.append(("windows", ", ".join(spec) + " (each window is a segment of its own)"))
+    for g in logs:
+        seg = g.get("segments") or {}
+        name = str(g.get("path", "")) + (f" [{g['window']}]" if g.get("window") else "")
+        if seg.get("static"):
+            rows.append(
+                ("static", f"{name}: {_segments_text(seg['static'])} (robot at rest: little information)")
+            )
+        if seg.get("saturated"):
+            rows.append(
+                ("saturated", f"{name}: {_segments_text(seg['saturated'])} (effort held at its extreme)")
+            )
+        if seg.get("suggested_window") and not g.get("window"):
+            rows.append(
+                ("suggestion", f"{name}: --window {seg['suggested_window']} drops the static start/end")
+            )
+    return rows
+
+
 class _Sections:
     """Report content shared by the Markdown and HTML renderers."""
 
@@ -95,6 +131,7 @@ class _Sections:
         logs = d.get("logs") or []
         if len(logs) > 1:
             rows.append(("logs", "; ".join(f"{g.get('path')} ({g.get('n_samples')} states)" for g in logs)))
+        rows.extend(_window_rows(m.ingest, logs))
         opts = m.options
         friction = ", ".join(opts.friction) or "none"
         coulomb = "sign(q̇)" if opts.coulomb_eps is None else f"tanh(q̇/{opts.coulomb_eps:g})"

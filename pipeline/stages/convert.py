@@ -1,7 +1,8 @@
 """The `ingest` and `differentiate` stages, file to file.
 
-`ingest_file`: any log (CSV, MCAP, rosbag2) → the canonical log CSV (+ sidecar);
-`differentiate_file`: a canonical log → the states CSV (+ sidecar saying how they were made).
+`ingest_file`: any log (CSV, Parquet, MCAP, rosbag2, ROS 1) → the canonical log (CSV + sidecar,
+or Parquet for a ``.parquet`` output); `differentiate_file`: a canonical log → the states (same
+forms, with the record of how they were made).
 Each returns the log or states it wrote and a summary for people and for ``--json``.
 """
 
@@ -14,17 +15,13 @@ from typing import Any
 from dynid.pipeline.errors import LogFormatError
 from dynid.pipeline.logs.checks import position_limits
 from dynid.pipeline.logs.config import IngestConfig
+from dynid.pipeline.logs.files import write_log_file
 from dynid.pipeline.logs.ingest import read_log
-from dynid.pipeline.logs.log import Log, write_log_csv
+from dynid.pipeline.logs.log import Log, concat_logs
 from dynid.pipeline.logs.records import IngestRecord
 from dynid.pipeline.model.robot import RobotModel
-from dynid.pipeline.signal.differentiate import DifferentiationConfig
-from dynid.pipeline.signal.records import (
-    DifferentiationRecord,
-    States,
-    differentiate_states,
-    write_states_csv,
-)
+from dynid.pipeline.signal.differentiate import DifferentiationConfig, differentiate
+from dynid.pipeline.signal.records import DifferentiationRecord, States
 
 
 def _refuse_overwrite(output: Path, log_path: Path) -> None:
@@ -82,7 +79,7 @@ class IngestSummary:
 
 
 def ingest_file(model: RobotModel, log_path: Path, output: Path, config: IngestConfig) -> IngestSummary:
-    """Read LOG with the robot's joints (by name or mapping) and write the canonical CSV."""
+    """Read LOG with the robot's joints (by name or mapping) and write the canonical log."""
     _refuse_overwrite(output, log_path)
     log = read_log(
         log_path,
@@ -91,7 +88,7 @@ def ingest_file(model: RobotModel, log_path: Path, output: Path, config: IngestC
         revolute=tuple(bool(x) for x in model.revolute_mask),
         limits=position_limits(model),
     )
-    write_log_csv(output, log)
+    write_log_file(output, log)
     return IngestSummary(output, log)
 
 
@@ -127,18 +124,32 @@ class DifferentiateSummary:
 
 
 def differentiate_file(
-    model: RobotModel, log_path: Path, output: Path, config: DifferentiationConfig
+    model: RobotModel,
+    log_path: Path,
+    output: Path,
+    config: DifferentiationConfig,
+    *,
+    windows: IngestConfig | None = None,
 ) -> DifferentiateSummary:
-    """Resample, zero-phase filter and differentiate a canonical log of the robot into states."""
+    """Resample, zero-phase filter and differentiate a canonical log of the robot into states.
+
+    `windows` (an IngestConfig's ``window``/``window_abs``): each window is differentiated on
+    its own and the states of all are written one after the other.
+    """
     _refuse_overwrite(output, log_path)
-    raw = read_log(
-        log_path,
-        model.joint_names,
-        IngestConfig(),
-        revolute=tuple(bool(x) for x in model.revolute_mask),
-        limits=position_limits(model),
-    )
     continuous = tuple(bool(j.continuous) for j in model.joints)
-    states = differentiate_states(raw, config, continuous=continuous, path=log_path)
-    write_states_csv(output, states)
+    pieces = []
+    for segment in (windows or IngestConfig()).per_window():
+        raw = read_log(
+            log_path,
+            model.joint_names,
+            segment,
+            revolute=tuple(bool(x) for x in model.revolute_mask),
+            limits=position_limits(model),
+        )
+        pieces.append(differentiate(raw, config, continuous=continuous, path=log_path))
+    joined = pieces[0] if len(pieces) == 1 else concat_logs(pieces, pieces[0].meta)
+    states = States.from_log(joined, path=log_path)
+    # CSV + sidecar (`write_states_csv`'s form) or Parquet, on the source log's time axis.
+    write_log_file(output, states.to_log(), t0_ns=states.t_origin_ns)
     return DifferentiateSummary(output, states)

@@ -41,8 +41,10 @@ from dynid.pipeline.estimation.model_file import (
 from dynid.pipeline.estimation.stack import Stack, StackBuilder, read_stack, stack_chunks
 from dynid.pipeline.logs.checks import position_limits
 from dynid.pipeline.logs.config import IngestConfig
+from dynid.pipeline.logs.files import open_log_writer
+from dynid.pipeline.logs.info import SegmentFinder
 from dynid.pipeline.logs.ingest import iter_log_chunks
-from dynid.pipeline.logs.log import Log, LogCsvWriter, LogStream, states_time_origin_ns
+from dynid.pipeline.logs.log import Log, LogStream, states_time_origin_ns
 from dynid.pipeline.model.robot import RobotModel
 from dynid.pipeline.report.render import write_report
 from dynid.pipeline.signal.differentiate import (
@@ -66,6 +68,10 @@ class IdentifyConfig:
     chunk_rows : samples per piece read from the log
     velocity_auto : when True, q̇ comes from the log's velocities whenever the (first) log has
         them, else from the positions (the differentiation config's `velocity` is overridden)
+    states : where the state file goes: a path (``.csv`` or ``.parquet``), ``"none"`` (not
+        written), or ``"auto"``: ``OUTDIR/states.csv`` unless the states exceed
+        `STATES_AUTO_MAX_SAMPLES` samples, in which case the file is dropped (a note says so):
+        an hour of 1 kHz states is about 2 GB of CSV nobody asked for
     """
 
     options: RegressorOptions
@@ -75,6 +81,11 @@ class IdentifyConfig:
     allow_rank_deficient: bool = False
     chunk_rows: int = 100_000
     velocity_auto: bool = False
+    states: str | Path = "auto"
+
+
+STATES_AUTO_MAX_SAMPLES = 600_000
+"""`states="auto"` keeps OUTDIR/states.csv up to this many samples (10 min at 1 kHz, ~150 MB)."""
 
 
 @dataclass(frozen=True)
@@ -86,6 +97,7 @@ class IdentifyResult:
     estimate: Estimate
     outputs: dict[str, Path]
     differentiation: DifferentiationConfig | None = None
+    notes: tuple[str, ...] = ()
 
 
 def robot_record(model: RobotModel, robot_path: str | Path) -> dict[str, str]:
@@ -213,11 +225,13 @@ def _states_of_log(
     chunk_rows: int,
     *,
     velocity_auto: bool = False,
+    finder: SegmentFinder | None = None,
 ) -> tuple[Iterator[Log], LogStream, DifferentiationStream]:
     """(state pieces, ingest stream, differentiation stream) of one raw log, streamed.
 
     With `velocity_auto`, the velocity source is chosen from the log's first piece
-    (`choose_velocity_source`); the stream's `config` is the one used.
+    (`choose_velocity_source`); the stream's `config` is the one used. The raw pieces also go
+    through `finder` (static / saturated segments, for the report).
     """
     raw = iter_log_chunks(
         path,
@@ -228,7 +242,9 @@ def _states_of_log(
         limits=position_limits(model),
         require_effort=True,
     )
-    pieces = iter(raw)
+    pieces: Iterator[Log] = iter(raw)
+    if finder is not None:
+        pieces = (_tap(finder, piece) for piece in pieces)
     if velocity_auto:
         first = next((p for p in pieces if p.n_samples), None)
         if first is not None:
@@ -236,6 +252,11 @@ def _states_of_log(
             pieces = itertools.chain([first], pieces)
     states = differentiate_stream(pieces, differentiation, continuous=model, path=path)
     return iter(states), raw, states
+
+
+def _tap(finder: SegmentFinder, piece: Log) -> Log:
+    finder.add(piece)
+    return piece
 
 
 def identify(
@@ -276,47 +297,67 @@ def identify(
         "model": outdir / "model.json",
         "report_md": outdir / "report.md",
         "report_html": outdir / "report.html",
-        "states": outdir / "states.csv",
     }
+    states_choice = str(config.states)
+    states_path = (
+        None
+        if states_choice == "none"
+        else (outdir / "states.csv" if states_choice == "auto" else Path(states_choice))
+    )
     # The one stack builder (`estimation.stack`), fed here piece by piece because the same
     # pieces also go to states.csv.
     base = find_base_parameters(model, config.options, rng=np.random.default_rng(config.seed))
     builder = StackBuilder(model, config.options, base)
-    writer = LogCsvWriter(
-        outputs["states"], model.joint_names, ("position", "velocity", "acceleration", "effort")
-    )
+    signals = ("position", "velocity", "acceleration", "effort")
+    writer = None if states_path is None else open_log_writer(states_path, model.joint_names, signals)
     segments = _Segments()
     records: list[dict[str, Any]] = []
+    states_note = None
     try:
         for path in logs:
-            pieces, raw, states = _states_of_log(
-                model,
-                Path(path),
-                ingest,
-                differentiation,
-                config.chunk_rows,
-                # The first log decides; the others are differentiated the same way.
-                velocity_auto=config.velocity_auto and not records,
-            )
-            differentiation = states.config
-            n_before = builder.n_samples
-            first = True
-            for piece in pieces:
-                if piece.n_samples == 0:
-                    continue
-                piece = segments.shift(piece, first)
-                first = False
-                builder.add(piece)
-                # The file keeps the first log's time axis (later logs follow it, shifted).
-                writer.add(piece, t0_ns=states_time_origin_ns(states.meta))
-            records.append(
-                {
+            # Each time window is a segment of its own, like a log (never filtered across).
+            for segment in ingest.per_window():
+                finder = SegmentFinder(model.joint_names)
+                pieces, raw, states = _states_of_log(
+                    model,
+                    Path(path),
+                    segment,
+                    differentiation,
+                    config.chunk_rows,
+                    # The first log decides; the others are differentiated the same way.
+                    velocity_auto=config.velocity_auto and not records,
+                    finder=finder,
+                )
+                differentiation = states.config
+                n_before = builder.n_samples
+                first = True
+                for piece in pieces:
+                    if piece.n_samples == 0:
+                        continue
+                    piece = segments.shift(piece, first)
+                    first = False
+                    builder.add(piece)
+                    if writer is not None:
+                        # The file keeps the first log's time axis (later logs follow it, shifted).
+                        writer.add(piece, t0_ns=states_time_origin_ns(states.meta))
+                        if states_choice == "auto" and builder.n_samples > STATES_AUTO_MAX_SAMPLES:
+                            writer.abort()
+                            writer = None
+                            states_note = (
+                                f"states not written: more than {STATES_AUTO_MAX_SAMPLES} samples "
+                                "(pass --states PATH to write them)"
+                            )
+                record: dict[str, Any] = {
                     "path": str(path),
                     "n_samples": builder.n_samples - n_before,
                     "ingest": raw.meta.get("ingest", raw.meta),
                     "differentiate": states.meta.get("differentiate", {}),
                 }
-            )
+                if segment.window or segment.window_abs:
+                    record["window"] = (segment.window + segment.window_abs)[0]
+                finder.finish()
+                record["segments"] = finder.summary()
+                records.append(record)
         stack = builder.finish()
         summary = dict(stack.summary)
         summary["robot"] = robot_record(model, robot_path)
@@ -339,18 +380,23 @@ def identify(
             differentiation=differentiation_entry(records[0]["differentiate"]),
             ingest=ingest.to_dict(),
         )
-        writer.commit(
-            {
-                "source": ", ".join(str(p) for p in logs),
-                "logs": records,
-                "differentiate": records[0]["differentiate"] if records else {},
-                "effort_kind": "torque",
-            }
-        )
+        if writer is not None:
+            writer.commit(
+                {
+                    "source": ", ".join(str(p) for p in logs),
+                    "logs": records,
+                    "differentiate": records[0]["differentiate"] if records else {},
+                    "effort_kind": "torque",
+                }
+            )
+            assert states_path is not None
+            outputs["states"] = states_path
     finally:
-        writer.abort()
+        if writer is not None:
+            writer.abort()
     # model.json last: it stands for the whole folder (e.g. as a Make target).
     write_report(outputs["report_md"], model_file, "md")
     write_report(outputs["report_html"], model_file, "html")
     write_model(outputs["model"], model_file)
-    return IdentifyResult(model_file, stack, estimate, outputs, differentiation)
+    notes = (states_note,) if states_note else ()
+    return IdentifyResult(model_file, stack, estimate, outputs, differentiation, notes)

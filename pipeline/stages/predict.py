@@ -29,6 +29,7 @@ from dynid.pipeline.estimation.estimate import JointErrors, JointErrorSums
 from dynid.pipeline.estimation.model_file import ModelFile, file_sha256
 from dynid.pipeline.logs.checks import position_limits
 from dynid.pipeline.logs.config import IngestConfig
+from dynid.pipeline.logs.fastcsv import format_rows
 from dynid.pipeline.logs.ingest import iter_log_chunks
 from dynid.pipeline.logs.log import Log, log_time_origin_ns
 from dynid.pipeline.model.robot import RobotModel
@@ -129,6 +130,20 @@ def state_pieces(
     "t_origin_ns": the zero of the log's own time axis (see `log.log_time_origin_ns`)}.
     """
     record = meta if meta is not None else {}
+    segments = ingest.per_window()
+    if len(segments) > 1:  # several windows: each is differentiated on its own, in order
+        for segment in segments:
+            yield from state_pieces(
+                model,
+                mf,
+                log_path,
+                segment,
+                derivatives=derivatives,
+                model_path=model_path,
+                chunk_rows=chunk_rows,
+                meta=record,
+            )
+        return
     raw = iter(
         iter_log_chunks(
             log_path,
@@ -221,7 +236,7 @@ def predict_to_csv(
             tau = predict_piece(model, mf, piece)
             # The canonical CSV's own formula (ns · 1e-9), so t reproduces its values exactly.
             t = (piece.t_ns - record["t_origin_ns"]).astype(np.float64) * 1e-9
-            np.savetxt(fh, np.hstack([t[:, None], tau]), fmt="%.17g", delimiter=",")
+            fh.write(bytes(format_rows(np.hstack([t[:, None], tau]))).decode("ascii"))
             n_samples += piece.n_samples
         if n_samples == 0:
             raise SignalError("no samples to predict", path=log_path)

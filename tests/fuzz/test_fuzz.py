@@ -52,7 +52,11 @@ TARGETS = {"mcap": (_mcap_seeds, []), "urdf": (_urdf_seeds, [f"-dict={HERE / 'ur
 
 @pytest.mark.parametrize("target", sorted(TARGETS))
 def test_fuzz_target(target: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    pytest.importorskip("atheris")
+    pytest.importorskip(
+        "atheris",
+        reason="atheris is not installed (no wheels for this platform, e.g. macOS or aarch64): "
+        "fuzzing skipped",
+    )
     make_seeds, extra = TARGETS[target]
     corpus = tmp_path / "corpus"
     corpus.mkdir()

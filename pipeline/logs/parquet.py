@@ -1,0 +1,274 @@
+"""The canonical log as Parquet (pyarrow), chosen by the ``.parquet`` extension.
+
+Columns: ``t_ns`` (int64, the log's own clock in ns: exact), ``t`` (float64 seconds from the
+first sample, as in the CSV form), then ``q_<joint>``, ``qd_<joint>``, ``qdd_<joint>``,
+``tau_<joint>`` for the signals present (float64, bit-exact). What the CSV form keeps in its
+sidecar JSON (source, effort kind, how the file was made) is stored in the file itself, as the
+schema metadata key ``dynid`` (JSON), so one file travels alone.
+
+Parquet is columnar and compressed (zstd here): an hour of 1 kHz 7-joint states is read several
+times faster than the CSV, and a reader takes only the columns it needs. pyarrow is an optional
+dependency (``pip install 'dynid[parquet]'``); without it a ``.parquet`` path is refused with that
+hint, and everything else works.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from dynid.pipeline.common.atomic import atomic_path, to_jsonable
+from dynid.pipeline.errors import LogFormatError
+from dynid.pipeline.logs.log import SIGNALS, EffortKind, Log, LogStream
+
+META_KEY = b"dynid"
+INSTALL_HINT = "Install pyarrow (pip install 'dynid[parquet]'), or use a .csv path"
+_RESERVED = ("joint_names", "effort_kind", "source", "t0_ns")
+
+
+def is_parquet(path: str | Path) -> bool:
+    return str(path).lower().endswith(".parquet")
+
+
+def _pyarrow(path: str | Path) -> tuple[Any, Any]:
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise LogFormatError(
+            "Parquet files need the pyarrow package, which is not installed", path=path, hint=INSTALL_HINT
+        ) from None
+    return pa, pq
+
+
+class LogParquetWriter:
+    """Stream the pieces of one log into a canonical Parquet file, atomically.
+
+    The interface of `pipeline.logs.log.LogCsvWriter`: `add` pieces, then `commit(meta)`, or
+    `abort`; one row group per piece, memory that of one piece.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        joint_names: tuple[str, ...],
+        signals: tuple[str, ...],
+        *,
+        t0_ns: int | None = None,
+    ) -> None:
+        self.pa, self.pq = _pyarrow(path)
+        self.path = Path(path)
+        self.joint_names = tuple(joint_names)
+        self.signals = tuple(attr for attr, _ in SIGNALS if attr in signals)
+        prefix = dict(SIGNALS)
+        self.columns = [f"{prefix[a]}_{j}" for a in self.signals for j in self.joint_names]
+        pa = self.pa
+        self.schema = pa.schema(
+            [("t_ns", pa.int64()), ("t", pa.float64())] + [(c, pa.float64()) for c in self.columns]
+        )
+        self._ctx = atomic_path(self.path)
+        self._tmp = self._ctx.__enter__()
+        self._writer = self.pq.ParquetWriter(str(self._tmp), self.schema, compression="zstd")
+        self.t0_ns: int | None = None if t0_ns is None else int(t0_ns)
+        self._done = False
+
+    def add(self, piece: Log, *, t0_ns: int | None = None) -> None:
+        """Append a time-ordered piece; `t0_ns` sets the origin of `t` when none is set yet."""
+        if piece.n_samples == 0:
+            return
+        if self.t0_ns is None:
+            self.t0_ns = int(piece.t_ns[0]) if t0_ns is None else int(t0_ns)
+        arrays = [
+            self.pa.array(np.asarray(piece.t_ns, dtype=np.int64)),
+            self.pa.array((piece.t_ns - self.t0_ns).astype(np.float64) * 1e-9),
+        ]
+        for attr in self.signals:
+            arr = getattr(piece, attr)
+            if arr is None:
+                raise ValueError(f"piece has no {attr}, which {self.path} has columns for")
+            arr = np.asarray(arr, dtype=np.float64)
+            arrays.extend(self.pa.array(np.ascontiguousarray(arr[:, k])) for k in range(arr.shape[1]))
+        self._writer.write_table(self.pa.Table.from_arrays(arrays, schema=self.schema))
+
+    def commit(self, meta: Mapping[str, object]) -> None:
+        full = dict(meta)
+        full.update({"joint_names": list(self.joint_names), "t0_ns": self.t0_ns or 0})
+        try:
+            self._writer.add_key_value_metadata(
+                {META_KEY.decode(): json.dumps(to_jsonable(full), sort_keys=True, allow_nan=False)}
+            )
+            self._writer.close()
+        except BaseException as exc:
+            self._done = True
+            self._ctx.__exit__(type(exc), exc, exc.__traceback__)
+            raise
+        self._done = True
+        self._ctx.__exit__(None, None, None)
+
+    def abort(self) -> None:
+        if self._done:
+            return
+        self._done = True
+        try:
+            self._writer.close()
+        finally:
+            self._ctx.__exit__(RuntimeError, RuntimeError("aborted"), None)
+
+    def __enter__(self) -> LogParquetWriter:
+        return self
+
+    def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
+        if exc_type is not None or not self._done:
+            self.abort()
+
+
+def parquet_columns(path: str | Path) -> list[str]:
+    """The column names of a Parquet file."""
+    _, pq = _pyarrow(path)
+    read_parquet_meta(path)  # a clear error for a file that is not Parquet
+    return list(pq.read_schema(str(path)).names)
+
+
+def read_parquet_meta(path: str | Path) -> dict[str, Any]:
+    """The ``dynid`` metadata of a canonical Parquet file ({} when absent)."""
+    _, pq = _pyarrow(path)
+    try:
+        schema = pq.read_schema(str(path))
+    except Exception as exc:  # pyarrow raises ArrowInvalid, OSError, ...
+        raise LogFormatError(
+            f"not a readable Parquet file ({type(exc).__name__}"
+            f"{': ' + str(exc).splitlines()[0] if str(exc) else ''})",
+            path=path,
+        ) from None
+    raw = (schema.metadata or {}).get(META_KEY)
+    if raw is None:
+        return {}
+    try:
+        meta = json.loads(raw.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        raise LogFormatError("the file's dynid metadata is not valid JSON", path=path) from None
+    return meta if isinstance(meta, dict) else {}
+
+
+def iter_parquet(
+    path: str | Path,
+    joint_names: tuple[str, ...],
+    *,
+    chunk_rows: int | None = 200_000,
+    require_effort: bool = False,
+) -> LogStream:
+    """Read a canonical Parquet log (see the module docstring) as time-ordered pieces.
+
+    Raises
+    ------
+    LogFormatError
+        pyarrow missing, not a Parquet file, missing `t_ns`/`q_<joint>` columns, non-finite
+        values, time not increasing.
+    """
+    _, pq = _pyarrow(path)
+    path = Path(path)
+    meta_file = read_parquet_meta(path)
+    names = set(pq.read_schema(str(path)).names)
+    prefix = dict(SIGNALS)
+    wanted = {a: [f"{prefix[a]}_{j}" for j in joint_names] for a, _ in SIGNALS}
+    if "t_ns" not in names:
+        raise LogFormatError(
+            "missing the t_ns column",
+            path=path,
+            hint="A canonical Parquet log has t_ns, t, q_<joint>, ...: write it with dynid (-o FILE.parquet)",
+        )
+    missing = [c for c in wanted["position"] if c not in names]
+    if missing:
+        raise LogFormatError(
+            f"missing column(s) {', '.join(missing[:6])} for the robot's joints",
+            path=path,
+            hint=f"The file has: {', '.join(sorted(names)[:12])}; use the robot file it was written for",
+        )
+    present = {a: all(c in names for c in cols) for a, cols in wanted.items()}
+    if require_effort and not present["effort"]:
+        raise LogFormatError(
+            "the log has no effort columns (tau_<joint>), which identification needs", path=path
+        )
+    kind = (
+        EffortKind(meta_file["effort_kind"])
+        if meta_file.get("effort_kind") in ("torque", "current")
+        else EffortKind.TORQUE
+    )
+    t0 = meta_file.get("t0_ns")
+    record: dict[str, Any] = {
+        "format": "parquet",
+        "path": str(path),
+        "warnings": [],
+        # The file's own time axis: `t` is relative to its t0_ns (as a canonical CSV's).
+        "t_origin_ns": t0 if isinstance(t0, int) and not isinstance(t0, bool) else None,
+    }
+    meta: dict[str, Any] = {k: v for k, v in meta_file.items() if k not in _RESERVED}
+    if "ingest" in meta:
+        meta["read"] = record
+    else:
+        meta["ingest"] = record
+    source = str(meta_file.get("source") or path)
+    columns = ["t_ns"] + [c for a, cols in wanted.items() if present[a] for c in cols]
+
+    def pieces() -> Iterator[Log]:
+        last: int | None = None
+        row0 = 0
+        n = 0
+        try:
+            batches = pq.ParquetFile(str(path)).iter_batches(
+                batch_size=chunk_rows or 1_000_000, columns=columns
+            )
+            for batch in batches:
+                t_ns = batch.column("t_ns").to_numpy(zero_copy_only=False).astype(np.int64)
+                m = t_ns.shape[0]
+                if m == 0:
+                    continue
+                full = t_ns if last is None else np.concatenate(([last], t_ns))
+                d = np.diff(full)
+                if d.shape[0] and d.min() <= 0:
+                    k = int(np.argmax(d <= 0)) + (0 if last is None else -1)
+                    raise LogFormatError(f"time does not increase at row {row0 + k + 2}", path=path)
+                last = int(t_ns[-1])
+                if record["t_origin_ns"] is None:
+                    record["t_origin_ns"] = int(t_ns[0])
+                arrays: dict[str, np.ndarray | None] = {}
+                for a, cols in wanted.items():
+                    if not present[a]:
+                        arrays[a] = None
+                        continue
+                    arr = np.column_stack(
+                        [batch.column(c).to_numpy(zero_copy_only=False) for c in cols]
+                    ).astype(np.float64)
+                    if not np.isfinite(arr).all():
+                        r, c = np.argwhere(~np.isfinite(arr))[0]
+                        raise LogFormatError(
+                            f"non-finite value in column {cols[c]} at row {row0 + r + 1}", path=path
+                        )
+                    arrays[a] = arr
+                row0 += m
+                n += m
+                position = arrays["position"]
+                assert position is not None
+                yield Log(
+                    t_ns=t_ns,
+                    joint_names=tuple(joint_names),
+                    position=position,
+                    velocity=arrays["velocity"],
+                    acceleration=arrays["acceleration"],
+                    effort=arrays["effort"],
+                    effort_kind=kind,
+                    source=source,
+                    meta=meta,
+                )
+        except LogFormatError:
+            raise
+        except Exception as exc:  # pyarrow's errors on a damaged file
+            raise LogFormatError(f"cannot read the Parquet file ({type(exc).__name__})", path=path) from None
+        if n == 0:
+            raise LogFormatError("the file has no rows", path=path)
+        record.update({"n_read": n, "n_kept": n, "n_masked": 0})
+
+    return LogStream(pieces(), meta)
