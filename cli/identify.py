@@ -56,6 +56,14 @@ the log's velocities when it has them (filtered), else from the positions; q̈ d
     type=click.Path(file_okay=False, path_type=Path),
     help="Output folder (created): model.json, report.md, report.html, states.csv.",
 )
+@click.option(
+    "--states",
+    "states",
+    metavar="PATH|none",
+    default="auto",
+    help="Where the states go (.csv or .parquet), or 'none' [OUTDIR/states.csv up to 600 000 "
+    "samples (10 min at 1 kHz); longer logs: not written].",
+)
 @config_option
 @ingest_options
 @differentiate_options
@@ -108,6 +116,7 @@ def identify(
         consistent=options["consistent"],
         max_misfit_sigma=options["max_misfit"],
         drive_gains=drive_gain_config_from_options(options),
+        states=options.get("states") or "auto",
     )
     result = run(model, robot, list(logs), outdir, ingest=ingest, differentiation=diff, config=config)
     info(
@@ -128,6 +137,8 @@ def identify(
     if result.model_file.consistent is not None:
         for line in physical_lines(result.model_file.consistent):
             info(line)
+    for note in result.notes:
+        info(f"identify: {note}")
     info(f"wrote {', '.join(str(p) for p in result.outputs.values())}")
     if as_json:
         summary = model_summary(result.model_file)

@@ -270,6 +270,10 @@ COMMANDS = {
         ["export", ROBOT, "{phys}", "-o", "{o}/params.json"],
         ["export", ROBOT, "{model}", "-o", "{o}/params.json"],
     ),
+    "info": (
+        ["info", "{log}"],
+        ["info", CASES / "csv_non_numeric.csv"],
+    ),
 }
 
 COVERED_ELSEWHERE = {"payload": "test_payload.py: a planar arm cannot carry an identifiable payload"}
@@ -302,7 +306,7 @@ def test_failing_run_leaves_previous_output_untouched(
     first = run(_fill(good_args, out, good))
     assert first.exit_code == 0, first.stderr
     before = snapshot(out)
-    if command in ("validate", "cartesian"):
+    if command in ("validate", "cartesian", "info"):
         assert before == {}, f"{command} wrote files"
     else:
         assert before, f"{command} wrote nothing"
