@@ -17,7 +17,8 @@ Arguments and options, with the commands that take them:
   ``--torque-constants``, ``--limit-check/--no-limit-check``, ``--max-masked-gap``, ``--window`` /
   ``--window-abs`` (repeatable), ``--columns`` (headerless CSV), ``--position-field``,
   ``--velocity-field``, ``--effort-field``, ``--name-field`` (bag messages of any type) — info,
-  ingest, identify, predict, validate, physical, payload (``--window`` also differentiate, through `window_options`).
+  ingest, identify, predict, validate, physical, payload (``--window`` also differentiate,
+  through `window_options`).
 - Differentiation (`differentiate_options` → `DifferentiationConfig`): ``--rate``, ``--cutoff``,
   ``--order``, ``--filter``, ``--savgol-window``, ``--savgol-polyorder``, ``--velocity-source``,
   ``--decimate``, ``--trim``, ``--max-gap``, ``--resample``, ``--unwrap/--no-unwrap`` —
