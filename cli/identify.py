@@ -21,9 +21,11 @@ from dynid.cli.options import (
     json_option,
     load_robot,
     max_misfit_option,
+    min_speed_option,
     regressor_options,
     regressor_options_from,
     robot_argument,
+    row_selection_from,
     seed_option,
     solve_options,
     warn,
@@ -40,8 +42,9 @@ Examples:
 \b
 Defaults: friction viscous+coulomb+offset, Coulomb sign(q̇), armature on (use --no-armature
 for link-side torque sensors), WLS with per-joint weights (Gautier), zero-phase Butterworth
-order 4 at min(10 Hz, 0.8·Nyquist) on the log's median rate (τ filtered the same way), q̇ from
-the log's velocities when it has them (filtered), else from the positions; q̈ differentiated.
+order 4 on the log's median rate with a cutoff per joint where the spectrum of q meets its noise
+floor (τ filtered the same way), q̇ from the log's velocities when it has them (filtered), else
+from the positions; q̈ differentiated; per joint equation only rows with |q̇| ≥ 0.02 rad/s.
 """
 )
 @robot_argument
@@ -67,7 +70,17 @@ the log's velocities when it has them (filtered), else from the positions; q̈ d
 @config_option
 @ingest_options
 @differentiate_options
+@click.option(
+    "--validate",
+    "validate_logs",
+    multiple=True,
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    metavar="LOG",
+    help="Also validate the model on LOG (repeatable; same column mapping, not fitted): per-joint "
+    "errors in model.json and the report.",
+)
 @regressor_options
+@min_speed_option
 @solve_options
 @click.option(
     "--consistent",
@@ -117,6 +130,8 @@ def identify(
         max_misfit_sigma=options["max_misfit"],
         drive_gains=drive_gain_config_from_options(options),
         states=options.get("states") or "auto",
+        rows=row_selection_from(options),
+        validate_logs=tuple(options.get("validate_logs") or ()),
     )
     result = run(model, robot, list(logs), outdir, ingest=ingest, differentiation=diff, config=config)
     info(
@@ -127,6 +142,7 @@ def identify(
             diff,
             friction_given=friction_given(options),
             velocity_chosen=not config.velocity_auto,
+            rows=result.stack.summary.get("row_selection"),
         )
     )
     for warning in rank_warnings(result.model_file):
@@ -139,10 +155,18 @@ def identify(
             info(line)
     for note in result.notes:
         info(f"identify: {note}")
+    for v in result.model_file.metrics.get("validation", []):
+        worst = max(v["per_joint"], key=lambda r: r["rel_rms"])
+        info(
+            f"validation on {v['log']}: overall relative error {100 * v['relative_error']:.3g} %, "
+            f"worst joint {worst['joint']} {100 * worst['rel_rms']:.3g} %"
+        )
     info(f"wrote {', '.join(str(p) for p in result.outputs.values())}")
     if as_json:
         summary = model_summary(result.model_file)
         summary["outputs"] = {k: str(v) for k, v in result.outputs.items()}
         summary.update(consistency_summary(result.model_file))
+        if "validation" in result.model_file.metrics:
+            summary["validation"] = result.model_file.metrics["validation"]
         echo_json(summary)
     fail_gates(model_gate_failures(result.model_file, options["max_cond"], options["max_rel_std"]))

@@ -25,6 +25,7 @@ Arguments and options, with the commands that take them:
   differentiate, identify.
 - Regressor columns (`regressor_options` → `RegressorOptions`): ``--friction`` (comma list or
   repeated), ``--coulomb``, ``--armature/--no-armature`` — trajectory, regressor, identify.
+- ``--min-speed`` (`min_speed_option` → `RowSelection`): regressor, identify.
 - Estimation (`solve_options`): ``--weighting``, ``--allow-rank-deficient``, ``--max-cond``,
   ``--max-rel-std`` — solve, identify.
 - ``--derivatives`` (`derivatives_option`): predict, validate.
@@ -485,7 +486,8 @@ def _differentiate_decorators() -> tuple[F, ...]:
             type=float,
             default=None,
             metavar="HZ",
-            help="Low-pass cutoff [min(10, 0.8·rate/(2·decimate))].",
+            help="Low-pass cutoff, all joints [Butterworth: per joint, from the spectrum of q (where it "
+            "meets the noise floor); Savitzky–Golay: min(10, 0.8·rate/(2·decimate))].",
         ),
         click.option("--order", type=int, default=None, help="Butterworth order [4]."),
         click.option(
@@ -634,6 +636,29 @@ def regressor_options_from(options: dict[str, Any]) -> RegressorOptions:
         coulomb_eps=_parse_coulomb(options.get("coulomb", "sign")),
         armature=options["armature"],
     )
+
+
+def min_speed_option(func: F) -> F:
+    """Add --min-speed (regressor, identify): rows of joint j slower than it leave joint j's equations."""
+    from dynid.pipeline.estimation.rows import DEFAULT_MIN_SPEED
+
+    return click.option(
+        "--min-speed",
+        type=click.FloatRange(min=0),
+        default=DEFAULT_MIN_SPEED,
+        show_default=True,
+        metavar="RAD/S",
+        help="Per joint equation, leave out the samples slower than this (rad/s or m/s): near velocity "
+        "reversals sign(q̇) of an estimated velocity is unreliable. 0 keeps every row.",
+    )(func)
+
+
+def row_selection_from(options: dict[str, Any]) -> Any:
+    """A `RowSelection` from --min-speed (None for 0: every row)."""
+    from dynid.pipeline.estimation.rows import DEFAULT_MIN_SPEED, RowSelection
+
+    value = float(options.get("min_speed", DEFAULT_MIN_SPEED))
+    return RowSelection(min_speed=value) if value > 0 else None
 
 
 def friction_given(options: dict[str, Any]) -> bool:

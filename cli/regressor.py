@@ -10,10 +10,12 @@ from dynid.cli.options import (
     config_option,
     info,
     load_robot,
+    min_speed_option,
     output_option,
     regressor_options,
     regressor_options_from,
     robot_argument,
+    row_selection_from,
     seed_option,
 )
 
@@ -29,6 +31,7 @@ Example:
 @output_option("Output .npz (the per-joint R factors of [Ȳᵢ ūᵢ], base parameters, a trace for plots).")
 @config_option
 @regressor_options
+@min_speed_option
 @seed_option
 def regressor(robot: Path, states: Path, output: Path, seed: int, **options: Any) -> None:
     """Stack the regressor Ȳ and torques ū of STATES.csv into a regressor .npz.
@@ -43,7 +46,7 @@ def regressor(robot: Path, states: Path, output: Path, seed: int, **options: Any
 
     reg = regressor_options_from(options)
     model = load_robot(robot)
-    stack = stack_states_file(model, robot, states, reg, seed=seed)
+    stack = stack_states_file(model, robot, states, reg, seed=seed, rows=row_selection_from(options))
     write_stack(output, stack)
     b = stack.base
     info(

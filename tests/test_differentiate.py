@@ -64,8 +64,8 @@ def _impulse_norms(sos: np.ndarray, dt: float, n: int = 8001) -> tuple[float, fl
 
 
 def test_butterworth_sines_jittered_within_derived_bound():
-    """Sums of sines (f ≤ 2 Hz) sampled at 1 kHz with ±25 % jitter, default settings (4th-order
-    Butterworth at 10 Hz, cubic resampling, default trim).
+    """Sums of sines (f ≤ 2 Hz) sampled at 1 kHz with ±25 % jitter, 4th-order Butterworth at a
+    given 10 Hz, cubic resampling, default trim.
 
     Derivation of the bound, per sample, for q̇ (q̈ likewise):
 
@@ -84,7 +84,7 @@ def test_butterworth_sines_jittered_within_derived_bound():
     motion = SineMotion.random(3, rng, f_max=2.0)
     t_ns = jittered_times(20_000, 1000.0, rng, jitter=0.25)
     log = sine_log(motion, t_ns, NAMES)
-    states = differentiate(log)
+    states = differentiate(log, DifferentiationConfig(cutoff_hz=10.0))
     d = states.meta["differentiate"]
     fs, fc = d["rate_hz"], d["cutoff_hz"]
     assert fc == 10.0
@@ -200,7 +200,7 @@ def test_logged_velocity_is_filtered_not_differentiated():
 def test_default_trim_is_the_settling_of_the_slowest_pole():
     t_ns = jittered_times(5000, 200.0)
     log = Log(t_ns=t_ns, joint_names=("a",), position=np.sin(np.arange(5000) / 100.0)[:, None])
-    s = differentiate(log)
+    s = differentiate(log, DifferentiationConfig(cutoff_hz=10.0))
     d = s.meta["differentiate"]
     _, p, _ = signal.sos2zpk(signal.butter(4, 10.0, fs=200.0, output="sos"))
     expected = math.ceil(math.log(1e-5) / math.log(np.abs(p).max()))
@@ -343,7 +343,7 @@ def test_too_short_for_the_filter():
     t_ns = jittered_times(500, 1000.0)
     log = Log(t_ns=t_ns, joint_names=("a",), position=np.zeros((500, 1)))
     with pytest.raises(SignalError, match="the log is too short for the filter: 500 samples at 1000 Hz"):
-        differentiate(log)
+        differentiate(log, DifferentiationConfig(cutoff_hz=10.0))
 
 
 def test_config_validation():

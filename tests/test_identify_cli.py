@@ -166,8 +166,12 @@ def test_predict_on_states_uses_their_derivatives(tmp_path, identified, robot):
     st = np.loadtxt(states, delimiter=",", skiprows=1)
     n = 3
     measured = st[:, 1 + 3 * n : 1 + 4 * n]
-    rel = np.linalg.norm(measured - pred[:, 1:]) / np.linalg.norm(measured)
+    # The model's relative error is over the rows it was fitted on: per joint, |q̇| ≥ --min-speed.
     doc = json.loads((outdir / "model.json").read_text())
+    qd = st[:, 1 + n : 1 + 2 * n]
+    kept = np.abs(qd) >= doc["data"]["row_selection"]["min_speed"]
+    err = (measured - pred[:, 1:])[kept]
+    rel = np.linalg.norm(err) / np.linalg.norm(measured[kept])
     assert rel == pytest.approx(doc["metrics"]["relative_error"], rel=1e-6)
 
 
@@ -346,10 +350,13 @@ def test_regressor_then_solve_gives_identify_s_model_std_included(tmp_path, iden
     assert _run("solve", tmp_path / "reg.npz", "-o", tmp_path / "model.json").exit_code == 0
     staged = json.loads((tmp_path / "model.json").read_text())
     one_shot = json.loads((outdir / "model.json").read_text())
-    # The states are low-pass filtered, so the residuals are correlated (τ > 1) and the σ that
-    # accounts for it is larger than the white-noise σ: a real difference for the paths to agree on.
+    # The states are low-pass filtered (the positions are exact, so the spectrum puts the cutoffs
+    # at their upper clip, 0.1·rate = 20 Hz, a fifth of Nyquist), so the residuals are correlated
+    # (τ > 1) and the σ that accounts for it is larger than the white-noise σ: a real difference
+    # for the paths to agree on.
+    assert min(j["residual_tau"] for j in one_shot["metrics"]["per_joint"]) > 1.2
     std = np.array([p["std"] for p in one_shot["parameters"]])
-    assert np.median(std / np.array(one_shot["estimate"]["std_white"])) > 1.5
+    assert np.median(std / np.array(one_shot["estimate"]["std_white"])) > 1.1
     _assert_same_numbers(_numbers(staged), _numbers(one_shot))
 
 
@@ -442,10 +449,16 @@ def test_rank_deficiency_is_one_line_naming_the_log_and_each_parameter_once(tmp_
     tau = inverse_dynamics(model, q, qd, qdd) + np.random.default_rng(0).normal(size=q.shape) * 0.01
     path = tmp_path / "still_joint.csv"
     write_log_csv(path, Log(np.round(t * 1e9).astype(np.int64), model.joint_names, q, effort=tau))
+    j = model.joint_names[1]
+    # By default the still joint's rows (all slower than --min-speed) leave its equations: also its
+    # static gravity terms are unexcited then, so the list is longer; the joint is named all the same.
     result = _run("identify", robot, path, "-o", tmp_path / "out")
     assert result.exit_code == 1
+    assert f"{j} never moves" in _error_line(result)
+    # With every row kept, the static rows determine the gravity terms: the short list names each once.
+    result = _run("identify", robot, path, "-o", tmp_path / "out", "--min-speed", "0")
+    assert result.exit_code == 1
     line = _error_line(result)
-    j = model.joint_names[1]
     assert str(path) in line
     for name in (f"{j}.Fv", f"{j}.Fc", f"{j}.Fo"):
         assert line.count(name) == 1, line

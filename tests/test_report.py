@@ -37,10 +37,26 @@ def model_file(robots_dir):
     )
 
 
+def test_markdown_flags_on_the_torque_relative_figure(model_file):
+    rho = np.full(len(model_file.names), 0.5)
+    rho[0], rho[1] = 2.0, 8.0
+    info = {**model_file.estimate_info, "torque_rel_pct": rho.tolist()}
+    mf = dataclasses.replace(model_file, estimate_info=info)
+    text = render_markdown(mf)
+    assert "σ·rms(col)/rms(τ)" in text
+    row0 = next(line for line in text.splitlines() if line.startswith(f"| {mf.names[0]} |"))
+    row1 = next(line for line in text.splitlines() if line.startswith(f"| {mf.names[1]} |"))
+    assert "| 2 % | caution |" in row0
+    assert "| 8 % | poorly identified |" in row1
+    assert f"Poorly identified (> 5 % of a joint's torque): {mf.names[1]}." in text
+
+
 def test_markdown_has_the_tables_and_flags(model_file):
+    # A model file without the torque-relative figure (older files) flags on %σ.
     rel = np.full(len(model_file.names), 1.0)
     rel[0], rel[1] = 15.0, 45.0
-    mf = dataclasses.replace(model_file, rel_std_pct=rel)
+    info = {k: v for k, v in model_file.estimate_info.items() if k != "torque_rel_pct"}
+    mf = dataclasses.replace(model_file, rel_std_pct=rel, estimate_info=info)
     text = render_markdown(mf)
     for heading in ("## Data", "## Rank and condition", "## Base parameters", "## Residuals per joint"):
         assert heading in text
@@ -55,10 +71,11 @@ def test_markdown_has_the_tables_and_flags(model_file):
     assert "joint1.Izz + 0.25·joint2.m" in text
 
 
-def test_html_embeds_three_png_plots_and_is_deterministic(model_file):
+def test_html_embeds_four_png_plots_and_is_deterministic(model_file):
     html = render_html(model_file)
     images = re.findall(r'src="data:image/png;base64,([A-Za-z0-9+/=]+)"', html)
-    assert len(images) == 3
+    assert len(images) == 4
+    assert "Residual against velocity" in html
     for img in images:
         assert base64.b64decode(img)[:8] == b"\x89PNG\r\n\x1a\n"
     assert render_html(model_file) == html

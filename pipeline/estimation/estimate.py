@@ -414,6 +414,19 @@ def solve(
     """
     n, r = stack.n_dof, stack.n_base
     n_rows = int(stack.rows.sum())
+    selection = stack.summary.get("row_selection")
+    if n_rows <= r and selection:
+        # Joints that never move say more than "too few rows": name them first.
+        early = data_rank(stack, rtol=data_rtol)
+        if early.unexcited:
+            raise RankDeficientError(early.problem, path=source, hint=early.hint)
+        raise RankDeficientError(
+            f"{n_rows} equations for {r} base parameters: the joints are not excited, they move faster "
+            f"than --min-speed {selection.get('min_speed')} in only {n_rows} of {stack.n_samples * n} "
+            "samples × joints",
+            path=source,
+            hint="Record an exciting trajectory, or lower --min-speed",
+        )
     if n_rows <= r:
         raise RankDeficientError(
             f"{stack.n_samples} samples × {n} joints give {n_rows} equations for {r} base parameters",
@@ -429,7 +442,9 @@ def solve(
     b = len(keep)
     u_sq = factors[:, :, -1] ** 2
     u_norm_sq = u_sq.sum(axis=1)
-    rows = stack.rows.astype(float)
+    # A joint whose equations kept no row (it never moved faster than the row threshold) has zero
+    # factors; count it as one row so its figures stay finite (zero) instead of 0/0.
+    rows = np.maximum(stack.rows.astype(float), 1.0)
 
     r_ols = _combine(factors, np.ones(n))
     beta_ols = scipy.linalg.solve_triangular(r_ols[:b, :b], r_ols[:b, b])
@@ -445,6 +460,7 @@ def solve(
         # weights stay finite (the solution is then exact whatever the weights).
         floor = 1e-12 * np.sqrt(u_norm_sq / rows) + np.finfo(float).tiny
         w = 1.0 / np.maximum(joint_sigma, floor)
+        w = np.where(stack.rows > 0, w, 1.0)  # a joint without rows: any weight, keep it finite
         weighted = True
     else:
         w = np.ones(n)

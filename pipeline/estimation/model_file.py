@@ -44,6 +44,7 @@ from dynid.pipeline.dynamics.regressor import RegressorOptions
 from dynid.pipeline.errors import ModelFileError
 from dynid.pipeline.estimation.base_params import BaseParameters
 from dynid.pipeline.estimation.estimate import Estimate, quality_flag
+from dynid.pipeline.estimation.quality import torque_flag, torque_relative_pct
 from dynid.pipeline.estimation.stack import Stack
 from dynid.pipeline.signal.differentiate import DifferentiationConfig
 from dynid.pipeline.signal.records import DifferentiationRecord
@@ -183,8 +184,17 @@ class ModelFile(ArrayValue):
         """Indices of the standard regressor columns that multiply `values`, shape (r',)."""
         return np.asarray(self.base.independent, dtype=int)[list(self.columns)]
 
+    @property
+    def torque_rel_pct(self) -> np.ndarray | None:
+        """Torque-relative figure ρ (%) of each parameter (`estimation.quality`), None in older files."""
+        values = self.estimate_info.get("torque_rel_pct")
+        return None if values is None else np.array([np.inf if v is None else v for v in values], dtype=float)
+
     def flags(self) -> list[str]:
-        """Quality flag of each parameter ('ok', 'caution', 'poor')."""
+        """Quality flag of each parameter ('ok', 'caution', 'poor'): on ρ when recorded, else on %σ."""
+        rho = self.torque_rel_pct
+        if rho is not None and rho.size == len(self.names):
+            return [torque_flag(float(v)) for v in rho]
         return [quality_flag(float(v)) for v in self.rel_std_pct]
 
 
@@ -196,6 +206,22 @@ def _round6(arr: np.ndarray) -> list[Any]:
     """6 significant digits, for display-only trace data."""
     a = np.asarray(arr, dtype=float)
     return np.vectorize(lambda v: float(f"{v:.6g}"), otypes=[float])(a).tolist() if a.size else a.tolist()
+
+
+def _trace_velocity(stack: Stack) -> np.ndarray | None:
+    """q̇ (k, n) of the trace's samples, read off the viscous-friction columns (which are q̇_j itself)."""
+    names = list(stack.base.column_names)
+    base_index = {c: k for k, c in enumerate(stack.base.independent)}
+    cols = []
+    for j, joint in enumerate(stack.joint_names):
+        c = names.index(f"{joint}.Fv") if f"{joint}.Fv" in names else -1
+        if c < 0 or c not in base_index:
+            return None
+        cols.append((j, base_index[c]))
+    rows = stack.trace.rows
+    if rows.size == 0:
+        return None
+    return np.column_stack([rows[:, j, k] for j, k in cols])
 
 
 def build_model_file(
@@ -248,6 +274,9 @@ def build_model_file(
         "measured": _round6(stack.trace.tau),
         "predicted": _round6(predicted),
     }
+    velocity = _trace_velocity(stack)
+    if velocity is not None:
+        trace["velocity"] = _round6(velocity)
     return ModelFile(
         robot_path=str(robot_path),
         robot_sha256=sha,
@@ -271,6 +300,9 @@ def build_model_file(
             "weights": estimate.weights.tolist(),
             "dropped": list(estimate.dropped),
             "data_rank_reasons": list(estimate.data_rank.reasons),
+            "torque_rel_pct": [
+                float(v) if np.isfinite(v) else None for v in torque_relative_pct(stack, estimate)
+            ],
         },
         data=dict(stack.summary),
         differentiation=differentiation,
@@ -305,6 +337,8 @@ def model_to_dict(model: ModelFile) -> dict[str, Any]:
     base = model.base.to_dict()
     definitions = base["definitions"]
     params = []
+    flags = model.flags()
+    rho = model.torque_rel_pct
     for k, name in enumerate(model.names):
         rel = float(model.rel_std_pct[k])
         params.append(
@@ -314,7 +348,8 @@ def model_to_dict(model: ModelFile) -> dict[str, Any]:
                 "value": float(model.values[k]),
                 "std": float(model.std[k]),
                 "rel_std_pct": rel if np.isfinite(rel) else None,
-                "flag": quality_flag(rel),
+                **({} if rho is None else {"torque_rel_pct": float(rho[k]) if np.isfinite(rho[k]) else None}),
+                "flag": flags[k],
             }
         )
     return {

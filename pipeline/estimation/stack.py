@@ -42,6 +42,7 @@ from dynid.pipeline.estimation.base_params import (
     find_base_parameters,
     random_states,
 )
+from dynid.pipeline.estimation.rows import RowSelection
 from dynid.pipeline.logs.log import EffortKind, Log
 from dynid.pipeline.model.robot import RobotModel
 from scipy.linalg import lapack
@@ -164,7 +165,10 @@ class Stack(ArrayValue):
 
     @property
     def n_samples(self) -> int:
-        """Number of samples N."""
+        """Number of samples N (a joint's equations may hold fewer: `rows`)."""
+        n = self.summary.get("n_samples")
+        if n is not None:
+            return int(n)
         return int(self.rows.max()) if self.rows.size else 0
 
 
@@ -281,10 +285,19 @@ class StackBuilder:
         Structural base parameters of (model, options).
     chunk : int
         Samples per regressor evaluation (bounded temporaries).
+    rows : RowSelection, optional
+        Which samples enter each joint's equations (`dynid.pipeline.estimation.rows`); None keeps
+        every row. The trace and the blocks keep every sample (plots, residual correlation).
     """
 
     def __init__(
-        self, model: RobotModel, options: RegressorOptions, base: BaseParameters, *, chunk: int = 2048
+        self,
+        model: RobotModel,
+        options: RegressorOptions,
+        base: BaseParameters,
+        *,
+        chunk: int = 2048,
+        rows: RowSelection | None = None,
     ) -> None:
         if tuple(base.column_names) != column_names(model, options):
             raise ValueError("base parameters were computed for other regressor columns")
@@ -294,6 +307,7 @@ class StackBuilder:
         self._cols = [np.asarray(base.independent)[s] for s in self.supports]
         self._r = [np.zeros((0, s.size + 1)) for s in self.supports]
         self.rows = np.zeros(n, dtype=np.int64)
+        self.selection = rows
         self.n_samples = 0
         self._q_min = np.full(n, np.inf)
         self._q_max = np.full(n, -np.inf)
@@ -375,7 +389,6 @@ class StackBuilder:
             self._pending.append(tuple(a[pos:].copy() for a in signals))
             self._pending_n += m - pos
         self.n_samples += m
-        self.rows += m
 
     def _flush(self) -> None:
         if self._pending_n:
@@ -400,22 +413,30 @@ class StackBuilder:
         self._qd_min = np.minimum(self._qd_min, qd.min(axis=0))
         self._qd_max_signed = np.maximum(self._qd_max_signed, qd.max(axis=0))
         y = regressor(self.model, q, qd, qdd, self.options).reshape(q.shape[0], self.model.n_dof, -1)
-        self._update(y, tau)
+        keep = None if self.selection is None else self.selection.keep(qd)
+        self.rows += q.shape[0] if keep is None else keep.sum(axis=0)
+        self._update(y, tau, keep)
         self._trace.add(start, t_rel, tau, y, self._base_index)
         self._blocks.add(start, t_rel, tau, y, self._base_index)
         self._done += q.shape[0]
 
-    def _update(self, y: np.ndarray, tau: np.ndarray) -> None:
-        m = y.shape[0]
+    def _update(self, y: np.ndarray, tau: np.ndarray, selected: np.ndarray | None = None) -> None:
         for i, cols in enumerate(self._cols):
+            if selected is not None:
+                y_i, tau_i = y[selected[:, i], i][:, cols], tau[selected[:, i], i]
+            else:
+                y_i, tau_i = y[:, i, cols], tau[:, i]
+            m = tau_i.shape[0]
+            if m == 0:
+                continue
             r_old = self._r[i]
             k = cols.size
             top = r_old.shape[0]
             # Fortran order: LAPACK works in place without a transposed copy.
             a = np.empty((top + m, k + 1), order="F")
             a[:top] = r_old
-            a[top:, :k] = y[:, i, cols]
-            a[top:, k] = tau[:, i]
+            a[top:, :k] = y_i
+            a[top:, k] = tau_i
             # geqrt (blocked Householder, compact WY) is several times faster than geqrf on these
             # tall, narrow blocks; R is its upper triangle.
             out, _t, info = lapack.dgeqrt(max(1, min(32, k + 1, a.shape[0])), a, overwrite_a=1)
@@ -454,6 +475,12 @@ class StackBuilder:
             "effort_kind": self._effort_kind,
             "states": to_jsonable(self._first_meta),
         }
+        if self.selection is not None:
+            summary["row_selection"] = {
+                **self.selection.to_dict(),
+                "rows_kept": [int(v) for v in self.rows],
+                "fraction_kept": [float(v) / self.n_samples for v in self.rows],
+            }
         unexcited = unexcited_parameters(self.model, self.options, self.base, motion)
         return Stack(
             self.model.joint_names,
@@ -504,11 +531,13 @@ def stack_chunks(
     *,
     rng: np.random.Generator | None = None,
     chunk: int = 2048,
+    rows: RowSelection | None = None,
 ) -> Stack:
-    """Build a `Stack` from an iterable of state chunks (e.g. a streaming differentiator)."""
+    """Build a `Stack` from an iterable of state chunks (e.g. a streaming differentiator); `rows`:
+    which samples enter each joint's equations (None: all)."""
     if base is None:
         base = find_base_parameters(model, options, rng=rng if rng is not None else np.random.default_rng(0))
-    builder = StackBuilder(model, options, base, chunk=chunk)
+    builder = StackBuilder(model, options, base, chunk=chunk, rows=rows)
     for piece in chunks:
         builder.add(piece)
     return builder.finish()

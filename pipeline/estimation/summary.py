@@ -18,6 +18,7 @@ def model_summary(model_file: ModelFile) -> dict[str, Any]:
     """The JSON summary of an identified model (the keys the README documents)."""
     m = model_file.metrics
     flags = model_file.flags()
+    rho = model_file.torque_rel_pct
     return {
         "n_samples": m.get("n_samples"),
         "n_columns": m.get("n_columns"),
@@ -37,6 +38,7 @@ def model_summary(model_file: ModelFile) -> dict[str, Any]:
                 "value": float(model_file.values[k]),
                 "std": float(model_file.std[k]),
                 "rel_std_pct": float(model_file.rel_std_pct[k]),
+                **({} if rho is None else {"torque_rel_pct": float(rho[k])}),
                 "flag": flags[k],
             }
             for k, name in enumerate(model_file.names)
@@ -53,8 +55,13 @@ def summary_line(model_file: ModelFile) -> str:
         f"{len(model_file.names)} base parameters ({m.get('n_columns')} columns, "
         f"data rank {m.get('data_rank')}), "
         f"cond {m.get('cond_scaled'):.4g} (scaled), relative error {100 * m.get('relative_error'):.3g} %; "
-        f"{flags.count('caution')} with 10 % < %σ ≤ 30 % (caution), "
-        f"{flags.count('poor')} with %σ > 30 % (poor)"
+        + (
+            f"{flags.count('caution')} with 1 % < σ·rms(column)/rms(τ) ≤ 5 % (caution), "
+            f"{flags.count('poor')} above 5 % (poor)"
+            if model_file.torque_rel_pct is not None
+            else f"{flags.count('caution')} with 10 % < %σ ≤ 30 % (caution), "
+            f"{flags.count('poor')} with %σ > 30 % (poor)"
+        )
     )
 
 

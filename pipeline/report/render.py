@@ -183,21 +183,28 @@ class _Sections:
         m = self.m
         definitions = [m.base.describe(c) for c in m.columns]
         rows = []
+        rho = m.torque_rel_pct
+        flags = m.flags()
         for k, name in enumerate(m.names):
-            flag = _FLAG_TEXT[m.flags()[k]]
+            flag = _FLAG_TEXT[flags[k]]
             rows.append(
                 [
                     name,
                     _g(m.values[k], 6),
                     _g(m.std[k], 3),
                     _pct(m.rel_std_pct[k]),
+                    *([] if rho is None else [_pct(rho[k])]),
                     flag,
                     definitions[k].split(" = ", 1)[1],
                 ]
             )
         return rows
 
-    parameter_header: tuple[str, ...] = ("parameter", "value", "σ", "%σ", "flag", "definition")
+    @property
+    def parameter_header(self) -> tuple[str, ...]:
+        if self.m.torque_rel_pct is None:
+            return ("parameter", "value", "σ", "%σ", "flag", "definition")
+        return ("parameter", "value", "σ", "%σ", "σ·rms(col)/rms(τ)", "flag", "definition")
 
     def joint_rows(self) -> list[list[str]]:
         rows = []
@@ -233,6 +240,8 @@ class _Sections:
         flags = self.m.flags()
         poor = [n for n, f in zip(self.m.names, flags, strict=True) if f == "poor"]
         caution = [n for n, f in zip(self.m.names, flags, strict=True) if f == "caution"]
+        if self.m.torque_rel_pct is not None:
+            return [*_torque_verdict(len(flags), caution, poor), *self._tau_note()]
         out = [
             f"{len(self.m.names) - len(poor) - len(caution)} of {len(self.m.names)} base parameters have "
             f"%σ ≤ {CAUTION_PCT:g} %."
@@ -244,6 +253,10 @@ class _Sections:
                 f"Poorly identified (%σ > {POOR_PCT:g} %): {', '.join(poor)}. These logs do not "
                 f"determine them; their values are not physically meaningful on their own."
             )
+        return [*out, *self._tau_note()]
+
+    def _tau_note(self) -> list[str]:
+        out: list[str] = []
         taus = [float(r.get("residual_tau", 1.0)) for r in self.metrics.get("per_joint", [])]
         if taus and max(taus) > 1.5:
             out.append(
@@ -252,6 +265,26 @@ class _Sections:
                 f"residuals, would be smaller by about √τ and overstate what these logs determine."
             )
         return out
+
+
+def _torque_verdict(n: int, caution: list[str], poor: list[str]) -> list[str]:
+    """The parameter verdict on the torque-relative figure ρ (`estimation.quality`)."""
+    from dynid.pipeline.estimation.quality import CAUTION_PCT as T_CAUTION
+    from dynid.pipeline.estimation.quality import POOR_PCT as T_POOR
+
+    out = [
+        f"{n - len(poor) - len(caution)} of {n} base parameters move the torque by at most {T_CAUTION:g} % "
+        f"of their joint's RMS within one σ (σ·rms(column)/rms(τ); %σ is listed too, but it is large "
+        f"for any parameter whose true value is near zero, however well it is determined)."
+    ]
+    if caution:
+        out.append(f"Caution ({T_CAUTION:g}–{T_POOR:g} % of a joint's torque): {', '.join(caution)}.")
+    if poor:
+        out.append(
+            f"Poorly identified (> {T_POOR:g} % of a joint's torque): {', '.join(poor)}. These logs do not "
+            f"determine them; their values are not physically meaningful on their own."
+        )
+    return out
 
 
 def _describe_states(states: dict[str, Any]) -> str:
@@ -289,6 +322,7 @@ def render_markdown(model: ModelFile) -> str:
     out.append(markdown_table(list(s.parameter_header), s.parameter_rows()))
     out.append("\n## Residuals per joint\n")
     out.append(markdown_table(list(s.joint_header), s.joint_rows()))
+    out.append(_accuracy_markdown(model))
     out.append("\nPlots (torques over time, residual histograms, %σ) are in the HTML report.\n")
     return "".join(out)
 
@@ -332,6 +366,7 @@ def render_html(model: ModelFile) -> str:
     parts.append("<h2>Base parameters</h2>" + "".join(f"<p>{html.escape(v)}</p>" for v in s.verdict()))
     parts.append(_html_table(list(s.parameter_header), s.parameter_rows(), model.flags()))
     parts.append("<h2>Residuals per joint</h2>" + _html_table(list(s.joint_header), s.joint_rows()))
+    parts.append(_accuracy_html(model))
     trace = model.trace or {}
     t = np.asarray(trace.get("t", []), dtype=float)
     if t.size:
@@ -352,6 +387,53 @@ def render_html(model: ModelFile) -> str:
 
 REPORT_FORMATS: tuple[str, ...] = ("md", "html")
 """Report formats: Markdown tables, or HTML with embedded plots."""
+
+
+def _accuracy_markdown(model: ModelFile) -> str:
+    from dynid.pipeline.report import accuracy
+
+    out = []
+    rows = accuracy.filtering_rows(model)
+    if rows:
+        out.append("\n## Filtering and rows fitted\n")
+        out.append(accuracy.filtering_note(model) + "\n\n")
+        out.append(markdown_table(accuracy.FILTERING_HEADER, rows))
+    for log, rel, vrows in accuracy.validation_rows(model):
+        out.append(f"\n## Validation on {log}\n")
+        out.append(f"Overall relative error {_pct(100 * rel)}.\n\n")
+        out.append(markdown_table(accuracy.VALIDATION_HEADER, vrows))
+    return "".join(out)
+
+
+def _accuracy_html(model: ModelFile) -> str:
+    from dynid.pipeline.report import accuracy
+
+    parts = []
+    rows = accuracy.filtering_rows(model)
+    if rows:
+        parts.append("<h2>Filtering and rows fitted</h2>")
+        parts.append(f"<p>{html.escape(accuracy.filtering_note(model))}</p>")
+        parts.append(_html_table(accuracy.FILTERING_HEADER, rows))
+    png = accuracy.spectrum_plot(model)
+    if png is not None:
+        parts.append(
+            "<h3>Spectrum of q per joint</h3><p>Welch PSD (band-smoothed), its noise floor (dotted) and the "
+            "chosen cutoff (dashed).</p>"
+        )
+        parts.append(_img(png, "position spectra"))
+    for log, rel, vrows in accuracy.validation_rows(model):
+        parts.append(
+            f"<h2>Validation on {html.escape(log)}</h2><p>Overall relative error {_pct(100 * rel)}.</p>"
+        )
+        parts.append(_html_table(accuracy.VALIDATION_HEADER, vrows))
+    png = accuracy.residual_velocity_plot(model)
+    if png is not None:
+        parts.append(
+            "<h2>Residual against velocity</h2><p>τ − τ̂ over the trace's samples (grey) and binned means "
+            "(red): a step at q̇ = 0 means the Coulomb friction is misfit, a slope the viscous.</p>"
+        )
+        parts.append(_img(png, "residual against velocity"))
+    return "".join(parts)
 
 
 def write_report(path: str | Path, model: ModelFile, fmt: str | None = None) -> str:

@@ -85,6 +85,8 @@ TRIM_DECAY = 1e-5
 the interior's central-difference error on typical motion)."""
 RATE_SAMPLES = 100_000
 """Streaming without a given rate: the median interval of the first this many samples."""
+SPECTRUM_MIN_SAMPLES = 1024
+"""Shortest log whose spectrum chooses the cutoffs; shorter ones get min(10 Hz, 0.8·Nyquist)."""
 STREAM_DECAY = 1e-16
 """Streaming margin: the slowest filter pole's envelope has decayed to this."""
 
@@ -98,8 +100,12 @@ class DifferentiationConfig:
     rate_hz : float or None
         Grid rate; None: the median sampling rate of the log.
     cutoff_hz : float or None
-        Low-pass cutoff; None: min(10 Hz, 0.8·rate/(2·decimate)). For Savitzky–Golay it sets the
-        default window.
+        Low-pass cutoff, the same for every joint; None: Butterworth — one per joint from the
+        spectrum of the positions (`dynid.pipeline.signal.cutoff`), Savitzky–Golay —
+        min(10 Hz, 0.8·rate/(2·decimate)), which sets its default window.
+    joint_cutoffs_hz : tuple of float or None
+        Butterworth cutoff of each joint (what an automatic choice resolved to, recorded so a
+        prediction replays the very same filters); overrides `cutoff_hz`.
     order : int
         Butterworth order (the forward-backward filter has twice this order).
     method : {"butterworth", "savgol"}
@@ -122,6 +128,7 @@ class DifferentiationConfig:
 
     rate_hz: float | None = None
     cutoff_hz: float | None = None
+    joint_cutoffs_hz: tuple[float, ...] | None = None
     order: int = 4
     method: str = "butterworth"
     savgol_window: int | None = None
@@ -143,6 +150,11 @@ class DifferentiationConfig:
 
         for name in ("rate_hz", "cutoff_hz", "max_gap_s"):
             positive(name)
+        if self.joint_cutoffs_hz is not None:
+            cuts = tuple(self.joint_cutoffs_hz)
+            if not cuts or not all(isinstance(c, int | float) and math.isfinite(c) and c > 0 for c in cuts):
+                raise ValueError(f"joint_cutoffs_hz must be positive numbers, not {self.joint_cutoffs_hz!r}")
+            object.__setattr__(self, "joint_cutoffs_hz", tuple(float(c) for c in cuts))
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {', '.join(METHODS)}, not {self.method!r}")
         if self.velocity not in VELOCITY_SOURCES:
@@ -244,7 +256,14 @@ class FilterPlan(ArrayValue):
     ----------
     rate_hz, period_ns : grid rate and spacing
     cutoff_hz : float
+        The cutoff (the lowest joint's when they differ).
     sos : ndarray (sections, 6) or None (Savitzky–Golay)
+    joint_cutoffs_hz : tuple of float or None
+        Per-joint cutoffs when the joints have their own filters.
+    joint_sos : tuple of ndarray or None
+        One Butterworth (sections, 6) per joint, with `joint_cutoffs_hz`.
+    cutoff_choice : CutoffChoice or None
+        The spectrum and rule behind automatic cutoffs.
     window : int (Savitzky–Golay) or 0
     trim_n : int
         Grid samples dropped at each end.
@@ -264,6 +283,9 @@ class FilterPlan(ArrayValue):
     margin_n: int
     min_samples: int
     max_gap_s: float
+    joint_cutoffs_hz: tuple[float, ...] | None = None
+    joint_sos: tuple[np.ndarray, ...] | None = None
+    cutoff_choice: Any = None
 
     @property
     def dt(self) -> float:
@@ -284,9 +306,23 @@ class FilterPlan(ArrayValue):
             "max_gap_s": self.max_gap_s,
             "config": c.to_dict(),
         }
+        if self.joint_cutoffs_hz is not None:
+            d["joint_cutoffs_hz"] = list(self.joint_cutoffs_hz)
+            d["cutoff_source"] = (
+                "spectrum of q per joint" if self.cutoff_choice is not None else "given per joint"
+            )
+        else:
+            d["cutoff_source"] = "given" if c.cutoff_hz is not None else "default"
+        if self.cutoff_choice is not None:
+            d["cutoff_choice"] = self.cutoff_choice.to_dict()
         if c.method == "butterworth":
             d["order"] = c.order
-            d["filter"] = f"Butterworth order {c.order}, {self.cutoff_hz:g} Hz, zero-phase (sosfiltfilt)"
+            cut = (
+                f"{self.cutoff_hz:g} Hz"
+                if self.joint_cutoffs_hz is None
+                else "per joint " + "/".join(f"{f:.3g}" for f in self.joint_cutoffs_hz) + " Hz"
+            )
+            d["filter"] = f"Butterworth order {c.order}, {cut}, zero-phase (sosfiltfilt)"
             d["derivatives"] = "central differences of the filtered positions"
         else:
             d["order"] = c.savgol_polyorder
@@ -297,17 +333,57 @@ class FilterPlan(ArrayValue):
         return d
 
 
+def auto_cutoff(config: DifferentiationConfig) -> bool:
+    """Whether the cutoffs are chosen per joint from the data (Butterworth without a given cutoff)."""
+    return config.method == "butterworth" and config.cutoff_hz is None and config.joint_cutoffs_hz is None
+
+
 def make_plan(
-    config: DifferentiationConfig, period_ns: float, *, path: str | Path | None = None
+    config: DifferentiationConfig,
+    period_ns: float,
+    *,
+    path: str | Path | None = None,
+    positions: np.ndarray | None = None,
 ) -> FilterPlan:
-    """Resolve defaults (rate, cutoff, window, trim) and check them against the rate."""
+    """Resolve defaults (rate, cutoff, window, trim) and check them against the rate.
+
+    positions : (N, n) samples of the log, for the automatic per-joint cutoffs (`auto_cutoff`);
+    without them an automatic cutoff falls back to min(10 Hz, 0.8·Nyquist).
+    """
     from scipy.signal import butter
 
     rate = config.rate_hz if config.rate_hz is not None else 1e9 / period_ns
     period_ns = 1e9 / rate
     nyq = rate / 2.0
     new_nyq = nyq / config.decimate
+    joint_cuts = config.joint_cutoffs_hz
+    choice = None
+    if auto_cutoff(config) and positions is not None and positions.shape[0] >= SPECTRUM_MIN_SAMPLES:
+        from dynid.pipeline.signal.cutoff import MAX_FRACTION, choose_cutoffs
+
+        choice = choose_cutoffs(
+            positions,
+            rate,
+            max_hz=min(MAX_FRACTION * rate, 0.8 * new_nyq),
+            fallback_hz=min(DEFAULT_CUTOFF_HZ, 0.8 * new_nyq),
+        )
+        joint_cuts = tuple(float(c) for c in choice.cutoff_hz)
+    if joint_cuts is not None and config.method != "butterworth":
+        raise SignalError("per-joint cutoffs need the Butterworth filter", path=path, hint="Give --cutoff HZ")
     cutoff = config.cutoff_hz if config.cutoff_hz is not None else min(DEFAULT_CUTOFF_HZ, 0.8 * new_nyq)
+    if joint_cuts is not None:
+        if positions is not None and len(joint_cuts) != positions.shape[1]:
+            raise SignalError(
+                f"{len(joint_cuts)} per-joint cutoffs for {positions.shape[1]} joints", path=path
+            )
+        cutoff = min(joint_cuts)
+        worst = max(joint_cuts)
+        if worst >= new_nyq:
+            raise SignalError(
+                f"per-joint cutoff {worst:g} Hz is not below the Nyquist frequency {new_nyq:g} Hz",
+                path=path,
+                hint="Lower the cutoffs or raise --rate",
+            )
     if cutoff >= nyq:
         raise SignalError(
             f"cutoff {cutoff:g} Hz is not below the Nyquist frequency {nyq:g} Hz of the {rate:g} Hz grid",
@@ -323,8 +399,12 @@ def make_plan(
         )
     sos = None
     window = 0
+    joint_sos = None
     if config.method == "butterworth":
+        # With per-joint filters the lowest cutoff has the slowest poles: it sets trim and margin.
         sos = butter(config.order, cutoff, fs=rate, output="sos")
+        if joint_cuts is not None:
+            joint_sos = tuple(butter(config.order, c, fs=rate, output="sos") for c in joint_cuts)
         trim_auto = _settle_samples(sos, TRIM_DECAY)
         margin = _settle_samples(sos, STREAM_DECAY) + 8
         padlen = 3 * (2 * sos.shape[0] + 1)
@@ -348,6 +428,9 @@ def make_plan(
         margin_n=margin,
         min_samples=2 * trim + max(min_core, 5),
         max_gap_s=max_gap,
+        joint_cutoffs_hz=joint_cuts,
+        joint_sos=joint_sos,
+        cutoff_choice=choice,
     )
 
 
@@ -361,10 +444,20 @@ def _filter_block(plan: FilterPlan, q: np.ndarray, qd: np.ndarray | None, tau: n
     dt = plan.dt
     c = plan.config
     if c.method == "butterworth":
-        qf = sosfiltfilt(plan.sos, q, axis=0)
+        if plan.joint_sos is not None:
+
+            def filt(x: np.ndarray) -> np.ndarray:
+                # Column j through joint j's filter (the torque of joint j too: its equation's own).
+                return np.column_stack([sosfiltfilt(s, x[:, j]) for j, s in enumerate(plan.joint_sos)])
+        else:
+
+            def filt(x: np.ndarray) -> np.ndarray:
+                return sosfiltfilt(plan.sos, x, axis=0)
+
+        qf = filt(q)
         if c.velocity == "logged":
             assert qd is not None
-            v = sosfiltfilt(plan.sos, qd, axis=0)
+            v = filt(qd)
             a = np.gradient(v, dt, axis=0)
         else:
             v = np.gradient(qf, dt, axis=0)
@@ -374,7 +467,7 @@ def _filter_block(plan: FilterPlan, q: np.ndarray, qd: np.ndarray | None, tau: n
             # gradient of q̇, a second-order one-sided formula.
             edge = np.gradient(v, dt, axis=0)
             a[0], a[-1] = edge[0], edge[-1]
-        tf = None if tau is None else sosfiltfilt(plan.sos, tau, axis=0)
+        tf = None if tau is None else filt(tau)
     else:
         w, p = plan.window, c.savgol_polyorder
         qf = savgol_filter(q, w, p, deriv=0, delta=dt, axis=0, mode="interp")
@@ -495,7 +588,8 @@ class DifferentiationStream:
             if piece.n_samples:
                 head.append(piece)
                 n_head += piece.n_samples
-                if cfg.rate_hz is not None or n_head >= RATE_SAMPLES:
+                # An automatic cutoff needs a spectrum: read a head of the log even at a given rate.
+                if (cfg.rate_hz is not None and not auto_cutoff(cfg)) or n_head >= RATE_SAMPLES:
                     break
         if not head:
             raise SignalError("the log has no samples", path=self.path)
@@ -510,7 +604,18 @@ class DifferentiationStream:
                 "time is not strictly increasing", path=self.path, hint="Ingest the log with dynid ingest"
             )
         period_est = median_period_ns(head_t) if head_t.shape[0] > 1 else 1e9 / float(cfg.rate_hz or 1.0)
-        plan = make_plan(cfg, period_est, path=self.path)
+        head_q = None
+        if auto_cutoff(cfg):
+            head_q = np.concatenate([p.position for p in head])[:RATE_SAMPLES]
+            if unwrap.mask.any():
+                head_q[:, unwrap.mask] = np.unwrap(head_q[:, unwrap.mask], axis=0)
+        plan = make_plan(cfg, period_est, path=self.path, positions=head_q)
+        if plan.joint_cutoffs_hz is not None and len(plan.joint_cutoffs_hz) != n:
+            raise SignalError(
+                f"{len(plan.joint_cutoffs_hz)} per-joint cutoffs for a log of {n} joints",
+                path=self.path,
+                hint="Give one cutoff per joint, or --cutoff HZ for all",
+            )
         self.plan = plan
         t0 = int(first.t_ns[0])
         use_v = cfg.velocity == "logged"

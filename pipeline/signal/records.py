@@ -49,6 +49,9 @@ class DifferentiationRecord(ArrayValue):
     t_origin_ns : the zero of the source log's own time axis (states keep it as theirs)
     n_input_samples, n_grid_samples, n_output_samples, max_interval_s, n_long_intervals :
         counts (None until the log is exhausted)
+    joint_cutoffs_hz : per-joint Butterworth cutoffs (None: one cutoff for all joints)
+    cutoff_source : "spectrum of q per joint", "given per joint", "given" or "default"
+    cutoff_choice : the spectrum and rule behind automatic cutoffs (`signal.cutoff.CutoffChoice.to_dict`)
     """
 
     config: DifferentiationConfig
@@ -77,6 +80,9 @@ class DifferentiationRecord(ArrayValue):
     n_output_samples: int | None = None
     max_interval_s: float | None = None
     n_long_intervals: int | None = None
+    joint_cutoffs_hz: tuple[float, ...] | None = None
+    cutoff_source: str = ""
+    cutoff_choice: dict[str, Any] | None = None
 
     @classmethod
     def from_dict(cls, data: Mapping[str, object], *, source: str | None = None) -> DifferentiationRecord:
@@ -91,6 +97,8 @@ class DifferentiationRecord(ArrayValue):
         values: dict[str, Any] = {k: v for k, v in data.items() if k in names}
         values["config"] = DifferentiationConfig.from_dict(dict(data["config"]), source=source)
         values["unwrapped_joints"] = tuple(values.get("unwrapped_joints", ()))
+        if values.get("joint_cutoffs_hz") is not None:
+            values["joint_cutoffs_hz"] = tuple(float(v) for v in values["joint_cutoffs_hz"])
         if values.get("trimmed_samples") is not None:
             values["trimmed_samples"] = tuple(int(v) for v in values["trimmed_samples"])
         return cls(**values)

@@ -14,6 +14,9 @@ Defaults (chosen for real logs; printed by the command):
   link-side torque sensors (KUKA LWR/iiwa, Franka τ_J) it is physically absent; the estimate then
   shows it near zero with a large %σ, and `--no-armature` removes it;
 - WLS with per-joint weights from the OLS residuals (Gautier);
+- Butterworth cutoffs per joint from the spectrum of q (`dynid.pipeline.signal.cutoff`);
+- per joint equation, only the rows with |q̇_j| ≥ 0.05 rad/s (`dynid.pipeline.estimation.rows`):
+  near velocity reversals the sign(q̇) of an estimated velocity is unreliable;
 - base parameters decided at random states seeded by `seed` (default 0): deterministic.
 """
 
@@ -22,7 +25,7 @@ from __future__ import annotations
 import itertools
 import logging
 from collections.abc import Iterator
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +43,7 @@ from dynid.pipeline.estimation.model_file import (
     file_sha256,
     write_model,
 )
+from dynid.pipeline.estimation.rows import RowSelection
 from dynid.pipeline.estimation.stack import Stack, StackBuilder, read_stack, stack_chunks
 from dynid.pipeline.logs.checks import position_limits
 from dynid.pipeline.logs.config import IngestConfig
@@ -79,6 +83,9 @@ class IdentifyConfig:
         written), or ``"auto"``: ``OUTDIR/states.csv`` unless the states exceed
         `STATES_AUTO_MAX_SAMPLES` samples, in which case the file is dropped (a note says so):
         an hour of 1 kHz states is about 2 GB of CSV nobody asked for
+    rows : which rows enter each joint's equations (None: all)
+    validate_logs : logs (of the same robot, not fitted) the model is validated on; their per-joint
+        errors go into model.json (metrics.validation) and the report
     """
 
     options: RegressorOptions
@@ -92,6 +99,8 @@ class IdentifyConfig:
     max_misfit_sigma: float = MAX_MISFIT_SIGMA
     drive_gains: DriveGainConfig | None = None
     states: str | Path = "auto"
+    rows: RowSelection | None = field(default_factory=RowSelection)
+    validate_logs: tuple[Path, ...] = ()
 
 
 STATES_AUTO_MAX_SAMPLES = 600_000
@@ -130,8 +139,9 @@ def stack_states_file(
     *,
     seed: int = 0,
     chunk_rows: int = 100_000,
+    rows: RowSelection | None = None,
 ) -> Stack:
-    """The `regressor` stage: stack a canonical state CSV, streamed."""
+    """The `regressor` stage: stack a canonical state CSV, streamed (rows: see `StackBuilder`)."""
     stream = iter_log_chunks(
         states_path,
         model.joint_names,
@@ -141,7 +151,7 @@ def stack_states_file(
         limits=position_limits(model),
         require_effort=True,
     )
-    stack = stack_chunks(model, stream, options, rng=np.random.default_rng(seed))
+    stack = stack_chunks(model, stream, options, rng=np.random.default_rng(seed), rows=rows)
     summary = dict(stack.summary)
     summary["robot"] = robot_record(model, robot_path)
     summary["seed"] = seed
@@ -269,6 +279,51 @@ def _tap(finder: SegmentFinder, piece: Log) -> Log:
     return piece
 
 
+def _replayable(entry: dict[str, Any] | None, records: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """model.json's differentiation entry with the settings `predict` replays: automatic cutoffs
+    become the ones chosen.
+
+    A prediction must see the filters of the fit, not cutoffs re-chosen on another log. With
+    several logs, each joint keeps the highest cutoff chosen on any of them (the widest band
+    the data showed).
+    """
+    if entry is None:
+        return None
+    config = dict(entry["config"])
+    chosen = [dict(r["differentiate"]).get("joint_cutoffs_hz") for r in records]
+    chosen = [c for c in chosen if c]
+    if chosen and config.get("cutoff_hz") is None and config.get("joint_cutoffs_hz") is None:
+        config["joint_cutoffs_hz"] = [float(v) for v in np.max(np.array(chosen, dtype=float), axis=0)]
+    return {**entry, "config": config}
+
+
+def _with_validation(
+    model: RobotModel, model_file: ModelFile, logs: tuple[Path, ...], ingest: Any, model_path: Path
+) -> ModelFile:
+    """The model with the per-joint errors on each validation log in metrics["validation"].
+
+    The logs are differentiated as the fit was (`Derivatives.AUTO`), so measured and predicted
+    torques see the processing of the fit (a states file is used as it is).
+    """
+    from dynid.pipeline.stages.predict import Derivatives, validate
+
+    records = []
+    for path in logs:
+        result = validate(
+            model, model_file, path, ingest, derivatives=Derivatives.AUTO, model_path=model_path
+        )
+        e = result.errors
+        records.append(
+            {
+                "log": str(path),
+                "n_samples": e.n_samples,
+                "relative_error": e.relative_error,
+                "per_joint": e.table(),
+            }
+        )
+    return replace(model_file, metrics={**model_file.metrics, "validation": records})
+
+
 def identify(
     model: RobotModel,
     robot_path: str | Path,
@@ -336,7 +391,7 @@ def identify(
     # The one stack builder (`estimation.stack`), fed here piece by piece because the same
     # pieces also go to states.csv.
     base = find_base_parameters(model, config.options, rng=np.random.default_rng(config.seed))
-    builder = StackBuilder(model, config.options, base)
+    builder = StackBuilder(model, config.options, base, rows=config.rows)
     signals = ("position", "velocity", "acceleration", "effort")
     writer = None if states_path is None else open_log_writer(states_path, model.joint_names, signals)
     segments = _Segments()
@@ -406,7 +461,7 @@ def identify(
             robot_name=model.name,
             stack=stack,
             estimate=estimate,
-            differentiation=differentiation_entry(records[0]["differentiate"]),
+            differentiation=_replayable(differentiation_entry(records[0]["differentiate"]), records),
             ingest=ingest.to_dict(),
         )
         if gains is not None:
@@ -416,6 +471,8 @@ def identify(
                 model, robot_path, model_file, stack=stack, max_misfit_sigma=config.max_misfit_sigma
             )
             model_file = physical.model_file
+        if config.validate_logs:
+            model_file = _with_validation(model, model_file, config.validate_logs, ingest, outputs["model"])
         if writer is not None:
             writer.commit(
                 {

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 from dynid.pipeline.dynamics.regressor import RegressorOptions
 from dynid.pipeline.estimation.estimate import Weighting
 from dynid.pipeline.signal.differentiate import DifferentiationConfig
@@ -10,6 +12,29 @@ from dynid.pipeline.signal.records import DifferentiationRecord
 
 def _coulomb(options: RegressorOptions) -> str:
     return "sign" if options.coulomb_eps is None else f"tanh:{options.coulomb_eps:g}"
+
+
+def _joint_cutoffs(resolved: DifferentiationRecord) -> str:
+    """Per-joint cutoffs, and where they came from."""
+    cuts = resolved.joint_cutoffs_hz or ()
+    how = ""
+    if resolved.cutoff_source.startswith("spectrum"):
+        found = list((resolved.cutoff_choice or {}).get("floor_found") or [])
+        how = " (default: from the spectrum of q"
+        if found and not all(found):
+            # A joint without a noise floor gets the fixed default (see signal/cutoff.py).
+            how += "; no noise floor on " + ("any joint" if not any(found) else "some joints")
+            how += ": min(10 Hz, 0.8·Nyquist) there"
+        how += ")"
+    return "cutoff " + "/".join(f"{float(c):.3g}" for c in cuts) + f" Hz per joint{how}"
+
+
+def _rows(rows: Mapping[str, object] | None) -> str:
+    if not rows:
+        return "all rows"
+    fractions = rows.get("fraction_kept") or []
+    kept = "/".join(f"{100 * float(f):.0f}" for f in fractions)  # type: ignore[union-attr]
+    return f"rows with |q̇| ≥ {float(rows['min_speed']):g} rad/s (kept {kept} % per joint)"  # type: ignore[arg-type]
 
 
 def _cutoff(value: object) -> str:
@@ -26,12 +51,14 @@ def identify_settings_line(
     *,
     friction_given: bool,
     velocity_chosen: bool,
+    rows: Mapping[str, object] | None = None,
 ) -> str:
     """One line: regressor columns, weighting, and the differentiation actually applied.
 
     `resolved` is the differentiation record of the (first) log — the values in effect (None:
     fitted on ready-made states); `requested` the configuration as given, where None marks a
-    setting the data decided.
+    setting the data decided; `rows` the stack's row-selection record (threshold and fraction
+    kept per joint), None: every row.
     """
     head = (
         f"identify: friction {'+'.join(options.friction) or 'none'}{'' if friction_given else ' (default)'}, "
@@ -44,9 +71,12 @@ def identify_settings_line(
     why = ""
     if not velocity_chosen:
         why = f" (default: the log {'has' if velocity == 'logged' else 'has no'} velocities)"
+    if resolved.joint_cutoffs_hz:
+        cutoff = _joint_cutoffs(resolved)
+    else:
+        cutoff = f"{_cutoff(resolved.cutoff_hz)}{' (default)' if requested.cutoff_hz is None else ''}"
     return head + (
-        f"differentiation {resolved.method} order {resolved.order}, "
-        f"{_cutoff(resolved.cutoff_hz)}{' (default)' if requested.cutoff_hz is None else ''}, "
+        f"differentiation {resolved.method} order {resolved.order}, {cutoff}, "
         f"rate {resolved.rate_hz:.6g} Hz{' (default)' if requested.rate_hz is None else ''}, "
-        f"q̇ {velocity}{why}, decimate {resolved.decimate}"
+        f"q̇ {velocity}{why}, decimate {resolved.decimate}; {_rows(rows)}"
     )

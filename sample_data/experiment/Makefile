@@ -23,14 +23,18 @@ VALIDATION_SEED ?= 2
 DURATION ?= 20
 TRAJECTORY_FLAGS ?= --max-evals 300
 
-# Simulation: truth perturbation (%), effort noise, friction smoothing, other `simulate` options.
+# Simulation: the true drive parameters (rotor inertia, viscous and Coulomb friction; a parameter
+# file next to this Makefile, drives_<robot>.json, when there is one), truth perturbation (%),
+# effort noise, friction smoothing, other `simulate` options.
+DRIVES ?= $(wildcard $(HERE)drives_$(basename $(notdir $(ROBOT))).json)
 PERTURB ?= 10
 NOISE ?= 1%
 COULOMB_EPS ?= 0.01
 SIMULATE_FLAGS ?=
 
-# Differentiation (Butterworth low-pass, zero-phase) and the regressor's columns.
-CUTOFF ?= 10
+# Differentiation (Butterworth low-pass, zero-phase; empty CUTOFF: per joint from the spectrum of q)
+# and the regressor's columns.
+CUTOFF ?=
 ORDER ?= 4
 DECIMATE ?= 1
 FRICTION ?= --friction viscous,coulomb
@@ -58,8 +62,8 @@ $(OUT)/validation_trajectory.csv: $(ROBOT)
 	$(DYNID) trajectory $(ROBOT) -o $@ --duration $(DURATION) --seed $(VALIDATION_SEED) $(TRAJECTORY_FLAGS)
 
 # The truth (identification.truth.json) is written before the log, in the same recipe.
-$(OUT)/identification.mcap: $(OUT)/trajectory.csv $(ROBOT)
-	$(DYNID) simulate $(ROBOT) $< -o $@ --perturb $(PERTURB) --seed $(SEED) --torque-noise $(NOISE) \
+$(OUT)/identification.mcap: $(OUT)/trajectory.csv $(ROBOT) $(DRIVES)
+	$(DYNID) simulate $(ROBOT) $< -o $@ $(if $(DRIVES),--truth $(DRIVES)) --perturb $(PERTURB) --seed $(SEED) --torque-noise $(NOISE) \
 	    --coulomb-eps $(COULOMB_EPS) $(SIMULATE_FLAGS)
 
 # The validation log runs the very same true robot (--truth) on another trajectory and noise draw.
@@ -71,7 +75,7 @@ $(OUT)/log.csv: $(OUT)/identification.mcap $(ROBOT)
 	$(DYNID) ingest $(ROBOT) $< -o $@
 
 $(OUT)/states.csv: $(OUT)/log.csv $(ROBOT)
-	$(DYNID) differentiate $(ROBOT) $< -o $@ --cutoff $(CUTOFF) --order $(ORDER) --decimate $(DECIMATE)
+	$(DYNID) differentiate $(ROBOT) $< -o $@ $(if $(CUTOFF),--cutoff $(CUTOFF)) --order $(ORDER) --decimate $(DECIMATE)
 
 $(OUT)/regressor.npz: $(OUT)/states.csv $(ROBOT)
 	$(DYNID) regressor $(ROBOT) $< -o $@ $(FRICTION) $(REGRESSOR_FLAGS) --seed $(SEED)
@@ -88,7 +92,7 @@ $(OUT)/report.md: $(OUT)/model.json
 # The same identification in one command (ingest → differentiate → regressor → solve → report).
 # identify writes model.json last, so it stands for the whole folder.
 $(OUT)/identify/model.json: $(OUT)/identification.mcap $(ROBOT)
-	$(DYNID) identify $(ROBOT) $< -o $(dir $@) --cutoff $(CUTOFF) --order $(ORDER) --decimate $(DECIMATE) \
+	$(DYNID) identify $(ROBOT) $< -o $(dir $@) $(if $(CUTOFF),--cutoff $(CUTOFF)) --order $(ORDER) --decimate $(DECIMATE) \
 	    $(FRICTION) $(REGRESSOR_FLAGS) --seed $(SEED) $(SOLVE_FLAGS)
 
 $(OUT)/prediction.csv: $(OUT)/model.json $(OUT)/validation.mcap $(ROBOT)
