@@ -37,7 +37,8 @@ from click.testing import CliRunner
 from dynid.cli.main import cli
 from dynid.pipeline.dynamics.regressor import all_parameters, parameter_vector, read_parameters
 from dynid.pipeline.estimation.model_file import read_model
-from dynid.pipeline.logs.log import Log, read_log_csv, write_log_csv
+from dynid.pipeline.logs.ingest import read_log_csv
+from dynid.pipeline.logs.log import Log, write_log_csv
 from dynid.pipeline.model.load import load_robot
 from dynid.pipeline.sim import sensors as sens
 from dynid.pipeline.sim.simulate import SimulationConfig, parse_truth_overrides, simulate
