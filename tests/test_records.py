@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -51,9 +52,17 @@ def test_model_file_gives_the_resolved_differentiation(chain):
     mf = read_model(out / "id" / "model.json")
     record = mf.differentiation_record()
     assert record is not None
-    assert record.config == mf.differentiation_config()
-    # The cutoff actually used: the default min(10 Hz, 0.8·Nyquist) resolved at the log's rate.
-    assert record.cutoff_hz == pytest.approx(min(10.0, 0.8 * record.rate_hz / 2))
+    # What predict replays: the configuration as given, with the per-joint cutoffs the spectrum
+    # of the fitted log chose (a prediction sees the fit's filters, not cutoffs re-chosen).
+    assert record.config.cutoff_hz is None
+    assert record.joint_cutoffs_hz is not None
+    assert mf.differentiation_config() == dataclasses.replace(
+        record.config, joint_cutoffs_hz=record.joint_cutoffs_hz
+    )
+    # The cutoffs actually used lie in the rule's clip [2 Hz, 0.1·rate]; the plan's single cutoff
+    # (trim, margins) is the lowest of them.
+    assert all(2.0 <= c <= 0.1 * record.rate_hz for c in record.joint_cutoffs_hz)
+    assert record.cutoff_hz == min(record.joint_cutoffs_hz)
     assert record.to_dict() == mf.differentiation["resolved"]
 
 
