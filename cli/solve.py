@@ -22,15 +22,25 @@ from dynid.cli.options import (
     epilog="""\b
 Example:
   dynid solve reg.npz -o model.json --weighting joint --max-cond 500 --json
+  dynid solve run1.npz run2.npz run3.npz -o model.json
 """
 )
-@click.argument("stack", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="REG.npz")
+@click.argument(
+    "stacks",
+    nargs=-1,
+    required=True,
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    metavar="REG.npz...",
+)
 @output_option("Output model.json (written atomically).")
 @config_option
 @solve_options
 @json_option
-def solve(stack: Path, output: Path, as_json: bool, **options: Any) -> None:
-    """Weighted least squares on a regressor .npz: base parameters, %σ, conditioning → MODEL.json.
+def solve(stacks: tuple[Path, ...], output: Path, as_json: bool, **options: Any) -> None:
+    """Weighted least squares on regressor .npz file(s): base parameters, %σ, conditioning → MODEL.json.
+
+    Several files (one per log, of the same robot file and regressor options) are merged
+    exactly: the estimate equals that of one stack of all their data.
 
     OLS by pseudo-inverse, then (default) WLS with per-joint weights from the OLS residuals;
     covariance, σ and %σ of each base parameter, condition numbers, residuals per joint. The
@@ -46,7 +56,7 @@ def solve(stack: Path, output: Path, as_json: bool, **options: Any) -> None:
     from dynid.pipeline.stages.identify import solve_stack_file
 
     model_file = solve_stack_file(
-        stack,
+        list(stacks),
         output,
         weighting=Weighting(options["weighting"]),
         allow_rank_deficient=options["allow_rank_deficient"],

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import itertools
 import logging
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -36,6 +36,7 @@ from dynid.pipeline.estimation.base_params import find_base_parameters
 from dynid.pipeline.estimation.consistent import MAX_MISFIT_SIGMA
 from dynid.pipeline.estimation.drive_gains import DriveGainConfig, identify_drive_gains
 from dynid.pipeline.estimation.estimate import DATA_RTOL, Estimate, Weighting, solve
+from dynid.pipeline.estimation.merge import merge_stacks
 from dynid.pipeline.estimation.model_file import (
     ModelFile,
     build_model_file,
@@ -162,27 +163,29 @@ def _with_summary(stack: Stack, summary: dict[str, object]) -> Stack:
     return replace(stack, summary=summary)
 
 
-def solve_stack_file(
-    stack_path: str | Path,
-    output: str | Path,
+def model_of_stack(
+    stack: Stack,
+    label: str,
     *,
     weighting: Weighting = Weighting.JOINT,
     allow_rank_deficient: bool = False,
     data_rtol: float = DATA_RTOL,
 ) -> ModelFile:
-    """The `solve` stage: read a regressor .npz, estimate, write model.json; returns the model."""
-    stack = read_stack(stack_path)
+    """Estimate on a stack and assemble its model.json content (nothing is written).
+
+    label : where the stack came from (its file names), for the model's source.
+    """
     source = str(stack.summary.get("source") or "")
     estimate = solve(
         stack,
         weighting=weighting,
         data_rtol=data_rtol,
         allow_rank_deficient=allow_rank_deficient,
-        source=f"{stack_path} (stacked from {source})" if source else str(stack_path),
+        source=f"{label} (stacked from {source})" if source else label,
     )
     robot = stack.summary.get("robot") or {}
     if not isinstance(robot, dict):
-        raise ModelFileError("robot record is not an object", path=stack_path)
+        raise ModelFileError("robot record is not an object", path=label)
     states = stack.summary.get("states") or {}
     model_file = build_model_file(
         robot_path=str(robot.get("path", "")),
@@ -197,6 +200,31 @@ def solve_stack_file(
     if robot.get("sha256") and model_file.robot_sha256 != robot.get("sha256"):
         logger.warning("the robot file %s changed since the regressor was built", robot.get("path"))
         model_file = replace(model_file, robot_sha256=str(robot.get("sha256")))
+    return model_file
+
+
+def solve_stack_file(
+    stack_path: str | Path | Sequence[str | Path],
+    output: str | Path,
+    *,
+    weighting: Weighting = Weighting.JOINT,
+    allow_rank_deficient: bool = False,
+    data_rtol: float = DATA_RTOL,
+) -> ModelFile:
+    """The `solve` stage: read regressor .npz file(s), estimate, write model.json; returns the model.
+
+    Several files (one per log, e.g. from `dynid regressor` run in parallel) are merged into the
+    stack of all their data (`dynid.pipeline.estimation.merge`); mismatched files are refused.
+    """
+    paths = [stack_path] if isinstance(stack_path, str | Path) else list(stack_path)
+    stack = merge_stacks([read_stack(p) for p in paths], paths)
+    model_file = model_of_stack(
+        stack,
+        ", ".join(str(p) for p in paths),
+        weighting=weighting,
+        allow_rank_deficient=allow_rank_deficient,
+        data_rtol=data_rtol,
+    )
     write_model(output, model_file)
     return model_file
 
