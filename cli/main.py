@@ -5,15 +5,9 @@ from __future__ import annotations
 import importlib
 import logging
 import sys
-from importlib.metadata import PackageNotFoundError, version
 from typing import Any
 
 import click
-
-try:
-    __version__ = version("dynid")
-except PackageNotFoundError:  # pragma: no cover - running from a source tree without install
-    __version__ = "0.0.0"
 
 # name -> "module:attribute"; modules are imported only when the command runs, so
 # `dynid --help` stays fast and does not import numpy, scipy or toppra.
@@ -128,7 +122,9 @@ def _configure_logging(verbose: int, quiet: int) -> None:
 
 
 @click.group(cls=LazyGroup, epilog=EXIT_CODES_HELP, context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(__version__, "--version", prog_name="dynid")
+# package_name: click looks the version up only when --version is given (importlib.metadata
+# costs more than the rest of `dynid --help`).
+@click.version_option(None, "--version", package_name="dynid", prog_name="dynid")
 @click.option("-v", "--verbose", count=True, help="More messages on stderr (repeatable).")
 @click.option("-q", "--quiet", count=True, help="Fewer messages; no progress bars.")
 @click.pass_context

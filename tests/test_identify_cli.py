@@ -112,7 +112,7 @@ def test_staged_commands_give_the_same_model(tmp_path, identified, robot):
     for fmt in ("md", "html"):
         rep = _run("report", tmp_path / "model.json", "-o", tmp_path / f"r.{fmt}")
         assert rep.exit_code == 0, rep.stderr
-    assert "data:image/png;base64," in (tmp_path / "r.html").read_text()
+    assert "<svg xmlns='http://www.w3.org/2000/svg'" in (tmp_path / "r.html").read_text()
 
 
 def test_identify_on_mcap_equals_csv(tmp_path, identified, robot, raw_logs):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import base64
 import dataclasses
 import re
+from xml.etree import ElementTree
 
 import numpy as np
 import pytest
@@ -15,6 +16,7 @@ from dynid.pipeline.estimation.estimate import joint_errors, solve
 from dynid.pipeline.estimation.model_file import build_model_file, read_model, write_model
 from dynid.pipeline.estimation.stack import stack_log
 from dynid.pipeline.model.load import load_robot
+from dynid.pipeline.report import svg
 from dynid.pipeline.report.render import render_html, render_markdown, text_table, write_report
 from helpers.identify import state_log, with_friction
 
@@ -71,16 +73,43 @@ def test_markdown_has_the_tables_and_flags(model_file):
     assert "joint1.Izz + 0.25·joint2.m" in text
 
 
-def test_html_embeds_four_png_plots_and_is_deterministic(model_file):
+def test_html_embeds_three_svg_plots_and_is_deterministic(model_file):
     html = render_html(model_file)
+    figures = re.findall(r"<svg .*?</svg>", html, flags=re.S)
+    assert len(figures) == 3
+    for fig in figures:
+        root = ElementTree.fromstring(fig)  # well-formed XML
+        assert root.tag == "{http://www.w3.org/2000/svg}svg"
+    # The torque figure: one path per series and joint (no per-sample element).
+    paths = ElementTree.fromstring(figures[0]).findall("{http://www.w3.org/2000/svg}path")
+    n = len(model_file.joint_names)
+    series = [
+        p for p in paths if p.get("fill") == "none" and p.get("stroke") in (svg.MEASURED, svg.PREDICTED)
+    ]
+    assert len(series) == 2 * n
+    k = len(model_file.trace["t"])
+    assert all(p.get("d").count("L") == k - 1 for p in series)
+    # The accuracy figures (report.accuracy) are PNG: here the residual against velocity.
     images = re.findall(r'src="data:image/png;base64,([A-Za-z0-9+/=]+)"', html)
-    assert len(images) == 4
+    assert len(images) == 1
     assert "Residual against velocity" in html
     for img in images:
         assert base64.b64decode(img)[:8] == b"\x89PNG\r\n\x1a\n"
     assert render_html(model_file) == html
     assert "<table>" in html
     assert "Residual histograms" in html
+
+
+@pytest.mark.parametrize(
+    ("lo", "hi", "expected"),
+    [
+        (0.0, 1.0, [0.0, 0.2, 0.4, 0.6, 0.8, 1.0]),
+        (-3.2, 7.9, [-2.0, 0.0, 2.0, 4.0, 6.0]),
+        (12.0, 13.0, [12.0, 12.2, 12.4, 12.6, 12.8, 13.0]),
+    ],
+)
+def test_nice_ticks_are_round_steps_inside_the_range(lo, hi, expected):
+    np.testing.assert_allclose(svg.nice_ticks(lo, hi, 5), expected, atol=1e-12)
 
 
 def test_write_report_picks_the_format_from_the_extension(tmp_path, model_file):

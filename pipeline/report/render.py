@@ -3,7 +3,8 @@
 Sections: data summary (duration, rate, how the states were made), rank and condition, the
 base-parameter table with %σ and flags (> 10 % caution, > 30 % poorly identified), the
 per-joint residual table, and — in HTML — measured vs predicted torques over time, residual
-histograms and %σ per parameter, embedded as base64 PNG so the one file opens anywhere.
+histograms and %σ per parameter, embedded as inline SVG (`dynid.pipeline.report.svg`) so the
+one file opens anywhere and renders in milliseconds.
 """
 
 from __future__ import annotations
@@ -332,7 +333,8 @@ body{font-family:system-ui,-apple-system,Segoe UI,sans-serif;margin:2em auto;max
 table{border-collapse:collapse;margin:0.5em 0 1.5em 0;font-size:0.85em}
 th,td{border:1px solid #ccc;padding:3px 7px;text-align:left;vertical-align:top}
 th{background:#f3f3f3} tr.caution td{background:#fff4e0} tr.poor td{background:#fde5e5}
-td.num{text-align:right;font-variant-numeric:tabular-nums} img{max-width:100%}
+td.num{text-align:right;font-variant-numeric:tabular-nums} svg{max-width:100%;height:auto}
+figure{margin:0.5em 0}
 code{font-size:0.9em}
 """
 
@@ -346,14 +348,18 @@ def _html_table(header: list[str], rows: list[list[str]], row_classes: list[str]
     return f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>\n"
 
 
+def _figure(svg: str) -> str:
+    return f"<figure>{svg}</figure>\n"
+
+
 def _img(png: bytes, alt: str) -> str:
     data = base64.b64encode(png).decode("ascii")
     return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">\n'
 
 
 def render_html(model: ModelFile) -> str:
-    """The report as one self-contained HTML page (plots embedded as base64 PNG)."""
-    from dynid.pipeline.report import plots
+    """The report as one self-contained HTML page (plots embedded as inline SVG)."""
+    from dynid.pipeline.report import svg as plots
 
     s = _Sections(model)
     title = f"dynid identification report: {model.robot_name}"
@@ -376,11 +382,11 @@ def render_html(model: ModelFile) -> str:
             f"<h2>Measured and predicted torques</h2><p>{t.size} samples spread over the log "
             "(every k-th sample).</p>"
         )
-        parts.append(_img(plots.torque_plot(t, meas, pred, model.joint_names), "torques"))
+        parts.append(_figure(plots.torque_plot(t, meas, pred, model.joint_names)))
         parts.append("<h2>Residual histograms</h2>")
-        parts.append(_img(plots.residual_histograms(meas - pred, model.joint_names), "residual histograms"))
+        parts.append(_figure(plots.residual_histograms(meas - pred, model.joint_names)))
     parts.append("<h2>Relative standard deviation per parameter</h2>")
-    parts.append(_img(plots.rel_std_plot(model.names, model.rel_std_pct), "relative standard deviations"))
+    parts.append(_figure(plots.rel_std_plot(model.names, model.rel_std_pct)))
     parts.append("</body></html>\n")
     return "".join(parts)
 
