@@ -43,6 +43,7 @@ from pathlib import Path
 
 import numpy as np
 from dynid.pipeline.common.atomic import write_json
+from dynid.pipeline.common.blas import single_threaded_blas
 from dynid.pipeline.dynamics.kinematics import as_batch
 from dynid.pipeline.dynamics.recursion import BodyRecursion, fingerprint, wrench_map
 from dynid.pipeline.dynamics.tape import ProgramCache
@@ -312,9 +313,12 @@ def regressor(
     n, n_samples = model.n_dof, q.shape[0]
     p = len(column_names(model, options))
     out = np.empty((n_samples, n, p))  # every entry is written, block by block
-    for start in range(0, n_samples, chunk):
-        stop = min(start + chunk, n_samples)
-        _fill(model, options, q[start:stop], qd[start:stop], qdd[start:stop], out[start:stop])
+    # The BLAS products here are (128·n, 12)·(12, 60): threads only add synchronization, which
+    # on a busy machine costs more than the product (a descheduled worker stalls the caller).
+    with single_threaded_blas():
+        for start in range(0, n_samples, chunk):
+            stop = min(start + chunk, n_samples)
+            _fill(model, options, q[start:stop], qd[start:stop], qdd[start:stop], out[start:stop])
     return out.reshape(n_samples * n, p)
 
 
