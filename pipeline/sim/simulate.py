@@ -66,6 +66,7 @@ from dynid.pipeline.errors import ParameterFileError, SimulationError
 from dynid.pipeline.estimation.base_params import find_base_parameters
 from dynid.pipeline.logs.log import EffortKind, Log
 from dynid.pipeline.model.robot import Drive, RobotModel
+from dynid.pipeline.sim import kernel as sim_kernel
 from dynid.pipeline.sim import sensors as sens
 from dynid.pipeline.sim.controller import (
     Feedforward,
@@ -122,7 +123,11 @@ class SimulationConfig:
         Convergence tolerance of the batched closed loop on positions (rad or m); velocities
         use tolerance × control rate.
     window : int
-        Largest number of control periods solved together.
+        Largest number of control periods solved together (numpy engine).
+    engine : str
+        "compiled": the step-by-step kernel of `dynid.pipeline.sim.kernel` (needs numba);
+        "numpy": the batched fixed-point iteration below; "auto": compiled when numba is
+        installed. Both integrate the same model with the same RK4 and agree to `tolerance`.
     """
 
     control_rate_hz: float = 1000.0
@@ -139,6 +144,7 @@ class SimulationConfig:
     sensors: sens.SensorConfig = field(default_factory=sens.SensorConfig)
     tolerance: float = 1e-9
     window: int = 2048
+    engine: str = "auto"
 
     @property
     def substeps(self) -> int | None:
@@ -749,8 +755,20 @@ def simulate(
     -------
     SimulationResult
     """
+    return simulate_runs(model, trajectory, config, rngs=[rng])[0]
+
+
+def simulate_runs(
+    model: RobotModel, trajectory: Log, config: SimulationConfig, *, rngs: list[np.random.Generator]
+) -> list[SimulationResult]:
+    """Monte-Carlo runs of `simulate`: one run per generator, each its own truth, noise and drops.
+
+    Run k with generator g gives exactly `simulate(..., rng=g)`. What the runs share (the
+    desired trajectory at the control instants, the nominal controller's gains and feedforward)
+    is computed once per time grid; with the compiled kernel (`dynid.pipeline.sim.kernel`) the
+    runs of one grid and step are integrated in one call, spread over threads.
+    """
     config.validate()
-    n = model.n_dof
     if tuple(trajectory.joint_names) != tuple(model.joint_names):
         raise SimulationError(
             f"the trajectory's joints {list(trajectory.joint_names)} are not the robot's "
@@ -763,18 +781,89 @@ def simulate(
         )
     if trajectory.n_samples < 2:
         raise SimulationError("the trajectory needs at least two samples")
-    rng_truth, rng_jitter, rng_noise, rng_drop = rng.spawn(4)
-    truth = true_model(model, config.truth_parameters, config.perturb_pct, rng_truth)
+    if config.engine not in ENGINES:
+        raise SimulationError(f"unknown engine {config.engine!r}", hint=f"Use one of {', '.join(ENGINES)}")
+    compiled = config.engine == "compiled" or (config.engine == "auto" and sim_kernel.available())
+    if compiled and not sim_kernel.available():
+        raise SimulationError(
+            "the compiled engine needs numba", hint="pip install 'dynid[fast]', or use --engine numpy"
+        )
     sconf = config.sensors
     duration = float(trajectory.t[-1])
-    t_ns = sens.control_instants(duration, config.control_rate_hz, sconf.jitter_s, rng_jitter)
-    q_des, qd_des, qdd_des = desired_at(trajectory, t_ns.astype(float) * 1e-9)
-
     eps = config.coulomb_eps
     nominal = Plant(model, coulomb_eps=eps)
-    plant = Plant(truth, coulomb_eps=eps)
     period = 1.0 / config.control_rate_hz
-    substeps = _choose_substeps(plant, q_des[0], period, config.substeps, model.joint_names)
+    limit = model.limit_array("effort")
+    limit = np.where(limit > 0, limit, np.inf)
+    runs = []
+    for rng in rngs:
+        rng_truth, rng_jitter, rng_noise, rng_drop = rng.spawn(4)
+        truth = true_model(model, config.truth_parameters, config.perturb_pct, rng_truth)
+        t_ns = sens.control_instants(duration, config.control_rate_hz, sconf.jitter_s, rng_jitter)
+        runs.append(_Run(truth, t_ns, rng_noise, rng_drop))
+    shared: dict[bytes, _Grid] = {}
+    for run in runs:
+        key = run.t_ns.tobytes()
+        if key not in shared:
+            shared[key] = _grid(model, nominal, trajectory, config, run.t_ns)
+        grid = shared[key]
+        run.grid = grid
+        run.plant = Plant(run.truth, coulomb_eps=eps)
+        run.substeps = _choose_substeps(run.plant, grid.q_des[0], period, config.substeps, model.joint_names)
+        run.loop = _Loop(
+            run.plant,
+            grid.schedule,
+            limit,
+            run.substeps,
+            config.tolerance,
+            config.tolerance * config.control_rate_hz,
+        )
+        _check_loop_stability(run.loop, run.t_ns, grid.xd, period / run.substeps)
+    if compiled:
+        groups: dict[tuple[bytes, int], list[_Run]] = {}
+        for run in runs:
+            groups.setdefault((run.t_ns.tobytes(), run.substeps), []).append(run)
+        for group in groups.values():
+            _closed_loop_compiled(group, eps, config)
+    else:
+        for run in runs:
+            run.solved = closed_loop(run.loop, run.t_ns, run.grid.xd, run.grid.ff, window=config.window)
+    return [_measure(model, config, run) for run in runs]
+
+
+ENGINES = ("auto", "numpy", "compiled")
+"""Closed-loop engines: the compiled kernel when numba is installed (auto), or either one."""
+
+
+@dataclass
+class _Grid:
+    """What the runs on one time grid share: desired states, gains, feedforward."""
+
+    q_des: np.ndarray
+    qd_des: np.ndarray
+    xd: np.ndarray
+    ff: np.ndarray
+    schedule: GainSchedule
+
+
+@dataclass
+class _Run:
+    truth: RobotModel
+    t_ns: np.ndarray
+    rng_noise: np.random.Generator
+    rng_drop: np.random.Generator
+    grid: Any = None
+    plant: Any = None
+    substeps: int = 1
+    loop: Any = None
+    solved: Any = None
+
+
+def _grid(
+    model: RobotModel, nominal: Plant, trajectory: Log, config: SimulationConfig, t_ns: np.ndarray
+) -> _Grid:
+    n = model.n_dof
+    q_des, qd_des, qdd_des = desired_at(trajectory, t_ns.astype(float) * 1e-9)
     schedule = gain_schedule(
         nominal,
         q_des[0],
@@ -784,13 +873,7 @@ def simulate(
         kp=None if config.kp is None else sens.per_joint(config.kp, n, "--kp"),
         kd=None if config.kd is None else sens.per_joint(config.kd, n, "--kd"),
     )
-    limit = model.limit_array("effort")
-    limit = np.where(limit > 0, limit, np.inf)
-    loop = _Loop(
-        plant, schedule, limit, substeps, config.tolerance, config.tolerance * config.control_rate_hz
-    )
     xd = np.vstack([q_des.T, qd_des.T])
-    _check_loop_stability(loop, t_ns, xd, period / substeps)
     ff = feedforward_torque(
         nominal,
         config.feedforward,
@@ -798,20 +881,57 @@ def simulate(
         qd_des.T.copy(),
         None if qdd_des is None else qdd_des.T.copy(),
     )
+    return _Grid(q_des, qd_des, xd, ff, schedule)
 
-    solved = closed_loop(loop, t_ns, xd, ff, window=config.window)
+
+def _closed_loop_compiled(group: list[_Run], eps: float, config: SimulationConfig) -> None:
+    """Integrate the runs of one grid and RK4 step in one kernel call; set each run's `solved`."""
+    first = group[0]
+    n = first.plant.n
+    t_ns, grid, substeps = first.t_ns, first.grid, first.substeps
+    h = np.diff(t_ns).astype(float) * 1e-9 / substeps
+    kp, kd = grid.schedule.at(grid.xd[:n])
+    x0 = np.repeat(grid.xd[:, :1].T, len(group), axis=0)
+    km = sim_kernel.kernel_model([run.truth for run in group])
+    out = sim_kernel.closed_loop(km, eps, h, substeps, grid.xd, grid.ff, kp, kd, first.loop.limit, x0)
+    for r, run in enumerate(group):
+        x = out.x[r]
+        if not out.ok[r] or not np.all(np.isfinite(x)):
+            bad = np.flatnonzero(~np.all(np.isfinite(x), axis=1))
+            at = t_ns[bad[0]] * 1e-9 if bad.size else t_ns[0] * 1e-9
+            raise SimulationError(
+                f"the simulation diverged at t = {at:.6g} s (or a mass matrix was not positive definite)",
+                hint="Check the gains (--bandwidth, --kp, --kd), --sim-rate and the truth parameters",
+            )
+        run.solved = _LoopResult(
+            np.ascontiguousarray(x.T),
+            np.ascontiguousarray(out.ubar[r].T),
+            kp[:, :, 0].copy(),
+            kd[:, :, 0].copy(),
+            1,
+            1,
+        )
+
+
+def _measure(model: RobotModel, config: SimulationConfig, run: _Run) -> SimulationResult:
+    """Sensors, summary and log of one solved run."""
+    n = model.n_dof
+    sconf = config.sensors
+    t_ns, solved, limit, substeps = run.t_ns, run.solved, run.loop.limit, run.substeps
+    q_des, qd_des = run.grid.q_des, run.grid.qd_des
+    eps = config.coulomb_eps
     x, ubar = solved.states, solved.ubar
     q, qd = x[:n].T, x[n:].T
     command = saturate(ubar, limit).T
     saturated = np.mean(np.abs(ubar) > limit[:, None], axis=1)
 
     # Sensors.
-    keep = sens.kept_samples(t_ns.size, sconf.drop_fraction, rng_drop)
+    keep = sens.kept_samples(t_ns.size, sconf.drop_fraction, run.rng_drop)
     resolution = sens.encoder_resolution(model.revolute_mask, sconf.encoder_bits)
     q_meas = sens.quantize(q, resolution)
     qd_meas = sens.velocity_measurement(sconf.velocity_channel, t_ns, q_meas, qd)
     effort, std = sens.effort_measurement(
-        sens.sampled_torque(t_ns, command, sconf.torque_sampling), sconf, rng_noise
+        sens.sampled_torque(t_ns, command, sconf.torque_sampling), sconf, run.rng_noise
     )
     kind = EffortKind.CURRENT if sconf.current_gain is not None else EffortKind.TORQUE
 
@@ -877,7 +997,7 @@ def simulate(
         meta=meta,
     )
     states = SimulatedStates(t_ns=t0 + t_ns, q=q, qd=qd, command=command, q_des=q_des, qd_des=qd_des)
-    return SimulationResult(log=log, truth=truth, states=states, summary=summary)
+    return SimulationResult(log=log, truth=run.truth, states=states, summary=summary)
 
 
 # --------------------------------------------------------------------------- truth file

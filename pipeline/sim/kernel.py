@@ -1,0 +1,161 @@
+"""Optional compiled kernel of the closed loop: one RK4 step per sub-period, step by step, many runs.
+
+With numba installed (the ``dynid[fast]`` extra) the simulator integrates the closed loop
+sequentially in compiled code instead of the batched fixed-point iteration of
+`dynid.pipeline.sim.simulate`: the same model, the same controller and the same RK4
+(zero-order hold of each command over its control period), so both give the same states to
+the iteration's tolerance. Without numba, `available()` is False and the numpy path runs.
+
+The physics is the model of `dynid.pipeline.dynamics.equations`, written out for one state:
+
+- kinematics: body j's frame is its parent's moved by the joint's fixed origin and its motion
+  about/along its axis (`dynid.pipeline.model.robot`);
+- the bias c + g by the recursive Newton–Euler algorithm (Luh, Walker & Paul 1980; Siciliano
+  et al., "Robotics: Modelling, Planning and Control", §7.5) in body frames, with the base
+  accelerating at −g, forces about each body origin from its 10 standard parameters;
+- B(q) by the composite-rigid-body algorithm (Walker & Orin 1982; Featherstone, "Rigid Body
+  Dynamics Algorithms", §6.2): composite inertias about each body origin, then each column
+  from the joint's unit twist;
+- q̈ = (B + B_m)⁻¹ (u − c − g − F_v q̇ − F_c tanh(q̇/ε) − F_o) by Cholesky.
+
+Tests compare it with the numpy dynamics and with Pinocchio (tests/test_sim_kernel.py).
+Runs are independent and spread over threads (`numba.prange`); each run has its own truth
+(perturbed parameters) and start state, and shares the desired trajectory, feedforward and
+gains (the nominal controller on one time grid).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+from dynid.pipeline.model.robot import JointKind, RobotModel
+
+
+def available() -> bool:
+    """True when numba can be imported (and DYNID_NO_JIT is not set)."""
+    if os.environ.get("DYNID_NO_JIT"):
+        return False
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+@dataclass(frozen=True)
+class KernelModel:
+    """A robot as plain arrays for the kernel; parameters carry a trailing run axis R.
+
+    parents (n,) int64; kind (n,) int64 (0 revolute, 1 prismatic); r0 (n, 3, 3), p0 (n, 3)
+    joint origins; axis (n, 3); inertials (R, n, 10) standard parameters; drives (R, n, 4)
+    armature, viscous, Coulomb, offset; gravity (3,).
+    """
+
+    parents: np.ndarray
+    kind: np.ndarray
+    r0: np.ndarray
+    p0: np.ndarray
+    axis: np.ndarray
+    inertials: np.ndarray
+    drives: np.ndarray
+    gravity: np.ndarray
+
+
+def kernel_model(models: list[RobotModel]) -> KernelModel:
+    """The arrays of `models` (same kinematics, e.g. perturbed copies of one robot)."""
+    first = models[0]
+    joints = first.joints
+    return KernelModel(
+        parents=np.asarray(first.parents, dtype=np.int64),
+        kind=np.array([0 if j.kind is JointKind.REVOLUTE else 1 for j in joints], dtype=np.int64),
+        r0=np.ascontiguousarray([j.origin[:3, :3] for j in joints], dtype=float),
+        p0=np.ascontiguousarray([j.origin[:3, 3] for j in joints], dtype=float),
+        axis=np.ascontiguousarray([j.axis for j in joints], dtype=float),
+        inertials=np.ascontiguousarray([np.asarray(m.inertials, dtype=float) for m in models]),
+        drives=np.ascontiguousarray([m.drive_array() for m in models]),
+        gravity=np.asarray(first.gravity, dtype=float),
+    )
+
+
+def _compiled():  # type: ignore[no-untyped-def]
+    """The compiled functions (numba is imported here only, on first use)."""
+    from dynid.pipeline.sim import _jit
+
+    return _jit.acceleration, _jit.closed_loop
+
+
+def forward_dynamics(
+    km: KernelModel, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, eps: float
+) -> np.ndarray:
+    """q̈ (N, n) of run 0 of `km` at states (N, n), for tests; tanh(q̇/ε) Coulomb friction."""
+    acceleration, _ = _compiled()
+    out = np.empty_like(np.asarray(q, dtype=float))
+    for k in range(out.shape[0]):
+        acceleration(
+            np.ascontiguousarray(q[k], dtype=float),
+            np.ascontiguousarray(qd[k], dtype=float),
+            np.ascontiguousarray(tau[k], dtype=float),
+            km.parents,
+            km.kind,
+            km.r0,
+            km.p0,
+            km.axis,
+            km.inertials[0],
+            km.drives[0],
+            km.gravity,
+            float(eps),
+            out[k],
+        )
+    return out
+
+
+@dataclass(frozen=True)
+class KernelResult:
+    """Closed-loop states x (R, K+1, 2n), unsaturated commands ubar (R, K+1, n), ok (R,) flags
+    (False where a mass matrix was not positive definite)."""
+
+    x: np.ndarray
+    ubar: np.ndarray
+    ok: np.ndarray
+
+
+def closed_loop(
+    km: KernelModel,
+    eps: float,
+    h: np.ndarray,
+    substeps: int,
+    xd: np.ndarray,
+    ff: np.ndarray,
+    kp: np.ndarray,
+    kd: np.ndarray,
+    limit: np.ndarray,
+    x0: np.ndarray,
+) -> KernelResult:
+    """Integrate every run's closed loop over the control instants.
+
+    h (K,) RK4 step of each period; xd (2n, K+1), ff (n, K+1) desired states and feedforward;
+    kp, kd (n, n, K+1) or (n, n, 1) gains; limit (n,) effort limits (inf: none); x0 (R, 2n).
+    """
+    _, run = _compiled()
+    x, ubar, ok = run(
+        km.parents,
+        km.kind,
+        km.r0,
+        km.p0,
+        km.axis,
+        km.inertials,
+        km.drives,
+        km.gravity,
+        float(eps),
+        np.ascontiguousarray(h, dtype=float),
+        int(substeps),
+        np.ascontiguousarray(xd.T),
+        np.ascontiguousarray(ff.T),
+        np.ascontiguousarray(kp.transpose(2, 0, 1)),
+        np.ascontiguousarray(kd.transpose(2, 0, 1)),
+        np.ascontiguousarray(limit, dtype=float),
+        np.ascontiguousarray(x0, dtype=float),
+    )
+    return KernelResult(x, ubar, ok)

@@ -1,0 +1,87 @@
+"""The compiled simulator kernel: its dynamics equal the numpy dynamics and Pinocchio; its closed
+loop equals the numpy engine's; Monte-Carlo runs equal single runs with the same generators."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from dynid.pipeline.dynamics.equations import forward_dynamics
+from dynid.pipeline.logs.log import Log
+from dynid.pipeline.model.load import load_robot
+from dynid.pipeline.sim import kernel
+from dynid.pipeline.sim.simulate import SimulationConfig, simulate, simulate_runs
+from test_simulate_plant import EPS, ROBOTS, _random_tree, _rel_err, _states, _with_drives
+
+pytestmark = pytest.mark.skipif(not kernel.available(), reason="numba is not installed (extra dynid[fast])")
+
+
+@pytest.mark.parametrize("name", ["ur5.urdf", "panda.urdf", "planar_2r.toml", "tree"])
+def test_kernel_acceleration_equals_numpy_dynamics(name):
+    model = _random_tree() if name == "tree" else load_robot(ROBOTS / name)
+    model = _with_drives(model, seed=1)
+    q, qd, tau = _states(model, 200, seed=2)
+    ours = kernel.forward_dynamics(kernel.kernel_model([model]), q, qd, tau, EPS)
+    assert _rel_err(ours, forward_dynamics(model, q, qd, tau, coulomb_eps=EPS)) < 1e-11
+
+
+@pytest.mark.parametrize("name", ["ur5.urdf", "panda.urdf"])
+def test_kernel_acceleration_equals_pinocchio_aba(name):
+    pin = pytest.importorskip("pinocchio")
+    model = _with_drives(load_robot(ROBOTS / name), seed=4)
+    pmodel = pin.buildModelFromUrdf(str(ROBOTS / name))
+    assert tuple(pmodel.names[1:]) == model.joint_names
+    pmodel.armature = model.drive_array()[:, 0].copy()
+    data = pmodel.createData()
+    q, qd, tau = _states(model, 300, seed=5)
+    drives = model.drive_array()
+    fric = drives[:, 1] * qd + drives[:, 2] * np.tanh(qd / EPS) + drives[:, 3]
+    ref = np.array([pin.aba(pmodel, data, q[k], qd[k], tau[k] - fric[k]) for k in range(q.shape[0])])
+    assert _rel_err(kernel.forward_dynamics(kernel.kernel_model([model]), q, qd, tau, EPS), ref) < 1e-9
+
+
+def _trajectory(model, duration=2.0, rate=1000.0):
+    t = np.arange(round(duration * rate) + 1) / rate
+    lo, hi = model.limit_array("lower"), model.limit_array("upper")
+    mid = np.where(np.isfinite(lo + hi), 0.5 * (lo + hi), 0.0)
+    w = 2 * np.pi * 0.5
+    amp = 0.2 * np.ones(model.n_dof)
+    q = mid + amp * (1 - np.cos(w * t[:, None]))
+    qd = amp * w * np.sin(w * t[:, None])
+    qdd = amp * w**2 * np.cos(w * t[:, None])
+    return Log(np.round(t * 1e9).astype(np.int64), model.joint_names, q, qd, qdd)
+
+
+@pytest.mark.parametrize("name", ["ur5.urdf", "panda.urdf"])
+def test_compiled_closed_loop_equals_numpy_engine(name):
+    """Both engines integrate the same RK4 closed loop: states agree to the iteration's tolerance."""
+    model = _with_drives(load_robot(ROBOTS / name), seed=6)
+    traj = _trajectory(model)
+    runs = {}
+    for engine in ("compiled", "numpy"):
+        config = SimulationConfig(perturb_pct=5.0, engine=engine)
+        runs[engine] = simulate(model, traj, config, rng=np.random.default_rng(3))
+    a, b = runs["compiled"], runs["numpy"]
+    # The numpy engine converges each window to 1e-9 rad (velocities 1e-9 × rate); errors carried
+    # over the windows stay within a few tolerances.
+    assert np.abs(a.states.q - b.states.q).max() < 2e-8
+    assert np.abs(a.states.qd - b.states.qd).max() < 2e-5
+    np.testing.assert_allclose(a.log.effort, b.log.effort, rtol=0, atol=1e-4 * np.abs(b.log.effort).max())
+    assert a.truth.inertials.tolist() == b.truth.inertials.tolist()
+
+
+def test_runs_equal_single_runs_with_the_same_generators():
+    model = _with_drives(load_robot(ROBOTS / "ur5.urdf"), seed=7)
+    traj = _trajectory(model, duration=1.0)
+    config = SimulationConfig(perturb_pct=10.0, engine="compiled")
+    batch = simulate_runs(model, traj, config, rngs=[np.random.default_rng(s) for s in (1, 2, 3)])
+    for seed, got in zip((1, 2, 3), batch, strict=True):
+        one = simulate(model, traj, config, rng=np.random.default_rng(seed))
+        np.testing.assert_array_equal(got.states.q, one.states.q)
+        np.testing.assert_array_equal(got.log.effort, one.log.effort)
+    # Different seeds: different truths, different trajectories.
+    assert not np.array_equal(batch[0].states.q, batch[1].states.q)
