@@ -56,7 +56,11 @@ def exciting(model, duration: float, rate: float, seed: int):
         qd += a * w * np.sin(w * t[:, None])
         qdd += a * w**2 * np.cos(w * t[:, None])
     return Log(
-        t_ns=np.round(t * 1e9).astype(np.int64), joint_names=model.joint_names, position=q, velocity=qd, acceleration=qdd
+        t_ns=np.round(t * 1e9).astype(np.int64),
+        joint_names=model.joint_names,
+        position=q,
+        velocity=qd,
+        acceleration=qdd,
     )
 
 
@@ -109,8 +113,24 @@ def main() -> None:
         out = Path(tmp) / "out"
         states = ["--states", "none"] if has_option("identify", "--states") else []
         identify = [*DYNID, "-q", "identify", str(PANDA), str(mcap1), "-o", str(out), *states]
-        predict = [*DYNID, "-q", "predict", str(PANDA), str(out / "model.json"), str(mcap2), "-o", str(out / "p.csv")]
-        peer = [sys.executable, str(HERE / "peer_identify.py"), str(PANDA), str(csv1), str(csv2), str(out / "peer")]
+        predict = [
+            *DYNID,
+            "-q",
+            "predict",
+            str(PANDA),
+            str(out / "model.json"),
+            str(mcap2),
+            "-o",
+            str(out / "p.csv"),
+        ]
+        peer = [
+            sys.executable,
+            str(HERE / "peer_identify.py"),
+            str(PANDA),
+            str(csv1),
+            str(csv2),
+            str(out / "peer"),
+        ]
         print(f"load average before the run: {os.getloadavg()[0]:.2f} (2-core machine)")
         print(f"identify writes states.csv: {'no (--states none)' if states else 'yes'}")
         best_d, best_p = np.inf, np.inf

@@ -1,25 +1,33 @@
-"""Benchmark `dynid simulate`: 60 s of the 7-DOF Panda at 1 kHz control (target ≤ 12 s, ≥ 5× real time).
+"""Benchmark the simulator: 60 s of the 7-DOF Panda at 1 kHz against a plain Pinocchio RK4 loop.
 
-Run: `.venv/bin/python benchmarks/bench_simulate.py [--duration 60] [--robot panda.urdf]`.
-Prints the wall and CPU time of the simulation (closed loop + sensors, as the command runs it),
-the real-time factor, the flow evaluations per window, the tracking error, and the throughput of
-the simulator's forward dynamics against the reference `dynamics.forward_dynamics` on the same
-batch. The trajectory is a smooth multi-sine inside the joint, velocity and acceleration limits
-(like `dynid trajectory` with its default 10 % margin; its optimization would dominate the timing).
+Run: `.venv/bin/python benchmarks/bench_simulate.py [--duration 60] [--repeat 2] [--runs 8] [--numpy]`.
+
+In one process, alternating `--repeat` times (each side keeps its best):
+
+- dynid `simulate` (closed loop + sensors, as the command runs it) with the compiled engine
+  when numba is installed (and the numpy engine with `--numpy`, or when numba is absent);
+- the reference `pinocchio_rk4`: a Python loop of RK4 steps over `pinocchio.aba` with the same
+  PD + gravity compensation + friction, on the same unperturbed robot;
+
+then the largest difference between their trajectories (same accuracy), and the Monte-Carlo
+batch: K runs (own ±10 % truth and noise each) against one run. The trajectory is a smooth
+multi-sine inside the joint, velocity and acceleration limits. Targets: reference / dynid ≥ 2;
+K = 8 in ≤ 2× the wall time of one run.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 
 import numpy as np
-from dynid.pipeline.dynamics.equations import forward_dynamics
 from dynid.pipeline.logs.log import Log
 from dynid.pipeline.model.load import load_robot
-from dynid.pipeline.sim.plant import Plant
-from dynid.pipeline.sim.simulate import SimulationConfig, simulate
+from dynid.pipeline.model.robot import Drive
+from dynid.pipeline.sim import kernel
+from dynid.pipeline.sim.simulate import SimulationConfig, simulate, simulate_runs
 
 ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"
 
@@ -53,57 +61,129 @@ def multisine(model, duration: float, rate: float, seed: int = 0) -> Log:
     )
 
 
+def pinocchio_rk4(
+    path: Path, model, traj: Log, config: SimulationConfig, substeps: int
+) -> tuple[np.ndarray, ...]:
+    """The reference: a plain Python loop of RK4 steps over `pinocchio.aba`.
+
+    The same controller as dynid's default (PD with K_p = ω² B(q_d), K_D = 2ζω B(q_d) from
+    `pinocchio.crba` on the desired state, plus gravity compensation
+    `pinocchio.computeGeneralizedGravity(q_d)`, clipped at the effort limits), held over each
+    control period; friction F_v q̇ + F_c tanh(q̇/ε) + F_o subtracted before ABA; armature in
+    `model.armature`. Returns the states (q, q̇) at the control instants.
+    """
+    import pinocchio as pin
+
+    pmodel = pin.buildModelFromUrdf(str(path))
+    drives = model.drive_array()
+    pmodel.armature = drives[:, 0].copy()
+    data = pmodel.createData()
+    fv, fc, fo = drives[:, 1], drives[:, 2], drives[:, 3]
+    eps = config.coulomb_eps
+    limit = model.limit_array("effort")
+    limit = np.where(limit > 0, limit, np.inf)
+    omega = 2 * np.pi * config.bandwidth_hz
+    zeta = config.damping_ratio
+    q_des, qd_des = traj.position, traj.velocity
+    steps = q_des.shape[0] - 1
+    h = (traj.t[1] - traj.t[0]) / substeps
+    q, v = q_des[0].copy(), qd_des[0].copy()
+    out_q, out_v = np.empty_like(q_des), np.empty_like(q_des)
+
+    def accel(q, v, u):
+        return pin.aba(pmodel, data, q, v, u - fv * v - fc * np.tanh(v / eps) - fo)
+
+    for k in range(steps + 1):
+        out_q[k], out_v[k] = q, v
+        if k == steps:
+            break
+        inertia = pin.crba(pmodel, data, q_des[k])
+        inertia = np.triu(inertia) + np.triu(inertia, 1).T
+        u = omega**2 * inertia @ (q_des[k] - q) + 2 * zeta * omega * inertia @ (qd_des[k] - v)
+        u = np.clip(u + pin.computeGeneralizedGravity(pmodel, data, q_des[k]), -limit, limit)
+        for _ in range(substeps):
+            a1 = accel(q, v, u)
+            a2 = accel(q + 0.5 * h * v, v + 0.5 * h * a1, u)
+            a3 = accel(q + 0.5 * h * (v + 0.5 * h * a1), v + 0.5 * h * a2, u)
+            a4 = accel(q + h * (v + 0.5 * h * a2), v + h * a3, u)
+            v2, v3, v4 = v + 0.5 * h * a1, v + 0.5 * h * a2, v + h * a3
+            q = q + h / 6 * (v + 2 * v2 + 2 * v3 + v4)
+            v = v + h / 6 * (a1 + 2 * a2 + 2 * a3 + a4)
+    return out_q, out_v
+
+
+def _timed(fn):
+    wall = time.perf_counter()
+    result = fn()
+    return time.perf_counter() - wall, result
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=60.0)
     parser.add_argument("--robot", default="panda.urdf")
-    parser.add_argument("--repeat", type=int, default=1)
+    parser.add_argument("--repeat", type=int, default=2)
+    parser.add_argument("--runs", type=int, default=8, help="Monte-Carlo runs K")
+    parser.add_argument("--numpy", action="store_true", help="also time the numpy engine")
     args = parser.parse_args()
+    print(f"load average before the run: {os.getloadavg()[0]:.2f} (2-core machine)")
+    # Friction and rotor inertia on every joint (the URDF has none): the reference and dynid
+    # simulate the same robot, unperturbed, so their trajectories must agree.
     model = load_robot(ROBOTS / args.robot)
+    model = model.with_drives(tuple(Drive(0.1, 0.5, 0.5, 0.05) for _ in range(model.n_dof)))
     traj = multisine(model, args.duration, 1000.0)
-    config = SimulationConfig(perturb_pct=10.0)
-
-    best_wall = np.inf
-    for _ in range(args.repeat):
-        wall, cpu = time.perf_counter(), time.process_time()
-        result = simulate(model, traj, config, rng=np.random.default_rng(1))
-        wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
-        best_wall = min(best_wall, wall)
-        s = result.summary
-        print(
-            f"{args.robot}: {s.duration_s:g} s at {s.control_rate_hz:g} Hz control, "
-            f"RK4 at {s.sim_rate_hz:g} Hz: wall {wall:.2f} s, cpu {cpu:.2f} s, "
-            f"real-time factor {s.duration_s / wall:.2f} (cpu-based {s.duration_s / cpu:.2f}); "
-            f"{s.flow_evaluations} flow evaluations in {s.windows} windows "
-            f"({s.flow_evaluations / s.windows:.2f} per window); max tracking error "
-            f"{1e3 * max(s.tracking_max):.3g} mrad"
-        )
-    target = args.duration / 5.0
-    print(
-        f"best wall {best_wall:.2f} s vs target {target:.1f} s: {'OK' if best_wall <= target else 'TOO SLOW'}"
+    engines = ["compiled"] if kernel.available() else []
+    if args.numpy or not engines:
+        engines.append("numpy")
+    configs = {e: SimulationConfig(coulomb_eps=0.05, engine=e) for e in engines}
+    # Warm-up: numba loads (or compiles, the first time) its cached kernel.
+    short = traj.replace(
+        t_ns=traj.t_ns[:50],
+        position=traj.position[:50],
+        velocity=traj.velocity[:50],
+        acceleration=traj.acceleration[:50],
     )
+    simulate(model, short, configs[engines[0]], rng=np.random.default_rng(1))
+    best = {e: np.inf for e in [*engines, "reference"]}
+    results: dict[str, object] = {}
+    substeps = None
+    for k in range(args.repeat):
+        walls = {}
+        for e in engines:
+            walls[e], results[e] = _timed(
+                lambda e=e: simulate(model, traj, configs[e], rng=np.random.default_rng(1))
+            )
+            substeps = results[e].summary.substeps
+        walls["reference"], results["reference"] = _timed(
+            lambda: pinocchio_rk4(ROBOTS / args.robot, model, traj, configs[engines[0]], substeps)
+        )
+        for e, w in walls.items():
+            best[e] = min(best[e], w)
+        print(
+            f"  run {k + 1}: pinocchio RK4 loop {walls['reference']:.2f} s; "
+            + "; ".join(
+                f"dynid {e} {walls[e]:.2f} s, ratio {walls['reference'] / walls[e]:.2f}x" for e in engines
+            )
+        )
+    q_ref, v_ref = results["reference"]
+    for e in engines:
+        st = results[e].states
+        print(
+            f"{args.robot} {args.duration:g} s at 1 kHz, {substeps} RK4 step(s) per period: dynid {e} best "
+            f"{best[e]:.2f} s vs pinocchio RK4 loop best {best['reference']:.2f} s: ratio "
+            f"{best['reference'] / best[e]:.2f}x (target >= 2x); max |q - q_ref| {np.abs(st.q - q_ref).max():.2e} rad, "
+            f"max |qd - qd_ref| {np.abs(st.qd - v_ref).max():.2e} rad/s"
+        )
 
-    # Forward dynamics throughput on one window-sized batch: the simulator's plant vs the reference.
-    rng = np.random.default_rng(2)
-    batch = 2048
-    q, qd, tau = (rng.uniform(-1, 1, (batch, model.n_dof)) for _ in range(3))
-    plant = Plant(model, coulomb_eps=0.01)
-    qc, qdc, tauc = (np.ascontiguousarray(a.T) for a in (q, qd, tau))
-    timings = {}
-    for name, fn in (
-        ("plant", lambda: plant.acceleration(qc, qdc, tauc)),
-        ("reference", lambda: forward_dynamics(model, q, qd, tau, coulomb_eps=0.01)),
-    ):
-        fn()
-        runs = []
-        for _ in range(5):
-            start = time.perf_counter()
-            fn()
-            runs.append(time.perf_counter() - start)
-        timings[name] = min(runs) / batch * 1e6
+    # Monte-Carlo: K runs (own truth ±10 %, own noise) against one, same engine, in one process.
+    mc = SimulationConfig(coulomb_eps=0.05, perturb_pct=10.0, engine=engines[0])
+    t_one, _ = _timed(lambda: simulate_runs(model, traj, mc, rngs=[np.random.default_rng(0)]))
+    t_k, _ = _timed(
+        lambda: simulate_runs(model, traj, mc, rngs=[np.random.default_rng(s) for s in range(args.runs)])
+    )
     print(
-        f"forward dynamics, batch of {batch}: plant {timings['plant']:.2f} µs/state, reference "
-        f"{timings['reference']:.2f} µs/state (ratio {timings['reference'] / timings['plant']:.1f})"
+        f"Monte-Carlo ({engines[0]}): K={args.runs} runs {t_k:.2f} s vs one run {t_one:.2f} s: "
+        f"{t_k / t_one:.2f}x the wall time of one run (target <= 2x)"
     )
 
 

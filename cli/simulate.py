@@ -196,6 +196,22 @@ def _noise(text: str) -> tuple[tuple[float, ...], bool]:
     show_default=True,
     help="Probability that a sample is missing from the log.",
 )
+@click.option(
+    "--runs",
+    type=click.IntRange(min=1),
+    default=1,
+    show_default=True,
+    metavar="K",
+    help="Monte-Carlo runs, each with its own truth perturbation, noise and drops (seeds spawned from "
+    "--seed): writes LOG_000.mcap … LOG_<K-1>.mcap and a truth file each.",
+)
+@click.option(
+    "--engine",
+    type=click.Choice(["auto", "compiled", "numpy"]),
+    default="auto",
+    show_default=True,
+    help="Closed-loop integrator: compiled (numba, extra dynid[fast]), numpy, or compiled when installed.",
+)
 @json_option
 def simulate(
     robot: Path,
@@ -205,6 +221,8 @@ def simulate(
     truth_file: Path | None,
     as_json: bool,
     seed: int,
+    runs: int,
+    engine: str,
     **kw: Any,
 ) -> None:
     """Execute TRAJ.csv on a simulated ROBOT under PD control and write the sensor log.
@@ -216,7 +234,7 @@ def simulate(
     from dynid.pipeline.errors import LogFormatError
     from dynid.pipeline.sim.sensors import SensorConfig
     from dynid.pipeline.sim.simulate import SimulationConfig, parse_truth_overrides
-    from dynid.pipeline.stages.simulate import log_format, simulate_to_files
+    from dynid.pipeline.stages.simulate import log_format, simulate_runs_to_files
 
     try:
         fmt = log_format(output, fmt)
@@ -238,6 +256,7 @@ def simulate(
         coulomb_eps=kw["coulomb_eps"],
         truth_parameters=parse_truth_overrides(read_parameters(truth_file)) if truth_file else (),
         perturb_pct=kw["perturb"],
+        engine=engine,
         sensors=SensorConfig(
             encoder_bits=kw["encoder_bits"],
             velocity_channel=VelocityChannel(kw["velocity_channel"]),
@@ -249,18 +268,23 @@ def simulate(
             drop_fraction=kw["drop"],
         ),
     )
-    files = simulate_to_files(model, trajectory, output, config, seed=seed, fmt=fmt)
-    summary = files.result.summary
-    worst = max(range(len(summary.joint_names)), key=lambda i: summary.tracking_max[i])
-    info(
-        f"simulated {summary.duration_s:g} s at {summary.control_rate_hz:g} Hz "
-        f"(RK4 at {summary.sim_rate_hz:g} Hz): "
-        f"{summary.n_samples} samples to {output}; max tracking error "
-        f"{summary.tracking_max[worst]:.3g} ({summary.joint_names[worst]})",
-    )
-    for warning in summary.warnings:
-        warn(warning)
-    if as_json:
+    written = simulate_runs_to_files(model, trajectory, output, config, seed=seed, runs=runs, fmt=fmt)
+    payloads = []
+    for k, files in enumerate(written):
+        summary = files.result.summary
+        worst = max(range(len(summary.joint_names)), key=lambda i: summary.tracking_max[i])
+        info(
+            f"simulated {summary.duration_s:g} s at {summary.control_rate_hz:g} Hz "
+            f"(RK4 at {summary.sim_rate_hz:g} Hz): "
+            f"{summary.n_samples} samples to {files.log}; max tracking error "
+            f"{summary.tracking_max[worst]:.3g} ({summary.joint_names[worst]})",
+        )
+        for warning in summary.warnings:
+            warn(warning)
         payload = summary.to_dict()
-        payload.update({"log": str(output), "truth": str(files.truth), "seed": seed, "format": fmt})
-        echo_json(payload)
+        payload.update({"log": str(files.log), "truth": str(files.truth), "seed": seed, "format": fmt})
+        if runs > 1:
+            payload["run"] = k
+        payloads.append(payload)
+    if as_json:
+        echo_json(payloads[0] if runs == 1 else {"runs": payloads})

@@ -85,3 +85,15 @@ def test_runs_equal_single_runs_with_the_same_generators():
         np.testing.assert_array_equal(got.log.effort, one.log.effort)
     # Different seeds: different truths, different trajectories.
     assert not np.array_equal(batch[0].states.q, batch[1].states.q)
+
+
+@pytest.mark.parametrize("name", ["panda.urdf", "tree"])
+def test_kernel_mass_matrix_and_gravity_equal_numpy_dynamics(name):
+    from dynid.pipeline.dynamics.equations import gravity_vector, mass_matrix
+
+    model = _random_tree() if name == "tree" else load_robot(ROBOTS / name)
+    model = _with_drives(model, seed=8)
+    q, _, _ = _states(model, 100, seed=9)
+    inertia, grav = kernel.mass_and_gravity(kernel.kernel_model([model]), q)
+    assert _rel_err(inertia, mass_matrix(model, q, armature=True)) < 1e-12
+    assert _rel_err(grav, gravity_vector(model, q)) < 1e-12

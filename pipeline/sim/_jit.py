@@ -310,3 +310,20 @@ def closed_loop(
                 for i in range(n):
                     v[i] = vt[i]
     return x, ubar, ok
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def mass_and_gravity(q, parents, kind, r0, p0, axis, pi, drives, gravity):
+    """(B + B_m)(q) (N, n, n) and g(q) (N, n) for states q (N, n) of one robot."""
+    count, n = q.shape
+    inertia = np.zeros((count, n, n))
+    grav = np.empty((count, n))
+    for k in numba.prange(count):
+        rot = np.empty((n, 3, 3))
+        pos = np.empty((n, 3))
+        kinematics(q[k], kind, r0, p0, axis, rot, pos)
+        mass_matrix(parents, kind, axis, pi, rot, pos, inertia[k])
+        for j in range(n):
+            inertia[k, j, j] += drives[j, 0]
+        bias_torque(np.zeros(n), parents, kind, axis, pi, gravity, rot, pos, grav[k])
+    return inertia, grav

@@ -111,6 +111,23 @@ def forward_dynamics(
     return out
 
 
+def mass_and_gravity(km: KernelModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(B + B_m) (N, n, n) and g (N, n) of run 0 of `km` at positions q (N, n)."""
+    from dynid.pipeline.sim import _jit
+
+    return _jit.mass_and_gravity(
+        np.ascontiguousarray(q, dtype=float),
+        km.parents,
+        km.kind,
+        km.r0,
+        km.p0,
+        km.axis,
+        km.inertials[0],
+        km.drives[0],
+        km.gravity,
+    )
+
+
 @dataclass(frozen=True)
 class KernelResult:
     """Closed-loop states x (R, K+1, 2n), unsaturated commands ubar (R, K+1, n), ok (R,) flags

@@ -805,7 +805,7 @@ def simulate_runs(
     for run in runs:
         key = run.t_ns.tobytes()
         if key not in shared:
-            shared[key] = _grid(model, nominal, trajectory, config, run.t_ns)
+            shared[key] = _grid(model, nominal, trajectory, config, run.t_ns, compiled)
         grid = shared[key]
         run.grid = grid
         run.plant = Plant(run.truth, coulomb_eps=eps)
@@ -844,6 +844,7 @@ class _Grid:
     xd: np.ndarray
     ff: np.ndarray
     schedule: GainSchedule
+    nominal_inertia: np.ndarray | None = None  # (n, n, K+1) B_nom(q_d), when computed by the kernel
 
 
 @dataclass
@@ -860,7 +861,12 @@ class _Run:
 
 
 def _grid(
-    model: RobotModel, nominal: Plant, trajectory: Log, config: SimulationConfig, t_ns: np.ndarray
+    model: RobotModel,
+    nominal: Plant,
+    trajectory: Log,
+    config: SimulationConfig,
+    t_ns: np.ndarray,
+    compiled: bool,
 ) -> _Grid:
     n = model.n_dof
     q_des, qd_des, qdd_des = desired_at(trajectory, t_ns.astype(float) * 1e-9)
@@ -874,14 +880,21 @@ def _grid(
         kd=None if config.kd is None else sens.per_joint(config.kd, n, "--kd"),
     )
     xd = np.vstack([q_des.T, qd_des.T])
-    ff = feedforward_torque(
-        nominal,
-        config.feedforward,
-        q_des.T.copy(),
-        qd_des.T.copy(),
-        None if qdd_des is None else qdd_des.T.copy(),
-    )
-    return _Grid(q_des, qd_des, xd, ff, schedule)
+    inertia = None
+    if compiled and config.feedforward is Feedforward.GRAVITY:
+        # The same nominal B(q_d) and g(q_d) from the compiled kernel (tested equal to dynamics).
+        b_nom, g_nom = sim_kernel.mass_and_gravity(sim_kernel.kernel_model([model]), q_des)
+        ff = np.ascontiguousarray(g_nom.T)
+        inertia = np.ascontiguousarray(b_nom.transpose(1, 2, 0))
+    else:
+        ff = feedforward_torque(
+            nominal,
+            config.feedforward,
+            q_des.T.copy(),
+            qd_des.T.copy(),
+            None if qdd_des is None else qdd_des.T.copy(),
+        )
+    return _Grid(q_des, qd_des, xd, ff, schedule, inertia)
 
 
 def _closed_loop_compiled(group: list[_Run], eps: float, config: SimulationConfig) -> None:
@@ -890,7 +903,21 @@ def _closed_loop_compiled(group: list[_Run], eps: float, config: SimulationConfi
     n = first.plant.n
     t_ns, grid, substeps = first.t_ns, first.grid, first.substeps
     h = np.diff(t_ns).astype(float) * 1e-9 / substeps
-    kp, kd = grid.schedule.at(grid.xd[:n])
+    sched = grid.schedule
+    if (
+        grid.nominal_inertia is not None
+        and sched.structure is GainStructure.SCHEDULED
+        and sched.kp_fixed is None
+    ):
+        # GainSchedule.at's rule on the kernel's B_nom(q_d).
+        kp = sched.omega**2 * grid.nominal_inertia
+        kd = (
+            2.0 * sched.zeta * sched.omega * grid.nominal_inertia
+            if sched.kd_fixed is None
+            else sched.at(grid.xd[:n, :1])[1]
+        )
+    else:
+        kp, kd = sched.at(grid.xd[:n])
     x0 = np.repeat(grid.xd[:, :1].T, len(group), axis=0)
     km = sim_kernel.kernel_model([run.truth for run in group])
     out = sim_kernel.closed_loop(km, eps, h, substeps, grid.xd, grid.ff, kp, kd, first.loop.limit, x0)

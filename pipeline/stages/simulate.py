@@ -12,7 +12,13 @@ from dynid.pipeline.logs.ingest import read_log_csv
 from dynid.pipeline.logs.log import write_log_csv
 from dynid.pipeline.logs.mcap_writer import write_jointstate_mcap
 from dynid.pipeline.model.robot import RobotModel
-from dynid.pipeline.sim.simulate import SimulationConfig, SimulationResult, simulate, truth_document
+from dynid.pipeline.sim.simulate import (
+    SimulationConfig,
+    SimulationResult,
+    simulate,
+    simulate_runs,
+    truth_document,
+)
 
 LOG_FORMATS: tuple[str, ...] = ("csv", "mcap")
 """Formats of a simulated log: the canonical CSV, or a ROS 2 bag of sensor_msgs/msg/JointState."""
@@ -78,3 +84,48 @@ def simulate_to_files(
     else:
         write_jointstate_mcap(output, result.log)
     return SimulationFiles(output, truth_path(output), kind, result)
+
+
+def run_path(log_path: str | Path, k: int, runs: int) -> Path:
+    """LOG_000.mcap … for run k of `runs` (at least three digits)."""
+    path = Path(log_path)
+    width = max(3, len(str(runs - 1)))
+    return path.with_name(f"{path.stem}_{k:0{width}d}{path.suffix}")
+
+
+def simulate_runs_to_files(
+    model: RobotModel,
+    trajectory_path: str | Path,
+    output: str | Path,
+    config: SimulationConfig,
+    *,
+    seed: int,
+    runs: int = 1,
+    fmt: str | None = None,
+) -> list[SimulationFiles]:
+    """`simulate_to_files` for `runs` Monte-Carlo runs: LOG_000.mcap … and a truth file each.
+
+    One run is exactly `simulate_to_files` (output name and seed stream unchanged); K runs draw
+    K independent streams spawned from `seed` (own truth perturbation, noise and drops) and are
+    simulated together (`dynid.pipeline.sim.simulate.simulate_runs`). Every run is simulated
+    before any file is written, each truth before its log.
+    """
+    if runs == 1:
+        return [simulate_to_files(model, trajectory_path, output, config, seed=seed, fmt=fmt)]
+    kind = log_format(output, fmt)
+    trajectory = read_log_csv(trajectory_path, joint_names=model.joint_names)
+    rngs = np.random.default_rng(seed).spawn(runs)
+    results = simulate_runs(model, trajectory, config, rngs=rngs)
+    written = []
+    for k, result in enumerate(results):
+        log = run_path(output, k, runs)
+        document = truth_document(result)
+        document["simulation"]["seed"] = seed
+        document["simulation"]["run"] = k
+        write_json(truth_path(log), document)
+        if kind == "csv":
+            write_log_csv(log, result.log)
+        else:
+            write_jointstate_mcap(log, result.log)
+        written.append(SimulationFiles(log, truth_path(log), kind, result))
+    return written
