@@ -30,6 +30,7 @@ COMMANDS: dict[str, str] = {
     "physical": "dynid.cli.physical:physical",
     "export": "dynid.cli.export:export",
     "payload": "dynid.cli.payload:payload",
+    "batch": "dynid.cli.batch:batch",
 }
 
 COMMAND_SUMMARIES: dict[str, str] = {
@@ -51,6 +52,7 @@ COMMAND_SUMMARIES: dict[str, str] = {
     "physical": "Physically consistent standard parameters reproducing a model's base parameters.",
     "export": "Write a consistent model as a URDF with identified inertials, or params.yaml/.json.",
     "payload": "Identify a payload's mass, COM and inertia with the arm's model fixed.",
+    "batch": "Map many logs to regressor stacks (optionally on a Dask cluster), merge, solve.",
 }
 
 EXIT_CODES_HELP = """

@@ -1,0 +1,114 @@
+"""`dynid batch`: logs → one regressor stack each (optionally on a Dask cluster) → merged → model.json."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import click
+from dynid.cli.identify import _velocity_source_unset
+from dynid.cli.ingest_options import (
+    differentiate_config_from_options,
+    differentiate_options,
+    ingest_config_from_options,
+    ingest_options,
+)
+from dynid.cli.options import echo_json, info, json_option, robot_argument, seed_option
+from dynid.cli.regressor import regressor_options, regressor_options_from
+from dynid.cli.solve import check_gates, echo_summary, solve_options, summary_json
+
+
+@click.command(
+    epilog="""\b
+Examples:
+  dynid batch ur5.urdf runs/*.mcap -o fleet/                     # in this process
+  dynid batch ur5.urdf runs/*.mcap -o fleet/ --scheduler local --workers 4
+  dynid batch ur5.urdf /shared/runs/*.mcap -o fleet/ --scheduler tcp://10.0.0.5:8786
+
+\b
+A cluster: `dask scheduler` on one machine (it prints tcp://HOST:8786), `dask worker
+tcp://HOST:8786` on each of the others, with dynid installed and ROBOT and the logs at the same
+paths on every machine (a shared file system); then pass --scheduler tcp://HOST:8786.
+"""
+)
+@robot_argument
+@click.argument(
+    "logs", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path), metavar="LOG..."
+)
+@click.option(
+    "-o",
+    "--output",
+    "outdir",
+    required=True,
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Output folder (created): NNN_<log>.npz per log, merged.npz, model.json.",
+)
+@click.option(
+    "--scheduler",
+    default="serial",
+    show_default=True,
+    metavar="serial|local|ADDRESS",
+    help="serial: this process; local: a Dask cluster of --workers processes on this machine "
+    "(loopback only); ADDRESS: a running Dask scheduler, e.g. tcp://10.0.0.5:8786 (extra dynid[dask]).",
+)
+@click.option(
+    "--workers",
+    type=click.IntRange(min=1),
+    default=2,
+    show_default=True,
+    help="Processes of --scheduler local.",
+)
+@ingest_options
+@differentiate_options
+@regressor_options
+@solve_options
+@seed_option
+@json_option
+def batch(
+    robot: Path,
+    logs: tuple[Path, ...],
+    outdir: Path,
+    scheduler: str,
+    workers: int,
+    friction: tuple[str, ...],
+    coulomb: str,
+    armature: bool,
+    weighting: str,
+    allow_rank_deficient: bool,
+    max_cond: float | None,
+    max_rel_std: float | None,
+    seed: int,
+    as_json: bool,
+    **options: Any,
+) -> None:
+    """Reduce each LOG of ROBOT to its regressor stack, merge them exactly and solve once.
+
+    Each LOG goes ingest → differentiate → regressor on its own (a task on the cluster); the
+    per-joint R factors are merged pairwise (associative: the estimate equals one stack of all
+    the data) and solved as `dynid solve` does. The same settings as `identify`.
+    """
+    from dynid.pipeline.estimation.estimate import Weighting
+    from dynid.pipeline.stages.batch import BatchConfig
+    from dynid.pipeline.stages.batch import batch as run
+
+    config = BatchConfig(
+        options=regressor_options_from(friction, coulomb, armature),
+        ingest=ingest_config_from_options(**options),
+        differentiation=differentiate_config_from_options(**options),
+        seed=seed,
+        velocity_auto=_velocity_source_unset(options),
+        weighting=Weighting(weighting),
+        allow_rank_deficient=allow_rank_deficient,
+    )
+    result = run(robot, list(logs), outdir, config, scheduler=scheduler, workers=workers)
+    echo_summary(result.model_file)
+    info(f"wrote {len(result.stacks)} stacks, {result.merged} and {result.model} ({result.scheduler})")
+    if as_json:
+        summary = summary_json(result.model_file)
+        summary["outputs"] = {
+            "stacks": [str(p) for p in result.stacks],
+            "merged": str(result.merged),
+            "model": str(result.model),
+        }
+        echo_json(summary)
+    check_gates(result.model_file, max_cond, max_rel_std)

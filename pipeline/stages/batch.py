@@ -1,0 +1,209 @@
+"""`batch`: many logs of one robot, mapped ingest → differentiate → regressor, reduced by merging stacks.
+
+Each log is reduced to its `Stack` on its own (in this process, or as a task on a Dask
+cluster), so the logs of a fleet never meet in one memory; the stacks are then merged pairwise
+(`dynid.pipeline.estimation.merge`, associative), on the cluster as a tree of tasks, and the
+merged stack is solved once. The estimate equals that of one `identify` of all the logs
+(each log differentiated on its own, as `identify` does).
+
+Dask's distributed scheduler (the ``dynid[dask]`` extra) is imported only when a cluster is
+asked for; ``serial`` needs nothing beyond dynid.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from dynid.pipeline.dynamics.regressor import RegressorOptions
+from dynid.pipeline.errors import DynidError
+from dynid.pipeline.estimation.estimate import DATA_RTOL, Weighting
+from dynid.pipeline.estimation.merge import merge_stacks
+from dynid.pipeline.estimation.model_file import ModelFile
+from dynid.pipeline.estimation.stack import Stack, write_stack
+from dynid.pipeline.logs.checks import position_limits
+from dynid.pipeline.logs.ingest import iter_log_chunks
+from dynid.pipeline.model.load import load_robot
+from dynid.pipeline.signal.differentiate import differentiate_stream
+from dynid.pipeline.stages.identify import (
+    _peek_has_velocity,
+    robot_record,
+    solve_stack_file,
+    stack_chunks_with_base,
+)
+
+
+@dataclass(frozen=True, kw_only=True)
+class BatchConfig:
+    """Settings of `batch` (everything a worker needs is in here, so it pickles to a cluster).
+
+    options : regressor drive columns; seed : seed of the structural base parameters;
+    ingest : IngestConfig; differentiation : DifferentiationConfig;
+    velocity_auto : q̇ from each log's velocities when it has them (as `identify`);
+    chunk_rows : samples per piece read; weighting, data_rtol, allow_rank_deficient : the solve.
+    """
+
+    options: RegressorOptions
+    ingest: Any
+    differentiation: Any
+    seed: int = 0
+    velocity_auto: bool = False
+    chunk_rows: int = 100_000
+    weighting: Weighting = Weighting.JOINT
+    data_rtol: float = DATA_RTOL
+    allow_rank_deficient: bool = False
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    """What `batch` wrote: one .npz per log, the merged .npz, model.json; and the model."""
+
+    stacks: list[Path]
+    merged: Path
+    model: Path
+    model_file: ModelFile
+    scheduler: str
+
+
+def log_stack(robot_path: str, log_path: str, config: BatchConfig) -> Stack:
+    """ingest → differentiate → regressor stack of one raw log (a task: plain arguments in)."""
+    model = load_robot(robot_path)
+    differentiation = config.differentiation
+    if config.velocity_auto:
+        logged = _peek_has_velocity(model, Path(log_path), config.ingest)
+        differentiation = replace(differentiation, velocity="logged" if logged else "differentiate")
+    raw = iter_log_chunks(
+        log_path,
+        model.joint_names,
+        config.ingest,
+        chunk_rows=config.chunk_rows,
+        revolute=model.revolute_mask,
+        limits=position_limits(model),
+        require_effort=True,
+    )
+    states = differentiate_stream(raw, differentiation, continuous=model, path=log_path)
+    stack = stack_chunks_with_base(
+        model, (p for p in states if p.n_samples), config.options, seed=config.seed
+    )
+    summary = dict(stack.summary)
+    summary["robot"] = robot_record(model, robot_path)
+    summary["seed"] = config.seed
+    summary["logs"] = [
+        {
+            "path": str(log_path),
+            "n_samples": int(stack.n_samples),
+            "ingest": raw.meta.get("ingest", raw.meta),
+            "differentiate": states.meta.get("differentiate", {}),
+        }
+    ]
+    summary["states"] = {"differentiate": summary["logs"][0]["differentiate"]}
+    return replace(stack, summary=summary)
+
+
+def _merge_pair(a: Stack, b: Stack) -> Stack:
+    return merge_stacks([a, b])
+
+
+def _tree_reduce(items: list[Any], merge: Callable[[Any, Any], Any]) -> Any:
+    """Pairwise reduction in log order, log₂(k) levels deep (a merge tree)."""
+    while len(items) > 1:
+        nxt = [merge(items[k], items[k + 1]) for k in range(0, len(items) - 1, 2)]
+        if len(items) % 2:
+            nxt.append(items[-1])
+        items = nxt
+    return items[0]
+
+
+def _map_serial(robot: str, logs: list[str], config: BatchConfig) -> tuple[list[Stack], Stack]:
+    stacks = [log_stack(robot, log, config) for log in logs]
+    return stacks, _tree_reduce(list(stacks), _merge_pair)
+
+
+def _map_dask(
+    robot: str, logs: list[str], config: BatchConfig, scheduler: str, workers: int
+) -> tuple[list[Stack], Stack]:
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise DynidError(
+            "--scheduler local or ADDRESS needs Dask's distributed scheduler",
+            hint="pip install 'dynid[dask]', or use --scheduler serial",
+        ) from None
+    if scheduler == "local":
+        # Loopback only, no dashboard: a private cluster for this command.
+        cluster = LocalCluster(
+            n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
+        )
+        client = Client(cluster)
+    else:
+        cluster = None
+        try:
+            client = Client(scheduler, timeout="5s")
+        except OSError as exc:
+            raise DynidError(
+                f"cannot reach the Dask scheduler at {scheduler}: {exc}",
+                hint="Start one with `dask scheduler` and workers with `dask worker ADDRESS`, "
+                "or use --scheduler local",
+            ) from None
+    try:
+        futures = client.map(log_stack, [robot] * len(logs), logs, [config] * len(logs), pure=False)
+        merged = _tree_reduce(list(futures), lambda a, b: client.submit(_merge_pair, a, b, pure=False))
+        stacks = client.gather(futures)
+        return stacks, merged.result() if hasattr(merged, "result") else merged
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def batch(
+    robot_path: str | Path,
+    logs: Sequence[str | Path],
+    outdir: str | Path,
+    config: BatchConfig,
+    *,
+    scheduler: str = "serial",
+    workers: int = 2,
+) -> BatchResult:
+    """Map ingest → differentiate → regressor over `logs`, merge, solve; write OUTDIR's files.
+
+    Parameters
+    ----------
+    robot_path : the robot file (read by every worker: it must be at the same path there)
+    logs : raw logs (CSV, MCAP, rosbag2); each becomes OUTDIR/<n>_<stem>.npz
+    outdir : folder for the per-log stacks, merged.npz and model.json
+    config : BatchConfig
+    scheduler : "serial" (this process), "local" (a Dask LocalCluster of `workers` processes
+        on this machine) or a Dask scheduler address such as tcp://10.0.0.5:8786
+    workers : processes of the local cluster
+
+    Raises
+    ------
+    DynidError
+        A log's stage error (the first one, as raised by its task), an unreachable scheduler,
+        Dask not installed.
+    """
+    robot, names = str(robot_path), [str(p) for p in logs]
+    if scheduler == "serial":
+        stacks, merged = _map_serial(robot, names, config)
+    else:
+        stacks, merged = _map_dask(robot, names, config, scheduler, workers)
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    width = max(3, len(str(len(stacks) - 1)))
+    paths = [outdir / f"{k:0{width}d}_{Path(name).stem}.npz" for k, name in enumerate(names)]
+    for path, stack in zip(paths, stacks, strict=True):
+        write_stack(path, stack)
+    merged_path = outdir / "merged.npz"
+    write_stack(merged_path, merged)
+    model_path = outdir / "model.json"
+    model_file = solve_stack_file(
+        merged_path,
+        model_path,
+        weighting=config.weighting,
+        allow_rank_deficient=config.allow_rank_deficient,
+        data_rtol=config.data_rtol,
+    )
+    return BatchResult(paths, merged_path, model_path, model_file, scheduler)
