@@ -124,78 +124,70 @@ def bias_torque(qd, parents, kind, axis, pi, gravity, rot, pos, out):
 
 @jit
 def mass_matrix(parents, kind, axis, pi, rot, pos, out):
-    """B(q) by composite rigid bodies: spatial inertias about each origin, 6×6, body frames."""
+    """B(q) by composite rigid bodies (entries of other branches are left as they are: zero them).
+
+    Composite inertias are kept as 10 parameters about each body origin (mass, first moment h,
+    inertia I); a child's move to its parent's frame is h' = R h + m p,
+    I' = R I Rᵀ − m [p]×² − [p]×[R h]× − [R h]×[p]× (the parallel-axis theorem about a moved point).
+    """
     n = parents.shape[0]
-    comp = np.zeros((n, 6, 6))  # [angular; linear] momentum of [ω; v]
+    cm = np.empty(n)
+    ch = np.empty((n, 3))
+    ci = np.empty((n, 3, 3))
     for j in range(n):
-        m = pi[j, 0]
-        hx, hy, hz = pi[j, 1], pi[j, 2], pi[j, 3]
-        c = comp[j]
-        c[0, 0], c[0, 1], c[0, 2] = pi[j, 4], pi[j, 5], pi[j, 6]
-        c[1, 0], c[1, 1], c[1, 2] = pi[j, 5], pi[j, 7], pi[j, 8]
-        c[2, 0], c[2, 1], c[2, 2] = pi[j, 6], pi[j, 8], pi[j, 9]
-        # Angular momentum I ω + h × v; linear momentum m v − h × ω = m v + ω × h.
-        c[0, 4], c[0, 5], c[1, 3], c[1, 5], c[2, 3], c[2, 4] = -hz, hy, hz, -hx, -hy, hx
-        c[4, 0], c[5, 0], c[3, 1], c[5, 1], c[3, 2], c[4, 2] = -hz, hy, hz, -hx, -hy, hx
-        c[3, 3], c[4, 4], c[5, 5] = m, m, m
-    # Motion transform parent → child of a body, X = [[Rᵀ, 0], [−Rᵀ[p]×, Rᵀ]]; inertia to
-    # the parent: I_p += Xᵀ I_j X.
-    x = np.zeros((6, 6))
-    tmp = np.zeros((6, 6))
+        cm[j] = pi[j, 0]
+        ch[j, 0], ch[j, 1], ch[j, 2] = pi[j, 1], pi[j, 2], pi[j, 3]
+        ci[j, 0, 0], ci[j, 0, 1], ci[j, 0, 2] = pi[j, 4], pi[j, 5], pi[j, 6]
+        ci[j, 1, 0], ci[j, 1, 1], ci[j, 1, 2] = pi[j, 5], pi[j, 7], pi[j, 8]
+        ci[j, 2, 0], ci[j, 2, 1], ci[j, 2, 2] = pi[j, 6], pi[j, 8], pi[j, 9]
+    ri = np.empty((3, 3))
+    rh = np.empty(3)
     for j in range(n - 1, -1, -1):
         p = parents[j]
         if p < 0:
             continue
+        m = cm[j]
         px, py, pz = pos[j, 0], pos[j, 1], pos[j, 2]
         for a in range(3):
-            for b in range(3):
-                x[a, b] = rot[j, b, a]
-                x[3 + a, 3 + b] = rot[j, b, a]
-                x[a, 3 + b] = 0.0
+            rh[a] = rot[j, a, 0] * ch[j, 0] + rot[j, a, 1] * ch[j, 1] + rot[j, a, 2] * ch[j, 2]
         for a in range(3):
-            # Row a of −Rᵀ[p]× is −(r × p)ᵀ with r = R[:, a] (since rᵀ[p]× = (r × p)ᵀ).
-            ra0, ra1, ra2 = rot[j, 0, a], rot[j, 1, a], rot[j, 2, a]
-            x[3 + a, 0] = -(ra1 * pz - ra2 * py)
-            x[3 + a, 1] = -(ra2 * px - ra0 * pz)
-            x[3 + a, 2] = -(ra0 * py - ra1 * px)
-        for a in range(6):
-            for b in range(6):
-                s = 0.0
-                for k in range(6):
-                    s += comp[j, a, k] * x[k, b]
-                tmp[a, b] = s
-        for a in range(6):
-            for b in range(6):
-                s = 0.0
-                for k in range(6):
-                    s += x[k, a] * tmp[k, b]
-                comp[p, a, b] += s
-    # Column i: the force of joint i's unit twist through its composite inertia, carried to
-    # the ancestors: B_ki = s_kᵀ F in body k's frame.
-    fvec = np.zeros(6)
-    fnew = np.zeros(6)
+            for b in range(3):
+                ri[a, b] = (
+                    rot[j, a, 0] * ci[j, 0, b] + rot[j, a, 1] * ci[j, 1, b] + rot[j, a, 2] * ci[j, 2, b]
+                )
+        # −[p]×² = (pᵀp) 1 − p pᵀ; −([p]×[c]× + [c]×[p]×) = 2 (pᵀc) 1 − p cᵀ − c pᵀ for c = R h.
+        pp = px * px + py * py + pz * pz
+        pc = px * rh[0] + py * rh[1] + pz * rh[2]
+        pv = (px, py, pz)
+        for a in range(3):
+            for b in range(3):
+                rr = ri[a, 0] * rot[j, b, 0] + ri[a, 1] * rot[j, b, 1] + ri[a, 2] * rot[j, b, 2]
+                extra = -m * pv[a] * pv[b] - pv[a] * rh[b] - rh[a] * pv[b]
+                if a == b:
+                    extra += m * pp + 2.0 * pc
+                ci[p, a, b] += rr + extra
+        cm[p] += m
+        for a in range(3):
+            ch[p, a] += rh[a] + m * pv[a]
+    fvec = np.empty(6)  # [moment about the origin; force], body frame
+    fnew = np.empty(6)
     for i in range(n):
-        s = np.zeros(6)
+        zx, zy, zz = axis[i, 0], axis[i, 1], axis[i, 2]
+        hx, hy, hz = ch[i, 0], ch[i, 1], ch[i, 2]
         if kind[i] == 0:
-            s[0], s[1], s[2] = axis[i, 0], axis[i, 1], axis[i, 2]
+            # Composite inertia times [z; 0]: moment I z, force z × h.
+            for a in range(3):
+                fvec[a] = ci[i, a, 0] * zx + ci[i, a, 1] * zy + ci[i, a, 2] * zz
+            fvec[3], fvec[4], fvec[5] = zy * hz - zz * hy, zz * hx - zx * hz, zx * hy - zy * hx
+            out[i, i] = zx * fvec[0] + zy * fvec[1] + zz * fvec[2]
         else:
-            s[3], s[4], s[5] = axis[i, 0], axis[i, 1], axis[i, 2]
-        for a in range(6):
-            acc = 0.0
-            for k in range(6):
-                acc += comp[i, a, k] * s[k]
-            fvec[a] = acc
-        out[i, i] = (
-            s[0] * fvec[0]
-            + s[1] * fvec[1]
-            + s[2] * fvec[2]
-            + s[3] * fvec[3]
-            + s[4] * fvec[4]
-            + s[5] * fvec[5]
-        )
+            # Times [0; z]: moment h × z, force m z.
+            fvec[0], fvec[1], fvec[2] = hy * zz - hz * zy, hz * zx - hx * zz, hx * zy - hy * zx
+            fvec[3], fvec[4], fvec[5] = cm[i] * zx, cm[i] * zy, cm[i] * zz
+            out[i, i] = zx * fvec[3] + zy * fvec[4] + zz * fvec[5]
         j = i
         while parents[j] >= 0:
-            # f in the parent frame: n_p = R n + p × (R f), f_p = R f (a force transform Xᵀ).
+            # To the parent frame: f_p = R f, n_p = R n + p × (R f).
             for a in range(3):
                 fnew[3 + a] = rot[j, a, 0] * fvec[3] + rot[j, a, 1] * fvec[4] + rot[j, a, 2] * fvec[5]
                 fnew[a] = rot[j, a, 0] * fvec[0] + rot[j, a, 1] * fvec[1] + rot[j, a, 2] * fvec[2]
