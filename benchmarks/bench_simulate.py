@@ -155,7 +155,7 @@ def main() -> None:
             )
             substeps = results[e].summary.substeps
         walls["reference"], results["reference"] = _timed(
-            lambda: pinocchio_rk4(ROBOTS / args.robot, model, traj, configs[engines[0]], substeps)
+            lambda steps=substeps: pinocchio_rk4(ROBOTS / args.robot, model, traj, configs[engines[0]], steps)
         )
         for e, w in walls.items():
             best[e] = min(best[e], w)
@@ -171,7 +171,8 @@ def main() -> None:
         print(
             f"{args.robot} {args.duration:g} s at 1 kHz, {substeps} RK4 step(s) per period: dynid {e} best "
             f"{best[e]:.2f} s vs pinocchio RK4 loop best {best['reference']:.2f} s: ratio "
-            f"{best['reference'] / best[e]:.2f}x (target >= 2x); max |q - q_ref| {np.abs(st.q - q_ref).max():.2e} rad, "
+            f"{best['reference'] / best[e]:.2f}x (target >= 2x); "
+            f"max |q - q_ref| {np.abs(st.q - q_ref).max():.2e} rad, "
             f"max |qd - qd_ref| {np.abs(st.qd - v_ref).max():.2e} rad/s"
         )
 

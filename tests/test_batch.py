@@ -4,20 +4,16 @@ from __future__ import annotations
 
 import importlib.util
 import json
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 from click.testing import CliRunner
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _identify_helpers import sines, with_friction
 from dynid.cli.main import cli
 from dynid.pipeline.dynamics.equations import inverse_dynamics
 from dynid.pipeline.estimation.model_file import read_model
 from dynid.pipeline.logs.log import Log, write_log_csv
 from dynid.pipeline.model.load import load_robot
+from helpers.identify import sines, with_friction
 
 HAS_DASK = importlib.util.find_spec("distributed") is not None
 

@@ -3,15 +3,10 @@
 from __future__ import annotations
 
 import itertools
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 from click.testing import CliRunner
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _identify_helpers import state_log, with_friction
 from dynid.cli.main import cli
 from dynid.pipeline.dynamics.regressor import RegressorOptions
 from dynid.pipeline.errors import ModelFileError
@@ -21,6 +16,7 @@ from dynid.pipeline.estimation.merge import merge_factors, merge_stacks
 from dynid.pipeline.estimation.model_file import read_model
 from dynid.pipeline.estimation.stack import stack_log, write_stack
 from dynid.pipeline.model.load import load_robot
+from helpers.identify import state_log, with_friction
 
 OPTS = RegressorOptions(friction=("viscous", "coulomb", "offset"), armature=True)
 

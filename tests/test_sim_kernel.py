@@ -3,18 +3,16 @@ loop equals the numpy engine's; Monte-Carlo runs equal single runs with the same
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 from dynid.pipeline.dynamics.equations import forward_dynamics
 from dynid.pipeline.logs.log import Log
 from dynid.pipeline.model.load import load_robot
 from dynid.pipeline.sim import kernel
 from dynid.pipeline.sim.simulate import SimulationConfig, simulate, simulate_runs
+from helpers.oracles import require_pinocchio
+
+# The plant's own suite: its robots, states and oracles (one definition of each).
 from test_simulate_plant import EPS, ROBOTS, _random_tree, _rel_err, _states, _with_drives
 
 pytestmark = pytest.mark.skipif(not kernel.available(), reason="numba is not installed (extra dynid[fast])")
@@ -31,7 +29,7 @@ def test_kernel_acceleration_equals_numpy_dynamics(name):
 
 @pytest.mark.parametrize("name", ["ur5.urdf", "panda.urdf"])
 def test_kernel_acceleration_equals_pinocchio_aba(name):
-    pin = pytest.importorskip("pinocchio")
+    pin = require_pinocchio()
     model = _with_drives(load_robot(ROBOTS / name), seed=4)
     pmodel = pin.buildModelFromUrdf(str(ROBOTS / name))
     assert tuple(pmodel.names[1:]) == model.joint_names

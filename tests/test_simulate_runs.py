@@ -3,20 +3,17 @@
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 from click.testing import CliRunner
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _simulate_helpers import cosine_trajectory
 from dynid.cli.main import cli
 from dynid.pipeline.logs.ingest import read_log
 from dynid.pipeline.logs.log import write_log_csv
 from dynid.pipeline.model.load import load_robot
 from dynid.pipeline.sim import kernel
+from helpers.simulate import cosine_trajectory
 
 ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"
 UR5 = ROBOTS / "ur5.urdf"
