@@ -274,6 +274,10 @@ COMMANDS = {
         ["info", "{log}"],
         ["info", CASES / "csv_non_numeric.csv"],
     ),
+    "batch": (
+        ["batch", ROBOT, "{log}", "-o", "{o}/fleet"],
+        ["batch", ROBOT, CASES / "data_joint_never_moves.csv", "-o", "{o}/fleet"],
+    ),
 }
 
 COVERED_ELSEWHERE = {"payload": "test_payload.py: a planar arm cannot carry an identifiable payload"}

@@ -238,6 +238,7 @@ def _runs(d: Path, out: Path) -> dict[str, list]:
         "export": ["export", ROBOT, d / "phys.json", "-o", out / "params.json"],
         # A planar arm cannot carry an identifiable payload: test_payload.py checks its streams.
         "payload": None,
+        "batch": ["batch", ROBOT, d / "log.mcap", "-o", out / "fleet"],
     }
 
 

@@ -21,7 +21,7 @@ from dynid.pipeline.dynamics.regressor import RegressorOptions
 from dynid.pipeline.errors import DynidError
 from dynid.pipeline.estimation.estimate import DATA_RTOL, Weighting
 from dynid.pipeline.estimation.merge import merge_stacks
-from dynid.pipeline.estimation.model_file import ModelFile
+from dynid.pipeline.estimation.model_file import ModelFile, write_model
 from dynid.pipeline.estimation.stack import Stack, write_stack
 from dynid.pipeline.logs.checks import position_limits
 from dynid.pipeline.logs.ingest import iter_log_chunks
@@ -29,8 +29,8 @@ from dynid.pipeline.model.load import load_robot
 from dynid.pipeline.signal.differentiate import differentiate_stream
 from dynid.pipeline.stages.identify import (
     _peek_has_velocity,
+    model_of_stack,
     robot_record,
-    solve_stack_file,
     stack_chunks_with_base,
 )
 
@@ -191,19 +191,22 @@ def batch(
     else:
         stacks, merged = _map_dask(robot, names, config, scheduler, workers)
     outdir = Path(outdir)
-    outdir.mkdir(parents=True, exist_ok=True)
     width = max(3, len(str(len(stacks) - 1)))
     paths = [outdir / f"{k:0{width}d}_{Path(name).stem}.npz" for k, name in enumerate(names)]
-    for path, stack in zip(paths, stacks, strict=True):
-        write_stack(path, stack)
     merged_path = outdir / "merged.npz"
-    write_stack(merged_path, merged)
     model_path = outdir / "model.json"
-    model_file = solve_stack_file(
-        merged_path,
-        model_path,
+    # Estimate before writing anything: a failed solve leaves OUTDIR as it was.
+    model_file = model_of_stack(
+        merged,
+        str(merged_path),
         weighting=config.weighting,
         allow_rank_deficient=config.allow_rank_deficient,
         data_rtol=config.data_rtol,
     )
+    outdir.mkdir(parents=True, exist_ok=True)
+    for path, stack in zip(paths, stacks, strict=True):
+        write_stack(path, stack)
+    write_stack(merged_path, merged)
+    # model.json last: it stands for the whole folder (e.g. as a Make target).
+    write_model(model_path, model_file)
     return BatchResult(paths, merged_path, model_path, model_file, scheduler)
