@@ -6,16 +6,23 @@ from pathlib import Path
 from typing import Any
 
 import click
-from dynid.cli.identify import _velocity_source_unset
-from dynid.cli.ingest_options import (
+from dynid.cli.options import (
+    config_option,
     differentiate_config_from_options,
     differentiate_options,
+    echo_json,
+    fail_gates,
+    info,
     ingest_config_from_options,
     ingest_options,
+    json_option,
+    regressor_options,
+    regressor_options_from,
+    robot_argument,
+    seed_option,
+    solve_options,
+    warn,
 )
-from dynid.cli.options import echo_json, info, json_option, robot_argument, seed_option
-from dynid.cli.regressor import regressor_options, regressor_options_from
-from dynid.cli.solve import check_gates, echo_summary, solve_options, summary_json
 
 
 @click.command(
@@ -58,6 +65,7 @@ paths on every machine (a shared file system); then pass --scheduler tcp://HOST:
     show_default=True,
     help="Processes of --scheduler local.",
 )
+@config_option
 @ingest_options
 @differentiate_options
 @regressor_options
@@ -70,13 +78,6 @@ def batch(
     outdir: Path,
     scheduler: str,
     workers: int,
-    friction: tuple[str, ...],
-    coulomb: str,
-    armature: bool,
-    weighting: str,
-    allow_rank_deficient: bool,
-    max_cond: float | None,
-    max_rel_std: float | None,
     seed: int,
     as_json: bool,
     **options: Any,
@@ -88,27 +89,35 @@ def batch(
     the data) and solved as `dynid solve` does. The same settings as `identify`.
     """
     from dynid.pipeline.estimation.estimate import Weighting
+    from dynid.pipeline.estimation.summary import (
+        model_gate_failures,
+        model_summary,
+        rank_warnings,
+        summary_line,
+    )
     from dynid.pipeline.stages.batch import BatchConfig
     from dynid.pipeline.stages.batch import batch as run
 
     config = BatchConfig(
-        options=regressor_options_from(friction, coulomb, armature),
-        ingest=ingest_config_from_options(**options),
-        differentiation=differentiate_config_from_options(**options),
+        options=regressor_options_from(options),
+        ingest=ingest_config_from_options(options),
+        differentiation=differentiate_config_from_options(options),
         seed=seed,
-        velocity_auto=_velocity_source_unset(options),
-        weighting=Weighting(weighting),
-        allow_rank_deficient=allow_rank_deficient,
+        velocity_auto=options.get("velocity_source") is None,
+        weighting=Weighting(options["weighting"]),
+        allow_rank_deficient=options["allow_rank_deficient"],
     )
     result = run(robot, list(logs), outdir, config, scheduler=scheduler, workers=workers)
-    echo_summary(result.model_file)
+    for warning in rank_warnings(result.model_file):
+        warn(warning)
+    info(summary_line(result.model_file))
     info(f"wrote {len(result.stacks)} stacks, {result.merged} and {result.model} ({result.scheduler})")
     if as_json:
-        summary = summary_json(result.model_file)
+        summary = model_summary(result.model_file)
         summary["outputs"] = {
             "stacks": [str(p) for p in result.stacks],
             "merged": str(result.merged),
             "model": str(result.model),
         }
         echo_json(summary)
-    check_gates(result.model_file, max_cond, max_rel_std)
+    fail_gates(model_gate_failures(result.model_file, options["max_cond"], options["max_rel_std"]))
