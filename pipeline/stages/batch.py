@@ -17,22 +17,17 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from dynid.pipeline.dynamics.regressor import RegressorOptions
 from dynid.pipeline.errors import DynidError
 from dynid.pipeline.estimation.estimate import DATA_RTOL, Weighting
 from dynid.pipeline.estimation.merge import merge_stacks
 from dynid.pipeline.estimation.model_file import ModelFile, write_model
-from dynid.pipeline.estimation.stack import Stack, write_stack
-from dynid.pipeline.logs.checks import position_limits
-from dynid.pipeline.logs.ingest import iter_log_chunks
+from dynid.pipeline.estimation.stack import Stack, stack_chunks, write_stack
+from dynid.pipeline.logs.config import IngestConfig
 from dynid.pipeline.model.load import load_robot
-from dynid.pipeline.signal.differentiate import differentiate_stream
-from dynid.pipeline.stages.identify import (
-    _peek_has_velocity,
-    model_of_stack,
-    robot_record,
-    stack_chunks_with_base,
-)
+from dynid.pipeline.signal.differentiate import DifferentiationConfig
+from dynid.pipeline.stages.identify import _states_of_log, model_of_stack, robot_record
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -46,8 +41,8 @@ class BatchConfig:
     """
 
     options: RegressorOptions
-    ingest: Any
-    differentiation: Any
+    ingest: IngestConfig
+    differentiation: DifferentiationConfig
     seed: int = 0
     velocity_auto: bool = False
     chunk_rows: int = 100_000
@@ -70,22 +65,16 @@ class BatchResult:
 def log_stack(robot_path: str, log_path: str, config: BatchConfig) -> Stack:
     """ingest → differentiate → regressor stack of one raw log (a task: plain arguments in)."""
     model = load_robot(robot_path)
-    differentiation = config.differentiation
-    if config.velocity_auto:
-        logged = _peek_has_velocity(model, Path(log_path), config.ingest)
-        differentiation = replace(differentiation, velocity="logged" if logged else "differentiate")
-    raw = iter_log_chunks(
-        log_path,
-        model.joint_names,
+    pieces, raw, states = _states_of_log(
+        model,
+        Path(log_path),
         config.ingest,
-        chunk_rows=config.chunk_rows,
-        revolute=model.revolute_mask,
-        limits=position_limits(model),
-        require_effort=True,
+        config.differentiation,
+        config.chunk_rows,
+        velocity_auto=config.velocity_auto,
     )
-    states = differentiate_stream(raw, differentiation, continuous=model, path=log_path)
-    stack = stack_chunks_with_base(
-        model, (p for p in states if p.n_samples), config.options, seed=config.seed
+    stack = stack_chunks(
+        model, (p for p in pieces if p.n_samples), config.options, rng=np.random.default_rng(config.seed)
     )
     summary = dict(stack.summary)
     summary["robot"] = robot_record(model, robot_path)
