@@ -33,6 +33,20 @@ HERE = Path(__file__).resolve().parent
 ROBOTS = HERE.parent / "sample_data" / "robots"
 PANDA = ROBOTS / "panda.urdf"
 DYNID = [sys.executable, "-c", "from dynid.cli.main import cli; cli()"]
+# Until `identify --states none` exists: the same command with states.csv not written (its writer
+# replaced by one that drops the rows), to show what the command costs without that file.
+NO_STATES = [
+    sys.executable,
+    "-c",
+    "import dynid.pipeline.stages.identify as s\n"
+    "class W:\n"
+    "    def __init__(self, *a, **k): pass\n"
+    "    def add(self, *a, **k): pass\n"
+    "    def commit(self, *a, **k): pass\n"
+    "    def abort(self): pass\n"
+    "s.LogCsvWriter = W\n"
+    "from dynid.cli.main import cli; cli()",
+]
 
 
 def exciting(model, duration: float, rate: float, seed: int):
@@ -133,17 +147,25 @@ def main() -> None:
         ]
         print(f"load average before the run: {os.getloadavg()[0]:.2f} (2-core machine)")
         print(f"identify writes states.csv: {'no (--states none)' if states else 'yes'}")
-        best_d, best_p = np.inf, np.inf
+        no_states = None if states else [*NO_STATES, *identify[len(DYNID) :]]
+        best_d, best_p, best_n = np.inf, np.inf, np.inf
         for k in range(args.repeat):
             t_id = timed(identify)
             t_pr = timed(predict)
             t_peer = timed(peer)
             best_d, best_p = min(best_d, t_id + t_pr), min(best_p, t_peer)
-            print(
+            line = (
                 f"  run {k + 1}: dynid identify {t_id:.2f} s + predict {t_pr:.2f} s = {t_id + t_pr:.2f} s, "
                 f"peer {t_peer:.2f} s, ratio {t_peer / (t_id + t_pr):.2f}x"
             )
+            if no_states is not None:
+                t_ns = timed(no_states)
+                best_n = min(best_n, t_ns + t_pr)
+                line += f"; identify without states.csv {t_ns:.2f} s, ratio {t_peer / (t_ns + t_pr):.2f}x"
+            print(line)
         print(f"best: dynid {best_d:.2f} s, peer {best_p:.2f} s, ratio {best_p / best_d:.2f}x (target >= 3x)")
+        if no_states is not None:
+            print(f"best without states.csv: dynid {best_n:.2f} s, ratio {best_p / best_n:.2f}x")
         helps = [timed([sys.executable, "-m", "dynid.cli.main", "--help"]) for _ in range(5)]
         print(f"dynid --help: best {min(helps):.3f} s of 5 fresh processes (target < 0.3 s)")
 

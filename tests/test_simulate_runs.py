@@ -67,3 +67,18 @@ def test_compiled_engine_without_numba_is_a_clear_error(traj: Path, tmp_path: Pa
     assert res.exit_code == 1
     assert "the compiled engine needs numba" in res.stderr
     assert not out.exists()
+
+
+def test_compiled_engine_refuses_a_closed_chain(tmp_path: Path) -> None:
+    """The kernel integrates trees only; auto falls back to numpy, compiled says why it cannot."""
+    robot = ROBOTS / "parallelogram.toml"
+    traj = tmp_path / "traj.csv"
+    write_log_csv(traj, cosine_trajectory(load_robot(robot), 0.2, seed=1))
+    out = tmp_path / "log.csv"
+    res = CliRunner().invoke(cli, ["simulate", str(robot), str(traj), "-o", str(out), "--engine", "compiled"])
+    assert res.exit_code == 1
+    assert "the compiled engine does not simulate closed chains" in res.stderr
+    assert not out.exists()
+    res = CliRunner().invoke(cli, ["-q", "simulate", str(robot), str(traj), "-o", str(out)])
+    assert res.exit_code == 0, res.stderr
+    assert out.exists()

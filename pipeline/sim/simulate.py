@@ -783,7 +783,14 @@ def simulate_runs(
         raise SimulationError("the trajectory needs at least two samples")
     if config.engine not in ENGINES:
         raise SimulationError(f"unknown engine {config.engine!r}", hint=f"Use one of {', '.join(ENGINES)}")
-    compiled = config.engine == "compiled" or (config.engine == "auto" and sim_kernel.available())
+    # The kernel integrates trees; a closed chain (θ = T q) runs on the numpy engine.
+    tree = model.closure is None
+    compiled = config.engine == "compiled" or (config.engine == "auto" and tree and sim_kernel.available())
+    if compiled and not tree:
+        raise SimulationError(
+            "the compiled engine does not simulate closed chains (this robot has loop closures)",
+            hint="Use --engine numpy (or auto)",
+        )
     if compiled and not sim_kernel.available():
         raise SimulationError(
             "the compiled engine needs numba", hint="pip install 'dynid[fast]', or use --engine numpy"
