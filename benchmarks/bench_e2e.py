@@ -11,7 +11,8 @@ ROS 2 bag (MCAP, sensor_msgs/JointState) for dynid and as the same data in CSV f
 
 Both sides run as fresh processes (imports count: the user waits for them), alternating
 `--repeat` times; each keeps its best. Also prints `dynid --help` (best of 5, a fresh
-process each) and whether identify wrote states.csv (`--states none` when the command has it).
+process each), and identify without states.csv (`--states none`; before that option existed,
+the command with its states writer replaced by one that drops the rows).
 
 Usage: python benchmarks/bench_e2e.py [--repeat 3] [--data DIR]
 Target: peer / dynid ≥ 3.
@@ -125,8 +126,8 @@ def main() -> None:
         data = args.data or Path(tmp) / "data"
         mcap1, csv1, mcap2, csv2 = make_data(data, args.duration)
         out = Path(tmp) / "out"
-        states = ["--states", "none"] if has_option("identify", "--states") else []
-        identify = [*DYNID, "-q", "identify", str(PANDA), str(mcap1), "-o", str(out), *states]
+        has_states = has_option("identify", "--states")
+        identify = [*DYNID, "-q", "identify", str(PANDA), str(mcap1), "-o", str(out)]
         predict = [
             *DYNID,
             "-q",
@@ -146,8 +147,9 @@ def main() -> None:
             str(out / "peer"),
         ]
         print(f"load average before the run: {os.getloadavg()[0]:.2f} (2-core machine)")
-        print(f"identify writes states.csv: {'no (--states none)' if states else 'yes'}")
-        no_states = None if states else [*NO_STATES, *identify[len(DYNID) :]]
+        print("identify as a user runs it (writes OUTDIR/states.csv), and without states.csv")
+        # Without states.csv: `--states none`, or (before that option) the writer replaced.
+        no_states = [*identify, "--states", "none"] if has_states else [*NO_STATES, *identify[len(DYNID) :]]
         best_d, best_p, best_n = np.inf, np.inf, np.inf
         for k in range(args.repeat):
             t_id = timed(identify)
@@ -158,14 +160,12 @@ def main() -> None:
                 f"  run {k + 1}: dynid identify {t_id:.2f} s + predict {t_pr:.2f} s = {t_id + t_pr:.2f} s, "
                 f"peer {t_peer:.2f} s, ratio {t_peer / (t_id + t_pr):.2f}x"
             )
-            if no_states is not None:
-                t_ns = timed(no_states)
-                best_n = min(best_n, t_ns + t_pr)
-                line += f"; identify without states.csv {t_ns:.2f} s, ratio {t_peer / (t_ns + t_pr):.2f}x"
+            t_ns = timed(no_states)
+            best_n = min(best_n, t_ns + t_pr)
+            line += f"; identify without states.csv {t_ns:.2f} s, ratio {t_peer / (t_ns + t_pr):.2f}x"
             print(line)
         print(f"best: dynid {best_d:.2f} s, peer {best_p:.2f} s, ratio {best_p / best_d:.2f}x (target >= 3x)")
-        if no_states is not None:
-            print(f"best without states.csv: dynid {best_n:.2f} s, ratio {best_p / best_n:.2f}x")
+        print(f"best without states.csv: dynid {best_n:.2f} s, ratio {best_p / best_n:.2f}x")
         helps = [timed([sys.executable, "-m", "dynid.cli.main", "--help"]) for _ in range(5)]
         print(f"dynid --help: best {min(helps):.3f} s of 5 fresh processes (target < 0.3 s)")
 
