@@ -16,9 +16,11 @@ from dynid.cli.options import (
     ingest_config_from_options,
     ingest_options,
     json_option,
+    min_speed_option,
     regressor_options,
     regressor_options_from,
     robot_argument,
+    row_selection_from,
     seed_option,
     solve_options,
     warn,
@@ -69,6 +71,7 @@ paths on every machine (a shared file system); then pass --scheduler tcp://HOST:
 @ingest_options
 @differentiate_options
 @regressor_options
+@min_speed_option
 @solve_options
 @seed_option
 @json_option
@@ -106,6 +109,7 @@ def batch(
         velocity_auto=options.get("velocity_source") is None,
         weighting=Weighting(options["weighting"]),
         allow_rank_deficient=options["allow_rank_deficient"],
+        rows=row_selection_from(options),
     )
     result = run(robot, list(logs), outdir, config, scheduler=scheduler, workers=workers)
     for warning in rank_warnings(result.model_file):

@@ -13,7 +13,7 @@ asked for; ``serial`` needs nothing beyond dynid.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +23,7 @@ from dynid.pipeline.errors import DynidError
 from dynid.pipeline.estimation.estimate import DATA_RTOL, Weighting
 from dynid.pipeline.estimation.merge import merge_stacks
 from dynid.pipeline.estimation.model_file import ModelFile, write_model
+from dynid.pipeline.estimation.rows import RowSelection
 from dynid.pipeline.estimation.stack import Stack, stack_chunks, write_stack
 from dynid.pipeline.logs.config import IngestConfig
 from dynid.pipeline.model.load import load_robot
@@ -37,7 +38,8 @@ class BatchConfig:
     options : regressor drive columns; seed : seed of the structural base parameters;
     ingest : IngestConfig; differentiation : DifferentiationConfig;
     velocity_auto : q̇ from each log's velocities when it has them (as `identify`);
-    chunk_rows : samples per piece read; weighting, data_rtol, allow_rank_deficient : the solve.
+    chunk_rows : samples per piece read; weighting, data_rtol, allow_rank_deficient : the solve;
+    rows : which rows enter each joint's equations (as `identify`; None: all).
     """
 
     options: RegressorOptions
@@ -49,6 +51,7 @@ class BatchConfig:
     weighting: Weighting = Weighting.JOINT
     data_rtol: float = DATA_RTOL
     allow_rank_deficient: bool = False
+    rows: RowSelection | None = field(default_factory=RowSelection)
 
 
 @dataclass(frozen=True)
@@ -74,7 +77,11 @@ def log_stack(robot_path: str, log_path: str, config: BatchConfig) -> Stack:
         velocity_auto=config.velocity_auto,
     )
     stack = stack_chunks(
-        model, (p for p in pieces if p.n_samples), config.options, rng=np.random.default_rng(config.seed)
+        model,
+        (p for p in pieces if p.n_samples),
+        config.options,
+        rng=np.random.default_rng(config.seed),
+        rows=config.rows,
     )
     summary = dict(stack.summary)
     summary["robot"] = robot_record(model, robot_path)
