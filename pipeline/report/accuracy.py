@@ -98,9 +98,13 @@ def spectrum_plot(model: ModelFile) -> bytes | None:
     n = psd.shape[1]
     cols = min(n, 4)
     rows = int(np.ceil(n / cols))
-    fig = _figure(2.5 * cols + 0.4, 2.1 * rows + 0.4)
+    height = 2.1 * rows + 0.4
+    fig = _figure(2.5 * cols + 0.4, height)
     axes = fig.subplots(rows, cols, squeeze=False).ravel()
-    fig.subplots_adjust(left=0.08, right=0.98, top=0.92, bottom=0.12, wspace=0.35, hspace=0.6)
+    # Margins in inches, not fractions: the axis labels need the same room however many rows there are.
+    fig.subplots_adjust(
+        left=0.08, right=0.98, top=1 - 0.3 / height, bottom=0.45 / height, wspace=0.35, hspace=0.6
+    )
     for j, ax in enumerate(axes):
         if j >= n:
             ax.set_axis_off()
@@ -131,9 +135,13 @@ def residual_velocity_plot(model: ModelFile) -> bytes | None:
     n = v.shape[1]
     cols = min(n, 4)
     rows = int(np.ceil(n / cols))
-    fig = _figure(2.5 * cols + 0.4, 2.1 * rows + 0.4)
+    height = 2.1 * rows + 0.4
+    fig = _figure(2.5 * cols + 0.4, height)
     axes = fig.subplots(rows, cols, squeeze=False).ravel()
-    fig.subplots_adjust(left=0.08, right=0.98, top=0.92, bottom=0.12, wspace=0.35, hspace=0.6)
+    # Margins in inches, not fractions: the axis labels need the same room however many rows there are.
+    fig.subplots_adjust(
+        left=0.08, right=0.98, top=1 - 0.3 / height, bottom=0.45 / height, wspace=0.35, hspace=0.6
+    )
     for j, ax in enumerate(axes):
         if j >= n:
             ax.set_axis_off()
