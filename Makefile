@@ -24,8 +24,8 @@ test: $(STAMP)
 
 ## lint: ruff over all code
 lint: $(STAMP)
-	$(BIN)/ruff check cli pipeline trajectories tests benchmarks
-	$(BIN)/ruff format --check cli pipeline trajectories tests benchmarks
+	$(BIN)/ruff check cli pipeline trajectories tests benchmarks dynid
+	$(BIN)/ruff format --check cli pipeline trajectories tests benchmarks dynid
 
 ## fuzz: bounded-time fuzzing of the MCAP and URDF readers (FUZZ_SECONDS per target, default 60)
 fuzz: $(STAMP)
