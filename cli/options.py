@@ -526,6 +526,28 @@ def _differentiate_decorators() -> tuple[F, ...]:
         click.option(
             "--unwrap/--no-unwrap", default=None, help="Unwrap continuous joints before filtering [unwrap]."
         ),
+        click.option(
+            "--periods",
+            type=int,
+            default=None,
+            metavar="K",
+            help="Average the K periods of a periodic excitation (trajectory --periods K) before filtering; "
+            "needs --period [1: no averaging].",
+        ),
+        click.option(
+            "--period",
+            type=float,
+            default=None,
+            metavar="SECONDS",
+            help="Period of the excitation, for --periods (1 / trajectory --base-frequency).",
+        ),
+        click.option(
+            "--period-start",
+            type=float,
+            default=None,
+            metavar="SECONDS",
+            help="Start of the first averaged period after the log's first sample [the K periods centred].",
+        ),
     )
 
 
@@ -542,6 +564,9 @@ _DIFFERENTIATE_FIELDS = {
     "max_gap": "max_gap_s",
     "resample": "resample",
     "unwrap": "unwrap",
+    "periods": "periods",
+    "period": "period_s",
+    "period_start": "period_start_s",
 }
 
 
@@ -552,6 +577,7 @@ def differentiate_options(func: F) -> F:
 
 def differentiate_config_from_options(options: dict[str, Any]) -> DifferentiationConfig:
     """A `DifferentiationConfig` from the parsed differentiation options (other keys are ignored)."""
+    from dynid.pipeline.errors import DynidError
     from dynid.pipeline.signal.differentiate import DifferentiationConfig
 
     data = {
@@ -561,6 +587,8 @@ def differentiate_config_from_options(options: dict[str, Any]) -> Differentiatio
         return DifferentiationConfig.from_dict(data)
     except ValueError as exc:
         raise click.UsageError(str(exc)) from None
+    except DynidError as exc:
+        raise click.UsageError(exc.problem.removeprefix("invalid differentiation setting: ")) from None
 
 
 # --------------------------------------------------------------------------- regressor columns

@@ -124,6 +124,14 @@ class DifferentiationConfig:
     resample : {"cubic", "linear"}
     unwrap : bool
         Unwrap continuous joints before filtering.
+    periods : int
+        K ≥ 2: average the K periods of a periodic excitation before filtering
+        (`dynid.pipeline.signal.periods`); 1: no averaging.
+    period_s : float or None
+        The excitation's period T (s); required when `periods` > 1.
+    period_start_s : float or None
+        Start of the first averaged period after the log's first sample; None: the K periods
+        centred in the log (the equal ramps of ``dynid trajectory``).
     """
 
     rate_hz: float | None = None
@@ -139,6 +147,9 @@ class DifferentiationConfig:
     max_gap_s: float | None = None
     resample: str = "cubic"
     unwrap: bool = True
+    periods: int = 1
+    period_s: float | None = None
+    period_start_s: float | None = None
 
     def __post_init__(self) -> None:
         def positive(name: str) -> None:
@@ -148,8 +159,16 @@ class DifferentiationConfig:
             ):
                 raise ValueError(f"{name} must be a positive number, not {value!r}")
 
-        for name in ("rate_hz", "cutoff_hz", "max_gap_s"):
+        for name in ("rate_hz", "cutoff_hz", "max_gap_s", "period_s"):
             positive(name)
+        if not isinstance(self.periods, int) or isinstance(self.periods, bool) or self.periods < 1:
+            raise ValueError(f"periods must be a positive integer, not {self.periods!r}")
+        if self.periods > 1 and self.period_s is None:
+            raise ValueError(f"averaging {self.periods} periods needs the period (period_s, --period SECONDS)")
+        if self.period_start_s is not None and not (
+            math.isfinite(self.period_start_s) and self.period_start_s >= 0
+        ):
+            raise ValueError(f"period_start_s must be ≥ 0, not {self.period_start_s!r}")
         if self.joint_cutoffs_hz is not None:
             cuts = tuple(self.joint_cutoffs_hz)
             if not cuts or not all(isinstance(c, int | float) and math.isfinite(c) and c > 0 for c in cuts):
@@ -578,8 +597,45 @@ class DifferentiationStream:
                     f"non-finite {name} values", path=self.path, hint="Ingest the log with dynid ingest"
                 )
 
-    def _run(self) -> Iterator[Log]:
+    def _average_periods(self) -> tuple[DifferentiationConfig, dict[str, Any]]:
+        """Replace the log by its averaged period (`signal.periods`); the config that runs on it."""
+        from dynid.pipeline.signal.cutoff import MIN_HZ
+        from dynid.pipeline.signal.periods import average_periods, averaging_config
+
         cfg = self.config
+        rate = cfg.rate_hz
+        pieces = list(self._chunks)
+        if rate is None:
+            t = np.concatenate([p.t_ns for p in pieces if p.n_samples])[:RATE_SAMPLES]
+            rate = 1e9 / median_period_ns(t) if t.shape[0] > 1 else None
+        if rate is None:
+            raise SignalError("the log has fewer than two samples", path=self.path)
+        # The filter with the lowest cutoff the run may use sets how long it takes to settle.
+        lowest = cfg.cutoff_hz or (min(cfg.joint_cutoffs_hz) if cfg.joint_cutoffs_hz else MIN_HZ)
+        probe = dataclasses.replace(
+            cfg, rate_hz=rate, cutoff_hz=lowest, joint_cutoffs_hz=None, periods=1, period_s=None, trim_s=None
+        )
+        settle = make_plan(probe, 1e9 / rate, path=self.path).margin_n
+        assert cfg.period_s is not None
+        average = average_periods(
+            pieces,
+            periods=cfg.periods,
+            period_s=cfg.period_s,
+            rate_hz=rate,
+            start_s=cfg.period_start_s,
+            settle_samples=settle,
+            resample=cfg.resample,
+            continuous=self._continuous if cfg.unwrap else None,
+            path=self.path,
+        )
+        self._chunks = iter([average.log])
+        return averaging_config(cfg, average), average.record
+
+    def _run(self) -> Iterator[Log]:
+        averaged: dict[str, Any] | None = None
+        cfg = self.config
+        if cfg.periods > 1:
+            cfg, averaged = self._average_periods()
         head: list[Log] = []
         n_head = 0
         # Without a given rate, look at the first RATE_SAMPLES samples (or the whole log) for the
@@ -639,6 +695,11 @@ class DifferentiationStream:
         record["unwrapped_joints"] = [j for j, m in zip(first.joint_names, unwrap.mask, strict=True) if m]
         # States keep the time axis of the log they came from (their `t` is the log's `t`).
         record["t_origin_ns"] = log_time_origin_ns(first.meta, t0)
+        if averaged is not None:
+            # The config as given (what a replay needs), not the one that ran on the average.
+            record["config"] = self.config.to_dict()
+            record["periods"] = averaged
+            record["rate_source"] = "whole samples per period, near the log's rate"
         out_meta["differentiate"] = record
         self.meta = out_meta
 

@@ -52,6 +52,7 @@ class DifferentiationRecord(ArrayValue):
     joint_cutoffs_hz : per-joint Butterworth cutoffs (None: one cutoff for all joints)
     cutoff_source : "spectrum of q per joint", "given per joint", "given" or "default"
     cutoff_choice : the spectrum and rule behind automatic cutoffs (`signal.cutoff.CutoffChoice.to_dict`)
+    periods : the period averaging (`signal.periods.PeriodAverage.record`), None: none
     """
 
     config: DifferentiationConfig
@@ -83,6 +84,7 @@ class DifferentiationRecord(ArrayValue):
     joint_cutoffs_hz: tuple[float, ...] | None = None
     cutoff_source: str = ""
     cutoff_choice: dict[str, Any] | None = None
+    periods: dict[str, Any] | None = None
 
     @classmethod
     def from_dict(cls, data: Mapping[str, object], *, source: str | None = None) -> DifferentiationRecord:

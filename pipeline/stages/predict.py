@@ -181,6 +181,11 @@ def state_pieces(
         yield from chained()
         return
     config = _differentiation_config(mf, model_path)
+    if config.periods > 1:
+        from dataclasses import replace
+
+        # Torques are predicted sample by sample on the log as recorded, not on an averaged period.
+        config = replace(config, periods=1, period_s=None, period_start_s=None)
     if config.velocity == "logged" and first.velocity is None:
         from dataclasses import replace
 

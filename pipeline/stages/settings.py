@@ -37,6 +37,12 @@ def _rows(rows: Mapping[str, object] | None) -> str:
     return f"rows with |q̇| ≥ {float(rows['min_speed']):g} rad/s (kept {kept} % per joint)"  # type: ignore[arg-type]
 
 
+def _periods(record: Mapping[str, object] | None) -> str:
+    if not record:
+        return ""
+    return f", {record['periods']} periods of {float(record['period_s']):g} s averaged"  # type: ignore[arg-type]
+
+
 def _cutoff(value: object) -> str:
     if isinstance(value, list | tuple):
         return "cutoff " + "/".join(f"{float(c):.3g}" for c in value) + " Hz"
@@ -78,5 +84,5 @@ def identify_settings_line(
     return head + (
         f"differentiation {resolved.method} order {resolved.order}, {cutoff}, "
         f"rate {resolved.rate_hz:.6g} Hz{' (default)' if requested.rate_hz is None else ''}, "
-        f"q̇ {velocity}{why}, decimate {resolved.decimate}; {_rows(rows)}"
+        f"q̇ {velocity}{why}, decimate {resolved.decimate}{_periods(resolved.periods)}; {_rows(rows)}"
     )
