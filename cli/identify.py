@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Any
 
 import click
+from dynid.cli.estimator_options import estimator_options, iv_config_from_options
 from dynid.cli.options import (
     config_option,
     differentiate_config_from_options,
@@ -82,6 +83,7 @@ from the positions; q̈ differentiated; per joint equation only rows with |q̇| 
 @regressor_options
 @min_speed_option
 @solve_options
+@estimator_options
 @click.option(
     "--consistent",
     is_flag=True,
@@ -119,6 +121,7 @@ def identify(
     ingest = ingest_config_from_options(options)
     diff = differentiate_config_from_options(options)
     reg = regressor_options_from(options)
+    iv = iv_config_from_options(options, reg.coulomb_eps)
     model = load_robot(robot)
     config = IdentifyConfig(
         options=reg,
@@ -132,6 +135,7 @@ def identify(
         states=options.get("states") or "auto",
         rows=row_selection_from(options),
         validate_logs=tuple(options.get("validate_logs") or ()),
+        iv=iv,
     )
     result = run(model, robot, list(logs), outdir, ingest=ingest, differentiation=diff, config=config)
     info(
@@ -147,6 +151,13 @@ def identify(
     )
     for warning in rank_warnings(result.model_file):
         warn(warning)
+    if iv is not None:
+        rec = result.model_file.estimate_info
+        info(
+            f"estimator iv: {rec['iterations']} simulation(s), relative change "
+            + " → ".join(f"{c:.2g}" for c in rec["relative_changes"])
+            + ("" if rec["converged"] else " (not converged: the last iterate is kept)")
+        )
     info(summary_line(result.model_file))
     if result.model_file.drive_gains is not None:
         info(drive_gain_line(result.model_file.drive_gains))

@@ -94,7 +94,8 @@ def test_differentiate_averages_then_gives_one_period_of_states():
     rec = states.meta["differentiate"]
     n_p = round(T * RATE)
     assert states.n_samples == n_p
-    assert rec["periods"]["periods"] == K and rec["periods"]["period_s"] == T
+    assert rec["periods"]["periods"] == K
+    assert rec["periods"]["period_s"] == T
     assert rec["config"]["periods"] == K  # the config as given, for a replay
     # The periodic signal is filtered without edges: q̇ of the middle copy is the analytic one up to
     # the central difference, relative error (ω dt)²/6 at the 3rd harmonic, and the filter's gain

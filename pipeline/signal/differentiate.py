@@ -164,7 +164,9 @@ class DifferentiationConfig:
         if not isinstance(self.periods, int) or isinstance(self.periods, bool) or self.periods < 1:
             raise ValueError(f"periods must be a positive integer, not {self.periods!r}")
         if self.periods > 1 and self.period_s is None:
-            raise ValueError(f"averaging {self.periods} periods needs the period (period_s, --period SECONDS)")
+            raise ValueError(
+                f"averaging {self.periods} periods needs the period (period_s, --period SECONDS)"
+            )
         if self.period_start_s is not None and not (
             math.isfinite(self.period_start_s) and self.period_start_s >= 0
         ):

@@ -111,7 +111,9 @@ def average_periods(
     n_p = round(period_s * rate)
     if n_p < 8:
         raise SignalError(
-            f"a period of {period_s:g} s has only {n_p} samples at {rate:g} Hz", path=path, hint="Check --period"
+            f"a period of {period_s:g} s has only {n_p} samples at {rate:g} Hz",
+            path=path,
+            hint="Check --period",
         )
     rate_p = n_p / period_s
     duration = (int(t[-1]) - int(t[0])) * 1e-9
@@ -128,11 +130,11 @@ def average_periods(
             path=path,
             hint="Give the period of the excitation (--period) and how many whole periods it has (--periods)",
         )
-    from dynid.pipeline.signal.differentiate import _continuous_mask
-
     n = len(log.joint_names)
-    if hasattr(continuous, "joints") or continuous is None:
-        mask = _continuous_mask(continuous, n)  # type: ignore[arg-type]
+    if continuous is None:
+        mask = np.zeros(n, dtype=bool)
+    elif hasattr(continuous, "joints"):
+        mask = np.array([bool(j.continuous) for j in continuous.joints])  # type: ignore[union-attr]
     else:
         mask = np.asarray(continuous, dtype=bool)
     q = log.position

@@ -87,6 +87,7 @@ class IdentifyConfig:
     rows : which rows enter each joint's equations (None: all)
     validate_logs : logs (of the same robot, not fitted) the model is validated on; their per-joint
         errors go into model.json (metrics.validation) and the report
+    iv : an `stages.iv.IVConfig` to refine the (W)LS estimate by IDIM-IV, or None (least squares)
     """
 
     options: RegressorOptions
@@ -102,6 +103,7 @@ class IdentifyConfig:
     states: str | Path = "auto"
     rows: RowSelection | None = field(default_factory=RowSelection)
     validate_logs: tuple[Path, ...] = ()
+    iv: Any = None
 
 
 STATES_AUTO_MAX_SAMPLES = 600_000
@@ -302,6 +304,44 @@ def _states_of_log(
     return iter(states), raw, states
 
 
+def _iv_estimate(
+    model: RobotModel,
+    stack: Stack,
+    estimate: Estimate,
+    logs: list[Path],
+    ingest: IngestConfig,
+    differentiation: DifferentiationConfig,
+    records: list[dict[str, Any]],
+    config: IdentifyConfig,
+) -> tuple[Estimate, Any]:
+    """`stages.iv.refine_iv` on the one log, its states re-made exactly as the fit's."""
+    from dynid.pipeline.errors import DynidError
+    from dynid.pipeline.stages.iv import refine_iv
+
+    if len(logs) != 1 or len(ingest.per_window()) != 1:
+        raise DynidError(
+            "--estimator iv simulates one experiment: give one log and no --window",
+            hint="Identify each log on its own, or use --estimator ls",
+        )
+    if differentiation.periods > 1:
+        raise DynidError(
+            "--estimator iv does not combine with --periods", hint="Drop --periods, or use --estimator ls"
+        )
+    entry = _replayable(differentiation_entry(records[0]["differentiate"]), records)
+    assert entry is not None
+    # The simulated log has no velocity channel: its q̇ always comes from its positions.
+    replay = replace(DifferentiationConfig.from_dict(entry["config"]), velocity="differentiate")
+    return refine_iv(
+        model,
+        stack,
+        estimate,
+        lambda: _states_of_log(model, Path(logs[0]), ingest, differentiation, config.chunk_rows)[0],
+        replay,
+        config.iv,
+        rows=config.rows,
+    )
+
+
 def _tap(finder: SegmentFinder, piece: Log) -> Log:
     finder.add(piece)
     return piece
@@ -484,6 +524,11 @@ def identify(
             allow_rank_deficient=config.allow_rank_deficient,
             source=", ".join(str(p) for p in logs),
         )
+        iv_record = None
+        if config.iv is not None:
+            estimate, iv_record = _iv_estimate(
+                model, stack, estimate, logs, ingest, differentiation, records, config
+            )
         model_file = build_model_file(
             robot_path=robot_path,
             robot_name=model.name,
@@ -492,6 +537,10 @@ def identify(
             differentiation=_replayable(differentiation_entry(records[0]["differentiate"]), records),
             ingest=ingest.to_dict(),
         )
+        if iv_record is not None:
+            model_file = replace(
+                model_file, estimate_info={**model_file.estimate_info, **iv_record.to_dict()}
+            )
         if gains is not None:
             model_file = replace(model_file, drive_gains=gains.to_dict())
         if config.consistent:
