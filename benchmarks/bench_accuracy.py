@@ -23,6 +23,9 @@ all rows, OLS). Monte-Carlo: `--mc K` training logs with the same truth and moti
 torque-noise draws; the fraction of (run, base parameter) pairs whose 95 % interval β̂ ± 1.96σ
 holds the true base parameter (the truth mapped through the model's own base combination).
 Everything is cached in `--workdir` (simulations are the slow part: ≈ 3 min per 60 s run).
+`--iv` adds the `--estimator iv` row (IDIM-IV with the training trajectory as `--reference` and the
+simulation's default controller); it is off by default because every IV iteration simulates the
+training run again (1–5 simulations, ≈ 3 min each for 60 s runs).
 """
 
 from __future__ import annotations
@@ -202,19 +205,24 @@ def main() -> None:
     ap.add_argument("--robots", default="ur5,panda")
     ap.add_argument("--mc", type=int, default=10, help="Monte-Carlo noise redraws (0: skip)")
     ap.add_argument("--workdir", type=Path, default=Path("/tmp/dynid_bench_accuracy"))
+    ap.add_argument("--iv", action="store_true", help="Also the --estimator iv row (slow: see above)")
     args = ap.parse_args()
     work = args.workdir / f"{args.duration:g}s"
     work.mkdir(parents=True, exist_ok=True)
     pipelines = [("dynid defaults", [])]
     pipelines += [(f"--estimator {e}", ["--estimator", e]) for e in ESTIMATORS]
+    if args.iv:
+        # The reference is robot-specific: filled in per robot below.
+        pipelines.insert(1, ("--estimator iv", ["--estimator", "iv", "--reference", "TRAJ"]))
     pipelines += [("textbook: " + " ".join(TEXTBOOK), TEXTBOOK)]
     for robot in args.robots.split(","):
         t0 = time.perf_counter()
         files = rehearsal(robot, work, args.duration)
         print(f"== {robot}: {args.duration:g} s runs (simulated/cached in {time.perf_counter() - t0:.0f} s)")
-        if not ESTIMATORS:
-            print("(no --estimator other than the default least squares is implemented)")
+        if not args.iv:
+            print("(--estimator iv not run: pass --iv)")
         for k, (label, extra) in enumerate(pipelines):
+            extra = [str(files["traj_train"]) if a == "TRAJ" else a for a in extra]
             t1 = time.perf_counter()
             tag = f"{robot}_pipeline{k}"
             model_json, settings = identify(files, files["train"], work / tag, extra)
