@@ -49,7 +49,6 @@ frame i sits at the fixed offset ``C_i = Tz(d) Rz(θ₀) Tx(a) Rx(α)`` from tha
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -65,6 +64,7 @@ from dynid.pipeline.model.robot import (
     inertial_vector,
     transform_inertial,
 )
+from dynid.pipeline.model.toml_file import read_robot_toml
 
 CONVENTIONS: tuple[str, ...] = ("standard", "modified")
 """Accepted values of the top-level ``convention`` key."""
@@ -109,13 +109,7 @@ def robot_from_toml(path: str | Path) -> RobotModel:
         value; the message names the file, the joint and the field.
     """
     path = Path(path)
-    try:
-        with path.open("rb") as handle:
-            data = tomllib.load(handle)
-    except tomllib.TOMLDecodeError as exc:
-        raise RobotFileError(f"is not valid TOML ({exc})", path=path) from None
-    except (OSError, UnicodeError) as exc:
-        raise RobotFileError(f"cannot be read ({exc})", path=path) from None
+    data = read_robot_toml(path)
 
     unknown = sorted(set(data) - _TOP_KEYS)
     if unknown:

@@ -44,7 +44,6 @@ TOML format::
 from __future__ import annotations
 
 import math
-import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -59,6 +58,7 @@ from dynid.pipeline.model.robot import (
     RobotModel,
     inertial_vector,
 )
+from dynid.pipeline.model.toml_file import read_robot_toml
 
 KIND = "parallelogram"
 """Value of the top-level ``kind`` key of a parallelogram TOML."""
@@ -96,9 +96,8 @@ def is_parallelogram_file(path: str | Path) -> bool:
     False when it cannot be read: the DH reader then reports why.
     """
     try:
-        with Path(path).open("rb") as handle:
-            data = tomllib.load(handle)
-    except (OSError, UnicodeError, tomllib.TOMLDecodeError):
+        data = read_robot_toml(path)
+    except RobotFileError:
         return False
     return data.get("kind") == KIND
 
@@ -184,13 +183,7 @@ def parallelogram_from_toml(path: str | Path) -> RobotModel:
         (then the four links do not form a parallelogram).
     """
     path = Path(path)
-    try:
-        with path.open("rb") as handle:
-            data = tomllib.load(handle)
-    except tomllib.TOMLDecodeError as exc:
-        raise RobotFileError(f"is not valid TOML ({exc})", path=path) from None
-    except (OSError, UnicodeError) as exc:
-        raise RobotFileError(f"cannot be read ({exc})", path=path) from None
+    data = read_robot_toml(path)
     unknown = sorted(set(data) - _TOP_KEYS)
     if unknown:
         raise RobotFileError(
