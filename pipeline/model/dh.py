@@ -72,7 +72,7 @@ CONVENTIONS: tuple[str, ...] = ("standard", "modified")
 _TOP_KEYS = frozenset({"name", "convention", "gravity", "description", "joint"})
 _REQUIRED = ("type", "a", "d", "mass", "com", "inertia")
 _ANGLES = ("alpha", "theta")
-_OPTIONAL_NUMBERS = (
+JOINT_NUMBER_KEYS = (
     "lower",
     "upper",
     "velocity",
@@ -85,7 +85,8 @@ _OPTIONAL_NUMBERS = (
     "coulomb",
     "offset",
 )
-_JOINT_KEYS = frozenset({"name", *_REQUIRED, *_ANGLES, *(f"{a}_deg" for a in _ANGLES), *_OPTIONAL_NUMBERS})
+"""Optional per-joint numbers of a robot TOML file (limits and drive), shared by every TOML kind."""
+_JOINT_KEYS = frozenset({"name", *_REQUIRED, *_ANGLES, *(f"{a}_deg" for a in _ANGLES), *JOINT_NUMBER_KEYS})
 _KINDS = {"revolute": JointKind.REVOLUTE, "prismatic": JointKind.PRISMATIC}
 
 
@@ -265,7 +266,7 @@ def _read_joint(table: dict[str, object], index: int, path: Path) -> _Row:
     inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
     check_rigid_body(mass, inertia, what=f"{label}: the link", path=path, moving=True)
 
-    opt = {key: num(key) for key in _OPTIONAL_NUMBERS if key in table}
+    opt = {key: num(key) for key in JOINT_NUMBER_KEYS if key in table}
     for key in ("velocity", "acceleration", "effort", "gear_ratio"):
         if key in opt and opt[key] <= 0.0:
             raise RobotFileError(

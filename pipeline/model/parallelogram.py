@@ -48,6 +48,7 @@ from pathlib import Path
 
 import numpy as np
 from dynid.pipeline.errors import RobotFileError
+from dynid.pipeline.model.dh import JOINT_NUMBER_KEYS
 from dynid.pipeline.model.geometry import check_rigid_body, homogeneous, rot_z
 from dynid.pipeline.model.robot import (
     Closure,
@@ -73,19 +74,7 @@ COUPLING.setflags(write=False)
 _LENGTHS = ("l1", "l2", "l3", "l4", "l5")
 _BODY_KEYS = tuple(f"{p}{i}" for p in ("lc", "m", "I") for i in range(1, 5))
 _TOP_KEYS = frozenset({"kind", "name", "gravity", "description", "joint", *_LENGTHS, *_BODY_KEYS})
-_JOINT_NUMBERS = (
-    "lower",
-    "upper",
-    "velocity",
-    "acceleration",
-    "effort",
-    "armature",
-    "rotor_inertia",
-    "gear_ratio",
-    "viscous",
-    "coulomb",
-    "offset",
-)
+_JOINT_NUMBERS = JOINT_NUMBER_KEYS
 _CLOSURE_RTOL = 1e-9
 """Relative tolerance of l3 = l1 and l4 = l2 (the file's own numbers, so round-off only)."""
 
