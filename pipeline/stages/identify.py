@@ -366,7 +366,7 @@ def _replayable(entry: dict[str, Any] | None, records: list[dict[str, Any]]) -> 
 
 
 def _with_validation(
-    model: RobotModel, model_file: ModelFile, logs: tuple[Path, ...], ingest: Any, model_path: Path
+    model: RobotModel, model_file: ModelFile, logs: tuple[Path, ...], ingest: IngestConfig, model_path: Path
 ) -> ModelFile:
     """The model with the per-joint errors on each validation log in metrics["validation"].
 
