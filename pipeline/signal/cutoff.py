@@ -38,6 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from dynid.pipeline.errors import SignalError
+from dynid.pipeline.signal.spectrum import welch_psd
 
 SNR_FACTOR = 100.0
 """Measured PSD over floor at the cutoff: 2 means signal power = noise power (SNR 1)."""
@@ -137,8 +138,6 @@ def choose_cutoffs(
     SignalError
         Fewer than 4 segments of samples.
     """
-    from scipy.signal import welch
-
     q = np.asarray(q, dtype=float)
     if q.ndim != 2:
         raise ValueError(f"q must have shape (N, n), not {q.shape}")
@@ -152,7 +151,7 @@ def choose_cutoffs(
             hint="Give --cutoff HZ",
         )
     max_hz = MAX_FRACTION * rate_hz if max_hz is None else max_hz
-    freq, psd = welch(q, fs=rate_hz, window="hann", nperseg=segment, detrend="linear", axis=0)
+    freq, psd = welch_psd(q, rate_hz, segment)
     freq, psd = freq[1:], psd[1:]  # the DC bin says nothing about bandwidth
     nyq = rate_hz / 2.0
     top = freq >= 0.5 * nyq

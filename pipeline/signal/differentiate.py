@@ -8,9 +8,10 @@ Steps, in order
    or linear; samples already on the grid are used as they are). Default rate: the median rate.
 4. **Filter** zero-phase:
 
-   - ``butterworth`` (default): `scipy.signal.butter(order, cutoff, fs=rate, output="sos")` applied
-     forward and backward (`sosfiltfilt`, axis 0). Zero phase, magnitude |H(f)|² =
-     1/(1 + (f/f_c)^(2·order)) (bilinear-warped).
+   - ``butterworth`` (default): a digital Butterworth low-pass of `order` (second-order
+     sections, `pipeline/signal/iir.py`; the same filter as `scipy.signal.butter(order, cutoff,
+     fs=rate, output="sos")`) applied forward and backward with `sosfiltfilt`'s edge handling.
+     Zero phase, magnitude |H(f)|² = 1/(1 + (f/f_c)^(2·order)) (bilinear-warped).
      q̇ and q̈ are central differences of the filtered positions on the grid
      (`numpy.gradient` for q̇, the 3-point second difference for q̈).
    - ``savgol``: Savitzky–Golay fits of degree `savgol_polyorder` over `savgol_window` samples
@@ -64,6 +65,7 @@ from dynid.pipeline.common.values import ArrayValue
 from dynid.pipeline.errors import DynidError, SignalError
 from dynid.pipeline.logs.log import Log, concat_logs, log_time_origin_ns
 from dynid.pipeline.model.robot import RobotModel
+from dynid.pipeline.signal.iir import butterworth_sos, sos_poles, sosfiltfilt
 from dynid.pipeline.signal.resample import (
     RESAMPLE_METHODS,
     SPLINE_MARGIN,
@@ -232,9 +234,7 @@ class DifferentiationConfig:
 
 
 def _settle_samples(sos: np.ndarray, decay: float) -> int:
-    from scipy.signal import sos2zpk
-
-    _, poles, _ = sos2zpk(sos)
+    poles = sos_poles(sos)
     r = float(np.max(np.abs(poles))) if poles.size else 0.0
     if r <= 0.0:
         return 1
@@ -371,8 +371,6 @@ def make_plan(
     positions : (N, n) samples of the log, for the automatic per-joint cutoffs (`auto_cutoff`);
     without them an automatic cutoff falls back to min(10 Hz, 0.8·Nyquist).
     """
-    from scipy.signal import butter
-
     rate = config.rate_hz if config.rate_hz is not None else 1e9 / period_ns
     period_ns = 1e9 / rate
     nyq = rate / 2.0
@@ -423,9 +421,9 @@ def make_plan(
     joint_sos = None
     if config.method == "butterworth":
         # With per-joint filters the lowest cutoff has the slowest poles: it sets trim and margin.
-        sos = butter(config.order, cutoff, fs=rate, output="sos")
+        sos = butterworth_sos(config.order, cutoff, rate)
         if joint_cuts is not None:
-            joint_sos = tuple(butter(config.order, c, fs=rate, output="sos") for c in joint_cuts)
+            joint_sos = tuple(butterworth_sos(config.order, c, rate) for c in joint_cuts)
         trim_auto = _settle_samples(sos, TRIM_DECAY)
         margin = _settle_samples(sos, STREAM_DECAY) + 8
         padlen = 3 * (2 * sos.shape[0] + 1)
@@ -460,8 +458,6 @@ def make_plan(
 
 def _filter_block(plan: FilterPlan, q: np.ndarray, qd: np.ndarray | None, tau: np.ndarray | None) -> tuple:
     """Filter and differentiate one block of grid samples (rows = time)."""
-    from scipy.signal import savgol_filter, sosfiltfilt
-
     dt = plan.dt
     c = plan.config
     if c.method == "butterworth":
@@ -473,7 +469,7 @@ def _filter_block(plan: FilterPlan, q: np.ndarray, qd: np.ndarray | None, tau: n
         else:
 
             def filt(x: np.ndarray) -> np.ndarray:
-                return sosfiltfilt(plan.sos, x, axis=0)
+                return sosfiltfilt(plan.sos, x)
 
         qf = filt(q)
         if c.velocity == "logged":
@@ -490,6 +486,8 @@ def _filter_block(plan: FilterPlan, q: np.ndarray, qd: np.ndarray | None, tau: n
             a[0], a[-1] = edge[0], edge[-1]
         tf = None if tau is None else filt(tau)
     else:
+        from scipy.signal import savgol_filter
+
         w, p = plan.window, c.savgol_polyorder
         qf = savgol_filter(q, w, p, deriv=0, delta=dt, axis=0, mode="interp")
         if c.velocity == "logged":
