@@ -9,7 +9,8 @@ import scipy.signal as ss
 from dynid.pipeline.signal.iir import butterworth_sos, sos_poles, sosfiltfilt
 from dynid.pipeline.signal.spectrum import welch_psd
 
-CASES = [(order, fc, fs) for order in (1, 2, 3, 4, 5, 8) for fc, fs in ((15, 1000), (10, 200), (90, 200), (1, 1000))]
+RATES = ((15, 1000), (10, 200), (90, 200), (1, 1000))
+CASES = [(order, fc, fs) for order in (1, 2, 3, 4, 5, 8) for fc, fs in RATES]
 
 
 def _response(sos: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -44,7 +45,8 @@ def test_poles_and_filter_equal_scipy(order: int, fc: float, fs: float) -> None:
     x = np.cumsum(rng.normal(size=(3000, 3)), axis=0) + rng.normal(size=(3000, 3))
     got, want = sosfiltfilt(ours, x), ss.sosfiltfilt(theirs, x, axis=0)
     assert np.max(np.abs(got - want)) <= 1e-10 * np.max(np.abs(want))
-    np.testing.assert_allclose(sosfiltfilt(ours, x[:, 1]), want[:, 1], rtol=0, atol=1e-10 * np.max(np.abs(want)))
+    column = sosfiltfilt(ours, x[:, 1])
+    np.testing.assert_allclose(column, want[:, 1], rtol=0, atol=1e-10 * np.max(np.abs(want)))
 
 
 def test_filter_keeps_a_line_and_removes_a_tone_above_the_cutoff() -> None:

@@ -43,7 +43,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
-import scipy.optimize
 from dynid.pipeline.common.blas import blas_single_threaded
 from dynid.pipeline.dynamics.regressor import RegressorOptions, column_names, parameter_vector
 from dynid.pipeline.errors import ConsistencyError
@@ -396,8 +395,10 @@ def consistent_parameters(
 
     # Dogbox (rectangular trust regions) suits the bounds on the drives and converges in tens of
     # steps where trf needs hundreds; a rejected trial step may overflow exp(θ), then shrinks.
+    from scipy.optimize import least_squares  # ~0.5 s import: only when solving
+
     with np.errstate(over="ignore", invalid="ignore"):
-        sol = scipy.optimize.least_squares(
+        sol = least_squares(
             residual,
             x,
             jac=jacobian,

@@ -28,7 +28,6 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg
-import scipy.optimize
 from dynid.pipeline.dynamics.regressor import regressor_chunks
 from dynid.pipeline.errors import PayloadError, RankDeficientError, SignalError
 from dynid.pipeline.estimation.estimate import correlation_time
@@ -234,7 +233,9 @@ def estimate_payload(
             return np.linalg.lstsq(a, target, rcond=None)[0]
         lin = np.linalg.lstsq(a[:, :4], target, rcond=None)[0]
         x0 = np.array([lin[0], *(lin[1:4] / lin[0])]) if lin[0] > 0 else np.array([1.0, 0.0, 0.0, 0.0])
-        sol = scipy.optimize.least_squares(lambda x: a @ point_mass(x) - target, x0, xtol=1e-14, ftol=1e-14)
+        from scipy.optimize import least_squares  # ~0.5 s import: only when solving
+
+        sol = least_squares(lambda x: a @ point_mass(x) - target, x0, xtol=1e-14, ftol=1e-14)
         return point_mass(sol.x)
 
     pi = solve(rw)
