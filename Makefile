@@ -12,6 +12,9 @@ $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'
+	# An editable install leaves the sources uncompiled; where PYTHONDONTWRITEBYTECODE is set,
+	# every command would compile them again (~0.1 s a process).
+	$(BIN)/python -m compileall -q cli pipeline trajectories dynid
 	touch $@
 
 ## demo: trajectory → simulate → identify → report on the shipped sample arm (UR5)
