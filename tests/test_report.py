@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import base64
 import dataclasses
 import re
 from xml.etree import ElementTree
@@ -73,15 +72,22 @@ def test_markdown_has_the_tables_and_flags(model_file):
     assert "joint1.Izz + 0.25·joint2.m" in text
 
 
-def test_html_embeds_three_svg_plots_and_is_deterministic(model_file):
+def test_html_embeds_its_plots_as_svg_and_is_deterministic(model_file):
     html = render_html(model_file)
     figures = re.findall(r"<svg .*?</svg>", html, flags=re.S)
-    assert len(figures) == 3
+    titles = [re.search(r"<title>(.*?)</title>", f).group(1) for f in figures]
+    # No differentiation record here, so no spectrum; the trace has velocities.
+    assert titles == [
+        "residual against velocity",
+        "measured and predicted torques",
+        "residual histograms",
+        "relative standard deviations",
+    ]
     for fig in figures:
         root = ElementTree.fromstring(fig)  # well-formed XML
         assert root.tag == "{http://www.w3.org/2000/svg}svg"
     # The torque figure: one path per series and joint (no per-sample element).
-    paths = ElementTree.fromstring(figures[0]).findall("{http://www.w3.org/2000/svg}path")
+    paths = ElementTree.fromstring(figures[1]).findall("{http://www.w3.org/2000/svg}path")
     n = len(model_file.joint_names)
     series = [
         p for p in paths if p.get("fill") == "none" and p.get("stroke") in (svg.MEASURED, svg.PREDICTED)
@@ -89,12 +95,8 @@ def test_html_embeds_three_svg_plots_and_is_deterministic(model_file):
     assert len(series) == 2 * n
     k = len(model_file.trace["t"])
     assert all(p.get("d").count("L") == k - 1 for p in series)
-    # The accuracy figures (report.accuracy) are PNG: here the residual against velocity.
-    images = re.findall(r'src="data:image/png;base64,([A-Za-z0-9+/=]+)"', html)
-    assert len(images) == 1
     assert "Residual against velocity" in html
-    for img in images:
-        assert base64.b64decode(img)[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "image/png" not in html
     assert render_html(model_file) == html
     assert "<table>" in html
     assert "Residual histograms" in html

@@ -84,9 +84,10 @@ def validation_rows(model: ModelFile) -> list[tuple[str, float, list[list[str]]]
 VALIDATION_HEADER = ["joint", "RMS error [N·m]", "relative RMS", "torque RMS [N·m]"]
 
 
-def spectrum_plot(model: ModelFile) -> bytes | None:
-    """Position PSD per joint with its floor and chosen cutoff (None without a recorded spectrum)."""
-    from dynid.pipeline.report.plots import _figure, _png
+def spectrum_plot(model: ModelFile) -> str | None:
+    """Position PSD per joint with its floor and chosen cutoff, inline SVG (None without a recorded
+    spectrum)."""
+    from dynid.pipeline.report import svg
 
     choice = _resolved(model).get("cutoff_choice")
     if not isinstance(choice, dict) or "spectrum" not in choice:
@@ -95,32 +96,13 @@ def spectrum_plot(model: ModelFile) -> bytes | None:
     psd = np.asarray(choice["spectrum"]["psd"], dtype=float).reshape(f.size, -1)
     floor = np.asarray(choice["floor"], dtype=float)
     cuts = np.asarray(choice["cutoff_hz"], dtype=float)
-    n = psd.shape[1]
-    cols = min(n, 4)
-    rows = int(np.ceil(n / cols))
-    height = 2.1 * rows + 0.4
-    fig = _figure(2.5 * cols + 0.4, height)
-    axes = fig.subplots(rows, cols, squeeze=False).ravel()
-    # Margins in inches, not fractions: the axis labels need the same room however many rows there are.
-    fig.subplots_adjust(
-        left=0.08, right=0.98, top=1 - 0.3 / height, bottom=0.45 / height, wspace=0.35, hspace=0.6
-    )
-    for j, ax in enumerate(axes):
-        if j >= n:
-            ax.set_axis_off()
-            continue
-        ax.loglog(f, np.maximum(psd[:, j], 1e-300), lw=0.8, color="tab:blue")
-        ax.axhline(floor[j], color="0.4", lw=0.7, ls=":")
-        ax.axvline(cuts[j], color="tab:red", lw=0.9, ls="--")
-        ax.set_title(f"{model.joint_names[j]}: {cuts[j]:.3g} Hz", fontsize=8)
-        ax.set_xlabel("frequency [Hz]", fontsize=7)
-        ax.tick_params(labelsize=6)
-    return _png(fig)
+    return svg.spectrum_plot(f, psd, floor, cuts, model.joint_names)
 
 
-def residual_velocity_plot(model: ModelFile) -> bytes | None:
-    """τ − τ̂ against q̇ per joint: the trace's samples and binned means (None without velocities)."""
-    from dynid.pipeline.report.plots import _figure, _png
+def residual_velocity_plot(model: ModelFile) -> str | None:
+    """τ − τ̂ against q̇ per joint over the trace's samples, binned, and the binned means, inline SVG
+    (None without velocities)."""
+    from dynid.pipeline.report import svg
 
     trace = model.trace or {}
     if "velocity" not in trace:
@@ -132,30 +114,4 @@ def residual_velocity_plot(model: ModelFile) -> bytes | None:
     res = np.asarray(trace["measured"], dtype=float).reshape(t.size, -1) - np.asarray(
         trace["predicted"], dtype=float
     ).reshape(t.size, -1)
-    n = v.shape[1]
-    cols = min(n, 4)
-    rows = int(np.ceil(n / cols))
-    height = 2.1 * rows + 0.4
-    fig = _figure(2.5 * cols + 0.4, height)
-    axes = fig.subplots(rows, cols, squeeze=False).ravel()
-    # Margins in inches, not fractions: the axis labels need the same room however many rows there are.
-    fig.subplots_adjust(
-        left=0.08, right=0.98, top=1 - 0.3 / height, bottom=0.45 / height, wspace=0.35, hspace=0.6
-    )
-    for j, ax in enumerate(axes):
-        if j >= n:
-            ax.set_axis_off()
-            continue
-        ax.plot(v[:, j], res[:, j], ".", ms=1.5, color="0.55")
-        edges = np.linspace(v[:, j].min(), v[:, j].max(), 25)
-        idx = np.clip(np.digitize(v[:, j], edges) - 1, 0, edges.size - 2)
-        counts = np.bincount(idx, minlength=edges.size - 1)
-        sums = np.bincount(idx, weights=res[:, j], minlength=edges.size - 1)
-        centers = 0.5 * (edges[1:] + edges[:-1])
-        ok = counts >= 3
-        ax.plot(centers[ok], sums[ok] / counts[ok], "-", color="tab:red", lw=1.0)
-        ax.axhline(0.0, color="0.2", lw=0.5)
-        ax.set_title(model.joint_names[j], fontsize=8)
-        ax.set_xlabel("q̇ [rad/s]", fontsize=7)
-        ax.tick_params(labelsize=6)
-    return _png(fig)
+    return svg.residual_velocity_plot(v, res, model.joint_names)

@@ -2,14 +2,14 @@
 
 Sections: data summary (duration, rate, how the states were made), rank and condition, the
 base-parameter table with %σ and flags (> 10 % caution, > 30 % poorly identified), the
-per-joint residual table, and — in HTML — measured vs predicted torques over time, residual
-histograms and %σ per parameter, embedded as inline SVG (`dynid.pipeline.report.svg`) so the
-one file opens anywhere and renders in milliseconds.
+per-joint residual table, and — in HTML — the position spectra with their cutoffs, the residual
+against velocity, measured vs predicted torques over time, residual histograms and %σ per
+parameter, embedded as inline SVG (`dynid.pipeline.report.svg`) so the one file opens anywhere
+and renders in milliseconds without a plotting library.
 """
 
 from __future__ import annotations
 
-import base64
 import html
 from pathlib import Path
 from typing import Any
@@ -352,11 +352,6 @@ def _figure(svg: str) -> str:
     return f"<figure>{svg}</figure>\n"
 
 
-def _img(png: bytes, alt: str) -> str:
-    data = base64.b64encode(png).decode("ascii")
-    return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">\n'
-
-
 def render_html(model: ModelFile) -> str:
     """The report as one self-contained HTML page (plots embedded as inline SVG)."""
     from dynid.pipeline.report import svg as plots
@@ -420,25 +415,26 @@ def _accuracy_html(model: ModelFile) -> str:
         parts.append("<h2>Filtering and rows fitted</h2>")
         parts.append(f"<p>{html.escape(accuracy.filtering_note(model))}</p>")
         parts.append(_html_table(accuracy.FILTERING_HEADER, rows))
-    png = accuracy.spectrum_plot(model)
-    if png is not None:
+    figure = accuracy.spectrum_plot(model)
+    if figure is not None:
         parts.append(
             "<h3>Spectrum of q per joint</h3><p>Welch PSD (band-smoothed), its noise floor (dotted) and the "
             "chosen cutoff (dashed).</p>"
         )
-        parts.append(_img(png, "position spectra"))
+        parts.append(_figure(figure))
     for log, rel, vrows in accuracy.validation_rows(model):
         parts.append(
             f"<h2>Validation on {html.escape(log)}</h2><p>Overall relative error {_pct(100 * rel)}.</p>"
         )
         parts.append(_html_table(accuracy.VALIDATION_HEADER, vrows))
-    png = accuracy.residual_velocity_plot(model)
-    if png is not None:
+    figure = accuracy.residual_velocity_plot(model)
+    if figure is not None:
         parts.append(
-            "<h2>Residual against velocity</h2><p>τ − τ̂ over the trace's samples (grey) and binned means "
-            "(red): a step at q̇ = 0 means the Coulomb friction is misfit, a slope the viscous.</p>"
+            "<h2>Residual against velocity</h2><p>τ − τ̂ over the trace's samples (grey, darker where more "
+            "samples fall) and binned means (red): a step at q̇ = 0 means the Coulomb friction is misfit, a "
+            "slope the viscous.</p>"
         )
-        parts.append(_img(png, "residual against velocity"))
+        parts.append(_figure(figure))
     return "".join(parts)
 
 

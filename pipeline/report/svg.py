@@ -21,6 +21,9 @@ _GRID = "#e4e4e4"
 _INK = "#333"
 MEASURED, PREDICTED, BARS = "#404040", "#e8710a", "#1f77b4"
 FLAG_COLORS = ("#2ca02c", "#ff7f0e", "#d62728")
+SPECTRUM, FLOOR, CUTOFF, MEAN = "#1f77b4", "#666", "#d62728", "#d62728"
+DENSITY_SHADES = ("#c4c4c4", "#8a8a8a", "#4a4a4a")
+"""Greys of a binned scatter, from one sample per cell to the densest cells."""
 
 
 def _f(x: float) -> str:
@@ -36,8 +39,8 @@ def nice_ticks(lo: float, hi: float, count: int = 5) -> np.ndarray:
     mag = 10.0 ** math.floor(math.log10(raw))
     f = raw / mag
     step = mag * (1.0 if f < 1.5 else 2.0 if f < 3.0 else 5.0 if f < 7.0 else 10.0)  # Heckbert's rounding
-    first = math.ceil(lo / step - 1e-9) * step
-    ticks = np.arange(first, hi + 0.5 * step, step)
+    # Integer multiples of the step, so a tick at zero is exactly 0 (not a rounding residue).
+    ticks = np.arange(math.ceil(lo / step - 1e-9), math.floor(hi / step + 1e-9) + 1) * step
     return ticks[(ticks >= lo - 1e-9 * step) & (ticks <= hi + 1e-9 * step)]
 
 
@@ -57,19 +60,29 @@ def _limits(*arrays: np.ndarray) -> tuple[float, float]:
 class _Panel:
     """Maps data coordinates to a rectangle of the figure (y grows upward)."""
 
-    def __init__(self, x0: float, y0: float, w: float, h: float, xlim, ylim) -> None:
+    def __init__(
+        self, x0: float, y0: float, w: float, h: float, xlim, ylim, *, xlog: bool = False, ylog: bool = False
+    ) -> None:
+        # A log axis maps log10 of the value linearly; its limits are positive data values.
         self.x0, self.y0, self.w, self.h = x0, y0, w, h
-        self.xlo, self.xhi = xlim
-        self.ylo, self.yhi = ylim
+        self.xlog, self.ylog = xlog, ylog
+        self.xlo, self.xhi = (math.log10(xlim[0]), math.log10(xlim[1])) if xlog else xlim
+        self.ylo, self.yhi = (math.log10(ylim[0]), math.log10(ylim[1])) if ylog else ylim
 
     def x(self, v):
-        return self.x0 + (np.asarray(v, dtype=float) - self.xlo) / (self.xhi - self.xlo) * self.w
+        a = _log10(v) if self.xlog else np.asarray(v, dtype=float)
+        return self.x0 + (a - self.xlo) / (self.xhi - self.xlo) * self.w
 
     def y(self, v):
-        return self.y0 + self.h - (np.asarray(v, dtype=float) - self.ylo) / (self.yhi - self.ylo) * self.h
+        a = _log10(v) if self.ylog else np.asarray(v, dtype=float)
+        return self.y0 + self.h - (a - self.ylo) / (self.yhi - self.ylo) * self.h
 
     def path(self, xs: np.ndarray, ys: np.ndarray, color: str, width: float = 1.0) -> str:
-        """One polyline; NaN samples break it."""
+        """One polyline; NaN samples break it. A gap-free series of more than 4 samples per pixel
+        column is first reduced to its per-column envelope (`envelope`)."""
+        xs, ys = np.asarray(xs, dtype=float), np.asarray(ys, dtype=float)
+        if xs.size > 4 * self.w and np.isfinite(xs).all() and np.isfinite(ys).all():
+            xs, ys = envelope(xs, ys, max(int(self.w), 1))
         px, py = self.x(xs), self.y(ys)
         ok = np.isfinite(px) & np.isfinite(py)
         # Vectorized formatting, then one join: no per-point element or Python loop.
@@ -78,26 +91,105 @@ class _Panel:
         cmds = np.char.add(np.where(starts[ok], "M", "L"), coords)
         return f"<path d='{''.join(cmds)}' fill='none' stroke='{color}' stroke-width='{width}'/>"
 
-    def frame(self, xticks, yticks, *, xlabels: bool, ylabel: str, xlabel: str = "") -> str:
+    def hline(self, v: float, color: str, width: float = 0.8, dash: str = "") -> str:
+        """A horizontal line across the panel at y = v (nothing when v is outside it)."""
+        yy = float(self.y(v))
+        if not (np.isfinite(yy) and self.y0 <= yy <= self.y0 + self.h):
+            return ""
+        dashed = f" stroke-dasharray='{dash}'" if dash else ""
+        d = f"M{self.x0:.1f},{yy:.1f}h{self.w:.1f}"
+        return f"<path d='{d}' stroke='{color}' stroke-width='{width}'{dashed}/>"
+
+    def vline(self, v: float, color: str, width: float = 0.8, dash: str = "") -> str:
+        """A vertical line across the panel at x = v (nothing when v is outside it)."""
+        xx = float(self.x(v))
+        if not (np.isfinite(xx) and self.x0 <= xx <= self.x0 + self.w):
+            return ""
+        dashed = f" stroke-dasharray='{dash}'" if dash else ""
+        d = f"M{xx:.1f},{self.y0:.1f}v{self.h:.1f}"
+        return f"<path d='{d}' stroke='{color}' stroke-width='{width}'{dashed}/>"
+
+    def density(self, xs: np.ndarray, ys: np.ndarray, cell: int = 3) -> str:
+        """A scatter binned into square cells of `cell` px: one path per shade of grey, the shade
+        growing with the log of the cell's count, so the figure's size is bounded by the panel's
+        area whatever the number of samples.
+
+        Each path strokes, `cell` px wide, the horizontal runs of neighbouring cells of its shade
+        ("M x y h length", butt caps): a square per cell, with integer coordinates.
+        """
+        px, py = self.x(xs), self.y(ys)
+        ok = np.isfinite(px) & np.isfinite(py)
+        nx, ny = max(int(self.w // cell), 1), max(int(self.h // cell), 1)
+        ix = np.clip(((px[ok] - self.x0) / cell).astype(int), 0, nx - 1)
+        iy = np.clip(((py[ok] - self.y0) / cell).astype(int), 0, ny - 1)
+        cells, counts = np.unique(iy * nx + ix, return_counts=True)  # sorted row by row
+        if cells.size == 0:
+            return ""
+        levels = len(DENSITY_SHADES)
+        shade = np.minimum((levels * np.log(counts) / math.log(counts.max() + 1.0)).astype(int), levels - 1)
+        x0, y0 = round(self.x0), round(self.y0 + cell / 2)  # the stroke's centre line
+        out = []
+        for level, color in enumerate(DENSITY_SHADES):
+            c = cells[shade == level]
+            if c.size == 0:
+                continue
+            # A run starts where a cell is not the right-hand neighbour of the previous one.
+            start = np.flatnonzero(np.concatenate([[True], (np.diff(c) != 1) | (c[1:] % nx == 0)]))
+            run = np.diff(np.append(start, c.size))
+            first = c[start]
+            d = "".join(
+                np.char.add(
+                    np.char.add(
+                        np.char.add(
+                            np.char.mod("M%d", x0 + (first % nx) * cell),
+                            np.char.mod(" %d", y0 + (first // nx) * cell),
+                        ),
+                        "h",
+                    ),
+                    np.char.mod("%d", run * cell),
+                )
+            )
+            out.append(
+                f"<path d='{d}' stroke='{color}' stroke-width='{cell}' fill='none' "
+                "shape-rendering='crispEdges'/>"
+            )
+        return "".join(out)
+
+    def frame(
+        self,
+        xticks,
+        yticks,
+        *,
+        xlabels: bool,
+        ylabel: str,
+        xlabel: str = "",
+        xtext: list[str] | None = None,
+        ytext: list[str] | None = None,
+    ) -> str:
+        """Box, grid lines at the ticks and their labels; `xtext`/`ytext` replace the default labels
+        (SVG text markup, "" for a grid line without a label)."""
+        xtext = [_f(v) for v in xticks] if xtext is None else xtext
+        ytext = [_f(v) for v in yticks] if ytext is None else ytext
         out = [
             f"<rect x='{_f(self.x0)}' y='{_f(self.y0)}' width='{_f(self.w)}' height='{_f(self.h)}' "
             f"fill='none' stroke='{_INK}' stroke-width='0.8'/>"
         ]
         grid = []
-        for v in yticks:
+        for v, label in zip(yticks, ytext, strict=True):
             yy = float(self.y(v))
             grid.append(f"M{self.x0:.1f},{yy:.1f}h{self.w:.1f}")
-            out.append(
-                f"<text x='{self.x0 - 4:.1f}' y='{yy + 3:.1f}' text-anchor='end' font-size='9' {_FONT}>"
-                f"{_f(v)}</text>"
-            )
-        for v in xticks:
+            if label:
+                out.append(
+                    f"<text x='{self.x0 - 4:.1f}' y='{yy + 3:.1f}' text-anchor='end' font-size='9' {_FONT}>"
+                    f"{label}</text>"
+                )
+        for v, label in zip(xticks, xtext, strict=True):
             xx = float(self.x(v))
             grid.append(f"M{xx:.1f},{self.y0:.1f}v{self.h:.1f}")
-            if xlabels:
+            if xlabels and label:
                 out.append(
                     f"<text x='{xx:.1f}' y='{self.y0 + self.h + 11:.1f}' text-anchor='middle' font-size='9' "
-                    f"{_FONT}>{_f(v)}</text>"
+                    f"{_FONT}>{label}</text>"
                 )
         out.insert(0, f"<path d='{''.join(grid)}' stroke='{_GRID}' stroke-width='0.7'/>")
         if ylabel:
@@ -249,3 +341,215 @@ def rel_std_plot(names: tuple[str, ...], rel_std_pct: np.ndarray) -> str:
             "stroke-dasharray='4,3'/>"
         )
     return _svg(width, height, body, "relative standard deviations")
+
+
+def _log10(v) -> np.ndarray:
+    """log10 with NaN (a break in a path) for values ≤ 0."""
+    a = np.asarray(v, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(a > 0, np.log10(np.where(a > 0, a, 1.0)), np.nan)
+
+
+def _pow10(k: int) -> str:
+    """10^k as SVG text markup (the exponent raised and smaller)."""
+    sign = "\u2212" if k < 0 else ""
+    return f"10<tspan dy='-4' font-size='7'>{sign}{abs(k)}</tspan>"
+
+
+def log_ticks(lo: float, hi: float, max_labels: int = 5) -> tuple[np.ndarray, list[str]]:
+    """Ticks of a log axis over [lo, hi] (0 < lo < hi) and their labels.
+
+    Every decade inside the range is a tick; when there are more than `max_labels`, only every
+    k-th is labelled (k the smallest step that fits, on exponents divisible by k), the others
+    keep their grid line with an empty label. Labels are plain numbers when every decade lies
+    in [10⁻³, 10⁴], powers of ten otherwise. With fewer than two decades inside, the ticks are
+    1, 2, 5 × 10^k, and within less than that the linear 1-2-5 ticks.
+    """
+    a, b = math.log10(lo), math.log10(hi)
+    k = np.arange(math.ceil(a - 1e-9), math.floor(b + 1e-9) + 1)
+    if k.size >= 2:
+        step = max(1, math.ceil(k.size / max_labels))
+        plain = k.min() >= -3 and k.max() <= 4
+        labels = [(f"{10.0**e:g}" if plain else _pow10(int(e))) if e % step == 0 else "" for e in k]
+        return 10.0**k, labels
+    mantissas = np.array([1.0, 2.0, 5.0])
+    exps = np.arange(math.floor(a), math.ceil(b) + 1)
+    cand = (mantissas[None, :] * 10.0 ** exps[:, None]).ravel()
+    ticks = cand[(cand >= lo * (1 - 1e-9)) & (cand <= hi * (1 + 1e-9))]
+    if ticks.size < 2:
+        ticks = nice_ticks(lo, hi, 3)
+    return ticks, [_f(v) for v in ticks]
+
+
+def _log_limits(*arrays: np.ndarray, pad: float = 0.04) -> tuple[float, float]:
+    """Limits of the positive finite values, padded by `pad` of their span in log10."""
+    vals = np.concatenate([np.asarray(a, dtype=float).ravel() for a in arrays])
+    vals = vals[np.isfinite(vals) & (vals > 0)]
+    if vals.size == 0:
+        return 0.1, 10.0
+    a, b = math.log10(vals.min()), math.log10(vals.max())
+    span = b - a if b - a > 1e-9 else 1.0
+    return 10.0 ** (a - pad * span), 10.0 ** (b + pad * span)
+
+
+def envelope(x: np.ndarray, y: np.ndarray, buckets: int) -> tuple[np.ndarray, np.ndarray]:
+    """A series reduced to at most 4 samples per bucket of consecutive samples: the first, the
+    smallest, the largest and the last, in their order (the M4 aggregation of Jugel et al.,
+    VLDB 2014). Drawn with one bucket per pixel column, the line covers exactly the pixels the
+    full series does. Series of at most 4·buckets samples are returned as they are.
+    """
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    n = y.size
+    if n <= 4 * buckets:
+        return x, y
+    m = -(-n // buckets)  # samples per bucket
+    nb = -(-n // m)
+    # Padding with the last sample changes no bucket's extremes; argmin/argmax return the first
+    # occurrence, so a padded index is never preferred over the real last sample.
+    rows = np.concatenate([y, np.full(nb * m - n, y[-1])]).reshape(nb, m)
+    base = np.arange(nb) * m
+    last = np.minimum(base + m - 1, n - 1)
+    keep = np.unique(np.concatenate([base, base + rows.argmin(axis=1), base + rows.argmax(axis=1), last]))
+    keep = keep[keep < n]
+    return x[keep], y[keep]
+
+
+def _legend(items: list[tuple[str, str, str]], x: float, y: float) -> str:
+    """A row of legend entries (kind "line", "dash:<pattern>" or "box", colour, label) from (x, y)."""
+    out = []
+    for kind, color, label in items:
+        if kind == "box":
+            out.append(f"<rect x='{x + 5:.0f}' y='{y - 4:.0f}' width='8' height='8' fill='{color}'/>")
+        else:
+            dash = f" stroke-dasharray='{kind[5:]}'" if kind.startswith("dash:") else ""
+            out.append(f"<path d='M{x:.0f},{y:.0f}h18' stroke='{color}' stroke-width='1.5'{dash}/>")
+        out.append(
+            f"<text x='{x + 22:.0f}' y='{y + 3:.0f}' font-size='10' {_FONT}>{html.escape(label)}</text>"
+        )
+        x += 30 + 6.0 * len(label)  # about the width of a 10 px system-ui label
+    return "".join(out)
+
+
+def _grid(n: int, pw: float, ph: float, left: float, top: float, gx: float, gy: float):
+    """Origins of `n` panels in rows of at most 4, and the figure's width and height."""
+    cols = min(max(n, 1), 4)
+    rows = math.ceil(n / cols) if n else 1
+    origins = [(left + (i % cols) * (pw + gx), top + (i // cols) * (ph + gy)) for i in range(n)]
+    return origins, left + cols * pw + (cols - 1) * gx + 14.0, top + rows * (ph + gy) - gy + 36.0
+
+
+def spectrum_plot(
+    freq_hz: np.ndarray,
+    psd: np.ndarray,
+    floor: np.ndarray,
+    cutoff_hz: np.ndarray,
+    joint_names: tuple[str, ...],
+) -> str:
+    """Position PSD of each joint on log-log axes, with its noise floor and the chosen cutoff.
+
+    freq_hz : (m,) Hz; psd : (m, n) rad²/Hz (m²/Hz for a prismatic joint); floor, cutoff_hz : (n,).
+    """
+    freq_hz = np.asarray(freq_hz, dtype=float)
+    psd = np.asarray(psd, dtype=float).reshape(freq_hz.size, -1)
+    n = len(joint_names)
+    pw, ph = 180.0, 120.0
+    origins, width, height = _grid(n, pw, ph, left=72.0, top=44.0, gx=58.0, gy=58.0)
+    xlim = _log_limits(freq_hz, pad=0.02)
+    xticks, xtext = log_ticks(*xlim, max_labels=5)
+    minor = (np.arange(2.0, 10.0)[None, :] * np.asarray(xticks)[:, None]).ravel()
+    minor = np.concatenate([minor, np.arange(2.0, 10.0) * xticks[0] / 10.0])
+    body = [
+        _legend(
+            [
+                ("line", SPECTRUM, "PSD of q"),
+                ("dash:2,2", FLOOR, "noise floor"),
+                ("dash:5,3", CUTOFF, "cutoff"),
+            ],
+            12.0,
+            12.0,
+        )
+    ]
+    for j, name in enumerate(joint_names):
+        ylim = _log_limits(psd[:, j], floor[j], pad=0.05)
+        yticks, ytext = log_ticks(*ylim, max_labels=5)
+        x0, y0 = origins[j]
+        p = _Panel(x0, y0, pw, ph, xlim, ylim, xlog=True, ylog=True)
+        body.append(
+            p.frame(
+                xticks,
+                yticks,
+                xlabels=True,
+                ylabel="PSD of q [rad²/Hz]" if x0 == origins[0][0] else "",
+                xlabel="frequency [Hz]",
+                xtext=xtext,
+                ytext=ytext,
+            )
+        )
+        mx = p.x(minor[(minor > xlim[0]) & (minor < xlim[1])])
+        ticks = "".join(f"M{v:.1f},{y0 + ph:.1f}v-3" for v in mx)
+        body.append(f"<path d='{ticks}' stroke='{_INK}' stroke-width='0.6'/>")
+        body.append(p.path(freq_hz, psd[:, j], SPECTRUM, 1.0))
+        body.append(p.hline(float(floor[j]), FLOOR, 1.0, "2,2"))
+        body.append(p.vline(float(cutoff_hz[j]), CUTOFF, 1.0, "5,3"))
+        body.append(
+            f"<text x='{x0 + pw / 2:.1f}' y='{y0 - 6:.1f}' text-anchor='middle' font-size='10' {_FONT}>"
+            f"{html.escape(name)}: cutoff {float(cutoff_hz[j]):.3g} Hz</text>"
+        )
+    return _svg(width, height, body, "position spectra with noise floor and cutoff")
+
+
+def binned_means(x: np.ndarray, y: np.ndarray, bins: int = 24, min_count: int = 3):
+    """Centres of `bins` equal bins over [min x, max x] and the mean of y in each (NaN in a bin
+    with fewer than `min_count` samples)."""
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+    ok = np.isfinite(x) & np.isfinite(y)
+    x, y = x[ok], y[ok]
+    if x.size == 0:
+        return np.zeros(0), np.zeros(0)
+    edges = np.linspace(x.min(), x.max(), bins + 1)
+    idx = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, bins - 1)
+    counts = np.bincount(idx, minlength=bins)
+    sums = np.bincount(idx, weights=y, minlength=bins)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        means = np.where(counts >= min_count, sums / np.maximum(counts, 1), np.nan)
+    return 0.5 * (edges[1:] + edges[:-1]), means
+
+
+def residual_velocity_plot(velocity: np.ndarray, residual: np.ndarray, joint_names: tuple[str, ...]) -> str:
+    """τ − τ̂ against q̇ per joint: the samples binned into a density, and their binned means.
+
+    velocity, residual : (k, n) in rad/s (m/s) and N·m (N).
+    """
+    n = len(joint_names)
+    pw, ph = 180.0, 120.0
+    origins, width, height = _grid(n, pw, ph, left=72.0, top=44.0, gx=58.0, gy=58.0)
+    body = [
+        _legend(
+            [("box", DENSITY_SHADES[1], "samples (darker: more)"), ("line", MEAN, "binned mean")],
+            12.0,
+            12.0,
+        )
+    ]
+    for j, name in enumerate(joint_names):
+        v, r = velocity[:, j], residual[:, j]
+        xlim, ylim = _limits(v), _limits(r, [0.0])
+        x0, y0 = origins[j]
+        p = _Panel(x0, y0, pw, ph, xlim, ylim)
+        body.append(
+            p.frame(
+                nice_ticks(*xlim, count=4),
+                nice_ticks(*ylim, count=5),
+                xlabels=True,
+                ylabel="τ − τ̂ [N·m]" if x0 == origins[0][0] else "",
+                xlabel="q̇ [rad/s]",
+            )
+        )
+        body.append(p.density(v, r))
+        body.append(p.hline(0.0, _INK, 0.6))
+        centres, means = binned_means(v, r)
+        body.append(p.path(centres, means, MEAN, 1.4))
+        body.append(
+            f"<text x='{x0 + pw / 2:.1f}' y='{y0 - 6:.1f}' text-anchor='middle' font-size='10' {_FONT}>"
+            f"{html.escape(name)}</text>"
+        )
+    return _svg(width, height, body, "residual against velocity")
