@@ -360,3 +360,34 @@ def test_states_never_appear_without_their_sidecar(tmp_path: Path, monkeypatch: 
     result = CliRunner().invoke(cli, ["identify", str(ROBOT), str(CASES / "good_log.csv"), "-o", str(out)])
     assert isinstance(result.exception, RuntimeError)
     assert not ((out / "states.csv").exists() and not (out / "states.csv.json").exists())
+
+
+def test_json_puts_number_lists_on_one_line_and_round_trips() -> None:
+    import json
+
+    import numpy as np
+    from dynid.pipeline.common.atomic import dumps_json
+
+    data = {
+        "b": np.linspace(0.0, 1.0, 5),
+        "a": {
+            "bad": np.array([1.0, np.nan, np.inf]),
+            "ints": [np.int64(3), 4],
+            "rows": [[0.1, 2e-300], [3, -4]],
+        },
+        "names": ["x", "y"],
+        "mixed": [1.0, "one"],
+    }
+    text = dumps_json(data)
+    assert json.loads(text) == {
+        "a": {"bad": [1.0, None, None], "ints": [3, 4], "rows": [[0.1, 2e-300], [3, -4]]},
+        "b": [0.0, 0.25, 0.5, 0.75, 1.0],
+        "mixed": [1.0, "one"],
+        "names": ["x", "y"],
+    }
+    lines = text.splitlines()
+    assert '  "b": [0.0, 0.25, 0.5, 0.75, 1.0],' in lines
+    assert "      [0.1, 2e-300]," in lines  # a matrix row per line
+    assert '    "x",' in lines  # strings keep one per line
+    assert text == dumps_json(data)  # deterministic
+    assert text.index('"a"') < text.index('"b"')  # sorted keys
