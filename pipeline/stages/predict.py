@@ -206,10 +206,14 @@ def predict_piece(model: RobotModel, mf: ModelFile, piece: Log) -> np.ndarray:
     assert piece.acceleration is not None
     n = model.n_dof
     out = np.empty((piece.n_samples, n))
-    cols = mf.standard_columns
+    theta: np.ndarray | None = None
     for sl, rows in regressor_chunks(model, piece.position, piece.velocity, piece.acceleration, mf.options):
-        m = sl.stop - sl.start
-        out[sl] = (rows.reshape(m, n, -1)[:, :, cols] @ mf.values).reshape(m, n)
+        if theta is None:
+            # The values spread over every standard column (zero elsewhere): one product with the
+            # regressor rows as they come, instead of copying the selected columns out first.
+            theta = np.zeros(rows.shape[1])
+            theta[mf.standard_columns] = mf.values
+        out[sl] = (rows @ theta).reshape(sl.stop - sl.start, n)
     return out
 
 
