@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 from dynid.pipeline.common.atomic import atomic_path
+from dynid.pipeline.common.blas import single_threaded_blas
 from dynid.pipeline.dynamics.regressor import column_names, regressor_chunks
 from dynid.pipeline.errors import ModelFileError, SignalError
 from dynid.pipeline.estimation.estimate import JointErrors, JointErrorSums
@@ -207,13 +208,17 @@ def predict_piece(model: RobotModel, mf: ModelFile, piece: Log) -> np.ndarray:
     n = model.n_dof
     out = np.empty((piece.n_samples, n))
     theta: np.ndarray | None = None
-    for sl, rows in regressor_chunks(model, piece.position, piece.velocity, piece.acceleration, mf.options):
-        if theta is None:
-            # The values spread over every standard column (zero elsewhere): one product with the
-            # regressor rows as they come, instead of copying the selected columns out first.
-            theta = np.zeros(rows.shape[1])
-            theta[mf.standard_columns] = mf.values
-        out[sl] = (rows @ theta).reshape(sl.stop - sl.start, n)
+    chunks = regressor_chunks(model, piece.position, piece.velocity, piece.acceleration, mf.options)
+    # One BLAS thread: the products are narrow, and on a loaded 2-core machine threaded BLAS
+    # made `predict` of 60 s of a 7-joint arm 2.2–2.8 s instead of 1.2–1.5 s.
+    with single_threaded_blas():
+        for sl, rows in chunks:
+            if theta is None:
+                # The values spread over every standard column (zero elsewhere): one product with
+                # the rows as they come, instead of copying the selected columns out first.
+                theta = np.zeros(rows.shape[1])
+                theta[mf.standard_columns] = mf.values
+            out[sl] = (rows @ theta).reshape(sl.stop - sl.start, n)
     return out
 
 
