@@ -44,6 +44,7 @@ from pathlib import Path
 import numpy as np
 from dynid.pipeline.common.atomic import write_json
 from dynid.pipeline.common.blas import single_threaded_blas
+from dynid.pipeline.dynamics import compiled
 from dynid.pipeline.dynamics.kinematics import as_batch
 from dynid.pipeline.dynamics.recursion import BodyRecursion, fingerprint, wrench_map
 from dynid.pipeline.dynamics.tape import ProgramCache
@@ -153,15 +154,18 @@ class _Program:
         twists = self.recursion.twists.reshape(n, 6, n, m).transpose(3, 0, 1, 2)
         features = self.recursion.features.transpose(0, 2, 1)
         stage = self._stage(out.shape[2])
+        first = self.recursion.first
         columns = options.drive_columns
         for start in range(0, m, self.sub):
             stop = min(start + self.sub, m)
             size = stop - start
             a, rows = self.a_sub[:size], stage[:size]
             np.matmul(features[:, start:stop], _FEATURE_MAP, out=self._a_rows[:, :size])
-            # rows[k, i, 10 j + c] = Σ_r A[k, j, c, r] Z[k, j, r, i]
+            # rows[k, i, 10 j + c] = Σ_r A[k, j, c, r] Z[k, j, r, i], only for the joints i that
+            # can carry body j (first[j] ≤ i ≤ j); the other entries of the stage stay zero.
             inertial = rows[:, :, : 10 * n].reshape(size, n, n, 10).transpose(0, 2, 3, 1)
-            np.matmul(a, twists[start:stop], out=inertial)
+            for j, lo in enumerate(first):
+                np.matmul(a[:, j], twists[start:stop, j, :, lo : j + 1], out=inertial[:, j, :, lo : j + 1])
             if columns:
                 drives = self._drives(len(columns))[:size]
                 for c, name in enumerate(columns):
@@ -221,6 +225,9 @@ def _fill(
     """Write the regressor rows of samples q, qd, qdd (m, n) into out (m, n, p), block by block."""
     if model.closure is not None:
         _fill_closed(model, options, q, qd, qdd, out)
+        return
+    if compiled.available() and out.flags.c_contiguous:
+        compiled.fill(model, options.drive_columns, options.coulomb_eps, q, qd, qdd, out)
         return
     m = q.shape[0]
     key = fingerprint(model)
