@@ -39,6 +39,7 @@ from dynid.pipeline.dynamics.equations import (
 from dynid.pipeline.dynamics.regressor import RegressorOptions, regressor
 from dynid.pipeline.model.load import load_robot
 from dynid.pipeline.model.robot import Drive, RobotModel
+from helpers.engines import available_engines, use_engine
 from helpers.oracles import require_pinocchio
 from helpers.robots import pr_toml
 
@@ -360,7 +361,9 @@ def _without_drives(model: RobotModel) -> RobotModel:
 
 
 @pytest.mark.parametrize("name", ALL)
-def test_dynamics_agree_with_pinocchio(pairs: dict[str, Pair], name: str) -> None:
+def test_dynamics_agree_with_pinocchio(
+    pairs: dict[str, Pair], name: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """Poses, τ (RNEA), B, g, c, forward dynamics and the inertial regressor at random states.
 
     Pinocchio's rnea/aba know no friction, so drives are zeroed here; armature and friction are
@@ -380,8 +383,10 @@ def test_dynamics_agree_with_pinocchio(pairs: dict[str, Pair], name: str) -> Non
     _assert_rel(gravity_vector(model, q), ref["g"])
     _assert_rel(coriolis_vector(model, q, qd), ref["c"])
     _assert_rel(forward_dynamics(model, q, qd, tau_in), ref["qdd"])
-    y = regressor(model, q, qd, qdd, INERTIAL_ONLY).reshape(n_samples, model.n_dof, -1)
-    _assert_rel(y, ref["Y"])
+    for engine in available_engines():  # the compiled kernel (with numba) and the numpy recursion
+        use_engine(monkeypatch, engine)
+        y = regressor(model, q, qd, qdd, INERTIAL_ONLY).reshape(n_samples, model.n_dof, -1)
+        _assert_rel(y, ref["Y"])
 
 
 @pytest.mark.parametrize("name", ["ur5", "panda", "prismatic", "tree_breadth_first"])

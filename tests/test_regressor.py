@@ -31,6 +31,7 @@ from dynid.pipeline.dynamics.regressor import (
 from dynid.pipeline.errors import DynidError, ParameterFileError
 from dynid.pipeline.model.load import load_robot
 from dynid.pipeline.model.robot import Drive, RobotModel
+from helpers.engines import ENGINES, use_engine
 from helpers.errors import assert_one_line_error
 
 ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"
@@ -45,6 +46,13 @@ NONE = RegressorOptions(friction=(), armature=False)
 )
 def model(request: pytest.FixtureRequest) -> RobotModel:
     return load_robot(ROBOTS / request.param)
+
+
+@pytest.fixture(autouse=True, params=ENGINES)
+def engine(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
+    """Every test here runs on both regressor engines (compiled kernel, numpy recursion)."""
+    use_engine(monkeypatch, request.param)
+    return request.param
 
 
 @pytest.fixture(scope="module")

@@ -1,11 +1,10 @@
-"""Numba-compiled regressor rows (imported only when numba is installed, see `compiled_regressor`).
+"""Numba-compiled regressor rows (imported only when numba is installed, see `compiled`).
 
 Module-level functions, so numba's on-disk cache (``cache=True``) keeps them between runs.
 The arithmetic is that of `dynid.pipeline.dynamics.recursion` (same frames, same features, same
-wrench map), one sample at a time: per sample the forward recursion gives every body's motion
-features b and every ancestor twist Zᵢⱼ; per body the (10, 6) matrix Aⱼᵀ = Σ_f b_f G_f is built
-once from the nonzeros of G, and joint i's row block of body j is Aⱼᵀ Zᵢⱼ, only for i carrying
-j (Atkeson, An & Hollerbach 1986; Khalil & Dombre, ch. 9): the rest of the row is zero.
+wrench map), one sample at a time: the forward recursion gives every body's ω, ω̇, a − g and
+every ancestor twist Zᵢⱼ; then joint i's row block of body j is Aⱼᵀ Zᵢⱼ, only for the joints i
+that carry j (Atkeson, An & Hollerbach 1986; Khalil & Dombre, ch. 9), zero elsewhere.
 """
 
 import numba
@@ -14,7 +13,47 @@ import numpy as np
 jit = numba.njit(cache=True, nogil=True)
 
 # Drive column codes (see `dynid.pipeline.dynamics.compiled.DRIVE_CODES`).
-_IA, _FV, _FC_SIGN, _FC_TANH, _FO = 0, 1, 2, 3, 4
+_IA, _FV, _FC = 0, 1, 2
+
+
+@jit
+def _body_rows(j, a, dw, w, z, carries, out):
+    """Body j's block of every row: Aⱼᵀ Zᵢⱼ where joint i carries j, else zero.
+
+    a = a − g, dw = ω̇, w = ω of body j in its frame (3,); z (n, 6) the twists Zᵢⱼ as (u, v).
+    Aⱼ's entries are those of `dynid.pipeline.dynamics.recursion._BODY_MATRIX` (the features'
+    map G, `wrench_map`), written out so that its structural zeros cost nothing: the mass sees
+    v·a, the first moments a × u + Kᵀ v with K = [ω̇]× + [ω]×², the inertia uᵀ(L(ω̇) + [ω]× L(ω)).
+    """
+    ax, ay, az = a[0], a[1], a[2]
+    dx, dy, dz = dw[0], dw[1], dw[2]
+    wxy, wxz, wyz = w[0] * w[1], w[0] * w[2], w[1] * w[2]
+    wxx, wyy, wzz = w[0] * w[0], w[1] * w[1], w[2] * w[2]
+    # Kᵀ, row by row (the first moments' coefficients of v).
+    k00, k01, k02 = -wyy - wzz, wxy - dz, wxz + dy
+    k10, k11, k12 = wxy + dz, -wxx - wzz, wyz - dx
+    k20, k21, k22 = wxz - dy, wyz + dx, -wxx - wyy
+    # The inertia columns' coefficients of u (Ixy, Ixz, Iyz: two entries each per axis).
+    xy_x, xy_y, xy_z = dy - wxz, dx + wyz, wxx - wyy
+    xz_x, xz_y, xz_z = dz + wxy, wzz - wxx, dx - wyz
+    yz_x, yz_y, yz_z = wyy - wzz, dz - wxy, dy + wxz
+    base = 10 * j
+    for i in range(z.shape[0]):
+        if not carries[i, j]:
+            for c in range(10):
+                out[i, base + c] = 0.0
+            continue
+        ux, uy, uz, vx, vy, vz = z[i, 0], z[i, 1], z[i, 2], z[i, 3], z[i, 4], z[i, 5]
+        out[i, base] = vx * ax + vy * ay + vz * az
+        out[i, base + 1] = uz * ay - uy * az + vx * k00 + vy * k10 + vz * k20
+        out[i, base + 2] = ux * az - uz * ax + vx * k01 + vy * k11 + vz * k21
+        out[i, base + 3] = uy * ax - ux * ay + vx * k02 + vy * k12 + vz * k22
+        out[i, base + 4] = ux * dx + uy * wxz - uz * wxy
+        out[i, base + 5] = ux * xy_x + uy * xy_y + uz * xy_z
+        out[i, base + 6] = ux * xz_x + uy * xz_y + uz * xz_z
+        out[i, base + 7] = uy * dy + uz * wxy - ux * wyz
+        out[i, base + 8] = ux * yz_x + uy * yz_y + uz * yz_z
+        out[i, base + 9] = ux * wyz - uy * wxz + uz * dz
 
 
 @jit
@@ -30,35 +69,26 @@ def regressor_rows(
     axis,
     base_acc,
     carries,
-    g_feature,
-    g_param,
-    g_coord,
-    g_sign,
     drive_codes,
-    eps,
+    coulomb,
     out,
 ):
     """Write the regressor rows of samples q, qd, qdd (m, n) into out (m, n, p).
 
     rot_t (n, 3, 3, 3): Rⱼᵀ = rot_t[j, 0] + cos qⱼ rot_t[j, 1] + sin qⱼ rot_t[j, 2] (child from
     parent); offset, slide (n, 3): the child origin in the parent frame is offset + slide qⱼ;
-    axis (n, 3); base_acc (3,) = −g; carries (n, n): joint i carries body j; G's nonzeros as
-    (feature, parameter, twist coordinate, sign) with twist coordinates (u_x, u_y, u_z, v_x, v_y,
-    v_z); drive_codes (k,) the drive columns per joint, eps the Coulomb ε (tanh code only).
+    axis (n, 3); base_acc (3,) = −g; carries (n, n): joint i carries body j; drive_codes (k,)
+    the drive columns per joint; coulomb (m, n) the Coulomb column's signal.
     """
     m, n = q.shape
     k = drive_codes.shape[0]
-    n_terms = g_feature.shape[0]
     w = np.empty((n, 3))
     wd = np.empty((n, 3))
     acc = np.empty((n, 3))
     z = np.zeros((n, n, 6))  # [body j, joint i, twist coordinate], zero unless i carries j
-    at = np.empty((n, 10, 6))
     rt = np.empty((3, 3))
     d = np.empty(3)
     t = np.empty(3)
-    b = np.empty(12)
-    y = np.empty(10)
     for s in range(m):
         for j in range(n):
             if revolute[j]:
@@ -109,16 +139,6 @@ def regressor_rows(
                 acc[j, 0] += ex * vdd + 2.0 * sx
                 acc[j, 1] += ey * vdd + 2.0 * sy
                 acc[j, 2] += ez * vdd + 2.0 * sz
-            ox, oy, oz = w[j, 0], w[j, 1], w[j, 2]
-            b[0], b[1], b[2] = acc[j, 0], acc[j, 1], acc[j, 2]
-            b[3], b[4], b[5] = wd[j, 0], wd[j, 1], wd[j, 2]
-            b[6], b[7], b[8] = ox * oy, ox * oz, oy * oz
-            b[9], b[10], b[11] = ox * ox, oy * oy, oz * oz
-            for c_ in range(10):
-                for r in range(6):
-                    at[j, c_, r] = 0.0
-            for e in range(n_terms):
-                at[j, g_param[e], g_coord[e]] += g_sign[e] * b[g_feature[e]]
             # Twists: the joint's own axis through the body origin, then the parent's twists
             # (u, v) moved to this origin (u, v + u × d) and turned into this frame.
             for r in range(6):
@@ -139,18 +159,9 @@ def regressor_rows(
                         z[j, i, r] = rt[r, 0] * ux + rt[r, 1] * uy + rt[r, 2] * uz
                         z[j, i, 3 + r] = rt[r, 0] * vx + rt[r, 1] * vy + rt[r, 2] * vz
         # Row i: body j's block where joint i carries it, zero elsewhere, then the drive columns.
+        for j in range(n):
+            _body_rows(j, acc[j], wd[j], w[j], z[j], carries, out[s])
         for i in range(n):
-            for j in range(n):
-                base = 10 * j
-                if carries[i, j]:
-                    for c_ in range(10):
-                        y[c_] = 0.0
-                        for r in range(6):
-                            y[c_] += at[j, c_, r] * z[j, i, r]
-                        out[s, i, base + c_] = y[c_]
-                else:
-                    for c_ in range(10):
-                        out[s, i, base + c_] = 0.0
             for col in range(10 * n, 10 * n + k * n):
                 out[s, i, col] = 0.0
             for c_ in range(k):
@@ -159,10 +170,8 @@ def regressor_rows(
                     value = qdd[s, i]
                 elif code == _FV:
                     value = qd[s, i]
-                elif code == _FC_SIGN:
-                    value = np.sign(qd[s, i])
-                elif code == _FC_TANH:
-                    value = np.tanh(qd[s, i] / eps)
+                elif code == _FC:
+                    value = coulomb[s, i]
                 else:
                     value = 1.0
                 out[s, i, 10 * n + k * i + c_] = value

@@ -15,12 +15,11 @@ from dataclasses import dataclass
 from functools import cache
 
 import numpy as np
-from dynid.pipeline.dynamics.recursion import JointStep, _snap, fingerprint, wrench_map
+from dynid.pipeline.dynamics.recursion import JointStep, _snap, fingerprint
 from dynid.pipeline.model.robot import RobotModel
 
-DRIVE_CODES = {"Ia": 0, "Fv": 1, "Fc": 2, "Fo": 4}
-"""Kernel code of each drive column (Coulomb with a smoothing ε is code 3, tanh(q̇/ε))."""
-_FC_TANH = 3
+DRIVE_CODES = {"Ia": 0, "Fv": 1, "Fc": 2, "Fo": 3}
+"""Kernel code of each drive column."""
 
 
 @cache
@@ -81,27 +80,23 @@ def kernel_robot(model: RobotModel) -> KernelRobot:
     )
 
 
-def _wrench_terms() -> tuple[np.ndarray, ...]:
-    """G's nonzeros as (feature, parameter, twist coordinate, sign), coordinates (u_xyz, v_xyz)."""
-    g = wrench_map().reshape(12, 10, 3, 2).transpose(0, 1, 3, 2).reshape(12, 10, 6)
-    feature, param, coord = np.nonzero(g)
-    return feature.astype(np.int64), param.astype(np.int64), coord.astype(np.int64), g[feature, param, coord]
-
-
-_WRENCH_TERMS = _wrench_terms()
 _ROBOTS: dict[bytes, KernelRobot] = {}
 
 
 def fill(
     model: RobotModel,
     drive_columns: tuple[str, ...],
-    coulomb_eps: float | None,
     q: np.ndarray,
     qd: np.ndarray,
     qdd: np.ndarray,
+    coulomb: np.ndarray,
     out: np.ndarray,
 ) -> None:
-    """Write the regressor rows of samples q, qd, qdd (m, n) into a C-contiguous out (m, n, p)."""
+    """Write the regressor rows of samples q, qd, qdd (m, n) into a C-contiguous out (m, n, p).
+
+    coulomb (m, n) is the Coulomb column's signal (sgn q̇ or tanh(q̇/ε)), computed by the caller
+    with numpy so that it is the numpy engine's to the bit.
+    """
     from dynid.pipeline.dynamics._regressor_jit import regressor_rows
 
     key = fingerprint(model)
@@ -110,10 +105,7 @@ def fill(
         if len(_ROBOTS) >= 8:
             _ROBOTS.clear()
         robot = _ROBOTS[key] = kernel_robot(model)
-    smooth = coulomb_eps is not None
-    codes = np.array(
-        [_FC_TANH if name == "Fc" and smooth else DRIVE_CODES[name] for name in drive_columns], dtype=np.int64
-    )
+    codes = np.array([DRIVE_CODES[name] for name in drive_columns], dtype=np.int64)
     regressor_rows(
         np.ascontiguousarray(q, dtype=float),
         np.ascontiguousarray(qd, dtype=float),
@@ -126,8 +118,7 @@ def fill(
         robot.axis,
         robot.base_acc,
         robot.carries,
-        *_WRENCH_TERMS,
         codes,
-        1.0 if coulomb_eps is None else float(coulomb_eps),
+        np.ascontiguousarray(coulomb, dtype=float),
         out,
     )

@@ -227,7 +227,11 @@ def _fill(
         _fill_closed(model, options, q, qd, qdd, out)
         return
     if compiled.available() and out.flags.c_contiguous:
-        compiled.fill(model, options.drive_columns, options.coulomb_eps, q, qd, qdd, out)
+        coulomb = qd
+        if "Fc" in options.drive_columns:
+            coulomb = np.empty_like(qd)
+            _drive_signal("Fc", options.coulomb_eps, qd, qdd, coulomb)
+        compiled.fill(model, options.drive_columns, q, qd, qdd, coulomb, out)
         return
     m = q.shape[0]
     key = fingerprint(model)
