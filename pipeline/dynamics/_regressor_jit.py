@@ -17,18 +17,21 @@ _IA, _FV, _FC = 0, 1, 2
 
 
 @jit
-def _body_rows(j, a, dw, w, z, carries, out):
+def _body_rows(s, j, acc, wd, w, z, carries, out):
     """Body j's block of every row: Aⱼᵀ Zᵢⱼ where joint i carries j, else zero.
 
-    a = a − g, dw = ω̇, w = ω of body j in its frame (3,); z (n, 6) the twists Zᵢⱼ as (u, v).
+    acc = a − g, wd = ω̇, w = ω (n, 3) of the bodies in their frames; z (n, n, 6) the twists
+    Zᵢⱼ as [j, i, (u, v)]; out (m, n, p) the rows, of sample s here. (Whole arrays, not views of
+    them: a view costs numba a reference count per call.)
     Aⱼ's entries are those of `dynid.pipeline.dynamics.recursion._BODY_MATRIX` (the features'
     map G, `wrench_map`), written out so that its structural zeros cost nothing: the mass sees
     v·a, the first moments a × u + Kᵀ v with K = [ω̇]× + [ω]×², the inertia uᵀ(L(ω̇) + [ω]× L(ω)).
     """
-    ax, ay, az = a[0], a[1], a[2]
-    dx, dy, dz = dw[0], dw[1], dw[2]
-    wxy, wxz, wyz = w[0] * w[1], w[0] * w[2], w[1] * w[2]
-    wxx, wyy, wzz = w[0] * w[0], w[1] * w[1], w[2] * w[2]
+    ax, ay, az = acc[j, 0], acc[j, 1], acc[j, 2]
+    dx, dy, dz = wd[j, 0], wd[j, 1], wd[j, 2]
+    wx, wy, wz = w[j, 0], w[j, 1], w[j, 2]
+    wxy, wxz, wyz = wx * wy, wx * wz, wy * wz
+    wxx, wyy, wzz = wx * wx, wy * wy, wz * wz
     # Kᵀ, row by row (the first moments' coefficients of v).
     k00, k01, k02 = -wyy - wzz, wxy - dz, wxz + dy
     k10, k11, k12 = wxy + dz, -wxx - wzz, wyz - dx
@@ -41,19 +44,20 @@ def _body_rows(j, a, dw, w, z, carries, out):
     for i in range(z.shape[0]):
         if not carries[i, j]:
             for c in range(10):
-                out[i, base + c] = 0.0
+                out[s, i, base + c] = 0.0
             continue
-        ux, uy, uz, vx, vy, vz = z[i, 0], z[i, 1], z[i, 2], z[i, 3], z[i, 4], z[i, 5]
-        out[i, base] = vx * ax + vy * ay + vz * az
-        out[i, base + 1] = uz * ay - uy * az + vx * k00 + vy * k10 + vz * k20
-        out[i, base + 2] = ux * az - uz * ax + vx * k01 + vy * k11 + vz * k21
-        out[i, base + 3] = uy * ax - ux * ay + vx * k02 + vy * k12 + vz * k22
-        out[i, base + 4] = ux * dx + uy * wxz - uz * wxy
-        out[i, base + 5] = ux * xy_x + uy * xy_y + uz * xy_z
-        out[i, base + 6] = ux * xz_x + uy * xz_y + uz * xz_z
-        out[i, base + 7] = uy * dy + uz * wxy - ux * wyz
-        out[i, base + 8] = ux * yz_x + uy * yz_y + uz * yz_z
-        out[i, base + 9] = ux * wyz - uy * wxz + uz * dz
+        ux, uy, uz = z[j, i, 0], z[j, i, 1], z[j, i, 2]
+        vx, vy, vz = z[j, i, 3], z[j, i, 4], z[j, i, 5]
+        out[s, i, base] = vx * ax + vy * ay + vz * az
+        out[s, i, base + 1] = uz * ay - uy * az + vx * k00 + vy * k10 + vz * k20
+        out[s, i, base + 2] = ux * az - uz * ax + vx * k01 + vy * k11 + vz * k21
+        out[s, i, base + 3] = uy * ax - ux * ay + vx * k02 + vy * k12 + vz * k22
+        out[s, i, base + 4] = ux * dx + uy * wxz - uz * wxy
+        out[s, i, base + 5] = ux * xy_x + uy * xy_y + uz * xy_z
+        out[s, i, base + 6] = ux * xz_x + uy * xz_y + uz * xz_z
+        out[s, i, base + 7] = uy * dy + uz * wxy - ux * wyz
+        out[s, i, base + 8] = ux * yz_x + uy * yz_y + uz * yz_z
+        out[s, i, base + 9] = ux * wyz - uy * wxz + uz * dz
 
 
 @jit
@@ -160,7 +164,7 @@ def regressor_rows(
                         z[j, i, 3 + r] = rt[r, 0] * vx + rt[r, 1] * vy + rt[r, 2] * vz
         # Row i: body j's block where joint i carries it, zero elsewhere, then the drive columns.
         for j in range(n):
-            _body_rows(j, acc[j], wd[j], w[j], z[j], carries, out[s])
+            _body_rows(s, j, acc, wd, w, z, carries, out)
         for i in range(n):
             for col in range(10 * n, 10 * n + k * n):
                 out[s, i, col] = 0.0
