@@ -32,6 +32,12 @@ and every ancestor twist Zᵢⱼ (each joint moves its parent's twists into its 
 matrix products then do the rest per sample: Aⱼ from the features (one product with a constant
 matrix) and Yᵢⱼ for all ancestors i at once, into a small staging block of rows that is copied
 to the output in order (so the output, the only large array, is written once, sequentially).
+Only the joints that can carry body j (first[j] ≤ i ≤ j) enter its products; the rest of the
+staging block is zero from the start.
+
+With numba installed (the ``dynid[fast]`` extra) a compiled kernel
+(`dynid.pipeline.dynamics.compiled`) computes the same rows one sample at a time, about 2–3×
+faster; ``DYNID_NO_JIT=1`` keeps the numpy path. The two agree to round-off (tested to 1e-12).
 """
 
 from __future__ import annotations
