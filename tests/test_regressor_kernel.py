@@ -138,3 +138,16 @@ def test_chunks_equal_one_shot_on_the_kernel(monkeypatch: pytest.MonkeyPatch) ->
         [rows.copy() for _, rows in regressor_chunks(model, q, qd, qdd, RegressorOptions(), chunk=77)]
     )
     assert np.array_equal(chunks, one_shot)
+
+
+def test_without_numba_the_numpy_engine_runs(monkeypatch: pytest.MonkeyPatch) -> None:
+    """No numba (no `dynid[fast]`): `available()` is False and the rows are the numpy engine's."""
+    model = ROBOT_MODELS["ur5"]()
+    q, qd, qdd = _states(model, 10, seed=4)
+    use_engine(monkeypatch, "numpy")
+    expected = regressor(model, q, qd, qdd)
+    monkeypatch.delenv("DYNID_NO_JIT", raising=False)
+    monkeypatch.setattr(compiled, "_importable", lambda: False)
+    monkeypatch.setattr(compiled, "fill", lambda *a: pytest.fail("the kernel ran without numba"))
+    assert not compiled.available()
+    assert np.array_equal(regressor(model, q, qd, qdd), expected)
