@@ -3,9 +3,12 @@
 Both produce the same (N·n, 10n + 2n) matrix for N random states: the inertial columns
 plus viscous and Coulomb friction columns. Pinocchio's loop fills a preallocated array
 row block by row block (the obvious way to stack its regressor); dynid's call allocates
-its own output. The two sides alternate `--repeat` times and each keeps its best run, so a
-load change on this shared machine hits both; wall-clock and CPU (process) times are shown.
-A last, untimed dynid run under tracemalloc measures its peak memory beyond the output.
+its own output. dynid runs on each of its engines: `compiled` (the numba kernel of the
+``dynid[fast]`` extra, loaded before timing, as Pinocchio is imported before timing) and
+`numpy` (the recorded recursion, the path the streaming commands take). All sides alternate
+`--repeat` times and each keeps its best run, so a load change on this shared machine hits all;
+wall-clock and CPU (process) times are shown. A last, untimed dynid run under tracemalloc
+measures its peak memory beyond the output. Target: ≥ 3× on both robots.
 
     python benchmarks/bench_regressor.py [--samples 100000] [--repeat 5]
 """
@@ -18,6 +21,7 @@ import tracemalloc
 from pathlib import Path
 
 import numpy as np
+from dynid.pipeline.dynamics import compiled
 from dynid.pipeline.dynamics.regressor import _PROGRAMS, RegressorOptions, regressor
 from dynid.pipeline.model.load import load_robot
 
@@ -58,15 +62,17 @@ def timed(fn) -> tuple[float, float, np.ndarray]:
 
 def compare(
     path: Path, options: RegressorOptions, n_samples: int, repeat: int, rng: np.random.Generator
-) -> str:
-    """One line: both sides' best wall and CPU times, their ratios, agreement and dynid's memory."""
+) -> list[str]:
+    """A line per dynid engine: its and Pinocchio's best wall and CPU times, their ratios,
+    agreement and dynid's memory. All sides alternate in the same run."""
     model = load_robot(path)
     n = model.n_dof
     q, qd, qdd = random_states(model, n_samples, rng)
-    runs = {
-        "dynid": lambda: regressor(model, q, qd, qdd, options),
-        "pinocchio": lambda: pinocchio_loop(path, q, qd, qdd),
-    }
+    engines = ["compiled", "numpy"] if compiled.available() else ["numpy"]
+    runs = {e: (lambda e=e: regressor(model, q, qd, qdd, options, engine=e)) for e in engines}
+    runs["pinocchio"] = lambda: pinocchio_loop(path, q, qd, qdd)
+    if "compiled" in engines:
+        regressor(model, q[:10], qd[:10], qdd[:10], options, engine="compiled")  # load numba first
     best = {side: [np.inf, np.inf] for side in runs}
     results = {}
     for _ in range(repeat):
@@ -77,23 +83,28 @@ def compare(
     perm = np.concatenate([10 * j + np.array([0, 1, 2, 3, 4, 5, 7, 6, 8, 9]) for j in range(n)])
     y_pin = results.pop("pinocchio")
     y_pin = np.concatenate([y_pin[:, perm], y_pin[:, 10 * n :]], axis=1)
-    y_dynid = results.pop("dynid")
-    err = np.abs(y_dynid - y_pin).max() / np.abs(y_pin).max()
-    output_mb = y_dynid.nbytes / 1e6
-    del y_pin, y_dynid
-    # Peak memory of a call, its cached per-block buffers included (hence the cleared cache).
-    _PROGRAMS.clear()
-    tracemalloc.start()
-    regressor(model, q, qd, qdd, options)
-    _, peak = tracemalloc.get_traced_memory()
-    tracemalloc.stop()
-    (t_dynid, c_dynid), (t_pin, c_pin) = best["dynid"], best["pinocchio"]
-    return (
-        f"{path.name:11s} N={n_samples} n={n}: dynid {t_dynid:.3f} s (CPU {c_dynid:.3f} s), "
-        f"pinocchio loop {t_pin:.3f} s (CPU {c_pin:.3f} s), ratio {t_pin / t_dynid:.2f}x "
-        f"(CPU {c_pin / c_dynid:.2f}x), max rel. difference {err:.1e}, "
-        f"memory: output {output_mb:.0f} MB + {peak / 1e6 - output_mb:.1f} MB"
-    )
+    t_pin, c_pin = best["pinocchio"]
+    lines = []
+    for engine in engines:
+        y_dynid = results.pop(engine)
+        err = np.abs(y_dynid - y_pin).max() / np.abs(y_pin).max()
+        output_mb = y_dynid.nbytes / 1e6
+        del y_dynid
+        # Peak memory of a call, its cached per-block buffers included (hence the cleared cache).
+        _PROGRAMS.clear()
+        tracemalloc.start()
+        regressor(model, q, qd, qdd, options, engine=engine)
+        _, peak = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+        t_dynid, c_dynid = best[engine]
+        lines.append(
+            f"{path.name:11s} N={n_samples} n={n}: dynid ({engine:8s}) {t_dynid:.3f} s "
+            f"(CPU {c_dynid:.3f} s), "
+            f"pinocchio loop {t_pin:.3f} s (CPU {c_pin:.3f} s), ratio {t_pin / t_dynid:.2f}x "
+            f"(CPU {c_pin / c_dynid:.2f}x), max rel. difference {err:.1e}, "
+            f"memory: output {output_mb:.0f} MB + {peak / 1e6 - output_mb:.1f} MB"
+        )
+    return lines
 
 
 def main() -> None:
@@ -104,7 +115,7 @@ def main() -> None:
     options = RegressorOptions(friction=("viscous", "coulomb"), armature=False)
     rng = np.random.default_rng(0)
     for name in ("ur5.urdf", "panda.urdf"):
-        print(compare(ROBOTS / name, options, args.samples, args.repeat, rng))
+        print("\n".join(compare(ROBOTS / name, options, args.samples, args.repeat, rng)))
 
 
 if __name__ == "__main__":

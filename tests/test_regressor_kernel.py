@@ -99,19 +99,33 @@ def test_kernel_agrees_with_numpy_engine(
     assert np.all(fast[:, always_zero] == 0.0)
 
 
-def test_kernel_is_the_default_when_numba_is_installed(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_auto_engine_takes_the_kernel_from_the_threshold_on(monkeypatch: pytest.MonkeyPatch) -> None:
     model = ROBOT_MODELS["ur5"]()
     q, qd, qdd = _states(model, 10, seed=1)
     calls = []
     real = compiled.fill
     monkeypatch.setattr(compiled, "fill", lambda *a: calls.append(a[3].shape) or real(*a))
     monkeypatch.delenv("DYNID_NO_JIT", raising=False)
-    regressor(model, q, qd, qdd)
+    if not compiled.available():
+        pytest.skip("numba is not installed (extra dynid[fast])")
+    monkeypatch.setattr(regressor_module, "COMPILED_MIN_SAMPLES", 11)
+    regressor(model, q, qd, qdd)  # 10 states: below the threshold, numpy
+    assert calls == []
+    regressor(model, q, qd, qdd, engine="compiled")
     assert calls == [(10, 6)]
+    monkeypatch.setattr(regressor_module, "COMPILED_MIN_SAMPLES", 10)
+    regressor(model, q, qd, qdd)
+    assert calls == [(10, 6), (10, 6)]
+    regressor(model, q, qd, qdd, engine="numpy")
+    assert len(calls) == 2
     monkeypatch.setenv("DYNID_NO_JIT", "1")
     assert not compiled.available()
     regressor(model, q, qd, qdd)
-    assert calls == [(10, 6)]
+    assert len(calls) == 2
+    with pytest.raises(ValueError, match="numba"):
+        regressor(model, q, qd, qdd, engine="compiled")
+    with pytest.raises(ValueError, match="engine must be"):
+        regressor(model, q, qd, qdd, engine="fast")
 
 
 def test_non_contiguous_output_takes_the_numpy_engine(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -123,7 +137,7 @@ def test_non_contiguous_output_takes_the_numpy_engine(monkeypatch: pytest.Monkey
     expected = regressor(model, q, qd, qdd, options).reshape(50, model.n_dof, -1)
     wide = np.full((50, model.n_dof, 2 * expected.shape[2]), np.nan)
     view = wide[:, :, ::2]
-    regressor_module._fill(model, options, q, qd, qdd, view)
+    regressor_module._fill(model, options, q, qd, qdd, view, "compiled")
     assert np.all(np.isfinite(view))
     assert np.abs(view - expected).max() <= 1e-12 * np.abs(expected).max()
 

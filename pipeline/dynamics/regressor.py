@@ -37,7 +37,9 @@ staging block is zero from the start.
 
 With numba installed (the ``dynid[fast]`` extra) a compiled kernel
 (`dynid.pipeline.dynamics.compiled`) computes the same rows one sample at a time, about 2–3×
-faster; ``DYNID_NO_JIT=1`` keeps the numpy path. The two agree to round-off (tested to 1e-12).
+faster once loaded; `regressor(engine=...)` chooses (by default the kernel for calls of
+`COMPILED_MIN_SAMPLES` states or more), ``DYNID_NO_JIT=1`` keeps the numpy path. The two agree
+to round-off (tested to 1e-12).
 """
 
 from __future__ import annotations
@@ -227,12 +229,16 @@ def _fill(
     qd: np.ndarray,
     qdd: np.ndarray,
     out: np.ndarray,
+    engine: str = "numpy",
 ) -> None:
-    """Write the regressor rows of samples q, qd, qdd (m, n) into out (m, n, p), block by block."""
+    """Write the regressor rows of samples q, qd, qdd (m, n) into out (m, n, p), block by block.
+
+    engine : "numpy" or "compiled" (as `_engine` resolved it).
+    """
     if model.closure is not None:
-        _fill_closed(model, options, q, qd, qdd, out)
+        _fill_closed(model, options, q, qd, qdd, out, engine)
         return
-    if compiled.available() and out.flags.c_contiguous:
+    if engine == "compiled" and out.flags.c_contiguous:
         coulomb = qd
         if "Fc" in options.drive_columns:
             coulomb = np.empty_like(qd)
@@ -255,13 +261,14 @@ def _fill_closed(
     qd: np.ndarray,
     qdd: np.ndarray,
     out: np.ndarray,
+    engine: str,
 ) -> None:
     """`_fill` for a closed chain: Tᵀ times the tree's inertial rows at θ = T q, drives on q."""
     coupling = np.asarray(model.closure.coupling, dtype=float)  # type: ignore[union-attr]
     tree = model.tree()
     n, b, m = model.n_dof, tree.n_dof, q.shape[0]
     rows = np.empty((m, b, 10 * b))
-    _fill(tree, _INERTIAL_ONLY, q @ coupling.T, qd @ coupling.T, qdd @ coupling.T, rows)
+    _fill(tree, _INERTIAL_ONLY, q @ coupling.T, qd @ coupling.T, qdd @ coupling.T, rows, engine)
     np.matmul(coupling.T, rows, out=out[:, :, : 10 * b])
     columns = options.drive_columns
     k = len(columns)
@@ -274,6 +281,28 @@ def _fill_closed(
 
 
 _INERTIAL_ONLY = RegressorOptions(friction=(), armature=False)
+
+ENGINES = ("auto", "numpy", "compiled")
+COMPILED_MIN_SAMPLES = 200_000
+"""Smallest call `engine="auto"` gives the compiled kernel. Loading numba and the cached kernel
+costs 0.5–0.65 s in a fresh process, which the kernel wins back (≈ 2.7 µs a Panda state over the
+numpy path) from about 230k states; the commands stream blocks of a few thousand states, and
+stay on the numpy path."""
+
+
+def _engine(engine: str, n_samples: int) -> str:
+    """The engine a call of `n_samples` states runs on: "numpy" or "compiled"."""
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {', '.join(ENGINES)}, not {engine!r}")
+    if engine == "compiled":
+        if not compiled.available():
+            raise ValueError(
+                "the compiled regressor needs numba (pip install 'dynid[fast]') and DYNID_NO_JIT unset"
+            )
+        return "compiled"
+    if engine == "auto" and n_samples >= COMPILED_MIN_SAMPLES and compiled.available():
+        return "compiled"
+    return "numpy"
 
 
 def _states(model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -292,19 +321,22 @@ def regressor_chunks(
     options: RegressorOptions,
     *,
     chunk: int = 2048,
+    engine: str = "auto",
 ) -> Iterator[tuple[slice, np.ndarray]]:
     """Yield (sample slice, regressor rows (m·n, p)) chunk by chunk; memory is O(chunk), not O(N).
 
-    The yielded array is reused between iterations: copy it if you keep it.
+    The yielded array is reused between iterations: copy it if you keep it. `engine` as in
+    `regressor`, decided once for all N states.
     """
     q, qd, qdd = _states(model, q, qd, qdd)
     n, n_samples = model.n_dof, q.shape[0]
     p = len(column_names(model, options))
+    use = _engine(engine, n_samples)
     buffer = np.empty((min(chunk, n_samples), n, p))
     for start in range(0, n_samples, chunk):
         stop = min(start + chunk, n_samples)
         view = buffer[: stop - start]
-        _fill(model, options, q[start:stop], qd[start:stop], qdd[start:stop], view)
+        _fill(model, options, q[start:stop], qd[start:stop], qdd[start:stop], view, use)
         yield slice(start, stop), view.reshape((stop - start) * n, p)
 
 
@@ -316,6 +348,7 @@ def regressor(
     options: RegressorOptions | None = None,
     *,
     chunk: int = 2048,
+    engine: str = "auto",
 ) -> np.ndarray:
     """The stacked regressor Ȳ, shape (N·n, p), rows sample-major.
 
@@ -324,10 +357,14 @@ def regressor(
     q, qd, qdd : array-like, shape (N, n) or (n,)
     options : which drive columns (default `RegressorOptions()`: armature, viscous, Coulomb, offset)
     chunk : samples per step of the computation (its temporaries are O(min(chunk, 512)) samples)
+    engine : "numpy" (the recorded recursion), "compiled" (the numba kernel, extra
+        ``dynid[fast]``; ValueError without it) or "auto": compiled from `COMPILED_MIN_SAMPLES`
+        states on, where it repays loading numba. The two agree to round-off.
     """
     options = options or RegressorOptions()
     q, qd, qdd = _states(model, q, qd, qdd)
     n, n_samples = model.n_dof, q.shape[0]
+    use = _engine(engine, n_samples)
     p = len(column_names(model, options))
     out = np.empty((n_samples, n, p))  # every entry is written, block by block
     # The BLAS products here are (128·n, 12)·(12, 60): threads only add synchronization, which
@@ -335,7 +372,7 @@ def regressor(
     with single_threaded_blas():
         for start in range(0, n_samples, chunk):
             stop = min(start + chunk, n_samples)
-            _fill(model, options, q[start:stop], qd[start:stop], qdd[start:stop], out[start:stop])
+            _fill(model, options, q[start:stop], qd[start:stop], qdd[start:stop], out[start:stop], use)
     return out.reshape(n_samples * n, p)
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 from dynid.pipeline.dynamics import compiled
+from dynid.pipeline.dynamics import regressor as regressor_module
 
 ENGINES = ("compiled", "numpy")
 
@@ -16,6 +17,8 @@ def use_engine(monkeypatch: pytest.MonkeyPatch, engine: str) -> None:
     monkeypatch.delenv("DYNID_NO_JIT", raising=False)
     if not compiled.available():
         pytest.skip("numba is not installed (extra dynid[fast])")
+    # `engine="auto"` gives the kernel to calls of any size, as the tests' calls are small.
+    monkeypatch.setattr(regressor_module, "COMPILED_MIN_SAMPLES", 0)
 
 
 def available_engines() -> list[str]:
