@@ -1,321 +1,553 @@
 """Numba-compiled functions of `dynid.pipeline.sim.kernel` (imported only when numba is installed).
 
-Module-level functions, so numba's on-disk cache (``cache=True``) keeps them between runs.
+Every per-run (or per-sample) quantity carries a trailing **lane** axis L: a lane is one run of
+a Monte-Carlo batch (or one sample, for the nominal B(q_d), g(q_d) and the tests). Each
+arithmetic step is a loop over the lanes innermost, over contiguous memory and without calls or
+branches, so LLVM turns it into SIMD instructions across runs; the joint recursions stay outside
+(their structure is the robot's, the same for every lane). The calls to cos, sin and tanh have
+loops of their own (they are library calls, which do not vectorize without a vector math library).
+
+Bit-for-bit: no fast-math flags, so LLVM neither reassociates nor fuses multiply-adds, and a
+vectorized lane computes exactly what the scalar remainder loop would: a run gives the same
+bits whatever its batch, its lane and the number of threads. `error_model="numpy"`: a division
+by zero gives inf/NaN (caught by the caller's checks) instead of a Python exception, which would
+put a branch in every lane loop.
+
+Module-level functions, so numba's on-disk cache (``cache=True``) keeps them between processes.
 """
 
 import numba
 import numpy as np
 
-jit = numba.njit(cache=True, nogil=True)
+jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+
+# Workspace rows of the per-body motion `kin` (n + 1, 9, L): ω, α, a (linear acceleration of the
+# origin), body frame; row n is the base (ω = α = 0, a = −g), so a root needs no branch.
+_W, _AL, _ACC = 0, 3, 6
+
+
+@inline
+def _cross(ax, ay, az, bx, by, bz):
+    return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+
+
+def workspace(n, lanes):
+    """The scratch arrays of `acceleration` for n joints and `lanes` lanes (plain numpy)."""
+    return _workspace(n, lanes)
 
 
 @jit
-def kinematics(q, kind, r0, p0, axis, rot, pos):
-    n = q.shape[0]
+def _workspace(n, lanes):
+    rot = np.empty((n, 9, lanes))  # joint rotations, row-major 3×3
+    pos = np.empty((n, 3, lanes))
+    kin = np.zeros((n + 1, 9, lanes))
+    fm = np.empty((n, 6, lanes))  # force, moment about the origin
+    bias = np.empty((n, lanes))
+    comp = np.empty((n, 13, lanes))  # composite mass, first moment, inertia (3×3)
+    bm = np.empty((n, n, lanes))
+    rhs = np.empty((n, lanes))
+    tmp = np.empty((6, lanes))
+    ok = np.ones(lanes, dtype=np.bool_)
+    return rot, pos, kin, fm, bias, comp, bm, rhs, tmp, ok
+
+
+@jit
+def set_base(kin, gravity):
+    n = kin.shape[0] - 1
+    for a in range(3):
+        for r in range(kin.shape[2]):
+            kin[n, _W + a, r] = 0.0
+            kin[n, _AL + a, r] = 0.0
+            kin[n, _ACC + a, r] = -gravity[a]
+
+
+@jit
+def kinematics(q, kind, r0, p0, axis, rot, pos, tmp):
+    """Joint rotations and origins (parent frame) of every lane: origin · motion about/along the axis."""
+    n, lanes = q.shape
     for j in range(n):
+        a00, a01, a02 = r0[j, 0, 0], r0[j, 0, 1], r0[j, 0, 2]
+        a10, a11, a12 = r0[j, 1, 0], r0[j, 1, 1], r0[j, 1, 2]
+        a20, a21, a22 = r0[j, 2, 0], r0[j, 2, 1], r0[j, 2, 2]
+        x, y, z = axis[j, 0], axis[j, 1], axis[j, 2]
         if kind[j] == 0:
-            x, y, z = axis[j, 0], axis[j, 1], axis[j, 2]
-            c, s = np.cos(q[j]), np.sin(q[j])
-            t = 1.0 - c
-            rk = np.empty((3, 3))
-            rk[0, 0], rk[0, 1], rk[0, 2] = c + x * x * t, x * y * t - z * s, x * z * t + y * s
-            rk[1, 0], rk[1, 1], rk[1, 2] = y * x * t + z * s, c + y * y * t, y * z * t - x * s
-            rk[2, 0], rk[2, 1], rk[2, 2] = z * x * t - y * s, z * y * t + x * s, c + z * z * t
-            for a in range(3):
-                for b in range(3):
-                    rot[j, a, b] = r0[j, a, 0] * rk[0, b] + r0[j, a, 1] * rk[1, b] + r0[j, a, 2] * rk[2, b]
-                pos[j, a] = p0[j, a]
+            for r in range(lanes):
+                tmp[0, r] = np.cos(q[j, r])
+                tmp[1, r] = np.sin(q[j, r])
+            p0x, p0y, p0z = p0[j, 0], p0[j, 1], p0[j, 2]
+            for r in range(lanes):
+                c = tmp[0, r]
+                s = tmp[1, r]
+                t = 1.0 - c
+                # Rodrigues' rotation about the unit axis (x, y, z).
+                k00, k01, k02 = c + x * x * t, x * y * t - z * s, x * z * t + y * s
+                k10, k11, k12 = y * x * t + z * s, c + y * y * t, y * z * t - x * s
+                k20, k21, k22 = z * x * t - y * s, z * y * t + x * s, c + z * z * t
+                rot[j, 0, r] = a00 * k00 + a01 * k10 + a02 * k20
+                rot[j, 1, r] = a00 * k01 + a01 * k11 + a02 * k21
+                rot[j, 2, r] = a00 * k02 + a01 * k12 + a02 * k22
+                rot[j, 3, r] = a10 * k00 + a11 * k10 + a12 * k20
+                rot[j, 4, r] = a10 * k01 + a11 * k11 + a12 * k21
+                rot[j, 5, r] = a10 * k02 + a11 * k12 + a12 * k22
+                rot[j, 6, r] = a20 * k00 + a21 * k10 + a22 * k20
+                rot[j, 7, r] = a20 * k01 + a21 * k11 + a22 * k21
+                rot[j, 8, r] = a20 * k02 + a21 * k12 + a22 * k22
+                pos[j, 0, r] = p0x
+                pos[j, 1, r] = p0y
+                pos[j, 2, r] = p0z
         else:
-            for a in range(3):
-                for b in range(3):
-                    rot[j, a, b] = r0[j, a, b]
-                pos[j, a] = p0[j, a] + q[j] * (
-                    r0[j, a, 0] * axis[j, 0] + r0[j, a, 1] * axis[j, 1] + r0[j, a, 2] * axis[j, 2]
-                )
+            d0 = a00 * x + a01 * y + a02 * z
+            d1 = a10 * x + a11 * y + a12 * z
+            d2 = a20 * x + a21 * y + a22 * z
+            for e in range(9):
+                v = r0[j, e // 3, e % 3]
+                for r in range(lanes):
+                    rot[j, e, r] = v
+            for r in range(lanes):
+                pos[j, 0, r] = p0[j, 0] + q[j, r] * d0
+                pos[j, 1, r] = p0[j, 1] + q[j, r] * d1
+                pos[j, 2, r] = p0[j, 2] + q[j, r] * d2
 
 
 @jit
-def cross(a, b, out):
-    out[0] = a[1] * b[2] - a[2] * b[1]
-    out[1] = a[2] * b[0] - a[0] * b[2]
-    out[2] = a[0] * b[1] - a[1] * b[0]
+def bias_torque(qd, parents, kind, axis, pi, rot, pos, kin, fm, out):
+    """c + g by Newton–Euler (no friction) for every lane, body frames, base accelerating at −g.
 
-
-@jit
-def bias_torque(qd, parents, kind, axis, pi, gravity, rot, pos, out):
-    """c + g by Newton–Euler (no friction), body frames, base accelerating at −g."""
-    n = qd.shape[0]
-    w = np.zeros((n, 3))
-    al = np.zeros((n, 3))
-    acc = np.zeros((n, 3))
-    force = np.zeros((n, 3))
-    moment = np.zeros((n, 3))
-    wp = np.zeros(3)
-    alp = np.zeros(3)
-    ap = np.zeros(3)
-    t1 = np.zeros(3)
-    t2 = np.zeros(3)
-    t3 = np.zeros(3)
+    pi (n, 10, L) standard parameters about each body origin; `kin` row n must hold the base
+    (`set_base`).
+    """
+    n, lanes = qd.shape
     for j in range(n):
         p = parents[j]
-        if p < 0:
-            for a in range(3):
-                wp[a], alp[a], ap[a] = 0.0, 0.0, -gravity[a]
-        else:
-            for a in range(3):
-                wp[a], alp[a], ap[a] = w[p, a], al[p, a], acc[p, a]
-        # a_p + α_p × p + ω_p × (ω_p × p), in the parent frame.
-        cross(alp, pos[j], t1)
-        cross(wp, pos[j], t2)
-        cross(wp, t2, t3)
-        for a in range(3):
-            t1[a] += ap[a] + t3[a]
-        for b in range(3):
-            w[j, b] = rot[j, 0, b] * wp[0] + rot[j, 1, b] * wp[1] + rot[j, 2, b] * wp[2]
-            al[j, b] = rot[j, 0, b] * alp[0] + rot[j, 1, b] * alp[1] + rot[j, 2, b] * alp[2]
-            acc[j, b] = rot[j, 0, b] * t1[0] + rot[j, 1, b] * t1[1] + rot[j, 2, b] * t1[2]
-        for a in range(3):
-            t2[a] = axis[j, a] * qd[j]
-        cross(w[j], t2, t3)
-        if kind[j] == 0:
-            for a in range(3):
-                w[j, a] += t2[a]
-                al[j, a] += t3[a]
-        else:
-            for a in range(3):
-                acc[j, a] += 2.0 * t3[a]
+        pr = p if p >= 0 else n
+        for r in range(lanes):
+            wx, wy, wz = kin[pr, _W, r], kin[pr, _W + 1, r], kin[pr, _W + 2, r]
+            lx, ly, lz = kin[pr, _AL, r], kin[pr, _AL + 1, r], kin[pr, _AL + 2, r]
+            ax, ay, az = kin[pr, _ACC, r], kin[pr, _ACC + 1, r], kin[pr, _ACC + 2, r]
+            px, py, pz = pos[j, 0, r], pos[j, 1, r], pos[j, 2, r]
+            # a_p + α_p × p + ω_p × (ω_p × p), in the parent frame.
+            t1x, t1y, t1z = _cross(lx, ly, lz, px, py, pz)
+            t2x, t2y, t2z = _cross(wx, wy, wz, px, py, pz)
+            t3x, t3y, t3z = _cross(wx, wy, wz, t2x, t2y, t2z)
+            t1x = t1x + (ax + t3x)
+            t1y = t1y + (ay + t3y)
+            t1z = t1z + (az + t3z)
+            r00, r01, r02 = rot[j, 0, r], rot[j, 1, r], rot[j, 2, r]
+            r10, r11, r12 = rot[j, 3, r], rot[j, 4, r], rot[j, 5, r]
+            r20, r21, r22 = rot[j, 6, r], rot[j, 7, r], rot[j, 8, r]
+            # Into the body frame (Rᵀ).
+            kin[j, _W, r] = r00 * wx + r10 * wy + r20 * wz
+            kin[j, _W + 1, r] = r01 * wx + r11 * wy + r21 * wz
+            kin[j, _W + 2, r] = r02 * wx + r12 * wy + r22 * wz
+            kin[j, _AL, r] = r00 * lx + r10 * ly + r20 * lz
+            kin[j, _AL + 1, r] = r01 * lx + r11 * ly + r21 * lz
+            kin[j, _AL + 2, r] = r02 * lx + r12 * ly + r22 * lz
+            kin[j, _ACC, r] = r00 * t1x + r10 * t1y + r20 * t1z
+            kin[j, _ACC + 1, r] = r01 * t1x + r11 * t1y + r21 * t1z
+            kin[j, _ACC + 2, r] = r02 * t1x + r12 * t1y + r22 * t1z
+        zx, zy, zz = axis[j, 0], axis[j, 1], axis[j, 2]
+        revolute = kind[j] == 0
+        for r in range(lanes):
+            t2x, t2y, t2z = zx * qd[j, r], zy * qd[j, r], zz * qd[j, r]
+            t3x, t3y, t3z = _cross(kin[j, _W, r], kin[j, _W + 1, r], kin[j, _W + 2, r], t2x, t2y, t2z)
+            if revolute:
+                kin[j, _W, r] += t2x
+                kin[j, _W + 1, r] += t2y
+                kin[j, _W + 2, r] += t2z
+                kin[j, _AL, r] += t3x
+                kin[j, _AL + 1, r] += t3y
+                kin[j, _AL + 2, r] += t3z
+            else:
+                kin[j, _ACC, r] += 2.0 * t3x
+                kin[j, _ACC + 1, r] += 2.0 * t3y
+                kin[j, _ACC + 2, r] += 2.0 * t3z
+    for j in range(n):
+        for e in range(6):
+            for r in range(lanes):
+                fm[j, e, r] = 0.0
     for j in range(n - 1, -1, -1):
-        m = pi[j, 0]
-        h = pi[j, 1:4]
-        inertia = np.empty((3, 3))
-        inertia[0, 0], inertia[0, 1], inertia[0, 2] = pi[j, 4], pi[j, 5], pi[j, 6]
-        inertia[1, 0], inertia[1, 1], inertia[1, 2] = pi[j, 5], pi[j, 7], pi[j, 8]
-        inertia[2, 0], inertia[2, 1], inertia[2, 2] = pi[j, 6], pi[j, 8], pi[j, 9]
-        # f = m a + α × h + ω × (ω × h); n = I α + ω × (I ω) + h × a (about the origin).
-        cross(al[j], h, t1)
-        cross(w[j], h, t2)
-        cross(w[j], t2, t3)
-        for a in range(3):
-            force[j, a] += m * acc[j, a] + t1[a] + t3[a]
-        for a in range(3):
-            t1[a] = inertia[a, 0] * w[j, 0] + inertia[a, 1] * w[j, 1] + inertia[a, 2] * w[j, 2]
-        cross(w[j], t1, t2)
-        cross(h, acc[j], t3)
-        for a in range(3):
-            moment[j, a] += (
-                inertia[a, 0] * al[j, 0] + inertia[a, 1] * al[j, 1] + inertia[a, 2] * al[j, 2] + t2[a] + t3[a]
-            )
-        if kind[j] == 0:
-            out[j] = axis[j, 0] * moment[j, 0] + axis[j, 1] * moment[j, 1] + axis[j, 2] * moment[j, 2]
-        else:
-            out[j] = axis[j, 0] * force[j, 0] + axis[j, 1] * force[j, 1] + axis[j, 2] * force[j, 2]
+        for r in range(lanes):
+            m = pi[j, 0, r]
+            hx, hy, hz = pi[j, 1, r], pi[j, 2, r], pi[j, 3, r]
+            i00, i01, i02, i11, i12, i22 = pi[j, 4, r], pi[j, 5, r], pi[j, 6, r], pi[j, 7, r], pi[j, 8, r], pi[j, 9, r]
+            wx, wy, wz = kin[j, _W, r], kin[j, _W + 1, r], kin[j, _W + 2, r]
+            lx, ly, lz = kin[j, _AL, r], kin[j, _AL + 1, r], kin[j, _AL + 2, r]
+            ax, ay, az = kin[j, _ACC, r], kin[j, _ACC + 1, r], kin[j, _ACC + 2, r]
+            # f = m a + α × h + ω × (ω × h); n = I α + ω × (I ω) + h × a (about the origin).
+            t1x, t1y, t1z = _cross(lx, ly, lz, hx, hy, hz)
+            t2x, t2y, t2z = _cross(wx, wy, wz, hx, hy, hz)
+            t3x, t3y, t3z = _cross(wx, wy, wz, t2x, t2y, t2z)
+            fm[j, 0, r] += m * ax + t1x + t3x
+            fm[j, 1, r] += m * ay + t1y + t3y
+            fm[j, 2, r] += m * az + t1z + t3z
+            t1x = i00 * wx + i01 * wy + i02 * wz
+            t1y = i01 * wx + i11 * wy + i12 * wz
+            t1z = i02 * wx + i12 * wy + i22 * wz
+            t2x, t2y, t2z = _cross(wx, wy, wz, t1x, t1y, t1z)
+            t3x, t3y, t3z = _cross(hx, hy, hz, ax, ay, az)
+            fm[j, 3, r] += i00 * lx + i01 * ly + i02 * lz + t2x + t3x
+            fm[j, 4, r] += i01 * lx + i11 * ly + i12 * lz + t2y + t3y
+            fm[j, 5, r] += i02 * lx + i12 * ly + i22 * lz + t2z + t3z
+        zx, zy, zz = axis[j, 0], axis[j, 1], axis[j, 2]
+        o = 3 if kind[j] == 0 else 0
+        for r in range(lanes):
+            out[j, r] = zx * fm[j, o, r] + zy * fm[j, o + 1, r] + zz * fm[j, o + 2, r]
         p = parents[j]
         if p >= 0:
-            for a in range(3):
-                t1[a] = rot[j, a, 0] * force[j, 0] + rot[j, a, 1] * force[j, 1] + rot[j, a, 2] * force[j, 2]
-                t2[a] = (
-                    rot[j, a, 0] * moment[j, 0] + rot[j, a, 1] * moment[j, 1] + rot[j, a, 2] * moment[j, 2]
-                )
-            cross(pos[j], t1, t3)
-            for a in range(3):
-                force[p, a] += t1[a]
-                moment[p, a] += t2[a] + t3[a]
+            for r in range(lanes):
+                r00, r01, r02 = rot[j, 0, r], rot[j, 1, r], rot[j, 2, r]
+                r10, r11, r12 = rot[j, 3, r], rot[j, 4, r], rot[j, 5, r]
+                r20, r21, r22 = rot[j, 6, r], rot[j, 7, r], rot[j, 8, r]
+                fx, fy, fz = fm[j, 0, r], fm[j, 1, r], fm[j, 2, r]
+                nx, ny, nz = fm[j, 3, r], fm[j, 4, r], fm[j, 5, r]
+                t1x = r00 * fx + r01 * fy + r02 * fz
+                t1y = r10 * fx + r11 * fy + r12 * fz
+                t1z = r20 * fx + r21 * fy + r22 * fz
+                t2x = r00 * nx + r01 * ny + r02 * nz
+                t2y = r10 * nx + r11 * ny + r12 * nz
+                t2z = r20 * nx + r21 * ny + r22 * nz
+                t3x, t3y, t3z = _cross(pos[j, 0, r], pos[j, 1, r], pos[j, 2, r], t1x, t1y, t1z)
+                fm[p, 0, r] += t1x
+                fm[p, 1, r] += t1y
+                fm[p, 2, r] += t1z
+                fm[p, 3, r] += t2x + t3x
+                fm[p, 4, r] += t2y + t3y
+                fm[p, 5, r] += t2z + t3z
+
+
+@inline
+def _moved(ci, m, pa, pb, rha, rhb, rr, diagonal, pp, pc):
+    # −m [p]×² − [p]×[c]× − [c]×[p]× for c = R h: off-diagonal −m p_a p_b − p_a c_b − c_a p_b, plus
+    # m pᵀp + 2 pᵀc on the diagonal.
+    extra = -m * pa * pb - pa * rhb - rha * pb
+    if diagonal:
+        extra += m * pp + 2.0 * pc
+    return ci + (rr + extra)
 
 
 @jit
-def mass_matrix(parents, kind, axis, pi, rot, pos, out):
-    """B(q) by composite rigid bodies (entries of other branches are left as they are: zero them).
+def mass_matrix(parents, kind, axis, pi, rot, pos, comp, tmp, out):
+    """B(q) (n, n, L) by composite rigid bodies; entries of other branches are zero.
 
     Composite inertias are kept as 10 parameters about each body origin (mass, first moment h,
     inertia I); a child's move to its parent's frame is h' = R h + m p,
     I' = R I Rᵀ − m [p]×² − [p]×[R h]× − [R h]×[p]× (the parallel-axis theorem about a moved point).
     """
     n = parents.shape[0]
-    cm = np.empty(n)
-    ch = np.empty((n, 3))
-    ci = np.empty((n, 3, 3))
+    lanes = pi.shape[2]
     for j in range(n):
-        cm[j] = pi[j, 0]
-        ch[j, 0], ch[j, 1], ch[j, 2] = pi[j, 1], pi[j, 2], pi[j, 3]
-        ci[j, 0, 0], ci[j, 0, 1], ci[j, 0, 2] = pi[j, 4], pi[j, 5], pi[j, 6]
-        ci[j, 1, 0], ci[j, 1, 1], ci[j, 1, 2] = pi[j, 5], pi[j, 7], pi[j, 8]
-        ci[j, 2, 0], ci[j, 2, 1], ci[j, 2, 2] = pi[j, 6], pi[j, 8], pi[j, 9]
-    ri = np.empty((3, 3))
-    rh = np.empty(3)
+        for r in range(lanes):
+            comp[j, 0, r] = pi[j, 0, r]
+            comp[j, 1, r] = pi[j, 1, r]
+            comp[j, 2, r] = pi[j, 2, r]
+            comp[j, 3, r] = pi[j, 3, r]
+            comp[j, 4, r] = pi[j, 4, r]
+            comp[j, 5, r] = pi[j, 5, r]
+            comp[j, 6, r] = pi[j, 6, r]
+            comp[j, 7, r] = pi[j, 5, r]
+            comp[j, 8, r] = pi[j, 7, r]
+            comp[j, 9, r] = pi[j, 8, r]
+            comp[j, 10, r] = pi[j, 6, r]
+            comp[j, 11, r] = pi[j, 8, r]
+            comp[j, 12, r] = pi[j, 9, r]
+        for i in range(n):
+            for r in range(lanes):
+                out[j, i, r] = 0.0
     for j in range(n - 1, -1, -1):
         p = parents[j]
         if p < 0:
             continue
-        m = cm[j]
-        px, py, pz = pos[j, 0], pos[j, 1], pos[j, 2]
-        for a in range(3):
-            rh[a] = rot[j, a, 0] * ch[j, 0] + rot[j, a, 1] * ch[j, 1] + rot[j, a, 2] * ch[j, 2]
-        for a in range(3):
-            for b in range(3):
-                ri[a, b] = (
-                    rot[j, a, 0] * ci[j, 0, b] + rot[j, a, 1] * ci[j, 1, b] + rot[j, a, 2] * ci[j, 2, b]
-                )
-        # −[p]×² = (pᵀp) 1 − p pᵀ; −([p]×[c]× + [c]×[p]×) = 2 (pᵀc) 1 − p cᵀ − c pᵀ for c = R h.
-        pp = px * px + py * py + pz * pz
-        pc = px * rh[0] + py * rh[1] + pz * rh[2]
-        pv = (px, py, pz)
-        for a in range(3):
-            for b in range(3):
-                rr = ri[a, 0] * rot[j, b, 0] + ri[a, 1] * rot[j, b, 1] + ri[a, 2] * rot[j, b, 2]
-                extra = -m * pv[a] * pv[b] - pv[a] * rh[b] - rh[a] * pv[b]
-                if a == b:
-                    extra += m * pp + 2.0 * pc
-                ci[p, a, b] += rr + extra
-        cm[p] += m
-        for a in range(3):
-            ch[p, a] += rh[a] + m * pv[a]
-    fvec = np.empty(6)  # [moment about the origin; force], body frame
-    fnew = np.empty(6)
+        for r in range(lanes):
+            m = comp[j, 0, r]
+            px, py, pz = pos[j, 0, r], pos[j, 1, r], pos[j, 2, r]
+            r00, r01, r02 = rot[j, 0, r], rot[j, 1, r], rot[j, 2, r]
+            r10, r11, r12 = rot[j, 3, r], rot[j, 4, r], rot[j, 5, r]
+            r20, r21, r22 = rot[j, 6, r], rot[j, 7, r], rot[j, 8, r]
+            hx, hy, hz = comp[j, 1, r], comp[j, 2, r], comp[j, 3, r]
+            c00, c01, c02 = comp[j, 4, r], comp[j, 5, r], comp[j, 6, r]
+            c10, c11, c12 = comp[j, 7, r], comp[j, 8, r], comp[j, 9, r]
+            c20, c21, c22 = comp[j, 10, r], comp[j, 11, r], comp[j, 12, r]
+            h0 = r00 * hx + r01 * hy + r02 * hz
+            h1 = r10 * hx + r11 * hy + r12 * hz
+            h2 = r20 * hx + r21 * hy + r22 * hz
+            # R I, row by row.
+            i00 = r00 * c00 + r01 * c10 + r02 * c20
+            i01 = r00 * c01 + r01 * c11 + r02 * c21
+            i02 = r00 * c02 + r01 * c12 + r02 * c22
+            i10 = r10 * c00 + r11 * c10 + r12 * c20
+            i11 = r10 * c01 + r11 * c11 + r12 * c21
+            i12 = r10 * c02 + r11 * c12 + r12 * c22
+            i20 = r20 * c00 + r21 * c10 + r22 * c20
+            i21 = r20 * c01 + r21 * c11 + r22 * c21
+            i22 = r20 * c02 + r21 * c12 + r22 * c22
+            pp = px * px + py * py + pz * pz
+            pc = px * h0 + py * h1 + pz * h2
+            # (R I) Rᵀ entry by entry, plus the parallel-axis terms.
+            rr = i00 * r00 + i01 * r01 + i02 * r02
+            comp[p, 4, r] = _moved(comp[p, 4, r], m, px, px, h0, h0, rr, True, pp, pc)
+            rr = i00 * r10 + i01 * r11 + i02 * r12
+            comp[p, 5, r] = _moved(comp[p, 5, r], m, px, py, h0, h1, rr, False, pp, pc)
+            rr = i00 * r20 + i01 * r21 + i02 * r22
+            comp[p, 6, r] = _moved(comp[p, 6, r], m, px, pz, h0, h2, rr, False, pp, pc)
+            rr = i10 * r00 + i11 * r01 + i12 * r02
+            comp[p, 7, r] = _moved(comp[p, 7, r], m, py, px, h1, h0, rr, False, pp, pc)
+            rr = i10 * r10 + i11 * r11 + i12 * r12
+            comp[p, 8, r] = _moved(comp[p, 8, r], m, py, py, h1, h1, rr, True, pp, pc)
+            rr = i10 * r20 + i11 * r21 + i12 * r22
+            comp[p, 9, r] = _moved(comp[p, 9, r], m, py, pz, h1, h2, rr, False, pp, pc)
+            rr = i20 * r00 + i21 * r01 + i22 * r02
+            comp[p, 10, r] = _moved(comp[p, 10, r], m, pz, px, h2, h0, rr, False, pp, pc)
+            rr = i20 * r10 + i21 * r11 + i22 * r12
+            comp[p, 11, r] = _moved(comp[p, 11, r], m, pz, py, h2, h1, rr, False, pp, pc)
+            rr = i20 * r20 + i21 * r21 + i22 * r22
+            comp[p, 12, r] = _moved(comp[p, 12, r], m, pz, pz, h2, h2, rr, True, pp, pc)
+            comp[p, 0, r] += m
+            comp[p, 1, r] += h0 + m * px
+            comp[p, 2, r] += h1 + m * py
+            comp[p, 3, r] += h2 + m * pz
+    # tmp rows 0..5: [moment about the origin; force] of column i's unit motion, body frame.
     for i in range(n):
         zx, zy, zz = axis[i, 0], axis[i, 1], axis[i, 2]
-        hx, hy, hz = ch[i, 0], ch[i, 1], ch[i, 2]
         if kind[i] == 0:
             # Composite inertia times [z; 0]: moment I z, force z × h.
-            for a in range(3):
-                fvec[a] = ci[i, a, 0] * zx + ci[i, a, 1] * zy + ci[i, a, 2] * zz
-            fvec[3], fvec[4], fvec[5] = zy * hz - zz * hy, zz * hx - zx * hz, zx * hy - zy * hx
-            out[i, i] = zx * fvec[0] + zy * fvec[1] + zz * fvec[2]
+            for r in range(lanes):
+                hx, hy, hz = comp[i, 1, r], comp[i, 2, r], comp[i, 3, r]
+                f0 = comp[i, 4, r] * zx + comp[i, 5, r] * zy + comp[i, 6, r] * zz
+                f1 = comp[i, 7, r] * zx + comp[i, 8, r] * zy + comp[i, 9, r] * zz
+                f2 = comp[i, 10, r] * zx + comp[i, 11, r] * zy + comp[i, 12, r] * zz
+                tmp[0, r], tmp[1, r], tmp[2, r] = f0, f1, f2
+                tmp[3, r], tmp[4, r], tmp[5, r] = zy * hz - zz * hy, zz * hx - zx * hz, zx * hy - zy * hx
+                out[i, i, r] = zx * f0 + zy * f1 + zz * f2
         else:
             # Times [0; z]: moment h × z, force m z.
-            fvec[0], fvec[1], fvec[2] = hy * zz - hz * zy, hz * zx - hx * zz, hx * zy - hy * zx
-            fvec[3], fvec[4], fvec[5] = cm[i] * zx, cm[i] * zy, cm[i] * zz
-            out[i, i] = zx * fvec[3] + zy * fvec[4] + zz * fvec[5]
+            for r in range(lanes):
+                hx, hy, hz = comp[i, 1, r], comp[i, 2, r], comp[i, 3, r]
+                m = comp[i, 0, r]
+                tmp[0, r], tmp[1, r], tmp[2, r] = hy * zz - hz * zy, hz * zx - hx * zz, hx * zy - hy * zx
+                tmp[3, r], tmp[4, r], tmp[5, r] = m * zx, m * zy, m * zz
+                out[i, i, r] = zx * tmp[3, r] + zy * tmp[4, r] + zz * tmp[5, r]
         j = i
         while parents[j] >= 0:
             # To the parent frame: f_p = R f, n_p = R n + p × (R f).
-            for a in range(3):
-                fnew[3 + a] = rot[j, a, 0] * fvec[3] + rot[j, a, 1] * fvec[4] + rot[j, a, 2] * fvec[5]
-                fnew[a] = rot[j, a, 0] * fvec[0] + rot[j, a, 1] * fvec[1] + rot[j, a, 2] * fvec[2]
-            px, py, pz = pos[j, 0], pos[j, 1], pos[j, 2]
-            fnew[0] += py * fnew[5] - pz * fnew[4]
-            fnew[1] += pz * fnew[3] - px * fnew[5]
-            fnew[2] += px * fnew[4] - py * fnew[3]
-            for a in range(6):
-                fvec[a] = fnew[a]
+            for r in range(lanes):
+                r00, r01, r02 = rot[j, 0, r], rot[j, 1, r], rot[j, 2, r]
+                r10, r11, r12 = rot[j, 3, r], rot[j, 4, r], rot[j, 5, r]
+                r20, r21, r22 = rot[j, 6, r], rot[j, 7, r], rot[j, 8, r]
+                nx, ny, nz = tmp[0, r], tmp[1, r], tmp[2, r]
+                fx, fy, fz = tmp[3, r], tmp[4, r], tmp[5, r]
+                gx = r00 * fx + r01 * fy + r02 * fz
+                gy = r10 * fx + r11 * fy + r12 * fz
+                gz = r20 * fx + r21 * fy + r22 * fz
+                mx = r00 * nx + r01 * ny + r02 * nz
+                my = r10 * nx + r11 * ny + r12 * nz
+                mz = r20 * nx + r21 * ny + r22 * nz
+                px, py, pz = pos[j, 0, r], pos[j, 1, r], pos[j, 2, r]
+                tmp[0, r] = mx + (py * gz - pz * gy)
+                tmp[1, r] = my + (pz * gx - px * gz)
+                tmp[2, r] = mz + (px * gy - py * gx)
+                tmp[3, r], tmp[4, r], tmp[5, r] = gx, gy, gz
             j = parents[j]
-            if kind[j] == 0:
-                v = axis[j, 0] * fvec[0] + axis[j, 1] * fvec[1] + axis[j, 2] * fvec[2]
-            else:
-                v = axis[j, 0] * fvec[3] + axis[j, 1] * fvec[4] + axis[j, 2] * fvec[5]
-            out[j, i] = v
-            out[i, j] = v
+            ax, ay, az = axis[j, 0], axis[j, 1], axis[j, 2]
+            o = 0 if kind[j] == 0 else 3
+            for r in range(lanes):
+                v = ax * tmp[o, r] + ay * tmp[o + 1, r] + az * tmp[o + 2, r]
+                out[j, i, r] = v
+                out[i, j, r] = v
 
 
 @jit
-def acceleration(q, qd, u, parents, kind, r0, p0, axis, pi, drives, gravity, eps, out):
-    n = q.shape[0]
-    rot = np.empty((n, 3, 3))
-    pos = np.empty((n, 3))
-    kinematics(q, kind, r0, p0, axis, rot, pos)
-    bias = np.empty(n)
-    bias_torque(qd, parents, kind, axis, pi, gravity, rot, pos, bias)
-    b = np.zeros((n, n))  # bodies on other branches do not couple
-    mass_matrix(parents, kind, axis, pi, rot, pos, b)
-    rhs = np.empty(n)
+def acceleration(q, qd, u, parents, kind, r0, p0, axis, pi, dr, eps, ws, out):
+    """q̈ (n, L) = (B + B_m)⁻¹ (u − c − g − F_v q̇ − F_c tanh(q̇/ε) − F_o) for every lane.
+
+    pi (n, 10, L), dr (n, 4, L) armature, viscous, Coulomb, offset; ws from `workspace` (with
+    the base set by `set_base`). A lane whose B + B_m is not positive definite gets ws ok = False.
+    """
+    rot, pos, kin, fm, bias, comp, bm, rhs, tmp, ok = ws
+    n, lanes = q.shape
+    kinematics(q, kind, r0, p0, axis, rot, pos, tmp)
+    bias_torque(qd, parents, kind, axis, pi, rot, pos, kin, fm, bias)
+    mass_matrix(parents, kind, axis, pi, rot, pos, comp, tmp, bm)
     for j in range(n):
-        b[j, j] += drives[j, 0]
-        rhs[j] = u[j] - bias[j] - drives[j, 1] * qd[j] - drives[j, 2] * np.tanh(qd[j] / eps) - drives[j, 3]
-    # Cholesky B = L Lᵀ in place (lower), then two triangular solves.
+        for r in range(lanes):
+            tmp[0, r] = np.tanh(qd[j, r] / eps)
+        for r in range(lanes):
+            bm[j, j, r] += dr[j, 0, r]
+            rhs[j, r] = u[j, r] - bias[j, r] - dr[j, 1, r] * qd[j, r] - dr[j, 2, r] * tmp[0, r] - dr[j, 3, r]
+    # Cholesky B = L Lᵀ in place (lower, left-looking), then two triangular solves. A pivot ≤ 0
+    # gives a zero or NaN diagonal, flagged below instead of branching in the lane loops.
     for j in range(n):
-        s = b[j, j]
+        for r in range(lanes):
+            tmp[0, r] = bm[j, j, r]
         for k in range(j):
-            s -= b[j, k] * b[j, k]
-        if not s > 0.0:
-            return False
-        d = np.sqrt(s)
-        b[j, j] = d
+            for r in range(lanes):
+                tmp[0, r] -= bm[j, k, r] * bm[j, k, r]
+        for r in range(lanes):
+            bm[j, j, r] = np.sqrt(tmp[0, r])
         for i in range(j + 1, n):
-            s = b[i, j]
+            for r in range(lanes):
+                tmp[0, r] = bm[i, j, r]
             for k in range(j):
-                s -= b[i, k] * b[j, k]
-            b[i, j] = s / d
+                for r in range(lanes):
+                    tmp[0, r] -= bm[i, k, r] * bm[j, k, r]
+            for r in range(lanes):
+                bm[i, j, r] = tmp[0, r] / bm[j, j, r]
     for j in range(n):
-        s = rhs[j]
+        for r in range(lanes):
+            ok[r] &= bm[j, j, r] > 0.0
+    for j in range(n):
+        for r in range(lanes):
+            tmp[0, r] = rhs[j, r]
         for k in range(j):
-            s -= b[j, k] * out[k]
-        out[j] = s / b[j, j]
+            for r in range(lanes):
+                tmp[0, r] -= bm[j, k, r] * out[k, r]
+        for r in range(lanes):
+            out[j, r] = tmp[0, r] / bm[j, j, r]
     for j in range(n - 1, -1, -1):
-        s = out[j]
+        for r in range(lanes):
+            tmp[0, r] = out[j, r]
         for k in range(j + 1, n):
-            s -= b[k, j] * out[k]
-        out[j] = s / b[j, j]
-    return True
+            for r in range(lanes):
+                tmp[0, r] -= bm[k, j, r] * out[k, r]
+        for r in range(lanes):
+            out[j, r] = tmp[0, r] / bm[j, j, r]
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
-def closed_loop(
-    parents, kind, r0, p0, axis, pis, drives, gravity, eps, h, substeps, xd, ff, kp, kd, limit, x0
-):
+@jit
+def forward_dynamics(q, qd, u, parents, kind, r0, p0, axis, pi, dr, gravity, eps):
+    """q̈ (n, L) at states (n, L) of lanes with parameters pi (n, 10, L), dr (n, 4, L); ok (L,)."""
+    n, lanes = q.shape
+    ws = _workspace(n, lanes)
+    set_base(ws[2], gravity)
+    out = np.empty((n, lanes))
+    acceleration(q, qd, u, parents, kind, r0, p0, axis, pi, dr, eps, ws, out)
+    return out, ws[9]
+
+
+@jit
+def _run_block(parents, kind, r0, p0, axis, pis, drives, gravity, eps, h, substeps, xd, ff, kp, kd, limit, x0, lo, hi, x, ubar, ok):
+    """Integrate runs lo..hi−1 as the lanes of one block (see `closed_loop`)."""
+    n = pis.shape[1]
+    lanes = hi - lo
+    steps = h.shape[0]
+    constant = kp.shape[0] == 1
+    pi = np.empty((n, 10, lanes))
+    dr = np.empty((n, 4, lanes))
+    for j in range(n):
+        for c in range(10):
+            for r in range(lanes):
+                pi[j, c, r] = pis[lo + r, j, c]
+        for c in range(4):
+            for r in range(lanes):
+                dr[j, c, r] = drives[lo + r, j, c]
+    ws = _workspace(n, lanes)
+    set_base(ws[2], gravity)
+    q, v, u = np.empty((n, lanes)), np.empty((n, lanes)), np.empty((n, lanes))
+    a1, a2, a3, a4 = np.empty((n, lanes)), np.empty((n, lanes)), np.empty((n, lanes)), np.empty((n, lanes))
+    qt, v2, v3, v4 = np.empty((n, lanes)), np.empty((n, lanes)), np.empty((n, lanes)), np.empty((n, lanes))
+    s = np.empty(lanes)
+    for i in range(n):
+        for r in range(lanes):
+            q[i, r] = x0[lo + r, i]
+            v[i, r] = x0[lo + r, n + i]
+    for k in range(steps + 1):
+        g = 0 if constant else k
+        for i in range(n):
+            for r in range(lanes):
+                x[k, i, lo + r] = q[i, r]
+                x[k, n + i, lo + r] = v[i, r]
+        # The PD command of every lane (shared gains and desired state), then its saturation.
+        for i in range(n):
+            for r in range(lanes):
+                s[r] = ff[k, i]
+            for j in range(n):
+                kpij, kdij, qdj, vdj = kp[g, i, j], kd[g, i, j], xd[k, j], xd[k, n + j]
+                for r in range(lanes):
+                    s[r] += kpij * (qdj - q[j, r]) + kdij * (vdj - v[j, r])
+            lim = limit[i]
+            for r in range(lanes):
+                ubar[k, i, lo + r] = s[r]
+                u[i, r] = min(max(s[r], -lim), lim)
+        if k == steps:
+            break
+        dt = h[k]
+        half = 0.5 * dt
+        sixth = dt / 6.0
+        for _ in range(substeps):
+            acceleration(q, v, u, parents, kind, r0, p0, axis, pi, dr, eps, ws, a1)
+            for i in range(n):
+                for r in range(lanes):
+                    qt[i, r] = q[i, r] + half * v[i, r]
+                    v2[i, r] = v[i, r] + half * a1[i, r]
+            acceleration(qt, v2, u, parents, kind, r0, p0, axis, pi, dr, eps, ws, a2)
+            for i in range(n):
+                for r in range(lanes):
+                    qt[i, r] = q[i, r] + half * v2[i, r]
+                    v3[i, r] = v[i, r] + half * a2[i, r]
+            acceleration(qt, v3, u, parents, kind, r0, p0, axis, pi, dr, eps, ws, a3)
+            for i in range(n):
+                for r in range(lanes):
+                    qt[i, r] = q[i, r] + dt * v3[i, r]
+                    v4[i, r] = v[i, r] + dt * a3[i, r]
+            acceleration(qt, v4, u, parents, kind, r0, p0, axis, pi, dr, eps, ws, a4)
+            for i in range(n):
+                for r in range(lanes):
+                    q[i, r] += sixth * (v[i, r] + 2.0 * v2[i, r] + 2.0 * v3[i, r] + v4[i, r])
+                    v[i, r] = v[i, r] + sixth * (a1[i, r] + 2.0 * a2[i, r] + 2.0 * a3[i, r] + a4[i, r])
+    for r in range(lanes):
+        ok[lo + r] = ws[9][r]
+
+
+@numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
+def closed_loop(parents, kind, r0, p0, axis, pis, drives, gravity, eps, h, substeps, xd, ff, kp, kd, limit, x0, blocks):
+    """Every run's closed loop; the runs are split into `blocks` blocks of lanes, one per thread.
+
+    Returns x (K+1, 2n, R), ubar (K+1, n, R), ok (R,).
+    """
     runs, n = pis.shape[0], pis.shape[1]
     steps = h.shape[0]
-    x = np.empty((runs, steps + 1, 2 * n))
-    ubar = np.empty((runs, steps + 1, n))
+    x = np.empty((steps + 1, 2 * n, runs))
+    ubar = np.empty((steps + 1, n, runs))
     ok = np.ones(runs, dtype=np.bool_)
-    constant = kp.shape[0] == 1
-    for r in numba.prange(runs):
-        q = x0[r, :n].copy()
-        v = x0[r, n:].copy()
-        u = np.empty(n)
-        a1, a2, a3, a4 = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-        qt, vt = np.empty(n), np.empty(n)
-        v2, v3, v4 = np.empty(n), np.empty(n), np.empty(n)
-        for k in range(steps + 1):
-            g = 0 if constant else k
-            for i in range(n):
-                x[r, k, i] = q[i]
-                x[r, k, n + i] = v[i]
-            for i in range(n):
-                s = ff[k, i]
-                for j in range(n):
-                    s += kp[g, i, j] * (xd[k, j] - q[j]) + kd[g, i, j] * (xd[k, n + j] - v[j])
-                ubar[r, k, i] = s
-                u[i] = min(max(s, -limit[i]), limit[i])
-            if k == steps:
-                break
-            dt = h[k]
-            half = 0.5 * dt
-            pi, dr = pis[r], drives[r]
-            for _ in range(substeps):
-                good = acceleration(q, v, u, parents, kind, r0, p0, axis, pi, dr, gravity, eps, a1)
-                for i in range(n):
-                    qt[i] = q[i] + half * v[i]
-                    v2[i] = v[i] + half * a1[i]
-                good &= acceleration(qt, v2, u, parents, kind, r0, p0, axis, pi, dr, gravity, eps, a2)
-                for i in range(n):
-                    qt[i] = q[i] + half * v2[i]
-                    v3[i] = v[i] + half * a2[i]
-                good &= acceleration(qt, v3, u, parents, kind, r0, p0, axis, pi, dr, gravity, eps, a3)
-                for i in range(n):
-                    qt[i] = q[i] + dt * v3[i]
-                    v4[i] = v[i] + dt * a3[i]
-                good &= acceleration(qt, v4, u, parents, kind, r0, p0, axis, pi, dr, gravity, eps, a4)
-                if not good:
-                    ok[r] = False
-                for i in range(n):
-                    q[i] += dt / 6.0 * (v[i] + 2.0 * v2[i] + 2.0 * v3[i] + v4[i])
-                    vt[i] = v[i] + dt / 6.0 * (a1[i] + 2.0 * a2[i] + 2.0 * a3[i] + a4[i])
-                for i in range(n):
-                    v[i] = vt[i]
+    size = (runs + blocks - 1) // blocks
+    for b in numba.prange(blocks):
+        lo = b * size
+        hi = min(runs, lo + size)
+        if hi > lo:
+            _run_block(parents, kind, r0, p0, axis, pis, drives, gravity, eps, h, substeps, xd, ff, kp, kd, limit, x0, lo, hi, x, ubar, ok)
     return x, ubar, ok
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
+@numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
 def mass_and_gravity(q, parents, kind, r0, p0, axis, pi, drives, gravity):
-    """(B + B_m)(q) (N, n, n) and g(q) (N, n) for states q (N, n) of one robot."""
+    """(B + B_m)(q) (N, n, n) and g(q) (N, n) for states q (N, n) of one robot, in blocks of lanes."""
     count, n = q.shape
-    inertia = np.zeros((count, n, n))
+    inertia = np.empty((count, n, n))
     grav = np.empty((count, n))
-    for k in numba.prange(count):
-        rot = np.empty((n, 3, 3))
-        pos = np.empty((n, 3))
-        kinematics(q[k], kind, r0, p0, axis, rot, pos)
-        mass_matrix(parents, kind, axis, pi, rot, pos, inertia[k])
+    width = 64
+    for b in numba.prange((count + width - 1) // width):
+        lo = b * width
+        lanes = min(count, lo + width) - lo
+        ws = _workspace(n, lanes)
+        rot, pos, kin, fm, bias, comp, bm, rhs, tmp, ok = ws
+        set_base(kin, gravity)
+        ql = np.empty((n, lanes))
+        zero = np.zeros((n, lanes))
+        pil = np.empty((n, 10, lanes))
         for j in range(n):
-            inertia[k, j, j] += drives[j, 0]
-        bias_torque(np.zeros(n), parents, kind, axis, pi, gravity, rot, pos, grav[k])
+            for r in range(lanes):
+                ql[j, r] = q[lo + r, j]
+            for c in range(10):
+                for r in range(lanes):
+                    pil[j, c, r] = pi[j, c]
+        kinematics(ql, kind, r0, p0, axis, rot, pos, tmp)
+        mass_matrix(parents, kind, axis, pil, rot, pos, comp, tmp, bm)
+        bias_torque(zero, parents, kind, axis, pil, rot, pos, kin, fm, bias)
+        for i in range(n):
+            for j in range(n):
+                for r in range(lanes):
+                    inertia[lo + r, i, j] = bm[i, j, r]
+            for r in range(lanes):
+                inertia[lo + r, i, i] += drives[i, 0]
+                grav[lo + r, i] = bias[i, r]
     return inertia, grav

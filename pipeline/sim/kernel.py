@@ -19,9 +19,10 @@ The physics is the model of `dynid.pipeline.dynamics.equations`, written out for
 - q̈ = (B + B_m)⁻¹ (u − c − g − F_v q̇ − F_c tanh(q̇/ε) − F_o) by Cholesky.
 
 Tests compare it with the numpy dynamics and with Pinocchio (tests/test_sim_kernel.py).
-Runs are independent and spread over threads (`numba.prange`); each run has its own truth
-(perturbed parameters) and start state, and shares the desired trajectory, feedforward and
-gains (the nominal controller on one time grid).
+Runs are independent: each has its own truth (perturbed parameters) and start state, and shares
+the desired trajectory, feedforward and gains (the nominal controller on one time grid). They
+are the SIMD lanes of the compiled arithmetic (the run axis innermost, `_jit`), in one block of
+lanes per thread (`numba.prange`), so a batch of K runs costs far less than K single runs.
 """
 
 from __future__ import annotations
@@ -83,39 +84,36 @@ def _compiled():  # type: ignore[no-untyped-def]
     """The compiled functions (numba is imported here only, on first use)."""
     from dynid.pipeline.sim import _jit
 
-    return _jit.acceleration, _jit.closed_loop
+    return _jit
 
 
 def forward_dynamics(
-    km: KernelModel, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, eps: float
+    km: KernelModel, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, eps: float, *, run: int = 0
 ) -> np.ndarray:
-    """q̈ (N, n) of run 0 of `km` at states (N, n), for tests; tanh(q̇/ε) Coulomb friction."""
-    acceleration, _ = _compiled()
-    out = np.empty_like(np.asarray(q, dtype=float))
-    for k in range(out.shape[0]):
-        acceleration(
-            np.ascontiguousarray(q[k], dtype=float),
-            np.ascontiguousarray(qd[k], dtype=float),
-            np.ascontiguousarray(tau[k], dtype=float),
-            km.parents,
-            km.kind,
-            km.r0,
-            km.p0,
-            km.axis,
-            km.inertials[0],
-            km.drives[0],
-            km.gravity,
-            float(eps),
-            out[k],
-        )
+    """q̈ (N, n) of run `run` of `km` at states (N, n), for tests; tanh(q̇/ε) Coulomb friction.
+
+    The N states are the lanes of one call, so this exercises the vectorized lane loops.
+    """
+    jit = _compiled()
+    count = np.asarray(q).shape[0]
+
+    def lanes(a: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(np.asarray(a, dtype=float).T)
+
+    pi = np.ascontiguousarray(np.repeat(km.inertials[run][:, :, None], count, axis=2))
+    dr = np.ascontiguousarray(np.repeat(km.drives[run][:, :, None], count, axis=2))
+    out, ok = jit.forward_dynamics(
+        lanes(q), lanes(qd), lanes(tau), km.parents, km.kind, km.r0, km.p0, km.axis, pi, dr, km.gravity,
+        float(eps),
+    )
+    out = out.T.copy()
+    out[~ok] = np.nan
     return out
 
 
 def mass_and_gravity(km: KernelModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(B + B_m) (N, n, n) and g (N, n) of run 0 of `km` at positions q (N, n)."""
-    from dynid.pipeline.sim import _jit
-
-    return _jit.mass_and_gravity(
+    return _compiled().mass_and_gravity(
         np.ascontiguousarray(q, dtype=float),
         km.parents,
         km.kind,
@@ -130,8 +128,9 @@ def mass_and_gravity(km: KernelModel, q: np.ndarray) -> tuple[np.ndarray, np.nda
 
 @dataclass(frozen=True)
 class KernelResult:
-    """Closed-loop states x (R, K+1, 2n), unsaturated commands ubar (R, K+1, n), ok (R,) flags
-    (False where a mass matrix was not positive definite)."""
+    """Closed-loop states x (K+1, 2n, R), unsaturated commands ubar (K+1, n, R) (run axis last,
+    as the kernel computes them), ok (R,) flags (False where a mass matrix was not positive
+    definite)."""
 
     x: np.ndarray
     ubar: np.ndarray
@@ -149,14 +148,22 @@ def closed_loop(
     kd: np.ndarray,
     limit: np.ndarray,
     x0: np.ndarray,
+    *,
+    threads: int | None = None,
 ) -> KernelResult:
     """Integrate every run's closed loop over the control instants.
 
     h (K,) RK4 step of each period; xd (2n, K+1), ff (n, K+1) desired states and feedforward;
     kp, kd (n, n, K+1) or (n, n, 1) gains; limit (n,) effort limits (inf: none); x0 (R, 2n).
+    The runs are the SIMD lanes of one block per thread (at most `threads`, default numba's).
     """
-    _, run = _compiled()
-    x, ubar, ok = run(
+    jit = _compiled()
+    runs = km.inertials.shape[0]
+    if threads is None:
+        import numba
+
+        threads = numba.get_num_threads()
+    x, ubar, ok = jit.closed_loop(
         km.parents,
         km.kind,
         km.r0,
@@ -174,5 +181,6 @@ def closed_loop(
         np.ascontiguousarray(kd.transpose(2, 0, 1)),
         np.ascontiguousarray(limit, dtype=float),
         np.ascontiguousarray(x0, dtype=float),
+        max(1, min(runs, int(threads))),
     )
     return KernelResult(x, ubar, ok)
