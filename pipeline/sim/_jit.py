@@ -4,8 +4,9 @@ Every per-run (or per-sample) quantity carries a trailing **lane** axis L: a lan
 a Monte-Carlo batch (or one sample, for the nominal B(q_d), g(q_d) and the tests). Each
 arithmetic step is a loop over the lanes innermost, over contiguous memory and without calls or
 branches, so LLVM turns it into SIMD instructions across runs; the joint recursions stay outside
-(their structure is the robot's, the same for every lane). The calls to cos, sin and tanh have
-loops of their own (they are library calls, which do not vectorize without a vector math library).
+(their structure is the robot's, the same for every lane). sin and cos are written out in plain
+arithmetic (`sincos`): a call to libm does not vectorize without a vector math library. Where
+lane loops would be tiny and many (Cholesky, the PD products), the loop runs lane by lane.
 
 Bit-for-bit: no fast-math flags, so LLVM neither reassociates nor fuses multiply-adds, and a
 vectorized lane computes exactly what the scalar remainder loop would: a run gives the same
@@ -25,6 +26,39 @@ inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always"
 # Workspace rows of the per-body motion `kin` (n + 1, 9, L): ω, α, a (linear acceleration of the
 # origin), body frame; row n is the base (ω = α = 0, a = −g), so a root needs no branch.
 _W, _AL, _ACC = 0, 3, 6
+
+
+# sin and cos in plain arithmetic, so the kinematics' lane loop vectorizes (a call to libm's sin
+# does not): Cody–Waite reduction by π/2 in three parts (hi with its low 21 bits zero, so k·hi is
+# exact for |k| < 2²¹; lo = the rest of the double π/2; the double's own error π/2 − fl(π/2)),
+# then Taylor series on |r| ≤ π/4 to r¹⁷ (sin) and r¹⁶ (cos), whose next terms are below 1e-19
+# relative; the quadrant picks and signs the pair (Muller, "Elementary Functions", ch. 11).
+_PIO2_HI = float(np.array(np.array(np.pi / 2).view(np.int64) & ~np.int64((1 << 21) - 1)).view(np.float64))
+_PIO2_LO = np.pi / 2 - _PIO2_HI
+_PIO2_TAIL = 6.123233995736766e-17  # π/2 − fl(π/2)
+_SIN = tuple((-1.0) ** k / float(np.prod(np.arange(1, 2 * k + 2, dtype=float))) for k in range(1, 9))
+_COS = tuple((-1.0) ** k / float(np.prod(np.arange(1, 2 * k + 1, dtype=float))) for k in range(2, 9))
+
+
+@inline
+def sincos(x):
+    """(sin x, cos x) within a few units in the last place for |x| < 2²¹ π/2."""
+    k = np.floor(x * (2.0 / np.pi) + 0.5)
+    r = ((x - k * _PIO2_HI) - k * _PIO2_LO) - k * _PIO2_TAIL
+    z = r * r
+    s1, s2, s3, s4, s5, s6, s7, s8 = _SIN
+    c2, c3, c4, c5, c6, c7, c8 = _COS
+    ps = s1 + z * (s2 + z * (s3 + z * (s4 + z * (s5 + z * (s6 + z * (s7 + z * s8))))))
+    pc = c2 + z * (c3 + z * (c4 + z * (c5 + z * (c6 + z * (c7 + z * c8)))))
+    sr = r + r * z * ps
+    cr = 1.0 - 0.5 * z + z * z * pc
+    quadrant = k - 4.0 * np.floor(0.25 * k)  # 0, 1, 2, 3
+    odd = quadrant == 1.0 or quadrant == 3.0
+    sin = cr if odd else sr
+    cos = sr if odd else cr
+    sin = -sin if quadrant >= 2.0 else sin
+    cos = -cos if (quadrant == 1.0 or quadrant == 2.0) else cos
+    return sin, cos
 
 
 @inline
@@ -72,13 +106,9 @@ def kinematics(q, kind, r0, p0, axis, rot, pos, tmp):
         a20, a21, a22 = r0[j, 2, 0], r0[j, 2, 1], r0[j, 2, 2]
         x, y, z = axis[j, 0], axis[j, 1], axis[j, 2]
         if kind[j] == 0:
-            for r in range(lanes):
-                tmp[0, r] = np.cos(q[j, r])
-                tmp[1, r] = np.sin(q[j, r])
             p0x, p0y, p0z = p0[j, 0], p0[j, 1], p0[j, 2]
             for r in range(lanes):
-                c = tmp[0, r]
-                s = tmp[1, r]
+                s, c = sincos(q[j, r])
                 t = 1.0 - c
                 # Rodrigues' rotation about the unit axis (x, y, z).
                 k00, k01, k02 = c + x * x * t, x * y * t - z * s, x * z * t + y * s
@@ -162,10 +192,7 @@ def bias_torque(qd, parents, kind, axis, pi, rot, pos, kin, fm, out):
                 kin[j, _ACC, r] += 2.0 * t3x
                 kin[j, _ACC + 1, r] += 2.0 * t3y
                 kin[j, _ACC + 2, r] += 2.0 * t3z
-    for j in range(n):
-        for e in range(6):
-            for r in range(lanes):
-                fm[j, e, r] = 0.0
+    fm[:, :, :] = 0.0
     for j in range(n - 1, -1, -1):
         for r in range(lanes):
             m = pi[j, 0, r]
@@ -251,9 +278,7 @@ def mass_matrix(parents, kind, axis, pi, rot, pos, comp, tmp, out):
             comp[j, 10, r] = pi[j, 6, r]
             comp[j, 11, r] = pi[j, 8, r]
             comp[j, 12, r] = pi[j, 9, r]
-        for i in range(n):
-            for r in range(lanes):
-                out[j, i, r] = 0.0
+    out[:, :, :] = 0.0
     for j in range(n - 1, -1, -1):
         p = parents[j]
         if p < 0:
@@ -329,7 +354,11 @@ def mass_matrix(parents, kind, axis, pi, rot, pos, comp, tmp, out):
                 out[i, i, r] = zx * tmp[3, r] + zy * tmp[4, r] + zz * tmp[5, r]
         j = i
         while parents[j] >= 0:
-            # To the parent frame: f_p = R f, n_p = R n + p × (R f).
+            # To the parent frame: f_p = R f, n_p = R n + p × (R f); then the parent's row of
+            # column i is its axis against the moment (revolute) or the force (prismatic).
+            p = parents[j]
+            ax, ay, az = axis[p, 0], axis[p, 1], axis[p, 2]
+            revolute = kind[p] == 0
             for r in range(lanes):
                 r00, r01, r02 = rot[j, 0, r], rot[j, 1, r], rot[j, 2, r]
                 r10, r11, r12 = rot[j, 3, r], rot[j, 4, r], rot[j, 5, r]
@@ -343,17 +372,18 @@ def mass_matrix(parents, kind, axis, pi, rot, pos, comp, tmp, out):
                 my = r10 * nx + r11 * ny + r12 * nz
                 mz = r20 * nx + r21 * ny + r22 * nz
                 px, py, pz = pos[j, 0, r], pos[j, 1, r], pos[j, 2, r]
-                tmp[0, r] = mx + (py * gz - pz * gy)
-                tmp[1, r] = my + (pz * gx - px * gz)
-                tmp[2, r] = mz + (px * gy - py * gx)
+                mx = mx + (py * gz - pz * gy)
+                my = my + (pz * gx - px * gz)
+                mz = mz + (px * gy - py * gx)
+                tmp[0, r], tmp[1, r], tmp[2, r] = mx, my, mz
                 tmp[3, r], tmp[4, r], tmp[5, r] = gx, gy, gz
-            j = parents[j]
-            ax, ay, az = axis[j, 0], axis[j, 1], axis[j, 2]
-            o = 0 if kind[j] == 0 else 3
-            for r in range(lanes):
-                v = ax * tmp[o, r] + ay * tmp[o + 1, r] + az * tmp[o + 2, r]
-                out[j, i, r] = v
-                out[i, j, r] = v
+                if revolute:
+                    v = ax * mx + ay * my + az * mz
+                else:
+                    v = ax * gx + ay * gy + az * gz
+                out[p, i, r] = v
+                out[i, p, r] = v
+            j = p
 
 
 @jit
@@ -361,7 +391,8 @@ def acceleration(q, qd, u, parents, kind, r0, p0, axis, pi, dr, eps, ws, out):
     """q̈ (n, L) = (B + B_m)⁻¹ (u − c − g − F_v q̇ − F_c tanh(q̇/ε) − F_o) for every lane.
 
     pi (n, 10, L), dr (n, 4, L) armature, viscous, Coulomb, offset; ws from `workspace` (with
-    the base set by `set_base`). A lane whose B + B_m is not positive definite gets ws ok = False.
+    the base set by `set_base`). A lane whose B + B_m is not positive definite gets ws ok = False
+(and NaN or inf accelerations).
     """
     rot, pos, kin, fm, bias, comp, bm, rhs, tmp, ok = ws
     n, lanes = q.shape
@@ -370,47 +401,36 @@ def acceleration(q, qd, u, parents, kind, r0, p0, axis, pi, dr, eps, ws, out):
     mass_matrix(parents, kind, axis, pi, rot, pos, comp, tmp, bm)
     for j in range(n):
         for r in range(lanes):
-            tmp[0, r] = np.tanh(qd[j, r] / eps)
-        for r in range(lanes):
             bm[j, j, r] += dr[j, 0, r]
-            rhs[j, r] = u[j, r] - bias[j, r] - dr[j, 1, r] * qd[j, r] - dr[j, 2, r] * tmp[0, r] - dr[j, 3, r]
-    # Cholesky B = L Lᵀ in place (lower, left-looking), then two triangular solves. A pivot ≤ 0
-    # gives a zero or NaN diagonal, flagged below instead of branching in the lane loops.
-    for j in range(n):
-        for r in range(lanes):
-            tmp[0, r] = bm[j, j, r]
-        for k in range(j):
-            for r in range(lanes):
-                tmp[0, r] -= bm[j, k, r] * bm[j, k, r]
-        for r in range(lanes):
-            bm[j, j, r] = np.sqrt(tmp[0, r])
-        for i in range(j + 1, n):
-            for r in range(lanes):
-                tmp[0, r] = bm[i, j, r]
+            rhs[j, r] = (
+                u[j, r] - bias[j, r] - dr[j, 1, r] * qd[j, r] - dr[j, 2, r] * np.tanh(qd[j, r] / eps) - dr[j, 3, r]
+            )
+    # Cholesky B = L Lᵀ in place (lower, left-looking), then two triangular solves, lane by lane:
+    # n³/6 multiply-adds in short loops, cheaper scalar than as hundreds of tiny lane loops.
+    for r in range(lanes):
+        for j in range(n):
+            s = bm[j, j, r]
             for k in range(j):
-                for r in range(lanes):
-                    tmp[0, r] -= bm[i, k, r] * bm[j, k, r]
-            for r in range(lanes):
-                bm[i, j, r] = tmp[0, r] / bm[j, j, r]
-    for j in range(n):
-        for r in range(lanes):
-            ok[r] &= bm[j, j, r] > 0.0
-    for j in range(n):
-        for r in range(lanes):
-            tmp[0, r] = rhs[j, r]
-        for k in range(j):
-            for r in range(lanes):
-                tmp[0, r] -= bm[j, k, r] * out[k, r]
-        for r in range(lanes):
-            out[j, r] = tmp[0, r] / bm[j, j, r]
-    for j in range(n - 1, -1, -1):
-        for r in range(lanes):
-            tmp[0, r] = out[j, r]
-        for k in range(j + 1, n):
-            for r in range(lanes):
-                tmp[0, r] -= bm[k, j, r] * out[k, r]
-        for r in range(lanes):
-            out[j, r] = tmp[0, r] / bm[j, j, r]
+                s -= bm[j, k, r] * bm[j, k, r]
+            if not s > 0.0:
+                ok[r] = False
+            d = np.sqrt(s)
+            bm[j, j, r] = d
+            for i in range(j + 1, n):
+                s = bm[i, j, r]
+                for k in range(j):
+                    s -= bm[i, k, r] * bm[j, k, r]
+                bm[i, j, r] = s / d
+        for j in range(n):
+            s = rhs[j, r]
+            for k in range(j):
+                s -= bm[j, k, r] * out[k, r]
+            out[j, r] = s / bm[j, j, r]
+        for j in range(n - 1, -1, -1):
+            s = out[j, r]
+            for k in range(j + 1, n):
+                s -= bm[k, j, r] * out[k, r]
+            out[j, r] = s / bm[j, j, r]
 
 
 @jit
@@ -442,32 +462,32 @@ def _run_block(parents, kind, r0, p0, axis, pis, drives, gravity, eps, h, subste
                 dr[j, c, r] = drives[lo + r, j, c]
     ws = _workspace(n, lanes)
     set_base(ws[2], gravity)
-    q, v, u = np.empty((n, lanes)), np.empty((n, lanes)), np.empty((n, lanes))
-    a1, a2, a3, a4 = np.empty((n, lanes)), np.empty((n, lanes)), np.empty((n, lanes)), np.empty((n, lanes))
-    qt, v2, v3, v4 = np.empty((n, lanes)), np.empty((n, lanes)), np.empty((n, lanes)), np.empty((n, lanes))
-    s = np.empty(lanes)
+    # Flat state vectors (one loop per RK4 stage update), viewed (n, L) for the dynamics.
+    size = n * lanes
+    qf, vf, uf = np.empty(size), np.empty(size), np.empty(size)
+    a1f, a2f, a3f, a4f = np.empty(size), np.empty(size), np.empty(size), np.empty(size)
+    qtf, v2f, v3f, v4f = np.empty(size), np.empty(size), np.empty(size), np.empty(size)
+    q, v, u = qf.reshape((n, lanes)), vf.reshape((n, lanes)), uf.reshape((n, lanes))
+    a1, a2, a3, a4 = a1f.reshape((n, lanes)), a2f.reshape((n, lanes)), a3f.reshape((n, lanes)), a4f.reshape((n, lanes))
+    qt, v2, v3, v4 = qtf.reshape((n, lanes)), v2f.reshape((n, lanes)), v3f.reshape((n, lanes)), v4f.reshape((n, lanes))
     for i in range(n):
         for r in range(lanes):
             q[i, r] = x0[lo + r, i]
             v[i, r] = x0[lo + r, n + i]
     for k in range(steps + 1):
         g = 0 if constant else k
-        for i in range(n):
-            for r in range(lanes):
-                x[k, i, lo + r] = q[i, r]
-                x[k, n + i, lo + r] = v[i, r]
-        # The PD command of every lane (shared gains and desired state), then its saturation.
-        for i in range(n):
-            for r in range(lanes):
-                s[r] = ff[k, i]
-            for j in range(n):
-                kpij, kdij, qdj, vdj = kp[g, i, j], kd[g, i, j], xd[k, j], xd[k, n + j]
-                for r in range(lanes):
-                    s[r] += kpij * (qdj - q[j, r]) + kdij * (vdj - v[j, r])
-            lim = limit[i]
-            for r in range(lanes):
-                ubar[k, i, lo + r] = s[r]
-                u[i, r] = min(max(s[r], -lim), lim)
+        # The PD command of every lane (shared gains and desired state), then its saturation;
+        # lane by lane (n² multiply-adds, cheaper scalar than as n² tiny lane loops).
+        for r in range(lanes):
+            for i in range(n):
+                x[lo + r, i, k] = q[i, r]
+                x[lo + r, n + i, k] = v[i, r]
+            for i in range(n):
+                s = ff[k, i]
+                for j in range(n):
+                    s += kp[g, i, j] * (xd[k, j] - q[j, r]) + kd[g, i, j] * (xd[k, n + j] - v[j, r])
+                ubar[lo + r, i, k] = s
+                u[i, r] = min(max(s, -limit[i]), limit[i])
         if k == steps:
             break
         dt = h[k]
@@ -475,25 +495,21 @@ def _run_block(parents, kind, r0, p0, axis, pis, drives, gravity, eps, h, subste
         sixth = dt / 6.0
         for _ in range(substeps):
             acceleration(q, v, u, parents, kind, r0, p0, axis, pi, dr, eps, ws, a1)
-            for i in range(n):
-                for r in range(lanes):
-                    qt[i, r] = q[i, r] + half * v[i, r]
-                    v2[i, r] = v[i, r] + half * a1[i, r]
+            for e in range(size):
+                qtf[e] = qf[e] + half * vf[e]
+                v2f[e] = vf[e] + half * a1f[e]
             acceleration(qt, v2, u, parents, kind, r0, p0, axis, pi, dr, eps, ws, a2)
-            for i in range(n):
-                for r in range(lanes):
-                    qt[i, r] = q[i, r] + half * v2[i, r]
-                    v3[i, r] = v[i, r] + half * a2[i, r]
+            for e in range(size):
+                qtf[e] = qf[e] + half * v2f[e]
+                v3f[e] = vf[e] + half * a2f[e]
             acceleration(qt, v3, u, parents, kind, r0, p0, axis, pi, dr, eps, ws, a3)
-            for i in range(n):
-                for r in range(lanes):
-                    qt[i, r] = q[i, r] + dt * v3[i, r]
-                    v4[i, r] = v[i, r] + dt * a3[i, r]
+            for e in range(size):
+                qtf[e] = qf[e] + dt * v3f[e]
+                v4f[e] = vf[e] + dt * a3f[e]
             acceleration(qt, v4, u, parents, kind, r0, p0, axis, pi, dr, eps, ws, a4)
-            for i in range(n):
-                for r in range(lanes):
-                    q[i, r] += sixth * (v[i, r] + 2.0 * v2[i, r] + 2.0 * v3[i, r] + v4[i, r])
-                    v[i, r] = v[i, r] + sixth * (a1[i, r] + 2.0 * a2[i, r] + 2.0 * a3[i, r] + a4[i, r])
+            for e in range(size):
+                qf[e] += sixth * (vf[e] + 2.0 * v2f[e] + 2.0 * v3f[e] + v4f[e])
+                vf[e] = vf[e] + sixth * (a1f[e] + 2.0 * a2f[e] + 2.0 * a3f[e] + a4f[e])
     for r in range(lanes):
         ok[lo + r] = ws[9][r]
 
@@ -502,12 +518,12 @@ def _run_block(parents, kind, r0, p0, axis, pis, drives, gravity, eps, h, subste
 def closed_loop(parents, kind, r0, p0, axis, pis, drives, gravity, eps, h, substeps, xd, ff, kp, kd, limit, x0, blocks):
     """Every run's closed loop; the runs are split into `blocks` blocks of lanes, one per thread.
 
-    Returns x (K+1, 2n, R), ubar (K+1, n, R), ok (R,).
+    Returns x (R, 2n, K+1), ubar (R, n, K+1), ok (R,).
     """
     runs, n = pis.shape[0], pis.shape[1]
     steps = h.shape[0]
-    x = np.empty((steps + 1, 2 * n, runs))
-    ubar = np.empty((steps + 1, n, runs))
+    x = np.empty((runs, 2 * n, steps + 1))
+    ubar = np.empty((runs, n, steps + 1))
     ok = np.ones(runs, dtype=np.bool_)
     size = (runs + blocks - 1) // blocks
     for b in numba.prange(blocks):

@@ -128,9 +128,8 @@ def mass_and_gravity(km: KernelModel, q: np.ndarray) -> tuple[np.ndarray, np.nda
 
 @dataclass(frozen=True)
 class KernelResult:
-    """Closed-loop states x (K+1, 2n, R), unsaturated commands ubar (K+1, n, R) (run axis last,
-    as the kernel computes them), ok (R,) flags (False where a mass matrix was not positive
-    definite)."""
+    """Closed-loop states x (R, 2n, K+1), unsaturated commands ubar (R, n, K+1), ok (R,) flags
+    (False where a mass matrix was not positive definite)."""
 
     x: np.ndarray
     ubar: np.ndarray

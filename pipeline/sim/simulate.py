@@ -929,7 +929,7 @@ def _closed_loop_compiled(group: list[_Run], eps: float, config: SimulationConfi
     km = sim_kernel.kernel_model([run.truth for run in group])
     out = sim_kernel.closed_loop(km, eps, h, substeps, grid.xd, grid.ff, kp, kd, first.loop.limit, x0)
     for r, run in enumerate(group):
-        x = out.x[:, :, r]
+        x = out.x[r].T
         if not out.ok[r] or not np.all(np.isfinite(x)):
             bad = np.flatnonzero(~np.all(np.isfinite(x), axis=1))
             at = t_ns[bad[0]] * 1e-9 if bad.size else t_ns[0] * 1e-9
@@ -938,8 +938,8 @@ def _closed_loop_compiled(group: list[_Run], eps: float, config: SimulationConfi
                 hint="Check the gains (--bandwidth, --kp, --kd), --sim-rate and the truth parameters",
             )
         run.solved = _LoopResult(
-            np.ascontiguousarray(x.T),
-            np.ascontiguousarray(out.ubar[:, :, r].T),
+            out.x[r],
+            out.ubar[r],
             kp[:, :, 0].copy(),
             kd[:, :, 0].copy(),
             1,
