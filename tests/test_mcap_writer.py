@@ -80,7 +80,7 @@ def test_bytes_equal_the_per_message_writer(tmp_path, samples, joints, velocity,
 
 def test_chunking_and_read_back(tmp_path):
     """Several 1 MiB chunks, read back by dynid's own reader bit for bit."""
-    log = _log(12000, 7, velocity=True, effort=True, seed=3, nan=False)
+    log = _log(20000, 7, velocity=True, effort=True, seed=3, nan=False)
     path = tmp_path / "log.mcap"
     write_jointstate_mcap(path, log)
     from mcap.reader import make_reader
@@ -88,10 +88,10 @@ def test_chunking_and_read_back(tmp_path):
     with open(path, "rb") as fh:
         summary = make_reader(fh).get_summary()
     assert summary is not None
-    # 12000 messages of more than 3 · 7 float64 each: over 2 MB of records, so at least 3 chunks.
-    assert 12000 * 3 * 7 * 8 > 2 * CHUNK_SIZE
-    assert len(summary.chunk_indexes) >= 3
-    assert summary.statistics.message_count == 12000
+    # 20000 messages of more than 3 · 7 float64 each: over 3 MiB of records, so at least 4 chunks.
+    assert 20000 * 3 * 7 * 8 > 3 * CHUNK_SIZE
+    assert len(summary.chunk_indexes) >= 4
+    assert summary.statistics.message_count == 20000
     back = read_log(path, log.joint_names)
     np.testing.assert_array_equal(back.t_ns, log.t_ns)
     np.testing.assert_array_equal(back.position, log.position)
