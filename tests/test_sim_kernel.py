@@ -95,3 +95,76 @@ def test_kernel_mass_matrix_and_gravity_equal_numpy_dynamics(name):
     inertia, grav = kernel.mass_and_gravity(kernel.kernel_model([model]), q)
     assert _rel_err(inertia, mass_matrix(model, q, armature=True)) < 1e-12
     assert _rel_err(grav, gravity_vector(model, q)) < 1e-12
+
+
+def test_batched_runs_equal_runs_alone_bit_for_bit():
+    """A run is the same bits whatever its batch: its lane, the batch size and the thread count.
+
+    The lanes of a batch are SIMD lanes of the compiled arithmetic; without fast-math a vector
+    lane computes exactly what the scalar loop does, so K = 8 runs equal the same 8 runs
+    simulated one by one with the same generators (states, commands, logged efforts).
+    """
+    model = _with_drives(load_robot(ROBOTS / "panda.urdf"), seed=11)
+    traj = _trajectory(model, duration=0.3)
+    config = SimulationConfig(perturb_pct=10.0, engine="compiled")
+    seeds = list(range(20, 28))
+    batch = simulate_runs(model, traj, config, rngs=[np.random.default_rng(s) for s in seeds])
+    middle = simulate_runs(model, traj, config, rngs=[np.random.default_rng(s) for s in seeds[3:6]])
+    for k, seed in enumerate(seeds):
+        alone = simulate(model, traj, config, rng=np.random.default_rng(seed))
+        for got in [batch[k]] + ([middle[k - 3]] if 3 <= k < 6 else []):
+            np.testing.assert_array_equal(got.states.q, alone.states.q)
+            np.testing.assert_array_equal(got.states.qd, alone.states.qd)
+            np.testing.assert_array_equal(got.states.command, alone.states.command)
+            np.testing.assert_array_equal(got.log.position, alone.log.position)
+            np.testing.assert_array_equal(got.log.effort, alone.log.effort)
+    assert len({b.truth.inertials[1, 0] for b in batch}) == len(seeds)
+
+
+def test_kernel_lanes_and_threads_do_not_change_bits():
+    """The same runs split into 1, 2 or 3 blocks of lanes (threads) give identical states."""
+    models = [_with_drives(load_robot(ROBOTS / "ur5.urdf"), seed=s) for s in range(5)]
+    km = kernel.kernel_model(models)
+    n = models[0].n_dof
+    traj = _trajectory(models[0], duration=0.2)
+    xd = np.vstack([traj.position.T, traj.velocity.T])
+    steps = xd.shape[1] - 1
+    inertia, grav = kernel.mass_and_gravity(kernel.kernel_model(models[:1]), traj.position)
+    kp = ((2 * np.pi * 5) ** 2 * inertia).transpose(1, 2, 0)
+    kd = (2 * 2 * np.pi * 5 * inertia).transpose(1, 2, 0)
+    x0 = np.repeat(xd[:, :1].T, len(models), axis=0)
+    limit = np.full(n, np.inf)
+    args = (km, EPS, np.full(steps, 1e-3), 1, xd, grav.T.copy(), kp, kd, limit, x0)
+    outs = [kernel.closed_loop(*args, threads=t) for t in (1, 2, 3)]
+    for out in outs[1:]:
+        np.testing.assert_array_equal(out.x, outs[0].x)
+        np.testing.assert_array_equal(out.ubar, outs[0].ubar)
+    # Each lane alone (a batch of one) is the same run.
+    for r, model in enumerate(models):
+        one = kernel.closed_loop(kernel.kernel_model([model]), *args[1:9], x0[r : r + 1], threads=1)
+        np.testing.assert_array_equal(one.x[0], outs[0].x[r])
+    assert outs[0].ok.all()
+    assert not np.array_equal(outs[0].x[0], outs[0].x[1])
+
+
+def test_sincos_within_two_ulps_of_libm():
+    """The kernel's own sin/cos (vectorizable) against numpy's on a wide range and at the quadrant edges."""
+    import numba
+    from dynid.pipeline.sim import _jit
+
+    @numba.njit
+    def both(x):
+        s, c = np.empty_like(x), np.empty_like(x)
+        for i in range(x.size):
+            s[i], c[i] = _jit.sincos(x[i])
+        return s, c
+
+    rng = np.random.default_rng(0)
+    edges = np.pi / 4 * np.arange(-40, 41)
+    x = np.concatenate([rng.uniform(-50, 50, 100_000), edges, np.nextafter(edges, 0), [0.0, 1e-300]])
+    s, c = both(x)
+    assert np.max(np.abs(s - np.sin(x))) <= 2 * np.spacing(1.0)
+    assert np.max(np.abs(c - np.cos(x))) <= 2 * np.spacing(1.0)
+    # Relative near zero, where sin x ≈ x.
+    small = x[np.abs(x) < 0.1]
+    assert np.all(np.abs(both(small)[0] - np.sin(small)) <= 2 * np.spacing(np.abs(np.sin(small))))
