@@ -10,24 +10,29 @@ In one process, alternating `--repeat` times (each side keeps its best):
   PD + gravity compensation + friction, on the same unperturbed robot;
 
 then the largest difference between their trajectories (same accuracy), and the Monte-Carlo
-batch: K runs (own ±10 % truth and noise each) against one run. The trajectory is a smooth
-multi-sine inside the joint, velocity and acceleration limits. Targets: reference / dynid ≥ 2;
-K = 8 in ≤ 2× the wall time of one run.
+batch: K runs (own ±10 % truth and noise each) against one run, in memory (`simulate_runs`)
+and as the command writes them (`simulate_runs_to_files`: LOG_000.mcap … and a truth file
+each), plus what each means gives on its own: the compiled kernel's K runs as SIMD lanes on
+one thread, and with its default threads. The trajectory is a smooth multi-sine inside the
+joint, velocity and acceleration limits. Targets: reference / dynid ≥ 2; K = 8 in ≤ 2× the
+wall time of one run.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
-from dynid.pipeline.logs.log import Log
+from dynid.pipeline.logs.log import Log, write_log_csv
 from dynid.pipeline.model.load import load_robot
 from dynid.pipeline.model.robot import Drive
 from dynid.pipeline.sim import kernel
 from dynid.pipeline.sim.simulate import SimulationConfig, simulate, simulate_runs
+from dynid.pipeline.stages.simulate import simulate_runs_to_files
 
 ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"
 
@@ -178,14 +183,68 @@ def main() -> None:
 
     # Monte-Carlo: K runs (own truth ±10 %, own noise) against one, same engine, in one process.
     mc = SimulationConfig(coulomb_eps=0.05, perturb_pct=10.0, engine=engines[0])
+    rngs = [np.random.default_rng(s) for s in range(args.runs)]
     t_one, _ = _timed(lambda: simulate_runs(model, traj, mc, rngs=[np.random.default_rng(0)]))
-    t_k, _ = _timed(
-        lambda: simulate_runs(model, traj, mc, rngs=[np.random.default_rng(s) for s in range(args.runs)])
-    )
+    t_k, _ = _timed(lambda: simulate_runs(model, traj, mc, rngs=rngs))
     print(
-        f"Monte-Carlo ({engines[0]}): K={args.runs} runs {t_k:.2f} s vs one run {t_one:.2f} s: "
+        f"Monte-Carlo ({engines[0]}), in memory: K={args.runs} runs {t_k:.2f} s vs one run {t_one:.2f} s: "
         f"{t_k / t_one:.2f}x the wall time of one run (target <= 2x)"
     )
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder)
+        write_log_csv(path / "traj.csv", traj)
+        files = {}
+        for k in (1, args.runs):
+            files[k], _ = _timed(
+                lambda k=k: simulate_runs_to_files(
+                    model, path / "traj.csv", path / f"K{k}.mcap", mc, seed=0, runs=k
+                )
+            )
+    print(
+        f"Monte-Carlo ({engines[0]}), files (MCAP + truth each, as `dynid simulate --runs`): "
+        f"K={args.runs} {files[args.runs]:.2f} s vs one run {files[1]:.2f} s: "
+        f"{files[args.runs] / files[1]:.2f}x (target <= 2x)"
+    )
+    if engines[0] == "compiled":
+        _kernel_options(model, traj, mc, args.runs)
+
+
+def _kernel_options(model, traj: Log, config: SimulationConfig, runs: int) -> None:
+    """The closed-loop kernel alone: K runs as SIMD lanes on one thread, then on numba's threads."""
+    import numba
+    from dynid.pipeline.sim.simulate import perturbed_model
+
+    n = model.n_dof
+    truths = [perturbed_model(model, config.perturb_pct, np.random.default_rng(s)) for s in range(runs)]
+    xd = np.vstack([traj.position.T, traj.velocity.T])
+    inertia, grav = kernel.mass_and_gravity(kernel.kernel_model([model]), traj.position)
+    omega = 2 * np.pi * config.bandwidth_hz
+    kp = (omega**2 * inertia).transpose(1, 2, 0)
+    kd = (2 * config.damping_ratio * omega * inertia).transpose(1, 2, 0)
+    limit = model.limit_array("effort")
+    limit = np.where(limit > 0, limit, np.inf)
+    h = np.diff(traj.t_ns).astype(float) * 1e-9
+
+    def run(models, threads):
+        km = kernel.kernel_model(models)
+        x0 = np.repeat(xd[:, :1].T, len(models), axis=0)
+        return _timed(
+            lambda: kernel.closed_loop(
+                km, config.coulomb_eps, h, 1, xd, grav.T.copy(), kp, kd, limit, x0, threads=threads
+            )
+        )[0]
+
+    one = run(truths[:1], 1)
+    lanes = run(truths, 1)
+    threads = numba.get_num_threads()
+    both = run(truths, threads)
+    print(
+        f"kernel alone: one run {one:.2f} s; K={runs} as SIMD lanes on 1 thread {lanes:.2f} s "
+        f"({lanes / one:.2f}x); on {threads} threads {both:.2f} s ({both / one:.2f}x); "
+        f"per run and RK4 stage {1e6 * lanes / runs / (4 * h.size):.2f} us batched vs "
+        f"{1e6 * one / (4 * h.size):.2f} us alone"
+    )
+    print(f"load average after the run: {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":

@@ -392,7 +392,7 @@ def acceleration(q, qd, u, parents, kind, r0, p0, axis, pi, dr, eps, ws, out):
 
     pi (n, 10, L), dr (n, 4, L) armature, viscous, Coulomb, offset; ws from `workspace` (with
     the base set by `set_base`). A lane whose B + B_m is not positive definite gets ws ok = False
-(and NaN or inf accelerations).
+    (and NaN or inf accelerations).
     """
     rot, pos, kin, fm, bias, comp, bm, rhs, tmp, ok = ws
     n, lanes = q.shape
@@ -405,32 +405,73 @@ def acceleration(q, qd, u, parents, kind, r0, p0, axis, pi, dr, eps, ws, out):
             rhs[j, r] = (
                 u[j, r] - bias[j, r] - dr[j, 1, r] * qd[j, r] - dr[j, 2, r] * np.tanh(qd[j, r] / eps) - dr[j, 3, r]
             )
-    # Cholesky B = L Lᵀ in place (lower, left-looking), then two triangular solves, lane by lane:
-    # n³/6 multiply-adds in short loops, cheaper scalar than as hundreds of tiny lane loops.
+    if lanes >= 4:
+        _solve_lanes(bm, rhs, tmp, ok, out)
+    else:
+        _solve_lane_by_lane(bm, rhs, ok, out)
+
+
+# Cholesky B = L Lᵀ in place (lower; each entry minus its products in the order k = 0, 1, …),
+# 1/L_jj once per column, then the two triangular solves. Two loop orders of the same arithmetic,
+# so they give the same bits: across lanes (n³/6 short lane loops, which pay off from a few
+# lanes on) and lane by lane (scalar, for one to three lanes). A pivot ≤ 0 flags its lane and
+# gives NaN or inf accelerations; nothing branches inside the lane loops.
+
+
+@jit
+def _solve_lanes(bm, rhs, tmp, ok, out):
+    n, lanes = rhs.shape
+    for j in range(n):
+        for k in range(j):
+            for i in range(j, n):
+                for r in range(lanes):
+                    bm[i, j, r] -= bm[i, k, r] * bm[j, k, r]
+        for r in range(lanes):
+            ok[r] &= bm[j, j, r] > 0.0
+            d = np.sqrt(bm[j, j, r])
+            bm[j, j, r] = d
+            tmp[0, r] = 1.0 / d
+            out[j, r] = rhs[j, r]
+        for i in range(j + 1, n):
+            for r in range(lanes):
+                bm[i, j, r] *= tmp[0, r]
+    for j in range(n):
+        for k in range(j):
+            for r in range(lanes):
+                out[j, r] -= bm[j, k, r] * out[k, r]
+        for r in range(lanes):
+            out[j, r] = out[j, r] / bm[j, j, r]
+    for j in range(n - 1, -1, -1):
+        for k in range(j + 1, n):
+            for r in range(lanes):
+                out[j, r] -= bm[k, j, r] * out[k, r]
+        for r in range(lanes):
+            out[j, r] = out[j, r] / bm[j, j, r]
+
+
+@jit
+def _solve_lane_by_lane(bm, rhs, ok, out):
+    n, lanes = rhs.shape
     for r in range(lanes):
         for j in range(n):
-            s = bm[j, j, r]
             for k in range(j):
-                s -= bm[j, k, r] * bm[j, k, r]
-            if not s > 0.0:
-                ok[r] = False
-            d = np.sqrt(s)
+                for i in range(j, n):
+                    bm[i, j, r] -= bm[i, k, r] * bm[j, k, r]
+            ok[r] &= bm[j, j, r] > 0.0
+            d = np.sqrt(bm[j, j, r])
             bm[j, j, r] = d
+            inv = 1.0 / d
+            out[j, r] = rhs[j, r]
             for i in range(j + 1, n):
-                s = bm[i, j, r]
-                for k in range(j):
-                    s -= bm[i, k, r] * bm[j, k, r]
-                bm[i, j, r] = s / d
+                bm[i, j, r] *= inv
         for j in range(n):
-            s = rhs[j, r]
             for k in range(j):
-                s -= bm[j, k, r] * out[k, r]
-            out[j, r] = s / bm[j, j, r]
+                out[j, r] -= bm[j, k, r] * out[k, r]
+            out[j, r] = out[j, r] / bm[j, j, r]
         for j in range(n - 1, -1, -1):
-            s = out[j, r]
             for k in range(j + 1, n):
-                s -= bm[k, j, r] * out[k, r]
-            out[j, r] = s / bm[j, j, r]
+                out[j, r] -= bm[k, j, r] * out[k, r]
+            out[j, r] = out[j, r] / bm[j, j, r]
 
 
 @jit
