@@ -193,6 +193,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as folder:
         path = Path(folder)
         write_log_csv(path / "traj.csv", traj)
+        write_log_csv(path / "short.csv", short)
+        # Warm-up: the imports the file stages need (pandas, mcap, zstandard), paid once per command.
+        simulate_runs_to_files(model, path / "short.csv", path / "warm.mcap", mc, seed=0, runs=2)
         files = {}
         for k in (1, args.runs):
             files[k], _ = _timed(
@@ -214,7 +217,6 @@ def _kernel_options(model, traj: Log, config: SimulationConfig, runs: int) -> No
     import numba
     from dynid.pipeline.sim.simulate import perturbed_model
 
-    n = model.n_dof
     truths = [perturbed_model(model, config.perturb_pct, np.random.default_rng(s)) for s in range(runs)]
     xd = np.vstack([traj.position.T, traj.velocity.T])
     inertia, grav = kernel.mass_and_gravity(kernel.kernel_model([model]), traj.position)

@@ -19,7 +19,9 @@ def _reference(path: Path, log: Log, *, frame_id: str, log_time_ns: np.ndarray, 
     from mcap.writer import CompressionType
     from mcap_ros2.writer import Writer
 
-    kind = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}[compression]
+    kind = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}[
+        compression
+    ]
     with open(path, "wb") as fh:
         writer = Writer(fh, compression=kind)
         schema = writer.register_msgdef(JOINTSTATE_TYPE, JOINTSTATE_MSGDEF)
@@ -37,7 +39,9 @@ def _reference(path: Path, log: Log, *, frame_id: str, log_time_ns: np.ndarray, 
                 "effort": [] if log.effort is None else log.effort[i].tolist(),
             }
             t = int(log_time_ns[i])
-            writer.write_message(topic="/joint_states", schema=schema, message=message, log_time=t, publish_time=t)
+            writer.write_message(
+                topic="/joint_states", schema=schema, message=message, log_time=t, publish_time=t
+            )
         writer.finish()
 
 
@@ -68,7 +72,9 @@ def _log(samples: int, joints: int, *, velocity: bool, effort: bool, seed: int, 
         (0, 3, False, True, "zstd", ""),
     ],
 )
-def test_bytes_equal_the_per_message_writer(tmp_path, samples, joints, velocity, effort, compression, frame_id):
+def test_bytes_equal_the_per_message_writer(
+    tmp_path, samples, joints, velocity, effort, compression, frame_id
+):
     log = _log(samples, joints, velocity=velocity, effort=effort, seed=samples + joints)
     # Received out of order by up to 3 ms: the chunk times are minima and maxima, not ends.
     recv = log.t_ns + np.random.default_rng(1).integers(0, 3_000_000, samples)
@@ -89,7 +95,7 @@ def test_chunking_and_read_back(tmp_path):
         summary = make_reader(fh).get_summary()
     assert summary is not None
     # 20000 messages of more than 3 · 7 float64 each: over 3 MiB of records, so at least 4 chunks.
-    assert 20000 * 3 * 7 * 8 > 3 * CHUNK_SIZE
+    assert 3 * CHUNK_SIZE < 20000 * 3 * 7 * 8
     assert len(summary.chunk_indexes) >= 4
     assert summary.statistics.message_count == 20000
     back = read_log(path, log.joint_names)

@@ -173,7 +173,9 @@ def write_jointstate_mcap(
         metadata_offset = fh.tell()
         metadata.write(builder)
         fh.write(builder.end())
-        metadata_index = MetadataIndex(offset=metadata_offset, length=fh.tell() - metadata_offset, name=METADATA_NAME)
+        metadata_index = MetadataIndex(
+            offset=metadata_offset, length=fh.tell() - metadata_offset, name=METADATA_NAME
+        )
         chunk_indexes = []
         start = 0
         while start < n:
@@ -233,7 +235,9 @@ def write_jointstate_mcap(
             for rec in records:
                 rec.write(builder)
             offsets.append(
-                SummaryOffset(group_opcode=opcode, group_start=summary_start + begin, group_length=builder.count - begin)
+                SummaryOffset(
+                    group_opcode=opcode, group_start=summary_start + begin, group_length=builder.count - begin
+                )
             )
 
         stats = Statistics(

@@ -197,7 +197,14 @@ def bias_torque(qd, parents, kind, axis, pi, rot, pos, kin, fm, out):
         for r in range(lanes):
             m = pi[j, 0, r]
             hx, hy, hz = pi[j, 1, r], pi[j, 2, r], pi[j, 3, r]
-            i00, i01, i02, i11, i12, i22 = pi[j, 4, r], pi[j, 5, r], pi[j, 6, r], pi[j, 7, r], pi[j, 8, r], pi[j, 9, r]
+            i00, i01, i02, i11, i12, i22 = (
+                pi[j, 4, r],
+                pi[j, 5, r],
+                pi[j, 6, r],
+                pi[j, 7, r],
+                pi[j, 8, r],
+                pi[j, 9, r],
+            )
             wx, wy, wz = kin[j, _W, r], kin[j, _W + 1, r], kin[j, _W + 2, r]
             lx, ly, lz = kin[j, _AL, r], kin[j, _AL + 1, r], kin[j, _AL + 2, r]
             ax, ay, az = kin[j, _ACC, r], kin[j, _ACC + 1, r], kin[j, _ACC + 2, r]
@@ -403,7 +410,11 @@ def acceleration(q, qd, u, parents, kind, r0, p0, axis, pi, dr, eps, ws, out):
         for r in range(lanes):
             bm[j, j, r] += dr[j, 0, r]
             rhs[j, r] = (
-                u[j, r] - bias[j, r] - dr[j, 1, r] * qd[j, r] - dr[j, 2, r] * np.tanh(qd[j, r] / eps) - dr[j, 3, r]
+                u[j, r]
+                - bias[j, r]
+                - dr[j, 1, r] * qd[j, r]
+                - dr[j, 2, r] * np.tanh(qd[j, r] / eps)
+                - dr[j, 3, r]
             )
     if lanes >= 4:
         _solve_lanes(bm, rhs, tmp, ok, out)
@@ -486,7 +497,30 @@ def forward_dynamics(q, qd, u, parents, kind, r0, p0, axis, pi, dr, gravity, eps
 
 
 @jit
-def _run_block(parents, kind, r0, p0, axis, pis, drives, gravity, eps, h, substeps, xd, ff, kp, kd, limit, x0, lo, hi, x, ubar, ok):
+def _run_block(
+    parents,
+    kind,
+    r0,
+    p0,
+    axis,
+    pis,
+    drives,
+    gravity,
+    eps,
+    h,
+    substeps,
+    xd,
+    ff,
+    kp,
+    kd,
+    limit,
+    x0,
+    lo,
+    hi,
+    x,
+    ubar,
+    ok,
+):
     """Integrate runs lo..hi−1 as the lanes of one block (see `closed_loop`)."""
     n = pis.shape[1]
     lanes = hi - lo
@@ -509,8 +543,18 @@ def _run_block(parents, kind, r0, p0, axis, pis, drives, gravity, eps, h, subste
     a1f, a2f, a3f, a4f = np.empty(size), np.empty(size), np.empty(size), np.empty(size)
     qtf, v2f, v3f, v4f = np.empty(size), np.empty(size), np.empty(size), np.empty(size)
     q, v, u = qf.reshape((n, lanes)), vf.reshape((n, lanes)), uf.reshape((n, lanes))
-    a1, a2, a3, a4 = a1f.reshape((n, lanes)), a2f.reshape((n, lanes)), a3f.reshape((n, lanes)), a4f.reshape((n, lanes))
-    qt, v2, v3, v4 = qtf.reshape((n, lanes)), v2f.reshape((n, lanes)), v3f.reshape((n, lanes)), v4f.reshape((n, lanes))
+    a1, a2, a3, a4 = (
+        a1f.reshape((n, lanes)),
+        a2f.reshape((n, lanes)),
+        a3f.reshape((n, lanes)),
+        a4f.reshape((n, lanes)),
+    )
+    qt, v2, v3, v4 = (
+        qtf.reshape((n, lanes)),
+        v2f.reshape((n, lanes)),
+        v3f.reshape((n, lanes)),
+        v4f.reshape((n, lanes)),
+    )
     for i in range(n):
         for r in range(lanes):
             q[i, r] = x0[lo + r, i]
@@ -556,7 +600,9 @@ def _run_block(parents, kind, r0, p0, axis, pis, drives, gravity, eps, h, subste
 
 
 @numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
-def closed_loop(parents, kind, r0, p0, axis, pis, drives, gravity, eps, h, substeps, xd, ff, kp, kd, limit, x0, blocks):
+def closed_loop(
+    parents, kind, r0, p0, axis, pis, drives, gravity, eps, h, substeps, xd, ff, kp, kd, limit, x0, blocks
+):
     """Every run's closed loop; the runs are split into `blocks` blocks of lanes, one per thread.
 
     Returns x (R, 2n, K+1), ubar (R, n, K+1), ok (R,).
@@ -571,7 +617,30 @@ def closed_loop(parents, kind, r0, p0, axis, pis, drives, gravity, eps, h, subst
         lo = b * size
         hi = min(runs, lo + size)
         if hi > lo:
-            _run_block(parents, kind, r0, p0, axis, pis, drives, gravity, eps, h, substeps, xd, ff, kp, kd, limit, x0, lo, hi, x, ubar, ok)
+            _run_block(
+                parents,
+                kind,
+                r0,
+                p0,
+                axis,
+                pis,
+                drives,
+                gravity,
+                eps,
+                h,
+                substeps,
+                xd,
+                ff,
+                kp,
+                kd,
+                limit,
+                x0,
+                lo,
+                hi,
+                x,
+                ubar,
+                ok,
+            )
     return x, ubar, ok
 
 
@@ -586,7 +655,7 @@ def mass_and_gravity(q, parents, kind, r0, p0, axis, pi, drives, gravity):
         lo = b * width
         lanes = min(count, lo + width) - lo
         ws = _workspace(n, lanes)
-        rot, pos, kin, fm, bias, comp, bm, rhs, tmp, ok = ws
+        rot, pos, kin, fm, bias, comp, bm, _, tmp, _ = ws
         set_base(kin, gravity)
         ql = np.empty((n, lanes))
         zero = np.zeros((n, lanes))

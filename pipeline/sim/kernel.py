@@ -103,7 +103,17 @@ def forward_dynamics(
     pi = np.ascontiguousarray(np.repeat(km.inertials[run][:, :, None], count, axis=2))
     dr = np.ascontiguousarray(np.repeat(km.drives[run][:, :, None], count, axis=2))
     out, ok = jit.forward_dynamics(
-        lanes(q), lanes(qd), lanes(tau), km.parents, km.kind, km.r0, km.p0, km.axis, pi, dr, km.gravity,
+        lanes(q),
+        lanes(qd),
+        lanes(tau),
+        km.parents,
+        km.kind,
+        km.r0,
+        km.p0,
+        km.axis,
+        pi,
+        dr,
+        km.gravity,
         float(eps),
     )
     out = out.T.copy()
