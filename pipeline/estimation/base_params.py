@@ -26,7 +26,6 @@ import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
-import scipy.linalg
 from dynid.pipeline.common.blas import blas_single_threaded
 from dynid.pipeline.common.values import ArrayValue
 from dynid.pipeline.dynamics.regressor import RegressorOptions, column_names, regressor
@@ -227,6 +226,8 @@ def base_parameters_from_matrix(
     -------
     BaseParameters
     """
+    import scipy.linalg  # here, not at the top: ~0.3 s, and `predict` never solves
+
     w = np.asarray(w, dtype=float)
     names = tuple(column_names)
     m, p = w.shape
