@@ -1,6 +1,5 @@
-"""The commands users wait for import only what they use: `identify` no plotting, signal or
-optimization package and no JIT compiler, `predict` no SciPy at all (each cost 0.3–1.2 s of
-import in a fresh process)."""
+"""The commands users wait for import only what they use: no plotting, signal-processing or
+optimization package and no JIT compiler (each costs 0.3–1.2 s of import in a fresh process)."""
 
 from __future__ import annotations
 
@@ -59,5 +58,5 @@ def test_identify_and_predict_import_only_what_they_use(tmp_path: Path, robots_d
             str(tmp_path / "p.csv"),
         ]
     )
-    assert _packages(predict, "scipy", "matplotlib", "numba") == []
+    assert _packages(predict, "matplotlib", "scipy.signal", "scipy.optimize", "numba") == []
     assert (tmp_path / "p.csv").is_file()

@@ -226,7 +226,7 @@ def base_parameters_from_matrix(
     -------
     BaseParameters
     """
-    import scipy.linalg  # here, not at the top: ~0.3 s, and `predict` never solves
+    import scipy.linalg  # here, not at the top: `predict` never solves
 
     w = np.asarray(w, dtype=float)
     names = tuple(column_names)

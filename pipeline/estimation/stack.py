@@ -420,7 +420,7 @@ class StackBuilder:
         self._done += q.shape[0]
 
     def _update(self, y: np.ndarray, tau: np.ndarray, selected: np.ndarray | None = None) -> None:
-        from scipy.linalg import lapack  # here, not at the top: ~0.3 s, and `predict` never solves
+        from scipy.linalg import lapack  # here, not at the top: `predict` never solves
 
         for i, cols in enumerate(self._cols):
             if selected is not None:

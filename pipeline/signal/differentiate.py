@@ -462,11 +462,10 @@ def _filter_block(plan: FilterPlan, q: np.ndarray, qd: np.ndarray | None, tau: n
     c = plan.config
     if c.method == "butterworth":
         if plan.joint_sos is not None:
-            per_joint = np.stack(plan.joint_sos)
 
             def filt(x: np.ndarray) -> np.ndarray:
                 # Column j through joint j's filter (the torque of joint j too: its equation's own).
-                return sosfiltfilt(per_joint, x)
+                return np.column_stack([sosfiltfilt(s, x[:, j]) for j, s in enumerate(plan.joint_sos)])
         else:
 
             def filt(x: np.ndarray) -> np.ndarray:
