@@ -26,6 +26,7 @@ import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.linalg
 from dynid.pipeline.common.blas import blas_single_threaded
 from dynid.pipeline.common.values import ArrayValue
 from dynid.pipeline.dynamics.regressor import RegressorOptions, column_names, regressor
@@ -226,8 +227,6 @@ def base_parameters_from_matrix(
     -------
     BaseParameters
     """
-    import scipy.linalg  # here, not at the top: `predict` never solves
-
     w = np.asarray(w, dtype=float)
     names = tuple(column_names)
     m, p = w.shape

@@ -34,6 +34,7 @@ import enum
 from dataclasses import dataclass, field
 
 import numpy as np
+import scipy.linalg
 from dynid.pipeline.common.blas import blas_single_threaded
 from dynid.pipeline.common.values import ArrayValue
 from dynid.pipeline.errors import RankDeficientError
@@ -232,8 +233,6 @@ def quality_flag(rel_std_pct: float) -> str:
 
 def _combine(factors: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """The (r+1, r+1) triangular factor of the weighted stack of all joints' rows."""
-    import scipy.linalg  # here, not at the top: `predict` never solves
-
     stacked = (factors * weights[:, None, None]).reshape(-1, factors.shape[2])
     r = scipy.linalg.qr(stacked, mode="r", check_finite=False)[0]
     return np.triu(r[: factors.shape[2]])
@@ -292,8 +291,6 @@ def conditioning(factor: np.ndarray, rows: int) -> Conditioning:
     The one conditioning routine: `solve` reports it for the fit, `trajectory` for the
     excitation it designs (Gautier & Khalil's criterion κ of the base regressor).
     """
-    import scipy.linalg  # here, not at the top: `predict` never solves
-
     factor = np.asarray(factor, dtype=float)
     r = factor.shape[1]
     if r == 0:
@@ -325,8 +322,6 @@ def conditioning(factor: np.ndarray, rows: int) -> Conditioning:
 
 def data_rank(stack: Stack, *, rtol: float = DATA_RTOL) -> DataRank:
     """Check which base parameters the data excite (see the module docstring)."""
-    import scipy.linalg  # here, not at the top: `predict` never solves
-
     r = stack.n_base
     comb = _combine(stack.r_factors, np.ones(stack.n_dof))[:r, :r]
     total_rows = int(stack.rows.sum())
@@ -417,8 +412,6 @@ def solve(
         The data do not excite every base parameter (and `allow_rank_deficient` is False),
         or there are fewer rows than parameters.
     """
-    import scipy.linalg  # here, not at the top: `predict` never solves
-
     n, r = stack.n_dof, stack.n_base
     n_rows = int(stack.rows.sum())
     selection = stack.summary.get("row_selection")

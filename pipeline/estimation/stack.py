@@ -45,6 +45,7 @@ from dynid.pipeline.estimation.base_params import (
 from dynid.pipeline.estimation.rows import RowSelection
 from dynid.pipeline.logs.log import EffortKind, Log
 from dynid.pipeline.model.robot import RobotModel
+from scipy.linalg import lapack
 
 TRACE_MAX = 1024
 """The decimated trace holds between TRACE_MAX/2 and TRACE_MAX samples, evenly strided."""
@@ -420,8 +421,6 @@ class StackBuilder:
         self._done += q.shape[0]
 
     def _update(self, y: np.ndarray, tau: np.ndarray, selected: np.ndarray | None = None) -> None:
-        from scipy.linalg import lapack  # here, not at the top: `predict` never solves
-
         for i, cols in enumerate(self._cols):
             if selected is not None:
                 y_i, tau_i = y[selected[:, i], i][:, cols], tau[selected[:, i], i]
