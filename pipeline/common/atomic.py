@@ -62,16 +62,32 @@ def write_text(target: str | Path, text: str) -> None:
         fh.write(text)
 
 
-def to_jsonable(value: Any) -> Any:
-    """Convert numpy scalars/arrays, paths and tuples to plain JSON values; NaN/inf become null."""
+def to_jsonable(value: Any, inline: list[str] | None = None) -> Any:
+    """Convert numpy scalars/arrays, paths and tuples to plain JSON values; NaN/inf become null.
+
+    With `inline`, each flat list of numbers is replaced by a placeholder for its one-line JSON
+    text, appended to `inline` (see `dumps_json`).
+    """
     if isinstance(value, dict):
-        return {str(k): to_jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [to_jsonable(v) for v in value]
+        return {str(k): to_jsonable(v, inline) for k, v in value.items()}
     if isinstance(value, np.ndarray):
-        if value.dtype.kind in "iub" or (value.dtype.kind == "f" and np.isfinite(value).all()):
+        if inline is None and (
+            value.dtype.kind in "iub" or (value.dtype.kind == "f" and np.isfinite(value).all())
+        ):
             return value.tolist()  # already plain numbers: no need to visit each one
-        return to_jsonable(value.tolist())
+        value = value.tolist()
+    if isinstance(value, list | tuple):
+        if inline is not None and value:
+            # One C-encoder call decides: it refuses NaN/inf and numpy integers (the slow path
+            # maps them), and a text without strings or nesting is a flat list of numbers.
+            try:
+                text = json.dumps(value, allow_nan=False)
+            except (TypeError, ValueError):
+                text = ""
+            if text and '"' not in text and "{" not in text and "[" not in text[1:]:
+                inline.append(text)
+                return f"\x00{len(inline) - 1}\x00"
+        return [to_jsonable(v, inline) for v in value]
     if isinstance(value, np.bool_ | bool):
         return bool(value)
     if isinstance(value, np.integer):
@@ -84,28 +100,6 @@ def to_jsonable(value: Any) -> Any:
     return value
 
 
-def _plain_inlined(value: Any, texts: list[str]) -> Any:
-    """`to_jsonable(value)`, with each flat list of numbers replaced by a placeholder for its
-    one-line JSON text (appended to `texts`)."""
-    if isinstance(value, dict):
-        return {str(k): _plain_inlined(v, texts) for k, v in value.items()}
-    if isinstance(value, np.ndarray):
-        value = value.tolist()
-    if isinstance(value, list | tuple):
-        if value:
-            # One C-encoder call decides: it refuses NaN/inf and numpy integers (the slow path
-            # maps them), and a text without strings or nesting is a flat list of numbers.
-            try:
-                text = json.dumps(value, allow_nan=False)
-            except (TypeError, ValueError):
-                text = ""
-            if text and '"' not in text and "{" not in text and "[" not in text[1:]:
-                texts.append(text)
-                return f"\x00{len(texts) - 1}\x00"
-        return [_plain_inlined(v, texts) for v in value]
-    return to_jsonable(value)
-
-
 def dumps_json(data: Any) -> str:
     """Deterministic JSON: sorted keys, two-space indent, shortest round-trip floats, trailing newline.
 
@@ -116,7 +110,7 @@ def dumps_json(data: Any) -> str:
     texts: list[str] = []
     # The placeholders are NUL-delimited strings, which no value here can be: names come from
     # URDF/XML and paths from the file system, neither of which allows NUL.
-    body = json.dumps(_plain_inlined(data, texts), sort_keys=True, indent=2, allow_nan=False)
+    body = json.dumps(to_jsonable(data, texts), sort_keys=True, indent=2, allow_nan=False)
     if texts:
         body = re.sub(r'"\\u0000(\d+)\\u0000"', lambda m: texts[int(m.group(1))], body)
     return body + "\n"

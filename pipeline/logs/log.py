@@ -102,7 +102,100 @@ def sidecar_path(path: str | Path) -> Path:
     return Path(str(path) + ".json")
 
 
-class LogCsvWriter:
+class AtomicLogWriter:
+    """What every streamed log writer shares: the signals it has columns for, the origin of
+    its `t`, and the atomic lifecycle: pieces go to a temporary file, `commit(meta)` puts it in
+    place, `abort` (or an exception inside a ``with`` block) leaves nothing behind.
+
+    Subclasses open their file in `_open(tmp)`, write a piece's arrays in `_write`, store the
+    metadata and close in `_finish(meta)` and close without it in `_close`.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        joint_names: tuple[str, ...],
+        signals: tuple[str, ...],
+        *,
+        t0_ns: int | None = None,
+    ) -> None:
+        self.path = Path(path)
+        self.joint_names = tuple(joint_names)
+        self.signals = tuple(attr for attr, _ in SIGNALS if attr in signals)
+        prefix = dict(SIGNALS)
+        self.columns = [f"{prefix[attr]}_{j}" for attr in self.signals for j in self.joint_names]
+        self.t0_ns: int | None = None if t0_ns is None else int(t0_ns)
+        self._done = False
+        self._ctx = atomic_path(self.path)
+        tmp = self._ctx.__enter__()
+        try:
+            self._open(tmp)
+        except BaseException as exc:  # e.g. pyarrow missing: no temporary file left behind
+            self._done = True
+            self._ctx.__exit__(type(exc), exc, exc.__traceback__)
+            raise
+
+    def add(self, piece: Log, *, t0_ns: int | None = None) -> None:
+        """Append a time-ordered piece (times after the previous piece's).
+
+        `t0_ns` sets the time origin when none is set yet (None: this piece's first sample).
+        """
+        if piece.n_samples == 0:
+            return
+        if self.t0_ns is None:
+            self.t0_ns = int(piece.t_ns[0]) if t0_ns is None else int(t0_ns)
+        values = []
+        for attr in self.signals:
+            arr = getattr(piece, attr)
+            if arr is None:
+                raise ValueError(f"piece has no {attr}, which {self.path} has columns for")
+            values.append(np.asarray(arr, dtype=np.float64))
+        self._write(piece, (piece.t_ns - self.t0_ns).astype(np.float64) * 1e-9, values)
+
+    def commit(self, meta: Mapping[str, object]) -> None:
+        """Store `meta` (with `joint_names` and `t0_ns` added), then put the file in place."""
+        full = dict(meta)
+        full.update({"joint_names": list(self.joint_names), "t0_ns": self.t0_ns or 0})
+        try:
+            self._finish(full)
+        except BaseException as exc:
+            self._done = True
+            self._ctx.__exit__(type(exc), exc, exc.__traceback__)
+            raise
+        self._done = True
+        self._ctx.__exit__(None, None, None)
+
+    def abort(self) -> None:
+        """Discard everything written so far."""
+        if self._done:
+            return
+        self._done = True
+        try:
+            self._close()
+        finally:
+            self._ctx.__exit__(RuntimeError, RuntimeError("aborted"), None)
+
+    def __enter__(self) -> AtomicLogWriter:
+        return self
+
+    def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
+        if exc_type is not None or not self._done:
+            self.abort()
+
+    def _open(self, tmp: Path) -> None:
+        raise NotImplementedError
+
+    def _write(self, piece: Log, t: np.ndarray, values: list[np.ndarray]) -> None:
+        raise NotImplementedError
+
+    def _finish(self, meta: dict[str, object]) -> None:
+        raise NotImplementedError
+
+    def _close(self) -> None:
+        raise NotImplementedError
+
+
+class LogCsvWriter(AtomicLogWriter):
     """Stream the pieces of one log into a canonical CSV and its sidecar, atomically.
 
     Memory stays that of one piece, whatever the log's length. Values are written as C's
@@ -123,71 +216,19 @@ class LogCsvWriter:
         they came from, so a log and its states line up by `t` when read as plain CSV.
     """
 
-    def __init__(
-        self,
-        path: str | Path,
-        joint_names: tuple[str, ...],
-        signals: tuple[str, ...],
-        *,
-        t0_ns: int | None = None,
-    ) -> None:
-        self.path = Path(path)
-        self.joint_names = tuple(joint_names)
-        self.signals = tuple(attr for attr, _ in SIGNALS if attr in signals)
-        prefix = dict(SIGNALS)
-        columns = ["t"] + [f"{prefix[attr]}_{j}" for attr in self.signals for j in self.joint_names]
-        self._ctx = atomic_path(self.path)
-        self._tmp = self._ctx.__enter__()
-        self._fh = open(self._tmp, "wb")  # noqa: SIM115 - closed in commit/abort
-        self._fh.write((",".join(columns) + "\n").encode("utf-8"))
-        self.t0_ns: int | None = None if t0_ns is None else int(t0_ns)
-        self._done = False
+    def _open(self, tmp: Path) -> None:
+        self._fh = open(tmp, "wb")  # noqa: SIM115 - closed in commit/abort
+        self._fh.write((",".join(["t", *self.columns]) + "\n").encode("utf-8"))
 
-    def add(self, piece: Log, *, t0_ns: int | None = None) -> None:
-        """Append a time-ordered piece (times after the previous piece's).
+    def _write(self, piece: Log, t: np.ndarray, values: list[np.ndarray]) -> None:
+        self._fh.write(format_rows(np.hstack([t[:, None], *values])))
 
-        `t0_ns` sets the time origin when none is set yet (None: this piece's first sample).
-        """
-        if piece.n_samples == 0:
-            return
-        if self.t0_ns is None:
-            self.t0_ns = int(piece.t_ns[0]) if t0_ns is None else int(t0_ns)
-        blocks = [((piece.t_ns - self.t0_ns).astype(np.float64) * 1e-9)[:, None]]
-        for attr in self.signals:
-            arr = getattr(piece, attr)
-            if arr is None:
-                raise ValueError(f"piece has no {attr}, which {self.path} has columns for")
-            blocks.append(np.asarray(arr, dtype=float))
-        self._fh.write(format_rows(np.hstack(blocks)))
-
-    def commit(self, meta: Mapping[str, object]) -> None:
-        """Write the sidecar (with `joint_names` and `t0_ns` added), then put the CSV in place."""
-        full = dict(meta)
-        full.update({"joint_names": list(self.joint_names), "t0_ns": self.t0_ns or 0})
+    def _finish(self, meta: dict[str, object]) -> None:
         self._fh.close()
-        try:
-            write_json(sidecar_path(self.path), full)
-        except BaseException as exc:
-            self._done = True
-            self._ctx.__exit__(type(exc), exc, exc.__traceback__)
-            raise
-        self._done = True
-        self._ctx.__exit__(None, None, None)
+        write_json(sidecar_path(self.path), meta)
 
-    def abort(self) -> None:
-        """Discard everything written so far."""
-        if self._done:
-            return
-        self._done = True
+    def _close(self) -> None:
         self._fh.close()
-        self._ctx.__exit__(RuntimeError, RuntimeError("aborted"), None)
-
-    def __enter__(self) -> LogCsvWriter:
-        return self
-
-    def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
-        if exc_type is not None or not self._done:
-            self.abort()
 
 
 def write_log_csv(path: str | Path, log: Log, *, t0_ns: int | None = None) -> None:

@@ -15,14 +15,14 @@ hint, and everything else works.
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from dynid.pipeline.common.atomic import atomic_path, to_jsonable
+from dynid.pipeline.common.atomic import to_jsonable
 from dynid.pipeline.errors import LogFormatError
-from dynid.pipeline.logs.log import SIGNALS, EffortKind, Log, LogStream
+from dynid.pipeline.logs.log import SIGNALS, AtomicLogWriter, EffortKind, Log, LogStream
 
 META_KEY = b"dynid"
 INSTALL_HINT = "Install pyarrow (pip install 'dynid[parquet]'), or use a .csv path"
@@ -44,85 +44,36 @@ def _pyarrow(path: str | Path) -> tuple[Any, Any]:
     return pa, pq
 
 
-class LogParquetWriter:
+class LogParquetWriter(AtomicLogWriter):
     """Stream the pieces of one log into a canonical Parquet file, atomically.
 
     The interface of `pipeline.logs.log.LogCsvWriter`: `add` pieces, then `commit(meta)`, or
-    `abort`; one row group per piece, memory that of one piece.
+    `abort`; one row group per piece, memory that of one piece; the metadata goes into the
+    file's key-value metadata.
     """
 
-    def __init__(
-        self,
-        path: str | Path,
-        joint_names: tuple[str, ...],
-        signals: tuple[str, ...],
-        *,
-        t0_ns: int | None = None,
-    ) -> None:
-        self.pa, self.pq = _pyarrow(path)
-        self.path = Path(path)
-        self.joint_names = tuple(joint_names)
-        self.signals = tuple(attr for attr, _ in SIGNALS if attr in signals)
-        prefix = dict(SIGNALS)
-        self.columns = [f"{prefix[a]}_{j}" for a in self.signals for j in self.joint_names]
+    def _open(self, tmp: Path) -> None:
+        self.pa, self.pq = _pyarrow(self.path)
         pa = self.pa
         self.schema = pa.schema(
             [("t_ns", pa.int64()), ("t", pa.float64())] + [(c, pa.float64()) for c in self.columns]
         )
-        self._ctx = atomic_path(self.path)
-        self._tmp = self._ctx.__enter__()
-        self._writer = self.pq.ParquetWriter(str(self._tmp), self.schema, compression="zstd")
-        self.t0_ns: int | None = None if t0_ns is None else int(t0_ns)
-        self._done = False
+        self._writer = self.pq.ParquetWriter(str(tmp), self.schema, compression="zstd")
 
-    def add(self, piece: Log, *, t0_ns: int | None = None) -> None:
-        """Append a time-ordered piece; `t0_ns` sets the origin of `t` when none is set yet."""
-        if piece.n_samples == 0:
-            return
-        if self.t0_ns is None:
-            self.t0_ns = int(piece.t_ns[0]) if t0_ns is None else int(t0_ns)
-        arrays = [
-            self.pa.array(np.asarray(piece.t_ns, dtype=np.int64)),
-            self.pa.array((piece.t_ns - self.t0_ns).astype(np.float64) * 1e-9),
-        ]
-        for attr in self.signals:
-            arr = getattr(piece, attr)
-            if arr is None:
-                raise ValueError(f"piece has no {attr}, which {self.path} has columns for")
-            arr = np.asarray(arr, dtype=np.float64)
+    def _write(self, piece: Log, t: np.ndarray, values: list[np.ndarray]) -> None:
+        arrays = [self.pa.array(np.asarray(piece.t_ns, dtype=np.int64)), self.pa.array(t)]
+        for arr in values:
             arrays.extend(self.pa.array(np.ascontiguousarray(arr[:, k])) for k in range(arr.shape[1]))
         self._writer.write_table(self.pa.Table.from_arrays(arrays, schema=self.schema))
 
-    def commit(self, meta: Mapping[str, object]) -> None:
-        full = dict(meta)
-        full.update({"joint_names": list(self.joint_names), "t0_ns": self.t0_ns or 0})
-        try:
-            self._writer.add_key_value_metadata(
-                {META_KEY.decode(): json.dumps(to_jsonable(full), sort_keys=True, allow_nan=False)}
-            )
-            self._writer.close()
-        except BaseException as exc:
-            self._done = True
-            self._ctx.__exit__(type(exc), exc, exc.__traceback__)
-            raise
-        self._done = True
-        self._ctx.__exit__(None, None, None)
+    def _finish(self, meta: dict[str, object]) -> None:
+        self._writer.add_key_value_metadata(
+            {META_KEY.decode(): json.dumps(to_jsonable(meta), sort_keys=True, allow_nan=False)}
+        )
+        self._writer.close()
 
-    def abort(self) -> None:
-        if self._done:
-            return
-        self._done = True
-        try:
-            self._writer.close()
-        finally:
-            self._ctx.__exit__(RuntimeError, RuntimeError("aborted"), None)
-
-    def __enter__(self) -> LogParquetWriter:
-        return self
-
-    def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
-        if exc_type is not None or not self._done:
-            self.abort()
+    def _close(self) -> None:
+        self._writer.close()
 
 
 def parquet_columns(path: str | Path) -> list[str]:

@@ -207,17 +207,15 @@ def predict_piece(model: RobotModel, mf: ModelFile, piece: Log) -> np.ndarray:
     assert piece.acceleration is not None
     n = model.n_dof
     out = np.empty((piece.n_samples, n))
-    theta: np.ndarray | None = None
+    # The values spread over every standard column (zero elsewhere): one product with the rows
+    # as they come, instead of copying the selected columns out first.
+    theta = np.zeros(len(column_names(model, mf.options)))
+    theta[mf.standard_columns] = mf.values
     chunks = regressor_chunks(model, piece.position, piece.velocity, piece.acceleration, mf.options)
     # One BLAS thread: the products are narrow, and on a loaded 2-core machine threaded BLAS
     # made `predict` of 60 s of a 7-joint arm 2.2–2.8 s instead of 1.2–1.5 s.
     with single_threaded_blas():
         for sl, rows in chunks:
-            if theta is None:
-                # The values spread over every standard column (zero elsewhere): one product with
-                # the rows as they come, instead of copying the selected columns out first.
-                theta = np.zeros(rows.shape[1])
-                theta[mf.standard_columns] = mf.values
             out[sl] = (rows @ theta).reshape(sl.stop - sl.start, n)
     return out
 
