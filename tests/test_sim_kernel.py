@@ -122,7 +122,8 @@ def test_batched_runs_equal_runs_alone_bit_for_bit():
 
 
 def test_kernel_lanes_and_threads_do_not_change_bits():
-    """The same runs split into 1, 2 or 3 blocks of lanes (threads) give identical states."""
+    """The same runs in blocks of 4 lanes (the last one padded) or of one, on 1, 2 or 3 threads,
+    give identical states."""
     models = [_with_drives(load_robot(ROBOTS / "ur5.urdf"), seed=s) for s in range(5)]
     km = kernel.kernel_model(models)
     n = models[0].n_dof
@@ -135,7 +136,7 @@ def test_kernel_lanes_and_threads_do_not_change_bits():
     x0 = np.repeat(xd[:, :1].T, len(models), axis=0)
     limit = np.full(n, np.inf)
     args = (km, EPS, np.full(steps, 1e-3), 1, xd, grav.T.copy(), kp, kd, limit, x0)
-    outs = [kernel.closed_loop(*args, threads=t) for t in (1, 2, 3)]
+    outs = [kernel.closed_loop(*args, threads=t, lanes=w) for w in (4, 1) for t in (1, 2, 3)]
     for out in outs[1:]:
         np.testing.assert_array_equal(out.x, outs[0].x)
         np.testing.assert_array_equal(out.ubar, outs[0].ubar)
@@ -145,6 +146,40 @@ def test_kernel_lanes_and_threads_do_not_change_bits():
         np.testing.assert_array_equal(one.x[0], outs[0].x[r])
     assert outs[0].ok.all()
     assert not np.array_equal(outs[0].x[0], outs[0].x[1])
+
+
+def test_forward_dynamics_same_bits_in_any_lane_count():
+    """States as lanes of blocks of 1 or 4 (the last block padded) give the same accelerations."""
+    model = _with_drives(load_robot(ROBOTS / "panda.urdf"), seed=3)
+    q, qd, tau = _states(model, 11, seed=5)
+    km = kernel.kernel_model([model])
+    one = kernel.forward_dynamics(km, q, qd, tau, EPS, lanes=1)
+    four = kernel.forward_dynamics(km, q, qd, tau, EPS, lanes=4)
+    np.testing.assert_array_equal(one, four)
+    assert np.all(np.isfinite(one))
+
+
+def test_tanh_within_four_epsilons_of_libm():
+    """The kernel's own tanh (vectorizable, for tanh(q̇/ε) friction) against numpy's, relative."""
+    import numba
+    from dynid.pipeline.sim import _jit
+
+    @numba.njit
+    def ours(x):
+        out = np.empty_like(x)
+        for i in range(x.size):
+            out[i] = _jit.tanh(x[i])
+        return out
+
+    rng = np.random.default_rng(1)
+    tiny = np.geomspace(1e-300, 1.0, 3000)
+    x = np.concatenate(
+        [rng.uniform(-30, 30, 100_000), tiny, -tiny, [0.0, 19.99, 20.0, 20.01, 1e300, np.inf, -np.inf]]
+    )
+    ref = np.tanh(x)
+    got = ours(x)
+    assert np.all(np.abs(got - ref) <= 4 * np.finfo(float).eps * np.abs(ref))
+    assert np.isnan(ours(np.array([np.nan]))[0])
 
 
 def test_sincos_within_two_ulps_of_libm():

@@ -21,8 +21,9 @@ The physics is the model of `dynid.pipeline.dynamics.equations`, written out for
 Tests compare it with the numpy dynamics and with Pinocchio (tests/test_sim_kernel.py).
 Runs are independent: each has its own truth (perturbed parameters) and start state, and shares
 the desired trajectory, feedforward and gains (the nominal controller on one time grid). They
-are the SIMD lanes of the compiled arithmetic (the run axis innermost, `_jit`), in one block of
-lanes per thread (`numba.prange`), so a batch of K runs costs far less than K single runs.
+are the SIMD lanes of the compiled arithmetic (the run axis innermost, `_jit`), in blocks of 4
+lanes (one AVX2 vector of doubles) spread over threads (`numba.prange`), so a batch of K runs
+costs far less than K single runs.
 """
 
 from __future__ import annotations
@@ -80,6 +81,11 @@ def kernel_model(models: list[RobotModel]) -> KernelModel:
     )
 
 
+BATCH_LANES = 4
+"""Lanes of a block of runs (and of samples): one AVX2 vector of doubles. Two or more runs go
+in blocks of 4 (the last padded), one block per thread at a time; one run alone is one lane."""
+
+
 def _compiled():  # type: ignore[no-untyped-def]
     """The compiled functions (numba is imported here only, on first use)."""
     from dynid.pipeline.sim import _jit
@@ -88,42 +94,48 @@ def _compiled():  # type: ignore[no-untyped-def]
 
 
 def forward_dynamics(
-    km: KernelModel, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, eps: float, *, run: int = 0
+    km: KernelModel,
+    q: np.ndarray,
+    qd: np.ndarray,
+    tau: np.ndarray,
+    eps: float,
+    *,
+    run: int = 0,
+    lanes: int = 4,
 ) -> np.ndarray:
     """q̈ (N, n) of run `run` of `km` at states (N, n), for tests; tanh(q̇/ε) Coulomb friction.
 
-    The N states are the lanes of one call, so this exercises the vectorized lane loops.
+    The N states are the lanes of blocks of `lanes`, so this exercises the vectorized lane loops.
     """
     jit = _compiled()
-    count = np.asarray(q).shape[0]
 
-    def lanes(a: np.ndarray) -> np.ndarray:
-        return np.ascontiguousarray(np.asarray(a, dtype=float).T)
+    def states(a: np.ndarray) -> np.ndarray:
+        return np.ascontiguousarray(a, dtype=float)
 
-    pi = np.ascontiguousarray(np.repeat(km.inertials[run][:, :, None], count, axis=2))
-    dr = np.ascontiguousarray(np.repeat(km.drives[run][:, :, None], count, axis=2))
     out, ok = jit.forward_dynamics(
-        lanes(q),
-        lanes(qd),
-        lanes(tau),
+        jit.lane_tag(lanes),
+        states(q),
+        states(qd),
+        states(tau),
         km.parents,
         km.kind,
         km.r0,
         km.p0,
         km.axis,
-        pi,
-        dr,
+        np.ascontiguousarray(km.inertials[run]),
+        np.ascontiguousarray(km.drives[run]),
         km.gravity,
         float(eps),
     )
-    out = out.T.copy()
     out[~ok] = np.nan
     return out
 
 
 def mass_and_gravity(km: KernelModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(B + B_m) (N, n, n) and g (N, n) of run 0 of `km` at positions q (N, n)."""
-    return _compiled().mass_and_gravity(
+    jit = _compiled()
+    return jit.mass_and_gravity(
+        jit.lane_tag(BATCH_LANES),
         np.ascontiguousarray(q, dtype=float),
         km.parents,
         km.kind,
@@ -159,37 +171,46 @@ def closed_loop(
     x0: np.ndarray,
     *,
     threads: int | None = None,
+    lanes: int | None = None,
 ) -> KernelResult:
     """Integrate every run's closed loop over the control instants.
 
     h (K,) RK4 step of each period; xd (2n, K+1), ff (n, K+1) desired states and feedforward;
     kp, kd (n, n, K+1) or (n, n, 1) gains; limit (n,) effort limits (inf: none); x0 (R, 2n).
-    The runs are the SIMD lanes of one block per thread (at most `threads`, default numba's).
+    The runs are the SIMD lanes of blocks of `lanes` (default: one alone, else `BATCH_LANES`),
+    the blocks spread over at most `threads` threads (default numba's).
     """
+    import numba
+
     jit = _compiled()
     runs = km.inertials.shape[0]
-    if threads is None:
-        import numba
-
-        threads = numba.get_num_threads()
-    x, ubar, ok = jit.closed_loop(
-        km.parents,
-        km.kind,
-        km.r0,
-        km.p0,
-        km.axis,
-        km.inertials,
-        km.drives,
-        km.gravity,
-        float(eps),
-        np.ascontiguousarray(h, dtype=float),
-        int(substeps),
-        np.ascontiguousarray(xd.T),
-        np.ascontiguousarray(ff.T),
-        np.ascontiguousarray(kp.transpose(2, 0, 1)),
-        np.ascontiguousarray(kd.transpose(2, 0, 1)),
-        np.ascontiguousarray(limit, dtype=float),
-        np.ascontiguousarray(x0, dtype=float),
-        max(1, min(runs, int(threads))),
+    if lanes is None:
+        lanes = 1 if runs == 1 else BATCH_LANES
+    previous = numba.get_num_threads()
+    numba.set_num_threads(
+        max(1, min(previous if threads is None else int(threads), numba.config.NUMBA_NUM_THREADS))
     )
+    try:
+        x, ubar, ok = jit.closed_loop(
+            jit.lane_tag(lanes),
+            km.parents,
+            km.kind,
+            km.r0,
+            km.p0,
+            km.axis,
+            km.inertials,
+            km.drives,
+            km.gravity,
+            float(eps),
+            np.ascontiguousarray(h, dtype=float),
+            int(substeps),
+            np.ascontiguousarray(xd.T),
+            np.ascontiguousarray(ff.T),
+            np.ascontiguousarray(kp.transpose(2, 0, 1)),
+            np.ascontiguousarray(kd.transpose(2, 0, 1)),
+            np.ascontiguousarray(limit, dtype=float),
+            np.ascontiguousarray(x0, dtype=float),
+        )
+    finally:
+        numba.set_num_threads(previous)
     return KernelResult(x, ubar, ok)
