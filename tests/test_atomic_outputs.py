@@ -214,6 +214,10 @@ COMMANDS = {
         ["simulate", ROBOT, "{traj}", "-o", "{o}/log.mcap"],
         ["simulate", ROBOT, CASES / "simulate_traj_nan.csv", "-o", "{o}/log.mcap"],
     ),
+    "simulate-runs": (
+        ["simulate", ROBOT, "{traj}", "-o", "{o}/log.mcap", "--runs", "3"],
+        ["simulate", ROBOT, CASES / "simulate_traj_nan.csv", "-o", "{o}/log.mcap", "--runs", "3"],
+    ),
     "ingest": (
         ["ingest", ROBOT, "{log}", "-o", "{o}/log.csv"],
         ["ingest", ROBOT, CASES / "csv_non_numeric.csv", "-o", "{o}/log.csv"],

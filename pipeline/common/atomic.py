@@ -13,12 +13,14 @@ import json
 import math
 import os
 import re
+import shutil
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from dynid.pipeline.errors import OutputError
 
 
 @contextlib.contextmanager
@@ -54,6 +56,41 @@ def atomic_path(target: str | Path, suffix: str | None = None) -> Iterator[Path]
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
         raise
+
+
+@contextlib.contextmanager
+def atomic_batch(folder: str | Path, last: Sequence[str] = ()) -> Iterator[Path]:
+    """Files that appear together or not at all: yield an empty temporary folder inside `folder`.
+
+    When the block finishes without an exception, every file written in the temporary folder
+    (by any writer, with its own side files) is renamed into `folder` under the same name, the
+    names in `last` after all others and in that order; otherwise they are all deleted, and
+    the files already in `folder` stay as they were. The renames are checked beforehand (no
+    name may be taken by a folder), so a failure cannot stop the commit half-way.
+
+    Raises
+    ------
+    OutputError
+        A folder in `folder` has the name of a file to commit (nothing is renamed then).
+    """
+    folder = Path(folder) if str(folder) else Path(".")
+    folder.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(dir=folder, prefix=".dynid-", suffix=".part"))
+    try:
+        yield staging
+        names = sorted(p.name for p in staging.iterdir())
+        order = [name for name in names if name not in last] + [name for name in last if name in names]
+        for name in order:
+            if (folder / name).is_dir():
+                raise OutputError(
+                    "is a folder, so the output file of this name cannot replace it",
+                    path=folder / name,
+                    hint="Rename or remove that folder, or write the outputs elsewhere",
+                )
+        for name in order:
+            os.replace(staging / name, folder / name)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
 
 
 def write_text(target: str | Path, text: str) -> None:

@@ -54,6 +54,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from dynid.pipeline.common.parallel import map_threads
 from dynid.pipeline.common.progress import track
 from dynid.pipeline.dynamics.regressor import (
     RegressorOptions,
@@ -63,7 +64,7 @@ from dynid.pipeline.dynamics.regressor import (
     parameter_vector,
 )
 from dynid.pipeline.errors import ParameterFileError, SimulationError
-from dynid.pipeline.estimation.base_params import find_base_parameters
+from dynid.pipeline.estimation.base_params import BaseParameters, find_base_parameters
 from dynid.pipeline.logs.log import EffortKind, Log
 from dynid.pipeline.model.robot import Drive, RobotModel
 from dynid.pipeline.sim import kernel as sim_kernel
@@ -711,15 +712,34 @@ def _choose_substeps(
     return substeps
 
 
-def _check_loop_stability(loop: _Loop, t_ns: np.ndarray, xd: np.ndarray, h: float, poses: int = 64) -> None:
+@dataclass(frozen=True)
+class _StabilityPoses:
+    """The desired states the stability check linearizes at, and the nominal gains there.
+
+    idx : (P,) control instants; q, v : (n, P) desired states; k : (P, n, 2n) feedback rows.
+    They depend only on the time grid and the nominal controller, so the runs of one grid share them.
+    """
+
+    idx: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    k: np.ndarray
+
+
+def _stability_poses(schedule: GainSchedule, xd: np.ndarray, poses: int = 64) -> _StabilityPoses:
+    """`poses` instants spread evenly over the desired states xd (2n, K+1), with their gains."""
+    n = xd.shape[0] // 2
+    idx = np.unique(np.linspace(0, xd.shape[1] - 1, poses).round().astype(int))
+    q_s, v_s = np.ascontiguousarray(xd[:n, idx]), np.ascontiguousarray(xd[n:, idx])
+    kp, kd = schedule.at(q_s)
+    return _StabilityPoses(idx, q_s, v_s, _feedback_rows(kp, kd, idx.size))
+
+
+def _check_loop_stability(loop: _Loop, t_ns: np.ndarray, poses: _StabilityPoses, h: float) -> None:
     """Refuse gains whose sampled PD loop, linearized on the desired trajectory, is unstable."""
     if loop.schedule.is_zero:
         return
-    n = loop.plant.n
-    idx = np.unique(np.linspace(0, xd.shape[1] - 1, poses).round().astype(int))
-    q_s, v_s = np.ascontiguousarray(xd[:n, idx]), np.ascontiguousarray(xd[n:, idx])
-    kp, kd = loop.schedule.at(q_s)
-    k = _feedback_rows(kp, kd, idx.size)
+    idx, q_s, v_s, k = poses.idx, poses.q, poses.v, poses.k
     u = loop.plant.bias(q_s, v_s)  # a command holding the desired state
     lin = _linearize(loop, q_s, v_s, u, 1)
     _, _, a = _jacobian(loop, lin, v_s, np.full(idx.size, h), k)
@@ -759,14 +779,21 @@ def simulate(
 
 
 def simulate_runs(
-    model: RobotModel, trajectory: Log, config: SimulationConfig, *, rngs: list[np.random.Generator]
+    model: RobotModel,
+    trajectory: Log,
+    config: SimulationConfig,
+    *,
+    rngs: list[np.random.Generator],
+    workers: int = 1,
 ) -> list[SimulationResult]:
     """Monte-Carlo runs of `simulate`: one run per generator, each its own truth, noise and drops.
 
     Run k with generator g gives exactly `simulate(..., rng=g)`. What the runs share (the
     desired trajectory at the control instants, the nominal controller's gains and feedforward)
     is computed once per time grid; with the compiled kernel (`dynid.pipeline.sim.kernel`) the
-    runs of one grid and step are integrated in one call, spread over threads.
+    runs of one grid and step are integrated in one call, spread over threads. `workers`
+    threads run the per-run checks before it and the sensors after it (the results do not
+    depend on their number).
     """
     config.validate()
     if tuple(trajectory.joint_names) != tuple(model.joint_names):
@@ -813,8 +840,10 @@ def simulate_runs(
         key = run.t_ns.tobytes()
         if key not in shared:
             shared[key] = _grid(model, nominal, trajectory, config, run.t_ns, compiled)
-        grid = shared[key]
-        run.grid = grid
+        run.grid = shared[key]
+
+    def prepare(run: _Run) -> None:
+        grid = run.grid
         run.plant = Plant(run.truth, coulomb_eps=eps)
         run.substeps = _choose_substeps(run.plant, grid.q_des[0], period, config.substeps, model.joint_names)
         run.loop = _Loop(
@@ -825,7 +854,11 @@ def simulate_runs(
             config.tolerance,
             config.tolerance * config.control_rate_hz,
         )
-        _check_loop_stability(run.loop, run.t_ns, grid.xd, period / run.substeps)
+        _check_loop_stability(run.loop, run.t_ns, grid.poses, period / run.substeps)
+
+    # Each run's checks and (after the closed loop) its sensors use only its own truth and
+    # generators, so they run on threads with the results and the first error of a loop.
+    map_threads(prepare, runs, workers=workers)
     if compiled:
         groups: dict[tuple[bytes, int], list[_Run]] = {}
         for run in runs:
@@ -835,7 +868,7 @@ def simulate_runs(
     else:
         for run in runs:
             run.solved = closed_loop(run.loop, run.t_ns, run.grid.xd, run.grid.ff, window=config.window)
-    return [_measure(model, config, run) for run in runs]
+    return map_threads(lambda run: _measure(model, config, run), runs, workers=workers)
 
 
 ENGINES = ("auto", "numpy", "compiled")
@@ -851,6 +884,7 @@ class _Grid:
     xd: np.ndarray
     ff: np.ndarray
     schedule: GainSchedule
+    poses: _StabilityPoses
     nominal_inertia: np.ndarray | None = None  # (n, n, K+1) B_nom(q_d), when computed by the kernel
 
 
@@ -901,7 +935,7 @@ def _grid(
             qd_des.T.copy(),
             None if qdd_des is None else qdd_des.T.copy(),
         )
-    return _Grid(q_des, qd_des, xd, ff, schedule, inertia)
+    return _Grid(q_des, qd_des, xd, ff, schedule, _stability_poses(schedule, xd), inertia)
 
 
 def _closed_loop_compiled(group: list[_Run], eps: float, config: SimulationConfig) -> None:
@@ -1035,16 +1069,42 @@ def _measure(model: RobotModel, config: SimulationConfig, run: _Run) -> Simulati
 
 
 # --------------------------------------------------------------------------- truth file
-def truth_document(result: SimulationResult, *, rng: np.random.Generator | None = None) -> dict[str, Any]:
+def _truth_options(coulomb_eps: float) -> RegressorOptions:
+    # The truth file's base parameters keep their columns (armature, viscous, Coulomb) whatever
+    # the identification default (`DEFAULT_FRICTION`) is, so truth files stay comparable.
+    return RegressorOptions(friction=("viscous", "coulomb"), coulomb_eps=coulomb_eps)
+
+
+def truth_base_parameters(
+    truth: RobotModel, coulomb_eps: float, *, rng: np.random.Generator | None = None
+) -> BaseParameters:
+    """The base parameters of the truth file's regressor columns (`truth_document`).
+
+    They depend on the kinematics only (the regressor is linear in the parameters and does
+    not contain them; Gautier & Khalil, 1990), so every truth drawn from one robot file, which
+    differ only in their inertial and drive parameters, has the same ones.
+    """
+    opts = _truth_options(coulomb_eps)
+    return find_base_parameters(truth, opts, rng=rng if rng is not None else np.random.default_rng(0))
+
+
+def truth_document(
+    result: SimulationResult,
+    *,
+    rng: np.random.Generator | None = None,
+    base: BaseParameters | None = None,
+) -> dict[str, Any]:
     """The truth file's content: the named true parameter vector (the `write_parameters` format)
     plus the true base parameters for the default regressor columns and the simulation settings.
+
+    `base`: `truth_base_parameters` of a truth with the same kinematics (Monte-Carlo runs
+    share it); computed here when None.
     """
     truth = result.truth
     names, values = all_parameters(truth)
-    # The truth file's base parameters keep their columns (armature, viscous, Coulomb) whatever
-    # the identification default (`DEFAULT_FRICTION`) is, so truth files stay comparable.
-    opts = RegressorOptions(friction=("viscous", "coulomb"), coulomb_eps=result.summary.coulomb_eps)
-    base = find_base_parameters(truth, opts, rng=rng if rng is not None else np.random.default_rng(0))
+    opts = _truth_options(result.summary.coulomb_eps)
+    if base is None:
+        base = truth_base_parameters(truth, result.summary.coulomb_eps, rng=rng)
     pi = parameter_vector(truth, opts)
     assert tuple(base.column_names) == column_names(truth, opts)
     beta = base.combination @ pi

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from dynid.pipeline.common.atomic import write_json
-from dynid.pipeline.errors import LogFormatError
+from dynid.pipeline.common.atomic import atomic_batch, write_json
+from dynid.pipeline.common.parallel import map_threads, worker_count
+from dynid.pipeline.errors import LogFormatError, OutputError
 from dynid.pipeline.logs.ingest import read_log_csv
 from dynid.pipeline.logs.log import write_log_csv
 from dynid.pipeline.logs.mcap_writer import write_jointstate_mcap
@@ -17,6 +20,7 @@ from dynid.pipeline.sim.simulate import (
     SimulationResult,
     simulate,
     simulate_runs,
+    truth_base_parameters,
     truth_document,
 )
 
@@ -102,30 +106,67 @@ def simulate_runs_to_files(
     seed: int,
     runs: int = 1,
     fmt: str | None = None,
+    workers: int | None = None,
 ) -> list[SimulationFiles]:
     """`simulate_to_files` for `runs` Monte-Carlo runs: LOG_000.mcap … and a truth file each.
 
     One run is exactly `simulate_to_files` (output name and seed stream unchanged); K runs draw
     K independent streams spawned from `seed` (own truth perturbation, noise and drops) and are
-    simulated together (`dynid.pipeline.sim.simulate.simulate_runs`). Every run is simulated
-    before any file is written, each truth before its log.
+    simulated together (`dynid.pipeline.sim.simulate.simulate_runs`). The per-run work around
+    the closed loop (checks, sensors, truth documents, encoding and writing the files) runs on
+    `workers` threads (default: the available cores, at most `runs`); the files do not depend
+    on their number.
+
+    All or nothing (`dynid.pipeline.common.atomic.atomic_batch`): the files are renamed into
+    place only when every run was simulated and every file written, the truth files (and CSV
+    sidecars) before the logs. A failure leaves no new file behind and the previous ones as they were.
+
+    Raises
+    ------
+    OutputError
+        A file cannot be written (the folder is not writable, the disk is full, …).
     """
     if runs == 1:
         return [simulate_to_files(model, trajectory_path, output, config, seed=seed, fmt=fmt)]
     kind = log_format(output, fmt)
-    trajectory = read_log_csv(trajectory_path, joint_names=model.joint_names)
+    workers = worker_count(runs) if workers is None else workers
+    trajectory = read_log_csv(trajectory_path, joint_names=model.joint_names, refuse_missing=True)
     rngs = np.random.default_rng(seed).spawn(runs)
-    results = simulate_runs(model, trajectory, config, rngs=rngs)
-    written = []
-    for k, result in enumerate(results):
-        log = run_path(output, k, runs)
-        document = truth_document(result)
+    results = simulate_runs(model, trajectory, config, rngs=rngs, workers=workers)
+    # Every truth of the batch has the robot file's kinematics: one set of base parameters.
+    base = truth_base_parameters(results[0].truth, config.coulomb_eps)
+    logs = [run_path(output, k, runs) for k in range(runs)]
+
+    def write(k: int, staging: Path) -> None:
+        result, log = results[k], logs[k]
+        document = truth_document(result, base=base)
         document["simulation"]["seed"] = seed
         document["simulation"]["run"] = k
-        write_json(truth_path(log), document)
-        if kind == "csv":
-            write_log_csv(log, result.log)
-        else:
-            write_jointstate_mcap(log, result.log)
-        written.append(SimulationFiles(log, truth_path(log), kind, result))
-    return written
+        with _output_error(truth_path(log)):
+            write_json(staging / truth_path(log).name, document)
+        with _output_error(log):
+            if kind == "csv":
+                write_log_csv(staging / log.name, result.log)
+            else:
+                write_jointstate_mcap(staging / log.name, result.log)
+
+    # Every file goes to one temporary folder next to the outputs and is renamed into place only
+    # when all are written, the logs last (Make takes the logs for the targets).
+    with _output_error(logs[0]), atomic_batch(logs[0].parent, last=[log.name for log in logs]) as staging:
+        map_threads(lambda k: write(k, staging), range(runs), workers=workers)
+    return [SimulationFiles(log, truth_path(log), kind, r) for log, r in zip(logs, results, strict=True)]
+
+
+@contextlib.contextmanager
+def _output_error(target: Path) -> Iterator[None]:
+    """Report a file system refusal while writing `target` as an OutputError naming it."""
+    try:
+        yield
+    except OSError as exc:
+        folder = target.parent
+        reason = f"its folder {folder} is not a folder" if folder.exists() and not folder.is_dir() else None
+        raise OutputError(
+            f"cannot write this file ({reason or exc.strerror or exc})",
+            path=target,
+            hint="Check that the output folder is a writable directory with free space",
+        ) from None
