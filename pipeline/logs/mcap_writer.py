@@ -288,11 +288,14 @@ def _message_index(times: np.ndarray, offsets: np.ndarray) -> bytes:
 
 
 def _compressor(compression: str):  # type: ignore[no-untyped-def]
-    """The chunk compressor and its MCAP name, as the mcap Writer calls them."""
+    """A chunk compressor for one file and its MCAP name, giving the mcap Writer's bytes."""
     if compression == "zstd":
         import zstandard
 
-        return zstandard.compress, "zstd"
+        # The mcap Writer calls zstandard.compress per chunk, which is documented as
+        # ZstdCompressor(level=3).compress: one compressor per file gives the same bytes
+        # without setting up a compression context per chunk (not shared: not thread-safe).
+        return zstandard.ZstdCompressor(level=3).compress, "zstd"
     if compression == "lz4":
         import lz4.frame
 
