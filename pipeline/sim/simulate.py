@@ -926,7 +926,9 @@ def _grid(
         # The same nominal B(q_d) and g(q_d) from the compiled kernel (tested equal to dynamics).
         b_nom, g_nom = sim_kernel.mass_and_gravity(sim_kernel.kernel_model([model]), q_des)
         ff = np.ascontiguousarray(g_nom.T)
-        inertia = np.ascontiguousarray(b_nom.transpose(1, 2, 0))
+        # A view in the (n, n, K+1) convention: the gains computed from it keep the kernel's
+        # sample-major memory order, so the kernel takes them without a transposing copy.
+        inertia = b_nom.transpose(1, 2, 0)
     else:
         ff = feedforward_torque(
             nominal,
