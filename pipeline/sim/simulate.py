@@ -54,7 +54,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from dynid.pipeline.common.parallel import map_threads
+from dynid.pipeline.common.parallel import map_threads, worker_count
 from dynid.pipeline.common.progress import track
 from dynid.pipeline.dynamics.regressor import (
     RegressorOptions,
@@ -784,7 +784,7 @@ def simulate_runs(
     config: SimulationConfig,
     *,
     rngs: list[np.random.Generator],
-    workers: int = 1,
+    workers: int | None = None,
 ) -> list[SimulationResult]:
     """Monte-Carlo runs of `simulate`: one run per generator, each its own truth, noise and drops.
 
@@ -792,8 +792,8 @@ def simulate_runs(
     desired trajectory at the control instants, the nominal controller's gains and feedforward)
     is computed once per time grid; with the compiled kernel (`dynid.pipeline.sim.kernel`) the
     runs of one grid and step are integrated in one call, spread over threads. `workers`
-    threads run the per-run checks before it and the sensors after it (the results do not
-    depend on their number).
+    threads (default: the available cores, at most one per run) run the per-run sensors after
+    it; the results do not depend on their number.
     """
     config.validate()
     if tuple(trajectory.joint_names) != tuple(model.joint_names):
@@ -840,10 +840,8 @@ def simulate_runs(
         key = run.t_ns.tobytes()
         if key not in shared:
             shared[key] = _grid(model, nominal, trajectory, config, run.t_ns, compiled)
-        run.grid = shared[key]
-
-    def prepare(run: _Run) -> None:
-        grid = run.grid
+        grid = shared[key]
+        run.grid = grid
         run.plant = Plant(run.truth, coulomb_eps=eps)
         run.substeps = _choose_substeps(run.plant, grid.q_des[0], period, config.substeps, model.joint_names)
         run.loop = _Loop(
@@ -855,10 +853,6 @@ def simulate_runs(
             config.tolerance * config.control_rate_hz,
         )
         _check_loop_stability(run.loop, run.t_ns, grid.poses, period / run.substeps)
-
-    # Each run's checks and (after the closed loop) its sensors use only its own truth and
-    # generators, so they run on threads with the results and the first error of a loop.
-    map_threads(prepare, runs, workers=workers)
     if compiled:
         groups: dict[tuple[bytes, int], list[_Run]] = {}
         for run in runs:
@@ -868,6 +862,9 @@ def simulate_runs(
     else:
         for run in runs:
             run.solved = closed_loop(run.loop, run.t_ns, run.grid.xd, run.grid.ff, window=config.window)
+    # Each run's sensors use only its own states and generators: threads give the loop's results.
+    # (The checks above are many small numpy calls that hold the GIL: threads did not pay there.)
+    workers = worker_count(len(runs)) if workers is None else workers
     return map_threads(lambda run: _measure(model, config, run), runs, workers=workers)
 
 
