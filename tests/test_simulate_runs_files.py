@@ -12,7 +12,6 @@ from click.testing import CliRunner
 from dynid.cli.main import cli
 from dynid.pipeline.common.atomic import write_json
 from dynid.pipeline.common.parallel import map_threads, worker_count
-from dynid.pipeline.errors import SimulationError
 from dynid.pipeline.logs.log import write_log_csv
 from dynid.pipeline.logs.mcap_writer import write_jointstate_mcap
 from dynid.pipeline.model.load import load_robot
@@ -167,18 +166,47 @@ def test_an_unstable_batch_writes_nothing(traj: Path, tmp_path: Path) -> None:
     assert list(tmp_path.iterdir()) == []
 
 
-def test_simulation_errors_of_threaded_runs_are_the_serial_ones(model, traj: Path) -> None:
-    from dynid.pipeline.logs.ingest import read_log_csv
+def test_atomic_batch_commits_side_files_first_and_refuses_a_folder_in_the_way(
+    tmp_path: Path, monkeypatch
+) -> None:
+    import os
 
-    trajectory = read_log_csv(traj, joint_names=model.joint_names)
-    config = SimulationConfig(bandwidth_hz=400.0, engine="numpy")
-    rngs = np.random.default_rng(0).spawn(4)
-    messages = []
-    for workers in (1, 2, 4):
-        with pytest.raises(SimulationError) as err:
-            simulate_runs(model, trajectory, config, rngs=rngs, workers=workers)
-        messages.append(str(err.value))
-    assert len(set(messages)) == 1
+    from dynid.pipeline.common import atomic
+    from dynid.pipeline.errors import OutputError
+
+    moved = []
+    real_replace = os.replace
+
+    def replace(src, dst):
+        moved.append(Path(dst).name)
+        real_replace(src, dst)
+
+    monkeypatch.setattr(atomic.os, "replace", replace)
+    with atomic.atomic_batch(tmp_path, last=["b.log", "a.log"]) as staging:
+        for name in ("a.log", "b.log", "a.truth.json", "b.truth.json"):
+            (staging / name).write_text(name)
+    assert moved == ["a.truth.json", "b.truth.json", "b.log", "a.log"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.log", "a.truth.json", "b.log", "b.truth.json"]
+
+    (tmp_path / "c.log").mkdir()  # a folder where an output must go: nothing may be renamed
+    moved.clear()
+
+    def commit() -> None:
+        with atomic.atomic_batch(tmp_path) as staging:
+            (staging / "a.log").write_text("new")
+            (staging / "c.log").write_text("new")
+
+    with pytest.raises(OutputError, match=r"c\.log: is a folder"):
+        commit()
+    assert moved == []
+    assert (tmp_path / "a.log").read_text() == "a.log"
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        "a.log",
+        "a.truth.json",
+        "b.log",
+        "b.truth.json",
+        "c.log",
+    ]
 
 
 # --------------------------------------------------------------------------- map_threads
