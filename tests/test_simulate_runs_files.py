@@ -247,6 +247,17 @@ def test_map_threads_raises_the_first_failing_item_in_order_after_the_started_on
     assert count < 37, "the items after the failure were not cancelled"
 
 
+def test_map_threads_tasks_see_the_callers_context_variables() -> None:
+    from dynid.pipeline.common import progress
+
+    progress.set_enabled(False)
+    try:
+        seen = map_threads(lambda _: progress._enabled.get(), range(4), workers=2)
+    finally:
+        progress.set_enabled(True)
+    assert seen == [False] * 4
+
+
 def test_worker_count_is_the_available_cores_at_most_the_tasks() -> None:
     import os
 

@@ -7,6 +7,7 @@ copying or pickling them.
 
 from __future__ import annotations
 
+import contextvars
 import os
 from collections.abc import Callable, Iterable
 from concurrent.futures import ThreadPoolExecutor
@@ -42,7 +43,9 @@ def map_threads(fn: Callable[[T], R], items: Iterable[T], *, workers: int | None
     if workers == 1:
         return [fn(x) for x in items]
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        futures = [pool.submit(fn, x) for x in items]
+        # Each task runs in a copy of the caller's context, so context variables (such as the
+        # CLI's silenced progress bars) hold in it as they would in the loop.
+        futures = [pool.submit(contextvars.copy_context().run, fn, x) for x in items]
         try:
             return [f.result() for f in futures]
         except BaseException:
