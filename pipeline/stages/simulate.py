@@ -112,8 +112,8 @@ def simulate_runs_to_files(
 
     One run is exactly `simulate_to_files` (output name and seed stream unchanged); K runs draw
     K independent streams spawned from `seed` (own truth perturbation, noise and drops) and are
-    simulated together (`dynid.pipeline.sim.simulate.simulate_runs`). The per-run work around
-    the closed loop (checks, sensors, truth documents, encoding and writing the files) runs on
+    simulated together (`dynid.pipeline.sim.simulate.simulate_runs`). The per-run work after
+    the closed loop (sensors, truth documents, encoding and writing the files) runs on
     `workers` threads (default: the available cores, at most `runs`); the files do not depend
     on their number.
 
