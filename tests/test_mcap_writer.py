@@ -79,13 +79,17 @@ def test_bytes_equal_the_per_message_writer(
     # Received out of order by up to 3 ms: the chunk times are minima and maxima, not ends.
     recv = log.t_ns + np.random.default_rng(1).integers(0, 3_000_000, samples)
     ours, ref = tmp_path / "ours.mcap", tmp_path / "ref.mcap"
-    write_jointstate_mcap(ours, log, frame_id=frame_id, log_time_ns=recv, compression=compression)
+    # At the mcap Writer's zstd level (dynid's default is faster, see the next test).
+    write_jointstate_mcap(
+        ours, log, frame_id=frame_id, log_time_ns=recv, compression=compression, zstd_level=3
+    )
     _reference(ref, log, frame_id=frame_id, log_time_ns=recv, compression=compression)
     assert ours.read_bytes() == ref.read_bytes()
 
 
 def test_chunking_and_read_back(tmp_path):
-    """Several 1 MiB chunks, read back by dynid's own reader bit for bit."""
+    """Several 1 MiB chunks at the default zstd level, read back by dynid's own reader and by
+    the mcap library's bit for bit."""
     log = _log(20000, 7, velocity=True, effort=True, seed=3, nan=False)
     path = tmp_path / "log.mcap"
     write_jointstate_mcap(path, log)
@@ -104,3 +108,16 @@ def test_chunking_and_read_back(tmp_path):
     np.testing.assert_array_equal(back.velocity, log.velocity)
     np.testing.assert_array_equal(back.effort, log.effort)
     assert back.effort_kind is log.effort_kind
+    # The same records as at the mcap Writer's level (whose bytes the test above pins down).
+    ref = tmp_path / "level3.mcap"
+    write_jointstate_mcap(ref, log, zstd_level=3)
+
+    def records(p):
+        with open(p, "rb") as fh:
+            return [
+                (m.channel_id, m.log_time, m.publish_time, m.data)
+                for _, _, m in make_reader(fh).iter_messages()
+            ]
+
+    assert records(path) == records(ref)
+    assert path.read_bytes() != ref.read_bytes()

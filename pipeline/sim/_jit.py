@@ -221,15 +221,12 @@ def bias_torque(tag, qd, parents, kind, axis, pi, rot, pos, kin, fm, moved, out)
     n = parents.shape[0]
     for j in range(n):
         p = parents[j]
-        kp = 9 * L * (p if p >= 0 else n)
-        # A view of the parent's row: an offset loaded from `parents` would put a sign test (numba's
-        # negative-index wraparound) in every access of the lane loop, which then does not vectorize.
-        par = kin[kp : kp + 9 * L]
+        kp = _at(9 * L * (p if p >= 0 else n))
         kj, rj, pj = 9 * L * j, 9 * L * j, 3 * L * j
         for r in range(L):
-            wx, wy, wz = par[r], par[L + r], par[2 * L + r]
-            lx, ly, lz = par[3 * L + r], par[4 * L + r], par[5 * L + r]
-            ax, ay, az = par[6 * L + r], par[7 * L + r], par[8 * L + r]
+            wx, wy, wz = kin[kp + r], kin[kp + L + r], kin[kp + 2 * L + r]
+            lx, ly, lz = kin[kp + 3 * L + r], kin[kp + 4 * L + r], kin[kp + 5 * L + r]
+            ax, ay, az = kin[kp + 6 * L + r], kin[kp + 7 * L + r], kin[kp + 8 * L + r]
             px, py, pz = pos[pj + r], pos[pj + L + r], pos[pj + 2 * L + r]
             # a_p + α_p × p + ω_p × (ω_p × p), in the parent frame.
             t1x, t1y, t1z = _cross(lx, ly, lz, px, py, pz)
@@ -329,10 +326,10 @@ def bias_torque(tag, qd, parents, kind, axis, pi, rot, pos, kin, fm, moved, out)
                 t3x, t3y, t3z = _cross(pos[pj + r], pos[pj + L + r], pos[pj + 2 * L + r], t1x, t1y, t1z)
                 moved[r], moved[L + r], moved[2 * L + r] = t1x, t1y, t1z
                 moved[3 * L + r], moved[4 * L + r], moved[5 * L + r] = t2x + t3x, t2y + t3y, t2z + t3z
-            par = fm[fp : fp + 6 * L]
+            fp = _at(fp)
             for e in range(6):
                 for r in range(L):
-                    par[e * L + r] += moved[e * L + r]
+                    fm[fp + e * L + r] += moved[e * L + r]
 
 
 @inline
@@ -422,15 +419,15 @@ def mass_matrix(tag, parents, kind, axis, pi, rot, pos, comp, tmp, moved, out):
             moved[L + r] = h0 + m * px
             moved[2 * L + r] = h1 + m * py
             moved[3 * L + r] = h2 + m * pz
-        par = comp[cp : cp + 13 * L]
+        cp = _at(cp)
         for e in range(13):
             for r in range(L):
-                par[e * L + r] += moved[e * L + r]
+                comp[cp + e * L + r] += moved[e * L + r]
     # tmp rows 0..5: [moment about the origin; force] of column i's unit motion, body frame.
     for i in range(n):
         zx, zy, zz = axis[i, 0], axis[i, 1], axis[i, 2]
         ci = 13 * L * i
-        diag = _row(out, L, (n + 1) * i)
+        dg = _at((n + 1) * i * L)
         if kind[i] == 0:
             # Composite inertia times [z; 0]: moment I z, force z × h.
             for r in range(L):
@@ -442,7 +439,7 @@ def mass_matrix(tag, parents, kind, axis, pi, rot, pos, comp, tmp, moved, out):
                 tmp[3 * L + r] = zy * hz - zz * hy
                 tmp[4 * L + r] = zz * hx - zx * hz
                 tmp[5 * L + r] = zx * hy - zy * hx
-                diag[r] = zx * f0 + zy * f1 + zz * f2
+                out[dg + r] = zx * f0 + zy * f1 + zz * f2
         else:
             # Times [0; z]: moment h × z, force m z.
             for r in range(L):
@@ -452,15 +449,14 @@ def mass_matrix(tag, parents, kind, axis, pi, rot, pos, comp, tmp, moved, out):
                 tmp[L + r] = hz * zx - hx * zz
                 tmp[2 * L + r] = hx * zy - hy * zx
                 tmp[3 * L + r], tmp[4 * L + r], tmp[5 * L + r] = m * zx, m * zy, m * zz
-                diag[r] = zx * tmp[3 * L + r] + zy * tmp[4 * L + r] + zz * tmp[5 * L + r]
+                out[dg + r] = zx * tmp[3 * L + r] + zy * tmp[4 * L + r] + zz * tmp[5 * L + r]
         j = i
         while parents[j] >= 0:
             # To the parent frame: f_p = R f, n_p = R n + p × (R f); then the parent's row of
             # column i is its axis against the moment (revolute) or the force (prismatic).
             p = parents[j]
             ax, ay, az = axis[p, 0], axis[p, 1], axis[p, 2]
-            rj, pj = 9 * L * j, 3 * L * j
-            row = _row(out, L, n * i + p)
+            rj, pj, ob = _at(9 * L * j), _at(3 * L * j), _at((n * i + p) * L)
             revolute = kind[p] == 0
             for r in range(L):
                 r00, r01, r02 = rot[rj + r], rot[rj + L + r], rot[rj + 2 * L + r]
@@ -481,7 +477,7 @@ def mass_matrix(tag, parents, kind, axis, pi, rot, pos, comp, tmp, moved, out):
                 tmp[r], tmp[L + r], tmp[2 * L + r] = mx, my, mz
                 tmp[3 * L + r], tmp[4 * L + r], tmp[5 * L + r] = gx, gy, gz
                 v = (ax * mx + ay * my + az * mz) if revolute else (ax * gx + ay * gy + az * gz)
-                row[r] = v
+                out[ob + r] = v
             j = p
 
 
@@ -509,9 +505,9 @@ def _drives(tag, n, qd, u, bias, dr, eps, bm, rhs):
     L = len(tag)
     for j in range(n):
         qj, dj = L * j, 4 * L * j
-        diag = _row(bm, L, (n + 1) * j)
+        dg = _at((n + 1) * j * L)
         for r in range(L):
-            diag[r] += dr[dj + r]
+            bm[dg + r] += dr[dj + r]
             rhs[qj + r] = (
                 u[qj + r]
                 - bias[qj + r]
@@ -528,56 +524,61 @@ def _solve(tag, n, bm, rhs, tmp, ok, out):
     flags its lane and gives NaN or inf accelerations; nothing branches inside the lane loops.
 
     Each entry is accumulated in `tmp` and stored once: updating one row of `bm` (or `out`) from
-    another inside a lane loop would need overlap checks and not vectorize. Rows of `bm` are
-    views (`_row`), so that no lane loop indexes with a product of run-time values.
+    another inside a lane loop would need overlap checks and not vectorize.
     """
     L = len(tag)
     acc, inv = tmp[:L], tmp[L : 2 * L]
     for j in range(n):
-        bj = _row(bm, n * L, j)
+        bj = n * L * j
         for i in range(j, n):
-            bi = _row(bm, n * L, i)
+            bi = n * L * i
+            bij = _at(bi + j * L)
             for r in range(L):
-                acc[r] = bi[j * L + r]
+                acc[r] = bm[bij + r]
             for k in range(j):
+                bik, bjk = _at(bi + k * L), _at(bj + k * L)
                 for r in range(L):
-                    acc[r] -= bi[k * L + r] * bj[k * L + r]
+                    acc[r] -= bm[bik + r] * bm[bjk + r]
             if i == j:
                 for r in range(L):
                     ok[r] &= acc[r] > 0.0
                     d = np.sqrt(acc[r])
-                    bi[j * L + r] = d
+                    bm[bij + r] = d
                     inv[r] = 1.0 / d
             else:
                 for r in range(L):
-                    bi[j * L + r] = acc[r] * inv[r]
+                    bm[bij + r] = acc[r] * inv[r]
     for j in range(n):
-        bj = _row(bm, n * L, j)
+        bj = n * L * j
         for r in range(L):
             acc[r] = rhs[j * L + r]
         for k in range(j):
+            bjk = _at(bj + k * L)
             for r in range(L):
-                acc[r] -= bj[k * L + r] * out[k * L + r]
+                acc[r] -= bm[bjk + r] * out[k * L + r]
+        bjj = _at(bj + j * L)
         for r in range(L):
-            out[j * L + r] = acc[r] / bj[j * L + r]
+            out[j * L + r] = acc[r] / bm[bjj + r]
     for j in range(n - 1, -1, -1):
         for r in range(L):
             acc[r] = out[j * L + r]
         for k in range(j + 1, n):
-            bk = _row(bm, n * L, k)
+            bkj = _at(n * L * k + j * L)
             for r in range(L):
-                acc[r] -= bk[j * L + r] * out[k * L + r]
-        bj = _row(bm, n * L, j)
+                acc[r] -= bm[bkj + r] * out[k * L + r]
+        bjj = _at(n * L * j + j * L)
         for r in range(L):
-            out[j * L + r] = acc[r] / bj[j * L + r]
+            out[j * L + r] = acc[r] / bm[bjj + r]
 
 
 @inline
-def _row(a, width, i):
-    # The view a[width·i : width·(i + 1)]: an index built from a product of two run-time values
-    # keeps numba's negative-index test in the lane loop (LLVM cannot prove it non-negative),
-    # and the loop then does not vectorize; in a view, the index is the loop's own.
-    return a[width * i : width * (i + 1)]
+def _at(offset):
+    # An offset that LLVM can see is non-negative (and far from overflowing when a lane is
+    # added). numba tests every signed index for a negative value to wrap around; when the offset
+    # is a product of run-time values (or comes from `parents`), LLVM cannot drop that test, and
+    # a lane loop with a test in every access does not vectorize. A view instead would cost a
+    # reference count per row.
+    return offset & 0x3FFF_FFFF_FFFF_FFFF
 
 
 @jit
