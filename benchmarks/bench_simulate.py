@@ -183,11 +183,15 @@ def main() -> None:
 
     # Monte-Carlo: K runs (own truth ±10 %, own noise) against one, same engine, in one process.
     mc = SimulationConfig(coulomb_eps=0.05, perturb_pct=10.0, engine=engines[0])
-    rngs = [np.random.default_rng(s) for s in range(args.runs)]
-    t_one, _ = _timed(lambda: simulate_runs(model, traj, mc, rngs=[np.random.default_rng(0)]))
-    t_k, _ = _timed(lambda: simulate_runs(model, traj, mc, rngs=rngs))
+    # Alternating, best of --repeat each (one batch and one run meet the same machine state).
+    t_one = t_k = np.inf
+    for _ in range(args.repeat):
+        rngs = [np.random.default_rng(s) for s in range(args.runs)]
+        t_one = min(t_one, _timed(lambda: simulate_runs(model, traj, mc, rngs=[np.random.default_rng(0)]))[0])
+        t_k = min(t_k, _timed(lambda rngs=rngs: simulate_runs(model, traj, mc, rngs=rngs))[0])
     print(
-        f"Monte-Carlo ({engines[0]}), in memory: K={args.runs} runs {t_k:.2f} s vs one run {t_one:.2f} s: "
+        f"Monte-Carlo ({engines[0]}), in memory, best of {args.repeat}: K={args.runs} runs {t_k:.2f} s "
+        f"vs one run {t_one:.2f} s: "
         f"{t_k / t_one:.2f}x the wall time of one run (target <= 2x)"
     )
     with tempfile.TemporaryDirectory() as folder:
@@ -196,23 +200,25 @@ def main() -> None:
         write_log_csv(path / "short.csv", short)
         # Warm-up: the imports the file stages need (pandas, mcap, zstandard), paid once per command.
         simulate_runs_to_files(model, path / "short.csv", path / "warm.mcap", mc, seed=0, runs=2)
-        files = {}
-        for k in (1, args.runs):
-            files[k], _ = _timed(
-                lambda k=k: simulate_runs_to_files(
-                    model, path / "traj.csv", path / f"K{k}.mcap", mc, seed=0, runs=k
+        files = {1: np.inf, args.runs: np.inf}
+        for _ in range(args.repeat):
+            for k in (1, args.runs):
+                wall, _ = _timed(
+                    lambda k=k: simulate_runs_to_files(
+                        model, path / "traj.csv", path / f"K{k}.mcap", mc, seed=0, runs=k
+                    )
                 )
-            )
+                files[k] = min(files[k], wall)
     print(
-        f"Monte-Carlo ({engines[0]}), files (MCAP + truth each, as `dynid simulate --runs`): "
-        f"K={args.runs} {files[args.runs]:.2f} s vs one run {files[1]:.2f} s: "
+        f"Monte-Carlo ({engines[0]}), files (MCAP + truth each, as `dynid simulate --runs`), best of "
+        f"{args.repeat}: K={args.runs} {files[args.runs]:.2f} s vs one run {files[1]:.2f} s: "
         f"{files[args.runs] / files[1]:.2f}x (target <= 2x)"
     )
     if engines[0] == "compiled":
-        _kernel_options(model, traj, mc, args.runs)
+        _kernel_options(model, traj, mc, args.runs, args.repeat)
 
 
-def _kernel_options(model, traj: Log, config: SimulationConfig, runs: int) -> None:
+def _kernel_options(model, traj: Log, config: SimulationConfig, runs: int, repeat: int) -> None:
     """The closed-loop kernel alone: K runs as SIMD lanes on one thread, then on numba's threads."""
     import numba
     from dynid.pipeline.sim.simulate import perturbed_model
@@ -236,12 +242,15 @@ def _kernel_options(model, traj: Log, config: SimulationConfig, runs: int) -> No
             )
         )[0]
 
-    one = run(truths[:1], 1)
-    lanes = run(truths, 1)
     threads = numba.get_num_threads()
-    both = run(truths, threads)
+    one = lanes = both = np.inf
+    for _ in range(repeat):
+        one = min(one, run(truths[:1], 1))
+        lanes = min(lanes, run(truths, 1))
+        both = min(both, run(truths, threads))
     print(
-        f"kernel alone: one run {one:.2f} s; K={runs} as SIMD lanes on 1 thread {lanes:.2f} s "
+        f"kernel alone, best of {repeat}: one run {one:.2f} s; "
+        f"K={runs} as SIMD lanes on 1 thread {lanes:.2f} s "
         f"({lanes / one:.2f}x); on {threads} threads {both:.2f} s ({both / one:.2f}x); "
         f"per run and RK4 stage {1e6 * lanes / runs / (4 * h.size):.2f} us batched vs "
         f"{1e6 * one / (4 * h.size):.2f} us alone"

@@ -50,6 +50,7 @@ Model and numerics
 from __future__ import annotations
 
 from collections.abc import Mapping
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -852,14 +853,20 @@ def simulate_runs(
             config.tolerance,
             config.tolerance * config.control_rate_hz,
         )
-        _check_loop_stability(run.loop, run.t_ns, grid.poses, period / run.substeps)
     if compiled:
         groups: dict[tuple[bytes, int], list[_Run]] = {}
         for run in runs:
             groups.setdefault((run.t_ns.tobytes(), run.substeps), []).append(run)
-        for group in groups.values():
-            _closed_loop_compiled(group, eps, config)
+        # The stability checks hold the GIL and the kernel releases it: they run beside the
+        # kernel, and their verdict (the clearer message) comes before its divergence checks.
+        with ThreadPoolExecutor(max_workers=1) as pool:
+            verdict = pool.submit(_check_runs, runs, period)
+            integrated = [(group, _integrate(group, eps)) for group in groups.values()]
+            verdict.result()
+        for group, result in integrated:
+            _accept(group, *result)
     else:
+        _check_runs(runs, period)
         for run in runs:
             run.solved = closed_loop(run.loop, run.t_ns, run.grid.xd, run.grid.ff, window=config.window)
     # Each run's sensors use only its own states and generators: threads give the loop's results.
@@ -937,8 +944,14 @@ def _grid(
     return _Grid(q_des, qd_des, xd, ff, schedule, _stability_poses(schedule, xd), inertia)
 
 
-def _closed_loop_compiled(group: list[_Run], eps: float, config: SimulationConfig) -> None:
-    """Integrate the runs of one grid and RK4 step in one kernel call; set each run's `solved`."""
+def _check_runs(runs: list[_Run], period: float) -> None:
+    """`_check_loop_stability` of every run, in order (the first unstable one raises)."""
+    for run in runs:
+        _check_loop_stability(run.loop, run.t_ns, run.grid.poses, period / run.substeps)
+
+
+def _integrate(group: list[_Run], eps: float) -> tuple[sim_kernel.KernelResult, np.ndarray, np.ndarray]:
+    """Integrate the runs of one grid and RK4 step in one kernel call; (result, K_p, K_D)."""
     first = group[0]
     n = first.plant.n
     t_ns, grid, substeps = first.t_ns, first.grid, first.substeps
@@ -961,6 +974,12 @@ def _closed_loop_compiled(group: list[_Run], eps: float, config: SimulationConfi
     x0 = np.repeat(grid.xd[:, :1].T, len(group), axis=0)
     km = sim_kernel.kernel_model([run.truth for run in group])
     out = sim_kernel.closed_loop(km, eps, h, substeps, grid.xd, grid.ff, kp, kd, first.loop.limit, x0)
+    return out, kp, kd
+
+
+def _accept(group: list[_Run], out: sim_kernel.KernelResult, kp: np.ndarray, kd: np.ndarray) -> None:
+    """Refuse a diverged run of the kernel's `out`; set each run's `solved`."""
+    t_ns = group[0].t_ns
     for r, run in enumerate(group):
         x = out.x[r].T
         if not out.ok[r] or not np.all(np.isfinite(x)):
