@@ -12,15 +12,10 @@ from dynid.cli.main import cli
 from dynid.pipeline.logs.ingest import read_log
 from dynid.pipeline.logs.log import write_log_csv
 from dynid.pipeline.model.load import load_robot
-from dynid.pipeline.sim import kernel
-from helpers.simulate import cosine_trajectory
+from helpers.simulate import ENGINES, cosine_trajectory
 
 ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"
 UR5 = ROBOTS / "ur5.urdf"
-ENGINES = [
-    "numpy",
-    pytest.param("compiled", marks=pytest.mark.skipif(not kernel.available(), reason="no numba")),
-]
 
 
 @pytest.fixture(scope="module")

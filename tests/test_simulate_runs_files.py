@@ -15,18 +15,13 @@ from dynid.pipeline.common.parallel import map_threads, worker_count
 from dynid.pipeline.logs.log import write_log_csv
 from dynid.pipeline.logs.mcap_writer import write_jointstate_mcap
 from dynid.pipeline.model.load import load_robot
-from dynid.pipeline.sim import kernel
 from dynid.pipeline.sim.sensors import SensorConfig, VelocityChannel
 from dynid.pipeline.sim.simulate import SimulationConfig, simulate_runs, truth_document
 from dynid.pipeline.stages import simulate as stage
-from helpers.simulate import cosine_trajectory
+from helpers.simulate import ENGINES, cosine_trajectory
 
 ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"
 UR5 = ROBOTS / "ur5.urdf"
-ENGINES = [
-    "numpy",
-    pytest.param("compiled", marks=pytest.mark.skipif(not kernel.available(), reason="no numba")),
-]
 
 
 @pytest.fixture(scope="module")

@@ -9,9 +9,17 @@ shares neither their algorithm nor their dynamics implementation.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from dynid.pipeline.dynamics.equations import dynamics_terms
 from dynid.pipeline.logs.log import Log
 from dynid.pipeline.model.robot import RobotModel
+from dynid.pipeline.sim import kernel
+
+ENGINES = [
+    "numpy",
+    pytest.param("compiled", marks=pytest.mark.skipif(not kernel.available(), reason="no numba")),
+]
+"""The simulator's engines as test parameters (the compiled one where numba is installed)."""
 
 
 def cosine_trajectory(
