@@ -10,22 +10,11 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import click
-from dynid.cli.options import choice, stack
+from dynid.cli.options import choice, per_joint_floats, stack
 
 F = TypeVar("F")
 
 ESTIMATORS = ("ls", "iv")
-
-
-def _floats(text: str | None, option: str) -> tuple[float, ...] | None:
-    if text is None:
-        return None
-    try:
-        return tuple(float(v) for v in text.split(","))
-    except ValueError:
-        raise click.BadParameter(
-            f"{text!r}: use one number or one per joint, comma-separated", param_hint=option
-        ) from None
 
 
 def estimator_options(func: F) -> F:
@@ -124,8 +113,8 @@ def iv_config_from_options(options: dict[str, Any], coulomb_eps: float | None) -
         kw["feedforward"] = Feedforward(options["feedforward"])
     if options.get("gain_structure") is not None:
         kw["gain_structure"] = GainStructure(options["gain_structure"])
-    kw["kp"] = _floats(options.get("kp"), "--kp")
-    kw["kd"] = _floats(options.get("kd"), "--kd")
+    kw["kp"] = per_joint_floats(options.get("kp"), "--kp")
+    kw["kd"] = per_joint_floats(options.get("kd"), "--kd")
     if coulomb_eps is not None:
         kw["coulomb_eps"] = coulomb_eps
     extra = {} if options.get("iv_iterations") is None else {"max_iterations": options["iv_iterations"]}

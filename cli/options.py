@@ -771,16 +771,21 @@ model_option = click.option(
 )
 
 
-def float_list(text: str | None, option: str) -> tuple[float, ...] | None:
+def float_list(
+    text: str | None, option: str, *, expected: str = "comma-separated numbers"
+) -> tuple[float, ...] | None:
     """Parse 'a,b,c' into floats; a usage error (exit 2) naming the option otherwise."""
     if text is None:
         return None
     try:
         return tuple(float(v) for v in text.split(","))
     except ValueError:
-        raise click.BadParameter(
-            f"expected comma-separated numbers, got {text!r}", param_hint=option
-        ) from None
+        raise click.BadParameter(f"expected {expected}, got {text!r}", param_hint=option) from None
+
+
+def per_joint_floats(text: str | None, option: str) -> tuple[float, ...] | None:
+    """`float_list` of an option that takes one value for every joint or one per joint."""
+    return float_list(text, option, expected="one number or one per joint, comma-separated")
 
 
 # --------------------------------------------------------------------------- physical consistency

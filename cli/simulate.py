@@ -14,6 +14,7 @@ from dynid.cli.options import (
     json_option,
     load_robot,
     output_option,
+    per_joint_floats,
     robot_argument,
     seed_option,
     warn,
@@ -44,20 +45,9 @@ velocities.
 """
 
 
-def _floats(text: str | None, option: str) -> tuple[float, ...] | None:
-    if text is None:
-        return None
-    try:
-        return tuple(float(v) for v in text.split(","))
-    except ValueError:
-        raise click.BadParameter(
-            f"{text!r}: use one number or one per joint, comma-separated", param_hint=option
-        ) from None
-
-
 def _noise(text: str) -> tuple[tuple[float, ...], bool]:
     relative = text.strip().endswith("%")
-    values = _floats(text.strip().rstrip("%"), "--torque-noise")
+    values = per_joint_floats(text.strip().rstrip("%"), "--torque-noise")
     assert values is not None
     return (tuple(v / 100.0 for v in values) if relative else values), relative
 
@@ -251,8 +241,8 @@ def simulate(
         bandwidth_hz=kw["bandwidth"],
         damping_ratio=kw["damping"],
         gain_structure=GainStructure(kw["gain_structure"]),
-        kp=_floats(kw["kp"], "--kp"),
-        kd=_floats(kw["kd"], "--kd"),
+        kp=per_joint_floats(kw["kp"], "--kp"),
+        kd=per_joint_floats(kw["kd"], "--kd"),
         coulomb_eps=kw["coulomb_eps"],
         truth_parameters=parse_truth_overrides(read_parameters(truth_file)) if truth_file else (),
         perturb_pct=kw["perturb"],
@@ -263,7 +253,7 @@ def simulate(
             torque_sampling=TorqueSampling(kw["torque_sampling"]),
             torque_noise=noise,
             torque_noise_relative=relative,
-            current_gain=_floats(kw["current_gain"], "--current-gain"),
+            current_gain=per_joint_floats(kw["current_gain"], "--current-gain"),
             jitter_s=kw["jitter"],
             drop_fraction=kw["drop"],
         ),

@@ -980,6 +980,8 @@ def _integrate(group: list[_Run], eps: float) -> tuple[sim_kernel.KernelResult, 
 def _accept(group: list[_Run], out: sim_kernel.KernelResult, kp: np.ndarray, kd: np.ndarray) -> None:
     """Refuse a diverged run of the kernel's `out`; set each run's `solved`."""
     t_ns = group[0].t_ns
+    # The gains at the first instant, shared by the runs (read-only in their results).
+    kp0, kd0 = kp[:, :, 0].copy(), kd[:, :, 0].copy()
     for r, run in enumerate(group):
         x = out.x[r].T
         if not out.ok[r] or not np.all(np.isfinite(x)):
@@ -989,14 +991,7 @@ def _accept(group: list[_Run], out: sim_kernel.KernelResult, kp: np.ndarray, kd:
                 f"the simulation diverged at t = {at:.6g} s (or a mass matrix was not positive definite)",
                 hint="Check the gains (--bandwidth, --kp, --kd), --sim-rate and the truth parameters",
             )
-        run.solved = _LoopResult(
-            out.x[r],
-            out.ubar[r],
-            kp[:, :, 0].copy(),
-            kd[:, :, 0].copy(),
-            1,
-            1,
-        )
+        run.solved = _LoopResult(out.x[r], out.ubar[r], kp0, kd0, 1, 1)
 
 
 def _measure(model: RobotModel, config: SimulationConfig, run: _Run) -> SimulationResult:
