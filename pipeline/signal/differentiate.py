@@ -371,38 +371,106 @@ def make_plan(
     positions : (N, n) samples of the log, for the automatic per-joint cutoffs (`auto_cutoff`);
     without them an automatic cutoff falls back to min(10 Hz, 0.8·Nyquist).
     """
-    rate = config.rate_hz if config.rate_hz is not None else 1e9 / period_ns
+    rate = _grid_rate(config, period_ns)
     period_ns = 1e9 / rate
-    nyq = rate / 2.0
-    new_nyq = nyq / config.decimate
-    joint_cuts = config.joint_cutoffs_hz
-    choice = None
-    if auto_cutoff(config) and positions is not None and positions.shape[0] >= SPECTRUM_MIN_SAMPLES:
-        from dynid.pipeline.signal.cutoff import MAX_FRACTION, choose_cutoffs
+    joint_cuts, choice = _spectrum_cutoffs(config, rate, positions)
+    cutoff = _resolve_cutoff(config, rate, joint_cuts, positions=positions, path=path)
+    if config.method == "butterworth":
+        shape = _butterworth_shape(config, rate, cutoff, joint_cuts)
+    else:
+        shape = _savgol_shape(config, rate, cutoff)
+    trim = _trim_samples(config, rate, shape)
+    margin = max(shape.margin_n, trim) + 2
+    max_gap = config.max_gap_s if config.max_gap_s is not None else default_max_gap_s(period_ns * 1e-9)
+    return FilterPlan(
+        config=config,
+        rate_hz=rate,
+        period_ns=period_ns,
+        cutoff_hz=cutoff,
+        sos=shape.sos,
+        window=shape.window,
+        trim_n=trim,
+        margin_n=margin,
+        min_samples=2 * trim + max(shape.min_core, 5),
+        max_gap_s=max_gap,
+        joint_cutoffs_hz=joint_cuts,
+        joint_sos=shape.joint_sos,
+        cutoff_choice=choice,
+    )
 
-        choice = choose_cutoffs(
-            positions,
-            rate,
-            max_hz=min(MAX_FRACTION * rate, 0.8 * new_nyq),
-            fallback_hz=min(DEFAULT_CUTOFF_HZ, 0.8 * new_nyq),
-        )
-        joint_cuts = tuple(float(c) for c in choice.cutoff_hz)
+
+def _grid_rate(config: DifferentiationConfig, period_ns: float) -> float:
+    """The grid rate: the configured one, else the one of the estimated sampling period."""
+    return config.rate_hz if config.rate_hz is not None else 1e9 / period_ns
+
+
+def _nyquist_after_decimation(config: DifferentiationConfig, rate: float) -> float:
+    return rate / 2.0 / config.decimate
+
+
+def _spectrum_cutoffs(
+    config: DifferentiationConfig, rate: float, positions: np.ndarray | None
+) -> tuple[tuple[float, ...] | None, Any]:
+    """Per-joint cutoffs and the choice behind them: from the spectrum when automatic and the
+    positions are long enough, else the configured ones (and no choice)."""
+    if not (auto_cutoff(config) and positions is not None and positions.shape[0] >= SPECTRUM_MIN_SAMPLES):
+        return config.joint_cutoffs_hz, None
+    from dynid.pipeline.signal.cutoff import MAX_FRACTION, choose_cutoffs
+
+    new_nyq = _nyquist_after_decimation(config, rate)
+    choice = choose_cutoffs(
+        positions,
+        rate,
+        max_hz=min(MAX_FRACTION * rate, 0.8 * new_nyq),
+        fallback_hz=min(DEFAULT_CUTOFF_HZ, 0.8 * new_nyq),
+    )
+    return tuple(float(c) for c in choice.cutoff_hz), choice
+
+
+def _resolve_cutoff(
+    config: DifferentiationConfig,
+    rate: float,
+    joint_cuts: tuple[float, ...] | None,
+    *,
+    positions: np.ndarray | None,
+    path: str | Path | None,
+) -> float:
+    """The cutoff that sets the filter's length (the lowest joint's when per joint), checked."""
+    new_nyq = _nyquist_after_decimation(config, rate)
     if joint_cuts is not None and config.method != "butterworth":
         raise SignalError("per-joint cutoffs need the Butterworth filter", path=path, hint="Give --cutoff HZ")
     cutoff = config.cutoff_hz if config.cutoff_hz is not None else min(DEFAULT_CUTOFF_HZ, 0.8 * new_nyq)
     if joint_cuts is not None:
-        if positions is not None and len(joint_cuts) != positions.shape[1]:
-            raise SignalError(
-                f"{len(joint_cuts)} per-joint cutoffs for {positions.shape[1]} joints", path=path
-            )
+        _check_joint_cutoffs(joint_cuts, new_nyq, positions=positions, path=path)
         cutoff = min(joint_cuts)
-        worst = max(joint_cuts)
-        if worst >= new_nyq:
-            raise SignalError(
-                f"per-joint cutoff {worst:g} Hz is not below the Nyquist frequency {new_nyq:g} Hz",
-                path=path,
-                hint="Lower the cutoffs or raise --rate",
-            )
+    _check_cutoff(config, rate, cutoff, path=path)
+    return cutoff
+
+
+def _check_joint_cutoffs(
+    joint_cuts: tuple[float, ...],
+    new_nyq: float,
+    *,
+    positions: np.ndarray | None,
+    path: str | Path | None,
+) -> None:
+    if positions is not None and len(joint_cuts) != positions.shape[1]:
+        raise SignalError(f"{len(joint_cuts)} per-joint cutoffs for {positions.shape[1]} joints", path=path)
+    worst = max(joint_cuts)
+    if worst >= new_nyq:
+        raise SignalError(
+            f"per-joint cutoff {worst:g} Hz is not below the Nyquist frequency {new_nyq:g} Hz",
+            path=path,
+            hint="Lower the cutoffs or raise --rate",
+        )
+
+
+def _check_cutoff(
+    config: DifferentiationConfig, rate: float, cutoff: float, *, path: str | Path | None
+) -> None:
+    """The cutoff lies below the grid's Nyquist frequency, and below the decimated one."""
+    nyq = rate / 2.0
+    new_nyq = _nyquist_after_decimation(config, rate)
     if cutoff >= nyq:
         raise SignalError(
             f"cutoff {cutoff:g} Hz is not below the Nyquist frequency {nyq:g} Hz of the {rate:g} Hz grid",
@@ -416,41 +484,54 @@ def make_plan(
             path=path,
             hint=f"Lower --cutoff below {0.8 * new_nyq:g} Hz or decimate less",
         )
-    sos = None
-    window = 0
+
+
+@dataclass(frozen=True)
+class _FilterShape:
+    """The filter's coefficients and the lengths they imply, before the configured trim."""
+
+    sos: np.ndarray | None
+    joint_sos: tuple[np.ndarray, ...] | None
+    window: int
+    auto_trim_n: int
+    margin_n: int
+    min_core: int
+
+
+def _butterworth_shape(
+    config: DifferentiationConfig, rate: float, cutoff: float, joint_cuts: tuple[float, ...] | None
+) -> _FilterShape:
+    # With per-joint filters the lowest cutoff has the slowest poles: it sets trim and margin.
+    sos = butterworth_sos(config.order, cutoff, rate)
     joint_sos = None
-    if config.method == "butterworth":
-        # With per-joint filters the lowest cutoff has the slowest poles: it sets trim and margin.
-        sos = butterworth_sos(config.order, cutoff, rate)
-        if joint_cuts is not None:
-            joint_sos = tuple(butterworth_sos(config.order, c, rate) for c in joint_cuts)
-        trim_auto = _settle_samples(sos, TRIM_DECAY)
-        margin = _settle_samples(sos, STREAM_DECAY) + 8
-        padlen = 3 * (2 * sos.shape[0] + 1)
-        min_core = padlen + 1
-    else:
-        window = config.savgol_window or savgol_window_for(cutoff, rate, config.savgol_polyorder)
-        trim_auto = window // 2
-        margin = window // 2 + 8
-        min_core = window
-    trim = trim_auto if config.trim_s is None else round(config.trim_s * rate)
-    margin = max(margin, trim) + 2
-    max_gap = config.max_gap_s if config.max_gap_s is not None else default_max_gap_s(period_ns * 1e-9)
-    return FilterPlan(
-        config=config,
-        rate_hz=rate,
-        period_ns=period_ns,
-        cutoff_hz=cutoff,
+    if joint_cuts is not None:
+        joint_sos = tuple(butterworth_sos(config.order, c, rate) for c in joint_cuts)
+    padlen = 3 * (2 * sos.shape[0] + 1)
+    return _FilterShape(
         sos=sos,
-        window=window,
-        trim_n=trim,
-        margin_n=margin,
-        min_samples=2 * trim + max(min_core, 5),
-        max_gap_s=max_gap,
-        joint_cutoffs_hz=joint_cuts,
         joint_sos=joint_sos,
-        cutoff_choice=choice,
+        window=0,
+        auto_trim_n=_settle_samples(sos, TRIM_DECAY),
+        margin_n=_settle_samples(sos, STREAM_DECAY) + 8,
+        min_core=padlen + 1,
     )
+
+
+def _savgol_shape(config: DifferentiationConfig, rate: float, cutoff: float) -> _FilterShape:
+    window = config.savgol_window or savgol_window_for(cutoff, rate, config.savgol_polyorder)
+    return _FilterShape(
+        sos=None,
+        joint_sos=None,
+        window=window,
+        auto_trim_n=window // 2,
+        margin_n=window // 2 + 8,
+        min_core=window,
+    )
+
+
+def _trim_samples(config: DifferentiationConfig, rate: float, shape: _FilterShape) -> int:
+    """Grid samples dropped at each end: the configured seconds, else the filter's own settling."""
+    return shape.auto_trim_n if config.trim_s is None else round(config.trim_s * rate)
 
 
 # --------------------------------------------------------------------------- block computation
