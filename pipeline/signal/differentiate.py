@@ -54,6 +54,7 @@ first `RATE_SAMPLES` samples (the whole log when shorter, which is what `differe
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -630,6 +631,148 @@ class _Unwrapper:
 # --------------------------------------------------------------------------- the stream engine
 
 
+@dataclass(frozen=True, eq=False)
+class _Block:
+    """Grid samples k_lo… of one block, resampled; of them only the core (core_lo…core_hi) is kept."""
+
+    k_lo: int
+    core_lo: int
+    core_hi: int
+    total: int | None
+    """The grid's length, given for the last block only (its right trim)."""
+    q: np.ndarray
+    qd: np.ndarray | None
+    tau: np.ndarray | None
+
+
+class _SampleBuffer:
+    """The raw samples still needed: read pieces go in, blocks of grid samples come out.
+
+    A block's core ends where its right margin (M grid points) and the spline's SPLINE_MARGIN
+    samples still lie inside what was read; after a block only the samples the next one can need
+    (its left margin) are kept.
+    """
+
+    def __init__(
+        self, plan: FilterPlan, t0: int, unwrap: _Unwrapper, *, n: int, has_effort: bool, block_min: int
+    ) -> None:
+        self.plan = plan
+        self.t0 = t0
+        self.unwrap = unwrap
+        self.has_effort = has_effort
+        self.block_min = block_min
+        self.t = np.zeros(0, dtype=np.int64)
+        self.q = np.zeros((0, n))
+        self.qd = np.zeros((0, n)) if plan.config.velocity == "logged" else None
+        self.tau = np.zeros((0, n)) if has_effort else None
+        # Grid points before this one were handed out in a block's core.
+        self.k_done = 0
+        self.last_t: int | None = None
+
+    def push(self, piece: Log) -> None:
+        """Append a checked piece (its continuous joints unwrapped)."""
+        self.last_t = int(piece.t_ns[-1])
+        self.t = np.concatenate([self.t, piece.t_ns])
+        self.q = np.concatenate([self.q, self.unwrap(piece.position)])
+        if self.qd is not None:
+            assert piece.velocity is not None
+            self.qd = np.concatenate([self.qd, piece.velocity])
+        if self.tau is not None:
+            assert piece.effort is not None
+            self.tau = np.concatenate([self.tau, piece.effort])
+
+    def grid_total(self) -> int:
+        """Grid points up to the last sample read."""
+        assert self.last_t is not None
+        return grid_count(self.t0, self.last_t, self.plan.period_ns)
+
+    def take_block(self) -> _Block | None:
+        """The next block when enough samples are read for one of at least `block_min` core points."""
+        M = self.plan.margin_n
+        # Grid points whose block, margins included, lies inside the samples read so far,
+        # with SPLINE_MARGIN samples beyond for the spline.
+        k_end = self.grid_total() - M - SPLINE_MARGIN - 1
+        if k_end - self.k_done < max(self.block_min, 2 * M):
+            return None
+        block = self._resample(max(0, self.k_done - M), k_end + M, k_end, None)
+        self.k_done = k_end
+        self._drop_used()
+        return block
+
+    def flush(self, total: int) -> _Block:
+        """The last block: the rest of the grid, up to its `total` points."""
+        return self._resample(max(0, self.k_done - self.plan.margin_n), total, total, total)
+
+    def _resample(self, k_lo: int, k_hi: int, core_hi: int, total: int | None) -> _Block:
+        plan, S = self.plan, SPLINE_MARGIN
+        t_lo = grid_times_ns(self.t0, plan.period_ns, np.array([k_lo]))[0]
+        t_hi = grid_times_ns(self.t0, plan.period_ns, np.array([k_hi - 1]))[0]
+        i_lo = max(int(np.searchsorted(self.t, t_lo, side="right")) - 1 - S, 0)
+        i_hi = min(int(np.searchsorted(self.t, t_hi, side="left")) + 1 + S, self.t.shape[0])
+        sl = slice(i_lo, i_hi)
+        qg, vg, taug = resample_block(
+            self.t[sl],
+            [
+                self.q[sl],
+                None if self.qd is None else self.qd[sl],
+                None if self.tau is None else self.tau[sl],
+            ],
+            self.t0,
+            plan.period_ns,
+            k_lo,
+            k_hi,
+            plan.config.resample,
+        )
+        assert qg is not None
+        return _Block(k_lo=k_lo, core_lo=self.k_done, core_hi=core_hi, total=total, q=qg, qd=vg, tau=taug)
+
+    def _drop_used(self) -> None:
+        """Keep only the samples the next block can need."""
+        t_keep = grid_times_ns(
+            self.t0, self.plan.period_ns, np.array([max(0, self.k_done - self.plan.margin_n)])
+        )[0]
+        i_keep = max(int(np.searchsorted(self.t, t_keep, side="right")) - 1 - SPLINE_MARGIN, 0)
+        self.t = self.t[i_keep:]
+        self.q = self.q[i_keep:]
+        if self.qd is not None:
+            self.qd = self.qd[i_keep:]
+        if self.tau is not None:
+            self.tau = self.tau[i_keep:]
+
+
+def _block_states(plan: FilterPlan, block: _Block, t0: int, first: Log, meta: dict[str, Any]) -> Log | None:
+    """The states of a block's core, trimmed at the grid's ends and decimated (None when none is left)."""
+    qf, v, a, tf = _filter_block(plan, block.q, block.qd, block.tau)
+    k = np.arange(block.core_lo, block.core_hi)
+    sel = k >= plan.trim_n
+    if block.total is not None:
+        sel &= k < block.total - plan.trim_n
+    sel &= (k - plan.trim_n) % plan.config.decimate == 0
+    rows = (k - block.k_lo)[sel]
+    if rows.shape[0] == 0:
+        return None
+    return Log(
+        t_ns=grid_times_ns(t0, plan.period_ns, k[sel]),
+        joint_names=first.joint_names,
+        position=np.ascontiguousarray(qf[rows]),
+        velocity=np.ascontiguousarray(v[rows]),
+        acceleration=np.ascontiguousarray(a[rows]),
+        effort=None if tf is None else np.ascontiguousarray(tf[rows]),
+        effort_kind=first.effort_kind,
+        source=first.source,
+        meta=meta,
+    )
+
+
+@dataclass
+class _Counts:
+    """What the stream saw and gave, for the record."""
+
+    n_input: int = 0
+    n_output: int = 0
+    gaps: Gaps = dataclasses.field(default_factory=lambda: Gaps(0.0, 0))
+
+
 class DifferentiationStream:
     """Iterator of state pieces from an iterable of time-ordered `Log` pieces.
 
@@ -717,10 +860,40 @@ class DifferentiationStream:
         cfg = self.config
         if cfg.periods > 1:
             cfg, averaged = self._average_periods()
+        head, n_head = self._read_head(cfg)
+        first = head[0]
+        n = len(first.joint_names)
+        unwrap = _Unwrapper(_continuous_mask(self._continuous, n) if cfg.unwrap else np.zeros(n, dtype=bool))
+        plan = self._head_plan(cfg, head, unwrap.mask)
+        self.plan = plan
+        t0 = int(first.t_ns[0])
+        meta = self._start_record(first, plan, n_head=n_head, unwrapped=unwrap.mask, averaged=averaged)
+        buffer = _SampleBuffer(
+            plan, t0, unwrap, n=n, has_effort=first.effort is not None, block_min=self.block_min
+        )
+        counts = _Counts()
+        for piece in itertools.chain(head, self._chunks):
+            if piece.n_samples == 0:
+                continue
+            self._accept_piece(piece, buffer, counts)
+            block = buffer.take_block()
+            out = None if block is None else _block_states(plan, block, t0, first, meta)
+            if out is not None:
+                counts.n_output += out.n_samples
+                yield out
+        total = buffer.grid_total()
+        self._check_length(plan, total)
+        out = _block_states(plan, buffer.flush(total), t0, first, meta)
+        if out is not None:
+            counts.n_output += out.n_samples
+            yield out
+        self._finish_record(counts, n_grid=total, t0=t0)
+
+    def _read_head(self, cfg: DifferentiationConfig) -> tuple[list[Log], int]:
+        """The first non-empty pieces, enough to plan: the median interval of the first RATE_SAMPLES
+        samples (or the whole log) when no rate is given, a spectrum when the cutoff is automatic."""
         head: list[Log] = []
         n_head = 0
-        # Without a given rate, look at the first RATE_SAMPLES samples (or the whole log) for the
-        # median interval before anything is computed.
         for piece in self._chunks:
             if piece.n_samples:
                 head.append(piece)
@@ -730,9 +903,10 @@ class DifferentiationStream:
                     break
         if not head:
             raise SignalError("the log has no samples", path=self.path)
-        first = head[0]
-        n = len(first.joint_names)
-        unwrap = _Unwrapper(_continuous_mask(self._continuous, n) if cfg.unwrap else np.zeros(n, dtype=bool))
+        return head, n_head
+
+    def _head_plan(self, cfg: DifferentiationConfig, head: list[Log], unwrapped: np.ndarray) -> FilterPlan:
+        """The plan from the head of the log (its sampling period, its positions' spectrum)."""
         head_t = np.concatenate([p.t_ns for p in head])
         if cfg.rate_hz is None and head_t.shape[0] < 2:
             raise SignalError("the log has a single sample", path=self.path)
@@ -744,38 +918,71 @@ class DifferentiationStream:
         head_q = None
         if auto_cutoff(cfg):
             head_q = np.concatenate([p.position for p in head])[:RATE_SAMPLES]
-            if unwrap.mask.any():
-                head_q[:, unwrap.mask] = np.unwrap(head_q[:, unwrap.mask], axis=0)
+            if unwrapped.any():
+                head_q[:, unwrapped] = np.unwrap(head_q[:, unwrapped], axis=0)
         plan = make_plan(cfg, period_est, path=self.path, positions=head_q)
+        n = len(head[0].joint_names)
         if plan.joint_cutoffs_hz is not None and len(plan.joint_cutoffs_hz) != n:
             raise SignalError(
                 f"{len(plan.joint_cutoffs_hz)} per-joint cutoffs for a log of {n} joints",
                 path=self.path,
                 hint="Give one cutoff per joint, or --cutoff HZ for all",
             )
-        self.plan = plan
-        t0 = int(first.t_ns[0])
-        use_v = cfg.velocity == "logged"
-        has_tau = first.effort is not None
-        buf_t = np.zeros(0, dtype=np.int64)
-        buf_q = np.zeros((0, n))
-        buf_v = np.zeros((0, n)) if use_v else None
-        buf_tau = np.zeros((0, n)) if has_tau else None
-        k_done = 0
-        last_t: int | None = None
-        gaps = Gaps(0.0, 0)
-        n_in = 0
-        n_out = 0
-        M = plan.margin_n
-        S = SPLINE_MARGIN
+        return plan
+
+    def _accept_piece(self, piece: Log, buffer: _SampleBuffer, counts: _Counts) -> None:
+        """Check a non-empty piece against the pieces before it, count its gaps, buffer it."""
+        self._check_piece(piece)
+        if (piece.effort is not None) != buffer.has_effort:
+            raise SignalError("effort is present in some pieces of the log only", path=self.path)
+        t = piece.t_ns
+        last_t = buffer.last_t
+        if last_t is not None and t[0] <= last_t:
+            raise SignalError("time goes backwards between pieces of the log", path=self.path)
+        with_prev = t if last_t is None else np.concatenate(([last_t], t))
+        plan = buffer.plan
+        counts.gaps = counts.gaps.merge(
+            check_gaps(with_prev, plan.period_ns, plan.max_gap_s, t_origin_ns=buffer.t0, path=self.path)
+        )
+        counts.n_input += piece.n_samples
+        buffer.push(piece)
+
+    def _check_length(self, plan: FilterPlan, total: int) -> None:
+        if total < plan.min_samples:
+            raise SignalError(
+                f"the log is too short for the filter: {total} samples at {plan.rate_hz:.6g} Hz "
+                f"({total / plan.rate_hz:.3g} s), but {plan.config.method} at {plan.cutoff_hz:g} Hz needs "
+                f"at least {plan.min_samples} ({plan.min_samples / plan.rate_hz:.3g} s, "
+                f"{plan.trim_n} trimmed at each end)",
+                path=self.path,
+                hint="Record a longer log, or lower --trim / raise --cutoff",
+            )
+
+    # The record (`meta["differentiate"]`) is written by these two methods only.
+
+    def _start_record(
+        self,
+        first: Log,
+        plan: FilterPlan,
+        *,
+        n_head: int,
+        unwrapped: np.ndarray,
+        averaged: dict[str, Any] | None,
+    ) -> dict[str, Any]:
+        """Set `meta` (the first piece's, its record replaced) and return it: the states' meta.
+
+        What is known before the first block; `_finish_record` adds the counts to the same dict.
+        """
         out_meta = {k: v for k, v in first.meta.items() if k != "differentiate"}
         record = plan.describe()
         record["rate_source"] = (
-            "given" if cfg.rate_hz is not None else f"median sampling interval of the first {n_head} samples"
+            "given"
+            if plan.config.rate_hz is not None
+            else f"median sampling interval of the first {n_head} samples"
         )
-        record["unwrapped_joints"] = [j for j, m in zip(first.joint_names, unwrap.mask, strict=True) if m]
+        record["unwrapped_joints"] = [j for j, m in zip(first.joint_names, unwrapped, strict=True) if m]
         # States keep the time axis of the log they came from (their `t` is the log's `t`).
-        record["t_origin_ns"] = log_time_origin_ns(first.meta, t0)
+        record["t_origin_ns"] = log_time_origin_ns(first.meta, int(first.t_ns[0]))
         if averaged is not None:
             # The config as given (what a replay needs), not the one that ran on the average.
             record["config"] = self.config.to_dict()
@@ -783,117 +990,20 @@ class DifferentiationStream:
             record["rate_source"] = "whole samples per period, near the log's rate"
         out_meta["differentiate"] = record
         self.meta = out_meta
+        return out_meta
 
-        def emit(k_lo: int, k_hi: int, core_lo: int, core_hi: int, total: int | None) -> Log | None:
-            nonlocal n_out
-            t_lo = grid_times_ns(t0, plan.period_ns, np.array([k_lo]))[0]
-            t_hi = grid_times_ns(t0, plan.period_ns, np.array([k_hi - 1]))[0]
-            i_lo = max(int(np.searchsorted(buf_t, t_lo, side="right")) - 1 - S, 0)
-            i_hi = min(int(np.searchsorted(buf_t, t_hi, side="left")) + 1 + S, buf_t.shape[0])
-            sl = slice(i_lo, i_hi)
-            qg, vg, taug = resample_block(
-                buf_t[sl],
-                [buf_q[sl], None if buf_v is None else buf_v[sl], None if buf_tau is None else buf_tau[sl]],
-                t0,
-                plan.period_ns,
-                k_lo,
-                k_hi,
-                cfg.resample,
-            )
-            assert qg is not None
-            qf, v, a, tf = _filter_block(plan, qg, vg, taug)
-            k = np.arange(core_lo, core_hi)
-            sel = k >= plan.trim_n
-            if total is not None:
-                sel &= k < total - plan.trim_n
-            sel &= (k - plan.trim_n) % cfg.decimate == 0
-            rows = (k - k_lo)[sel]
-            if rows.shape[0] == 0:
-                return None
-            n_out += int(rows.shape[0])
-            return Log(
-                t_ns=grid_times_ns(t0, plan.period_ns, k[sel]),
-                joint_names=first.joint_names,
-                position=np.ascontiguousarray(qf[rows]),
-                velocity=np.ascontiguousarray(v[rows]),
-                acceleration=np.ascontiguousarray(a[rows]),
-                effort=None if tf is None else np.ascontiguousarray(tf[rows]),
-                effort_kind=first.effort_kind,
-                source=first.source,
-                meta=out_meta,
-            )
-
-        pending: Iterator[Log] = iter(head)
-        while True:
-            piece = next(pending, None)
-            if piece is None:
-                pending = self._chunks
-                piece = next(pending, None)
-                if piece is None:
-                    break
-            if piece.n_samples == 0:
-                continue
-            self._check_piece(piece)
-            if (piece.effort is not None) != has_tau:
-                raise SignalError("effort is present in some pieces of the log only", path=self.path)
-            t = piece.t_ns
-            if last_t is not None and t[0] <= last_t:
-                raise SignalError("time goes backwards between pieces of the log", path=self.path)
-            with_prev = t if last_t is None else np.concatenate(([last_t], t))
-            gaps = gaps.merge(
-                check_gaps(with_prev, plan.period_ns, plan.max_gap_s, t_origin_ns=t0, path=self.path)
-            )
-            last_t = int(t[-1])
-            n_in += piece.n_samples
-            buf_t = np.concatenate([buf_t, t])
-            buf_q = np.concatenate([buf_q, unwrap(piece.position)])
-            if buf_v is not None:
-                assert piece.velocity is not None
-                buf_v = np.concatenate([buf_v, piece.velocity])
-            if buf_tau is not None:
-                assert piece.effort is not None
-                buf_tau = np.concatenate([buf_tau, piece.effort])
-            k_avail = grid_count(t0, last_t, plan.period_ns)
-            # Grid points whose block, margins included, lies inside the samples read so far,
-            # with SPLINE_MARGIN samples beyond for the spline.
-            k_end = k_avail - M - S - 1
-            if k_end - k_done >= max(self.block_min, 2 * M):
-                k_lo = max(0, k_done - M)
-                out = emit(k_lo, k_end + M, k_done, k_end, None)
-                k_done = k_end
-                if out is not None:
-                    yield out
-                # Keep only the samples the next block can need.
-                t_keep = grid_times_ns(t0, plan.period_ns, np.array([max(0, k_done - M)]))[0]
-                i_keep = max(int(np.searchsorted(buf_t, t_keep, side="right")) - 1 - S, 0)
-                buf_t = buf_t[i_keep:]
-                buf_q = buf_q[i_keep:]
-                if buf_v is not None:
-                    buf_v = buf_v[i_keep:]
-                if buf_tau is not None:
-                    buf_tau = buf_tau[i_keep:]
-        assert last_t is not None
-        total = grid_count(t0, last_t, plan.period_ns)
-        if total < plan.min_samples:
-            raise SignalError(
-                f"the log is too short for the filter: {total} samples at {plan.rate_hz:.6g} Hz "
-                f"({total / plan.rate_hz:.3g} s), but {cfg.method} at {plan.cutoff_hz:g} Hz needs at least "
-                f"{plan.min_samples} ({plan.min_samples / plan.rate_hz:.3g} s, "
-                f"{plan.trim_n} trimmed at each end)",
-                path=self.path,
-                hint="Record a longer log, or lower --trim / raise --cutoff",
-            )
-        out = emit(max(0, k_done - M), total, k_done, total, total)
-        if out is not None:
-            yield out
-        record.update(
+    def _finish_record(self, counts: _Counts, *, n_grid: int, t0: int) -> None:
+        """Add the counts, once every piece is read, to the record `_start_record` made."""
+        assert self.plan is not None
+        trim = self.plan.trim_n
+        self.meta["differentiate"].update(
             {
-                "n_input_samples": n_in,
-                "n_grid_samples": total,
-                "n_output_samples": n_out,
-                "trimmed_samples": [min(plan.trim_n, total), min(plan.trim_n, max(total - plan.trim_n, 0))],
-                "max_interval_s": gaps.max_interval_s,
-                "n_long_intervals": gaps.n_long,
+                "n_input_samples": counts.n_input,
+                "n_grid_samples": n_grid,
+                "n_output_samples": counts.n_output,
+                "trimmed_samples": [min(trim, n_grid), min(trim, max(n_grid - trim, 0))],
+                "max_interval_s": counts.gaps.max_interval_s,
+                "n_long_intervals": counts.gaps.n_long,
                 "t0_ns": t0,
             }
         )
