@@ -1,8 +1,8 @@
 """The bad-input corpus generator (tests/corpus/make_corpus.py), loaded once by path.
 
 The generator is a script, not a package module: it is loaded by file path under a fixed name,
-and registered in sys.modules before its body runs because its dataclasses look themselves up
-there.
+registered in sys.modules before its body runs (so one test process has one instance). The script
+puts its own folder on sys.path, so its package (tests/corpus/corpus_builder/) imports.
 """
 
 from __future__ import annotations
