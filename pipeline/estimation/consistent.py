@@ -295,6 +295,153 @@ def _resolution(ce: np.ndarray, whiten: np.ndarray, scale: np.ndarray) -> np.nda
     return np.clip(np.diag(np.linalg.solve(m, h)), 0.0, 1.0)
 
 
+def _checked_column_names(
+    prior: RobotModel, base: BaseParameters, options: RegressorOptions
+) -> tuple[str, ...]:
+    """The regressor's column names, after checking the robot is an open chain matching `base`."""
+    if getattr(prior, "closure", None) is not None:
+        raise ConsistencyError(
+            f"{prior.name} is a closed chain: physically consistent parameters are for open chains "
+            "(one body per joint) only",
+            hint="Use the model's base parameters (dynid predict, --model in torques/linearize)",
+        )
+    names = column_names(prior, options)
+    if names != tuple(base.column_names):
+        raise ConsistencyError("the model's regressor columns do not match the robot file")
+    return names
+
+
+class _Problem:
+    """The nonlinear least-squares problem in x = (θ of every body, drives) (module docstring)."""
+
+    def __init__(
+        self,
+        n: int,
+        nd: int,
+        whiten: np.ndarray,
+        ce: np.ndarray,
+        beta: np.ndarray,
+        pi0: np.ndarray,
+        scale: np.ndarray,
+    ) -> None:
+        self.n, self.nd = n, nd
+        self.whiten, self.beta, self.pi0, self.scale = whiten, beta, pi0, scale
+        self.wc = whiten @ ce
+        self.root = np.sqrt(PRIOR_WEIGHT)
+        # The Euclidean prior alone would let tight data push a body onto the boundary of the
+        # consistent set (a degenerate, flat or massless body) whenever the prior-closest point that
+        # reproduces them lies there. A small penalty on each body's log det J, linear in θ
+        # (log det J = 8α + 2(d₁ + d₂ + d₃)), grows without bound towards that boundary and steers
+        # to another point of the same data fit.
+        self.logdet0 = np.log(np.linalg.det(pseudo_inertia(_projected_prior(pi0[: 10 * n]))))
+        self.logdet_row = np.array([8.0, 2.0, 2.0, 2.0, 0, 0, 0, 0, 0, 0])
+
+    def linear_start(self, drive_cols: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """(x₀, lower bounds on x): the unconstrained solution projected onto the consistent set."""
+        n, wc, scale, root = self.n, self.wc, self.scale, self.root
+        # Start from the same objective without the physical constraints, a linear least-squares
+        # problem in u = (π − π₀)/s; when its solution is consistent it is already the answer.
+        design = np.vstack([wc * scale[None, :], root * np.eye(scale.size)])
+        rhs = np.concatenate([self.whiten @ self.beta - wc @ self.pi0, np.zeros(scale.size)])
+        pi_lin = self.pi0 + scale * np.linalg.lstsq(design, rhs, rcond=None)[0]
+        links0 = _projected_prior(pi_lin[: 10 * n])
+        theta0 = pi_to_theta(links0).ravel()
+        lower_drive = np.array([0.0 if d in NONNEGATIVE_DRIVES else -np.inf for d in drive_cols] * n)
+        drives0 = np.maximum(pi_lin[10 * n :], lower_drive)
+        x = np.concatenate([theta0, drives0])
+        lower = np.concatenate([np.full(10 * n, -np.inf), lower_drive])
+        return x, lower
+
+    def standard(self, xv: np.ndarray) -> np.ndarray:
+        n = self.n
+        return np.concatenate([theta_to_pi(xv[: 10 * n].reshape(n, 10)).ravel(), xv[10 * n :]])
+
+    def jac_standard(self, xv: np.ndarray) -> np.ndarray:
+        n, nd = self.n, self.nd
+        blocks = theta_jacobian(xv[: 10 * n].reshape(n, 10))
+        jac = np.zeros((10 * n + nd * n, 10 * n + nd * n))
+        jac[: 10 * n, : 10 * n] = scipy.linalg.block_diag(*blocks)
+        jac[10 * n :, 10 * n :] = np.eye(nd * n)
+        return jac
+
+    def residual(self, xv: np.ndarray) -> np.ndarray:
+        n, root = self.n, self.root
+        pi = self.standard(xv)
+        logdet = xv[: 10 * n].reshape(n, 10) @ self.logdet_row
+        return np.concatenate(
+            [
+                self.wc @ pi - self.whiten @ self.beta,
+                root * (pi - self.pi0) / self.scale,
+                root * BARRIER * (logdet - self.logdet0),
+            ]
+        )
+
+    def jacobian(self, xv: np.ndarray) -> np.ndarray:
+        n, root = self.n, self.root
+        d = self.jac_standard(xv)
+        barrier = np.zeros((n, xv.size))
+        for b in range(n):
+            barrier[b, 10 * b : 10 * b + 10] = root * BARRIER * self.logdet_row
+        return np.vstack([self.wc @ d, root * d / self.scale[:, None], barrier])
+
+    def solve(self, x: np.ndarray, lower: np.ndarray) -> np.ndarray:
+        """The standard parameters π at the least-squares solution started from x."""
+        # Dogbox (rectangular trust regions) suits the bounds on the drives and converges in tens of
+        # steps where trf needs hundreds; a rejected trial step may overflow exp(θ), then shrinks.
+        from scipy.optimize import least_squares  # ~0.5 s import: only when solving
+
+        with np.errstate(over="ignore", invalid="ignore"):
+            sol = least_squares(
+                self.residual,
+                x,
+                jac=self.jacobian,
+                bounds=(lower, np.full_like(lower, np.inf)),
+                method="dogbox",
+                xtol=1e-12,
+                ftol=1e-12,
+                gtol=1e-10,
+                max_nfev=2000,
+            )
+        return self.standard(sol.x)
+
+
+def _check_misfit(
+    rms: float, z: np.ndarray, labels: tuple[str, ...], n_base: int, max_misfit_sigma: float
+) -> None:
+    """Raise when the closest consistent parameters miss β̂ by more than the gate allows."""
+    if not (rms <= max_misfit_sigma and (np.abs(z).max(initial=0.0) <= 2 * max_misfit_sigma)):
+        worst = np.argsort(-np.abs(z))[:3]
+        listed = ", ".join(f"{labels[k]} by {abs(z[k]):.3g} σ" for k in worst)
+        raise ConsistencyError(
+            f"no physically consistent parameters reproduce the estimate: the closest miss {listed} "
+            f"(RMS {rms:.3g} σ over {n_base} base parameters, gate {max_misfit_sigma:g} σ)",
+            hint="Re-identify with a more exciting trajectory or the right drive columns "
+            "(--friction, --no-armature for link-side torque sensors), check the robot file's "
+            "kinematics, or accept the misfit with --max-misfit inf",
+        )
+
+
+def _drive_table(prior: RobotModel, drive_cols: tuple[str, ...], pi: np.ndarray) -> np.ndarray:
+    """Drives (n, 4) in `DRIVE_NAMES` order: the estimated columns from π, the others the prior's."""
+    n, nd = prior.n_dof, len(drive_cols)
+    drives = np.array(prior.drive_array(), dtype=float)
+    for k, d in enumerate(drive_cols):
+        drives[:, DRIVE_NAMES.index(d)] = pi[10 * n :].reshape(n, nd)[:, k]
+    return drives
+
+
+def _link_sources(prior: RobotModel, res: np.ndarray) -> tuple[LinkSource, ...]:
+    """Per body, which of its parameters the data decide and which the prior (from `_resolution`)."""
+    links = []
+    for b, joint in enumerate(prior.joint_names):
+        share = res[10 * b : 10 * b + 10]
+        data = tuple(nm for nm, s in zip(INERTIAL_NAMES, share, strict=True) if s >= DATA_THRESHOLD)
+        from_prior = tuple(nm for nm, s in zip(INERTIAL_NAMES, share, strict=True) if s <= PRIOR_THRESHOLD)
+        source = "data" if len(data) == 10 else "prior" if len(from_prior) == 10 else "data+prior"
+        links.append(LinkSource(joint, source, tuple(float(s) for s in share), data, from_prior))
+    return tuple(links)
+
+
 @blas_single_threaded
 def consistent_parameters(
     prior: RobotModel,
@@ -330,127 +477,36 @@ def consistent_parameters(
     ConsistencyError
         When the closest consistent parameters are further from β̂ than the gate allows.
     """
-    if getattr(prior, "closure", None) is not None:
-        raise ConsistencyError(
-            f"{prior.name} is a closed chain: physically consistent parameters are for open chains "
-            "(one body per joint) only",
-            hint="Use the model's base parameters (dynid predict, --model in torques/linearize)",
-        )
-    names = column_names(prior, options)
-    if names != tuple(base.column_names):
-        raise ConsistencyError("the model's regressor columns do not match the robot file")
+    names = _checked_column_names(prior, base, options)
     n = prior.n_dof
     drive_cols = options.drive_columns
-    nd = len(drive_cols)
     ce = base.combination[list(columns)]
     beta = np.asarray(values, dtype=float)
     whiten, sigma = _whitener(covariance, beta)
     pi0 = parameter_vector(prior, options)
     scale = _scales(prior, drive_cols, pi0)
-    wc = whiten @ ce
-    root = np.sqrt(PRIOR_WEIGHT)
-    # Start from the same objective without the physical constraints, a linear least-squares
-    # problem in u = (π − π₀)/s; when its solution is consistent it is already the answer.
-    design = np.vstack([wc * scale[None, :], root * np.eye(scale.size)])
-    rhs = np.concatenate([whiten @ beta - wc @ pi0, np.zeros(scale.size)])
-    pi_lin = pi0 + scale * np.linalg.lstsq(design, rhs, rcond=None)[0]
-    links0 = _projected_prior(pi_lin[: 10 * n])
-    theta0 = pi_to_theta(links0).ravel()
-    lower_drive = np.array([0.0 if d in NONNEGATIVE_DRIVES else -np.inf for d in drive_cols] * n)
-    drives0 = np.maximum(pi_lin[10 * n :], lower_drive)
-    x = np.concatenate([theta0, drives0])
-    lower = np.concatenate([np.full(10 * n, -np.inf), lower_drive])
-
-    def standard(xv: np.ndarray) -> np.ndarray:
-        return np.concatenate([theta_to_pi(xv[: 10 * n].reshape(n, 10)).ravel(), xv[10 * n :]])
-
-    def jac_standard(xv: np.ndarray) -> np.ndarray:
-        blocks = theta_jacobian(xv[: 10 * n].reshape(n, 10))
-        jac = np.zeros((10 * n + nd * n, 10 * n + nd * n))
-        jac[: 10 * n, : 10 * n] = scipy.linalg.block_diag(*blocks)
-        jac[10 * n :, 10 * n :] = np.eye(nd * n)
-        return jac
-
-    # The Euclidean prior alone would let tight data push a body onto the boundary of the
-    # consistent set (a degenerate, flat or massless body) whenever the prior-closest point that
-    # reproduces them lies there. A small penalty on each body's log det J, linear in θ
-    # (log det J = 8α + 2(d₁ + d₂ + d₃)), grows without bound towards that boundary and steers
-    # to another point of the same data fit.
-    logdet0 = np.log(np.linalg.det(pseudo_inertia(_projected_prior(pi0[: 10 * n]))))
-    logdet_row = np.array([8.0, 2.0, 2.0, 2.0, 0, 0, 0, 0, 0, 0])
-
-    def residual(xv: np.ndarray) -> np.ndarray:
-        pi = standard(xv)
-        logdet = xv[: 10 * n].reshape(n, 10) @ logdet_row
-        return np.concatenate(
-            [wc @ pi - whiten @ beta, root * (pi - pi0) / scale, root * BARRIER * (logdet - logdet0)]
-        )
-
-    def jacobian(xv: np.ndarray) -> np.ndarray:
-        d = jac_standard(xv)
-        barrier = np.zeros((n, xv.size))
-        for b in range(n):
-            barrier[b, 10 * b : 10 * b + 10] = root * BARRIER * logdet_row
-        return np.vstack([wc @ d, root * d / scale[:, None], barrier])
-
-    # Dogbox (rectangular trust regions) suits the bounds on the drives and converges in tens of
-    # steps where trf needs hundreds; a rejected trial step may overflow exp(θ), then shrinks.
-    from scipy.optimize import least_squares  # ~0.5 s import: only when solving
-
-    with np.errstate(over="ignore", invalid="ignore"):
-        sol = least_squares(
-            residual,
-            x,
-            jac=jacobian,
-            bounds=(lower, np.full_like(lower, np.inf)),
-            method="dogbox",
-            xtol=1e-12,
-            ftol=1e-12,
-            gtol=1e-10,
-            max_nfev=2000,
-        )
-    x = sol.x
-    pi = standard(x)
+    problem = _Problem(n, len(drive_cols), whiten, ce, beta, pi0, scale)
+    pi = problem.solve(*problem.linear_start(drive_cols))
     fitted = ce @ pi
     white = whiten @ (fitted - beta)
     rms = float(np.sqrt(np.mean(white**2))) if white.size else 0.0
     z = (fitted - beta) / sigma
     labels = base_names or tuple(base.names[c] for c in columns)
-    if not (rms <= max_misfit_sigma and (np.abs(z).max(initial=0.0) <= 2 * max_misfit_sigma)):
-        worst = np.argsort(-np.abs(z))[:3]
-        listed = ", ".join(f"{labels[k]} by {abs(z[k]):.3g} σ" for k in worst)
-        raise ConsistencyError(
-            f"no physically consistent parameters reproduce the estimate: the closest miss {listed} "
-            f"(RMS {rms:.3g} σ over {len(beta)} base parameters, gate {max_misfit_sigma:g} σ)",
-            hint="Re-identify with a more exciting trajectory or the right drive columns "
-            "(--friction, --no-armature for link-side torque sensors), check the robot file's "
-            "kinematics, or accept the misfit with --max-misfit inf",
-        )
+    _check_misfit(rms, z, labels, len(beta), max_misfit_sigma)
     inertials = pi[: 10 * n].reshape(n, 10)
-    drives = np.array(prior.drive_array(), dtype=float)
-    for k, d in enumerate(drive_cols):
-        drives[:, DRIVE_NAMES.index(d)] = pi[10 * n :].reshape(n, nd)[:, k]
     eig = np.array([np.linalg.eigvalsh(pseudo_inertia(p)).min() for p in inertials])
-    res = _resolution(ce, whiten, scale)
-    links = []
-    for b, joint in enumerate(prior.joint_names):
-        share = res[10 * b : 10 * b + 10]
-        data = tuple(nm for nm, s in zip(INERTIAL_NAMES, share, strict=True) if s >= DATA_THRESHOLD)
-        from_prior = tuple(nm for nm, s in zip(INERTIAL_NAMES, share, strict=True) if s <= PRIOR_THRESHOLD)
-        source = "data" if len(data) == 10 else "prior" if len(from_prior) == 10 else "data+prior"
-        links.append(LinkSource(joint, source, tuple(float(s) for s in share), data, from_prior))
     return ConsistentParameters(
         column_names=names,
         standard=pi,
         inertials=inertials,
-        drives=drives,
+        drives=_drive_table(prior, drive_cols, pi),
         base_names=labels,
         base_estimate=beta,
         base_consistent=fitted,
         z=z,
         misfit_rms_sigma=rms,
         min_eigenvalue=eig,
-        links=tuple(links),
+        links=_link_sources(prior, _resolution(ce, whiten, scale)),
     )
 
 
