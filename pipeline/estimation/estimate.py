@@ -379,6 +379,167 @@ def residual_correlation_times(stack: Stack, columns: list[int], beta: np.ndarra
     return np.array([correlation_time(res[:, :, i], BLOCK_LEN // 2) for i in range(n)])
 
 
+def _check_row_count(stack: Stack, n_rows: int, data_rtol: float, source: str | None) -> None:
+    """Raise when the stack has no more equations than base parameters, saying why."""
+    n, r = stack.n_dof, stack.n_base
+    selection = stack.summary.get("row_selection")
+    if n_rows <= r and selection:
+        # Joints that never move say more than "too few rows": name them first.
+        early = data_rank(stack, rtol=data_rtol)
+        if early.unexcited:
+            raise RankDeficientError(early.problem, path=source, hint=early.hint)
+        raise RankDeficientError(
+            f"{n_rows} equations for {r} base parameters: the joints are not excited, they move faster "
+            f"than --min-speed {selection.get('min_speed')} in only {n_rows} of {stack.n_samples * n} "
+            "samples × joints",
+            path=source,
+            hint="Record an exciting trajectory, or lower --min-speed",
+        )
+    if n_rows <= r:
+        raise RankDeficientError(
+            f"{stack.n_samples} samples × {n} joints give {n_rows} equations for {r} base parameters",
+            path=source,
+            hint="Record a longer log",
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class _Fit:
+    """`solve`'s least-squares fit of the kept base columns, before its uncertainty.
+
+    factors (n, b+1, b+1): per-joint triangular factors of [Ȳᵢ ūᵢ] on the kept columns;
+    u_norm_sq, rows, joint_sigma, w, ss (n,): ‖ūᵢ‖², rows (at least 1), OLS residual σᵢ, the
+    final fit's row weights and its ‖ūᵢ − Ȳᵢβ‖²; weighted: whether the final fit is weighted;
+    r_top (b, b): its triangular factor.
+    """
+
+    keep: list[int]
+    factors: np.ndarray
+    u_norm_sq: np.ndarray
+    rows: np.ndarray
+    beta_ols: np.ndarray
+    joint_sigma: np.ndarray
+    w: np.ndarray
+    weighted: bool
+    r_top: np.ndarray
+    beta: np.ndarray
+    ss: np.ndarray
+
+
+def _row_weights(
+    stack: Stack,
+    weighting: Weighting,
+    weights: np.ndarray | None,
+    joint_sigma: np.ndarray,
+    u_norm_sq: np.ndarray,
+    rows: np.ndarray,
+) -> tuple[np.ndarray, bool]:
+    """(per-joint row weights, whether they weight the fit): explicit, Gautier's 1/σᵢ or none."""
+    n = stack.n_dof
+    if weights is not None:
+        return np.asarray(weights, dtype=float).reshape(n), True
+    if weighting is Weighting.JOINT:
+        # Noise-free data leave σᵢ at round-off: floor it relative to the joint's torque so the
+        # weights stay finite (the solution is then exact whatever the weights).
+        floor = 1e-12 * np.sqrt(u_norm_sq / rows) + np.finfo(float).tiny
+        w = 1.0 / np.maximum(joint_sigma, floor)
+        w = np.where(stack.rows > 0, w, 1.0)  # a joint without rows: any weight, keep it finite
+        return w, True
+    return np.ones(n), False
+
+
+def _fit(stack: Stack, keep: list[int], weighting: Weighting, weights: np.ndarray | None) -> _Fit:
+    """OLS on the kept base columns, then the weighted fit (Gautier's weights or explicit ones)."""
+    n, r = stack.n_dof, stack.n_base
+    cols = [*keep, r]
+    factors = stack.r_factors[:, :, cols]
+    b = len(keep)
+    u_sq = factors[:, :, -1] ** 2
+    u_norm_sq = u_sq.sum(axis=1)
+    # A joint whose equations kept no row (it never moved faster than the row threshold) has zero
+    # factors; count it as one row so its figures stay finite (zero) instead of 0/0.
+    rows = np.maximum(stack.rows.astype(float), 1.0)
+
+    r_ols = _combine(factors, np.ones(n))
+    beta_ols = scipy.linalg.solve_triangular(r_ols[:b, :b], r_ols[:b, b])
+    ss_ols = _joint_sumsq(factors, beta_ols)
+    dof_joint = np.maximum(rows - b, 1.0)
+    joint_sigma = np.sqrt(ss_ols / dof_joint)
+
+    w, weighted = _row_weights(stack, weighting, weights, joint_sigma, u_norm_sq, rows)
+    if weighted:
+        r_fit = _combine(factors, w)
+        beta = scipy.linalg.solve_triangular(r_fit[:b, :b], r_fit[:b, b])
+    else:
+        r_fit, beta = r_ols, beta_ols
+    ss = _joint_sumsq(factors, beta)
+    return _Fit(keep, factors, u_norm_sq, rows, beta_ols, joint_sigma, w, weighted, r_fit[:b, :b], beta, ss)
+
+
+def _covariances(fit: _Fit, tau: np.ndarray, scale: float) -> tuple[np.ndarray, np.ndarray]:
+    """(sandwich covariance, white-residual covariance) of the fit's β (module docstring, 4)."""
+    b = len(fit.keep)
+    r_inv = scipy.linalg.solve_triangular(fit.r_top, np.eye(b))
+    a_inv = r_inv @ r_inv.T
+    cov_white = 0.5 * (a_inv + a_inv.T) * scale
+    # Sandwich A⁻¹ (Σ τᵢ wᵢ² GᵢᵀGᵢ) A⁻¹ through triangular factors: C = MᵀM, M = R_τ A⁻¹.
+    r_tau = _combine(fit.factors, fit.w * np.sqrt(tau))[:b, :b]
+    m_mat = r_tau @ a_inv
+    covariance = m_mat.T @ m_mat * scale
+    covariance = 0.5 * (covariance + covariance.T)
+    return covariance, cov_white
+
+
+def _estimate(
+    stack: Stack, fit: _Fit, rank_info: DataRank, weighting: Weighting, explicit_weights: bool, n_rows: int
+) -> Estimate:
+    """The `Estimate` of a fit: its covariance, %σ and quality figures."""
+    beta, ss, w, rows, u_norm_sq = fit.beta, fit.ss, fit.w, fit.rows, fit.u_norm_sq
+    scale = 1.0
+    if explicit_weights or not fit.weighted:
+        # Common variance of the (weighted) residuals, estimated from the fit itself.
+        scale = float(np.sum(ss * w**2) / max(n_rows - len(fit.keep), 1))
+    tau = residual_correlation_times(stack, fit.keep, beta)
+    covariance, cov_white = _covariances(fit, tau, scale)
+    std = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
+    std_white = np.sqrt(np.clip(np.diag(cov_white), 0.0, None))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = np.where(beta != 0, 100.0 * std / np.abs(beta), np.inf)
+
+    cond_info = conditioning(fit.r_top, n_rows)
+    sv, sv_scaled = cond_info.singular_values_unscaled, cond_info.singular_values
+    torque_rms = np.sqrt(u_norm_sq / rows)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        relative_rms = np.where(u_norm_sq > 0, np.sqrt(ss / u_norm_sq), np.inf)
+    total_u = float(u_norm_sq.sum())
+    return Estimate(
+        names=tuple(stack.base.names[k] for k in fit.keep),
+        columns=tuple(fit.keep),
+        values=beta,
+        std=std,
+        rel_std_pct=rel,
+        covariance=covariance,
+        ols_values=fit.beta_ols,
+        weighting=Weighting.JOINT if explicit_weights else weighting,
+        joint_sigma=fit.joint_sigma,
+        weights=w,
+        residual_rms=np.sqrt(ss / rows),
+        relative_rms=relative_rms,
+        torque_rms=torque_rms,
+        relative_error=float(np.sqrt(ss.sum() / total_u)) if total_u > 0 else float("inf"),
+        cond=cond_info.cond_unscaled,
+        cond_scaled=cond_info.cond,
+        sv_min=float(sv[-1]),
+        sv_min_scaled=float(sv_scaled[-1]),
+        singular_values=sv,
+        n_rows=n_rows,
+        data_rank=rank_info,
+        dropped=tuple(stack.base.names[k] for k in rank_info.unexcited),
+        std_white=std_white,
+        residual_tau=tau,
+    )
+
+
 @blas_single_threaded
 def solve(
     stack: Stack,
@@ -412,117 +573,14 @@ def solve(
         The data do not excite every base parameter (and `allow_rank_deficient` is False),
         or there are fewer rows than parameters.
     """
-    n, r = stack.n_dof, stack.n_base
     n_rows = int(stack.rows.sum())
-    selection = stack.summary.get("row_selection")
-    if n_rows <= r and selection:
-        # Joints that never move say more than "too few rows": name them first.
-        early = data_rank(stack, rtol=data_rtol)
-        if early.unexcited:
-            raise RankDeficientError(early.problem, path=source, hint=early.hint)
-        raise RankDeficientError(
-            f"{n_rows} equations for {r} base parameters: the joints are not excited, they move faster "
-            f"than --min-speed {selection.get('min_speed')} in only {n_rows} of {stack.n_samples * n} "
-            "samples × joints",
-            path=source,
-            hint="Record an exciting trajectory, or lower --min-speed",
-        )
-    if n_rows <= r:
-        raise RankDeficientError(
-            f"{stack.n_samples} samples × {n} joints give {n_rows} equations for {r} base parameters",
-            path=source,
-            hint="Record a longer log",
-        )
+    _check_row_count(stack, n_rows, data_rtol, source)
     rank_info = data_rank(stack, rtol=data_rtol)
     if rank_info.unexcited and not allow_rank_deficient:
         raise RankDeficientError(rank_info.problem, path=source, hint=rank_info.hint)
-    keep = [k for k in range(r) if k not in set(rank_info.unexcited)]
-    cols = [*keep, r]
-    factors = stack.r_factors[:, :, cols]
-    b = len(keep)
-    u_sq = factors[:, :, -1] ** 2
-    u_norm_sq = u_sq.sum(axis=1)
-    # A joint whose equations kept no row (it never moved faster than the row threshold) has zero
-    # factors; count it as one row so its figures stay finite (zero) instead of 0/0.
-    rows = np.maximum(stack.rows.astype(float), 1.0)
-
-    r_ols = _combine(factors, np.ones(n))
-    beta_ols = scipy.linalg.solve_triangular(r_ols[:b, :b], r_ols[:b, b])
-    ss_ols = _joint_sumsq(factors, beta_ols)
-    dof_joint = np.maximum(rows - b, 1.0)
-    joint_sigma = np.sqrt(ss_ols / dof_joint)
-
-    if weights is not None:
-        w = np.asarray(weights, dtype=float).reshape(n)
-        weighted = True
-    elif weighting is Weighting.JOINT:
-        # Noise-free data leave σᵢ at round-off: floor it relative to the joint's torque so the
-        # weights stay finite (the solution is then exact whatever the weights).
-        floor = 1e-12 * np.sqrt(u_norm_sq / rows) + np.finfo(float).tiny
-        w = 1.0 / np.maximum(joint_sigma, floor)
-        w = np.where(stack.rows > 0, w, 1.0)  # a joint without rows: any weight, keep it finite
-        weighted = True
-    else:
-        w = np.ones(n)
-        weighted = False
-
-    if weighted:
-        r_fit = _combine(factors, w)
-        beta = scipy.linalg.solve_triangular(r_fit[:b, :b], r_fit[:b, b])
-    else:
-        r_fit, beta = r_ols, beta_ols
-    r_top = r_fit[:b, :b]
-    r_inv = scipy.linalg.solve_triangular(r_top, np.eye(b))
-    a_inv = r_inv @ r_inv.T
-    ss = _joint_sumsq(factors, beta)
-    scale = 1.0
-    if weights is not None or not weighted:
-        # Common variance of the (weighted) residuals, estimated from the fit itself.
-        scale = float(np.sum(ss * w**2) / max(n_rows - b, 1))
-    cov_white = 0.5 * (a_inv + a_inv.T) * scale
-    tau = residual_correlation_times(stack, keep, beta)
-    # Sandwich A⁻¹ (Σ τᵢ wᵢ² GᵢᵀGᵢ) A⁻¹ through triangular factors: C = MᵀM, M = R_τ A⁻¹.
-    r_tau = _combine(factors, w * np.sqrt(tau))[:b, :b]
-    m_mat = r_tau @ a_inv
-    covariance = m_mat.T @ m_mat * scale
-    covariance = 0.5 * (covariance + covariance.T)
-    std = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
-    std_white = np.sqrt(np.clip(np.diag(cov_white), 0.0, None))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        rel = np.where(beta != 0, 100.0 * std / np.abs(beta), np.inf)
-
-    cond_info = conditioning(r_top, n_rows)
-    sv, sv_scaled = cond_info.singular_values_unscaled, cond_info.singular_values
-    torque_rms = np.sqrt(u_norm_sq / rows)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        relative_rms = np.where(u_norm_sq > 0, np.sqrt(ss / u_norm_sq), np.inf)
-    total_u = float(u_norm_sq.sum())
-    return Estimate(
-        names=tuple(stack.base.names[k] for k in keep),
-        columns=tuple(keep),
-        values=beta,
-        std=std,
-        rel_std_pct=rel,
-        covariance=covariance,
-        ols_values=beta_ols,
-        weighting=weighting if weights is None else Weighting.JOINT,
-        joint_sigma=joint_sigma,
-        weights=w,
-        residual_rms=np.sqrt(ss / rows),
-        relative_rms=relative_rms,
-        torque_rms=torque_rms,
-        relative_error=float(np.sqrt(ss.sum() / total_u)) if total_u > 0 else float("inf"),
-        cond=cond_info.cond_unscaled,
-        cond_scaled=cond_info.cond,
-        sv_min=float(sv[-1]),
-        sv_min_scaled=float(sv_scaled[-1]),
-        singular_values=sv,
-        n_rows=n_rows,
-        data_rank=rank_info,
-        dropped=tuple(stack.base.names[k] for k in rank_info.unexcited),
-        std_white=std_white,
-        residual_tau=tau,
-    )
+    keep = [k for k in range(stack.n_base) if k not in set(rank_info.unexcited)]
+    fit = _fit(stack, keep, weighting, weights)
+    return _estimate(stack, fit, rank_info, weighting, weights is not None, n_rows)
 
 
 @dataclass(frozen=True, eq=False)
