@@ -205,6 +205,71 @@ def _solve(free: _Accumulator, loaded: _Accumulator, weights: np.ndarray) -> tup
     return x, np.column_stack([design, rhs])
 
 
+def _check_request(ingest: IngestConfig, logs: list[Path]) -> None:
+    if ingest.torque_constants is not None:
+        raise DriveGainError(
+            "--torque-constants and --drive-gains identify exclude each other",
+            hint="Drop --torque-constants: the gains are what is identified",
+        )
+    if len(logs) != 1:
+        raise DriveGainError(
+            f"--drive-gains identify takes one unloaded LOG, got {len(logs)}",
+            hint="Give the log of the same motion as --payload-log, without the payload",
+        )
+
+
+def _gautier_weights(free: _Accumulator, loaded: _Accumulator, x: np.ndarray) -> np.ndarray:
+    """1/σⱼ per joint, σⱼ the joint's residual σ (in N·m) of the unweighted fit x."""
+    n, r = free.model.n_dof, free.base.n_base
+    sigma = np.zeros(n)
+    for j in range(n):
+        v = np.concatenate([x[:r], [-x[r + j], 1.0]])
+        ss = sum(float(np.sum((acc.r[j] @ v) ** 2)) for acc in (free, loaded))
+        sigma[j] = np.sqrt(ss / max(free.rows + loaded.rows - (r + n) / n, 1.0))
+    return 1.0 / np.where(sigma > 0, sigma, 1.0)
+
+
+def _gain_std(
+    free: _Accumulator, loaded: _Accumulator, x: np.ndarray, augmented: np.ndarray
+) -> tuple[np.ndarray, float]:
+    """(σ of each gain, inf where the data leave it free; the residuals' correlation time)."""
+    n, r = free.model.n_dof, free.base.n_base
+    design, rhs = augmented[:, :-1], augmented[:, -1]
+    res = design @ x - rhs
+    dof = max(n * (free.rows + loaded.rows) - (r + n), 1)
+    chi2 = float(res @ res) / dof
+    buf = np.concatenate(loaded.buffer)  # (k, n, r+2)
+    e = np.stack(
+        [buf[:, j, :r] @ x[:r] - x[r + j] * buf[:, j, r] + buf[:, j, r + 1] for j in range(n)], axis=1
+    )
+    tau_c = max(correlation_time(e[None, :, j], 256) for j in range(n))
+    _, s, vt = np.linalg.svd(design, full_matrices=False)
+    tol = s[0] * max(design.shape) * np.finfo(float).eps
+    keep = s > tol
+    cov = (vt[keep].T / s[keep] ** 2) @ vt[keep] * chi2 * tau_c
+    std = np.sqrt(np.abs(np.diag(cov)[r:]))
+    # A gain along a direction the data leave free (no scale from the payload) is undetermined.
+    free_share = np.sum(vt[~keep][:, r:] ** 2, axis=0)
+    return np.where(free_share > 1e-12, np.inf, std), tau_c
+
+
+def _check_determined(model: RobotModel, config: DriveGainConfig, result: DriveGains) -> None:
+    """Raise naming the joints whose gain is not positive or not determined well enough."""
+    gains = result.gains
+    bad = [
+        j for j in range(model.n_dof) if not (gains[j] > 0 and result.rel_std_pct[j] <= MAX_GAIN_REL_STD_PCT)
+    ]
+    if bad:
+        listed = ", ".join(f"{model.joint_names[j]} (σ {result.rel_std_pct[j]:.3g} %)" for j in bad)
+        raise DriveGainError(
+            f"the payload of {config.payload_mass_kg:g} kg is too light to determine the drive gains "
+            f"of {listed}",
+            path=config.payload_log,
+            hint="Use a heavier payload, farther from the flange, and a motion that loads every joint "
+            f"(σ must stay below {MAX_GAIN_REL_STD_PCT:g} %)",
+        )
+
+
 def identify_drive_gains(
     model: RobotModel,
     logs: list[Path],
@@ -225,16 +290,7 @@ def identify_drive_gains(
     DriveGainError
         Torque logs, different motions, or a payload too light to determine every gain.
     """
-    if ingest.torque_constants is not None:
-        raise DriveGainError(
-            "--torque-constants and --drive-gains identify exclude each other",
-            hint="Drop --torque-constants: the gains are what is identified",
-        )
-    if len(logs) != 1:
-        raise DriveGainError(
-            f"--drive-gains identify takes one unloaded LOG, got {len(logs)}",
-            hint="Give the log of the same motion as --payload-log, without the payload",
-        )
+    _check_request(ingest, logs)
     ingest = replace(ingest, effort_kind=ingest.effort_kind or "current")
     n = model.n_dof
     base = find_base_parameters(model, options, rng=np.random.default_rng(seed))
@@ -245,37 +301,13 @@ def identify_drive_gains(
     loaded = _Accumulator(model, base, options, known)
     _accumulate(loaded, Path(config.payload_log), states_of(Path(config.payload_log), ingest))
     _check_same_motion(model, free, loaded, Path(config.payload_log))
-    r = base.n_base
     x, _ = _solve(free, loaded, np.ones(n))
     # Gautier's weights: each joint's residual σ (in N·m) from the unweighted fit.
-    sigma = np.zeros(n)
-    for j in range(n):
-        v = np.concatenate([x[:r], [-x[r + j], 1.0]])
-        ss = sum(float(np.sum((acc.r[j] @ v) ** 2)) for acc in (free, loaded))
-        sigma[j] = np.sqrt(ss / max(free.rows + loaded.rows - (r + n) / n, 1.0))
-    weights = 1.0 / np.where(sigma > 0, sigma, 1.0)
-    x, augmented = _solve(free, loaded, weights)
-    design, rhs = augmented[:, :-1], augmented[:, -1]
-    res = design @ x - rhs
-    dof = max(n * (free.rows + loaded.rows) - (r + n), 1)
-    chi2 = float(res @ res) / dof
-    buf = np.concatenate(loaded.buffer)  # (k, n, r+2)
-    e = np.stack(
-        [buf[:, j, :r] @ x[:r] - x[r + j] * buf[:, j, r] + buf[:, j, r + 1] for j in range(n)], axis=1
-    )
-    tau_c = max(correlation_time(e[None, :, j], 256) for j in range(n))
-    _, s, vt = np.linalg.svd(design, full_matrices=False)
-    tol = s[0] * max(design.shape) * np.finfo(float).eps
-    keep = s > tol
-    cov = (vt[keep].T / s[keep] ** 2) @ vt[keep] * chi2 * tau_c
-    gains = x[r:]
-    std = np.sqrt(np.abs(np.diag(cov)[r:]))
-    # A gain along a direction the data leave free (no scale from the payload) is undetermined.
-    free_share = np.sum(vt[~keep][:, r:] ** 2, axis=0)
-    std = np.where(free_share > 1e-12, np.inf, std)
+    x, augmented = _solve(free, loaded, _gautier_weights(free, loaded, x))
+    std, tau_c = _gain_std(free, loaded, x, augmented)
     result = DriveGains(
         model.joint_names,
-        gains,
+        x[base.n_base :],
         std,
         str(config.payload_log),
         float(config.payload_mass_kg),
@@ -283,16 +315,7 @@ def identify_drive_gains(
         float(tau_c),
         (free.rows, loaded.rows),
     )
-    bad = [j for j in range(n) if not (gains[j] > 0 and result.rel_std_pct[j] <= MAX_GAIN_REL_STD_PCT)]
-    if bad:
-        listed = ", ".join(f"{model.joint_names[j]} (σ {result.rel_std_pct[j]:.3g} %)" for j in bad)
-        raise DriveGainError(
-            f"the payload of {config.payload_mass_kg:g} kg is too light to determine the drive gains "
-            f"of {listed}",
-            path=config.payload_log,
-            hint="Use a heavier payload, farther from the flange, and a motion that loads every joint "
-            f"(σ must stay below {MAX_GAIN_REL_STD_PCT:g} %)",
-        )
+    _check_determined(model, config, result)
     return result
 
 
