@@ -230,10 +230,7 @@ def base_parameters_from_matrix(
     w = np.asarray(w, dtype=float)
     names = tuple(column_names)
     m, p = w.shape
-    if len(names) != p:
-        raise ValueError(f"{len(names)} column names for {p} columns")
-    if m < p:
-        raise ValueError(f"need at least as many rows as columns to find the rank, got {m} < {p}")
+    _check_shape(len(names), m, p)
     norms = np.sqrt(np.einsum("ij,ij->j", w, w))
     rms = norms / np.sqrt(m)
     # A structural zero is exactly zero or round-off of the other terms: relative to the
@@ -255,22 +252,9 @@ def base_parameters_from_matrix(
     singular = scipy.linalg.svdvals(r_fac)
 
     order = priority_order(names) if priority is None else list(priority)
-    local = {int(k): a for a, k in enumerate(active)}
-    chosen = _greedy(ws, [local[k] for k in order if k in local], rank, tol)
-    if chosen is None:
-        chosen = [int(a) for a in piv[:rank]]
+    chosen = _chosen_columns(ws, active, order, piv, rank, tol)
     independent = [int(active[a]) for a in chosen]
-    dependent_local = [a for a in range(active.size) if a not in set(chosen)]
-
-    q_i, r_i = np.linalg.qr(ws[:, chosen])
-    combination = np.zeros((rank, p))
-    combination[np.arange(rank), independent] = 1.0
-    if dependent_local:
-        k_scaled = scipy.linalg.solve_triangular(r_i, q_i.T @ ws[:, dependent_local])
-        # Back to physical units: Y_D = Y_I·K with K = diag(1/d_I)·K_s·diag(d_D).
-        dep = active[dependent_local]
-        k_phys = k_scaled / norms[independent][:, None] * norms[dep][None, :]
-        combination[:, dep] = k_phys
+    combination = _combination(ws, active, norms, chosen, p)
     provisional = BaseParameters(
         names,
         tuple(independent),
@@ -289,6 +273,43 @@ def base_parameters_from_matrix(
         names[k] + ("R" if provisional.regrouped(i) else "") for i, k in enumerate(independent)
     )
     return dataclasses.replace(provisional, names=base_names)
+
+
+def _check_shape(n_names: int, m: int, p: int) -> None:
+    if n_names != p:
+        raise ValueError(f"{n_names} column names for {p} columns")
+    if m < p:
+        raise ValueError(f"need at least as many rows as columns to find the rank, got {m} < {p}")
+
+
+def _chosen_columns(
+    ws: np.ndarray, active: np.ndarray, order: list[int], piv: np.ndarray, rank: int, tol: float
+) -> list[int]:
+    """Positions among the `active` columns of the independent ones: greedy in `order`, else the pivots."""
+    local = {int(k): a for a, k in enumerate(active)}
+    chosen = _greedy(ws, [local[k] for k in order if k in local], rank, tol)
+    if chosen is None:
+        chosen = [int(a) for a in piv[:rank]]
+    return chosen
+
+
+def _combination(
+    ws: np.ndarray, active: np.ndarray, norms: np.ndarray, chosen: list[int], p: int
+) -> np.ndarray:
+    """C (r, p): ones at the independent columns, the regrouping coefficients K at the dependent ones."""
+    rank = len(chosen)
+    independent = [int(active[a]) for a in chosen]
+    dependent_local = [a for a in range(active.size) if a not in set(chosen)]
+    q_i, r_i = np.linalg.qr(ws[:, chosen])
+    combination = np.zeros((rank, p))
+    combination[np.arange(rank), independent] = 1.0
+    if dependent_local:
+        k_scaled = scipy.linalg.solve_triangular(r_i, q_i.T @ ws[:, dependent_local])
+        # Back to physical units: Y_D = Y_I·K with K = diag(1/d_I)·K_s·diag(d_D).
+        dep = active[dependent_local]
+        k_phys = k_scaled / norms[independent][:, None] * norms[dep][None, :]
+        combination[:, dep] = k_phys
+    return combination
 
 
 def _greedy(ws: np.ndarray, order: list[int], rank: int, tol: float) -> list[int] | None:
