@@ -213,6 +213,40 @@ def _check_excitation(
     )
 
 
+def _solve(rw: np.ndarray, mass_com_only: bool) -> np.ndarray:
+    """π (10,) of the payload from the weighted factor rw (a point mass with `mass_com_only`)."""
+    # ‖R[π; −1]‖ = ‖R[:, :10]·π − R[:, 10]‖ over the weighted rows of all joints.
+    a, target = rw[:, :10], rw[:, 10]
+    if not mass_com_only:
+        return np.linalg.lstsq(a, target, rcond=None)[0]
+    lin = np.linalg.lstsq(a[:, :4], target, rcond=None)[0]
+    x0 = np.array([lin[0], *(lin[1:4] / lin[0])]) if lin[0] > 0 else np.array([1.0, 0.0, 0.0, 0.0])
+    from scipy.optimize import least_squares  # ~0.5 s import: only when solving
+
+    sol = least_squares(lambda x: a @ point_mass(x) - target, x0, xtol=1e-14, ftol=1e-14)
+    return point_mass(sol.x)
+
+
+def _covariances(
+    a: np.ndarray, pi: np.ndarray, scale: float, mass_com_only: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """(covariance of π, covariance of `_physical`'s parameters (of m, c for a point mass))."""
+    if mass_com_only:
+        xm = np.array([pi[0], *(pi[1:4] / pi[0])])
+        jac = a @ _numeric_jacobian(point_mass, xm)
+        cov_x = np.linalg.inv(jac.T @ jac) * scale
+        jp = _numeric_jacobian(point_mass, xm)
+        return jp @ cov_x @ jp.T, cov_x
+    cov = np.linalg.inv(a.T @ a) * scale
+    jp = _numeric_jacobian(_physical, pi)
+    return cov, jp @ cov @ jp.T
+
+
+def _symmetric(v: np.ndarray) -> np.ndarray:
+    """The 3×3 symmetric matrix of (xx, xy, xz, yy, yz, zz)."""
+    return np.array([[v[0], v[1], v[2]], [v[1], v[3], v[4]], [v[2], v[4], v[5]]])
+
+
 def estimate_payload(
     model: RobotModel, acc: PayloadAccumulator, *, mass_com_only: bool = False
 ) -> PayloadEstimate:
@@ -225,27 +259,14 @@ def estimate_payload(
     active = np.array([np.linalg.norm(acc.r[j, :10, :10]) > 0 for j in range(n)])
     rw = _weighted(acc.r, ones)
     _check_excitation(model, acc, rw[:10], cols, mass_com_only)
-
-    def solve(rw: np.ndarray) -> np.ndarray:
-        # ‖R[π; −1]‖ = ‖R[:, :10]·π − R[:, 10]‖ over the weighted rows of all joints.
-        a, target = rw[:, :10], rw[:, 10]
-        if not mass_com_only:
-            return np.linalg.lstsq(a, target, rcond=None)[0]
-        lin = np.linalg.lstsq(a[:, :4], target, rcond=None)[0]
-        x0 = np.array([lin[0], *(lin[1:4] / lin[0])]) if lin[0] > 0 else np.array([1.0, 0.0, 0.0, 0.0])
-        from scipy.optimize import least_squares  # ~0.5 s import: only when solving
-
-        sol = least_squares(lambda x: a @ point_mass(x) - target, x0, xtol=1e-14, ftol=1e-14)
-        return point_mass(sol.x)
-
-    pi = solve(rw)
+    pi = _solve(rw, mass_com_only)
     x = np.append(pi, -1.0)
     dof = max(acc.rows - len(cols) / max(active.sum(), 1), 1.0)
     sigma = np.array([np.linalg.norm(acc.r[j] @ x) for j in range(n)]) / np.sqrt(dof)
     # Joints that do not carry the last body have no payload rows: leave them out.
     weights = np.where(active & (sigma > 0), 1.0 / np.where(sigma > 0, sigma, 1.0), 0.0)
     rw = _weighted(acc.r, weights)
-    pi = solve(rw)
+    pi = _solve(rw, mass_com_only)
     x = np.append(pi, -1.0)
     per_joint = np.array([np.linalg.norm(acc.r[j] @ x) for j in range(n)]) / np.sqrt(acc.rows)
     a_buf = np.concatenate(acc.buffer_a)
@@ -256,28 +277,13 @@ def estimate_payload(
     chi2 = float(residual @ residual) / max(acc.rows * active.sum() - len(cols), 1)
     scale = tau_c * max(chi2, 1e-300)
     a = rw[:, :10]
-    if mass_com_only:
-        xm = np.array([pi[0], *(pi[1:4] / pi[0])])
-        jac = a @ _numeric_jacobian(point_mass, xm)
-        cov_x = np.linalg.inv(jac.T @ jac) * scale
-        jp = _numeric_jacobian(point_mass, xm)
-        cov = jp @ cov_x @ jp.T
-        phys_cov = cov_x
-    else:
-        cov = np.linalg.inv(a.T @ a) * scale
-        jp = _numeric_jacobian(_physical, pi)
-        phys_cov = jp @ cov @ jp.T
+    cov, phys_cov = _covariances(a, pi, scale, mass_com_only)
     s = np.linalg.svd(a[:, cols] / np.linalg.norm(a[:, cols], axis=0), compute_uv=False)
     phys = _physical(pi)
     std = np.sqrt(np.maximum(np.diag(phys_cov), 0.0))
     joint = model.joints[-1]
-    if mass_com_only:
-        inertia_com, inertia_std = None, None
-    else:
-        ic = phys[4:]
-        inertia_com = np.array([[ic[0], ic[1], ic[2]], [ic[1], ic[3], ic[4]], [ic[2], ic[4], ic[5]]])
-        sd = std[4:]
-        inertia_std = np.array([[sd[0], sd[1], sd[2]], [sd[1], sd[3], sd[4]], [sd[2], sd[4], sd[5]]])
+    inertia_com = None if mass_com_only else _symmetric(phys[4:])
+    inertia_std = None if mass_com_only else _symmetric(std[4:])
     return PayloadEstimate(
         joint=joint.name,
         link=joint.child_link,
