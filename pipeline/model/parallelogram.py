@@ -157,22 +157,7 @@ def _frozen(arr: np.ndarray) -> np.ndarray:
     return arr
 
 
-def parallelogram_from_toml(path: str | Path) -> RobotModel:
-    """Read a parallelogram-arm TOML (format in the module docstring).
-
-    Returns
-    -------
-    RobotModel
-        Two independent joints (q1, q2) with a `Closure` over the four bodies.
-
-    Raises
-    ------
-    RobotFileError
-        On a TOML error, a missing or unknown key, an unphysical value, or l3 ≠ l1 / l4 ≠ l2
-        (then the four links do not form a parallelogram).
-    """
-    path = Path(path)
-    data = read_robot_toml(path)
+def _check_top_keys(data: dict[str, object], path: Path) -> None:
     unknown = sorted(set(data) - _TOP_KEYS)
     if unknown:
         raise RobotFileError(
@@ -180,9 +165,10 @@ def parallelogram_from_toml(path: str | Path) -> RobotModel:
             path=path,
             hint="Allowed: kind, name, gravity, l1…l5, lc1…lc4, m1…m4, I1…I4 and [[joint]] tables",
         )
-    name = data.get("name", path.stem)
-    if not isinstance(name, str) or not name:
-        raise RobotFileError("'name' must be a non-empty string", path=path)
+
+
+def _lengths(data: dict[str, object], path: Path) -> dict[str, float]:
+    """l1…l5 (m), with l3 = l1 and l4 = l2 checked (or filled in when absent)."""
     length = {k: _number(data, k, path) for k in ("l1", "l2", "l5")}
     for key, ref in (("l3", "l1"), ("l4", "l2")):
         length[key] = _number(data, key, path) if key in data else length[ref]
@@ -196,21 +182,27 @@ def parallelogram_from_toml(path: str | Path) -> RobotModel:
     for key in ("l1", "l2"):
         if not length[key] > 0:
             raise RobotFileError(f"'{key}' must be positive, got {length[key]}", path=path)
-    body = {k: _number(data, k, path) for k in _BODY_KEYS}
+    return length
+
+
+def _gravity(data: dict[str, object], path: Path) -> np.ndarray:
+    """The gravity vector (m/s², base frame): a 3-list, or g0 along −y."""
     gravity_raw = data.get("gravity", 9.81)
     if isinstance(gravity_raw, list):
         if len(gravity_raw) != 3:
             raise RobotFileError(
                 f"'gravity' must be g0 or a list of 3 numbers, got {gravity_raw!r}", path=path
             )
-        gravity = np.array([_number({"g": v}, "g", path, what="'gravity'") for v in gravity_raw])
-    else:
-        gravity = (
-            np.array([0.0, -_number(data, "gravity", path), 0.0])
-            if "gravity" in data
-            else np.array([0.0, -9.81, 0.0])
-        )
+        return np.array([_number({"g": v}, "g", path, what="'gravity'") for v in gravity_raw])
+    return (
+        np.array([0.0, -_number(data, "gravity", path), 0.0])
+        if "gravity" in data
+        else np.array([0.0, -9.81, 0.0])
+    )
 
+
+def _joint_rows(data: dict[str, object], path: Path) -> list[tuple[str, JointLimits, Drive]]:
+    """(name, limits, drive) of the two actuated joints, from the [[joint]] tables or the defaults."""
     tables = data.get("joint", [])
     if not isinstance(tables, list) or len(tables) not in (0, 2):
         raise RobotFileError(
@@ -224,8 +216,11 @@ def parallelogram_from_toml(path: str | Path) -> RobotModel:
     ]
     if rows[0][0] == rows[1][0]:
         raise RobotFileError(f"joint name {rows[0][0]!r} used twice", path=path)
+    return rows
 
-    z = _frozen([0.0, 0.0, 1.0])
+
+def _inertials(body: dict[str, float], path: Path) -> np.ndarray:
+    """The four links' standard parameters (4, 10) about their hinges."""
     inertials = np.zeros((4, 10))
     for i in range(4):
         mass, lc, inertia = body[f"m{i + 1}"], body[f"lc{i + 1}"], body[f"I{i + 1}"]
@@ -234,6 +229,11 @@ def parallelogram_from_toml(path: str | Path) -> RobotModel:
         inertia_com = np.diag([0.5 * inertia, 0.5 * inertia, inertia])
         check_rigid_body(mass, inertia_com, what=f"link {i + 1}", path=path, moving=True)
         inertials[i] = inertial_vector(mass, np.array([lc, 0.0, 0.0]), inertia_com)
+    return inertials
+
+
+def _closure(length: dict[str, float], z: np.ndarray) -> Closure:
+    """The spanning tree of the four bodies (module docstring's table) with θ = T q."""
     origins = [
         np.eye(4),
         np.eye(4),
@@ -251,6 +251,42 @@ def parallelogram_from_toml(path: str | Path) -> RobotModel:
         )
         for i, (parent, origin) in enumerate(zip((-1, -1, 1, 0), origins, strict=True))
     )
+    return Closure(
+        kind=KIND,
+        bodies=bodies,
+        coupling=COUPLING,
+        geometry=tuple((k, length[k]) for k in _LENGTHS),
+    )
+
+
+def parallelogram_from_toml(path: str | Path) -> RobotModel:
+    """Read a parallelogram-arm TOML (format in the module docstring).
+
+    Returns
+    -------
+    RobotModel
+        Two independent joints (q1, q2) with a `Closure` over the four bodies.
+
+    Raises
+    ------
+    RobotFileError
+        On a TOML error, a missing or unknown key, an unphysical value, or l3 ≠ l1 / l4 ≠ l2
+        (then the four links do not form a parallelogram).
+    """
+    path = Path(path)
+    data = read_robot_toml(path)
+    _check_top_keys(data, path)
+    name = data.get("name", path.stem)
+    if not isinstance(name, str) or not name:
+        raise RobotFileError("'name' must be a non-empty string", path=path)
+    length = _lengths(data, path)
+    body = {k: _number(data, k, path) for k in _BODY_KEYS}
+    gravity = _gravity(data, path)
+    rows = _joint_rows(data, path)
+
+    z = _frozen([0.0, 0.0, 1.0])
+    inertials = _inertials(body, path)
+    closure = _closure(length, z)
     joints = tuple(
         Joint(
             name=row[0],
@@ -262,12 +298,6 @@ def parallelogram_from_toml(path: str | Path) -> RobotModel:
             child_link=BODY_NAMES[i],
         )
         for i, row in enumerate(rows)
-    )
-    closure = Closure(
-        kind=KIND,
-        bodies=bodies,
-        coupling=COUPLING,
-        geometry=tuple((k, length[k]) for k in _LENGTHS),
     )
     return RobotModel(
         name=name,
