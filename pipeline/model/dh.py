@@ -112,6 +112,28 @@ def robot_from_toml(path: str | Path) -> RobotModel:
     path = Path(path)
     data = read_robot_toml(path)
 
+    _check_top_keys(data, path)
+    name = data.get("name", path.stem)
+    if not isinstance(name, str) or not name:
+        raise RobotFileError("'name' must be a non-empty string", path=path)
+    convention = _convention(data, path)
+    gravity = _vector(data.get("gravity", [0.0, 0.0, -9.81]), 3, what="'gravity'", path=path)
+    tables = _joint_tables(data, path)
+
+    rows = [_read_joint(table, index, path) for index, table in enumerate(tables)]
+    _check_unique_names(rows, path)
+    joints, inertials = _chain(rows, convention)
+    return RobotModel(
+        name=name,
+        joints=joints,
+        inertials=inertials,
+        drives=tuple(row.drive for row in rows),
+        gravity=gravity,
+        source=str(path),
+    )
+
+
+def _check_top_keys(data: dict[str, object], path: Path) -> None:
     unknown = sorted(set(data) - _TOP_KEYS)
     if unknown:
         raise RobotFileError(
@@ -119,9 +141,9 @@ def robot_from_toml(path: str | Path) -> RobotModel:
             path=path,
             hint=f"Allowed: {', '.join(sorted(_TOP_KEYS))}; per-joint fields go in [[joint]] tables",
         )
-    name = data.get("name", path.stem)
-    if not isinstance(name, str) or not name:
-        raise RobotFileError("'name' must be a non-empty string", path=path)
+
+
+def _convention(data: dict[str, object], path: Path) -> str:
     convention = data.get("convention")
     if convention not in CONVENTIONS:
         shown = "missing" if convention is None else f"{convention!r}"
@@ -130,7 +152,10 @@ def robot_from_toml(path: str | Path) -> RobotModel:
             path=path,
             hint='Set convention = "standard" (distal DH) or "modified" (Craig\'s proximal DH)',
         )
-    gravity = _vector(data.get("gravity", [0.0, 0.0, -9.81]), 3, what="'gravity'", path=path)
+    return str(convention)
+
+
+def _joint_tables(data: dict[str, object], path: Path) -> list[dict[str, object]]:
     tables = data.get("joint")
     if not isinstance(tables, list) or not tables or not all(isinstance(t, dict) for t in tables):
         raise RobotFileError(
@@ -138,13 +163,18 @@ def robot_from_toml(path: str | Path) -> RobotModel:
             path=path,
             hint="Describe each joint, base to tip, in a [[joint]] table",
         )
+    return tables
 
-    rows = [_read_joint(table, index, path) for index, table in enumerate(tables)]
+
+def _check_unique_names(rows: list[_Row], path: Path) -> None:
     names = [row.name for row in rows]
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates:
         raise RobotFileError(f"joint name(s) {', '.join(map(repr, duplicates))} used twice", path=path)
 
+
+def _chain(rows: list[_Row], convention: str) -> tuple[tuple[Joint, ...], np.ndarray]:
+    """The joints (origins in dynid's body frames) and the inertials (n, 10) in those frames."""
     joints: list[Joint] = []
     inertials = np.zeros((len(rows), 10))
     previous_offset = np.eye(4)
@@ -179,14 +209,7 @@ def robot_from_toml(path: str | Path) -> RobotModel:
             )
         )
     inertials.setflags(write=False)
-    return RobotModel(
-        name=name,
-        joints=tuple(joints),
-        inertials=inertials,
-        drives=tuple(row.drive for row in rows),
-        gravity=gravity,
-        source=str(path),
-    )
+    return tuple(joints), inertials
 
 
 @dataclass(frozen=True)
@@ -222,13 +245,12 @@ def _vector(value: object, size: int, *, what: str, path: Path) -> np.ndarray:
     return np.array([_number(v, what=what, path=path) for v in value])
 
 
-def _read_joint(table: dict[str, object], index: int, path: Path) -> _Row:
-    """Validate one [[joint]] table."""
-    name = table.get("name", f"joint{index + 1}")
-    label = f"[[joint]] {index + 1}" + (f" ({name!r})" if "name" in table else "")
-    if not isinstance(name, str) or not name:
-        raise RobotFileError(f"{label}: 'name' must be a non-empty string", path=path)
+def _field(table: dict[str, object], key: str, label: str, path: Path) -> float:
+    return _number(table[key], what=f"{label}: {key!r}", path=path)
 
+
+def _check_joint_fields(table: dict[str, object], label: str, path: Path) -> None:
+    """Raise on unknown or missing fields and on an unknown joint type."""
     unknown = sorted(set(table) - _JOINT_KEYS)
     if unknown:
         raise RobotFileError(
@@ -251,22 +273,23 @@ def _read_joint(table: dict[str, object], index: int, path: Path) -> _Row:
             f"{label}: 'type' is {jtype!r}", path=path, hint='Use type = "revolute" or "prismatic"'
         )
 
-    def num(key: str) -> float:
-        return _number(table[key], what=f"{label}: {key!r}", path=path)
 
+def _angles(table: dict[str, object], label: str, path: Path) -> dict[str, float]:
+    """α and θ₀ in rad, each given in rad or in degrees (``*_deg``), not both."""
     angles = {}
     for key in _ANGLES:
         if key in table and f"{key}_deg" in table:
             raise RobotFileError(f"{label}: give {key!r} or {key + '_deg'!r}, not both", path=path)
-        angles[key] = num(key) if key in table else math.radians(num(f"{key}_deg"))
+        angles[key] = (
+            _field(table, key, label, path)
+            if key in table
+            else math.radians(_field(table, f"{key}_deg", label, path))
+        )
+    return angles
 
-    mass = num("mass")
-    com = _vector(table["com"], 3, what=f"{label}: 'com'", path=path)
-    ixx, ixy, ixz, iyy, iyz, izz = _vector(table["inertia"], 6, what=f"{label}: 'inertia'", path=path)
-    inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
-    check_rigid_body(mass, inertia, what=f"{label}: the link", path=path, moving=True)
 
-    opt = {key: num(key) for key in JOINT_NUMBER_KEYS if key in table}
+def _limits(opt: dict[str, float], label: str, path: Path) -> JointLimits:
+    """The joint's limits, after checking every optional number's sign (limits and drive)."""
     for key in ("velocity", "acceleration", "effort", "gear_ratio"):
         if key in opt and opt[key] <= 0.0:
             raise RobotFileError(
@@ -280,7 +303,7 @@ def _read_joint(table: dict[str, object], index: int, path: Path) -> _Row:
     lower, upper = opt.get("lower", -np.inf), opt.get("upper", np.inf)
     if lower > upper:
         raise RobotFileError(f"{label}: 'lower' {lower:g} is above 'upper' {upper:g}", path=path)
-    limits = JointLimits(
+    return JointLimits(
         lower=lower,
         upper=upper,
         velocity=opt.get("velocity", np.inf),
@@ -288,6 +311,9 @@ def _read_joint(table: dict[str, object], index: int, path: Path) -> _Row:
         effort=opt.get("effort", np.inf),
     )
 
+
+def _drive(opt: dict[str, float], label: str, path: Path) -> Drive:
+    """The drive: armature (or rotor inertia with gear ratio) and friction."""
     if "armature" in opt and ("rotor_inertia" in opt or "gear_ratio" in opt):
         raise RobotFileError(
             f"{label}: give 'armature' or 'rotor_inertia' with 'gear_ratio', not both", path=path
@@ -299,18 +325,38 @@ def _read_joint(table: dict[str, object], index: int, path: Path) -> _Row:
             hint="Give both, or give the reflected 'armature' directly",
         )
     armature = opt.get("armature", opt.get("rotor_inertia", 0.0) * opt.get("gear_ratio", 1.0) ** 2)
-    drive = Drive(
+    return Drive(
         armature=armature,
         viscous=opt.get("viscous", 0.0),
         coulomb=opt.get("coulomb", 0.0),
         offset=opt.get("offset", 0.0),
     )
+
+
+def _read_joint(table: dict[str, object], index: int, path: Path) -> _Row:
+    """Validate one [[joint]] table."""
+    name = table.get("name", f"joint{index + 1}")
+    label = f"[[joint]] {index + 1}" + (f" ({name!r})" if "name" in table else "")
+    if not isinstance(name, str) or not name:
+        raise RobotFileError(f"{label}: 'name' must be a non-empty string", path=path)
+    _check_joint_fields(table, label, path)
+    angles = _angles(table, label, path)
+
+    mass = _field(table, "mass", label, path)
+    com = _vector(table["com"], 3, what=f"{label}: 'com'", path=path)
+    ixx, ixy, ixz, iyy, iyz, izz = _vector(table["inertia"], 6, what=f"{label}: 'inertia'", path=path)
+    inertia = np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+    check_rigid_body(mass, inertia, what=f"{label}: the link", path=path, moving=True)
+
+    opt = {key: _field(table, key, label, path) for key in JOINT_NUMBER_KEYS if key in table}
+    limits = _limits(opt, label, path)
+    drive = _drive(opt, label, path)
     return _Row(
         name=name,
-        kind=_KINDS[jtype],
-        a=num("a"),
+        kind=_KINDS[str(table["type"])],
+        a=_field(table, "a", label, path),
         alpha=angles["alpha"],
-        d=num("d"),
+        d=_field(table, "d", label, path),
         theta=angles["theta"],
         mass=mass,
         com=com,
