@@ -75,6 +75,60 @@ class OperationalSpace:
         }
 
 
+def _frame_body(model: RobotModel, frame: str | None) -> int:
+    try:
+        return frame_index(model, frame)
+    except KeyError:
+        raise ConfigurationError(
+            f"robot '{model.name}' has no frame {frame!r}",
+            hint=f"Choose --frame from {', '.join(frame_names(model))}",
+        ) from None
+
+
+def _task_selection(rows: tuple[str, ...]) -> list[int]:
+    """Indices in `TASK_ROWS` of the task rows (distinct, known names)."""
+    unknown = [r for r in rows if r not in TASK_ROWS]
+    if unknown or not rows or len(set(rows)) != len(rows):
+        raise ConfigurationError(
+            f"task rows {','.join(rows)} are not distinct names from {','.join(TASK_ROWS)}",
+            hint="e.g. --task x,y,rz for a planar arm",
+        )
+    return [TASK_ROWS.index(r) for r in rows]
+
+
+def _check_not_singular(
+    model: RobotModel, name: str, rows: tuple[str, ...], sv: np.ndarray, damping: float, singular_rtol: float
+) -> None:
+    """Without damping, refuse a task J M⁻¹ Jᵀ that is singular (too many rows, or J at a singularity)."""
+    n = model.n_dof
+    if len(rows) > n and damping == 0:
+        raise ConfigurationError(
+            f"the task has {len(rows)} rows ({','.join(rows)}) but robot '{model.name}' has {n} joints: "
+            "J M⁻¹ Jᵀ is singular everywhere",
+            hint=f"Choose at most {n} rows with --task (e.g. --task {','.join(TASK_ROWS[:n])}) "
+            "or pass --damping",
+        )
+    if damping == 0 and not sv[-1] > singular_rtol * sv[0]:
+        raise ConfigurationError(
+            f"frame {name!r} is at a singular configuration: J's smallest singular value is "
+            f"{sv[-1]:.3g} (≤ {singular_rtol:g} × the largest, {sv[0]:.3g})",
+            hint="Move away from the singularity, or pass --damping λ for a damped inverse",
+        )
+
+
+def _mass_factor(model: RobotModel, q: np.ndarray) -> np.ndarray:
+    """The Cholesky factor of B(q) + B_m (refused when it is not positive definite)."""
+    inertia = mass_matrix(model, q, armature=True)[0]
+    try:
+        return np.linalg.cholesky(inertia)
+    except np.linalg.LinAlgError:
+        raise ConfigurationError(
+            "the mass matrix B(q) + B_m is not positive definite at this configuration",
+            hint="The model needs physically consistent parameters "
+            "(a model.json with consistent standard parameters)",
+        ) from None
+
+
 def operational_space(
     model: RobotModel,
     q: np.ndarray,
@@ -94,20 +148,8 @@ def operational_space(
         Unknown frame or task row; more task rows than joints; J singular (without damping);
         M not positive definite (an identified model without physically consistent parameters).
     """
-    try:
-        body = frame_index(model, frame)
-    except KeyError:
-        raise ConfigurationError(
-            f"robot '{model.name}' has no frame {frame!r}",
-            hint=f"Choose --frame from {', '.join(frame_names(model))}",
-        ) from None
-    unknown = [r for r in rows if r not in TASK_ROWS]
-    if unknown or not rows or len(set(rows)) != len(rows):
-        raise ConfigurationError(
-            f"task rows {','.join(rows)} are not distinct names from {','.join(TASK_ROWS)}",
-            hint="e.g. --task x,y,rz for a planar arm",
-        )
-    select = [TASK_ROWS.index(r) for r in rows]
+    body = _frame_body(model, frame)
+    select = _task_selection(rows)
     n = model.n_dof
     q = np.asarray(q, dtype=float).reshape(1, n)
     qd = np.asarray(qd, dtype=float).reshape(1, n)
@@ -118,28 +160,8 @@ def operational_space(
     j_task = jac[select]
     sv = np.linalg.svd(j_task, compute_uv=False)
     name = frame_names(model)[body]
-    if len(rows) > n and damping == 0:
-        raise ConfigurationError(
-            f"the task has {len(rows)} rows ({','.join(rows)}) but robot '{model.name}' has {n} joints: "
-            "J M⁻¹ Jᵀ is singular everywhere",
-            hint=f"Choose at most {n} rows with --task (e.g. --task {','.join(TASK_ROWS[:n])}) "
-            "or pass --damping",
-        )
-    if damping == 0 and not sv[-1] > singular_rtol * sv[0]:
-        raise ConfigurationError(
-            f"frame {name!r} is at a singular configuration: J's smallest singular value is "
-            f"{sv[-1]:.3g} (≤ {singular_rtol:g} × the largest, {sv[0]:.3g})",
-            hint="Move away from the singularity, or pass --damping λ for a damped inverse",
-        )
-    inertia = mass_matrix(model, q, armature=True)[0]
-    try:
-        chol = np.linalg.cholesky(inertia)
-    except np.linalg.LinAlgError:
-        raise ConfigurationError(
-            "the mass matrix B(q) + B_m is not positive definite at this configuration",
-            hint="The model needs physically consistent parameters "
-            "(a model.json with consistent standard parameters)",
-        ) from None
+    _check_not_singular(model, name, rows, sv, damping, singular_rtol)
+    chol = _mass_factor(model, q)
     c = coriolis_vector(model, q, qd)[0]
     g = gravity_vector(model, q)[0]
     # M⁻¹ [Jᵀ, c, g] from the Cholesky factor
