@@ -302,7 +302,7 @@ def identify_drive_gains(
     _accumulate(loaded, Path(config.payload_log), states_of(Path(config.payload_log), ingest))
     _check_same_motion(model, free, loaded, Path(config.payload_log))
     x, _ = _solve(free, loaded, np.ones(n))
-    # Gautier's weights: each joint's residual σ (in N·m) from the unweighted fit.
+    # Refit with Gautier's weights, from each joint's residual σ of the unweighted fit.
     x, augmented = _solve(free, loaded, _gautier_weights(free, loaded, x))
     std, tau_c = _gain_std(free, loaded, x, augmented)
     result = DriveGains(
