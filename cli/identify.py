@@ -146,17 +146,18 @@ def identify(
             diff,
             friction_given=friction_given(options),
             velocity_chosen=not config.velocity_auto,
-            rows=result.stack.summary.get("row_selection"),
+            rows=result.stack.summary.row_selection,
         )
     )
     for warning in rank_warnings(result.model_file):
         warn(warning)
     if iv is not None:
-        rec = result.model_file.estimate_info
+        rec = result.model_file.estimation.iv
+        assert rec is not None
         info(
-            f"estimator iv: {rec['iterations']} simulation(s), relative change "
-            + " → ".join(f"{c:.2g}" for c in rec["relative_changes"])
-            + ("" if rec["converged"] else " (not converged: the last iterate is kept)")
+            f"estimator iv: {rec.iterations} simulation(s), relative change "
+            + " → ".join(f"{c:.2g}" for c in rec.relative_changes)
+            + ("" if rec.converged else " (not converged: the last iterate is kept)")
         )
     info(summary_line(result.model_file))
     if result.model_file.drive_gains is not None:
@@ -166,18 +167,18 @@ def identify(
             info(line)
     for note in result.notes:
         info(f"identify: {note}")
-    for v in result.model_file.metrics.get("validation", []):
-        worst = max(v["per_joint"], key=lambda r: r["rel_rms"])
+    for v in result.model_file.validation:
+        worst = max(v.per_joint, key=lambda r: r.rel_rms)
         info(
-            f"validation on {v['log']}: overall relative error {100 * v['relative_error']:.3g} %, "
-            f"worst joint {worst['joint']} {100 * worst['rel_rms']:.3g} %"
+            f"validation on {v.log}: overall relative error {100 * v.relative_error:.3g} %, "
+            f"worst joint {worst.joint} {100 * worst.rel_rms:.3g} %"
         )
     info(f"wrote {', '.join(str(p) for p in result.outputs.values())}")
     if as_json:
         summary = model_summary(result.model_file)
         summary["outputs"] = {k: str(v) for k, v in result.outputs.items()}
         summary.update(consistency_summary(result.model_file))
-        if "validation" in result.model_file.metrics:
-            summary["validation"] = result.model_file.metrics["validation"]
+        if result.model_file.validation:
+            summary["validation"] = [v.to_dict() for v in result.model_file.validation]
         echo_json(summary)
     fail_gates(model_gate_failures(result.model_file, options["max_cond"], options["max_rel_std"]))

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 from dynid.cli.options import (
@@ -19,9 +19,13 @@ from dynid.cli.options import (
     robot_argument,
 )
 
+if TYPE_CHECKING:
+    # Imported for the annotation only: the command imports the pipeline when it runs (fast --help).
+    from dynid.pipeline.stages.physical import PhysicalResult
 
-def physical_json(result: Any, output: Path) -> dict[str, Any]:
-    section = dict(result.section)
+
+def physical_json(result: PhysicalResult, output: Path) -> dict[str, Any]:
+    section = result.section.to_dict()
     section.pop("parameters", None)
     section["output"] = str(output)
     return section

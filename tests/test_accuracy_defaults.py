@@ -160,8 +160,9 @@ def test_row_selection_equals_least_squares_on_the_kept_rows(ur5):
     np.testing.assert_allclose(est.values, beta, rtol=1e-8, atol=1e-10)
     np.testing.assert_array_equal(stack.rows, keep.sum(axis=0))
     assert 0.2 < keep.mean() < 0.95  # the threshold does cut
-    rec = stack.summary["row_selection"]
-    assert rec["fraction_kept"] == pytest.approx(list(keep.mean(axis=0)))
+    rec = stack.summary.row_selection
+    assert rec is not None
+    assert rec.fraction_kept == pytest.approx(list(keep.mean(axis=0)))
     # Torque-relative figure against the explicit rows: max_j σ_k·rms(Y_jk)/rms(τ_j).
     rho = torque_relative_pct(stack, est)
     expected = np.zeros(len(est.values))
@@ -214,7 +215,7 @@ def test_identify_defaults_print_record_and_replay(raw_log, tmp_path):
     assert "Hz per joint (default: from the spectrum of q)" in settings
     assert "rows with |q̇| ≥ 0.02 rad/s (kept" in settings
     model = json.loads((out / "model.json").read_text())
-    resolved = model["differentiation"]["resolved"]
+    resolved = model["data"]["logs"][0]["differentiate"]
     assert len(resolved["joint_cutoffs_hz"]) == 6
     # predict replays the cutoffs chosen on the training log, not new ones.
     assert model["differentiation"]["config"]["joint_cutoffs_hz"] == resolved["joint_cutoffs_hz"]
@@ -233,7 +234,7 @@ def test_identify_defaults_print_record_and_replay(raw_log, tmp_path):
     )
     assert res.exit_code == 0, res.stderr
     assert f"validation on {raw_log}: overall relative error" in res.stderr
-    recorded = json.loads((out2 / "model.json").read_text())["metrics"]["validation"][0]
+    recorded = json.loads((out2 / "model.json").read_text())["validation"][0]
     assert [r["rel_rms"] for r in recorded["per_joint"]] == pytest.approx([r["rel_rms"] for r in table])
     assert f"## Validation on {raw_log}" in (out2 / "report.md").read_text()
     assert "Residual against velocity" in (out2 / "report.html").read_text()
@@ -260,8 +261,8 @@ def test_explicit_cutoff_and_min_speed_win(raw_log, tmp_path):
     assert "cutoff 12 Hz" in settings
     assert settings.endswith("all rows")
     model = json.loads((out / "model.json").read_text())
-    assert model["differentiation"]["resolved"]["cutoff_hz"] == 12.0
-    assert "joint_cutoffs_hz" not in model["differentiation"]["resolved"]
+    assert model["data"]["logs"][0]["differentiate"]["cutoff_hz"] == 12.0
+    assert "joint_cutoffs_hz" not in model["data"]["logs"][0]["differentiate"]
     assert "row_selection" not in model["data"]
     res = CliRunner().invoke(
         cli, ["identify", str(ROBOTS / "ur5.urdf"), str(raw_log), "-o", str(out), "--min-speed", "-1"]

@@ -66,7 +66,7 @@ def test_serial_batch_equals_identify_of_all_logs(tmp_path, robot, logs, serial)
     merged, whole = read_model(out / "model.json"), read_model(tmp_path / "id" / "model.json")
     assert merged.names == whole.names
     _close(merged.values, whole.values, 1e-9)
-    assert merged.metrics["n_samples"] == whole.metrics["n_samples"]
+    assert merged.metrics.n_samples == whole.metrics.n_samples
 
 
 def test_solve_of_the_per_log_stacks_equals_the_batch(tmp_path, serial):

@@ -133,5 +133,5 @@ def test_identify_reads_lists_and_its_own_table_from_the_config(tmp_path: Path) 
     assert "friction viscous, " in result.stderr
     assert "cutoff 6 Hz," in result.stderr
     model = json.loads((tmp_path / "out" / "model.json").read_text())
-    assert model["differentiation"]["resolved"]["cutoff_hz"] == 6.0
+    assert model["data"]["logs"][0]["differentiate"]["cutoff_hz"] == 6.0
     assert all(not name.endswith((".Fc", ".Fo")) for name in model["regressor"]["columns"])

@@ -323,7 +323,7 @@ def _numbers(doc: dict) -> dict:
     return {
         "parameters": [(p["name"], p["value"], p["std"], p["rel_std_pct"]) for p in doc["parameters"]],
         "covariance": doc["covariance"],
-        "estimate": {k: v for k, v in doc["estimate"].items()},
+        "estimation": {k: v for k, v in doc["estimation"].items()},
         "metrics": doc["metrics"],
         "base": doc["base"],
     }
@@ -356,7 +356,7 @@ def test_regressor_then_solve_gives_identify_s_model_std_included(tmp_path, iden
     # for the paths to agree on.
     assert min(j["residual_tau"] for j in one_shot["metrics"]["per_joint"]) > 1.2
     std = np.array([p["std"] for p in one_shot["parameters"]])
-    assert np.median(std / np.array(one_shot["estimate"]["std_white"])) > 1.1
+    assert np.median(std / np.array(one_shot["estimation"]["std_white"])) > 1.1
     _assert_same_numbers(_numbers(staged), _numbers(one_shot))
 
 

@@ -137,8 +137,8 @@ def test_iv_recovers_the_true_base_parameters(experiment):
     iv_args = ("--estimator", "iv", "--reference", str(traj), "--control-rate", "250")
     res, doc = _identify(root, logs["noisy"], "iv", *iv_args)
     assert "estimator iv:" in res.stderr
-    assert doc["estimate"]["estimator"] == "iv"
-    assert doc["estimate"]["iterations"] >= 1
+    assert doc["estimation"]["iv"]["estimator"] == "iv"
+    assert doc["estimation"]["iv"]["iterations"] >= 1
     # The same truth (same perturbation seed) without noise: what is left there is the
     # deterministic floor of the 250 Hz discretization and filters, not noise.
     _, clean = _identify(root, logs["clean"], "iv_floor", *iv_args)

@@ -80,7 +80,7 @@ def test_merged_equals_one_stack_of_all_data(ur5, base, log, parts):
     np.testing.assert_allclose(merged.motion.qd_rms, whole.motion.qd_rms, rtol=1e-12)
     np.testing.assert_array_equal(merged.motion.q_min, whole.motion.q_min)
     np.testing.assert_array_equal(merged.motion.qd_max, whole.motion.qd_max)
-    assert merged.summary["n_samples"] == log.n_samples
+    assert merged.summary.n_samples == log.n_samples
     # Merging in another grouping gives the same estimate (associativity of the reduction).
     regrouped = merge_stacks([merge_stacks(parts[:2]), merge_stacks(parts[2:])])
     np.testing.assert_allclose(

@@ -216,15 +216,13 @@ def test_drive_gains_recovered_within_one_percent(current_logs, tmp_path):
     assert result.exit_code == 0, result.stderr
     mf = read_model(tmp_path / "model.json")
     assert mf.drive_gains is not None
-    rows = mf.drive_gains["per_joint"]
-    gains = np.array([r["gain"] for r in rows])
-    std = np.array([r["std"] for r in rows])
+    gains, std = mf.drive_gains.gains, mf.drive_gains.std
     np.testing.assert_allclose(gains, GAINS, rtol=0.01)
     assert np.all(std > 0)
-    assert json.loads(result.stdout)["drive_gains"] == mf.drive_gains
+    assert json.loads(result.stdout)["drive_gains"] == json.loads(json.dumps(mf.drive_gains.to_dict()))
     assert "drive gains (N·m/A)" in result.stderr
     # The model is then identified on torques k·i: its efforts are torques.
-    assert mf.data.get("effort_kind", "torque") == "torque"
+    assert mf.data.effort_kind == "torque"
 
 
 def test_drive_gains_refuse_a_different_motion(current_logs, tmp_path):

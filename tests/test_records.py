@@ -56,14 +56,12 @@ def test_model_file_gives_the_resolved_differentiation(chain):
     # of the fitted log chose (a prediction sees the fit's filters, not cutoffs re-chosen).
     assert record.config.cutoff_hz is None
     assert record.joint_cutoffs_hz is not None
-    assert mf.differentiation_config() == dataclasses.replace(
-        record.config, joint_cutoffs_hz=record.joint_cutoffs_hz
-    )
+    assert mf.differentiation == dataclasses.replace(record.config, joint_cutoffs_hz=record.joint_cutoffs_hz)
     # The cutoffs actually used lie in the rule's clip [2 Hz, 0.1·rate]; the plan's single cutoff
     # (trim, margins) is the lowest of them.
     assert all(2.0 <= c <= 0.1 * record.rate_hz for c in record.joint_cutoffs_hz)
     assert record.cutoff_hz == min(record.joint_cutoffs_hz)
-    assert record.to_dict() == mf.differentiation["resolved"]
+    assert record == mf.differentiation_record()
 
 
 @pytest.mark.parametrize("name", ["log.csv", "log.mcap", "states.csv"])

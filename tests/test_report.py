@@ -12,7 +12,7 @@ from dynid.pipeline.dynamics.regressor import RegressorOptions
 from dynid.pipeline.errors import DynidError, ModelFileError
 from dynid.pipeline.estimation.base_params import find_base_parameters
 from dynid.pipeline.estimation.estimate import joint_errors, solve
-from dynid.pipeline.estimation.model_file import build_model_file, read_model, write_model
+from dynid.pipeline.estimation.model_file import build_model_file, read_model, robot_record, write_model
 from dynid.pipeline.estimation.stack import stack_log
 from dynid.pipeline.model.load import load_robot
 from dynid.pipeline.report import svg
@@ -29,8 +29,7 @@ def model_file(robots_dir):
     base = find_base_parameters(model, OPTS, rng=np.random.default_rng(0))
     stack = stack_log(model, state_log(model, 10.0, 100.0, noise=0.05), OPTS, base)
     return build_model_file(
-        robot_path=path,
-        robot_name=model.name,
+        robot=robot_record(model.name, path),
         stack=stack,
         estimate=solve(stack),
         differentiation=None,
@@ -41,8 +40,8 @@ def model_file(robots_dir):
 def test_markdown_flags_on_the_torque_relative_figure(model_file):
     rho = np.full(len(model_file.names), 0.5)
     rho[0], rho[1] = 2.0, 8.0
-    info = {**model_file.estimate_info, "torque_rel_pct": rho.tolist()}
-    mf = dataclasses.replace(model_file, estimate_info=info)
+    info = dataclasses.replace(model_file.estimation, torque_rel_pct=tuple(rho.tolist()))
+    mf = dataclasses.replace(model_file, estimation=info)
     text = render_markdown(mf)
     assert "σ·rms(col)/rms(τ)" in text
     row0 = next(line for line in text.splitlines() if line.startswith(f"| {mf.names[0]} |"))
@@ -56,8 +55,8 @@ def test_markdown_has_the_tables_and_flags(model_file):
     # A model file without the torque-relative figure (older files) flags on %σ.
     rel = np.full(len(model_file.names), 1.0)
     rel[0], rel[1] = 15.0, 45.0
-    info = {k: v for k, v in model_file.estimate_info.items() if k != "torque_rel_pct"}
-    mf = dataclasses.replace(model_file, rel_std_pct=rel, estimate_info=info)
+    info = dataclasses.replace(model_file.estimation, torque_rel_pct=None)
+    mf = dataclasses.replace(model_file, rel_std_pct=rel, estimation=info)
     text = render_markdown(mf)
     for heading in ("## Data", "## Rank and condition", "## Base parameters", "## Residuals per joint"):
         assert heading in text
@@ -93,7 +92,8 @@ def test_html_embeds_its_plots_as_svg_and_is_deterministic(model_file):
         p for p in paths if p.get("fill") == "none" and p.get("stroke") in (svg.MEASURED, svg.PREDICTED)
     ]
     assert len(series) == 2 * n
-    k = len(model_file.trace["t"])
+    assert model_file.trace is not None
+    k = model_file.trace.t.size
     assert all(p.get("d").count("L") == k - 1 for p in series)
     assert "Residual against velocity" in html
     assert "image/png" not in html
@@ -158,7 +158,7 @@ def test_joint_error_table():
 
 @pytest.mark.parametrize(
     ("schema", "message"),
-    [(None, "has no schema version"), (2, "has schema 2, but this dynid reads schema 1 only")],
+    [(None, "has no schema version"), (3, "has schema 3, but this dynid reads schemas 1, 2 only")],
 )
 def test_model_json_schema_is_checked(tmp_path, model_file, schema, message):
     """model.json says its layout version; a missing or unknown one is refused in one line."""
@@ -166,7 +166,7 @@ def test_model_json_schema_is_checked(tmp_path, model_file, schema, message):
 
     write_model(tmp_path / "m.json", model_file)
     doc = _json.loads((tmp_path / "m.json").read_text())
-    assert doc["schema"] == 1
+    assert doc["schema"] == 2
     if schema is None:
         del doc["schema"]
     else:
@@ -182,13 +182,13 @@ def test_model_json_schema_is_checked(tmp_path, model_file, schema, message):
 
 def test_model_file_typed_views(model_file):
     """The attributes the commands read are the metrics and estimate record written to model.json."""
-    assert model_file.cond_scaled == model_file.metrics["cond_scaled"]
-    assert model_file.cond == model_file.metrics["cond"]
-    assert model_file.relative_error == model_file.metrics["relative_error"]
+    assert model_file.cond_scaled == model_file.metrics.cond_scaled
+    assert model_file.cond == model_file.metrics.cond
+    assert model_file.relative_error == model_file.metrics.relative_error
     assert model_file.rank == model_file.base.rank
     assert model_file.n_columns == model_file.base.n_columns
     assert model_file.data_rank == len(model_file.names)
-    assert [r["joint"] for r in model_file.per_joint] == list(model_file.joint_names)
+    assert [r.joint for r in model_file.per_joint] == list(model_file.joint_names)
     assert model_file.dropped == ()
 
 

@@ -10,6 +10,7 @@ from dynid.pipeline.logs.log import Log, write_log_csv
 from dynid.pipeline.model.load import load_robot
 from dynid.pipeline.signal.differentiate import DifferentiationConfig
 from dynid.pipeline.stages import identify as stage
+from dynid.pipeline.stages import states
 from helpers.identify import sines, with_friction
 
 
@@ -23,11 +24,11 @@ def test_choose_velocity_source(robots_dir):
     model = load_robot(robots_dir / "planar_2r.toml")
     given = DifferentiationConfig(velocity="differentiate", cutoff_hz=8.0)
     with_v, without_v = _log(model, velocity=True), _log(model, velocity=False)
-    assert stage.choose_velocity_source(given, with_v, auto=True).velocity == "logged"
-    assert stage.choose_velocity_source(given, without_v, auto=True).velocity == "differentiate"
-    assert stage.choose_velocity_source(given, with_v, auto=False) is given
+    assert states.choose_velocity_source(given, with_v, auto=True).velocity == "logged"
+    assert states.choose_velocity_source(given, without_v, auto=True).velocity == "differentiate"
+    assert states.choose_velocity_source(given, with_v, auto=False) is given
     # Only the velocity source changes.
-    assert stage.choose_velocity_source(given, with_v, auto=True).cutoff_hz == 8.0
+    assert states.choose_velocity_source(given, with_v, auto=True).cutoff_hz == 8.0
 
 
 def test_identify_reads_each_log_once_and_picks_logged_velocities(tmp_path, robots_dir, monkeypatch):
@@ -36,13 +37,13 @@ def test_identify_reads_each_log_once_and_picks_logged_velocities(tmp_path, robo
     path = tmp_path / "log.csv"
     write_log_csv(path, _log(model, velocity=True))
     opened = []
-    real = stage.iter_log_chunks
+    real = states.iter_log_chunks
 
     def counting(*args, **kw):
         opened.append(args[0])
         return real(*args, **kw)
 
-    monkeypatch.setattr(stage, "iter_log_chunks", counting)
+    monkeypatch.setattr(states, "iter_log_chunks", counting)
     result = stage.identify(
         model,
         robot,
@@ -56,4 +57,5 @@ def test_identify_reads_each_log_once_and_picks_logged_velocities(tmp_path, robo
     )
     assert opened == [path]
     assert result.differentiation.velocity == "logged"
-    assert result.model_file.differentiation["config"]["velocity"] == "logged"
+    assert result.model_file.differentiation is not None
+    assert result.model_file.differentiation.velocity == "logged"

@@ -267,16 +267,13 @@ def test_unphysical_models_are_one_clear_error() -> None:
 
 def test_malformed_consistent_block_is_refused(tmp_path: Path) -> None:
     """The model.json hook: a `consistent` block that is not name → value pairs is one clear error."""
-    from dynid.pipeline.errors import ModelFileError
-    from dynid.pipeline.stages.use import _consistent_parameters
+    from dynid.pipeline.estimation.sections import ConsistentSection
 
-    assert _consistent_parameters({}, tmp_path) is None
-    assert _consistent_parameters({"consistent": {"parameters": [{"name": "a", "value": 1}]}}, tmp_path) == (
-        ["a"],
-        [1.0],
-    )
-    with pytest.raises(ModelFileError, match="malformed 'consistent' parameters"):
-        _consistent_parameters({"consistent": {"parameters": [{"name": "a"}]}}, tmp_path)
+    assert dict(ConsistentSection.from_dict({"parameters": [{"name": "a", "value": 1}]}).parameters) == {
+        "a": 1.0
+    }
+    with pytest.raises(KeyError):
+        ConsistentSection.from_dict({"parameters": [{"name": "a"}]})
 
 
 def test_config_file_sets_the_new_commands_options(tmp_path: Path) -> None:

@@ -19,7 +19,7 @@ factors of ``[Ȳ_j  i_j  Y_L,j·π_P]`` are kept: memory does not depend on the 
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -99,6 +99,24 @@ class DriveGains:
                 for j, g, s, p in zip(self.joint_names, self.gains, self.std, self.rel_std_pct, strict=True)
             ],
         }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> DriveGains:
+        """From model.json's ``drive_gains`` (KeyError, TypeError, ValueError when malformed)."""
+        payload = data["payload"]
+        com = [float(v) for v in payload["com_m"]]
+        counts = data.get("n_samples") or {}
+        rows = data["per_joint"]
+        return cls(
+            joint_names=tuple(str(r["joint"]) for r in rows),
+            gains=np.array([float(r["gain"]) for r in rows]),
+            std=np.array([float(r["std"]) for r in rows]),
+            payload_log=str(payload["log"]),
+            payload_mass_kg=float(payload["mass_kg"]),
+            payload_com_m=(com[0], com[1], com[2]),
+            correlation_time=float(data["correlation_time"]),
+            n_samples=(int(counts.get("unloaded", 0)), int(counts.get("loaded", 0))),
+        )
 
 
 class _Accumulator:
@@ -319,7 +337,9 @@ def identify_drive_gains(
     return result
 
 
-def drive_gain_line(section: dict[str, Any]) -> str:
-    """One line with the identified gains and σ of a model.json ``drive_gains`` section."""
-    parts = [f"{g['joint']} {g['gain']:.5g} ± {g['std']:.2g}" for g in section.get("per_joint", [])]
+def drive_gain_line(gains: DriveGains) -> str:
+    """One line with the identified gains and their σ."""
+    parts = [
+        f"{j} {g:.5g} ± {s:.2g}" for j, g, s in zip(gains.joint_names, gains.gains, gains.std, strict=True)
+    ]
     return "drive gains (N·m/A): " + ", ".join(parts)

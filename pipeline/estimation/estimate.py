@@ -382,7 +382,7 @@ def residual_correlation_times(stack: Stack, columns: list[int], beta: np.ndarra
 def _check_row_count(stack: Stack, n_rows: int, data_rtol: float, source: str | None) -> None:
     """Raise when the stack has no more equations than base parameters, saying why."""
     n, r = stack.n_dof, stack.n_base
-    selection = stack.summary.get("row_selection")
+    selection = stack.summary.row_selection
     if n_rows <= r and selection:
         # Joints that never move say more than "too few rows": name them first.
         early = data_rank(stack, rtol=data_rtol)
@@ -390,7 +390,7 @@ def _check_row_count(stack: Stack, n_rows: int, data_rtol: float, source: str | 
             raise RankDeficientError(early.problem, path=source, hint=early.hint)
         raise RankDeficientError(
             f"{n_rows} equations for {r} base parameters: the joints are not excited, they move faster "
-            f"than --min-speed {selection.get('min_speed')} in only {n_rows} of {stack.n_samples * n} "
+            f"than --min-speed {selection.min_speed} in only {n_rows} of {stack.n_samples * n} "
             "samples × joints",
             path=source,
             hint="Record an exciting trajectory, or lower --min-speed",

@@ -22,10 +22,10 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from dynid.pipeline.errors import ModelFileError
+from dynid.pipeline.estimation.sections import LogEntry
 from dynid.pipeline.estimation.stack import (
     BLOCK_LEN,
     BLOCK_MAX,
@@ -63,7 +63,7 @@ def check_compatible(stacks: Sequence[Stack], paths: Sequence[str | Path | None]
         raise ModelFileError("no regressor files to merge")
     names = list(paths) if paths is not None else [None] * len(stacks)
     first, first_path = stacks[0], names[0]
-    robot0 = first.summary.get("robot") or {}
+    robot0 = first.summary.robot
     for stack, path in zip(stacks[1:], names[1:], strict=True):
         if stack.joint_names != first.joint_names:
             raise _mismatch(
@@ -83,11 +83,11 @@ def check_compatible(stacks: Sequence[Stack], paths: Sequence[str | Path | None]
                 "another robot, other drive columns or another --seed",
                 first_path,
             )
-        robot = stack.summary.get("robot") or {}
-        sha, sha0 = robot.get("sha256"), robot0.get("sha256")
+        robot = stack.summary.robot
+        sha, sha0 = (robot.sha256 if robot else ""), (robot0.sha256 if robot0 else "")
         if sha and sha0 and sha != sha0:
             raise _mismatch("the robot files", path, f"sha256 {sha[:12]}… vs {sha0[:12]}…", first_path)
-        kind, kind0 = stack.summary.get("effort_kind"), first.summary.get("effort_kind")
+        kind, kind0 = stack.summary.effort_kind, first.summary.effort_kind
         if kind and kind0 and kind != kind0:
             raise _mismatch("the effort kinds", path, f"{kind} vs {kind0}", first_path)
 
@@ -141,9 +141,7 @@ def merge_stacks(stacks: Sequence[Stack], paths: Sequence[str | Path | None] | N
         No stacks, or a part of another robot, other joints, options or base parameters.
     """
     check_compatible(stacks, paths)
-    names = (
-        [str(p) for p in paths] if paths is not None else [str(s.summary.get("source", "")) for s in stacks]
-    )
+    names = [str(p) for p in paths] if paths is not None else [s.summary.source for s in stacks]
     if len(stacks) == 1:
         return stacks[0]
     factors = stacks[0].r_factors
@@ -164,8 +162,8 @@ def merge_stacks(stacks: Sequence[Stack], paths: Sequence[str | Path | None] | N
     offset = 0.0
     ts, taus, rows, blocks = [], [], [], []
     for s in stacks:
-        dur = float(s.summary.get("duration_s") or (s.trace.t[-1] if s.trace.t.size else 0.0))
-        rate = s.summary.get("rate_hz")
+        dur = s.summary.duration_s or (float(s.trace.t[-1]) if s.trace.t.size else 0.0)
+        rate = s.summary.rate_hz
         gap = 1.0 / float(rate) if rate else 0.0
         ts.append(s.trace.t + offset)
         taus.append(s.trace.tau)
@@ -174,25 +172,33 @@ def merge_stacks(stacks: Sequence[Stack], paths: Sequence[str | Path | None] | N
             blocks.append(Trace(s.blocks.t + offset, s.blocks.tau, s.blocks.rows))
         offset += dur + gap
     trace = _thin(np.concatenate(ts), np.concatenate(taus), np.concatenate(rows), TRACE_MAX)
-    durations = [float(s.summary.get("duration_s") or 0.0) for s in stacks]
-    duration = sum(durations)
-    summary: dict[str, Any] = dict(stacks[0].summary)
-    logs: list[Any] = []
+    duration = sum(s.summary.duration_s for s in stacks)
+    logs: list[LogEntry] = []
     for s, name in zip(stacks, names, strict=True):
-        part_logs = s.summary.get("logs")
-        logs += list(part_logs) if part_logs else [{"path": name, "n_samples": int(s.n_samples)}]
-    summary.update(
+        logs += s.summary.logs or [LogEntry(name, int(s.n_samples))]
+    merged_rows = np.sum([s.rows for s in stacks], axis=0)
+    selection = stacks[0].summary.row_selection
+    summary = replace(
+        stacks[0].summary,
         n_samples=int(total),
         duration_s=duration,
         rate_hz=(total - len(stacks)) / duration if duration > 0 else None,
-        source=", ".join(str(s.summary.get("source") or name) for s, name in zip(stacks, names, strict=True)),
-        logs=logs,
-        merged=names,
+        source=", ".join(s.summary.source or name for s, name in zip(stacks, names, strict=True)),
+        logs=tuple(logs),
+        merged=tuple(names),
+        # The rows kept are those of all the parts together.
+        row_selection=None
+        if selection is None
+        else replace(
+            selection,
+            rows_kept=tuple(int(v) for v in merged_rows),
+            fraction_kept=tuple(float(v) / total for v in merged_rows),
+        ),
     )
     return replace(
         stacks[0],
         r_factors=factors,
-        rows=np.sum([s.rows for s in stacks], axis=0),
+        rows=merged_rows,
         motion=motion,
         trace=trace,
         summary=summary,

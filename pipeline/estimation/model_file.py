@@ -1,28 +1,36 @@
 """model.json: an identified model as plain JSON a user can read.
 
-Layout (keys sorted on disk)::
+Layout, schema 2 (keys sorted on disk)::
 
-    format, schema, dynid_version    "dynid-model", the layout version (this is schema 1)
+    format, schema, dynid_version    "dynid-model", the layout version (2), the dynid that wrote it
     robot            {path, name, sha256}                 the robot file the model was fitted with
     joint_names      [...]
     regressor        {columns: [...], options: {friction, coulomb_eps, armature}}
     base             {names, independent, combination (r×p), definitions ["joint1.IzzR = …"],
                       unidentifiable, rank, rtol, tol, singular_values, column_rms, n_states}
-    parameters       [{name, definition, value, std, rel_std_pct, flag}]   the estimate
+    parameters       [{name, definition, value, std, rel_std_pct, torque_rel_pct, flag}]   the estimate
     covariance       r'×r' matrix (same order as parameters)
-    estimate         {weighting, ols_values, joint_sigma, weights, dropped}
-    metrics          {cond, cond_scaled, sv_min, sv_min_scaled, relative_error, rank, data_rank,
-                      data_rtol, n_rows, per_joint: [{joint, rms, rel_rms, torque_rms, sigma, weight}]}
-    data             {n_samples, duration_s, rate_hz, source, effort_kind, states: {how they were made}}
-    differentiation  {config, resolved}: the settings `predict` replays on a raw log (`config`, a
-                     DifferentiationConfig) and what they resolved to (rate, cutoff, trim, ...);
-                     null when the states were given without a differentiation record
-    ingest           the CSV mapping used (null for canonical input)
-    trace            {t, measured, predicted}: a strided subset of samples for the report's plots,
-                     rounded to 6 significant digits (display data only)
-    consistent       (optional) physically consistent standard parameters: `parameters` {name:
-                     value}, links, drives, misfit, torque cost (`dynid physical`, `--consistent`)
+    estimation       {columns, weighting, ols_values, std_white, joint_sigma, weights, dropped,
+                      data_rank_reasons, torque_rel_pct, [iv]}
+    metrics          {cond, cond_scaled, sv_min, sv_min_scaled, singular_values, relative_error, rank,
+                      n_columns, data_rank, data_rtol, n_rows, n_samples,
+                      per_joint: [{joint, rms, rel_rms, torque_rms, sigma, weight, residual_tau, ...}]}
+    validation       [{log, n_samples, relative_error, per_joint}]   errors on `--validate` logs
+    data             {n_samples, duration_s, rate_hz, source, effort_kind, seed, row_selection,
+                      logs: [{path, n_samples, window, segments, ingest, differentiate}]}: each
+                     log (or window) fitted, how it was read and how its states were made
+    differentiation  {config}: the settings `predict` replays on a raw log (a DifferentiationConfig,
+                     automatic cutoffs replaced by the ones chosen); null when the model was fitted
+                     on ready-made states
+    ingest           the IngestConfig used (null for canonical input)
+    trace            {t, measured, predicted, velocity}: a strided subset of samples for the
+                     report's plots, rounded to 6 significant digits (display data only)
+    consistent       (optional) physically consistent standard parameters (`dynid physical`)
     drive_gains      (optional) identified current-to-torque gains with σ (`--drive-gains identify`)
+
+Schema 1 files (dynid 0.1 before the typed sections) are migrated on load: ``estimate`` became
+``estimation``, ``metrics.validation`` became ``validation``, ``data.states`` and
+``differentiation.resolved`` (two copies of the first log's record) are gone.
 
 β for the estimated parameters gives predicted torques τ = Ȳ[:, base.independent][:, columns]·β.
 """
@@ -32,26 +40,44 @@ from __future__ import annotations
 import hashlib
 import json
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from dynid.pipeline.common.atomic import write_json
 from dynid.pipeline.common.values import ArrayValue
 from dynid.pipeline.dynamics.regressor import RegressorOptions
-from dynid.pipeline.errors import ModelFileError
+from dynid.pipeline.errors import DynidError, ModelFileError
 from dynid.pipeline.estimation.base_params import BaseParameters
 from dynid.pipeline.estimation.estimate import Estimate, quality_flag
 from dynid.pipeline.estimation.quality import torque_flag, torque_relative_pct
+from dynid.pipeline.estimation.sections import (
+    ConsistentSection,
+    DataSummary,
+    EstimationRecord,
+    FitMetrics,
+    JointFit,
+    RobotRecord,
+    TraceRecord,
+    ValidationEntry,
+    round6,
+)
 from dynid.pipeline.estimation.stack import Stack
+from dynid.pipeline.logs.config import IngestConfig
 from dynid.pipeline.signal.differentiate import DifferentiationConfig
 from dynid.pipeline.signal.records import DifferentiationRecord
 
+if TYPE_CHECKING:
+    # drive_gains imports the payload estimate, which reads model files: imported when needed.
+    from dynid.pipeline.estimation.drive_gains import DriveGains
+
 MODEL_FORMAT = "dynid-model"
-MODEL_SCHEMA = 1
-"""The model.json layout this dynid writes and reads (the ``schema`` key)."""
+MODEL_SCHEMA = 2
+"""The model.json layout this dynid writes (the ``schema`` key)."""
+READABLE_SCHEMAS = (1, 2)
+"""The layouts it reads (1 is migrated on load)."""
 
 
 def dynid_version() -> str:
@@ -71,17 +97,23 @@ def file_sha256(path: str | Path) -> str:
     return digest.hexdigest()
 
 
+def robot_record(name: str, robot_path: str | Path) -> RobotRecord:
+    """The record of a robot file: its path, the model's name and the file's SHA-256 ("" if absent)."""
+    path = Path(robot_path)
+    return RobotRecord(str(path), name, file_sha256(path) if path.is_file() else "")
+
+
 @dataclass(frozen=True, eq=False)
 class ModelFile(ArrayValue):
-    """An identified model, as read from or written to model.json.
+    """An identified model, as read from or written to model.json (see the module docstring).
 
     `columns` are indices into `base.independent` of the estimated parameters (all r unless
     some were dropped as unexcited); `values`, `std`, `rel_std_pct` and `covariance` follow them.
+    `differentiation` is what `predict` replays on a raw log (None: fitted on ready-made states);
+    how each fitted log's states were made is in `data.logs`.
     """
 
-    robot_path: str
-    robot_sha256: str
-    robot_name: str
+    robot: RobotRecord
     joint_names: tuple[str, ...]
     options: RegressorOptions
     base: BaseParameters
@@ -91,93 +123,92 @@ class ModelFile(ArrayValue):
     std: np.ndarray
     rel_std_pct: np.ndarray
     covariance: np.ndarray
-    weighting: str
-    metrics: dict[str, Any] = field(default_factory=dict)
-    estimate_info: dict[str, Any] = field(default_factory=dict)
-    data: dict[str, Any] = field(default_factory=dict)
-    differentiation: dict[str, Any] | None = None
-    ingest: dict[str, Any] | None = None
-    trace: dict[str, Any] | None = None
+    estimation: EstimationRecord
+    metrics: FitMetrics
+    data: DataSummary
+    differentiation: DifferentiationConfig | None = None
+    ingest: IngestConfig | None = None
+    trace: TraceRecord | None = None
+    validation: tuple[ValidationEntry, ...] = ()
+    consistent: ConsistentSection | None = None
+    drive_gains: DriveGains | None = None
     dynid_version: str = ""
-    consistent: dict[str, Any] | None = None
-    """Physically consistent standard parameters (`dynid.pipeline.stages.physical`), or None."""
-    drive_gains: dict[str, Any] | None = None
-    """Identified current-to-torque gains (`dynid.pipeline.estimation.drive_gains`), or None."""
 
-    # Typed views of the metrics and the estimate record (what the commands print and gate on).
+    @property
+    def robot_path(self) -> str:
+        return self.robot.path
+
+    @property
+    def robot_name(self) -> str:
+        return self.robot.name
+
+    @property
+    def robot_sha256(self) -> str:
+        return self.robot.sha256
+
+    @property
+    def weighting(self) -> str:
+        return self.estimation.weighting
 
     @property
     def cond(self) -> float:
         """Condition number of the (weighted) base regressor."""
-        return _float(self.metrics.get("cond"))
+        return self.metrics.cond
 
     @property
     def cond_scaled(self) -> float:
         """Condition number of the column-scaled (weighted) base regressor (inf when unknown)."""
-        return _float(self.metrics.get("cond_scaled"))
+        return self.metrics.cond_scaled
 
     @property
     def sv_min(self) -> float:
         """Smallest singular value of the (weighted) base regressor."""
-        return _float(self.metrics.get("sv_min"))
+        return self.metrics.sv_min
 
     @property
     def relative_error(self) -> float:
         """‖ū − Ȳβ‖ / ‖ū‖ of the fit."""
-        return _float(self.metrics.get("relative_error"))
+        return self.metrics.relative_error
 
     @property
     def rank(self) -> int:
         """Number of structural base parameters r."""
-        return int(self.metrics.get("rank", self.base.rank))
+        return self.metrics.rank
 
     @property
     def n_columns(self) -> int:
         """Number of standard regressor columns p."""
-        return int(self.metrics.get("n_columns", self.base.n_columns))
+        return self.metrics.n_columns
 
     @property
     def data_rank(self) -> int:
         """Rank of the base regressor on the data (≤ rank)."""
-        return int(self.metrics.get("data_rank", len(self.names)))
+        return self.metrics.data_rank
 
     @property
     def n_samples(self) -> int:
         """Samples the model was fitted on."""
-        return int(self.metrics.get("n_samples", self.data.get("n_samples", 0)))
+        return self.metrics.n_samples or self.data.n_samples
 
     @property
-    def per_joint(self) -> tuple[dict[str, Any], ...]:
-        """Per-joint fit rows {joint, rms, rel_rms, torque_rms, sigma, weight, ...}."""
-        return tuple(dict(r) for r in self.metrics.get("per_joint", []))
+    def per_joint(self) -> tuple[JointFit, ...]:
+        """Per-joint fit figures."""
+        return self.metrics.per_joint
 
     @property
     def dropped(self) -> tuple[str, ...]:
         """Base parameters not estimated (unexcited, with --allow-rank-deficient)."""
-        return tuple(str(d) for d in self.estimate_info.get("dropped", []))
+        return self.estimation.dropped
 
     @property
     def data_rank_reasons(self) -> tuple[str, ...]:
         """Why the data rank is below the structural rank (one sentence each)."""
-        return tuple(str(r) for r in self.estimate_info.get("data_rank_reasons", []))
+        return self.estimation.data_rank_reasons
 
-    def differentiation_record(self, source: str | Path | None = None) -> DifferentiationRecord | None:
-        """What the differentiation of the fitted log resolved to (cutoff, rate, trim actually
-        used), or None when the model was fitted on ready-made states."""
-        if not self.differentiation or not isinstance(self.differentiation.get("resolved"), dict):
-            return None
-        return DifferentiationRecord.from_dict(
-            self.differentiation["resolved"], source=None if source is None else str(source)
-        )
-
-    def differentiation_config(self, source: str | Path | None = None) -> DifferentiationConfig | None:
-        """The differentiation `predict` replays on a raw log (None: fitted on ready-made states).
-
-        Raises DynidError naming `source` (the model.json) when the settings are invalid.
-        """
-        if not self.differentiation:
-            return None
-        return DifferentiationConfig.from_dict(self.differentiation["config"], source=source)
+    def differentiation_record(self) -> DifferentiationRecord | None:
+        """How the (first) fitted log's states were made (cutoff, rate, trim actually used), or
+        None when the model was fitted on ready-made states."""
+        return self.data.first_differentiation
 
     @property
     def standard_columns(self) -> np.ndarray:
@@ -187,7 +218,7 @@ class ModelFile(ArrayValue):
     @property
     def torque_rel_pct(self) -> np.ndarray | None:
         """Torque-relative figure ρ (%) of each parameter (`estimation.quality`), None in older files."""
-        values = self.estimate_info.get("torque_rel_pct")
+        values = self.estimation.torque_rel_pct
         return None if values is None else np.array([np.inf if v is None else v for v in values], dtype=float)
 
     def flags(self) -> list[str]:
@@ -196,16 +227,6 @@ class ModelFile(ArrayValue):
         if rho is not None and rho.size == len(self.names):
             return [torque_flag(float(v)) for v in rho]
         return [quality_flag(float(v)) for v in self.rel_std_pct]
-
-
-def _float(value: object) -> float:
-    return float("inf") if value is None else float(value)
-
-
-def _round6(arr: np.ndarray) -> list[Any]:
-    """6 significant digits, for display-only trace data."""
-    a = np.asarray(arr, dtype=float)
-    return np.vectorize(lambda v: float(f"{v:.6g}"), otypes=[float])(a).tolist() if a.size else a.tolist()
 
 
 def _trace_velocity(stack: Stack) -> np.ndarray | None:
@@ -224,63 +245,80 @@ def _trace_velocity(stack: Stack) -> np.ndarray | None:
     return np.column_stack([rows[:, j, k] for j, k in cols])
 
 
+def fit_metrics(stack: Stack, estimate: Estimate) -> FitMetrics:
+    """The quality figures of an estimate on a stack."""
+    per_joint = tuple(
+        JointFit(
+            joint=j,
+            rms=float(estimate.residual_rms[i]),
+            rel_rms=float(estimate.relative_rms[i]),
+            torque_rms=float(estimate.torque_rms[i]),
+            sigma=float(estimate.joint_sigma[i]),
+            weight=float(estimate.weights[i]),
+            residual_tau=float(estimate.residual_tau[i]) if estimate.residual_tau.size else 1.0,
+            q_range=float(stack.motion.q_range[i]),
+            qd_rms=float(stack.motion.qd_rms[i]),
+        )
+        for i, j in enumerate(stack.joint_names)
+    )
+    return FitMetrics(
+        cond=estimate.cond,
+        cond_scaled=estimate.cond_scaled,
+        sv_min=estimate.sv_min,
+        sv_min_scaled=estimate.sv_min_scaled,
+        singular_values=tuple(estimate.singular_values.tolist()),
+        relative_error=estimate.relative_error,
+        rank=stack.base.rank,
+        n_columns=stack.base.n_columns,
+        data_rank=estimate.data_rank.rank,
+        data_rtol=estimate.data_rank.rtol,
+        data_relative_singular_values=tuple(estimate.data_rank.relative_singular_values.tolist()),
+        n_rows=estimate.n_rows,
+        n_samples=stack.n_samples,
+        per_joint=per_joint,
+    )
+
+
+def estimation_record(stack: Stack, estimate: Estimate) -> EstimationRecord:
+    """How an estimate was made beyond its values (weighting, OLS values, weights, ρ, ...)."""
+    return EstimationRecord(
+        weighting=estimate.weighting.value,
+        ols_values=estimate.ols_values,
+        std_white=estimate.std_white,
+        joint_sigma=estimate.joint_sigma,
+        weights=estimate.weights,
+        dropped=tuple(estimate.dropped),
+        data_rank_reasons=tuple(estimate.data_rank.reasons),
+        torque_rel_pct=tuple(
+            float(v) if np.isfinite(v) else None for v in torque_relative_pct(stack, estimate)
+        ),
+    )
+
+
+def fit_trace(stack: Stack, estimate: Estimate) -> TraceRecord:
+    """The stack's strided samples with the estimate's predictions, for the report's plots."""
+    trace_rows = stack.trace.rows[:, :, list(estimate.columns)]
+    predicted = trace_rows @ estimate.values if trace_rows.size else np.zeros((0, stack.n_dof))
+    velocity = _trace_velocity(stack)
+    return TraceRecord(
+        round6(stack.trace.t),
+        round6(stack.trace.tau).reshape(stack.trace.t.size, -1),
+        round6(predicted).reshape(stack.trace.t.size, -1),
+        None if velocity is None else round6(velocity),
+    )
+
+
 def build_model_file(
     *,
-    robot_path: str | Path,
-    robot_name: str,
+    robot: RobotRecord,
     stack: Stack,
     estimate: Estimate,
-    differentiation: dict[str, object] | None,
-    ingest: dict[str, object] | None,
+    differentiation: DifferentiationConfig | None,
+    ingest: IngestConfig | None,
 ) -> ModelFile:
     """Assemble the model of an estimate on a stack (the trace predictions are computed here)."""
-    robot_path = Path(robot_path)
-    sha = file_sha256(robot_path) if robot_path.is_file() else ""
-    n = stack.n_dof
-    per_joint = [
-        {
-            "joint": j,
-            "rms": float(estimate.residual_rms[i]),
-            "rel_rms": float(estimate.relative_rms[i]),
-            "torque_rms": float(estimate.torque_rms[i]),
-            "sigma": float(estimate.joint_sigma[i]),
-            "weight": float(estimate.weights[i]),
-            "residual_tau": float(estimate.residual_tau[i]) if estimate.residual_tau.size else 1.0,
-            "q_range": float(stack.motion.q_range[i]),
-            "qd_rms": float(stack.motion.qd_rms[i]),
-        }
-        for i, j in enumerate(stack.joint_names)
-    ]
-    metrics = {
-        "cond": estimate.cond,
-        "cond_scaled": estimate.cond_scaled,
-        "sv_min": estimate.sv_min,
-        "sv_min_scaled": estimate.sv_min_scaled,
-        "singular_values": estimate.singular_values.tolist(),
-        "relative_error": estimate.relative_error,
-        "rank": stack.base.rank,
-        "n_columns": stack.base.n_columns,
-        "data_rank": estimate.data_rank.rank,
-        "data_rtol": estimate.data_rank.rtol,
-        "data_relative_singular_values": estimate.data_rank.relative_singular_values.tolist(),
-        "n_rows": estimate.n_rows,
-        "n_samples": stack.n_samples,
-        "per_joint": per_joint,
-    }
-    trace_rows = stack.trace.rows[:, :, list(estimate.columns)]
-    predicted = trace_rows @ estimate.values if trace_rows.size else np.zeros((0, n))
-    trace = {
-        "t": _round6(stack.trace.t),
-        "measured": _round6(stack.trace.tau),
-        "predicted": _round6(predicted),
-    }
-    velocity = _trace_velocity(stack)
-    if velocity is not None:
-        trace["velocity"] = _round6(velocity)
     return ModelFile(
-        robot_path=str(robot_path),
-        robot_sha256=sha,
-        robot_name=robot_name,
+        robot=robot,
         joint_names=stack.joint_names,
         options=stack.options,
         base=stack.base,
@@ -290,87 +328,65 @@ def build_model_file(
         std=estimate.std,
         rel_std_pct=estimate.rel_std_pct,
         covariance=estimate.covariance,
-        weighting=estimate.weighting.value,
-        metrics=metrics,
-        estimate_info={
-            "weighting": estimate.weighting.value,
-            "ols_values": estimate.ols_values.tolist(),
-            "std_white": estimate.std_white.tolist(),
-            "joint_sigma": estimate.joint_sigma.tolist(),
-            "weights": estimate.weights.tolist(),
-            "dropped": list(estimate.dropped),
-            "data_rank_reasons": list(estimate.data_rank.reasons),
-            "torque_rel_pct": [
-                float(v) if np.isfinite(v) else None for v in torque_relative_pct(stack, estimate)
-            ],
-        },
-        data=dict(stack.summary),
+        estimation=estimation_record(stack, estimate),
+        metrics=fit_metrics(stack, estimate),
+        data=stack.summary,
         differentiation=differentiation,
         ingest=ingest,
-        trace=trace,
+        trace=fit_trace(stack, estimate),
         dynid_version=dynid_version(),
     )
 
 
-def _differentiation(value: object, path: Path) -> dict[str, Any] | None:
-    if value is None:
-        return None
-    if not isinstance(value, dict) or not isinstance(value.get("config"), dict):
-        raise ModelFileError(
-            "malformed model.json (differentiation must be null or {config, resolved})",
-            path=path,
-            hint="Re-run `dynid identify` or `dynid solve` to rewrite it",
-        )
-    return value
-
-
-def differentiation_entry(record: Mapping[str, object] | None) -> dict[str, Any] | None:
-    """model.json's ``differentiation`` from a differentiation record (a states sidecar's
-    ``differentiate``, which holds the `config` it resolved): ``{config, resolved}``, or None."""
-    if not isinstance(record, dict) or not isinstance(record.get("config"), dict):
-        return None
-    return {"config": dict(record["config"]), "resolved": dict(record)}
+def _parameter_rows(model: ModelFile) -> list[dict[str, Any]]:
+    definitions = [model.base.describe(i) for i in range(model.base.n_base)]
+    flags = model.flags()
+    rho = model.torque_rel_pct
+    params = []
+    for k, name in enumerate(model.names):
+        rel = float(model.rel_std_pct[k])
+        row: dict[str, Any] = {
+            "name": name,
+            "definition": definitions[model.columns[k]],
+            "value": float(model.values[k]),
+            "std": float(model.std[k]),
+            "rel_std_pct": rel if np.isfinite(rel) else None,
+        }
+        if rho is not None:
+            row["torque_rel_pct"] = float(rho[k]) if np.isfinite(rho[k]) else None
+        row["flag"] = flags[k]
+        params.append(row)
+    return params
 
 
 def model_to_dict(model: ModelFile) -> dict[str, Any]:
     """The JSON document of a model (see the module docstring)."""
-    base = model.base.to_dict()
-    definitions = base["definitions"]
-    params = []
-    flags = model.flags()
-    rho = model.torque_rel_pct
-    for k, name in enumerate(model.names):
-        rel = float(model.rel_std_pct[k])
-        params.append(
-            {
-                "name": name,
-                "definition": definitions[model.columns[k]],  # type: ignore[index]
-                "value": float(model.values[k]),
-                "std": float(model.std[k]),
-                "rel_std_pct": rel if np.isfinite(rel) else None,
-                **({} if rho is None else {"torque_rel_pct": float(rho[k]) if np.isfinite(rho[k]) else None}),
-                "flag": flags[k],
-            }
-        )
-    return {
+    doc: dict[str, Any] = {
         "format": MODEL_FORMAT,
         "schema": MODEL_SCHEMA,
         "dynid_version": model.dynid_version,
-        "robot": {"path": model.robot_path, "name": model.robot_name, "sha256": model.robot_sha256},
+        "robot": model.robot.to_dict(),
         "joint_names": list(model.joint_names),
         "regressor": {"columns": list(model.base.column_names), "options": model.options.to_dict()},
-        "base": base,
-        "parameters": params,
+        "base": model.base.to_dict(),
+        "parameters": _parameter_rows(model),
         "covariance": model.covariance.tolist(),
-        "estimate": {"columns": list(model.columns), **model.estimate_info},
-        "metrics": model.metrics,
-        "data": model.data,
-        "differentiation": model.differentiation,
-        "ingest": model.ingest,
-        "trace": model.trace,
-        **({"consistent": model.consistent} if model.consistent is not None else {}),
-        **({"drive_gains": model.drive_gains} if model.drive_gains is not None else {}),
+        "estimation": model.estimation.to_dict(model.columns),
+        "metrics": model.metrics.to_dict(),
+        "validation": [v.to_dict() for v in model.validation],
+        # The robot is recorded once, at the top.
+        "data": model.data.to_dict(with_robot=False),
+        "differentiation": (
+            None if model.differentiation is None else {"config": model.differentiation.to_dict()}
+        ),
+        "ingest": None if model.ingest is None else model.ingest.to_dict(),
+        "trace": None if model.trace is None else model.trace.to_dict(),
     }
+    if model.consistent is not None:
+        doc["consistent"] = model.consistent.to_dict()
+    if model.drive_gains is not None:
+        doc["drive_gains"] = model.drive_gains.to_dict()
+    return doc
 
 
 def write_model(path: str | Path, model: ModelFile) -> None:
@@ -378,15 +394,8 @@ def write_model(path: str | Path, model: ModelFile) -> None:
     write_json(path, model_to_dict(model))
 
 
-def read_model(path: str | Path) -> ModelFile:
-    """Read a model.json written by `write_model`.
-
-    Raises
-    ------
-    ModelFileError
-        Missing file, not JSON, not a dynid model, or inconsistent contents.
-    """
-    path = Path(path)
+def _load_document(path: Path) -> dict[str, Any]:
+    """model.json's JSON object, its format and schema checked."""
     if not path.is_file():
         raise ModelFileError(
             "no such file", path=path, hint="Create it with `dynid identify` or `dynid solve`"
@@ -404,51 +413,111 @@ def read_model(path: str | Path) -> ModelFile:
             path=path,
             hint="Re-run `dynid identify` or `dynid solve` to rewrite it",
         )
-    if schema != MODEL_SCHEMA or isinstance(schema, bool):
+    if isinstance(schema, bool) or schema not in READABLE_SCHEMAS:
         raise ModelFileError(
-            f"has schema {schema!r}, but this dynid reads schema {MODEL_SCHEMA} only",
+            f"has schema {schema!r}, but this dynid reads schemas "
+            f"{', '.join(map(str, READABLE_SCHEMAS))} only",
             path=path,
             hint="Re-run `dynid identify` or `dynid solve` with this dynid, or use the dynid that wrote it",
         )
+    return doc if schema == MODEL_SCHEMA else migrate_schema1(doc)
+
+
+def migrate_schema1(doc: Mapping[str, Any]) -> dict[str, Any]:
+    """A schema-1 document in schema 2's layout (see the module docstring)."""
+    out = dict(doc)
+    out["schema"] = MODEL_SCHEMA
+    out["estimation"] = dict(out.pop("estimate", None) or {})
+    metrics = dict(out.get("metrics") or {})
+    out["validation"] = metrics.pop("validation", None) or []
+    out["metrics"] = metrics
+    diff = out.get("differentiation")
+    if isinstance(diff, Mapping):
+        out["differentiation"] = {"config": diff.get("config")}
+    return out
+
+
+def _differentiation_config(value: object, path: Path) -> DifferentiationConfig | None:
+    if value is None:
+        return None
+    if not isinstance(value, Mapping) or not isinstance(value.get("config"), Mapping):
+        raise ModelFileError(
+            "malformed model.json (differentiation must be null or {config})",
+            path=path,
+            hint="Re-run `dynid identify` or `dynid solve` to rewrite it",
+        )
+    return DifferentiationConfig.from_dict(dict(value["config"]), source=path)
+
+
+def _estimate_arrays(doc: Mapping[str, Any], base: BaseParameters) -> dict[str, Any]:
+    params = doc["parameters"]
+    names = tuple(str(p["name"]) for p in params)
+    values = np.array([float(p["value"]) for p in params])
+    columns = tuple(int(c) for c in doc["estimation"]["columns"])
+    if len(columns) != len(names) or any(not 0 <= c < base.n_base for c in columns):
+        raise ValueError("estimate columns do not match the parameters")
+    if not np.all(np.isfinite(values)):
+        raise ValueError("non-finite parameter value")
+    return {
+        "names": names,
+        "columns": columns,
+        "values": values,
+        "std": np.array([float(p["std"]) for p in params]),
+        "rel_std_pct": np.array(
+            [np.inf if p["rel_std_pct"] is None else float(p["rel_std_pct"]) for p in params]
+        ),
+        "covariance": np.array(doc["covariance"], dtype=float).reshape(len(names), len(names)),
+    }
+
+
+def _optional_sections(doc: Mapping[str, Any]) -> dict[str, Any]:
+    from dynid.pipeline.estimation.drive_gains import DriveGains
+
+    consistent, gains, trace, ingest = (doc.get(k) for k in ("consistent", "drive_gains", "trace", "ingest"))
+    return {
+        "consistent": ConsistentSection.from_dict(consistent) if isinstance(consistent, Mapping) else None,
+        "drive_gains": DriveGains.from_dict(gains) if isinstance(gains, Mapping) else None,
+        "trace": TraceRecord.from_dict(trace) if isinstance(trace, Mapping) else None,
+        "ingest": IngestConfig.from_dict(ingest) if isinstance(ingest, Mapping) else None,
+        "validation": tuple(ValidationEntry.from_dict(v) for v in doc.get("validation") or ()),
+    }
+
+
+def read_model(path: str | Path) -> ModelFile:
+    """Read a model.json written by `write_model` (schema 2, or schema 1 migrated).
+
+    Raises
+    ------
+    ModelFileError
+        Missing file, not JSON, not a dynid model, an unknown schema, or inconsistent contents.
+    """
+    path = Path(path)
+    doc = _load_document(path)
     try:
         base = BaseParameters.from_dict(doc["base"])
-        options = RegressorOptions.from_dict(doc["regressor"]["options"])
-        params = doc["parameters"]
-        names = tuple(str(p["name"]) for p in params)
-        values = np.array([float(p["value"]) for p in params])
-        std = np.array([float(p["std"]) for p in params])
-        rel = np.array([np.inf if p["rel_std_pct"] is None else float(p["rel_std_pct"]) for p in params])
-        columns = tuple(int(c) for c in doc["estimate"]["columns"])
-        covariance = np.array(doc["covariance"], dtype=float).reshape(len(names), len(names))
-        if len(columns) != len(names) or any(not 0 <= c < base.n_base for c in columns):
-            raise ValueError("estimate columns do not match the parameters")
-        if not np.all(np.isfinite(values)):
-            raise ValueError("non-finite parameter value")
-        joint_names = tuple(str(j) for j in doc["joint_names"])
         robot = doc["robot"]
-    except (KeyError, TypeError, ValueError) as exc:
+        model = ModelFile(
+            robot=RobotRecord.from_dict(robot),
+            joint_names=tuple(str(j) for j in doc["joint_names"]),
+            options=RegressorOptions.from_dict(doc["regressor"]["options"]),
+            base=base,
+            **_estimate_arrays(doc, base),
+            estimation=EstimationRecord.from_dict(doc["estimation"]),
+            metrics=FitMetrics.from_dict(doc["metrics"]),
+            data=DataSummary.from_dict(doc.get("data") or {}, source=path),
+            differentiation=_differentiation_config(doc.get("differentiation"), path),
+            **_optional_sections(doc),
+            dynid_version=str(doc.get("dynid_version", "")),
+        )
+    except DynidError:
+        raise
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
         raise ModelFileError(f"malformed model.json ({type(exc).__name__}: {exc})", path=path) from None
-    return ModelFile(
-        robot_path=str(robot.get("path", "")),
-        robot_sha256=str(robot.get("sha256", "")),
-        robot_name=str(robot.get("name", "")),
-        joint_names=joint_names,
-        options=options,
-        base=base,
-        names=names,
-        columns=columns,
-        values=values,
-        std=std,
-        rel_std_pct=rel,
-        covariance=covariance,
-        weighting=str(doc.get("estimate", {}).get("weighting", "")),
-        metrics=dict(doc.get("metrics") or {}),
-        estimate_info={k: v for k, v in dict(doc.get("estimate") or {}).items() if k != "columns"},
-        data=dict(doc.get("data") or {}),
-        differentiation=_differentiation(doc.get("differentiation"), path),
-        ingest=doc.get("ingest"),
-        trace=doc.get("trace"),
-        dynid_version=str(doc.get("dynid_version", "")),
-        consistent=doc.get("consistent") if isinstance(doc.get("consistent"), dict) else None,
-        drive_gains=doc.get("drive_gains") if isinstance(doc.get("drive_gains"), dict) else None,
-    )
+    robot_record_in_data = model.data.robot or model.robot
+    return model if model.data.robot is not None else _with_data_robot(model, robot_record_in_data)
+
+
+def _with_data_robot(model: ModelFile, robot: RobotRecord) -> ModelFile:
+    from dataclasses import replace
+
+    return replace(model, data=replace(model.data, robot=robot))

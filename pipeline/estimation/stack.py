@@ -43,6 +43,7 @@ from dynid.pipeline.estimation.base_params import (
     random_states,
 )
 from dynid.pipeline.estimation.rows import RowSelection
+from dynid.pipeline.estimation.sections import DataSummary, LogEntry, RowSelectionSummary, entry_of_states
 from dynid.pipeline.logs.log import EffortKind, Log
 from dynid.pipeline.model.robot import RobotModel
 from scipy.linalg import lapack
@@ -131,9 +132,9 @@ class Stack(ArrayValue):
     motion : JointMotion
     trace : Trace
         Strided samples over the whole log, for plots.
-    summary : dict
-        Data summary: n_samples, duration_s, rate_hz, source, effort_kind, and the states'
-        metadata (how they were differentiated/filtered).
+    summary : DataSummary
+        What the stack was made of: samples, duration, rate, source, effort kind, per log how
+        it was read and its states made, the rows kept per joint.
     unexcited : dict
         Joint name → base parameters that cannot be identified because the joint never
         moves (empty when every joint moves).
@@ -149,7 +150,7 @@ class Stack(ArrayValue):
     rows: np.ndarray
     motion: JointMotion
     trace: Trace
-    summary: dict[str, Any] = field(default_factory=dict)
+    summary: DataSummary
     unexcited: dict[str, list[str]] = field(default_factory=dict)
     blocks: Trace | None = None
 
@@ -166,10 +167,7 @@ class Stack(ArrayValue):
     @property
     def n_samples(self) -> int:
         """Number of samples N (a joint's equations may hold fewer: `rows`)."""
-        n = self.summary.get("n_samples")
-        if n is not None:
-            return int(n)
-        return int(self.rows.max()) if self.rows.size else 0
+        return self.summary.n_samples
 
 
 def joint_supports(model: RobotModel, options: RegressorOptions, base: BaseParameters) -> list[np.ndarray]:
@@ -445,6 +443,21 @@ class StackBuilder:
             keep = min(out.shape[0], k + 1)
             self._r[i] = np.triu(out[:keep])
 
+    def _first_entry(self) -> tuple[LogEntry, ...]:
+        """The log the first piece came from, as far as its records tell (the stages that read
+        the logs replace it with one entry per log)."""
+        return entry_of_states(self._first_meta, self._source, int(self.n_samples))
+
+    def _row_selection(self) -> RowSelectionSummary | None:
+        if self.selection is None:
+            return None
+        speed = self.selection.min_speed
+        return RowSelectionSummary(
+            min_speed=tuple(float(v) for v in speed) if isinstance(speed, tuple) else float(speed),
+            rows_kept=tuple(int(v) for v in self.rows),
+            fraction_kept=tuple(float(v) / self.n_samples for v in self.rows),
+        )
+
     def finish(self) -> Stack:
         """The accumulated stack (raises SignalError when no samples were added)."""
         if self.n_samples == 0:
@@ -467,20 +480,15 @@ class StackBuilder:
             self._qd_max_signed.copy(),
         )
         duration = (self._t_last_ns - (self._t0_ns or 0)) * 1e-9
-        summary = {
-            "n_samples": int(self.n_samples),
-            "duration_s": duration,
-            "rate_hz": (self.n_samples - 1) / duration if duration > 0 else None,
-            "source": self._source,
-            "effort_kind": self._effort_kind,
-            "states": to_jsonable(self._first_meta),
-        }
-        if self.selection is not None:
-            summary["row_selection"] = {
-                **self.selection.to_dict(),
-                "rows_kept": [int(v) for v in self.rows],
-                "fraction_kept": [float(v) / self.n_samples for v in self.rows],
-            }
+        summary = DataSummary(
+            n_samples=int(self.n_samples),
+            duration_s=duration,
+            rate_hz=(self.n_samples - 1) / duration if duration > 0 else None,
+            source=self._source,
+            effort_kind=self._effort_kind,
+            logs=self._first_entry(),
+            row_selection=self._row_selection(),
+        )
         unexcited = unexcited_parameters(self.model, self.options, self.base, motion)
         return Stack(
             self.model.joint_names,
@@ -585,7 +593,7 @@ def write_stack(path: str | Path, stack: Stack) -> None:
         "joint_names": list(stack.joint_names),
         "options": stack.options.to_dict(),
         "base": stack.base.to_dict(),
-        "summary": stack.summary,
+        "summary": stack.summary.to_dict(),
         "unexcited": stack.unexcited,
     }
     arrays = {
@@ -721,7 +729,7 @@ def read_stack(path: str | Path) -> Stack:
         rows,
         motion,
         trace,
-        dict(header.get("summary", {})),
+        DataSummary.from_dict(dict(header.get("summary", {})), source=path),
         {str(k): list(v) for k, v in dict(header.get("unexcited", {})).items()},
         blocks,
     )

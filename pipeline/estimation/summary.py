@@ -20,18 +20,16 @@ def model_summary(model_file: ModelFile) -> dict[str, Any]:
     flags = model_file.flags()
     rho = model_file.torque_rel_pct
     return {
-        "n_samples": m.get("n_samples"),
-        "n_columns": m.get("n_columns"),
-        "rank": m.get("rank"),
-        "data_rank": m.get("data_rank"),
-        "cond": m.get("cond"),
-        "cond_scaled": m.get("cond_scaled"),
-        "sv_min": m.get("sv_min"),
-        "relative_error": m.get("relative_error"),
+        "n_samples": m.n_samples,
+        "n_columns": m.n_columns,
+        "rank": m.rank,
+        "data_rank": m.data_rank,
+        "cond": m.cond,
+        "cond_scaled": m.cond_scaled,
+        "sv_min": m.sv_min,
+        "relative_error": m.relative_error,
         "weighting": model_file.weighting,
-        "per_joint": [
-            {"joint": r["joint"], "rms": r["rms"], "rel_rms": r["rel_rms"]} for r in m.get("per_joint", [])
-        ],
+        "per_joint": [{"joint": r.joint, "rms": r.rms, "rel_rms": r.rel_rms} for r in m.per_joint],
         "parameters": [
             {
                 "name": name,
@@ -43,7 +41,7 @@ def model_summary(model_file: ModelFile) -> dict[str, Any]:
             }
             for k, name in enumerate(model_file.names)
         ],
-        "dropped": list(model_file.estimate_info.get("dropped", [])),
+        "dropped": list(model_file.dropped),
     }
 
 
@@ -52,9 +50,9 @@ def summary_line(model_file: ModelFile) -> str:
     m = model_file.metrics
     flags = model_file.flags()
     return (
-        f"{len(model_file.names)} base parameters ({m.get('n_columns')} columns, "
-        f"data rank {m.get('data_rank')}), "
-        f"cond {m.get('cond_scaled'):.4g} (scaled), relative error {100 * m.get('relative_error'):.3g} %; "
+        f"{len(model_file.names)} base parameters ({m.n_columns} columns, "
+        f"data rank {m.data_rank}), "
+        f"cond {m.cond_scaled:.4g} (scaled), relative error {100 * m.relative_error:.3g} %; "
         + (
             f"{flags.count('caution')} with 1 % < σ·rms(column)/rms(τ) ≤ 5 % (caution), "
             f"{flags.count('poor')} above 5 % (poor)"
@@ -69,7 +67,7 @@ def rank_warnings(model_file: ModelFile) -> list[str]:
     """One warning per reason the data left base parameters unestimated (--allow-rank-deficient)."""
     return [
         f"{reason}: estimated the other {len(model_file.names)} only"
-        for reason in model_file.estimate_info.get("data_rank_reasons", [])
+        for reason in model_file.data_rank_reasons
     ]
 
 
@@ -81,7 +79,7 @@ def model_gate_failures(
     A NaN condition number or %σ fails its gate: "not known to be good enough" is not good enough.
     """
     failures = []
-    cond = float(model_file.metrics.get("cond_scaled") or float("inf"))
+    cond = model_file.metrics.cond_scaled
     if max_cond is not None and not cond <= max_cond:
         failures.append(f"condition number {cond:.4g} (column-scaled) > --max-cond {max_cond:g}")
     rel = np.asarray(model_file.rel_std_pct, dtype=float)

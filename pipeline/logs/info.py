@@ -15,7 +15,7 @@ pass with memory independent of the log's length (per-block summaries of `BLOCK_
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -57,6 +57,42 @@ class Segment:
             out["joint"] = self.joint
             out["value"] = self.value
         return out
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Segment:
+        value = data.get("value")
+        return cls(
+            float(data["start_s"]),
+            float(data["end_s"]),
+            None if data.get("joint") is None else str(data["joint"]),
+            None if value is None else float(value),
+        )
+
+
+@dataclass(frozen=True)
+class SegmentSummary:
+    """The static and saturated stretches of one log (`SegmentFinder`), and the window that
+    drops a static start and end (None: nothing to drop)."""
+
+    static: tuple[Segment, ...] = ()
+    saturated: tuple[Segment, ...] = ()
+    suggested_window: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "static": [g.to_dict() for g in self.static],
+            "saturated": [g.to_dict() for g in self.saturated],
+            "suggested_window": self.suggested_window,
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> SegmentSummary:
+        suggested = data.get("suggested_window")
+        return cls(
+            tuple(Segment.from_dict(g) for g in data.get("static") or ()),
+            tuple(Segment.from_dict(g) for g in data.get("saturated") or ()),
+            None if suggested is None else str(suggested),
+        )
 
 
 @dataclass(frozen=True)
@@ -400,15 +436,13 @@ class SegmentFinder:
         ]
         return sorted(out, key=lambda g: (g.start_s, g.joint or ""))
 
-    def summary(self) -> dict[str, Any]:
-        """{static, saturated, suggested_window} (times in s from the first sample seen)."""
+    def summary(self) -> SegmentSummary:
+        """The static and saturated stretches (times in s from the first sample seen)."""
         duration = self._s(self.t_last) if self.t_last is not None else 0.0
         static = self.static_segments()
-        return {
-            "static": [g.to_dict() for g in static],
-            "saturated": [g.to_dict() for g in self.saturated_segments()[:_MAX_LISTED]],
-            "suggested_window": _suggest(static, duration),
-        }
+        return SegmentSummary(
+            tuple(static), tuple(self.saturated_segments()[:_MAX_LISTED]), _suggest(static, duration)
+        )
 
 
 def _suggest(static: list[Segment], duration: float) -> str | None:

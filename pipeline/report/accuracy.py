@@ -11,40 +11,26 @@ were fitted, the validation error on other logs, and where the residual depends 
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 from dynid.pipeline.estimation.model_file import ModelFile
 
 
-def _resolved(model: ModelFile) -> dict[str, Any]:
-    d = model.differentiation or {}
-    r = d.get("resolved") if isinstance(d, dict) else None
-    if isinstance(r, dict):
-        return r
-    states = (model.data or {}).get("states") or {}
-    r = states.get("differentiate") if isinstance(states, dict) else None
-    return r if isinstance(r, dict) else {}
-
-
 def filtering_rows(model: ModelFile) -> list[list[str]]:
     """Rows [joint, cutoff, fraction of rows kept] (empty when nothing is recorded)."""
-    r = _resolved(model)
-    cuts = r.get("joint_cutoffs_hz")
-    source = r.get("cutoff_source", "")
-    sel = (model.data or {}).get("row_selection") or {}
-    kept = sel.get("fraction_kept")
-    if not r and not kept:
+    r = model.differentiation_record()
+    selection = model.data.row_selection
+    kept = selection.fraction_kept if selection is not None else ()
+    if r is None and not kept:
         return []
     out = []
     for j, name in enumerate(model.joint_names):
-        if cuts:
-            cut = f"{float(cuts[j]):.3g} Hz ({'spectrum of q' if source.startswith('spectrum') else source})"
-        elif r.get("cutoff_hz") is not None:
-            cut = f"{float(r['cutoff_hz']):.3g} Hz ({source or 'given'})"
-        else:
-            cut = "—"
-        frac = f"{100 * float(kept[j]):.1f} %" if kept else "100 % (all rows)"
+        cut = "—"
+        if r is not None and r.joint_cutoffs_hz:
+            source = "spectrum of q" if r.cutoff_source.startswith("spectrum") else r.cutoff_source
+            cut = f"{r.joint_cutoffs_hz[j]:.3g} Hz ({source})"
+        elif r is not None:
+            cut = f"{r.cutoff_hz:.3g} Hz ({r.cutoff_source or 'given'})"
+        frac = f"{100 * kept[j]:.1f} %" if kept else "100 % (all rows)"
         out.append([name, cut, frac])
     return out
 
@@ -54,11 +40,13 @@ FILTERING_HEADER = ["joint", "low-pass cutoff", "rows kept in its equations"]
 
 def filtering_note(model: ModelFile) -> str:
     """One sentence on the row selection."""
-    sel = (model.data or {}).get("row_selection") or {}
-    if not sel:
+    selection = model.data.row_selection
+    if selection is None:
         return "Every sample entered every joint's equations."
+    speed = selection.min_speed
+    shown = list(speed) if isinstance(speed, tuple) else speed
     return (
-        f"Per joint equation, samples with |q̇| < {sel.get('min_speed')} rad/s (or m/s) were left out: "
+        f"Per joint equation, samples with |q̇| < {shown} rad/s (or m/s) were left out: "
         "near velocity reversals sign(q̇) of an estimated velocity is unreliable. The filter's edge "
         "transients were trimmed before."
     )
@@ -67,17 +55,11 @@ def filtering_note(model: ModelFile) -> str:
 def validation_rows(model: ModelFile) -> list[tuple[str, float, list[list[str]]]]:
     """(log, overall relative error, rows [joint, RMS, relative RMS, torque RMS]) per validation log."""
     out = []
-    for v in (model.metrics or {}).get("validation", []) or []:
+    for v in model.validation:
         rows = [
-            [
-                str(r["joint"]),
-                f"{float(r['rms']):.4g}",
-                f"{100 * float(r['rel_rms']):.3g} %",
-                f"{float(r['torque_rms']):.4g}",
-            ]
-            for r in v.get("per_joint", [])
+            [r.joint, f"{r.rms:.4g}", f"{100 * r.rel_rms:.3g} %", f"{r.torque_rms:.4g}"] for r in v.per_joint
         ]
-        out.append((str(v.get("log", "")), float(v.get("relative_error", np.nan)), rows))
+        out.append((v.log, v.relative_error, rows))
     return out
 
 
@@ -89,7 +71,8 @@ def spectrum_plot(model: ModelFile) -> str | None:
     spectrum)."""
     from dynid.pipeline.report import svg
 
-    choice = _resolved(model).get("cutoff_choice")
+    record = model.differentiation_record()
+    choice = None if record is None else record.cutoff_choice
     if not isinstance(choice, dict) or "spectrum" not in choice:
         return None
     f = np.asarray(choice["spectrum"]["freq_hz"], dtype=float)
@@ -104,14 +87,7 @@ def residual_velocity_plot(model: ModelFile) -> str | None:
     (None without velocities)."""
     from dynid.pipeline.report import svg
 
-    trace = model.trace or {}
-    if "velocity" not in trace:
+    trace = model.trace
+    if trace is None or trace.velocity is None or trace.t.size == 0:
         return None
-    t = np.asarray(trace.get("t", []), dtype=float)
-    if t.size == 0:
-        return None
-    v = np.asarray(trace["velocity"], dtype=float).reshape(t.size, -1)
-    res = np.asarray(trace["measured"], dtype=float).reshape(t.size, -1) - np.asarray(
-        trace["predicted"], dtype=float
-    ).reshape(t.size, -1)
-    return svg.residual_velocity_plot(v, res, model.joint_names)
+    return svg.residual_velocity_plot(trace.velocity, trace.measured - trace.predicted, model.joint_names)

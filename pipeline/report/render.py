@@ -19,6 +19,9 @@ from dynid.pipeline.common.atomic import write_text
 from dynid.pipeline.errors import DynidError
 from dynid.pipeline.estimation.estimate import CAUTION_PCT, POOR_PCT, JointErrors
 from dynid.pipeline.estimation.model_file import ModelFile
+from dynid.pipeline.estimation.sections import LogEntry
+from dynid.pipeline.logs.config import IngestConfig
+from dynid.pipeline.logs.info import Segment
 
 _FLAG_TEXT = {"ok": "", "caution": "caution", "poor": "poorly identified"}
 
@@ -71,39 +74,37 @@ def text_table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _segments_text(segs: list[dict[str, Any]]) -> str:
+def _segments_text(segs: tuple[Segment, ...]) -> str:
     shown = [
-        f"{_g(g.get('start_s'))}–{_g(g.get('end_s'))} s"
-        + (f" ({g['joint']} at {_g(g.get('value'))})" if g.get("joint") else "")
+        f"{_g(g.start_s)}–{_g(g.end_s)} s" + (f" ({g.joint} at {_g(g.value)})" if g.joint else "")
         for g in segs[:8]
     ]
     return ", ".join(shown) + (f", … ({len(segs)} in all)" if len(segs) > 8 else "")
 
 
-def _window_rows(ingest: dict[str, Any] | None, logs: list[dict[str, Any]]) -> list[tuple[str, str]]:
+def _window_rows(ingest: IngestConfig | None, logs: tuple[LogEntry, ...]) -> list[tuple[str, str]]:
     """Rows naming the time windows used and the static / saturated segments of the data."""
     rows: list[tuple[str, str]] = []
-    ingest = ingest or {}
-    spec = [f"--window {w}" for w in ingest.get("window") or []] + [
-        f"--window-abs {w}" for w in ingest.get("window_abs") or []
-    ]
+    spec = []
+    if ingest is not None:
+        spec = [f"--window {w}" for w in ingest.window] + [f"--window-abs {w}" for w in ingest.window_abs]
     if spec:
         rows.append(("windows", ", ".join(spec) + " (each window is a segment of its own)"))
     for g in logs:
-        seg = g.get("segments") or {}
-        name = str(g.get("path", "")) + (f" [{g['window']}]" if g.get("window") else "")
-        if seg.get("static"):
+        seg = g.segments
+        if seg is None:
+            continue
+        name = g.path + (f" [{g.window}]" if g.window else "")
+        if seg.static:
             rows.append(
-                ("static", f"{name}: {_segments_text(seg['static'])} (robot at rest: little information)")
+                ("static", f"{name}: {_segments_text(seg.static)} (robot at rest: little information)")
             )
-        if seg.get("saturated"):
+        if seg.saturated:
             rows.append(
-                ("saturated", f"{name}: {_segments_text(seg['saturated'])} (effort held at its extreme)")
+                ("saturated", f"{name}: {_segments_text(seg.saturated)} (effort held at its extreme)")
             )
-        if seg.get("suggested_window") and not g.get("window"):
-            rows.append(
-                ("suggestion", f"{name}: --window {seg['suggested_window']} drops the static start/end")
-            )
+        if seg.suggested_window and not g.window:
+            rows.append(("suggestion", f"{name}: --window {seg.suggested_window} drops the static start/end"))
     return rows
 
 
@@ -116,22 +117,21 @@ class _Sections:
 
     def summary(self) -> list[tuple[str, str]]:
         d, m = self.m.data, self.m
-        states = d.get("states") or {}
         rows = [
             ("robot", f"{m.robot_name} ({m.robot_path}, sha256 {m.robot_sha256[:12]}…)"),
             ("joints", ", ".join(m.joint_names)),
-            ("source", str(d.get("source", ""))),
-            ("samples", str(d.get("n_samples", ""))),
-            ("duration", f"{_g(d.get('duration_s'))} s"),
-            ("rate", f"{_g(d.get('rate_hz'))} Hz"),
-            ("effort", str(d.get("effort_kind", ""))),
+            ("source", d.source),
+            ("samples", str(d.n_samples)),
+            ("duration", f"{_g(d.duration_s)} s"),
+            ("rate", f"{_g(d.rate_hz)} Hz"),
+            ("effort", d.effort_kind),
         ]
-        how = _describe_states(states)
+        how = _describe_states(d.logs)
         if how:
             rows.append(("states", how))
-        logs = d.get("logs") or []
+        logs = d.logs
         if len(logs) > 1:
-            rows.append(("logs", "; ".join(f"{g.get('path')} ({g.get('n_samples')} states)" for g in logs)))
+            rows.append(("logs", "; ".join(f"{g.path} ({g.n_samples} states)" for g in logs)))
         rows.extend(_window_rows(m.ingest, logs))
         opts = m.options
         friction = ", ".join(opts.friction) or "none"
@@ -164,18 +164,12 @@ class _Sections:
                 f"{b.rank} (pivoted QR at {b.n_states} random states, relative tolerance {b.rtol:.3g})",
             ),
             ("columns with no effect", unident),
-            (
-                "data rank",
-                f"{mt.get('data_rank')} of {b.rank} (relative tolerance {_g(mt.get('data_rtol'), 3)})",
-            ),
-            (
-                "condition number",
-                f"{_g(mt.get('cond'))} raw, {_g(mt.get('cond_scaled'))} with unit-norm columns",
-            ),
-            ("smallest singular value", f"{_g(mt.get('sv_min'))} raw, {_g(mt.get('sv_min_scaled'))} scaled"),
-            ("relative error ‖ū − Ȳβ‖/‖ū‖", _pct(100 * float(mt.get("relative_error", np.nan)))),
+            ("data rank", f"{mt.data_rank} of {b.rank} (relative tolerance {_g(mt.data_rtol, 3)})"),
+            ("condition number", f"{_g(mt.cond)} raw, {_g(mt.cond_scaled)} with unit-norm columns"),
+            ("smallest singular value", f"{_g(mt.sv_min)} raw, {_g(mt.sv_min_scaled)} scaled"),
+            ("relative error ‖ū − Ȳβ‖/‖ū‖", _pct(100 * mt.relative_error)),
         ]
-        dropped = self.m.estimate_info.get("dropped") or []
+        dropped = self.m.dropped
         if dropped:
             rows.append(("not estimated (unexcited)", ", ".join(dropped)))
         return rows
@@ -209,18 +203,18 @@ class _Sections:
 
     def joint_rows(self) -> list[list[str]]:
         rows = []
-        for r in self.metrics.get("per_joint", []):
+        for r in self.metrics.per_joint:
             rows.append(
                 [
-                    str(r["joint"]),
-                    _g(r["rms"]),
-                    _pct(100 * float(r["rel_rms"])),
-                    _g(r["torque_rms"]),
-                    _g(r["sigma"]),
-                    _g(r["weight"]),
-                    _g(r.get("residual_tau"), 3),
-                    _g(r.get("q_range")),
-                    _g(r.get("qd_rms")),
+                    r.joint,
+                    _g(r.rms),
+                    _pct(100 * r.rel_rms),
+                    _g(r.torque_rms),
+                    _g(r.sigma),
+                    _g(r.weight),
+                    _g(r.residual_tau, 3),
+                    _g(r.q_range),
+                    _g(r.qd_rms),
                 ]
             )
         return rows
@@ -258,7 +252,7 @@ class _Sections:
 
     def _tau_note(self) -> list[str]:
         out: list[str] = []
-        taus = [float(r.get("residual_tau", 1.0)) for r in self.metrics.get("per_joint", [])]
+        taus = [r.residual_tau for r in self.metrics.per_joint]
         if taus and max(taus) > 1.5:
             out.append(
                 f"σ accounts for the residuals' correlation in time (integrated autocorrelation time τ of "
@@ -288,25 +282,19 @@ def _torque_verdict(n: int, caution: list[str], poor: list[str]) -> list[str]:
     return out
 
 
-def _describe_states(states: dict[str, Any]) -> str:
-    """One line on how the states were made, from the differentiation record."""
-    d = states.get("differentiate") if isinstance(states, dict) else None
-    if not isinstance(d, dict) or not d:
-        return "given as states (no differentiation record)" if states else ""
-    parts = [str(d.get("filter", d.get("method", "")))]
-    if d.get("rate_hz") is not None:
-        parts.append(
-            f"grid {_g(d['rate_hz'], 6)} Hz ({d.get('rate_source', '')}, {d.get('resample', '')} resampling)"
-        )
-    parts.append(
-        "q̇ from the log's velocities, filtered" if d.get("velocity") == "logged" else "q̇ from positions"
-    )
-    parts.append(str(d.get("derivatives", "")))
+def _describe_states(logs: tuple[LogEntry, ...]) -> str:
+    """One line on how the (first log's) states were made, from its differentiation record."""
+    d = logs[0].differentiation if logs else None
+    if d is None:
+        return "given as states (no differentiation record)" if logs else ""
+    parts = [d.filter or d.method]
+    parts.append(f"grid {_g(d.rate_hz, 6)} Hz ({d.rate_source}, {d.resample} resampling)")
+    parts.append("q̇ from the log's velocities, filtered" if d.velocity == "logged" else "q̇ from positions")
+    parts.append(d.derivatives)
     parts.append("τ filtered the same way (parallel filtering)")
-    if d.get("trim_s") is not None:
-        parts.append(f"{_g(d['trim_s'], 3)} s trimmed at each end")
-    if d.get("decimate", 1) != 1:
-        parts.append(f"decimated by {d['decimate']} to {_g(d.get('output_rate_hz'), 6)} Hz")
+    parts.append(f"{_g(d.trim_s, 3)} s trimmed at each end")
+    if d.decimate != 1:
+        parts.append(f"decimated by {d.decimate} to {_g(d.output_rate_hz, 6)} Hz")
     return "; ".join(p for p in parts if p)
 
 
@@ -368,11 +356,9 @@ def render_html(model: ModelFile) -> str:
     parts.append(_html_table(list(s.parameter_header), s.parameter_rows(), model.flags()))
     parts.append("<h2>Residuals per joint</h2>" + _html_table(list(s.joint_header), s.joint_rows()))
     parts.append(_accuracy_html(model))
-    trace = model.trace or {}
-    t = np.asarray(trace.get("t", []), dtype=float)
-    if t.size:
-        meas = np.asarray(trace["measured"], dtype=float).reshape(t.size, -1)
-        pred = np.asarray(trace["predicted"], dtype=float).reshape(t.size, -1)
+    trace = model.trace
+    if trace is not None and trace.t.size:
+        t, meas, pred = trace.t, trace.measured, trace.predicted
         parts.append(
             f"<h2>Measured and predicted torques</h2><p>{t.size} samples spread over the log "
             "(every k-th sample).</p>"

@@ -20,15 +20,17 @@ from typing import Any
 import numpy as np
 from dynid.pipeline.dynamics.regressor import RegressorOptions
 from dynid.pipeline.errors import DynidError
+from dynid.pipeline.estimation.base_params import find_base_parameters
 from dynid.pipeline.estimation.estimate import DATA_RTOL, Weighting
 from dynid.pipeline.estimation.merge import merge_stacks
-from dynid.pipeline.estimation.model_file import ModelFile, write_model
+from dynid.pipeline.estimation.model_file import ModelFile, robot_record, write_model
 from dynid.pipeline.estimation.rows import RowSelection
-from dynid.pipeline.estimation.stack import Stack, stack_chunks, write_stack
+from dynid.pipeline.estimation.stack import Stack, StackBuilder, write_stack
 from dynid.pipeline.logs.config import IngestConfig
 from dynid.pipeline.model.load import load_robot
 from dynid.pipeline.signal.differentiate import DifferentiationConfig
-from dynid.pipeline.stages.identify import _states_of_log, model_of_stack, robot_record
+from dynid.pipeline.stages.identify import model_of_stack
+from dynid.pipeline.stages.states import fit_recipe, log_states
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -68,33 +70,22 @@ class BatchResult:
 def log_stack(robot_path: str, log_path: str, config: BatchConfig) -> Stack:
     """ingest → differentiate → regressor stack of one raw log (a task: plain arguments in)."""
     model = load_robot(robot_path)
-    pieces, raw, states = _states_of_log(
-        model,
-        Path(log_path),
-        config.ingest,
-        config.differentiation,
-        config.chunk_rows,
-        velocity_auto=config.velocity_auto,
+    recipe = fit_recipe(
+        config.differentiation, chunk_rows=config.chunk_rows, velocity_auto=config.velocity_auto
     )
-    stack = stack_chunks(
-        model,
-        (p for p in pieces if p.n_samples),
-        config.options,
-        rng=np.random.default_rng(config.seed),
-        rows=config.rows,
+    base = find_base_parameters(model, config.options, rng=np.random.default_rng(config.seed))
+    builder = StackBuilder(model, config.options, base, rows=config.rows)
+    entries = []
+    for segment in log_states(model, log_path, config.ingest, recipe):
+        n_before = builder.n_samples
+        for piece in segment:
+            if piece.n_samples:
+                builder.add(piece)
+        entries.append(segment.entry(builder.n_samples - n_before))
+    stack = builder.finish()
+    summary = replace(
+        stack.summary, robot=robot_record(model.name, robot_path), seed=config.seed, logs=tuple(entries)
     )
-    summary = dict(stack.summary)
-    summary["robot"] = robot_record(model, robot_path)
-    summary["seed"] = config.seed
-    summary["logs"] = [
-        {
-            "path": str(log_path),
-            "n_samples": int(stack.n_samples),
-            "ingest": raw.meta.get("ingest", raw.meta),
-            "differentiate": states.meta.get("differentiate", {}),
-        }
-    ]
-    summary["states"] = {"differentiate": summary["logs"][0]["differentiate"]}
     return replace(stack, summary=summary)
 
 

@@ -91,7 +91,11 @@ def params_document(robot: RobotModel, mf: ModelFile, model_path: str | Path) ->
     """The params.yaml / params.json document (see the module docstring)."""
     gains = {}
     if mf.drive_gains is not None:
-        gains = {str(g["joint"]): g for g in mf.drive_gains.get("per_joint", [])}
+        dg = mf.drive_gains
+        gains = {
+            j: {"gain": float(g), "std": float(s)}
+            for j, g, s in zip(dg.joint_names, dg.gains, dg.std, strict=True)
+        }
     joints: dict[str, Any] = {}
     for i, name in enumerate(robot.joint_names):
         entry = dict(zip(DRIVE_NAMES, map(float, robot.drive_array()[i]), strict=True))

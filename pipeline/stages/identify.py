@@ -22,7 +22,6 @@ Defaults (chosen for real logs; printed by the command):
 
 from __future__ import annotations
 
-import itertools
 import logging
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
@@ -31,35 +30,25 @@ from typing import Any
 
 import numpy as np
 from dynid.pipeline.dynamics.regressor import RegressorOptions
-from dynid.pipeline.errors import ModelFileError
 from dynid.pipeline.estimation.base_params import find_base_parameters
 from dynid.pipeline.estimation.consistent import MAX_MISFIT_SIGMA
-from dynid.pipeline.estimation.drive_gains import DriveGainConfig, identify_drive_gains
+from dynid.pipeline.estimation.drive_gains import DriveGainConfig, DriveGains, identify_drive_gains
 from dynid.pipeline.estimation.estimate import DATA_RTOL, Estimate, Weighting, solve
 from dynid.pipeline.estimation.merge import merge_stacks
-from dynid.pipeline.estimation.model_file import (
-    ModelFile,
-    build_model_file,
-    differentiation_entry,
-    file_sha256,
-    write_model,
-)
+from dynid.pipeline.estimation.model_file import ModelFile, build_model_file, robot_record, write_model
 from dynid.pipeline.estimation.rows import RowSelection
+from dynid.pipeline.estimation.sections import IVSummary, LogEntry, RobotRecord
 from dynid.pipeline.estimation.stack import Stack, StackBuilder, read_stack, stack_chunks
 from dynid.pipeline.logs.checks import position_limits
 from dynid.pipeline.logs.config import IngestConfig
 from dynid.pipeline.logs.files import open_log_writer
-from dynid.pipeline.logs.info import SegmentFinder
 from dynid.pipeline.logs.ingest import iter_log_chunks
-from dynid.pipeline.logs.log import Log, LogStream, states_time_origin_ns
+from dynid.pipeline.logs.log import Log
 from dynid.pipeline.model.robot import RobotModel
 from dynid.pipeline.report.render import write_report
-from dynid.pipeline.signal.differentiate import (
-    DifferentiationConfig,
-    DifferentiationStream,
-    differentiate_stream,
-)
+from dynid.pipeline.signal.differentiate import DifferentiationConfig
 from dynid.pipeline.stages.physical import make_physical
+from dynid.pipeline.stages.states import StatesRecipe, fit_recipe, log_states, state_pieces
 
 logger = logging.getLogger("dynid.identify")
 
@@ -122,12 +111,6 @@ class IdentifyResult:
     notes: tuple[str, ...] = ()
 
 
-def robot_record(model: RobotModel, robot_path: str | Path) -> dict[str, str]:
-    """{path, name, sha256} of the robot file, for the stack and model.json."""
-    path = Path(robot_path)
-    return {"path": str(path), "name": model.name, "sha256": file_sha256(path) if path.is_file() else ""}
-
-
 # --------------------------------------------------------------------------- states CSV, streamed
 
 
@@ -155,13 +138,7 @@ def stack_states_file(
         require_effort=True,
     )
     stack = stack_chunks(model, stream, options, rng=np.random.default_rng(seed), rows=rows)
-    summary = dict(stack.summary)
-    summary["robot"] = robot_record(model, robot_path)
-    summary["seed"] = seed
-    return _with_summary(stack, summary)
-
-
-def _with_summary(stack: Stack, summary: dict[str, object]) -> Stack:
+    summary = replace(stack.summary, robot=robot_record(model.name, robot_path), seed=seed)
     return replace(stack, summary=summary)
 
 
@@ -177,7 +154,7 @@ def model_of_stack(
 
     label : where the stack came from (its file names), for the model's source.
     """
-    source = str(stack.summary.get("source") or "")
+    source = stack.summary.source
     estimate = solve(
         stack,
         weighting=weighting,
@@ -185,23 +162,17 @@ def model_of_stack(
         allow_rank_deficient=allow_rank_deficient,
         source=f"{label} (stacked from {source})" if source else label,
     )
-    robot = stack.summary.get("robot") or {}
-    if not isinstance(robot, dict):
-        raise ModelFileError("robot record is not an object", path=label)
-    states = stack.summary.get("states") or {}
+    robot = stack.summary.robot or RobotRecord("", "", "")
     model_file = build_model_file(
-        robot_path=str(robot.get("path", "")),
-        robot_name=str(robot.get("name", "")),
+        robot=robot_record(robot.name, robot.path),
         stack=stack,
         estimate=estimate,
-        differentiation=differentiation_entry(
-            states.get("differentiate") if isinstance(states, dict) else None
-        ),
+        differentiation=replay_config(stack.summary.logs),
         ingest=None,
     )
-    if robot.get("sha256") and model_file.robot_sha256 != robot.get("sha256"):
-        logger.warning("the robot file %s changed since the regressor was built", robot.get("path"))
-        model_file = replace(model_file, robot_sha256=str(robot.get("sha256")))
+    if robot.sha256 and model_file.robot_sha256 != robot.sha256:
+        logger.warning("the robot file %s changed since the regressor was built", robot.path)
+        model_file = replace(model_file, robot=robot)
     return model_file
 
 
@@ -256,52 +227,80 @@ class _Segments:
         return shifted
 
 
-def choose_velocity_source(
-    differentiation: DifferentiationConfig, first: Log, *, auto: bool
-) -> DifferentiationConfig:
-    """Where q̇ comes from: with `auto` (neither an option nor the config chose), the log's own
-    velocities when its first piece has them (filtered like τ), else the positions; otherwise
-    `differentiation` as given."""
-    if not auto:
-        return differentiation
-    return replace(differentiation, velocity="logged" if first.velocity is not None else "differentiate")
+class _StatesFile:
+    """The fit's states.csv, streamed as the states come (see `IdentifyConfig.states`).
 
-
-def _states_of_log(
-    model: RobotModel,
-    path: Path,
-    ingest: IngestConfig,
-    differentiation: DifferentiationConfig,
-    chunk_rows: int,
-    *,
-    velocity_auto: bool = False,
-    finder: SegmentFinder | None = None,
-) -> tuple[Iterator[Log], LogStream, DifferentiationStream]:
-    """(state pieces, ingest stream, differentiation stream) of one raw log, streamed.
-
-    With `velocity_auto`, the velocity source is chosen from the log's first piece
-    (`choose_velocity_source`); the stream's `config` is the one used. The raw pieces also go
-    through `finder` (static / saturated segments, for the report).
+    With the choice "auto" the file is dropped, with a note, once the states exceed
+    `STATES_AUTO_MAX_SAMPLES`; nothing is left behind unless `commit` is reached.
     """
-    raw = iter_log_chunks(
-        path,
-        model.joint_names,
-        ingest,
-        chunk_rows=chunk_rows,
-        revolute=model.revolute_mask,
-        limits=position_limits(model),
-        require_effort=True,
-    )
-    pieces: Iterator[Log] = iter(raw)
-    if finder is not None:
-        pieces = (_tap(finder, piece) for piece in pieces)
-    if velocity_auto:
-        first = next((p for p in pieces if p.n_samples), None)
-        if first is not None:
-            differentiation = choose_velocity_source(differentiation, first, auto=True)
-            pieces = itertools.chain([first], pieces)
-    states = differentiate_stream(pieces, differentiation, continuous=model, path=path)
-    return iter(states), raw, states
+
+    def __init__(self, path: Path | None, choice: str, joint_names: tuple[str, ...]) -> None:
+        self.path = path
+        self.auto = choice == "auto"
+        signals = ("position", "velocity", "acceleration", "effort")
+        self.writer = None if path is None else open_log_writer(path, joint_names, signals)
+        self.note: str | None = None
+
+    def add(self, piece: Log, t0_ns: int, n_samples: int) -> None:
+        if self.writer is None:
+            return
+        # The file keeps the first log's time axis (later logs follow it, shifted).
+        self.writer.add(piece, t0_ns=t0_ns)
+        if self.auto and n_samples > STATES_AUTO_MAX_SAMPLES:
+            self.abort()
+            self.note = f"states not written: more than {STATES_AUTO_MAX_SAMPLES} samples (pass --states PATH to write them)"
+
+    def commit(self, logs: list[Path], entries: list[LogEntry]) -> Path | None:
+        """Put the file in place with its sidecar; its path, or None when it was not written."""
+        if self.writer is None:
+            return None
+        documents = [e.to_dict() for e in entries]
+        self.writer.commit(
+            {
+                "source": ", ".join(str(p) for p in logs),
+                "logs": documents,
+                "differentiate": documents[0]["differentiate"] if documents else {},
+                "effort_kind": "torque",
+            }
+        )
+        self.writer = None
+        return self.path
+
+    def abort(self) -> None:
+        if self.writer is not None:
+            self.writer.abort()
+            self.writer = None
+
+
+def _stack_logs(
+    model: RobotModel,
+    logs: Sequence[Path],
+    ingest: IngestConfig,
+    recipe: StatesRecipe,
+    builder: StackBuilder,
+    states_file: _StatesFile,
+) -> tuple[list[LogEntry], DifferentiationConfig]:
+    """Feed every log's states (each window a segment of its own) to the stack and the state
+    file; the entries of the logs, and the differentiation the first one decided on."""
+    shift = _Segments()
+    entries: list[LogEntry] = []
+    for path in logs:
+        for segment in log_states(model, path, ingest, recipe):
+            n_before = builder.n_samples
+            first = True
+            for piece in segment:
+                if piece.n_samples == 0:
+                    continue
+                piece = shift.shift(piece, first)
+                first = False
+                builder.add(piece)
+                states_file.add(piece, segment.t_origin_ns, builder.n_samples)
+            entries.append(segment.entry(builder.n_samples - n_before))
+            assert segment.config is not None
+            # The first log decides the velocity source; the others are differentiated the same way.
+            recipe = replace(recipe, differentiation=segment.config, velocity_auto=False)
+    assert recipe.differentiation is not None
+    return entries, recipe.differentiation
 
 
 def _iv_estimate(
@@ -310,10 +309,9 @@ def _iv_estimate(
     estimate: Estimate,
     logs: list[Path],
     ingest: IngestConfig,
-    differentiation: DifferentiationConfig,
-    records: list[dict[str, Any]],
+    recipe: StatesRecipe,
     config: IdentifyConfig,
-) -> tuple[Estimate, Any]:
+) -> tuple[Estimate, IVSummary]:
     """`stages.iv.refine_iv` on the one log, its states re-made exactly as the fit's."""
     from dynid.pipeline.errors import DynidError
     from dynid.pipeline.stages.iv import refine_iv
@@ -323,52 +321,51 @@ def _iv_estimate(
             "--estimator iv simulates one experiment: give one log and no --window",
             hint="Identify each log on its own, or use --estimator ls",
         )
-    if differentiation.periods > 1:
+    assert recipe.differentiation is not None
+    if recipe.differentiation.periods > 1:
         raise DynidError(
             "--estimator iv does not combine with --periods", hint="Drop --periods, or use --estimator ls"
         )
-    entry = _replayable(differentiation_entry(records[0]["differentiate"]), records)
-    assert entry is not None
+    fitted = replay_config(stack.summary.logs)
+    assert fitted is not None
     # The simulated log has no velocity channel: its q̇ always comes from its positions.
-    replay = replace(DifferentiationConfig.from_dict(entry["config"]), velocity="differentiate")
-    return refine_iv(
+    replay = replace(fitted, velocity="differentiate")
+    estimate, result = refine_iv(
         model,
         stack,
         estimate,
-        lambda: _states_of_log(model, Path(logs[0]), ingest, differentiation, config.chunk_rows)[0],
+        lambda: state_pieces(model, logs[0], ingest, recipe),
         replay,
         config.iv,
         rows=config.rows,
     )
+    return estimate, IVSummary(result.iterations, tuple(result.changes), result.converged)
 
 
-def _tap(finder: SegmentFinder, piece: Log) -> Log:
-    finder.add(piece)
-    return piece
-
-
-def _replayable(entry: dict[str, Any] | None, records: list[dict[str, Any]]) -> dict[str, Any] | None:
-    """model.json's differentiation entry with the settings `predict` replays: automatic cutoffs
-    become the ones chosen.
+def replay_config(logs: Sequence[LogEntry]) -> DifferentiationConfig | None:
+    """The differentiation `predict` replays for a model fitted on `logs`: the first log's
+    settings with automatic cutoffs replaced by the ones chosen (None: ready-made states).
 
     A prediction must see the filters of the fit, not cutoffs re-chosen on another log. With
     several logs, each joint keeps the highest cutoff chosen on any of them (the widest band
     the data showed).
     """
-    if entry is None:
+    first = logs[0].differentiation if logs else None
+    if first is None:
         return None
-    config = dict(entry["config"])
-    chosen = [dict(r["differentiate"]).get("joint_cutoffs_hz") for r in records]
+    config = first.config
+    chosen = [g.differentiation.joint_cutoffs_hz for g in logs if g.differentiation is not None]
     chosen = [c for c in chosen if c]
-    if chosen and config.get("cutoff_hz") is None and config.get("joint_cutoffs_hz") is None:
-        config["joint_cutoffs_hz"] = [float(v) for v in np.max(np.array(chosen, dtype=float), axis=0)]
-    return {**entry, "config": config}
+    if chosen and config.cutoff_hz is None and config.joint_cutoffs_hz is None:
+        widest = tuple(float(v) for v in np.max(np.array(chosen, dtype=float), axis=0))
+        config = replace(config, joint_cutoffs_hz=widest)
+    return config
 
 
 def _with_validation(
     model: RobotModel, model_file: ModelFile, logs: tuple[Path, ...], ingest: IngestConfig, model_path: Path
 ) -> ModelFile:
-    """The model with the per-joint errors on each validation log in metrics["validation"].
+    """The model with the per-joint errors on each validation log (`ModelFile.validation`).
 
     The logs are differentiated as the fit was (`Derivatives.AUTO`), so measured and predicted
     torques see the processing of the fit (a states file is used as it is).
@@ -380,16 +377,82 @@ def _with_validation(
         result = validate(
             model, model_file, path, ingest, derivatives=Derivatives.AUTO, model_path=model_path
         )
-        e = result.errors
-        records.append(
-            {
-                "log": str(path),
-                "n_samples": e.n_samples,
-                "relative_error": e.relative_error,
-                "per_joint": e.table(),
-            }
-        )
-    return replace(model_file, metrics={**model_file.metrics, "validation": records})
+        records.append(result.entry(path))
+    return replace(model_file, validation=tuple(records))
+
+
+def _drive_gains(
+    model: RobotModel, logs: list[Path], ingest: IngestConfig, recipe: StatesRecipe, config: IdentifyConfig
+) -> DriveGains:
+    """Current-to-torque gains from the logs and the loaded log, states made as the fit's."""
+    assert config.drive_gains is not None
+
+    def states_of(path: Path, current: IngestConfig) -> Iterator[Log]:
+        return state_pieces(model, path, current, recipe)
+
+    return identify_drive_gains(
+        model,
+        list(logs),
+        config.drive_gains,
+        ingest=ingest,
+        states_of=states_of,
+        options=config.options,
+        seed=config.seed,
+    )
+
+
+def _outputs(outdir: Path, states: str | Path) -> tuple[dict[str, Path], Path | None]:
+    """OUTDIR's files, and where the states go (None: not written)."""
+    outputs = {
+        "model": outdir / "model.json",
+        "report_md": outdir / "report.md",
+        "report_html": outdir / "report.html",
+    }
+    choice = str(states)
+    states_path = None if choice == "none" else (outdir / "states.csv" if choice == "auto" else Path(choice))
+    return outputs, states_path
+
+
+def _fit(
+    model: RobotModel,
+    robot_path: str | Path,
+    logs: list[Path],
+    ingest: IngestConfig,
+    recipe: StatesRecipe,
+    config: IdentifyConfig,
+    states_file: _StatesFile,
+) -> tuple[Stack, Estimate, ModelFile, DifferentiationConfig]:
+    """Stack the logs, solve, and assemble the model (IV refinement included)."""
+    # The one stack builder (`estimation.stack`), fed here piece by piece because the same
+    # pieces also go to states.csv.
+    base = find_base_parameters(model, config.options, rng=np.random.default_rng(config.seed))
+    builder = StackBuilder(model, config.options, base, rows=config.rows)
+    entries, differentiation = _stack_logs(model, logs, ingest, recipe, builder, states_file)
+    stack = builder.finish()
+    summary = replace(
+        stack.summary, robot=robot_record(model.name, robot_path), seed=config.seed, logs=tuple(entries)
+    )
+    stack = replace(stack, summary=summary)
+    estimate = solve(
+        stack,
+        weighting=config.weighting,
+        data_rtol=config.data_rtol,
+        allow_rank_deficient=config.allow_rank_deficient,
+        source=", ".join(str(p) for p in logs),
+    )
+    iv = None
+    if config.iv is not None:
+        estimate, iv = _iv_estimate(model, stack, estimate, logs, ingest, recipe, config)
+    model_file = build_model_file(
+        robot=summary.robot or robot_record(model.name, robot_path),
+        stack=stack,
+        estimate=estimate,
+        differentiation=replay_config(entries),
+        ingest=ingest,
+    )
+    if iv is not None:
+        model_file = replace(model_file, estimation=replace(model_file.estimation, iv=iv))
+    return stack, estimate, model_file, differentiation
 
 
 def identify(
@@ -424,125 +487,21 @@ def identify(
     DynidError
         Any stage's error; no output file is written (earlier outputs are left as they were).
     """
+    recipe = fit_recipe(
+        differentiation, chunk_rows=config.chunk_rows, velocity_auto=config.velocity_auto, find_segments=True
+    )
     gains = None
     if config.drive_gains is not None:
-
-        def states_of(path: Path, current: IngestConfig) -> Iterator[Log]:
-            # The logs' states exactly as identify makes them (velocity source included).
-            return _states_of_log(
-                model, path, current, differentiation, config.chunk_rows, velocity_auto=config.velocity_auto
-            )[0]
-
-        gains = identify_drive_gains(
-            model,
-            list(logs),
-            config.drive_gains,
-            ingest=ingest,
-            states_of=states_of,
-            options=config.options,
-            seed=config.seed,
-        )
+        gains = _drive_gains(model, logs, ingest, replace(recipe, find_segments=False), config)
         ingest = replace(ingest, torque_constants=tuple(float(k) for k in gains.gains))
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
-    outputs = {
-        "model": outdir / "model.json",
-        "report_md": outdir / "report.md",
-        "report_html": outdir / "report.html",
-    }
-    states_choice = str(config.states)
-    states_path = (
-        None
-        if states_choice == "none"
-        else (outdir / "states.csv" if states_choice == "auto" else Path(states_choice))
-    )
-    # The one stack builder (`estimation.stack`), fed here piece by piece because the same
-    # pieces also go to states.csv.
-    base = find_base_parameters(model, config.options, rng=np.random.default_rng(config.seed))
-    builder = StackBuilder(model, config.options, base, rows=config.rows)
-    signals = ("position", "velocity", "acceleration", "effort")
-    writer = None if states_path is None else open_log_writer(states_path, model.joint_names, signals)
-    segments = _Segments()
-    records: list[dict[str, Any]] = []
-    states_note = None
+    outputs, states_path = _outputs(outdir, config.states)
+    states_file = _StatesFile(states_path, str(config.states), model.joint_names)
     try:
-        for path in logs:
-            # Each time window is a segment of its own, like a log (never filtered across).
-            for segment in ingest.per_window():
-                finder = SegmentFinder(model.joint_names)
-                pieces, raw, states = _states_of_log(
-                    model,
-                    Path(path),
-                    segment,
-                    differentiation,
-                    config.chunk_rows,
-                    # The first log decides; the others are differentiated the same way.
-                    velocity_auto=config.velocity_auto and not records,
-                    finder=finder,
-                )
-                differentiation = states.config
-                n_before = builder.n_samples
-                first = True
-                for piece in pieces:
-                    if piece.n_samples == 0:
-                        continue
-                    piece = segments.shift(piece, first)
-                    first = False
-                    builder.add(piece)
-                    if writer is not None:
-                        # The file keeps the first log's time axis (later logs follow it, shifted).
-                        writer.add(piece, t0_ns=states_time_origin_ns(states.meta))
-                        if states_choice == "auto" and builder.n_samples > STATES_AUTO_MAX_SAMPLES:
-                            writer.abort()
-                            writer = None
-                            states_note = (
-                                f"states not written: more than {STATES_AUTO_MAX_SAMPLES} samples "
-                                "(pass --states PATH to write them)"
-                            )
-                record: dict[str, Any] = {
-                    "path": str(path),
-                    "n_samples": builder.n_samples - n_before,
-                    "ingest": raw.meta.get("ingest", raw.meta),
-                    "differentiate": states.meta.get("differentiate", {}),
-                }
-                if segment.window or segment.window_abs:
-                    record["window"] = (segment.window + segment.window_abs)[0]
-                finder.finish()
-                record["segments"] = finder.summary()
-                records.append(record)
-        stack = builder.finish()
-        summary = dict(stack.summary)
-        summary["robot"] = robot_record(model, robot_path)
-        summary["seed"] = config.seed
-        summary["logs"] = records
-        summary["states"] = {"differentiate": records[0]["differentiate"]} if records else {}
-        stack = _with_summary(stack, summary)
-        estimate = solve(
-            stack,
-            weighting=config.weighting,
-            data_rtol=config.data_rtol,
-            allow_rank_deficient=config.allow_rank_deficient,
-            source=", ".join(str(p) for p in logs),
-        )
-        iv_record = None
-        if config.iv is not None:
-            estimate, iv_record = _iv_estimate(
-                model, stack, estimate, logs, ingest, differentiation, records, config
-            )
-        model_file = build_model_file(
-            robot_path=robot_path,
-            robot_name=model.name,
-            stack=stack,
-            estimate=estimate,
-            differentiation=_replayable(differentiation_entry(records[0]["differentiate"]), records),
-            ingest=ingest.to_dict(),
-        )
-        if iv_record is not None:
-            model_file = replace(
-                model_file, estimate_info={**model_file.estimate_info, **iv_record.to_dict()}
-            )
+        stack, estimate, model_file, used = _fit(model, robot_path, logs, ingest, recipe, config, states_file)
         if gains is not None:
-            model_file = replace(model_file, drive_gains=gains.to_dict())
+            model_file = replace(model_file, drive_gains=gains)
         if config.consistent:
             physical = make_physical(
                 model, robot_path, model_file, stack=stack, max_misfit_sigma=config.max_misfit_sigma
@@ -550,23 +509,14 @@ def identify(
             model_file = physical.model_file
         if config.validate_logs:
             model_file = _with_validation(model, model_file, config.validate_logs, ingest, outputs["model"])
-        if writer is not None:
-            writer.commit(
-                {
-                    "source": ", ".join(str(p) for p in logs),
-                    "logs": records,
-                    "differentiate": records[0]["differentiate"] if records else {},
-                    "effort_kind": "torque",
-                }
-            )
-            assert states_path is not None
-            outputs["states"] = states_path
+        written = states_file.commit(logs, list(stack.summary.logs))
+        if written is not None:
+            outputs["states"] = written
     finally:
-        if writer is not None:
-            writer.abort()
+        states_file.abort()
     # model.json last: it stands for the whole folder (e.g. as a Make target).
     write_report(outputs["report_md"], model_file, "md")
     write_report(outputs["report_html"], model_file, "html")
     write_model(outputs["model"], model_file)
-    notes = (states_note,) if states_note else ()
-    return IdentifyResult(model_file, stack, estimate, outputs, differentiation, notes)
+    notes = (states_file.note,) if states_file.note else ()
+    return IdentifyResult(model_file, stack, estimate, outputs, used, notes)

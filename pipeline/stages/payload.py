@@ -7,11 +7,12 @@ from typing import Any
 
 from dynid.pipeline.common.atomic import write_json
 from dynid.pipeline.errors import RankDeficientError, SignalError
-from dynid.pipeline.estimation.model_file import file_sha256, read_model
+from dynid.pipeline.estimation.model_file import read_model, robot_record
 from dynid.pipeline.estimation.payload import PayloadAccumulator, PayloadEstimate, estimate_payload
 from dynid.pipeline.logs.config import IngestConfig
 from dynid.pipeline.model.robot import RobotModel
-from dynid.pipeline.stages.predict import Derivatives, check_model_matches, state_pieces
+from dynid.pipeline.stages.predict import check_model_matches, model_recipe
+from dynid.pipeline.stages.states import state_pieces
 
 
 def payload_stage(
@@ -31,9 +32,7 @@ def payload_stage(
     mf = read_model(model_path)
     check_model_matches(model, mf, robot_path, model_path)
     acc = PayloadAccumulator(model, mf)
-    for piece in state_pieces(
-        model, mf, log_path, ingest, derivatives=Derivatives.AUTO, model_path=model_path
-    ):
+    for piece in state_pieces(model, log_path, ingest, model_recipe(mf, model_path=model_path)):
         if piece.n_samples == 0:
             continue
         if piece.effort is None:
@@ -49,12 +48,7 @@ def payload_stage(
         # Name the log: it is what does not excite the payload.
         raise type(exc)(exc.problem, path=log_path, hint=exc.hint) from None
     doc = estimate.to_dict()
-    path = Path(robot_path)
-    doc["robot"] = {
-        "path": str(path),
-        "name": model.name,
-        "sha256": file_sha256(path) if path.is_file() else "",
-    }
+    doc["robot"] = robot_record(model.name, robot_path).to_dict()
     doc["model"] = str(model_path)
     doc["log"] = str(log_path)
     write_json(output, doc)

@@ -29,11 +29,22 @@ from dynid.pipeline.estimation.consistent import (
     consistent_robot,
     pseudo_inertia,
 )
-from dynid.pipeline.estimation.model_file import ModelFile, file_sha256, read_model, write_model
+from dynid.pipeline.estimation.model_file import ModelFile, read_model, robot_record, write_model
+from dynid.pipeline.estimation.sections import (
+    ConsistentDrive,
+    ConsistentLink,
+    ConsistentSection,
+    CostRecord,
+    JointCost,
+    Misfit,
+    MisfitEntry,
+    RobotRecord,
+)
 from dynid.pipeline.estimation.stack import Stack
 from dynid.pipeline.logs.config import IngestConfig
-from dynid.pipeline.model.robot import DRIVE_NAMES, INERTIAL_NAMES, Drive, RobotModel, inertia_matrix
-from dynid.pipeline.stages.predict import Derivatives, check_model_matches, state_pieces
+from dynid.pipeline.model.robot import Drive, RobotModel, inertia_matrix
+from dynid.pipeline.stages.predict import check_model_matches, model_recipe
+from dynid.pipeline.stages.states import state_pieces
 
 METHOD = "log-Cholesky nonlinear least squares (Rucker & Wensing, RA-L 2022), prior = robot file"
 
@@ -58,21 +69,22 @@ class TorqueCost:
         with np.errstate(divide="ignore", invalid="ignore"):
             return np.where(self.base_rms > 0, 100 * (self.consistent_rms / self.base_rms - 1), 0.0)
 
-    def to_dict(self) -> dict[str, Any]:
+    def record(self) -> CostRecord:
+        """The model.json form."""
         rows = []
         for i, j in enumerate(self.joint_names):
             t = float(self.torque_rms[i])
             rows.append(
-                {
-                    "joint": j,
-                    "base_rms": float(self.base_rms[i]),
-                    "consistent_rms": float(self.consistent_rms[i]),
-                    "base_rel_rms": float(self.base_rms[i]) / t if t > 0 else None,
-                    "consistent_rel_rms": float(self.consistent_rms[i]) / t if t > 0 else None,
-                    "increase_pct": float(self.increase_pct[i]),
-                }
+                JointCost(
+                    joint=j,
+                    base_rms=float(self.base_rms[i]),
+                    consistent_rms=float(self.consistent_rms[i]),
+                    base_rel_rms=float(self.base_rms[i]) / t if t > 0 else None,
+                    consistent_rel_rms=float(self.consistent_rms[i]) / t if t > 0 else None,
+                    increase_pct=float(self.increase_pct[i]),
+                )
             )
-        return {"source": self.source, "per_joint": rows}
+        return CostRecord(self.source, tuple(rows))
 
 
 @dataclass(frozen=True)
@@ -82,7 +94,7 @@ class PhysicalResult:
     params: ConsistentParameters
     robot: RobotModel
     costs: tuple[TorqueCost, ...]
-    section: dict[str, Any]
+    section: ConsistentSection
     model_file: ModelFile
 
 
@@ -123,9 +135,7 @@ def log_cost(
     ss_b, ss_c, uu = np.zeros(n), np.zeros(n), np.zeros(n)
     count = 0
     cols = mf.standard_columns
-    for piece in state_pieces(
-        model, mf, log_path, ingest, derivatives=Derivatives.AUTO, model_path=model_path
-    ):
+    for piece in state_pieces(model, log_path, ingest, model_recipe(mf, model_path=model_path)):
         if piece.n_samples == 0:
             continue
         if piece.effort is None:
@@ -155,51 +165,56 @@ def physical_section(
     params: ConsistentParameters,
     costs: tuple[TorqueCost, ...],
     max_misfit_sigma: float,
-) -> dict[str, Any]:
-    """The JSON ``consistent`` section of model.json."""
-    links = []
-    for b, joint in enumerate(model.joints):
-        pi = params.inertials[b]
-        mass = float(pi[0])
-        com = pi[1:4] / mass
-        i_com = inertia_matrix(pi) - mass * (com @ com * np.eye(3) - np.outer(com, com))
-        links.append(
-            {
-                "joint": joint.name,
-                "link": joint.child_link,
-                "mass": mass,
-                "com": com.tolist(),
-                "inertia_com": i_com.tolist(),
-                "standard": dict(zip(INERTIAL_NAMES, map(float, pi), strict=True)),
-                "pseudo_inertia_min_eigenvalue": float(np.linalg.eigvalsh(pseudo_inertia(pi)).min()),
-                **params.links[b].to_dict(),
-            }
-        )
-    drives = [
-        {"joint": j, **dict(zip(DRIVE_NAMES, map(float, params.drives[i]), strict=True))}
-        for i, j in enumerate(model.joint_names)
-    ]
-    path = Path(robot_path)
-    return {
-        "method": METHOD,
-        "prior": {"path": str(path), "sha256": file_sha256(path) if path.is_file() else ""},
-        "links": links,
-        "drives": drives,
+) -> ConsistentSection:
+    """model.json's ``consistent`` section."""
+    drives = tuple(
+        ConsistentDrive(j, tuple(float(v) for v in params.drives[i])) for i, j in enumerate(model.joint_names)
+    )
+    misfit = Misfit(
+        rms_sigma=params.misfit_rms_sigma,
+        max_abs_z=float(np.abs(params.z).max(initial=0.0)),
+        gate_sigma=max_misfit_sigma if np.isfinite(max_misfit_sigma) else None,
+        per_parameter=tuple(
+            MisfitEntry(nm, float(e), float(c), float(z))
+            for nm, e, c, z in zip(
+                params.base_names, params.base_estimate, params.base_consistent, params.z, strict=True
+            )
+        ),
+    )
+    prior = robot_record(model.name, robot_path)
+    return ConsistentSection(
+        method=METHOD,
+        prior=RobotRecord(prior.path, "", prior.sha256),
+        links=tuple(_consistent_link(model, params, b) for b in range(model.n_dof)),
+        drives=drives,
         # The standard parameters by name, column order (what `stages.use.model_in_use` reads).
-        "parameters": dict(zip(params.column_names, params.standard.tolist(), strict=True)),
-        "misfit": {
-            "rms_sigma": params.misfit_rms_sigma,
-            "max_abs_z": float(np.abs(params.z).max(initial=0.0)),
-            "gate_sigma": max_misfit_sigma if np.isfinite(max_misfit_sigma) else None,
-            "per_parameter": [
-                {"name": nm, "estimate": float(e), "consistent": float(c), "z": float(z)}
-                for nm, e, c, z in zip(
-                    params.base_names, params.base_estimate, params.base_consistent, params.z, strict=True
-                )
-            ],
-        },
-        "cost": [c.to_dict() for c in costs],
-    }
+        parameters=dict(zip(params.column_names, params.standard.tolist(), strict=True)),
+        misfit=misfit,
+        cost=tuple(c.record() for c in costs),
+    )
+
+
+def _consistent_link(model: RobotModel, params: ConsistentParameters, b: int) -> ConsistentLink:
+    """Body `b`'s consistent parameters: mass, COM, inertia about the COM, and their source."""
+    joint = model.joints[b]
+    pi = params.inertials[b]
+    mass = float(pi[0])
+    com = pi[1:4] / mass
+    i_com = inertia_matrix(pi) - mass * (com @ com * np.eye(3) - np.outer(com, com))
+    source = params.links[b]
+    return ConsistentLink(
+        joint=joint.name,
+        link=joint.child_link,
+        mass=mass,
+        com=(float(com[0]), float(com[1]), float(com[2])),
+        inertia_com=tuple(tuple(float(v) for v in row) for row in i_com),
+        standard=tuple(float(v) for v in pi),
+        pseudo_inertia_min_eigenvalue=float(np.linalg.eigvalsh(pseudo_inertia(pi)).min()),
+        source=source.source,
+        resolution=tuple(float(v) for v in source.resolution),
+        from_data=tuple(source.from_data),
+        from_prior=tuple(source.from_prior),
+    )
 
 
 def make_physical(
@@ -267,16 +282,14 @@ def physical_stage(
     return result
 
 
-def robot_from_section(model: RobotModel, section: dict[str, Any], *, path: str | Path) -> RobotModel:
+def robot_from_section(model: RobotModel, section: ConsistentSection, *, path: str | Path) -> RobotModel:
     """`model` with the inertials and drives of a ``consistent`` section."""
     try:
-        by_joint = {str(link["joint"]): link for link in section["links"]}
-        drives_by = {str(d["joint"]): d for d in section["drives"]}
-        inertials = np.array(
-            [[float(by_joint[j]["standard"][k]) for k in INERTIAL_NAMES] for j in model.joint_names]
-        )
-        drives = tuple(Drive(*(float(drives_by[j][k]) for k in DRIVE_NAMES)) for j in model.joint_names)
-    except (KeyError, TypeError, ValueError) as exc:
+        by_joint = {link.joint: link for link in section.links}
+        drives_by = {d.joint: d for d in section.drives}
+        inertials = np.array([by_joint[j].standard for j in model.joint_names])
+        drives = tuple(Drive(*drives_by[j].values) for j in model.joint_names)
+    except KeyError as exc:
         raise ModelFileError(
             f"malformed consistent section ({type(exc).__name__}: {exc}) or joints that do not match "
             "the robot",
@@ -314,24 +327,24 @@ def identified_robot(model_path: str | Path, robot: RobotModel | str | Path | No
     return robot_from_section(base, mf.consistent, path=model_path)
 
 
-def physical_lines(section: dict[str, Any]) -> list[str]:
+def physical_lines(section: ConsistentSection) -> list[str]:
     """Human summary of a ``consistent`` section: misfit, each link's source, torque cost per joint."""
-    mis = section["misfit"]
-    eig = min(float(link["pseudo_inertia_min_eigenvalue"]) for link in section["links"])
+    mis = section.misfit
+    assert mis is not None, "a section made by `physical` records its misfit"
+    eig = min(link.pseudo_inertia_min_eigenvalue for link in section.links)
     lines = [
-        f"physical: consistent parameters miss the estimate by {mis['rms_sigma']:.3g} σ RMS "
-        f"(worst {mis['max_abs_z']:.3g} σ); every pseudo-inertia positive definite (smallest "
+        f"physical: consistent parameters miss the estimate by {mis.rms_sigma:.3g} σ RMS "
+        f"(worst {mis.max_abs_z:.3g} σ); every pseudo-inertia positive definite (smallest "
         f"eigenvalue {eig:.3g} kg·m²)"
     ]
-    for link in section["links"]:
-        prior = ", ".join(link["from_prior"]) or "—"
+    for link in section.links:
+        prior = ", ".join(link.from_prior) or "—"
         lines.append(
-            f"  {link['joint']}: {link['source']}"
-            + (f" (prior: {prior})" if link["source"] == "data+prior" else "")
+            f"  {link.joint}: {link.source}" + (f" (prior: {prior})" if link.source == "data+prior" else "")
         )
-    for cost in section["cost"]:
-        parts = [f"{r['joint']} {r['base_rms']:.4g}→{r['consistent_rms']:.4g}" for r in cost["per_joint"]]
-        lines.append(f"torque RMS error base→consistent on {cost['source']}: " + ", ".join(parts))
+    for cost in section.cost:
+        parts = [f"{r.joint} {r.base_rms:.4g}→{r.consistent_rms:.4g}" for r in cost.per_joint]
+        lines.append(f"torque RMS error base→consistent on {cost.source}: " + ", ".join(parts))
     return lines
 
 
@@ -339,10 +352,11 @@ def consistency_summary(mf: ModelFile) -> dict[str, Any]:
     """The JSON summary keys of `identify --consistent` / `--drive-gains identify` (empty otherwise)."""
     out: dict[str, Any] = {}
     if mf.consistent is not None:
-        out["consistent"] = {k: mf.consistent[k] for k in ("misfit", "cost")}
+        section = mf.consistent.to_dict()
+        out["consistent"] = {k: section[k] for k in ("misfit", "cost")}
         out["consistent"]["links"] = [
-            {k: link[k] for k in ("joint", "source", "mass", "com")} for link in mf.consistent["links"]
+            {k: link[k] for k in ("joint", "source", "mass", "com")} for link in section["links"]
         ]
     if mf.drive_gains is not None:
-        out["drive_gains"] = mf.drive_gains
+        out["drive_gains"] = mf.drive_gains.to_dict()
     return out

@@ -6,6 +6,7 @@ from collections.abc import Mapping
 
 from dynid.pipeline.dynamics.regressor import RegressorOptions
 from dynid.pipeline.estimation.estimate import Weighting
+from dynid.pipeline.estimation.sections import RowSelectionSummary
 from dynid.pipeline.signal.differentiate import DifferentiationConfig
 from dynid.pipeline.signal.records import DifferentiationRecord
 
@@ -29,12 +30,13 @@ def _joint_cutoffs(resolved: DifferentiationRecord) -> str:
     return "cutoff " + "/".join(f"{float(c):.3g}" for c in cuts) + f" Hz per joint{how}"
 
 
-def _rows(rows: Mapping[str, object] | None) -> str:
-    if not rows:
+def _rows(rows: RowSelectionSummary | None) -> str:
+    if rows is None:
         return "all rows"
-    fractions = rows.get("fraction_kept") or []
-    kept = "/".join(f"{100 * float(f):.0f}" for f in fractions)  # type: ignore[union-attr]
-    return f"rows with |q̇| ≥ {float(rows['min_speed']):g} rad/s (kept {kept} % per joint)"  # type: ignore[arg-type]
+    kept = "/".join(f"{100 * f:.0f}" for f in rows.fraction_kept)
+    speed = rows.min_speed
+    shown = "/".join(f"{v:g}" for v in speed) if isinstance(speed, tuple) else f"{speed:g}"
+    return f"rows with |q̇| ≥ {shown} rad/s (kept {kept} % per joint)"
 
 
 def _periods(record: Mapping[str, object] | None) -> str:
@@ -57,7 +59,7 @@ def identify_settings_line(
     *,
     friction_given: bool,
     velocity_chosen: bool,
-    rows: Mapping[str, object] | None = None,
+    rows: RowSelectionSummary | None = None,
 ) -> str:
     """One line: regressor columns, weighting, and the differentiation actually applied.
 

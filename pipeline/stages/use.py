@@ -16,10 +16,8 @@ through `model_in_use`:
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from dynid.pipeline.analysis.cartesian import SINGULAR_RTOL, TASK_ROWS, OperationalSpace, operational_space
@@ -56,19 +54,6 @@ class ModelInUse:
     coulomb_eps: float | None = None
 
 
-def _consistent_parameters(doc: dict[str, Any], path: Path) -> tuple[list[str], list[float]] | None:
-    block = doc.get("consistent")
-    if not isinstance(block, dict) or "parameters" not in block:
-        return None
-    params = block["parameters"]
-    try:
-        if isinstance(params, dict):
-            return [str(k) for k in params], [float(v) for v in params.values()]
-        return [str(p["name"]) for p in params], [float(p["value"]) for p in params]
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ModelFileError(f"malformed 'consistent' parameters ({exc})", path=path) from None
-
-
 def model_in_use(robot_path: str | Path, model_path: str | Path | None = None) -> ModelInUse:
     """The robot with nominal, consistent or base-model parameters (module docstring).
 
@@ -83,11 +68,12 @@ def model_in_use(robot_path: str | Path, model_path: str | Path | None = None) -
     model_path = Path(model_path)
     mf = read_model(model_path)
     check_model_matches(robot, mf, robot_path, model_path)
-    doc = json.loads(model_path.read_text(encoding="utf-8"))
-    consistent = _consistent_parameters(doc, model_path)
-    if consistent is not None:
+    if mf.consistent is not None:
+        names = tuple(mf.consistent.parameters)
         try:
-            model = model_with_parameters(robot, consistent[0], np.array(consistent[1]))
+            model = model_with_parameters(
+                robot, names, np.array([mf.consistent.parameters[k] for k in names])
+            )
         except ParameterFileError as exc:
             raise ModelFileError(
                 f"its consistent parameters do not fit {robot_path} ({exc.problem})", path=model_path
