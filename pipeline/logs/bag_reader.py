@@ -703,14 +703,14 @@ class _Assembler:
         window_ns: float,
         chunk_rows: int | None,
         warnings: list[str],
+        notes: list[str],
         meta: dict[str, object],
         limits: tuple[np.ndarray, np.ndarray] | None = None,
         require_effort: bool = False,
     ) -> None:
         self.path, self.topic, self.joint_names, self.config = path, topic, joint_names, config
         self.revolute, self.kind, self.window, self.chunk_rows = revolute, kind, window_ns, chunk_rows
-        self.warnings, self.meta = warnings, meta
-        self.notes: list[str] = []
+        self.warnings, self.notes, self.meta = warnings, notes, meta
         self.require_effort = require_effort
         self.limit_checker = (
             LimitChecker(
@@ -917,6 +917,285 @@ def _choose_topic(path: Path, topics: dict[str, ChannelInfo], wanted: str | None
     return topics[js[0]]
 
 
+def _open_source(path: Path, fmt: str, source: Any) -> Any:
+    """The bag's source: `source` when already opened, else an MCAP or rosbags reader of `path`."""
+    if source is not None:
+        return source
+    if fmt == "mcap":
+        return _McapSource(path, [path])
+    if fmt == "rosbag2":
+        return _bag_directory(path)
+    return _RosbagsSource(path)
+
+
+def _check_not_empty(path: Path, source: Any, topics: dict[str, ChannelInfo]) -> None:
+    """Refuse a bag with neither topics nor messages (a truncated one says so)."""
+    total = source.message_count()
+    if topics or total:
+        return
+    if any(f.truncated for f in getattr(source, "files", [])):
+        raise LogFormatError(
+            "the file is truncated and holds no complete chunk",
+            path=path,
+            hint="Nothing can be recovered; re-record",
+        )
+    raise LogFormatError("the bag is empty (no messages)", path=path, hint="Record /joint_states into it")
+
+
+@dataclass(frozen=True)
+class _BagPlan:
+    """What to read from a bag: the topic, how its payloads are decoded, and what the pieces carry."""
+
+    path: Path
+    joint_names: tuple[str, ...]
+    config: IngestConfig
+    revolute: np.ndarray
+    info: ChannelInfo
+    format: str  # "mcap", "rosbag2" or "ros1": the record's ``format``
+    field_decoder: FieldDecoder | None  # a topic read through field paths; None: a JointState topic
+    generic: GenericDecoder | None
+    vectorized: bool
+    kind: EffortKind
+
+    @property
+    def topic(self) -> str:
+        return self.info.topic
+
+
+def _payload_decoders(
+    path: Path,
+    joint_names: tuple[str, ...],
+    config: IngestConfig,
+    source: Any,
+    source_kind: str,
+    info: ChannelInfo,
+    decoder: str,
+) -> tuple[FieldDecoder | None, GenericDecoder | None, bool]:
+    """(field decoder or None, generic decoder, vectorized) for the topic's payloads."""
+    paths = config.field_paths
+    if uses_fields(info.msgtype, paths):
+        deserialize = (
+            source.deserializer(info) if source_kind == "ros1" else deserializer_for(info, source_kind, path)
+        )
+        try:
+            field_decoder = FieldDecoder(deserialize, info.msgtype, paths, joint_names)
+        except LogFormatError as exc:
+            raise LogFormatError(exc.problem, path=path, hint=exc.hint) from None
+        return field_decoder, field_decoder, False
+    standard = jointstate_schema_is_standard(info.schema_encoding, info.schema_data) or (
+        isinstance(source, _RosbagsSource) and not info.schema_data
+    )
+    return None, source.generic(info), decoder == "fast" and standard
+
+
+def _bag_plan(
+    path: Path,
+    joint_names: tuple[str, ...],
+    config: IngestConfig,
+    revolute: np.ndarray,
+    source: Any,
+    fmt: str,
+    decoder: str,
+) -> _BagPlan:
+    """Choose the topic of an opened source and how to decode and label its messages."""
+    topics = source.topics()
+    _check_not_empty(path, source, topics)
+    paths = config.field_paths
+    info = choose_topic(path, topics, config.topic, paths) or _choose_topic(path, topics, config.topic)
+    source_kind = getattr(source, "kind", "mcap" if isinstance(source, _McapSource) else "rosbags")
+    if info.message_encoding not in ("cdr", "ros1"):
+        raise LogFormatError(
+            f"topic {info.topic} is encoded as {info.message_encoding!r}, not CDR", path=path
+        )
+    field_decoder, generic, vectorized = _payload_decoders(
+        path, joint_names, config, source, source_kind, info, decoder
+    )
+    file_meta = source.metadata().get(METADATA_NAME, {})
+    # A DynamicJointState's `current` interface is motor current, unless the user or file says.
+    recorded = file_meta.get("effort_kind") or ("current" if effort_is_current(info.msgtype, paths) else None)
+    kind = resolve_effort_kind(config.effort_kind, recorded)
+    if source_kind == "ros1":
+        format_name = "ros1"
+    else:
+        format_name = "mcap" if isinstance(source, _McapSource) and fmt == "mcap" else "rosbag2"
+    return _BagPlan(
+        path, joint_names, config, revolute, info, format_name, field_decoder, generic, vectorized, kind
+    )
+
+
+def _bag_ingest_record(
+    plan: _BagPlan, warnings: list[str], notes: list[str]
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The ingest record of a bag read and the log's meta that holds it.
+
+    The record is filled in further as the messages are read: the counts (`_record_bag_counts`)
+    and the time origin (`_with_origin`); `warnings` and `notes` are the lists the reader appends to.
+    """
+    info = plan.info
+    record: dict[str, Any] = {
+        "format": plan.format,
+        "path": str(plan.path),
+        "topic": info.topic,
+        "schema_encoding": info.schema_encoding,
+        "msgtype": info.msgtype,
+        "decoder": "vectorized" if plan.vectorized else "generic",
+        "effort_kind": plan.kind.value,
+        "angle_unit": plan.config.angle_unit,
+        "config": plan.config.to_dict(),
+        "warnings": warnings,
+        "notes": notes,
+    }
+    return record, {"ingest": record}
+
+
+def _record_bag_counts(
+    record: dict[str, Any], plan: _BagPlan, stats: dict[str, int], asm: _Assembler
+) -> None:
+    """Once the bag is read: what was decoded how, kept, masked and dropped, into the record."""
+    if plan.field_decoder is not None:
+        record["fields"] = plan.field_decoder.describe()
+    record.update(asm.tracker.summary())
+    record.update(
+        {
+            "n_messages": stats["messages"],
+            "decoded": {k: stats[k] for k in ("vectorized", "struct", "generic")},
+        }
+    )
+    record.update(
+        {
+            "n_foreign": asm.n_foreign,
+            "n_duplicate_stamps": asm.n_duplicate,
+            "n_late": asm.n_late,
+            "n_zero_stamps": asm.n_zero_stamp,
+        }
+    )
+
+
+class _BagDecoder:
+    """Raw payload batches of the plan's topic → decoded batches, counting which decoder read what."""
+
+    def __init__(self, plan: _BagPlan) -> None:
+        self.plan = plan
+        self.stats = {"vectorized": 0, "struct": 0, "generic": 0, "messages": 0}
+
+    def decode(self, batch: RawBatch) -> JointStateBatch:
+        plan = self.plan
+        try:
+            dec = decode_jointstates(
+                batch.buffer,
+                batch.starts,
+                batch.lengths,
+                plan.joint_names,
+                generic=plan.generic,
+                vectorized=plan.vectorized,
+            )
+        except CdrError as exc:
+            if plan.field_decoder is not None:
+                raise LogFormatError(
+                    f"topic {plan.topic}: {exc}",
+                    path=plan.path,
+                    hint="Check the field paths (--position-field, ...) against the message type",
+                ) from None
+            raise LogFormatError(
+                f"a message on {plan.topic} is not a valid JointState ({exc})",
+                path=plan.path,
+                hint="The bag may be damaged, or the topic's type is not the standard JointState",
+            ) from None
+        self.stats["vectorized"] += dec.n_vectorized
+        self.stats["struct"] += dec.n_struct
+        self.stats["generic"] += dec.n_generic
+        self.stats["messages"] += int(batch.starts.shape[0])
+        return dec
+
+
+def _check_read_any(plan: _BagPlan, source: Any, n_messages: int) -> None:
+    """Refuse a topic of which no message was read (a truncated file says so)."""
+    if n_messages:
+        return
+    if any(getattr(f, "truncated", False) for f in getattr(source, "files", [])):
+        raise LogFormatError(
+            f"the file is truncated and holds no complete chunk of {plan.topic}",
+            path=plan.path,
+            hint="Nothing can be recovered; re-record",
+        )
+    raise LogFormatError(
+        f"topic {plan.topic} has no messages", path=plan.path, hint="Record /joint_states into it"
+    )
+
+
+def _closing_warnings(plan: _BagPlan, asm: _Assembler) -> None:
+    """Once the bag is read: the warnings about what was dropped or replaced, and the last refusal."""
+    path, topic, warnings, field_decoder = plan.path, plan.topic, asm.warnings, plan.field_decoder
+    if asm.n_zero_stamp and field_decoder is not None and field_decoder.stamp_source == "log_time":
+        log_warning(
+            warnings,
+            f"{path}: {plan.info.msgtype} has no header: sample times on {topic} are the bag's "
+            "log_time (receive time, with transport jitter)",
+        )
+    elif asm.n_zero_stamp:
+        log_warning(
+            warnings,
+            f"{path}: {asm.n_zero_stamp} messages on {topic} have header.stamp = 0; "
+            "used their log_time "
+            "(receive time, with transport jitter) instead",
+        )
+    if asm.n_foreign:
+        log_warning(warnings, f"{path}: skipped {asm.n_foreign} messages naming none of the robot's joints")
+    if asm.n_duplicate:
+        log_warning(warnings, f"{path}: dropped {asm.n_duplicate} messages repeating an earlier header.stamp")
+    if asm.n_late:
+        log_warning(
+            warnings,
+            f"{path}: dropped {asm.n_late} messages arriving more than {REORDER_WINDOW_NS * 1e-9:g} s late",
+        )
+    if asm.limit_checker is not None:
+        asm.limit_checker.finish(warnings)
+    summary = asm.tracker.summary()
+    if summary["n_masked"]:
+        log_warning(
+            warnings,
+            f"{path}: masked {summary['n_masked']} of {summary['n_read']} samples with empty or NaN arrays",
+        )
+    if summary["n_kept"] == 0:
+        raise LogFormatError(
+            f"no message on {topic} has finite positions (and efforts) for all robot joints",
+            path=path,
+            hint="Skip effort with --effort none if the driver does not fill it",
+        )
+
+
+def _bag_pieces(
+    plan: _BagPlan, source: Any, asm: _Assembler, record: dict[str, Any], chunk_rows: int | None
+) -> Iterator[Log]:
+    """Decode the topic batch by batch into `asm`'s pieces; close the source; record and warn."""
+    decoder = _BagDecoder(plan)
+    try:
+        limit = BATCH_MESSAGES if chunk_rows is None else max(256, min(BATCH_MESSAGES, chunk_rows))
+        for batch in track(source.batches(plan.topic, limit), desc="read bag", unit="batch"):
+            dec = decoder.decode(batch)
+            yield from asm.push(batch, dec)
+        for text in source.warnings:
+            log_warning(asm.warnings, text)
+        _check_read_any(plan, source, decoder.stats["messages"])
+        if asm.n_foreign and asm.n_foreign == decoder.stats["messages"]:
+            asm.check_joints()
+        yield from asm.finish()
+    finally:
+        if hasattr(source, "close"):
+            source.close()
+    _record_bag_counts(record, plan, decoder.stats, asm)
+    _closing_warnings(plan, asm)
+
+
+def _with_origin(pieces: Iterator[Log], record: dict[str, Any]) -> Iterator[Log]:
+    """The pieces, recording the zero of the log's own time axis: its first message (see
+    `log.log_time_origin_ns`)."""
+    for piece in pieces:
+        if piece.n_samples and "t_origin_ns" not in record:
+            record["t_origin_ns"] = int(piece.t_ns[0])
+        yield piece
+
+
 def iter_bag(
     path: str | Path,
     joint_names: tuple[str, ...],
@@ -941,204 +1220,28 @@ def iter_bag(
         raise ValueError(f"decoder must be 'fast' or 'generic', not {decoder!r}")
     path = Path(path)
     rev = revolute_mask(joint_names, revolute)
-    if source is not None:
-        pass
-    elif fmt == "mcap":
-        source = _McapSource(path, [path])
-    elif fmt == "rosbag2":
-        source = _bag_directory(path)
-    else:
-        source = _RosbagsSource(path)
-    topics = source.topics()
-    total = source.message_count()
-    if not topics and not total:
-        if any(f.truncated for f in getattr(source, "files", [])):
-            raise LogFormatError(
-                "the file is truncated and holds no complete chunk",
-                path=path,
-                hint="Nothing can be recovered; re-record",
-            )
-        raise LogFormatError("the bag is empty (no messages)", path=path, hint="Record /joint_states into it")
-    paths = config.field_paths
-    info = choose_topic(path, topics, config.topic, paths) or _choose_topic(path, topics, config.topic)
-    source_kind = getattr(source, "kind", "mcap" if isinstance(source, _McapSource) else "rosbags")
-    if info.message_encoding not in ("cdr", "ros1"):
-        raise LogFormatError(
-            f"topic {info.topic} is encoded as {info.message_encoding!r}, not CDR", path=path
-        )
-    fielded = uses_fields(info.msgtype, paths)
-    field_decoder: FieldDecoder | None = None
-    if fielded:
-        deserialize = (
-            source.deserializer(info) if source_kind == "ros1" else deserializer_for(info, source_kind, path)
-        )
-        try:
-            field_decoder = FieldDecoder(deserialize, info.msgtype, paths, joint_names)
-        except LogFormatError as exc:
-            raise LogFormatError(exc.problem, path=path, hint=exc.hint) from None
-        generic = field_decoder
-        vectorized = False
-    else:
-        standard = jointstate_schema_is_standard(info.schema_encoding, info.schema_data) or (
-            isinstance(source, _RosbagsSource) and not info.schema_data
-        )
-        vectorized = decoder == "fast" and standard
-        generic = source.generic(info)
-    file_meta = source.metadata().get(METADATA_NAME, {})
-    # A DynamicJointState's `current` interface is motor current, unless the user or file says.
-    recorded = file_meta.get("effort_kind") or ("current" if effort_is_current(info.msgtype, paths) else None)
-    kind = resolve_effort_kind(config.effort_kind, recorded)
+    source = _open_source(path, fmt, source)
+    plan = _bag_plan(path, joint_names, config, rev, source, fmt, decoder)
     warnings: list[str] = []
-    record: dict[str, Any] = {
-        "format": "ros1"
-        if source_kind == "ros1"
-        else ("mcap" if isinstance(source, _McapSource) and fmt == "mcap" else "rosbag2"),
-        "path": str(path),
-        "topic": info.topic,
-        "schema_encoding": info.schema_encoding,
-        "msgtype": info.msgtype,
-        "decoder": "vectorized" if vectorized else "generic",
-        "effort_kind": kind.value,
-        "angle_unit": config.angle_unit,
-        "config": config.to_dict(),
-        "warnings": warnings,
-    }
-    meta: dict[str, Any] = {"ingest": record}
+    notes: list[str] = []
+    record, meta = _bag_ingest_record(plan, warnings, notes)
     window = float("inf") if chunk_rows is None else float(REORDER_WINDOW_NS)
     asm = _Assembler(
         path,
-        info.topic,
+        plan.topic,
         joint_names,
         config,
         rev,
-        kind,
+        plan.kind,
         window,
         chunk_rows,
         warnings,
+        notes,
         meta,
         limits=limits,
         require_effort=require_effort,
     )
-    record["notes"] = asm.notes
-
-    def pieces() -> Iterator[Log]:
-        stats = {"vectorized": 0, "struct": 0, "generic": 0, "messages": 0}
-        try:
-            limit = BATCH_MESSAGES if chunk_rows is None else max(256, min(BATCH_MESSAGES, chunk_rows))
-            for batch in track(source.batches(info.topic, limit), desc="read bag", unit="batch"):
-                try:
-                    dec = decode_jointstates(
-                        batch.buffer,
-                        batch.starts,
-                        batch.lengths,
-                        joint_names,
-                        generic=generic,
-                        vectorized=vectorized,
-                    )
-                except CdrError as exc:
-                    if fielded:
-                        raise LogFormatError(
-                            f"topic {info.topic}: {exc}",
-                            path=path,
-                            hint="Check the field paths (--position-field, ...) against the message type",
-                        ) from None
-                    raise LogFormatError(
-                        f"a message on {info.topic} is not a valid JointState ({exc})",
-                        path=path,
-                        hint="The bag may be damaged, or the topic's type is not the standard JointState",
-                    ) from None
-                stats["vectorized"] += dec.n_vectorized
-                stats["struct"] += dec.n_struct
-                stats["generic"] += dec.n_generic
-                stats["messages"] += int(batch.starts.shape[0])
-                yield from asm.push(batch, dec)
-            for text in source.warnings:
-                log_warning(warnings, text)
-            if stats["messages"] == 0:
-                truncated = any(getattr(f, "truncated", False) for f in getattr(source, "files", []))
-                if truncated:
-                    raise LogFormatError(
-                        f"the file is truncated and holds no complete chunk of {info.topic}",
-                        path=path,
-                        hint="Nothing can be recovered; re-record",
-                    )
-                raise LogFormatError(
-                    f"topic {info.topic} has no messages", path=path, hint="Record /joint_states into it"
-                )
-            if asm.n_foreign and asm.n_foreign == stats["messages"]:
-                asm.check_joints()
-            yield from asm.finish()
-        finally:
-            if hasattr(source, "close"):
-                source.close()
-        if field_decoder is not None:
-            record["fields"] = field_decoder.describe()
-        record.update(asm.tracker.summary())
-        record.update(
-            {
-                "n_messages": stats["messages"],
-                "decoded": {k: stats[k] for k in ("vectorized", "struct", "generic")},
-            }
-        )
-        record.update(
-            {
-                "n_foreign": asm.n_foreign,
-                "n_duplicate_stamps": asm.n_duplicate,
-                "n_late": asm.n_late,
-                "n_zero_stamps": asm.n_zero_stamp,
-            }
-        )
-        if asm.n_zero_stamp and field_decoder is not None and field_decoder.stamp_source == "log_time":
-            log_warning(
-                warnings,
-                f"{path}: {info.msgtype} has no header: sample times on {info.topic} are the bag's "
-                "log_time (receive time, with transport jitter)",
-            )
-        elif asm.n_zero_stamp:
-            log_warning(
-                warnings,
-                f"{path}: {asm.n_zero_stamp} messages on {info.topic} have header.stamp = 0; "
-                "used their log_time "
-                "(receive time, with transport jitter) instead",
-            )
-        if asm.n_foreign:
-            log_warning(
-                warnings, f"{path}: skipped {asm.n_foreign} messages naming none of the robot's joints"
-            )
-        if asm.n_duplicate:
-            log_warning(
-                warnings, f"{path}: dropped {asm.n_duplicate} messages repeating an earlier header.stamp"
-            )
-        if asm.n_late:
-            log_warning(
-                warnings,
-                f"{path}: dropped {asm.n_late} messages arriving more than "
-                f"{REORDER_WINDOW_NS * 1e-9:g} s late",
-            )
-        if asm.limit_checker is not None:
-            asm.limit_checker.finish(warnings)
-        summary = asm.tracker.summary()
-        if summary["n_masked"]:
-            log_warning(
-                warnings,
-                f"{path}: masked {summary['n_masked']} of {summary['n_read']} samples "
-                "with empty or NaN arrays",
-            )
-        if summary["n_kept"] == 0:
-            raise LogFormatError(
-                f"no message on {info.topic} has finite positions (and efforts) for all robot joints",
-                path=path,
-                hint="Skip effort with --effort none if the driver does not fill it",
-            )
-
-    def with_origin() -> Iterator[Log]:
-        # The zero of the log's own time axis: its first message (see `log.log_time_origin_ns`).
-        for piece in pieces():
-            if piece.n_samples and "t_origin_ns" not in record:
-                record["t_origin_ns"] = int(piece.t_ns[0])
-            yield piece
-
-    return LogStream(with_origin(), meta)
+    return LogStream(_with_origin(_bag_pieces(plan, source, asm, record, chunk_rows), record), meta)
 
 
 __all__ = ["REORDER_WINDOW_NS", "ChannelInfo", "McapFile", "iter_bag", "mcap_ros2_decoder", "rosbags_decoder"]

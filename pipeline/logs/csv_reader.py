@@ -13,7 +13,8 @@ NaN cells mask their sample (see `pipeline/logs/ingest.py`).
 from __future__ import annotations
 
 import re
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -29,7 +30,7 @@ from dynid.pipeline.logs.checks import (
     revolute_mask,
 )
 from dynid.pipeline.logs.config import DISABLED, TIME_UNITS, IngestConfig
-from dynid.pipeline.logs.log import Log, LogStream, read_sidecar, resolve_effort_kind
+from dynid.pipeline.logs.log import EffortKind, Log, LogStream, read_sidecar, resolve_effort_kind
 from dynid.pipeline.logs.timeunits import infer_time_unit
 
 if TYPE_CHECKING:
@@ -345,6 +346,338 @@ def check_headerless(path: Path, first_row: list[str] | None, columns: list[str]
 _SIDECAR_RESERVED = ("joint_names", "effort_kind", "source", "t0_ns")
 
 
+def _first_line_cells(path: Path, read_kw: dict[str, Any]) -> list[str] | None:
+    """The cells of the file's first line as written (None when it does not parse)."""
+    import pandas as pd
+
+    try:
+        written = pd.read_csv(path, header=None, nrows=1, dtype=str, keep_default_na=False, **read_kw)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, ValueError):
+        return None
+    return [str(c) for c in written.iloc[0].tolist()] if written.shape[0] else None
+
+
+def _header_mapping(
+    path: Path, joint_names: tuple[str, ...], config: IngestConfig, read_kw: dict[str, Any]
+) -> tuple[_Mapping, dict[str, Any]]:
+    """The mapping of the header (or of ``--columns`` for a headerless file) onto the joints, and
+    the pandas options that read the data rows."""
+    import pandas as pd
+
+    names = _first_line_cells(path, read_kw)
+    if config.columns is not None:
+        columns = list(config.columns)
+        check_headerless(path, names, columns)
+        return _Mapping(path, columns, joint_names, config), {**read_kw, "header": None, "names": columns}
+    try:
+        header = pd.read_csv(path, nrows=0, **read_kw)
+    except pd.errors.EmptyDataError:
+        raise LogFormatError("the file is empty (no header line)", path=path) from None
+    except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as exc:
+        raise LogFormatError(f"cannot parse the CSV header ({str(exc).splitlines()[0]})", path=path) from None
+    if names and all(_is_number(c) for c in names):
+        raise LogFormatError(
+            f"the first line holds numbers ({', '.join(n.strip() for n in names[:3])}, …), not column "
+            "names: the file has no header row",
+            path=path,
+            hint="Name the columns with --columns NAME,NAME,... (or --columns @FILE), e.g. "
+            "--columns t,q1,q2,...,tau1,tau2,...",
+        )
+    return _Mapping(path, list(header.columns), joint_names, config, header=names), read_kw
+
+
+def _time_converter(
+    path: Path, mapping: _Mapping, config: IngestConfig, sidecar: dict[str, Any]
+) -> tuple[_TimeConverter, int]:
+    """The time converter of the file and the zero of its own time axis (see
+    `log.log_time_origin_ns`)."""
+    t0_side = sidecar.get("t0_ns") if isinstance(sidecar.get("t0_ns"), int) else None
+    time_conv = _TimeConverter(config.time_unit, mapping.time_col, path)
+    if t0_side is not None and mapping.time_col == "t" and config.time_unit in (None, "s"):
+        # Canonical file: `t` is relative to the sidecar's t0 (see logdata.write_log_csv).
+        time_conv.unit = "s"
+        time_conv.first = 0.0
+        time_conv.base_ns = t0_side
+        return time_conv, t0_side
+    return time_conv, 0
+
+
+def _csv_ingest_record(
+    path: Path,
+    sep_name: str,
+    mapping: _Mapping,
+    config: IngestConfig,
+    kind: EffortKind,
+    t_origin_ns: int,
+    sidecar: dict[str, Any],
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The ingest record of a CSV read and the log's meta that holds it.
+
+    The record is filled in further as the rows are read (`_CsvChunks`): the time unit, the
+    counts and the warnings (its ``warnings`` list is the one the reader appends to).
+    """
+    record: dict[str, Any] = {
+        "format": "csv",
+        "path": str(path),
+        "delimiter": sep_name,
+        "columns": list(config.columns) if config.columns is not None else None,
+        "time": mapping.time_col,
+        "patterns": dict(mapping.patterns),
+        "effort_kind": kind.value,
+        "angle_unit": config.angle_unit,
+        "config": config.to_dict(),
+        "warnings": [],
+        # The zero of the file's own time axis (see `log.log_time_origin_ns`).
+        "t_origin_ns": t_origin_ns,
+    }
+    meta: dict[str, Any] = {k: v for k, v in sidecar.items() if k not in _SIDECAR_RESERVED}
+    if "ingest" in meta:
+        meta["read"] = record  # keep the first ingest's record (the vendor mapping); this is a re-read
+    else:
+        meta["ingest"] = record
+    return record, meta
+
+
+@dataclass(frozen=True)
+class _CsvPlan:
+    """What to read from a CSV: its columns mapped onto the joints, how, and what the pieces carry."""
+
+    path: Path
+    joint_names: tuple[str, ...]
+    config: IngestConfig
+    mapping: _Mapping
+    read_kw: dict[str, Any]
+    revolute: np.ndarray
+    kind: EffortKind
+    source: str
+    meta: dict[str, Any]
+    refuse_missing: bool
+
+    @property
+    def usecols(self) -> list[str]:
+        raw = self.mapping.raw
+        return [raw[self.mapping.time_col]] + [
+            raw[c] for cols in self.mapping.signals.values() if cols for c in cols
+        ]
+
+
+class _CsvChunks:
+    """The chunks of a CSV, in file order → checked, masked `Log` pieces; then the closing checks.
+
+    Holds what runs across chunks: the last time stamp, the row count, the mask tracker and the
+    limit checker, and the ingest record it fills in.
+    """
+
+    def __init__(
+        self,
+        plan: _CsvPlan,
+        time_conv: _TimeConverter,
+        record: dict[str, Any],
+        limits: tuple[np.ndarray, np.ndarray] | None,
+    ) -> None:
+        self.plan = plan
+        self.time_conv = time_conv
+        self.record = record
+        self.warnings: list[str] = record["warnings"]
+        config = plan.config
+        self.tracker = MaskTracker(plan.path, config.max_masked_gap_s, what="samples")
+        position_cols = plan.mapping.signals["position"]
+        assert position_cols is not None
+        self.limit_checker = (
+            LimitChecker(
+                plan.path,
+                limits,
+                plan.joint_names,
+                [f"column {c!r}" for c in position_cols],
+                plan.revolute,
+                config.angle_unit,
+            )
+            if limits is not None and config.check_limits
+            else None
+        )
+        self.last_t: int | None = None
+        self.row0 = 0
+
+    def piece(self, frame: pd.DataFrame) -> Log | None:
+        """One chunk's piece (None when no row of it is kept)."""
+        plan = self.plan
+        frame = frame.rename(columns=lambda c: str(c).strip())
+        m = frame.shape[0]
+        if m == 0:
+            return None
+        row0 = self.row0
+        t_ns = self._times(frame)
+        arrays = self._arrays(frame)
+
+        def data_row(k: int, first: int = row0 + 1) -> str:
+            return f"data row {first + k}"
+
+        for sig, cols in plan.mapping.signals.items():
+            values = arrays[sig]
+            if cols is not None and values is not None:
+                check_magnitudes(plan.path, values, [f"column {c!r}" for c in cols], data_row)
+        keep = self._complete_rows(arrays, m, data_row)
+        idx = self.tracker.select(t_ns, keep, rows=np.arange(row0 + 1, row0 + m + 1))
+        self.row0 += m
+        if idx.shape[0] == 0:
+            return None
+        sel = {k: (None if v is None else np.ascontiguousarray(v[idx])) for k, v in arrays.items()}
+        position = sel["position"]
+        assert position is not None
+        if self.limit_checker is not None:
+            self.limit_checker.check(position, lambda k, idx=idx: data_row(int(idx[k])))
+        return Log(
+            t_ns=t_ns[idx],
+            joint_names=plan.joint_names,
+            position=position,
+            velocity=sel["velocity"],
+            acceleration=sel["acceleration"],
+            effort=sel["effort"],
+            effort_kind=plan.kind,
+            source=plan.source,
+            meta=plan.meta,
+        )
+
+    def _times(self, frame: pd.DataFrame) -> np.ndarray:
+        """The chunk's time column in int64 ns, checked finite and strictly increasing."""
+        path, time_col, time_conv = self.plan.path, self.plan.mapping.time_col, self.time_conv
+        t_raw = _numeric(frame, time_col, self.row0, path)
+        if t_raw.dtype.kind == "f" and not np.all(np.isfinite(t_raw)):
+            k = int(np.argmax(~np.isfinite(t_raw)))
+            raise LogFormatError(
+                f"empty or non-finite time in column {time_col!r} at data row {self.row0 + k + 1}", path=path
+            )
+        if time_conv.unit is None:
+            self.record["time_unit"] = time_conv.resolve(t_raw)
+            if time_conv.inferred:
+                self.record["time_unit_inferred"] = time_conv.inferred
+                log_warning(
+                    self.warnings,
+                    f"{path}: time column {time_col!r} read as {time_conv.unit} "
+                    f"({time_conv.inferred}); say --time-unit if that is wrong",
+                )
+        t_ns = time_conv(t_raw)
+        self.record["time_unit"] = time_conv.unit
+        self._check_order(t_ns)
+        self.last_t = int(t_ns[-1])
+        return t_ns
+
+    def _check_order(self, t_ns: np.ndarray) -> None:
+        """Raise naming the rows where time repeats or goes backwards (across chunks too)."""
+        last_t, row0, path = self.last_t, self.row0, self.plan.path
+        full = t_ns if last_t is None else np.concatenate(([last_t], t_ns))
+        d = np.diff(full)
+        if not (d.shape[0] and d.min() <= 0):
+            return
+        k = int(np.argmax(d <= 0))
+        row = row0 + k + (1 if last_t is None else 0)
+        t_prev, t_next = full[k], full[k + 1]
+        rel = self.tracker.t_first or int(t_ns[0])
+        if t_next == t_prev:
+            raise SignalError(
+                f"duplicated time stamp t = {(t_next - rel) * 1e-9:.9g} s at data rows {row} and {row + 1}",
+                path=path,
+                hint="Remove the repeated rows (each sample needs its own time)",
+            )
+        raise SignalError(
+            f"time goes backwards at data row {row + 1} "
+            f"({(t_prev - rel) * 1e-9:.9g} s → {(t_next - rel) * 1e-9:.9g} s)",
+            path=path,
+            hint="Sort the rows by time or check the time column and --time-unit",
+        )
+
+    def _arrays(self, frame: pd.DataFrame) -> dict[str, np.ndarray | None]:
+        """The chunk's signals as float64 (n_rows, n_joints) arrays in radians (None when absent)."""
+        plan = self.plan
+        arrays: dict[str, np.ndarray | None] = {}
+        for sig, cols in plan.mapping.signals.items():
+            if cols is None:
+                arrays[sig] = None
+                continue
+            arrays[sig] = np.column_stack([_numeric(frame, c, self.row0, plan.path) for c in cols]).astype(
+                np.float64, copy=True
+            )
+        convert_angles(
+            [arrays["position"], arrays["velocity"], arrays["acceleration"]],
+            plan.revolute,
+            plan.config.angle_unit,
+        )
+        return arrays
+
+    def _complete_rows(
+        self, arrays: dict[str, np.ndarray | None], m: int, data_row: Callable[[int], str]
+    ) -> np.ndarray:
+        """Rows whose used cells are all finite (with `refuse_missing`, any other is an error)."""
+        keep = np.ones(m, dtype=bool)
+        for sig, arr in arrays.items():
+            if arr is None:
+                continue
+            finite = np.isfinite(arr)
+            if self.plan.refuse_missing and not finite.all():
+                row, col = np.argwhere(~finite)[0]
+                cols = self.plan.mapping.signals[sig]
+                assert cols is not None
+                raise LogFormatError(
+                    f"empty or non-finite value in column {cols[col]} at {data_row(int(row))}",
+                    path=self.plan.path,
+                    hint="A trajectory must be complete: regenerate it",
+                )
+            keep &= finite.all(axis=1)
+        return keep
+
+    def finish(self) -> None:
+        """After the last chunk: counts into the record, the closing warnings and refusals."""
+        path, warnings = self.plan.path, self.warnings
+        summary = self.tracker.summary()
+        self.record.update(summary)
+        if self.limit_checker is not None:
+            self.limit_checker.finish(warnings)
+        if summary["n_read"] == 0:
+            raise LogFormatError("the file has a header but no data rows", path=path)
+        if summary["n_kept"] == 0:
+            raise LogFormatError(
+                "every row has an empty or NaN cell in a used column",
+                path=path,
+                hint="Skip a signal that is never filled with e.g. --velocity none",
+            )
+        if summary["n_masked"]:
+            log_warning(
+                warnings,
+                f"{path}: dropped {summary['n_masked']} of {summary['n_read']} rows with empty or NaN cells",
+            )
+        t_first, last_t = self.tracker.t_first, self.last_t
+        if (
+            self.time_conv.unit == "s"
+            and t_first is not None
+            and last_t is not None
+            and summary["n_read"] > 1
+        ):
+            period = (last_t - t_first) / max(summary["n_read"] - 1, 1) * 1e-9
+            if not 1e-5 <= period <= 1.0:
+                log_warning(
+                    warnings,
+                    f"{path}: mean sampling period {period:.3g} s looks implausible; check --time-unit",
+                )
+
+
+def _csv_pieces(plan: _CsvPlan, chunks: _CsvChunks, chunk_rows: int | None) -> Iterator[Log]:
+    """Read the file chunk by chunk through `chunks`, then run its closing checks."""
+    import pandas as pd
+
+    try:
+        reader = pd.read_csv(plan.path, usecols=plan.usecols, chunksize=chunk_rows, **plan.read_kw)
+        frames = [reader] if chunk_rows is None else reader
+        for frame in track(frames, desc="read csv", unit="chunk"):
+            piece = chunks.piece(frame)
+            if piece is not None:
+                yield piece
+    except pd.errors.ParserError as exc:
+        raise LogFormatError(f"cannot parse the CSV ({str(exc).splitlines()[0]})", path=plan.path) from None
+    except UnicodeDecodeError:
+        raise LogFormatError("the file is not UTF-8 text", path=plan.path) from None
+    chunks.finish()
+
+
 def iter_csv(
     path: str | Path,
     joint_names: tuple[str, ...],
@@ -362,40 +695,11 @@ def iter_csv(
     empty or NaN cell in a used column is an error naming it instead of a masked row (for files
     that must be complete, e.g. a trajectory to execute).
     """
-    import pandas as pd
-
     path = Path(path)
     rev = revolute_mask(joint_names, revolute)
     sep, sep_name = _sniff_delimiter(path, config.delimiter)
     read_kw: dict[str, Any] = {"sep": sep, "encoding": "utf-8-sig", "engine": "c"}
-    try:
-        written = pd.read_csv(path, header=None, nrows=1, dtype=str, keep_default_na=False, **read_kw)
-        names = [str(c) for c in written.iloc[0].tolist()] if written.shape[0] else None
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, ValueError):
-        names = None
-    if config.columns is not None:
-        columns = list(config.columns)
-        check_headerless(path, names, columns)
-        read_kw.update(header=None, names=columns)
-        mapping = _Mapping(path, columns, joint_names, config)
-    else:
-        try:
-            header = pd.read_csv(path, nrows=0, **read_kw)
-        except pd.errors.EmptyDataError:
-            raise LogFormatError("the file is empty (no header line)", path=path) from None
-        except (pd.errors.ParserError, UnicodeDecodeError, ValueError) as exc:
-            raise LogFormatError(
-                f"cannot parse the CSV header ({str(exc).splitlines()[0]})", path=path
-            ) from None
-        if names and all(_is_number(c) for c in names):
-            raise LogFormatError(
-                f"the first line holds numbers ({', '.join(n.strip() for n in names[:3])}, …), not column "
-                "names: the file has no header row",
-                path=path,
-                hint="Name the columns with --columns NAME,NAME,... (or --columns @FILE), e.g. "
-                "--columns t,q1,q2,...,tau1,tau2,...",
-            )
-        mapping = _Mapping(path, list(header.columns), joint_names, config, header=names)
+    mapping, read_kw = _header_mapping(path, joint_names, config, read_kw)
     if require_effort and mapping.signals["effort"] is None:
         raise LogFormatError(
             "the log has no effort columns (joint torques), which identification needs",
@@ -403,186 +707,10 @@ def iter_csv(
             hint="Map them with --effort PATTERN, e.g. 'tau{i}' (motor currents: add --torque-constants)",
         )
     sidecar = read_sidecar(path)
-    warnings: list[str] = []
     kind = resolve_effort_kind(config.effort_kind, sidecar.get("effort_kind"))
-    t0_side = sidecar.get("t0_ns") if isinstance(sidecar.get("t0_ns"), int) else None
-    time_conv = _TimeConverter(config.time_unit, mapping.time_col, path)
-    canonical = t0_side is not None and mapping.time_col == "t" and config.time_unit in (None, "s")
-    if canonical:
-        # Canonical file: `t` is relative to the sidecar's t0 (see logdata.write_log_csv).
-        time_conv.unit = "s"
-        time_conv.first = 0.0
-        time_conv.base_ns = t0_side
-    record: dict[str, Any] = {
-        "format": "csv",
-        "path": str(path),
-        "delimiter": sep_name,
-        "columns": list(config.columns) if config.columns is not None else None,
-        "time": mapping.time_col,
-        "patterns": dict(mapping.patterns),
-        "effort_kind": kind.value,
-        "angle_unit": config.angle_unit,
-        "config": config.to_dict(),
-        "warnings": warnings,
-        # The zero of the file's own time axis (see `log.log_time_origin_ns`).
-        "t_origin_ns": time_conv.base_ns if canonical else 0,
-    }
-    meta: dict[str, Any] = {k: v for k, v in sidecar.items() if k not in _SIDECAR_RESERVED}
-    if "ingest" in meta:
-        meta["read"] = record  # keep the first ingest's record (the vendor mapping); this is a re-read
-    else:
-        meta["ingest"] = record
+    time_conv, t_origin_ns = _time_converter(path, mapping, config, sidecar)
+    record, meta = _csv_ingest_record(path, sep_name, mapping, config, kind, t_origin_ns, sidecar)
     source = str(sidecar.get("source") or path) if sidecar else str(path)
-
-    usecols = [mapping.raw[mapping.time_col]] + [
-        mapping.raw[c] for cols in mapping.signals.values() if cols for c in cols
-    ]
-    tracker = MaskTracker(path, config.max_masked_gap_s, what="samples")
-    position_cols = mapping.signals["position"]
-    assert position_cols is not None
-    limit_checker = (
-        LimitChecker(
-            path, limits, joint_names, [f"column {c!r}" for c in position_cols], rev, config.angle_unit
-        )
-        if limits is not None and config.check_limits
-        else None
-    )
-
-    def pieces() -> Iterator[Log]:
-        last_t: int | None = None
-        row0 = 0
-        try:
-            reader = pd.read_csv(path, usecols=usecols, chunksize=chunk_rows, **read_kw)
-            frames = [reader] if chunk_rows is None else reader
-            for frame in track(frames, desc="read csv", unit="chunk"):
-                frame = frame.rename(columns=lambda c: str(c).strip())
-                m = frame.shape[0]
-                if m == 0:
-                    continue
-                t_raw = _numeric(frame, mapping.time_col, row0, path)
-                if t_raw.dtype.kind == "f" and not np.all(np.isfinite(t_raw)):
-                    k = int(np.argmax(~np.isfinite(t_raw)))
-                    raise LogFormatError(
-                        f"empty or non-finite time in column {mapping.time_col!r} at data row {row0 + k + 1}",
-                        path=path,
-                    )
-                if time_conv.unit is None:
-                    record["time_unit"] = time_conv.resolve(t_raw)
-                    if time_conv.inferred:
-                        record["time_unit_inferred"] = time_conv.inferred
-                        log_warning(
-                            warnings,
-                            f"{path}: time column {mapping.time_col!r} read as {time_conv.unit} "
-                            f"({time_conv.inferred}); say --time-unit if that is wrong",
-                        )
-                t_ns = time_conv(t_raw)
-                record["time_unit"] = time_conv.unit
-                full = t_ns if last_t is None else np.concatenate(([last_t], t_ns))
-                d = np.diff(full)
-                if d.shape[0] and d.min() <= 0:
-                    k = int(np.argmax(d <= 0))
-                    row = row0 + k + (1 if last_t is None else 0)
-                    t_prev, t_next = full[k], full[k + 1]
-                    rel = tracker.t_first or int(t_ns[0])
-                    if t_next == t_prev:
-                        raise SignalError(
-                            f"duplicated time stamp t = {(t_next - rel) * 1e-9:.9g} s "
-                            f"at data rows {row} and {row + 1}",
-                            path=path,
-                            hint="Remove the repeated rows (each sample needs its own time)",
-                        )
-                    raise SignalError(
-                        f"time goes backwards at data row {row + 1} "
-                        f"({(t_prev - rel) * 1e-9:.9g} s → {(t_next - rel) * 1e-9:.9g} s)",
-                        path=path,
-                        hint="Sort the rows by time or check the time column and --time-unit",
-                    )
-                last_t = int(t_ns[-1])
-                arrays: dict[str, np.ndarray | None] = {}
-                for sig, cols in mapping.signals.items():
-                    if cols is None:
-                        arrays[sig] = None
-                        continue
-                    arrays[sig] = np.column_stack([_numeric(frame, c, row0, path) for c in cols]).astype(
-                        np.float64, copy=True
-                    )
-                convert_angles(
-                    [arrays["position"], arrays["velocity"], arrays["acceleration"]], rev, config.angle_unit
-                )
-
-                def data_row(k: int, first: int = row0 + 1) -> str:
-                    return f"data row {first + k}"
-
-                for sig, cols in mapping.signals.items():
-                    values = arrays[sig]
-                    if cols is not None and values is not None:
-                        check_magnitudes(path, values, [f"column {c!r}" for c in cols], data_row)
-                keep = np.ones(m, dtype=bool)
-                for sig, arr in arrays.items():
-                    if arr is not None:
-                        finite = np.isfinite(arr)
-                        if refuse_missing and not finite.all():
-                            row, col = np.argwhere(~finite)[0]
-                            cols = mapping.signals[sig]
-                            assert cols is not None
-                            raise LogFormatError(
-                                f"empty or non-finite value in column {cols[col]} at {data_row(int(row))}",
-                                path=path,
-                                hint="A trajectory must be complete: regenerate it",
-                            )
-                        keep &= finite.all(axis=1)
-                idx = tracker.select(t_ns, keep, rows=np.arange(row0 + 1, row0 + m + 1))
-                row0 += m
-                if idx.shape[0] == 0:
-                    continue
-                sel = {k: (None if v is None else np.ascontiguousarray(v[idx])) for k, v in arrays.items()}
-                position = sel["position"]
-                assert position is not None
-                if limit_checker is not None:
-                    limit_checker.check(position, lambda k, idx=idx: data_row(int(idx[k])))
-                yield Log(
-                    t_ns=t_ns[idx],
-                    joint_names=joint_names,
-                    position=position,
-                    velocity=sel["velocity"],
-                    acceleration=sel["acceleration"],
-                    effort=sel["effort"],
-                    effort_kind=kind,
-                    source=source,
-                    meta=meta,
-                )
-        except pd.errors.ParserError as exc:
-            raise LogFormatError(f"cannot parse the CSV ({str(exc).splitlines()[0]})", path=path) from None
-        except UnicodeDecodeError:
-            raise LogFormatError("the file is not UTF-8 text", path=path) from None
-        summary = tracker.summary()
-        record.update(summary)
-        if limit_checker is not None:
-            limit_checker.finish(warnings)
-        if summary["n_read"] == 0:
-            raise LogFormatError("the file has a header but no data rows", path=path)
-        if summary["n_kept"] == 0:
-            raise LogFormatError(
-                "every row has an empty or NaN cell in a used column",
-                path=path,
-                hint="Skip a signal that is never filled with e.g. --velocity none",
-            )
-        if summary["n_masked"]:
-            log_warning(
-                warnings,
-                f"{path}: dropped {summary['n_masked']} of {summary['n_read']} rows with empty or NaN cells",
-            )
-        if (
-            time_conv.unit == "s"
-            and tracker.t_first is not None
-            and last_t is not None
-            and summary["n_read"] > 1
-        ):
-            period = (last_t - tracker.t_first) / max(summary["n_read"] - 1, 1) * 1e-9
-            if not 1e-5 <= period <= 1.0:
-                log_warning(
-                    warnings,
-                    f"{path}: mean sampling period {period:.3g} s looks implausible; check --time-unit",
-                )
-
-    return LogStream(pieces(), meta)
+    plan = _CsvPlan(path, joint_names, config, mapping, read_kw, rev, kind, source, meta, refuse_missing)
+    chunks = _CsvChunks(plan, time_conv, record, limits)
+    return LogStream(_csv_pieces(plan, chunks, chunk_rows), meta)
