@@ -372,6 +372,104 @@ def _gather(buf: np.ndarray, starts: np.ndarray, length: int) -> np.ndarray:
 _MAX_LAYOUTS_PER_LENGTH = 8
 
 
+def _reference_layout(payload: np.ndarray, length: np.integer) -> _Layout | None:
+    """The layout of a payload to match others against; None when it has none to share."""
+    try:
+        _, _, lay = _parse_layout(payload.tobytes())
+    except CdrError:
+        return None
+    if lay.end > length:  # cannot happen for a parsed payload; guard the views
+        return None
+    return lay
+
+
+class _BatchDecoder:
+    """The payloads of one batch → rows of an `_Output`, each by the fastest decoder that reads it
+    (one strided view per layout, else `parse_jointstate`, else the generic decoder), counted."""
+
+    def __init__(
+        self,
+        buf: np.ndarray,
+        starts: np.ndarray,
+        lengths: np.ndarray,
+        joint_names: Sequence[str],
+        generic: GenericDecoder | None,
+        vectorized: bool,
+    ) -> None:
+        self.buf, self.starts, self.lengths = buf, starts, lengths
+        self.generic, self.vectorized = generic, vectorized
+        self.out = _Output(starts.shape[0], joint_names)
+        self.counts = {"vectorized": 0, "struct": 0, "generic": 0}
+
+    def one(self, row: int) -> None:
+        """Decode payload `row` on its own: `parse_jointstate` (when vectorized), else generic."""
+        payload = self.buf[self.starts[row] : self.starts[row] + self.lengths[row]].tobytes()
+        generic = self.generic
+        if self.vectorized:
+            try:
+                self.out.put_message(row, parse_jointstate(payload))
+                self.counts["struct"] += 1
+                return
+            except CdrError:
+                if generic is None:
+                    raise CdrError(
+                        f"message {row} of the batch is not a readable JointState payload"
+                    ) from None
+        if generic is None:
+            raise CdrError("no generic decoder given")
+        try:
+            msg = generic(payload)
+        except CdrError:
+            raise  # says what is wrong with the message (a field-path decoder's own checks)
+        except Exception as exc:  # the generic decoders raise many types on bad bytes
+            raise CdrError(f"message {row} of the batch cannot be decoded ({type(exc).__name__})") from None
+        self.out.put_message(row, msg)
+        self.counts["generic"] += 1
+
+    def length_group(self, length: np.integer) -> None:
+        """Decode the payloads of one length: by layout groups, the rest one by one."""
+        group = np.flatnonzero(self.lengths == length)
+        if length < 4:
+            for row in group:
+                self.one(int(row))
+            return
+        raw = _gather(self.buf, self.starts[group], int(length))
+        pending = np.arange(group.shape[0])
+        layouts = 0
+        while pending.shape[0] and layouts < _MAX_LAYOUTS_PER_LENGTH:
+            ref = int(pending[0])
+            lay = _reference_layout(raw[ref], length)
+            if lay is None:
+                self.one(int(group[ref]))
+                pending = pending[1:]
+                continue
+            layouts += 1
+            cols = _layout_columns(lay)
+            match = (raw[np.ix_(pending, cols)] == raw[ref, cols]).all(axis=1)
+            hit = pending[match]
+            _decode_group(raw[hit], group[hit], lay, self.out)
+            self.counts["vectorized"] += int(hit.shape[0])
+            pending = pending[~match]
+        for idx in pending:
+            self.one(int(group[idx]))
+
+    def result(self) -> JointStateBatch:
+        out, counts = self.out, self.counts
+        return JointStateBatch(
+            stamp_ns=out.stamp,
+            position=out.pos,
+            velocity=out.vel,
+            effort=out.eff,
+            has_velocity=out.has_vel,
+            has_effort=out.has_eff,
+            n_joints=out.n_joints,
+            names_seen=frozenset(out.names_seen),
+            n_vectorized=counts["vectorized"],
+            n_struct=counts["struct"],
+            n_generic=counts["generic"],
+        )
+
+
 def decode_jointstates(
     buffer: np.ndarray | bytes,
     starts: np.ndarray,
@@ -414,80 +512,14 @@ def decode_jointstates(
     )
     starts = np.asarray(starts, dtype=np.int64)
     lengths = np.asarray(lengths, dtype=np.int64)
-    m = starts.shape[0]
-    out = _Output(m, joint_names)
-    counts = {"vectorized": 0, "struct": 0, "generic": 0}
-
-    def one(row: int) -> None:
-        payload = buf[starts[row] : starts[row] + lengths[row]].tobytes()
-        if vectorized:
-            try:
-                out.put_message(row, parse_jointstate(payload))
-                counts["struct"] += 1
-                return
-            except CdrError:
-                if generic is None:
-                    raise CdrError(
-                        f"message {row} of the batch is not a readable JointState payload"
-                    ) from None
-        if generic is None:
-            raise CdrError("no generic decoder given")
-        try:
-            msg = generic(payload)
-        except CdrError:
-            raise  # says what is wrong with the message (a field-path decoder's own checks)
-        except Exception as exc:  # the generic decoders raise many types on bad bytes
-            raise CdrError(f"message {row} of the batch cannot be decoded ({type(exc).__name__})") from None
-        out.put_message(row, msg)
-        counts["generic"] += 1
-
+    decoder = _BatchDecoder(buf, starts, lengths, joint_names, generic, vectorized)
     if not vectorized:
-        for row in range(m):
-            one(row)
+        for row in range(starts.shape[0]):
+            decoder.one(row)
     else:
         for length in np.unique(lengths):
-            group = np.flatnonzero(lengths == length)
-            if length < 4:
-                for row in group:
-                    one(int(row))
-                continue
-            raw = _gather(buf, starts[group], int(length))
-            pending = np.arange(group.shape[0])
-            layouts = 0
-            while pending.shape[0] and layouts < _MAX_LAYOUTS_PER_LENGTH:
-                ref = int(pending[0])
-                try:
-                    _, _, lay = _parse_layout(raw[ref].tobytes())
-                except CdrError:
-                    one(int(group[ref]))
-                    pending = pending[1:]
-                    continue
-                if lay.end > length:  # cannot happen for a parsed payload; guard the views
-                    one(int(group[ref]))
-                    pending = pending[1:]
-                    continue
-                layouts += 1
-                cols = _layout_columns(lay)
-                match = (raw[np.ix_(pending, cols)] == raw[ref, cols]).all(axis=1)
-                hit = pending[match]
-                _decode_group(raw[hit], group[hit], lay, out)
-                counts["vectorized"] += int(hit.shape[0])
-                pending = pending[~match]
-            for idx in pending:
-                one(int(group[idx]))
-    return JointStateBatch(
-        stamp_ns=out.stamp,
-        position=out.pos,
-        velocity=out.vel,
-        effort=out.eff,
-        has_velocity=out.has_vel,
-        has_effort=out.has_eff,
-        n_joints=out.n_joints,
-        names_seen=frozenset(out.names_seen),
-        n_vectorized=counts["vectorized"],
-        n_struct=counts["struct"],
-        n_generic=counts["generic"],
-    )
+            decoder.length_group(length)
+    return decoder.result()
 
 
 def concat_payloads(payloads: Sequence[bytes]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -425,25 +425,11 @@ def _suggest(static: list[Segment], duration: float) -> str | None:
     return f"{start:.6g}:{end:.6g}"
 
 
-def log_info(
-    path: str | Path, joint_names: Sequence[str] | None = None, config: IngestConfig | None = None
-) -> LogInfo:
-    """Describe one log (see the module docstring); streamed, memory flat in the log's length.
-
-    Parameters
-    ----------
-    path : any log dynid reads
-    joint_names : the robot's joints; None: the log's own
-    config : the mapping options (topic, columns, field paths, time unit, …)
-
-    Raises
-    ------
-    LogFormatError, SignalError
-        As the readers do.
-    """
-    path = Path(path)
-    config = config or IngestConfig()
-    fmt = log_format(path)
+def _describe_layout(
+    path: Path, fmt: str, joint_names: Sequence[str] | None, config: IngestConfig
+) -> tuple[list[dict[str, Any]], list[str], Sequence[str], IngestConfig]:
+    """What the file holds before it is read: (topics of a bag, columns of a table, the joints
+    (the log's own when `joint_names` is None), the config with the topic described)."""
     topics: list[dict[str, Any]] = []
     columns: list[str] = []
     source = None
@@ -464,14 +450,33 @@ def log_info(
             columns = list(pq.read_schema(str(path)).names)
             if joint_names is None:
                 joint_names = tuple(c[2:] for c in columns if c.startswith("q_"))
-        else:
-            if joint_names is None:
-                joint_names, config, columns = _csv_joints(path, config)
-            else:
-                columns = []
+        elif joint_names is None:
+            joint_names, config, columns = _csv_joints(path, config)
     finally:
         if source is not None and hasattr(source, "close"):
             source.close()
+    return topics, columns, joint_names, config
+
+
+def log_info(
+    path: str | Path, joint_names: Sequence[str] | None = None, config: IngestConfig | None = None
+) -> LogInfo:
+    """Describe one log (see the module docstring); streamed, memory flat in the log's length.
+
+    Parameters
+    ----------
+    path : any log dynid reads
+    joint_names : the robot's joints; None: the log's own
+    config : the mapping options (topic, columns, field paths, time unit, …)
+
+    Raises
+    ------
+    LogFormatError, SignalError
+        As the readers do.
+    """
+    path = Path(path)
+    fmt = log_format(path)
+    topics, columns, joint_names, config = _describe_layout(path, fmt, joint_names, config or IngestConfig())
     names = tuple(joint_names)
     stats = SegmentFinder(names)
     stream = iter_log_chunks(path, names, config, chunk_rows=200_000)

@@ -19,7 +19,9 @@ per-message writer produces (tests/test_mcap_writer.py), in a small fraction of 
 from __future__ import annotations
 
 import zlib
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any, BinaryIO
 
 import numpy as np
 from dynid.pipeline.common.atomic import atomic_path
@@ -98,6 +100,177 @@ def _message_dtype(payload: int, layout: _Layout, sizes: tuple[int, int, int]) -
     return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": head + payload})
 
 
+class _MessageRecords:
+    """The Message records of a log's samples: a byte template of one record, copied per sample,
+    with the stamps, receive times and float64 arrays written into their fixed offsets by numpy."""
+
+    def __init__(self, log: Log, frame_id: str, log_time_ns: np.ndarray | None) -> None:
+        from mcap.opcode import Opcode
+
+        self.n = log.n_samples
+        self.t_ns = np.asarray(log.t_ns, dtype=np.int64)
+        self.recv = self.t_ns if log_time_ns is None else np.asarray(log_time_ns, dtype=np.int64)
+        if self.recv.shape != self.t_ns.shape:
+            raise ValueError(f"log_time_ns has shape {self.recv.shape}, expected {self.t_ns.shape}")
+        signals = [log.position, log.velocity, log.effort]
+        self.arrays = [None if a is None else np.asarray(a, dtype=np.float64) for a in signals]
+        n_pos, n_vel, n_eff = (0 if a is None else a.shape[1] for a in self.arrays)
+        sizes = (n_pos, n_vel, n_eff)
+        layout = _Layout(list(log.joint_names), frame_id, sizes)
+        self.dtype = _message_dtype(len(layout.payload), layout, sizes)
+        self.size = self.dtype.itemsize
+        template = np.frombuffer(bytes(_HEAD) + layout.payload, dtype=np.uint8).copy()
+        template[0] = Opcode.MESSAGE
+        template[1:9] = np.frombuffer(int(self.size - 9).to_bytes(8, "little"), dtype=np.uint8)
+        template[9:11] = (1, 0)  # channel 1
+        self.template = template
+
+    def block(self, start: int, stop: int) -> bytes:
+        """The records of samples `start:stop`, back to back."""
+        count = stop - start
+        messages = np.empty(count, dtype=self.dtype)
+        messages.view(np.uint8).reshape(count, self.size)[:] = self.template
+        stamps = self.t_ns[start:stop]
+        messages["sec"] = stamps // _NS
+        messages["nanosec"] = stamps % _NS
+        messages["log_time"] = self.recv[start:stop]
+        messages["publish_time"] = self.recv[start:stop]
+        for field, values in zip(("position", "velocity", "effort"), self.arrays, strict=True):
+            if values is not None and values.shape[1]:
+                messages[field] = values[start:stop]
+        return messages.tobytes()
+
+
+def _write_chunk(
+    fh: BinaryIO,
+    builder: Any,
+    data: bytes,
+    times: np.ndarray,
+    offsets: np.ndarray,
+    compress: Callable[[bytes], bytes],
+    label: str,
+) -> Any:
+    """Write one Chunk of message records `data` and its MessageIndex; return its ChunkIndex."""
+    from mcap.records import Chunk, ChunkIndex
+
+    first, last = int(times.min()), int(times.max())
+    packed = compress(data)
+    chunk_start = fh.tell()
+    Chunk(
+        message_start_time=first,
+        message_end_time=last,
+        uncompressed_size=len(data),
+        uncompressed_crc=zlib.crc32(data),
+        compression=label,
+        data=packed,
+    ).write(builder)
+    fh.write(builder.end())
+    index_start = fh.tell()
+    fh.write(_message_index(times, offsets))
+    return ChunkIndex(
+        message_start_time=first,
+        message_end_time=last,
+        chunk_start_offset=chunk_start,
+        chunk_length=index_start - chunk_start,
+        message_index_offsets={1: index_start},
+        message_index_length=fh.tell() - index_start,
+        compression=label,
+        compressed_size=len(packed),
+        uncompressed_size=len(data),
+    )
+
+
+def _write_chunks(
+    fh: BinaryIO,
+    builder: Any,
+    records: _MessageRecords,
+    prefix: bytes,
+    compress: Callable[[bytes], bytes],
+    label: str,
+) -> list[Any]:
+    """Write the messages in chunks as the mcap Writer cuts them; return their ChunkIndex records.
+
+    The first chunk opens with `prefix` (the schema and channel records). No message: no chunk
+    at all (the mcap Writer drops a chunk without messages).
+    """
+    chunk_indexes = []
+    start = 0
+    while start < records.n:
+        # A chunk closes after the message that takes it past CHUNK_SIZE (the mcap Writer's rule).
+        head = len(prefix) if start == 0 else 0
+        stop = min(records.n, start + (CHUNK_SIZE - head) // records.size + 1)
+        count = stop - start
+        data = (prefix if start == 0 else b"") + records.block(start, stop)
+        offsets = head + records.size * np.arange(count, dtype=np.uint64)
+        chunk_indexes.append(
+            _write_chunk(fh, builder, data, records.recv[start:stop], offsets, compress, label)
+        )
+        start = stop
+    return chunk_indexes
+
+
+def _write_summary(
+    fh: BinaryIO,
+    builder: Any,
+    schema: Any,
+    channel: Any,
+    records: _MessageRecords,
+    chunk_indexes: list[Any],
+    metadata_index: Any,
+) -> None:
+    """Write the summary section (its groups and their SummaryOffsets) and the Footer."""
+    from mcap.opcode import Opcode
+    from mcap.records import Footer, Statistics, SummaryOffset
+
+    n, recv = records.n, records.recv
+    summary_start = fh.tell()
+    offsets = []
+
+    def group(opcode: int, items: list) -> None:
+        begin = builder.count
+        for rec in items:
+            rec.write(builder)
+        offsets.append(
+            SummaryOffset(
+                group_opcode=opcode, group_start=summary_start + begin, group_length=builder.count - begin
+            )
+        )
+
+    stats = Statistics(
+        message_count=n,
+        schema_count=1,
+        channel_count=1 if n else 0,
+        attachment_count=0,
+        metadata_count=1,
+        chunk_count=len(chunk_indexes),
+        message_start_time=int(recv.min()) if n else 0,
+        message_end_time=int(recv.max()) if n else 0,
+        channel_message_counts={1: n} if n else {},
+    )
+    group(Opcode.SCHEMA, [schema])
+    group(Opcode.CHANNEL, [channel] if n else [])
+    group(Opcode.STATISTICS, [stats])
+    group(Opcode.CHUNK_INDEX, chunk_indexes)
+    group(Opcode.ATTACHMENT_INDEX, [])
+    group(Opcode.METADATA_INDEX, [metadata_index])
+    summary_offset_start = summary_start + builder.count
+    for offset in offsets:
+        offset.write(builder)
+    summary = builder.end()
+    footer_head = (
+        bytes([Opcode.FOOTER])
+        + (20).to_bytes(8, "little")
+        + summary_start.to_bytes(8, "little")
+        + summary_offset_start.to_bytes(8, "little")
+    )
+    crc = zlib.crc32(footer_head, zlib.crc32(summary))
+    fh.write(summary)
+    Footer(summary_start=summary_start, summary_offset_start=summary_offset_start, summary_crc=crc).write(
+        builder
+    )
+    fh.write(builder.end())
+
+
 def write_jointstate_mcap(
     path: str | Path,
     log: Log,
@@ -128,41 +301,12 @@ def write_jointstate_mcap(
         zstd's compression level (`ZSTD_LEVEL`; the mcap library's own Writer uses 3).
     """
     from mcap.data_stream import RecordBuilder
-    from mcap.opcode import Opcode
-    from mcap.records import (
-        Channel,
-        Chunk,
-        ChunkIndex,
-        DataEnd,
-        Footer,
-        Header,
-        Metadata,
-        MetadataIndex,
-        Schema,
-        Statistics,
-        SummaryOffset,
-    )
+    from mcap.records import Channel, DataEnd, Header, Metadata, MetadataIndex, Schema
     from mcap.well_known import SchemaEncoding
     from mcap.writer import MCAP0_MAGIC
 
     compress, label = _compressor(compression, zstd_level)
-    n = log.n_samples
-    t_ns = np.asarray(log.t_ns, dtype=np.int64)
-    recv = t_ns if log_time_ns is None else np.asarray(log_time_ns, dtype=np.int64)
-    if recv.shape != t_ns.shape:
-        raise ValueError(f"log_time_ns has shape {recv.shape}, expected {t_ns.shape}")
-    names = list(log.joint_names)
-    signals = [log.position, log.velocity, log.effort]
-    arrays = [None if a is None else np.asarray(a, dtype=np.float64) for a in signals]
-    sizes = tuple(0 if a is None else a.shape[1] for a in arrays)
-    layout = _Layout(names, frame_id, sizes)  # type: ignore[arg-type]
-    dtype = _message_dtype(len(layout.payload), layout, sizes)  # type: ignore[arg-type]
-    record = dtype.itemsize
-    template = np.frombuffer(bytes(_HEAD) + layout.payload, dtype=np.uint8).copy()
-    template[0] = Opcode.MESSAGE
-    template[1:9] = np.frombuffer(int(record - 9).to_bytes(8, "little"), dtype=np.uint8)
-    template[9:11] = (1, 0)  # channel 1
-
+    records = _MessageRecords(log, frame_id, log_time_ns)
     schema = Schema(id=1, name=JOINTSTATE_TYPE, encoding=SchemaEncoding.ROS2, data=JOINTSTATE_MSGDEF.encode())
     channel = Channel(id=1, topic=topic, message_encoding="cdr", schema_id=1, metadata={})
     builder = RecordBuilder()
@@ -171,7 +315,11 @@ def write_jointstate_mcap(
     prefix = builder.end()  # the first chunk opens with the schema and the channel
     metadata = Metadata(
         name=METADATA_NAME,
-        metadata={"effort_kind": log.effort_kind.value, "source": log.source, "joint_names": ",".join(names)},
+        metadata={
+            "effort_kind": log.effort_kind.value,
+            "source": log.source,
+            "joint_names": ",".join(log.joint_names),
+        },
     )
 
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
@@ -184,104 +332,10 @@ def write_jointstate_mcap(
         metadata_index = MetadataIndex(
             offset=metadata_offset, length=fh.tell() - metadata_offset, name=METADATA_NAME
         )
-        chunk_indexes = []
-        start = 0
-        while start < n:
-            # A chunk closes after the message that takes it past CHUNK_SIZE (the mcap Writer's rule).
-            head = len(prefix) if start == 0 else 0
-            stop = min(n, start + (CHUNK_SIZE - head) // record + 1)
-            count = stop - start
-            messages = np.empty(count, dtype=dtype)
-            messages.view(np.uint8).reshape(count, record)[:] = template
-            stamps = t_ns[start:stop]
-            messages["sec"] = stamps // _NS
-            messages["nanosec"] = stamps % _NS
-            messages["log_time"] = recv[start:stop]
-            messages["publish_time"] = recv[start:stop]
-            for field, values in zip(("position", "velocity", "effort"), arrays, strict=True):
-                if values is not None and values.shape[1]:
-                    messages[field] = values[start:stop]
-            data = (prefix if start == 0 else b"") + messages.tobytes()
-            times = recv[start:stop]
-            first, last = int(times.min()), int(times.max())
-            packed = compress(data)
-            chunk_start = fh.tell()
-            Chunk(
-                message_start_time=first,
-                message_end_time=last,
-                uncompressed_size=len(data),
-                uncompressed_crc=zlib.crc32(data),
-                compression=label,
-                data=packed,
-            ).write(builder)
-            fh.write(builder.end())
-            index_start = fh.tell()
-            fh.write(_message_index(times, head + record * np.arange(count, dtype=np.uint64)))
-            chunk_indexes.append(
-                ChunkIndex(
-                    message_start_time=first,
-                    message_end_time=last,
-                    chunk_start_offset=chunk_start,
-                    chunk_length=index_start - chunk_start,
-                    message_index_offsets={1: index_start},
-                    message_index_length=fh.tell() - index_start,
-                    compression=label,
-                    compressed_size=len(packed),
-                    uncompressed_size=len(data),
-                )
-            )
-            start = stop
-        # No message: no chunk at all (the mcap Writer drops a chunk without messages).
+        chunk_indexes = _write_chunks(fh, builder, records, prefix, compress, label)
         DataEnd(0).write(builder)
         fh.write(builder.end())
-
-        summary_start = fh.tell()
-        offsets = []
-
-        def group(opcode: int, records: list) -> None:
-            begin = builder.count
-            for rec in records:
-                rec.write(builder)
-            offsets.append(
-                SummaryOffset(
-                    group_opcode=opcode, group_start=summary_start + begin, group_length=builder.count - begin
-                )
-            )
-
-        stats = Statistics(
-            message_count=n,
-            schema_count=1,
-            channel_count=1 if n else 0,
-            attachment_count=0,
-            metadata_count=1,
-            chunk_count=len(chunk_indexes),
-            message_start_time=int(recv.min()) if n else 0,
-            message_end_time=int(recv.max()) if n else 0,
-            channel_message_counts={1: n} if n else {},
-        )
-        group(Opcode.SCHEMA, [schema])
-        group(Opcode.CHANNEL, [channel] if n else [])
-        group(Opcode.STATISTICS, [stats])
-        group(Opcode.CHUNK_INDEX, chunk_indexes)
-        group(Opcode.ATTACHMENT_INDEX, [])
-        group(Opcode.METADATA_INDEX, [metadata_index])
-        summary_offset_start = summary_start + builder.count
-        for offset in offsets:
-            offset.write(builder)
-        summary = builder.end()
-        crc = zlib.crc32(summary)
-        footer_head = (
-            bytes([Opcode.FOOTER])
-            + (20).to_bytes(8, "little")
-            + summary_start.to_bytes(8, "little")
-            + summary_offset_start.to_bytes(8, "little")
-        )
-        crc = zlib.crc32(footer_head, crc)
-        fh.write(summary)
-        Footer(summary_start=summary_start, summary_offset_start=summary_offset_start, summary_crc=crc).write(
-            builder
-        )
-        fh.write(builder.end())
+        _write_summary(fh, builder, schema, channel, records, chunk_indexes, metadata_index)
         fh.write(MCAP0_MAGIC)
 
 

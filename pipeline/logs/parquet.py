@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -104,25 +105,10 @@ def read_parquet_meta(path: str | Path) -> dict[str, Any]:
     return meta if isinstance(meta, dict) else {}
 
 
-def iter_parquet(
-    path: str | Path,
-    joint_names: tuple[str, ...],
-    *,
-    chunk_rows: int | None = 200_000,
-    require_effort: bool = False,
-) -> LogStream:
-    """Read a canonical Parquet log (see the module docstring) as time-ordered pieces.
-
-    Raises
-    ------
-    LogFormatError
-        pyarrow missing, not a Parquet file, missing `t_ns`/`q_<joint>` columns, non-finite
-        values, time not increasing.
-    """
-    _, pq = _pyarrow(path)
-    path = Path(path)
-    meta_file = read_parquet_meta(path)
-    names = set(pq.read_schema(str(path)).names)
+def _signal_columns(
+    path: Path, names: set[str], joint_names: tuple[str, ...], require_effort: bool
+) -> tuple[dict[str, list[str]], dict[str, bool]]:
+    """The columns of each signal for the robot's joints, and which signals the file has all of."""
     prefix = dict(SIGNALS)
     wanted = {a: [f"{prefix[a]}_{j}" for j in joint_names] for a, _ in SIGNALS}
     if "t_ns" not in names:
@@ -143,11 +129,15 @@ def iter_parquet(
         raise LogFormatError(
             "the log has no effort columns (tau_<joint>), which identification needs", path=path
         )
-    kind = (
-        EffortKind(meta_file["effort_kind"])
-        if meta_file.get("effort_kind") in ("torque", "current")
-        else EffortKind.TORQUE
-    )
+    return wanted, present
+
+
+def _parquet_ingest_record(path: Path, meta_file: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The ingest record of a Parquet read and the log's meta that holds it.
+
+    The record is filled in further as the rows are read (`_ParquetBatches`): the time origin
+    when the file records none, and the counts.
+    """
     t0 = meta_file.get("t0_ns")
     record: dict[str, Any] = {
         "format": "parquet",
@@ -161,65 +151,135 @@ def iter_parquet(
         meta["read"] = record
     else:
         meta["ingest"] = record
-    source = str(meta_file.get("source") or path)
-    columns = ["t_ns"] + [c for a, cols in wanted.items() if present[a] for c in cols]
+    return record, meta
 
-    def pieces() -> Iterator[Log]:
-        last: int | None = None
-        row0 = 0
-        n = 0
-        try:
-            batches = pq.ParquetFile(str(path)).iter_batches(
-                batch_size=chunk_rows or 1_000_000, columns=columns
+
+@dataclass(frozen=True)
+class _ParquetPlan:
+    """What to read from a canonical Parquet log: the columns of each signal present, and what the
+    pieces carry."""
+
+    path: Path
+    joint_names: tuple[str, ...]
+    wanted: dict[str, list[str]]
+    present: dict[str, bool]
+    kind: EffortKind
+    source: str
+    meta: dict[str, Any]
+
+    @property
+    def columns(self) -> list[str]:
+        return ["t_ns"] + [c for a, cols in self.wanted.items() if self.present[a] for c in cols]
+
+
+class _ParquetBatches:
+    """Record batches, in file order → checked `Log` pieces; the count and time origin into the record."""
+
+    def __init__(self, plan: _ParquetPlan, record: dict[str, Any]) -> None:
+        self.plan = plan
+        self.record = record
+        self.last: int | None = None
+        self.row0 = 0
+        self.n = 0
+
+    def piece(self, batch: Any) -> Log | None:
+        """One batch's piece (None for an empty batch)."""
+        plan = self.plan
+        t_ns = batch.column("t_ns").to_numpy(zero_copy_only=False).astype(np.int64)
+        m = t_ns.shape[0]
+        if m == 0:
+            return None
+        full = t_ns if self.last is None else np.concatenate(([self.last], t_ns))
+        d = np.diff(full)
+        if d.shape[0] and d.min() <= 0:
+            k = int(np.argmax(d <= 0)) + (0 if self.last is None else -1)
+            raise LogFormatError(f"time does not increase at row {self.row0 + k + 2}", path=plan.path)
+        self.last = int(t_ns[-1])
+        if self.record["t_origin_ns"] is None:
+            self.record["t_origin_ns"] = int(t_ns[0])
+        arrays = {
+            a: self._signal(batch, cols) if plan.present[a] else None for a, cols in plan.wanted.items()
+        }
+        self.row0 += m
+        self.n += m
+        position = arrays["position"]
+        assert position is not None
+        return Log(
+            t_ns=t_ns,
+            joint_names=tuple(plan.joint_names),
+            position=position,
+            velocity=arrays["velocity"],
+            acceleration=arrays["acceleration"],
+            effort=arrays["effort"],
+            effort_kind=plan.kind,
+            source=plan.source,
+            meta=plan.meta,
+        )
+
+    def _signal(self, batch: Any, cols: list[str]) -> np.ndarray:
+        """One signal's columns as a float64 (rows, joints) array, refused when not finite."""
+        arr = np.column_stack([batch.column(c).to_numpy(zero_copy_only=False) for c in cols]).astype(
+            np.float64
+        )
+        if not np.isfinite(arr).all():
+            r, c = np.argwhere(~np.isfinite(arr))[0]
+            raise LogFormatError(
+                f"non-finite value in column {cols[c]} at row {self.row0 + r + 1}", path=self.plan.path
             )
-            for batch in batches:
-                t_ns = batch.column("t_ns").to_numpy(zero_copy_only=False).astype(np.int64)
-                m = t_ns.shape[0]
-                if m == 0:
-                    continue
-                full = t_ns if last is None else np.concatenate(([last], t_ns))
-                d = np.diff(full)
-                if d.shape[0] and d.min() <= 0:
-                    k = int(np.argmax(d <= 0)) + (0 if last is None else -1)
-                    raise LogFormatError(f"time does not increase at row {row0 + k + 2}", path=path)
-                last = int(t_ns[-1])
-                if record["t_origin_ns"] is None:
-                    record["t_origin_ns"] = int(t_ns[0])
-                arrays: dict[str, np.ndarray | None] = {}
-                for a, cols in wanted.items():
-                    if not present[a]:
-                        arrays[a] = None
-                        continue
-                    arr = np.column_stack(
-                        [batch.column(c).to_numpy(zero_copy_only=False) for c in cols]
-                    ).astype(np.float64)
-                    if not np.isfinite(arr).all():
-                        r, c = np.argwhere(~np.isfinite(arr))[0]
-                        raise LogFormatError(
-                            f"non-finite value in column {cols[c]} at row {row0 + r + 1}", path=path
-                        )
-                    arrays[a] = arr
-                row0 += m
-                n += m
-                position = arrays["position"]
-                assert position is not None
-                yield Log(
-                    t_ns=t_ns,
-                    joint_names=tuple(joint_names),
-                    position=position,
-                    velocity=arrays["velocity"],
-                    acceleration=arrays["acceleration"],
-                    effort=arrays["effort"],
-                    effort_kind=kind,
-                    source=source,
-                    meta=meta,
-                )
-        except LogFormatError:
-            raise
-        except Exception as exc:  # pyarrow's errors on a damaged file
-            raise LogFormatError(f"cannot read the Parquet file ({type(exc).__name__})", path=path) from None
-        if n == 0:
-            raise LogFormatError("the file has no rows", path=path)
-        record.update({"n_read": n, "n_kept": n, "n_masked": 0})
+        return arr
 
-    return LogStream(pieces(), meta)
+    def finish(self) -> None:
+        """After the last batch: refuse an empty file, record the counts."""
+        if self.n == 0:
+            raise LogFormatError("the file has no rows", path=self.plan.path)
+        self.record.update({"n_read": self.n, "n_kept": self.n, "n_masked": 0})
+
+
+def _parquet_pieces(
+    pq: Any, plan: _ParquetPlan, batches: _ParquetBatches, chunk_rows: int | None
+) -> Iterator[Log]:
+    """Read the file batch by batch through `batches`, then close the record."""
+    path = plan.path
+    try:
+        for batch in pq.ParquetFile(str(path)).iter_batches(
+            batch_size=chunk_rows or 1_000_000, columns=plan.columns
+        ):
+            piece = batches.piece(batch)
+            if piece is not None:
+                yield piece
+    except LogFormatError:
+        raise
+    except Exception as exc:  # pyarrow's errors on a damaged file
+        raise LogFormatError(f"cannot read the Parquet file ({type(exc).__name__})", path=path) from None
+    batches.finish()
+
+
+def iter_parquet(
+    path: str | Path,
+    joint_names: tuple[str, ...],
+    *,
+    chunk_rows: int | None = 200_000,
+    require_effort: bool = False,
+) -> LogStream:
+    """Read a canonical Parquet log (see the module docstring) as time-ordered pieces.
+
+    Raises
+    ------
+    LogFormatError
+        pyarrow missing, not a Parquet file, missing `t_ns`/`q_<joint>` columns, non-finite
+        values, time not increasing.
+    """
+    _, pq = _pyarrow(path)
+    path = Path(path)
+    meta_file = read_parquet_meta(path)
+    names = set(pq.read_schema(str(path)).names)
+    wanted, present = _signal_columns(path, names, joint_names, require_effort)
+    kind = (
+        EffortKind(meta_file["effort_kind"])
+        if meta_file.get("effort_kind") in ("torque", "current")
+        else EffortKind.TORQUE
+    )
+    record, meta = _parquet_ingest_record(path, meta_file)
+    source = str(meta_file.get("source") or path)
+    plan = _ParquetPlan(path, joint_names, wanted, present, kind, source, meta)
+    return LogStream(_parquet_pieces(pq, plan, _ParquetBatches(plan, record), chunk_rows), meta)
