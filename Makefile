@@ -25,10 +25,20 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
-## lint: ruff over all code
-lint: $(STAMP)
+# mypy cannot follow the editable install's mapping of the folders to `dynid.*` (setup.py), so it
+# reads the package through links named as installed ([tool.mypy] mypy_path in pyproject.toml).
+TYPECHECK := $(VENV)/typecheck/dynid
+
+$(TYPECHECK):
+	mkdir -p $@
+	for name in cli pipeline trajectories; do ln -sfn ../../../$$name $@/$$name; done
+	for file in __init__.py __main__.py; do ln -sfn ../../../dynid/$$file $@/$$file; done
+
+## lint: ruff over all code, mypy over the package
+lint: $(STAMP) | $(TYPECHECK)
 	$(BIN)/ruff check cli pipeline trajectories tests benchmarks dynid
 	$(BIN)/ruff format --check cli pipeline trajectories tests benchmarks dynid
+	$(BIN)/python -m mypy
 
 ## fuzz: bounded-time fuzzing of the MCAP and URDF readers (FUZZ_SECONDS per target, default 60)
 fuzz: $(STAMP)
