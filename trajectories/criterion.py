@@ -159,6 +159,6 @@ def regressor_conditioning(
     for _, block in regressor_chunks(model, q, qd, qdd, options, chunk=chunk):
         w = block[:, cols]
         rows += w.shape[0]
-        r_factor = np.linalg.qr(np.vstack([r_factor, w]), mode="r")
+        r_factor = np.linalg.qr(np.vstack([r_factor, w]), mode="r")  # type: ignore[assignment]  # R alone
     # The same routine (and rank rule) as `solve` reports for an identified model.
     return conditioning(r_factor, rows)

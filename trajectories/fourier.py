@@ -172,7 +172,7 @@ class FourierTrajectory:
         """
         t = np.clip(np.asarray(t, dtype=float).reshape(-1), 0.0, self.timing.duration_s)
         n = self.q_start.shape[0]
-        out = tuple(np.empty((t.shape[0], n)) for _ in range(3))
+        out = (np.empty((t.shape[0], n)), np.empty((t.shape[0], n)), np.empty((t.shape[0], n)))
         for start in range(0, t.shape[0], chunk):
             sl = slice(start, start + chunk)
             part = FourierBasis.at(self.timing, self.harmonics, t[sl]).states(self.coefficients, self.q_start)

@@ -67,7 +67,7 @@ def toppra_path(
     """Wrap p(s, order) as a `toppra.interpolator.AbstractGeometricPath`."""
     from toppra.interpolator import AbstractGeometricPath
 
-    class _Path(AbstractGeometricPath):  # type: ignore[misc]
+    class _Path(AbstractGeometricPath):
         def __call__(self, path_positions: np.ndarray, order: int = 0) -> np.ndarray:
             return func(path_positions, order)
 
@@ -120,7 +120,7 @@ def make_constraints(
     """
     import toppra.constraint as tc
 
-    class DynidTorqueConstraint(tc.JointTorqueConstraint):  # type: ignore[misc]
+    class DynidTorqueConstraint(tc.JointTorqueConstraint):
         """toppra's joint torque constraint with dynid's batched inverse dynamics."""
 
         def __init__(
@@ -138,10 +138,12 @@ def make_constraints(
             self._id_model = id_model
             self._viscous = viscous
 
-        def compute_constraint_params(self, path: object, gridpoints: np.ndarray) -> tuple[object, ...]:
+        def compute_constraint_params(
+            self, path: Callable[[np.ndarray, int], np.ndarray], gridpoints: np.ndarray
+        ) -> tuple[object, ...]:
             from toppra.constraint.linear_constraint import canlinear_colloc_to_interpolate
 
-            p, ps, pss = path(gridpoints, 0), path(gridpoints, 1), path(gridpoints, 2)  # type: ignore[operator]
+            p, ps, pss = path(gridpoints, 0), path(gridpoints, 1), path(gridpoints, 2)
             zero = np.zeros_like(p)
             c = inverse_dynamics(self._id_model, p, zero, zero)
             a = inverse_dynamics(self._id_model, p, zero, ps) - c
@@ -175,13 +177,15 @@ def _uniform_constraint(dof: int) -> object:
     """A toppra linear constraint that pins the path acceleration u = s̈ to 0 (uniform speed)."""
     from toppra.constraint.linear_constraint import LinearConstraint
 
-    class UniformSpeed(LinearConstraint):  # type: ignore[misc]
+    class UniformSpeed(LinearConstraint):
         def __init__(self) -> None:
             super().__init__()
             self.dof = dof
             self._format_string = "    u = 0 (uniform path speed)\n"
 
-        def compute_constraint_params(self, path: object, gridpoints: np.ndarray) -> tuple[object, ...]:
+        def compute_constraint_params(
+            self, path: Callable[[np.ndarray, int], np.ndarray], gridpoints: np.ndarray
+        ) -> tuple[object, ...]:
             return None, None, None, None, None, np.zeros((len(gridpoints), 2)), None
 
     return UniformSpeed()

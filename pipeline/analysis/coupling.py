@@ -256,7 +256,7 @@ def analyze_coupling(model: RobotModel, n_samples: int, rng: np.random.Generator
     g_scale = max(float(np.max(np.abs(gravity))), 1e-300)
     g_depends = _depends(lambda x: gravity_vector(model, x), q, alt, gravity, RTOL * g_scale, names)
     coriolis = coriolis_vector(model, q, qd)
-    closure = None
+    closure: dict[str, object] | None = None
     if model.closure is not None and model.closure.kind == PARALLELOGRAM:
         closure = {"kind": PARALLELOGRAM, **decoupling(model)}
     return CouplingAnalysis(

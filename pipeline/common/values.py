@@ -45,14 +45,14 @@ def values_equal(a: object, b: object) -> bool:
     if isinstance(a, tuple | list):
         return (
             type(a) is type(b)
-            and len(a) == len(b)  # type: ignore[arg-type]
-            and all(values_equal(x, y) for x, y in zip(a, b, strict=True))  # type: ignore[call-overload]
+            and len(a) == len(b)
+            and all(values_equal(x, y) for x, y in zip(a, b, strict=True))
         )
     if isinstance(a, dict):
         return isinstance(b, dict) and a.keys() == b.keys() and all(values_equal(a[k], b[k]) for k in a)
     if type(a) is not type(b):
         return False  # 1 and 1.0, True and 1: equal to Python, different values of a record
-    if isinstance(a, float) and a != a and b != b:  # type: ignore[comparison-overlap]
+    if isinstance(a, float) and a != a and b != b:
         return True  # NaN fields compare equal, as NaN array elements do
     return bool(a == b)
 
@@ -111,7 +111,7 @@ class ArrayValue:
             return NotImplemented
         return all(
             values_equal(getattr(self, f.name), getattr(other, f.name))
-            for f in dataclasses.fields(self)  # type: ignore[arg-type]
+            for f in dataclasses.fields(self)  # type: ignore[arg-type]  # the mixin's users are dataclasses
             if f.compare
         )
 

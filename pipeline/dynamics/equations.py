@@ -67,7 +67,8 @@ def coulomb_term(qd: np.ndarray, coulomb_eps: float | None) -> np.ndarray:
 
 def _closed(model: RobotModel, *arrays: np.ndarray) -> tuple[RobotModel, np.ndarray, list[np.ndarray]]:
     """A closed chain's tree, T and the (N, n) arrays mapped to tree coordinates θ = T q."""
-    coupling = np.asarray(model.closure.coupling, dtype=float)  # type: ignore[union-attr]
+    assert model.closure is not None  # called for closed chains only
+    coupling = np.asarray(model.closure.coupling, dtype=float)
     n = model.n_dof
     mapped = [as_batch(a, n, "q") @ coupling.T for a in arrays]
     return model.tree(), coupling, mapped
@@ -318,7 +319,7 @@ def _body_jacobian_terms(
     for start in range(0, n_samples, _BLOCK):
         stop = min(start + _BLOCK, n_samples)
         m = stop - start
-        with _RECURSIONS.take((key, m), lambda m=m: BodyRecursion(model, m)) as recursion:
+        with _RECURSIONS.take((key, m), functools.partial(BodyRecursion, model, m)) as recursion:
             recursion.run(q[start:stop], qd[start:stop], qdd[start:stop])
             # [sample, body j, coordinate, joint i], copied out: the buffers go back to the cache.
             twists = recursion.twists.reshape(n, 6, n, m).transpose(3, 0, 1, 2).copy()

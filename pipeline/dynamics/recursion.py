@@ -9,6 +9,7 @@ features to its wrench, and `fingerprint` the key under which recorded programs 
 from __future__ import annotations
 
 import weakref
+from collections.abc import Sequence
 
 import numpy as np
 from dynid.pipeline.dynamics.tape import Scalar, Tape
@@ -61,7 +62,7 @@ class JointStep:
     def rotate(
         self,
         tape: Tape,
-        src: list[Scalar],
+        src: Sequence[Scalar],
         trig: tuple[Scalar, Scalar, Scalar],
         dst: list[np.ndarray],
         spare: list[np.ndarray],
@@ -194,7 +195,11 @@ class BodyRecursion:
                 scratch = spare[0, : count * m].reshape(count, m)
                 for r in range(3):
                     k1, k2 = (r + 1) % 3, (r + 2) % 3
-                    terms = [(1.0, zp[r, 1]), (1.0, zp[k1, 0], d[k2]), (-1.0, zp[k2, 0], d[k1])]
+                    terms: list[tuple[float, Scalar] | tuple[float, Scalar, Scalar]] = [
+                        (1.0, zp[r, 1]),
+                        (1.0, zp[k1, 0], d[k2]),
+                        (-1.0, zp[k2, 0], d[k1]),
+                    ]
                     tape.lin(terms, z_in[r, 1], scratch)
                 rows = [spare[s, : 2 * count * m].reshape(2, count, m) for s in range(9)]
                 step.rotate(tape, list(z_in), trig, list(self.twists[j][:, :, lo : p + 1]), rows)

@@ -44,10 +44,12 @@ to round-off (tested to 1e-12).
 
 from __future__ import annotations
 
+import functools
 import json
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import SupportsFloat, cast
 
 import numpy as np
 from dynid.pipeline.common.atomic import write_json
@@ -104,8 +106,8 @@ class RegressorOptions:
         """Inverse of `to_dict`."""
         eps = data.get("coulomb_eps")
         return cls(
-            friction=tuple(str(f) for f in data.get("friction", ())),  # type: ignore[attr-defined]
-            coulomb_eps=None if eps is None else float(eps),  # type: ignore[arg-type]
+            friction=tuple(str(f) for f in cast("Iterable[object]", data.get("friction", ()))),
+            coulomb_eps=None if eps is None else float(cast("SupportsFloat", eps)),
             armature=bool(data.get("armature", True)),
         )
 
@@ -250,7 +252,7 @@ def _fill(
     for start in range(0, m, _BLOCK):
         stop = min(start + _BLOCK, m)
         size = stop - start
-        with _PROGRAMS.take((key, size), lambda size=size: _Program(model, size)) as program:
+        with _PROGRAMS.take((key, size), functools.partial(_Program, model, size)) as program:
             program.fill(options, q[start:stop], qd[start:stop], qdd[start:stop], out[start:stop])
 
 
@@ -264,7 +266,8 @@ def _fill_closed(
     engine: str,
 ) -> None:
     """`_fill` for a closed chain: Tᵀ times the tree's inertial rows at θ = T q, drives on q."""
-    coupling = np.asarray(model.closure.coupling, dtype=float)  # type: ignore[union-attr]
+    assert model.closure is not None  # called for closed chains only
+    coupling = np.asarray(model.closure.coupling, dtype=float)
     tree = model.tree()
     n, b, m = model.n_dof, tree.n_dof, q.shape[0]
     rows = np.empty((m, b, 10 * b))

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import threading
-from collections.abc import Callable, Hashable, Iterator
+from collections.abc import Callable, Hashable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Generic, TypeVar
 
@@ -35,16 +35,16 @@ class Tape:
     """
 
     def __init__(self, temps: np.ndarray) -> None:
-        self.steps: list[tuple[object, tuple[object, ...]]] = []
+        self.steps: list[tuple[Callable[..., object], tuple[object, ...]]] = []
         self._temps = temps
         self._next = 0
 
     def run(self) -> None:
         """Replay every recorded call."""
         for func, args in self.steps:
-            func(*args)  # type: ignore[operator]
+            func(*args)
 
-    def emit(self, func: object, *args: object) -> None:
+    def emit(self, func: Callable[..., object], *args: object) -> None:
         """Record `func(*args)` (numpy ufuncs take their output as the last positional argument)."""
         self.steps.append((func, args))
 
@@ -62,7 +62,7 @@ class Tape:
 
     def lin(
         self,
-        terms: list[tuple[float, Scalar] | tuple[float, Scalar, Scalar]],
+        terms: Sequence[tuple[float, Scalar] | tuple[float, Scalar, Scalar]],
         out: np.ndarray | None = None,
         scratch: np.ndarray | None = None,
     ) -> Scalar:
@@ -73,20 +73,7 @@ class Tape:
         the first term's own buffer, for accumulation), else to a temp, else, for a lone unit
         term, it is that term itself. Later non-trivial products use `scratch` (default: a temp).
         """
-        const = 0.0
-        arrays: list[tuple[float, np.ndarray, np.ndarray | None]] = []
-        for term in terms:
-            coef, x = term[0], term[1]
-            factor = term[2] if len(term) > 2 else 1.0  # type: ignore[misc]
-            if isinstance(factor, float):
-                coef, factor = coef * factor, None
-            if isinstance(x, float):
-                if factor is None:
-                    const += coef * x
-                    continue
-                coef, x, factor = coef * x, factor, None
-            if coef != 0.0:
-                arrays.append((coef, x, factor))
+        const, arrays = _fold_constants(terms)
         if not arrays:
             if out is None:
                 return const
@@ -147,7 +134,8 @@ class Tape:
             elif members[0][1] is x:  # the group's first member stands for all of them
                 sign = 1.0 if coef > 0 else -1.0
                 total = self.lin([(sign * c / abs(c), y) for c, y in members])
-                folded.append((coef, total, None))  # type: ignore[arg-type]
+                assert isinstance(total, np.ndarray)  # a sum of several buffers is a buffer
+                folded.append((coef, total, None))
         return folded
 
     def mul(self, a: Scalar, b: Scalar, out: np.ndarray | None = None) -> Scalar:
@@ -155,13 +143,37 @@ class Tape:
         return self.lin([(1.0, a, b)], out)
 
     @staticmethod
-    def cross_terms(a: list[Scalar], b: list[Scalar]) -> list[list[tuple[float, Scalar, Scalar]]]:
+    def cross_terms(a: Sequence[Scalar], b: Sequence[Scalar]) -> list[list[tuple[float, Scalar, Scalar]]]:
         """a × b as `lin` terms per component (nothing recorded: the caller sums them in)."""
         return [
             [(1.0, a[1], b[2]), (-1.0, a[2], b[1])],
             [(1.0, a[2], b[0]), (-1.0, a[0], b[2])],
             [(1.0, a[0], b[1]), (-1.0, a[1], b[0])],
         ]
+
+
+def _fold_constants(
+    terms: Sequence[tuple[float, Scalar] | tuple[float, Scalar, Scalar]],
+) -> tuple[float, list[tuple[float, np.ndarray, np.ndarray | None]]]:
+    """Split `Tape.lin`'s terms into their constant sum and (coef, x, factor or None) array terms.
+
+    Constants known at recording time are multiplied in now; a zero coefficient drops its term.
+    """
+    const = 0.0
+    arrays: list[tuple[float, np.ndarray, np.ndarray | None]] = []
+    for term in terms:
+        coef, x = term[0], term[1]
+        factor: Scalar | None = term[2] if len(term) == 3 else 1.0
+        if isinstance(factor, float):
+            coef, factor = coef * factor, None
+        if isinstance(x, float):
+            if factor is None:
+                const += coef * x
+                continue
+            coef, x, factor = coef * x, factor, None
+        if coef != 0.0:
+            arrays.append((coef, x, factor))
+    return const, arrays
 
 
 class ProgramCache(Generic[T]):

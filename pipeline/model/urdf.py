@@ -139,6 +139,7 @@ def _parse(path: Path) -> ET.Element:
             hint='Save it as UTF-8 with <?xml version="1.0" encoding="UTF-8"?>',
         ) from None
     root = tree.getroot()
+    assert root is not None  # a parsed document has a root element
     for element in root.iter():
         if not isinstance(element.tag, str):
             continue
@@ -377,7 +378,9 @@ def _armatures(root: ET.Element, path: Path, moving: dict[str, int]) -> dict[int
                 f"transmission {tname!r} names {jname!r}, which is not a moving joint", path=path
             )
         what = f"transmission {tname!r}"
-        rotor = float(_floats(rotor_els[0].text, 1, what=f"{what} <rotor_inertia>", path=path)[0])
+        rotor_el = rotor_els[0]
+        assert rotor_el is not None  # the one actuator: not every actuator lacks it
+        rotor = float(_floats(rotor_el.text, 1, what=f"{what} <rotor_inertia>", path=path)[0])
         reduction_el = actuators[0].find("mechanicalReduction")
         if reduction_el is None:
             reduction_el = trans.find("mechanicalReduction")

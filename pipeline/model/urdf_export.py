@@ -71,13 +71,13 @@ def _owners(root: ET.Element, moving: set[str]) -> dict[str, str]:
         name = str(link.get("name"))
         current = name
         for _ in range(len(parent_joint) + 1):
-            joint = parent_joint.get(current)
-            if joint is None:
+            holder = parent_joint.get(current)
+            if holder is None:
                 break
-            if joint.get("name") in moving and joint.get("type") != _FIXED:
-                owners[name] = str(joint.get("name"))
+            if holder.get("name") in moving and holder.get("type") != _FIXED:
+                owners[name] = str(holder.get("name"))
                 break
-            parent = joint.find("parent")
+            parent = holder.find("parent")
             current = str(parent.get("link")) if parent is not None else ""
     return owners
 
@@ -142,6 +142,7 @@ def export_urdf(source: str | Path, model: RobotModel, output: str | Path, *, he
     source = Path(source)
     tree = _read(source)
     root = tree.getroot()
+    assert root is not None  # a parsed document has a root element
     joints = {str(j.get("name")): j for j in root.findall("joint")}
     links = {str(lk.get("name")): lk for lk in root.findall("link")}
     moving = set(model.joint_names)
@@ -176,7 +177,7 @@ def export_urdf(source: str | Path, model: RobotModel, output: str | Path, *, he
             )
         )
         if armature > 0 or any(
-            t.find("joint") is not None and t.find("joint").get("name") == joint.name  # type: ignore[union-attr]
+            (driven := t.find("joint")) is not None and driven.get("name") == joint.name
             for t in root.findall("transmission")
         ):
             _set_transmission(root, joint.name, armature)

@@ -97,14 +97,14 @@ class GainSchedule:
 
     def at(self, q_des: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """K_p, K_D at desired positions q_des (n, W): shape (n, n, W), or (n, n, 1) when constant."""
-        inertia = None
-        if self.kp_fixed is None or self.kd_fixed is None:
-            if self.structure is GainStructure.SCHEDULED:
-                inertia = self.nominal.mass_matrix(np.ascontiguousarray(q_des))
-            elif self.structure is GainStructure.FULL:
-                inertia = self.b0[:, :, None]
-            else:
-                inertia = np.diag(np.diag(self.b0))[:, :, None]
+        if self.kp_fixed is not None and self.kd_fixed is not None:
+            return self.kp_fixed[:, :, None], self.kd_fixed[:, :, None]
+        if self.structure is GainStructure.SCHEDULED:
+            inertia = self.nominal.mass_matrix(np.ascontiguousarray(q_des))
+        elif self.structure is GainStructure.FULL:
+            inertia = self.b0[:, :, None]
+        else:
+            inertia = np.diag(np.diag(self.b0))[:, :, None]
         kp = self.kp_fixed[:, :, None] if self.kp_fixed is not None else self.omega**2 * inertia
         kd = (
             self.kd_fixed[:, :, None] if self.kd_fixed is not None else 2.0 * self.zeta * self.omega * inertia

@@ -86,13 +86,6 @@ BATCH_LANES = 4
 in blocks of 4 (the last padded), one block per thread at a time; one run alone is one lane."""
 
 
-def _compiled():  # type: ignore[no-untyped-def]
-    """The compiled functions (numba is imported here only, on first use)."""
-    from dynid.pipeline.sim import _jit
-
-    return _jit
-
-
 def forward_dynamics(
     km: KernelModel,
     q: np.ndarray,
@@ -107,7 +100,7 @@ def forward_dynamics(
 
     The N states are the lanes of blocks of `lanes`, so this exercises the vectorized lane loops.
     """
-    jit = _compiled()
+    from dynid.pipeline.sim import _jit as jit  # numba is imported on first use only
 
     def states(a: np.ndarray) -> np.ndarray:
         return np.ascontiguousarray(a, dtype=float)
@@ -133,7 +126,8 @@ def forward_dynamics(
 
 def mass_and_gravity(km: KernelModel, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(B + B_m) (N, n, n) and g (N, n) of run 0 of `km` at positions q (N, n)."""
-    jit = _compiled()
+    from dynid.pipeline.sim import _jit as jit  # numba is imported on first use only
+
     return jit.mass_and_gravity(
         jit.lane_tag(BATCH_LANES),
         np.ascontiguousarray(q, dtype=float),
@@ -181,15 +175,14 @@ def closed_loop(
     the blocks spread over at most `threads` threads (default numba's).
     """
     import numba
+    from dynid.pipeline.sim import _jit as jit  # numba is imported on first use only
 
-    jit = _compiled()
     runs = km.inertials.shape[0]
     if lanes is None:
         lanes = 1 if runs == 1 else BATCH_LANES
     previous = numba.get_num_threads()
-    numba.set_num_threads(
-        max(1, min(previous if threads is None else int(threads), numba.config.NUMBA_NUM_THREADS))
-    )
+    most = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]  # set by numba.config at import
+    numba.set_num_threads(max(1, min(previous if threads is None else int(threads), most)))
     try:
         x, ubar, ok = jit.closed_loop(
             jit.lane_tag(lanes),
