@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 from dynid.pipeline.errors import RobotFileError
 from dynid.pipeline.model.robot import inertia_matrix
+from numpy.typing import ArrayLike
 
 INERTIA_RTOL: float = 1e-6
 """Relative slack (of the largest principal moment) allowed by the inertia checks.
@@ -22,7 +23,7 @@ wrong file, not rounding.
 """
 
 
-def homogeneous(rotation: np.ndarray | None = None, translation: np.ndarray | None = None) -> np.ndarray:
+def homogeneous(rotation: ArrayLike | None = None, translation: ArrayLike | None = None) -> np.ndarray:
     """A (4, 4) homogeneous transform from a (3, 3) rotation and a (3,) translation."""
     t = np.eye(4)
     if rotation is not None:
