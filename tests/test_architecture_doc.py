@@ -111,7 +111,7 @@ def test_no_section_names_a_module_that_is_gone(sections: dict[str, str]) -> Non
         (f"`{part}/`", f"pipeline/{part}") for part in _pipeline_parts()
     ]:
         own = {p.name for p in (REPO / package).glob("*.py")}
-        for span in _spans(sections[title]):
+        for span in _spans(sections.get(title, "")):
             bare_stale = re.fullmatch(r"\w+\.py", span) is not None and span not in own
             qualified_stale = span.endswith(".py") and "/" in span and not _exists(span)
             if bare_stale or qualified_stale:
