@@ -25,7 +25,13 @@ from dataclasses import dataclass
 
 import numpy as np
 from dynid.pipeline.dynamics.equations import _rnea
-from dynid.pipeline.dynamics.kinematics import as_batch, body_states, joint_motion, rotate, world_placements
+from dynid.pipeline.dynamics.kinematics import (
+    as_batch,
+    body_states,
+    joint_transforms,
+    rotate,
+    world_placements,
+)
 from dynid.pipeline.model.robot import RobotModel
 
 COMPLEX_STEP = 1e-30
@@ -86,7 +92,7 @@ def torque_derivatives(
             args = [a.copy() if k == which else a for k, a in enumerate(base)]
             args[which] += step[None]
             flat = [a.reshape(m * n, b) for a in args]
-            tau_c = _rnea(tree, joint_motion(tree, flat[0]), flat[1], flat[2], True) @ coupling
+            tau_c = _rnea(tree, joint_transforms(tree, flat[0]), flat[1], flat[2], True) @ coupling
             # [sample, perturbed k, torque i] → [sample, i, k]
             out[start:stop] = (tau_c.imag / COMPLEX_STEP).reshape(m, n, n).transpose(0, 2, 1)
             if which == 0:
@@ -153,13 +159,13 @@ def frame_kinematics(
     tree, coupling = _tree(model)
     th, thd = q @ coupling.T, qd @ coupling.T
     n_samples = th.shape[0]
-    motion = joint_motion(tree, th)
+    motion = joint_transforms(tree, th)
     rot_w, pos_w = world_placements(tree, motion)
     rot = rot_w[:, body]
     # Columns: the frame's velocity for a unit rate of each independent coordinate (θ̇ = T eₖ).
     rep = np.repeat(np.arange(n_samples), n)
     unit = np.tile(coupling.T, (n_samples, 1))
-    motion_rep = joint_motion(tree, th[rep])
+    motion_rep = joint_transforms(tree, th[rep])
     states = body_states(tree, motion_rep, unit, np.zeros_like(unit), gravity=False)
     rot_rep = rot[rep]
     v = rotate(rot_rep, states.vel[:, body]).reshape(n_samples, n, 3)

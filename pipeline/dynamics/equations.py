@@ -29,12 +29,12 @@ import functools
 
 import numpy as np
 from dynid.pipeline.dynamics.kinematics import (
-    JointMotion,
+    JointTransforms,
     as_batch,
     body_states,
     cross,
     forward_kinematics,
-    joint_motion,
+    joint_transforms,
     rotate,
     world_placements,
 )
@@ -75,7 +75,7 @@ def _closed(model: RobotModel, *arrays: np.ndarray) -> tuple[RobotModel, np.ndar
 
 
 def _rnea(
-    model: RobotModel, motion: JointMotion, qd: np.ndarray, qdd: np.ndarray, gravity: bool
+    model: RobotModel, motion: JointTransforms, qd: np.ndarray, qdd: np.ndarray, gravity: bool
 ) -> np.ndarray:
     states = body_states(model, motion, qd, qdd, gravity=gravity)
     n_samples, n = qd.shape
@@ -114,7 +114,7 @@ def rigid_body_torque(
         return rigid_body_torque(tree, th, thd, thdd, gravity=gravity) @ coupling
     n = model.n_dof
     q, qd, qdd = as_batch(q, n, "q"), as_batch(qd, n, "qd"), as_batch(qdd, n, "qdd")
-    return _rnea(model, joint_motion(model, q), qd, qdd, gravity)
+    return _rnea(model, joint_transforms(model, q), qd, qdd, gravity)
 
 
 def friction_torque(model: RobotModel, qd: np.ndarray, *, coulomb_eps: float | None = None) -> np.ndarray:
@@ -189,7 +189,7 @@ def _world_inertials(model: RobotModel, rot_w: np.ndarray, pos_w: np.ndarray) ->
     return mass, h_w, i_w
 
 
-def _mass_matrix(model: RobotModel, motion: JointMotion) -> np.ndarray:
+def _mass_matrix(model: RobotModel, motion: JointTransforms) -> np.ndarray:
     rot_w, pos_w = world_placements(model, motion)
     mass, h_w, i_w = _world_inertials(model, rot_w, pos_w)
     n = model.n_dof
@@ -235,9 +235,9 @@ def mass_matrix(model: RobotModel, q: np.ndarray, *, armature: bool = True) -> n
     q = as_batch(q, model.n_dof, "q")
     if model.closure is not None:
         tree, coupling, (th,) = _closed(model, q)
-        out = coupling.T @ _mass_matrix(tree, joint_motion(tree, th)) @ coupling
+        out = coupling.T @ _mass_matrix(tree, joint_transforms(tree, th)) @ coupling
     else:
-        out = _mass_matrix(model, joint_motion(model, q))
+        out = _mass_matrix(model, joint_transforms(model, q))
     if armature:
         idx = np.arange(model.n_dof)
         out[:, idx, idx] += model.drive_array()[:, 0]

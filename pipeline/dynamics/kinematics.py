@@ -71,7 +71,7 @@ def axis_rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class JointMotion:
+class JointTransforms:
     """Relative placement of each body in its parent body's frame (lists of length n).
 
     rot[j] : (N, 3, 3) rotation of body j's frame in its parent's frame
@@ -82,7 +82,7 @@ class JointMotion:
     pos: list[np.ndarray]
 
 
-def joint_motion(model: RobotModel, q: np.ndarray) -> JointMotion:
+def joint_transforms(model: RobotModel, q: np.ndarray) -> JointTransforms:
     """Relative transforms parent body → child body at joint positions `q` (N, n)."""
     rots: list[np.ndarray] = []
     poss: list[np.ndarray] = []
@@ -98,7 +98,7 @@ def joint_motion(model: RobotModel, q: np.ndarray) -> JointMotion:
             pos = p0 + q[:, j, None] * (r0 @ joint.axis)
         rots.append(rot)
         poss.append(pos)
-    return JointMotion(rots, poss)
+    return JointTransforms(rots, poss)
 
 
 def forward_kinematics(model: RobotModel, q: np.ndarray) -> np.ndarray:
@@ -116,7 +116,7 @@ def forward_kinematics(model: RobotModel, q: np.ndarray) -> np.ndarray:
     q = as_batch(q, model.n_dof, "q")
     if model.closure is not None:
         q, model = q @ np.asarray(model.closure.coupling, dtype=float).T, model.tree()
-    rot_w, pos_w = world_placements(model, joint_motion(model, q))
+    rot_w, pos_w = world_placements(model, joint_transforms(model, q))
     out = np.zeros((q.shape[0], model.n_dof, 4, 4))
     out[:, :, :3, :3] = rot_w
     out[:, :, :3, 3] = pos_w
@@ -124,7 +124,7 @@ def forward_kinematics(model: RobotModel, q: np.ndarray) -> np.ndarray:
     return out
 
 
-def world_placements(model: RobotModel, motion: JointMotion) -> tuple[np.ndarray, np.ndarray]:
+def world_placements(model: RobotModel, motion: JointTransforms) -> tuple[np.ndarray, np.ndarray]:
     """World rotations (N, n, 3, 3) and origins (N, n, 3) of every body from relative motions."""
     n_samples = motion.rot[0].shape[0] if model.n_dof else 0
     dtype = np.result_type(*(motion.rot[:1] + motion.pos[:1])) if model.n_dof else np.float64
@@ -157,7 +157,7 @@ class BodyStates:
 
 def body_states(
     model: RobotModel,
-    motion: JointMotion,
+    motion: JointTransforms,
     qd: np.ndarray,
     qdd: np.ndarray,
     *,

@@ -19,10 +19,9 @@ factors of ``[Ȳ_j  i_j  Y_L,j·π_P]`` are kept: memory does not depend on the 
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass, field, replace
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import scipy.linalg
@@ -31,6 +30,7 @@ from dynid.pipeline.errors import DriveGainError
 from dynid.pipeline.estimation.base_params import BaseParameters, find_base_parameters
 from dynid.pipeline.estimation.estimate import correlation_time
 from dynid.pipeline.estimation.payload import point_mass
+from dynid.pipeline.estimation.sections import DriveGains
 from dynid.pipeline.logs.config import IngestConfig
 from dynid.pipeline.logs.log import EffortKind, Log
 from dynid.pipeline.model.robot import RobotModel
@@ -64,59 +64,6 @@ class DriveGainConfig:
     def __post_init__(self) -> None:
         if not (np.isfinite(self.payload_mass_kg) and self.payload_mass_kg > 0):
             raise ValueError(f"payload mass must be positive, got {self.payload_mass_kg}")
-
-
-@dataclass(frozen=True)
-class DriveGains:
-    """Identified gains k (n,) in N·m/A (N/A) with σ (n,), and how they were found."""
-
-    joint_names: tuple[str, ...]
-    gains: np.ndarray
-    std: np.ndarray
-    payload_log: str
-    payload_mass_kg: float
-    payload_com_m: tuple[float, float, float]
-    correlation_time: float
-    n_samples: tuple[int, int] = field(default=(0, 0))
-
-    @property
-    def rel_std_pct(self) -> np.ndarray:
-        return 100 * self.std / np.abs(self.gains)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "method": "known added mass (Gautier & Briot 2014): unloaded and loaded logs of one motion",
-            "units": "N·m/A (N/A for prismatic joints)",
-            "payload": {
-                "log": self.payload_log,
-                "mass_kg": self.payload_mass_kg,
-                "com_m": list(self.payload_com_m),
-            },
-            "n_samples": {"unloaded": self.n_samples[0], "loaded": self.n_samples[1]},
-            "correlation_time": self.correlation_time,
-            "per_joint": [
-                {"joint": j, "gain": float(g), "std": float(s), "rel_std_pct": float(p)}
-                for j, g, s, p in zip(self.joint_names, self.gains, self.std, self.rel_std_pct, strict=True)
-            ],
-        }
-
-    @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> DriveGains:
-        """From model.json's ``drive_gains`` (KeyError, TypeError, ValueError when malformed)."""
-        payload = data["payload"]
-        com = [float(v) for v in payload["com_m"]]
-        counts = data.get("n_samples") or {}
-        rows = data["per_joint"]
-        return cls(
-            joint_names=tuple(str(r["joint"]) for r in rows),
-            gains=np.array([float(r["gain"]) for r in rows]),
-            std=np.array([float(r["std"]) for r in rows]),
-            payload_log=str(payload["log"]),
-            payload_mass_kg=float(payload["mass_kg"]),
-            payload_com_m=(com[0], com[1], com[2]),
-            correlation_time=float(data["correlation_time"]),
-            n_samples=(int(counts.get("unloaded", 0)), int(counts.get("loaded", 0))),
-        )
 
 
 class _Accumulator:

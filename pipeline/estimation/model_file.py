@@ -43,7 +43,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from dynid.pipeline.common.atomic import write_json
@@ -56,6 +56,7 @@ from dynid.pipeline.estimation.quality import torque_flag, torque_relative_pct
 from dynid.pipeline.estimation.sections import (
     ConsistentSection,
     DataSummary,
+    DriveGains,
     EstimationRecord,
     FitMetrics,
     JointFit,
@@ -68,10 +69,6 @@ from dynid.pipeline.estimation.stack import Stack
 from dynid.pipeline.logs.config import IngestConfig
 from dynid.pipeline.signal.differentiate import DifferentiationConfig
 from dynid.pipeline.signal.records import DifferentiationRecord
-
-if TYPE_CHECKING:
-    # drive_gains imports the payload estimate, which reads model files: imported when needed.
-    from dynid.pipeline.estimation.drive_gains import DriveGains
 
 MODEL_FORMAT = "dynid-model"
 MODEL_SCHEMA = 2
@@ -471,8 +468,6 @@ def _estimate_arrays(doc: Mapping[str, Any], base: BaseParameters) -> dict[str, 
 
 
 def _optional_sections(doc: Mapping[str, Any]) -> dict[str, Any]:
-    from dynid.pipeline.estimation.drive_gains import DriveGains
-
     consistent, gains, trace, ingest = (doc.get(k) for k in ("consistent", "drive_gains", "trace", "ingest"))
     return {
         "consistent": ConsistentSection.from_dict(consistent) if isinstance(consistent, Mapping) else None,

@@ -10,7 +10,7 @@ settings `predict` replays are `ModelFile.differentiation`, the fit's figures ar
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -716,3 +716,56 @@ def _named_values(params: object) -> dict[str, float]:
     if isinstance(params, list):
         return {str(p["name"]): float(p["value"]) for p in params}
     raise TypeError(f"consistent parameters must be an object or a list, not {type(params).__name__}")
+
+
+@dataclass(frozen=True)
+class DriveGains:
+    """Identified gains k (n,) in N·m/A (N/A) with σ (n,), and how they were found."""
+
+    joint_names: tuple[str, ...]
+    gains: np.ndarray
+    std: np.ndarray
+    payload_log: str
+    payload_mass_kg: float
+    payload_com_m: tuple[float, float, float]
+    correlation_time: float
+    n_samples: tuple[int, int] = field(default=(0, 0))
+
+    @property
+    def rel_std_pct(self) -> np.ndarray:
+        return 100 * self.std / np.abs(self.gains)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "method": "known added mass (Gautier & Briot 2014): unloaded and loaded logs of one motion",
+            "units": "N·m/A (N/A for prismatic joints)",
+            "payload": {
+                "log": self.payload_log,
+                "mass_kg": self.payload_mass_kg,
+                "com_m": list(self.payload_com_m),
+            },
+            "n_samples": {"unloaded": self.n_samples[0], "loaded": self.n_samples[1]},
+            "correlation_time": self.correlation_time,
+            "per_joint": [
+                {"joint": j, "gain": float(g), "std": float(s), "rel_std_pct": float(p)}
+                for j, g, s, p in zip(self.joint_names, self.gains, self.std, self.rel_std_pct, strict=True)
+            ],
+        }
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> DriveGains:
+        """From model.json's ``drive_gains`` (KeyError, TypeError, ValueError when malformed)."""
+        payload = data["payload"]
+        com = [float(v) for v in payload["com_m"]]
+        counts = data.get("n_samples") or {}
+        rows = data["per_joint"]
+        return cls(
+            joint_names=tuple(str(r["joint"]) for r in rows),
+            gains=np.array([float(r["gain"]) for r in rows]),
+            std=np.array([float(r["std"]) for r in rows]),
+            payload_log=str(payload["log"]),
+            payload_mass_kg=float(payload["mass_kg"]),
+            payload_com_m=(com[0], com[1], com[2]),
+            correlation_time=float(data["correlation_time"]),
+            n_samples=(int(counts.get("unloaded", 0)), int(counts.get("loaded", 0))),
+        )

@@ -32,12 +32,12 @@ import numpy as np
 from dynid.pipeline.dynamics.regressor import RegressorOptions
 from dynid.pipeline.estimation.base_params import find_base_parameters
 from dynid.pipeline.estimation.consistent import MAX_MISFIT_SIGMA
-from dynid.pipeline.estimation.drive_gains import DriveGainConfig, DriveGains, identify_drive_gains
+from dynid.pipeline.estimation.drive_gains import DriveGainConfig, identify_drive_gains
 from dynid.pipeline.estimation.estimate import DATA_RTOL, Estimate, Weighting, solve
 from dynid.pipeline.estimation.merge import merge_stacks
 from dynid.pipeline.estimation.model_file import ModelFile, build_model_file, robot_record, write_model
 from dynid.pipeline.estimation.rows import RowSelection
-from dynid.pipeline.estimation.sections import IVSummary, LogEntry, RobotRecord
+from dynid.pipeline.estimation.sections import DriveGains, IVSummary, LogEntry, RobotRecord
 from dynid.pipeline.estimation.stack import Stack, StackBuilder, read_stack, stack_chunks
 from dynid.pipeline.logs.checks import position_limits
 from dynid.pipeline.logs.config import IngestConfig
@@ -248,7 +248,10 @@ class _StatesFile:
         self.writer.add(piece, t0_ns=t0_ns)
         if self.auto and n_samples > STATES_AUTO_MAX_SAMPLES:
             self.abort()
-            self.note = f"states not written: more than {STATES_AUTO_MAX_SAMPLES} samples (pass --states PATH to write them)"
+            self.note = (
+                f"states not written: more than {STATES_AUTO_MAX_SAMPLES} samples "
+                "(pass --states PATH to write them)"
+            )
 
     def commit(self, logs: list[Path], entries: list[LogEntry]) -> Path | None:
         """Put the file in place with its sidecar; its path, or None when it was not written."""
