@@ -796,6 +796,25 @@ def simulate_runs(
     threads (default: the available cores, at most one per run) run the per-run sensors after
     it; the results do not depend on their number.
     """
+    compiled = _check_request(model, trajectory, config)
+    eps = config.coulomb_eps
+    period = 1.0 / config.control_rate_hz
+    runs = _new_runs(model, config, rngs, float(trajectory.t[-1]))
+    _prepare_runs(runs, model, trajectory, config, compiled)
+    if compiled:
+        _solve_compiled(runs, period, eps)
+    else:
+        _check_runs(runs, period)
+        for run in runs:
+            run.solved = closed_loop(run.loop, run.t_ns, run.grid.xd, run.grid.ff, window=config.window)
+    # Each run's sensors use only its own states and generators: threads give the loop's results.
+    # (The checks above are many small numpy calls that hold the GIL: threads did not pay there.)
+    workers = worker_count(len(runs)) if workers is None else workers
+    return map_threads(lambda run: _measure(model, config, run), runs, workers=workers)
+
+
+def _check_request(model: RobotModel, trajectory: Log, config: SimulationConfig) -> bool:
+    """Refuse a trajectory or engine that cannot be simulated; whether the compiled kernel runs."""
     config.validate()
     if tuple(trajectory.joint_names) != tuple(model.joint_names):
         raise SimulationError(
@@ -823,19 +842,31 @@ def simulate_runs(
         raise SimulationError(
             "the compiled engine needs numba", hint="pip install 'dynid[fast]', or use --engine numpy"
         )
-    sconf = config.sensors
-    duration = float(trajectory.t[-1])
+    return compiled
+
+
+def _new_runs(
+    model: RobotModel, config: SimulationConfig, rngs: list[np.random.Generator], duration: float
+) -> list[_Run]:
+    """One run per generator: its truth and control instants, and its noise and drop streams."""
+    runs = []
+    for rng in rngs:
+        rng_truth, rng_jitter, rng_noise, rng_drop = rng.spawn(4)
+        truth = true_model(model, config.truth_parameters, config.perturb_pct, rng_truth)
+        t_ns = sens.control_instants(duration, config.control_rate_hz, config.sensors.jitter_s, rng_jitter)
+        runs.append(_Run(truth, t_ns, rng_noise, rng_drop))
+    return runs
+
+
+def _prepare_runs(
+    runs: list[_Run], model: RobotModel, trajectory: Log, config: SimulationConfig, compiled: bool
+) -> None:
+    """Each run's grid (shared by the runs on one time grid), plant, RK4 sub-steps and loop."""
     eps = config.coulomb_eps
     nominal = Plant(model, coulomb_eps=eps)
     period = 1.0 / config.control_rate_hz
     limit = model.limit_array("effort")
     limit = np.where(limit > 0, limit, np.inf)
-    runs = []
-    for rng in rngs:
-        rng_truth, rng_jitter, rng_noise, rng_drop = rng.spawn(4)
-        truth = true_model(model, config.truth_parameters, config.perturb_pct, rng_truth)
-        t_ns = sens.control_instants(duration, config.control_rate_hz, sconf.jitter_s, rng_jitter)
-        runs.append(_Run(truth, t_ns, rng_noise, rng_drop))
     shared: dict[bytes, _Grid] = {}
     for run in runs:
         key = run.t_ns.tobytes()
@@ -853,26 +884,21 @@ def simulate_runs(
             config.tolerance,
             config.tolerance * config.control_rate_hz,
         )
-    if compiled:
-        groups: dict[tuple[bytes, int], list[_Run]] = {}
-        for run in runs:
-            groups.setdefault((run.t_ns.tobytes(), run.substeps), []).append(run)
-        # The stability checks hold the GIL and the kernel releases it: they run beside the
-        # kernel, and their verdict (the clearer message) comes before its divergence checks.
-        with ThreadPoolExecutor(max_workers=1) as pool:
-            verdict = pool.submit(_check_runs, runs, period)
-            integrated = [(group, _integrate(group, eps)) for group in groups.values()]
-            verdict.result()
-        for group, result in integrated:
-            _accept(group, *result)
-    else:
-        _check_runs(runs, period)
-        for run in runs:
-            run.solved = closed_loop(run.loop, run.t_ns, run.grid.xd, run.grid.ff, window=config.window)
-    # Each run's sensors use only its own states and generators: threads give the loop's results.
-    # (The checks above are many small numpy calls that hold the GIL: threads did not pay there.)
-    workers = worker_count(len(runs)) if workers is None else workers
-    return map_threads(lambda run: _measure(model, config, run), runs, workers=workers)
+
+
+def _solve_compiled(runs: list[_Run], period: float, eps: float) -> None:
+    """Every run's closed loop by the compiled kernel, one call per grid and RK4 step."""
+    groups: dict[tuple[bytes, int], list[_Run]] = {}
+    for run in runs:
+        groups.setdefault((run.t_ns.tobytes(), run.substeps), []).append(run)
+    # The stability checks hold the GIL and the kernel releases it: they run beside the
+    # kernel, and their verdict (the clearer message) comes before its divergence checks.
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        verdict = pool.submit(_check_runs, runs, period)
+        integrated = [(group, _integrate(group, eps)) for group in groups.values()]
+        verdict.result()
+    for group, result in integrated:
+        _accept(group, *result)
 
 
 ENGINES = ("auto", "numpy", "compiled")
@@ -994,19 +1020,56 @@ def _accept(group: list[_Run], out: sim_kernel.KernelResult, kp: np.ndarray, kd:
         run.solved = _LoopResult(out.x[r], out.ubar[r], kp0, kd0, 1, 1)
 
 
+@dataclass
+class _Readings:
+    """What the sensors of one run recorded (every control instant; `keep` marks the kept ones)."""
+
+    keep: np.ndarray
+    resolution: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray | None
+    effort: np.ndarray
+    noise_std: np.ndarray
+    kind: EffortKind
+
+
 def _measure(model: RobotModel, config: SimulationConfig, run: _Run) -> SimulationResult:
     """Sensors, summary and log of one solved run."""
     n = model.n_dof
-    sconf = config.sensors
-    t_ns, solved, limit, substeps = run.t_ns, run.solved, run.loop.limit, run.substeps
-    q_des, qd_des = run.grid.q_des, run.grid.qd_des
-    eps = config.coulomb_eps
+    t_ns, solved, limit = run.t_ns, run.solved, run.loop.limit
     x, ubar = solved.states, solved.ubar
     q, qd = x[:n].T, x[n:].T
     command = saturate(ubar, limit).T
     saturated = np.mean(np.abs(ubar) > limit[:, None], axis=1)
+    readings = _read_sensors(model, config.sensors, run, q, qd, command)
+    summary = _summary(model, config, run, readings, q, command, saturated)
+    t0 = LOG_EPOCH_NS
+    keep = readings.keep
+    log = Log(
+        t_ns=t0 + t_ns[keep],
+        joint_names=model.joint_names,
+        position=readings.q[keep],
+        velocity=None if readings.qd is None else readings.qd[keep],
+        effort=readings.effort[keep],
+        effort_kind=readings.kind,
+        source=f"dynid simulate ({model.name})",
+        meta=_simulation_meta(model, config, run.substeps, readings.noise_std),
+    )
+    q_des, qd_des = run.grid.q_des, run.grid.qd_des
+    states = SimulatedStates(t_ns=t0 + t_ns, q=q, qd=qd, command=command, q_des=q_des, qd_des=qd_des)
+    return SimulationResult(log=log, truth=run.truth, states=states, summary=summary)
 
-    # Sensors.
+
+def _read_sensors(
+    model: RobotModel,
+    sconf: sens.SensorConfig,
+    run: _Run,
+    q: np.ndarray,
+    qd: np.ndarray,
+    command: np.ndarray,
+) -> _Readings:
+    """The encoders, velocity channel, effort sensor and dropped samples of one run."""
+    t_ns = run.t_ns
     keep = sens.kept_samples(t_ns.size, sconf.drop_fraction, run.rng_drop)
     resolution = sens.encoder_resolution(model.revolute_mask, sconf.encoder_bits)
     q_meas = sens.quantize(q, resolution)
@@ -1015,8 +1078,21 @@ def _measure(model: RobotModel, config: SimulationConfig, run: _Run) -> Simulati
         sens.sampled_torque(t_ns, command, sconf.torque_sampling), sconf, run.rng_noise
     )
     kind = EffortKind.CURRENT if sconf.current_gain is not None else EffortKind.TORQUE
+    return _Readings(keep, resolution, q_meas, qd_meas, effort, std, kind)
 
-    error = q_des - q
+
+def _summary(
+    model: RobotModel,
+    config: SimulationConfig,
+    run: _Run,
+    readings: _Readings,
+    q: np.ndarray,
+    command: np.ndarray,
+    saturated: np.ndarray,
+) -> SimulationSummary:
+    """The summary of one run: its loop, tracking, saturation and sensors."""
+    t_ns, solved, substeps, keep = run.t_ns, run.solved, run.substeps, readings.keep
+    error = run.grid.q_des - q
     warnings: list[str] = []
     if np.any(saturated > 0):
         worst = int(np.argmax(saturated))
@@ -1024,7 +1100,7 @@ def _measure(model: RobotModel, config: SimulationConfig, run: _Run) -> Simulati
             f"joint {model.joint_names[worst]}: the command hit its effort limit in "
             f"{100 * saturated[worst]:.2g} % of the control periods"
         )
-    summary = SimulationSummary(
+    return SimulationSummary(
         joint_names=model.joint_names,
         duration_s=float((t_ns[-1] - t_ns[0]) * 1e-9),
         n_control_steps=int(t_ns.size - 1),
@@ -1037,48 +1113,42 @@ def _measure(model: RobotModel, config: SimulationConfig, run: _Run) -> Simulati
         gain_structure=config.gain_structure.value if config.kp is None or config.kd is None else "explicit",
         kp=tuple(tuple(float(k) for k in row) for row in solved.kp0),
         kd=tuple(tuple(float(k) for k in row) for row in solved.kd0),
-        coulomb_eps=eps,
+        coulomb_eps=config.coulomb_eps,
         tracking_rms=tuple(float(e) for e in np.sqrt(np.mean(error**2, axis=0))),
         tracking_max=tuple(float(e) for e in np.max(np.abs(error), axis=0)),
         saturated_fraction=tuple(float(s) for s in saturated),
         torque_rms=tuple(float(s) for s in np.sqrt(np.mean(command**2, axis=0))),
-        noise_std=tuple(float(s) for s in std),
-        encoder_resolution=tuple(float(r) for r in resolution),
-        effort_kind=kind.value,
+        noise_std=tuple(float(s) for s in readings.noise_std),
+        encoder_resolution=tuple(float(r) for r in readings.resolution),
+        effort_kind=readings.kind.value,
         flow_evaluations=solved.evaluations,
         windows=solved.windows,
         perturb_pct=config.perturb_pct,
         warnings=tuple(warnings),
     )
-    t0 = LOG_EPOCH_NS
-    meta = {
+
+
+def _simulation_meta(
+    model: RobotModel, config: SimulationConfig, substeps: int, noise_std: np.ndarray
+) -> dict[str, Any]:
+    """The log metadata that records how it was simulated."""
+    sconf = config.sensors
+    return {
         "simulation": {
             "robot": model.name,
             "control_rate_hz": config.control_rate_hz,
             "sim_rate_hz": config.control_rate_hz * substeps,
             "feedforward": config.feedforward.value,
-            "coulomb_eps": eps,
+            "coulomb_eps": config.coulomb_eps,
             "encoder_bits": sconf.encoder_bits,
             "velocity_channel": sconf.velocity_channel.value,
             "torque_sampling": sconf.torque_sampling.value,
-            "torque_noise_std": [float(s) for s in std],
+            "torque_noise_std": [float(s) for s in noise_std],
             "jitter_s": sconf.jitter_s,
             "drop_fraction": sconf.drop_fraction,
             "perturb_pct": config.perturb_pct,
         }
     }
-    log = Log(
-        t_ns=t0 + t_ns[keep],
-        joint_names=model.joint_names,
-        position=q_meas[keep],
-        velocity=None if qd_meas is None else qd_meas[keep],
-        effort=effort[keep],
-        effort_kind=kind,
-        source=f"dynid simulate ({model.name})",
-        meta=meta,
-    )
-    states = SimulatedStates(t_ns=t0 + t_ns, q=q, qd=qd, command=command, q_des=q_des, qd_des=qd_des)
-    return SimulationResult(log=log, truth=run.truth, states=states, summary=summary)
 
 
 # --------------------------------------------------------------------------- truth file
