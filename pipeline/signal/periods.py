@@ -98,15 +98,8 @@ def average_periods(
     SignalError
         The log is shorter than K·T (after `start_s`), or a period has fewer than 8 samples.
     """
-    pieces = [p for p in chunks if p.n_samples]
-    if not pieces:
-        raise SignalError("the log has no samples", path=path)
-    log = pieces[0] if len(pieces) == 1 else concat_logs(pieces, pieces[0].meta)
+    log = _joined(chunks, path)
     t = log.t_ns
-    if t.shape[0] < 2 or np.any(np.diff(t) <= 0):
-        raise SignalError(
-            "time is not strictly increasing", path=path, hint="Ingest the log with dynid ingest"
-        )
     rate = rate_hz if rate_hz is not None else 1e9 / median_period_ns(t)
     n_p = round(period_s * rate)
     if n_p < 8:
@@ -116,28 +109,10 @@ def average_periods(
             hint="Check --period",
         )
     rate_p = n_p / period_s
-    duration = (int(t[-1]) - int(t[0])) * 1e-9
-    span = periods * period_s
-    start = (duration - span) / 2.0 if start_s is None else start_s
-    # On a sample of a uniformly sampled log, so the grid is the log's own (no interpolation, which
-    # would also smooth the noise whose spread is recorded).
-    start = round(start * rate) / rate
-    # The last averaged sample lies one grid step before start + K·T.
-    if start < -1e-9 or start + span - 1.0 / rate_p > duration + 1e-6:
-        raise SignalError(
-            f"the log lasts {duration:.6g} s: it does not hold {periods} periods of {period_s:g} s"
-            + ("" if start_s is None else f" from {start_s:g} s"),
-            path=path,
-            hint="Give the period of the excitation (--period) and how many whole periods it has (--periods)",
-        )
+    start = _first_period_start(t, rate, rate_p, periods, period_s, start_s, path)
     n = len(log.joint_names)
-    if continuous is None:
-        mask = np.zeros(n, dtype=bool)
-    elif hasattr(continuous, "joints"):
-        mask = np.array([bool(j.continuous) for j in continuous.joints])  # type: ignore[union-attr]
-    else:
-        mask = np.asarray(continuous, dtype=bool)
     q = log.position
+    mask = _continuous_mask(continuous, n)
     if mask.any():
         q = np.array(q, dtype=np.float64, copy=True)
         q[:, mask] = np.unwrap(q[:, mask], axis=0)
@@ -153,15 +128,7 @@ def average_periods(
         "rate_hz": rate_p,
         "copies_each_side": m,
     }
-    averaged: list[np.ndarray | None] = []
-    for name, g in zip(("position", "velocity", "effort"), grids, strict=True):
-        if g is None:
-            averaged.append(None)
-            continue
-        x = g.reshape(periods, n_p, n)
-        record[f"noise_std_{name}"] = _noise_std(x)
-        averaged.append(np.tile(x.mean(axis=0), (2 * m + 1, 1)))
-    qa, va, ta = averaged
+    qa, va, ta = _averaged(grids, periods, n_p, n, m, record)
     assert qa is not None
     k = np.arange(qa.shape[0])
     out = Log(
@@ -175,6 +142,71 @@ def average_periods(
         meta=log.meta,
     )
     return PeriodAverage(log=out, rate_hz=rate_p, samples_per_period=n_p, copies_each_side=m, record=record)
+
+
+def _joined(chunks: Iterable[Log], path: str | Path | None) -> Log:
+    """The pieces of the log as one, its time checked strictly increasing."""
+    pieces = [p for p in chunks if p.n_samples]
+    if not pieces:
+        raise SignalError("the log has no samples", path=path)
+    log = pieces[0] if len(pieces) == 1 else concat_logs(pieces, pieces[0].meta)
+    t = log.t_ns
+    if t.shape[0] < 2 or np.any(np.diff(t) <= 0):
+        raise SignalError(
+            "time is not strictly increasing", path=path, hint="Ingest the log with dynid ingest"
+        )
+    return log
+
+
+def _first_period_start(
+    t: np.ndarray,
+    rate: float,
+    rate_p: float,
+    periods: int,
+    period_s: float,
+    start_s: float | None,
+    path: str | Path | None,
+) -> float:
+    """The first period's start (s after the log's first sample), refused if the K periods do not fit."""
+    duration = (int(t[-1]) - int(t[0])) * 1e-9
+    span = periods * period_s
+    start = (duration - span) / 2.0 if start_s is None else start_s
+    # On a sample of a uniformly sampled log, so the grid is the log's own (no interpolation, which
+    # would also smooth the noise whose spread is recorded).
+    start = round(start * rate) / rate
+    # The last averaged sample lies one grid step before start + K·T.
+    if start < -1e-9 or start + span - 1.0 / rate_p > duration + 1e-6:
+        raise SignalError(
+            f"the log lasts {duration:.6g} s: it does not hold {periods} periods of {period_s:g} s"
+            + ("" if start_s is None else f" from {start_s:g} s"),
+            path=path,
+            hint="Give the period of the excitation (--period) and how many whole periods it has (--periods)",
+        )
+    return start
+
+
+def _continuous_mask(continuous: Sequence[bool] | RobotModel | np.ndarray | None, n: int) -> np.ndarray:
+    """The (n,) mask of the joints to unwrap."""
+    if continuous is None:
+        return np.zeros(n, dtype=bool)
+    if hasattr(continuous, "joints"):
+        return np.array([bool(j.continuous) for j in continuous.joints])  # type: ignore[union-attr]
+    return np.asarray(continuous, dtype=bool)
+
+
+def _averaged(
+    grids: Sequence[np.ndarray | None], periods: int, n_p: int, n: int, m: int, record: dict[str, Any]
+) -> list[np.ndarray | None]:
+    """The K periods of each signal averaged and repeated 2m + 1 times; each one's noise σ into `record`."""
+    averaged: list[np.ndarray | None] = []
+    for name, g in zip(("position", "velocity", "effort"), grids, strict=True):
+        if g is None:
+            averaged.append(None)
+            continue
+        x = g.reshape(periods, n_p, n)
+        record[f"noise_std_{name}"] = _noise_std(x)
+        averaged.append(np.tile(x.mean(axis=0), (2 * m + 1, 1)))
+    return averaged
 
 
 def averaging_config(config: Any, average: PeriodAverage) -> Any:
