@@ -461,79 +461,15 @@ def generate_trajectory(model: RobotModel, config: TrajectoryConfig) -> Trajecto
 
 def _generate(model: RobotModel, config: TrajectoryConfig) -> TrajectoryResult:
     t0 = time.monotonic()
-    center = None if config.start is None else np.asarray(config.start, dtype=float)
-    if center is not None and center.shape != (model.n_dof,):
-        center = None  # reported by _start_pose with a clear message
-    limits = resolve_limits(
-        model, config.limit_overrides, margin=config.margin, accel_time_s=config.accel_time_s, center=center
-    )
-    q_start = _start_pose(model, config, limits)
+    limits, q_start = _limits_and_start(model, config)
     rng_base, rng_random = np.random.default_rng(config.seed).spawn(2)
     base = find_base_parameters(model, config.regressor, rng=rng_base)
     criterion = ExcitationCriterion(model, config.regressor, base, config.criterion)
-    eff = limits.effective
-
-    problem: FourierProblem | SplineProblem
-    if config.mode is TrajectoryMode.FOURIER:
-        timing = config.fourier_timing()
-        problem = FourierProblem(
-            model,
-            eff,
-            criterion,
-            timing,
-            config.harmonics,
-            q_start,
-            samples_per_period=config.samples_per_period,
-        )
-        duration = timing.duration_s
-    else:
-        loop_s = None if config.duration_s is None else config.duration_s / config.periods
-        problem = SplineProblem(
-            model,
-            eff,
-            criterion,
-            q_start,
-            config.waypoints,
-            loop_s=loop_s,
-            loops=config.periods,
-            samples_per_loop=config.samples_per_period,
-        )
-
-    n_random = config.random_trajectories
-    randoms = [
-        problem.random_coefficients(rng_random)
-        for _ in track(range(n_random), total=n_random, desc="random baseline")
-    ]
-    random_values = [problem.criterion_value(x) for x in randoms]
-    order = np.argsort(random_values, kind="stable")
-    starts = [problem.variables(randoms[k]) for k in order[: config.starts]]
-    budget = Budget(config.evaluation_budget, config.max_time_s)
-    result = minimize_multistart(
-        problem.evaluate,
-        starts,
-        problem.bounds,
-        budget,
-        desc=f"trajectory ({config.mode.value})",
-        step=1e-6 if config.mode is TrajectoryMode.FOURIER else 1e-5,
-    )
+    problem = _problem(model, config, limits.effective, criterion, q_start)
+    random_values, result = _optimize(problem, config, rng_random)
     best, projected = _best_candidate(problem, criterion, result)
-
-    details: dict[str, Any]
-    if isinstance(problem, FourierProblem):
-        traj_f = FourierTrajectory(timing, q_start, best)
-        t_ns = output_times_ns(duration, config.rate_hz)
-        traj_f, arrays, details = _finalize_fourier(model, limits, traj_f, t_ns.astype(np.float64) * 1e-9)
-        final_value = problem.criterion_value(traj_f.coefficients)
-        description = {"fourier": traj_f.to_dict(), "period_s": timing.period_s, "ramp_s": timing.ramp_s}
-        motion_s = timing.duration_s
-        final_traj: FourierTrajectory | SplineTrajectory = traj_f
-    else:
-        traj_s, t_ns, arrays, details = _finalize_spline(problem, best, config.rate_hz, config.duration_s)
-        final_value = problem.criterion_of(traj_s)
-        description = {"spline": traj_s.to_dict()}
-        motion_s = traj_s.duration_s
-        final_traj = traj_s
-    q, qd, qdd, tau = arrays
+    final = _finalize(model, config, limits, problem, q_start, best)
+    q, qd, qdd, tau = final.arrays
     conditioning = regressor_conditioning(model, config.regressor, base, q, qd, qdd)
     if conditioning.rank < base.n_base:
         raise TrajectoryInfeasibleError(
@@ -548,19 +484,19 @@ def _generate(model: RobotModel, config: TrajectoryConfig) -> TrajectoryResult:
         limits,
         base.names,
         q_start,
-        t_ns,
+        final.t_ns,
         conditioning,
         usage,
-        final_value,
+        final.value,
         random_values,
         result,
         projected,
-        details,
-        description,
-        motion_s,
+        final.details,
+        final.description,
+        final.motion_s,
     )
     log = Log(
-        t_ns=t_ns,
+        t_ns=final.t_ns,
         joint_names=model.joint_names,
         position=q,
         velocity=qd,
@@ -574,12 +510,113 @@ def _generate(model: RobotModel, config: TrajectoryConfig) -> TrajectoryResult:
         limits=limits,
         usage=usage,
         conditioning=conditioning,
-        criterion_value=final_value,
+        criterion_value=final.value,
         random_values=tuple(float(v) for v in random_values),
         optimization=result,
-        trajectory=final_traj,
+        trajectory=final.trajectory,
         elapsed_s=time.monotonic() - t0,
     )
+
+
+def _limits_and_start(model: RobotModel, config: TrajectoryConfig) -> tuple[ResolvedLimits, np.ndarray]:
+    """The limits in effect (centred on the requested start when it is valid) and the start pose."""
+    center = None if config.start is None else np.asarray(config.start, dtype=float)
+    if center is not None and center.shape != (model.n_dof,):
+        center = None  # reported by _start_pose with a clear message
+    limits = resolve_limits(
+        model, config.limit_overrides, margin=config.margin, accel_time_s=config.accel_time_s, center=center
+    )
+    return limits, _start_pose(model, config, limits)
+
+
+def _problem(
+    model: RobotModel,
+    config: TrajectoryConfig,
+    eff: Any,
+    criterion: ExcitationCriterion,
+    q_start: np.ndarray,
+) -> FourierProblem | SplineProblem:
+    """The optimization problem of the configured mode."""
+    if config.mode is TrajectoryMode.FOURIER:
+        return FourierProblem(
+            model,
+            eff,
+            criterion,
+            config.fourier_timing(),
+            config.harmonics,
+            q_start,
+            samples_per_period=config.samples_per_period,
+        )
+    loop_s = None if config.duration_s is None else config.duration_s / config.periods
+    return SplineProblem(
+        model,
+        eff,
+        criterion,
+        q_start,
+        config.waypoints,
+        loop_s=loop_s,
+        loops=config.periods,
+        samples_per_loop=config.samples_per_period,
+    )
+
+
+def _optimize(
+    problem: FourierProblem | SplineProblem, config: TrajectoryConfig, rng: np.random.Generator
+) -> tuple[list[float], OptimizationResult]:
+    """The random baseline's criterion values, and the multistart search from its best points."""
+    n_random = config.random_trajectories
+    randoms = [
+        problem.random_coefficients(rng)
+        for _ in track(range(n_random), total=n_random, desc="random baseline")
+    ]
+    random_values = [problem.criterion_value(x) for x in randoms]
+    order = np.argsort(random_values, kind="stable")
+    starts = [problem.variables(randoms[k]) for k in order[: config.starts]]
+    budget = Budget(config.evaluation_budget, config.max_time_s)
+    result = minimize_multistart(
+        problem.evaluate,
+        starts,
+        problem.bounds,
+        budget,
+        desc=f"trajectory ({config.mode.value})",
+        step=1e-6 if config.mode is TrajectoryMode.FOURIER else 1e-5,
+    )
+    return random_values, result
+
+
+@dataclass
+class _Final:
+    """The optimized trajectory brought inside every limit, sampled at the output rate."""
+
+    trajectory: FourierTrajectory | SplineTrajectory
+    t_ns: np.ndarray
+    arrays: tuple[np.ndarray, ...]  # q, qd, qdd, tau
+    details: dict[str, Any]
+    value: float  # its criterion value
+    description: dict[str, Any]
+    motion_s: float
+
+
+def _finalize(
+    model: RobotModel,
+    config: TrajectoryConfig,
+    limits: ResolvedLimits,
+    problem: FourierProblem | SplineProblem,
+    q_start: np.ndarray,
+    best: np.ndarray,
+) -> _Final:
+    """The best point as a trajectory inside every limit (`_finalize_fourier` or `_finalize_spline`)."""
+    if isinstance(problem, FourierProblem):
+        timing = problem.timing
+        traj_f = FourierTrajectory(timing, q_start, best)
+        t_ns = output_times_ns(timing.duration_s, config.rate_hz)
+        traj_f, arrays, details = _finalize_fourier(model, limits, traj_f, t_ns.astype(np.float64) * 1e-9)
+        value = problem.criterion_value(traj_f.coefficients)
+        description = {"fourier": traj_f.to_dict(), "period_s": timing.period_s, "ramp_s": timing.ramp_s}
+        return _Final(traj_f, t_ns, arrays, details, value, description, timing.duration_s)
+    traj_s, t_ns, arrays, details = _finalize_spline(problem, best, config.rate_hz, config.duration_s)
+    value = problem.criterion_of(traj_s)
+    return _Final(traj_s, t_ns, arrays, details, value, {"spline": traj_s.to_dict()}, traj_s.duration_s)
 
 
 def _summary(

@@ -177,6 +177,18 @@ def resolve_limits(
     if not accel_time_s > 0:
         raise DynidError(f"--accel-time must be positive, got {accel_time_s}")
     names = model.joint_names
+    arrays = _robot_limits(model)
+    for item in overrides:
+        _apply_override(arrays, names, item)
+    notes = _fill_defaults(model, arrays, accel_time_s, center)
+    nominal = LimitSet(names, **{k: np.asarray(v, dtype=float) for k, v in arrays.items()})
+    return ResolvedLimits(
+        nominal=nominal, effective=nominal.shrunk(margin), margin=margin, notes=tuple(notes)
+    )
+
+
+def _robot_limits(model: RobotModel) -> dict[str, np.ndarray]:
+    """The robot file's limits (copies), a rate limit that is not given as +inf."""
     arrays = {
         "lower": model.limit_array("lower").copy(),
         "upper": model.limit_array("upper").copy(),
@@ -187,8 +199,17 @@ def resolve_limits(
     # A zero or negative rate limit in a robot file means "not given" (URDF's default is 0).
     for kind in ("velocity", "acceleration", "effort"):
         arrays[kind] = np.where(arrays[kind] > 0, arrays[kind], np.inf)
-    for item in overrides:
-        _apply_override(arrays, names, item)
+    return arrays
+
+
+def _fill_defaults(
+    model: RobotModel, arrays: dict[str, np.ndarray], accel_time_s: float, center: np.ndarray | None
+) -> list[str]:
+    """Default accelerations and position ranges into `arrays`, in place; a note for each default used.
+
+    Raises TrajectoryInfeasibleError for a joint without a velocity limit or with an empty range.
+    """
+    names = model.joint_names
     notes: list[str] = []
     missing_v = [names[k] for k in np.flatnonzero(~np.isfinite(arrays["velocity"]))]
     if missing_v:
@@ -222,10 +243,7 @@ def resolve_limits(
             path=model.source or None,
             hint="Fix the robot file or pass --position-limit JOINT=LO:HI",
         )
-    nominal = LimitSet(names, **{k: np.asarray(v, dtype=float) for k, v in arrays.items()})
-    return ResolvedLimits(
-        nominal=nominal, effective=nominal.shrunk(margin), margin=margin, notes=tuple(notes)
-    )
+    return notes
 
 
 @dataclass(frozen=True)

@@ -184,8 +184,6 @@ def minimize_multistart(
     -------
     OptimizationResult
     """
-    from scipy.optimize import minimize
-
     tracker = _Tracker(evaluate, budget, desc)
     stopped_by = "converged"
     start_values: list[float] = []
@@ -197,29 +195,8 @@ def minimize_multistart(
             # not use carries over to the later ones.
             remaining = budget.max_evaluations - tracker.count
             tracker.limit = tracker.count + remaining // (len(starts) - k)
-
-            def f(x: np.ndarray) -> float:
-                return tracker(x)[0]
-
-            def df(x: np.ndarray) -> np.ndarray:
-                return tracker.gradients(x, step)[0]
-
-            def g(x: np.ndarray) -> np.ndarray:
-                return tracker(x)[1]
-
-            def dg(x: np.ndarray) -> np.ndarray:
-                return tracker.gradients(x, step)[1]
-
             try:
-                minimize(
-                    f,
-                    np.array(x0, dtype=float),
-                    jac=df,
-                    method="SLSQP",
-                    bounds=bounds,
-                    constraints=[{"type": "ineq", "fun": g, "jac": dg}],
-                    options={"maxiter": 100_000, "ftol": ftol},
-                )
+                _local_search(tracker, x0, bounds, step, ftol)
             except _Stop as stop:
                 if stop.reason == "max_time":
                     raise
@@ -228,6 +205,42 @@ def minimize_multistart(
         stopped_by = stop.reason
     finally:
         tracker.close()
+    return _result(tracker, starts, start_values, stopped_by)
+
+
+def _local_search(
+    tracker: _Tracker, x0: np.ndarray, bounds: list[tuple[float, float]], step: float, ftol: float
+) -> None:
+    """One SLSQP search from x0 through `tracker` (which keeps the best point; raises `_Stop`)."""
+    from scipy.optimize import minimize
+
+    def f(x: np.ndarray) -> float:
+        return tracker(x)[0]
+
+    def df(x: np.ndarray) -> np.ndarray:
+        return tracker.gradients(x, step)[0]
+
+    def g(x: np.ndarray) -> np.ndarray:
+        return tracker(x)[1]
+
+    def dg(x: np.ndarray) -> np.ndarray:
+        return tracker.gradients(x, step)[1]
+
+    minimize(
+        f,
+        np.array(x0, dtype=float),
+        jac=df,
+        method="SLSQP",
+        bounds=bounds,
+        constraints=[{"type": "ineq", "fun": g, "jac": dg}],
+        options={"maxiter": 100_000, "ftol": ftol},
+    )
+
+
+def _result(
+    tracker: _Tracker, starts: list[np.ndarray], start_values: list[float], stopped_by: str
+) -> OptimizationResult:
+    """The best feasible point found, or the best start when no point was feasible."""
     if tracker.best_x is None:
         best = int(np.argmin(start_values)) if start_values else 0
         return OptimizationResult(
