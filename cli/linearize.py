@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import cast
 
 import click
 from dynid.cli.options import (
@@ -78,5 +79,7 @@ def linearize(
     if as_json:
         echo_json(data)
         return
-    click.echo(f"u = {', '.join(f'{v:.6g}' for v in data['u'])}")
-    click.echo("eigenvalues of A: " + ", ".join(f"{re:.6g}{im:+.6g}j" for re, im in data["eigenvalues"]))
+    u = cast("list[float]", data["u"])  # the JSON form just built by `to_dict`
+    eigenvalues = cast("list[list[float]]", data["eigenvalues"])
+    click.echo(f"u = {', '.join(f'{v:.6g}' for v in u)}")
+    click.echo("eigenvalues of A: " + ", ".join(f"{re:.6g}{im:+.6g}j" for re, im in eigenvalues))

@@ -191,7 +191,7 @@ def _option_params(command: click.Command) -> dict[str, click.Parameter]:
             if name.startswith("no-") and opt in param.secondary_opts:
                 continue
             out[_param_key(name)] = param
-        out[param.name] = param  # type: ignore[index]
+        out[param.name] = param
     return out
 
 
@@ -260,7 +260,7 @@ def config_file_defaults(ctx: click.Context, path: Path) -> dict[str, Any]:
                 continue
             if param.multiple and not isinstance(value, list):
                 value = [value]
-            defaults[param.name] = value  # type: ignore[index]
+            defaults[param.name] = value
     return defaults
 
 
@@ -856,16 +856,17 @@ def drive_gain_config_from_options(options: dict[str, Any]) -> Any:
         return None
     if payload_log is None or payload_mass is None:
         raise click.UsageError("--drive-gains identify needs --payload-log LOADED_LOG and --payload-mass KG")
-    com: tuple[float, ...] = (0.0, 0.0, 0.0)
+    com: tuple[float, float, float] = (0.0, 0.0, 0.0)
     if options.get("payload_com") is not None:
         try:
-            com = tuple(float(v) for v in comma_list(options["payload_com"]))
+            values = tuple(float(v) for v in comma_list(options["payload_com"]))
         except ValueError:
-            com = ()
-        if len(com) != 3:
+            values = ()
+        if len(values) != 3:
             raise click.BadParameter(
                 f"{options['payload_com']!r}: give X,Y,Z in metres", param_hint="--payload-com"
             )
+        com = (values[0], values[1], values[2])
     from dynid.pipeline.estimation.drive_gains import DriveGainConfig
 
     return DriveGainConfig(payload_log=Path(payload_log), payload_mass_kg=payload_mass, payload_com_m=com)

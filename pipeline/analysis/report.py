@@ -5,6 +5,7 @@ from __future__ import annotations
 import base64
 import html
 from pathlib import Path
+from typing import Any, cast
 
 from dynid.pipeline.analysis.coupling import CouplingAnalysis
 from dynid.pipeline.common.atomic import write_text
@@ -25,6 +26,9 @@ def _g(value: object, digits: int = 4) -> str:
 
 def _tables(result: CouplingAnalysis) -> list[tuple[str, list[str], list[list[str]]]]:
     data = result.to_dict()
+    # The JSON form, just built by `to_dict`: lists of records with str keys.
+    records = cast("dict[str, list[dict[str, Any]]]", data)
+    coupling = cast("dict[str, list[dict[str, Any]]]", data["coupling"])
     joint_rows = [
         [
             j["name"],
@@ -36,11 +40,11 @@ def _tables(result: CouplingAnalysis) -> list[tuple[str, list[str], list[list[st
             "—" if j["gravity_effort_ratio"] is None else f"{100 * j['gravity_effort_ratio']:.3g} %",
             ", ".join(j["gravity_depends_on"]) or "none",
         ]
-        for j in data["joints"]  # type: ignore[union-attr]
+        for j in records["joints"]
     ]
     pair_rows = [
         [" – ".join(p["joints"]), f"{p['max']:.4g}", ", ".join(f"{v:.3g}" for v in p["at"])]
-        for p in data["coupling"]["pairs"]  # type: ignore[index]
+        for p in coupling["pairs"]
     ]
     entry_rows = [
         [
@@ -49,7 +53,7 @@ def _tables(result: CouplingAnalysis) -> list[tuple[str, list[str], list[list[st
             f"{_g(e['min'])} – {_g(e['max'])}",
             ", ".join(e["depends_on"]) or "none",
         ]
-        for e in data["entries"]  # type: ignore[union-attr]
+        for e in records["entries"]
     ]
     return [
         (

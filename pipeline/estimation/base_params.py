@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from typing import cast
 
 import numpy as np
 import scipy.linalg
@@ -141,28 +142,28 @@ class BaseParameters(ArrayValue):
     @classmethod
     def from_dict(cls, data: dict[str, object]) -> BaseParameters:
         """Inverse of `to_dict` (raises KeyError/ValueError/TypeError on malformed data)."""
-        names = tuple(str(s) for s in data["column_names"])  # type: ignore[union-attr]
+        names = tuple(str(s) for s in cast("list[object]", data["column_names"]))
         combination = np.asarray(data["combination"], dtype=float)
-        independent = tuple(int(k) for k in data["independent"])  # type: ignore[union-attr]
+        independent = tuple(int(k) for k in cast("list[int]", data["independent"]))
         if combination.shape != (len(independent), len(names)):
             raise ValueError(
                 f"combination has shape {combination.shape}, expected ({len(independent)}, {len(names)})"
             )
         if any(not 0 <= k < len(names) for k in independent):
             raise ValueError("independent column index out of range")
-        rms = np.asarray(data.get("column_rms", []), dtype=float)  # type: ignore[union-attr]
+        rms = np.asarray(data.get("column_rms", []), dtype=float)
         return cls(
             column_names=names,
             independent=independent,
-            names=tuple(str(s) for s in data["names"]),  # type: ignore[union-attr]
+            names=tuple(str(s) for s in cast("list[object]", data["names"])),
             combination=combination,
-            unidentifiable=tuple(int(k) for k in data["unidentifiable"]),  # type: ignore[union-attr]
-            rank=int(data["rank"]),  # type: ignore[arg-type]
-            tol=float(data["tol"]),  # type: ignore[arg-type]
-            rtol=float(data.get("rtol", 0.0)),  # type: ignore[union-attr, arg-type]
+            unidentifiable=tuple(int(k) for k in cast("list[int]", data["unidentifiable"])),
+            rank=int(cast("int", data["rank"])),
+            tol=float(cast("float", data["tol"])),
+            rtol=float(cast("float", data.get("rtol", 0.0))),
             singular_values=np.asarray(data["singular_values"], dtype=float),
             column_rms=rms if rms.size == len(names) else np.ones(len(names)),
-            n_states=int(data.get("n_states", 0)),  # type: ignore[union-attr, arg-type]
+            n_states=int(cast("int", data.get("n_states", 0))),
         )
 
 
@@ -365,7 +366,7 @@ def random_states(
 @blas_single_threaded
 def find_base_parameters(
     model: RobotModel,
-    options: object = None,
+    options: RegressorOptions | None = None,
     *,
     rng: np.random.Generator,
     n_samples: int | None = None,
@@ -394,7 +395,7 @@ def find_base_parameters(
     BaseParameters
     """
     opts = options if options is not None else RegressorOptions()
-    names = column_names(model, opts)  # type: ignore[arg-type]
+    names = column_names(model, opts)
     n = model.n_dof
     if n_samples is None:
         n_samples = max(200, int(np.ceil(4 * len(names) / n)))
@@ -403,5 +404,5 @@ def find_base_parameters(
         q[:, j] = q[0, j]
         qd[:, j] = 0.0
         qdd[:, j] = 0.0
-    w = regressor(model, q, qd, qdd, opts)  # type: ignore[arg-type]
+    w = regressor(model, q, qd, qdd, opts)
     return base_parameters_from_matrix(w, names, rtol=rtol)

@@ -42,7 +42,7 @@ def merge_factors(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     n, k = a.shape[0], a.shape[2]
     out = np.zeros((n, k, k))
     for i in range(n):
-        r = np.linalg.qr(np.vstack([a[i], b[i]]), mode="r")
+        r: np.ndarray = np.linalg.qr(np.vstack([a[i], b[i]]), mode="r")  # type: ignore[assignment]  # stub: QRResult; "r" gives R
         out[i, : r.shape[0]] = r
     return out
 

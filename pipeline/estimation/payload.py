@@ -78,6 +78,12 @@ class PayloadEstimate:
     correlation_time: float
     n_samples: int
 
+    def _inertia_com_dict(self) -> dict[str, Any] | None:
+        if self.inertia_com is None:
+            return None
+        assert self.inertia_com_std is not None  # set together with inertia_com
+        return {"value": self.inertia_com.tolist(), "std": self.inertia_com_std.tolist()}
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "format": PAYLOAD_FORMAT,
@@ -86,9 +92,7 @@ class PayloadEstimate:
             "mode": self.mode,
             "mass": {"value": self.mass, "std": self.mass_std},
             "com": {"value": self.com.tolist(), "std": self.com_std.tolist()},
-            "inertia_com": None
-            if self.inertia_com is None
-            else {"value": self.inertia_com.tolist(), "std": self.inertia_com_std.tolist()},  # type: ignore[union-attr]
+            "inertia_com": self._inertia_com_dict(),
             "standard": {
                 "names": list(INERTIAL_NAMES),
                 "values": self.standard.tolist(),
@@ -223,7 +227,10 @@ def _solve(rw: np.ndarray, mass_com_only: bool) -> np.ndarray:
     x0 = np.array([lin[0], *(lin[1:4] / lin[0])]) if lin[0] > 0 else np.array([1.0, 0.0, 0.0, 0.0])
     from scipy.optimize import least_squares  # ~0.5 s import: only when solving
 
-    sol = least_squares(lambda x: a @ point_mass(x) - target, x0, xtol=1e-14, ftol=1e-14)
+    def residual(x: np.ndarray) -> np.ndarray:
+        return a @ point_mass(x) - target
+
+    sol = least_squares(residual, x0, xtol=1e-14, ftol=1e-14)
     return point_mass(sol.x)
 
 

@@ -79,7 +79,7 @@ def _open_stream(
     joint_names: tuple[str, ...],
     config: IngestConfig,
     chunk_rows: int | None,
-    revolute: Sequence[bool] | None,
+    revolute: Sequence[bool] | np.ndarray | None,
     limits: tuple[np.ndarray, np.ndarray] | None,
     require_effort: bool,
     decoder: str,
@@ -97,7 +97,7 @@ def _open_reader(
     joint_names: tuple[str, ...],
     config: IngestConfig,
     chunk_rows: int | None,
-    revolute: Sequence[bool] | None,
+    revolute: Sequence[bool] | np.ndarray | None,
     limits: tuple[np.ndarray, np.ndarray] | None,
     require_effort: bool,
     decoder: str,
@@ -139,7 +139,7 @@ def iter_log_chunks(
     config: IngestConfig | None = None,
     *,
     chunk_rows: int = 200_000,
-    revolute: Sequence[bool] | None = None,
+    revolute: Sequence[bool] | np.ndarray | None = None,
     limits: tuple[np.ndarray, np.ndarray] | None = None,
     require_effort: bool = False,
 ) -> LogStream:
@@ -157,7 +157,7 @@ def iter_log_chunks(
     config : IngestConfig, optional
     chunk_rows : int
         Samples per piece (approximate for MCAP).
-    revolute : sequence of bool, optional
+    revolute : sequence or array of bool, optional
         Which joints are revolute (for `angle_unit="deg"`); default all.
     limits : (lower, upper) arrays, each shape (n,), optional
         Joint position limits in rad/m (`position_limits(model)`): positions far outside them
@@ -185,7 +185,7 @@ def read_log(
     joint_names: Sequence[str],
     config: IngestConfig | None = None,
     *,
-    revolute: Sequence[bool] | None = None,
+    revolute: Sequence[bool] | np.ndarray | None = None,
     decoder: str = "fast",
     limits: tuple[np.ndarray, np.ndarray] | None = None,
     require_effort: bool = False,
@@ -198,7 +198,7 @@ def read_log(
     joint_names : the robot's joint names, in model order; the log's joints are matched to them
     config : IngestConfig, optional
         The mapping; the default reads canonical CSVs (`write_log_csv`) and JointState bags.
-    revolute : sequence of bool, optional
+    revolute : sequence or array of bool, optional
         Which joints are revolute (for `angle_unit="deg"`); default all.
     decoder : {"fast", "generic"}
         JointState decoding path for bags; "generic" uses the schema-driven decoder for every

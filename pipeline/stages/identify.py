@@ -248,7 +248,10 @@ class _StatesFile:
         self.writer.add(piece, t0_ns=t0_ns)
         if self.auto and n_samples > STATES_AUTO_MAX_SAMPLES:
             self.abort()
-            self.note = f"states not written: more than {STATES_AUTO_MAX_SAMPLES} samples (pass --states PATH to write them)"
+            self.note = (
+                f"states not written: more than {STATES_AUTO_MAX_SAMPLES} samples"
+                " (pass --states PATH to write them)"
+            )
 
     def commit(self, logs: list[Path], entries: list[LogEntry]) -> Path | None:
         """Put the file in place with its sidecar; its path, or None when it was not written."""

@@ -170,6 +170,9 @@ def feedforward_torques(
     use = model_in_use(robot_path, model_path)
     model = use.model
     traj = _trajectory(model, trajectory_path)
+    # `_trajectory` refused a trajectory without them
+    assert traj.velocity is not None
+    assert traj.acceleration is not None
     tau = inverse_dynamics(
         model, traj.position, traj.velocity, traj.acceleration, coulomb_eps=use.coulomb_eps
     )
@@ -240,6 +243,9 @@ def linearize_trajectory(
     use = model_in_use(robot_path, model_path)
     model = use.model
     traj = _trajectory(model, trajectory_path)
+    # `_trajectory` refused a trajectory without them
+    assert traj.velocity is not None
+    assert traj.acceleration is not None
     lin = linearize_along(
         model, traj.t, traj.position, traj.velocity, traj.acceleration, coulomb_eps=use.coulomb_eps
     )
