@@ -128,7 +128,13 @@ class _Collector:
     offset: int = 0
     count: int = 0
 
-    def add(self, data: bytes, starts: np.ndarray, lengths: np.ndarray, times: np.ndarray) -> None:
+    def add(
+        self,
+        data: bytes,
+        starts: np.ndarray | Sequence[int],
+        lengths: np.ndarray | Sequence[int],
+        times: np.ndarray | Sequence[int],
+    ) -> None:
         if not len(starts):
             return
         self.bufs.append(data)
@@ -1202,7 +1208,7 @@ def iter_bag(
     config: IngestConfig,
     *,
     chunk_rows: int | None,
-    revolute: Sequence[bool] | None,
+    revolute: Sequence[bool] | np.ndarray | None,
     fmt: str,
     decoder: str = "fast",
     limits: tuple[np.ndarray, np.ndarray] | None = None,

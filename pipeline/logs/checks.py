@@ -120,7 +120,7 @@ def convert_angles(arrays: Sequence[np.ndarray | None], revolute: np.ndarray, un
             arr[:, revolute] *= np.pi / 180.0
 
 
-def revolute_mask(joint_names: Sequence[str], revolute: Sequence[bool] | None) -> np.ndarray:
+def revolute_mask(joint_names: Sequence[str], revolute: Sequence[bool] | np.ndarray | None) -> np.ndarray:
     if revolute is None:
         return np.ones(len(joint_names), dtype=bool)
     mask = np.asarray(revolute, dtype=bool)
@@ -300,7 +300,7 @@ class LimitChecker:
             log_warning(
                 warnings,
                 f"{self.path}: {self.count[j]} sample(s) of {self.labels[j]} outside "
-                f"{self._limits_text(j)} (e.g. {first[0]:.6g} at {first[1]}); kept",
+                f"{self._limits_text(int(j))} (e.g. {first[0]:.6g} at {first[1]}); kept",
             )
 
 

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections import Counter
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from dynid.pipeline.errors import LogFormatError
@@ -147,7 +148,8 @@ class IngestConfig:
             Unknown keys or invalid values; the message names `source` when given.
         """
         fields = {f.name for f in dataclasses.fields(cls)}
-        norm = {str(k).replace("-", "_"): v for k, v in data.items()}
+        # Parsed values as they came: `__post_init__` checks each one.
+        norm: dict[str, Any] = {str(k).replace("-", "_"): v for k, v in data.items()}
         unknown = sorted(set(norm) - fields)
         if unknown:
             raise LogFormatError(
@@ -228,8 +230,7 @@ def parse_columns(value: object) -> tuple[str, ...]:
         raise ValueError("columns: no column names given")
     if any(not v for v in items):
         raise ValueError("columns: an empty column name (two commas in a row?)")
-    seen: set[str] = set()
-    dup = sorted({v for v in items if v in seen or seen.add(v)})
+    dup = sorted(name for name, count in Counter(items).items() if count > 1)
     if dup:
         raise ValueError(f"columns: repeated name(s) {', '.join(dup)}")
     return tuple(items)
@@ -238,7 +239,8 @@ def parse_columns(value: object) -> tuple[str, ...]:
 def _parse_constants(value: object) -> tuple[float, ...]:
     items = value.split(",") if isinstance(value, str) else value
     try:
-        gains = tuple(float(v) for v in items)  # type: ignore[union-attr]
+        # A TOML/JSON value just parsed: a non-iterable raises TypeError, reported below.
+        gains = tuple(float(v) for v in cast("Iterable[str | float]", items))
     except (TypeError, ValueError):
         raise ValueError(f"torque_constants must be numbers separated by commas, not {value!r}") from None
     if not gains or not all(np.isfinite(g) and g > 0 for g in gains):

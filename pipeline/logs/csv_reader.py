@@ -13,7 +13,8 @@ NaN cells mask their sample (see `pipeline/logs/ingest.py`).
 from __future__ import annotations
 
 import re
-from collections.abc import Callable, Iterator, Sequence
+from collections import Counter
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -165,8 +166,7 @@ class _Mapping:
         self.raw = {c.strip(): c for c in columns}
         # pandas renames a repeated name ("q1", "q1.1"): duplicates are found in the header as written.
         stripped = [c.strip() for c in (columns if header is None else header)]
-        seen: set[str] = set()
-        self.duplicates = {c for c in stripped if c in seen or seen.add(c)}
+        self.duplicates = {c for c, count in Counter(stripped).items() if count > 1}
         self.joint_names = joint_names
         self.time_col, self.time_unit_hint = self._time(config)
         self.signals: dict[str, list[str] | None] = {}
@@ -525,7 +525,11 @@ class _CsvChunks:
         position = sel["position"]
         assert position is not None
         if self.limit_checker is not None:
-            self.limit_checker.check(position, lambda k, idx=idx: data_row(int(idx[k])))
+
+            def where(k: int, idx: np.ndarray = idx) -> str:
+                return data_row(int(idx[k]))
+
+            self.limit_checker.check(position, where)
         return Log(
             t_ns=t_ns[idx],
             joint_names=plan.joint_names,
@@ -665,8 +669,11 @@ def _csv_pieces(plan: _CsvPlan, chunks: _CsvChunks, chunk_rows: int | None) -> I
     import pandas as pd
 
     try:
-        reader = pd.read_csv(plan.path, usecols=plan.usecols, chunksize=chunk_rows, **plan.read_kw)
-        frames = [reader] if chunk_rows is None else reader
+        frames: Iterable[pd.DataFrame]
+        if chunk_rows is None:
+            frames = [pd.read_csv(plan.path, usecols=plan.usecols, **plan.read_kw)]
+        else:
+            frames = pd.read_csv(plan.path, usecols=plan.usecols, chunksize=chunk_rows, **plan.read_kw)
         for frame in track(frames, desc="read csv", unit="chunk"):
             piece = chunks.piece(frame)
             if piece is not None:
@@ -684,7 +691,7 @@ def iter_csv(
     config: IngestConfig,
     *,
     chunk_rows: int | None = 200_000,
-    revolute: Sequence[bool] | None = None,
+    revolute: Sequence[bool] | np.ndarray | None = None,
     limits: tuple[np.ndarray, np.ndarray] | None = None,
     require_effort: bool = False,
     refuse_missing: bool = False,

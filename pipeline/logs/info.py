@@ -288,7 +288,7 @@ class SegmentFinder:
         self.peak = np.zeros(len(joint_names))
         self.runs: list[tuple[int, float, float, float]] = []  # (joint, start_s, end_s, value)
         self.open_runs: dict[
-            int, tuple[float, int, int, float]
+            int, tuple[float, int, int, int]
         ] = {}  # joint -> (value, start_ns, count, last_ns)
 
     def add(self, piece: Log) -> None:
@@ -347,7 +347,7 @@ class SegmentFinder:
             starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
             q = piece.position[:k_end]
             span = np.maximum.reduceat(q, starts, axis=0) - np.minimum.reduceat(q, starts, axis=0)
-            static = (span <= STATIC_TOL_RAD).all(axis=1)
+            static = np.asarray((span <= STATIC_TOL_RAD).all(axis=1))  # an array: the stub says bool too
             for s, st in zip(starts, static, strict=True):
                 b = int(ids[s])
                 self.blocks.append((b * self.block_ns * 1e-9, (b + 1) * self.block_ns * 1e-9, bool(st)))

@@ -90,7 +90,7 @@ def _message_dtype(payload: int, layout: _Layout, sizes: tuple[int, int, int]) -
     """A Message record (opcode, length, channel, sequence, log and publish time, data) as a dtype."""
     head = _HEAD
     names = ["opcode", "length", "channel", "sequence", "log_time", "publish_time", "sec", "nanosec"]
-    formats = ["u1", "<u8", "<u2", "<u4", "<u8", "<u8", "<i4", "<u4"]
+    formats: list[str | tuple[str, tuple[int]]] = ["u1", "<u8", "<u2", "<u4", "<u8", "<u8", "<i4", "<u4"]
     offsets = [0, 1, 9, 11, 15, 23, head + layout.sec, head + layout.sec + 4]
     for field, size, at in zip(("position", "velocity", "effort"), sizes, layout.arrays, strict=True):
         if size:

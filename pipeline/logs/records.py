@@ -9,9 +9,9 @@ file) and into model.json. `IngestRecord.from_dict` reads it back from those doc
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 from dynid.pipeline.common.values import ArrayValue
 from dynid.pipeline.logs.log import EffortKind, ingest_record, resolve_effort_kind
@@ -75,8 +75,8 @@ class IngestRecord(ArrayValue):
             time=None if data.get("time") is None else str(data["time"]),
             time_unit=None if data.get("time_unit") is None else str(data["time_unit"]),
             t_origin_ns=origin if isinstance(origin, int) and not isinstance(origin, bool) else None,
-            config=dict(data.get("config") or {}),
-            warnings=tuple(str(w) for w in data.get("warnings") or ()),
+            config=dict(cast("Mapping[str, Any]", data.get("config") or {})),
+            warnings=tuple(str(w) for w in cast("Iterable[object]", data.get("warnings") or ())),
             # Optional fields present as null stay in the document as they were.
             details={k: v for k, v in data.items() if k not in _FIELDS or (k in _OPTIONAL and v is None)},
         )

@@ -140,8 +140,8 @@ def apply_windows(stream: LogStream, windows: tuple[WindowSpec, ...], path: str 
             if piece.n_samples == 0:
                 continue
             if first_last[0] is None:
-                first_last[0] = int(piece.t_ns[0])
-                bounds.extend(w.bounds_ns(first_last[0]) for w in windows)
+                first_ns = first_last[0] = int(piece.t_ns[0])
+                bounds.extend(w.bounds_ns(first_ns) for w in windows)
                 _check_overlap(windows, bounds, path)
             first_last[1] = int(piece.t_ns[-1])
             t = piece.t_ns
@@ -192,7 +192,11 @@ def apply_windows(stream: LogStream, windows: tuple[WindowSpec, ...], path: str 
 def _check_overlap(
     windows: tuple[WindowSpec, ...], bounds: list[tuple[int | None, int | None]], path: str | Path
 ) -> None:
-    order = sorted(range(len(bounds)), key=lambda k: -(2**63) if bounds[k][0] is None else bounds[k][0])
+    def start(k: int) -> int:
+        lo = bounds[k][0]
+        return -(2**63) if lo is None else lo
+
+    order = sorted(range(len(bounds)), key=start)
     for a, b in itertools.pairwise(order):
         hi_a, lo_b = bounds[a][1], bounds[b][0]
         if hi_a is None or lo_b is None or lo_b <= hi_a:

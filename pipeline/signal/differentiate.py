@@ -164,7 +164,13 @@ class DifferentiationConfig:
 
         for name in ("rate_hz", "cutoff_hz", "max_gap_s", "period_s"):
             positive(name)
-        if not isinstance(self.periods, int) or isinstance(self.periods, bool) or self.periods < 1:
+        # `from_dict` passes parsed values as they came: checked here as any object.
+        periods: object = self.periods
+        order: object = self.order
+        decimate: object = self.decimate
+        polyorder: object = self.savgol_polyorder
+        window: object = self.savgol_window
+        if not isinstance(periods, int) or isinstance(periods, bool) or periods < 1:
             raise ValueError(f"periods must be a positive integer, not {self.periods!r}")
         if self.periods > 1 and self.period_s is None:
             raise ValueError(
@@ -175,28 +181,27 @@ class DifferentiationConfig:
         ):
             raise ValueError(f"period_start_s must be ≥ 0, not {self.period_start_s!r}")
         if self.joint_cutoffs_hz is not None:
-            cuts = tuple(self.joint_cutoffs_hz)
-            if not cuts or not all(isinstance(c, int | float) and math.isfinite(c) and c > 0 for c in cuts):
+            cuts: tuple[object, ...] = tuple(self.joint_cutoffs_hz)
+            numbers = [c for c in cuts if isinstance(c, int | float) and math.isfinite(c) and c > 0]
+            if not cuts or len(numbers) != len(cuts):
                 raise ValueError(f"joint_cutoffs_hz must be positive numbers, not {self.joint_cutoffs_hz!r}")
-            object.__setattr__(self, "joint_cutoffs_hz", tuple(float(c) for c in cuts))
+            object.__setattr__(self, "joint_cutoffs_hz", tuple(float(c) for c in numbers))
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {', '.join(METHODS)}, not {self.method!r}")
         if self.velocity not in VELOCITY_SOURCES:
             raise ValueError(f"velocity must be one of {', '.join(VELOCITY_SOURCES)}, not {self.velocity!r}")
         if self.resample not in RESAMPLE_METHODS:
             raise ValueError(f"resample must be one of {', '.join(RESAMPLE_METHODS)}, not {self.resample!r}")
-        if not isinstance(self.order, int) or not 1 <= self.order <= 12:
+        if not isinstance(order, int) or not 1 <= order <= 12:
             raise ValueError(f"order must be an integer from 1 to 12, not {self.order!r}")
-        if not isinstance(self.decimate, int) or self.decimate < 1:
+        if not isinstance(decimate, int) or decimate < 1:
             raise ValueError(f"decimate must be a positive integer, not {self.decimate!r}")
-        if not isinstance(self.savgol_polyorder, int) or self.savgol_polyorder < 2:
+        if not isinstance(polyorder, int) or polyorder < 2:
             raise ValueError(
                 f"savgol_polyorder must be an integer ≥ 2 (q̈ needs it), not {self.savgol_polyorder!r}"
             )
-        if self.savgol_window is not None and (
-            not isinstance(self.savgol_window, int)
-            or self.savgol_window % 2 == 0
-            or self.savgol_window <= self.savgol_polyorder
+        if window is not None and (
+            not isinstance(window, int) or window % 2 == 0 or window <= self.savgol_polyorder
         ):
             raise ValueError(
                 "savgol_window must be an odd integer larger than savgol_polyorder, "
@@ -217,7 +222,8 @@ class DifferentiationConfig:
     ) -> DifferentiationConfig:
         """Build from a dict (`-` may replace `_` in keys); raises DynidError naming `source`."""
         fields = {f.name for f in dataclasses.fields(cls)}
-        norm = {str(k).replace("-", "_"): v for k, v in data.items()}
+        # Parsed values as they came: `__post_init__` checks each one.
+        norm: dict[str, Any] = {str(k).replace("-", "_"): v for k, v in data.items()}
         unknown = sorted(set(norm) - fields)
         if unknown:
             raise DynidError(
@@ -543,15 +549,17 @@ def _filter_block(plan: FilterPlan, q: np.ndarray, qd: np.ndarray | None, tau: n
     dt = plan.dt
     c = plan.config
     if c.method == "butterworth":
-        if plan.joint_sos is not None:
+        joint_sos, sos = plan.joint_sos, plan.sos
+        if joint_sos is not None:
 
             def filt(x: np.ndarray) -> np.ndarray:
                 # Column j through joint j's filter (the torque of joint j too: its equation's own).
-                return np.column_stack([sosfiltfilt(s, x[:, j]) for j, s in enumerate(plan.joint_sos)])
+                return np.column_stack([sosfiltfilt(s, x[:, j]) for j, s in enumerate(joint_sos)])
         else:
+            assert sos is not None  # a Butterworth plan always has its sections (`_butterworth_shape`)
 
             def filt(x: np.ndarray) -> np.ndarray:
-                return sosfiltfilt(plan.sos, x)
+                return sosfiltfilt(sos, x)
 
         qf = filt(q)
         if c.velocity == "logged":
@@ -587,7 +595,7 @@ def _continuous_mask(continuous: Sequence[bool] | RobotModel | None, n: int) -> 
     if continuous is None:
         return np.zeros(n, dtype=bool)
     if hasattr(continuous, "joints"):
-        mask = np.array([bool(j.continuous) for j in continuous.joints])  # type: ignore[union-attr]
+        mask = np.array([bool(j.continuous) for j in continuous.joints])
     else:
         mask = np.asarray(continuous, dtype=bool)
     if mask.shape != (n,):

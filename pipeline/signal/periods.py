@@ -134,7 +134,7 @@ def average_periods(
     if continuous is None:
         mask = np.zeros(n, dtype=bool)
     elif hasattr(continuous, "joints"):
-        mask = np.array([bool(j.continuous) for j in continuous.joints])  # type: ignore[union-attr]
+        mask = np.array([bool(j.continuous) for j in continuous.joints])
     else:
         mask = np.asarray(continuous, dtype=bool)
     q = log.position

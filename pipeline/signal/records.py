@@ -12,7 +12,7 @@ import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from dynid.pipeline.common.values import ArrayValue
@@ -97,7 +97,9 @@ class DifferentiationRecord(ArrayValue):
             raise DynidError(f"differentiation record lacks {', '.join(missing)}", path=source)
         names = {f.name for f in dataclasses.fields(cls)}
         values: dict[str, Any] = {k: v for k, v in data.items() if k in names}
-        values["config"] = DifferentiationConfig.from_dict(dict(data["config"]), source=source)
+        values["config"] = DifferentiationConfig.from_dict(
+            dict(cast("Mapping[str, object]", data["config"])), source=source
+        )
         values["unwrapped_joints"] = tuple(values.get("unwrapped_joints", ()))
         if values.get("joint_cutoffs_hz") is not None:
             values["joint_cutoffs_hz"] = tuple(float(v) for v in values["joint_cutoffs_hz"])
