@@ -93,7 +93,7 @@ class LimitSet:
 
     def to_dict(self) -> dict[str, object]:
         """JSON-ready form: one dict per joint (null where unlimited)."""
-        out = {}
+        out: dict[str, object] = {}
         for k, name in enumerate(self.joint_names):
             out[name] = {
                 "lower": float(self.lower[k]),
@@ -121,23 +121,26 @@ class ResolvedLimits:
 def _apply_override(arrays: dict[str, np.ndarray], names: tuple[str, ...], item: LimitOverride) -> None:
     if item.kind not in LIMIT_KINDS:
         raise DynidError(f"unknown limit kind '{item.kind}'", hint=f"Use one of {', '.join(LIMIT_KINDS)}")
+    index: int | slice
     if item.joint is None:
         index = slice(None)
     elif item.joint in names:
-        index = names.index(item.joint)  # type: ignore[assignment]
+        index = names.index(item.joint)
     else:
         raise DynidError(
             f"--{item.kind}-limit names joint '{item.joint}', which the robot does not have",
             hint=f"Joints are: {', '.join(names)}",
         )
     if item.kind == "position":
-        lo, hi = item.value  # type: ignore[misc]
+        assert not isinstance(item.value, int | float)  # a position override is a (lower, upper) pair
+        lo, hi = item.value
         if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
             raise DynidError(f"--position-limit {lo}:{hi} is not a range lower < upper")
         arrays["lower"][index] = lo
         arrays["upper"][index] = hi
     else:
-        value = float(item.value)  # type: ignore[arg-type]
+        assert not isinstance(item.value, tuple)  # a rate override is one number
+        value = float(item.value)
         if not value > 0:
             raise DynidError(f"--{item.kind}-limit must be positive, got {value}")
         arrays[item.kind][index] = value

@@ -211,7 +211,8 @@ def minimize_multistart(
                 return tracker.gradients(x, step)[1]
 
             try:
-                minimize(
+                # scipy-stubs types a constraint's fun as scalar-valued; SLSQP takes this vector one.
+                minimize(  # type: ignore[call-overload]  # see the line above
                     f,
                     np.array(x0, dtype=float),
                     jac=df,

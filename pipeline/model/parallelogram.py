@@ -60,6 +60,7 @@ from dynid.pipeline.model.robot import (
     inertial_vector,
 )
 from dynid.pipeline.model.toml_file import read_robot_toml
+from numpy.typing import ArrayLike
 
 KIND = "parallelogram"
 """Value of the top-level ``kind`` key of a parallelogram TOML."""
@@ -151,7 +152,7 @@ def _joint(table: object, index: int, path: Path) -> tuple[str, JointLimits, Dri
     return name, limits, drive
 
 
-def _frozen(arr: np.ndarray) -> np.ndarray:
+def _frozen(arr: ArrayLike) -> np.ndarray:
     arr = np.array(arr, dtype=float)
     arr.setflags(write=False)
     return arr

@@ -15,6 +15,7 @@ import html
 import math
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 _FONT = "font-family='system-ui,sans-serif'"
 _GRID = "#e4e4e4"
@@ -44,7 +45,7 @@ def nice_ticks(lo: float, hi: float, count: int = 5) -> np.ndarray:
     return ticks[(ticks >= lo - 1e-9 * step) & (ticks <= hi + 1e-9 * step)]
 
 
-def _limits(*arrays: np.ndarray) -> tuple[float, float]:
+def _limits(*arrays: ArrayLike) -> tuple[float, float]:
     vals = np.concatenate([np.asarray(a, dtype=float).ravel() for a in arrays])
     vals = vals[np.isfinite(vals)]
     if vals.size == 0:
@@ -61,7 +62,16 @@ class _Panel:
     """Maps data coordinates to a rectangle of the figure (y grows upward)."""
 
     def __init__(
-        self, x0: float, y0: float, w: float, h: float, xlim, ylim, *, xlog: bool = False, ylog: bool = False
+        self,
+        x0: float,
+        y0: float,
+        w: float,
+        h: float,
+        xlim: tuple[float, float],
+        ylim: tuple[float, float],
+        *,
+        xlog: bool = False,
+        ylog: bool = False,
     ) -> None:
         # A log axis maps log10 of the value linearly; its limits are positive data values.
         self.x0, self.y0, self.w, self.h = x0, y0, w, h
@@ -69,11 +79,11 @@ class _Panel:
         self.xlo, self.xhi = (math.log10(xlim[0]), math.log10(xlim[1])) if xlog else xlim
         self.ylo, self.yhi = (math.log10(ylim[0]), math.log10(ylim[1])) if ylog else ylim
 
-    def x(self, v):
+    def x(self, v: ArrayLike) -> np.ndarray:
         a = _log10(v) if self.xlog else np.asarray(v, dtype=float)
         return self.x0 + (a - self.xlo) / (self.xhi - self.xlo) * self.w
 
-    def y(self, v):
+    def y(self, v: ArrayLike) -> np.ndarray:
         a = _log10(v) if self.ylog else np.asarray(v, dtype=float)
         return self.y0 + self.h - (a - self.ylo) / (self.yhi - self.ylo) * self.h
 
@@ -157,8 +167,8 @@ class _Panel:
 
     def frame(
         self,
-        xticks,
-        yticks,
+        xticks: np.ndarray | list[float],
+        yticks: np.ndarray | list[float],
         *,
         xlabels: bool,
         ylabel: str,
@@ -334,8 +344,8 @@ def rel_std_plot(names: tuple[str, ...], rel_std_pct: np.ndarray) -> str:
         for j, name in enumerate(names)
     )
     body.append(labels)
-    for v, color in ((10.0, FLAG_COLORS[1]), (30.0, FLAG_COLORS[2])):
-        xx = float(p.x(np.log10(v)))
+    for pct, color in ((10.0, FLAG_COLORS[1]), (30.0, FLAG_COLORS[2])):
+        xx = float(p.x(np.log10(pct)))
         body.append(
             f"<path d='M{xx:.1f},{top:.1f}v{k * bh:.1f}' stroke='{color}' stroke-width='1' "
             "stroke-dasharray='4,3'/>"
@@ -343,7 +353,7 @@ def rel_std_plot(names: tuple[str, ...], rel_std_pct: np.ndarray) -> str:
     return _svg(width, height, body, "relative standard deviations")
 
 
-def _log10(v) -> np.ndarray:
+def _log10(v: ArrayLike) -> np.ndarray:
     """log10 with NaN (a break in a path) for values ≤ 0."""
     a = np.asarray(v, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -430,7 +440,9 @@ def _legend(items: list[tuple[str, str, str]], x: float, y: float) -> str:
     return "".join(out)
 
 
-def _grid(n: int, pw: float, ph: float, left: float, top: float, gx: float, gy: float):
+def _grid(
+    n: int, pw: float, ph: float, left: float, top: float, gx: float, gy: float
+) -> tuple[list[tuple[float, float]], float, float]:
     """Origins of `n` panels in rows of at most 4, and the figure's width and height."""
     cols = min(max(n, 1), 4)
     rows = math.ceil(n / cols) if n else 1
@@ -498,7 +510,9 @@ def spectrum_plot(
     return _svg(width, height, body, "position spectra with noise floor and cutoff")
 
 
-def binned_means(x: np.ndarray, y: np.ndarray, bins: int = 24, min_count: int = 3):
+def binned_means(
+    x: np.ndarray, y: np.ndarray, bins: int = 24, min_count: int = 3
+) -> tuple[np.ndarray, np.ndarray]:
     """Centres of `bins` equal bins over [min x, max x] and the mean of y in each (NaN in a bin
     with fewer than `min_count` samples)."""
     x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
