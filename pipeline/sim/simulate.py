@@ -382,6 +382,7 @@ def desired_at(trajectory: Log, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray
     k = np.clip(np.searchsorted(knots, t_s, side="right") - 1, 0, knots.size - 2)
     dt = (knots[k + 1] - knots[k])[:, None]
     s = np.clip((t_s - knots[k])[:, None] / dt, 0.0, 1.0)
+    nodes: tuple[np.ndarray, ...]
     if a is not None:
         basis, deg = _QUINTIC, 5
         nodes = (q[k], v[k] * dt, a[k] * dt**2, q[k + 1], v[k + 1] * dt, a[k + 1] * dt**2)
@@ -397,7 +398,8 @@ def desired_at(trajectory: Log, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray
     out = []
     for pw, scale in ((sp, 1.0), (dsp, 1.0 / dt), (ddsp, 1.0 / dt**2)):
         weights = pw @ basis.T  # (M, number of nodes)
-        out.append(sum(weights[:, i, None] * node for i, node in enumerate(nodes)) * scale)
+        # `sum` starts from the int 0, so its type says int too; with nodes it is an array.
+        out.append(np.asarray(sum(weights[:, i, None] * node for i, node in enumerate(nodes))) * scale)
     return out[0], out[1], (out[2] if a is not None else None)
 
 
@@ -430,7 +432,9 @@ def _feedback_rows(kp: np.ndarray, kd: np.ndarray, width: int) -> np.ndarray:
     return np.broadcast_to(k, (width, *k.shape[1:]))
 
 
-def _flow(loop: _Loop, q: np.ndarray, v: np.ndarray, u: np.ndarray, h: np.ndarray):
+def _flow(
+    loop: _Loop, q: np.ndarray, v: np.ndarray, u: np.ndarray, h: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """RK4 flow over one control period for every column: the end states (q, q̇), each (n, W).
 
     q, v, u : (n, W) start states and held commands; h : (W,) RK4 step of each period.
@@ -490,7 +494,9 @@ def _linearize(loop: _Loop, q: np.ndarray, v: np.ndarray, u: np.ndarray, stride:
     return _Linearization(grad.transpose(2, 0, 1)[hold], winv.transpose(2, 0, 1)[hold])
 
 
-def _jacobian(loop: _Loop, lin: _Linearization, v: np.ndarray, h: np.ndarray, k: np.ndarray):
+def _jacobian(
+    loop: _Loop, lin: _Linearization, v: np.ndarray, h: np.ndarray, k: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Approximate Jacobians of each control period's RK4 flow, sample-major.
 
     The plant is linearized at the periods' start states, ẋ ≈ A_c x + G u with
@@ -520,7 +526,17 @@ def _jacobian(loop: _Loop, lin: _Linearization, v: np.ndarray, h: np.ndarray, k:
     return big_l, big_m, big_l - big_m @ k
 
 
-def _sweep(a, l_mat, m_mat, resid, ubar, u, k, limit, flags):
+def _sweep(
+    a: np.ndarray,
+    l_mat: np.ndarray,
+    m_mat: np.ndarray,
+    resid: np.ndarray,
+    ubar: np.ndarray,
+    u: np.ndarray,
+    k: np.ndarray,
+    limit: np.ndarray,
+    flags: np.ndarray,
+) -> np.ndarray:
     """Newton correction e (W+1, 2n) through a window; exact clipping on flagged periods.
 
     a, l_mat, m_mat : (W, 2n, 2n), (W, 2n, 2n), (W, 2n, n); resid : (W, 2n); ubar, u : (W, n)
@@ -549,7 +565,16 @@ def _sweep(a, l_mat, m_mat, resid, ubar, u, k, limit, flags):
         start = int(np.argmax(wrong))
 
 
-def _solve_window(loop, x0, xd, ff, kp, kd, h, guess):
+def _solve_window(
+    loop: _Loop,
+    x0: np.ndarray,
+    xd: np.ndarray,
+    ff: np.ndarray,
+    kp: np.ndarray,
+    kd: np.ndarray,
+    h: np.ndarray,
+    guess: np.ndarray,
+) -> tuple[np.ndarray, int] | None:
     """Closed-loop states over one window by the batched fixed-point iteration.
 
     x0 : (2n,) exact start state; xd, ff : desired states (2n, W+1) and feedforward (n, W+1);
