@@ -17,7 +17,16 @@ _IA, _FV, _FC = 0, 1, 2
 
 
 @jit
-def _body_rows(s, j, acc, wd, w, z, carries, out):
+def _body_rows(
+    s: int,
+    j: int,
+    acc: np.ndarray,
+    wd: np.ndarray,
+    w: np.ndarray,
+    z: np.ndarray,
+    carries: np.ndarray,
+    out: np.ndarray,
+) -> None:
     """Body j's block of every row: Aⱼᵀ Zᵢⱼ where joint i carries j, else zero.
 
     acc = a − g, wd = ω̇, w = ω (n, 3) of the bodies in their frames; z (n, n, 6) the twists
@@ -62,21 +71,21 @@ def _body_rows(s, j, acc, wd, w, z, carries, out):
 
 @jit
 def regressor_rows(
-    q,
-    qd,
-    qdd,
-    parents,
-    revolute,
-    rot_t,
-    offset,
-    slide,
-    axis,
-    base_acc,
-    carries,
-    drive_codes,
-    coulomb,
-    out,
-):
+    q: np.ndarray,
+    qd: np.ndarray,
+    qdd: np.ndarray,
+    parents: np.ndarray,
+    revolute: np.ndarray,
+    rot_t: np.ndarray,
+    offset: np.ndarray,
+    slide: np.ndarray,
+    axis: np.ndarray,
+    base_acc: np.ndarray,
+    carries: np.ndarray,
+    drive_codes: np.ndarray,
+    coulomb: np.ndarray,
+    out: np.ndarray,
+) -> None:
     """Write the regressor rows of samples q, qd, qdd (m, n) into out (m, n, p).
 
     rot_t (n, 3, 3, 3): Rⱼᵀ = rot_t[j, 0] + cos qⱼ rot_t[j, 1] + sin qⱼ rot_t[j, 2] (child from

@@ -26,11 +26,16 @@ which would put a branch in every lane loop.
 Module-level functions, so numba's on-disk cache (``cache=True``) keeps them between processes.
 """
 
+from typing import TYPE_CHECKING
+
 import numba
 import numpy as np
 
+if TYPE_CHECKING:
+    from numba.core.compiler import CompilerBase
 
-def _no_alias_pipeline():  # type: ignore[no-untyped-def]
+
+def _no_alias_pipeline() -> "type[CompilerBase] | None":
     """numba's compiler with the `noalias` flag on (None where this numba has no such flag)."""
     try:
         from numba.core.compiler import Compiler, Flags
@@ -39,22 +44,31 @@ def _no_alias_pipeline():  # type: ignore[no-untyped-def]
     if not hasattr(Flags, "noalias"):  # pragma: no cover
         return None
 
-    class NoAliasCompiler(Compiler):  # type: ignore[misc]
-        def __init__(self, typingctx, targetctx, library, args, return_type, flags, locals):  # type: ignore[no-untyped-def]
+    class NoAliasCompiler(Compiler):
+        def __init__(  # numba's compiler state, passed through unchanged
+            self,
+            typingctx: object,
+            targetctx: object,
+            library: object,
+            args: object,
+            return_type: object,
+            flags: Flags,
+            locals: object,
+        ) -> None:
             flags = flags.copy()
-            flags.noalias = True
+            flags.noalias = True  # type: ignore[misc, assignment]  # not in the stub's Flags; hasattr checked
             super().__init__(typingctx, targetctx, library, args, return_type, flags, locals)
 
     return NoAliasCompiler
 
 
 _PIPELINE = _no_alias_pipeline()
-_OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy"}
+# cache, nogil, error_model="numpy" for every function (spelled out: the stub types each keyword).
 if _PIPELINE is not None:
-    jit = numba.njit(pipeline_class=_PIPELINE, **_OPTIONS)
+    jit = numba.njit(pipeline_class=_PIPELINE, cache=True, nogil=True, error_model="numpy")
 else:  # pragma: no cover
-    jit = numba.njit(**_OPTIONS)
-inline = numba.njit(inline="always", **_OPTIONS)
+    jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+inline = numba.njit(inline="always", cache=True, nogil=True, error_model="numpy")
 
 
 def lane_tag(lanes: int) -> tuple[int, ...]:
@@ -80,7 +94,7 @@ _COS = tuple((-1.0) ** k / float(np.prod(np.arange(1, 2 * k + 1, dtype=float))) 
 
 
 @inline
-def sincos(x):
+def sincos(x: float) -> tuple[float, float]:
     """(sin x, cos x) within a few units in the last place for |x| < 2²¹ π/2."""
     k = np.floor(x * (2.0 / np.pi) + 0.5)
     r = ((x - k * _PIO2_HI) - k * _PIO2_LO) - k * _PIO2_TAIL
@@ -108,7 +122,7 @@ _EXPM1 = tuple(1.0 / float(np.prod(np.arange(1, k + 1, dtype=float))) for k in r
 
 
 @inline
-def tanh(x):
+def tanh(x: float) -> float:
     """tanh x within a few units in the last place (NaN stays NaN)."""
     ax = abs(x)
     ax = 20.0 if ax > 20.0 else ax
@@ -129,12 +143,12 @@ def tanh(x):
 
 
 @inline
-def _cross(ax, ay, az, bx, by, bz):
+def _cross(ax: float, ay: float, az: float, bx: float, by: float, bz: float) -> tuple[float, float, float]:
     return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
 
 
 @jit
-def workspace(tag, n):
+def workspace(tag: tuple[int, ...], n: int) -> tuple[np.ndarray, ...]:
     """The scratch arrays of `acceleration` for n joints and len(tag) lanes."""
     L = len(tag)
     rot = np.empty(n * 9 * L)  # joint rotations, row-major 3×3
@@ -154,7 +168,7 @@ def workspace(tag, n):
 
 
 @jit
-def set_base(tag, kin, gravity):
+def set_base(tag: tuple[int, ...], kin: np.ndarray, gravity: np.ndarray) -> None:
     L = len(tag)
     base = kin.shape[0] - 9 * L
     for a in range(3):
@@ -165,7 +179,16 @@ def set_base(tag, kin, gravity):
 
 
 @jit
-def kinematics(tag, q, kind, r0, p0, axis, rot, pos):
+def kinematics(
+    tag: tuple[int, ...],
+    q: np.ndarray,
+    kind: np.ndarray,
+    r0: np.ndarray,
+    p0: np.ndarray,
+    axis: np.ndarray,
+    rot: np.ndarray,
+    pos: np.ndarray,
+) -> None:
     """Joint rotations and origins (parent frame) of every lane: origin · motion about/along the axis."""
     L = len(tag)
     n = kind.shape[0]
@@ -211,7 +234,20 @@ def kinematics(tag, q, kind, r0, p0, axis, rot, pos):
 
 
 @jit
-def bias_torque(tag, qd, parents, kind, axis, pi, rot, pos, kin, fm, moved, out):
+def bias_torque(
+    tag: tuple[int, ...],
+    qd: np.ndarray,
+    parents: np.ndarray,
+    kind: np.ndarray,
+    axis: np.ndarray,
+    pi: np.ndarray,
+    rot: np.ndarray,
+    pos: np.ndarray,
+    kin: np.ndarray,
+    fm: np.ndarray,
+    moved: np.ndarray,
+    out: np.ndarray,
+) -> None:
     """c + g by Newton–Euler (no friction) for every lane, body frames, base accelerating at −g.
 
     pi (n, 10, L) standard parameters about each body origin; `kin`'s base row must be set
@@ -333,7 +369,9 @@ def bias_torque(tag, qd, parents, kind, axis, pi, rot, pos, kin, fm, moved, out)
 
 
 @inline
-def _moved(m, pa, pb, rha, rhb, rr, diagonal, pp, pc):
+def _moved(
+    m: float, pa: float, pb: float, rha: float, rhb: float, rr: float, diagonal: bool, pp: float, pc: float
+) -> float:
     # −m [p]×² − [p]×[c]× − [c]×[p]× for c = R h: off-diagonal −m p_a p_b − p_a c_b − c_a p_b, plus
     # m pᵀp + 2 pᵀc on the diagonal.
     extra = -m * pa * pb - pa * rhb - rha * pb
@@ -343,7 +381,19 @@ def _moved(m, pa, pb, rha, rhb, rr, diagonal, pp, pc):
 
 
 @jit
-def mass_matrix(tag, parents, kind, axis, pi, rot, pos, comp, tmp, moved, out):
+def mass_matrix(
+    tag: tuple[int, ...],
+    parents: np.ndarray,
+    kind: np.ndarray,
+    axis: np.ndarray,
+    pi: np.ndarray,
+    rot: np.ndarray,
+    pos: np.ndarray,
+    comp: np.ndarray,
+    tmp: np.ndarray,
+    moved: np.ndarray,
+    out: np.ndarray,
+) -> None:
     """B(q) (n, n, L) by composite rigid bodies, lower triangle only (what `_solve` reads);
     entries of other branches are zero.
 
@@ -482,7 +532,22 @@ def mass_matrix(tag, parents, kind, axis, pi, rot, pos, comp, tmp, moved, out):
 
 
 @jit
-def acceleration(tag, q, qd, u, parents, kind, r0, p0, axis, pi, dr, eps, ws, out):
+def acceleration(
+    tag: tuple[int, ...],
+    q: np.ndarray,
+    qd: np.ndarray,
+    u: np.ndarray,
+    parents: np.ndarray,
+    kind: np.ndarray,
+    r0: np.ndarray,
+    p0: np.ndarray,
+    axis: np.ndarray,
+    pi: np.ndarray,
+    dr: np.ndarray,
+    eps: float,
+    ws: tuple[np.ndarray, ...],
+    out: np.ndarray,
+) -> None:
     """q̈ (n, L) = (B + B_m)⁻¹ (u − c − g − F_v q̇ − F_c tanh(q̇/ε) − F_o) for every lane.
 
     pi (n, 10, L), dr (n, 4, L) armature, viscous, Coulomb, offset; ws from `workspace` (with
@@ -499,7 +564,17 @@ def acceleration(tag, q, qd, u, parents, kind, r0, p0, axis, pi, dr, eps, ws, ou
 
 
 @jit
-def _drives(tag, n, qd, u, bias, dr, eps, bm, rhs):
+def _drives(
+    tag: tuple[int, ...],
+    n: int,
+    qd: np.ndarray,
+    u: np.ndarray,
+    bias: np.ndarray,
+    dr: np.ndarray,
+    eps: float,
+    bm: np.ndarray,
+    rhs: np.ndarray,
+) -> None:
     """B + B_m, and u − c − g − F_v q̇ − F_c tanh(q̇/ε) − F_o (its own function, so that its array
     arguments, which come out of the workspace tuple, are known not to alias)."""
     L = len(tag)
@@ -518,7 +593,15 @@ def _drives(tag, n, qd, u, bias, dr, eps, bm, rhs):
 
 
 @jit
-def _solve(tag, n, bm, rhs, tmp, ok, out):
+def _solve(
+    tag: tuple[int, ...],
+    n: int,
+    bm: np.ndarray,
+    rhs: np.ndarray,
+    tmp: np.ndarray,
+    ok: np.ndarray,
+    out: np.ndarray,
+) -> None:
     """out = B⁻¹ rhs by Cholesky B = L Lᵀ in place (lower; each entry minus its products in the
     order k = 0, 1, …), 1/L_jj once per column, then the two triangular solves. A pivot ≤ 0
     flags its lane and gives NaN or inf accelerations; nothing branches inside the lane loops.
@@ -572,7 +655,7 @@ def _solve(tag, n, bm, rhs, tmp, ok, out):
 
 
 @inline
-def _at(offset):
+def _at(offset: int) -> int:
     # An offset that LLVM can see is non-negative (and far from overflowing when a lane is
     # added). numba tests every signed index for a negative value to wrap around; when the offset
     # is a product of run-time values (or comes from `parents`), LLVM cannot drop that test, and
@@ -582,7 +665,7 @@ def _at(offset):
 
 
 @jit
-def _lanes_of(tag, rows, lo, count, flat):
+def _lanes_of(tag: tuple[int, ...], rows: np.ndarray, lo: int, count: int, flat: np.ndarray) -> None:
     """flat (n, m, L) ← rows[lo + r] (n, m) for r < count, the last one repeated in the padding."""
     L = len(tag)
     n, m = rows.shape[1], rows.shape[2]
@@ -594,7 +677,21 @@ def _lanes_of(tag, rows, lo, count, flat):
 
 
 @jit
-def forward_dynamics(tag, q, qd, u, parents, kind, r0, p0, axis, pi, dr, gravity, eps):
+def forward_dynamics(
+    tag: tuple[int, ...],
+    q: np.ndarray,
+    qd: np.ndarray,
+    u: np.ndarray,
+    parents: np.ndarray,
+    kind: np.ndarray,
+    r0: np.ndarray,
+    p0: np.ndarray,
+    axis: np.ndarray,
+    pi: np.ndarray,
+    dr: np.ndarray,
+    gravity: np.ndarray,
+    eps: float,
+) -> tuple[np.ndarray, np.ndarray]:
     """q̈ (N, n) at states (N, n) of one robot (pi (n, 10), dr (n, 4)) in blocks of L lanes; ok (N,)."""
     L = len(tag)
     count, n = q.shape
@@ -628,30 +725,30 @@ def forward_dynamics(tag, q, qd, u, parents, kind, r0, p0, axis, pi, dr, gravity
 
 @jit
 def _run_block(
-    tag,
-    parents,
-    kind,
-    r0,
-    p0,
-    axis,
-    pis,
-    drives,
-    gravity,
-    eps,
-    h,
-    substeps,
-    xd,
-    ff,
-    kp,
-    kd,
-    limit,
-    x0,
-    lo,
-    hi,
-    x,
-    ubar,
-    ok,
-):
+    tag: tuple[int, ...],
+    parents: np.ndarray,
+    kind: np.ndarray,
+    r0: np.ndarray,
+    p0: np.ndarray,
+    axis: np.ndarray,
+    pis: np.ndarray,
+    drives: np.ndarray,
+    gravity: np.ndarray,
+    eps: float,
+    h: np.ndarray,
+    substeps: int,
+    xd: np.ndarray,
+    ff: np.ndarray,
+    kp: np.ndarray,
+    kd: np.ndarray,
+    limit: np.ndarray,
+    x0: np.ndarray,
+    lo: int,
+    hi: int,
+    x: np.ndarray,
+    ubar: np.ndarray,
+    ok: np.ndarray,
+) -> None:
     """Integrate runs lo..hi−1 as the lanes of one block (see `closed_loop`); the lanes past hi
     repeat run hi − 1 and are dropped."""
     L = len(tag)
@@ -719,8 +816,25 @@ def _run_block(
 
 @numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
 def closed_loop(
-    tag, parents, kind, r0, p0, axis, pis, drives, gravity, eps, h, substeps, xd, ff, kp, kd, limit, x0
-):
+    tag: tuple[int, ...],
+    parents: np.ndarray,
+    kind: np.ndarray,
+    r0: np.ndarray,
+    p0: np.ndarray,
+    axis: np.ndarray,
+    pis: np.ndarray,
+    drives: np.ndarray,
+    gravity: np.ndarray,
+    eps: float,
+    h: np.ndarray,
+    substeps: int,
+    xd: np.ndarray,
+    ff: np.ndarray,
+    kp: np.ndarray,
+    kd: np.ndarray,
+    limit: np.ndarray,
+    x0: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Every run's closed loop, in blocks of len(tag) lanes spread over numba's threads.
 
     Returns x (R, 2n, K+1), ubar (R, n, K+1), ok (R,).
@@ -762,7 +876,18 @@ def closed_loop(
 
 
 @numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
-def mass_and_gravity(tag, q, parents, kind, r0, p0, axis, pi, drives, gravity):
+def mass_and_gravity(
+    tag: tuple[int, ...],
+    q: np.ndarray,
+    parents: np.ndarray,
+    kind: np.ndarray,
+    r0: np.ndarray,
+    p0: np.ndarray,
+    axis: np.ndarray,
+    pi: np.ndarray,
+    drives: np.ndarray,
+    gravity: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
     """(B + B_m)(q) (N, n, n) and g(q) (N, n) for states q (N, n) of one robot, in blocks of
     len(tag) lanes, 16 blocks per thread task."""
     L = len(tag)
