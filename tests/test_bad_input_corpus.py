@@ -138,7 +138,7 @@ def test_manifest_is_well_formed() -> None:
         assert c["exit_code"] in (0, 1, 2), c["id"]
         assert c["output"] in ("absent", "present"), c["id"]
         assert (c["exit_code"] == 0) == (c["output"] == "present"), c["id"]
-        assert c["args"][0] in cli.list_commands(None), c["id"]  # type: ignore[arg-type]
+        assert c["args"][0] in cli.list_commands(None), c["id"]  # type: ignore[arg-type]  # a group lists its commands without a context
         for arg in c["args"]:
             if arg.startswith("{cases}/"):
                 first = arg.removeprefix("{cases}/").split("/")[0]

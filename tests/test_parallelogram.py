@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
+from click.testing import CliRunner, Result
 from dynid.cli.main import cli
 from dynid.pipeline.analysis.coupling import analyze_coupling
 from dynid.pipeline.dynamics.equations import (
@@ -32,7 +32,7 @@ from dynid.pipeline.dynamics.equations import (
 from dynid.pipeline.dynamics.regressor import RegressorOptions, parameter_vector, regressor
 from dynid.pipeline.errors import RobotFileError
 from dynid.pipeline.model.load import describe, load_robot
-from dynid.pipeline.model.robot import Drive
+from dynid.pipeline.model.robot import Drive, RobotModel
 
 ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"
 DECOUPLED = ROBOTS / "parallelogram.toml"
@@ -121,7 +121,7 @@ def test_decoupled_arm_has_b_diagonal_and_constant_and_the_coupled_one_not() -> 
     np.testing.assert_allclose(coupled.closure["b12_cos"], 2.0 * 0.3 * 0.25 - 1.5 * 0.5 * 0.35)
 
 
-def _energy(model, q: np.ndarray, qd: np.ndarray, p: dict[str, float]) -> np.ndarray:  # type: ignore[no-untyped-def]
+def _energy(model: RobotModel, q: np.ndarray, qd: np.ndarray, p: dict[str, float]) -> np.ndarray:
     kinetic = 0.5 * np.einsum("ni,nij,nj->n", qd, mass_matrix(model, q, armature=True), qd)
     s1, s2 = np.sin(q[:, 0]), np.sin(q[:, 1])
     # U from the COM heights (Siciliano §7.3.3): y_c1 = lc1 s1, y_c2 = lc2 s2, y_c3 = l2 s2 + lc3 s1,
@@ -135,7 +135,7 @@ def _energy(model, q: np.ndarray, qd: np.ndarray, p: dict[str, float]) -> np.nda
     return kinetic + p["gravity"] * height
 
 
-def _rk4_drift(model, p: dict[str, float], h: float, duration: float) -> float:  # type: ignore[no-untyped-def]
+def _rk4_drift(model: RobotModel, p: dict[str, float], h: float, duration: float) -> float:
     q = np.array([[0.4, 2.2]])
     qd = np.array([[1.5, -2.0]])
     e0 = _energy(model, q, qd, p)[0]
@@ -253,7 +253,7 @@ def test_identification_on_a_simulated_log_recovers_the_base_parameters(identifi
     assert compared >= 8
 
 
-def _run(*args: str):  # type: ignore[no-untyped-def]
+def _run(*args: str) -> Result:
     return CliRunner().invoke(cli, [*args])
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
+from click.testing import CliRunner, Result
 from dynid.cli.main import cli
 from dynid.pipeline.dynamics.equations import inverse_dynamics
 from dynid.pipeline.logs.ingest import read_log_csv
@@ -20,11 +20,11 @@ TWO_R = ROBOTS / "planar_2r.toml"
 UR5 = ROBOTS / "ur5.urdf"
 
 
-def _run(*args: str):  # type: ignore[no-untyped-def]
+def _run(*args: str) -> Result:
     return CliRunner().invoke(cli, [*args])
 
 
-def _one_error(result, code: int, text: str) -> None:  # type: ignore[no-untyped-def]
+def _one_error(result: Result, code: int, text: str) -> None:
     assert result.exit_code == code, result.output
     assert text in result.stderr, result.stderr
     assert "Traceback" not in result.output

@@ -89,7 +89,9 @@ def test_feedforward_torques_equal_pinocchio_rnea_plus_drives(name: str) -> None
     assert np.all(np.abs(tau - expected) <= RTOL * scale)
 
 
-def _aba_jacobians(pmodel: object, data: object, model: RobotModel, q, qd, u):  # type: ignore[no-untyped-def]
+def _aba_jacobians(
+    pmodel: object, data: object, model: RobotModel, q: np.ndarray, qd: np.ndarray, u: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Central differences of q̈ = ABA(q, q̇, u − F_v q̇) in q, q̇ and u."""
     viscous = model.drive_array()[:, 1]
 
@@ -181,7 +183,9 @@ def test_complex_step_derivatives_agree_with_central_differences() -> None:
         der = torque_derivatives(model, q, qd, qdd)
         eye = np.eye(n)
 
-        def tau(qq, vv, model=model, qdd=qdd):  # type: ignore[no-untyped-def]
+        def tau(
+            qq: np.ndarray, vv: np.ndarray, model: RobotModel = model, qdd: np.ndarray = qdd
+        ) -> np.ndarray:
             return rigid_body_torque(model, qq, vv, qdd)[0]
 
         fd_q = np.column_stack([(tau(q + H * e, qd) - tau(q - H * e, qd)) / (2 * H) for e in eye])

@@ -323,13 +323,14 @@ def identify_drive_gains(
     # Refit with Gautier's weights, from each joint's residual σ of the unweighted fit.
     x, augmented = _solve(free, loaded, _gautier_weights(free, loaded, x))
     std, tau_c = _gain_std(free, loaded, x, augmented)
+    com_x, com_y, com_z = config.payload_com_m
     result = DriveGains(
         model.joint_names,
         x[base.n_base :],
         std,
         str(config.payload_log),
         float(config.payload_mass_kg),
-        tuple(float(c) for c in config.payload_com_m),  # type: ignore[arg-type]
+        (float(com_x), float(com_y), float(com_z)),
         float(tau_c),
         (free.rows, loaded.rows),
     )

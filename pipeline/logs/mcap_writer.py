@@ -349,7 +349,7 @@ def _message_index(times: np.ndarray, offsets: np.ndarray) -> bytes:
     return head + len(body).to_bytes(4, "little") + body
 
 
-def _compressor(compression: str, zstd_level: int):  # type: ignore[no-untyped-def]
+def _compressor(compression: str, zstd_level: int) -> tuple[Callable[[bytes], bytes], str]:
     """A chunk compressor for one file and its MCAP name (at zstd level 3, the mcap Writer's bytes)."""
     if compression == "zstd":
         import zstandard

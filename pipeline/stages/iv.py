@@ -128,6 +128,10 @@ def _instrument_sums(
         perturb_pct=0.0,
         sensors=sens.SensorConfig(encoder_bits=0, torque_noise=(0.0,), torque_noise_relative=False),
     )
+    # `_experiment_states` asserted all four present.
+    assert states.velocity is not None
+    assert states.acceleration is not None
+    assert states.effort is not None
     measured = (states.position, states.velocity, states.acceleration, states.effort)
 
     def sums_of(beta: np.ndarray) -> IVSums:
@@ -140,8 +144,12 @@ def _instrument_sums(
         assert sim.acceleration is not None
         t_sim = _relative_s(sim)
         _check_coverage(t_sim, t_exp, config.reference)
-        inst = tuple(_at(t_sim, x, t_exp) for x in (sim.position, sim.velocity, sim.acceleration))
-        return iv_sums(model, stack.options, regressor_columns, measured, inst, rows=rows)  # type: ignore[arg-type]
+        inst = (
+            _at(t_sim, sim.position, t_exp),
+            _at(t_sim, sim.velocity, t_exp),
+            _at(t_sim, sim.acceleration, t_exp),
+        )
+        return iv_sums(model, stack.options, regressor_columns, measured, inst, rows=rows)
 
     return sums_of
 

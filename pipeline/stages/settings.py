@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import cast
 
 from dynid.pipeline.dynamics.regressor import RegressorOptions
 from dynid.pipeline.estimation.estimate import Weighting
@@ -42,7 +43,8 @@ def _rows(rows: RowSelectionSummary | None) -> str:
 def _periods(record: Mapping[str, object] | None) -> str:
     if not record:
         return ""
-    return f", {record['periods']} periods of {float(record['period_s']):g} s averaged"  # type: ignore[arg-type]
+    period_s = cast("float", record["period_s"])  # a number in the JSON record
+    return f", {record['periods']} periods of {float(period_s):g} s averaged"
 
 
 def _cutoff(value: object) -> str:
