@@ -234,20 +234,7 @@ def kinematics(
 
 
 @jit
-def bias_torque(
-    tag: tuple[int, ...],
-    qd: np.ndarray,
-    parents: np.ndarray,
-    kind: np.ndarray,
-    axis: np.ndarray,
-    pi: np.ndarray,
-    rot: np.ndarray,
-    pos: np.ndarray,
-    kin: np.ndarray,
-    fm: np.ndarray,
-    moved: np.ndarray,
-    out: np.ndarray,
-) -> None:
+def bias_torque(tag, qd, parents, kind, axis, pi, rot, pos, kin, fm, moved, out):  # type: ignore[no-untyped-def]  # a kernel already near 120 lines: typed by numba, not here
     """c + g by Newton–Euler (no friction) for every lane, body frames, base accelerating at −g.
 
     pi (n, 10, L) standard parameters about each body origin; `kin`'s base row must be set
@@ -381,19 +368,7 @@ def _moved(
 
 
 @jit
-def mass_matrix(
-    tag: tuple[int, ...],
-    parents: np.ndarray,
-    kind: np.ndarray,
-    axis: np.ndarray,
-    pi: np.ndarray,
-    rot: np.ndarray,
-    pos: np.ndarray,
-    comp: np.ndarray,
-    tmp: np.ndarray,
-    moved: np.ndarray,
-    out: np.ndarray,
-) -> None:
+def mass_matrix(tag, parents, kind, axis, pi, rot, pos, comp, tmp, moved, out):  # type: ignore[no-untyped-def]  # a kernel already near 120 lines: typed by numba, not here
     """B(q) (n, n, L) by composite rigid bodies, lower triangle only (what `_solve` reads);
     entries of other branches are zero.
 
