@@ -182,10 +182,12 @@ class DifferentiationConfig:
             raise ValueError(f"period_start_s must be ≥ 0, not {self.period_start_s!r}")
         if self.joint_cutoffs_hz is not None:
             cuts: tuple[object, ...] = tuple(self.joint_cutoffs_hz)
-            numbers = [c for c in cuts if isinstance(c, int | float) and math.isfinite(c) and c > 0]
-            if not cuts or len(numbers) != len(cuts):
+            if not cuts or not all(isinstance(c, int | float) and math.isfinite(c) and c > 0 for c in cuts):
                 raise ValueError(f"joint_cutoffs_hz must be positive numbers, not {self.joint_cutoffs_hz!r}")
-            object.__setattr__(self, "joint_cutoffs_hz", tuple(float(c) for c in numbers))
+            # Every one is a number now (the filter only tells the type checker so).
+            object.__setattr__(
+                self, "joint_cutoffs_hz", tuple(float(c) for c in cuts if isinstance(c, int | float))
+            )
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {', '.join(METHODS)}, not {self.method!r}")
         if self.velocity not in VELOCITY_SOURCES:
