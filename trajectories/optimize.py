@@ -211,8 +211,7 @@ def minimize_multistart(
                 return tracker.gradients(x, step)[1]
 
             try:
-                # scipy-stubs types a constraint's fun as scalar-valued; SLSQP takes this vector one.
-                minimize(  # type: ignore[call-overload]  # see the line above
+                minimize(  # type: ignore[call-overload]  # scipy-stubs: a constraint's fun is scalar; SLSQP takes vectors
                     f,
                     np.array(x0, dtype=float),
                     jac=df,

@@ -615,8 +615,7 @@ def write_stack(path: str | Path, stack: Stack) -> None:
             {"blocks_t": stack.blocks.t, "blocks_tau": stack.blocks.tau, "blocks_rows": stack.blocks.rows}
         )
     with atomic_path(path, suffix=".npz") as tmp, open(tmp, "wb") as fh:
-        # The stub matches **arrays against allow_pickle: bool too; no key here is named so.
-        np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]  # see the line above
+        np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]  # the stub matches **arrays to allow_pickle: bool
 
 
 def _first_line(exc: BaseException) -> str:
