@@ -226,7 +226,7 @@ def _local_search(
     def dg(x: np.ndarray) -> np.ndarray:
         return tracker.gradients(x, step)[1]
 
-    minimize(
+    minimize(  # type: ignore[call-overload]  # scipy-stubs: a constraint's fun is scalar; SLSQP takes vectors
         f,
         np.array(x0, dtype=float),
         jac=df,

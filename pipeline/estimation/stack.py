@@ -615,7 +615,7 @@ def write_stack(path: str | Path, stack: Stack) -> None:
             {"blocks_t": stack.blocks.t, "blocks_tau": stack.blocks.tau, "blocks_rows": stack.blocks.rows}
         )
     with atomic_path(path, suffix=".npz") as tmp, open(tmp, "wb") as fh:
-        np.savez_compressed(fh, **arrays)
+        np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]  # the stub matches **arrays to allow_pickle: bool
 
 
 def _first_line(exc: BaseException) -> str:

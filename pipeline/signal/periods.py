@@ -189,8 +189,8 @@ def _continuous_mask(continuous: Sequence[bool] | RobotModel | np.ndarray | None
     """The (n,) mask of the joints to unwrap."""
     if continuous is None:
         return np.zeros(n, dtype=bool)
-    if hasattr(continuous, "joints"):
-        return np.array([bool(j.continuous) for j in continuous.joints])  # type: ignore[union-attr]
+    if isinstance(continuous, RobotModel):
+        return np.array([bool(j.continuous) for j in continuous.joints])
     return np.asarray(continuous, dtype=bool)
 
 
