@@ -60,6 +60,14 @@ def _body_rows(s, j, acc, wd, w, z, carries, out):
         out[s, i, base + 9] = ux * wyz - uy * wxz + uz * dz
 
 
+# One body on purpose (a compiled kernel may keep a long body where splitting costs speed). Its
+# split into helpers was measured with benchmarks/bench_regressor.py (100 000 samples, best of 5,
+# alternating with this body in one session; the inlined variant's rows checked bit-identical): the
+# per-joint steps as `inline="always"` or plain compiled helpers (`_motion`, `_twists`,
+# `_drive_columns`, called per sample and joint) took 0.15-0.16 s on the UR5 and 0.19 s on the
+# Panda against 0.055-0.057 s and 0.067-0.072 s here (2.7x slower); the forward recursion as one
+# compiled helper per sample 0.064-0.067 s and 0.078-0.082 s (10-15 % slower). Each such call
+# passes a dozen arrays and runs N or N·n times per call of the kernel.
 @jit
 def regressor_rows(
     q,

@@ -54,6 +54,9 @@ if _PIPELINE is not None:
     jit = numba.njit(pipeline_class=_PIPELINE, **_OPTIONS)
 else:  # pragma: no cover
     jit = numba.njit(**_OPTIONS)
+# Small functions, and the phases of a long kernel (`bias_torque`, `mass_matrix`, `_run_block`), are
+# inlined into their caller's numba IR, so the caller compiles to the loops of one body (measured:
+# the same time per lane in benchmarks/bench_simulate.py, the same bits).
 inline = numba.njit(inline="always", **_OPTIONS)
 
 
@@ -217,6 +220,13 @@ def bias_torque(tag, qd, parents, kind, axis, pi, rot, pos, kin, fm, moved, out)
     pi (n, 10, L) standard parameters about each body origin; `kin`'s base row must be set
     (`set_base`).
     """
+    _body_motions(tag, qd, parents, kind, axis, rot, pos, kin, moved)
+    _body_forces(tag, parents, kind, axis, pi, rot, pos, kin, fm, moved, out)
+
+
+@inline
+def _body_motions(tag, qd, parents, kind, axis, rot, pos, kin, moved):
+    """ω, α and a of every body in its frame into `kin`, from the base outwards."""
     L = len(tag)
     n = parents.shape[0]
     for j in range(n):
@@ -272,6 +282,14 @@ def bias_torque(tag, qd, parents, kind, axis, pi, rot, pos, kin, fm, moved, out)
                 kin[kj + 6 * L + r] = moved[6 * L + r] + 2.0 * t3x
                 kin[kj + 7 * L + r] = moved[7 * L + r] + 2.0 * t3y
                 kin[kj + 8 * L + r] = moved[8 * L + r] + 2.0 * t3z
+
+
+@inline
+def _body_forces(tag, parents, kind, axis, pi, rot, pos, kin, fm, moved, out):
+    """Each body's subtree force and moment about its origin into `fm`, from the leaves inwards;
+    out = each joint's share (its axis against the moment, or the force for a prismatic joint)."""
+    L = len(tag)
+    n = parents.shape[0]
     fm[:] = 0.0
     for j in range(n - 1, -1, -1):
         kj, fj, ij = 9 * L * j, 6 * L * j, 10 * L * j
@@ -351,6 +369,15 @@ def mass_matrix(tag, parents, kind, axis, pi, rot, pos, comp, tmp, moved, out):
     inertia I); a child's move to its parent's frame is h' = R h + m p,
     I' = R I Rᵀ − m [p]×² − [p]×[R h]× − [R h]×[p]× (the parallel-axis theorem about a moved point).
     """
+    _standard_composites(tag, parents, pi, comp)
+    out[:] = 0.0
+    _composites(tag, parents, rot, pos, comp, moved)
+    _columns(tag, parents, kind, axis, rot, pos, comp, tmp, out)
+
+
+@inline
+def _standard_composites(tag, parents, pi, comp):
+    """Each body's own 10 parameters as a composite (mass, h, the 9 entries of I) in `comp`."""
     L = len(tag)
     n = parents.shape[0]
     # Inertia rows (I00 I01 I02 | I01 I11 I12 | I02 I12 I22) from the 6 standard entries.
@@ -365,7 +392,13 @@ def mass_matrix(tag, parents, kind, axis, pi, rot, pos, comp, tmp, moved, out):
             comp[cj + 10 * L + r] = pi[ij + 6 * L + r]
             comp[cj + 11 * L + r] = pi[ij + 8 * L + r]
             comp[cj + 12 * L + r] = pi[ij + 9 * L + r]
-    out[:] = 0.0
+
+
+@inline
+def _composites(tag, parents, rot, pos, comp, moved):
+    """Each child's composite moved to its parent's frame and added to the parent's, leaves first."""
+    L = len(tag)
+    n = parents.shape[0]
     for j in range(n - 1, -1, -1):
         p = parents[j]
         if p < 0:
@@ -423,6 +456,14 @@ def mass_matrix(tag, parents, kind, axis, pi, rot, pos, comp, tmp, moved, out):
         for e in range(13):
             for r in range(L):
                 comp[cp + e * L + r] += moved[e * L + r]
+
+
+@inline
+def _columns(tag, parents, kind, axis, rot, pos, comp, tmp, out):
+    """Column i of B: joint i's unit motion times its composite, carried to the root through
+    its ancestors, each ancestor's row its axis against the carried wrench."""
+    L = len(tag)
+    n = parents.shape[0]
     # tmp rows 0..5: [moment about the origin; force] of column i's unit motion, body frame.
     for i in range(n):
         zx, zy, zz = axis[i, 0], axis[i, 1], axis[i, 2]
@@ -674,23 +715,8 @@ def _run_block(
             v[i * L + r] = x0[lo + min(r, count - 1), n + i]
     for k in range(steps + 1):
         g = 0 if constant else k
-        for r in range(count):
-            for i in range(n):
-                x[lo + r, i, k] = q[i * L + r]
-                x[lo + r, n + i, k] = v[i * L + r]
-        # The PD command of every lane (shared gains and desired state), then its saturation.
-        for i in range(n):
-            for r in range(L):
-                s[r] = ff[k, i]
-            for j in range(n):
-                gp, gd, qj, vj = kp[g, i, j], kd[g, i, j], xd[k, j], xd[k, n + j]
-                for r in range(L):
-                    s[r] += gp * (qj - q[j * L + r]) + gd * (vj - v[j * L + r])
-            for r in range(count):
-                ubar[lo + r, i, k] = s[r]
-            lim = limit[i]
-            for r in range(L):
-                u[i * L + r] = min(max(s[r], -lim), lim)
+        _record(tag, n, k, lo, count, q, v, x)
+        _command(tag, n, k, g, lo, count, q, v, xd, ff, kp, kd, limit, s, ubar, u)
         if k == steps:
             break
         dt = h[k]
@@ -715,6 +741,35 @@ def _run_block(
                 v[e] = v[e] + sixth * (a1[e] + 2.0 * a2[e] + 2.0 * a3[e] + a4[e])
     for r in range(count):
         ok[lo + r] = ws[9][r]
+
+
+@inline
+def _record(tag, n, k, lo, count, q, v, x):
+    """The state of runs lo..lo+count−1 at instant k into x."""
+    L = len(tag)
+    for r in range(count):
+        for i in range(n):
+            x[lo + r, i, k] = q[i * L + r]
+            x[lo + r, n + i, k] = v[i * L + r]
+
+
+@inline
+def _command(tag, n, k, g, lo, count, q, v, xd, ff, kp, kd, limit, s, ubar, u):
+    """The PD command of every lane at instant k (shared gains and desired state) into ubar, then
+    its saturation into u."""
+    L = len(tag)
+    for i in range(n):
+        for r in range(L):
+            s[r] = ff[k, i]
+        for j in range(n):
+            gp, gd, qj, vj = kp[g, i, j], kd[g, i, j], xd[k, j], xd[k, n + j]
+            for r in range(L):
+                s[r] += gp * (qj - q[j * L + r]) + gd * (vj - v[j * L + r])
+        for r in range(count):
+            ubar[lo + r, i, k] = s[r]
+        lim = limit[i]
+        for r in range(L):
+            u[i * L + r] = min(max(s[r], -lim), lim)
 
 
 @numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
