@@ -106,7 +106,7 @@ def test_auto_cutoffs_are_per_joint_and_recorded():
     t_ns = np.arange(40_000, dtype=np.int64) * 1_000_000
     log = Log(t_ns=t_ns, joint_names=("a", "b"), position=np.column_stack([qa, qb]))
     auto = differentiate(log)
-    d = auto.meta["differentiate"]
+    d = auto.record.sections["differentiate"]
     cuts = d["joint_cutoffs_hz"]
     assert cuts == pytest.approx(list(choose_cutoffs(log.position, FS).cutoff_hz))
     assert cuts[1] > 2 * cuts[0]
@@ -285,7 +285,7 @@ def test_streamed_auto_cutoffs_equal_the_whole_log():
     pieces = [log.replace(t_ns=log.t_ns[c], position=log.position[c]) for c in cuts]
     stream = differentiate_stream(pieces, DifferentiationConfig(), block_min=4096)
     streamed = list(stream)
-    assert stream.meta["differentiate"]["joint_cutoffs_hz"] == whole.meta["differentiate"]["joint_cutoffs_hz"]
+    assert stream.document["joint_cutoffs_hz"] == whole.record.sections["differentiate"]["joint_cutoffs_hz"]
     acc = np.concatenate([p.acceleration for p in streamed])
     np.testing.assert_allclose(
         acc, whole.acceleration, rtol=1e-9, atol=1e-9 * np.abs(whole.acceleration).max()

@@ -12,6 +12,7 @@ from click.testing import CliRunner
 from dynid.cli.main import cli
 from dynid.pipeline.errors import DynidError, SignalError
 from dynid.pipeline.logs.log import Log, write_log_csv
+from dynid.pipeline.logs.records import LogRecord
 from dynid.pipeline.signal.differentiate import (
     DifferentiationConfig,
     differentiate,
@@ -85,7 +86,7 @@ def test_butterworth_sines_jittered_within_derived_bound():
     t_ns = jittered_times(20_000, 1000.0, rng, jitter=0.25)
     log = sine_log(motion, t_ns, NAMES)
     states = differentiate(log, DifferentiationConfig(cutoff_hz=10.0))
-    d = states.meta["differentiate"]
+    d = states.record.sections["differentiate"]
     fs, fc = d["rate_hz"], d["cutoff_hz"]
     assert fc == 10.0
     assert d["order"] == 4
@@ -201,7 +202,7 @@ def test_default_trim_is_the_settling_of_the_slowest_pole():
     t_ns = jittered_times(5000, 200.0)
     log = Log(t_ns=t_ns, joint_names=("a",), position=np.sin(np.arange(5000) / 100.0)[:, None])
     s = differentiate(log, DifferentiationConfig(cutoff_hz=10.0))
-    d = s.meta["differentiate"]
+    d = s.record.sections["differentiate"]
     _, p, _ = signal.sos2zpk(signal.butter(4, 10.0, fs=200.0, output="sos"))
     expected = math.ceil(math.log(1e-5) / math.log(np.abs(p).max()))
     assert d["trim_samples"] == expected
@@ -221,8 +222,8 @@ def test_decimation_keeps_every_kth_filtered_sample():
     np.testing.assert_array_equal(dec.t_ns, full.t_ns[::4])
     np.testing.assert_array_equal(dec.acceleration, full.acceleration[::4])
     np.testing.assert_array_equal(dec.effort, full.effort[::4])
-    assert dec.meta["differentiate"]["output_rate_hz"] == pytest.approx(
-        full.meta["differentiate"]["rate_hz"] / 4
+    assert dec.record.sections["differentiate"]["output_rate_hz"] == pytest.approx(
+        full.record.sections["differentiate"]["rate_hz"] / 4
     )
     with pytest.raises(SignalError, match="decimating would alias"):
         differentiate(log, DifferentiationConfig(cutoff_hz=80.0, decimate=10))
@@ -240,7 +241,7 @@ def test_continuous_joints_are_unwrapped():
     assert np.abs(s.velocity[:, 0] - (3.0 + np.cos(2 * tg))).max() < 1e-4
     assert np.all(np.diff(s.position[:, 0]) > 0)
     assert np.abs(s.velocity[:, 1]).max() > 10  # the non-continuous column keeps its jumps
-    assert s.meta["differentiate"]["unwrapped_joints"] == ["wheel"]
+    assert s.record.sections["differentiate"]["unwrapped_joints"] == ["wheel"]
     off = differentiate(log, DifferentiationConfig(unwrap=False), continuous=(True, False))
     assert np.abs(off.velocity[:, 0]).max() > 10
 
@@ -250,15 +251,16 @@ def test_meta_records_how_states_were_made():
     t_ns = jittered_times(4000, 1000.0, rng, jitter=0.1)
     t_ns = np.concatenate([t_ns[:2000], t_ns[2003:]])  # a 4 ms hole: bridged, counted
     log = sine_log(SineMotion.random(3, rng), t_ns, NAMES)
-    log = log.replace(meta={"ingest": {"format": "csv"}})
+    log = log.replace(record=LogRecord.from_document({"ingest": {"format": "csv"}}))
     s = differentiate(log, DifferentiationConfig(cutoff_hz=12.0, order=3))
-    d = s.meta["differentiate"]
+    d = s.record.sections["differentiate"]
     for key in ("rate_hz", "cutoff_hz", "order", "method", "trimmed_samples", "max_interval_s", "decimate"):
         assert key in d
     assert (d["cutoff_hz"], d["order"], d["method"]) == (12.0, 3, "butterworth")
     assert d["n_long_intervals"] == 1
     assert d["max_interval_s"] == pytest.approx((t_ns[2000] - t_ns[1999]) * 1e-9)
-    assert s.meta["ingest"] == {"format": "csv"}
+    # The states keep the record of the log they came from.
+    assert s.record.read == log.record.read
     assert DifferentiationConfig.from_dict(d["config"]) == DifferentiationConfig(cutoff_hz=12.0, order=3)
 
 
@@ -298,8 +300,8 @@ def test_stream_equals_whole(cfg):
         got = np.concatenate([getattr(p, attr) for p in parts])
         ref = getattr(whole, attr)
         assert np.abs(got - ref).max() <= max(1e-9 * np.abs(ref).max(), floor / h**k), attr
-    assert stream.meta["differentiate"]["n_output_samples"] == whole.n_samples
-    assert stream.meta["differentiate"]["trimmed_samples"] == whole.meta["differentiate"]["trimmed_samples"]
+    assert stream.document["n_output_samples"] == whole.n_samples
+    assert stream.document["trimmed_samples"] == whole.record.sections["differentiate"]["trimmed_samples"]
 
 
 def test_stream_estimates_the_rate_like_the_whole_call():
@@ -322,7 +324,7 @@ def test_stream_memory_is_bounded():
     stream = differentiate_stream(iter(pieces), DifferentiationConfig(rate_hz=1000.0), block_min=8192)
     sizes = [p.n_samples for p in stream]
     assert max(sizes) < 20_000
-    assert sum(sizes) == stream.meta["differentiate"]["n_output_samples"]
+    assert sum(sizes) == stream.document["n_output_samples"]
 
 
 # --------------------------------------------------------------------------- bad inputs
@@ -368,7 +370,8 @@ def canonical(tmp_path):
     rng = np.random.default_rng(8)
     log = sine_log(SineMotion.random(3, rng), jittered_times(5000, 500.0, rng, jitter=0.2), NAMES)
     path = tmp_path / "log.csv"
-    write_log_csv(path, log.replace(meta={"ingest": {"format": "mcap", "topic": "/joint_states"}}))
+    record = LogRecord.from_document({"ingest": {"format": "mcap", "topic": "/joint_states"}})
+    write_log_csv(path, log.replace(record=record))
     return path, log
 
 

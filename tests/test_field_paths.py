@@ -143,7 +143,7 @@ def test_custom_message_in_mcap_equals_jointstate(arm_mcap, reference, truth):
     log = read_log(arm_mcap, JOINTS, FIELDS)
     _same(log, reference)
     np.testing.assert_array_equal(log.position, truth.position)
-    rec = log.meta["ingest"]
+    rec = log.record.to_document()["ingest"]
     assert rec["fields"]["names"] == "joint_names"
     assert rec["fields"]["stamp"] == "header.stamp"
     assert rec["decoder"] == "generic"
@@ -197,7 +197,7 @@ def test_headerless_message_uses_log_time_and_says_so(truth, folder):
     log = read_log(path, JOINTS, IngestConfig(topic="/commands", position_field="data"))
     np.testing.assert_array_equal(log.t_ns, truth.t_ns)
     np.testing.assert_array_equal(log.position, truth.position)  # robot order: no name field
-    rec = log.meta["ingest"]
+    rec = log.record.to_document()["ingest"]
     assert rec["fields"]["stamp"] == "log_time"
     assert any("has no header" in w for w in rec["warnings"])
     # Four joints' worth of values for three joints: a clear error.
@@ -293,7 +293,7 @@ def test_ros1_bag_jointstate_and_field_paths(truth, folder, reference):
     js = _ros1_bag(folder / "js.bag", truth)
     log = read_log(js, JOINTS)
     _same(log, reference)
-    assert log.meta["ingest"]["format"] == "ros1"
+    assert log.record.to_document()["ingest"]["format"] == "ros1"
     custom = _ros1_bag(folder / "arm.bag", truth, custom=True)
     cfg = IngestConfig(position_field="q", velocity_field="dq", effort_field="tau", name_field="names")
     _same(read_log(custom, JOINTS, cfg), reference)
@@ -400,5 +400,5 @@ def test_ros2idl_schema_goes_through_rosbags(tmp_path):
     log = read_log(path, mc.JOINTS, cfg)
     np.testing.assert_array_equal(log.t_ns, stamps)
     np.testing.assert_array_equal(log.position, q)
-    assert log.meta["ingest"]["schema_encoding"] == "ros2idl"
-    assert log.meta["ingest"]["fields"]["names"] == "name"
+    assert log.record.to_document()["ingest"]["schema_encoding"] == "ros2idl"
+    assert log.record.to_document()["ingest"]["fields"]["names"] == "name"

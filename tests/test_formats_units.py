@@ -64,7 +64,7 @@ def test_time_unit_is_inferred(tmp_path, rate, unit, scale, integer):
     vals = [round(v) for v in vals] if integer else list(vals)
     path = _vendor(tmp_path / "v.csv", vals, q)
     log = read_log(path, JOINTS, IngestConfig(**MAP))
-    rec = log.meta["ingest"]
+    rec = log.record.to_document()["ingest"]
     assert rec["time_unit"] == unit
     assert "time_unit_inferred" in rec
     expected = np.round(np.asarray(vals, dtype=float) * scale).astype(np.int64) if integer else None
@@ -78,8 +78,8 @@ def test_seconds_stay_seconds(tmp_path):
     t_ns, q = _motion(500, 200.0)
     path = _vendor(tmp_path / "s.csv", list(t_ns * 1e-9), q)
     log = read_log(path, JOINTS, IngestConfig(**MAP))
-    assert log.meta["ingest"]["time_unit"] == "s"
-    assert "time_unit_inferred" not in log.meta["ingest"]
+    assert log.record.to_document()["ingest"]["time_unit"] == "s"
+    assert "time_unit_inferred" not in log.record.to_document()["ingest"]
 
 
 def test_ambiguous_time_unit_is_refused(tmp_path):
@@ -178,7 +178,7 @@ def test_canonical_csv_and_parquet_round_trip_exactly(tmp_path):
     np.testing.assert_array_equal(pq.position, log.position)
     np.testing.assert_array_equal(pq.velocity, log.velocity)
     np.testing.assert_array_equal(pq.effort, log.effort)
-    assert pq.meta["ingest"]["format"] == "parquet"
+    assert pq.record.to_document()["ingest"]["format"] == "parquet"
 
 
 def test_parquet_missing_columns_is_one_clear_error(tmp_path):

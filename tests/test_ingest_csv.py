@@ -62,7 +62,7 @@ def test_canonical_csv_round_trip_is_exact(tmp_path, log):
     np.testing.assert_array_equal(back.effort, log.effort)
     assert back.acceleration is None
     assert back.effort_kind is EffortKind.CURRENT  # from the sidecar
-    assert back.meta["ingest"]["patterns"]["position"] == "q_{joint}"
+    assert back.record.to_document()["ingest"]["patterns"]["position"] == "q_{joint}"
 
 
 def test_joints_are_matched_by_name_and_reordered(tmp_path, log):
@@ -87,7 +87,7 @@ def test_chunks_equal_whole_read(tmp_path, log):
     np.testing.assert_array_equal(np.concatenate([p.t_ns for p in pieces]), whole.t_ns)
     np.testing.assert_array_equal(np.concatenate([p.position for p in pieces]), whole.position)
     assert whole.n_samples == log.n_samples - 5
-    assert stream.meta["ingest"]["n_masked"] == 5
+    assert stream.document["ingest"]["n_masked"] == 5
 
 
 # --------------------------------------------------------------------------- vendor layouts
@@ -102,7 +102,7 @@ def test_kuka_style_patterns_with_index(tmp_path, log):
     # The same layout is detected without patterns.
     auto = read_log(path, NAMES)
     np.testing.assert_array_equal(auto.effort, log.effort)
-    assert auto.meta["ingest"]["patterns"] == {
+    assert auto.record.to_document()["ingest"]["patterns"] == {
         "position": "q{i}",
         "velocity": "dq{i}",
         "acceleration": None,
@@ -124,7 +124,7 @@ def test_ur_rtde_space_delimited_zero_based_and_current(tmp_path, log):
     )
     cfg = IngestConfig(effort="actual_current_{i0}", effort_kind="current")
     back = read_log(path, NAMES, cfg)
-    assert back.meta["ingest"]["delimiter"] == "whitespace"
+    assert back.record.to_document()["ingest"]["delimiter"] == "whitespace"
     np.testing.assert_array_equal(back.position, log.position)
     np.testing.assert_array_equal(back.velocity, log.velocity)
     np.testing.assert_array_equal(back.effort, log.effort)
@@ -149,7 +149,7 @@ def test_joint_name_pattern_degrees_and_integer_ms(tmp_path, motion):
     )
     revolute = (True, False, True)
     back = read_log(path, NAMES, IngestConfig(time="stamp_ms", angle_unit="deg"), revolute=revolute)
-    assert back.meta["ingest"]["time_unit"] == "ms"
+    assert back.record.to_document()["ingest"]["time_unit"] == "ms"
     np.testing.assert_array_equal(back.t_ns - back.t_ns[0], t - t[0])
     np.testing.assert_allclose(back.position[:, [0, 2]], log.position[:, [0, 2]], rtol=1e-15, atol=1e-15)
     # The prismatic joint is not converted.
@@ -178,8 +178,8 @@ def test_isolated_nan_cells_mask_their_sample(tmp_path, log):
     keep = np.setdiff1d(np.arange(log.n_samples), [5, 77])
     np.testing.assert_array_equal(back.t_ns - back.t_ns[0], log.t_ns[keep] - log.t_ns[0])
     np.testing.assert_array_equal(back.velocity, log.velocity[keep])
-    assert back.meta["ingest"]["n_masked"] == 2
-    assert "dropped 2 of 500 rows" in back.meta["ingest"]["warnings"][0]
+    assert back.record.to_document()["ingest"]["n_masked"] == 2
+    assert "dropped 2 of 500 rows" in back.record.to_document()["ingest"]["warnings"][0]
 
 
 # --------------------------------------------------------------------------- config
@@ -419,11 +419,11 @@ def test_limit_tolerance_and_allowance(tmp_path, log):
     q = log.position.copy()
     q[10:110, 1] = 3.59  # an encoder slightly past its limit, within tolerance
     back = read_log(_csv_with_positions(tmp_path, log, q, "a.csv"), NAMES, limits=LIMITS3)
-    assert back.meta["ingest"]["warnings"] == []
+    assert back.record.to_document()["ingest"]["warnings"] == []
     np.testing.assert_array_equal(back.position, q)
     q[[200, 250, 300, 350, 400], 2] = -3.61
     back = read_log(_csv_with_positions(tmp_path, log, q, "b.csv"), NAMES, limits=LIMITS3)
-    (warning,) = back.meta["ingest"]["warnings"]
+    (warning,) = back.record.to_document()["ingest"]["warnings"]
     assert "5 sample(s) of column 'q3' outside joint_3's limits [-3, 3] rad by more than 0.6 rad" in warning
     assert "(e.g. -3.61 at data row 201); kept" in warning
     q[450, 2] = 3.7
@@ -450,7 +450,7 @@ def test_limit_allowance_counts_across_streamed_chunks(tmp_path, log):
         _csv_with_positions(tmp_path, log, q, "five.csv"), NAMES, chunk_rows=61, limits=LIMITS3
     )
     assert sum(p.n_samples for p in stream) == log.n_samples
-    assert "5 sample(s) of column 'q1'" in stream.meta["ingest"]["warnings"][0]
+    assert "5 sample(s) of column 'q1'" in stream.document["ingest"]["warnings"][0]
 
 
 def test_unlimited_degenerate_and_prismatic_limits(tmp_path, log):

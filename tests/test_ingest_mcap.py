@@ -79,8 +79,8 @@ def test_csv_mcap_and_rosbags_bags_give_identical_arrays(tmp_path, base_log):
     for name, log in logs.items():
         assert_same_log(log, base_log)
         assert log.n_samples == 3000, name
-    assert logs["bag_mcap"].meta["ingest"]["decoder"] == "vectorized"
-    assert logs["mcap"].meta["ingest"]["decoded"]["vectorized"] == 3000
+    assert logs["bag_mcap"].record.to_document()["ingest"]["decoder"] == "vectorized"
+    assert logs["mcap"].record.to_document()["ingest"]["decoded"]["vectorized"] == 3000
 
 
 def test_effort_kind_round_trips_through_mcap_metadata(tmp_path, base_log):
@@ -203,7 +203,7 @@ def messy_bag(tmp_path_factory, base_log):
 def test_messy_bag_is_cleaned(messy_bag, base_log):
     path, keep = messy_bag
     log = read_log(path, ARM)
-    rec = log.meta["ingest"]
+    rec = log.record.to_document()["ingest"]
     assert np.all(np.diff(log.t_ns) > 0)
     np.testing.assert_array_equal(log.t_ns, base_log.t_ns[keep])
     np.testing.assert_array_equal(log.position, base_log.position[keep])
@@ -219,7 +219,10 @@ def test_messy_bag_fast_equals_generic(messy_bag):
     path, _ = messy_bag
     fast = read_log(path, ARM)
     generic = read_log(path, ARM, decoder="generic")
-    assert generic.meta["ingest"]["decoded"]["generic"] == generic.meta["ingest"]["n_messages"]
+    assert (
+        generic.record.to_document()["ingest"]["decoded"]["generic"]
+        == generic.record.to_document()["ingest"]["n_messages"]
+    )
     assert_same_log(fast, generic)
 
 
@@ -231,7 +234,7 @@ def test_messy_bag_streamed_equals_whole(messy_bag):
     assert len(pieces) > 3
     np.testing.assert_array_equal(np.concatenate([p.t_ns for p in pieces]), whole.t_ns)
     np.testing.assert_array_equal(np.concatenate([p.effort for p in pieces]), whole.effort)
-    assert stream.meta["ingest"]["n_late"] == 0
+    assert stream.document["ingest"]["n_late"] == 0
 
 
 def test_robot_subset_and_missing_joint(messy_bag):
@@ -251,7 +254,10 @@ def test_zero_stamps_fall_back_to_log_time(tmp_path, base_log):
     path = write_messages_mcap(tmp_path / "zero.mcap", msgs)
     log = read_log(path, ARM)
     np.testing.assert_array_equal(log.t_ns, base_log.t_ns)
-    assert "3000 messages on /joint_states have header.stamp = 0" in log.meta["ingest"]["warnings"][0]
+    assert (
+        "3000 messages on /joint_states have header.stamp = 0"
+        in log.record.to_document()["ingest"]["warnings"][0]
+    )
 
 
 def test_velocity_never_filled_is_dropped_and_effort_can_be_skipped(tmp_path, base_log):
@@ -263,8 +269,8 @@ def test_velocity_never_filled_is_dropped_and_effort_can_be_skipped(tmp_path, ba
     assert log.velocity is None
     assert log.n_samples == 3000
     # A JointState without velocity is normal (q̇ is differentiated anyway): a note, not a warning.
-    assert log.meta["ingest"]["warnings"] == []
-    assert "velocity ignored" in log.meta["ingest"]["notes"][0]
+    assert log.record.to_document()["ingest"]["warnings"] == []
+    assert "velocity ignored" in log.record.to_document()["ingest"]["notes"][0]
     assert read_log(path, ARM, IngestConfig(effort="none")).effort is None
 
 
@@ -294,13 +300,16 @@ def test_truncated_mcap_recovers_complete_chunks(tmp_path, plain_bag, base_log):
     log = read_log(cut_file, ARM)
     assert log.n_samples == expected
     np.testing.assert_array_equal(log.position, base_log.position[:expected])
-    assert f"kept the {expected} messages of the complete chunks" in log.meta["ingest"]["warnings"][0]
+    assert (
+        f"kept the {expected} messages of the complete chunks"
+        in log.record.to_document()["ingest"]["warnings"][0]
+    )
     robot = write_urdf(tmp_path / "r.urdf", ARM)
     res = _run(["ingest", str(robot), str(cut_file), "-o", str(tmp_path / "o.csv")])
     assert res.exit_code == 0
     # Said once (it was logged both where it was found and where the file's warnings are collected).
     assert res.stderr.count("the file is truncated") == 1, res.stderr
-    assert sum("truncated" in w for w in log.meta["ingest"]["warnings"]) == 1
+    assert sum("truncated" in w for w in log.record.to_document()["ingest"]["warnings"]) == 1
 
 
 def _bad_bags(tmp_path: Path, plain_bag: Path, base_log) -> dict[str, tuple[Path, list[str], str]]:
@@ -425,7 +434,7 @@ def test_ros2idl_schema_uses_fast_path_and_generic_fallback(tmp_path, base_log):
         w.finish()
     fast = read_log(path, ARM)
     generic = read_log(path, ARM, decoder="generic")
-    assert fast.meta["ingest"]["schema_encoding"] == "ros2idl"
+    assert fast.record.to_document()["ingest"]["schema_encoding"] == "ros2idl"
     assert_same_log(fast, base_log)
     assert_same_log(generic, base_log)
 

@@ -91,7 +91,7 @@ def test_differentiate_averages_then_gives_one_period_of_states():
     log, _ = _log(seed=0, noise=False)
     cfg = DifferentiationConfig(periods=K, period_s=T, cutoff_hz=10.0)
     states = differentiate(log, cfg)
-    rec = states.meta["differentiate"]
+    rec = states.record.sections["differentiate"]
     n_p = round(T * RATE)
     assert states.n_samples == n_p
     assert rec["periods"]["periods"] == K

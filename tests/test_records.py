@@ -68,9 +68,10 @@ def test_model_file_gives_the_resolved_differentiation(chain):
 def test_ingest_record_round_trips_what_the_reader_wrote(chain, name):
     robot, out = chain
     log = read_log(out / name, load_robot(robot).joint_names)
-    record = IngestRecord.of(log.meta)
+    record = log.record.read
     assert record is not None
-    doc = log.meta.get("read") or log.meta["ingest"]
+    document = log.record.to_document()
+    doc = document.get("read") or document["ingest"]
     assert record.to_dict() == doc
     assert IngestRecord.from_dict(record.to_dict()) == record
     assert record.format == ("mcap" if name.endswith(".mcap") else "csv")
@@ -89,7 +90,7 @@ def test_differentiation_record_of_an_in_memory_log_and_bad_input(robots_dir):
     from dynid.pipeline.logs.log import Log
 
     states = differentiate(Log((t * 1e9).round().astype(np.int64), model.joint_names, q, effort=q))
-    record = DifferentiationRecord.from_dict(states.meta["differentiate"])
+    record = DifferentiationRecord.from_dict(states.record.sections["differentiate"])
     assert record.t_origin_ns == record.t0_ns == 0
     assert record.velocity == "differentiate"
     with pytest.raises(DynidError, match="lacks cutoff_hz"):
@@ -123,7 +124,7 @@ def test_states_record_round_trips_a_state_file(chain):
     robot, out = chain
     log = read_log_csv(out / "states.csv", load_robot(robot).joint_names)
     states = States.from_log(log)
-    assert states.differentiation == DifferentiationRecord.from_dict(log.meta["differentiate"])
+    assert states.differentiation == DifferentiationRecord.from_dict(log.record.sections["differentiate"])
     assert states.to_log() == log
     assert states.t_origin_ns == json.loads((out / "states.csv.json").read_text())["t0_ns"]
     with pytest.raises(DynidError, match="not a state set"):

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from dynid.pipeline.common.values import value_digest, values_equal
 from dynid.pipeline.logs.log import EffortKind, Log
+from dynid.pipeline.logs.records import LogRecord
 from dynid.pipeline.model.load import load_robot
 from dynid.pipeline.model.robot import Drive
 
@@ -54,7 +55,8 @@ def test_hash_is_a_stable_digest(ur5):
 def _log(**changes):
     t = np.arange(4, dtype=np.int64) * 1_000_000
     q = np.array([[0.0], [-0.0], [np.nan], [1.0]])
-    log = Log(t, ("j",), q, effort=np.ones((4, 1)), meta={"ingest": {"format": "csv", "n": 1}})
+    record = LogRecord.from_document({"ingest": {"format": "csv", "n": 1}})
+    log = Log(t, ("j",), q, effort=np.ones((4, 1)), record=record)
     return log.replace(**changes) if changes else log
 
 
@@ -70,7 +72,8 @@ def test_logs_compare_arrays_by_dtype_shape_and_elements():
     assert _log(effort_kind=EffortKind.CURRENT) != a
     assert _log(effort=np.ones((4, 1), dtype=np.float32)) != a  # dtype is part of the value
     assert _log(effort=np.ones((1, 4))) != a  # and shape
-    assert _log(meta={"ingest": {"format": "csv", "n": 1.0}}) != a  # 1 and 1.0 are different values
+    other = LogRecord.from_document({"ingest": {"format": "csv", "n": 1.0}})
+    assert _log(record=other) != a  # 1 and 1.0 are different values
 
 
 def test_values_equal_and_digest_agree_on_containers():

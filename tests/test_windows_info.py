@@ -81,7 +81,7 @@ def test_window_keeps_the_samples_inside(rest_log):
     inside = (t >= 4.0) & (t <= 24.0)
     np.testing.assert_array_equal(cut.t_ns, whole.t_ns[inside])
     np.testing.assert_array_equal(cut.position, whole.position[inside])
-    rec = cut.meta["ingest"]["windows"][0]
+    rec = cut.record.to_document()["ingest"]["windows"][0]
     assert rec["window"] == "4:24"
     assert rec["n_samples"] == int(inside.sum())
     # The same window in the log's own clock.

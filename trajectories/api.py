@@ -32,6 +32,7 @@ from dynid.pipeline.dynamics.regressor import RegressorOptions
 from dynid.pipeline.errors import DynidError, TrajectoryInfeasibleError
 from dynid.pipeline.estimation.base_params import find_base_parameters
 from dynid.pipeline.logs.log import Log
+from dynid.pipeline.logs.records import LogRecord
 from dynid.pipeline.model.robot import RobotModel
 from dynid.trajectories.criterion import (
     Conditioning,
@@ -242,7 +243,7 @@ class TrajectoryResult:
     Attributes
     ----------
     log : Log
-        t, q, q̇, q̈ on the uniform output grid (effort None); `log.meta` is `summary`.
+        t, q, q̇, q̈ on the uniform output grid (effort None); its record's sections are `summary`.
     summary : dict
         JSON-ready summary (see the CLI help for its keys).
     limits : ResolvedLimits
@@ -502,7 +503,7 @@ def _generate(model: RobotModel, config: TrajectoryConfig) -> TrajectoryResult:
         velocity=qd,
         acceleration=qdd,
         source=f"dynid trajectory ({config.mode.value}) of {model.source or model.name}",
-        meta=summary,
+        record=LogRecord.from_document(summary),
     )
     return TrajectoryResult(
         log=log,

@@ -28,7 +28,6 @@ import zlib
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from dynid.pipeline.common.atomic import atomic_path, to_jsonable
@@ -45,6 +44,7 @@ from dynid.pipeline.estimation.base_params import (
 from dynid.pipeline.estimation.rows import RowSelection
 from dynid.pipeline.estimation.sections import DataSummary, LogEntry, RowSelectionSummary, entry_of_states
 from dynid.pipeline.logs.log import EffortKind, Log
+from dynid.pipeline.logs.records import LogRecord
 from dynid.pipeline.model.robot import RobotModel
 from scipy.linalg import lapack
 
@@ -320,7 +320,7 @@ class StackBuilder:
         self._blocks = _BlockBuffer(n, r)
         self._t0_ns: int | None = None
         self._t_last_ns = 0
-        self._first_meta: dict[str, Any] = {}
+        self._first_record = LogRecord()
         self._source = ""
         self._effort_kind = "torque"
         self._base_index = np.asarray(base.independent)
@@ -363,7 +363,7 @@ class StackBuilder:
             return
         if self._t0_ns is None:
             self._t0_ns = int(log.t_ns[0])
-            self._first_meta = dict(log.meta)
+            self._first_record = log.record
             self._source = log.source
             self._effort_kind = log.effort_kind.value
         elif int(log.t_ns[0]) <= self._t_last_ns:
@@ -446,7 +446,7 @@ class StackBuilder:
     def _first_entry(self) -> tuple[LogEntry, ...]:
         """The log the first piece came from, as far as its records tell (the stages that read
         the logs replace it with one entry per log)."""
-        return entry_of_states(self._first_meta, self._source, int(self.n_samples))
+        return entry_of_states(self._first_record.to_document(), self._source, int(self.n_samples))
 
     def _row_selection(self) -> RowSelectionSummary | None:
         if self.selection is None:

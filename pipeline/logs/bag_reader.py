@@ -886,7 +886,6 @@ class _Assembler:
             effort=effort,
             effort_kind=self.kind,
             source=f"{self.path}:{self.topic}",
-            meta=self.meta,
         )
 
 

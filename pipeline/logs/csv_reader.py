@@ -539,7 +539,6 @@ class _CsvChunks:
             effort=sel["effort"],
             effort_kind=plan.kind,
             source=plan.source,
-            meta=plan.meta,
         )
 
     def _times(self, frame: pd.DataFrame) -> np.ndarray:

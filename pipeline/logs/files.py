@@ -6,9 +6,17 @@ state file; reading goes through `pipeline/logs/ingest.read_log`, which dispatch
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 
-from dynid.pipeline.logs.log import SIGNALS, Log, LogCsvWriter, states_time_origin_ns, write_log_csv
+from dynid.pipeline.logs.log import (
+    SIGNALS,
+    Log,
+    LogCsvWriter,
+    sidecar_document,
+    states_time_origin_ns,
+    write_log_csv,
+)
 from dynid.pipeline.logs.parquet import LogParquetWriter, is_parquet
 
 
@@ -21,20 +29,21 @@ def open_log_writer(
     return LogCsvWriter(path, joint_names, signals, t0_ns=t0_ns)
 
 
-def write_log_file(path: str | Path, log: Log, *, t0_ns: int | None = None) -> None:
+def write_log_file(
+    path: str | Path, log: Log, *, t0_ns: int | None = None, sections: Mapping[str, object] | None = None
+) -> None:
     """Write `log` in the canonical form of `path`'s extension (CSV + sidecar, or Parquet), atomically.
 
     `t0_ns`: the zero of the file's `t`, as in `write_log_csv` (None: a states file's source-log
     origin, else the first sample).
     """
     if not is_parquet(path):
-        write_log_csv(path, log, t0_ns=t0_ns)
+        write_log_csv(path, log, t0_ns=t0_ns, sections=sections)
         return
+    meta = sidecar_document(log, sections)
     if t0_ns is None:
-        t0_ns = states_time_origin_ns(log.meta)
+        t0_ns = states_time_origin_ns(meta)
     signals = tuple(attr for attr, _ in SIGNALS if getattr(log, attr) is not None)
-    meta = dict(log.meta)
-    meta.update({"effort_kind": log.effort_kind.value, "source": log.source})
     with LogParquetWriter(path, log.joint_names, signals, t0_ns=t0_ns) as writer:
         writer.add(log)
         writer.commit(meta)

@@ -517,7 +517,7 @@ def log_info(
     for piece in stream:
         stats.add(piece)
     stats.finish()
-    record = stream.meta.get("read") or stream.meta.get("ingest") or {}
+    record = stream.document.get("read") or stream.document.get("ingest") or {}
     assert stats.t_first is not None
     assert stats.t_last is not None
     duration = (stats.t_last - stats.t_first) * 1e-9

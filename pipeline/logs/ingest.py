@@ -15,7 +15,7 @@ samples longer than `max_masked_gap_s` is refused with its location, rather than
 differentiator would have to bridge. Values no joint signal can have (|x| > `MAX_ABS_VALUE` in SI
 units) are refused naming the column and row, and so are positions far outside the robot's joint
 limits when the caller passes them (`limits=position_limits(model)`, see `LimitChecker`): the usual
-cause is degrees read as radians. `Log.meta["ingest"]` records the file, the mapping actually used
+cause is degrees read as radians. `Log.record` (`LogRecord.read`) records the file, the mapping actually used
 and every warning.
 """
 
@@ -169,7 +169,7 @@ def iter_log_chunks(
     Returns
     -------
     LogStream
-        Iterate it for `Log` pieces; `stream.meta` holds the ingest record once exhausted.
+        Iterate it for `Log` pieces; `stream.record` holds the ingest record once exhausted.
     """
     config = config or IngestConfig()
     stream = _open_stream(
@@ -177,7 +177,7 @@ def iter_log_chunks(
     )
     if config.torque_constants is None:
         return stream
-    return LogStream((config.to_torque(piece) for piece in stream), stream.meta)
+    return LogStream((config.to_torque(piece) for piece in stream), stream.document)
 
 
 def read_log(
@@ -211,7 +211,7 @@ def read_log(
     Returns
     -------
     Log
-        Times int64 ns strictly increasing; `meta["ingest"]` says how it was read.
+        Times int64 ns strictly increasing; `record` says how it was read.
 
     Raises
     ------
@@ -227,7 +227,7 @@ def read_log(
     pieces = [config.to_torque(piece) for piece in stream]
     if not pieces:
         raise LogFormatError("no usable samples", path=path)
-    return concat_logs(pieces, stream.meta)
+    return concat_logs(pieces, stream.record)
 
 
 def read_log_csv(
@@ -265,4 +265,4 @@ def read_log_csv(
     pieces = [p for p in stream if p.n_samples]
     if not pieces:
         raise LogFormatError("no usable samples", path=path)
-    return concat_logs(pieces, stream.meta)
+    return concat_logs(pieces, stream.record)

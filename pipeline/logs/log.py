@@ -14,7 +14,6 @@ copy in seconds is `Log.t`.
 
 from __future__ import annotations
 
-import enum
 import json
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
@@ -25,7 +24,10 @@ import numpy as np
 from dynid.pipeline.common.atomic import atomic_path, write_json
 from dynid.pipeline.common.values import ArrayValue
 from dynid.pipeline.errors import LogFormatError
+from dynid.pipeline.logs.effort import EffortKind as EffortKind  # a field of Log: importable with it
+from dynid.pipeline.logs.effort import resolve_effort_kind as resolve_effort_kind
 from dynid.pipeline.logs.fastcsv import format_rows
+from dynid.pipeline.logs.records import LogRecord
 
 SIGNALS: tuple[tuple[str, str], ...] = (
     ("position", "q"),
@@ -34,13 +36,6 @@ SIGNALS: tuple[tuple[str, str], ...] = (
     ("effort", "tau"),
 )
 """(Log attribute, CSV column prefix) of each per-joint signal, in file column order."""
-
-
-class EffortKind(enum.Enum):
-    """What the effort channel holds: joint torque (N·m / N) or motor current (A)."""
-
-    TORQUE = "torque"
-    CURRENT = "current"
 
 
 @dataclass(frozen=True, eq=False)
@@ -57,8 +52,8 @@ class Log(ArrayValue):
     effort_kind : EffortKind
     source : str
         Where the samples came from (file, topic), for messages and reports.
-    meta : dict
-        JSON-serializable record of how the samples were made (filter settings, ...).
+    record : LogRecord
+        How the samples were read, and the other records of the file they came from.
     """
 
     t_ns: np.ndarray
@@ -69,7 +64,7 @@ class Log(ArrayValue):
     effort: np.ndarray | None = None
     effort_kind: EffortKind = EffortKind.TORQUE
     source: str = ""
-    meta: dict[str, Any] = field(default_factory=dict)
+    record: LogRecord = field(default_factory=LogRecord)
 
     @property
     def n_samples(self) -> int:
@@ -84,17 +79,6 @@ class Log(ArrayValue):
     def replace(self, **changes: Any) -> Log:
         """A copy with some fields changed."""
         return replace(self, **changes)
-
-
-def resolve_effort_kind(configured: str | None, recorded: object) -> EffortKind:
-    """What a log's effort channel holds: the kind the user configured (``--effort-kind``),
-    else the kind the file records (a sidecar's or an MCAP metadata's ``effort_kind``), else
-    joint torque. The one rule of every reader."""
-    if configured is not None:
-        return EffortKind(configured)
-    if recorded in ("torque", "current"):
-        return EffortKind(recorded)
-    return EffortKind.TORQUE
 
 
 def sidecar_path(path: str | Path) -> Path:
@@ -231,51 +215,52 @@ class LogCsvWriter(AtomicLogWriter):
         self._fh.close()
 
 
-def write_log_csv(path: str | Path, log: Log, *, t0_ns: int | None = None) -> None:
+def sidecar_document(log: Log, sections: Mapping[str, object] | None = None) -> dict[str, Any]:
+    """The sidecar of a canonical file written from `log`: its records, any extra `sections`
+    (e.g. a state set's ``differentiate``), its effort kind and source."""
+    meta = log.record.to_document()
+    meta.update(sections or {})
+    meta.update({"effort_kind": log.effort_kind.value, "source": log.source})
+    return meta
+
+
+def write_log_csv(
+    path: str | Path, log: Log, *, t0_ns: int | None = None, sections: Mapping[str, object] | None = None
+) -> None:
     """Write `log` in the canonical CSV form plus its sidecar JSON, both atomically.
 
     Values are written with 17 significant digits, so reading the file back gives
     bit-identical arrays and two runs give byte-identical files. `t0_ns` is the zero of the
     file's `t` (see `LogCsvWriter`); None: the origin of the log the states came from
-    (`states_time_origin_ns`) for states, else the first sample.
+    (`states_time_origin_ns`) for states, else the first sample. `sections` are added to the
+    sidecar (`sidecar_document`).
     """
     signals = tuple(attr for attr, _ in SIGNALS if getattr(log, attr) is not None)
-    meta = dict(log.meta)
-    meta.update({"effort_kind": log.effort_kind.value, "source": log.source})
+    meta = sidecar_document(log, sections)
     if t0_ns is None:
-        t0_ns = states_time_origin_ns(log.meta)
+        t0_ns = states_time_origin_ns(meta)
     with LogCsvWriter(path, log.joint_names, signals, t0_ns=t0_ns) as writer:
         writer.add(log)
         writer.commit(meta)
 
 
-def ingest_record(meta: Mapping[str, object]) -> dict[str, Any]:
-    """The record of the latest read of a log: ``meta["read"]`` when a canonical file was re-read
-    (its sidecar's ``ingest`` then is the first ingest's, e.g. the vendor mapping), else
-    ``meta["ingest"]``; {} when neither is a dict."""
-    for key in ("read", "ingest"):
-        value = meta.get(key)
-        if isinstance(value, dict):
-            return value
-    return {}
-
-
-def log_time_origin_ns(meta: Mapping[str, object], first_t_ns: int) -> int:
+def log_time_origin_ns(record: LogRecord, first_t_ns: int) -> int:
     """The zero (int ns, on the clock of `Log.t_ns`) of a log's own time axis.
 
-    The readers record it as ``t_origin_ns`` (`ingest_record`): a dynid canonical CSV's
+    The readers record it as ``t_origin_ns`` (`LogRecord.read`): a dynid canonical CSV's
     sidecar ``t0_ns`` (times are the file's own ``t``); 0 for any other CSV (times are its time
     column, in seconds); an MCAP/rosbag2 log's first message (the ``t`` that `dynid ingest`
     writes). An in-memory log without a record: its first sample, `first_t_ns`.
     """
-    origin = ingest_record(meta).get("t_origin_ns")
+    origin = record.t_origin_ns
     return origin if isinstance(origin, int) and not isinstance(origin, bool) else int(first_t_ns)
 
 
-def states_time_origin_ns(meta: Mapping[str, object]) -> int | None:
-    """The time origin of the log a state set came from (recorded by differentiation), or None."""
-    record = meta.get("differentiate")
-    origin = record.get("t_origin_ns") if isinstance(record, dict) else None
+def states_time_origin_ns(document: Mapping[str, object]) -> int | None:
+    """The time origin of the log a state set came from (its sidecar document's ``differentiate``
+    record), or None."""
+    record = document.get("differentiate")
+    origin = record.get("t_origin_ns") if isinstance(record, Mapping) else None
     return origin if isinstance(origin, int) and not isinstance(origin, bool) else None
 
 
@@ -315,8 +300,8 @@ def canonical_joint_names(path: str | Path) -> tuple[str, ...]:
     return names
 
 
-def concat_logs(pieces: Sequence[Log], meta: dict[str, object]) -> Log:
-    """Join time-ordered pieces of one log."""
+def concat_logs(pieces: Sequence[Log], record: LogRecord | None = None) -> Log:
+    """Join time-ordered pieces of one log (`record`: the whole log's, default the first piece's)."""
     if not pieces:
         raise ValueError("no pieces")
     first = pieces[0]
@@ -340,16 +325,28 @@ def concat_logs(pieces: Sequence[Log], meta: dict[str, object]) -> Log:
         effort=cat("effort"),
         effort_kind=first.effort_kind,
         source=first.source,
-        meta=meta,
+        record=first.record if record is None else record,
     )
 
 
 class LogStream:
-    """An iterable of time-ordered `Log` pieces; `meta` is complete once it is exhausted."""
+    """An iterable of time-ordered `Log` pieces from a reader, and its records.
 
-    def __init__(self, pieces: Iterator[Log], meta: dict[str, object]) -> None:
+    `document` is the reader's record as it fills it (the mapping first, the counts and
+    warnings once the log is exhausted), in its sidecar form; the readers and the stream
+    filters of `logs/` (windows, torque constants) write into it. Every piece yielded carries the
+    typed `LogRecord` of the moment, and `record` is complete once the stream is exhausted.
+    """
+
+    def __init__(self, pieces: Iterator[Log], document: dict[str, object]) -> None:
         self._pieces = pieces
-        self.meta = meta
+        self.document = document
+
+    @property
+    def record(self) -> LogRecord:
+        """The log's records (complete once the stream is exhausted)."""
+        return LogRecord.from_document(self.document)
 
     def __iter__(self) -> Iterator[Log]:
-        return self._pieces
+        for piece in self._pieces:
+            yield replace(piece, record=self.record)

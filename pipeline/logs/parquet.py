@@ -213,7 +213,6 @@ class _ParquetBatches:
             effort=arrays["effort"],
             effort_kind=plan.kind,
             source=plan.source,
-            meta=plan.meta,
         )
 
     def _signal(self, batch: Any, cols: list[str]) -> np.ndarray:

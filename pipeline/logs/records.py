@@ -1,9 +1,11 @@
-"""`IngestRecord`: how a log was read, the record that travels with it between stages.
+"""`IngestRecord`: how a log was read; `LogRecord`: what a `Log` carries about where it came from.
 
-A reader fills it as it goes (the mapping first, counts and warnings once the log is
-exhausted); it is written into sidecars (``ingest``, or ``read`` for the re-read of a canonical
-file) and into model.json. `IngestRecord.from_dict` reads it back from those documents;
-`to_dict` gives back the same document (the fields below plus the reader-specific `details`).
+A reader fills its record document as it goes (the mapping first, counts and warnings once the
+log is exhausted); `LogStream.record` and every piece it yields carry it typed. It is written
+into sidecars (``ingest``, or ``read`` for the re-read of a canonical file) and into model.json.
+`IngestRecord.from_dict` reads it back from those documents; `to_dict` gives back the same
+document (the fields below plus the reader-specific `details`). `LogRecord.from_document` and
+`to_document` are the one translation between a log's records and its sidecar.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any, cast
 
 from dynid.pipeline.common.values import ArrayValue
-from dynid.pipeline.logs.log import EffortKind, ingest_record, resolve_effort_kind
+from dynid.pipeline.logs.effort import EffortKind, resolve_effort_kind
 
 _FIELDS = (
     "format",
@@ -81,12 +83,6 @@ class IngestRecord(ArrayValue):
             details={k: v for k, v in data.items() if k not in _FIELDS or (k in _OPTIONAL and v is None)},
         )
 
-    @classmethod
-    def of(cls, meta: Mapping[str, object]) -> IngestRecord | None:
-        """The record of the latest read of a log from its `Log.meta` (`ingest_record`), or None."""
-        record = ingest_record(dict(meta))
-        return cls.from_dict(record) if record else None
-
     def to_dict(self) -> dict[str, Any]:
         """The JSON document (the keys a reader wrote, none added)."""
         out: dict[str, Any] = dict(self.details)
@@ -103,3 +99,65 @@ class IngestRecord(ArrayValue):
     def replace(self, **changes: Any) -> IngestRecord:
         """A copy with some fields changed."""
         return dataclasses.replace(self, **changes)
+
+
+@dataclass(frozen=True, eq=False)
+class LogRecord(ArrayValue):
+    """Where a log's samples came from, as it travels between stages.
+
+    Attributes
+    ----------
+    read : how these samples were read (None: made in memory, e.g. by the simulator)
+    origin : the first ingest of the data (a vendor file's mapping) when `read` re-read a dynid
+        canonical file; None otherwise
+    sections : the other sections of a canonical file's sidecar, kept as written so a file
+        written from the log records everything its source did (a state file's
+        ``differentiate``, identify's ``logs``, a simulation's ``simulation``, ...); each is
+        parsed by the stage that owns it (`signal.records.States.from_log`, ...)
+    """
+
+    read: IngestRecord | None = None
+    origin: IngestRecord | None = None
+    sections: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def t_origin_ns(self) -> int | None:
+        """The zero of the log's own time axis (see `log.log_time_origin_ns`), None if unrecorded."""
+        return None if self.read is None else self.read.t_origin_ns
+
+    @property
+    def is_states(self) -> bool:
+        """The log is a dynid state set (its sidecar records how it was differentiated)."""
+        return isinstance(self.sections.get("differentiate"), Mapping)
+
+    @classmethod
+    def from_document(cls, document: Mapping[str, object]) -> LogRecord:
+        """From a sidecar-shaped document: ``read`` (this read) and ``ingest`` (the first ingest),
+        or ``ingest`` alone; every other key is a section."""
+        read, ingest = document.get("read"), document.get("ingest")
+        latest = read if isinstance(read, Mapping) else ingest
+        first = ingest if isinstance(read, Mapping) and isinstance(ingest, Mapping) else None
+        return cls(
+            read=IngestRecord.from_dict(latest) if isinstance(latest, Mapping) else None,
+            origin=IngestRecord.from_dict(first) if isinstance(first, Mapping) else None,
+            sections={k: v for k, v in document.items() if k not in ("read", "ingest")},
+        )
+
+    def to_document(self) -> dict[str, Any]:
+        """The sidecar-shaped document (`from_document`'s inverse)."""
+        out: dict[str, Any] = dict(self.sections)
+        if self.origin is not None:
+            out["ingest"] = self.origin.to_dict()
+            if self.read is not None:
+                out["read"] = self.read.to_dict()
+        elif self.read is not None:
+            out["ingest"] = self.read.to_dict()
+        return out
+
+    def without(self, *names: str) -> LogRecord:
+        """A copy without some sections."""
+        return dataclasses.replace(self, sections={k: v for k, v in self.sections.items() if k not in names})
+
+    def with_sections(self, **sections: object) -> LogRecord:
+        """A copy with some sections added or replaced."""
+        return dataclasses.replace(self, sections={**self.sections, **sections})

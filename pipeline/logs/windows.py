@@ -120,7 +120,7 @@ def apply_windows(stream: LogStream, windows: tuple[WindowSpec, ...], path: str 
     """Keep the samples inside any of `windows` (all of them when there is none).
 
     The first sample of the unfiltered stream is the origin of relative windows. The ingest
-    record (``stream.meta["ingest"]`` or ``["read"]``) gains ``"windows"``: per window its
+    record (the stream's ``ingest`` or ``read`` document) gains ``"windows"``: per window its
     spelling, its absolute bounds in ns and the samples it kept.
 
     Raises
@@ -130,7 +130,7 @@ def apply_windows(stream: LogStream, windows: tuple[WindowSpec, ...], path: str 
     """
     if not windows:
         return stream
-    meta = stream.meta
+    meta = stream.document
     kept = [0] * len(windows)
     first_last: list[int | None] = [None, None]
     bounds: list[tuple[int | None, int | None]] = []

@@ -65,6 +65,7 @@ import numpy as np
 from dynid.pipeline.common.values import ArrayValue
 from dynid.pipeline.errors import DynidError, SignalError
 from dynid.pipeline.logs.log import Log, concat_logs, log_time_origin_ns
+from dynid.pipeline.logs.records import LogRecord
 from dynid.pipeline.model.robot import RobotModel
 from dynid.pipeline.signal.iir import butterworth_sos, sos_poles, sosfiltfilt
 from dynid.pipeline.signal.resample import (
@@ -750,7 +751,7 @@ class _SampleBuffer:
             self.tau = self.tau[i_keep:]
 
 
-def _block_states(plan: FilterPlan, block: _Block, t0: int, first: Log, meta: dict[str, Any]) -> Log | None:
+def _block_states(plan: FilterPlan, block: _Block, t0: int, first: Log, record: LogRecord) -> Log | None:
     """The states of a block's core, trimmed at the grid's ends and decimated (None when none is left)."""
     qf, v, a, tf = _filter_block(plan, block.q, block.qd, block.tau)
     k = np.arange(block.core_lo, block.core_hi)
@@ -770,7 +771,7 @@ def _block_states(plan: FilterPlan, block: _Block, t0: int, first: Log, meta: di
         effort=None if tf is None else np.ascontiguousarray(tf[rows]),
         effort_kind=first.effort_kind,
         source=first.source,
-        meta=meta,
+        record=record,
     )
 
 
@@ -786,7 +787,7 @@ class _Counts:
 class DifferentiationStream:
     """Iterator of state pieces from an iterable of time-ordered `Log` pieces.
 
-    `meta` (the record written to the sidecar) is complete once the iterator is exhausted.
+    `document` (the record written to the sidecar) is complete once the iterator is exhausted.
     See the module docstring for the block design.
     """
 
@@ -804,7 +805,9 @@ class DifferentiationStream:
         self._continuous = continuous
         self.path = path
         self.block_min = block_min
-        self.meta: dict[str, Any] = {}
+        self.document: dict[str, Any] = {}
+        """The record of how the states were made, in its sidecar form (``differentiate``),
+        complete once the stream is exhausted; `signal.records.DifferentiationRecord` types it."""
         self.plan: FilterPlan | None = None
         self._iter = self._run()
 
@@ -877,7 +880,9 @@ class DifferentiationStream:
         plan = self._head_plan(cfg, head, unwrap.mask)
         self.plan = plan
         t0 = int(first.t_ns[0])
-        meta = self._start_record(first, plan, n_head=n_head, unwrapped=unwrap.mask, averaged=averaged)
+        states_record = self._start_record(
+            first, plan, n_head=n_head, unwrapped=unwrap.mask, averaged=averaged
+        )
         buffer = _SampleBuffer(
             plan, t0, unwrap, n=n, has_effort=first.effort is not None, block_min=self.block_min
         )
@@ -887,13 +892,13 @@ class DifferentiationStream:
                 continue
             self._accept_piece(piece, buffer, counts)
             block = buffer.take_block()
-            out = None if block is None else _block_states(plan, block, t0, first, meta)
+            out = None if block is None else _block_states(plan, block, t0, first, states_record)
             if out is not None:
                 counts.n_output += out.n_samples
                 yield out
         total = buffer.grid_total()
         self._check_length(plan, total)
-        out = _block_states(plan, buffer.flush(total), t0, first, meta)
+        out = _block_states(plan, buffer.flush(total), t0, first, states_record)
         if out is not None:
             counts.n_output += out.n_samples
             yield out
@@ -968,7 +973,7 @@ class DifferentiationStream:
                 hint="Record a longer log, or lower --trim / raise --cutoff",
             )
 
-    # The record (`meta["differentiate"]`) is written by these two methods only.
+    # The record (`document`) is written by these two methods only.
 
     def _start_record(
         self,
@@ -978,12 +983,12 @@ class DifferentiationStream:
         n_head: int,
         unwrapped: np.ndarray,
         averaged: dict[str, Any] | None,
-    ) -> dict[str, Any]:
-        """Set `meta` (the first piece's, its record replaced) and return it: the states' meta.
+    ) -> LogRecord:
+        """Start `document` and return the states' record: the first piece's, with this
+        differentiation as its ``differentiate`` section (the form a state file's sidecar has).
 
         What is known before the first block; `_finish_record` adds the counts to the same dict.
         """
-        out_meta = {k: v for k, v in first.meta.items() if k != "differentiate"}
         record = plan.describe()
         record["rate_source"] = (
             "given"
@@ -992,21 +997,20 @@ class DifferentiationStream:
         )
         record["unwrapped_joints"] = [j for j, m in zip(first.joint_names, unwrapped, strict=True) if m]
         # States keep the time axis of the log they came from (their `t` is the log's `t`).
-        record["t_origin_ns"] = log_time_origin_ns(first.meta, int(first.t_ns[0]))
+        record["t_origin_ns"] = log_time_origin_ns(first.record, int(first.t_ns[0]))
         if averaged is not None:
             # The config as given (what a replay needs), not the one that ran on the average.
             record["config"] = self.config.to_dict()
             record["periods"] = averaged
             record["rate_source"] = "whole samples per period, near the log's rate"
-        out_meta["differentiate"] = record
-        self.meta = out_meta
-        return out_meta
+        self.document = record
+        return first.record.with_sections(differentiate=record)
 
     def _finish_record(self, counts: _Counts, *, n_grid: int, t0: int) -> None:
         """Add the counts, once every piece is read, to the record `_start_record` made."""
         assert self.plan is not None
         trim = self.plan.trim_n
-        self.meta["differentiate"].update(
+        self.document.update(
             {
                 "n_input_samples": counts.n_input,
                 "n_grid_samples": n_grid,
@@ -1044,7 +1048,7 @@ def differentiate_stream(
     -------
     DifferentiationStream
         Iterate for state pieces (position, velocity, acceleration, effort on the uniform grid);
-        `.meta` records how they were made once exhausted.
+        `.document` records how they were made once exhausted.
     """
     return DifferentiationStream(chunks, config, continuous=continuous, path=path, block_min=block_min)
 
@@ -1071,8 +1075,8 @@ def differentiate(
     -------
     Log
         States on the uniform grid: position (filtered), velocity, acceleration, effort (filtered;
-        None when the log has none). `meta["differentiate"]` records rate, cutoff, order, method,
-        trimmed samples, gaps and decimation.
+        None when the log has none). Its record's ``differentiate`` section records rate, cutoff,
+        order, method, trimmed samples, gaps and decimation (`signal.records.States` types it).
 
     Raises
     ------
@@ -1096,12 +1100,12 @@ def differentiate(
     else:
         stream = DifferentiationStream([log], config, continuous=continuous, path=path, block_min=2**62)
     pieces = list(stream)
-    meta = stream.meta
     if config.rate_hz is None:
-        meta["differentiate"]["rate_source"] = "median sampling interval"
-        meta["differentiate"]["config"] = config.to_dict()
+        stream.document["rate_source"] = "median sampling interval"
+        stream.document["config"] = config.to_dict()
     if not pieces:
         raise SignalError("no samples left after trimming", path=path)
+    record = pieces[0].record.with_sections(differentiate=stream.document)
     if len(pieces) == 1:
-        return pieces[0].replace(meta=meta)
-    return concat_logs(pieces, meta)
+        return pieces[0].replace(record=record)
+    return concat_logs(pieces, record)

@@ -139,7 +139,7 @@ def average_periods(
         effort=ta,
         effort_kind=log.effort_kind,
         source=log.source,
-        meta=log.meta,
+        record=log.record,
     )
     return PeriodAverage(log=out, rate_hz=rate_p, samples_per_period=n_p, copies_each_side=m, record=record)
 
@@ -149,7 +149,7 @@ def _joined(chunks: Iterable[Log], path: str | Path | None) -> Log:
     pieces = [p for p in chunks if p.n_samples]
     if not pieces:
         raise SignalError("the log has no samples", path=path)
-    log = pieces[0] if len(pieces) == 1 else concat_logs(pieces, pieces[0].meta)
+    log = pieces[0] if len(pieces) == 1 else concat_logs(pieces)
     t = log.t_ns
     if t.shape[0] < 2 or np.any(np.diff(t) <= 0):
         raise SignalError(

@@ -18,7 +18,7 @@ import numpy as np
 from dynid.pipeline.common.values import ArrayValue
 from dynid.pipeline.errors import DynidError, SignalError
 from dynid.pipeline.logs.log import EffortKind, Log, write_log_csv
-from dynid.pipeline.logs.records import IngestRecord
+from dynid.pipeline.logs.records import IngestRecord, LogRecord
 from dynid.pipeline.model.robot import RobotModel
 from dynid.pipeline.signal.differentiate import DifferentiationConfig, differentiate
 
@@ -142,9 +142,10 @@ class States(ArrayValue):
         How the log they came from was read.
     source : str
         Where the log came from (file, topic).
-    meta : dict
-        The source log's other metadata (its sidecar's keys, the reader's records as written),
-        kept so the states file records everything its log did.
+    record : LogRecord
+        The source log's records (how it was read, its sidecar's other sections), kept so the
+        states file records everything its log did; its ``differentiate`` section is
+        `differentiation`.
     """
 
     t_ns: np.ndarray
@@ -157,7 +158,7 @@ class States(ArrayValue):
     differentiation: DifferentiationRecord | None = None
     ingest: IngestRecord | None = None
     source: str = ""
-    meta: dict[str, Any] = field(default_factory=dict)
+    record: LogRecord = field(default_factory=LogRecord)
 
     @property
     def n_samples(self) -> int:
@@ -190,7 +191,7 @@ class States(ArrayValue):
                 path=path,
                 hint="Differentiate it first (dynid differentiate)",
             )
-        record = log.meta.get("differentiate")
+        record = log.record.sections.get("differentiate")
         return cls(
             t_ns=log.t_ns,
             joint_names=tuple(log.joint_names),
@@ -201,19 +202,20 @@ class States(ArrayValue):
             effort_kind=log.effort_kind,
             differentiation=(
                 DifferentiationRecord.from_dict(record, source=None if path is None else str(path))
-                if isinstance(record, dict)
+                if isinstance(record, Mapping)
                 else None
             ),
-            ingest=IngestRecord.of(log.meta),
+            ingest=log.record.read,
             source=log.source,
-            meta={k: v for k, v in log.meta.items() if k != "differentiate"},
+            record=log.record.without("differentiate"),
         )
 
     def to_log(self) -> Log:
-        """The canonical `Log` form (for the writers and the regressor), records in `meta`."""
-        meta: dict[str, Any] = dict(self.meta)
+        """The canonical `Log` form (for the writers and the regressor): the differentiation
+        record becomes its record's ``differentiate`` section, as a state file's sidecar has it."""
+        record = self.record
         if self.differentiation is not None:
-            meta["differentiate"] = self.differentiation.to_dict()
+            record = record.with_sections(differentiate=self.differentiation.to_dict())
         return Log(
             t_ns=self.t_ns,
             joint_names=self.joint_names,
@@ -223,7 +225,7 @@ class States(ArrayValue):
             effort=self.effort,
             effort_kind=self.effort_kind,
             source=self.source,
-            meta=meta,
+            record=record,
         )
 
 

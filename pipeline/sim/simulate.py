@@ -67,6 +67,7 @@ from dynid.pipeline.dynamics.regressor import (
 from dynid.pipeline.errors import ParameterFileError, SimulationError
 from dynid.pipeline.estimation.base_params import BaseParameters, find_base_parameters
 from dynid.pipeline.logs.log import EffortKind, Log
+from dynid.pipeline.logs.records import LogRecord
 from dynid.pipeline.model.robot import Drive, RobotModel
 from dynid.pipeline.sim import kernel as sim_kernel
 from dynid.pipeline.sim import sensors as sens
@@ -1078,7 +1079,7 @@ def _measure(model: RobotModel, config: SimulationConfig, run: _Run) -> Simulati
         effort=readings.effort[keep],
         effort_kind=readings.kind,
         source=f"dynid simulate ({model.name})",
-        meta=_simulation_meta(model, config, run.substeps, readings.noise_std),
+        record=LogRecord.from_document(_simulation_meta(model, config, run.substeps, readings.noise_std)),
     )
     q_des, qd_des = run.grid.q_des, run.grid.qd_des
     states = SimulatedStates(t_ns=t0 + t_ns, q=q, qd=qd, command=command, q_des=q_des, qd_des=qd_des)

@@ -41,7 +41,7 @@ class IngestSummary:
     @property
     def record(self) -> IngestRecord | None:
         """How the log was read (None only for a log no reader produced)."""
-        return IngestRecord.of(self.log.meta)
+        return self.log.record.read
 
     @property
     def duration_s(self) -> float:
@@ -148,7 +148,7 @@ def differentiate_file(
             limits=position_limits(model),
         )
         pieces.append(differentiate(raw, config, continuous=continuous, path=log_path))
-    joined = pieces[0] if len(pieces) == 1 else concat_logs(pieces, pieces[0].meta)
+    joined = pieces[0] if len(pieces) == 1 else concat_logs(pieces)
     states = States.from_log(joined, path=log_path)
     # CSV + sidecar (`write_states_csv`'s form) or Parquet, on the source log's time axis.
     write_log_file(output, states.to_log(), t0_ns=states.t_origin_ns)

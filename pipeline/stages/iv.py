@@ -16,7 +16,7 @@ instrument only needs to be correlated with the regressor, not exact.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -66,7 +66,8 @@ def folded_parameters(
 
 
 def _relative_s(states: Log) -> np.ndarray:
-    t0 = int(states.meta.get("differentiate", {}).get("t0_ns", states.t_ns[0]))
+    record = states.record.sections.get("differentiate")
+    t0 = int(record.get("t0_ns", states.t_ns[0])) if isinstance(record, Mapping) else int(states.t_ns[0])
     return (states.t_ns - t0).astype(np.float64) * 1e-9
 
 
@@ -79,7 +80,7 @@ def _experiment_states(states_of: Callable[[], Iterator[Log]]) -> Log:
     pieces = [p for p in states_of() if p.n_samples]
     if not pieces:
         raise DynidError("the log has no states for the IV estimate")
-    states = pieces[0] if len(pieces) == 1 else concat_logs(pieces, pieces[0].meta)
+    states = pieces[0] if len(pieces) == 1 else concat_logs(pieces)
     assert states.velocity is not None
     assert states.acceleration is not None
     assert states.effort is not None

@@ -37,7 +37,6 @@ from dynid.pipeline.logs.config import IngestConfig
 from dynid.pipeline.logs.info import SegmentFinder
 from dynid.pipeline.logs.ingest import iter_log_chunks
 from dynid.pipeline.logs.log import Log, LogStream, log_time_origin_ns
-from dynid.pipeline.logs.records import IngestRecord
 from dynid.pipeline.model.robot import RobotModel
 from dynid.pipeline.signal.differentiate import (
     DifferentiationConfig,
@@ -163,7 +162,7 @@ class StateSegment:
         if first is None and recipe.replay:
             raise SignalError("the log has no samples", path=path)
         head = [] if first is None else [first]
-        self.t_origin_ns = 0 if first is None else log_time_origin_ns(first.meta, int(first.t_ns[0]))
+        self.t_origin_ns = 0 if first is None else log_time_origin_ns(first.record, int(first.t_ns[0]))
         self.config = self._choose_config(recipe, first)
         self._stream: DifferentiationStream | None = None
         chained = itertools.chain(head, pieces)
@@ -200,13 +199,14 @@ class StateSegment:
         """How the states were made (complete once the pieces are exhausted), None: the log's own."""
         if self._stream is None:
             return None
-        record = self._stream.meta.get("differentiate")
+        record = self._stream.document
         return DifferentiationRecord.from_dict(record, source=str(self.path)) if record else None
 
     def entry(self, n_samples: int) -> LogEntry:
         """The record of this segment in a stack (once its pieces are exhausted)."""
-        meta = self._raw.meta
-        ingest = meta.get("ingest") or meta.get("read")
+        record = self._raw.record
+        # The first ingest of the data (a vendor file's mapping) when this read a canonical file.
+        ingest = record.origin or record.read
         segments = None
         if self._finder is not None:
             self._finder.finish()
@@ -214,7 +214,7 @@ class StateSegment:
         return LogEntry(
             path=str(self.path),
             n_samples=n_samples,
-            ingest=IngestRecord.from_dict(ingest) if isinstance(ingest, dict) and ingest else None,
+            ingest=ingest,
             differentiation=self.differentiation,
             window=self.window,
             segments=segments,
@@ -225,7 +225,7 @@ def _use_log_derivatives(recipe: StatesRecipe, first: Log, path: Path) -> bool:
     """Whether a replay uses the log's own q̇, q̈ (`Derivatives`)."""
     has_derivatives = first.velocity is not None and first.acceleration is not None
     if recipe.derivatives is Derivatives.AUTO:
-        is_states = isinstance(first.meta.get("differentiate"), dict)
+        is_states = first.record.is_states
         use_log = has_derivatives and (is_states or recipe.differentiation is None)
     else:
         use_log = recipe.derivatives is Derivatives.LOG

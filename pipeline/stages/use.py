@@ -31,6 +31,7 @@ from dynid.pipeline.errors import LogFormatError, ModelFileError, ParameterFileE
 from dynid.pipeline.estimation.model_file import read_model
 from dynid.pipeline.logs.ingest import read_log_csv
 from dynid.pipeline.logs.log import Log, write_log_csv
+from dynid.pipeline.logs.records import LogRecord
 from dynid.pipeline.model.load import load_robot
 from dynid.pipeline.model.robot import RobotModel
 from dynid.pipeline.stages.predict import check_model_matches
@@ -157,6 +158,11 @@ class TorqueResult:
         }
 
 
+def _feedforward_section(robot_path: str | Path, use: ModelInUse) -> dict[str, str]:
+    """What a feedforward torque file records of the model it used."""
+    return {"robot": str(robot_path), "parameters": use.parameters, "source": use.source}
+
+
 def feedforward_torques(
     robot_path: str | Path,
     trajectory_path: str | Path,
@@ -189,9 +195,7 @@ def feedforward_torques(
         traj.replace(
             effort=tau,
             source=str(trajectory_path),
-            meta={
-                "feedforward": {"robot": str(robot_path), "parameters": use.parameters, "source": use.source}
-            },
+            record=LogRecord(sections={"feedforward": _feedforward_section(robot_path, use)}),
         ),
     )
     return TorqueResult(
