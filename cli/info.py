@@ -1,4 +1,4 @@
-"""`dynid info`: describe logs (topics, joints, rate, gaps, static and saturated segments)."""
+"""`dynid info`: describe logs (topics, joints, rate, gaps, static and saturated stretches)."""
 
 from __future__ import annotations
 
@@ -29,7 +29,7 @@ from dynid.cli.options import (
 def info(logs: tuple[Path, ...], as_json: bool, **options: Any) -> None:
     """Describe each LOG (CSV, Parquet, .mcap, .db3, rosbag2 directory, ROS 1 .bag) like
     `ros2 bag info`: topics and types, joints, duration, rate and jitter, gaps, which of
-    position/velocity/acceleration/effort are present, static segments (every joint within
+    position/velocity/acceleration/effort are present, static stretches (every joint within
     2 mrad for ≥ 1 s), saturated efforts (held at ≥ 95 % of the joint's peak for ≥ 10 samples),
     and a --window that drops a static start and end. The joints are the log's own (a
     JointState's names, a CSV's q_<joint> / q{i} / actual_q_{i0} columns); the mapping options

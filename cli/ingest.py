@@ -42,7 +42,7 @@ def ingest(robot: Path, log: Path, output: Path, as_json: bool, **options: Any) 
     matched by name; sample time is header.stamp. Any other message type is read through field
     paths (--position-field feedback.positions ...); control_msgs/msg/DynamicJointState by
     interface name (--effort-field current). A CSV without a header row needs --columns;
-    --window T0:T1 keeps a time segment. Empty or NaN values mask their sample (never
+    --window T0:T1 keeps a time window. Empty or NaN values mask their sample (never
     zero); warnings go to stderr and OUT.json. Absurd values (|x| > 1e6 in SI units) and
     positions far outside the robot's joint limits (degrees read as radians: use --angle-unit
     deg) are refused, naming the column and row.

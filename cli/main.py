@@ -36,7 +36,7 @@ COMMANDS: dict[str, str] = {
 COMMAND_SUMMARIES: dict[str, str] = {
     "trajectory": "Generate an exciting, limit-respecting periodic trajectory.",
     "simulate": "Execute a trajectory under PD control and log sensors (CSV or MCAP).",
-    "info": "Describe logs: topics, joints, rate, gaps, static/saturated segments.",
+    "info": "Describe logs: topics, joints, rate, gaps, static/saturated stretches.",
     "ingest": "Turn a CSV, MCAP or rosbag2 log into the canonical CSV.",
     "differentiate": "Resample, zero-phase filter and differentiate a log into states.",
     "regressor": "Stack the regressor and torques of a state file into an .npz.",

@@ -404,7 +404,7 @@ def _window_decorators() -> tuple[F, ...]:
             metavar="T0:T1",
             multiple=True,
             help="Keep only T0 ≤ t ≤ T1, in seconds from the log's first sample (either side may be "
-            "empty: '5:', ':30'); repeat for several segments, each differentiated on its own "
+            "empty: '5:', ':30'); repeat for several windows, each differentiated on its own "
             "[whole log].",
         ),
         click.option(

@@ -1,4 +1,4 @@
-"""Time windows (--window, --window-abs) and `dynid info` on logs with known static segments.
+"""Time windows (--window, --window-abs) and `dynid info` on logs with known static stretches.
 
 The log: the planar 2R arm at rest for REST_S seconds, a sum-of-sines excitation, and at rest
 again; torques are the model's exact inverse dynamics (plus friction) at every sample, so the
@@ -150,7 +150,7 @@ def test_identify_with_and_without_window(rest_log, robot, tmp_path):
     assert "| suggestion |" in report
 
 
-def test_info_finds_the_static_segments(rest_log):
+def test_info_finds_the_static_stretches(rest_log):
     path, _ = rest_log
     info = log_info(path)
     assert info.joint_names == ("joint1", "joint2")
@@ -193,7 +193,7 @@ def test_info_cli_text_and_json(rest_log):
     path, _ = rest_log
     result = _run("info", path)
     assert result.exit_code == 0
-    assert "static segments" in result.stdout
+    assert "static stretches" in result.stdout
     assert "suggested: --window" in result.stdout
     data = json.loads(_run("info", path, "--json").stdout)
     assert data["logs"][0]["n_samples"] == int((2 * REST_S + MOVE_S) * RATE)

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 from dynid.pipeline.common.values import ArrayValue
-from dynid.pipeline.logs.info import SegmentSummary
+from dynid.pipeline.logs.info import StretchSummary
 from dynid.pipeline.logs.records import IngestRecord
 from dynid.pipeline.model.robot import DRIVE_NAMES, INERTIAL_NAMES
 from dynid.pipeline.signal.records import DifferentiationRecord
@@ -57,7 +57,8 @@ class LogEntry:
     path : the log file; n_samples : the states it gave to the stack;
     window : the ``--window``/``--window-abs`` text of this part (None: the whole log);
     ingest : how the log was read; differentiation : how its states were made (None: the log
-    held ready-made states); segments : its static and saturated stretches (None: not looked for).
+    held ready-made states); stretches : its static and saturated stretches (None: not looked
+    for; stored under the key ``segments`` in files).
     """
 
     path: str
@@ -65,14 +66,14 @@ class LogEntry:
     ingest: IngestRecord | None = None
     differentiation: DifferentiationRecord | None = None
     window: str | None = None
-    segments: SegmentSummary | None = None
+    stretches: StretchSummary | None = None
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {"path": self.path, "n_samples": self.n_samples}
         if self.window is not None:
             out["window"] = self.window
-        if self.segments is not None:
-            out["segments"] = self.segments.to_dict()
+        if self.stretches is not None:
+            out["segments"] = self.stretches.to_dict()
         out["ingest"] = None if self.ingest is None else self.ingest.to_dict()
         # "differentiate", as in every sidecar: the entry is written into state files' sidecars too.
         out["differentiate"] = {} if self.differentiation is None else self.differentiation.to_dict()
@@ -83,7 +84,7 @@ class LogEntry:
         """From a model.json's or a state file's sidecar's entry (``differentiate``: {} for none)."""
         ingest = data.get("ingest")
         diff = data.get("differentiate")
-        segments = data.get("segments")
+        stretches = data.get("segments")
         return cls(
             path=str(data.get("path", "")),
             n_samples=int(data.get("n_samples", 0)),  # type: ignore[call-overload]  # a JSON integer
@@ -94,7 +95,7 @@ class LogEntry:
                 else None
             ),
             window=None if data.get("window") is None else str(data["window"]),
-            segments=SegmentSummary.from_dict(segments) if isinstance(segments, Mapping) else None,
+            stretches=StretchSummary.from_dict(stretches) if isinstance(stretches, Mapping) else None,
         )
 
 

@@ -128,7 +128,7 @@ class Stack(ArrayValue):
     r_factors : ndarray, shape (n, r + 1, r + 1)
         Rᵢ with ``RᵢᵀRᵢ = [Ȳᵢ ūᵢ]ᵀ[Ȳᵢ ūᵢ]`` (base columns, then the torque column).
     rows : ndarray of int, shape (n,)
-        Number of rows (samples) of each joint.
+        Number of rows (equations: samples kept, see `RowSelection`) of each joint.
     motion : JointMotion
     trace : Trace
         Strided samples over the whole log, for plots.

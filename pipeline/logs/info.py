@@ -2,8 +2,8 @@
 
 For one log (CSV, Parquet, MCAP, rosbag2, .db3, ROS 1 .bag): its topics and types (bags) or
 columns (CSV), the joints read, the duration, the sampling rate and its jitter, gaps, which of
-position / velocity / acceleration / effort are present, the *static* segments (the robot at
-rest: nothing to learn about inertia or friction there), the *saturated* segments (an effort
+position / velocity / acceleration / effort are present, the *static* stretches (the robot at
+rest: nothing to learn about inertia or friction there), the *saturated* stretches (an effort
 stuck at its extreme value: a clipped or limited drive, whose torque is not the model's) and a
 suggested ``--window`` that drops a static start and end.
 
@@ -43,7 +43,7 @@ _MAX_LISTED = 20
 
 
 @dataclass(frozen=True)
-class Segment:
+class Span:
     """A time span [start_s, end_s] in seconds from the log's first sample."""
 
     start_s: float
@@ -59,7 +59,7 @@ class Segment:
         return out
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> Segment:
+    def from_dict(cls, data: Mapping[str, Any]) -> Span:
         value = data.get("value")
         return cls(
             float(data["start_s"]),
@@ -70,12 +70,12 @@ class Segment:
 
 
 @dataclass(frozen=True)
-class SegmentSummary:
-    """The static and saturated stretches of one log (`SegmentFinder`), and the window that
+class StretchSummary:
+    """The static and saturated stretches of one log (`StretchFinder`), and the window that
     drops a static start and end (None: nothing to drop)."""
 
-    static: tuple[Segment, ...] = ()
-    saturated: tuple[Segment, ...] = ()
+    static: tuple[Span, ...] = ()
+    saturated: tuple[Span, ...] = ()
     suggested_window: str | None = None
 
     def to_dict(self) -> dict[str, Any]:
@@ -86,11 +86,11 @@ class SegmentSummary:
         }
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> SegmentSummary:
+    def from_dict(cls, data: Mapping[str, Any]) -> StretchSummary:
         suggested = data.get("suggested_window")
         return cls(
-            tuple(Segment.from_dict(g) for g in data.get("static") or ()),
-            tuple(Segment.from_dict(g) for g in data.get("saturated") or ()),
+            tuple(Span.from_dict(g) for g in data.get("static") or ()),
+            tuple(Span.from_dict(g) for g in data.get("saturated") or ()),
             None if suggested is None else str(suggested),
         )
 
@@ -110,12 +110,12 @@ class LogInfo:
     rate_hz: float
     jitter_s: float
     max_step_s: float
-    gaps: list[Segment]
+    gaps: list[Span]
     n_gaps: int
     signals: dict[str, bool]
     effort_kind: str
-    static: list[Segment]
-    saturated: list[Segment]
+    static: list[Span]
+    saturated: list[Span]
     suggested_window: str | None
     warnings: list[str] = field(default_factory=list)
 
@@ -266,8 +266,8 @@ def _csv_joints(path: Path, config: IngestConfig) -> tuple[tuple[str, ...], Inge
 # --------------------------------------------------------------------------- streamed statistics
 
 
-class SegmentFinder:
-    """Streamed statistics of a log's pieces: rate, gaps, static and saturated segments."""
+class StretchFinder:
+    """Streamed statistics of a log's pieces: rate, gaps, static and saturated stretches."""
 
     def __init__(self, joint_names: tuple[str, ...]) -> None:
         self.joint_names = joint_names
@@ -279,7 +279,7 @@ class SegmentFinder:
         self.sum_dt2 = 0.0
         self.n_dt = 0
         self.max_dt = 0
-        self.gaps: list[Segment] = []
+        self.gaps: list[Span] = []
         self.n_gaps = 0
         self.signals: dict[str, bool] = {}
         self.block_ns: int | None = None
@@ -317,7 +317,7 @@ class SegmentFinder:
                 big = np.flatnonzero(dt > GAP_FACTOR * self.median_dt)
                 self.n_gaps += big.shape[0]
                 for k in big[: max(0, _MAX_LISTED - len(self.gaps))]:
-                    self.gaps.append(Segment(self._s(int(full[k])), self._s(int(full[k + 1]))))
+                    self.gaps.append(Span(self._s(int(full[k])), self._s(int(full[k + 1]))))
         self.t_last = int(t[-1])
         self.n += piece.n_samples
         self._blocks(piece)
@@ -406,46 +406,46 @@ class SegmentFinder:
         for j in list(self.open_runs):
             self._close(j)
 
-    def static_segments(self) -> list[Segment]:
-        out: list[Segment] = []
+    def static_stretches(self) -> list[Span]:
+        out: list[Span] = []
         cur: list[float] | None = None
         for start, end, static in self.blocks:
             if static and cur is not None and abs(cur[1] - start) < 1e-9:
                 cur[1] = end
             elif static:
                 if cur is not None:
-                    out.append(Segment(cur[0], cur[1]))
+                    out.append(Span(cur[0], cur[1]))
                 cur = [start, end]
             elif cur is not None:
-                out.append(Segment(cur[0], cur[1]))
+                out.append(Span(cur[0], cur[1]))
                 cur = None
         if cur is not None:
-            out.append(Segment(cur[0], cur[1]))
+            out.append(Span(cur[0], cur[1]))
         duration = self._s(self.t_last) if self.t_last is not None else 0.0
         return [
-            Segment(max(0.0, s.start_s), min(duration, s.end_s))
+            Span(max(0.0, s.start_s), min(duration, s.end_s))
             for s in out
             if s.end_s - s.start_s >= STATIC_MIN_S
         ]
 
-    def saturated_segments(self) -> list[Segment]:
+    def saturated_stretches(self) -> list[Span]:
         out = [
-            Segment(s, e, self.joint_names[j], v)
+            Span(s, e, self.joint_names[j], v)
             for j, s, e, v in self.runs
             if self.peak[j] > 0 and abs(v) >= SATURATION_LEVEL * self.peak[j]
         ]
         return sorted(out, key=lambda g: (g.start_s, g.joint or ""))
 
-    def summary(self) -> SegmentSummary:
+    def summary(self) -> StretchSummary:
         """The static and saturated stretches (times in s from the first sample seen)."""
         duration = self._s(self.t_last) if self.t_last is not None else 0.0
-        static = self.static_segments()
-        return SegmentSummary(
-            tuple(static), tuple(self.saturated_segments()[:_MAX_LISTED]), _suggest(static, duration)
+        static = self.static_stretches()
+        return StretchSummary(
+            tuple(static), tuple(self.saturated_stretches()[:_MAX_LISTED]), _suggest(static, duration)
         )
 
 
-def _suggest(static: list[Segment], duration: float) -> str | None:
+def _suggest(static: list[Span], duration: float) -> str | None:
     if not static or duration <= 0:
         return None
     start, end = 0.0, duration
@@ -512,7 +512,7 @@ def log_info(
     fmt = log_format(path)
     topics, columns, joint_names, config = _describe_layout(path, fmt, joint_names, config or IngestConfig())
     names = tuple(joint_names)
-    stats = SegmentFinder(names)
+    stats = StretchFinder(names)
     stream = iter_log_chunks(path, names, config, chunk_rows=200_000)
     for piece in stream:
         stats.add(piece)
@@ -527,7 +527,7 @@ def log_info(
         if stats.n_dt
         else float("nan")
     )
-    static = stats.static_segments()
+    static = stats.static_stretches()
     return LogInfo(
         path=str(path),
         format=fmt,
@@ -545,7 +545,7 @@ def log_info(
         signals=stats.signals,
         effort_kind=str(record.get("effort_kind", "torque")) if isinstance(record, dict) else "torque",
         static=static,
-        saturated=stats.saturated_segments()[:_MAX_LISTED],
+        saturated=stats.saturated_stretches()[:_MAX_LISTED],
         suggested_window=_suggest(static, duration),
         warnings=list(record.get("warnings", [])) if isinstance(record, dict) else [],
     )
@@ -578,8 +578,8 @@ def format_info(info: LogInfo) -> str:
         + "".join(f"\n    {g.start_s:.6g} s → {g.end_s:.6g} s" for g in info.gaps[:5])
     )
     lines.append(
-        f"  static segments (≥ {STATIC_MIN_S:g} s, every joint within {STATIC_TOL_RAD:g}): {len(info.static)}"
-        + "".join(f"\n    {s.start_s:.6g} s → {s.end_s:.6g} s" for s in info.static)
+        f"  static stretches (≥ {STATIC_MIN_S:g} s, every joint within {STATIC_TOL_RAD:g}): "
+        f"{len(info.static)}" + "".join(f"\n    {s.start_s:.6g} s → {s.end_s:.6g} s" for s in info.static)
     )
     lines.append(
         f"  saturated efforts (held at ≥ {SATURATION_LEVEL:.0%} of peak for ≥ "

@@ -1,4 +1,4 @@
-"""Time windows: keep only the segments of a log that are to be identified.
+"""Time windows: keep only the parts of a log that are to be identified.
 
 A real recording usually has the robot at rest before and after the excitation; those samples
 carry no information on inertia and friction but do weigh in the least-squares fit (gravity

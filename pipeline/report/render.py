@@ -21,7 +21,7 @@ from dynid.pipeline.estimation.estimate import CAUTION_PCT, POOR_PCT, JointError
 from dynid.pipeline.estimation.model_file import ModelFile
 from dynid.pipeline.estimation.sections import LogEntry
 from dynid.pipeline.logs.config import IngestConfig
-from dynid.pipeline.logs.info import Segment
+from dynid.pipeline.logs.info import Span
 
 _FLAG_TEXT = {"ok": "", "caution": "caution", "poor": "poorly identified"}
 
@@ -74,7 +74,7 @@ def text_table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _segments_text(segs: tuple[Segment, ...]) -> str:
+def _stretches_text(segs: tuple[Span, ...]) -> str:
     shown = [
         f"{_g(g.start_s)}–{_g(g.end_s)} s" + (f" ({g.joint} at {_g(g.value)})" if g.joint else "")
         for g in segs[:8]
@@ -83,7 +83,7 @@ def _segments_text(segs: tuple[Segment, ...]) -> str:
 
 
 def _window_rows(ingest: IngestConfig | None, logs: tuple[LogEntry, ...]) -> list[tuple[str, str]]:
-    """Rows naming the time windows used and the static / saturated segments of the data."""
+    """Rows naming the time windows used and the static / saturated stretches of the data."""
     rows: list[tuple[str, str]] = []
     spec = []
     if ingest is not None:
@@ -91,17 +91,17 @@ def _window_rows(ingest: IngestConfig | None, logs: tuple[LogEntry, ...]) -> lis
     if spec:
         rows.append(("windows", ", ".join(spec) + " (each window is a segment of its own)"))
     for g in logs:
-        seg = g.segments
+        seg = g.stretches
         if seg is None:
             continue
         name = g.path + (f" [{g.window}]" if g.window else "")
         if seg.static:
             rows.append(
-                ("static", f"{name}: {_segments_text(seg.static)} (robot at rest: little information)")
+                ("static", f"{name}: {_stretches_text(seg.static)} (robot at rest: little information)")
             )
         if seg.saturated:
             rows.append(
-                ("saturated", f"{name}: {_segments_text(seg.saturated)} (effort held at its extreme)")
+                ("saturated", f"{name}: {_stretches_text(seg.saturated)} (effort held at its extreme)")
             )
         if seg.suggested_window and not g.window:
             rows.append(("suggestion", f"{name}: --window {seg.suggested_window} drops the static start/end"))

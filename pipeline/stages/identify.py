@@ -491,11 +491,11 @@ def identify(
         Any stage's error; no output file is written (earlier outputs are left as they were).
     """
     recipe = fit_recipe(
-        differentiation, chunk_rows=config.chunk_rows, velocity_auto=config.velocity_auto, find_segments=True
+        differentiation, chunk_rows=config.chunk_rows, velocity_auto=config.velocity_auto, find_stretches=True
     )
     gains = None
     if config.drive_gains is not None:
-        gains = _drive_gains(model, logs, ingest, replace(recipe, find_segments=False), config)
+        gains = _drive_gains(model, logs, ingest, replace(recipe, find_stretches=False), config)
         ingest = replace(ingest, torque_constants=tuple(float(k) for k in gains.gains))
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)

@@ -34,7 +34,7 @@ from dynid.pipeline.errors import ModelFileError, SignalError
 from dynid.pipeline.estimation.sections import LogEntry
 from dynid.pipeline.logs.checks import position_limits
 from dynid.pipeline.logs.config import IngestConfig
-from dynid.pipeline.logs.info import SegmentFinder
+from dynid.pipeline.logs.info import StretchFinder
 from dynid.pipeline.logs.ingest import iter_log_chunks
 from dynid.pipeline.logs.log import Log, LogStream, log_time_origin_ns
 from dynid.pipeline.model.robot import RobotModel
@@ -69,7 +69,7 @@ class StatesRecipe:
     velocity_auto : q̇ from the log's velocities when its first piece has them (filtered like τ),
         else from the positions (`choose_velocity_source`)
     require_effort : refuse a log without efforts
-    find_segments : look for static and saturated stretches (`LogEntry.segments`)
+    find_stretches : look for static and saturated stretches (`LogEntry.stretches`)
     chunk_rows : samples per piece read from the log
     model_path : the model.json replayed, named when it lacks the settings
     """
@@ -79,7 +79,7 @@ class StatesRecipe:
     replay: bool = False
     velocity_auto: bool = False
     require_effort: bool = False
-    find_segments: bool = False
+    find_stretches: bool = False
     chunk_rows: int = 100_000
     model_path: str | Path = "model.json"
 
@@ -89,7 +89,7 @@ def fit_recipe(
     *,
     chunk_rows: int = 100_000,
     velocity_auto: bool = False,
-    find_segments: bool = False,
+    find_stretches: bool = False,
 ) -> StatesRecipe:
     """The states a fit is made on: always differentiated, efforts required."""
     return StatesRecipe(
@@ -97,7 +97,7 @@ def fit_recipe(
         chunk_rows=chunk_rows,
         velocity_auto=velocity_auto,
         require_effort=True,
-        find_segments=find_segments,
+        find_stretches=find_stretches,
     )
 
 
@@ -154,7 +154,7 @@ class StateSegment:
             limits=position_limits(model),
             require_effort=recipe.require_effort,
         )
-        self._finder = SegmentFinder(model.joint_names) if recipe.find_segments else None
+        self._finder = StretchFinder(model.joint_names) if recipe.find_stretches else None
         pieces = iter(self._raw)
         if self._finder is not None:
             pieces = (self._tap(piece) for piece in pieces)
@@ -207,17 +207,17 @@ class StateSegment:
         record = self._raw.record
         # The first ingest of the data (a vendor file's mapping) when this read a canonical file.
         ingest = record.origin or record.read
-        segments = None
+        stretches = None
         if self._finder is not None:
             self._finder.finish()
-            segments = self._finder.summary()
+            stretches = self._finder.summary()
         return LogEntry(
             path=str(self.path),
             n_samples=n_samples,
             ingest=ingest,
             differentiation=self.differentiation,
             window=self.window,
-            segments=segments,
+            stretches=stretches,
         )
 
 
