@@ -8,6 +8,7 @@ from typing import Any
 import click
 from dynid.cli.options import (
     config_option,
+    cutoff_rule_from_options,
     differentiate_config_from_options,
     differentiate_options,
     echo_json,
@@ -104,7 +105,8 @@ def batch(
     config = BatchConfig(
         options=regressor_options_from(options),
         ingest=ingest_config_from_options(options),
-        differentiation=differentiate_config_from_options(options),
+        differentiation=differentiate_config_from_options(options, allow_cv=True),
+        cutoff_rule=cutoff_rule_from_options(options),
         seed=seed,
         velocity_auto=options.get("velocity_source") is None,
         weighting=Weighting(options["weighting"]),

@@ -9,6 +9,7 @@ import click
 from dynid.cli.estimator_options import estimator_options, iv_config_from_options
 from dynid.cli.options import (
     config_option,
+    cutoff_rule_from_options,
     differentiate_config_from_options,
     differentiate_options,
     drive_gain_config_from_options,
@@ -43,9 +44,10 @@ Examples:
 \b
 Defaults: friction viscous+coulomb+offset, Coulomb sign(q̇), armature on (use --no-armature
 for link-side torque sensors), WLS with per-joint weights (Gautier), zero-phase Butterworth
-order 4 on the log's median rate with a cutoff per joint where the spectrum of q meets its noise
-floor (τ filtered the same way), q̇ from the log's velocities when it has them (filtered), else
-from the positions; q̈ differentiated; per joint equation only rows with |q̇| ≥ 0.02 rad/s.
+order 4 on the log's median rate with a cutoff per joint chosen by cross-validation on held-out
+torque (--cutoff spectrum: where the spectrum of q meets its noise floor), τ filtered the same
+way, q̇ from the log's velocities when it has them (filtered), else from the positions; q̈
+differentiated; per joint equation only rows with |q̇| ≥ 0.02 rad/s.
 """
 )
 @robot_argument
@@ -119,7 +121,7 @@ def identify(
     from dynid.pipeline.stages.settings import identify_settings_line
 
     ingest = ingest_config_from_options(options)
-    diff = differentiate_config_from_options(options)
+    diff = differentiate_config_from_options(options, allow_cv=True)
     reg = regressor_options_from(options)
     iv = iv_config_from_options(options, reg.coulomb_eps)
     model = load_robot(robot)
@@ -136,6 +138,7 @@ def identify(
         rows=row_selection_from(options),
         validate_logs=tuple(options.get("validate_logs") or ()),
         iv=iv,
+        cutoff_rule=cutoff_rule_from_options(options),
     )
     result = run(model, robot, list(logs), outdir, ingest=ingest, differentiation=diff, config=config)
     info(

@@ -483,11 +483,13 @@ def _differentiate_decorators() -> tuple[F, ...]:
         ),
         click.option(
             "--cutoff",
-            type=float,
+            type=CutoffType(),
             default=None,
-            metavar="HZ",
-            help="Low-pass cutoff, all joints [Butterworth: per joint, from the spectrum of q (where it "
-            "meets the noise floor); Savitzky–Golay: min(10, 0.8·rate/(2·decimate))].",
+            metavar="HZ|cv|spectrum",
+            help="Low-pass cutoff, all joints; `cv`: per joint by cross-validation (held-out torque "
+            "prediction, identify and batch); `spectrum`: per joint where the spectrum of q meets its "
+            "noise floor [identify, batch: cv; other commands: spectrum; Savitzky–Golay: "
+            "min(10, 0.8·rate/(2·decimate))].",
         ),
         click.option("--order", type=int, default=None, help="Butterworth order [4]."),
         click.option(
@@ -575,13 +577,55 @@ def differentiate_options(func: F) -> F:
     return stack(*_differentiate_decorators())(func)
 
 
-def differentiate_config_from_options(options: dict[str, Any]) -> DifferentiationConfig:
-    """A `DifferentiationConfig` from the parsed differentiation options (other keys are ignored)."""
+class CutoffType(click.ParamType):
+    """`--cutoff`: a frequency in Hz, or the name of an automatic rule (`CUTOFF_RULES`)."""
+
+    name = "cutoff"
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> float | str:
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            return float(value)
+        text = str(value).strip().lower()
+        if text in CUTOFF_RULES:
+            return text
+        try:
+            return float(text)
+        except ValueError:
+            self.fail(
+                f"expected a cutoff in Hz or one of {', '.join(CUTOFF_RULES)}, got {value!r}", param, ctx
+            )
+
+
+CUTOFF_RULES = ("cv", "spectrum")
+"""`--cutoff` rules: cross-validation on held-out torque, or the spectrum of q (`signal/cutoff.py`)."""
+
+
+def cutoff_rule_from_options(options: dict[str, Any], default: str = "cv") -> str:
+    """The automatic cutoff rule `--cutoff` names ("cv" or "spectrum"), `default` when it gives
+    none or a frequency (which then wins over any rule)."""
+    value = options.get("cutoff")
+    return value if isinstance(value, str) else default
+
+
+def differentiate_config_from_options(
+    options: dict[str, Any], *, allow_cv: bool = False
+) -> DifferentiationConfig:
+    """A `DifferentiationConfig` from the parsed differentiation options (other keys are ignored;
+    a rule name given as `--cutoff` leaves the cutoff to the data, see `cutoff_rule_from_options`;
+    `cv` needs a fit, so only the commands that fit take it: `allow_cv`)."""
     from dynid.pipeline.errors import DynidError
     from dynid.pipeline.signal.differentiate import DifferentiationConfig
 
+    if options.get("cutoff") == "cv" and not allow_cv:
+        raise click.BadParameter(
+            "cv chooses the cutoff by a fit's held-out torque: use it with identify or batch, "
+            "or give a frequency or 'spectrum' here",
+            param_hint="'--cutoff'",
+        )
     data = {
-        field: options[opt] for opt, field in _DIFFERENTIATE_FIELDS.items() if options.get(opt) is not None
+        field: options[opt]
+        for opt, field in _DIFFERENTIATE_FIELDS.items()
+        if options.get(opt) is not None and not (opt == "cutoff" and isinstance(options[opt], str))
     }
     try:
         return DifferentiationConfig.from_dict(data)

@@ -212,11 +212,15 @@ def test_identify_defaults_print_record_and_replay(raw_log, tmp_path):
     )
     assert res.exit_code == 0, res.stderr
     settings = next(line for line in res.stderr.splitlines() if line.startswith("identify:"))
-    assert "Hz per joint (default: from the spectrum of q)" in settings
+    assert "Hz per joint (default: by cross-validation on held-out torque)" in settings
     assert "rows with |q̇| ≥ 0.02 rad/s (kept" in settings
     model = json.loads((out / "model.json").read_text())
     resolved = model["data"]["logs"][0]["differentiate"]
     assert len(resolved["joint_cutoffs_hz"]) == 6
+    # The cross-validation curve behind them is recorded, and they are its choice.
+    selection = model["cutoff_selection"]
+    assert resolved["joint_cutoffs_hz"] == selection["chosen_hz"]
+    assert set(selection["chosen_hz"]) <= set(selection["candidates_hz"])
     # predict replays the cutoffs chosen on the training log, not new ones.
     assert model["differentiation"]["config"]["joint_cutoffs_hz"] == resolved["joint_cutoffs_hz"]
     assert len(model["data"]["row_selection"]["fraction_kept"]) == 6

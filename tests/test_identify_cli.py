@@ -63,7 +63,9 @@ def raw_logs(tmp_path_factory, robot):
 @pytest.fixture(scope="module")
 def identified(tmp_path_factory, robot, raw_logs):
     outdir = tmp_path_factory.mktemp("out")
-    result = _run("identify", robot, raw_logs[0][0], "-o", outdir, "--json")
+    # The spectrum rule, whose upper clip (0.1·rate) the tests of the staged path rely on; the
+    # default (cross-validation) is tested in test_accuracy_defaults.py.
+    result = _run("identify", robot, raw_logs[0][0], "-o", outdir, "--json", "--cutoff", "spectrum")
     assert result.exit_code == 0, result.stderr
     return outdir, json.loads(result.stdout), result
 
@@ -121,7 +123,7 @@ def test_identify_on_mcap_equals_csv(tmp_path, identified, robot, raw_logs):
     _, summary, _ = identified
     _path, log = raw_logs[0]
     mcap = write_messages_mcap(tmp_path / "log.mcap", messages_from_log(log))
-    result = _run("identify", robot, mcap, "-o", tmp_path / "out", "--json")
+    result = _run("identify", robot, mcap, "-o", tmp_path / "out", "--json", "--cutoff", "spectrum")
     assert result.exit_code == 0, result.stderr
     got = np.array([p["value"] for p in json.loads(result.stdout)["parameters"]])
     want = np.array([p["value"] for p in summary["parameters"]])

@@ -293,7 +293,7 @@ def test_identify_report_does_not_import_matplotlib(tmp_path, robots_dir):
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout.strip().splitlines()[-1]) == []
     html = (out / "report.html").read_text()
-    # The report does hold the two figures that used to be matplotlib PNGs.
-    assert "<title>position spectra with noise floor and cutoff</title>" in html
+    # The report holds the cutoff's cross-validation curve and the residual figure.
+    assert "<title>cross-validation of the cutoff: held-out torque error</title>" in html
     assert "<title>residual against velocity</title>" in html
     assert "image/png" not in html

@@ -59,7 +59,9 @@ def chain(tmp_path_factory, robots_dir):
 def test_files_of_one_log_share_its_time_axis(chain, name):
     log_t = _t_column(chain / "log.csv")
     other_t = _t_column(chain / name)
-    trim = json.loads((chain / "states.csv.json").read_text())["differentiate"]["trimmed_samples"]
+    # Each file's filter: the differentiate command's, or identify's (which predict replays).
+    made_by = {"states.csv": "states.csv", "pred_states.csv": "states.csv"}.get(name, "id/states.csv")
+    trim = json.loads((chain / f"{made_by}.json").read_text())["differentiate"]["trimmed_samples"]
     # The filter trims samples at both ends; every remaining row is the log's row `trim[0] + i`,
     # with the log's own t (the same text: both are %.17g of the same float).
     assert trim[0] > 0

@@ -133,7 +133,9 @@ def test_identify_with_and_without_window(rest_log, robot, tmp_path):
     outs = {}
     for name, extra in (("whole", []), ("window", ["--window", f"{REST_S + 0.5}:{REST_S + MOVE_S - 0.5}"])):
         out = tmp_path / name
-        result = _run("identify", robot, path, "-o", out, "--json", "--no-armature", *extra)
+        # One fixed filter for both: the comparison is about the window, not about the cutoffs
+        # each log's cross-validation would choose.
+        result = _run("identify", robot, path, "-o", out, "--json", "--no-armature", "--cutoff", "10", *extra)
         assert result.exit_code == 0, result.output
         outs[name] = json.loads(result.stdout)
     whole, window = outs["whole"], outs["window"]

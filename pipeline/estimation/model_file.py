@@ -27,6 +27,9 @@ Layout, schema 2 (keys sorted on disk)::
                      report's plots, rounded to 6 significant digits (display data only)
     consistent       (optional) physically consistent standard parameters (`dynid physical`)
     drive_gains      (optional) identified current-to-torque gains with σ (`--drive-gains identify`)
+    cutoff_selection (optional) the cross-validation curve behind the chosen cutoffs
+                     (`estimation.crossval.CutoffSelection`: candidates, held-out error per joint,
+                     standard errors, chosen and best cutoffs)
 
 Schema 1 files (dynid 0.1 before the typed sections) are migrated on load: ``estimate`` became
 ``estimation``, ``metrics.validation`` became ``validation``, ``data.states`` and
@@ -51,6 +54,7 @@ from dynid.pipeline.common.values import ArrayValue
 from dynid.pipeline.dynamics.regressor import RegressorOptions
 from dynid.pipeline.errors import DynidError, ModelFileError
 from dynid.pipeline.estimation.base_params import BaseParameters
+from dynid.pipeline.estimation.crossval import CutoffSelection
 from dynid.pipeline.estimation.estimate import Estimate, quality_flag
 from dynid.pipeline.estimation.quality import torque_flag, torque_relative_pct
 from dynid.pipeline.estimation.sections import (
@@ -129,6 +133,7 @@ class ModelFile(ArrayValue):
     validation: tuple[ValidationEntry, ...] = ()
     consistent: ConsistentSection | None = None
     drive_gains: DriveGains | None = None
+    cutoff_selection: CutoffSelection | None = None
     dynid_version: str = ""
 
     @property
@@ -383,6 +388,8 @@ def model_to_dict(model: ModelFile) -> dict[str, Any]:
         doc["consistent"] = model.consistent.to_dict()
     if model.drive_gains is not None:
         doc["drive_gains"] = model.drive_gains.to_dict()
+    if model.cutoff_selection is not None:
+        doc["cutoff_selection"] = model.cutoff_selection.to_dict()
     return doc
 
 
@@ -469,7 +476,9 @@ def _estimate_arrays(doc: Mapping[str, Any], base: BaseParameters) -> dict[str, 
 
 def _optional_sections(doc: Mapping[str, Any]) -> dict[str, Any]:
     consistent, gains, trace, ingest = (doc.get(k) for k in ("consistent", "drive_gains", "trace", "ingest"))
+    selection = doc.get("cutoff_selection")
     return {
+        "cutoff_selection": CutoffSelection.from_dict(selection) if isinstance(selection, Mapping) else None,
         "consistent": ConsistentSection.from_dict(consistent) if isinstance(consistent, Mapping) else None,
         "drive_gains": DriveGains.from_dict(gains) if isinstance(gains, Mapping) else None,
         "trace": TraceRecord.from_dict(trace) if isinstance(trace, Mapping) else None,

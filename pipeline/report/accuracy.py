@@ -66,6 +66,23 @@ def validation_rows(model: ModelFile) -> list[tuple[str, float, list[list[str]]]
 VALIDATION_HEADER = ["joint", "RMS error [N·m]", "relative RMS", "torque RMS [N·m]"]
 
 
+def cv_curve_plot(model: ModelFile) -> str | None:
+    """The cross-validation curve of the cutoff per joint, inline SVG (None when the cutoffs were
+    not chosen by cross-validation)."""
+    from dynid.pipeline.report import svg
+
+    selection = model.cutoff_selection
+    if selection is None:
+        return None
+    return svg.cv_curve_plot(
+        np.asarray(selection.candidates_hz),
+        100 * selection.error,
+        100 * selection.std_error,
+        np.asarray(selection.chosen_hz),
+        model.joint_names,
+    )
+
+
 def spectrum_plot(model: ModelFile) -> str | None:
     """Position PSD per joint with its floor and chosen cutoff, inline SVG (None without a recorded
     spectrum)."""

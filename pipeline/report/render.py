@@ -401,6 +401,17 @@ def _accuracy_html(model: ModelFile) -> str:
         parts.append("<h2>Filtering and rows fitted</h2>")
         parts.append(f"<p>{html.escape(accuracy.filtering_note(model))}</p>")
         parts.append(_html_table(accuracy.FILTERING_HEADER, rows))
+    curve = accuracy.cv_curve_plot(model)
+    if curve is not None:
+        selection = model.cutoff_selection
+        assert selection is not None
+        parts.append(
+            "<h3>Cutoff by cross-validation</h3><p>Per joint, the error predicting torque the fit did not "
+            f"see ({selection.folds} blocked folds in time, {selection.n_samples} samples, against the "
+            f"torque low-passed at {selection.reference_hz:g} Hz), ± its standard error relative to the best "
+            f"(dotted), and the cutoff chosen (dashed): {html.escape(selection.rule)}.</p>"
+        )
+        parts.append(_figure(curve))
     figure = accuracy.spectrum_plot(model)
     if figure is not None:
         parts.append(

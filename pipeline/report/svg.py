@@ -510,6 +510,68 @@ def spectrum_plot(
     return _svg(width, height, body, "position spectra with noise floor and cutoff")
 
 
+def cv_curve_plot(
+    candidates_hz: np.ndarray,
+    error_pct: np.ndarray,
+    std_error_pct: np.ndarray,
+    chosen_hz: np.ndarray,
+    joint_names: tuple[str, ...],
+) -> str:
+    """The cross-validation curve of each joint: held-out relative error (%) against the candidate
+    cutoff (log axis), ± the paired standard error, and the cutoff chosen.
+
+    candidates_hz : (K,); error_pct, std_error_pct : (K, n); chosen_hz : (n,).
+    """
+    cands = np.asarray(candidates_hz, dtype=float)
+    err = np.asarray(error_pct, dtype=float).reshape(cands.size, -1)
+    se = np.asarray(std_error_pct, dtype=float).reshape(cands.size, -1)
+    n = len(joint_names)
+    pw, ph = 180.0, 120.0
+    origins, width, height = _grid(n, pw, ph, left=72.0, top=44.0, gx=58.0, gy=58.0)
+    xlim = _log_limits(cands, pad=0.05)
+    xticks, xtext = log_ticks(*xlim, max_labels=5)
+    body = [
+        _legend(
+            [
+                ("line", SPECTRUM, "held-out error"),
+                ("dash:2,2", FLOOR, "± standard error"),
+                ("dash:5,3", CUTOFF, "chosen"),
+            ],
+            12.0,
+            12.0,
+        )
+    ]
+    for j, name in enumerate(joint_names):
+        lo, hi = _limits(err[:, j] - se[:, j], err[:, j] + se[:, j])
+        yticks = nice_ticks(lo, hi)
+        ylim = (float(min(lo, yticks[0])), float(max(hi, yticks[-1])))
+        x0, y0 = origins[j]
+        p = _Panel(x0, y0, pw, ph, xlim, ylim, xlog=True)
+        body.append(
+            p.frame(
+                xticks,
+                yticks,
+                xlabels=True,
+                ylabel="held-out error [%]" if x0 == origins[0][0] else "",
+                xlabel="cutoff [Hz]",
+                xtext=xtext,
+            )
+        )
+        body.append(p.path(cands, err[:, j], SPECTRUM, 1.2))
+        body.append(
+            p.path(cands, err[:, j] + se[:, j], FLOOR, 0.8).replace("/>", " stroke-dasharray='2,2'/>")
+        )
+        body.append(
+            p.path(cands, err[:, j] - se[:, j], FLOOR, 0.8).replace("/>", " stroke-dasharray='2,2'/>")
+        )
+        body.append(p.vline(float(chosen_hz[j]), CUTOFF, 1.0, "5,3"))
+        body.append(
+            f"<text x='{x0 + pw / 2:.1f}' y='{y0 - 6:.1f}' text-anchor='middle' font-size='10' {_FONT}>"
+            f"{html.escape(name)}: cutoff {float(chosen_hz[j]):.3g} Hz</text>"
+        )
+    return _svg(width, height, body, "cross-validation of the cutoff: held-out torque error")
+
+
 def binned_means(
     x: np.ndarray, y: np.ndarray, bins: int = 24, min_count: int = 3
 ) -> tuple[np.ndarray, np.ndarray]:

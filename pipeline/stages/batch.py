@@ -29,6 +29,7 @@ from dynid.pipeline.estimation.stack import Stack, StackBuilder, write_stack
 from dynid.pipeline.logs.config import IngestConfig
 from dynid.pipeline.model.load import load_robot
 from dynid.pipeline.signal.differentiate import DifferentiationConfig
+from dynid.pipeline.stages.cutoffs import choose_fit_cutoffs
 from dynid.pipeline.stages.identify import model_of_stack
 from dynid.pipeline.stages.states import fit_recipe, log_states
 
@@ -41,7 +42,9 @@ class BatchConfig:
     ingest : IngestConfig; differentiation : DifferentiationConfig;
     velocity_auto : q̇ from each log's velocities when it has them (as `identify`);
     chunk_rows : samples per piece read; weighting, data_rtol, allow_rank_deficient : the solve;
-    rows : which rows enter each joint's equations (as `identify`; None: all).
+    rows : which rows enter each joint's equations (as `identify`; None: all);
+    cutoff_rule : "cv" (cross-validation on the logs, before the tasks: `stages.cutoffs`) or
+        "spectrum" (each task's logs choose their own), when no cutoff is given.
     """
 
     options: RegressorOptions
@@ -54,6 +57,7 @@ class BatchConfig:
     data_rtol: float = DATA_RTOL
     allow_rank_deficient: bool = False
     rows: RowSelection | None = field(default_factory=RowSelection)
+    cutoff_rule: str = "cv"
 
 
 @dataclass(frozen=True)
@@ -87,6 +91,29 @@ def log_stack(robot_path: str, log_path: str, config: BatchConfig) -> Stack:
         stack.summary, robot=robot_record(model.name, robot_path), seed=config.seed, logs=tuple(entries)
     )
     return replace(stack, summary=summary)
+
+
+def _with_chosen_cutoffs(robot_path: str, logs: list[str], config: BatchConfig) -> BatchConfig:
+    """The config with the cutoffs cross-validation chooses on the logs (`stages.cutoffs`), so
+    every task differentiates with the same filters; as given when a cutoff or the spectrum rule
+    was asked for."""
+    if config.cutoff_rule != "cv":
+        return config
+    model = load_robot(robot_path)
+    base = find_base_parameters(model, config.options, rng=np.random.default_rng(config.seed))
+    chosen, _selection = choose_fit_cutoffs(
+        model,
+        [Path(p) for p in logs],
+        config.ingest,
+        config.differentiation,
+        options=config.options,
+        base=base,
+        rows=config.rows,
+        weighting=config.weighting is Weighting.JOINT,
+        velocity_auto=config.velocity_auto,
+        chunk_rows=config.chunk_rows,
+    )
+    return replace(config, differentiation=chosen)
 
 
 def _merge_pair(a: Stack, b: Stack) -> Stack:
@@ -173,6 +200,7 @@ def batch(
         Dask not installed.
     """
     robot, names = str(robot_path), [str(p) for p in logs]
+    config = _with_chosen_cutoffs(robot, names, config)
     if scheduler == "serial":
         stacks, merged = _map_serial(robot, names, config)
     else:

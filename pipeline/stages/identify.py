@@ -47,6 +47,7 @@ from dynid.pipeline.logs.log import Log
 from dynid.pipeline.model.robot import RobotModel
 from dynid.pipeline.report.render import write_report
 from dynid.pipeline.signal.differentiate import DifferentiationConfig
+from dynid.pipeline.stages.cutoffs import CROSS_VALIDATION, choose_fit_cutoffs
 from dynid.pipeline.stages.physical import make_physical
 from dynid.pipeline.stages.states import StatesRecipe, fit_recipe, log_states, state_pieces
 
@@ -77,6 +78,8 @@ class IdentifyConfig:
     validate_logs : logs (of the same robot, not fitted) the model is validated on; their per-joint
         errors go into model.json (metrics.validation) and the report
     iv : an `stages.iv.IVConfig` to refine the (W)LS estimate by IDIM-IV, or None (least squares)
+    cutoff_rule : when no cutoff is given (Butterworth), "cv": per joint by cross-validation on
+        held-out torque (`stages.cutoffs`), or "spectrum": where the spectrum of q meets its floor
     """
 
     options: RegressorOptions
@@ -93,6 +96,7 @@ class IdentifyConfig:
     rows: RowSelection | None = field(default_factory=RowSelection)
     validate_logs: tuple[Path, ...] = ()
     iv: Any = None
+    cutoff_rule: str = "cv"
 
 
 STATES_AUTO_MAX_SAMPLES = 600_000
@@ -429,8 +433,26 @@ def _fit(
     # The one stack builder (`estimation.stack`), fed here piece by piece because the same
     # pieces also go to states.csv.
     base = find_base_parameters(model, config.options, rng=np.random.default_rng(config.seed))
+    selection = None
+    if config.cutoff_rule == "cv":
+        assert recipe.differentiation is not None
+        chosen, selection = choose_fit_cutoffs(
+            model,
+            logs,
+            ingest,
+            recipe.differentiation,
+            options=config.options,
+            base=base,
+            rows=config.rows,
+            weighting=config.weighting is Weighting.JOINT,
+            velocity_auto=recipe.velocity_auto,
+            chunk_rows=config.chunk_rows,
+        )
+        recipe = replace(recipe, differentiation=chosen)
     builder = StackBuilder(model, config.options, base, rows=config.rows)
     entries, differentiation = _stack_logs(model, logs, ingest, recipe, builder, states_file)
+    if selection is not None:
+        entries = [_cross_validated(e) for e in entries]
     stack = builder.finish()
     summary = replace(
         stack.summary, robot=robot_record(model.name, robot_path), seed=config.seed, logs=tuple(entries)
@@ -455,7 +477,17 @@ def _fit(
     )
     if iv is not None:
         model_file = replace(model_file, estimation=replace(model_file.estimation, iv=iv))
+    if selection is not None:
+        model_file = replace(model_file, cutoff_selection=selection)
     return stack, estimate, model_file, differentiation
+
+
+def _cross_validated(entry: LogEntry) -> LogEntry:
+    """A log's record saying its per-joint cutoffs came from the cross-validation."""
+    record = entry.differentiation
+    if record is None:
+        return entry
+    return replace(entry, differentiation=replace(record, cutoff_source=CROSS_VALIDATION))
 
 
 def identify(

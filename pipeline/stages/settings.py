@@ -20,7 +20,9 @@ def _joint_cutoffs(resolved: DifferentiationRecord) -> str:
     """Per-joint cutoffs, and where they came from."""
     cuts = resolved.joint_cutoffs_hz or ()
     how = ""
-    if resolved.cutoff_source.startswith("spectrum"):
+    if resolved.cutoff_source.startswith("cross-validation"):
+        how = " (default: by cross-validation on held-out torque)"
+    elif resolved.cutoff_source.startswith("spectrum"):
         found = list((resolved.cutoff_choice or {}).get("floor_found") or [])
         how = " (default: from the spectrum of q"
         if found and not all(found):

@@ -1,0 +1,130 @@
+"""The cutoff chosen by cross-validation (`estimation.crossval`, `stages.cutoffs`): the rule on
+hand-made fold errors, and a log whose best cutoff is known in hindsight (a second motion's exact torques)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from dynid.cli.main import cli
+from dynid.pipeline.dynamics.equations import inverse_dynamics
+from dynid.pipeline.dynamics.regressor import RegressorOptions
+from dynid.pipeline.estimation.crossval import candidate_cutoffs, one_standard_error_choice
+from dynid.pipeline.logs.config import IngestConfig
+from dynid.pipeline.logs.log import Log, write_log_csv
+from dynid.pipeline.model.load import load_robot
+from dynid.pipeline.signal.differentiate import DifferentiationConfig
+from dynid.pipeline.stages.identify import IdentifyConfig, identify
+from dynid.pipeline.stages.predict import validate
+from helpers.identify import sines, with_friction
+
+RATE = 200.0
+
+
+def test_candidates_span_the_rate():
+    # 2 Hz up, three per octave pair, to min(64 Hz, 0.8·Nyquist).
+    assert candidate_cutoffs(1000.0) == (2.0, 3.175, 5.04, 8.0, 12.7, 20.16, 32.0, 50.8)
+    assert candidate_cutoffs(100.0) == (2.0, 3.175, 5.04, 8.0, 12.7, 20.16, 32.0)
+    assert max(candidate_cutoffs(30.0)) <= 0.8 * 15.0
+
+
+def test_rule_takes_the_smoothest_candidate_within_one_paired_standard_error():
+    # One joint, 4 folds; errors of 4 candidates. Best: 8 Hz (mean 1.00). 4 Hz exceeds it by
+    # 0.01 on every fold ± 0.01 (paired SE 0.01/√4·... ≤ the mean excess? see below); 2 Hz by 0.2.
+    per_fold = np.array(
+        [
+            [[1.2], [1.3], [1.1], [1.2]],  # 2 Hz: excess 0.2 on every fold → SE 0, outside
+            [[1.00], [1.02], [1.00], [1.02]],  # 4 Hz: excess 0, 0.02, 0, 0.02 → mean 0.01, SE 0.0058
+            [[1.0], [1.0], [1.0], [1.0]],  # 8 Hz: the best
+            [[1.1], [1.0], [1.1], [1.0]],  # 16 Hz
+        ]
+    )
+    chosen, best, se = one_standard_error_choice((2.0, 4.0, 8.0, 16.0), per_fold)
+    assert best == (8.0,)
+    # 4 Hz: mean excess 0.01 > its paired SE std([0, .02, 0, .02], ddof=1)/2 = 0.0058: outside too.
+    assert se[1, 0] == pytest.approx(np.std([0, 0.02, 0, 0.02], ddof=1) / 2)
+    assert chosen == (8.0,)
+    # Noisier folds make 4 Hz indistinguishable from 8 Hz: the smoother one is taken.
+    per_fold[1, :, 0] = [0.97, 1.05, 0.97, 1.05]
+    chosen, _best, _se = one_standard_error_choice((2.0, 4.0, 8.0, 16.0), per_fold)
+    assert chosen == (4.0,)
+
+
+def _noisy_log(model, seed: int, noise_rad: float, torque_noise: float) -> Log:
+    """A slow exciting motion (harmonics of 0.3 Hz up to 1.5 Hz) whose positions carry white
+    noise: q̈'s noise grows as the cutoff to the power 2.5 while the motion needs a few Hz."""
+    t, q, qd, qdd = sines(model, 40.0, RATE, seed=seed, f0_hz=0.3)
+    tau = inverse_dynamics(model, q, qd, qdd)
+    rng = np.random.default_rng(seed + 100)
+    q_measured = q + noise_rad * rng.standard_normal(q.shape)
+    tau_measured = tau + torque_noise * tau.std(axis=0) * rng.standard_normal(tau.shape)
+    return Log(np.round(t * 1e9).astype(np.int64), model.joint_names, q_measured, effort=tau_measured)
+
+
+@pytest.fixture(scope="module")
+def noisy_log(tmp_path_factory, robots_dir):
+    """A fit log, and a second motion with exact torques to judge each fit's predictions on: the
+    best cutoff in hindsight is the one whose model predicts the second log best."""
+    model = with_friction(load_robot(robots_dir / "articulated_3r.toml"))
+    folder = tmp_path_factory.mktemp("cv")
+    write_log_csv(folder / "fit.csv", _noisy_log(model, 4, 5e-5, 0.01))
+    write_log_csv(folder / "check.csv", _noisy_log(model, 9, 5e-5, 0.0))
+    return folder / "fit.csv", folder / "check.csv"
+
+
+def _held_out_error(robot_path, fit, check, differentiation, out):
+    """The worst joint's relative RMS error predicting `check` with a model fitted on `fit`."""
+    model = load_robot(robot_path)
+    options = RegressorOptions(friction=("viscous", "coulomb", "offset"))
+    result = identify(
+        model,
+        robot_path,
+        [fit],
+        out,
+        ingest=IngestConfig(),
+        differentiation=differentiation,
+        config=IdentifyConfig(options=options, states="none"),
+    )
+    checked = validate(model, result.model_file, check, IngestConfig(), model_path=out / "model.json")
+    return float(checked.errors.rel_rms.max()), result.model_file
+
+
+def test_cross_validation_is_near_the_cutoff_best_in_hindsight(noisy_log, robots_dir, tmp_path):
+    fit, check = noisy_log
+    robot = robots_dir / "articulated_3r.toml"
+    chosen_error, mf = _held_out_error(robot, fit, check, DifferentiationConfig(), tmp_path / "cv")
+    selection = mf.cutoff_selection
+    assert selection is not None
+    fixed = {
+        c: _held_out_error(robot, fit, check, DifferentiationConfig(cutoff_hz=c), tmp_path / f"c{c}")[0]
+        for c in selection.candidates_hz
+    }
+    best = min(fixed.values())
+    # The noise makes the highest cutoffs, and the motion the lowest, clearly worse: the choice is
+    # not vacuous.
+    assert fixed[max(fixed)] > 3 * best
+    assert fixed[min(fixed)] > 3 * best
+    assert chosen_error <= 1.10 * best, (selection.chosen_hz, chosen_error, fixed)
+    # The same log and settings give the same choice (no randomness in the rule).
+    again = _held_out_error(robot, fit, check, DifferentiationConfig(), tmp_path / "again")[1]
+    assert again.cutoff_selection is not None
+    assert again.cutoff_selection.chosen_hz == selection.chosen_hz
+
+
+def test_cutoff_spectrum_keeps_the_spectrum_rule_and_cv_is_for_fits(noisy_log, robots_dir, tmp_path):
+    path, _check = noisy_log
+    robot = str(robots_dir / "articulated_3r.toml")
+    result = CliRunner().invoke(
+        cli, ["identify", robot, str(path), "-o", str(tmp_path / "s"), "--cutoff", "spectrum"]
+    )
+    assert result.exit_code == 0, result.stderr
+    doc = json.loads((tmp_path / "s" / "model.json").read_text())
+    assert "cutoff_selection" not in doc
+    assert doc["data"]["logs"][0]["differentiate"]["cutoff_source"].startswith("spectrum")
+    refused = CliRunner().invoke(
+        cli, ["differentiate", robot, str(path), "-o", str(tmp_path / "st.csv"), "--cutoff", "cv"]
+    )
+    assert refused.exit_code == 2
+    assert "use it with identify or batch" in refused.stderr
