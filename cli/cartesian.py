@@ -12,6 +12,7 @@ from dynid.cli.options import config_option, echo_json, float_list, json_option,
     epilog="""\b
 Examples:
   dynid cartesian ur5.urdf --at 0,-1.2,1.5,-1.8,-1.6,0.3 --qd 0.1,0,0,0,0,0 --json
+  dynid cartesian ur5.urdf --at 0,-1.2,1.5,-1.8,-1.6,0.3 --frame tool0 --json
   dynid cartesian planar_2r.toml --at 0.3,1.0 --point 0.4,0,0 --task x,y --json
 """
 )
@@ -23,7 +24,10 @@ Examples:
     "--qd", "qd", metavar="QD1,...,QDn", help="Joint velocities q̇ for μ (rad/s or m/s).  [default: 0]"
 )
 @click.option(
-    "--frame", metavar="LINK", help="The link whose frame origin is the task point.  [default: the last link]"
+    "--frame",
+    metavar="FRAME",
+    help="The frame whose origin is the task point: a moving link, or a fixed frame of the robot file "
+    "(tool0, flange, TCP).  [default: the last link]",
 )
 @click.option(
     "--point",
@@ -70,7 +74,8 @@ def cartesian(
     """Operational-space model Λ ẍ + μ + g_p = F of a frame of ROBOT at a configuration.
 
     J is the 6×n geometric Jacobian of the frame's origin, linear rows first, in base-aligned
-    axes; Λ = (J M⁻¹ Jᵀ)⁻¹, μ = Λ (J M⁻¹ c − J̇ q̇), g_p = Λ J M⁻¹ g with M = B(q) + B_m.
+    axes (Pinocchio's LOCAL_WORLD_ALIGNED); --json adds the frame's placement (position, rotation
+    in the base frame); Λ = (J M⁻¹ Jᵀ)⁻¹, μ = Λ (J M⁻¹ c − J̇ q̇), g_p = Λ J M⁻¹ g with M = B(q) + B_m.
     """
     from dynid.pipeline.stages.use import cartesian_model
 

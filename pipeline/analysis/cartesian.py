@@ -20,7 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from dynid.pipeline.dynamics.derivatives import frame_index, frame_kinematics, frame_names
+from dynid.pipeline.dynamics.derivatives import FrameRef, frame_kinematics, frame_names, resolve_frame
 from dynid.pipeline.dynamics.equations import coriolis_vector, gravity_vector, mass_matrix
 from dynid.pipeline.errors import ConfigurationError
 from dynid.pipeline.model.robot import RobotModel
@@ -48,6 +48,8 @@ class OperationalSpace:
     g_p : ndarray, shape (k,)          gravity forces (N, N·m)
     singular_values : ndarray          of J's task rows, largest first
     damping : float                    λ used (0: exact inverse)
+    position : ndarray, shape (3,)     the task point in the base frame (m)
+    rotation : ndarray, shape (3, 3)   the frame's axes in the base frame
     """
 
     frame: str
@@ -59,9 +61,12 @@ class OperationalSpace:
     g_p: np.ndarray
     singular_values: np.ndarray
     damping: float
+    position: np.ndarray
+    rotation: np.ndarray
 
     def to_dict(self) -> dict[str, object]:
-        """The contract: frame, J, Lambda, mu, g_p, plus rows, damping and J's singular values."""
+        """The contract: frame, J, Lambda, mu, g_p, plus rows, damping, J's singular values and the
+        frame's placement (position of the task point, rotation of the frame's axes, base frame)."""
         return {
             "frame": self.frame,
             "point": self.point.tolist(),
@@ -72,12 +77,14 @@ class OperationalSpace:
             "g_p": self.g_p.tolist(),
             "damping": self.damping,
             "singular_values": self.singular_values.tolist(),
+            "position": self.position.tolist(),
+            "rotation": self.rotation.tolist(),
         }
 
 
-def _frame_body(model: RobotModel, frame: str | None) -> int:
+def _frame(model: RobotModel, frame: str | None) -> FrameRef:
     try:
-        return frame_index(model, frame)
+        return resolve_frame(model, frame)
     except KeyError:
         raise ConfigurationError(
             f"robot '{model.name}' has no frame {frame!r}",
@@ -148,18 +155,25 @@ def operational_space(
         Unknown frame or task row; more task rows than joints; J singular (without damping);
         M not positive definite (an identified model without physically consistent parameters).
     """
-    body = _frame_body(model, frame)
+    ref = _frame(model, frame)
     select = _task_selection(rows)
     n = model.n_dof
     q = np.asarray(q, dtype=float).reshape(1, n)
     qd = np.asarray(qd, dtype=float).reshape(1, n)
     if point is not None and (len(point) != 3 or not np.all(np.isfinite(point))):
         raise ConfigurationError(f"--point needs 3 finite numbers (x, y, z in the frame, m), got {point}")
-    kin = frame_kinematics(model, q, qd, body, None if point is None else np.asarray(point, dtype=float))
+    kin = frame_kinematics(
+        model,
+        q,
+        qd,
+        ref.body,
+        None if point is None else np.asarray(point, dtype=float),
+        transform=ref.transform,
+    )
     jac = kin.jacobian[0]
     j_task = jac[select]
     sv = np.linalg.svd(j_task, compute_uv=False)
-    name = frame_names(model)[body]
+    name = ref.name
     _check_not_singular(model, name, rows, sv, damping, singular_rtol)
     chol = _mass_factor(model, q)
     c = coriolis_vector(model, q, qd)[0]
@@ -184,4 +198,6 @@ def operational_space(
         g_p=g_p,
         singular_values=sv,
         damping=float(damping),
+        position=kin.position[0],
+        rotation=kin.rotation[0],
     )

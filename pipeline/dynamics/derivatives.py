@@ -14,9 +14,11 @@ trajectory)::
 
 and at rest (q̇ = q̈ = 0) ∂τ/∂q = G = ∂g/∂q.
 
-`frame_jacobian` gives the geometric Jacobian of a body frame's origin, linear rows first, in
+`frame_kinematics` gives the geometric Jacobian of a body frame's origin, linear rows first, in
 base-aligned axes, and J̇ q̇ (the frame's acceleration at q̈ = 0), from the Newton–Euler forward
-recursion: the columns are the frame's velocities for unit joint rates.
+recursion: the columns are the frame's velocities for unit joint rates. A frame is a body's (by
+its link or joint name) or a fixed frame of the robot file (`RobotModel.frames`: tool0, flange,
+TCP), which moves with its body at a constant pose in it (`resolve_frame`, `FrameRef`).
 """
 
 from __future__ import annotations
@@ -117,31 +119,68 @@ class FrameKinematics:
     jdot_qd: np.ndarray
 
 
+@dataclass(frozen=True)
+class FrameRef:
+    """A frame a user named, resolved: its body and its constant pose in that body.
+
+    name : str                       the name as the model spells it (the link's)
+    body : int                       index of the body (of the spanning tree for a closed chain)
+    transform : ndarray, shape (4, 4) the frame's pose in the body's frame (identity for a body frame)
+    """
+
+    name: str
+    body: int
+    transform: np.ndarray
+
+
 def frame_names(model: RobotModel) -> tuple[str, ...]:
-    """Names a frame can be chosen by: each body's link name (or its joint's name)."""
+    """Names a frame can be chosen by: each body's link name (or its joint's name), then the fixed
+    frames attached to a moving body (frames fixed to the base never move and are left out)."""
     tree, _ = _tree(model)
-    return tuple(j.child_link or j.name for j in tree.joints)
+    bodies = tuple(j.child_link or j.name for j in tree.joints)
+    return bodies + tuple(f.name for f in model.frames if f.body >= 0)
 
 
-def frame_index(model: RobotModel, frame: str | None) -> int:
-    """Index of a body in the (tree) model by link or joint name; None → the last body.
+def resolve_frame(model: RobotModel, frame: str | None) -> FrameRef:
+    """The body and pose of a frame named by link, joint or fixed-frame name; None → the last body.
 
     Raises
     ------
     KeyError
-        The name is neither a link nor a joint of the model.
+        The name is none of `frame_names` (a frame fixed to the base included).
     """
     tree, _ = _tree(model)
     if frame is None:
-        return tree.n_dof - 1
+        last = tree.joints[-1]
+        return FrameRef(last.child_link or last.name, tree.n_dof - 1, np.eye(4))
     for k, joint in enumerate(tree.joints):
         if frame in (joint.child_link, joint.name):
-            return k
+            return FrameRef(joint.child_link or joint.name, k, np.eye(4))
+    for fixed in model.frames:
+        if fixed.name == frame and fixed.body >= 0:
+            return FrameRef(fixed.name, fixed.body, np.asarray(fixed.transform, dtype=float))
     raise KeyError(frame)
 
 
+def frame_index(model: RobotModel, frame: str | None) -> int:
+    """Index of the body a frame moves with (by link, joint or fixed-frame name); None → the last body.
+
+    Raises
+    ------
+    KeyError
+        The name is none of `frame_names`.
+    """
+    return resolve_frame(model, frame).body
+
+
 def frame_kinematics(
-    model: RobotModel, q: np.ndarray, qd: np.ndarray, body: int, point: np.ndarray | None = None
+    model: RobotModel,
+    q: np.ndarray,
+    qd: np.ndarray,
+    body: int,
+    point: np.ndarray | None = None,
+    *,
+    transform: np.ndarray | None = None,
 ) -> FrameKinematics:
     """Pose, geometric Jacobian and J̇ q̇ of body `body`'s frame (see `FrameKinematics`).
 
@@ -151,9 +190,18 @@ def frame_kinematics(
     body : int
         Index of the body (of the spanning tree for a closed chain), e.g. from `frame_index`.
     point : array-like, shape (3,), optional
-        A point fixed in the body, in its frame (m): the frame is moved there (same axes), so
+        A point fixed in the frame, in its axes (m): the frame is moved there (same axes), so
         `position`, the linear rows and J̇ q̇ are the point's.
+    transform : array-like, shape (4, 4), optional
+        A frame fixed in the body, by its pose there (a `FrameRef.transform`): `rotation` is that
+        frame's axes and `point` is read in them. The Jacobian's rows are base-aligned, so the
+        frame's axes change only `rotation`; its origin moves the linear rows as a point does.
     """
+    if transform is not None:
+        fixed = np.asarray(transform, dtype=float).reshape(4, 4)
+        local = np.zeros(3) if point is None else np.asarray(point, dtype=float).reshape(3)
+        kin = frame_kinematics(model, q, qd, body, fixed[:3, :3] @ local + fixed[:3, 3])
+        return FrameKinematics(kin.position, kin.rotation @ fixed[:3, :3], kin.jacobian, kin.jdot_qd)
     n = model.n_dof
     q, qd = as_batch(q, n, "q"), as_batch(qd, n, "qd")
     tree, coupling = _tree(model)

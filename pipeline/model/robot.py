@@ -21,6 +21,10 @@ Conventions
 - Each joint has a drive: rotor inertia reflected to the joint (`armature` = I_m·n_r², kg·m²),
   viscous friction F_v (N·m·s/rad), Coulomb friction F_c (N·m) and a constant offset F_o (N·m).
 - Gravity is the acceleration vector of gravity in the base frame, e.g. (0, 0, -9.81).
+- A *fixed frame* (`FixedFrame`) is a named frame rigidly attached to a body, or to the base:
+  a URDF link reached through fixed joints only (tool0, flange, TCP and sensor frames). The
+  loader merges such a link's inertial into its body, but keeps its name and pose in the body
+  frame, so the Cartesian commands, the payload and the exports can name it.
 - A closed chain whose loop-closure constraints are linear in the joint coordinates (the
   planar parallelogram arm, Siciliano et al. §7.3.3) is a spanning tree of its bodies plus a
   constant map θ = T q from the independent coordinates q to the tree's joint coordinates θ
@@ -142,6 +146,25 @@ def transform_inertial(pi: np.ndarray, transform: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True, eq=False)
+class FixedFrame(ArrayValue):
+    """A named frame rigidly attached to a body (see the module docstring).
+
+    Attributes
+    ----------
+    name : str
+        The frame's name (the URDF link's).
+    body : int
+        Index of the body it is attached to (a joint of the model, -1 for the fixed base).
+    transform : ndarray, shape (4, 4)
+        Its pose in that body's frame (x_body = R x_frame + p), at every q.
+    """
+
+    name: str
+    body: int
+    transform: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
 class Closure(ArrayValue):
     """A closed chain as a spanning tree of its bodies and a constant coordinate map θ = T q.
 
@@ -180,6 +203,9 @@ class RobotModel(ArrayValue):
     closure : Closure or None
         For a closed chain: its spanning tree and θ = T q (then `inertials` has one row per
         tree body, see the module docstring); None for serial chains and trees.
+    frames : tuple of FixedFrame
+        The named fixed frames of the robot file (links merged into a body or into the base),
+        in the file's order; empty for robot files that have none (DH tables).
     """
 
     name: str
@@ -189,6 +215,7 @@ class RobotModel(ArrayValue):
     gravity: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -9.81]))
     source: str = ""
     closure: Closure | None = None
+    frames: tuple[FixedFrame, ...] = ()
 
     @property
     def n_dof(self) -> int:

@@ -6,7 +6,9 @@ What is read
   ``continuous``) and ``prismatic`` become model joints; ``fixed`` joints are merged away:
   the inertial of every link fixed to a moving link (through fixed chains of any depth) is
   transformed into that link's frame and added to it, and links fixed to the root link
-  belong to the base and vanish. ``floating``, ``planar`` and ``<mimic>`` joints are
+  belong to the base. Every link merged so keeps its name and its pose in its body (or the
+  base) as a `FixedFrame` of `RobotModel.frames` (tool0, flange, TCP and sensor frames).
+  ``floating``, ``planar`` and ``<mimic>`` joints are
   rejected: dynid models fixed-base arms whose every joint has its own coordinate.
 - The links must form one tree with a single root link. Joints are numbered depth first
   from the root, each link's child joints in document order, so a serial chain keeps its
@@ -50,6 +52,7 @@ from dynid.pipeline.errors import RobotFileError
 from dynid.pipeline.model.geometry import check_rigid_body, com_inertia, homogeneous, rot_x, rot_y, rot_z
 from dynid.pipeline.model.robot import (
     Drive,
+    FixedFrame,
     Joint,
     JointKind,
     JointLimits,
@@ -425,7 +428,21 @@ def _build(root: ET.Element, path: Path, links: dict[str, _Link], joints: list[_
         drives=drives,
         gravity=np.array([0.0, 0.0, -9.81]),
         source=str(path),
+        frames=_fixed_frames(links, tree),
     )
+
+
+def _fixed_frames(links: dict[str, _Link], tree: _Tree) -> tuple[FixedFrame, ...]:
+    """Every link that no moving joint moves, with its body and its pose there, in document order."""
+    moved = {joint.child_link for joint in tree.joints}
+    frames = []
+    for name in links:
+        if name in moved:
+            continue
+        pose = np.array(tree.pose_in_body[name], dtype=float)
+        pose.setflags(write=False)
+        frames.append(FixedFrame(name=name, body=tree.body_of[name], transform=pose))
+    return tuple(frames)
 
 
 def _walk(path: Path, links: dict[str, _Link], joints: list[_UrdfJoint]) -> _Tree:
