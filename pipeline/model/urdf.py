@@ -30,6 +30,9 @@ What is read
 - ``<dynamics damping friction>`` give the viscous and Coulomb friction of the joint's drive.
 - A single-joint ``<transmission>`` whose ``<actuator>`` has a ``<rotor_inertia>`` (kg·m²,
   motor side) gives the armature I_m·n_r², n_r being ``<mechanicalReduction>`` (default 1).
+  Drake's ``<drake:rotor_inertia value>`` and ``<drake:gear_ratio value>`` (default 1) in the
+  same actuator (``xmlns:drake="http://drake.mit.edu"``) give it too; where both are present,
+  dynid's tag is used and a disagreement is warned about.
 
 Safety
 ------
@@ -74,6 +77,9 @@ _MOVING_TYPES = {
     "prismatic": JointKind.PRISMATIC,
 }
 _UNSUPPORTED_TYPES = ("floating", "planar")
+_DRAKE_NAMESPACE = "http://drake.mit.edu"
+_DRAKE_ROTOR = f"{{{_DRAKE_NAMESPACE}}}rotor_inertia"
+_DRAKE_GEAR = f"{{{_DRAKE_NAMESPACE}}}gear_ratio"
 
 
 @dataclass(frozen=True)
@@ -364,8 +370,7 @@ def _armatures(root: ET.Element, path: Path, moving: dict[str, int]) -> dict[int
     for trans in root.findall("transmission"):
         tname = trans.get("name", "?")
         actuators = trans.findall("actuator")
-        rotor_els = [a.find("rotor_inertia") for a in actuators]
-        if all(el is None for el in rotor_els):
+        if not any(_gives_rotor_inertia(a) for a in actuators):
             continue
         joint_els = trans.findall("joint")
         if len(joint_els) != 1 or len(actuators) != 1:
@@ -380,27 +385,70 @@ def _armatures(root: ET.Element, path: Path, moving: dict[str, int]) -> dict[int
             raise RobotFileError(
                 f"transmission {tname!r} names {jname!r}, which is not a moving joint", path=path
             )
-        what = f"transmission {tname!r}"
-        rotor_el = rotor_els[0]
-        assert rotor_el is not None  # the one actuator: not every actuator lacks it
-        rotor = float(_floats(rotor_el.text, 1, what=f"{what} <rotor_inertia>", path=path)[0])
-        reduction_el = actuators[0].find("mechanicalReduction")
-        if reduction_el is None:
-            reduction_el = trans.find("mechanicalReduction")
-        reduction = 1.0
-        if reduction_el is not None:
-            reduction = float(
-                _floats(reduction_el.text, 1, what=f"{what} <mechanicalReduction>", path=path)[0]
-            )
-        if rotor < 0.0:
-            raise RobotFileError(f"{what} has negative <rotor_inertia> {rotor:g}", path=path)
-        if reduction == 0.0:
-            raise RobotFileError(f"{what} has <mechanicalReduction> 0", path=path)
         index = moving[jname]
         if index in armature:
             raise RobotFileError(f"joint {jname!r} has rotor inertia in two transmissions", path=path)
-        armature[index] = rotor * reduction**2
+        armature[index] = _reflected_inertia(trans, actuators[0], f"transmission {tname!r}", path)
     return armature
+
+
+def _gives_rotor_inertia(actuator: ET.Element) -> bool:
+    return actuator.find("rotor_inertia") is not None or actuator.find(_DRAKE_ROTOR) is not None
+
+
+def _reflected_inertia(trans: ET.Element, actuator: ET.Element, what: str, path: Path) -> float:
+    """I_m·n_r² of one actuator, from dynid's tags, else from Drake's (which must then agree)."""
+    dynid = _dynid_reflected(trans, actuator, what, path)
+    drake = _drake_reflected(actuator, what, path)
+    if dynid is None:
+        assert drake is not None  # the actuator gives one of the two (`_gives_rotor_inertia`)
+        return drake
+    if drake is not None and abs(drake - dynid) > 1e-9 * max(abs(dynid), 1e-300):
+        _log.warning(
+            "%s: %s: drake:rotor_inertia·gear_ratio² = %g but <rotor_inertia>·reduction² = %g; "
+            "dynid's tag is used",
+            path,
+            what,
+            drake,
+            dynid,
+        )
+    return dynid
+
+
+def _dynid_reflected(trans: ET.Element, actuator: ET.Element, what: str, path: Path) -> float | None:
+    rotor_el = actuator.find("rotor_inertia")
+    if rotor_el is None:
+        return None
+    rotor = float(_floats(rotor_el.text, 1, what=f"{what} <rotor_inertia>", path=path)[0])
+    reduction_el = actuator.find("mechanicalReduction")
+    if reduction_el is None:
+        reduction_el = trans.find("mechanicalReduction")
+    reduction = 1.0
+    if reduction_el is not None:
+        reduction = float(_floats(reduction_el.text, 1, what=f"{what} <mechanicalReduction>", path=path)[0])
+    return _checked_reflection(rotor, reduction, what, "<rotor_inertia>", "<mechanicalReduction>", path)
+
+
+def _drake_reflected(actuator: ET.Element, what: str, path: Path) -> float | None:
+    rotor_el = actuator.find(_DRAKE_ROTOR)
+    if rotor_el is None:
+        return None
+    rotor = float(_floats(rotor_el.get("value"), 1, what=f"{what} <drake:rotor_inertia value>", path=path)[0])
+    gear_el = actuator.find(_DRAKE_GEAR)
+    gear = 1.0
+    if gear_el is not None:
+        gear = float(_floats(gear_el.get("value"), 1, what=f"{what} <drake:gear_ratio value>", path=path)[0])
+    return _checked_reflection(rotor, gear, what, "<drake:rotor_inertia>", "<drake:gear_ratio>", path)
+
+
+def _checked_reflection(
+    rotor: float, ratio: float, what: str, rotor_tag: str, ratio_tag: str, path: Path
+) -> float:
+    if rotor < 0.0:
+        raise RobotFileError(f"{what} has negative {rotor_tag} {rotor:g}", path=path)
+    if ratio == 0.0:
+        raise RobotFileError(f"{what} has {ratio_tag} 0", path=path)
+    return rotor * ratio**2
 
 
 @dataclass

@@ -14,27 +14,37 @@ What changes in the copy
   ``<rotor_inertia>`` of the joint's single-joint ``<transmission>`` actuator — the element
   dynid's URDF reader reads (with ``<mechanicalReduction>`` n_r: I_m = I_a / n_r²). An existing
   transmission is updated; otherwise one named ``<joint>_dynid_transmission`` with reduction 1
-  is added. Readers that ignore transmissions (Pinocchio, MuJoCo) ignore it; give them I_a
-  from params.yaml (Pinocchio: ``model.armature``).
+  is added. Beside it, the same actuator gets Drake's ``<drake:rotor_inertia value>`` (I_m) and
+  ``<drake:gear_ratio value>`` (n_r), which Drake's parser reads and reflects as I_m·n_r²
+  (``xmlns:drake="http://drake.mit.edu"`` is declared on ``<robot>``); dynid reads either back.
+  Readers that ignore transmissions (Pinocchio, MuJoCo's URDF import) ignore both; give them I_a
+  from params.yaml (Pinocchio: ``model.armature``) or export MJCF (`dynid.pipeline.model.mjcf_export`).
 - The constant torque offset F_o has no URDF element: it is a comment in the joint.
 
-Everything else (kinematics, limits, visuals, collisions, other elements) is kept as it was.
-The input is parsed with defusedxml with DTDs forbidden, as by the reader.
+Everything else (kinematics, limits, visuals, collisions, other elements) is kept as it was,
+and so are the source's comments, inside ``<robot>`` and before it (a license header), in
+their places. The input is parsed with defusedxml with DTDs forbidden, as by the reader.
 """
 
 from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 from pathlib import Path
+from typing import Any
 
 import defusedxml
 import defusedxml.ElementTree as SafeET
 import numpy as np
+from defusedxml.ElementTree import DefusedXMLParser
 from dynid.pipeline.common.atomic import write_text
 from dynid.pipeline.errors import RobotFileError
 from dynid.pipeline.model.robot import RobotModel, inertia_matrix
 
 _FIXED = "fixed"
+
+DRAKE_NAMESPACE = "http://drake.mit.edu"
+"""The XML namespace of Drake's URDF extensions (``drake:rotor_inertia``, ``drake:gear_ratio``)."""
+ET.register_namespace("drake", DRAKE_NAMESPACE)
 
 
 def _fmt(value: float) -> str:
@@ -50,9 +60,30 @@ def body_com_inertia(pi: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
     return mass, com, inertia_matrix(pi) - mass * (com @ com * np.eye(3) - np.outer(com, com))
 
 
-def _read(path: Path) -> ET.ElementTree:
+class _CommentKeeper(ET.TreeBuilder):
+    """A tree builder that keeps comments: those inside the root in the tree, those before it aside."""
+
+    def __init__(self) -> None:
+        super().__init__(insert_comments=True)
+        self.prolog: list[str] = []
+        self._started = False
+
+    def start(self, tag: Any, attrs: dict[Any, Any], /) -> ET.Element:
+        self._started = True
+        return super().start(tag, attrs)
+
+    def comment(self, text: str | None, /) -> ET.Element:
+        if not self._started:
+            self.prolog.append(text or "")
+        return super().comment(text)
+
+
+def _read(path: Path) -> tuple[ET.ElementTree, list[str]]:
+    """The parsed URDF (comments kept) and the comments before its root element."""
+    builder = _CommentKeeper()
+    parser = DefusedXMLParser(target=builder, forbid_dtd=True)
     try:
-        return SafeET.parse(path, forbid_dtd=True)
+        return SafeET.parse(path, parser=parser), builder.prolog
     except defusedxml.DefusedXmlException:
         raise RobotFileError("contains a DTD or entity declarations", path=path) from None
     except (ET.ParseError, OSError, UnicodeError, LookupError, ValueError) as exc:
@@ -121,6 +152,7 @@ def _set_transmission(root: ET.Element, joint: str, armature: float) -> None:
             if rotor is None:
                 rotor = ET.SubElement(actuator, "rotor_inertia")
             rotor.text = _fmt(armature / reduction**2)
+            _set_drake_tags(actuator, armature / reduction**2, reduction)
             return
     trans = ET.SubElement(root, "transmission", {"name": f"{joint}_dynid_transmission"})
     ET.SubElement(trans, "type").text = "transmission_interface/SimpleTransmission"
@@ -129,6 +161,18 @@ def _set_transmission(root: ET.Element, joint: str, armature: float) -> None:
     actuator = ET.SubElement(trans, "actuator", {"name": f"{joint}_motor"})
     ET.SubElement(actuator, "mechanicalReduction").text = "1"
     ET.SubElement(actuator, "rotor_inertia").text = _fmt(armature)
+    _set_drake_tags(actuator, armature, 1.0)
+
+
+def _set_drake_tags(actuator: ET.Element, rotor_inertia: float, gear_ratio: float) -> None:
+    """Drake's ``drake:rotor_inertia`` / ``drake:gear_ratio`` (value attributes), beside dynid's tag."""
+    for tag, value in (("rotor_inertia", rotor_inertia), ("gear_ratio", gear_ratio)):
+        qualified = f"{{{DRAKE_NAMESPACE}}}{tag}"
+        element = actuator.find(qualified)
+        if element is None:
+            element = ET.SubElement(actuator, qualified)
+        element.attrib.clear()
+        element.set("value", _fmt(value))
 
 
 def export_urdf(source: str | Path, model: RobotModel, output: str | Path, *, header: str = "") -> None:
@@ -140,7 +184,7 @@ def export_urdf(source: str | Path, model: RobotModel, output: str | Path, *, he
         `source` is not the URDF `model` was built from (a moving joint or its link is missing).
     """
     source = Path(source)
-    tree = _read(source)
+    tree, prolog = _read(source)
     root = tree.getroot()
     assert root is not None  # a parsed document has a root element
     joints = {str(j.get("name")): j for j in root.findall("joint")}
@@ -192,7 +236,17 @@ def export_urdf(source: str | Path, model: RobotModel, output: str | Path, *, he
             link.remove(old)
             link.insert(index, ET.Comment(f" dynid: inertial merged into the body of joint {owner} "))
     if header:
-        root.insert(0, ET.Comment(f" {header} "))
+        # After the source's own leading comments (its license header stays first).
+        leading = next((k for k, child in enumerate(root) if child.tag is not ET.Comment), len(root))
+        root.insert(leading, ET.Comment(f" {_comment_text(header)} "))
     ET.indent(tree, space="  ")
     text = ET.tostring(root, encoding="unicode", xml_declaration=False)
-    write_text(output, '<?xml version="1.0" encoding="utf-8"?>\n' + text + "\n")
+    before = "".join(f"<!--{comment}-->\n" for comment in prolog)
+    write_text(output, '<?xml version="1.0" encoding="utf-8"?>\n' + before + text + "\n")
+
+
+def _comment_text(text: str) -> str:
+    """Text an XML comment can hold: no ``--`` (and no trailing ``-``)."""
+    while "--" in text:
+        text = text.replace("--", "- -")
+    return text.rstrip("-")
