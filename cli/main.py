@@ -50,7 +50,7 @@ COMMAND_SUMMARIES: dict[str, str] = {
     "cartesian": "Operational-space model (J, Λ, μ, g_p) of a frame at a configuration.",
     "analyze": "Inertial coupling and gravity over the workspace (md/html report, JSON).",
     "physical": "Physically consistent standard parameters reproducing a model's base parameters.",
-    "export": "Write a consistent model as a URDF with identified inertials, or params.yaml/.json.",
+    "export": "Write a consistent model as URDF, MJCF, params.yaml/.json or a ROS 2 parameter file.",
     "payload": "Identify a payload's mass, COM and inertia with the arm's model fixed.",
     "batch": "Map many logs to regressor stacks (optionally on a Dask cluster), merge, solve.",
 }

@@ -51,6 +51,19 @@ def rot_z(angle: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
+def rpy_angles(rotation: ArrayLike) -> np.ndarray:
+    """URDF's (roll, pitch, yaw) of a rotation R = Rz(yaw) Ry(pitch) Rx(roll), rad, shape (3,).
+
+    The inverse of the readers' rpy on pitch ∈ (−π/2, π/2); at pitch = ±π/2 (gimbal lock) roll is
+    set to 0 and yaw takes the whole rotation about z, which gives the same R.
+    """
+    r = np.asarray(rotation, dtype=float).reshape(3, 3)
+    pitch = float(np.arctan2(-r[2, 0], np.hypot(r[0, 0], r[1, 0])))
+    if np.hypot(r[0, 0], r[1, 0]) < 1e-12:
+        return np.array([0.0, pitch, float(np.arctan2(-r[0, 1], r[1, 1]))])
+    return np.array([float(np.arctan2(r[2, 1], r[2, 2])), pitch, float(np.arctan2(r[1, 0], r[0, 0]))])
+
+
 def check_rigid_body(
     mass: float,
     inertia_com: np.ndarray,
