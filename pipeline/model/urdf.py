@@ -160,7 +160,8 @@ def _parse(path: Path) -> ET.Element:
                     path=path,
                     hint="Expand it first, e.g. `xacro robot.urdf.xacro > robot.urdf`",
                 )
-            element.tag = local
+            if namespace != _DRAKE_NAMESPACE:
+                element.tag = local  # Drake's tags keep their namespace: <drake:rotor_inertia> is not ours
     if root.tag != "robot":
         raise RobotFileError(
             f"the root element is <{root.tag}>, not <robot>", path=path, hint="Give a URDF robot description"
