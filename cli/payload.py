@@ -24,11 +24,14 @@ from dynid.cli.options import (
 Examples:
   dynid payload ur5.urdf out/model.json loaded_log.csv -o payload.json
   dynid payload ur5.urdf out/model.json loaded_log.csv -o payload.json --mass-com-only --json
+  dynid payload ur5.urdf out/model.json loaded_log.csv -o payload.json --frame tool0
   dynid export ur5.urdf out/model.json -o ur5_with_tool.urdf --payload payload.json
 
 \b
-The flange frame is the frame of the last moving joint's child link in ROBOT. LOG is processed
-like the arm's fit (the differentiation settings in MODEL.json).
+The flange frame is the frame of the last moving joint's child link in ROBOT. With --frame, the
+payload is also reported in a frame fixed to it (tool0, TCP, a sensor frame of the robot file):
+COM there, inertia in its axes, standard parameters about its origin ("in_frame" in the file).
+LOG is processed like the arm's fit (the differentiation settings in MODEL.json).
 """
 )
 @robot_argument
@@ -40,11 +43,24 @@ like the arm's fit (the differentiation settings in MODEL.json).
     is_flag=True,
     help="Identify mass and center of mass only (a point mass): fewer directions to excite.",
 )
+@click.option(
+    "--frame",
+    metavar="FRAME",
+    default=None,
+    help="Also report the payload in this frame fixed to the flange (e.g. tool0).",
+)
 @config_option
 @ingest_options
 @json_option
 def payload(
-    robot: Path, model: Path, log: Path, output: Path, mass_com_only: bool, as_json: bool, **options: Any
+    robot: Path,
+    model: Path,
+    log: Path,
+    output: Path,
+    mass_com_only: bool,
+    frame: str | None,
+    as_json: bool,
+    **options: Any,
 ) -> None:
     """Identify the payload of LOG in the flange frame: mass, COM, inertia about the COM, with σ.
 
@@ -63,6 +79,7 @@ def payload(
         output,
         ingest=ingest_config_from_options(options),
         mass_com_only=mass_com_only,
+        frame=frame,
     )
     com = ", ".join(f"{1000 * c:.4g} ± {1000 * s:.2g}" for c, s in zip(est.com, est.com_std, strict=True))
     info(
@@ -72,6 +89,13 @@ def payload(
     if est.inertia_com is not None and est.inertia_com_std is not None:
         diag = ", ".join(f"{est.inertia_com[k, k]:.3g} ± {est.inertia_com_std[k, k]:.2g}" for k in range(3))
         info(f"  inertia about the COM (diagonal): {diag} kg·m²")
+    if "in_frame" in doc:
+        in_frame = doc["in_frame"]["com"]
+        com = ", ".join(
+            f"{1000 * c:.4g} ± {1000 * s:.2g}"
+            for c, s in zip(in_frame["value"], in_frame["std"], strict=True)
+        )
+        info(f"  COM in the {frame} frame: ({com}) mm")
     info(f"wrote {output}")
     if as_json:
         echo_json(doc)

@@ -280,3 +280,51 @@ def test_drive_gains_exclude_given_torque_constants(current_logs, tmp_path):
     )
     assert result.exit_code == 1
     assert "exclude each other" in result.stderr
+
+
+def test_payload_in_a_named_frame_is_the_flange_estimate_moved_there(arm, tmp_path, pin):
+    """--frame tool0: COM in tool0 = the flange COM through Pinocchio's tool0 placement in the flange;
+    the truth is within 3 σ there too (σ carried through the change of frame)."""
+    mass, com = 2.0, np.array([0.01, 0.03, 0.07])
+    loaded = with_payload(arm["truth"], mass, com, _box(mass, 0.08, 0.06, 0.05))
+    log = tmp_path / "loaded.csv"
+    write_log_csv(log, exact_states(loaded, 12.0, 100.0, seed=1, noise_pct=1.0, noise_seed=6))
+    out = tmp_path / "payload.json"
+    model = arm["folder"] / "model.json"
+    result = _run("payload", arm["robot"], model, log, "-o", out, "--frame", "tool0", "--json")
+    assert result.exit_code == 0, result.stderr
+    doc = json.loads(result.stdout)
+    assert doc["frame"] == {"joint": "wrist_3_joint", "link": "wrist_3_link"}
+    in_frame = doc["in_frame"]
+    assert in_frame["name"] == "tool0"
+    pmodel = pin.buildModelFromUrdf(str(arm["robot"]))
+    tool0 = pmodel.frames[pmodel.getFrameId("tool0")].placement  # in wrist_3_joint's frame
+    np.testing.assert_allclose(
+        in_frame["com"]["value"], tool0.actInv(np.array(doc["com"]["value"])), atol=1e-12
+    )
+    truth_in_tool0 = tool0.actInv(com)
+    assert np.all(
+        np.abs(np.array(in_frame["com"]["value"]) - truth_in_tool0) <= 3 * np.array(in_frame["com"]["std"])
+    )
+    rot = tool0.rotation
+    np.testing.assert_allclose(
+        in_frame["inertia_com"]["value"], rot.T @ np.array(doc["inertia_com"]["value"]) @ rot, atol=1e-12
+    )
+    assert "COM in the tool0 frame" in result.stderr
+
+
+def test_payload_frame_must_move_with_the_flange(arm, tmp_path):
+    log = tmp_path / "loaded.csv"
+    write_log_csv(log, exact_states(arm["truth"], 3.0, 100.0, seed=1))
+    result = _run(
+        "payload",
+        arm["robot"],
+        arm["folder"] / "model.json",
+        log,
+        "-o",
+        tmp_path / "p.json",
+        "--frame",
+        "forearm_link",
+    )
+    assert result.exit_code == 1
+    assert "moves with link 'forearm_link', not with the flange 'wrist_3_link'" in result.stderr

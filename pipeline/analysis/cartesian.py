@@ -82,7 +82,14 @@ class OperationalSpace:
         }
 
 
-def _frame(model: RobotModel, frame: str | None) -> FrameRef:
+def named_frame(model: RobotModel, frame: str | None) -> FrameRef:
+    """The frame a user named (a moving link, its joint, or a fixed frame of the robot file).
+
+    Raises
+    ------
+    ConfigurationError
+        No such frame (the message lists the choices).
+    """
     try:
         return resolve_frame(model, frame)
     except KeyError:
@@ -155,7 +162,7 @@ def operational_space(
         Unknown frame or task row; more task rows than joints; J singular (without damping);
         M not positive definite (an identified model without physically consistent parameters).
     """
-    ref = _frame(model, frame)
+    ref = named_frame(model, frame)
     select = _task_selection(rows)
     n = model.n_dof
     q = np.asarray(q, dtype=float).reshape(1, n)

@@ -33,7 +33,7 @@ from dynid.pipeline.errors import PayloadError, RankDeficientError, SignalError
 from dynid.pipeline.estimation.estimate import correlation_time
 from dynid.pipeline.estimation.model_file import ModelFile
 from dynid.pipeline.estimation.stack import MIN_MOTION
-from dynid.pipeline.model.robot import INERTIAL_NAMES, RobotModel, inertia_matrix
+from dynid.pipeline.model.robot import INERTIAL_NAMES, RobotModel, inertia_matrix, transform_inertial
 
 PAYLOAD_FORMAT = "dynid-payload"
 PAYLOAD_VERSION = 1
@@ -308,6 +308,37 @@ def estimate_payload(
         correlation_time=tau_c,
         n_samples=acc.rows,
     )
+
+
+def payload_in_frame(estimate: PayloadEstimate, name: str, transform: np.ndarray) -> dict[str, Any]:
+    """The payload of `estimate` in a frame fixed to the flange (tool0, TCP, a sensor frame).
+
+    `transform` (4, 4) is that frame's pose in the flange frame. Returns {name, transform, com,
+    inertia_com (None for a point mass), standard {values, covariance}}: the same quantities as
+    the estimate's, COM in the frame, inertia about the COM in its axes, the standard parameters
+    about its origin with their covariance carried through the (linear) change of frame.
+    """
+    pose = np.asarray(transform, dtype=float).reshape(4, 4)
+    inverse = np.eye(4)
+    inverse[:3, :3] = pose[:3, :3].T
+    inverse[:3, 3] = -pose[:3, :3].T @ pose[:3, 3]
+    # π ↦ π in the frame is linear: its matrix, column by column.
+    change = np.column_stack([transform_inertial(e, inverse) for e in np.eye(10)])
+    pi = change @ estimate.standard
+    cov = change @ estimate.covariance @ change.T
+    phys = _physical(pi)
+    jac = _numeric_jacobian(_physical, pi)
+    std = np.sqrt(np.maximum(np.diag(jac @ cov @ jac.T), 0.0))
+    inertia = None
+    if estimate.inertia_com is not None:
+        inertia = {"value": _symmetric(phys[4:]).tolist(), "std": _symmetric(std[4:]).tolist()}
+    return {
+        "name": name,
+        "transform": pose.tolist(),
+        "com": {"value": phys[1:4].tolist(), "std": std[1:4].tolist()},
+        "inertia_com": inertia,
+        "standard": {"names": list(INERTIAL_NAMES), "values": pi.tolist(), "covariance": cov.tolist()},
+    }
 
 
 def read_payload(path: str | Path, model: RobotModel) -> np.ndarray:
