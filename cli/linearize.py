@@ -22,6 +22,7 @@ from dynid.cli.options import (
 Examples:
   dynid linearize planar_2r.toml --at 0.3,-0.5 --json
   dynid linearize ur5.urdf --along traj.csv -o lin.npz
+  dynid linearize ur5.urdf --at 0,-1.2,1.5,-1.8,-1.6,0.3 --frame tool0 --json
 """
 )
 @robot_argument
@@ -34,19 +35,28 @@ Examples:
     metavar="TRAJ.csv",
     help="Desired trajectory (t, q_, qd_, qdd_ per joint) to linearize along.",
 )
+@click.option(
+    "--frame",
+    metavar="FRAME",
+    default=None,
+    help="Add the output equation Δy = C Δx of this frame's pose (a link or a fixed frame such as tool0): "
+    "C = [J, 0], rows x, y, z, rx, ry, rz in base-aligned axes.",
+)
 @config_option
 @model_option
 @click.option(
     "-o",
     "--output",
     type=click.Path(dir_okay=False, path_type=Path),
-    help="With --along: the .npz to write (t, q, u, A (N, 2n, 2n), B (N, 2n, n), joints).",
+    help="With --along: the .npz to write (t, q, u, A (N, 2n, 2n), B (N, 2n, n), joints; "
+    "with --frame, C (N, 6, 2n) and frame).",
 )
 @json_option
 def linearize(
     robot: Path,
     at: str | None,
     along: Path | None,
+    frame: str | None,
     model_path: Path | None,
     output: Path | None,
     as_json: bool,
@@ -64,7 +74,7 @@ def linearize(
     if along is not None:
         if output is None:
             raise click.UsageError("--along needs -o/--output LIN.npz")
-        result = linearize_trajectory(robot, along, output, model_path)
+        result = linearize_trajectory(robot, along, output, model_path, frame=frame)
         info(
             f"{output}: A(t), B(t) at {result.n_samples} samples; "
             f"largest Re(eig A) {result.max_real_eigenvalue:.4g}"
@@ -74,7 +84,7 @@ def linearize(
         return
     if output is not None:
         raise click.UsageError("-o/--output goes with --along; --at prints its result (use --json)")
-    lin = linearize_equilibrium(robot, float_list(at, "--at"), model_path)
+    lin = linearize_equilibrium(robot, float_list(at, "--at"), model_path, frame=frame)
     data = lin.to_dict()
     if as_json:
         echo_json(data)

@@ -386,3 +386,19 @@ def test_a_frame_fixed_to_the_base_or_unknown_is_refused_with_the_choices(robots
     assert "tool0" in result.stderr
     result = _run("cartesian", robots_dir / "ur5.urdf", "--at", "0,-1,1,0,1,0", "--frame", "base")
     assert result.exit_code == 1
+
+
+def test_linearize_frame_tool0_adds_the_pose_output_equation(robots_dir, pin):
+    robot = robots_dir / "ur5.urdf"
+    q = np.array([0.1, -1.2, 1.5, -1.8, -1.6, 0.3])
+    at = ",".join(str(float(v)) for v in q)
+    result = _run("linearize", robot, "--at", at, "--frame", "tool0", "--json")
+    assert result.exit_code == 0, result.output
+    doc = json.loads(result.stdout)
+    plain = json.loads(_run("linearize", robot, "--at", at, "--json").stdout)
+    assert {k: v for k, v in doc.items() if k not in ("frame", "C")} == plain
+    assert doc["frame"] == "tool0"
+    pmodel = pin.buildModelFromUrdf(str(robot))
+    pdata = pmodel.createData()
+    jac = pin.computeFrameJacobian(pmodel, pdata, q, pmodel.getFrameId("tool0"), pin.LOCAL_WORLD_ALIGNED)
+    np.testing.assert_allclose(doc["C"], np.hstack([jac, np.zeros((6, 6))]), atol=1e-12)

@@ -111,6 +111,24 @@ def test_linearize_along_writes_the_npz(traj: Path, tmp_path: Path) -> None:
         np.testing.assert_array_equal(data["joints"], ["joint1", "joint2"])
 
 
+def test_linearize_along_with_a_frame_adds_c(traj: Path, tmp_path: Path) -> None:
+    out = tmp_path / "lin.npz"
+    result = _run("-q", "linearize", str(TWO_R), "--along", str(traj), "-o", str(out), "--frame", "link2")
+    assert result.exit_code == 0, result.output
+    model = load_robot(TWO_R)
+    with np.load(out) as data:
+        assert set(data.files) == {"t", "q", "u", "A", "B", "joints", "C", "frame"}
+        assert str(data["frame"]) == "link2"
+        n = len(read_log_csv(traj).t_ns)
+        assert data["C"].shape == (n, 6, 4)
+        np.testing.assert_array_equal(data["C"][:, :, 2:], 0.0)
+        # The planar arm's link2 origin: (l1 cos q1, l1 sin q1); its x row is −l1 sin q1 for joint1.
+        q = data["q"]
+        l1 = model.joints[1].origin[0, 3]
+        np.testing.assert_allclose(data["C"][:, 0, 0], -l1 * np.sin(q[:, 0]), atol=1e-12)
+        np.testing.assert_allclose(data["C"][:, 0, 1], 0.0, atol=1e-12)
+
+
 @pytest.mark.parametrize(
     ("args", "code", "text"),
     [

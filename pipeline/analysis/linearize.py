@@ -15,14 +15,19 @@ With M(q) = B(q) + B_m, the model M(q) q̈ + c(q, q̇) + g(q) + F_v q̇ + F_c sg
 The partial derivatives are exact (complex step on dynid's own Newton–Euler torque,
 `dynid.pipeline.dynamics.derivatives`). Coulomb friction F_c sgn(q̇) has zero slope away from q̇ = 0 and
 is not differentiable at it; like the textbook, the linear model keeps only the viscous slope F_v.
+
+With a frame (a link, or a fixed frame of the robot file such as tool0), an output equation
+Δy = C Δx is added: y is the frame's pose, its origin's position and a small rotation vector in
+base-aligned axes, so C = [J(q), 0] (6 × 2n) with J the frame's geometric Jacobian, exact to first
+order (`with_output`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
-from dynid.pipeline.dynamics.derivatives import torque_derivatives
+from dynid.pipeline.dynamics.derivatives import FrameRef, frame_kinematics, torque_derivatives
 from dynid.pipeline.dynamics.equations import inverse_dynamics, mass_matrix
 from dynid.pipeline.errors import ConfigurationError
 from dynid.pipeline.model.robot import RobotModel
@@ -41,6 +46,8 @@ class Linearization:
     u : ndarray, shape (N, n)          reference torques (N·m or N)
     A : ndarray, shape (N, 2n, 2n)     state matrix, state (Δq, Δq̇)
     B : ndarray, shape (N, 2n, n)      input matrix
+    frame : str or None                the frame of the output equation (None: no output equation)
+    C : ndarray, shape (N, 6, 2n)      output matrix of the frame's pose (x, y, z, rx, ry, rz), or None
     """
 
     joints: tuple[str, ...]
@@ -49,6 +56,8 @@ class Linearization:
     u: np.ndarray
     A: np.ndarray
     B: np.ndarray
+    frame: str | None = None
+    C: np.ndarray | None = None
 
     def eigenvalues(self, k: int = 0) -> np.ndarray:
         """Eigenvalues of A at reference state k (complex, sorted by real then imaginary part)."""
@@ -56,8 +65,9 @@ class Linearization:
         return values[np.lexsort((values.imag, values.real))]
 
     def to_dict(self) -> dict[str, object]:
-        """The equilibrium contract: joints, q, u, A, B and eigenvalues as [re, im] pairs (state 0)."""
-        return {
+        """The equilibrium contract: joints, q, u, A, B and eigenvalues as [re, im] pairs (state 0),
+        plus frame and C with an output equation."""
+        out: dict[str, object] = {
             "joints": list(self.joints),
             "q": self.q[0].tolist(),
             "u": self.u[0].tolist(),
@@ -65,6 +75,20 @@ class Linearization:
             "B": self.B[0].tolist(),
             "eigenvalues": [[float(v.real), float(v.imag)] for v in self.eigenvalues(0)],
         }
+        if self.frame is not None and self.C is not None:
+            out["frame"] = self.frame
+            out["C"] = self.C[0].tolist()
+        return out
+
+
+def with_output(model: RobotModel, lin: Linearization, frame: FrameRef) -> Linearization:
+    """`lin` with the output equation Δy = C Δx of `frame`'s pose (module docstring)."""
+    n = model.n_dof
+    jacobian = frame_kinematics(
+        model, lin.q, np.zeros_like(lin.q), frame.body, transform=frame.transform
+    ).jacobian
+    c = np.concatenate([jacobian, np.zeros((lin.q.shape[0], 6, n))], axis=2)
+    return replace(lin, frame=frame.name, C=c)
 
 
 def _state_matrices(

@@ -20,10 +20,16 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from dynid.pipeline.analysis.cartesian import SINGULAR_RTOL, TASK_ROWS, OperationalSpace, operational_space
+from dynid.pipeline.analysis.cartesian import (
+    SINGULAR_RTOL,
+    TASK_ROWS,
+    OperationalSpace,
+    named_frame,
+    operational_space,
+)
 from dynid.pipeline.analysis.configuration import check_configuration
 from dynid.pipeline.analysis.coupling import CouplingAnalysis, analyze_coupling
-from dynid.pipeline.analysis.linearize import Linearization, linearize_along, linearize_at
+from dynid.pipeline.analysis.linearize import Linearization, linearize_along, linearize_at, with_output
 from dynid.pipeline.common.atomic import atomic_path
 from dynid.pipeline.dynamics.equations import inverse_dynamics
 from dynid.pipeline.dynamics.regressor import model_with_parameters, parameter_vector
@@ -207,11 +213,14 @@ def feedforward_torques(
 
 
 def linearize_equilibrium(
-    robot_path: str | Path, q: object, model_path: str | Path | None = None
+    robot_path: str | Path, q: object, model_path: str | Path | None = None, *, frame: str | None = None
 ) -> Linearization:
-    """The linear model at (q_e, 0) of the robot (nominal or identified)."""
+    """The linear model at (q_e, 0) of the robot (nominal or identified); with `frame`, the output
+    equation of that frame's pose (`with_output`)."""
     model = model_in_use(robot_path, model_path).model
-    return linearize_at(model, check_configuration(model, q, what="--at"))
+    ref = None if frame is None else named_frame(model, frame)
+    lin = linearize_at(model, check_configuration(model, q, what="--at"))
+    return lin if ref is None else with_output(model, lin, ref)
 
 
 @dataclass(frozen=True)
@@ -238,10 +247,14 @@ def linearize_trajectory(
     trajectory_path: str | Path,
     output: str | Path,
     model_path: str | Path | None = None,
+    *,
+    frame: str | None = None,
 ) -> TrajectoryLinearizationResult:
-    """A(t), B(t) along TRAJ.csv, written to an .npz (t, q, u, A, B, joints; no pickles)."""
+    """A(t), B(t) along TRAJ.csv, written to an .npz (t, q, u, A, B, joints; no pickles); with
+    `frame`, also C(t) (N, 6, 2n) of that frame's pose and its name (`frame`)."""
     use = model_in_use(robot_path, model_path)
     model = use.model
+    ref = None if frame is None else named_frame(model, frame)
     traj = _trajectory(model, trajectory_path)
     # `_trajectory` refused a trajectory without them
     assert traj.velocity is not None
@@ -249,8 +262,13 @@ def linearize_trajectory(
     lin = linearize_along(
         model, traj.t, traj.position, traj.velocity, traj.acceleration, coulomb_eps=use.coulomb_eps
     )
+    arrays = {"t": lin.t, "q": lin.q, "u": lin.u, "A": lin.A, "B": lin.B, "joints": np.array(lin.joints)}
+    if ref is not None:
+        lin = with_output(model, lin, ref)
+        assert lin.C is not None  # `with_output` sets it
+        arrays.update(C=lin.C, frame=np.array(ref.name))
     with atomic_path(output) as tmp, open(tmp, "wb") as handle:
-        np.savez(handle, t=lin.t, q=lin.q, u=lin.u, A=lin.A, B=lin.B, joints=np.array(lin.joints))
+        np.savez(handle, **arrays)
     eig = np.linalg.eigvals(lin.A) if lin.A.shape[0] else np.zeros((0, 1))
     return TrajectoryLinearizationResult(str(output), traj.n_samples, lin.joints, float(eig.real.max()))
 
