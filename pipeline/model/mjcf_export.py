@@ -24,7 +24,7 @@ writer prints 6 significant digits by default; the export asks it for 17 (round-
 MuJoCo's own precision setting when the installed MuJoCo has it, so the file reproduces the
 identified torques to round-off (`mj_inverse`), and warns when it does not.
 
-MuJoCo is optional (``pip install 'dynid[mujoco]'``); it is imported only here, on use.
+MuJoCo (≥ 3.3) is optional (``pip install 'dynid[mujoco]'``); it is imported only here, on use.
 """
 
 from __future__ import annotations
@@ -48,6 +48,10 @@ ROUND_TRIP_DIGITS = 17
 
 INSTALL_HINT = "pip install 'dynid[mujoco]', or export a .urdf"
 
+MIN_MUJOCO = (3, 3)
+"""The oldest MuJoCo the export runs on: MjSpec came in 3.2, but 3.2's Python binding has neither
+``spec.compiler`` nor a readable ``spec.option`` (checked on 3.2.0); 3.3.0 reproduces the torques."""
+
 
 def _mujoco() -> Any:
     try:
@@ -56,12 +60,23 @@ def _mujoco() -> Any:
         raise OutputError(
             "an MJCF export needs MuJoCo (mujoco.MjSpec), which is not installed", hint=INSTALL_HINT
         ) from None
-    if not hasattr(mujoco, "MjSpec"):
+    if _version(mujoco.__version__) < MIN_MUJOCO:
         raise OutputError(
-            f"an MJCF export needs MuJoCo ≥ 3.2 (mujoco.MjSpec); MuJoCo {mujoco.__version__} is installed",
+            f"an MJCF export needs MuJoCo ≥ {'.'.join(map(str, MIN_MUJOCO))} (mujoco.MjSpec with its "
+            f"option and compiler); MuJoCo {mujoco.__version__} is installed",
             hint=INSTALL_HINT,
         )
     return mujoco
+
+
+def _version(text: str) -> tuple[int, ...]:
+    """(major, minor) of a version string; (0,) when it does not start with numbers."""
+    parts = []
+    for part in text.split(".")[:2]:
+        if not part.isdigit():
+            break
+        parts.append(int(part))
+    return tuple(parts) or (0,)
 
 
 def _quaternion(mujoco: Any, rotation: np.ndarray) -> list[float]:

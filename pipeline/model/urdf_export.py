@@ -237,12 +237,17 @@ def export_urdf(source: str | Path, model: RobotModel, output: str | Path, *, he
             link.insert(index, ET.Comment(f" dynid: inertial merged into the body of joint {owner} "))
     if header:
         # After the source's own leading comments (its license header stays first).
-        leading = next((k for k, child in enumerate(root) if child.tag is not ET.Comment), len(root))
+        leading = next((k for k, child in enumerate(root) if not _is_comment(child)), len(root))
         root.insert(leading, ET.Comment(f" {_comment_text(header)} "))
     ET.indent(tree, space="  ")
     text = ET.tostring(root, encoding="unicode", xml_declaration=False)
     before = "".join(f"<!--{comment}-->\n" for comment in prolog)
     write_text(output, '<?xml version="1.0" encoding="utf-8"?>\n' + before + text + "\n")
+
+
+def _is_comment(element: ET.Element) -> bool:
+    """A comment node of a tree built with comments kept (its tag is the `ET.Comment` factory)."""
+    return element.tag is ET.Comment  # type: ignore[comparison-overlap]  # typeshed types .tag as str only
 
 
 def _comment_text(text: str) -> str:

@@ -262,13 +262,17 @@ def linearize_trajectory(
     lin = linearize_along(
         model, traj.t, traj.position, traj.velocity, traj.acceleration, coulomb_eps=use.coulomb_eps
     )
-    arrays = {"t": lin.t, "q": lin.q, "u": lin.u, "A": lin.A, "B": lin.B, "joints": np.array(lin.joints)}
-    if ref is not None:
-        lin = with_output(model, lin, ref)
-        assert lin.C is not None  # `with_output` sets it
-        arrays.update(C=lin.C, frame=np.array(ref.name))
+    joints = np.array(lin.joints)
     with atomic_path(output) as tmp, open(tmp, "wb") as handle:
-        np.savez(handle, **arrays)
+        if ref is None:
+            np.savez(handle, t=lin.t, q=lin.q, u=lin.u, A=lin.A, B=lin.B, joints=joints)
+        else:
+            c = with_output(model, lin, ref).C
+            assert c is not None  # `with_output` sets it
+            frame_name = np.array(ref.name)
+            np.savez(
+                handle, t=lin.t, q=lin.q, u=lin.u, A=lin.A, B=lin.B, joints=joints, C=c, frame=frame_name
+            )
     eig = np.linalg.eigvals(lin.A) if lin.A.shape[0] else np.zeros((0, 1))
     return TrajectoryLinearizationResult(str(output), traj.n_samples, lin.joints, float(eig.real.max()))
 
