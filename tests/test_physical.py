@@ -271,7 +271,7 @@ def test_export_refuses_a_model_without_consistent_parameters(rehearsal, tmp_pat
     assert not (tmp_path / "x.urdf").exists()
     result = _run("export", rehearsal["robot"], folder / "phys.json", "-o", tmp_path / "x.txt")
     assert result.exit_code == 1
-    assert ".urdf, .yaml or .json" in result.stderr
+    assert ".urdf, .xml/.mjcf (MJCF), .yaml or .json" in result.stderr
 
 
 def test_a_model_without_a_consistent_solution_is_one_clear_error(rehearsal, tmp_path):
