@@ -103,6 +103,37 @@ def test_mjcf_reproduces_the_identified_smooth_torques_in_mj_inverse(rehearsal, 
         )
 
 
+@pytest.mark.parametrize("file", ["panda.urdf", "pr.toml", "articulated_3r.toml"])
+def test_mjcf_of_other_robots_reproduces_their_smooth_torques(robots_dir, tmp_path, file):
+    """A 7-joint arm with tool frames, a prismatic joint (MuJoCo slide), a DH table (no URDF at all)."""
+    mujoco = pytest.importorskip("mujoco")
+    from dynid.pipeline.model.mjcf_export import export_mjcf
+
+    robot = perturbed_truth(load_robot(robots_dir / file), 10.0, seed=1)
+    export_mjcf(robot, tmp_path / "robot.xml")
+    model = mujoco.MjModel.from_xml_path(str(tmp_path / "robot.xml"))
+    model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_FRICTIONLOSS
+    data = mujoco.MjData(model)
+    q, qd, qdd = _states(robot, 10, seed=8)
+    ours = inverse_dynamics(_smooth(robot), q, qd, qdd)
+    for k in range(q.shape[0]):
+        data.qpos[:], data.qvel[:], data.qacc[:] = q[k], qd[k], qdd[k]
+        mujoco.mj_inverse(model, data)
+        np.testing.assert_allclose(
+            data.qfrc_inverse, ours[k], rtol=SMOOTH_RTOL, atol=SMOOTH_RTOL * np.abs(ours[k]).max()
+        )
+
+
+def test_mjcf_refuses_a_closed_chain(robots_dir, tmp_path):
+    pytest.importorskip("mujoco")
+    from dynid.pipeline.errors import ConfigurationError
+    from dynid.pipeline.model.mjcf_export import export_mjcf
+
+    with pytest.raises(ConfigurationError, match="closed chain"):
+        export_mjcf(load_robot(robots_dir / "parallelogram.toml"), tmp_path / "p.xml")
+    assert not (tmp_path / "p.xml").exists()
+
+
 def test_mjcf_holds_the_drive_parameters_and_the_effort_limits(rehearsal, mjcf):
     mujoco, model, _ = mjcf
     robot = rehearsal["identified"]

@@ -239,11 +239,12 @@ def provenance(mf: ModelFile, model_path: str | Path, payload_path: str | Path |
         parts.append("rotor inertia")
     logs = ", ".join(entry.path for entry in mf.data.logs) or "logs not recorded"
     folded = f"; payload {Path(payload_path).name} folded into the last link" if payload_path else ""
-    return (
+    sentence = (
         f"Exported by dynid {dynid_version()} from {Path(model_path).name}: {', '.join(parts)} "
         f"({len(mf.names)} base parameters), identified by dynid {mf.dynid_version or 'unknown'} "
         f"from {logs}{folded}"
     )
+    return " ".join(sentence.split())  # one line, whatever the paths hold (a YAML comment ends at a newline)
 
 
 def _yaml_scalar(value: Any) -> str:
