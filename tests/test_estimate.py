@@ -130,8 +130,8 @@ def test_a_joint_that_never_moves_is_named(robots_dir):
     assert len(est.names) + len(est.dropped) == base.n_base
 
 
-def test_one_way_motion_cannot_separate_coulomb_from_offset(robots_dir):
-    # q̇ > 0 throughout: sign(q̇) = 1 on every row, the Coulomb and offset columns coincide.
+def _one_way_stack(robots_dir, *, still_joint: int | None = None):
+    """planar_2r with joint2 turning one way only (q̇₂ > 0 throughout), optionally a joint locked."""
     model, base, _ = _setup(robots_dir, "planar_2r.toml")
     t = np.arange(0, 10, 0.01)
     log = state_log(model, 10.0, 100.0)
@@ -140,17 +140,42 @@ def test_one_way_motion_cannot_separate_coulomb_from_offset(robots_dir):
     q[:, 1] = -2.0 + 0.3 * t + 0.05 * np.sin(t)
     qd[:, 1] = 0.3 + 0.05 * np.cos(t)
     qdd[:, 1] = -0.05 * np.sin(t)
+    if still_joint is not None:
+        q[:, still_joint], qd[:, still_joint], qdd[:, still_joint] = 0.3, 0.0, 0.0
     from dynid.pipeline.dynamics.equations import inverse_dynamics
 
     tau = inverse_dynamics(model, q, qd, qdd)
-    stack = stack_log(model, log.replace(position=q, velocity=qd, acceleration=qdd, effort=tau), OPTS, base)
-    with pytest.raises(RankDeficientError, match=r"joint2\.F[co]") as info:
+    return stack_log(model, log.replace(position=q, velocity=qd, acceleration=qdd, effort=tau), OPTS, base)
+
+
+def test_one_way_motion_leaves_the_offset_column_out(robots_dir):
+    # sign(q̇₂) = 1 on every row: the Coulomb and offset columns coincide, the offset one goes.
+    stack = _one_way_stack(robots_dir)
+    est = solve(stack, source="run.csv")
+    assert est.dropped == ("joint2.Fo",)
+    assert "joint2.Fc" in est.names
+    assert est.data_rank.refused == ()
+    assert est.data_rank.problem == ""
+    (reason,) = est.data_rank.reasons
+    assert reason.startswith("joint2 moves in one direction only")
+    assert "left out joint2.Fo" in reason
+    # Noise-free torques: the merged Coulomb term reproduces them exactly.
+    assert est.relative_error < 1e-8
+
+
+def test_one_way_motion_still_refuses_unexcited_inertial_parameters(robots_dir):
+    # joint1 locked as well: its inertial parameters are lost, which stays a refusal.
+    stack = _one_way_stack(robots_dir, still_joint=0)
+    with pytest.raises(RankDeficientError) as info:
         solve(stack, source="run.csv")
     message = str(info.value)
-    assert message.startswith("run.csv: ")
-    assert "joint2 moves in one direction only" in message
-    # Only the Coulomb/offset pair is lost: dropping the offset column is a fix too.
-    assert "--friction viscous --friction coulomb" in message
+    assert message.startswith("run.csv: the log does not excite")
+    assert "joint1 never moves" in message
+    assert "joint2.Fo" not in message
+    est = solve(stack, allow_rank_deficient=True)
+    assert "joint2.Fo" in est.dropped
+    assert len(est.data_rank.reasons) == 2
+    assert est.data_rank.reasons[1].startswith("joint2 moves in one direction only")
 
 
 def test_too_few_samples(robots_dir):

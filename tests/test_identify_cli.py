@@ -488,7 +488,7 @@ def test_a_long_list_of_unexcited_parameters_is_abbreviated(tmp_path, robots_dir
     assert len(line) - sum(len(str(p)) for p in logs) <= 330, line
 
 
-def test_one_way_motion_is_diagnosed(tmp_path, robots_dir):
+def _one_way_states(tmp_path, robots_dir):
     # q̇₂ > 0 throughout: Coulomb and offset friction of joint 2 coincide.
     robot = robots_dir / "planar_2r.toml"
     model = with_friction(load_robot(robot))
@@ -499,14 +499,44 @@ def test_one_way_motion_is_diagnosed(tmp_path, robots_dir):
     tau = inverse_dynamics(model, q, qd, qdd)
     path = tmp_path / "states.csv"
     write_log_csv(path, Log(np.round(t * 1e9).astype(np.int64), model.joint_names, q, qd, qdd, tau))
+    return robot, path
+
+
+def test_one_way_motion_leaves_the_offset_column_out_of_solve(tmp_path, robots_dir):
+    robot, path = _one_way_states(tmp_path, robots_dir)
     assert _run("regressor", robot, path, "-o", tmp_path / "reg.npz").exit_code == 0
-    result = _run("solve", tmp_path / "reg.npz", "-o", tmp_path / "m.json")
-    assert result.exit_code == 1
-    line = _error_line(result)
-    assert str(tmp_path / "reg.npz") in line
-    assert "joint2 moves in one direction only" in line
-    assert "both directions" in line
-    assert not (tmp_path / "m.json").exists()
+    result = _run("-q", "solve", tmp_path / "reg.npz", "-o", tmp_path / "m.json")
+    assert result.exit_code == 0, result.stderr
+    (line,) = [ln for ln in result.stderr.splitlines() if ln.strip()]
+    assert line.startswith("warning: joint2 moves in one direction only")
+    assert "left out joint2.Fo" in line
+    assert json.loads((tmp_path / "m.json").read_text())["estimation"]["dropped"] == ["joint2.Fo"]
+
+
+def test_identify_with_a_one_way_joint_warns_and_predicts(tmp_path, robot):
+    # A raw log (positions, noisy torques) whose last joint turns one way only, as a real 7-DOF
+    # log whose last joint turns 0 → 2.8 rad: identified without its offset, with a warning.
+    model = with_friction(load_robot(robot))
+    t, q, qd, qdd = sines(model, 20.0, 200.0)
+    q[:, 2] = 2.8 * t / t[-1] + 0.05 * np.sin(t)
+    qd[:, 2] = 2.8 / t[-1] + 0.05 * np.cos(t)
+    qdd[:, 2] = -0.05 * np.sin(t)
+    tau = inverse_dynamics(model, q, qd, qdd) + np.random.default_rng(0).normal(size=q.shape) * 0.01
+    path = tmp_path / "log.csv"
+    write_log_csv(path, Log(np.round(t * 1e9).astype(np.int64), model.joint_names, q, effort=tau))
+    result = _run("-q", "identify", robot, path, "-o", tmp_path / "out")
+    assert result.exit_code == 0, result.stderr
+    (line,) = [ln for ln in result.stderr.splitlines() if ln.strip()]
+    last = model.joint_names[2]
+    assert line.startswith(f"warning: {last} moves in one direction only"), line
+    assert f"left out {last}.Fo" in line
+    document = json.loads((tmp_path / "out" / "model.json").read_text())
+    assert document["estimation"]["dropped"] == [f"{last}.Fo"]
+    assert any(f"{last}.Fo" in r for r in document["estimation"]["data_rank_reasons"])
+    assert f"{last}.Fo" in (tmp_path / "out" / "report.md").read_text()
+    predicted = _run("predict", robot, tmp_path / "out" / "model.json", path, "-o", tmp_path / "pred.csv")
+    assert predicted.exit_code == 0, predicted.stderr
+    assert (tmp_path / "pred.csv").is_file()
 
 
 def test_allow_rank_deficient_warns_once_even_when_quiet(tmp_path, robots_dir):

@@ -69,10 +69,14 @@ class DataRank(ArrayValue):
     rtol : the relative tolerance used
     relative_singular_values : (r,) singular values of the normalized regressor over the largest
     unexcited : base-parameter indices the data do not excite (beyond the rank, or of joints
-        that never move)
-    reasons : () when every base parameter is excited, else one sentence saying which are not
-        and why (the same text as `problem`)
+        that never move), the `left_out` ones included
+    reasons : () when every base parameter is excited, else one sentence per cause: first
+        which are not excited and why (the same text as `problem`), then the friction
+        columns left out
     hint : how to excite them (empty when nothing is missing)
+    left_out : indices of the offset columns of joints that move one way only, left out of
+        every fit: such a column equals the joint's Coulomb column on all its rows
+        (`unexcitable_friction`), so no log of that motion can tell them apart
     """
 
     rank: int
@@ -81,11 +85,17 @@ class DataRank(ArrayValue):
     unexcited: tuple[int, ...]
     reasons: tuple[str, ...] = ()
     hint: str = ""
+    left_out: tuple[int, ...] = ()
+
+    @property
+    def refused(self) -> tuple[int, ...]:
+        """The unexcited base parameters a fit must refuse (or drop on request): all but `left_out`."""
+        return tuple(k for k in self.unexcited if k not in set(self.left_out))
 
     @property
     def problem(self) -> str:
-        """The one-sentence diagnosis ('' when the data excite every base parameter)."""
-        return self.reasons[0] if self.reasons else ""
+        """The one-sentence diagnosis ('' when the data excite every base parameter not left out)."""
+        return self.reasons[0] if self.refused else ""
 
 
 def name_list(names: list[str], budget: int = NAMES_BUDGET) -> str:
@@ -330,17 +340,67 @@ def data_rank(stack: Stack, *, rtol: float = DATA_RTOL) -> DataRank:
     normalized = comb / ref[None, :]
     sv = scipy.linalg.svdvals(normalized)
     rel = sv / sv[0] if sv.size and sv[0] > 0 else np.zeros_like(sv)
-    _, rr, piv = scipy.linalg.qr(normalized, mode="economic", pivoting=True)
-    diag = np.abs(np.diag(rr))
-    rank = int(np.sum(diag > rtol * (diag[0] if diag.size else 0.0)))
-    unexcited = {int(k) for k in piv[rank:]}
+    rank, unexcited = _beyond_rank(normalized, rtol, list(range(r)))
+    left_out = unexcitable_friction(stack, normalized, rtol) if unexcited else {}
+    if left_out:
+        # The offset columns go whatever else is missing; the rest is judged without them.
+        _, unexcited = _beyond_rank(normalized, rtol, [k for k in range(r) if k not in left_out])
     index = {name: k for k, name in enumerate(stack.base.names)}
     for lost in stack.unexcited.values():
         unexcited |= {index[name] for name in lost if name in index}
-    if not unexcited:
+    unexcited -= set(left_out)
+    if not unexcited and not left_out:
         return DataRank(rank, rtol, rel, ())
-    problem, hint = _diagnose(stack, unexcited)
-    return DataRank(rank, rtol, rel, tuple(sorted(unexcited)), (problem,), hint)
+    reasons, hint = ((), "")
+    if unexcited:
+        problem, hint = _diagnose(stack, unexcited)
+        reasons = (problem,)
+    if left_out:
+        reasons = (*reasons, _left_out_reason(stack, left_out))
+    everything = tuple(sorted(unexcited | set(left_out)))
+    return DataRank(rank, rtol, rel, everything, reasons, hint, tuple(sorted(left_out)))
+
+
+def _beyond_rank(normalized: np.ndarray, rtol: float, columns: list[int]) -> tuple[int, set[int]]:
+    """(numerical rank, the indices of `columns` beyond it) by QR with column pivoting."""
+    _, rr, piv = scipy.linalg.qr(normalized[:, columns], mode="economic", pivoting=True)
+    diag = np.abs(np.diag(rr))
+    rank = int(np.sum(diag > rtol * (diag[0] if diag.size else 0.0)))
+    return rank, {columns[int(k)] for k in piv[rank:]}
+
+
+def unexcitable_friction(stack: Stack, normalized: np.ndarray, rtol: float) -> dict[int, str]:
+    """The offset columns that equal their joint's Coulomb column on the data: index → joint.
+
+    A joint that moves one way only (`JointMotion.one_way`) has sign(q̇) = ±1 on every row it
+    enters, so its Coulomb column is ± its offset column and no estimator can split F_c from
+    F_o. The offset column is the one left out: the Coulomb column then carries F_c ± F_o,
+    which reproduces the log exactly, and it is zero at rest, where the offset would predict
+    a torque the joint was never seen to need. `normalized` is the reference-normalized data
+    factor of `data_rank`; the pair counts as equal when its smaller singular value is below
+    `rtol` times the larger one.
+    """
+    index = {name: k for k, name in enumerate(stack.base.names)}
+    found: dict[int, str] = {}
+    for joint, one_way in zip(stack.joint_names, stack.motion.one_way(), strict=True):
+        coulomb, offset = index.get(f"{joint}.Fc"), index.get(f"{joint}.Fo")
+        if not one_way or coulomb is None or offset is None:
+            continue
+        sv = scipy.linalg.svdvals(normalized[:, [coulomb, offset]])
+        if sv[0] > 0 and sv[-1] <= rtol * sv[0]:
+            found[offset] = joint
+    return found
+
+
+def _left_out_reason(stack: Stack, left_out: dict[int, str]) -> str:
+    """The sentence model.json and the warnings give for the offset columns left out."""
+    joints = list(dict.fromkeys(left_out.values()))
+    names = [stack.base.names[k] for k in sorted(left_out)]
+    verb = "moves" if len(joints) == 1 else "move"
+    return (
+        f"{_joint_list(joints)} {verb} in one direction only, where the offset and Coulomb columns "
+        f"coincide: left out {', '.join(names)} (the Coulomb term holds F_c ± F_o for the direction moved)"
+    )
 
 
 def correlation_time(e: np.ndarray, max_lag: int) -> float:
@@ -386,7 +446,7 @@ def _check_row_count(stack: Stack, n_rows: int, data_rtol: float, source: str | 
     if n_rows <= r and selection:
         # Joints that never move say more than "too few rows": name them first.
         early = data_rank(stack, rtol=data_rtol)
-        if early.unexcited:
+        if early.refused:
             raise RankDeficientError(early.problem, path=source, hint=early.hint)
         raise RankDeficientError(
             f"{n_rows} equations for {r} base parameters: the joints are not excited, they move faster "
@@ -560,7 +620,8 @@ def solve(
     data_rtol : float
         Relative tolerance of the data-rank check.
     allow_rank_deficient : bool
-        Drop the base parameters the data do not excite instead of raising.
+        Drop the base parameters the data do not excite instead of raising. The offset columns
+        of joints that move one way only are dropped in any case (`DataRank.left_out`).
     weights : ndarray, shape (n,), optional
         Explicit per-joint row weights (overrides `weighting`'s choice of 1/σᵢ); the
         covariance then assumes the weighted residuals have a common variance.
@@ -576,7 +637,7 @@ def solve(
     n_rows = int(stack.rows.sum())
     _check_row_count(stack, n_rows, data_rtol, source)
     rank_info = data_rank(stack, rtol=data_rtol)
-    if rank_info.unexcited and not allow_rank_deficient:
+    if rank_info.refused and not allow_rank_deficient:
         raise RankDeficientError(rank_info.problem, path=source, hint=rank_info.hint)
     keep = [k for k in range(stack.n_base) if k not in set(rank_info.unexcited)]
     fit = _fit(stack, keep, weighting, weights)

@@ -172,6 +172,7 @@ class _Sections:
         dropped = self.m.dropped
         if dropped:
             rows.append(("not estimated (unexcited)", ", ".join(dropped)))
+            rows.extend(("why not estimated", reason) for reason in self.m.data_rank_reasons)
         return rows
 
     def parameter_rows(self) -> list[list[str]]:

@@ -67,9 +67,10 @@ def _unexcited_cases(corpus: Corpus, log: GoodLog) -> None:
         Case(
             "data_one_direction",
             "data",
-            "joint2 only ever turns one way: its Coulomb and offset columns coincide (rank-deficient)",
+            "joint2 turns one way at one speed: its offset column is left out (it equals the Coulomb one), "
+            "but viscous and Coulomb friction still coincide (rank-deficient)",
             identify("data_one_direction.csv"),
-            message=["joint2"],
+            message=["joint2.Fv", "one direction only"],
         ),
         "data_one_direction.csv",
         _log_of(mono, t),
