@@ -87,5 +87,9 @@ class PayloadError(DynidError):
     """A payload file that cannot be read or used."""
 
 
+class EffortError(DynidError):
+    """A log's efforts are not the joint torques a fit needs (gravity removed, currents taken for torques)."""
+
+
 class DriveGainError(DynidError):
     """Drive gains cannot be identified from the given logs (motion, payload, effort kind)."""

@@ -33,6 +33,7 @@ from dynid.pipeline.dynamics.regressor import RegressorOptions
 from dynid.pipeline.estimation.base_params import find_base_parameters
 from dynid.pipeline.estimation.consistent import MAX_MISFIT_SIGMA
 from dynid.pipeline.estimation.drive_gains import DriveGainConfig, identify_drive_gains
+from dynid.pipeline.estimation.effort_checks import SAMPLES_MAX, EffortSamples, verify_efforts
 from dynid.pipeline.estimation.estimate import DATA_RTOL, Estimate, Weighting, solve
 from dynid.pipeline.estimation.merge import merge_stacks
 from dynid.pipeline.estimation.model_file import ModelFile, build_model_file, robot_record, write_model
@@ -77,6 +78,8 @@ class IdentifyConfig:
     validate_logs : logs (of the same robot, not fitted) the model is validated on; their per-joint
         errors go into model.json (metrics.validation) and the report
     iv : an `stages.iv.IVConfig` to refine the (W)LS estimate by IDIM-IV, or None (least squares)
+    effort_check : refuse efforts that look gravity-compensated and warn about currents declared
+        as torques (`estimation.effort_checks`)
     """
 
     options: RegressorOptions
@@ -93,6 +96,7 @@ class IdentifyConfig:
     rows: RowSelection | None = field(default_factory=RowSelection)
     validate_logs: tuple[Path, ...] = ()
     iv: Any = None
+    effort_check: bool = True
 
 
 STATES_AUTO_MAX_SAMPLES = 600_000
@@ -282,6 +286,7 @@ def _stack_logs(
     recipe: StatesRecipe,
     builder: StackBuilder,
     states_file: _StatesFile,
+    efforts: EffortSamples,
 ) -> tuple[list[LogEntry], DifferentiationConfig]:
     """Feed every log's states (each window a segment of its own) to the stack and the state
     file; the entries of the logs, and the differentiation the first one decided on."""
@@ -297,6 +302,7 @@ def _stack_logs(
                 piece = shift.shift(piece, first)
                 first = False
                 builder.add(piece)
+                efforts.add(piece)
                 states_file.add(piece, segment.t_origin_ns, builder.n_samples)
             entries.append(segment.entry(builder.n_samples - n_before))
             assert segment.config is not None
@@ -430,8 +436,11 @@ def _fit(
     # pieces also go to states.csv.
     base = find_base_parameters(model, config.options, rng=np.random.default_rng(config.seed))
     builder = StackBuilder(model, config.options, base, rows=config.rows)
-    entries, differentiation = _stack_logs(model, logs, ingest, recipe, builder, states_file)
+    efforts = EffortSamples(model.n_dof, capacity=SAMPLES_MAX if config.effort_check else 0)
+    entries, differentiation = _stack_logs(model, logs, ingest, recipe, builder, states_file, efforts)
     stack = builder.finish()
+    if config.effort_check:
+        verify_efforts(model, efforts, config.rows, ", ".join(str(p) for p in logs))
     summary = replace(
         stack.summary, robot=robot_record(model.name, robot_path), seed=config.seed, logs=tuple(entries)
     )
