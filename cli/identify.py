@@ -14,6 +14,7 @@ from dynid.cli.options import (
     drive_gain_config_from_options,
     drive_gain_options,
     echo_json,
+    effort_check_option,
     fail_gates,
     friction_given,
     info,
@@ -91,6 +92,7 @@ from the positions; q̈ differentiated; per joint equation only rows with |q̇| 
 )
 @max_misfit_option
 @drive_gain_options
+@effort_check_option
 @seed_option
 @json_option
 def identify(
@@ -136,6 +138,7 @@ def identify(
         rows=row_selection_from(options),
         validate_logs=tuple(options.get("validate_logs") or ()),
         iv=iv,
+        effort_check=options["effort_check"],
     )
     result = run(model, robot, list(logs), outdir, ingest=ingest, differentiation=diff, config=config)
     info(

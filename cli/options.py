@@ -33,6 +33,7 @@ Arguments and options, with the commands that take them:
   parameters to use instead of the robot file's nominal ones).
 - Comma-separated numbers (`float_list`): ``--at``, ``--qd``, ``--point`` (linearize, cartesian).
 - ``--max-misfit`` (`max_misfit_option`): physical, identify.
+- ``--effort-check/--no-effort-check`` (`effort_check_option`): identify.
 - Drive gains (`drive_gain_options` → `DriveGainConfig`): ``--drive-gains``, ``--payload-log``,
   ``--payload-mass``, ``--payload-com`` — identify.
 
@@ -341,7 +342,8 @@ def _ingest_decorators() -> tuple[F, ...]:
             "--effort-kind",
             type=choice(EffortKind),
             default=None,
-            help="What effort holds (UR's ROS driver: current) [file's own record, else torque].",
+            help="What effort holds (UR's ROS 2 driver with use_currents_as_efforts: current) [file's own "
+            "record, else torque].",
         ),
         click.option(
             "--torque-constants",
@@ -870,3 +872,15 @@ def drive_gain_config_from_options(options: dict[str, Any]) -> Any:
     from dynid.pipeline.estimation.drive_gains import DriveGainConfig
 
     return DriveGainConfig(payload_log=Path(payload_log), payload_mass_kg=payload_mass, payload_com_m=com)
+
+
+def effort_check_option(func: F) -> F:
+    """Add --effort-check/--no-effort-check (identify): what the efforts mean, checked against the robot."""
+    return click.option(
+        "--effort-check/--no-effort-check",
+        "effort_check",
+        default=True,
+        show_default=True,
+        help="Compare the efforts with the robot file's g(q) and torques: refuse gravity-compensated "
+        "efforts (UR's ROS 2 driver's default), warn about currents taken for torques.",
+    )(func)

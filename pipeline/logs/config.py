@@ -50,8 +50,9 @@ class IngestConfig:
     topic : str or None
         JointState topic of an MCAP/rosbag2 log; None: the only JointState topic.
     effort_kind : {"torque", "current"} or None
-        What the effort channel holds (UR's ROS driver publishes motor current). None: what the
-        file says (canonical sidecar / dynid MCAP metadata), else torque.
+        What the effort channel holds (UR's ROS 2 driver: motor current with
+        use_currents_as_efforts, else torque with gravity removed). None: what the file says
+        (canonical sidecar / dynid MCAP metadata), else torque.
     max_masked_gap_s : float or None
         Longest hole (s) that masked samples may leave; None: max(20 ms, 3 sampling periods).
     torque_constants : str, tuple of float, or None
