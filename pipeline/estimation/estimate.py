@@ -351,14 +351,15 @@ def data_rank(stack: Stack, *, rtol: float = DATA_RTOL) -> DataRank:
     unexcited -= set(left_out)
     if not unexcited and not left_out:
         return DataRank(rank, rtol, rel, ())
-    reasons, hint = ((), "")
+    reasons: list[str] = []
+    hint = ""
     if unexcited:
         problem, hint = _diagnose(stack, unexcited)
-        reasons = (problem,)
+        reasons.append(problem)
     if left_out:
-        reasons = (*reasons, _left_out_reason(stack, left_out))
+        reasons.append(_left_out_reason(stack, left_out))
     everything = tuple(sorted(unexcited | set(left_out)))
-    return DataRank(rank, rtol, rel, everything, reasons, hint, tuple(sorted(left_out)))
+    return DataRank(rank, rtol, rel, everything, tuple(reasons), hint, tuple(sorted(left_out)))
 
 
 def _beyond_rank(normalized: np.ndarray, rtol: float, columns: list[int]) -> tuple[int, set[int]]:
