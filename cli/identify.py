@@ -15,6 +15,7 @@ from dynid.cli.options import (
     drive_gain_config_from_options,
     drive_gain_options,
     echo_json,
+    effort_check_option,
     fail_gates,
     friction_given,
     info,
@@ -93,6 +94,7 @@ differentiated; per joint equation only rows with |q̇| ≥ 0.02 rad/s.
 )
 @max_misfit_option
 @drive_gain_options
+@effort_check_option
 @seed_option
 @json_option
 def identify(
@@ -139,6 +141,7 @@ def identify(
         validate_logs=tuple(options.get("validate_logs") or ()),
         iv=iv,
         cutoff_rule=cutoff_rule_from_options(options),
+        effort_check=options["effort_check"],
     )
     result = run(model, robot, list(logs), outdir, ingest=ingest, differentiation=diff, config=config)
     info(

@@ -33,6 +33,7 @@ from dynid.pipeline.dynamics.regressor import RegressorOptions
 from dynid.pipeline.estimation.base_params import find_base_parameters
 from dynid.pipeline.estimation.consistent import MAX_MISFIT_SIGMA
 from dynid.pipeline.estimation.drive_gains import DriveGainConfig, identify_drive_gains
+from dynid.pipeline.estimation.effort_checks import SAMPLES_MAX, EffortSamples, verify_efforts
 from dynid.pipeline.estimation.estimate import DATA_RTOL, Estimate, Weighting, solve
 from dynid.pipeline.estimation.merge import merge_stacks
 from dynid.pipeline.estimation.model_file import ModelFile, build_model_file, robot_record, write_model
@@ -80,6 +81,8 @@ class IdentifyConfig:
     iv : an `stages.iv.IVConfig` to refine the (W)LS estimate by IDIM-IV, or None (least squares)
     cutoff_rule : when no cutoff is given (Butterworth), "cv": per joint by cross-validation on
         held-out torque (`stages.cutoffs`), or "spectrum": where the spectrum of q meets its floor
+    effort_check : refuse efforts that look gravity-compensated and warn about currents declared
+        as torques (`estimation.effort_checks`)
     """
 
     options: RegressorOptions
@@ -97,6 +100,7 @@ class IdentifyConfig:
     validate_logs: tuple[Path, ...] = ()
     iv: Any = None
     cutoff_rule: str = "cv"
+    effort_check: bool = True
 
 
 STATES_AUTO_MAX_SAMPLES = 600_000
@@ -286,6 +290,7 @@ def _stack_logs(
     recipe: StatesRecipe,
     builder: StackBuilder,
     states_file: _StatesFile,
+    efforts: EffortSamples,
 ) -> tuple[list[LogEntry], DifferentiationConfig]:
     """Feed every log's states (each window a segment of its own) to the stack and the state
     file; the entries of the logs, and the differentiation the first one decided on."""
@@ -301,6 +306,7 @@ def _stack_logs(
                 piece = shift.shift(piece, first)
                 first = False
                 builder.add(piece)
+                efforts.add(piece)
                 states_file.add(piece, segment.t_origin_ns, builder.n_samples)
             entries.append(segment.entry(builder.n_samples - n_before))
             assert segment.config is not None
@@ -450,10 +456,13 @@ def _fit(
         )
         recipe = replace(recipe, differentiation=chosen)
     builder = StackBuilder(model, config.options, base, rows=config.rows)
-    entries, differentiation = _stack_logs(model, logs, ingest, recipe, builder, states_file)
+    efforts = EffortSamples(model.n_dof, capacity=SAMPLES_MAX if config.effort_check else 0)
+    entries, differentiation = _stack_logs(model, logs, ingest, recipe, builder, states_file, efforts)
     if selection is not None:
         entries = [_cross_validated(e) for e in entries]
     stack = builder.finish()
+    if config.effort_check:
+        verify_efforts(model, efforts, config.rows, ", ".join(str(p) for p in logs))
     summary = replace(
         stack.summary, robot=robot_record(model.name, robot_path), seed=config.seed, logs=tuple(entries)
     )
