@@ -85,6 +85,24 @@ class LazyGroup(click.Group):
         command: click.Command = getattr(module, attr)
         return command
 
+    def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
+        # -q/-v (and --json before the command) are accepted on either side of the subcommand.
+        return super().parse_args(ctx, self._place_global_options(ctx, args))
+
+    def _place_global_options(self, ctx: click.Context, args: list[str]) -> list[str]:
+        """`args` with -q/-v moved before the subcommand and a leading --json moved after it."""
+        position = _command_position(args)
+        if position is None:
+            return args
+        command = self.get_command(ctx, args[position])
+        if command is None:
+            return args
+        before, name, after = args[:position], args[position], args[position + 1 :]
+        globals_after, rest = _split_global_flags(after, _options_with_values(command))
+        leading_json = [a for a in before if a == "--json"]
+        before = [a for a in before if a != "--json"]
+        return [*before, *globals_after, name, *leading_json, *rest]
+
     def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
         # Use static summaries so help does not import every command module.
         with formatter.section("Commands"):
@@ -104,6 +122,56 @@ class LazyGroup(click.Group):
             # still one line naming the file, never a traceback.
             where = f"{exc.filename}: " if exc.filename else ""
             raise click.ClickException(f"{where}{exc.strerror or exc}") from None
+
+
+GLOBAL_FLAGS = ("-q", "--quiet", "-v", "--verbose")
+"""The group's counted options, also accepted after the subcommand (`dynid identify ... -q`)."""
+
+
+def _is_global_flag(arg: str) -> bool:
+    # -qq, -vv and -qv are repeated short flags.
+    return arg in GLOBAL_FLAGS or (len(arg) > 1 and arg[0] == "-" and set(arg[1:]) <= {"q", "v"})
+
+
+def _command_position(args: list[str]) -> int | None:
+    """Index of the subcommand name: the first argument that is not one of the group's options."""
+    for index, arg in enumerate(args):
+        if arg == "--":
+            return None
+        if not arg.startswith("-"):
+            return index
+    return None
+
+
+def _options_with_values(command: click.Command) -> set[str]:
+    """The command's option spellings that take a value (their next argument is not a flag)."""
+    return {
+        opt
+        for param in command.params
+        if isinstance(param, click.Option) and not param.is_flag and not param.count
+        for opt in param.opts
+    }
+
+
+def _split_global_flags(args: list[str], takes_value: set[str]) -> tuple[list[str], list[str]]:
+    """(-q/-v flags among a subcommand's arguments, the other arguments in order)."""
+    flags: list[str] = []
+    rest: list[str] = []
+    index = 0
+    while index < len(args):
+        arg = args[index]
+        if arg == "--":
+            rest.extend(args[index:])
+            break
+        if _is_global_flag(arg):
+            flags.append(arg)
+        else:
+            rest.append(arg)
+            if arg in takes_value and index + 1 < len(args):
+                rest.append(args[index + 1])
+                index += 1
+        index += 1
+    return flags, rest
 
 
 class QualityGateFailed(click.ClickException):
@@ -129,13 +197,21 @@ def _configure_logging(verbose: int, quiet: int) -> None:
 @click.version_option(None, "--version", package_name="dynid", prog_name="dynid")
 @click.option("-v", "--verbose", count=True, help="More messages on stderr (repeatable).")
 @click.option("-q", "--quiet", count=True, help="Fewer messages; no progress bars.")
+@click.option(
+    "--json",
+    "json_first",
+    is_flag=True,
+    expose_value=False,
+    help="Print the command's JSON summary on stdout (same as the command's own --json).",
+)
 @click.pass_context
 def cli(ctx: click.Context, verbose: int, quiet: int) -> None:
     """dynid: identify the dynamic parameters of robot manipulators from logs.
 
     Files in, files out: every stage reads and writes plain files (CSV, MCAP,
     JSON, NPZ) so stages chain in a Makefile. Data go to stdout or -o files;
-    messages and progress go to stderr.
+    messages and progress go to stderr. -q, -v and --json may come before or
+    after the command (dynid identify ROBOT LOG -o out -q).
 
     \b
     Example:

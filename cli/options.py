@@ -144,10 +144,10 @@ def warn(message: str) -> None:
 
 
 def echo_json(data: object) -> None:
-    """Print deterministic JSON on stdout."""
-    from dynid.pipeline.common.atomic import dumps_json
+    """Print deterministic JSON on stdout (an object gets its ``schema_version``)."""
+    from dynid.pipeline.common.atomic import dumps_json, with_schema_version
 
-    click.echo(dumps_json(data), nl=False)
+    click.echo(dumps_json(with_schema_version(data)), nl=False)
 
 
 def comma_list(values: tuple[str, ...] | list[str] | str | None) -> tuple[str, ...]:

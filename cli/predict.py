@@ -9,9 +9,11 @@ import click
 from dynid.cli.options import (
     config_option,
     derivatives_option,
+    echo_json,
     info,
     ingest_config_from_options,
     ingest_options,
+    json_option,
     load_robot,
     output_option,
     robot_argument,
@@ -35,7 +37,10 @@ Example:
 @config_option
 @ingest_options
 @derivatives_option
-def predict(robot: Path, model: Path, log: Path, output: Path, derivatives: str, **options: Any) -> None:
+@json_option
+def predict(
+    robot: Path, model: Path, log: Path, output: Path, derivatives: str, as_json: bool, **options: Any
+) -> None:
     """Predict the joint torques of LOG with the model identified in MODEL.json.
 
     PRED.csv's t (s) is LOG's own time axis: for a CSV, its time column at each predicted
@@ -46,6 +51,8 @@ def predict(robot: Path, model: Path, log: Path, output: Path, derivatives: str,
     from dynid.pipeline.estimation.model_file import read_model
     from dynid.pipeline.stages.predict import Derivatives, check_model_matches, predict_to_csv
 
+    if as_json and str(output) == "-":
+        raise click.UsageError("--json and -o - both write to stdout: give -o a file")
     robot_model = load_robot(robot)
     mf = read_model(model)
     check_model_matches(robot_model, mf, robot, model)
@@ -60,3 +67,7 @@ def predict(robot: Path, model: Path, log: Path, output: Path, derivatives: str,
             model_path=model,
         )
     info(f"{output}: {record['n_samples']} samples, states {record['derivatives']}")
+    if as_json:
+        echo_json(
+            {"output": str(output), "n_samples": record["n_samples"], "derivatives": record["derivatives"]}
+        )

@@ -8,7 +8,9 @@ from typing import Any
 import click
 from dynid.cli.options import (
     config_option,
+    echo_json,
     info,
+    json_option,
     load_robot,
     min_speed_option,
     output_option,
@@ -33,7 +35,8 @@ Example:
 @regressor_options
 @min_speed_option
 @seed_option
-def regressor(robot: Path, states: Path, output: Path, seed: int, **options: Any) -> None:
+@json_option
+def regressor(robot: Path, states: Path, output: Path, seed: int, as_json: bool, **options: Any) -> None:
     """Stack the regressor Ȳ and torques ū of STATES.csv into a regressor .npz.
 
     STATES.csv is a canonical state file (`dynid differentiate` output: t, q_*, qd_*,
@@ -53,3 +56,14 @@ def regressor(robot: Path, states: Path, output: Path, seed: int, **options: Any
         f"{output}: {stack.n_samples} samples × {stack.n_dof} joints, {b.n_columns} columns, "
         f"{b.rank} base parameters ({len(b.unidentifiable)} columns with no effect)"
     )
+    if as_json:
+        echo_json(
+            {
+                "output": str(output),
+                "n_samples": stack.n_samples,
+                "n_joints": stack.n_dof,
+                "n_columns": b.n_columns,
+                "rank": b.rank,
+                "unidentifiable": list(b.unidentifiable),
+            }
+        )

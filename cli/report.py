@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
-from dynid.cli.options import choice, config_option, info, output_option
+from dynid.cli.options import choice, config_option, echo_json, info, json_option, output_option
 
 
 def _formats() -> click.Choice:
@@ -31,7 +31,8 @@ Examples:
     default=None,
     help="Report format (default: from the output's extension).",
 )
-def report(model: Path, output: Path, fmt: str | None) -> None:
+@json_option
+def report(model: Path, output: Path, fmt: str | None, as_json: bool) -> None:
     """Write a human report of MODEL.json: data, rank and condition, parameters with %σ and flags,
     residuals per joint, and (HTML) torque and residual plots."""
     from dynid.pipeline.estimation.model_file import read_model
@@ -39,3 +40,5 @@ def report(model: Path, output: Path, fmt: str | None) -> None:
 
     kind = write_report(output, read_model(model), fmt)
     info(f"wrote {output} ({kind})")
+    if as_json:
+        echo_json({"output": str(output), "format": kind, "model": str(model)})

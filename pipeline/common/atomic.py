@@ -15,7 +15,7 @@ import os
 import re
 import shutil
 import tempfile
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -153,6 +153,18 @@ def dumps_json(data: Any) -> str:
     return body + "\n"
 
 
+SCHEMA_VERSION = 1
+"""The layout version of dynid's JSON documents (files and ``--json``) that set none of their own."""
+
+
+def with_schema_version(data: Any) -> Any:
+    """`data` with a ``schema_version`` key (`SCHEMA_VERSION` unless it has one): every JSON object
+    dynid writes carries it, so a script can tell layouts apart."""
+    if isinstance(data, Mapping) and "schema_version" not in data:
+        return {"schema_version": SCHEMA_VERSION, **data}
+    return data
+
+
 def write_json(target: str | Path, data: Any) -> None:
-    """Write `data` as deterministic JSON to `target` atomically."""
-    write_text(target, dumps_json(data))
+    """Write `data` as deterministic JSON to `target` atomically (an object gets its ``schema_version``)."""
+    write_text(target, dumps_json(with_schema_version(data)))

@@ -3,6 +3,7 @@
 Layout, schema 2 (keys sorted on disk)::
 
     format, schema, dynid_version    "dynid-model", the layout version (2), the dynid that wrote it
+    schema_version   the layout version again (2), under the key every dynid JSON output has
     robot            {path, name, sha256}                 the robot file the model was fitted with
     joint_names      [...]
     regressor        {columns: [...], options: {friction, coulomb_eps, armature}}
@@ -361,6 +362,7 @@ def model_to_dict(model: ModelFile) -> dict[str, Any]:
     doc: dict[str, Any] = {
         "format": MODEL_FORMAT,
         "schema": MODEL_SCHEMA,
+        "schema_version": MODEL_SCHEMA,
         "dynid_version": model.dynid_version,
         "robot": model.robot.to_dict(),
         "joint_names": list(model.joint_names),
@@ -403,7 +405,8 @@ def _load_document(path: Path) -> dict[str, Any]:
         raise ModelFileError(f"not valid JSON ({exc})", path=path) from None
     if not isinstance(doc, dict) or doc.get("format") != MODEL_FORMAT:
         raise ModelFileError("not a dynid model.json", path=path, hint="Create it with `dynid identify`")
-    schema = doc.get("schema")
+    # `schema_version` is the key of every dynid JSON output; `schema` the one older files have.
+    schema = doc.get("schema", doc.get("schema_version"))
     if schema is None:
         raise ModelFileError(
             "has no schema version (written by an older dynid)",
@@ -423,7 +426,7 @@ def _load_document(path: Path) -> dict[str, Any]:
 def migrate_schema1(doc: Mapping[str, Any]) -> dict[str, Any]:
     """A schema-1 document in schema 2's layout (see the module docstring)."""
     out = dict(doc)
-    out["schema"] = MODEL_SCHEMA
+    out["schema"] = out["schema_version"] = MODEL_SCHEMA
     out["estimation"] = dict(out.pop("estimate", None) or {})
     metrics = dict(out.get("metrics") or {})
     out["validation"] = metrics.pop("validation", None) or []
