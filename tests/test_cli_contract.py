@@ -5,7 +5,9 @@
 - exit codes 0/1/2/3 are documented in `dynid --help` and each one is produced where documented;
 - data go to stdout (``--json``: exactly one JSON document; validate: its table), people's
   messages to stderr; a failed run prints nothing on stdout;
-- progress bars appear on a terminal and ``-q`` silences them (checked through a real pty).
+- progress bars appear on a terminal and ``-q`` silences them (checked through a real pty);
+- every command that produces a result has ``--json``, every JSON object (stdout and files) has
+  ``schema_version``, and each command's keys are the README's "JSON outputs" table.
 """
 
 from __future__ import annotations
@@ -242,6 +244,36 @@ def _runs(d: Path, out: Path) -> dict[str, list]:
     }
 
 
+def documented_json_keys() -> dict[str, tuple[set[str], set[str]]]:
+    """The README's JSON outputs table: command -> (keys always present, every documented key)."""
+    text = README.read_text(encoding="utf-8")
+    table = text.split("<!-- BEGIN JSON KEYS -->")[1].split("<!-- END JSON KEYS -->")[0]
+    out: dict[str, tuple[set[str], set[str]]] = {}
+    for row in table.strip().splitlines()[2:]:
+        name_cell, keys_cell = row.strip("|").split("|", 1)
+        keys_cell = re.sub(r"\(with [^)]*\)", "", keys_cell)  # other modes, described in words
+        optional = set(re.findall(r"\[`(\w+)`\]", keys_cell))
+        every = set(re.findall(r"`(\w+)`", keys_cell))
+        out[name_cell.strip().strip("`")] = (every - optional, every)
+    return out
+
+
+def test_every_command_with_a_result_has_json_and_a_documented_shape() -> None:
+    table = documented_json_keys()
+    assert set(table) == set(COMMANDS), "every command has a row in the README's JSON outputs table"
+    assert all(_has_json_option(name) for name in COMMANDS)
+
+
+def test_pipeline_files_carry_schema_version(pipeline: dict[str, Path]) -> None:
+    files = list(pipeline["dir"].rglob("*.json"))
+    assert len(files) >= 5
+    for path in files:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+        assert "schema_version" in doc, path
+    model = json.loads((pipeline["dir"] / "model.json").read_text(encoding="utf-8"))
+    assert model["schema"] == model["schema_version"] == 2
+
+
 def _has_json_option(name: str) -> bool:
     return any("--json" in getattr(p, "opts", ()) for p in command(name).params)
 
@@ -270,6 +302,11 @@ def test_data_on_stdout_messages_on_stderr(name: str, pipeline: dict[str, Path],
         doc = json.loads(with_json.stdout)  # exactly one JSON document, nothing else
         assert isinstance(doc, dict)
         assert doc
+        assert doc["schema_version"] == 1
+        required, documented = documented_json_keys()[name]
+        assert required <= set(doc) <= documented, f"dynid {name} --json: README's JSON outputs table"
+        for written in tmp_path.rglob("*.json"):
+            assert "schema_version" in json.loads(written.read_text(encoding="utf-8")), written
         with pytest.raises(json.JSONDecodeError):
             json.loads(with_json.stderr or "-")
 
