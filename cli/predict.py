@@ -53,6 +53,7 @@ def predict(
 
     if as_json and str(output) == "-":
         raise click.UsageError("--json and -o - both write to stdout: give -o a file")
+    ingest = ingest_config_from_options(options)  # a usage error before any file is read
     robot_model = load_robot(robot)
     mf = read_model(model)
     check_model_matches(robot_model, mf, robot, model)
@@ -62,7 +63,7 @@ def predict(
             mf,
             src,
             dst,
-            ingest_config_from_options(options),
+            ingest,
             derivatives=Derivatives(derivatives),
             model_path=model,
         )

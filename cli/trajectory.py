@@ -37,7 +37,8 @@ regressor over every sample, limit usage per joint (max |q - mid|/half-range, |q
 
 \b
 Timing (fourier): ramp, K periods, ramp; duration = (K + 2*RAMP) / base-frequency. Give
---duration or --base-frequency (default 0.1 Hz). Timing (spline): K loops of a closed
+--duration or --base-frequency (default 0.1 Hz); --duration alone repeats periods of about
+10 s (0.1 Hz) to fill it. Timing (spline): K loops of a closed
 spline, each toppra's time-optimal loop, or duration/K with --duration.
 Stopping: --max-evals is the budget (deterministic for a seed); --max-time is a safety cap
 that, when it stops the run, makes the result machine-dependent (stopped_by: max_time).
@@ -208,6 +209,8 @@ def trajectory(robot: Path, output: Path, as_json: bool, **kw: Any) -> None:
     from dynid.pipeline.logs.log import write_log_csv
     from dynid.trajectories.api import TrajectoryConfig, generate_trajectory
 
+    filled = _fill_duration(kw)
+
     if kw["n_random"] < kw["starts"]:
         raise click.BadParameter("must be at least --starts", param_hint="--random")
     overrides = tuple(
@@ -247,5 +250,24 @@ def trajectory(robot: Path, output: Path, as_json: bool, **kw: Any) -> None:
         f"rank {s['rank']}/{s['n_base_parameters']}; {s['optimization']['evaluations']} evaluations "
         f"({s['optimization']['stopped_by']}) in {result.elapsed_s:.1f} s",
     )
+    if filled:
+        period_s = kw["duration"] / (kw["periods"] + 2 * kw["ramp"])
+        info(
+            f"--duration {kw['duration']:g} s alone: {kw['periods']} periods of {period_s:.6g} s "
+            "(the default base frequency, 0.1 Hz, repeated to fill it; --periods or --base-frequency "
+            "choose otherwise)"
+        )
     if as_json:
         echo_json(s)
+
+
+def _fill_duration(kw: dict[str, Any]) -> bool:
+    """--duration alone (fourier): repeat periods of the default base frequency to fill it."""
+    from dynid.trajectories.api import periods_filling
+
+    ctx = click.get_current_context()
+    chosen = ctx.get_parameter_source("periods") not in (click.core.ParameterSource.DEFAULT, None)
+    if kw["mode"] != "fourier" or kw["duration"] is None or kw["base_frequency"] is not None or chosen:
+        return False
+    kw["periods"] = periods_filling(kw["duration"], kw["ramp"])
+    return kw["periods"] > 1

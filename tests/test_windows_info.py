@@ -95,8 +95,12 @@ def test_two_windows_are_two_segments_and_overlap_is_refused(rest_log):
     two = read_log(path, model.joint_names, IngestConfig(window=("0:2", "10:12")))
     t = (two.t_ns - two.t_ns[0]) * 1e-9
     assert np.diff(t).max() > 7.9  # the gap between the segments stays in the time axis
+    with pytest.raises(ValueError, match="overlap"):
+        IngestConfig(window=("0:5", "4:8"))
+    # A relative window against an absolute one: only the log's first sample tells.
+    t0 = two.t_ns[0] * 1e-9
     with pytest.raises(LogFormatError, match="overlap"):
-        read_log(path, model.joint_names, IngestConfig(window=("0:5", "4:8")))
+        read_log(path, model.joint_names, IngestConfig(window=("0:5",), window_abs=(f"{t0 + 4}:{t0 + 8}",)))
 
 
 def test_empty_window_is_one_clear_error(rest_log, tmp_path, robot):

@@ -58,6 +58,17 @@ from dynid.trajectories.timing import toppra_path, uniform_speed_range
 DEFAULT_BASE_FREQUENCY_HZ = 0.1
 """Base frequency when neither --duration nor --base-frequency is given (period 10 s)."""
 
+
+def periods_filling(duration_s: float, ramp_fraction: float) -> int:
+    """How many periods of the default base frequency fill `duration_s` with its two ramps (≥ 1).
+
+    ``--duration`` alone asks for a long experiment, not for one period as long as it (an
+    hour-long period has minute-long ramps and an arm that barely moves): the default period
+    is repeated, stretched by less than half a period in all so the duration is exact.
+    """
+    return max(1, round(duration_s * DEFAULT_BASE_FREQUENCY_HZ - 2.0 * ramp_fraction))
+
+
 DEFAULT_EVALUATIONS = {"fourier": 3000, "spline": 1200}
 """Default evaluation budget per mode (a spline evaluation runs toppra, so it costs more)."""
 

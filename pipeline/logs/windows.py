@@ -106,8 +106,34 @@ def parse_window(text: str, *, absolute: bool = False) -> WindowSpec:
 
 
 def parse_windows(relative: tuple[str, ...] = (), absolute: tuple[str, ...] = ()) -> tuple[WindowSpec, ...]:
-    """All windows, relative ones first, each in the order given."""
-    return tuple(parse_window(t) for t in relative) + tuple(parse_window(t, absolute=True) for t in absolute)
+    """All windows, relative ones first, each in the order given.
+
+    Raises
+    ------
+    ValueError
+        A bad spelling (`parse_window`), or two windows of the same clock that overlap.
+    """
+    specs = tuple(parse_window(t) for t in relative) + tuple(parse_window(t, absolute=True) for t in absolute)
+    for clock in (False, True):
+        _refuse_overlap([w for w in specs if w.absolute is clock])
+    return specs
+
+
+def _refuse_overlap(specs: list[WindowSpec]) -> None:
+    """Windows on one clock must be disjoint (each is one segment): the one rule of every command.
+
+    Checked here, where the windows are parsed, because identify, differentiate and predict
+    read each window as a config of its own (`IngestConfig.per_window`); the check on the log
+    (`apply_windows`) sees them together only in `ingest`, and is still needed for a relative
+    window against an absolute one.
+    """
+    order = sorted(specs, key=lambda w: -math.inf if w.start_s is None else w.start_s)
+    for a, b in itertools.pairwise(order):
+        if a.end_s is None or b.start_s is None or b.start_s <= a.end_s:
+            raise ValueError(
+                f"windows {a.describe()} and {b.describe()} overlap: give disjoint windows "
+                "(each is one segment, and a sample must not count twice)"
+            )
 
 
 def _span(t_first: int, t_last: int, spec: WindowSpec) -> str:
