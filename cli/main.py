@@ -114,7 +114,9 @@ class LazyGroup(click.Group):
         try:
             return super().invoke(ctx)
         except DynidError as exc:
-            raise click.ClickException(str(exc)) from None
+            # The library says "dynid COMMAND ROBOT LOG" where it cannot know the command.
+            message = str(exc).replace("dynid COMMAND ", f"dynid {ctx.invoked_subcommand or 'COMMAND'} ")
+            raise click.ClickException(message) from None
         except MemoryError:
             raise click.ClickException("out of memory; process the log in shorter pieces") from None
         except OSError as exc:

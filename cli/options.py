@@ -67,11 +67,26 @@ if TYPE_CHECKING:
 F = Callable[..., Any]
 
 
+class SuggestingChoice(click.Choice):
+    """A click.Choice whose refusal names the nearest choice (``'jont' ... did you mean 'joint'?``)."""
+
+    def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        try:
+            return super().convert(value, param, ctx)
+        except click.BadParameter as exc:
+            from dynid.pipeline.common.suggest import did_you_mean
+
+            suggestion = did_you_mean(str(value), [str(c) for c in self.choices])
+            if not suggestion:
+                raise
+            self.fail(f"{exc.message.rstrip('.')}; {suggestion}", param, ctx)
+
+
 def choice(values: Iterable[Any]) -> click.Choice:
     """A click.Choice over a pipeline registry: an Enum class (its values) or a collection of names."""
     if isinstance(values, type) and issubclass(values, enum.Enum):
-        return click.Choice([str(member.value) for member in values])
-    return click.Choice([str(v) for v in values])
+        return SuggestingChoice([str(member.value) for member in values])
+    return SuggestingChoice([str(v) for v in values])
 
 
 def stack(*decorators: F) -> F:
@@ -265,6 +280,8 @@ def config_file_defaults(ctx: click.Context, path: Path) -> dict[str, Any]:
 
 
 def _hint(key: str, params: dict[str, click.Parameter]) -> str:
+    from dynid.pipeline.common.suggest import did_you_mean
+
     renamed = RENAMED_KEYS.get(_param_key(key))
     if renamed:
         return f"; it is now called {renamed!r}"
@@ -275,7 +292,12 @@ def _hint(key: str, params: dict[str, click.Parameter]) -> str:
             if isinstance(p, click.Option) and not p.hidden and p.name not in ("as_json", "output")
         }
     )
-    return f"; settings of this command: {', '.join(names)}"
+    suggestion = did_you_mean(key.strip().replace("_", "-"), names)
+    if suggestion:
+        return f"; {suggestion}"
+    ctx = click.get_current_context(silent=True)
+    command = f"dynid {ctx.info_name} --help-all" if ctx is not None else "the command's --help"
+    return f"; the settings are the option names ({command} lists them)"
 
 
 def _apply_config(ctx: click.Context, _param: click.Parameter, value: Path | None) -> Path | None:
@@ -301,7 +323,7 @@ config_option = click.option(
 
 
 def _ingest_decorators() -> tuple[F, ...]:
-    from dynid.pipeline.logs.config import ANGLE_UNITS, TIME_UNITS
+    from dynid.pipeline.logs.config import ANGLE_UNITS, DECIMAL_MARKS, TIME_UNITS
     from dynid.pipeline.logs.log import EffortKind
 
     return (
@@ -336,6 +358,20 @@ def _ingest_decorators() -> tuple[F, ...]:
             "--angle-unit", type=choice(ANGLE_UNITS), default=None, help="Unit of revolute positions [rad]."
         ),
         click.option("--delimiter", default=None, help="CSV delimiter: , ; tab space (default: sniffed)."),
+        click.option(
+            "--decimal",
+            type=choice(DECIMAL_MARKS),
+            default=None,
+            help="Decimal mark of the CSV's numbers: ',' for 1,5 (then cells are split at ; or tabs) [.].",
+        ),
+        click.option(
+            "--joint-map",
+            "joint_map",
+            multiple=True,
+            metavar="FROM=TO[,...]",
+            help="Log joint names → the robot's, literal or with {i}/{i0} as in column patterns, e.g. "
+            "'fer_joint{i}=panda_joint{i}' (bags and CSV {joint} patterns; recorded in model.json).",
+        ),
         click.option("--topic", default=None, help="JointState topic of a bag (default: the only one)."),
         click.option(
             "--effort-kind",
@@ -431,6 +467,8 @@ _INGEST_FIELDS = {
     "effort": "effort",
     "angle_unit": "angle_unit",
     "delimiter": "delimiter",
+    "decimal": "decimal",
+    "joint_map": "joint_map",
     "topic": "topic",
     "effort_kind": "effort_kind",
     "max_masked_gap": "max_masked_gap_s",

@@ -75,3 +75,130 @@ def test_duration_alone_repeats_periods_of_the_default_frequency(tmp_path: Path)
     assert "--duration 60 s alone: 5 periods of 10 s" in result.stderr
     settings = json.loads(result.stdout)["settings"]
     assert settings["periods"] == 5
+
+
+# --------------------------------------------------------------------------- did you mean, hints
+
+
+def _numbered_csv(
+    path: Path, *, sep: str = ",", decimal: str = ".", joints: int = 2, prefix: str = "q"
+) -> Path:
+    import numpy as np
+
+    t = np.arange(400) / 100.0
+    cols = {"t": t}
+    for j in range(joints):
+        cols[f"{prefix}{j + 1}"] = 0.5 * np.sin((j + 1) * t)
+        cols[f"tau{j + 1}"] = np.cos((j + 1) * t)
+    lines = [sep.join(cols)]
+    for k in range(t.size):
+        lines.append(sep.join(f"{cols[c][k]:.6f}".replace(".", decimal) for c in cols))
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
+
+
+def test_a_config_typo_gets_the_nearest_key(tmp_path: Path) -> None:
+    toml = tmp_path / "lab.toml"
+    toml.write_text("cutof = 8\n", encoding="utf-8")
+    result = run("differentiate", ROBOT, GOOD_LOG, "-o", tmp_path / "s.csv", "--config", toml)
+    assert result.exit_code == 1
+    assert "unknown setting 'cutof' in top level; did you mean 'cutoff'?" in result.stderr
+    assert len(result.stderr.strip().splitlines()) == 1
+    assert "settings of this command" not in result.stderr
+
+
+def test_an_option_value_typo_gets_the_nearest_choice(tmp_path: Path) -> None:
+    result = run("identify", ROBOT, GOOD_LOG, "-o", tmp_path / "out", "--weighting", "jont")
+    assert result.exit_code == 2
+    assert "did you mean 'joint'?" in result.stderr
+
+
+def test_a_column_pattern_typo_gets_the_nearest_column(tmp_path: Path) -> None:
+    log = _numbered_csv(tmp_path / "log.csv")
+    result = run("ingest", ROBOT, log, "-o", tmp_path / "o.csv", "--position", "p{i}", "--effort", "tau{i}")
+    assert result.exit_code == 1
+    assert "Did you mean --position 'q{i}'?" in result.stderr
+
+
+def test_swapped_robot_and_log_say_so(tmp_path: Path) -> None:
+    result = run("identify", GOOD_LOG, ROBOT, "-o", tmp_path / "out")
+    assert result.exit_code == 1
+    assert "Swapped arguments? The robot file comes first: dynid identify ROBOT LOG" in result.stderr
+    result = run("info", ROBOT)
+    assert result.exit_code == 1
+    assert "is a robot file, not a log" in result.stderr
+
+
+def test_decimal_commas_get_a_hint_and_decimal_reads_them(tmp_path: Path) -> None:
+    log = _numbered_csv(tmp_path / "de.csv", sep=";", decimal=",")
+    result = run("ingest", ROBOT, log, "-o", tmp_path / "o.csv")
+    assert result.exit_code == 1
+    assert "--decimal ," in result.stderr
+    result = run("ingest", ROBOT, log, "-o", tmp_path / "o.csv", "--decimal", ",", "--json")
+    assert result.exit_code == 0, result.stderr
+    assert json.loads(result.stdout)["n_samples"] == 400
+    plain = _numbered_csv(tmp_path / "en.csv")
+    run("ingest", ROBOT, plain, "-o", tmp_path / "p.csv")
+    assert (tmp_path / "o.csv").read_text() == (tmp_path / "p.csv").read_text()
+
+
+def test_a_log_with_fewer_joints_than_the_robot_says_both_counts(tmp_path: Path) -> None:
+    log = _numbered_csv(tmp_path / "log.csv", joints=2)
+    three = REPO / "sample_data" / "robots" / "articulated_3r.toml"
+    result = run("ingest", three, log, "-o", tmp_path / "o.csv")
+    assert result.exit_code == 1
+    assert "The log has 2 joints and the robot file 3" in result.stderr
+
+
+# --------------------------------------------------------------------------- --joint-map
+
+
+def test_joint_map_maps_csv_joint_patterns(tmp_path: Path) -> None:
+    log = _numbered_csv(tmp_path / "log.csv", prefix="pos_axis")
+    args = ["ingest", ROBOT, log, "-o", tmp_path / "o.csv", "--position", "pos_{joint}", "--effort", "tau{i}"]
+    assert run(*args).exit_code == 1
+    result = run(*args, "--joint-map", "axis{i}=joint{i}", "--json")
+    assert result.exit_code == 0, result.stderr
+    doc = json.loads(result.stdout)
+    assert doc["joint_names"] == ["joint1", "joint2"]
+    assert doc["ingest"]["config"]["joint_map"] == ["axis{i}=joint{i}"]
+
+
+def test_joint_map_spellings() -> None:
+    from dynid.pipeline.logs.config import IngestConfig
+
+    mapping = IngestConfig(joint_map=("fer_joint{i}=panda_joint{i},tool=joint8",)).joint_mapping
+    assert mapping.to_robot("fer_joint3") == "panda_joint3"
+    assert mapping.to_log("panda_joint7") == "fer_joint7"
+    assert mapping.to_robot("tool") == "joint8"
+    assert mapping.to_robot("other") == "other"
+    assert IngestConfig(joint_map=("a{i0}=j{i}",)).joint_mapping.to_robot("a0") == "j1"
+    for bad in ("a", "a{i}=b", "=b"):
+        with pytest.raises(ValueError, match="--joint-map"):
+            IngestConfig(joint_map=(bad,))
+
+
+def test_joint_map_reads_the_real_franka_bag_with_the_panda_urdf(tmp_path: Path) -> None:
+    """The real FER bag (BSD-3-Clause, shared/data/franka_fer_bag/README.md) names its joints
+    fer_joint1..7; the Panda URDF says panda_joint1..7."""
+    from helpers.oracles import ROBOTS, SHARED
+
+    bag = SHARED / "data" / "franka_fer_bag" / "panda_exciting_trajectory.db3"
+    if not bag.is_file():
+        pytest.skip(f"the real Franka bag is not at {bag} (set DYNID_SHARED)")
+    panda = ROBOTS / "panda.urdf"
+    mapping = "fer_joint{i}=panda_joint{i}"
+    plain = run("ingest", panda, bag, "-o", tmp_path / "log.csv")
+    assert plain.exit_code == 1
+    assert f"add --joint-map '{mapping}'" in plain.stderr
+    info = run("info", bag, "--joint-map", mapping, "--json")
+    assert info.exit_code == 0, info.stderr
+    assert info.stdout
+    assert json.loads(info.stdout)["logs"][0]["joint_names"] == [f"panda_joint{i}" for i in range(1, 8)]
+    result = run("ingest", panda, bag, "-o", tmp_path / "log.csv", "--joint-map", mapping, "--json")
+    assert result.exit_code == 0, result.stderr
+    doc = json.loads(result.stdout)
+    assert doc["n_samples"] == 727
+    assert doc["joint_names"] == [f"panda_joint{i}" for i in range(1, 8)]
+    header = (tmp_path / "log.csv").read_text(encoding="utf-8").splitlines()[0]
+    assert header.startswith("t,q_panda_joint1,")

@@ -50,6 +50,7 @@ from typing import Any
 
 import numpy as np
 from dynid.pipeline.common.progress import track
+from dynid.pipeline.common.suggest import did_you_mean, nearest, numbered_rename
 from dynid.pipeline.errors import LogFormatError
 from dynid.pipeline.logs.cdr import (
     JOINTSTATE_TYPE,
@@ -745,7 +746,7 @@ class _Assembler:
         self.tracker = MaskTracker(path, config.max_masked_gap_s, what="messages")
 
     def push(self, batch: RawBatch, dec: JointStateBatch) -> Iterator[Log]:
-        self.names_seen |= dec.names_seen
+        self.names_seen |= set(self.config.joint_mapping.robot_names(dec.names_seen))
         stamp = dec.stamp_ns.copy()
         zero = stamp == 0
         if zero.any():
@@ -778,7 +779,7 @@ class _Assembler:
                 f"robot joint(s) {', '.join(missing)} never appear on {self.topic} "
                 f"(names there: {', '.join(seen[:12]) or 'none'}{', …' if len(seen) > 12 else ''})",
                 path=self.path,
-                hint="Use the robot file this bag was recorded with",
+                hint=_joint_names_hint(missing, seen, len(self.joint_names)),
             )
 
     def _decide(self, vel: np.ndarray, eff: np.ndarray) -> None:
@@ -889,13 +890,35 @@ class _Assembler:
         )
 
 
+def _joint_names_hint(missing: list[str], seen: list[str], n_robot: int) -> str:
+    """What to type when the robot's joints are not the bag's: a --joint-map, or the joint counts."""
+    rename = numbered_rename(missing, seen)
+    if rename is not None:
+        return f"The bag names them otherwise: add --joint-map '{rename[0]}={rename[1]}'"
+    close = [(j, nearest(j, seen)) for j in missing]
+    pairs = ",".join(f"{theirs}={ours}" for ours, theirs in close if theirs is not None)
+    if pairs and len(seen) >= n_robot:
+        return f"If the bag names them otherwise, map them: --joint-map '{pairs}'"
+    if len(seen) < n_robot:
+        return (
+            f"The bag has {len(seen)} joints and the robot file {n_robot}: use the robot file this bag "
+            "was recorded with (or --joint-map FROM=TO for names that differ)"
+        )
+    return "Use the robot file this bag was recorded with, or map the names with --joint-map FROM=TO"
+
+
 def _choose_topic(path: Path, topics: dict[str, ChannelInfo], wanted: str | None) -> ChannelInfo:
     js = sorted(t for t, info in topics.items() if info.msgtype == JOINTSTATE_TYPE)
     listing = ", ".join(f"{t} ({topics[t].msgtype or 'no schema'})" for t in sorted(topics)) or "none"
     if wanted is not None:
         if wanted not in topics:
+            suggestion = did_you_mean(wanted, topics)
             raise LogFormatError(
-                f"no topic {wanted!r} in the bag (topics: {listing})", path=path, hint="Pick one with --topic"
+                f"no topic {wanted!r} in the bag"
+                + (f"; {suggestion}" if suggestion else "")
+                + f" (topics: {listing})",
+                path=path,
+                hint="Pick one with --topic",
             )
         info = topics[wanted]
         if info.msgtype != JOINTSTATE_TYPE:
@@ -1226,7 +1249,8 @@ def iter_bag(
     path = Path(path)
     rev = revolute_mask(joint_names, revolute)
     source = _open_source(path, fmt, source)
-    plan = _bag_plan(path, joint_names, config, rev, source, fmt, decoder)
+    # Messages are matched by the log's names of the robot joints (--joint-map); pieces carry the robot's.
+    plan = _bag_plan(path, config.joint_mapping.log_names(joint_names), config, rev, source, fmt, decoder)
     warnings: list[str] = []
     notes: list[str] = []
     record, meta = _bag_ingest_record(plan, warnings, notes)

@@ -10,7 +10,9 @@ from pathlib import Path
 from typing import Any, cast
 
 import numpy as np
+from dynid.pipeline.common.suggest import did_you_mean
 from dynid.pipeline.errors import LogFormatError
+from dynid.pipeline.logs.joint_map import JointMap, parse_pairs
 from dynid.pipeline.logs.log import EffortKind, Log
 from dynid.pipeline.logs.windows import WindowSpec, parse_windows
 
@@ -18,6 +20,8 @@ TIME_UNITS: dict[str, int] = {"s": 1_000_000_000, "ms": 1_000_000, "us": 1_000, 
 """Nanoseconds per unit of a time column."""
 
 ANGLE_UNITS = ("rad", "deg")
+DECIMAL_MARKS = (".", ",")
+"""Decimal marks of CSV numbers (a German Excel export writes 1,5 and separates cells with ';')."""
 EFFORT_KINDS = tuple(k.value for k in EffortKind)
 DISABLED = "none"
 """A signal pattern of this value (or "") means: do not read that signal."""
@@ -71,6 +75,13 @@ class IngestConfig:
         Dotted paths into the messages of a bag topic of any type (``feedback.positions``,
         ``measured_joint_state.effort``); for ``control_msgs/msg/DynamicJointState`` the name
         of an interface (``position``, ``current``). See `pipeline/logs/fields.py`.
+    joint_map : tuple of str
+        ``FROM=TO`` pairs from the log's joint names to the robot's (``fer_joint{i}=panda_joint{i}``),
+        for bags and CSV ``{joint}`` patterns; see `pipeline/logs/joint_map.py`. Empty: the
+        log uses the robot's names.
+    decimal : {".", ","}
+        Decimal mark of a CSV's numbers; with ``","`` the delimiter is sniffed among ``;``, tab
+        and whitespace.
     """
 
     time: str | None = None
@@ -93,8 +104,13 @@ class IngestConfig:
     velocity_field: str | None = None
     effort_field: str | None = None
     name_field: str | None = None
+    joint_map: tuple[str, ...] = ()
+    decimal: str = "."
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "joint_map", parse_pairs(self.joint_map))
+        if self.decimal not in DECIMAL_MARKS:
+            raise ValueError(f"decimal must be '.' or ',', not {self.decimal!r}")
         for name in ("window", "window_abs"):
             value = getattr(self, name)
             items = (value,) if isinstance(value, str) else tuple(value or ())
@@ -152,10 +168,12 @@ class IngestConfig:
         norm: dict[str, Any] = {str(k).replace("-", "_"): v for k, v in data.items()}
         unknown = sorted(set(norm) - fields)
         if unknown:
+            suggestions = "; ".join(filter(None, (did_you_mean(key, fields) for key in unknown)))
             raise LogFormatError(
                 f"unknown ingest setting(s) {', '.join(unknown)}",
                 path=source,
-                hint=f"Known settings: {', '.join(sorted(fields))}",
+                hint=(suggestions[:1].upper() + suggestions[1:])
+                or f"Known settings: {', '.join(sorted(fields))}",
             )
         try:
             return cls(**norm)
@@ -189,6 +207,11 @@ class IngestConfig:
         return [dataclasses.replace(self, window=(w,), window_abs=()) for w in self.window] + [
             dataclasses.replace(self, window=(), window_abs=(w,)) for w in self.window_abs
         ]
+
+    @property
+    def joint_mapping(self) -> JointMap:
+        """The log's joint names ↔ the robot's (`joint_map`)."""
+        return JointMap(self.joint_map)
 
     @property
     def field_paths(self) -> dict[str, str]:

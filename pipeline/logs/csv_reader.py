@@ -21,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from dynid.pipeline.common.progress import track
+from dynid.pipeline.common.suggest import did_you_mean
 from dynid.pipeline.errors import LogFormatError, SignalError
 from dynid.pipeline.logs.checks import (
     LimitChecker,
@@ -126,8 +127,8 @@ def _short_list(items: Sequence[str], limit: int = 12) -> str:
     return shown + (f", … ({len(items)} in all)" if len(items) > limit else "")
 
 
-def _sniff_delimiter(path: Path, config_delim: str | None) -> tuple[str, str]:
-    """(pandas sep, description)."""
+def _sniff_delimiter(path: Path, config_delim: str | None, decimal: str = ".") -> tuple[str, str]:
+    """(pandas sep, description); with decimal commas, a comma is never the delimiter."""
     if config_delim is not None:
         word = _DELIMITER_WORDS.get(config_delim.lower(), config_delim)
         if word == " ":
@@ -144,6 +145,8 @@ def _sniff_delimiter(path: Path, config_delim: str | None) -> tuple[str, str]:
     if not header.strip():
         raise LogFormatError("the file is empty (no header line)", path=path)
     for sep, name in ((",", "','"), ("\t", "tab"), (";", "';'")):
+        if sep == decimal:
+            continue
         if sep in header and (not second.strip() or sep in second):
             return sep, name
     if len(header.split()) > 1:
@@ -168,6 +171,8 @@ class _Mapping:
         stripped = [c.strip() for c in (columns if header is None else header)]
         self.duplicates = {c for c, count in Counter(stripped).items() if count > 1}
         self.joint_names = joint_names
+        # {joint} in a pattern is the log's spelling of each robot joint (--joint-map).
+        self.log_names = config.joint_mapping.log_names(joint_names)
         self.time_col, self.time_unit_hint = self._time(config)
         self.signals: dict[str, list[str] | None] = {}
         self.patterns: dict[str, str | None] = {}
@@ -187,10 +192,12 @@ class _Mapping:
     def _time(self, config: IngestConfig) -> tuple[str, str | None]:
         if config.time is not None:
             if config.time not in self.raw:
+                suggestion = did_you_mean(config.time, self.raw)
                 raise LogFormatError(
                     f"missing time column {config.time!r}",
                     path=self.path,
-                    hint=f"The header has: {_short_list(list(self.raw))}",
+                    hint=(suggestion[:1].upper() + suggestion[1:] + " " if suggestion else "")
+                    + f"The header has: {_short_list(list(self.raw))}",
                 )
             return config.time, None
         lower = {c.lower(): c for c in self.raw}
@@ -205,23 +212,33 @@ class _Mapping:
             hint=f"Name it with --time COL; the header has: {_short_list(list(self.raw))}",
         )
 
+    def _pattern_hint(self, sig: str, pattern: str, first_missing: str) -> str:
+        """'Did you mean' for a pattern that matches no column: a usual layout the header has, else
+        the column nearest to the first one missing."""
+        for cand in SIGNAL_CANDIDATES[sig]:
+            if all(c in self.raw for c in expand_pattern(cand, self.log_names)):
+                return f"Did you mean --{sig} {cand!r}? "
+        suggestion = did_you_mean(first_missing, self.raw)
+        return f"For {first_missing!r}, {suggestion} " if suggestion else ""
+
     def _signal(self, sig: str, pattern: str | None) -> tuple[str | None, list[str] | None]:
         if pattern is not None:
             if pattern.strip().lower() in ("", DISABLED):
                 return None, None
-            cols = expand_pattern(pattern, self.joint_names, self.path)
+            cols = expand_pattern(pattern, self.log_names, self.path)
             missing = [c for c in cols if c not in self.raw]
             if missing:
                 raise LogFormatError(
                     f"missing column(s) {_short_list(missing, 6)} for the {sig} pattern {pattern!r} "
                     f"(robot joints {_short_list(list(self.joint_names), 6)})",
                     path=self.path,
-                    hint=f"Check the pattern; the header has: {_short_list(list(self.raw))}",
+                    hint=self._pattern_hint(sig, pattern, missing[0])
+                    + f"Check the pattern; the header has: {_short_list(list(self.raw))}",
                 )
             return pattern, cols
         full, partial = [], []
         for cand in SIGNAL_CANDIDATES[sig]:
-            cols = expand_pattern(cand, self.joint_names)
+            cols = expand_pattern(cand, self.log_names)
             present = [c in self.raw for c in cols]
             if all(present):
                 full.append((cand, cols))
@@ -244,7 +261,8 @@ class _Mapping:
                     f"no position column for robot joint(s) {_short_list(missing, 6)} "
                     f"(pattern {cand!r} matches only {sum(present)} of {len(cols)} joints)",
                     path=self.path,
-                    hint="Use the robot file of the log, or map columns with --position PATTERN",
+                    hint=f"The log has {sum(present)} joints and the robot file {len(cols)}: use the robot "
+                    "file the log was recorded with, or map columns with --position PATTERN",
                 )
             found = sorted(c[2:] for c in self.raw if c.startswith("q_"))
             extra = f"; the file's q_ columns name joints {_short_list(found, 6)}" if found else ""
@@ -272,9 +290,17 @@ def _numeric(frame: pd.DataFrame, col: str, row0: int, path: Path) -> np.ndarray
             f"non-numeric value {str(series.iloc[k])[:40]!r} in column {col.strip()!r} "
             f"at data row {row0 + k + 1}",
             path=path,
-            hint="Fix or delete that cell (empty cells are allowed and mask the sample)",
+            hint=_DECIMAL_COMMA_HINT
+            if _DECIMAL_COMMA.match(str(series.iloc[k]).strip())
+            else "Fix or delete that cell (empty cells are allowed and mask the sample)",
         )
     return coerced.to_numpy(dtype=np.float64, na_value=np.nan)
+
+
+_DECIMAL_COMMA = re.compile(r"^[-+]?\d*,\d+([eE][-+]?\d+)?$")
+_DECIMAL_COMMA_HINT = (
+    "Numbers with decimal commas? Read them with --decimal , (cells separated by ';' or tabs)"
+)
 
 
 class _TimeConverter:
@@ -703,8 +729,8 @@ def iter_csv(
     """
     path = Path(path)
     rev = revolute_mask(joint_names, revolute)
-    sep, sep_name = _sniff_delimiter(path, config.delimiter)
-    read_kw: dict[str, Any] = {"sep": sep, "encoding": "utf-8-sig", "engine": "c"}
+    sep, sep_name = _sniff_delimiter(path, config.delimiter, config.decimal)
+    read_kw: dict[str, Any] = {"sep": sep, "encoding": "utf-8-sig", "engine": "c", "decimal": config.decimal}
     mapping, read_kw = _header_mapping(path, joint_names, config, read_kw)
     if require_effort and mapping.signals["effort"] is None:
         raise LogFormatError(

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from dynid.pipeline.common.suggest import did_you_mean
 from dynid.pipeline.errors import LogFormatError
 from dynid.pipeline.logs.config import IngestConfig
 from dynid.pipeline.logs.csv_reader import SIGNAL_CANDIDATES, _sniff_delimiter
@@ -187,7 +188,9 @@ def _bag_joint_names(source: Any, topic: dict[str, Any], config: IngestConfig, p
                 return tuple(names)
         break
     raise LogFormatError(
-        f"no message on {info.topic} names its joints", path=path, hint="Pass the robot file (-r ROBOT)"
+        f"no message on {info.topic} names its joints",
+        path=path,
+        hint="Name the joints' field with --name-field PATH",
     )
 
 
@@ -199,7 +202,12 @@ def _pick_topic(topics: list[dict[str, Any]], config: IngestConfig, path: Path) 
         for t in topics:
             if t["topic"] == config.topic:
                 return t
-        raise LogFormatError(f"no topic {config.topic!r} in the bag", path=path, hint="Pick one with --topic")
+        suggestion = did_you_mean(config.topic, [t["topic"] for t in topics])
+        raise LogFormatError(
+            f"no topic {config.topic!r} in the bag" + (f"; {suggestion}" if suggestion else ""),
+            path=path,
+            hint=f"Pick one with --topic: {', '.join(t['topic'] for t in topics) or 'none'}",
+        )
     joint = [t for t in topics if t["type"] in (JOINTSTATE_TYPE, DYNAMIC_JOINT_STATE)]
     js = [t for t in joint if t["type"] == JOINTSTATE_TYPE] or joint
     if len(js) == 1:
@@ -217,7 +225,7 @@ def _csv_joints(path: Path, config: IngestConfig) -> tuple[tuple[str, ...], Inge
     """Joint names and a position pattern from a CSV header (or --columns)."""
     import pandas as pd
 
-    sep, _ = _sniff_delimiter(path, config.delimiter)
+    sep, _ = _sniff_delimiter(path, config.delimiter, config.decimal)
     if config.columns is not None:
         columns = list(config.columns)
     else:
@@ -254,7 +262,7 @@ def _csv_joints(path: Path, config: IngestConfig) -> tuple[tuple[str, ...], Inge
         raise LogFormatError(
             "no position columns found (q_<joint>, q{i}, actual_q_{i0}, …)",
             path=path,
-            hint="Pass the robot file (-r ROBOT) and the mapping (--position PATTERN)",
+            hint="Map the position columns with --position PATTERN (e.g. 'q{i}', 'pos_{joint}')",
         )
     _, pattern, names = best
     from dataclasses import replace
@@ -467,6 +475,7 @@ def _describe_layout(
     topics: list[dict[str, Any]] = []
     columns: list[str] = []
     source = None
+    own_names = joint_names is None
     try:
         if fmt in ("mcap", "rosbag2", "db3", "ros1"):
             topics, source = _bag_topics(path, fmt)
@@ -489,6 +498,9 @@ def _describe_layout(
     finally:
         if source is not None and hasattr(source, "close"):
             source.close()
+    if own_names and joint_names is not None:
+        # The log's own names, shown as the robot's under --joint-map (the readers map them back).
+        joint_names = config.joint_mapping.robot_names(joint_names)
     return topics, columns, joint_names, config
 
 

@@ -39,6 +39,10 @@ logger = logging.getLogger("dynid.ingest")
 # --------------------------------------------------------------------------- dispatch
 
 
+ROBOT_SUFFIXES = (".urdf", ".xacro", ".toml")
+"""Robot files (`pipeline/model/load.py`): given where a log belongs, the arguments are swapped."""
+
+
 def log_format(path: str | Path) -> str:
     """ "csv", "mcap", "rosbag2" (bag directory), "db3", "ros1" (.bag) or "parquet", from the path
     and the file's magic."""
@@ -48,6 +52,12 @@ def log_format(path: str | Path) -> str:
     if not path.exists():
         raise LogFormatError("no such file or directory", path=path, hint="Check the path")
     name = path.name.lower()
+    if path.suffix.lower() in ROBOT_SUFFIXES:
+        raise LogFormatError(
+            "is a robot file, not a log",
+            path=path,
+            hint="Swapped arguments? The robot file comes first: dynid COMMAND ROBOT LOG ...",
+        )
     if name.endswith((".mcap.zstd", ".mcap.zst", ".db3.zstd")):
         raise LogFormatError(
             "this bag file is compressed as a whole (rosbag2 --compression-mode file)",

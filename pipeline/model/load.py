@@ -60,11 +60,22 @@ def load_robot(path: str | Path) -> RobotModel:
             path=path,
             hint="Expand it first, e.g. `xacro robot.urdf.xacro > robot.urdf`",
         )
+    if suffix in LOG_SUFFIXES:
+        raise RobotFileError(
+            f"is a log ({suffix}), not a robot file",
+            path=path,
+            hint="Swapped arguments? The robot file comes first: dynid COMMAND ROBOT LOG ... "
+            "(a URDF or a DH/MDH TOML file)",
+        )
     raise RobotFileError(
         f"unknown robot file type {suffix or '(no extension)'!r}",
         path=path,
         hint="Use a URDF (.urdf or .xml) or a DH/MDH TOML file (.toml)",
     )
+
+
+LOG_SUFFIXES = (".csv", ".tsv", ".txt", ".mcap", ".db3", ".bag", ".parquet", ".zst", ".zstd")
+"""Extensions of logs: a log given as the robot is a swapped pair of arguments."""
 
 
 def describe(model: RobotModel) -> dict[str, object]:
