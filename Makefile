@@ -32,7 +32,7 @@ TYPECHECK := $(VENV)/typecheck/dynid
 $(TYPECHECK):
 	mkdir -p $@
 	for name in cli pipeline trajectories; do ln -sfn ../../../$$name $@/$$name; done
-	for file in __init__.py __main__.py; do ln -sfn ../../../dynid/$$file $@/$$file; done
+	for file in __init__.py __main__.py api.py; do ln -sfn ../../../dynid/$$file $@/$$file; done
 
 ## lint: ruff over all code, mypy over the package
 lint: $(STAMP) | $(TYPECHECK)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 from dynid.cli.estimator_options import estimator_options, iv_config_from_options
@@ -31,6 +31,10 @@ from dynid.cli.options import (
     solve_options,
     warn,
 )
+
+if TYPE_CHECKING:
+    from dynid.pipeline.signal.differentiate import DifferentiationConfig
+    from dynid.pipeline.stages.identify import IdentifyConfig, IdentifyResult
 
 
 @click.command(
@@ -106,38 +110,17 @@ def identify(
     gates (--max-cond, --max-rel-std) exit with status 3 after writing the outputs.
     """
     from dynid.pipeline.estimation.drive_gains import drive_gain_line
-    from dynid.pipeline.estimation.estimate import Weighting
     from dynid.pipeline.estimation.summary import (
         model_gate_failures,
         model_summary,
         rank_warnings,
         summary_line,
     )
-    from dynid.pipeline.stages.identify import IdentifyConfig
-    from dynid.pipeline.stages.identify import identify as run
     from dynid.pipeline.stages.physical import consistency_summary, physical_lines
     from dynid.pipeline.stages.settings import identify_settings_line
 
-    ingest = ingest_config_from_options(options)
-    diff = differentiate_config_from_options(options)
-    reg = regressor_options_from(options)
-    iv = iv_config_from_options(options, reg.coulomb_eps)
-    model = load_robot(robot)
-    config = IdentifyConfig(
-        options=reg,
-        weighting=Weighting(options["weighting"]),
-        seed=seed,
-        allow_rank_deficient=options["allow_rank_deficient"],
-        velocity_auto=options.get("velocity_source") is None,
-        consistent=options["consistent"],
-        max_misfit_sigma=options["max_misfit"],
-        drive_gains=drive_gain_config_from_options(options),
-        states=options.get("states") or "auto",
-        rows=row_selection_from(options),
-        validate_logs=tuple(options.get("validate_logs") or ()),
-        iv=iv,
-    )
-    result = run(model, robot, list(logs), outdir, ingest=ingest, differentiation=diff, config=config)
+    result, diff, config = run_identify(robot, logs, outdir, seed, options)
+    reg, iv = config.options, config.iv
     info(
         identify_settings_line(
             reg,
@@ -182,3 +165,34 @@ def identify(
             summary["validation"] = [v.to_dict() for v in result.model_file.validation]
         echo_json(summary)
     fail_gates(model_gate_failures(result.model_file, options["max_cond"], options["max_rel_std"]))
+
+
+def run_identify(
+    robot: Path, logs: tuple[Path, ...], outdir: Path, seed: int, options: dict[str, Any]
+) -> tuple[IdentifyResult, DifferentiationConfig, IdentifyConfig]:
+    """The identification the command's parsed options ask for (also `dynid.identify`'s)."""
+    from dynid.pipeline.estimation.estimate import Weighting
+    from dynid.pipeline.stages.identify import IdentifyConfig
+    from dynid.pipeline.stages.identify import identify as run
+
+    ingest = ingest_config_from_options(options)
+    diff = differentiate_config_from_options(options)
+    reg = regressor_options_from(options)
+    iv = iv_config_from_options(options, reg.coulomb_eps)
+    model = load_robot(robot)
+    config = IdentifyConfig(
+        options=reg,
+        weighting=Weighting(options["weighting"]),
+        seed=seed,
+        allow_rank_deficient=options["allow_rank_deficient"],
+        velocity_auto=options.get("velocity_source") is None,
+        consistent=options["consistent"],
+        max_misfit_sigma=options["max_misfit"],
+        drive_gains=drive_gain_config_from_options(options),
+        states=options.get("states") or "auto",
+        rows=row_selection_from(options),
+        validate_logs=tuple(options.get("validate_logs") or ()),
+        iv=iv,
+    )
+    result = run(model, robot, list(logs), outdir, ingest=ingest, differentiation=diff, config=config)
+    return result, diff, config

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import click
 import pytest
@@ -202,3 +203,72 @@ def test_joint_map_reads_the_real_franka_bag_with_the_panda_urdf(tmp_path: Path)
     assert doc["joint_names"] == [f"panda_joint{i}" for i in range(1, 8)]
     header = (tmp_path / "log.csv").read_text(encoding="utf-8").splitlines()[0]
     assert header.startswith("t,q_panda_joint1,")
+
+
+# --------------------------------------------------------------------------- the Python API
+
+
+def _readme_python_example() -> str:
+    text = (REPO / "README.md").read_text(encoding="utf-8")
+    section = text.split("## Python API", 1)[1].split("\n## ", 1)[0]
+    return section.split("```python\n", 1)[1].split("```", 1)[0]
+
+
+def test_the_readme_api_example_runs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    code = _readme_python_example()
+    assert len(code.strip().splitlines()) <= 6  # `import dynid` and five lines
+    for name in ("sample_data", "tests"):
+        (tmp_path / name).symlink_to(REPO / name)
+    monkeypatch.chdir(tmp_path)
+    scope: dict[str, Any] = {}
+    exec(compile(code, "README.md", "exec"), scope)
+    torques = scope["torques"]
+    assert list(torques.columns) == ["t", "tau_joint1", "tau_joint2"]
+    assert (tmp_path / "model.json").is_file()
+    result = scope["result"]
+    assert 0 < result.relative_error < 0.1
+
+
+def test_the_api_takes_cli_option_names_and_refuses_typos(tmp_path: Path) -> None:
+    import dynid
+
+    result = dynid.identify(ROBOT, [GOOD_LOG], output=tmp_path / "out", friction="viscous", cutoff=6)
+    assert (tmp_path / "out" / "model.json").is_file()
+    assert result.outputs["model"] == tmp_path / "out" / "model.json"
+    assert all(not p.name.endswith(".Fc") for p in result.parameters)
+    assert result.parameter(result.parameters[0].name).std > 0
+    loaded = dynid.load_model(tmp_path / "out" / "model.json")
+    assert loaded.names == result.model.names
+    via_path = dynid.predict(ROBOT, tmp_path / "out" / "model.json", GOOD_LOG)
+    via_result = dynid.predict(ROBOT, result, GOOD_LOG)
+    assert via_path.equals(via_result)
+    with pytest.raises(ValueError, match="did you mean 'cutoff'"):
+        dynid.identify(ROBOT, GOOD_LOG, cutof=6)
+    with pytest.raises(ValueError, match="did you mean 'joint'"):
+        dynid.identify(ROBOT, GOOD_LOG, weighting="jont")
+
+
+def test_import_dynid_is_light() -> None:
+    import subprocess
+    import sys
+
+    code = "import sys, dynid; print(sorted(m for m in ('numpy', 'click', 'pandas') if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
+
+
+# --------------------------------------------------------------------------- install
+
+
+def test_libraries_whose_internals_are_used_are_bounded_and_the_installed_ones_fit() -> None:
+    import tomllib
+    from importlib.metadata import version
+
+    from packaging.requirements import Requirement
+
+    project = tomllib.loads((REPO / "pyproject.toml").read_text(encoding="utf-8"))["project"]
+    requirements = [*project["dependencies"], *project["optional-dependencies"]["fast"]]
+    for name in ("toppra", "numba"):
+        req = next(Requirement(r) for r in requirements if Requirement(r).name == name)
+        assert any(spec.operator == "<" for spec in req.specifier), f"{name} needs an upper bound"
+        assert req.specifier.contains(version(name)), f"installed {name} {version(name)} is outside {req}"
