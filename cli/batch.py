@@ -7,6 +7,7 @@ from typing import Any
 
 import click
 from dynid.cli.options import (
+    GroupedCommand,
     config_option,
     differentiate_config_from_options,
     differentiate_options,
@@ -28,6 +29,7 @@ from dynid.cli.options import (
 
 
 @click.command(
+    cls=GroupedCommand,
     epilog="""\b
 Examples:
   dynid batch ur5.urdf runs/*.mcap -o fleet/                     # in this process
@@ -38,7 +40,7 @@ Examples:
 A cluster: `dask scheduler` on one machine (it prints tcp://HOST:8786), `dask worker
 tcp://HOST:8786` on each of the others, with dynid installed and ROBOT and the logs at the same
 paths on every machine (a shared file system); then pass --scheduler tcp://HOST:8786.
-"""
+""",
 )
 @robot_argument
 @click.argument(

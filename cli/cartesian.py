@@ -38,7 +38,8 @@ Examples:
     help="Rows of J the task uses (x, y, z linear; rx, ry, rz angular), e.g. x,y for a planar arm.",
 )
 @click.option(
-    "--damping",
+    "--dls-damping",
+    "dls_damping",
     type=click.FloatRange(min=0.0),
     default=0.0,
     show_default=True,
@@ -50,7 +51,8 @@ Examples:
     type=click.FloatRange(min=0.0, min_open=True),
     default=1e-4,
     show_default=True,
-    help="Refuse (without --damping) when J's smallest singular value is below this fraction of its largest.",
+    help="Refuse (without --dls-damping) when J's smallest singular value is below this fraction of its "
+    "largest.",
 )
 @config_option
 @model_option
@@ -62,7 +64,7 @@ def cartesian(
     frame: str | None,
     point: str | None,
     task: str,
-    damping: float,
+    dls_damping: float,
     singular_tol: float,
     model_path: Path | None,
     as_json: bool,
@@ -81,7 +83,7 @@ def cartesian(
         frame=frame,
         point=float_list(point, "--point"),
         rows=tuple(r.strip() for r in task.split(",")),
-        damping=damping,
+        damping=dls_damping,
         singular_rtol=singular_tol,
         model_path=model_path,
     )
@@ -91,7 +93,7 @@ def cartesian(
         return
     click.echo(
         f"frame {result.frame}, task rows {','.join(result.rows)}"
-        + (f", damping {damping:g}" if damping else "")
+        + (f", damping {dls_damping:g}" if dls_damping else "")
     )
     click.echo("Lambda =")
     for row in result.Lambda:

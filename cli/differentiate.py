@@ -7,6 +7,7 @@ from typing import Any
 
 import click
 from dynid.cli.options import (
+    GroupedCommand,
     config_option,
     differentiate_config_from_options,
     differentiate_options,
@@ -22,7 +23,7 @@ from dynid.cli.options import (
 from dynid.cli.stdio import input_path, output_path
 
 
-@click.command(context_settings={"help_option_names": ["-h", "--help"]})
+@click.command(cls=GroupedCommand)
 @robot_argument
 @click.argument(
     "log", type=click.Path(exists=True, dir_okay=False, allow_dash=True, path_type=Path), metavar="LOG.csv"

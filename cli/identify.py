@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING, Any
 import click
 from dynid.cli.estimator_options import estimator_options, iv_config_from_options
 from dynid.cli.options import (
+    GroupedCommand,
     config_option,
     differentiate_config_from_options,
     differentiate_options,
@@ -38,6 +39,7 @@ if TYPE_CHECKING:
 
 
 @click.command(
+    cls=GroupedCommand,
     epilog="""\b
 Examples:
   dynid identify ur5.urdf log.mcap -o out/ --json
@@ -50,7 +52,7 @@ for link-side torque sensors), WLS with per-joint weights (Gautier), zero-phase 
 order 4 on the log's median rate with a cutoff per joint where the spectrum of q meets its noise
 floor (τ filtered the same way), q̇ from the log's velocities when it has them (filtered), else
 from the positions; q̈ differentiated; per joint equation only rows with |q̇| ≥ 0.02 rad/s.
-"""
+""",
 )
 @robot_argument
 @click.argument(

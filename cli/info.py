@@ -7,6 +7,7 @@ from typing import Any
 
 import click
 from dynid.cli.options import (
+    GroupedCommand,
     config_option,
     echo_json,
     ingest_config_from_options,
@@ -15,7 +16,7 @@ from dynid.cli.options import (
 )
 
 
-@click.command(context_settings={"help_option_names": ["-h", "--help"]})
+@click.command(cls=GroupedCommand)
 @click.argument(
     "logs",
     nargs=-1,

@@ -7,6 +7,7 @@ from typing import Any
 
 import click
 from dynid.cli.options import (
+    GroupedCommand,
     config_option,
     echo_json,
     info,
@@ -21,7 +22,7 @@ from dynid.cli.options import (
 from dynid.cli.stdio import input_path, output_path
 
 
-@click.command(context_settings={"help_option_names": ["-h", "--help"]})
+@click.command(cls=GroupedCommand)
 @robot_argument
 @click.argument("log", type=click.Path(exists=True, allow_dash=True, path_type=Path), metavar="LOG")
 @output_option(

@@ -61,7 +61,7 @@ Exit codes:
   0  success
   1  bad input or failed stage (one line on stderr names the file and the fix)
   2  usage error (unknown option, missing argument)
-  3  the run finished but a quality gate you asked for failed (--max-cond, --max-rel-std, --check-limits)
+  3  the run finished but a quality gate you asked for failed (--max-cond, --max-rel-std, --check-torques)
 """
 
 
@@ -98,7 +98,10 @@ class LazyGroup(click.Group):
         if command is None:
             return args
         before, name, after = args[:position], args[position], args[position + 1 :]
+        from dynid.cli.options import replace_deprecated
+
         globals_after, rest = _split_global_flags(after, _options_with_values(command))
+        rest = replace_deprecated(name, command, rest)
         leading_json = [a for a in before if a == "--json"]
         before = [a for a in before if a != "--json"]
         return [*before, *globals_after, name, *leading_json, *rest]

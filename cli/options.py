@@ -14,7 +14,7 @@ Arguments and options, with the commands that take them:
 - Log mapping (`ingest_options` → `IngestConfig`): ``--time``, ``--time-unit``, ``--position``,
   ``--velocity``, ``--acceleration``, ``--effort`` (column patterns with ``{i}``, ``{i0}``,
   ``{joint}``; ``none`` skips), ``--angle-unit``, ``--delimiter``, ``--topic``, ``--effort-kind``,
-  ``--torque-constants``, ``--limit-check/--no-limit-check``, ``--max-masked-gap``, ``--window`` /
+  ``--torque-constants``, ``--check-positions/--no-check-positions``, ``--max-masked-gap``, ``--window`` /
   ``--window-abs`` (repeatable), ``--columns`` (headerless CSV), ``--position-field``,
   ``--velocity-field``, ``--effort-field``, ``--name-field`` (bag messages of any type) — info,
   ingest, identify, predict, validate, physical, payload (``--window`` also differentiate,
@@ -37,10 +37,16 @@ Arguments and options, with the commands that take them:
   ``--payload-mass``, ``--payload-com`` — identify.
 
 One word, one meaning: ``--velocity`` is always a column pattern; where q̇ comes from is
-``--velocity-source``. Choices are the pipeline's own registries, never copies.
+``--velocity-source`` (``logged``: the log's own, also in ``--derivatives logged``);
+``--check-positions`` refuses positions outside their limits, ``--check-torques`` gates torques over
+theirs; ``--damping`` is a damping ratio (simulate, identify's IV), ``--dls-damping`` cartesian's
+damped-inverse λ. MODEL.json is an argument where a command needs a model and ``--model`` where it
+is optional (the robot file's nominal parameters otherwise). The spellings of earlier versions
+(`DEPRECATED_OPTIONS`) still work for one release, with a line on stderr. Choices are the
+pipeline's own registries, never copies.
 
 Config files: ``--config FILE.toml`` sets any option of the command by its option name (``cutoff``,
-``time-unit`` or ``time_unit``, ``friction = ["viscous", "coulomb"]``, ``limit-check = false``).
+``time-unit`` or ``time_unit``, ``friction = ["viscous", "coulomb"]``, ``check-positions = false``).
 Keys may sit at the top level or in tables: ``[ingest]`` and ``[differentiate]`` (groups of
 options, for a lab's mapping file shared by several commands) and ``[<command>]`` (e.g.
 ``[identify]``), which wins over the others. A key no dynid command knows is refused; a key the
@@ -68,9 +74,17 @@ F = Callable[..., Any]
 
 
 class SuggestingChoice(click.Choice):
-    """A click.Choice whose refusal names the nearest choice (``'jont' ... did you mean 'joint'?``)."""
+    """A click.Choice whose refusal names the nearest choice (``'jont' ... did you mean 'joint'?``);
+    `aliases` are old spellings still accepted, with a deprecation line."""
+
+    def __init__(self, choices: Iterable[str], aliases: dict[str, str] | None = None) -> None:
+        super().__init__(list(choices))
+        self.aliases = dict(aliases or {})
 
     def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
+        if isinstance(value, str) and value in self.aliases:
+            _deprecation(f"the value {value!r}", repr(self.aliases[value]))
+            value = self.aliases[value]
         try:
             return super().convert(value, param, ctx)
         except click.BadParameter as exc:
@@ -98,6 +112,154 @@ def stack(*decorators: F) -> F:
         return func
 
     return apply
+
+
+# --------------------------------------------------------------------------- renamed options
+
+DEPRECATED_OPTIONS: dict[str, dict[str, str]] = {
+    "*": {"--limit-check": "--check-positions", "--no-limit-check": "--no-check-positions"},
+    "torques": {"--check-limits": "--check-torques"},
+    "cartesian": {"--damping": "--dls-damping"},
+}
+"""Old spelling → new, per command ("*": any command that has the new one). They go in the next
+release; until then they work and say so on stderr."""
+
+DEPRECATED_KEYS = {"limit_check": "check_positions", "check_limits": "check_torques"}
+"""Config-file keys of the renamed options (same deprecation)."""
+
+
+def _deprecation(old: str, new: str) -> None:
+    click.echo(f"warning: {old} is deprecated and goes in the next release; use {new}", err=True)
+
+
+def replace_deprecated(command_name: str, command: click.Command, args: list[str]) -> list[str]:
+    """`args` with the old spellings of renamed options replaced (a deprecation line each)."""
+    renames = {**DEPRECATED_OPTIONS["*"], **DEPRECATED_OPTIONS.get(command_name, {})}
+    spellings = {
+        opt for p in command.params if isinstance(p, click.Option) for opt in (*p.opts, *p.secondary_opts)
+    }
+    out: list[str] = []
+    for index, arg in enumerate(args):
+        if arg == "--":
+            return [*out, *args[index:]]
+        flag, eq, value = arg.partition("=")
+        new = renames.get(flag)
+        if new is not None and new in spellings and flag not in spellings:
+            _deprecation(flag, new)
+            arg = new + eq + value
+        out.append(arg)
+    return out
+
+
+# --------------------------------------------------------------------------- help in groups
+
+HELP_GROUPS: tuple[tuple[str, frozenset[str]], ...] = (
+    (
+        "Input mapping",
+        frozenset(
+            {
+                "time", "time_unit", "position", "velocity", "acceleration", "effort", "angle_unit",
+                "delimiter", "decimal", "joint_map", "topic", "effort_kind", "max_masked_gap",
+                "torque_constants", "check_positions", "window", "window_abs", "columns",
+                "position_field", "velocity_field", "effort_field", "name_field",
+            }
+        ),
+    ),
+    (
+        "Filtering",
+        frozenset(
+            {
+                "rate", "cutoff", "order", "filter_method", "savgol_window", "savgol_polyorder",
+                "velocity_source", "decimate", "trim", "max_gap", "resample", "unwrap", "periods",
+                "period", "period_start", "derivatives",
+            }
+        ),
+    ),
+    (
+        "Model",
+        frozenset(
+            {
+                "friction", "coulomb", "armature", "min_speed", "consistent", "max_misfit",
+                "drive_gains", "payload_log", "payload_mass", "payload_com", "model_path",
+            }
+        ),
+    ),
+    (
+        "Estimator",
+        frozenset(
+            {
+                "weighting", "allow_rank_deficient", "max_cond", "max_rel_std", "estimator", "reference",
+                "control_rate", "sim_rate", "feedforward", "bandwidth", "damping", "gain_structure",
+                "kp", "kd", "iv_iterations", "iv_tol", "seed",
+            }
+        ),
+    ),
+    ("Outputs", frozenset({"output", "outdir", "states", "validate_logs", "as_json", "config_path"})),
+)  # fmt: skip
+"""The sections of a command's --help, by option (dest) name; other options go under "Options"."""
+
+SHORT_HELP = frozenset(
+    {
+        "output", "outdir", "states", "config_path", "as_json", "validate_logs", "time", "position",
+        "velocity", "effort", "topic", "window", "joint_map", "torque_constants", "cutoff",
+        "filter_method", "velocity_source", "friction", "armature", "weighting", "max_cond",
+        "max_rel_std", "estimator", "consistent", "seed", "derivatives", "model_path",
+    }
+)  # fmt: skip
+"""The options --help shows of a command with more than `SHORT_HELP_ABOVE` (the rest: --help-all)."""
+
+SHORT_HELP_ABOVE = 40
+
+
+def _help_group(name: str | None) -> str:
+    return next((title for title, names in HELP_GROUPS if name in names), "Options")
+
+
+def _show_full_help(ctx: click.Context, _param: click.Parameter, value: bool) -> None:
+    if value and not ctx.resilient_parsing:
+        ctx.meta["dynid.help_all"] = True
+        click.echo(ctx.get_help(), color=ctx.color)
+        ctx.exit()
+
+
+class GroupedCommand(click.Command):
+    """A command whose --help lists its options in groups (input mapping, filtering, model,
+    estimator, outputs); a command with many options shows the common ones, --help-all every one."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("context_settings", {"help_option_names": ["-h", "--help"]})
+        super().__init__(*args, **kwargs)
+        self.params.append(
+            click.Option(
+                ["--help-all"],
+                is_flag=True,
+                expose_value=False,
+                is_eager=True,
+                callback=_show_full_help,
+                help="Show every option, in groups, and exit.",
+            )
+        )
+
+    def format_options(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        params = [p for p in self.get_params(ctx) if p.get_help_record(ctx) is not None]
+        full = ctx.meta.get("dynid.help_all") or len(params) <= SHORT_HELP_ABOVE
+        rows: dict[str, list[tuple[str, str]]] = {title: [] for title, _ in HELP_GROUPS}
+        rows["Options"] = []
+        hidden: dict[str, int] = dict.fromkeys(rows, 0)
+        for param in params:
+            group = _help_group(param.name)
+            if not full and group != "Options" and param.name not in SHORT_HELP:
+                hidden[group] += 1
+                continue
+            record = param.get_help_record(ctx)
+            assert record is not None
+            rows[group].append(record)
+        for title, records in rows.items():
+            if records or hidden[title]:
+                with formatter.section(title):
+                    formatter.write_dl(records)
+                    if hidden[title]:
+                        formatter.write_text(f"(+{hidden[title]} more: --help-all)")
 
 
 # --------------------------------------------------------------------------- the basics
@@ -196,7 +358,8 @@ def _param_key(key: str) -> str:
 
 
 def _option_params(command: click.Command) -> dict[str, click.Parameter]:
-    """The command's options by every name a config key may use (``cutoff``, ``filter``, ``limit_check``)."""
+    """The command's options by every name a config key may use (``cutoff``, ``filter``,
+    ``check_positions``)."""
     out: dict[str, click.Parameter] = {}
     for param in command.params:
         if not isinstance(param, click.Option) or param.hidden or param.name in (None, "config_path", "help"):
@@ -257,6 +420,9 @@ def config_file_defaults(ctx: click.Context, path: Path) -> dict[str, Any]:
     for where, table in layers:
         for key, value in table.items():
             name = _param_key(key)
+            if name in DEPRECATED_KEYS and name not in params and DEPRECATED_KEYS[name] in params:
+                _deprecation(f"the setting {key!r}", repr(DEPRECATED_KEYS[name].replace("_", "-")))
+                name = DEPRECATED_KEYS[name]
             if where == "[differentiate]" and name == "velocity":
                 raise click.ClickException(
                     f"{path}: 'velocity' in [differentiate] is now 'velocity-source' (where q̇ comes from); "
@@ -387,10 +553,11 @@ def _ingest_decorators() -> tuple[F, ...]:
             "all): converts current efforts to joint torques, which identification needs.",
         ),
         click.option(
-            "--limit-check/--no-limit-check",
+            "--check-positions/--no-check-positions",
+            "check_positions",
             default=None,
             help="Refuse positions far outside the robot's joint limits (degrees read as rad, wrong "
-            "mapping) [check].",
+            "mapping) [check]. (Was --limit-check.)",
         ),
         click.option(
             "--max-masked-gap",
@@ -473,7 +640,7 @@ _INGEST_FIELDS = {
     "effort_kind": "effort_kind",
     "max_masked_gap": "max_masked_gap_s",
     "torque_constants": "torque_constants",
-    "limit_check": "check_limits",
+    "check_positions": "check_limits",
     "window": "window",
     "window_abs": "window_abs",
     "columns": "columns",
@@ -778,15 +945,21 @@ def derivatives_option(func: F) -> F:
     """Add --derivatives (predict, validate): where the states of a log come from."""
     from dynid.pipeline.stages.predict import Derivatives
 
+    names = [LOGGED if d is Derivatives.LOG else str(d.value) for d in Derivatives]
     return click.option(
         "--derivatives",
-        type=choice(Derivatives),
+        type=SuggestingChoice(names, aliases={Derivatives.LOG.value: LOGGED}),
         default=Derivatives.AUTO.value,
         show_default=True,
+        callback=lambda _ctx, _param, value: Derivatives.LOG.value if value == LOGGED else value,
         help="auto: a dynid states file as it is, any other log differentiated like identify did "
         "(settings in MODEL.json; τ filtered the same way); model: always differentiate like identify; "
-        "log: the log's own q̇, q̈.",
+        "logged: the log's own q̇, q̈ (as --velocity-source logged).",
     )(func)
+
+
+LOGGED = "logged"
+"""The word for "the log's own values" in every choice (--velocity-source, --derivatives)."""
 
 
 def fail_gates(failures: list[str]) -> None:

@@ -7,6 +7,7 @@ from typing import Any
 
 import click
 from dynid.cli.options import (
+    GroupedCommand,
     config_option,
     echo_json,
     info,
@@ -20,6 +21,7 @@ from dynid.cli.options import (
 
 
 @click.command(
+    cls=GroupedCommand,
     epilog="""\b
 Examples:
   dynid payload ur5.urdf out/model.json loaded_log.csv -o payload.json
@@ -29,7 +31,7 @@ Examples:
 \b
 The flange frame is the frame of the last moving joint's child link in ROBOT. LOG is processed
 like the arm's fit (the differentiation settings in MODEL.json).
-"""
+""",
 )
 @robot_argument
 @click.argument("model", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="MODEL.json")

@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING, Any
 
 import click
 from dynid.cli.options import (
+    GroupedCommand,
     config_option,
     echo_json,
     info,
@@ -32,6 +33,7 @@ def physical_json(result: PhysicalResult, output: Path) -> dict[str, Any]:
 
 
 @click.command(
+    cls=GroupedCommand,
     epilog="""\b
 Examples:
   dynid physical ur5.urdf out/model.json -o out/model.json
@@ -41,7 +43,7 @@ Examples:
 The robot file's inertial and drive values are the prior: they decide every combination the
 data do not. Load the result with dynid.pipeline.stages.physical.identified_robot(model.json),
 or export it with `dynid export`.
-"""
+""",
 )
 @robot_argument
 @click.argument("model", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="MODEL.json")

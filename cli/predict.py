@@ -7,6 +7,7 @@ from typing import Any
 
 import click
 from dynid.cli.options import (
+    GroupedCommand,
     config_option,
     derivatives_option,
     echo_json,
@@ -22,10 +23,11 @@ from dynid.cli.stdio import input_path, output_path
 
 
 @click.command(
+    cls=GroupedCommand,
     epilog="""\b
 Example:
   dynid predict ur5.urdf out/model.json other_log.mcap -o pred.csv
-"""
+""",
 )
 @robot_argument
 @click.argument("model", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="MODEL.json")

@@ -21,7 +21,7 @@ from dynid.cli.options import (
 @click.command(
     epilog="""\b
 Example:
-  dynid torques ur5.urdf traj.csv --model out/model.json -o tau.csv --check-limits
+  dynid torques ur5.urdf traj.csv --model out/model.json -o tau.csv --check-torques
 """
 )
 @robot_argument
@@ -31,14 +31,15 @@ Example:
 @model_option
 @output_option("Output CSV: the trajectory's t, q_, qd_, qdd_ and tau_<joint> (N·m or N) per joint.")
 @click.option(
-    "--check-limits",
+    "--check-torques",
+    "check_torques",
     is_flag=True,
     help="Exit with status 3 when a torque exceeds its joint's effort limit (else only a warning).",
 )
 @config_option
 @json_option
 def torques(
-    robot: Path, trajectory: Path, model_path: Path | None, output: Path, check_limits: bool, as_json: bool
+    robot: Path, trajectory: Path, model_path: Path | None, output: Path, check_torques: bool, as_json: bool
 ) -> None:
     """Torques u_d = (B + B_m) q̈_d + c + g + friction that execute TRAJ.csv (its q̇_d, q̈_d).
 
@@ -56,7 +57,7 @@ def torques(
     if as_json:
         echo_json(result.to_dict())
     messages = result.limit_messages()
-    if check_limits:
+    if check_torques:
         fail_gates(messages)
     for message in messages:
         warn(message)

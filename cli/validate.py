@@ -7,6 +7,7 @@ from typing import Any
 
 import click
 from dynid.cli.options import (
+    GroupedCommand,
     config_option,
     derivatives_option,
     echo_json,
@@ -20,12 +21,13 @@ from dynid.cli.options import (
 
 
 @click.command(
+    cls=GroupedCommand,
     epilog="""\b
 Examples:
   dynid validate ur5.urdf out/model.json second_log.mcap
   dynid validate kuka_lwr4.urdf out/model.json measurements_1.csv --time t --position 'q{i}' \\
       --velocity 'dq{i}' --effort 'tau{i}' --derivatives model --json
-"""
+""",
 )
 @robot_argument
 @click.argument("model", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="MODEL.json")

@@ -410,7 +410,7 @@ def test_degrees_read_as_radians_are_refused_with_a_hint(tmp_path, log):
     assert res.exit_code == 0, res.output
     np.testing.assert_allclose(read_log(out, NAMES).position, log.position, rtol=1e-14, atol=1e-14)
     # The escape hatch for a robot file with wrong limits.
-    res = _run(["ingest", str(robot), str(src), "--no-limit-check", "-o", str(out)])
+    res = _run(["ingest", str(robot), str(src), "--no-check-positions", "-o", str(out)])
     assert res.exit_code == 0, res.output
 
 

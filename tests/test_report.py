@@ -166,17 +166,29 @@ def test_model_json_schema_is_checked(tmp_path, model_file, schema, message):
 
     write_model(tmp_path / "m.json", model_file)
     doc = _json.loads((tmp_path / "m.json").read_text())
-    assert doc["schema"] == 2
-    if schema is None:
-        del doc["schema"]
-    else:
-        doc["schema"] = schema
+    assert doc["schema"] == doc["schema_version"] == 2
+    for key in ("schema", "schema_version"):
+        if schema is None:
+            del doc[key]
+        else:
+            doc[key] = schema
     (tmp_path / "m.json").write_text(_json.dumps(doc))
     with pytest.raises(ModelFileError) as info:
         read_model(tmp_path / "m.json")
     text = str(info.value)
     assert text.startswith(f"{tmp_path / 'm.json'}: {message}")
     assert "Re-run `dynid identify` or `dynid solve`" in text
+
+
+@pytest.mark.parametrize("keep", ["schema", "schema_version"])
+def test_model_json_is_read_with_either_schema_key(tmp_path, model_file, keep):
+    import json as _json
+
+    write_model(tmp_path / "m.json", model_file)
+    doc = _json.loads((tmp_path / "m.json").read_text())
+    del doc["schema_version" if keep == "schema" else "schema"]
+    (tmp_path / "m.json").write_text(_json.dumps(doc))
+    assert read_model(tmp_path / "m.json").names == model_file.names
     assert "\n" not in text
 
 

@@ -45,6 +45,7 @@ def test_torques_writes_the_inverse_dynamics_on_the_trajectorys_time_axis(traj: 
     assert result.exit_code == 0, result.output
     summary = json.loads(result.stdout)
     assert set(summary) == {
+        "schema_version",
         "joints",
         "n_samples",
         "duration_s",
@@ -72,7 +73,7 @@ def test_torques_over_the_effort_limit_warn_or_fail_the_gate(traj: Path, tmp_pat
     assert warned.exit_code == 0
     assert "warning: joint2 needs" in warned.stderr
     assert "beyond its effort limit 0.5" in warned.stderr
-    gated = _run("torques", str(weak), str(traj), "-o", str(tmp_path / "gated.csv"), "--check-limits")
+    gated = _run("torques", str(weak), str(traj), "-o", str(tmp_path / "gated.csv"), "--check-torques")
     _one_error(gated, 3, "joint2 needs")
     assert "at t = " in gated.stderr
     assert (tmp_path / "gated.csv").exists()  # the run finished: the file is complete, the gate failed
@@ -91,7 +92,7 @@ def test_linearize_at_json_contract() -> None:
     result = _run("linearize", str(TWO_R), "--at", "0.3,-0.5", "--json")
     assert result.exit_code == 0, result.output
     data = json.loads(result.stdout)
-    assert set(data) == {"joints", "q", "u", "A", "B", "eigenvalues"}
+    assert set(data) == {"schema_version", "joints", "q", "u", "A", "B", "eigenvalues"}
     assert np.shape(data["A"]) == (4, 4)
     assert np.shape(data["B"]) == (4, 2)
     assert np.shape(data["eigenvalues"]) == (4, 2)
@@ -174,7 +175,7 @@ def test_cartesian_damping_passes_a_singularity_and_is_reported() -> None:
         "0.4,0,0",
         "--task",
         "x,y",
-        "--damping",
+        "--dls-damping",
         "0.1",
         "--json",
     )

@@ -272,3 +272,54 @@ def test_libraries_whose_internals_are_used_are_bounded_and_the_installed_ones_f
         req = next(Requirement(r) for r in requirements if Requirement(r).name == name)
         assert any(spec.operator == "<" for spec in req.specifier), f"{name} needs an upper bound"
         assert req.specifier.contains(version(name)), f"installed {name} {version(name)} is outside {req}"
+
+
+# --------------------------------------------------------------------------- help and vocabulary
+
+
+def test_identify_help_is_grouped_and_short_and_help_all_has_everything() -> None:
+    short = run("identify", "--help")
+    assert short.exit_code == 0
+    lines = short.stdout.splitlines()
+    assert len(lines) <= 120, len(lines)
+    for section in ("Input mapping:", "Filtering:", "Model:", "Estimator:", "Outputs:"):
+        assert section in lines
+    assert "more: --help-all" in short.stdout
+    full = run("identify", "--help-all")
+    assert full.exit_code == 0
+    for option in ("--savgol-window", "--iv-iterations", "--payload-mass", "--name-field", "--decimal"):
+        assert option in full.stdout
+        assert option not in short.stdout
+
+
+@pytest.mark.parametrize(
+    ("args", "old", "new"),
+    [
+        (["ingest", ROBOT, GOOD_LOG, "-o", "{tmp}/l.csv", "--no-limit-check"], "--no-limit-check", "--no-"),
+        (
+            ["cartesian", ROBOT, "--at", "0.3,1.0", "--point", "0.4,0,0", "--damping", "0.1"],
+            "--damping",
+            "--d",
+        ),
+    ],
+)
+def test_old_spellings_work_for_one_release_with_a_deprecation_line(
+    args: list, old: str, new: str, tmp_path: Path
+) -> None:
+    result = run(*[str(a).replace("{tmp}", str(tmp_path)) for a in args])
+    assert result.exit_code == 0, result.stderr
+    assert f"warning: {old} is deprecated and goes in the next release; use {new}" in result.stderr
+    assert {"--no-": "--no-check-positions", "--d": "--dls-damping"}[new] in result.stderr
+
+
+def test_derivatives_says_logged_like_velocity_source(tmp_path: Path) -> None:
+    from dynid.cli.options import LOGGED, SuggestingChoice
+
+    choice = SuggestingChoice(["auto", "model", LOGGED], aliases={"log": LOGGED})
+    assert choice.convert("log", None, None) == LOGGED
+    param = next(
+        p
+        for p in run.__globals__["cli"].get_command(click.Context(cli), "predict").params
+        if p.name == "derivatives"
+    )
+    assert LOGGED in param.type.choices

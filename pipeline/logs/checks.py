@@ -289,7 +289,7 @@ class LimitChecker:
             f"{self.labels[j]} holds {value:.6g} at {at}, outside {self._limits_text(j)} "
             f"(at least {self.count[j]} samples that far out)",
             path=self.path,
-            hint=hint + " (--no-limit-check skips this check)",
+            hint=hint + " (--no-check-positions skips this check)",
         )
 
     def finish(self, warnings: list[str]) -> None:

@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from dynid.pipeline.common.atomic import write_json, write_text
+from dynid.pipeline.common.atomic import with_schema_version, write_json, write_text
 from dynid.pipeline.errors import ModelFileError, OutputError, PayloadError, RobotFileError
 from dynid.pipeline.estimation.consistent import is_consistent, pseudo_inertia
 from dynid.pipeline.estimation.model_file import ModelFile, read_model
@@ -200,7 +200,7 @@ def export_stage(
         ).replace("--", "- -")
         export_urdf(robot_path, robot, output, header=header)
     else:
-        doc = params_document(robot, mf, model_path)
+        doc = with_schema_version(params_document(robot, mf, model_path))  # params.yaml too
         if payload_path is not None:
             doc["payload"] = {"file": str(payload_path)}
         if fmt == "json":

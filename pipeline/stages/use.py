@@ -138,7 +138,7 @@ class TorqueResult:
     parameters: str
 
     def limit_messages(self) -> list[str]:
-        """One sentence per joint whose torque exceeds its effort limit (the --check-limits gate)."""
+        """One sentence per joint whose torque exceeds its effort limit (the --check-torques gate)."""
         return [
             f"{e.joint} needs {e.torque:.4g} at t = {e.t_s:.4g} s, beyond its effort limit {e.limit:.4g}"
             for e in self.excess
