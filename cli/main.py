@@ -85,6 +85,18 @@ class LazyGroup(click.Group):
         command: click.Command = getattr(module, attr)
         return command
 
+    def resolve_command(
+        self, ctx: click.Context, args: list[str]
+    ) -> tuple[str | None, click.Command | None, list[str]]:
+        name = click.utils.make_str(args[0]) if args else ""
+        if args and name not in COMMANDS and not name.startswith("-"):
+            from dynid.pipeline.common.suggest import did_you_mean
+
+            suggestion = did_you_mean(name, COMMANDS)
+            if suggestion:
+                ctx.fail(f"No such command {name!r}; {suggestion}")
+        return super().resolve_command(ctx, args)
+
     def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
         # -q/-v (and --json before the command) are accepted on either side of the subcommand.
         return super().parse_args(ctx, self._place_global_options(ctx, args))

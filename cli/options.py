@@ -6,9 +6,13 @@ Arguments and options, with the commands that take them:
   trajectory, simulate, ingest, differentiate, regressor, identify, predict, validate, torques,
   linearize, cartesian, analyze, physical, export, payload.
 - ``-o/--output`` (`output_option`): every command that writes one file.
-- ``--json`` (`json_option`): one JSON summary on stdout — trajectory, simulate, ingest,
-  differentiate, solve, identify, validate, torques, linearize, cartesian, analyze, physical, export,
-  payload.
+- ``--json`` (`json_option`): one JSON summary on stdout, with ``schema_version`` — every command
+  (the keys are in the README's "JSON outputs"); ``-q``, ``-v`` and ``--json`` also go before the
+  command (`dynid.cli.main.LazyGroup` moves them).
+- ``--decimal``, ``--joint-map`` (log mapping, below): decimal-comma CSVs; log joint names that are
+  not the robot's.
+- `GroupedCommand`: --help in groups (`HELP_GROUPS`), the common options only (`SHORT_HELP`) for
+  a command with many, ``--help-all`` for every one.
 - ``--seed`` (`seed_option`): trajectory, simulate, regressor, identify, analyze.
 - ``--config FILE`` (`config_option`): every command (see "Config files" below).
 - Log mapping (`ingest_options` → `IngestConfig`): ``--time``, ``--time-unit``, ``--position``,
@@ -241,7 +245,12 @@ class GroupedCommand(click.Command):
         )
 
     def format_options(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
-        params = [p for p in self.get_params(ctx) if p.get_help_record(ctx) is not None]
+        # Arguments are in the usage line (click ≥ 8.2 would list them bare among the options).
+        params = [
+            p
+            for p in self.get_params(ctx)
+            if isinstance(p, click.Option) and p.get_help_record(ctx) is not None
+        ]
         full = ctx.meta.get("dynid.help_all") or len(params) <= SHORT_HELP_ABOVE
         rows: dict[str, list[tuple[str, str]]] = {title: [] for title, _ in HELP_GROUPS}
         rows["Options"] = []
@@ -574,6 +583,13 @@ def _ingest_decorators() -> tuple[F, ...]:
             help="Column names of a CSV without a header row, in file order, comma-separated "
             "(or @FILE: a text file with the names).",
         ),
+        *_field_path_decorators(),
+    )
+
+
+def _field_path_decorators() -> tuple[F, ...]:
+    """--position-field, --velocity-field, --effort-field, --name-field: bag messages of any type."""
+    return (
         click.option(
             "--position-field",
             metavar="PATH",

@@ -2,7 +2,7 @@
 
 The reference is the text between ``<!-- BEGIN COMMAND REFERENCE -->`` and
 ``<!-- END COMMAND REFERENCE -->`` in README.md: an index of the commands, then each command's
-own ``--help`` rendered at a fixed width (so the output does not depend on the terminal).
+own ``--help-all`` rendered at a fixed width (so the output does not depend on the terminal).
 
 Usage::
 
@@ -32,6 +32,7 @@ def _help_text(command: click.Command, info_name: str, parent: click.Context | N
     # arguments; apply them by hand instead.
     settings = {**command.context_settings, "terminal_width": WIDTH, "max_content_width": WIDTH}
     ctx = click.Context(command, info_name=info_name, parent=parent, **settings)
+    ctx.meta["dynid.help_all"] = True  # the reference lists every option (`--help-all`)
     return command.get_help(ctx).rstrip()
 
 

@@ -178,6 +178,7 @@ def test_model_json_schema_is_checked(tmp_path, model_file, schema, message):
     text = str(info.value)
     assert text.startswith(f"{tmp_path / 'm.json'}: {message}")
     assert "Re-run `dynid identify` or `dynid solve`" in text
+    assert "\n" not in text
 
 
 @pytest.mark.parametrize("keep", ["schema", "schema_version"])
@@ -189,7 +190,6 @@ def test_model_json_is_read_with_either_schema_key(tmp_path, model_file, keep):
     del doc["schema_version" if keep == "schema" else "schema"]
     (tmp_path / "m.json").write_text(_json.dumps(doc))
     assert read_model(tmp_path / "m.json").names == model_file.names
-    assert "\n" not in text
 
 
 def test_model_file_typed_views(model_file):

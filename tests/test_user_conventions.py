@@ -323,3 +323,9 @@ def test_derivatives_says_logged_like_velocity_source(tmp_path: Path) -> None:
         if p.name == "derivatives"
     )
     assert LOGGED in param.type.choices
+
+
+def test_a_mistyped_command_gets_the_nearest_one() -> None:
+    result = run("idenitfy")
+    assert result.exit_code == 2
+    assert "No such command 'idenitfy'; did you mean 'identify'?" in result.stderr
