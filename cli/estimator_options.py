@@ -25,7 +25,7 @@ def estimator_options(func: F) -> F:
     return stack(
         click.option(
             "--estimator",
-            type=click.Choice(ESTIMATORS),
+            type=choice(ESTIMATORS),
             default="ls",
             show_default=True,
             help="ls: (weighted) least squares; iv: IDIM-IV (Janot, Vandanjon & Gautier 2014), "

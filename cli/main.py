@@ -110,7 +110,7 @@ class LazyGroup(click.Group):
         if command is None:
             return args
         before, name, after = args[:position], args[position], args[position + 1 :]
-        from dynid.cli.options import replace_deprecated
+        from dynid.cli.renames import replace_deprecated
 
         globals_after, rest = _split_global_flags(after, _options_with_values(command))
         rest = replace_deprecated(name, command, rest)

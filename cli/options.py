@@ -46,7 +46,7 @@ One word, one meaning: ``--velocity`` is always a column pattern; where q̇ come
 theirs; ``--damping`` is a damping ratio (simulate, identify's IV), ``--dls-damping`` cartesian's
 damped-inverse λ. MODEL.json is an argument where a command needs a model and ``--model`` where it
 is optional (the robot file's nominal parameters otherwise). The spellings of earlier versions
-(`DEPRECATED_OPTIONS`) still work for one release, with a line on stderr. Choices are the
+(`renames.py`) still work for one release, with a line on stderr. Choices are the
 pipeline's own registries, never copies.
 
 Config files: ``--config FILE.toml`` sets any option of the command by its option name (``cutoff``,
@@ -67,6 +67,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import click
+from dynid.cli.renames import DEPRECATED_KEYS, deprecation
 
 if TYPE_CHECKING:
     from dynid.pipeline.dynamics.regressor import RegressorOptions
@@ -87,7 +88,7 @@ class SuggestingChoice(click.Choice):
 
     def convert(self, value: Any, param: click.Parameter | None, ctx: click.Context | None) -> Any:
         if isinstance(value, str) and value in self.aliases:
-            _deprecation(f"the value {value!r}", repr(self.aliases[value]))
+            deprecation(f"the value {value!r}", repr(self.aliases[value]))
             value = self.aliases[value]
         try:
             return super().convert(value, param, ctx)
@@ -116,43 +117,6 @@ def stack(*decorators: F) -> F:
         return func
 
     return apply
-
-
-# --------------------------------------------------------------------------- renamed options
-
-DEPRECATED_OPTIONS: dict[str, dict[str, str]] = {
-    "*": {"--limit-check": "--check-positions", "--no-limit-check": "--no-check-positions"},
-    "torques": {"--check-limits": "--check-torques"},
-    "cartesian": {"--damping": "--dls-damping"},
-}
-"""Old spelling → new, per command ("*": any command that has the new one). They go in the next
-release; until then they work and say so on stderr."""
-
-DEPRECATED_KEYS = {"limit_check": "check_positions", "check_limits": "check_torques"}
-"""Config-file keys of the renamed options (same deprecation)."""
-
-
-def _deprecation(old: str, new: str) -> None:
-    click.echo(f"warning: {old} is deprecated and goes in the next release; use {new}", err=True)
-
-
-def replace_deprecated(command_name: str, command: click.Command, args: list[str]) -> list[str]:
-    """`args` with the old spellings of renamed options replaced (a deprecation line each)."""
-    renames = {**DEPRECATED_OPTIONS["*"], **DEPRECATED_OPTIONS.get(command_name, {})}
-    spellings = {
-        opt for p in command.params if isinstance(p, click.Option) for opt in (*p.opts, *p.secondary_opts)
-    }
-    out: list[str] = []
-    for index, arg in enumerate(args):
-        if arg == "--":
-            return [*out, *args[index:]]
-        flag, eq, value = arg.partition("=")
-        new = renames.get(flag)
-        if new is not None and new in spellings and flag not in spellings:
-            _deprecation(flag, new)
-            arg = new + eq + value
-        out.append(arg)
-    return out
 
 
 # --------------------------------------------------------------------------- help in groups
@@ -430,7 +394,7 @@ def config_file_defaults(ctx: click.Context, path: Path) -> dict[str, Any]:
         for key, value in table.items():
             name = _param_key(key)
             if name in DEPRECATED_KEYS and name not in params and DEPRECATED_KEYS[name] in params:
-                _deprecation(f"the setting {key!r}", repr(DEPRECATED_KEYS[name].replace("_", "-")))
+                deprecation(f"the setting {key!r}", repr(DEPRECATED_KEYS[name].replace("_", "-")))
                 name = DEPRECATED_KEYS[name]
             if where == "[differentiate]" and name == "velocity":
                 raise click.ClickException(
@@ -1038,7 +1002,7 @@ def _drive_gain_decorators() -> tuple[F, ...]:
     return (
         click.option(
             "--drive-gains",
-            type=click.Choice(["given", "identify"]),
+            type=choice(["given", "identify"]),
             default="given",
             show_default=True,
             help="given: efforts are torques, or currents times --torque-constants; identify: efforts "

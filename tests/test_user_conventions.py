@@ -329,3 +329,24 @@ def test_a_mistyped_command_gets_the_nearest_one() -> None:
     result = run("idenitfy")
     assert result.exit_code == 2
     assert "No such command 'idenitfy'; did you mean 'identify'?" in result.stderr
+
+
+def test_a_topic_typo_gets_the_nearest_topic(tmp_path: Path) -> None:
+    from helpers.oracles import ROBOTS, SHARED
+
+    bag = SHARED / "data" / "franka_fer_bag" / "panda_exciting_trajectory.db3"
+    if not bag.is_file():
+        pytest.skip(f"the real Franka bag is not at {bag} (set DYNID_SHARED)")
+    for args in (["info", bag], ["ingest", ROBOTS / "panda.urdf", bag, "-o", tmp_path / "l.csv"]):
+        result = run(*args, "--topic", "/joint_state")
+        assert result.exit_code == 1
+        assert "Did you mean '/joint_states'? Pick it with --topic" in result.stderr
+
+
+def test_an_old_config_key_works_with_a_deprecation_line(tmp_path: Path) -> None:
+    toml = tmp_path / "lab.toml"
+    toml.write_text("limit-check = false\n", encoding="utf-8")
+    result = run("ingest", ROBOT, GOOD_LOG, "-o", tmp_path / "l.csv", "--config", toml, "--json")
+    assert result.exit_code == 0, result.stderr
+    assert "the setting 'limit-check' is deprecated" in result.stderr
+    assert json.loads(result.stdout)["ingest"]["config"]["check_limits"] is False

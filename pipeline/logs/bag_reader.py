@@ -914,11 +914,11 @@ def _choose_topic(path: Path, topics: dict[str, ChannelInfo], wanted: str | None
         if wanted not in topics:
             suggestion = did_you_mean(wanted, topics)
             raise LogFormatError(
-                f"no topic {wanted!r} in the bag"
-                + (f"; {suggestion}" if suggestion else "")
-                + f" (topics: {listing})",
+                f"no topic {wanted!r} in the bag (topics: {listing})",
                 path=path,
-                hint="Pick one with --topic",
+                hint=f"{suggestion[:1].upper()}{suggestion[1:]} Pick it with --topic"
+                if suggestion
+                else "Pick one with --topic",
             )
         info = topics[wanted]
         if info.msgtype != JOINTSTATE_TYPE:

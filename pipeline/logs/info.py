@@ -202,11 +202,14 @@ def _pick_topic(topics: list[dict[str, Any]], config: IngestConfig, path: Path) 
         for t in topics:
             if t["topic"] == config.topic:
                 return t
-        suggestion = did_you_mean(config.topic, [t["topic"] for t in topics])
+        names = [t["topic"] for t in topics]
+        suggestion = did_you_mean(config.topic, names)
         raise LogFormatError(
-            f"no topic {config.topic!r} in the bag" + (f"; {suggestion}" if suggestion else ""),
+            f"no topic {config.topic!r} in the bag (topics: {', '.join(names) or 'none'})",
             path=path,
-            hint=f"Pick one with --topic: {', '.join(t['topic'] for t in topics) or 'none'}",
+            hint=f"{suggestion[:1].upper()}{suggestion[1:]} Pick it with --topic"
+            if suggestion
+            else "Pick one with --topic",
         )
     joint = [t for t in topics if t["type"] in (JOINTSTATE_TYPE, DYNAMIC_JOINT_STATE)]
     js = [t for t in joint if t["type"] == JOINTSTATE_TYPE] or joint
