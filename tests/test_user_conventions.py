@@ -350,3 +350,15 @@ def test_an_old_config_key_works_with_a_deprecation_line(tmp_path: Path) -> None
     assert result.exit_code == 0, result.stderr
     assert "the setting 'limit-check' is deprecated" in result.stderr
     assert json.loads(result.stdout)["ingest"]["config"]["check_limits"] is False
+
+
+def test_a_canonical_log_is_read_with_the_labs_joint_map_config(tmp_path: Path) -> None:
+    # identify/ingest with the lab's mapping, then predict on the canonical CSV with the same config.
+    log = _numbered_csv(tmp_path / "lab.csv", prefix="pos_axis")
+    toml = tmp_path / "lab.toml"
+    toml.write_text("joint-map = 'axis{i}=joint{i}'\nposition = 'pos_{joint}'\neffort = 'tau{i}'\n", "utf-8")
+    assert run("ingest", ROBOT, log, "-o", tmp_path / "log.csv", "--config", toml).exit_code == 0
+    again = run(
+        "ingest", ROBOT, tmp_path / "log.csv", "-o", tmp_path / "again.csv", "--joint-map", "axis{i}=joint{i}"
+    )
+    assert again.exit_code == 0, again.stderr

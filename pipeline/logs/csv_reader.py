@@ -171,8 +171,7 @@ class _Mapping:
         stripped = [c.strip() for c in (columns if header is None else header)]
         self.duplicates = {c for c, count in Counter(stripped).items() if count > 1}
         self.joint_names = joint_names
-        # {joint} in a pattern is the log's spelling of each robot joint (--joint-map).
-        self.log_names = config.joint_mapping.log_names(joint_names)
+        self.log_names = self._log_names(config, joint_names)
         self.time_col, self.time_unit_hint = self._time(config)
         self.signals: dict[str, list[str] | None] = {}
         self.patterns: dict[str, str | None] = {}
@@ -211,6 +210,16 @@ class _Mapping:
             path=self.path,
             hint=f"Name it with --time COL; the header has: {_short_list(list(self.raw))}",
         )
+
+    def _log_names(self, config: IngestConfig, joint_names: tuple[str, ...]) -> tuple[str, ...]:
+        """{joint} in a pattern is the log's spelling of each robot joint (--joint-map), unless no
+        column names a mapped joint: a canonical file written by dynid (q_<robot joint>) read with the
+        lab's config keeps the robot's names."""
+        mapped = config.joint_mapping.log_names(joint_names)
+        renamed = [m for m, j in zip(mapped, joint_names, strict=True) if m != j]
+        if renamed and not any(name in column for name in renamed for column in self.raw):
+            return joint_names
+        return mapped
 
     def _pattern_hint(self, sig: str, pattern: str, first_missing: str) -> str:
         """'Did you mean' for a pattern that matches no column: a usual layout the header has, else
