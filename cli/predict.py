@@ -7,11 +7,14 @@ from typing import Any
 
 import click
 from dynid.cli.options import (
+    GroupedCommand,
     config_option,
     derivatives_option,
+    echo_json,
     info,
     ingest_config_from_options,
     ingest_options,
+    json_option,
     load_robot,
     output_option,
     robot_argument,
@@ -20,10 +23,11 @@ from dynid.cli.stdio import input_path, output_path
 
 
 @click.command(
+    cls=GroupedCommand,
     epilog="""\b
 Example:
   dynid predict ur5.urdf out/model.json other_log.mcap -o pred.csv
-"""
+""",
 )
 @robot_argument
 @click.argument("model", type=click.Path(exists=True, dir_okay=False, path_type=Path), metavar="MODEL.json")
@@ -35,7 +39,10 @@ Example:
 @config_option
 @ingest_options
 @derivatives_option
-def predict(robot: Path, model: Path, log: Path, output: Path, derivatives: str, **options: Any) -> None:
+@json_option
+def predict(
+    robot: Path, model: Path, log: Path, output: Path, derivatives: str, as_json: bool, **options: Any
+) -> None:
     """Predict the joint torques of LOG with the model identified in MODEL.json.
 
     PRED.csv's t (s) is LOG's own time axis: for a CSV, its time column at each predicted
@@ -46,6 +53,9 @@ def predict(robot: Path, model: Path, log: Path, output: Path, derivatives: str,
     from dynid.pipeline.estimation.model_file import read_model
     from dynid.pipeline.stages.predict import Derivatives, check_model_matches, predict_to_csv
 
+    if as_json and str(output) == "-":
+        raise click.UsageError("--json and -o - both write to stdout: give -o a file")
+    ingest = ingest_config_from_options(options)  # a usage error before any file is read
     robot_model = load_robot(robot)
     mf = read_model(model)
     check_model_matches(robot_model, mf, robot, model)
@@ -55,8 +65,12 @@ def predict(robot: Path, model: Path, log: Path, output: Path, derivatives: str,
             mf,
             src,
             dst,
-            ingest_config_from_options(options),
+            ingest,
             derivatives=Derivatives(derivatives),
             model_path=model,
         )
     info(f"{output}: {record['n_samples']} samples, states {record['derivatives']}")
+    if as_json:
+        echo_json(
+            {"output": str(output), "n_samples": record["n_samples"], "derivatives": record["derivatives"]}
+        )

@@ -43,7 +43,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from dynid.pipeline.common.atomic import write_json, write_text
+from dynid.pipeline.common.atomic import with_schema_version, write_json, write_text
 from dynid.pipeline.errors import ModelFileError, OutputError, PayloadError, RobotFileError
 from dynid.pipeline.estimation.consistent import is_consistent, pseudo_inertia
 from dynid.pipeline.estimation.model_file import ModelFile, dynid_version, read_model
@@ -317,7 +317,7 @@ def _write_params(
         header = f"# ROS 2 parameter file (ros2 param load NODE {output.name}); SI units\n"
         write_text(output, header + f"# {provenance(mf, model_path, payload_path)}\n" + to_yaml(doc))
         return
-    doc = params_document(robot, mf, model_path)
+    doc = with_schema_version(params_document(robot, mf, model_path))  # params.yaml too
     if payload_path is not None:
         doc["payload"] = {"file": str(payload_path)}
     if fmt == "json":
