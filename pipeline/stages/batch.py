@@ -29,7 +29,7 @@ from dynid.pipeline.estimation.stack import Stack, StackBuilder, write_stack
 from dynid.pipeline.logs.config import IngestConfig
 from dynid.pipeline.model.load import load_robot
 from dynid.pipeline.signal.differentiate import DifferentiationConfig
-from dynid.pipeline.stages.cutoffs import choose_fit_cutoffs
+from dynid.pipeline.stages.cutoffs import FitSettings, choose_fit_cutoffs
 from dynid.pipeline.stages.identify import model_of_stack
 from dynid.pipeline.stages.states import fit_recipe, log_states
 
@@ -101,17 +101,16 @@ def _with_chosen_cutoffs(robot_path: str, logs: list[str], config: BatchConfig) 
         return config
     model = load_robot(robot_path)
     base = find_base_parameters(model, config.options, rng=np.random.default_rng(config.seed))
-    chosen, _selection = choose_fit_cutoffs(
-        model,
-        [Path(p) for p in logs],
-        config.ingest,
-        config.differentiation,
+    fit = FitSettings(
         options=config.options,
         base=base,
         rows=config.rows,
         weighting=config.weighting is Weighting.JOINT,
         velocity_auto=config.velocity_auto,
         chunk_rows=config.chunk_rows,
+    )
+    chosen, _selection = choose_fit_cutoffs(
+        model, [Path(p) for p in logs], config.ingest, config.differentiation, fit
     )
     return replace(config, differentiation=chosen)
 

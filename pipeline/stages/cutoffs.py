@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -183,27 +184,35 @@ def _fold_states(per_segment: list[Log], keep: list[np.ndarray], folds: list[np.
     )
 
 
+@dataclass(frozen=True, kw_only=True)
+class FitSettings:
+    """What the cross-validation fits the way the fit does: the regressor's drive columns, the
+    structural base parameters, the rows each joint's equations keep, WLS or OLS, whether q̇
+    comes from the log's velocities when it has them, samples per piece read."""
+
+    options: RegressorOptions
+    base: BaseParameters
+    rows: RowSelection | None
+    weighting: bool
+    velocity_auto: bool = False
+    chunk_rows: int = 100_000
+
+
 def cross_validated_cutoffs(
     model: RobotModel,
     logs: Sequence[Path],
     ingest: IngestConfig,
     config: DifferentiationConfig,
-    *,
-    options: RegressorOptions,
-    base: BaseParameters,
-    rows: RowSelection | None,
-    weighting: bool,
-    velocity_auto: bool = False,
-    chunk_rows: int = 100_000,
+    fit: FitSettings,
 ) -> CutoffSelection:
     """The cutoffs of `identify`'s default (see the module docstring).
 
     Raises SignalError when the logs are too short for the filters or the folds.
     """
-    segments = _segments(model, logs, ingest, chunk_rows)
+    segments = _segments(model, logs, ingest, fit.chunk_rows)
     if not segments:
         raise SignalError("the logs have no samples", path=", ".join(str(p) for p in logs))
-    config = choose_velocity_source(config, segments[0], auto=velocity_auto)
+    config = choose_velocity_source(config, segments[0], auto=fit.velocity_auto)
     # Periods are averaged by the fit; the cutoff is chosen on the log as recorded.
     config = dataclasses.replace(config, periods=1, period_s=None, period_start_s=None)
     rate = config.rate_hz or 1e9 / median_period_ns(segments[0].t_ns)
@@ -217,7 +226,9 @@ def cross_validated_cutoffs(
             hint="Record a longer log, or give --cutoff HZ",
         )
     states = [_fold_states(per, keep, folds) for per in made]
-    return select_cutoff(model, options, base, candidates, states, rows=rows, weighting=weighting)
+    return select_cutoff(
+        model, fit.options, fit.base, candidates, states, rows=fit.rows, weighting=fit.weighting
+    )
 
 
 def choose_fit_cutoffs(
@@ -225,13 +236,7 @@ def choose_fit_cutoffs(
     logs: Sequence[Path],
     ingest: IngestConfig,
     config: DifferentiationConfig,
-    *,
-    options: RegressorOptions,
-    base: BaseParameters,
-    rows: RowSelection | None,
-    weighting: bool,
-    velocity_auto: bool = False,
-    chunk_rows: int = 100_000,
+    fit: FitSettings,
 ) -> tuple[DifferentiationConfig, CutoffSelection | None]:
     """The fit's differentiation with the cutoffs cross-validation chooses, and the selection;
     `config` unchanged (and None) when a cutoff is given or the method is not Butterworth. Logs too
@@ -239,18 +244,7 @@ def choose_fit_cutoffs(
     if not cross_validation_applies(config):
         return config, None
     try:
-        selection = cross_validated_cutoffs(
-            model,
-            logs,
-            ingest,
-            config,
-            options=options,
-            base=base,
-            rows=rows,
-            weighting=weighting,
-            velocity_auto=velocity_auto,
-            chunk_rows=chunk_rows,
-        )
+        selection = cross_validated_cutoffs(model, logs, ingest, config, fit)
     except SignalError as exc:
         logger.warning("cutoff: cross-validation not possible (%s); the spectrum of q chooses", exc.problem)
         return config, None

@@ -48,7 +48,7 @@ from dynid.pipeline.logs.log import Log
 from dynid.pipeline.model.robot import RobotModel
 from dynid.pipeline.report.render import write_report
 from dynid.pipeline.signal.differentiate import DifferentiationConfig
-from dynid.pipeline.stages.cutoffs import CROSS_VALIDATION, choose_fit_cutoffs
+from dynid.pipeline.stages.cutoffs import CROSS_VALIDATION, FitSettings, choose_fit_cutoffs
 from dynid.pipeline.stages.physical import make_physical
 from dynid.pipeline.stages.states import StatesRecipe, fit_recipe, log_states, state_pieces
 
@@ -442,11 +442,7 @@ def _fit(
     selection = None
     if config.cutoff_rule == "cv":
         assert recipe.differentiation is not None
-        chosen, selection = choose_fit_cutoffs(
-            model,
-            logs,
-            ingest,
-            recipe.differentiation,
+        fit = FitSettings(
             options=config.options,
             base=base,
             rows=config.rows,
@@ -454,6 +450,7 @@ def _fit(
             velocity_auto=recipe.velocity_auto,
             chunk_rows=config.chunk_rows,
         )
+        chosen, selection = choose_fit_cutoffs(model, logs, ingest, recipe.differentiation, fit)
         recipe = replace(recipe, differentiation=chosen)
     builder = StackBuilder(model, config.options, base, rows=config.rows)
     efforts = EffortSamples(model.n_dof, capacity=SAMPLES_MAX if config.effort_check else 0)
