@@ -673,10 +673,8 @@ def _differentiate_decorators() -> tuple[F, ...]:
             type=CutoffType(),
             default=None,
             metavar="HZ|cv|spectrum",
-            help="Low-pass cutoff, all joints; `cv`: per joint by cross-validation (held-out torque "
-            "prediction, identify and batch); `spectrum`: per joint where the spectrum of q meets its "
-            "noise floor [identify, batch: cv; other commands: spectrum; Savitzky–Golay: "
-            "min(10, 0.8·rate/(2·decimate))].",
+            help="Low-pass cutoff (Hz), all joints; or per joint: `cv` (held-out torque, identify and "
+            "batch: their default) or `spectrum` (where q meets its noise floor: the others' default).",
         ),
         click.option("--order", type=int, default=None, help="Butterworth order [4]."),
         click.option(
@@ -1115,7 +1113,6 @@ def effort_check_option(func: F) -> F:
         "--effort-check/--no-effort-check",
         "effort_check",
         default=True,
-        show_default=True,
-        help="Compare the efforts with the robot file's g(q) and torques: refuse gravity-compensated "
-        "efforts (UR's ROS 2 driver's default), warn about currents taken for torques.",
+        help="Refuse gravity-compensated efforts (UR's ROS 2 driver's default), warn about currents "
+        "taken for torques [check].",
     )(func)
