@@ -24,9 +24,8 @@ from pathlib import Path
 from typing import Any, BinaryIO
 
 import numpy as np
-from dynid.pipeline.common.atomic import atomic_path
 from dynid.pipeline.logs.cdr import JOINTSTATE_MSGDEF, JOINTSTATE_TYPE
-from dynid.pipeline.logs.log import Log
+from dynid.pipeline.logs.log import AtomicLogWriter, Log
 
 METADATA_NAME = "dynid"
 _NS = 1_000_000_000
@@ -180,49 +179,23 @@ def _write_chunk(
     )
 
 
-def _write_chunks(
-    fh: BinaryIO,
-    builder: Any,
-    records: _MessageRecords,
-    prefix: bytes,
-    compress: Callable[[bytes], bytes],
-    label: str,
-) -> list[Any]:
-    """Write the messages in chunks as the mcap Writer cuts them; return their ChunkIndex records.
-
-    The first chunk opens with `prefix` (the schema and channel records). No message: no chunk
-    at all (the mcap Writer drops a chunk without messages).
-    """
-    chunk_indexes = []
-    start = 0
-    while start < records.n:
-        # A chunk closes after the message that takes it past CHUNK_SIZE (the mcap Writer's rule).
-        head = len(prefix) if start == 0 else 0
-        stop = min(records.n, start + (CHUNK_SIZE - head) // records.size + 1)
-        count = stop - start
-        data = (prefix if start == 0 else b"") + records.block(start, stop)
-        offsets = head + records.size * np.arange(count, dtype=np.uint64)
-        chunk_indexes.append(
-            _write_chunk(fh, builder, data, records.recv[start:stop], offsets, compress, label)
-        )
-        start = stop
-    return chunk_indexes
-
-
 def _write_summary(
     fh: BinaryIO,
     builder: Any,
     schema: Any,
     channel: Any,
-    records: _MessageRecords,
+    times: tuple[int, int, int],
     chunk_indexes: list[Any],
     metadata_index: Any,
 ) -> None:
-    """Write the summary section (its groups and their SummaryOffsets) and the Footer."""
+    """Write the summary section (its groups and their SummaryOffsets) and the Footer.
+
+    `times`: the number of messages and their earliest and latest log times.
+    """
     from mcap.opcode import Opcode
     from mcap.records import Footer, Statistics, SummaryOffset
 
-    n, recv = records.n, records.recv
+    n, first, last = times
     summary_start = fh.tell()
     offsets = []
 
@@ -243,8 +216,8 @@ def _write_summary(
         attachment_count=0,
         metadata_count=1,
         chunk_count=len(chunk_indexes),
-        message_start_time=int(recv.min()) if n else 0,
-        message_end_time=int(recv.max()) if n else 0,
+        message_start_time=first if n else 0,
+        message_end_time=last if n else 0,
         channel_message_counts={1: n} if n else {},
     )
     group(Opcode.SCHEMA, [schema])
@@ -300,43 +273,144 @@ def write_jointstate_mcap(
     zstd_level : int
         zstd's compression level (`ZSTD_LEVEL`; the mcap library's own Writer uses 3).
     """
-    from mcap.data_stream import RecordBuilder
-    from mcap.records import Channel, DataEnd, Header, Metadata, MetadataIndex, Schema
-    from mcap.well_known import SchemaEncoding
-    from mcap.writer import MCAP0_MAGIC
-
-    compress, label = _compressor(compression, zstd_level)
-    records = _MessageRecords(log, frame_id, log_time_ns)
-    schema = Schema(id=1, name=JOINTSTATE_TYPE, encoding=SchemaEncoding.ROS2, data=JOINTSTATE_MSGDEF.encode())
-    channel = Channel(id=1, topic=topic, message_encoding="cdr", schema_id=1, metadata={})
-    builder = RecordBuilder()
-    schema.write(builder)
-    channel.write(builder)
-    prefix = builder.end()  # the first chunk opens with the schema and the channel
-    metadata = Metadata(
-        name=METADATA_NAME,
-        metadata={
-            "effort_kind": log.effort_kind.value,
-            "source": log.source,
-            "joint_names": ",".join(log.joint_names),
-        },
+    signals = tuple(attr for attr in ("position", "velocity", "effort") if getattr(log, attr) is not None)
+    writer = JointStateMcapWriter(
+        path,
+        log.joint_names,
+        signals,
+        effort_kind=log.effort_kind.value,
+        source=log.source,
+        topic=topic,
+        frame_id=frame_id,
+        compression=compression,
+        zstd_level=zstd_level,
     )
+    with writer:
+        writer.add_messages(log, log_time_ns)
+        writer.commit({})
 
-    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+
+class JointStateMcapWriter(AtomicLogWriter):
+    """Stream the pieces of one log into an MCAP file of JointState messages, atomically.
+
+    The file is byte for byte the one `write_jointstate_mcap` writes for the whole log: the
+    messages are cut into chunks by the same rule (a chunk closes after the message that takes
+    it past `CHUNK_SIZE`), whatever the pieces' sizes; memory is that of a piece and a chunk.
+    Every piece has the signals given here (see `AtomicLogWriter`); `commit` writes the summary
+    (its `meta` is not stored: the file's metadata record holds the effort kind and source).
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        joint_names: tuple[str, ...],
+        signals: tuple[str, ...],
+        *,
+        effort_kind: str,
+        source: str,
+        topic: str = "/joint_states",
+        frame_id: str = "",
+        compression: str = "zstd",
+        zstd_level: int = ZSTD_LEVEL,
+    ) -> None:
+        from mcap.data_stream import RecordBuilder
+        from mcap.records import Channel, Metadata, Schema
+        from mcap.well_known import SchemaEncoding
+
+        self._compress, self._label = _compressor(compression, zstd_level)
+        self._frame_id = frame_id
+        self._schema = Schema(
+            id=1, name=JOINTSTATE_TYPE, encoding=SchemaEncoding.ROS2, data=JOINTSTATE_MSGDEF.encode()
+        )
+        self._channel = Channel(id=1, topic=topic, message_encoding="cdr", schema_id=1, metadata={})
+        self._builder = RecordBuilder()
+        self._metadata = Metadata(
+            name=METADATA_NAME,
+            metadata={"effort_kind": effort_kind, "source": source, "joint_names": ",".join(joint_names)},
+        )
+        self._chunk_indexes: list[Any] = []
+        self._pending = b""  # message records not yet in a chunk, and their log times
+        self._pending_times = np.empty(0, dtype=np.int64)
+        self._count, self._first, self._last = 0, 0, 0
+        self._size = 0
+        super().__init__(path, joint_names, signals)
+
+    def _open(self, tmp: Path) -> None:
+        from mcap.records import Header, MetadataIndex
+        from mcap.writer import MCAP0_MAGIC
+
+        builder = self._builder
+        self._schema.write(builder)
+        self._channel.write(builder)
+        self._prefix = builder.end()  # the first chunk opens with the schema and the channel
+        self._fh = open(tmp, "wb")  # noqa: SIM115 - closed in commit/abort
+        fh = self._fh
         fh.write(MCAP0_MAGIC)
         Header("ros2", library_identifier()).write(builder)
         fh.write(builder.end())
         metadata_offset = fh.tell()
-        metadata.write(builder)
+        self._metadata.write(builder)
         fh.write(builder.end())
-        metadata_index = MetadataIndex(
+        self._metadata_index = MetadataIndex(
             offset=metadata_offset, length=fh.tell() - metadata_offset, name=METADATA_NAME
         )
-        chunk_indexes = _write_chunks(fh, builder, records, prefix, compress, label)
+
+    def _write(self, piece: Log, t: np.ndarray, values: list[np.ndarray]) -> None:
+        self.add_messages(piece, None)
+
+    def add_messages(self, piece: Log, log_time_ns: np.ndarray | None) -> None:
+        """Append a piece's messages, with their receive times (None: their stamps)."""
+        if piece.n_samples == 0:
+            return
+        records = _MessageRecords(piece, self._frame_id, log_time_ns)
+        recv = records.recv
+        self._size = records.size
+        self._first = int(recv.min()) if not self._count else min(self._first, int(recv.min()))
+        self._last = int(recv.max()) if not self._count else max(self._last, int(recv.max()))
+        self._count += records.n
+        self._pending = self._pending + records.block(0, records.n)
+        self._pending_times = np.concatenate([self._pending_times, recv])
+        done = 0
+        while self._pending_times.size - done >= self._chunk_messages():
+            done = self._flush(done, self._chunk_messages())
+        self._pending = self._pending[done * self._size :]
+        self._pending_times = self._pending_times[done:]
+
+    def _chunk_messages(self) -> int:
+        """Messages in the next chunk, by the mcap Writer's rule (the first one opens with the prefix)."""
+        head = len(self._prefix) if not self._chunk_indexes else 0
+        return (CHUNK_SIZE - head) // self._size + 1
+
+    def _flush(self, start: int, count: int) -> int:
+        """Write pending messages start..start+count−1 as one chunk; return where the rest begins."""
+        head = len(self._prefix) if not self._chunk_indexes else 0
+        stop = start + count
+        data = (self._prefix if head else b"") + self._pending[start * self._size : stop * self._size]
+        offsets = head + self._size * np.arange(count, dtype=np.uint64)
+        times = self._pending_times[start:stop]
+        self._chunk_indexes.append(
+            _write_chunk(self._fh, self._builder, data, times, offsets, self._compress, self._label)
+        )
+        return stop
+
+    def _finish(self, meta: dict[str, object]) -> None:
+        from mcap.records import DataEnd
+        from mcap.writer import MCAP0_MAGIC
+
+        if self._pending_times.size:
+            self._flush(0, self._pending_times.size)
+        fh, builder = self._fh, self._builder
         DataEnd(0).write(builder)
         fh.write(builder.end())
-        _write_summary(fh, builder, schema, channel, records, chunk_indexes, metadata_index)
+        times = (self._count, self._first, self._last)
+        _write_summary(
+            fh, builder, self._schema, self._channel, times, self._chunk_indexes, self._metadata_index
+        )
         fh.write(MCAP0_MAGIC)
+        fh.close()
+
+    def _close(self) -> None:
+        self._fh.close()
 
 
 def _message_index(times: np.ndarray, offsets: np.ndarray) -> bytes:
