@@ -261,7 +261,7 @@ def simulate(
     written = simulate_runs_to_files(model, trajectory, output, config, seed=seed, runs=runs, fmt=fmt)
     payloads = []
     for k, files in enumerate(written):
-        summary = files.result.summary
+        summary = files.summary
         worst = max(range(len(summary.joint_names)), key=lambda i: summary.tracking_max[i])
         info(
             f"simulated {summary.duration_s:g} s at {summary.control_rate_hz:g} Hz "

@@ -120,26 +120,56 @@ def control_instants(
     -------
     ndarray of int64, shape (K + 1,), K = ⌊duration·rate⌋ intervals; the first instant is 0.
     """
-    if not (np.isfinite(rate_hz) and rate_hz > 0):
-        raise SimulationError(f"the control rate must be positive, got {rate_hz} Hz")
-    k = int(np.floor(duration_s * rate_hz + 1e-9))
-    if k < 1:
-        raise SimulationError(
-            f"the trajectory lasts {duration_s:g} s, shorter than one control period ({1 / rate_hz:g} s)",
-            hint="Use a longer trajectory or a higher --control-rate",
-        )
-    period_ns = 1e9 / rate_hz
-    nominal = np.round(np.arange(k + 1) * period_ns).astype(np.int64)
-    if jitter_s > 0:
-        bound = 0.4 * period_ns
-        delta = np.clip(rng.normal(0.0, jitter_s * 1e9, size=k + 1), -bound, bound)
-        delta[0] = 0.0
-        nominal = nominal + np.round(delta).astype(np.int64)
-        # The last instant must stay inside the trajectory.
-        nominal[-1] = min(nominal[-1], int(np.floor(duration_s * 1e9)))
-    if np.any(np.diff(nominal) <= 0):
-        raise SimulationError("the control instants are not increasing", hint="Lower --jitter")
-    return nominal
+    instants = ControlInstants(duration_s, rate_hz, jitter_s, rng)
+    return instants.take(instants.count)
+
+
+class ControlInstants:
+    """The control instants of `control_instants`, drawn piece by piece (memory of one piece).
+
+    `take(m)` gives the next m instants; the pieces put together are exactly the array
+    `control_instants` returns for the same generator (its normal draws come in order).
+    """
+
+    def __init__(self, duration_s: float, rate_hz: float, jitter_s: float, rng: np.random.Generator) -> None:
+        if not (np.isfinite(rate_hz) and rate_hz > 0):
+            raise SimulationError(f"the control rate must be positive, got {rate_hz} Hz")
+        k = int(np.floor(duration_s * rate_hz + 1e-9))
+        if k < 1:
+            raise SimulationError(
+                f"the trajectory lasts {duration_s:g} s, shorter than one control period ({1 / rate_hz:g} s)",
+                hint="Use a longer trajectory or a higher --control-rate",
+            )
+        self.count = k + 1
+        self._period_ns = 1e9 / rate_hz
+        self._jitter_ns = jitter_s * 1e9
+        self._end_ns = int(np.floor(duration_s * 1e9))
+        self._rng = rng
+        self._next = 0
+        self._last: int | None = None
+
+    def take(self, m: int) -> np.ndarray:
+        """The next `m` instants (fewer at the end), int64."""
+        start, stop = self._next, min(self._next + m, self.count)
+        if stop <= start:
+            return np.empty(0, dtype=np.int64)
+        nominal = np.round(np.arange(start, stop) * self._period_ns).astype(np.int64)
+        if self._jitter_ns > 0:
+            bound = 0.4 * self._period_ns
+            delta = np.clip(self._rng.normal(0.0, self._jitter_ns, size=stop - start), -bound, bound)
+            if start == 0:
+                delta[0] = 0.0
+            nominal = nominal + np.round(delta).astype(np.int64)
+            if stop == self.count:
+                # The last instant must stay inside the trajectory.
+                nominal[-1] = min(nominal[-1], self._end_ns)
+        steps = np.diff(nominal if self._last is None else np.concatenate([[self._last], nominal]))
+        if np.any(steps <= 0):
+            raise SimulationError("the control instants are not increasing", hint="Lower --jitter")
+        self._next = stop
+        if nominal.size:
+            self._last = int(nominal[-1])
+        return nominal
 
 
 def encoder_resolution(revolute: np.ndarray, bits: int) -> np.ndarray:

@@ -964,17 +964,56 @@ def _grid(
     t_ns: np.ndarray,
     compiled: bool,
 ) -> _Grid:
+    piece = grid_piece(model, nominal, trajectory, config, t_ns, compiled)
+    schedule = nominal_schedule(model, nominal, config, piece.q_des[0])
+    xd = piece.xd
+    return _Grid(
+        piece.q_des, piece.qd_des, xd, piece.ff, schedule, _stability_poses(schedule, xd), piece.inertia
+    )
+
+
+def nominal_schedule(
+    model: RobotModel, nominal: Plant, config: SimulationConfig, q_start: np.ndarray
+) -> GainSchedule:
+    """The nominal controller's gains (`gain_schedule`) for a trajectory starting at `q_start`."""
     n = model.n_dof
-    q_des, qd_des, qdd_des = desired_at(trajectory, t_ns.astype(float) * 1e-9)
-    schedule = gain_schedule(
+    return gain_schedule(
         nominal,
-        q_des[0],
+        q_start,
         config.bandwidth_hz,
         config.damping_ratio,
         config.gain_structure,
         kp=None if config.kp is None else sens.per_joint(config.kp, n, "--kp"),
         kd=None if config.kd is None else sens.per_joint(config.kd, n, "--kd"),
     )
+
+
+@dataclass(frozen=True)
+class GridPiece:
+    """The desired states and feedforward at some control instants (M of them).
+
+    q_des, qd_des : (M, n); xd : (2n, M); ff : (n, M); inertia : (n, n, M) the nominal
+    B(q_d) when the compiled kernel computed it (for the scheduled gains), else None.
+    """
+
+    q_des: np.ndarray
+    qd_des: np.ndarray
+    xd: np.ndarray
+    ff: np.ndarray
+    inertia: np.ndarray | None
+
+
+def grid_piece(
+    model: RobotModel,
+    nominal: Plant,
+    trajectory: Log,
+    config: SimulationConfig,
+    t_ns: np.ndarray,
+    compiled: bool,
+) -> GridPiece:
+    """The desired states and feedforward at the instants `t_ns` (at least two; row by row the
+    same bits for any set of instants)."""
+    q_des, qd_des, qdd_des = desired_at(trajectory, t_ns.astype(float) * 1e-9)
     xd = np.vstack([q_des.T, qd_des.T])
     inertia = None
     if compiled and config.feedforward is Feedforward.GRAVITY:
@@ -992,7 +1031,21 @@ def _grid(
             qd_des.T.copy(),
             None if qdd_des is None else qdd_des.T.copy(),
         )
-    return _Grid(q_des, qd_des, xd, ff, schedule, _stability_poses(schedule, xd), inertia)
+    return GridPiece(q_des, qd_des, xd, ff, inertia)
+
+
+def kernel_gains(
+    sched: GainSchedule, inertia: np.ndarray | None, xd: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """K_p, K_D (n, n, M) or (n, n, 1) at the desired states xd (2n, M), from the kernel's nominal
+    B(q_d) `inertia` (n, n, M) when there is one."""
+    n = xd.shape[0] // 2
+    if inertia is not None and sched.structure is GainStructure.SCHEDULED and sched.kp_fixed is None:
+        # GainSchedule.at's rule on the kernel's B_nom(q_d).
+        kp = sched.omega**2 * inertia
+        kd = 2.0 * sched.zeta * sched.omega * inertia if sched.kd_fixed is None else sched.at(xd[:n, :1])[1]
+        return kp, kd
+    return sched.at(xd[:n])
 
 
 def _check_runs(runs: list[_Run], period: float) -> None:
@@ -1004,24 +1057,9 @@ def _check_runs(runs: list[_Run], period: float) -> None:
 def _integrate(group: list[_Run], eps: float) -> tuple[sim_kernel.KernelResult, np.ndarray, np.ndarray]:
     """Integrate the runs of one grid and RK4 step in one kernel call; (result, K_p, K_D)."""
     first = group[0]
-    n = first.plant.n
     t_ns, grid, substeps = first.t_ns, first.grid, first.substeps
     h = np.diff(t_ns).astype(float) * 1e-9 / substeps
-    sched = grid.schedule
-    if (
-        grid.nominal_inertia is not None
-        and sched.structure is GainStructure.SCHEDULED
-        and sched.kp_fixed is None
-    ):
-        # GainSchedule.at's rule on the kernel's B_nom(q_d).
-        kp = sched.omega**2 * grid.nominal_inertia
-        kd = (
-            2.0 * sched.zeta * sched.omega * grid.nominal_inertia
-            if sched.kd_fixed is None
-            else sched.at(grid.xd[:n, :1])[1]
-        )
-    else:
-        kp, kd = sched.at(grid.xd[:n])
+    kp, kd = kernel_gains(grid.schedule, grid.nominal_inertia, grid.xd)
     x0 = np.repeat(grid.xd[:, :1].T, len(group), axis=0)
     km = sim_kernel.kernel_model([run.truth for run in group])
     out = sim_kernel.closed_loop(km, eps, h, substeps, grid.xd, grid.ff, kp, kd, first.loop.limit, x0)
@@ -1078,7 +1116,7 @@ def _measure(model: RobotModel, config: SimulationConfig, run: _Run) -> Simulati
         effort=readings.effort[keep],
         effort_kind=readings.kind,
         source=f"dynid simulate ({model.name})",
-        meta=_simulation_meta(model, config, run.substeps, readings.noise_std),
+        meta=simulation_meta(model, config, run.substeps, readings.noise_std),
     )
     q_des, qd_des = run.grid.q_des, run.grid.qd_des
     states = SimulatedStates(t_ns=t0 + t_ns, q=q, qd=qd, command=command, q_des=q_des, qd_des=qd_des)
@@ -1106,6 +1144,43 @@ def _read_sensors(
     return _Readings(keep, resolution, q_meas, qd_meas, effort, std, kind)
 
 
+@dataclass(frozen=True)
+class RunFigures:
+    """What a run's summary reduces its motion to (whole-run or streamed, the same bits).
+
+    duration_s; steps : control periods K; n_samples, n_dropped : samples kept and lost;
+    tracking_rms, tracking_max : (n,) of q_d − q; saturated : (n,) fraction of clipped commands;
+    torque_rms : (n,) of the applied torque.
+    """
+
+    duration_s: float
+    steps: int
+    n_samples: int
+    n_dropped: int
+    tracking_rms: np.ndarray
+    tracking_max: np.ndarray
+    saturated: np.ndarray
+    torque_rms: np.ndarray
+
+
+def _whole_figures(
+    run: _Run, readings: _Readings, q: np.ndarray, command: np.ndarray, saturated: np.ndarray
+) -> RunFigures:
+    """The figures of a run held whole."""
+    t_ns, keep = run.t_ns, readings.keep
+    error = run.grid.q_des - q
+    return RunFigures(
+        duration_s=float((t_ns[-1] - t_ns[0]) * 1e-9),
+        steps=int(t_ns.size - 1),
+        n_samples=int(keep.sum()),
+        n_dropped=int((~keep).sum()),
+        tracking_rms=np.sqrt(np.mean(error**2, axis=0)),
+        tracking_max=np.max(np.abs(error), axis=0),
+        saturated=saturated,
+        torque_rms=np.sqrt(np.mean(command**2, axis=0)),
+    )
+
+
 def _summary(
     model: RobotModel,
     config: SimulationConfig,
@@ -1116,8 +1191,21 @@ def _summary(
     saturated: np.ndarray,
 ) -> SimulationSummary:
     """The summary of one run: its loop, tracking, saturation and sensors."""
-    t_ns, solved, substeps, keep = run.t_ns, run.solved, run.substeps, readings.keep
-    error = run.grid.q_des - q
+    figures = _whole_figures(run, readings, q, command, saturated)
+    return run_summary(model, config, run.solved, run.substeps, readings, figures)
+
+
+def run_summary(
+    model: RobotModel,
+    config: SimulationConfig,
+    solved: Any,
+    substeps: int,
+    readings: Any,
+    figures: RunFigures,
+) -> SimulationSummary:
+    """The summary of one run from its loop (`kp0`, `kd0`, `evaluations`, `windows`), its sensors
+    (`noise_std`, `resolution`, `kind`) and its figures."""
+    saturated = figures.saturated
     warnings: list[str] = []
     if np.any(saturated > 0):
         worst = int(np.argmax(saturated))
@@ -1127,10 +1215,10 @@ def _summary(
         )
     return SimulationSummary(
         joint_names=model.joint_names,
-        duration_s=float((t_ns[-1] - t_ns[0]) * 1e-9),
-        n_control_steps=int(t_ns.size - 1),
-        n_samples=int(keep.sum()),
-        n_dropped=int((~keep).sum()),
+        duration_s=figures.duration_s,
+        n_control_steps=figures.steps,
+        n_samples=figures.n_samples,
+        n_dropped=figures.n_dropped,
         control_rate_hz=float(config.control_rate_hz),
         sim_rate_hz=float(config.control_rate_hz * substeps),
         substeps=substeps,
@@ -1139,10 +1227,10 @@ def _summary(
         kp=tuple(tuple(float(k) for k in row) for row in solved.kp0),
         kd=tuple(tuple(float(k) for k in row) for row in solved.kd0),
         coulomb_eps=config.coulomb_eps,
-        tracking_rms=tuple(float(e) for e in np.sqrt(np.mean(error**2, axis=0))),
-        tracking_max=tuple(float(e) for e in np.max(np.abs(error), axis=0)),
+        tracking_rms=tuple(float(e) for e in figures.tracking_rms),
+        tracking_max=tuple(float(e) for e in figures.tracking_max),
         saturated_fraction=tuple(float(s) for s in saturated),
-        torque_rms=tuple(float(s) for s in np.sqrt(np.mean(command**2, axis=0))),
+        torque_rms=tuple(float(s) for s in figures.torque_rms),
         noise_std=tuple(float(s) for s in readings.noise_std),
         encoder_resolution=tuple(float(r) for r in readings.resolution),
         effort_kind=readings.kind.value,
@@ -1153,7 +1241,7 @@ def _summary(
     )
 
 
-def _simulation_meta(
+def simulation_meta(
     model: RobotModel, config: SimulationConfig, substeps: int, noise_std: np.ndarray
 ) -> dict[str, Any]:
     """The log metadata that records how it was simulated."""
@@ -1208,11 +1296,21 @@ def truth_document(
     `base`: `truth_base_parameters` of a truth with the same kinematics (Monte-Carlo runs
     share it); computed here when None.
     """
-    truth = result.truth
+    return run_truth_document(result.truth, result.summary, rng=rng, base=base)
+
+
+def run_truth_document(
+    truth: RobotModel,
+    summary: SimulationSummary,
+    *,
+    rng: np.random.Generator | None = None,
+    base: BaseParameters | None = None,
+) -> dict[str, Any]:
+    """`truth_document` of a run given by its truth and summary (a streamed run holds no result)."""
     names, values = all_parameters(truth)
-    opts = _truth_options(result.summary.coulomb_eps)
+    opts = _truth_options(summary.coulomb_eps)
     if base is None:
-        base = truth_base_parameters(truth, result.summary.coulomb_eps, rng=rng)
+        base = truth_base_parameters(truth, summary.coulomb_eps, rng=rng)
     pi = parameter_vector(truth, opts)
     assert tuple(base.column_names) == column_names(truth, opts)
     beta = base.combination @ pi
@@ -1226,7 +1324,7 @@ def truth_document(
             "values": {name: float(b) for name, b in zip(base.names, beta, strict=True)},
             "definitions": {base.names[i]: base.describe(i) for i in range(base.n_base)},
         },
-        "simulation": result.summary.to_dict(),
+        "simulation": summary.to_dict(),
     }
 
 

@@ -12,17 +12,16 @@ from dynid.pipeline.common.atomic import atomic_batch, write_json
 from dynid.pipeline.common.parallel import map_threads, worker_count
 from dynid.pipeline.errors import LogFormatError, OutputError
 from dynid.pipeline.logs.ingest import read_log_csv
-from dynid.pipeline.logs.log import write_log_csv
-from dynid.pipeline.logs.mcap_writer import write_jointstate_mcap
+from dynid.pipeline.logs.log import AtomicLogWriter, LogCsvWriter
+from dynid.pipeline.logs.mcap_writer import JointStateMcapWriter
 from dynid.pipeline.model.robot import RobotModel
 from dynid.pipeline.sim.simulate import (
     SimulationConfig,
-    SimulationResult,
-    simulate,
-    simulate_runs,
+    SimulationSummary,
+    run_truth_document,
     truth_base_parameters,
-    truth_document,
 )
+from dynid.pipeline.sim.stream import StreamedRun, stream_runs
 
 LOG_FORMATS: tuple[str, ...] = ("csv", "mcap")
 """Formats of a simulated log: the canonical CSV, or a ROS 2 bag of sensor_msgs/msg/JointState."""
@@ -54,12 +53,16 @@ def log_format(output: str | Path, fmt: str | None) -> str:
 
 @dataclass(frozen=True)
 class SimulationFiles:
-    """What `simulate_to_files` wrote: the log, its truth file, its format, and the run's result."""
+    """What `simulate_to_files` wrote: the log, its truth file, its format, and the run's summary.
+
+    The run is streamed to the files (`dynid.pipeline.sim.stream`), so its log and states are
+    not held: read the log back, or call `simulate` for them in memory.
+    """
 
     log: Path
     truth: Path
     fmt: str
-    result: SimulationResult
+    summary: SimulationSummary
 
 
 def simulate_to_files(
@@ -73,21 +76,42 @@ def simulate_to_files(
 ) -> SimulationFiles:
     """Run the trajectory file on the simulated robot and write the log and LOG.truth.json.
 
-    The truth is written first: Make takes the log for the target, so the log comes last and a
-    failed run never leaves a log without its truth.
+    The run is streamed (memory flat in its duration; the files are those of `simulate`'s
+    result, byte for byte). The truth is written first: Make takes the log for the target, so
+    the log comes last and a failed run never leaves a log without its truth.
     """
     kind = log_format(output, fmt)
     output = Path(output)
     trajectory = read_log_csv(trajectory_path, joint_names=model.joint_names, refuse_missing=True)
-    result = simulate(model, trajectory, config, rng=np.random.default_rng(seed))
-    document = truth_document(result)
+    (run,) = stream_runs(
+        model, trajectory, config, rngs=[np.random.default_rng(seed)], spill_dir=_spill_dir(output)
+    )
+    document = run_truth_document(run.truth, run.summary)
     document["simulation"]["seed"] = seed
     write_json(truth_path(output), document)
+    _write_log(output, run, kind)
+    return SimulationFiles(output, truth_path(output), kind, run.summary)
+
+
+def _spill_dir(output: Path) -> Path | None:
+    """The output's folder for the spill files when it exists (the same disk), else the system's."""
+    return output.parent if output.parent.is_dir() else None
+
+
+def _write_log(path: Path, run: StreamedRun, kind: str) -> None:
+    """Stream a run's log into `path` (CSV and its sidecar, or MCAP), atomically."""
+    writer: AtomicLogWriter
     if kind == "csv":
-        write_log_csv(output, result.log)
+        writer = LogCsvWriter(path, run.joint_names, run.signals)
     else:
-        write_jointstate_mcap(output, result.log)
-    return SimulationFiles(output, truth_path(output), kind, result)
+        writer = JointStateMcapWriter(
+            path, run.joint_names, run.signals, effort_kind=run.effort_kind.value, source=run.source
+        )
+    with writer:
+        for piece in run.pieces():
+            writer.add(piece)
+        # `write_log_csv`'s sidecar: the log's metadata, its effort kind and its source.
+        writer.commit({**run.meta, "effort_kind": run.effort_kind.value, "source": run.source})
 
 
 def run_path(log_path: str | Path, k: int, runs: int) -> Path:
@@ -112,10 +136,10 @@ def simulate_runs_to_files(
 
     One run is exactly `simulate_to_files` (output name and seed stream unchanged); K runs draw
     K independent streams spawned from `seed` (own truth perturbation, noise and drops) and are
-    simulated together (`dynid.pipeline.sim.simulate.simulate_runs`). The per-run work after
-    the closed loop (sensors, truth documents, encoding and writing the files) runs on
-    `workers` threads (default: the available cores, at most `runs`); the files do not depend
-    on their number.
+    simulated together, streamed (`dynid.pipeline.sim.stream.stream_runs`: memory flat in the
+    duration). The per-run work after the closed loop (truth documents, noise, encoding and
+    writing the files) runs on `workers` threads (default: the available cores, at most `runs`);
+    the files do not depend on their number.
 
     All or nothing (`dynid.pipeline.common.atomic.atomic_batch`): the files are renamed into
     place only when every run was simulated and every file written, the truth files (and CSV
@@ -132,29 +156,32 @@ def simulate_runs_to_files(
     workers = worker_count(runs) if workers is None else workers
     trajectory = read_log_csv(trajectory_path, joint_names=model.joint_names, refuse_missing=True)
     rngs = np.random.default_rng(seed).spawn(runs)
-    results = simulate_runs(model, trajectory, config, rngs=rngs, workers=workers)
-    # Every truth of the batch has the robot file's kinematics: one set of base parameters.
-    base = truth_base_parameters(results[0].truth, config.coulomb_eps)
     logs = [run_path(output, k, runs) for k in range(runs)]
+    streamed = stream_runs(model, trajectory, config, rngs=rngs, spill_dir=_spill_dir(logs[0]))
+    # Every truth of the batch has the robot file's kinematics: one set of base parameters.
+    base = truth_base_parameters(streamed[0].truth, config.coulomb_eps)
 
     def write(k: int, staging: Path) -> None:
-        result, log = results[k], logs[k]
-        document = truth_document(result, base=base)
+        run, log = streamed[k], logs[k]
+        document = run_truth_document(run.truth, run.summary, base=base)
         document["simulation"]["seed"] = seed
         document["simulation"]["run"] = k
         with _output_error(truth_path(log)):
             write_json(staging / truth_path(log).name, document)
         with _output_error(log):
-            if kind == "csv":
-                write_log_csv(staging / log.name, result.log)
-            else:
-                write_jointstate_mcap(staging / log.name, result.log)
+            _write_log(staging / log.name, run, kind)
 
     # Every file goes to one temporary folder next to the outputs and is renamed into place only
     # when all are written, the logs last (Make takes the logs for the targets).
-    with _output_error(logs[0]), atomic_batch(logs[0].parent, last=[log.name for log in logs]) as staging:
-        map_threads(lambda k: write(k, staging), range(runs), workers=workers)
-    return [SimulationFiles(log, truth_path(log), kind, r) for log, r in zip(logs, results, strict=True)]
+    try:
+        with _output_error(logs[0]), atomic_batch(logs[0].parent, last=[log.name for log in logs]) as staging:
+            map_threads(lambda k: write(k, staging), range(runs), workers=workers)
+    finally:
+        for run in streamed:
+            run.close()
+    return [
+        SimulationFiles(log, truth_path(log), kind, r.summary) for log, r in zip(logs, streamed, strict=True)
+    ]
 
 
 @contextlib.contextmanager
