@@ -107,16 +107,16 @@ def test_a_write_failure_in_one_run_leaves_no_new_file(traj: Path, tmp_path: Pat
     assert first.exit_code == 0, first.stderr
     before = {p.name: (p.read_bytes(), p.stat().st_mtime_ns) for p in out.iterdir()}
     assert len(before) == 6
-    real = stage.write_jointstate_mcap
+    real = stage._write_log  # the streamed log writer of each run
     calls = []
 
-    def failing(path, log, *args, **kwargs):
+    def failing(path, run, kind):
         calls.append(path)
         if "LOG_001" in Path(path).name:
             raise OSError(28, "No space left on device", str(path))
-        return real(path, log, *args, **kwargs)
+        return real(path, run, kind)
 
-    monkeypatch.setattr(stage, "write_jointstate_mcap", failing)
+    monkeypatch.setattr(stage, "_write_log", failing)
     second = _run_cli(traj, out / "LOG.mcap", "--seed", "2")
     assert second.exit_code == 1, second.output
     assert len(calls) >= 2

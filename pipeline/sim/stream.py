@@ -277,7 +277,7 @@ def stream_runs(
     config: sim.SimulationConfig,
     *,
     rngs: list[np.random.Generator],
-    steps: int = STREAM_STEPS,
+    steps: int | None = None,
     spill_dir: str | Path | None = None,
 ) -> list[StreamedRun]:
     """`simulate_runs` in pieces of `steps` control periods: the same runs, bit for bit.
@@ -286,8 +286,9 @@ def stream_runs(
     ----------
     model, trajectory, config, rngs
         As `dynid.pipeline.sim.simulate.simulate_runs`.
-    steps : int
-        Control periods per piece (memory grows with it, the result does not).
+    steps : int, optional
+        Control periods per piece (memory grows with it, the result does not); default
+        `STREAM_STEPS`.
     spill_dir : path, optional
         Folder of the temporary spill files (default: the system's temporary folder).
 
@@ -295,6 +296,7 @@ def stream_runs(
     -------
     list of StreamedRun, one per generator.
     """
+    steps = STREAM_STEPS if steps is None else steps
     if steps < 1:
         raise ValueError(f"steps must be at least 1, got {steps}")
     compiled = sim._check_request(model, trajectory, config)
