@@ -376,9 +376,21 @@ def desired_at(trajectory: Log, t_s: np.ndarray) -> tuple[np.ndarray, np.ndarray
     when the file has accelerations (C², exact for the trajectory's own knots), cubic
     through (q, q̇) otherwise.
     """
-    knots = trajectory.t
-    q, v, a = trajectory.position, trajectory.velocity, trajectory.acceleration
-    assert v is not None
+    assert trajectory.velocity is not None
+    return desired_from_knots(
+        trajectory.t, trajectory.position, trajectory.velocity, trajectory.acceleration, t_s
+    )
+
+
+def desired_from_knots(
+    knots: np.ndarray, q: np.ndarray, v: np.ndarray, a: np.ndarray | None, t_s: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """`desired_at` from the trajectory's knot times (s, from its first sample) and samples.
+
+    Each result row uses only the two knots around its time, so consecutive knots covering
+    `t_s` (with the first and last knot of the trajectory when `t_s` reaches them) give the
+    bits of the whole trajectory.
+    """
     k = np.clip(np.searchsorted(knots, t_s, side="right") - 1, 0, knots.size - 2)
     dt = (knots[k + 1] - knots[k])[:, None]
     s = np.clip((t_s - knots[k])[:, None] / dt, 0.0, 1.0)
@@ -964,7 +976,7 @@ def _grid(
     t_ns: np.ndarray,
     compiled: bool,
 ) -> _Grid:
-    piece = grid_piece(model, nominal, trajectory, config, t_ns, compiled)
+    piece = grid_piece(model, nominal, config, desired_at(trajectory, t_ns.astype(float) * 1e-9), compiled)
     schedule = nominal_schedule(model, nominal, config, piece.q_des[0])
     xd = piece.xd
     return _Grid(
@@ -1006,14 +1018,13 @@ class GridPiece:
 def grid_piece(
     model: RobotModel,
     nominal: Plant,
-    trajectory: Log,
     config: SimulationConfig,
-    t_ns: np.ndarray,
+    desired: tuple[np.ndarray, np.ndarray, np.ndarray | None],
     compiled: bool,
 ) -> GridPiece:
-    """The desired states and feedforward at the instants `t_ns` (at least two; row by row the
-    same bits for any set of instants)."""
-    q_des, qd_des, qdd_des = desired_at(trajectory, t_ns.astype(float) * 1e-9)
+    """The feedforward (and nominal inertia) at desired states (q, q̇, q̈), each (M, n), M ≥ 2
+    (row by row the same bits for any set of instants)."""
+    q_des, qd_des, qdd_des = desired
     xd = np.vstack([q_des.T, qd_des.T])
     inertia = None
     if compiled and config.feedforward is Feedforward.GRAVITY:

@@ -41,6 +41,124 @@ STREAM_STEPS = 32768
 """Control periods integrated and measured per piece (about 10 MB of states a run)."""
 
 
+class Trajectory:
+    """The desired motion a streamed run follows, in memory (a `Log`): `desired(t_ns)` gives the
+    desired states at control instants (int ns from the trajectory's start), as `desired_at`."""
+
+    def __init__(self, log: Log) -> None:
+        self._log = log
+        self.n_samples = log.n_samples
+        self.duration_s = float(log.t[-1]) if log.n_samples else 0.0
+
+    def head(self) -> Log:
+        """The trajectory, or its first samples (for the checks of `simulate_runs`)."""
+        return self._log
+
+    def whole(self) -> Log:
+        """The whole trajectory as a `Log` (the numpy engine solves the loop whole)."""
+        return self._log
+
+    def desired(self, t_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """q, q̇, q̈ (M, n) desired at the instants t_ns (M,) (q̈ None without accelerations)."""
+        return sim.desired_at(self._log, t_ns.astype(float) * 1e-9)
+
+
+class TrajectoryFile(Trajectory):
+    """A trajectory CSV read once in pieces into a temporary binary copy, read back by windows.
+
+    Memory holds the window of knots around each piece's instants, never the whole file;
+    the desired states are `desired_at`'s on the whole trajectory, bit for bit (each uses the
+    two knots around its time, `desired_from_knots`).
+    """
+
+    def __init__(
+        self, path: str | Path, joint_names: tuple[str, ...], *, spill_dir: str | Path | None = None
+    ) -> None:
+        from dynid.pipeline.logs.config import IngestConfig
+        from dynid.pipeline.logs.csv_reader import iter_csv
+
+        self._times = tempfile.TemporaryFile(dir=spill_dir)  # noqa: SIM115 - closed with the object
+        self._values = tempfile.TemporaryFile(dir=spill_dir)  # noqa: SIM115
+        pieces = iter_csv(
+            path, joint_names, IngestConfig(time_unit="s"), chunk_rows=65536, refuse_missing=True
+        )
+        first: Log | None = None
+        count, last = 0, np.int64(0)
+        for piece in pieces:
+            if not piece.n_samples:
+                continue
+            first = piece if first is None else first
+            piece.t_ns.astype(np.int64).tofile(self._times)
+            signals = [piece.position, piece.velocity, piece.acceleration]
+            np.hstack([a for a in signals if a is not None]).astype(np.float64).tofile(self._values)
+            count += piece.n_samples
+            last = piece.t_ns[-1]
+        if first is None:
+            from dynid.pipeline.errors import LogFormatError
+
+            raise LogFormatError("no usable samples", path=path)
+        self._first = first.replace(
+            t_ns=first.t_ns[:2],
+            position=first.position[:2],
+            velocity=None if first.velocity is None else first.velocity[:2],
+            acceleration=None if first.acceleration is None else first.acceleration[:2],
+            effort=None if first.effort is None else first.effort[:2],
+        )
+        self._t0 = np.int64(first.t_ns[0])
+        self._n = len(first.joint_names)
+        self._signals = sum(a is not None for a in (first.position, first.velocity, first.acceleration))
+        self.n_samples = count
+        self.duration_s = float((last - self._t0).astype(np.float64) * 1e-9)
+        self._times.flush()
+        self._values.flush()
+
+    def head(self) -> Log:
+        return self._first
+
+    def whole(self) -> Log:
+        lo, hi = 0, self.n_samples
+        t_ns, values = self._rows(lo, hi)
+        return self._log_of(t_ns, values)
+
+    def _rows(self, lo: int, hi: int) -> tuple[np.ndarray, np.ndarray]:
+        """Knots lo..hi−1: their int ns stamps and their (m, signals·n) values, copied."""
+        width = self._signals * self._n
+        times = np.memmap(self._times, dtype=np.int64, mode="r", shape=(self.n_samples,))
+        values = np.memmap(self._values, dtype=np.float64, mode="r", shape=(self.n_samples, width))
+        t_ns, rows = np.array(times[lo:hi]), np.array(values[lo:hi])
+        del times, values  # unmapped: the pages read leave the process's memory
+        return t_ns, rows
+
+    def _log_of(self, t_ns: np.ndarray, values: np.ndarray) -> Log:
+        n = self._n
+        parts = [values[:, i * n : (i + 1) * n] for i in range(self._signals)]
+        return self._first.replace(
+            t_ns=t_ns,
+            position=np.ascontiguousarray(parts[0]),
+            velocity=np.ascontiguousarray(parts[1]) if self._signals > 1 else None,
+            acceleration=np.ascontiguousarray(parts[2]) if self._signals > 2 else None,
+            effort=None,
+        )
+
+    def desired(self, t_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        times = np.memmap(self._times, dtype=np.int64, mode="r", shape=(self.n_samples,))
+        # Whole nanoseconds bracket the float times: two knots of margin on each side.
+        lo = max(0, int(np.searchsorted(times, self._t0 + int(t_ns.min()), side="right")) - 3)
+        hi = min(self.n_samples, int(np.searchsorted(times, self._t0 + int(t_ns.max()), side="right")) + 2)
+        del times
+        stamps, values = self._rows(lo, hi)
+        knots = (stamps - self._t0).astype(np.float64) * 1e-9
+        n = self._n
+        parts = [values[:, i * n : (i + 1) * n] for i in range(self._signals)]
+        acc = parts[2] if self._signals > 2 else None
+        return sim.desired_from_knots(knots, parts[0], parts[1], acc, t_ns.astype(float) * 1e-9)
+
+    def close(self) -> None:
+        """Delete the temporary copy."""
+        self._times.close()
+        self._values.close()
+
+
 @dataclass
 class _LoopFacts:
     """What a run's summary takes from its loop (the fields of the whole-run loop result)."""
@@ -273,7 +391,7 @@ class _Stream:
 
 def stream_runs(
     model: RobotModel,
-    trajectory: Log,
+    trajectory: Log | Trajectory,
     config: sim.SimulationConfig,
     *,
     rngs: list[np.random.Generator],
@@ -299,15 +417,16 @@ def stream_runs(
     steps = STREAM_STEPS if steps is None else steps
     if steps < 1:
         raise ValueError(f"steps must be at least 1, got {steps}")
-    compiled = sim._check_request(model, trajectory, config)
-    duration = float(trajectory.t[-1])
+    source = trajectory if isinstance(trajectory, Trajectory) else Trajectory(trajectory)
+    compiled = sim._check_request(model, source.head(), config)
+    duration = source.duration_s
     limit = model.limit_array("effort")
     limit = np.where(limit > 0, limit, np.inf)
     streams = [_new_stream(model, config, rng, duration, limit, spill_dir) for rng in rngs]
     if compiled:
-        _integrate_streamed(streams, model, trajectory, config, limit, steps)
+        _integrate_streamed(streams, model, source, config, limit, steps)
     else:
-        _integrate_whole(streams, model, trajectory, config, steps)
+        _integrate_whole(streams, model, source.whole(), config, steps)
     return [_finished(model, config, s) for s in streams]
 
 
@@ -349,7 +468,11 @@ def _replay_poses(stream: _Stream) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _prepare(
-    streams: list[_Stream], model: RobotModel, trajectory: Log, config: sim.SimulationConfig, compiled: bool
+    streams: list[_Stream],
+    model: RobotModel,
+    source: Trajectory,
+    config: sim.SimulationConfig,
+    compiled: bool,
 ) -> dict[int, tuple[list[_Stream], sim.GainSchedule]]:
     """Each run's RK4 sub-steps and loop, its stability checked; the runs grouped by time grid."""
     nominal = Plant(model, coulomb_eps=config.coulomb_eps)
@@ -358,7 +481,7 @@ def _prepare(
     shared = config.sensors.jitter_s == 0  # every run has the same instants
     for k, stream in enumerate(streams):
         picked, first = _replay_poses(stream)
-        start = sim.grid_piece(model, nominal, trajectory, config, first, compiled)
+        start = sim.grid_piece(model, nominal, config, source.desired(first), compiled)
         key = 0 if shared else k
         if key not in grids:
             grids[key] = ([], sim.nominal_schedule(model, nominal, config, start.q_des[0]))
@@ -375,8 +498,10 @@ def _prepare(
             config.tolerance,
             config.tolerance * config.control_rate_hz,
         )
-        poses = sim.grid_piece(model, nominal, trajectory, config, picked, False)
-        stab = sim._stability_poses(schedule, poses.xd, poses.xd.shape[1])
+        # One small window per pose (a window over all of them would span the whole trajectory).
+        at = [source.desired(np.array([t, t])) for t in picked]
+        xd = np.vstack([np.concatenate([d[i][:1] for d in at]).T for i in range(2)])
+        stab = sim._stability_poses(schedule, xd, xd.shape[1])
         sim._check_loop_stability(stream.loop, picked, stab, period / stream.substeps)
         stream.state = start.xd[:, 0].copy()
     return grids
@@ -385,14 +510,14 @@ def _prepare(
 def _integrate_streamed(
     streams: list[_Stream],
     model: RobotModel,
-    trajectory: Log,
+    source: Trajectory,
     config: sim.SimulationConfig,
     limit: np.ndarray,
     steps: int,
 ) -> None:
     """Pass 1 with the compiled kernel: each time grid piece by piece, its runs as kernel lanes."""
     nominal = Plant(model, coulomb_eps=config.coulomb_eps)
-    for group, schedule in _prepare(streams, model, trajectory, config, True).values():
+    for group, schedule in _prepare(streams, model, source, config, True).values():
         instants = group[0].instants
         previous: np.ndarray | None = None
         while True:
@@ -401,7 +526,7 @@ def _integrate_streamed(
             if fresh.size == 0:
                 break
             t = fresh if previous is None else np.concatenate([previous, fresh])
-            piece = sim.grid_piece(model, nominal, trajectory, config, t, True)
+            piece = sim.grid_piece(model, nominal, config, source.desired(t), True)
             kp, kd = sim.kernel_gains(schedule, piece.inertia, piece.xd)
             for stream in group:
                 if stream.facts is None:

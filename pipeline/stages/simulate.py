@@ -11,7 +11,6 @@ import numpy as np
 from dynid.pipeline.common.atomic import atomic_batch, write_json
 from dynid.pipeline.common.parallel import map_threads, worker_count
 from dynid.pipeline.errors import LogFormatError, OutputError
-from dynid.pipeline.logs.ingest import read_log_csv
 from dynid.pipeline.logs.log import AtomicLogWriter, LogCsvWriter
 from dynid.pipeline.logs.mcap_writer import JointStateMcapWriter
 from dynid.pipeline.model.robot import RobotModel
@@ -21,7 +20,7 @@ from dynid.pipeline.sim.simulate import (
     run_truth_document,
     truth_base_parameters,
 )
-from dynid.pipeline.sim.stream import StreamedRun, stream_runs
+from dynid.pipeline.sim.stream import StreamedRun, TrajectoryFile, stream_runs
 
 LOG_FORMATS: tuple[str, ...] = ("csv", "mcap")
 """Formats of a simulated log: the canonical CSV, or a ROS 2 bag of sensor_msgs/msg/JointState."""
@@ -82,10 +81,12 @@ def simulate_to_files(
     """
     kind = log_format(output, fmt)
     output = Path(output)
-    trajectory = read_log_csv(trajectory_path, joint_names=model.joint_names, refuse_missing=True)
-    (run,) = stream_runs(
-        model, trajectory, config, rngs=[np.random.default_rng(seed)], spill_dir=_spill_dir(output)
-    )
+    spill = _spill_dir(output)
+    trajectory = TrajectoryFile(trajectory_path, model.joint_names, spill_dir=spill)
+    try:
+        (run,) = stream_runs(model, trajectory, config, rngs=[np.random.default_rng(seed)], spill_dir=spill)
+    finally:
+        trajectory.close()
     document = run_truth_document(run.truth, run.summary)
     document["simulation"]["seed"] = seed
     write_json(truth_path(output), document)
@@ -154,10 +155,14 @@ def simulate_runs_to_files(
         return [simulate_to_files(model, trajectory_path, output, config, seed=seed, fmt=fmt)]
     kind = log_format(output, fmt)
     workers = worker_count(runs) if workers is None else workers
-    trajectory = read_log_csv(trajectory_path, joint_names=model.joint_names, refuse_missing=True)
     rngs = np.random.default_rng(seed).spawn(runs)
     logs = [run_path(output, k, runs) for k in range(runs)]
-    streamed = stream_runs(model, trajectory, config, rngs=rngs, spill_dir=_spill_dir(logs[0]))
+    spill = _spill_dir(logs[0])
+    trajectory = TrajectoryFile(trajectory_path, model.joint_names, spill_dir=spill)
+    try:
+        streamed = stream_runs(model, trajectory, config, rngs=rngs, spill_dir=spill)
+    finally:
+        trajectory.close()
     # Every truth of the batch has the robot file's kinematics: one set of base parameters.
     base = truth_base_parameters(streamed[0].truth, config.coulomb_eps)
 
