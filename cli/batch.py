@@ -37,7 +37,10 @@ Examples:
 \b
 A cluster: `dask scheduler` on one machine (it prints tcp://HOST:8786), `dask worker
 tcp://HOST:8786` on each of the others, with dynid installed and ROBOT and the logs at the same
-paths on every machine (a shared file system); then pass --scheduler tcp://HOST:8786.
+paths on every machine (a shared file system); then pass --scheduler tcp://HOST:8786. A
+scheduler runs whatever its clients send (Dask's trust model): point --scheduler at your own
+cluster only. A worker that dies mid-task is replaced and its task retried; a scheduler lost
+mid-batch ends it (exit 1) with OUTDIR as it was.
 """
 )
 @robot_argument
@@ -67,6 +70,11 @@ paths on every machine (a shared file system); then pass --scheduler tcp://HOST:
     show_default=True,
     help="Processes of --scheduler local.",
 )
+@click.option(
+    "--keep-going",
+    is_flag=True,
+    help="A log that fails is listed (stderr, --json) and left out; the others are merged and solved.",
+)
 @config_option
 @ingest_options
 @differentiate_options
@@ -81,6 +89,7 @@ def batch(
     outdir: Path,
     scheduler: str,
     workers: int,
+    keep_going: bool,
     seed: int,
     as_json: bool,
     **options: Any,
@@ -111,7 +120,11 @@ def batch(
         allow_rank_deficient=options["allow_rank_deficient"],
         rows=row_selection_from(options),
     )
-    result = run(robot, list(logs), outdir, config, scheduler=scheduler, workers=workers)
+    result = run(
+        robot, list(logs), outdir, config, scheduler=scheduler, workers=workers, keep_going=keep_going
+    )
+    for failure in result.failed:
+        warn(f"left out {failure.line()}")
     for warning in rank_warnings(result.model_file):
         warn(warning)
     info(summary_line(result.model_file))
@@ -123,5 +136,6 @@ def batch(
             "merged": str(result.merged),
             "model": str(result.model),
         }
+        summary["failed"] = [{"log": f.log, "reason": f.reason} for f in result.failed]
         echo_json(summary)
     fail_gates(model_gate_failures(result.model_file, options["max_cond"], options["max_rel_std"]))

@@ -2,9 +2,9 @@
 
 Each log is reduced to its `Stack` on its own (in this process, or as a task on a Dask
 cluster), so the logs of a fleet never meet in one memory; the stacks are then merged pairwise
-(`dynid.pipeline.estimation.merge`, associative), on the cluster as a tree of tasks, and the
-merged stack is solved once. The estimate equals that of one `identify` of all the logs
-(each log differentiated on its own, as `identify` does).
+(`dynid.pipeline.estimation.merge`, associative) in log order in this process (they are
+gathered anyway, to be written), and the merged stack is solved once. The estimate equals that
+of one `identify` of all the logs (each log differentiated on its own, as `identify` does).
 
 Dask's distributed scheduler (the ``dynid[dask]`` extra) is imported only when a cluster is
 asked for; ``serial`` needs nothing beyond dynid.
@@ -12,7 +12,9 @@ asked for; ``serial`` needs nothing beyond dynid.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+import contextlib
+import logging
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -58,13 +60,17 @@ class BatchConfig:
 
 @dataclass(frozen=True)
 class BatchResult:
-    """What `batch` wrote: one .npz per log, the merged .npz, model.json; and the model."""
+    """What `batch` wrote: one .npz per log, the merged .npz, model.json; and the model.
+
+    failed : the logs left out (`keep_going`), each with its reason.
+    """
 
     stacks: list[Path]
     merged: Path
     model: Path
     model_file: ModelFile
     scheduler: str
+    failed: list[LogFailure] = field(default_factory=list)
 
 
 def log_stack(robot_path: str, log_path: str, config: BatchConfig) -> Stack:
@@ -89,6 +95,29 @@ def log_stack(robot_path: str, log_path: str, config: BatchConfig) -> Stack:
     return replace(stack, summary=summary)
 
 
+@dataclass(frozen=True)
+class LogFailure:
+    """A log whose stack could not be made: its path and the one-line reason."""
+
+    log: str
+    reason: str
+
+    def line(self) -> str:
+        """The message naming the log."""
+        return f"{self.log}: {self.reason}"
+
+
+def _stack_or_failure(robot_path: str, log_path: str, config: BatchConfig) -> Stack | LogFailure:
+    """`log_stack`, with a failure returned as data (a task's failure must name its log, and
+    `--keep-going` must go on with the other logs whatever the failure)."""
+    try:
+        return log_stack(robot_path, log_path, config)
+    except DynidError as exc:
+        return LogFailure(log_path, str(exc).splitlines()[0] if str(exc) else type(exc).__name__)
+    except Exception as exc:  # any failure of one log is reported, naming it
+        return LogFailure(log_path, f"{type(exc).__name__}: {exc}".splitlines()[0])
+
+
 def _merge_pair(a: Stack, b: Stack) -> Stack:
     return merge_stacks([a, b])
 
@@ -103,14 +132,34 @@ def _tree_reduce(items: list[Any], merge: Callable[[Any, Any], Any]) -> Any:
     return items[0]
 
 
-def _map_serial(robot: str, logs: list[str], config: BatchConfig) -> tuple[list[Stack], Stack]:
-    stacks = [log_stack(robot, log, config) for log in logs]
-    return stacks, _tree_reduce(list(stacks), _merge_pair)
+def _map_serial(
+    robot: str, logs: list[str], config: BatchConfig, keep_going: bool
+) -> list[Stack | LogFailure]:
+    results: list[Stack | LogFailure] = []
+    for log in logs:
+        results.append(_stack_or_failure(robot, log, config))
+        if isinstance(results[-1], LogFailure) and not keep_going:
+            break  # the first failure ends the batch
+    return results
 
 
-def _map_dask(
-    robot: str, logs: list[str], config: BatchConfig, scheduler: str, workers: int
-) -> tuple[list[Stack], Stack]:
+@contextlib.contextmanager
+def _quiet_distributed() -> Iterator[None]:
+    """Silence distributed's logging while it runs: a lost worker or scheduler is reported here,
+    in one line, not as the dozens of tracebacks distributed logs on the way."""
+    loggers = [logging.getLogger(name) for name in ("distributed", "tornado", "asyncio")]
+    levels = [lg.level for lg in loggers]
+    for lg in loggers:
+        lg.setLevel(logging.CRITICAL + 1)
+    try:
+        yield
+    finally:
+        for lg, level in zip(loggers, levels, strict=True):
+            lg.setLevel(level)
+
+
+def _client(scheduler: str, workers: int) -> tuple[Any, Any]:
+    """A Dask client (and the local cluster it owns, or None) for `scheduler`."""
     try:
         from distributed import Client, LocalCluster
     except ImportError:
@@ -123,26 +172,52 @@ def _map_dask(
         cluster = LocalCluster(
             n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1", dashboard_address=None
         )
-        client = Client(cluster)
-    else:
-        cluster = None
-        try:
-            client = Client(scheduler, timeout="5s")
-        except OSError as exc:
-            raise DynidError(
-                f"cannot reach the Dask scheduler at {scheduler}: {exc}",
-                hint="Start one with `dask scheduler` and workers with `dask worker ADDRESS`, "
-                "or use --scheduler local",
-            ) from None
+        return Client(cluster), cluster
     try:
-        futures = client.map(log_stack, [robot] * len(logs), logs, [config] * len(logs), pure=False)
-        merged = _tree_reduce(list(futures), lambda a, b: client.submit(_merge_pair, a, b, pure=False))
-        stacks = client.gather(futures)
-        return stacks, merged.result() if hasattr(merged, "result") else merged
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        return Client(scheduler, timeout="5s"), None
+    except OSError as exc:
+        raise DynidError(
+            f"cannot reach the Dask scheduler at {scheduler}: {exc}",
+            hint="Start one with `dask scheduler` and workers with `dask worker ADDRESS`, "
+            "or use --scheduler local",
+        ) from None
+
+
+def _gathered(client: Any, future: Any, log: str) -> Stack | LogFailure:
+    """One task's result; a task whose workers kept dying (Dask gave up retrying) is a failure."""
+    from distributed import KilledWorker
+
+    try:
+        return client.gather(future)  # type: ignore[no-any-return]  # distributed is untyped
+    except KilledWorker:
+        return LogFailure(log, "its worker process died each time Dask ran it (out of memory?)")
+
+
+def _map_dask(
+    robot: str, logs: list[str], config: BatchConfig, scheduler: str, workers: int
+) -> list[Stack | LogFailure]:
+    with _quiet_distributed():
+        client, cluster = _client(scheduler, workers)
+        try:
+            # A worker that dies mid-task is replaced and its task retried by Dask.
+            futures = client.map(
+                _stack_or_failure, [robot] * len(logs), logs, [config] * len(logs), pure=False
+            )
+            return [_gathered(client, f, log) for f, log in zip(futures, logs, strict=True)]
+        except DynidError:
+            raise
+        except Exception as exc:  # whatever distributed raises when its scheduler goes away
+            raise DynidError(
+                f"lost the Dask scheduler at {scheduler} during the batch ({type(exc).__name__}); "
+                "nothing was written",
+                hint="Check the scheduler, then run the batch again",
+            ) from None
+        finally:
+            with contextlib.suppress(Exception):
+                client.close(timeout=2)
+            if cluster is not None:
+                with contextlib.suppress(Exception):
+                    cluster.close(timeout=5)
 
 
 def batch(
@@ -153,6 +228,7 @@ def batch(
     *,
     scheduler: str = "serial",
     workers: int = 2,
+    keep_going: bool = False,
 ) -> BatchResult:
     """Map ingest → differentiate → regressor over `logs`, merge, solve; write OUTDIR's files.
 
@@ -165,21 +241,35 @@ def batch(
     scheduler : "serial" (this process), "local" (a Dask LocalCluster of `workers` processes
         on this machine) or a Dask scheduler address such as tcp://10.0.0.5:8786
     workers : processes of the local cluster
+    keep_going : a log that fails is listed in `BatchResult.failed` and the others are merged
+        and solved; False: the first failure (in log order) ends the batch
+
+    A worker process that dies mid-task is replaced and its task run again (Dask's retries);
+    the stacks are merged here, in log order, so the result is the serial one bit for bit.
 
     Raises
     ------
     DynidError
-        A log's stage error (the first one, as raised by its task), an unreachable scheduler,
-        Dask not installed.
+        A log that failed (naming it; without `keep_going`), every log failed, a scheduler
+        that is unreachable or lost during the batch, Dask not installed. OUTDIR is then as it was.
     """
     robot, names = str(robot_path), [str(p) for p in logs]
     if scheduler == "serial":
-        stacks, merged = _map_serial(robot, names, config)
+        results = _map_serial(robot, names, config, keep_going)
     else:
-        stacks, merged = _map_dask(robot, names, config, scheduler, workers)
+        results = _map_dask(robot, names, config, scheduler, workers)
+    failed = [r for r in results if isinstance(r, LogFailure)]
+    if failed and not keep_going:
+        raise DynidError(f"log {failed[0].line()}", hint="Fix or leave out that log, or pass --keep-going")
+    kept = [(name, r) for name, r in zip(names, results, strict=True) if not isinstance(r, LogFailure)]
+    if not kept:
+        raise DynidError(f"every log failed; the first: {failed[0].line()}", hint="Fix the logs")
+    stacks = [stack for _, stack in kept]
+    merged = _tree_reduce(list(stacks), _merge_pair)
     outdir = Path(outdir)
-    width = max(3, len(str(len(stacks) - 1)))
-    paths = [outdir / f"{k:0{width}d}_{Path(name).stem}.npz" for k, name in enumerate(names)]
+    width = max(3, len(str(len(names) - 1)))
+    index = {name: k for k, name in enumerate(names)}
+    paths = [outdir / f"{index[name]:0{width}d}_{Path(name).stem}.npz" for name, _ in kept]
     merged_path = outdir / "merged.npz"
     model_path = outdir / "model.json"
     # Estimate before writing anything: a failed solve leaves OUTDIR as it was.
@@ -196,4 +286,4 @@ def batch(
     write_stack(merged_path, merged)
     # model.json last: it stands for the whole folder (e.g. as a Make target).
     write_model(model_path, model_file)
-    return BatchResult(paths, merged_path, model_path, model_file, scheduler)
+    return BatchResult(paths, merged_path, model_path, model_file, scheduler, failed)
