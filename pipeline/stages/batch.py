@@ -145,17 +145,15 @@ def _map_serial(
 
 @contextlib.contextmanager
 def _quiet_distributed() -> Iterator[None]:
-    """Silence distributed's logging while it runs: a lost worker or scheduler is reported here,
-    in one line, not as the dozens of tracebacks distributed logs on the way."""
-    loggers = [logging.getLogger(name) for name in ("distributed", "tornado", "asyncio")]
-    levels = [lg.level for lg in loggers]
-    for lg in loggers:
-        lg.setLevel(logging.CRITICAL + 1)
+    """Silence logging while distributed runs: a lost worker or scheduler is reported here, in
+    one line, not as the dozens of tracebacks distributed logs on the way (from its own loggers,
+    whose levels its configuration sets, and from its event loop's thread: hence process-wide)."""
+    previous = logging.root.manager.disable
+    logging.disable(logging.CRITICAL)
     try:
         yield
     finally:
-        for lg, level in zip(loggers, levels, strict=True):
-            lg.setLevel(level)
+        logging.disable(previous)
 
 
 def _client(scheduler: str, workers: int) -> tuple[Any, Any]:
