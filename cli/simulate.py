@@ -258,6 +258,7 @@ def simulate(
             drop_fraction=kw["drop"],
         ),
     )
+    _compile_note(model, engine, runs)
     written = simulate_runs_to_files(model, trajectory, output, config, seed=seed, runs=runs, fmt=fmt)
     payloads = []
     for k, files in enumerate(written):
@@ -278,3 +279,14 @@ def simulate(
         payloads.append(payload)
     if as_json:
         echo_json(payloads[0] if runs == 1 else {"runs": payloads})
+
+
+def _compile_note(model: Any, engine: str, runs: int) -> None:
+    """Say so on stderr when the compiled kernel is about to be compiled (its cache is cold)."""
+    from dynid.pipeline.sim.kernel import COMPILE_SECONDS, compile_pending
+
+    if engine != "numpy" and model.closure is None and compile_pending(runs):
+        info(
+            "simulate: compiling the simulator kernel once for this installation "
+            f"(about {COMPILE_SECONDS} s; later runs load it from numba's cache)"
+        )

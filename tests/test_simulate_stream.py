@@ -116,3 +116,35 @@ def test_streamed_files_are_the_whole_run_files(model, tmp_path: Path, kind: str
     for name in sorted(p.name for p in ref.parent.iterdir()):
         assert (out.parent / name).read_bytes() == (ref.parent / name).read_bytes(), name
     assert sorted(p.name for p in out.parent.iterdir()) == sorted(p.name for p in ref.parent.iterdir())
+
+
+def test_a_cold_numba_cache_is_read_from_its_index_files(tmp_path: Path) -> None:
+    """An empty NUMBA_CACHE_DIR has no index files: the kernels are still to compile."""
+    import os
+    import subprocess
+    import sys
+
+    from dynid.pipeline.sim import kernel
+
+    if not kernel.available():
+        pytest.skip("numba is not installed")
+    code = (
+        "from dynid.pipeline.sim.kernel import compile_pending; print(compile_pending(1), compile_pending(4))"
+    )
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["True", "True"]
+
+
+def test_simulate_says_so_on_stderr_when_it_compiles(model, tmp_path: Path, monkeypatch) -> None:
+    from click.testing import CliRunner
+    from dynid.cli.main import cli
+    from dynid.pipeline.sim import kernel
+
+    traj = tmp_path / "traj.csv"
+    write_log_csv(traj, cosine_trajectory(model, 0.05, seed=3))
+    monkeypatch.setattr(kernel, "compile_pending", lambda runs: True)
+    res = CliRunner().invoke(cli, ["simulate", str(UR5), str(traj), "-o", str(tmp_path / "log.mcap")])
+    assert res.exit_code == 0, res.output
+    first = res.stderr.splitlines()[0]
+    assert first.startswith("simulate: compiling the simulator kernel once for this installation (about ")

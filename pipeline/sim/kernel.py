@@ -207,3 +207,32 @@ def closed_loop(
     finally:
         numba.set_num_threads(previous)
     return KernelResult(x, ubar, ok)
+
+
+COMPILE_SECONDS = 45
+"""About how long numba takes to compile the kernels once (measured on a 2-core machine: 36 s of
+CPU, 50 s of wall time under load); later processes load them from numba's cache."""
+
+
+def compile_pending(runs: int) -> bool:
+    """True when the kernels a batch of `runs` runs needs are not in numba's on-disk cache yet.
+
+    Read from numba's cache index files (``__pycache__/_jit.<function>-<line>.py311.nbi``, or
+    under NUMBA_CACHE_DIR): an index that is missing, or that numba drops because the source
+    changed, or without an entry for this lane count, means numba will compile. False when
+    numba is not installed or the index cannot be read (no note rather than a wrong one).
+    """
+    if not available():
+        return False
+    try:
+        from dynid.pipeline.sim import _jit as jit
+
+        needed = ((jit.closed_loop, 1 if runs == 1 else BATCH_LANES), (jit.mass_and_gravity, BATCH_LANES))
+        for dispatcher, lanes in needed:
+            index = dispatcher._cache._cache_file._load_index()  # numba's reader: {} when stale
+            # Each key's signature starts with the lane tag, a tuple of `lanes` integers.
+            if lanes not in {getattr(key[0][0], "count", None) for key in index}:
+                return True
+    except Exception:  # an unknown numba layout: say nothing
+        return False
+    return False
