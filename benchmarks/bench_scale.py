@@ -98,7 +98,9 @@ def main() -> None:
             wall, rss = measured(simulate)
             reference = None
             if duration <= args.reference_max:
-                script = REFERENCE.format(here=str(HERE), robot=str(ROBOT), traj=str(traj), robot_path=str(ROBOT))
+                script = REFERENCE.format(
+                    here=str(HERE), robot=str(ROBOT), traj=str(traj), robot_path=str(ROBOT)
+                )
                 reference, ref_rss = measured([sys.executable, "-c", script])
                 row("pinocchio RK4 script", duration, reference, ref_rss)
             note = f"reference / dynid {reference / wall:.2f}x" if reference else ""

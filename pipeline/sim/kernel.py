@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from dynid.pipeline.model.robot import JointKind, RobotModel
@@ -227,7 +228,10 @@ def compile_pending(runs: int) -> bool:
     try:
         from dynid.pipeline.sim import _jit as jit
 
-        needed = ((jit.closed_loop, 1 if runs == 1 else BATCH_LANES), (jit.mass_and_gravity, BATCH_LANES))
+        needed: tuple[tuple[Any, int], ...] = (
+            (jit.closed_loop, 1 if runs == 1 else BATCH_LANES),
+            (jit.mass_and_gravity, BATCH_LANES),
+        )
         for dispatcher, lanes in needed:
             index = dispatcher._cache._cache_file._load_index()  # numba's reader: {} when stale
             # Each key's signature starts with the lane tag, a tuple of `lanes` integers.

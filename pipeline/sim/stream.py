@@ -186,7 +186,13 @@ class _SensorStream:
     """
 
     def __init__(
-        self, model: RobotModel, sconf: sens.SensorConfig, total: int, limit: np.ndarray, spill: BinaryIO
+        self,
+        model: RobotModel,
+        sconf: sens.SensorConfig,
+        total: int,
+        limit: np.ndarray,
+        spill: BinaryIO,
+        rng_drop: np.random.Generator,
     ) -> None:
         n = model.n_dof
         self.sconf, self.total, self.limit, self.spill = sconf, total, limit, spill
@@ -203,7 +209,7 @@ class _SensorStream:
         self.last_t = np.zeros(1, dtype=np.int64)
         self._held: tuple[np.ndarray, ...] | None = None
         self._previous: _Previous | None = None
-        self.rng_drop: np.random.Generator | None = None
+        self.rng_drop = rng_drop
 
     def add(self, t: np.ndarray, q_des: np.ndarray, q: np.ndarray, qd: np.ndarray, ubar: np.ndarray) -> None:
         """Rows (m,) instants, (m, n) desired and true positions, true velocities, unsaturated commands."""
@@ -213,7 +219,7 @@ class _SensorStream:
         self.clipped += np.count_nonzero(np.abs(ubar) > self.limit[None, :], axis=0)
         command = np.clip(ubar, -self.limit, self.limit)
         self.command_sq.add(command**2)
-        rows = (t, q, qd, command)
+        rows: tuple[np.ndarray, ...] = (t, q, qd, command)
         if self._held is not None:
             rows = tuple(np.concatenate([h, r]) for h, r in zip(self._held, rows, strict=True))
         self._measure(*(r[:-1] for r in rows), next_t=rows[0][-1:], next_q=rows[1][-1:])
@@ -262,7 +268,6 @@ class _SensorStream:
         if drop > 0 and total > 2:
             lo, hi = max(self.row, 1), min(self.row + m, total - 1)
             if hi > lo:
-                assert self.rng_drop is not None
                 keep[lo - self.row : hi - self.row] = self.rng_drop.random(hi - lo) >= drop
         return keep
 
@@ -445,8 +450,7 @@ def _new_stream(
     replay = sens.ControlInstants(duration, rate, jitter, copy.deepcopy(rng_jitter))
     instants = sens.ControlInstants(duration, rate, jitter, rng_jitter)
     spill = tempfile.TemporaryFile(dir=spill_dir)  # noqa: SIM115 - closed by StreamedRun.close
-    sensors = _SensorStream(model, config.sensors, instants.count, limit, spill)
-    sensors.rng_drop = rng_drop
+    sensors = _SensorStream(model, config.sensors, instants.count, limit, spill, rng_drop)
     return _Stream(truth, rng_noise, instants, replay, sensors, Plant(truth, coulomb_eps=config.coulomb_eps))
 
 
@@ -500,7 +504,7 @@ def _prepare(
         )
         # One small window per pose (a window over all of them would span the whole trajectory).
         at = [source.desired(np.array([t, t])) for t in picked]
-        xd = np.vstack([np.concatenate([d[i][:1] for d in at]).T for i in range(2)])
+        xd = np.vstack([np.concatenate([d[0][:1] for d in at]).T, np.concatenate([d[1][:1] for d in at]).T])
         stab = sim._stability_poses(schedule, xd, xd.shape[1])
         sim._check_loop_stability(stream.loop, picked, stab, period / stream.substeps)
         stream.state = start.xd[:, 0].copy()

@@ -186,7 +186,8 @@ def _gathered(client: Any, future: Any, log: str) -> Stack | LogFailure:
     from distributed import KilledWorker
 
     try:
-        return client.gather(future)  # type: ignore[no-any-return]  # distributed is untyped
+        result: Stack | LogFailure = client.gather(future)
+        return result
     except KilledWorker:
         return LogFailure(log, "its worker process died each time Dask ran it (out of memory?)")
 
