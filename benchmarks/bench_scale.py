@@ -62,6 +62,12 @@ def measured(args: list[str], env: dict[str, str] | None = None) -> tuple[float,
 
 
 def write_trajectory(path: Path, duration: float) -> None:
+    """The multi-sine of bench_simulate as a CSV, written by a child process: this process stays
+    small, so a command's child (forked from it, then exec'd) does not start with its pages."""
+    subprocess.run([sys.executable, __file__, "--write-trajectory", str(path), str(duration)], check=True)
+
+
+def _write_trajectory_here(path: Path, duration: float) -> None:
     """The multi-sine of bench_simulate (three harmonics per joint, within the limits) as a CSV."""
     sys.path.insert(0, str(HERE))
     from bench_simulate import multisine
@@ -110,6 +116,9 @@ def main() -> None:
             row(
                 f"dynid simulate --runs {args.runs}", duration, wall_k, rss_k, f"{wall_k / wall:.2f}x one run"
             )
+            if args.no_identify:
+                traj.unlink()
+                continue
             out = tmp / f"id{duration:g}"
             wall_i, rss_i = measured([dynid, "-q", "identify", str(ROBOT), str(log), "-o", str(out)])
             row("dynid identify", duration, wall_i, rss_i)
