@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any, BinaryIO
 
 import numpy as np
+from dynid.pipeline.common.progress import track
 from dynid.pipeline.errors import SimulationError
 from dynid.pipeline.logs.log import EffortKind, Log
 from dynid.pipeline.model.robot import RobotModel
@@ -524,11 +525,10 @@ def _integrate_streamed(
     for group, schedule in _prepare(streams, model, source, config, True).values():
         instants = group[0].instants
         previous: np.ndarray | None = None
-        while True:
+        pieces = -(-(instants.count - 1) // steps)  # each piece adds `steps` periods (the last fewer)
+        for _ in track(range(pieces), total=pieces, desc="simulate", unit="piece"):
             # The first piece has one instant more: every piece has at least two.
             fresh = instants.take(steps if previous is not None else steps + 1)
-            if fresh.size == 0:
-                break
             t = fresh if previous is None else np.concatenate([previous, fresh])
             piece = sim.grid_piece(model, nominal, config, source.desired(t), True)
             kp, kd = sim.kernel_gains(schedule, piece.inertia, piece.xd)
