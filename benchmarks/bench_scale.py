@@ -89,7 +89,12 @@ def main() -> None:
     parser.add_argument(
         "--cold", action="store_true", help="also time a first call with an empty numba cache"
     )
+    parser.add_argument("--no-identify", action="store_true", help="skip the identify rows")
+    parser.add_argument("--write-trajectory", nargs=2, metavar=("PATH", "DURATION"), help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.write_trajectory:
+        _write_trajectory_here(Path(args.write_trajectory[0]), float(args.write_trajectory[1]))
+        return
     dynid = str(BIN / "dynid")
     print(f"load average before the run: {os.getloadavg()[0]:.2f}")
     print(f"{'command':<34} {'duration':>9}  {'wall':>9}  {'peak RSS':>11}")
