@@ -259,6 +259,7 @@ def simulate(
         ),
     )
     _compile_note(model, engine, runs)
+    _fixed_mmap_threshold()
     written = simulate_runs_to_files(model, trajectory, output, config, seed=seed, runs=runs, fmt=fmt)
     payloads = []
     for k, files in enumerate(written):
@@ -290,3 +291,25 @@ def _compile_note(model: Any, engine: str, runs: int) -> None:
             "simulate: compiling the simulator kernel once for this installation "
             f"(about {COMPILE_SECONDS} s; later runs load it from numba's cache)"
         )
+
+
+def _fixed_mmap_threshold() -> None:
+    """Have glibc's malloc map every block of 128 KiB or more (and unmap it when freed).
+
+    The streamed simulation allocates and frees arrays of a piece (about 2 MB each) again and
+    again; glibc raises its mmap threshold to the size of each mapped block freed, so they come
+    from the heap instead, whose fragments made the peak memory creep up with the duration
+    (measured: 420 MB for 600 s against 382 MB for 60 s; with the threshold fixed, 379 MB).
+    Setting it (M_MMAP_THRESHOLD, −3 in malloc.h) also turns that dynamic rule off. Not glibc:
+    nothing to do.
+    """
+    import ctypes
+    import ctypes.util
+
+    name = ctypes.util.find_library("c")
+    if name is None:
+        return
+    try:
+        ctypes.CDLL(name).mallopt(-3, 128 * 1024)
+    except (OSError, AttributeError):
+        return

@@ -81,7 +81,7 @@ class TrajectoryFile(Trajectory):
         self._times = tempfile.TemporaryFile(dir=spill_dir)  # noqa: SIM115 - closed with the object
         self._values = tempfile.TemporaryFile(dir=spill_dir)  # noqa: SIM115
         pieces = iter_csv(
-            path, joint_names, IngestConfig(time_unit="s"), chunk_rows=65536, refuse_missing=True
+            path, joint_names, IngestConfig(time_unit="s"), chunk_rows=16384, refuse_missing=True
         )
         first: Log | None = None
         count, last = 0, np.int64(0)
