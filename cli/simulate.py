@@ -258,10 +258,12 @@ def simulate(
             drop_fraction=kw["drop"],
         ),
     )
+    _compile_note(model, engine, runs)
+    _fixed_mmap_threshold()
     written = simulate_runs_to_files(model, trajectory, output, config, seed=seed, runs=runs, fmt=fmt)
     payloads = []
     for k, files in enumerate(written):
-        summary = files.result.summary
+        summary = files.summary
         worst = max(range(len(summary.joint_names)), key=lambda i: summary.tracking_max[i])
         info(
             f"simulated {summary.duration_s:g} s at {summary.control_rate_hz:g} Hz "
@@ -278,3 +280,36 @@ def simulate(
         payloads.append(payload)
     if as_json:
         echo_json(payloads[0] if runs == 1 else {"runs": payloads})
+
+
+def _compile_note(model: Any, engine: str, runs: int) -> None:
+    """Say so on stderr when the compiled kernel is about to be compiled (its cache is cold)."""
+    from dynid.pipeline.sim.kernel import COMPILE_SECONDS, compile_pending
+
+    if engine != "numpy" and model.closure is None and compile_pending(runs):
+        info(
+            "simulate: compiling the simulator kernel once for this installation "
+            f"(about {COMPILE_SECONDS} s; later runs load it from numba's cache)"
+        )
+
+
+def _fixed_mmap_threshold() -> None:
+    """Have glibc's malloc map every block of 128 KiB or more (and unmap it when freed).
+
+    The streamed simulation allocates and frees arrays of a piece (about 2 MB each) again and
+    again; glibc raises its mmap threshold to the size of each mapped block freed, so they come
+    from the heap instead, whose fragments made the peak memory creep up with the duration
+    (measured: 420 MB for 600 s against 382 MB for 60 s; with the threshold fixed, 379 MB).
+    Setting it (M_MMAP_THRESHOLD, −3 in malloc.h) also turns that dynamic rule off. Not glibc:
+    nothing to do.
+    """
+    import ctypes
+    import ctypes.util
+
+    name = ctypes.util.find_library("c")
+    if name is None:
+        return
+    try:
+        ctypes.CDLL(name).mallopt(-3, 128 * 1024)
+    except (OSError, AttributeError):
+        return

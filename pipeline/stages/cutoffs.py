@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 from dynid.pipeline.dynamics.regressor import RegressorOptions
-from dynid.pipeline.errors import SignalError
+from dynid.pipeline.errors import DynidError, SignalError
 from dynid.pipeline.estimation.base_params import BaseParameters
 from dynid.pipeline.estimation.crossval import (
     FOLDS,
@@ -77,27 +77,40 @@ def _read_segments(
 ) -> list[Log]:
     for path in logs:
         for window in ingest.per_window():
-            pieces: list[Log] = []
-            stream = iter_log_chunks(
-                path,
-                model.joint_names,
-                window,
-                chunk_rows=min(chunk_rows, budget),
-                revolute=model.revolute_mask,
-                limits=position_limits(model),
-                require_effort=True,
-            )
-            for piece in stream:
-                if piece.n_samples:
-                    pieces.append(piece)
-                    budget -= piece.n_samples
-                if budget <= 0:
-                    break
+            try:
+                pieces, budget = _first_samples(model, path, window, chunk_rows, budget)
+            except DynidError:
+                # A log that does not read is the fit's to refuse, naming it (or batch's
+                # --keep-going to leave out): the cutoffs are chosen on the others.
+                break
             if pieces:
                 out.append(concat_logs(pieces))
             if budget <= 0:
                 return out
     return out
+
+
+def _first_samples(
+    model: RobotModel, path: Path, window: IngestConfig, chunk_rows: int, budget: int
+) -> tuple[list[Log], int]:
+    """Up to `budget` samples of one log or window, and the budget left."""
+    pieces: list[Log] = []
+    stream = iter_log_chunks(
+        path,
+        model.joint_names,
+        window,
+        chunk_rows=min(chunk_rows, budget),
+        revolute=model.revolute_mask,
+        limits=position_limits(model),
+        require_effort=True,
+    )
+    for piece in stream:
+        if piece.n_samples:
+            pieces.append(piece)
+            budget -= piece.n_samples
+        if budget <= 0:
+            break
+    return pieces, budget
 
 
 def _thinned_folds(times: list[np.ndarray]) -> tuple[list[np.ndarray], list[np.ndarray]]:
