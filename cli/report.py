@@ -38,7 +38,7 @@ def report(model: Path, output: Path, fmt: str | None, as_json: bool) -> None:
     from dynid.pipeline.estimation.model_file import read_model
     from dynid.pipeline.report.render import write_report
 
-    kind = write_report(output, read_model(model), fmt)
+    kind = write_report(output, read_model(model), fmt, model_path=str(model))
     info(f"wrote {output} ({kind})")
     if as_json:
         echo_json({"output": str(output), "format": kind, "model": str(model)})

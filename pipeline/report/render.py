@@ -11,8 +11,11 @@ and renders in milliseconds without a plotting library.
 from __future__ import annotations
 
 import html
+import os
+import shutil
+import tempfile
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from dynid.pipeline.common.atomic import write_text
@@ -22,6 +25,10 @@ from dynid.pipeline.estimation.model_file import ModelFile
 from dynid.pipeline.estimation.sections import LogEntry
 from dynid.pipeline.logs.config import IngestConfig
 from dynid.pipeline.logs.info import Span
+
+if TYPE_CHECKING:
+    from dynid.pipeline.report.figures import Figure
+    from dynid.pipeline.report.verdict import Verdict
 
 _FLAG_TEXT = {"ok": "", "caution": "caution", "poor": "poorly identified"}
 
@@ -175,33 +182,6 @@ class _Sections:
             rows.extend(("why not estimated", reason) for reason in self.m.data_rank_reasons)
         return rows
 
-    def parameter_rows(self) -> list[list[str]]:
-        m = self.m
-        definitions = [m.base.describe(c) for c in m.columns]
-        rows = []
-        rho = m.torque_rel_pct
-        flags = m.flags()
-        for k, name in enumerate(m.names):
-            flag = _FLAG_TEXT[flags[k]]
-            rows.append(
-                [
-                    name,
-                    _g(m.values[k], 6),
-                    _g(m.std[k], 3),
-                    _pct(m.rel_std_pct[k]),
-                    *([] if rho is None else [_pct(rho[k])]),
-                    flag,
-                    definitions[k].split(" = ", 1)[1],
-                ]
-            )
-        return rows
-
-    @property
-    def parameter_header(self) -> tuple[str, ...]:
-        if self.m.torque_rel_pct is None:
-            return ("parameter", "value", "σ", "%σ", "flag", "definition")
-        return ("parameter", "value", "σ", "%σ", "σ·rms(col)/rms(τ)", "flag", "definition")
-
     def joint_rows(self) -> list[list[str]]:
         rows = []
         for r in self.metrics.per_joint:
@@ -299,32 +279,91 @@ def _describe_states(logs: tuple[LogEntry, ...]) -> str:
     return "; ".join(p for p in parts if p)
 
 
-def render_markdown(model: ModelFile) -> str:
-    """The report as Markdown (tables only; the HTML report has the plots)."""
+def _verdict_markdown(v: Verdict) -> str:
+    out = [f"> **{v.headline}**\n>\n"]
+    out += [f"> - **{label}**: {text}\n" for label, text in v.facts]
+    if v.warnings:
+        out.append(">\n> **Warnings**\n>\n")
+        out += [f"> - {w}\n" for w in v.warnings]
+    out.append(">\n> **Next**\n>\n")
+    for why, command in v.commands:
+        out.append(f"> - {why}: `{command}`\n")
+    return "".join(out) + "\n"
+
+
+def _parameters_markdown(model: ModelFile) -> str:
+    from dynid.pipeline.report.parameters import PARAMETER_HEADER, parameter_groups
+
+    out = []
+    for joint, rows in parameter_groups(model):
+        out.append(f"\n### {joint}\n\n")
+        out.append(markdown_table(list(PARAMETER_HEADER), rows))
+    return "".join(out)
+
+
+def _figure_markdown(figure: Figure, folder: str) -> str:
+    out = f"![{figure.caption}]({folder}/{figure.name}.svg)\n\n*{figure.caption}*"
+    if figure.full is not None:
+        out += f" [Full length]({folder}/{figure.name}_full.svg)."
+    return out + "\n\n"
+
+
+def figures_folder(path: str | Path) -> str:
+    """The folder beside a Markdown report that holds its figures: `report.md` → `report_figures`."""
+    return f"{Path(path).stem}_figures"
+
+
+def render_markdown(model: ModelFile, model_path: str = "model.json", figures: str | None = None) -> str:
+    """The report as Markdown: the verdict first, then the figures as links into the folder
+    `figures` (None: no figures, say so) and the tables. `model_path` is the model.json the next
+    commands name."""
+    from dynid.pipeline.report.figures import report_figures
+    from dynid.pipeline.report.verdict import verdict
+
     s = _Sections(model)
-    out = [f"# dynid identification report: {model.robot_name}\n"]
-    out.append("## Data\n")
-    out.append(markdown_table(["", ""], [[k, v] for k, v in s.summary()]))
-    out.append("\n## Rank and condition\n")
-    out.append(markdown_table(["", ""], [[k, v] for k, v in s.rank()]))
-    out.append("\n## Base parameters\n")
-    out.append("\n".join(s.verdict()) + "\n\n")
-    out.append(markdown_table(list(s.parameter_header), s.parameter_rows()))
-    out.append("\n## Residuals per joint\n")
-    out.append(markdown_table(list(s.joint_header), s.joint_rows()))
-    out.append(_accuracy_markdown(model))
-    out.append("\nPlots (torques over time, residual histograms, %σ) are in the HTML report.\n")
+    shown = report_figures(model) if figures is not None else []
+
+    def section(name: str) -> str:
+        return "".join(_figure_markdown(f, figures or "") for f in shown if f.section == name)
+
+    out = [
+        f"# dynid identification report: {model.robot_name}\n\n",
+        _verdict_markdown(verdict(model, model_path)),
+    ]
+    out.append("## Fit\n\n" + section("errors") + section("fit"))
+    out.append("## Base parameters\n\n" + "\n".join(s.verdict()) + "\n\n" + section("parameters"))
+    out.append(_parameters_markdown(model))
+    out.append(_accuracy_markdown(model, section("filtering")))
+    out.append("\n## Residuals per joint\n\n")
+    out.append(markdown_table(list(s.joint_header), s.joint_rows()) + "\n" + section("residuals"))
+    out.append("## Data\n\n" + markdown_table(["", ""], [[k, v] for k, v in s.summary()]))
+    out.append("\n## Rank and condition\n\n" + markdown_table(["", ""], [[k, v] for k, v in s.rank()]))
+    if figures is None:
+        out.append(
+            "\nThe figures are in the HTML report (or beside a report written with `dynid report -o X.md`).\n"
+        )
     return "".join(out)
 
 
 _CSS = """
-body{font-family:system-ui,-apple-system,Segoe UI,sans-serif;margin:2em auto;max-width:1100px;color:#222}
+body{font-family:system-ui,-apple-system,Segoe UI,sans-serif;margin:1.5em auto;max-width:1100px;color:#222;
+padding:0 1em}
 table{border-collapse:collapse;margin:0.5em 0 1.5em 0;font-size:0.85em}
 th,td{border:1px solid #ccc;padding:3px 7px;text-align:left;vertical-align:top}
 th{background:#f3f3f3} tr.caution td{background:#fff4e0} tr.poor td{background:#fde5e5}
+tr.group th{background:#e8eef6;font-size:1.05em}
 td.num{text-align:right;font-variant-numeric:tabular-nums} svg{max-width:100%;height:auto}
-figure{margin:0.5em 0}
-code{font-size:0.9em}
+figure{margin:0.8em 0 1.4em 0} figcaption{font-size:0.85em;color:#444;max-width:860px}
+details summary{cursor:pointer;color:#1f5fa8} details{margin:0.2em 0}
+code,pre{font-size:0.9em} pre{background:#f6f6f6;padding:0.4em 0.6em;overflow-x:auto;white-space:pre-wrap}
+.verdict{border:2px solid #888;border-radius:6px;padding:0.6em 1.1em;margin:1em 0 1.5em 0;background:#fafafa}
+.verdict.good{border-color:#2ca02c;background:#f1faf1} .verdict.check{border-color:#ff7f0e;background:#fff8ee}
+.verdict.poor{border-color:#d62728;background:#fdf0f0} .verdict h2{margin:0.2em 0 0.5em 0;font-size:1.25em}
+.verdict dl{display:grid;grid-template-columns:max-content 1fr;gap:0.25em 1em;margin:0.4em 0}
+.verdict dt{font-weight:600} .verdict dd{margin:0}
+@media print{body{max-width:none;margin:0;font-size:10pt} details{display:block} details>summary{display:none}
+details:not([open])>*{display:block} figure,table tr,.verdict{break-inside:avoid} a{color:inherit}
+.verdict{background:none}}
 """
 
 
@@ -337,39 +376,92 @@ def _html_table(header: list[str], rows: list[list[str]], row_classes: list[str]
     return f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>\n"
 
 
-def _figure(svg: str) -> str:
-    return f"<figure>{svg}</figure>\n"
+def _figure(svg: str, caption: str = "") -> str:
+    cap = f"<figcaption>{html.escape(caption)}</figcaption>" if caption else ""
+    return f"<figure>{svg}{cap}</figure>\n"
 
 
-def render_html(model: ModelFile) -> str:
-    """The report as one self-contained HTML page (plots embedded as inline SVG)."""
-    from dynid.pipeline.report import svg as plots
+def _figure_html(figure: Figure) -> str:
+    out = _figure(figure.svg, figure.caption)
+    if figure.full is not None:
+        out += f"<details><summary>full length</summary>{_figure(figure.full)}</details>\n"
+    return out
+
+
+def _verdict_html(v: Verdict) -> str:
+    facts = "".join(f"<dt>{html.escape(k)}</dt><dd>{html.escape(t)}</dd>" for k, t in v.facts)
+    out = [
+        f"<section class='verdict {v.status}' id='verdict'><h2>{html.escape(v.headline)}</h2><dl>{facts}</dl>"
+    ]
+    if v.warnings:
+        out.append("<p><b>Warnings</b></p><ul>" + "".join(f"<li>{html.escape(w)}</li>" for w in v.warnings))
+        out.append("</ul>")
+    out.append("<p><b>Next</b></p><ul>")
+    out += [
+        f"<li>{html.escape(why)}:<pre><code>{html.escape(cmd)}</code></pre></li>" for why, cmd in v.commands
+    ]
+    return "".join(out) + "</ul></section>\n"
+
+
+_FOLD_CHARS = 60
+"""Definitions longer than this are folded into a `<details>`."""
+
+
+def _definition_cell(text: str) -> str:
+    if len(text) <= _FOLD_CHARS:
+        return html.escape(text)
+    head = html.escape(text[: _FOLD_CHARS - 20].rsplit(" ", 1)[0])
+    return f"<details><summary>{head} …</summary>{html.escape(text)}</details>"
+
+
+def _parameters_html(model: ModelFile) -> str:
+    from dynid.pipeline.report.parameters import PARAMETER_HEADER, parameter_groups
+
+    head = "".join(f"<th>{html.escape(h)}</th>" for h in PARAMETER_HEADER)
+    flags = iter(model.flags())
+    body = []
+    for joint, rows in parameter_groups(model):
+        body.append(f"<tr class='group'><th colspan='{len(PARAMETER_HEADER)}'>{html.escape(joint)}</th></tr>")
+        for row in rows:
+            flag = next(flags)
+            cls = f" class='{flag}'" if flag != "ok" else ""
+            cells = (
+                "".join(f"<td>{html.escape(c)}</td>" for c in row[:-1])
+                + f"<td>{_definition_cell(row[-1])}</td>"
+            )
+            body.append(f"<tr{cls} data-flag='{flag}'>{cells}</tr>")
+    return f"<table class='parameters'><thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>\n"
+
+
+def render_html(model: ModelFile, model_path: str = "model.json") -> str:
+    """The report as one self-contained HTML page: the verdict first, figures as inline SVG.
+    `model_path` is the model.json the next commands name."""
+    from dynid.pipeline.report.figures import report_figures
+    from dynid.pipeline.report.verdict import verdict
 
     s = _Sections(model)
+    figures = report_figures(model)
+
+    def section(name: str) -> str:
+        return "".join(_figure_html(f) for f in figures if f.section == name)
+
     title = f"dynid identification report: {model.robot_name}"
     parts = [
-        f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
-        f"<style>{_CSS}</style></head><body><h1>{html.escape(title)}</h1>\n"
+        f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
+        "<meta name='viewport' content='width=device-width, initial-scale=1'>"
+        f"<title>{html.escape(title)}</title><style>{_CSS}</style></head><body><h1>{html.escape(title)}</h1>\n",
+        _verdict_html(verdict(model, model_path)),
+        "<h2>Fit</h2>" + section("errors") + section("fit"),
+        "<h2>Base parameters</h2>" + "".join(f"<p>{html.escape(v)}</p>" for v in s.verdict()),
+        section("parameters"),
+        _parameters_html(model),
+        _accuracy_html(model, section("filtering")),
+        "<h2>Residuals per joint</h2>" + _html_table(list(s.joint_header), s.joint_rows()),
+        section("residuals"),
+        "<h2>Data</h2>" + _html_table(["", ""], [[k, v] for k, v in s.summary()]),
+        "<h2>Rank and condition</h2>" + _html_table(["", ""], [[k, v] for k, v in s.rank()]),
+        "</body></html>\n",
     ]
-    parts.append("<h2>Data</h2>" + _html_table(["", ""], [[k, v] for k, v in s.summary()]))
-    parts.append("<h2>Rank and condition</h2>" + _html_table(["", ""], [[k, v] for k, v in s.rank()]))
-    parts.append("<h2>Base parameters</h2>" + "".join(f"<p>{html.escape(v)}</p>" for v in s.verdict()))
-    parts.append(_html_table(list(s.parameter_header), s.parameter_rows(), model.flags()))
-    parts.append("<h2>Residuals per joint</h2>" + _html_table(list(s.joint_header), s.joint_rows()))
-    parts.append(_accuracy_html(model))
-    trace = model.trace
-    if trace is not None and trace.t.size:
-        t, meas, pred = trace.t, trace.measured, trace.predicted
-        parts.append(
-            f"<h2>Measured and predicted torques</h2><p>{t.size} samples spread over the log "
-            "(every k-th sample).</p>"
-        )
-        parts.append(_figure(plots.torque_plot(t, meas, pred, model.joint_names)))
-        parts.append("<h2>Residual histograms</h2>")
-        parts.append(_figure(plots.residual_histograms(meas - pred, model.joint_names)))
-    parts.append("<h2>Relative standard deviation per parameter</h2>")
-    parts.append(_figure(plots.rel_std_plot(model.names, model.rel_std_pct)))
-    parts.append("</body></html>\n")
     return "".join(parts)
 
 
@@ -377,67 +469,76 @@ REPORT_FORMATS: tuple[str, ...] = ("md", "html")
 """Report formats: Markdown tables, or HTML with embedded plots."""
 
 
-def _accuracy_markdown(model: ModelFile) -> str:
+def _accuracy_markdown(model: ModelFile, figures: str) -> str:
     from dynid.pipeline.report import accuracy
 
     out = []
     rows = accuracy.filtering_rows(model)
-    if rows:
-        out.append("\n## Filtering and rows fitted\n")
+    if rows or figures:
+        out.append("\n## Filtering and rows fitted\n\n")
         out.append(accuracy.filtering_note(model) + "\n\n")
-        out.append(markdown_table(accuracy.FILTERING_HEADER, rows))
+        out.append(markdown_table(accuracy.FILTERING_HEADER, rows) + "\n" if rows else "")
+        out.append(figures)
     for log, rel, vrows in accuracy.validation_rows(model):
-        out.append(f"\n## Validation on {log}\n")
+        out.append(f"\n## Validation on {log}\n\n")
         out.append(f"Overall relative error {_pct(100 * rel)}.\n\n")
         out.append(markdown_table(accuracy.VALIDATION_HEADER, vrows))
     return "".join(out)
 
 
-def _accuracy_html(model: ModelFile) -> str:
+def _accuracy_html(model: ModelFile, figures: str) -> str:
     from dynid.pipeline.report import accuracy
 
     parts = []
-    rows = accuracy.filtering_rows(model)
-    if rows:
-        parts.append("<h2>Filtering and rows fitted</h2>")
-        parts.append(f"<p>{html.escape(accuracy.filtering_note(model))}</p>")
-        parts.append(_html_table(accuracy.FILTERING_HEADER, rows))
-    curve = accuracy.cv_curve_plot(model)
-    if curve is not None:
-        selection = model.cutoff_selection
-        assert selection is not None
-        parts.append(
-            "<h3>Cutoff by cross-validation</h3><p>Per joint, the error predicting torque the fit did not "
-            f"see ({selection.folds} blocked folds in time, {selection.n_samples} samples, against the "
-            f"torque low-passed at {selection.reference_hz:g} Hz), ± its standard error relative to the best "
-            f"(dotted), and the cutoff chosen (dashed): {html.escape(selection.rule)}.</p>"
-        )
-        parts.append(_figure(curve))
-    figure = accuracy.spectrum_plot(model)
-    if figure is not None:
-        parts.append(
-            "<h3>Spectrum of q per joint</h3><p>Welch PSD (band-smoothed), its noise floor (dotted) and the "
-            "chosen cutoff (dashed).</p>"
-        )
-        parts.append(_figure(figure))
     for log, rel, vrows in accuracy.validation_rows(model):
         parts.append(
             f"<h2>Validation on {html.escape(log)}</h2><p>Overall relative error {_pct(100 * rel)}.</p>"
         )
         parts.append(_html_table(accuracy.VALIDATION_HEADER, vrows))
-    figure = accuracy.residual_velocity_plot(model)
-    if figure is not None:
-        parts.append(
-            "<h2>Residual against velocity</h2><p>τ − τ̂ over the trace's samples (grey, darker where more "
-            "samples fall) and binned means (red): a step at q̇ = 0 means the Coulomb friction is misfit, a "
-            "slope the viscous.</p>"
-        )
-        parts.append(_figure(figure))
+    rows = accuracy.filtering_rows(model)
+    if rows or figures:
+        parts.append("<h2>Filtering and rows fitted</h2>")
+        parts.append(f"<p>{html.escape(accuracy.filtering_note(model))}</p>")
+        parts.append(_html_table(accuracy.FILTERING_HEADER, rows) if rows else "")
+        parts.append(figures)
     return "".join(parts)
 
 
-def write_report(path: str | Path, model: ModelFile, fmt: str | None = None) -> str:
-    """Write the report; the format comes from `fmt` or the extension (.md, .html/.htm). Returns it."""
+def _write_figures(folder: Path, figures: list[Figure]) -> None:
+    """The SVG files of a Markdown report, replacing the folder's old figures as a whole: they are
+    written into a temporary folder beside it, which then takes the folder's place."""
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}.", suffix=".part"))
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(staging, 0o777 & ~umask)  # mkdtemp makes 0700 folders; give it a plain mkdir's mode
+    try:
+        for f in figures:
+            (staging / f"{f.name}.svg").write_text(f.svg, encoding="utf-8")
+            if f.full is not None:
+                (staging / f"{f.name}_full.svg").write_text(f.full, encoding="utf-8")
+        old = None
+        if folder.is_dir():
+            old = Path(tempfile.mkdtemp(dir=folder.parent, prefix=f".{folder.name}.", suffix=".old"))
+            os.replace(folder, old / folder.name)
+        os.replace(staging, folder)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+def write_report(
+    path: str | Path, model: ModelFile, fmt: str | None = None, model_path: str | None = None
+) -> str:
+    """Write the report; the format comes from `fmt` or the extension (.md, .html/.htm). Returns it.
+
+    A Markdown report gets its figures as SVG files in the folder `figures_folder(path)` beside it,
+    written before the report (the report last, as the file that stands for both). `model_path`:
+    the model.json the next commands name (default: model.json beside the report).
+    """
+    from dynid.pipeline.report.figures import report_figures
+
     path = Path(path)
     kind = fmt or {".md": "md", ".markdown": "md", ".html": "html", ".htm": "html"}.get(
         path.suffix.lower(), ""
@@ -448,5 +549,12 @@ def write_report(path: str | Path, model: ModelFile, fmt: str | None = None) -> 
             path=path,
             hint="Use a .md or .html file name, or --format md|html",
         )
-    write_text(path, render_markdown(model) if kind == "md" else render_html(model))
+    shown = str(model_path) if model_path is not None else str(path.with_name("model.json"))
+    if kind == "html":
+        write_text(path, render_html(model, shown))
+        return kind
+    folder = figures_folder(path)
+    text = render_markdown(model, shown, folder)
+    _write_figures(path.parent / folder, report_figures(model))
+    write_text(path, text)
     return kind

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import html
 import math
+import re
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -29,6 +30,23 @@ DENSITY_SHADES = ("#c4c4c4", "#8a8a8a", "#4a4a4a")
 
 def _f(x: float) -> str:
     return f"{x:.4g}"
+
+
+CHAR_EM = 0.62
+"""Width of one character of the labels' font in em: wider than system-ui's digits and lower-case
+letters (about 0.55 em), so a margin computed with it holds the label."""
+
+
+def text_width(markup: str, size: float) -> float:
+    """Conservative width (px) of SVG text markup at font size `size` (tags and entities dropped)."""
+    plain = html.unescape(re.sub(r"<[^>]*>", "", markup))
+    return CHAR_EM * size * len(plain)
+
+
+def left_margin(ytext: list[str], ylabel: str = "", size: float = 9.0) -> float:
+    """The room (px) left of a panel for its tick labels and its rotated axis label."""
+    ticks = max((text_width(t, size) for t in ytext), default=0.0)
+    return 4.0 + ticks + (18.0 if ylabel else 0.0) + 6.0
 
 
 def nice_ticks(lo: float, hi: float, count: int = 5) -> np.ndarray:
@@ -204,8 +222,10 @@ class _Panel:
         out.insert(0, f"<path d='{''.join(grid)}' stroke='{_GRID}' stroke-width='0.7'/>")
         if ylabel:
             cy = self.y0 + self.h / 2
+            # Left of the widest tick label, whatever the numbers' lengths.
+            lx = self.x0 - 4 - max((text_width(t, 9.0) for t in ytext if t), default=0.0) - 8
             out.append(
-                f"<text transform='translate({self.x0 - 44:.1f},{cy:.1f}) rotate(-90)' text-anchor='middle' "
+                f"<text transform='translate({lx:.1f},{cy:.1f}) rotate(-90)' text-anchor='middle' "
                 f"font-size='10' {_FONT}>{html.escape(ylabel)}</text>"
             )
         if xlabel:
@@ -219,9 +239,8 @@ class _Panel:
 def _svg(width: float, height: float, body: list[str], title: str) -> str:
     return (
         f"<svg xmlns='http://www.w3.org/2000/svg' width='{width:.0f}' height='{height:.0f}' "
-        f"viewBox='0 0 {width:.0f} {height:.0f}' role='img'><title>{html.escape(title)}</title>"
-        + "".join(body)
-        + "</svg>\n"
+        f"viewBox='0 0 {width:.0f} {height:.0f}' role='img' aria-label='{html.escape(title, quote=True)}'>"
+        f"<title>{html.escape(title)}</title>" + "".join(body) + "</svg>\n"
     )
 
 
@@ -447,7 +466,7 @@ def _grid(
     cols = min(max(n, 1), 4)
     rows = math.ceil(n / cols) if n else 1
     origins = [(left + (i % cols) * (pw + gx), top + (i // cols) * (ph + gy)) for i in range(n)]
-    return origins, left + cols * pw + (cols - 1) * gx + 14.0, top + rows * (ph + gy) - gy + 36.0
+    return origins, left + cols * pw + (cols - 1) * gx + 24.0, top + rows * (ph + gy) - gy + 36.0
 
 
 def spectrum_plot(
