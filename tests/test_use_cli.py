@@ -236,7 +236,9 @@ def test_analyze_writes_markdown_html_and_json(tmp_path: Path) -> None:
         ).exit_code
         == 0
     )
-    assert page.read_text().count("<img") == 3
+    text = page.read_text()
+    assert text.count("<svg ") == 3
+    assert "<img" not in text
 
 
 def test_analyze_2r_structure_and_parallelogram_statement() -> None:

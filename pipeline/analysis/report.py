@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import base64
 import html
 from pathlib import Path
 from typing import Any, cast
@@ -102,20 +101,21 @@ def _table_html(header: list[str], rows: list[list[str]]) -> str:
     return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>\n"
 
 
-def _img(png: bytes, alt: str) -> str:
-    data = base64.b64encode(png).decode("ascii")
-    return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">\n'
+def _figure(svg: str, caption: str) -> str:
+    return f"<figure>{svg}<figcaption>{html.escape(caption)}</figcaption></figure>\n"
 
 
 _CSS = (
     "body{font-family:system-ui,sans-serif;margin:2em auto;max-width:1100px;color:#222}"
     "table{border-collapse:collapse;margin:0.5em 0 1.5em 0;font-size:0.85em}"
-    "th,td{border:1px solid #ccc;padding:3px 7px;text-align:left}th{background:#f3f3f3}img{max-width:100%}"
+    "th,td{border:1px solid #ccc;padding:3px 7px;text-align:left}th{background:#f3f3f3}"
+    "svg{max-width:100%;height:auto}figcaption{font-size:0.85em;color:#444}"
+    "@media print{body{max-width:none;margin:0}figure{break-inside:avoid}}"
 )
 
 
 def render_html(result: CouplingAnalysis) -> str:
-    """The analysis as one HTML page with the plots embedded as base64 PNG."""
+    """The analysis as one HTML page with the figures embedded as inline SVG."""
     from dynid.pipeline.report import analysis_plots as plots
 
     title = f"dynid coupling and gravity analysis: {result.robot}"
@@ -127,11 +127,28 @@ def render_html(result: CouplingAnalysis) -> str:
     for title_k, header, rows in _tables(result):
         parts.append(f"<h2>{html.escape(title_k)}</h2>" + _table_html(header, rows))
     parts.append("<h2>Joint inertia over the workspace</h2>")
-    parts.append(_img(plots.inertia_ranges(result.inertia, result.armature, result.joints), "inertia ranges"))
+    parts.append(
+        _figure(
+            plots.inertia_ranges(result.inertia, result.armature, result.joints),
+            "Per joint, M_ii over the sampled configurations (box: quartiles and median, whiskers: 5–95 %), "
+            "the rotor's B_m,ii in red.",
+        )
+    )
     parts.append("<h2>Coupling</h2>")
-    parts.append(_img(plots.coupling_matrix(result.coupling, result.joints), "coupling"))
+    parts.append(
+        _figure(
+            plots.coupling_matrix(result.coupling, result.joints),
+            "The largest |M_ij|/√(M_ii M_jj) of each pair of joints over the sampled configurations.",
+        )
+    )
     parts.append("<h2>Gravity load</h2>")
-    parts.append(_img(plots.gravity_loads(result.gravity, result.effort, result.joints), "gravity"))
+    parts.append(
+        _figure(
+            plots.gravity_loads(result.gravity, result.effort, result.joints),
+            "Per joint, |g_i| over the sampled configurations as a share of its effort limit "
+            "(dashed: the limit).",
+        )
+    )
     parts.append("</body></html>\n")
     return "".join(parts)
 

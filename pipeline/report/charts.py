@@ -78,13 +78,13 @@ def joint_fit_plot(
             [(measured, MEASURED, 1.0), (predicted, PREDICTED, 1.0)],
             _limits(measured, predicted),
         ),
-        (f"τ − τ̂ [{unit}]", [(residual, RESIDUAL, 0.9)], _limits(residual, [0.0])),
+        (f"τ−τ̂ [{unit}]", [(residual, RESIDUAL, 0.9)], _limits(residual, [0.0])),
     ]
     if velocity is not None:
         strips.append(("q̇ [rad/s]", [(velocity, VELOCITY, 0.9)], _limits(velocity, [0.0])))
-    heights = [120.0, 56.0, 56.0][: len(strips)]
+    heights = [130.0, 72.0, 72.0][: len(strips)]
     yticks = [
-        nice_ticks(*lim, count=4 if h > 60 else 3) for (_, _, lim), h in zip(strips, heights, strict=True)
+        nice_ticks(*lim, count=5 if h > 100 else 4) for (_, _, lim), h in zip(strips, heights, strict=True)
     ]
     left = max(
         left_margin([_f(v) for v in ticks], label)
@@ -135,7 +135,8 @@ def grouped_bars(
     left, right, top, ph = left_margin(ytext, ylabel), 24.0, 34.0, 170.0
     group = max(70.0, 14.0 * s + 30.0)
     width = max(left + n * group + right, 420.0)
-    p = _Panel(left, top, width - left - right, ph, (0.0, float(n)), (0.0, float(yticks[-1])))
+    ytop = max(float(yticks[-1]), max(hi, 1e-12) * 1.08)
+    p = _Panel(left, top, width - left - right, ph, (0.0, float(n)), (0.0, ytop))
     body = [
         _text(left, 14, title, size=11, bold=True),
         _legend([("box", c, label) for label, _, c in series], left + 4, 26.0),
