@@ -236,6 +236,7 @@ def _runs(d: Path, out: Path) -> dict[str, list]:
         "linearize": ["linearize", ROBOT, "--along", d / "traj.csv", "-o", out / "lin.npz"],
         "cartesian": ["cartesian", ROBOT, "--at", "0.3,1.0", "--point", "0.4,0,0", "--task", "x,y"],
         "analyze": ["analyze", ROBOT, "--samples", "20", "-o", out / "a.md"],
+        "compare": ["compare", d / "model.json", d / "model.json", "-o", out / "c.html", "--states", "50"],
         "physical": ["physical", ROBOT, d / "model.json", "-o", out / "m.json"],
         "export": ["export", ROBOT, d / "phys.json", "-o", out / "params.json"],
         # A planar arm cannot carry an identifiable payload: test_payload.py checks its streams.

@@ -37,17 +37,20 @@ def model_file(robots_dir):
     )
 
 
+def _row(text, name):
+    return next(line for line in text.splitlines() if line.startswith(f"| {name} |"))
+
+
 def test_markdown_flags_on_the_torque_relative_figure(model_file):
     rho = np.full(len(model_file.names), 0.5)
     rho[0], rho[1] = 2.0, 8.0
     info = dataclasses.replace(model_file.estimation, torque_rel_pct=tuple(rho.tolist()))
     mf = dataclasses.replace(model_file, estimation=info)
     text = render_markdown(mf)
-    assert "σ·rms(col)/rms(τ)" in text
-    row0 = next(line for line in text.splitlines() if line.startswith(f"| {mf.names[0]} |"))
-    row1 = next(line for line in text.splitlines() if line.startswith(f"| {mf.names[1]} |"))
-    assert "| 2 % | caution |" in row0
-    assert "| 8 % | poorly identified |" in row1
+    assert "σ·rms(column)/rms(τ)" in text
+    assert "| caution: ρ 2 % > 1 % |" in _row(text, mf.names[0])
+    assert "| poor: ρ 8 % > 5 % |" in _row(text, mf.names[1])
+    assert "| ok (ρ 0.5 %) |" in _row(text, mf.names[2])
     assert f"Poorly identified (> 5 % of a joint's torque): {mf.names[1]}." in text
 
 
@@ -62,10 +65,8 @@ def test_markdown_has_the_tables_and_flags(model_file):
         assert heading in text
     for name in mf.names:
         assert f"| {name} |" in text
-    row0 = next(line for line in text.splitlines() if line.startswith(f"| {mf.names[0]} |"))
-    row1 = next(line for line in text.splitlines() if line.startswith(f"| {mf.names[1]} |"))
-    assert "| caution |" in row0
-    assert "| poorly identified |" in row1
+    assert "| caution: %σ 15 % > 10 % |" in _row(text, mf.names[0])
+    assert "| poor: %σ 45 % > 30 % |" in _row(text, mf.names[1])
     assert f"Poorly identified (%σ > 30 %): {mf.names[1]}." in text
     assert "joint1.IzzR = " not in text  # the definition column drops the name
     assert "joint1.Izz + 0.25·joint2.m" in text
@@ -75,31 +76,31 @@ def test_html_embeds_its_plots_as_svg_and_is_deterministic(model_file):
     html = render_html(model_file)
     figures = re.findall(r"<svg .*?</svg>", html, flags=re.S)
     titles = [re.search(r"<title>(.*?)</title>", f).group(1) for f in figures]
-    # No differentiation record here, so no spectrum; the trace has velocities.
-    assert titles == [
+    n = len(model_file.joint_names)
+    # Per joint a window and the full length; no differentiation record here, so no spectrum.
+    assert len([t for t in titles if "measured and predicted torque" in t]) == 2 * n
+    assert [t for t in titles if "measured and predicted torque" not in t] == [
+        "relative error per joint",
+        "parameter flags",
         "residual against velocity",
-        "measured and predicted torques",
         "residual histograms",
-        "relative standard deviations",
     ]
     for fig in figures:
         root = ElementTree.fromstring(fig)  # well-formed XML
         assert root.tag == "{http://www.w3.org/2000/svg}svg"
-    # The torque figure: one path per series and joint (no per-sample element).
+    # A fit figure: one path per series (no per-sample element), over the window it shows.
     paths = ElementTree.fromstring(figures[1]).findall("{http://www.w3.org/2000/svg}path")
-    n = len(model_file.joint_names)
     series = [
         p for p in paths if p.get("fill") == "none" and p.get("stroke") in (svg.MEASURED, svg.PREDICTED)
     ]
-    assert len(series) == 2 * n
+    assert len(series) == 2
     assert model_file.trace is not None
     k = model_file.trace.t.size
-    assert all(p.get("d").count("L") == k - 1 for p in series)
-    assert "Residual against velocity" in html
+    assert 50 <= series[0].get("d").count("L") + 1 < k
+    assert "Residual" in html
     assert "image/png" not in html
     assert render_html(model_file) == html
-    assert "<table>" in html
-    assert "Residual histograms" in html
+    assert "<table" in html
 
 
 @pytest.mark.parametrize(
@@ -118,6 +119,9 @@ def test_write_report_picks_the_format_from_the_extension(tmp_path, model_file):
     assert write_report(tmp_path / "r.md", model_file) == "md"
     assert write_report(tmp_path / "r.html", model_file) == "html"
     assert (tmp_path / "r.md").read_text().startswith("# dynid identification report")
+    figures = sorted(p.name for p in (tmp_path / "r_figures").iterdir())
+    assert "errors.svg" in figures and "flags.svg" in figures
+    assert all(f"(r_figures/{name})" in (tmp_path / "r.md").read_text() for name in figures)
     with pytest.raises(DynidError, match="report format"):
         write_report(tmp_path / "r.pdf", model_file)
     assert not (tmp_path / "r.pdf").exists()
