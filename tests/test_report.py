@@ -120,7 +120,8 @@ def test_write_report_picks_the_format_from_the_extension(tmp_path, model_file):
     assert write_report(tmp_path / "r.html", model_file) == "html"
     assert (tmp_path / "r.md").read_text().startswith("# dynid identification report")
     figures = sorted(p.name for p in (tmp_path / "r_figures").iterdir())
-    assert "errors.svg" in figures and "flags.svg" in figures
+    assert "errors.svg" in figures
+    assert "flags.svg" in figures
     assert all(f"(r_figures/{name})" in (tmp_path / "r.md").read_text() for name in figures)
     with pytest.raises(DynidError, match="report format"):
         write_report(tmp_path / "r.pdf", model_file)

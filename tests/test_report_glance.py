@@ -89,11 +89,13 @@ def _text_boxes(figure: str):
 
 def _assert_labels_inside(figure: str) -> None:
     root = ElementTree.fromstring(figure)
-    assert root.get("role") == "img" and root.get("aria-label")
+    assert root.get("role") == "img"
+    assert root.get("aria-label")
     assert root.find(f"{NS}title") is not None
     _, _, w, h = (float(v) for v in root.get("viewBox").split())
     for content, x0, y0, x1, y1 in _text_boxes(figure):
-        assert x0 >= -0.5 and y0 >= -0.5 and x1 <= w + 0.5 and y1 <= h + 0.5, (
+        inside = x0 >= -0.5 and y0 >= -0.5 and x1 <= w + 0.5 and y1 <= h + 0.5
+        assert inside, (
             f"{content!r} at ({x0:.0f}, {y0:.0f})–({x1:.0f}, {y1:.0f}) leaves the {w:.0f}×{h:.0f} box of "
             f"{root.find(f'{NS}title').text!r}"
         )
@@ -222,7 +224,8 @@ def test_compare_refuses_other_robots_and_bases(tmp_path, model_file):
         args = ["compare", str(tmp_path / "a.json"), str(tmp_path / name), "-o", str(tmp_path / "x.html")]
         result = runner.invoke(cli, args)
         assert result.exit_code == 1
-        assert words in result.stderr and len(result.stderr.strip().splitlines()) == 1
+        assert words in result.stderr
+        assert len(result.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "x.html").exists()
     with pytest.raises(ModelFileError, match="another robot"):
         compare_models([model_file, other], ["a", "b"])

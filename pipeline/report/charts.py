@@ -146,10 +146,10 @@ def grouped_bars(
     for k, (_, values, color) in enumerate(series):
         v = np.where(np.isfinite(values), values, 0.0)
         x0 = p.x0 + 8.0 + np.arange(n) * p.w / max(n, 1) + k * bw
-        ytop = p.y(v)
+        bar_tops = p.y(v)
         d = "".join(
             f"M{x:.1f},{top + ph:.1f}V{yt:.1f}h{bw - 1:.1f}V{top + ph:.1f}Z"
-            for x, yt in zip(x0, ytop, strict=True)
+            for x, yt in zip(x0, bar_tops, strict=True)
         )
         body.append(f"<path d='{d}' fill='{color}'/>")
     for i, name in enumerate(categories):
@@ -216,8 +216,8 @@ def box_plot(
     """Per group, its quartiles (box), median and 5–95 % range (whiskers); `marks` (n,) a red tick per
     group, `hline` a dashed red line across."""
     q = np.array([np.percentile(g, [5, 25, 50, 75, 95]) if g.size else np.full(5, np.nan) for g in groups])
-    extra = [] if marks is None else [marks]
-    extra += [] if hline is None else [[hline]]
+    extra: list[np.ndarray] = [] if marks is None else [np.asarray(marks, dtype=float)]
+    extra += [] if hline is None else [np.array([hline])]
     if log:
         pos = np.concatenate([q.ravel(), *[np.ravel(e) for e in extra]])
         pos = pos[np.isfinite(pos) & (pos > 0)]
