@@ -266,6 +266,10 @@ COMMANDS = {
         ["analyze", ROBOT, "--samples", "20", "-o", "{o}/analysis.html"],
         ["analyze", ROBOT, "--model", CASES / "report_foreign_json.json", "-o", "{o}/analysis.html"],
     ),
+    "compare": (
+        ["compare", "{model}", "{model}", "-o", "{o}/compare.html", "--states", "20"],
+        ["compare", "{model}", CASES / "report_foreign_json.json", "-o", "{o}/compare.html"],
+    ),
     "physical": (
         ["physical", ROBOT, "{model}", "-o", "{o}/model.json"],
         ["physical", ROBOT, CASES / "report_foreign_json.json", "-o", "{o}/model.json"],

@@ -279,13 +279,17 @@ def _describe_states(logs: tuple[LogEntry, ...]) -> str:
     return "; ".join(p for p in parts if p)
 
 
+def _next_note(v: Verdict) -> str:
+    return f" (from {v.folder_note})" if v.folder_note else ""
+
+
 def _verdict_markdown(v: Verdict) -> str:
     out = [f"> **{v.headline}**\n>\n"]
     out += [f"> - **{label}**: {text}\n" for label, text in v.facts]
     if v.warnings:
         out.append(">\n> **Warnings**\n>\n")
         out += [f"> - {w}\n" for w in v.warnings]
-    out.append(">\n> **Next**\n>\n")
+    out.append(f">\n> **Next**{_next_note(v)}\n>\n")
     for why, command in v.commands:
         out.append(f"> - {why}: `{command}`\n")
     return "".join(out) + "\n"
@@ -396,7 +400,7 @@ def _verdict_html(v: Verdict) -> str:
     if v.warnings:
         out.append("<p><b>Warnings</b></p><ul>" + "".join(f"<li>{html.escape(w)}</li>" for w in v.warnings))
         out.append("</ul>")
-    out.append("<p><b>Next</b></p><ul>")
+    out.append(f"<p><b>Next</b>{html.escape(_next_note(v))}</p><ul>")
     out += [
         f"<li>{html.escape(why)}:<pre><code>{html.escape(cmd)}</code></pre></li>" for why, cmd in v.commands
     ]

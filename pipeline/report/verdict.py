@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import shlex
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 from dynid.pipeline.estimation.model_file import ModelFile
@@ -40,7 +41,8 @@ class Verdict:
 
     status : 'good', 'check' or 'poor' (module docstring); headline : one sentence;
     facts : (label, text) rows of the figures behind it; warnings : sentences;
-    commands : (what it does, the command line) of the next steps.
+    commands : (what it does, the command line) of the next steps; folder_note : where to run
+    them from when the model path is relative ('' when it is not).
     """
 
     status: str
@@ -48,6 +50,7 @@ class Verdict:
     facts: tuple[tuple[str, str], ...]
     warnings: tuple[str, ...]
     commands: tuple[tuple[str, str], ...]
+    folder_note: str = ""
 
 
 def _pct(x: float) -> str:
@@ -243,4 +246,5 @@ def verdict(model: ModelFile, model_path: str = "model.json") -> Verdict:
         facts=_facts(model),
         warnings=_warnings(model),
         commands=next_commands(model, model_path),
+        folder_note="" if Path(model_path).is_absolute() else "the folder the model path is relative to",
     )

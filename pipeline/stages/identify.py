@@ -559,8 +559,10 @@ def identify(
     finally:
         states_file.abort()
     # model.json last: it stands for the whole folder (e.g. as a Make target).
-    write_report(outputs["report_md"], model_file, "md", model_path=str(outputs["model"]))
-    write_report(outputs["report_html"], model_file, "html", model_path=str(outputs["model"]))
+    # The reports name model.json beside them, not the output folder: two runs into different
+    # folders write the same reports.
+    write_report(outputs["report_md"], model_file, "md", model_path=Path(outputs["model"]).name)
+    write_report(outputs["report_html"], model_file, "html", model_path=Path(outputs["model"]).name)
     write_model(outputs["model"], model_file)
     notes = (states_file.note,) if states_file.note else ()
     return IdentifyResult(model_file, stack, estimate, outputs, used, notes)
