@@ -241,7 +241,7 @@ def test_identify_defaults_print_record_and_replay(raw_log, tmp_path):
     recorded = json.loads((out2 / "model.json").read_text())["validation"][0]
     assert [r["rel_rms"] for r in recorded["per_joint"]] == pytest.approx([r["rel_rms"] for r in table])
     assert f"## Validation on {raw_log}" in (out2 / "report.md").read_text()
-    assert "Residual against velocity" in (out2 / "report.html").read_text()
+    assert "<title>residual against velocity</title>" in (out2 / "report.html").read_text()
 
 
 def test_explicit_cutoff_and_min_speed_win(raw_log, tmp_path):

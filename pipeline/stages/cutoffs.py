@@ -217,14 +217,14 @@ def cross_validated_cutoffs(
     ingest: IngestConfig,
     config: DifferentiationConfig,
     fit: FitSettings,
-) -> CutoffSelection:
-    """The cutoffs of `identify`'s default (see the module docstring).
+) -> CutoffSelection | None:
+    """The cutoffs of `identify`'s default (see the module docstring); None when no log reads.
 
     Raises SignalError when the logs are too short for the filters or the folds.
     """
     segments = _segments(model, logs, ingest, fit.chunk_rows)
     if not segments:
-        raise SignalError("the logs have no samples", path=", ".join(str(p) for p in logs))
+        return None  # no log reads: the fit refuses them, naming each
     config = choose_velocity_source(config, segments[0], auto=fit.velocity_auto)
     # Periods are averaged by the fit; the cutoff is chosen on the log as recorded.
     config = dataclasses.replace(config, periods=1, period_s=None, period_start_s=None)
@@ -260,5 +260,7 @@ def choose_fit_cutoffs(
         selection = cross_validated_cutoffs(model, logs, ingest, config, fit)
     except SignalError as exc:
         logger.warning("cutoff: cross-validation not possible (%s); the spectrum of q chooses", exc.problem)
+        return config, None
+    if selection is None:
         return config, None
     return dataclasses.replace(config, joint_cutoffs_hz=selection.chosen_hz), selection
