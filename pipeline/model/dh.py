@@ -64,7 +64,7 @@ from dynid.pipeline.model.robot import (
     inertial_vector,
     transform_inertial,
 )
-from dynid.pipeline.model.toml_file import read_robot_toml
+from dynid.pipeline.model.toml_file import read_robot_toml, robot_name
 
 CONVENTIONS: tuple[str, ...] = ("standard", "modified")
 """Accepted values of the top-level ``convention`` key."""
@@ -113,9 +113,7 @@ def robot_from_toml(path: str | Path) -> RobotModel:
     data = read_robot_toml(path)
 
     _check_top_keys(data, path)
-    name = data.get("name", path.stem)
-    if not isinstance(name, str) or not name:
-        raise RobotFileError("'name' must be a non-empty string", path=path)
+    name = robot_name(data, path)
     convention = _convention(data, path)
     gravity = _vector(data.get("gravity", [0.0, 0.0, -9.81]), 3, what="'gravity'", path=path)
     tables = _joint_tables(data, path)

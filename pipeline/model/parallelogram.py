@@ -59,7 +59,7 @@ from dynid.pipeline.model.robot import (
     RobotModel,
     inertial_vector,
 )
-from dynid.pipeline.model.toml_file import read_robot_toml
+from dynid.pipeline.model.toml_file import read_robot_toml, robot_name
 from numpy.typing import ArrayLike
 
 KIND = "parallelogram"
@@ -277,9 +277,7 @@ def parallelogram_from_toml(path: str | Path) -> RobotModel:
     path = Path(path)
     data = read_robot_toml(path)
     _check_top_keys(data, path)
-    name = data.get("name", path.stem)
-    if not isinstance(name, str) or not name:
-        raise RobotFileError("'name' must be a non-empty string", path=path)
+    name = robot_name(data, path)
     length = _lengths(data, path)
     body = {k: _number(data, k, path) for k in _BODY_KEYS}
     gravity = _gravity(data, path)

@@ -24,3 +24,12 @@ def read_robot_toml(path: str | Path) -> dict[str, object]:
         raise RobotFileError(f"is not valid TOML ({exc})", path=path) from None
     except (OSError, UnicodeError) as exc:
         raise RobotFileError(f"cannot be read ({exc})", path=path) from None
+
+
+def robot_name(data: dict[str, object], path: Path) -> str:
+    """The robot file's `name` (default: the file's stem); RobotFileError when it is not a
+    non-empty string."""
+    name = data.get("name", path.stem)
+    if not isinstance(name, str) or not name:
+        raise RobotFileError("'name' must be a non-empty string", path=path)
+    return name

@@ -153,14 +153,7 @@ def grouped_bars(
         )
         body.append(f"<path d='{d}' fill='{color}'/>")
     for i, name in enumerate(categories):
-        cx = p.x0 + (i + 0.5) * p.w / max(n, 1)
-        if rotate:
-            body.append(
-                f"<text transform='translate({cx:.1f},{top + ph + 10:.1f}) rotate(-45)' text-anchor='end' "
-                f"font-size='9' {_FONT}>{html.escape(name)}</text>"
-            )
-        else:
-            body.append(_text(cx, top + ph + 12, name, size=9, anchor="middle"))
+        body.append(_category_label(p.x0 + (i + 0.5) * p.w / max(n, 1), top + ph, name, rotate))
     return _svg(width, top + ph + bottom, body, title)
 
 
@@ -263,14 +256,7 @@ def box_plot(
     if hline is not None:
         body.append(p.hline(hline, FLAG_COLORS[2], 1.0, "5,3"))
     for i, name in enumerate(labels):
-        cx = p.x0 + (i + 0.5) * cw
-        if rotate:
-            body.append(
-                f"<text transform='translate({cx:.1f},{top + ph + 10:.1f}) rotate(-45)' text-anchor='end' "
-                f"font-size='9' {_FONT}>{html.escape(name)}</text>"
-            )
-        else:
-            body.append(_text(cx, top + ph + 12, name, size=9, anchor="middle"))
+        body.append(_category_label(p.x0 + (i + 0.5) * cw, top + ph, name, rotate))
     return _svg(width, top + ph + bottom, body, title)
 
 
@@ -308,3 +294,13 @@ def heatmap(matrix: np.ndarray, labels: tuple[str, ...], title: str) -> str:
             f"font-size='9' {_FONT}>{html.escape(labels[i])}</text>"
         )
     return _svg(width, height, body, title)
+
+
+def _category_label(cx: float, bottom: float, name: str, rotate: bool) -> str:
+    """A category's label under the plot at x = `cx`: turned 45° when the names are long."""
+    if rotate:
+        return (
+            f"<text transform='translate({cx:.1f},{bottom + 10:.1f}) rotate(-45)' text-anchor='end' "
+            f"font-size='9' {_FONT}>{html.escape(name)}</text>"
+        )
+    return _text(cx, bottom + 12, name, size=9, anchor="middle")
