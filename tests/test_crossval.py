@@ -128,3 +128,17 @@ def test_cutoff_spectrum_keeps_the_spectrum_rule_and_cv_is_for_fits(noisy_log, r
     )
     assert refused.exit_code == 2
     assert "use it with identify or batch" in refused.stderr
+
+
+def test_decimated_fits_choose_below_their_own_nyquist(noisy_log, robots_dir, tmp_path):
+    path, _check = noisy_log
+    out = tmp_path / "d"
+    result = CliRunner().invoke(
+        cli,
+        ["identify", str(robots_dir / "articulated_3r.toml"), str(path), "-o", str(out), "--decimate", "4"],
+    )
+    assert result.exit_code == 0, result.stderr
+    assert "cross-validation not possible" not in result.stderr
+    selection = json.loads((out / "model.json").read_text())["cutoff_selection"]
+    # 200 Hz decimated by 4: Nyquist 25 Hz, candidates up to 0.8 of it.
+    assert max(selection["candidates_hz"]) <= 0.8 * 25.0

@@ -229,7 +229,10 @@ def cross_validated_cutoffs(
     # Periods are averaged by the fit; the cutoff is chosen on the log as recorded.
     config = dataclasses.replace(config, periods=1, period_s=None, period_start_s=None)
     rate = config.rate_hz or 1e9 / median_period_ns(segments[0].t_ns)
-    candidates = candidate_cutoffs(rate)
+    # Decimated states must keep the cutoffs below their own Nyquist frequency; the folds are
+    # scored on every grid sample (decimation only thins the states the filter made).
+    candidates = candidate_cutoffs(rate / config.decimate)
+    config = dataclasses.replace(config, decimate=1)
     made = _candidate_states(model, segments, config, candidates)
     keep, folds = _thinned_folds([st.t_ns for st in made[0]])
     if sum(k.size for k in keep) < FOLDS * 20:
