@@ -125,15 +125,13 @@ def _is_worker(pid: int) -> bool:
 
 
 @needs_dask
-def test_a_worker_killed_mid_batch_still_gives_the_serial_result(tmp_path, robot, logs):
-    # Every log three times: enough tasks that the batch is still running when a worker dies.
-    many = [str(p) for p in logs] * 3
-    serial = _batch(str(robot), *many, "-o", str(tmp_path / "serial"), quiet=True)
-    assert serial.exit_code == 0, serial.output
+def _kill_a_worker_mid_batch(robot: Path, many: list[str], out: Path) -> tuple[bool, object]:
+    """Run a local-cluster batch and SIGKILL one of its workers once they run tasks; whether the
+    batch was still running when the worker died, and the command's result."""
     outcome: dict[str, object] = {}
 
     def run() -> None:
-        args = [str(robot), *many, "-o", str(tmp_path / "dask"), "--scheduler", "local"]
+        args = [str(robot), *many, "-o", str(out), "--scheduler", "local"]
         outcome["result"] = _batch(*args, "--workers", "2", quiet=True)
 
     thread = threading.Thread(target=run, daemon=True)
@@ -155,13 +153,26 @@ def test_a_worker_killed_mid_batch_still_gives_the_serial_result(tmp_path, robot
         break
     thread.join(timeout=180)
     assert not thread.is_alive(), "the batch did not finish within 180 s"
-    result = outcome["result"]
-    assert result.exit_code == 0, result.output
+    return killed, outcome["result"]
+
+
+def test_a_worker_killed_mid_batch_still_gives_the_serial_result(tmp_path, robot, logs):
+    # Each log several times: enough tasks that the batch is still running when a worker dies
+    # (on a fast machine the logs are repeated more, until it is).
+    for repeat in (3, 9, 27):
+        many = [str(p) for p in logs] * repeat
+        serial, dask = tmp_path / f"serial{repeat}", tmp_path / f"dask{repeat}"
+        result = _batch(str(robot), *many, "-o", str(serial), quiet=True)
+        assert result.exit_code == 0, result.output
+        killed, result = _kill_a_worker_mid_batch(robot, many, dask)
+        assert result.exit_code == 0, result.output
+        if killed:
+            break
     assert killed, "the batch finished before a worker was killed (the test proves nothing)"
-    names = sorted(p.name for p in (tmp_path / "serial").iterdir())
-    assert names == sorted(p.name for p in (tmp_path / "dask").iterdir())
+    names = sorted(p.name for p in serial.iterdir())
+    assert names == sorted(p.name for p in dask.iterdir())
     for name in names:
-        assert (tmp_path / "dask" / name).read_bytes() == (tmp_path / "serial" / name).read_bytes(), name
+        assert (dask / name).read_bytes() == (serial / name).read_bytes(), name
 
 
 def _free_port() -> int:
