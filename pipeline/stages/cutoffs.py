@@ -145,43 +145,28 @@ def _uniform(model: RobotModel, log: Log, config: DifferentiationConfig) -> Log:
     return log.replace(t_ns=grid_times_ns(t0, period, k), position=qg, velocity=vg, effort=tg)
 
 
-def _differentiated(
-    model: RobotModel, uniform: list[Log], config: DifferentiationConfig, c: float
-) -> list[Log]:
-    """Every segment's states with cutoff `c` (the segments already on their uniform grids)."""
-    return [
-        differentiate(
-            seg,
-            dataclasses.replace(
-                config,
-                cutoff_hz=c,
-                joint_cutoffs_hz=None,
-                rate_hz=1e9 / median_period_ns(seg.t_ns),
-                resample="linear",
-            ),
-            continuous=model,
-        )
-        for seg in uniform
-    ]
-
-
 def _candidate_states(
     model: RobotModel, segments: list[Log], config: DifferentiationConfig, candidates: Sequence[float]
-) -> tuple[tuple[float, ...], list[list[Log]]]:
-    """The candidates the segments are long enough for, and per candidate the states of every
-    segment, on the grid samples all candidates share."""
+) -> list[list[Log]]:
+    """Per candidate, the states of every segment, on the grid samples all candidates share."""
     uniform = [_uniform(model, seg, config) for seg in segments]
-    kept: list[float] = []
-    made: list[list[Log]] = []
-    for c in candidates:
-        try:
-            made.append(_differentiated(model, uniform, config, c))
-        except SignalError:
-            # A short log: the lowest cutoffs' filters need more samples than it has.
-            continue
-        kept.append(c)
-    if len(kept) < 2:
-        raise SignalError("the logs are too short for the candidate cutoffs' filters")
+    made = [
+        [
+            differentiate(
+                seg,
+                dataclasses.replace(
+                    config,
+                    cutoff_hz=c,
+                    joint_cutoffs_hz=None,
+                    rate_hz=1e9 / median_period_ns(seg.t_ns),
+                    resample="linear",
+                ),
+                continuous=model,
+            )
+            for seg in uniform
+        ]
+        for c in candidates
+    ]
     for s in range(len(segments)):
         # The lowest cutoff trims the most: every candidate is scored on the samples it kept.
         common = made[0][s].t_ns
@@ -200,7 +185,7 @@ def _candidate_states(
                 acceleration=st.acceleration[sel],
                 effort=st.effort[sel],
             )
-    return tuple(kept), made
+    return made
 
 
 def _fold_states(per_segment: list[Log], keep: list[np.ndarray], folds: list[np.ndarray]) -> FoldStates:
@@ -248,7 +233,7 @@ def cross_validated_cutoffs(
     # scored on every grid sample (decimation only thins the states the filter made).
     candidates = candidate_cutoffs(rate / config.decimate)
     config = dataclasses.replace(config, decimate=1)
-    candidates, made = _candidate_states(model, segments, config, candidates)
+    made = _candidate_states(model, segments, config, candidates)
     keep, folds = _thinned_folds([st.t_ns for st in made[0]])
     if sum(k.size for k in keep) < FOLDS * 20:
         raise SignalError(
