@@ -241,3 +241,27 @@ def test_differentiate_takes_windows(rest_log, robot, tmp_path):
     assert ((t >= 5) & (t <= 10) | (t >= 15) & (t <= 20)).all()
     assert (t < 12).any()
     assert (t > 13).any()
+
+
+def test_the_log_is_not_read_past_the_last_window():
+    """Times only increase: once a piece ends after every window, no further piece is read."""
+    from dynid.pipeline.logs.log import LogStream
+    from dynid.pipeline.logs.windows import apply_windows
+
+    read = []
+
+    def pieces():
+        for k in range(20):  # 20 pieces of 1 s at 100 Hz
+            read.append(k)
+            t = (k * 100 + np.arange(100)) * 10_000_000
+            yield Log(t.astype(np.int64), ("j",), np.zeros((100, 1)), effort=np.zeros((100, 1)))
+
+    document: dict[str, object] = {"ingest": {"format": "csv", "path": "x.csv"}}
+    windows = (parse_window("0.5:2.5"),)
+    kept = list(apply_windows(LogStream(pieces(), document), windows, "x.csv"))
+    assert sum(p.n_samples for p in kept) == 201  # 0.50 … 2.50 s at 10 ms
+    assert read == [0, 1, 2]  # the piece holding 2.5 s is the last one read
+    # A window open at its end reads the whole log.
+    read.clear()
+    list(apply_windows(LogStream(pieces(), dict(document)), (parse_window("0.5:"),), "x.csv"))
+    assert read == list(range(20))

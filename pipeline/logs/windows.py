@@ -142,10 +142,18 @@ def _span(t_first: int, t_last: int, spec: WindowSpec) -> str:
     return f"the log lasts {(t_last - t_first) / _NS:.6g} s"
 
 
+def _past_every_window(bounds: list[tuple[int | None, int | None]], t_ns: int | None) -> bool:
+    """Whether `t_ns` lies after the end of every window (never for a window open at its end)."""
+    if t_ns is None or not bounds or any(hi is None for _, hi in bounds):
+        return False
+    return t_ns > max(hi for _, hi in bounds if hi is not None)
+
+
 def apply_windows(stream: LogStream, windows: tuple[WindowSpec, ...], path: str | Path) -> LogStream:
     """Keep the samples inside any of `windows` (all of them when there is none).
 
-    The first sample of the unfiltered stream is the origin of relative windows. The ingest
+    The first sample of the unfiltered stream is the origin of relative windows; once the stream
+    is past the end of every window the log is not read further. The ingest
     record (the stream's ``ingest`` or ``read`` document) gains ``"windows"``: per window its
     spelling, its absolute bounds in ns and the samples it kept.
 
@@ -184,6 +192,10 @@ def apply_windows(stream: LogStream, windows: tuple[WindowSpec, ...], path: str 
                 yield piece
             elif keep.any():
                 yield _select(piece, keep)
+            if _past_every_window(bounds, first_last[1]):
+                # Times only increase: nothing later in the file falls in a window, so it is
+                # not read (a window at the start of an hour-long log costs its own length).
+                break
         _finish()
 
     def _finish() -> None:
