@@ -9,11 +9,8 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 from dynid.cli.main import cli
-from dynid.pipeline.dynamics.equations import inverse_dynamics
 from dynid.pipeline.estimation.model_file import read_model
-from dynid.pipeline.logs.log import Log, write_log_csv
-from dynid.pipeline.model.load import load_robot
-from helpers.identify import sines, with_friction
+from helpers.identify import fleet_logs
 
 HAS_DASK = importlib.util.find_spec("distributed") is not None
 
@@ -26,17 +23,7 @@ def robot(robots_dir):
 @pytest.fixture(scope="module")
 def logs(tmp_path_factory, robot):
     """Three raw logs (positions and noisy torques) of the same arm, different motions."""
-    model = with_friction(load_robot(robot))
-    folder = tmp_path_factory.mktemp("fleet")
-    paths = []
-    for seed in (0, 1, 2):
-        t, q, qd, qdd = sines(model, 12.0, 200.0, seed=seed)
-        tau = inverse_dynamics(model, q, qd, qdd)
-        tau += np.random.default_rng(seed + 10).normal(size=tau.shape) * 0.02
-        path = folder / f"run{seed}.csv"
-        write_log_csv(path, Log(np.round(t * 1e9).astype(np.int64), model.joint_names, q, effort=tau))
-        paths.append(path)
-    return paths
+    return fleet_logs(robot, tmp_path_factory.mktemp("fleet"), (0, 1, 2))
 
 
 @pytest.fixture(scope="module")

@@ -31,8 +31,8 @@ def test_candidates_span_the_rate():
 
 
 def test_rule_takes_the_smoothest_candidate_within_one_paired_standard_error():
-    # One joint, 4 folds; errors of 4 candidates. Best: 8 Hz (mean 1.00). 4 Hz exceeds it by
-    # 0.01 on every fold ± 0.01 (paired SE 0.01/√4·... ≤ the mean excess? see below); 2 Hz by 0.2.
+    # One joint, 4 folds; errors of 4 candidates. Best: 8 Hz (1.00 on every fold); 2 Hz exceeds
+    # it by 0.2 on every fold (paired SE 0: outside); 4 Hz by 0, 0.02, 0, 0.02 (below).
     per_fold = np.array(
         [
             [[1.2], [1.3], [1.1], [1.2]],  # 2 Hz: excess 0.2 on every fold → SE 0, outside

@@ -44,7 +44,7 @@ from __future__ import annotations
 import hashlib
 import json
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 from typing import Any
@@ -520,11 +520,7 @@ def read_model(path: str | Path) -> ModelFile:
         raise
     except (KeyError, TypeError, ValueError, IndexError) as exc:
         raise ModelFileError(f"malformed model.json ({type(exc).__name__}: {exc})", path=path) from None
-    robot_record_in_data = model.data.robot or model.robot
-    return model if model.data.robot is not None else _with_data_robot(model, robot_record_in_data)
-
-
-def _with_data_robot(model: ModelFile, robot: RobotRecord) -> ModelFile:
-    from dataclasses import replace
-
-    return replace(model, data=replace(model.data, robot=robot))
+    # model.json records the robot once, at the top; the data summary refers to it.
+    return (
+        model if model.data.robot is not None else replace(model, data=replace(model.data, robot=model.robot))
+    )

@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+from pathlib import Path
+
 import numpy as np
 from dynid.pipeline.dynamics.equations import inverse_dynamics
-from dynid.pipeline.logs.log import Log
+from dynid.pipeline.logs.log import Log, write_log_csv
+from dynid.pipeline.model.load import load_robot
 from dynid.pipeline.model.robot import Drive, RobotModel
 
 
@@ -65,3 +69,18 @@ def state_log(
     if np.any(np.asarray(noise) > 0):
         tau = tau + np.random.default_rng(noise_seed).normal(size=tau.shape) * np.asarray(noise)
     return Log(np.round(t * 1e9).astype(np.int64), model.joint_names, q, qd, qdd, tau, source="synthetic")
+
+
+def fleet_logs(robot_path: Path, folder: Path, seeds: Iterable[int]) -> list[Path]:
+    """Raw CSV logs (positions, torques with 0.02 N·m noise) of one arm, a different 12 s motion per
+    seed: the fleet the batch tests map over."""
+    model = with_friction(load_robot(robot_path))
+    paths = []
+    for seed in seeds:
+        t, q, qd, qdd = sines(model, 12.0, 200.0, seed=seed)
+        tau = inverse_dynamics(model, q, qd, qdd)
+        tau += np.random.default_rng(seed + 10).normal(size=tau.shape) * 0.02
+        path = folder / f"run{seed}.csv"
+        write_log_csv(path, Log(np.round(t * 1e9).astype(np.int64), model.joint_names, q, effort=tau))
+        paths.append(path)
+    return paths
