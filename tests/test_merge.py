@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -14,7 +15,8 @@ from dynid.pipeline.estimation.base_params import find_base_parameters
 from dynid.pipeline.estimation.estimate import solve
 from dynid.pipeline.estimation.merge import merge_factors, merge_stacks
 from dynid.pipeline.estimation.model_file import read_model
-from dynid.pipeline.estimation.stack import stack_log, write_stack
+from dynid.pipeline.estimation.rows import RowSelection
+from dynid.pipeline.estimation.stack import stack_chunks, stack_log, write_stack
 from dynid.pipeline.model.load import load_robot
 from helpers.identify import state_log, with_friction
 
@@ -132,3 +134,38 @@ def test_solve_command_refuses_mismatch_with_one_line(tmp_path, ur5, log, parts)
     assert "b.npz: the regressor options differ" in res.stderr
     assert "Traceback" not in res.output
     assert not (tmp_path / "m.json").exists()
+
+
+def test_rows_away_from_reversals_merge_like_the_rows(ur5, base, log):
+    """The reversal-bias subset of merged parts is the subset of one stack of all the data."""
+    smear = np.full(ur5.n_dof, 0.05)
+    cuts = [0, 900, 2100, log.n_samples]
+    pieces = [_slice(log, a, b) for a, b in itertools.pairwise(cuts)]
+    parts = [stack_chunks(ur5, [p], OPTS, base, rows=RowSelection(), filter_smear_s=smear) for p in pieces]
+    whole = stack_chunks(ur5, [log], OPTS, base, rows=RowSelection(), filter_smear_s=smear)
+    merged = merge_stacks(parts)
+    assert merged.away_from_reversals is not None
+    assert whole.away_from_reversals is not None
+    away_m, away_w = merged.away_from_reversals, whole.away_from_reversals
+    assert away_m.rows.tolist() == away_w.rows.tolist()
+    # Fewer rows than all kept ones: the subset really leaves the reversals out.
+    assert np.all(away_w.rows < whole.rows)
+    for i in range(ur5.n_dof):
+        g_m = away_m.r_factors[i].T @ away_m.r_factors[i]
+        g_w = away_w.r_factors[i].T @ away_w.r_factors[i]
+        np.testing.assert_allclose(g_m, g_w, rtol=0, atol=1e-10 * np.abs(g_w).max())
+    # (σ itself differs a little: the residual blocks that τ is measured on are cut per part.)
+    assert solve(merged).reversal_bias is not None
+    # A part without the subset (an older regressor file) leaves the merge without it.
+    assert merge_stacks([parts[0], replace(parts[1], away_from_reversals=None)]).away_from_reversals is None
+
+
+def _slice(log, a, b):
+    sl = slice(a, b)
+    return log.replace(
+        t_ns=log.t_ns[sl],
+        position=log.position[sl],
+        velocity=log.velocity[sl],
+        acceleration=log.acceleration[sl],
+        effort=log.effort[sl],
+    )

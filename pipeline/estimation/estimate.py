@@ -21,9 +21,17 @@
    measured on contiguous runs of samples kept by the stack (Geyer's initial positive sequence,
    lags < 128 samples), and the reported covariance is the sandwich
    C = A⁻¹(Σᵢ τᵢ wᵢ² ȲᵢᵀȲᵢ)A⁻¹, A = Σᵢ wᵢ² ȲᵢᵀȲᵢ (exact when the regressor varies slowly over
-   τ samples; equal to the textbook C for white residuals, τᵢ = 1). σ = √diag C,
+   τ samples; equal to the textbook C for white residuals, τᵢ = 1).
+5. **Reversal bias** (a state-estimation error that no residual statistic shows): τ is filtered
+   while the regressor's sign(q̇̂) switches sharply, so on the rows within the filter's smear of a
+   velocity reversal the model and the filtered torque disagree by a share of F_c, the same way
+   in every reversal: on closed loops it pulls F_v low and F_c high by many σ. The stack also
+   reduces the rows away from reversals (`rows.RowSelection.away_from_reversals`); the same
+   weighted fit on them gives β_a, and with no bias β_a − β has covariance C_a − C (β is the
+   efficient one, Hausman), so b² = max((β_a − β)² − (C_a − C)ₖₖ, 0) estimates the squared bias
+   of each parameter, and C + b bᵀ is reported (`Estimate.reversal_bias` = b). σ = √diag C,
    %σ = 100·σ/|β|.
-5. **Metrics**: condition number of the (weighted) base regressor raw and with unit-norm
+6. **Metrics**: condition number of the (weighted) base regressor raw and with unit-norm
    columns, its smallest singular value, residual RMS and relative RMS per joint, and the
    overall relative error ‖ū − Ȳβ‖/‖ū‖.
 """
@@ -31,7 +39,7 @@
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import scipy.linalg
@@ -200,6 +208,9 @@ class Estimate(ArrayValue):
         σ under the white-residual assumption (the textbook figure).
     residual_tau : ndarray, shape (n,)
         Integrated autocorrelation time (samples) of each joint's residuals (1 = white).
+    reversal_bias : ndarray, shape (r',), or None
+        The bias the rows near velocity reversals leave, as measured by the fit on the rows away
+        from them (module docstring, 5); in `covariance` and `std`. None: not measured.
     """
 
     names: tuple[str, ...]
@@ -226,6 +237,7 @@ class Estimate(ArrayValue):
     dropped: tuple[str, ...] = field(default_factory=tuple)
     std_white: np.ndarray = field(default_factory=lambda: np.zeros(0))
     residual_tau: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    reversal_bias: np.ndarray | None = None
 
     def flag(self, k: int) -> str:
         """'ok', 'caution' (%σ > 10) or 'poor' (%σ > 30) for parameter k."""
@@ -404,23 +416,34 @@ def _left_out_reason(stack: Stack, left_out: dict[int, str]) -> str:
     )
 
 
-def correlation_time(e: np.ndarray, max_lag: int) -> float:
+def correlation_time(e: np.ndarray, max_lag: int, kept: np.ndarray | None = None) -> float:
     """Integrated autocorrelation time of residual runs e (k, L) (samples; ≥ 1).
 
     τ = 1 + 2 Σ ρ_l with ρ pooled over the runs, summed by Geyer's initial positive sequence
-    (pairs ρ_{2m} + ρ_{2m+1} while they stay positive), up to `max_lag`.
+    (pairs ρ_{2m} + ρ_{2m+1} while they stay positive), up to `max_lag`. With `kept` (k, L), only
+    the samples in the fit count: ρ_l is the mean product over the pairs both kept, over the mean
+    square of the kept samples, tapered by (1 − l/L) as the usual estimator is (the same value when
+    every sample is kept).
     """
     e = np.asarray(e, dtype=float)
+    m = np.ones(e.shape) if kept is None else np.asarray(kept, dtype=float)
+    e = e * m
+    n_kept = float(m.sum())
     denom = float(np.einsum("ij,ij->", e, e))
-    if denom <= 0 or e.shape[1] < 4:
+    if denom <= 0 or e.shape[1] < 4 or n_kept < 4:
         return 1.0
-    max_lag = min(max_lag, e.shape[1] - 1)
-    rho = np.array(
-        [1.0] + [float(np.einsum("ij,ij->", e[:, :-k], e[:, k:])) / denom for k in range(1, max_lag + 1)]
-    )
+    length = e.shape[1]
+    max_lag = min(max_lag, length - 1)
+    rho = [1.0]
+    for k in range(1, max_lag + 1):
+        pairs = float(np.einsum("ij,ij->", m[:, :-k], m[:, k:]))
+        if pairs <= 0:
+            break
+        product = float(np.einsum("ij,ij->", e[:, :-k], e[:, k:]))
+        rho.append(product / pairs / (denom / n_kept) * (1.0 - k / length))
     total = -1.0
-    for m in range(0, (max_lag + 1) // 2):
-        pair = rho[2 * m] + rho[2 * m + 1]
+    for i in range(0, len(rho) // 2):
+        pair = rho[2 * i] + rho[2 * i + 1]
         if pair <= 0:
             break
         total += 2.0 * pair
@@ -428,7 +451,8 @@ def correlation_time(e: np.ndarray, max_lag: int) -> float:
 
 
 def residual_correlation_times(stack: Stack, columns: list[int], beta: np.ndarray) -> np.ndarray:
-    """τᵢ per joint from the stack's contiguous blocks (ones when the stack has none)."""
+    """τᵢ per joint from the stack's contiguous blocks, on the samples in joint i's equations (ones
+    when the stack has no blocks)."""
     n = stack.n_dof
     blocks = stack.blocks
     if blocks is None or blocks.t.size < BLOCK_LEN:
@@ -436,8 +460,14 @@ def residual_correlation_times(stack: Stack, columns: list[int], beta: np.ndarra
     k = blocks.t.size // BLOCK_LEN
     res = blocks.tau - blocks.rows[:, :, columns] @ beta  # (k·L, n)
     res = res.reshape(k, BLOCK_LEN, n)
+    kept = None if blocks.kept is None else blocks.kept.reshape(k, BLOCK_LEN, n)
     # Each block's own mean is not removed: an offset is part of the model, a residual mean is error.
-    return np.array([correlation_time(res[:, :, i], BLOCK_LEN // 2) for i in range(n)])
+    return np.array(
+        [
+            correlation_time(res[:, :, i], BLOCK_LEN // 2, None if kept is None else kept[:, :, i])
+            for i in range(n)
+        ]
+    )
 
 
 def _check_row_count(stack: Stack, n_rows: int, data_rtol: float, source: str | None) -> None:
@@ -551,6 +581,32 @@ def _covariances(fit: _Fit, tau: np.ndarray, scale: float) -> tuple[np.ndarray, 
     return covariance, cov_white
 
 
+def _reversal_bias(
+    stack: Stack, fit: _Fit, tau: np.ndarray, scale: float, covariance: np.ndarray
+) -> np.ndarray | None:
+    """The bias of β that the rows near velocity reversals leave (module docstring, 5).
+
+    The same weighted fit on the rows away from reversals, β_a, is free of it; with β efficient
+    on all rows, β_a − β has covariance C_a − C when there is no bias (Hausman), so the squared
+    bias is estimated by (β_a − β)² − (C_a − C) on the diagonal, floored at 0. None when the
+    stack has no such rows or they do not determine β.
+    """
+    subset = stack.away_from_reversals
+    if subset is None:
+        return None
+    b = len(fit.keep)
+    factors = subset.r_factors[:, :, [*fit.keep, stack.n_base]]
+    r_away = _combine(factors, fit.w)
+    top = r_away[:b, :b]
+    if np.any(np.abs(np.diag(top)) <= 1e-6 * np.abs(np.diag(fit.r_top))):
+        return None
+    beta_away = scipy.linalg.solve_triangular(top, r_away[:b, b])
+    cov_away, _ = _covariances(replace(fit, factors=factors, r_top=top), tau, scale)
+    diff = beta_away - fit.beta
+    excess = diff**2 - (np.diag(cov_away) - np.diag(covariance))
+    return np.sign(diff) * np.sqrt(np.clip(excess, 0.0, None))
+
+
 def _estimate(
     stack: Stack, fit: _Fit, rank_info: DataRank, weighting: Weighting, explicit_weights: bool, n_rows: int
 ) -> Estimate:
@@ -562,6 +618,9 @@ def _estimate(
         scale = float(np.sum(ss * w**2) / max(n_rows - len(fit.keep), 1))
     tau = residual_correlation_times(stack, fit.keep, beta)
     covariance, cov_white = _covariances(fit, tau, scale)
+    bias = _reversal_bias(stack, fit, tau, scale, covariance)
+    if bias is not None:
+        covariance = covariance + np.outer(bias, bias)
     std = np.sqrt(np.clip(np.diag(covariance), 0.0, None))
     std_white = np.sqrt(np.clip(np.diag(cov_white), 0.0, None))
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -598,6 +657,7 @@ def _estimate(
         dropped=tuple(stack.base.names[k] for k in rank_info.unexcited),
         std_white=std_white,
         residual_tau=tau,
+        reversal_bias=bias,
     )
 
 

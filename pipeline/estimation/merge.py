@@ -32,6 +32,7 @@ from dynid.pipeline.estimation.stack import (
     MIN_MOTION,
     TRACE_MAX,
     JointMotion,
+    RowSubset,
     Stack,
     Trace,
 )
@@ -105,12 +106,19 @@ def _thin_blocks(blocks: list[Trace]) -> Trace | None:
     t = np.concatenate([b.t for b in blocks]).reshape(-1, BLOCK_LEN)
     tau = np.concatenate([b.tau for b in blocks])
     rows = np.concatenate([b.rows for b in blocks])
+    kept = np.concatenate([np.ones(b.tau.shape, dtype=bool) if b.kept is None else b.kept for b in blocks])
     n, r = rows.shape[1], rows.shape[2]
     tau, rows = tau.reshape(t.shape[0], BLOCK_LEN, n), rows.reshape(t.shape[0], BLOCK_LEN, n, r)
+    kept = kept.reshape(t.shape[0], BLOCK_LEN, n)
     step = 1
     while t.shape[0] > BLOCK_MAX * step:
         step *= 2
-    return Trace(t[::step].reshape(-1), tau[::step].reshape(-1, n), rows[::step].reshape(-1, n, r))
+    return Trace(
+        t[::step].reshape(-1),
+        tau[::step].reshape(-1, n),
+        rows[::step].reshape(-1, n, r),
+        kept[::step].reshape(-1, n),
+    )
 
 
 def _unexcited(stacks: Sequence[Stack], motion: JointMotion) -> dict[str, list[str]]:
@@ -169,7 +177,7 @@ def merge_stacks(stacks: Sequence[Stack], paths: Sequence[str | Path | None] | N
         taus.append(s.trace.tau)
         rows.append(s.trace.rows)
         if s.blocks is not None:
-            blocks.append(Trace(s.blocks.t + offset, s.blocks.tau, s.blocks.rows))
+            blocks.append(Trace(s.blocks.t + offset, s.blocks.tau, s.blocks.rows, s.blocks.kept))
         offset += dur + gap
     trace = _thin(np.concatenate(ts), np.concatenate(taus), np.concatenate(rows), TRACE_MAX)
     duration = sum(s.summary.duration_s for s in stacks)
@@ -204,4 +212,16 @@ def merge_stacks(stacks: Sequence[Stack], paths: Sequence[str | Path | None] | N
         summary=summary,
         unexcited=_unexcited(stacks, motion),
         blocks=_thin_blocks(blocks),
+        away_from_reversals=_merged_subsets([s.away_from_reversals for s in stacks]),
     )
+
+
+def _merged_subsets(parts: Sequence[RowSubset | None]) -> RowSubset | None:
+    """The rows away from reversals of all the parts (None unless every part has them)."""
+    if any(p is None for p in parts):
+        return None
+    subsets = [p for p in parts if p is not None]
+    factors = subsets[0].r_factors
+    for p in subsets[1:]:
+        factors = merge_factors(factors, p.r_factors)
+    return RowSubset(factors, np.sum([p.rows for p in subsets], axis=0))

@@ -12,7 +12,7 @@ Layout, schema 2 (keys sorted on disk)::
     parameters       [{name, definition, value, std, rel_std_pct, torque_rel_pct, flag}]   the estimate
     covariance       r'×r' matrix (same order as parameters)
     estimation       {columns, weighting, ols_values, std_white, joint_sigma, weights, dropped,
-                      data_rank_reasons, torque_rel_pct, [iv]}
+                      data_rank_reasons, torque_rel_pct, [iv], [reversal_bias]}
     metrics          {cond, cond_scaled, sv_min, sv_min_scaled, singular_values, relative_error, rank,
                       n_columns, data_rank, data_rtol, n_rows, n_samples,
                       per_joint: [{joint, rms, rel_rms, torque_rms, sigma, weight, residual_tau, ...}]}
@@ -295,6 +295,7 @@ def estimation_record(stack: Stack, estimate: Estimate) -> EstimationRecord:
         torque_rel_pct=tuple(
             float(v) if np.isfinite(v) else None for v in torque_relative_pct(stack, estimate)
         ),
+        reversal_bias=estimate.reversal_bias,
     )
 
 

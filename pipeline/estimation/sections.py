@@ -358,7 +358,8 @@ class EstimationRecord(ArrayValue):
     """How the estimate was made beyond its values: the weighting, the OLS values (r',), σ under
     white residuals (r',), the per-joint OLS σ and WLS weights (n,), the base parameters left out
     as unexcited and why, each parameter's torque-relative figure ρ in % (None: not finite), and
-    the IV refinement (None: least squares)."""
+    the IV refinement (None: least squares), and the bias the rows near velocity reversals leave
+    (r', in σ; None: not measured)."""
 
     weighting: str
     ols_values: np.ndarray
@@ -369,6 +370,7 @@ class EstimationRecord(ArrayValue):
     data_rank_reasons: tuple[str, ...] = ()
     torque_rel_pct: tuple[float | None, ...] | None = None
     iv: IVSummary | None = None
+    reversal_bias: np.ndarray | None = None
 
     def to_dict(self, columns: Sequence[int]) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -385,12 +387,15 @@ class EstimationRecord(ArrayValue):
             out["torque_rel_pct"] = list(self.torque_rel_pct)
         if self.iv is not None:
             out["iv"] = self.iv.to_dict()
+        if self.reversal_bias is not None:
+            out["reversal_bias"] = self.reversal_bias.tolist()
         return out
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> EstimationRecord:
         """From schema 2, or schema 1's ``estimate`` (the IV keys at its top level)."""
         rho = data.get("torque_rel_pct")
+        bias = data.get("reversal_bias")
         iv = data.get("iv")
         if iv is None and data.get("estimator") == "iv":
             iv = data
@@ -404,6 +409,7 @@ class EstimationRecord(ArrayValue):
             data_rank_reasons=tuple(str(r) for r in data.get("data_rank_reasons") or ()),
             torque_rel_pct=None if rho is None else tuple(_optional_float(v) for v in rho),
             iv=IVSummary.from_dict(iv) if isinstance(iv, Mapping) else None,
+            reversal_bias=None if bias is None else np.asarray(bias, dtype=float),
         )
 
 

@@ -106,11 +106,21 @@ class Trace(ArrayValue):
     """A strided subset of samples kept for plots.
 
     t : (k,) seconds from the first sample; tau : (k, n) measured torques;
-    rows : (k, n, r) base-regressor rows, so predicted torques are ``rows @ β``.
+    rows : (k, n, r) base-regressor rows, so predicted torques are ``rows @ β``;
+    kept : (k, n) whether each sample is in joint j's equations (`RowSelection`), None: all.
     """
 
     t: np.ndarray
     tau: np.ndarray
+    rows: np.ndarray
+    kept: np.ndarray | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class RowSubset(ArrayValue):
+    """Per-joint factors (n, r + 1, r + 1) and row counts (n,) of a subset of a stack's rows."""
+
+    r_factors: np.ndarray
     rows: np.ndarray
 
 
@@ -141,6 +151,9 @@ class Stack(ArrayValue):
     blocks : Trace or None
         Contiguous runs of `BLOCK_LEN` samples (t, tau and rows of shape (k·BLOCK_LEN, ...)),
         spread over the log: `estimate` measures the residuals' autocorrelation on them.
+    away_from_reversals : RowSubset or None
+        The factors of the kept rows away from velocity reversals (`RowSelection.away_from_reversals`),
+        when the filters' smear was known: `estimate` measures the bias of the reversals with them.
     """
 
     joint_names: tuple[str, ...]
@@ -153,6 +166,7 @@ class Stack(ArrayValue):
     summary: DataSummary
     unexcited: dict[str, list[str]] = field(default_factory=dict)
     blocks: Trace | None = None
+    away_from_reversals: RowSubset | None = None
 
     @property
     def n_dof(self) -> int:
@@ -228,11 +242,20 @@ class _BlockBuffer:
         self.t = np.empty((capacity, length))
         self.tau = np.empty((capacity, length, n))
         self.rows = np.empty((capacity, length, n, r))
+        self.kept = np.ones((capacity, length, n), dtype=bool)
         self.count = 0
         self.fill = 0  # samples already in the open block (index `count`), 0 when none is open
         self.open_index = -1
 
-    def add(self, start: int, t: np.ndarray, tau: np.ndarray, y: np.ndarray, columns: np.ndarray) -> None:
+    def add(
+        self,
+        start: int,
+        t: np.ndarray,
+        tau: np.ndarray,
+        y: np.ndarray,
+        columns: np.ndarray,
+        kept: np.ndarray | None = None,
+    ) -> None:
         m = t.shape[0]
         pos = 0
         while pos < m:
@@ -244,7 +267,7 @@ class _BlockBuffer:
                 if within == 0:
                     if self.count == self.capacity:
                         keep = np.arange(0, self.count, 2)
-                        for arr in (self.t, self.tau, self.rows):
+                        for arr in (self.t, self.tau, self.rows, self.kept):
                             arr[: keep.size] = arr[keep]
                         self.count = keep.size
                         self.stride *= 2
@@ -255,6 +278,7 @@ class _BlockBuffer:
                     self.t[self.count, within : within + take] = t[sl]
                     self.tau[self.count, within : within + take] = tau[sl]
                     self.rows[self.count, within : within + take] = y[sl][:, :, columns]
+                    self.kept[self.count, within : within + take] = True if kept is None else kept[sl]
                     if within + take == self.length:
                         self.count += 1
                         self.open_index = -1
@@ -269,6 +293,7 @@ class _BlockBuffer:
             self.t[:k].reshape(-1).copy(),
             self.tau[:k].reshape(-1, n).copy(),
             self.rows[:k].reshape(-1, n, r).copy(),
+            self.kept[:k].reshape(-1, n).copy(),
         )
 
 
@@ -306,6 +331,9 @@ class StackBuilder:
         self._r = [np.zeros((0, s.size + 1)) for s in self.supports]
         self.rows = np.zeros(n, dtype=np.int64)
         self.selection = rows
+        self._smear_s: np.ndarray | None = None
+        self._r_away = [np.zeros((0, s.size + 1)) for s in self.supports]
+        self._rows_away = np.zeros(n, dtype=np.int64)
         self.n_samples = 0
         self._q_min = np.full(n, np.inf)
         self._q_max = np.full(n, -np.inf)
@@ -324,6 +352,11 @@ class StackBuilder:
         self._source = ""
         self._effort_kind = "torque"
         self._base_index = np.asarray(base.independent)
+
+    def set_filter_smear(self, smear_s: np.ndarray | None) -> None:
+        """How long each joint's filter smears a step (s, `FilterPlan.step_smear_s`), for the rows
+        processed from now on; None (the default) keeps no rows away from reversals apart."""
+        self._smear_s = None if smear_s is None else np.asarray(smear_s, dtype=float).copy()
 
     @blas_single_threaded
     def add(self, log: Log) -> None:
@@ -413,12 +446,18 @@ class StackBuilder:
         y = regressor(self.model, q, qd, qdd, self.options).reshape(q.shape[0], self.model.n_dof, -1)
         keep = None if self.selection is None else self.selection.keep(qd)
         self.rows += q.shape[0] if keep is None else keep.sum(axis=0)
-        self._update(y, tau, keep)
+        self._update(self._r, y, tau, keep)
+        if self._smear_s is not None:
+            away = (self.selection or RowSelection(min_speed=0.0)).away_from_reversals(qd, qdd, self._smear_s)
+            self._rows_away += away.sum(axis=0)
+            self._update(self._r_away, y, tau, away)
         self._trace.add(start, t_rel, tau, y, self._base_index)
-        self._blocks.add(start, t_rel, tau, y, self._base_index)
+        self._blocks.add(start, t_rel, tau, y, self._base_index, keep)
         self._done += q.shape[0]
 
-    def _update(self, y: np.ndarray, tau: np.ndarray, selected: np.ndarray | None = None) -> None:
+    def _update(
+        self, factors: list[np.ndarray], y: np.ndarray, tau: np.ndarray, selected: np.ndarray | None = None
+    ) -> None:
         for i, cols in enumerate(self._cols):
             if selected is not None:
                 y_i, tau_i = y[selected[:, i], i][:, cols], tau[selected[:, i], i]
@@ -427,7 +466,7 @@ class StackBuilder:
             m = tau_i.shape[0]
             if m == 0:
                 continue
-            r_old = self._r[i]
+            r_old = factors[i]
             k = cols.size
             top = r_old.shape[0]
             # Fortran order: LAPACK works in place without a transposed copy.
@@ -441,7 +480,7 @@ class StackBuilder:
             if info != 0:  # pragma: no cover - LAPACK argument error
                 raise RuntimeError(f"dgeqrt failed with info={info}")
             keep = min(out.shape[0], k + 1)
-            self._r[i] = np.triu(out[:keep])
+            factors[i] = np.triu(out[:keep])
 
     def _first_entry(self) -> tuple[LogEntry, ...]:
         """The log the first piece came from, as far as its records tell (the stages that read
@@ -464,13 +503,10 @@ class StackBuilder:
             raise SignalError("the log has no samples")
         with single_threaded_blas():
             self._flush()
-        n, r = self.model.n_dof, self.base.n_base
-        factors = np.zeros((n, r + 1, r + 1))
-        for i, sup in enumerate(self.supports):
-            cols = np.append(sup, r)
-            rf = self._r[i]
-            # Mixed basic/advanced indexing puts the advanced axis first: the value is rf transposed.
-            factors[i, : rf.shape[0], cols] = rf.T
+        factors = self._full_factors(self._r)
+        away = None
+        if self._smear_s is not None:
+            away = RowSubset(self._full_factors(self._r_away), self._rows_away.copy())
         motion = JointMotion(
             self._q_min.copy(),
             self._q_max.copy(),
@@ -501,7 +537,19 @@ class StackBuilder:
             summary,
             unexcited,
             self._blocks.freeze(),
+            away,
         )
+
+    def _full_factors(self, parts: list[np.ndarray]) -> np.ndarray:
+        """The per-joint factors on their supports placed in the (n, r + 1, r + 1) layout."""
+        n, r = self.model.n_dof, self.base.n_base
+        factors = np.zeros((n, r + 1, r + 1))
+        for i, sup in enumerate(self.supports):
+            cols = np.append(sup, r)
+            rf = parts[i]
+            # Mixed basic/advanced indexing puts the advanced axis first: the value is rf transposed.
+            factors[i, : rf.shape[0], cols] = rf.T
+        return factors
 
 
 def unexcited_parameters(
@@ -540,12 +588,15 @@ def stack_chunks(
     rng: np.random.Generator | None = None,
     chunk: int = 2048,
     rows: RowSelection | None = None,
+    filter_smear_s: np.ndarray | None = None,
 ) -> Stack:
     """Build a `Stack` from an iterable of state chunks (e.g. a streaming differentiator); `rows`:
-    which samples enter each joint's equations (None: all)."""
+    which samples enter each joint's equations (None: all); `filter_smear_s`: see
+    `StackBuilder.set_filter_smear`."""
     if base is None:
         base = find_base_parameters(model, options, rng=rng if rng is not None else np.random.default_rng(0))
     builder = StackBuilder(model, options, base, chunk=chunk, rows=rows)
+    builder.set_filter_smear(filter_smear_s)
     for piece in chunks:
         builder.add(piece)
     return builder.finish()
@@ -613,6 +664,15 @@ def write_stack(path: str | Path, stack: Stack) -> None:
     if stack.blocks is not None:
         arrays.update(
             {"blocks_t": stack.blocks.t, "blocks_tau": stack.blocks.tau, "blocks_rows": stack.blocks.rows}
+        )
+        if stack.blocks.kept is not None:
+            arrays["blocks_kept"] = stack.blocks.kept
+    if stack.away_from_reversals is not None:
+        arrays.update(
+            {
+                "away_r_factors": stack.away_from_reversals.r_factors,
+                "away_rows": stack.away_from_reversals.rows,
+            }
         )
     with atomic_path(path, suffix=".npz") as tmp, open(tmp, "wb") as fh:
         np.savez_compressed(fh, **arrays)  # type: ignore[arg-type]  # the stub matches **arrays to allow_pickle: bool
@@ -716,9 +776,19 @@ def read_stack(path: str | Path) -> Stack:
             raise ValueError("trace rows have the wrong shape")
         blocks = None
         if "blocks_rows" in arrays:
-            blocks = Trace(arrays["blocks_t"], arrays["blocks_tau"], arrays["blocks_rows"])
+            kept = arrays["blocks_kept"].astype(bool) if "blocks_kept" in arrays else None
+            blocks = Trace(arrays["blocks_t"], arrays["blocks_tau"], arrays["blocks_rows"], kept)
             if blocks.rows.ndim != 3 or blocks.rows.shape[1:] != (n, r) or blocks.rows.shape[0] % BLOCK_LEN:
                 raise ValueError("block rows have the wrong shape")
+            if kept is not None and kept.shape != blocks.tau.shape:
+                raise ValueError("the blocks' kept rows have the wrong shape")
+        away = None
+        if "away_r_factors" in arrays:
+            away = RowSubset(arrays["away_r_factors"].astype(float), arrays["away_rows"].astype(np.int64))
+            if away.r_factors.shape != factors.shape or away.rows.shape != (n,):
+                raise ValueError("the factors away from reversals have the wrong shape")
+            if not np.all(np.isfinite(away.r_factors)):
+                raise ValueError("non-finite values in away_r_factors")
     except (KeyError, ValueError, TypeError) as exc:
         raise ModelFileError(f"malformed regressor .npz ({exc})", path=path) from None
     return Stack(
@@ -732,4 +802,5 @@ def read_stack(path: str | Path) -> Stack:
         DataSummary.from_dict(dict(header.get("summary", {})), source=path),
         {str(k): list(v) for k, v in dict(header.get("unexcited", {})).items()},
         blocks,
+        away,
     )

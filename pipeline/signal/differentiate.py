@@ -279,6 +279,22 @@ def savgol_window_for(cutoff_hz: float, rate_hz: float, polyorder: int) -> int:
     return 2 * hi + 1
 
 
+STEP_SMEAR_ERROR = 0.01
+"""Error of a filtered step, relative to its height, beyond `FilterPlan.step_smear_s`
+(zero-phase Butterworth of order 4: about 1.2–1.6/f_c)."""
+
+
+def step_smear_samples(sos: np.ndarray, span: int, error: float) -> int:
+    """Samples from a unit step beyond which its zero-phase filtered version stays within `error`
+    × its height (`span` samples each side: at least the filter's settling, e.g. its trim)."""
+    span = max(int(span), 8)
+    step = np.concatenate([-np.ones(span), np.ones(span)])
+    far = np.abs(sosfiltfilt(sos, step) - step) > 2.0 * error  # the step is 2 high
+    if not far.any():
+        return 0
+    return int(max(span - np.argmax(far), np.flatnonzero(far)[-1] - span + 1))
+
+
 @dataclass(frozen=True, eq=False)
 class FilterPlan(ArrayValue):
     """Everything `differentiate` resolved from the config and the log's rate.
@@ -321,6 +337,17 @@ class FilterPlan(ArrayValue):
     @property
     def dt(self) -> float:
         return self.period_ns * 1e-9
+
+    def step_smear_s(self, n_joints: int, error: float = STEP_SMEAR_ERROR) -> np.ndarray:
+        """Per joint, how long (s) the zero-phase filter smears a step: beyond this time from the
+        step its filtered value is within `error` × its height (a Coulomb torque's sign change as
+        the filtered τ shows it); half the window for Savitzky–Golay."""
+        if self.sos is None and self.joint_sos is None:
+            return np.full(n_joints, 0.5 * self.window * self.dt)
+        sections = self.joint_sos if self.joint_sos is not None else (self.sos,) * n_joints
+        return np.array(
+            [step_smear_samples(s, self.trim_n, error) * self.dt for s in sections if s is not None]
+        )
 
     def describe(self) -> dict[str, Any]:
         c = self.config

@@ -20,7 +20,13 @@ from dynid.pipeline.errors import DynidError, SignalError
 from dynid.pipeline.logs.log import EffortKind, Log, write_log_csv
 from dynid.pipeline.logs.records import IngestRecord, LogRecord
 from dynid.pipeline.model.robot import RobotModel
-from dynid.pipeline.signal.differentiate import DifferentiationConfig, differentiate
+from dynid.pipeline.signal.differentiate import (
+    STEP_SMEAR_ERROR,
+    DifferentiationConfig,
+    differentiate,
+    step_smear_samples,
+)
+from dynid.pipeline.signal.iir import butterworth_sos
 
 _REQUIRED = ("rate_hz", "method", "cutoff_hz", "config")
 
@@ -243,3 +249,18 @@ def differentiate_states(
 def write_states_csv(path: str | Path, states: States) -> None:
     """Write states as a canonical CSV plus sidecar, on the time axis of the log they came from."""
     write_log_csv(path, states.to_log(), t0_ns=states.t_origin_ns)
+
+
+def record_step_smear_s(record: DifferentiationRecord, n_joints: int) -> np.ndarray:
+    """`FilterPlan.step_smear_s` of the filters a differentiation record describes (a states file's)."""
+    if record.method != "butterworth":
+        return np.full(n_joints, 0.5 * (record.savgol_window or 0) / record.rate_hz)
+    cutoffs = record.joint_cutoffs_hz or (record.cutoff_hz,) * n_joints
+    span = max(record.trim_samples, 8)
+    return np.array(
+        [
+            step_smear_samples(butterworth_sos(record.order, fc, record.rate_hz), span, STEP_SMEAR_ERROR)
+            / record.rate_hz
+            for fc in cutoffs
+        ]
+    )

@@ -90,6 +90,8 @@ def log_stack(robot_path: str, log_path: str, config: BatchConfig) -> Stack:
         n_before = builder.n_samples
         for piece in segment:
             if piece.n_samples:
+                if builder.n_samples == n_before:
+                    builder.set_filter_smear(segment.filter_smear_s(model.n_dof))
                 builder.add(piece)
         entries.append(segment.entry(builder.n_samples - n_before))
     stack = builder.finish()

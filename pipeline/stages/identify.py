@@ -15,15 +15,16 @@ Defaults (chosen for real logs; printed by the command):
   shows it near zero with a large %σ, and `--no-armature` removes it;
 - WLS with per-joint weights from the OLS residuals (Gautier);
 - Butterworth cutoffs per joint from the spectrum of q (`dynid.pipeline.signal.cutoff`);
-- per joint equation, only the rows with |q̇_j| ≥ 0.05 rad/s (`dynid.pipeline.estimation.rows`):
+- per joint equation, only the rows with |q̇_j| ≥ 0.02 rad/s (`dynid.pipeline.estimation.rows`):
   near velocity reversals the sign(q̇) of an estimated velocity is unreliable;
 - base parameters decided at random states seeded by `seed` (default 0): deterministic.
 """
 
 from __future__ import annotations
 
+import itertools
 import logging
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -48,6 +49,7 @@ from dynid.pipeline.logs.log import Log
 from dynid.pipeline.model.robot import RobotModel
 from dynid.pipeline.report.render import write_report
 from dynid.pipeline.signal.differentiate import DifferentiationConfig
+from dynid.pipeline.signal.records import DifferentiationRecord, record_step_smear_s
 from dynid.pipeline.stages.cutoffs import CROSS_VALIDATION, FitSettings, choose_fit_cutoffs
 from dynid.pipeline.stages.physical import make_physical
 from dynid.pipeline.stages.states import StatesRecipe, fit_recipe, log_states, state_pieces
@@ -145,9 +147,24 @@ def stack_states_file(
         limits=position_limits(model),
         require_effort=True,
     )
-    stack = stack_chunks(model, stream, options, rng=np.random.default_rng(seed), rows=rows)
+    pieces = iter(stream)
+    first = next(pieces, None)
+    chunks = pieces if first is None else itertools.chain([first], pieces)
+    smear = None if first is None else _states_filter_smear(first, model.n_dof, states_path)
+    stack = stack_chunks(
+        model, chunks, options, rng=np.random.default_rng(seed), rows=rows, filter_smear_s=smear
+    )
     summary = replace(stack.summary, robot=robot_record(model.name, robot_path), seed=seed)
     return replace(stack, summary=summary)
+
+
+def _states_filter_smear(first: Log, n_joints: int, path: str | Path) -> np.ndarray | None:
+    """The filters' step smear of a states file, from the differentiation its sidecar records
+    (None when it records none: the states were not made by `dynid differentiate`)."""
+    document = first.record.sections.get("differentiate")
+    if not isinstance(document, Mapping):
+        return None
+    return record_step_smear_s(DifferentiationRecord.from_dict(document, source=str(path)), n_joints)
 
 
 def model_of_stack(
@@ -304,6 +321,8 @@ def _stack_logs(
                 if piece.n_samples == 0:
                     continue
                 piece = shift.shift(piece, first)
+                if first:
+                    builder.set_filter_smear(segment.filter_smear_s(model.n_dof))
                 first = False
                 builder.add(piece)
                 efforts.add(piece)

@@ -30,6 +30,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 
+import numpy as np
 from dynid.pipeline.errors import ModelFileError, SignalError
 from dynid.pipeline.estimation.sections import LogEntry
 from dynid.pipeline.logs.checks import position_limits
@@ -193,6 +194,12 @@ class StateSegment:
 
     def __iter__(self) -> Iterator[Log]:
         return self._pieces
+
+    def filter_smear_s(self, n_joints: int) -> np.ndarray | None:
+        """How long each joint's filter smears a step (s, known once a piece came out), None
+        when the log's own derivatives are used (no filter) or before the first piece."""
+        plan = None if self._stream is None else self._stream.plan
+        return None if plan is None else plan.step_smear_s(n_joints)
 
     @property
     def differentiation(self) -> DifferentiationRecord | None:
