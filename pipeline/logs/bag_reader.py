@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import itertools
 import logging
 import struct
 import zlib
@@ -80,6 +81,7 @@ from dynid.pipeline.logs.fields import (
 )
 from dynid.pipeline.logs.log import EffortKind, Log, LogStream, resolve_effort_kind
 from dynid.pipeline.logs.mcap_writer import METADATA_NAME
+from dynid.pipeline.logs.windows import WindowSpec, _seek_target_ns
 
 logger = logging.getLogger("dynid.ingest")
 
@@ -88,6 +90,13 @@ REORDER_WINDOW_NS = 1_000_000_000
 
 BATCH_MESSAGES = 65_536
 """Payloads decoded per vectorized batch."""
+
+_SEEK_CHUNK_ROWS = 20_000
+"""Samples per piece of a windowed `read_log` of an indexed MCAP file (read as a stream to seek;
+the last piece may run this far past the window's end)."""
+
+_HEAD_MESSAGES = 8_192
+"""Messages read before a seek (their first piece fixes the origin of relative windows)."""
 
 _OP_HEADER, _OP_FOOTER, _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE, _OP_CHUNK = 0x01, 0x02, 0x03, 0x04, 0x05, 0x06
 _OP_METADATA, _OP_DATA_END = 0x0C, 0x0F
@@ -454,39 +463,87 @@ class McapFile:
                 hint="Re-copy the file or re-record it; dynid does not guess around damaged data",
             ) from None
 
-    def batches(self, topic: str, limit: int = BATCH_MESSAGES) -> Iterator[RawBatch]:
-        """Raw payload batches of `topic` (about `limit` messages each), in file order."""
+    def batches(
+        self, topic: str, limit: int = BATCH_MESSAGES, seek: _ChunkSeek | None = None
+    ) -> Iterator[RawBatch]:
+        """Raw payload batches of `topic` (about `limit` messages each), in file order.
+
+        `seek` (an indexed file only): the reader may set its ``to`` between batches, and the
+        chunks before that one are not read.
+        """
         wanted = self.channel_ids(topic)
         collector = _Collector(limit)
         if self._chunk_offsets is None:
             yield from self._scan(wanted, collector)
             return
+        chunks = self._topic_chunks(wanted)
         size = self.path.stat().st_size
+        if seek is not None:
+            collector.limit = min(limit, seek.head)  # a short first batch: the reader seeks after it
         with open(self.path, "rb") as fh:
-            for offset, length, ids in self._chunk_offsets:
-                if ids and not (ids & wanted):
-                    continue
-                if offset < len(MCAP_MAGIC) or length < 9 or offset + length > size:
-                    # Checked before reading: a damaged index must not make us allocate its claim.
-                    raise self._corrupt(
-                        offset, f"is {length} bytes long by the chunk index, past the end of the file"
-                    )
-                fh.seek(offset)
-                record = fh.read(length)
-                if len(record) != length:
-                    raise self._corrupt(offset, "is cut short")
-                op, ln = _REC.unpack_from(record, 0)
-                if op != _OP_CHUNK or 9 + ln != length:
-                    raise self._corrupt(offset, "is not where the index says")
-                data = self._chunk_data(record[9:], offset)
+            k = 0
+            while k < len(chunks):
+                k = k if seek is None else max(k, seek.to)
+                if k >= len(chunks):
+                    break
+                offset, length = chunks[k]
+                data = self._read_chunk(fh, size, offset, length)
                 collector.add(data, *self._walk(data, wanted, offset))
+                k += 1
+                if seek is not None:
+                    seek.next = k
                 if collector.full():
                     batch = collector.take()
                     assert batch is not None
+                    collector.limit = limit
                     yield batch
         batch = collector.take()
         if batch is not None:
             yield batch
+
+    def _topic_chunks(self, wanted: set[int]) -> list[tuple[int, int]]:
+        """(offset, length) of the chunks that may hold the channels `wanted`, in file order."""
+        assert self._chunk_offsets is not None
+        return [(offset, length) for offset, length, ids in self._chunk_offsets if not ids or ids & wanted]
+
+    def _read_chunk(self, fh: io.BufferedReader, size: int, offset: int, length: int) -> bytes:
+        """The decompressed, CRC-checked data of the chunk the index puts at `offset`."""
+        if offset < len(MCAP_MAGIC) or length < 9 or offset + length > size:
+            # Checked before reading: a damaged index must not make us allocate its claim.
+            raise self._corrupt(
+                offset, f"is {length} bytes long by the chunk index, past the end of the file"
+            )
+        fh.seek(offset)
+        record = fh.read(length)
+        if len(record) != length:
+            raise self._corrupt(offset, "is cut short")
+        op, ln = _REC.unpack_from(record, 0)
+        if op != _OP_CHUNK or 9 + ln != length:
+            raise self._corrupt(offset, "is not where the index says")
+        return self._chunk_data(record[9:], offset)
+
+    def _chunk_batch(self, topic: str, k: int) -> RawBatch | None:
+        """The payloads of `topic` in the k-th chunk of `_topic_chunks` (a probe of `_ChunkSeek`)."""
+        wanted = self.channel_ids(topic)
+        offset, length = self._topic_chunks(wanted)[k]
+        with open(self.path, "rb") as fh:
+            data = self._read_chunk(fh, self.path.stat().st_size, offset, length)
+        collector = _Collector()
+        collector.add(data, *self._walk(data, wanted, offset))
+        return collector.take()
+
+
+@dataclass
+class _ChunkSeek:
+    """Where `McapFile.batches` reads next in an indexed file's chunks of one topic, and where the
+    reader wants it to go on (`to`, set between batches: the chunks before it are skipped)."""
+
+    file: McapFile
+    topic: str
+    n_chunks: int
+    next: int = 0
+    to: int = 0
+    head: int = _HEAD_MESSAGES
 
 
 # --------------------------------------------------------------------------- generic decoders
@@ -591,11 +648,20 @@ class _McapSource:
         text = info.schema_data.decode("utf-8", "replace")
         return rosbags_decoder(text, info.schema_encoding)
 
-    def batches(self, topic: str, limit: int = BATCH_MESSAGES) -> Iterator[RawBatch]:
+    def batches(
+        self, topic: str, limit: int = BATCH_MESSAGES, seek: _ChunkSeek | None = None
+    ) -> Iterator[RawBatch]:
         for f in self.files:
-            yield from f.batches(topic, limit)
+            yield from f.batches(topic, limit, seek if seek is not None and seek.file is f else None)
             self.warnings.extend(f.warnings)
             f.warnings = []
+
+    def chunk_seek(self, topic: str) -> _ChunkSeek | None:
+        """A seek over the chunks of `topic`: one indexed file only (None otherwise)."""
+        if len(self.files) != 1 or self.files[0]._chunk_offsets is None:
+            return None
+        f = self.files[0]
+        return _ChunkSeek(f, topic, len(f._topic_chunks(f.channel_ids(topic))))
 
 
 class _RosbagsSource:
@@ -744,6 +810,8 @@ class _Assembler:
         self.has_vel: bool | None = None
         self.has_eff: bool | None = None
         self.tracker = MaskTracker(path, config.max_masked_gap_s, what="messages")
+        self.skipped_to_ns: int | None = None
+        self.seeks = False  # set by a read that may skip chunks (`_bag_pieces`)
 
     def push(self, batch: RawBatch, dec: JointStateBatch) -> Iterator[Log]:
         self.names_seen |= set(self.config.joint_mapping.robot_names(dec.names_seen))
@@ -764,11 +832,20 @@ class _Assembler:
             self.buf.append(part)
             self.n_buf += part["t"].shape[0]
             self.max_stamp = max(self.max_stamp, int(part["t"].max()))
-        if self.chunk_rows is not None and self.n_buf >= self.chunk_rows:
+        threshold = self.chunk_rows if self.last_emitted is not None or not self.seeks else 1
+        if threshold is not None and self.n_buf >= threshold:
+            # A read that seeks emits its first piece at once: it tells where the window starts.
             yield from self._emit(final=False)
 
     def finish(self) -> Iterator[Log]:
         yield from self._emit(final=True)
+
+    def skip(self, resume_ns: int) -> Iterator[Log]:
+        """The reader skips chunks before a window: what is buffered is emitted, no masked run
+        is bridged across the skip, and the record says from when messages were read."""
+        yield from self._emit(final=True)
+        self.tracker._forget_last_kept()
+        self.skipped_to_ns = resume_ns
 
     def check_joints(self) -> None:
         """Raise naming the robot joints no message has carried so far."""
@@ -1083,6 +1160,9 @@ def _record_bag_counts(
     if plan.field_decoder is not None:
         record["fields"] = plan.field_decoder.describe()
     record.update(asm.tracker.summary())
+    if asm.skipped_to_ns is not None:
+        # The chunks before the window were not read: the counts are of the messages read.
+        record["skipped_to_ns"] = asm.skipped_to_ns
     record.update(
         {
             "n_messages": stats["messages"],
@@ -1193,15 +1273,33 @@ def _closing_warnings(plan: _BagPlan, asm: _Assembler) -> None:
 
 
 def _bag_pieces(
-    plan: _BagPlan, source: Any, asm: _Assembler, record: dict[str, Any], chunk_rows: int | None
+    plan: _BagPlan,
+    source: Any,
+    asm: _Assembler,
+    record: dict[str, Any],
+    chunk_rows: int | None,
+    windows: tuple[WindowSpec, ...] = (),
 ) -> Iterator[Log]:
-    """Decode the topic batch by batch into `asm`'s pieces; close the source; record and warn."""
+    """Decode the topic batch by batch into `asm`'s pieces; close the source; record and warn.
+
+    With `windows` and an indexed MCAP file, once the first piece is out (the log's first sample
+    is the origin of relative windows) the chunks before the earliest window are skipped.
+    """
     decoder = _BagDecoder(plan)
+    seek = source.chunk_seek(plan.topic) if windows and isinstance(source, _McapSource) else None
+    asm.seeks = seek is not None
     try:
         limit = BATCH_MESSAGES if chunk_rows is None else max(256, min(BATCH_MESSAGES, chunk_rows))
-        for batch in track(source.batches(plan.topic, limit), desc="read bag", unit="batch"):
+        batches = (
+            source.batches(plan.topic, limit) if seek is None else source.batches(plan.topic, limit, seek)
+        )
+        for batch in track(batches, desc="read bag", unit="batch"):
             dec = decoder.decode(batch)
-            yield from asm.push(batch, dec)
+            for piece in list(asm.push(batch, dec)):
+                yield piece
+                if seek is not None:
+                    yield from _skip_to_window(seek, plan, asm, windows, int(piece.t_ns[0]))
+                    seek = None
         for text in source.warnings:
             log_warning(asm.warnings, text)
         _check_read_any(plan, source, decoder.stats["messages"])
@@ -1213,6 +1311,53 @@ def _bag_pieces(
             source.close()
     _record_bag_counts(record, plan, decoder.stats, asm)
     _closing_warnings(plan, asm)
+
+
+def _skip_to_window(
+    seek: _ChunkSeek, plan: _BagPlan, asm: _Assembler, windows: tuple[WindowSpec, ...], t_first: int
+) -> Iterator[Log]:
+    """Skip the chunks that end before the earliest window (given the log's first sample)."""
+    target = _seek_target_ns(windows, t_first)
+    found = None if target is None else _chunk_at(seek, plan, target)
+    if found is not None:
+        yield from asm.skip(found[1])
+        seek.to = found[0]
+
+
+def _chunk_at(seek: _ChunkSeek, plan: _BagPlan, target: int) -> tuple[int, int] | None:
+    """(index, earliest stamp) of the first chunk not yet read whose latest stamp reaches
+    `target`, by bisection; the last chunk is always read (the log's end stays known). None when
+    nothing is skipped, or the probed stamps do not increase from chunk to chunk."""
+    decoder = _BagDecoder(plan)  # its own counts: the probes are not the read
+    spans: dict[int, tuple[int, int] | None] = {}
+
+    def span(k: int) -> tuple[int, int] | None:
+        if k not in spans:
+            batch = seek.file._chunk_batch(seek.topic, k)
+            if batch is None:
+                spans[k] = None
+            else:
+                dec = decoder.decode(batch)
+                stamp = np.where(dec.stamp_ns == 0, batch.log_time, dec.stamp_ns)
+                spans[k] = (int(stamp.min()), int(stamp.max()))
+        return spans[k]
+
+    lo, hi = seek.next, seek.n_chunks - 1
+    nearest = span(lo) if lo < hi else None
+    if nearest is None or nearest[1] >= target:
+        return None  # the window starts in the next chunk already (the usual case: a window at the start)
+    while lo < hi:
+        mid = (lo + hi) // 2
+        probed = span(mid)
+        if probed is not None and probed[1] < target:
+            lo = mid + 1
+        else:
+            hi = mid
+    known = sorted((k, v) for k, v in spans.items() if v is not None)
+    first = span(lo)
+    if lo <= seek.next or first is None or any(a[1][1] > b[1][1] for a, b in itertools.pairwise(known)):
+        return None
+    return lo, first[0]
 
 
 def _with_origin(pieces: Iterator[Log], record: dict[str, Any]) -> Iterator[Log]:
@@ -1254,6 +1399,12 @@ def iter_bag(
     warnings: list[str] = []
     notes: list[str] = []
     record, meta = _bag_ingest_record(plan, warnings, notes)
+    seekable = isinstance(source, _McapSource) and source.chunk_seek(plan.topic) is not None
+    windows = config.windows if seekable else ()
+    if chunk_rows is None and windows and all(w.start_s is not None for w in windows):
+        # A window that may start late is read as a stream (sorted within the reorder window),
+        # so that its first piece, which fixes the window's origin, comes before the log's end.
+        chunk_rows = _SEEK_CHUNK_ROWS
     window = float("inf") if chunk_rows is None else float(REORDER_WINDOW_NS)
     asm = _Assembler(
         path,
@@ -1270,7 +1421,7 @@ def iter_bag(
         limits=limits,
         require_effort=require_effort,
     )
-    return LogStream(_with_origin(_bag_pieces(plan, source, asm, record, chunk_rows), record), meta)
+    return LogStream(_with_origin(_bag_pieces(plan, source, asm, record, chunk_rows, windows), record), meta)
 
 
 __all__ = ["REORDER_WINDOW_NS", "ChannelInfo", "McapFile", "iter_bag", "mcap_ros2_decoder", "rosbags_decoder"]

@@ -101,6 +101,12 @@ class MaskTracker:
         self._pending = int(m - 1 - kept[-1])
         return kept
 
+    def _forget_last_kept(self) -> None:
+        """The reader skips rows (before a time window): no masked hole spans the skip."""
+        self._last_kept_t = None
+        self._last_kept_row = None
+        self._pending = 0
+
     def summary(self) -> dict[str, int]:
         return {
             "n_read": self.n_seen,

@@ -12,6 +12,7 @@ NaN cells mask their sample (see `pipeline/logs/ingest.py`).
 
 from __future__ import annotations
 
+import logging
 import re
 from collections import Counter
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -32,8 +33,10 @@ from dynid.pipeline.logs.checks import (
     revolute_mask,
 )
 from dynid.pipeline.logs.config import DISABLED, TIME_UNITS, IngestConfig
+from dynid.pipeline.logs.csv_seek import _seek_offset, _seekable, _TimeProbe
 from dynid.pipeline.logs.log import EffortKind, Log, LogStream, read_sidecar, resolve_effort_kind
 from dynid.pipeline.logs.timeunits import infer_time_unit
+from dynid.pipeline.logs.windows import WindowSpec, _seek_target_ns
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -532,6 +535,14 @@ class _CsvChunks:
         )
         self.last_t: int | None = None
         self.row0 = 0
+        self.skipped_at: int | None = None  # rows read when the reader skipped ahead
+        self.resume_ns: int | None = None  # the first time read after the skip
+
+    def skip(self) -> None:
+        """The reader skips rows before a window: a masked run is not bridged across the skip,
+        and the counts of the record are those of the rows read (see `finish`)."""
+        self.tracker._forget_last_kept()
+        self.skipped_at = self.tracker.n_seen
 
     def piece(self, frame: pd.DataFrame) -> Log | None:
         """One chunk's piece (None when no row of it is kept)."""
@@ -596,6 +607,8 @@ class _CsvChunks:
                 )
         t_ns = time_conv(t_raw)
         self.record["time_unit"] = time_conv.unit
+        if self.skipped_at is not None and self.resume_ns is None:
+            self.resume_ns = int(t_ns[0])
         self._check_order(t_ns)
         self.last_t = int(t_ns[-1])
         return t_ns
@@ -668,6 +681,10 @@ class _CsvChunks:
         path, warnings = self.plan.path, self.warnings
         summary = self.tracker.summary()
         self.record.update(summary)
+        if self.skipped_at is not None:
+            # The rows before the window were not read: the counts above are of the rows read,
+            # from this time on.
+            self.record["skipped_to_ns"] = self.resume_ns
         if self.limit_checker is not None:
             self.limit_checker.finish(warnings)
         if summary["n_read"] == 0:
@@ -683,14 +700,11 @@ class _CsvChunks:
                 warnings,
                 f"{path}: dropped {summary['n_masked']} of {summary['n_read']} rows with empty or NaN cells",
             )
-        t_first, last_t = self.tracker.t_first, self.last_t
-        if (
-            self.time_conv.unit == "s"
-            and t_first is not None
-            and last_t is not None
-            and summary["n_read"] > 1
-        ):
-            period = (last_t - t_first) / max(summary["n_read"] - 1, 1) * 1e-9
+        t_first, last_t, n_rows = self.tracker.t_first, self.last_t, summary["n_read"]
+        if self.skipped_at is not None:
+            t_first, n_rows = self.resume_ns, n_rows - self.skipped_at
+        if self.time_conv.unit == "s" and t_first is not None and last_t is not None and n_rows > 1:
+            period = (last_t - t_first) / max(n_rows - 1, 1) * 1e-9
             if not 1e-5 <= period <= 1.0:
                 log_warning(
                     warnings,
@@ -698,25 +712,169 @@ class _CsvChunks:
                 )
 
 
-def _csv_pieces(plan: _CsvPlan, chunks: _CsvChunks, chunk_rows: int | None) -> Iterator[Log]:
-    """Read the file chunk by chunk through `chunks`, then run its closing checks."""
+def _csv_frames(plan: _CsvPlan, chunk_rows: int | None) -> Iterable[pd.DataFrame]:
+    """The file's rows as data frames from its start: one, or of `chunk_rows` rows each."""
+    import pandas as pd
+
+    if chunk_rows is None:
+        return [pd.read_csv(plan.path, usecols=plan.usecols, **plan.read_kw)]
+    return pd.read_csv(plan.path, usecols=plan.usecols, chunksize=chunk_rows, **plan.read_kw)
+
+
+def _read_frames(frames: Iterable[pd.DataFrame], chunks: _CsvChunks) -> Iterator[Log]:
+    for frame in track(frames, desc="read csv", unit="chunk"):
+        piece = chunks.piece(frame)
+        if piece is not None:
+            yield piece
+
+
+def _csv_pieces(
+    plan: _CsvPlan,
+    chunks: _CsvChunks,
+    chunk_rows: int | None,
+    windows: tuple[WindowSpec, ...] = (),
+    fresh: Callable[[], _CsvChunks] | None = None,
+) -> Iterator[Log]:
+    """Read the file chunk by chunk through `chunks`, then run its closing checks.
+
+    With `windows` and a file that allows it, the rows before the earliest window are skipped
+    (`_seeking_pieces`); `fresh` makes the state of a read from the start, for its messages.
+    """
     import pandas as pd
 
     try:
-        frames: Iterable[pd.DataFrame]
-        if chunk_rows is None:
-            frames = [pd.read_csv(plan.path, usecols=plan.usecols, **plan.read_kw)]
+        if windows and fresh is not None and _may_seek(plan, chunks, chunk_rows):
+            yield from _seeking_pieces(plan, chunks, chunk_rows, windows, fresh)
         else:
-            frames = pd.read_csv(plan.path, usecols=plan.usecols, chunksize=chunk_rows, **plan.read_kw)
-        for frame in track(frames, desc="read csv", unit="chunk"):
-            piece = chunks.piece(frame)
-            if piece is not None:
-                yield piece
+            yield from _read_frames(_csv_frames(plan, chunk_rows), chunks)
     except pd.errors.ParserError as exc:
         raise LogFormatError(f"cannot parse the CSV ({str(exc).splitlines()[0]})", path=plan.path) from None
     except UnicodeDecodeError:
         raise LogFormatError("the file is not UTF-8 text", path=plan.path) from None
     chunks.finish()
+
+
+_SEEK_CHUNK_ROWS = 20_000
+"""Rows per chunk of a read that seeks for `read_log` (which reads a file as one chunk; the last
+chunk may run this far past the window's end)."""
+
+
+def _may_seek(plan: _CsvPlan, chunks: _CsvChunks, chunk_rows: int | None) -> bool:
+    """Whether the file's rows can be sought by bisection (see `csv_seek`).
+
+    `read_log` reads a file as one chunk, whose time unit, when inferred, comes from all of its
+    rows: that read does not seek, so the unit stays the one the whole file gives.
+    """
+    if chunk_rows is None and chunks.time_conv.unit is None:
+        return False
+    return _seekable(plan.path, str(plan.read_kw["sep"]))
+
+
+def _seeking_pieces(
+    plan: _CsvPlan,
+    chunks: _CsvChunks,
+    chunk_rows: int | None,
+    windows: tuple[WindowSpec, ...],
+    fresh: Callable[[], _CsvChunks],
+) -> Iterator[Log]:
+    """The first rows (the log's first sample is the origin of relative windows), then the rows
+    from a little before the earliest window.
+
+    Rows after a skip have no known row number: an error there is found again by a read from
+    the start (`_replay`), so it names the row as a full read does.
+    """
+    import pandas as pd
+
+    rows = chunk_rows or _SEEK_CHUNK_ROWS
+    with pd.read_csv(plan.path, usecols=plan.usecols, chunksize=rows, **plan.read_kw) as frames:
+        head = _head_piece(frames, chunks, rows)
+        if head is None:
+            return
+        yield head
+        target = _seek_target_ns(windows, int(head.t_ns[0]))
+        offset = None if target is None else _csv_offset(plan, chunks, target)
+        if offset is None:
+            yield from _read_frames(frames, chunks)
+            return
+    chunks.skip()
+    try:
+        yield from _read_frames(_frames_from(plan, offset, rows), chunks)
+    except (LogFormatError, SignalError, pd.errors.ParserError):
+        _replay(plan, fresh(), chunk_rows)
+        raise
+
+
+_HEAD_ROWS = 4_096
+"""Rows read before a seek when the time unit is known (an inferred unit needs the first chunk)."""
+
+
+def _head_piece(frames: Any, chunks: _CsvChunks, rows: int) -> Log | None:
+    """The first piece with a kept row, from short chunks when the time unit is known (an
+    inferred one comes from the first chunk, as in a read from the start); None at the end."""
+    size = rows if chunks.time_conv.unit is None else min(rows, _HEAD_ROWS)
+    while True:
+        try:
+            frame = frames.get_chunk(size)
+        except StopIteration:
+            return None
+        piece = chunks.piece(frame)
+        if piece is not None:
+            return piece
+
+
+def _csv_offset(plan: _CsvPlan, chunks: _CsvChunks, target: int) -> int | None:
+    """The byte offset to read on from, a line before `target` (ns) and after what was read."""
+    conv = chunks.time_conv
+    assert conv.unit is not None
+    assert chunks.last_t is not None
+    scale = float(TIME_UNITS[conv.unit])
+    first, base = conv.first, conv.base_ns or 0
+
+    def to_ns(value: float) -> float:
+        return value * scale if first is None else base + (value - first) * scale
+
+    header, columns = _data_start(plan)
+    time_raw = plan.mapping.raw[plan.mapping.time_col]
+    if time_raw not in columns:
+        return None
+    sep = str(plan.read_kw["sep"])
+    probe = _TimeProbe(None if sep == r"\s+" else sep, plan.config.decimal, columns.index(time_raw), to_ns)
+    return _seek_offset(plan.path, probe, header, target, chunks.last_t)
+
+
+def _data_start(plan: _CsvPlan) -> tuple[int, list[str]]:
+    """The byte offset of the first data line and the file's column names as pandas gives them."""
+    import pandas as pd
+
+    if plan.read_kw.get("names") is not None:
+        return 0, [str(c) for c in plan.read_kw["names"]]
+    with open(plan.path, "rb") as fh:
+        start = len(fh.readline())
+    return start, [str(c) for c in pd.read_csv(plan.path, nrows=0, **plan.read_kw).columns]
+
+
+def _frames_from(plan: _CsvPlan, offset: int, rows: int) -> Iterator[pd.DataFrame]:
+    """The file's rows from byte `offset` (a line's start) as data frames of `rows` rows."""
+    import pandas as pd
+
+    _, columns = _data_start(plan)
+    kw: dict[str, Any] = {**plan.read_kw, "header": None, "names": columns}
+    with open(plan.path, "rb") as fh:
+        fh.seek(offset)
+        yield from pd.read_csv(fh, usecols=plan.usecols, chunksize=rows, **kw)
+
+
+def _replay(plan: _CsvPlan, chunks: _CsvChunks, chunk_rows: int | None) -> None:
+    """Read the file from its start with fresh state, its warnings silenced (they were given):
+    raises the first error a full read meets, the one to report."""
+    quiet = logging.getLogger("dynid.ingest")
+    was = quiet.disabled
+    quiet.disabled = True
+    try:
+        for _ in _read_frames(_csv_frames(plan, chunk_rows), chunks):
+            pass
+    finally:
+        quiet.disabled = was
 
 
 def iter_csv(
@@ -754,4 +912,9 @@ def iter_csv(
     source = str(sidecar.get("source") or path) if sidecar else str(path)
     plan = _CsvPlan(path, joint_names, config, mapping, read_kw, rev, kind, source, meta, refuse_missing)
     chunks = _CsvChunks(plan, time_conv, record, limits)
-    return LogStream(_csv_pieces(plan, chunks, chunk_rows), meta)
+
+    def fresh() -> _CsvChunks:
+        conv, _ = _time_converter(path, mapping, config, sidecar)
+        return _CsvChunks(plan, conv, {**record, "warnings": []}, limits)
+
+    return LogStream(_csv_pieces(plan, chunks, chunk_rows, config.windows, fresh), meta)

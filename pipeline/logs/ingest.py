@@ -117,7 +117,9 @@ def _open_reader(
     if fmt == "parquet":
         from dynid.pipeline.logs.parquet import iter_parquet
 
-        return iter_parquet(path, joint_names, chunk_rows=chunk_rows, require_effort=require_effort)
+        return iter_parquet(
+            path, joint_names, chunk_rows=chunk_rows, require_effort=require_effort, windows=config.windows
+        )
     if fmt == "csv":
         return iter_csv(
             path,

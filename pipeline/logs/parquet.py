@@ -24,10 +24,15 @@ import numpy as np
 from dynid.pipeline.common.atomic import to_jsonable
 from dynid.pipeline.errors import LogFormatError
 from dynid.pipeline.logs.log import SIGNALS, AtomicLogWriter, EffortKind, Log, LogStream
+from dynid.pipeline.logs.windows import WindowSpec, _seek_target_ns
 
 META_KEY = b"dynid"
 INSTALL_HINT = "Install pyarrow (pip install 'dynid[parquet]'), or use a .csv path"
 _RESERVED = ("joint_names", "effort_kind", "source", "t0_ns")
+_SEEK_BATCH_ROWS = 20_000
+"""Rows per batch of a windowed `read_log` (its last batch may run this far past the window)."""
+_ROW_GROUP_ROWS = 65_536
+"""Rows per row group written at most: a window's read skips the groups before it."""
 
 
 def is_parquet(path: str | Path) -> bool:
@@ -49,8 +54,9 @@ class LogParquetWriter(AtomicLogWriter):
     """Stream the pieces of one log into a canonical Parquet file, atomically.
 
     The interface of `pipeline.logs.log.LogCsvWriter`: `add` pieces, then `commit(meta)`, or
-    `abort`; one row group per piece, memory that of one piece; the metadata goes into the
-    file's key-value metadata.
+    `abort`; row groups of one piece each, split at `_ROW_GROUP_ROWS` rows (a window's read
+    skips the groups before it); memory that of one piece; the metadata goes into the file's
+    key-value metadata.
     """
 
     def _open(self, tmp: Path) -> None:
@@ -65,7 +71,8 @@ class LogParquetWriter(AtomicLogWriter):
         arrays = [self.pa.array(np.asarray(piece.t_ns, dtype=np.int64)), self.pa.array(t)]
         for arr in values:
             arrays.extend(self.pa.array(np.ascontiguousarray(arr[:, k])) for k in range(arr.shape[1]))
-        self._writer.write_table(self.pa.Table.from_arrays(arrays, schema=self.schema))
+        table = self.pa.Table.from_arrays(arrays, schema=self.schema)
+        self._writer.write_table(table, row_group_size=_ROW_GROUP_ROWS)
 
     def _finish(self, meta: dict[str, object]) -> None:
         self._writer.add_key_value_metadata(
@@ -179,8 +186,15 @@ class _ParquetBatches:
         self.plan = plan
         self.record = record
         self.last: int | None = None
+        self.first: int | None = None
         self.row0 = 0
         self.n = 0
+        self.skipped = 0
+
+    def skip(self, rows: int) -> None:
+        """`rows` rows of the file are not read (a row group before the windows)."""
+        self.row0 += rows
+        self.skipped += rows
 
     def piece(self, batch: Any) -> Log | None:
         """One batch's piece (None for an empty batch)."""
@@ -195,6 +209,8 @@ class _ParquetBatches:
             k = int(np.argmax(d <= 0)) + (0 if self.last is None else -1)
             raise LogFormatError(f"time does not increase at row {self.row0 + k + 2}", path=plan.path)
         self.last = int(t_ns[-1])
+        if self.first is None:
+            self.first = int(t_ns[0])
         if self.record["t_origin_ns"] is None:
             self.record["t_origin_ns"] = int(t_ns[0])
         arrays = {
@@ -231,18 +247,38 @@ class _ParquetBatches:
         """After the last batch: refuse an empty file, record the counts."""
         if self.n == 0:
             raise LogFormatError("the file has no rows", path=self.plan.path)
-        self.record.update({"n_read": self.n, "n_kept": self.n, "n_masked": 0})
+        # Skipped row groups are counted from their metadata: the counts are the file's.
+        n = self.n + self.skipped
+        self.record.update({"n_read": n, "n_kept": n, "n_masked": 0})
 
 
 def _parquet_pieces(
-    pq: Any, plan: _ParquetPlan, batches: _ParquetBatches, chunk_rows: int | None
+    pq: Any,
+    plan: _ParquetPlan,
+    batches: _ParquetBatches,
+    chunk_rows: int | None,
+    windows: tuple[WindowSpec, ...] = (),
 ) -> Iterator[Log]:
-    """Read the file batch by batch through `batches`, then close the record."""
+    """Read the file batch by batch through `batches`, then close the record.
+
+    With `windows`, the first row group is read (the log's first sample is the origin of
+    relative windows), then the row groups whose last time stamp lies before the earliest window
+    are skipped: their statistics say so without reading them.
+    """
     path = plan.path
     try:
-        for batch in pq.ParquetFile(str(path)).iter_batches(
-            batch_size=chunk_rows or 1_000_000, columns=plan.columns
-        ):
+        source = pq.ParquetFile(str(path))
+        # `read_log` reads the file in one batch, but a read that seeks stops after the window.
+        whole = _SEEK_BATCH_ROWS if windows else 1_000_000
+        kw = {"batch_size": chunk_rows or whole, "columns": plan.columns}
+        groups = list(range(source.num_row_groups))
+        if windows and len(groups) > 1:
+            for batch in source.iter_batches(row_groups=groups[:1], **kw):
+                piece = batches.piece(batch)
+                if piece is not None:
+                    yield piece
+            groups = _groups_from(source, groups[1:], batches, windows)
+        for batch in source.iter_batches(row_groups=groups, **kw):
             piece = batches.piece(batch)
             if piece is not None:
                 yield piece
@@ -253,14 +289,36 @@ def _parquet_pieces(
     batches.finish()
 
 
+def _groups_from(
+    source: Any, groups: list[int], batches: _ParquetBatches, windows: tuple[WindowSpec, ...]
+) -> list[int]:
+    """The row groups from the first one that may hold the earliest window; the rows of those
+    skipped are counted into `batches` (row numbers in messages and the counts stay the file's)."""
+    target = None if batches.first is None else _seek_target_ns(windows, batches.first)
+    if target is None:
+        return groups
+    meta = source.metadata
+    column = meta.schema.names.index("t_ns")
+    for k, group in enumerate(groups[:-1]):  # the last one is always read: the log's end stays known
+        stats = meta.row_group(group).column(column).statistics
+        if stats is None or not stats.has_min_max or int(stats.max) >= target:
+            return groups[k:]
+        batches.skip(meta.row_group(group).num_rows)
+    return groups[-1:]
+
+
 def iter_parquet(
     path: str | Path,
     joint_names: tuple[str, ...],
     *,
     chunk_rows: int | None = 200_000,
     require_effort: bool = False,
+    windows: tuple[WindowSpec, ...] = (),
 ) -> LogStream:
     """Read a canonical Parquet log (see the module docstring) as time-ordered pieces.
+
+    `windows`: the time windows that will be kept (`windows.apply_windows` filters them);
+    row groups that end before the earliest one are not read.
 
     Raises
     ------
@@ -281,4 +339,4 @@ def iter_parquet(
     record, meta = _parquet_ingest_record(path, meta_file)
     source = str(meta_file.get("source") or path)
     plan = _ParquetPlan(path, joint_names, wanted, present, kind, source, meta)
-    return LogStream(_parquet_pieces(pq, plan, _ParquetBatches(plan, record), chunk_rows), meta)
+    return LogStream(_parquet_pieces(pq, plan, _ParquetBatches(plan, record), chunk_rows, windows), meta)

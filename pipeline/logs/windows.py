@@ -149,11 +149,29 @@ def _past_every_window(bounds: list[tuple[int | None, int | None]], t_ns: int | 
     return t_ns > max(hi for _, hi in bounds if hi is not None)
 
 
+_SEEK_MARGIN_NS = _NS
+"""Readers that seek start this long before the earliest window (bags: the reorder window)."""
+
+
+def _seek_target_ns(windows: tuple[WindowSpec, ...], t_first_ns: int) -> int | None:
+    """Where a reader may start, given the log's first sample: a margin before the earliest window.
+
+    None when nothing can be skipped (no window, or one open at its start). Everything before
+    the target lies before every window (times only increase), so `apply_windows` would drop it.
+    """
+    starts = [w.bounds_ns(t_first_ns)[0] for w in windows]
+    if not starts or any(lo is None for lo in starts):
+        return None
+    return min(lo for lo in starts if lo is not None) - _SEEK_MARGIN_NS
+
+
 def apply_windows(stream: LogStream, windows: tuple[WindowSpec, ...], path: str | Path) -> LogStream:
     """Keep the samples inside any of `windows` (all of them when there is none).
 
     The first sample of the unfiltered stream is the origin of relative windows; once the stream
-    is past the end of every window the log is not read further. The ingest
+    is past the end of every window the log is not read further. The readers of indexed files
+    also skip what lies before the earliest window (`_seek_target_ns`), so this filter sees
+    the file's first piece, then pieces from a little before the window. The ingest
     record (the stream's ``ingest`` or ``read`` document) gains ``"windows"``: per window its
     spelling, its absolute bounds in ns and the samples it kept.
 
