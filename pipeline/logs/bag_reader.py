@@ -1400,8 +1400,8 @@ def iter_bag(
     notes: list[str] = []
     record, meta = _bag_ingest_record(plan, warnings, notes)
     seekable = isinstance(source, _McapSource) and source.chunk_seek(plan.topic) is not None
-    windows = config.windows if seekable else ()
-    if chunk_rows is None and windows and all(w.start_s is not None for w in windows):
+    windows = config.windows if seekable and all(w.start_s is not None for w in config.windows) else ()
+    if chunk_rows is None and windows:
         # A window that may start late is read as a stream (sorted within the reorder window),
         # so that its first piece, which fixes the window's origin, comes before the log's end.
         chunk_rows = _SEEK_CHUNK_ROWS
