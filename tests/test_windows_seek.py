@@ -261,3 +261,23 @@ def test_identify_predict_differentiate_write_the_same_bytes(logs, robot, tmp_pa
         # The window "200:" of predict reads to the end: its counts are of what was read.
         doc_a, doc_b = json.loads(a), json.loads(b)
         assert doc_a == doc_b, name
+
+
+def test_an_mcap_whose_receive_clock_is_not_its_stamps_clock_seeks_by_stamps(logs, tmp_path, monkeypatch):
+    """The chunk index holds log times (receive clock); the bisection reads stamps, so a bag whose
+    clocks differ (simulated time in the stamps) is sought as well, and gives the same samples."""
+    paths, model = logs
+    whole = read_log(paths["mcap"], model.joint_names)
+    receive = whole.t_ns + 10**18  # another clock, far from the stamps'
+    moved = tmp_path / "clocks.mcap"
+    write_jointstate_mcap(moved, whole, log_time_ns=receive)
+    counts = _count_reads(monkeypatch)
+    config = IngestConfig(window=("200:210",))
+    seeking = _read(moved, model.joint_names, config, CHUNK_ROWS)
+    read_chunks = counts["mcap"]
+    monkeypatch.setattr(bag_reader._McapSource, "chunk_seek", lambda self, topic: None)
+    full = _read(moved, model.joint_names, config, CHUNK_ROWS)
+    for a, b in zip(seeking[:4], full[:4], strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert seeking[4] == full[4]
+    assert read_chunks < 0.5 * (counts["mcap"] - read_chunks)

@@ -15,6 +15,11 @@ per-message and schema-driven fallbacks).
 A rosbag2 directory with MCAP storage (Iron and later) is read the same way, file by file; sqlite3
 storage (`.db3`, Humble's default) and per-message compression go through `rosbags`.
 
+A time window of an indexed file (one MCAP file with its chunk index) skips the chunks before it:
+once the first piece is out (its first sample is the origin of relative windows), a bisection
+over the chunks, decoding the stamps of a few, finds the first chunk whose latest stamp reaches a
+second before the window (stamps, not the index's log times: a bag's clocks may differ).
+
 Time and order
 --------------
 Sample time is `header.stamp` (the controller's update time); a zero stamp falls back to the MCAP

@@ -8,6 +8,9 @@ joints. The delimiter is sniffed from the header (UR's RTDE client writes spaces
 Strictness: a CSV is a controller's own record, so time going backwards or a repeated time stamp
 is an error naming the row (unlike bags, whose receive order is legitimately jittered). Empty or
 NaN cells mask their sample (see `pipeline/logs/ingest.py`).
+
+A time window skips the rows before it where the file allows (`csv_seek.py`): after the first
+rows, the read goes on from a line found by bisection on byte offsets, a second before the window.
 """
 
 from __future__ import annotations

@@ -9,7 +9,8 @@ schema metadata key ``dynid`` (JSON), so one file travels alone.
 Parquet is columnar and compressed (zstd here): an hour of 1 kHz 7-joint states is read several
 times faster than the CSV, and a reader takes only the columns it needs. pyarrow is an optional
 dependency (``pip install 'dynid[parquet]'``); without it a ``.parquet`` path is refused with that
-hint, and everything else works.
+hint, and everything else works. Row groups hold at most `_ROW_GROUP_ROWS` rows, and a time
+window's read skips those whose ``t_ns`` statistics end before it.
 """
 
 from __future__ import annotations
