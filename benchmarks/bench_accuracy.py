@@ -15,8 +15,9 @@ fitted on. Rows per case:
   candidates); `best fixed` is the grid's lowest score, the best fixed cutoff in hindsight, and
   `default/best` the ratio the issue's target puts at ≤ 1.05;
 - `CV`: the cross-validation model.json records (`cutoff_selection`), within the fit's own logs:
-  per joint its curve (held-out error per candidate), the cutoff chosen (the one-standard-error
-  rule) and the curve's minimum, and the chosen candidate's CV error over the minimum's;
+  per joint its curve (held-out error per candidate, pooled over the folds), the cutoff chosen
+  (the one-standard-error rule) and the minimum the rule starts from (of the folds' mean error,
+  `best_hz`), and the chosen candidate's pooled error over the minimum's;
 - `--cutoff W (CV's widest)`: the widest of the CV's per-joint choices on every joint (a
   diagnostic: what choosing per joint costs or gains against one cutoff);
 - `--min-speed V` for V in `MIN_SPEEDS` (0.02 is the default) with the default cutoff: the score
@@ -497,7 +498,7 @@ def _cv_lines(model_json: Path) -> None:
         curve = " ".join(f"{100 * e:7.3f}{m:2s}" for e, m in zip(err[:, j], marks, strict=True))
         excess = err[list(cands).index(chosen), j] / err[list(cands).index(best), j] - 1
         print(
-            f"      joint {j + 1}: {curve}  chosen {chosen:g} Hz, minimum {best:g} Hz, +{100 * excess:.1f} %"
+            f"      joint {j + 1}: {curve}  chosen {chosen:g} Hz, minimum {best:g} Hz, {100 * excess:+.1f} %"
         )
 
 
