@@ -386,7 +386,7 @@ def simulated_case(robot: str, case: str, files: dict[str, Path], iv: bool) -> C
         f"{robot}: {SIM_LABELS[case]}",
         files["urdf"],
         [str(files["train"]), *fit_options],
-        [str(files["val"])],
+        [str(files["val"]), *fit_options],
         rate_hz=1000.0 / LOGGER_DECIMATION if case == "current" else 1000.0,
         truth=files["val_clean"],
         extra_rows=extra,

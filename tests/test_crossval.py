@@ -87,7 +87,10 @@ def _held_out_error(robot_path, fit, check, differentiation, out):
         differentiation=differentiation,
         config=IdentifyConfig(options=options, states="none"),
     )
-    checked = validate(model, result.model_file, check, IngestConfig(), model_path=out / "model.json")
+    # The fit's cutoffs replayed: this judges the fit's choice, not the prediction's own.
+    checked = validate(
+        model, result.model_file, check, IngestConfig(), model_path=out / "model.json", choose_cutoff=False
+    )
     return float(checked.errors.rel_rms.max()), result.model_file
 
 

@@ -2,7 +2,8 @@
 
 Thresholds under test (`estimation.effort_checks`): the share of the robot file's g(q) in the
 efforts is ≈ 1 for joint torques whatever the file's mass error (±30 %) and friction, ≈ 0 with
-gravity removed, refused below 0.2; a consistent per-joint gain beyond a factor 10^0.5 warns.
+gravity removed, refused below 0.4 (a driver's own model may leave a quarter of g); a consistent
+per-joint gain beyond a factor 10^0.5 warns.
 """
 
 from __future__ import annotations
@@ -200,7 +201,7 @@ def test_real_kuka_torques_pass_and_fire_without_gravity(kuka_dir, number):
     assert check.gravity_joints.tolist() == [False, True, False, True, False, False, False]
     shares = check.gravity_share[check.share_decided]
     assert shares.size == 2
-    assert np.all(shares > 1 - 4 * GRAVITY_SHARE_MIN), shares  # 1.3–1.5 seen
+    assert np.all(shares > 2 * GRAVITY_SHARE_MIN), shares  # 1.3–1.5 seen
     assert not check.gravity_compensated
     assert not check.wrong_units
     # The same states with g(q) of the robot file removed (as a driver would remove its own).
@@ -217,6 +218,19 @@ def test_real_kuka_torques_pass_and_fire_without_gravity(kuka_dir, number):
         )
     )
     assert check_efforts(model, compensated, RowSelection()).gravity_compensated
+    # A driver whose own model is 25 % light (payload, mass error) leaves a quarter of g in.
+    partly = EffortSamples(model.n_dof)
+    partly.add(
+        Log(
+            np.arange(q.shape[0], dtype=np.int64),
+            model.joint_names,
+            q,
+            qd,
+            qdd,
+            effort - 0.75 * gravity_vector(model, q),
+        )
+    )
+    assert check_efforts(model, partly, RowSelection()).gravity_compensated
 
 
 def test_real_franka_torques_pass(tmp_path, robots_dir):

@@ -49,7 +49,9 @@ def chain(tmp_path_factory, robots_dir):
     write_log_csv(log, Log(t_ns, model.joint_names, q, effort=tau, source="test"))
     states = folder / "states.csv"
     _run("differentiate", robot, log, "-o", states)
-    _run("identify", robot, log, "-o", folder / "id")
+    # A cutoff given to identify: predict replays it (a cross-validated fit lets predict choose the
+    # cutoff on the predicted log's own torque, `stages.prediction_cutoff`).
+    _run("identify", robot, log, "-o", folder / "id", "--cutoff", "10")
     _run("predict", robot, folder / "id" / "model.json", log, "-o", folder / "pred.csv")
     _run("predict", robot, folder / "id" / "model.json", states, "-o", folder / "pred_states.csv")
     return folder

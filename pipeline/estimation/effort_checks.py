@@ -17,7 +17,7 @@ torque. The friction columns take friction (whose nominal values a robot file ra
 out of the comparison; a wrong mass (±30 %) scales a and b alike, so their ratio stays near 1.
 The gravity share s_j = a_j/b_j is then about 1 for joint torques and about 0 with gravity
 removed (the driver's g, not the file's, was subtracted: a residual of the order of the file's
-mass error ≪ `GRAVITY_SHARE_MIN`). Measured only on the joints where gravity matters (RMS of
+mass error, below `GRAVITY_SHARE_MIN`). Measured only on the joints where gravity matters (RMS of
 g_j at least `GRAVITY_JOINT_FRACTION` of the largest joint's) and where the fit decides it
 (σ(b)/b and σ(a)/b small); the efforts look gravity-compensated when every such joint has
 s_j < `GRAVITY_SHARE_MIN`.
@@ -46,10 +46,12 @@ logger = logging.getLogger("dynid.effort_checks")
 SAMPLES_MAX = 4096
 """The checks use between SAMPLES_MAX/2 and SAMPLES_MAX samples, evenly strided over the logs."""
 
-GRAVITY_SHARE_MIN = 0.2
+GRAVITY_SHARE_MIN = 0.4
 """Below this share of the nominal g(q) (relative to the rest of the model) on every gravity
 joint, the efforts look gravity-compensated. Joint torques give 1 within the file's mass error
-(0.7–1.4 for ±30 %); gravity removed gives 0 within the driver's model error."""
+(0.7–1.4 for ±30 %; measured 0.71–1.11 on the KUKA and Franka logs and 0.82–0.95 on simulated
+UR5/Panda runs); gravity removed gives 0 within the driver's model error (a simulated UR5 whose
+driver model lacked a 1.2 kg payload and a ±25 % mass error: 0.12 and 0.22)."""
 
 GRAVITY_JOINT_FRACTION = 0.2
 """A joint counts as a gravity joint when the RMS of its g is at least this fraction of the

@@ -8,23 +8,23 @@ length.
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from dynid.pipeline.common.atomic import atomic_path
-from dynid.pipeline.common.blas import single_threaded_blas
-from dynid.pipeline.dynamics.regressor import column_names, regressor_chunks
+from dynid.pipeline.dynamics.regressor import column_names
 from dynid.pipeline.errors import ModelFileError, SignalError
 from dynid.pipeline.estimation.estimate import JointErrors, JointErrorSums
 from dynid.pipeline.estimation.model_file import ModelFile, file_sha256
 from dynid.pipeline.estimation.sections import JointError, ValidationEntry
 from dynid.pipeline.logs.config import IngestConfig
 from dynid.pipeline.logs.fastcsv import format_rows
-from dynid.pipeline.logs.log import Log
 from dynid.pipeline.model.robot import RobotModel
 from dynid.pipeline.report.render import JOINT_ERROR_HEADER, joint_error_rows, text_table
+from dynid.pipeline.stages.predict_rows import predicted_torque
+from dynid.pipeline.stages.prediction_cutoff import PredictionCutoff, choose_prediction_cutoff
 from dynid.pipeline.stages.states import Derivatives, StatesRecipe, log_states, replay_recipe
 
 logger = logging.getLogger("dynid.predict")
@@ -102,23 +102,32 @@ def model_recipe(
     return replay_recipe(mf.differentiation, derivatives=derivatives, model_path=model_path)
 
 
-def predict_piece(model: RobotModel, mf: ModelFile, piece: Log) -> np.ndarray:
-    """Predicted torques (m, n) of one state piece."""
-    assert piece.velocity is not None
-    assert piece.acceleration is not None
-    n = model.n_dof
-    out = np.empty((piece.n_samples, n))
-    # The values spread over every standard column (zero elsewhere): one product with the rows
-    # as they come, instead of copying the selected columns out first.
-    theta = np.zeros(len(column_names(model, mf.options)))
-    theta[mf.standard_columns] = mf.values
-    chunks = regressor_chunks(model, piece.position, piece.velocity, piece.acceleration, mf.options)
-    # One BLAS thread: the products are narrow, and on a loaded 2-core machine threaded BLAS
-    # made `predict` of 60 s of a 7-joint arm 2.2–2.8 s instead of 1.2–1.5 s.
-    with single_threaded_blas():
-        for sl, rows in chunks:
-            out[sl] = (rows @ theta).reshape(sl.stop - sl.start, n)
-    return out
+def log_recipe(
+    model: RobotModel,
+    mf: ModelFile,
+    log_path: str | Path,
+    ingest: IngestConfig,
+    derivatives: Derivatives,
+    model_path: str | Path,
+    choose_cutoff: bool = True,
+) -> tuple[StatesRecipe, PredictionCutoff | None]:
+    """The states a prediction of `log_path` runs on: the fit's differentiation with the cutoff
+    chosen on the log's own torque (`stages.prediction_cutoff`), or replayed as the fit made it
+    (always, with `choose_cutoff` False)."""
+    choice = None
+    if choose_cutoff and derivatives is not Derivatives.LOG:
+        choice = choose_prediction_cutoff(model, mf, log_path, ingest)
+    if choice is None or mf.differentiation is None:
+        return model_recipe(mf, derivatives, model_path=model_path), None
+    config = replace(mf.differentiation, joint_cutoffs_hz=(choice.chosen_hz,) * model.n_dof)
+    fit = mf.differentiation.joint_cutoffs_hz or (mf.differentiation.cutoff_hz,)
+    logger.info(
+        "%s: states filtered at %.3g Hz, the cutoff that best predicts its own torque (the fit's: %s Hz)",
+        log_path,
+        choice.chosen_hz,
+        "/".join(f"{c:.3g}" for c in fit if c is not None),
+    )
+    return replay_recipe(config, derivatives=derivatives, model_path=model_path), choice
 
 
 def predict_to_csv(
@@ -130,6 +139,7 @@ def predict_to_csv(
     *,
     derivatives: Derivatives = Derivatives.AUTO,
     model_path: str | Path = "model.json",
+    choose_cutoff: bool = True,
 ) -> dict[str, Any]:
     """Write `t, tau_<joint>` predicted for a log (atomically); returns how the states were made.
 
@@ -139,14 +149,14 @@ def predict_to_csv(
     """
     record: dict[str, Any] = {}
     n_samples = 0
-    recipe = model_recipe(mf, derivatives, model_path=model_path)
+    recipe, choice = log_recipe(model, mf, log_path, ingest, derivatives, model_path, choose_cutoff)
     with atomic_path(output) as tmp, open(tmp, "w", encoding="utf-8", newline="\n") as fh:
         fh.write(",".join(["t"] + [f"tau_{j}" for j in model.joint_names]) + "\n")
         for segment in log_states(model, log_path, ingest, recipe):
             for piece in segment:
                 if piece.n_samples == 0:
                     continue
-                tau = predict_piece(model, mf, piece)
+                tau = predicted_torque(model, mf, piece)
                 # The canonical CSV's own formula (ns · 1e-9), so t reproduces its values exactly.
                 t = (piece.t_ns - segment.t_origin_ns).astype(np.float64) * 1e-9
                 fh.write(bytes(format_rows(np.hstack([t[:, None], tau]))).decode("ascii"))
@@ -157,6 +167,9 @@ def predict_to_csv(
         if n_samples == 0:
             raise SignalError("no samples to predict", path=log_path)
     record["n_samples"] = n_samples
+    if choice is not None:
+        record["cutoff_choice"] = choice.to_dict()
+        record["derivatives"] += choice.describe()
     return record
 
 
@@ -168,11 +181,13 @@ def validate(
     *,
     derivatives: Derivatives = Derivatives.AUTO,
     model_path: str | Path = "model.json",
+    choose_cutoff: bool = True,
 ) -> ValidationResult:
     """Per-joint torque errors of the model on a log (which must have torques)."""
     sums = JointErrorSums(tuple(model.joint_names))
     how = ""
-    for segment in log_states(model, log_path, ingest, model_recipe(mf, derivatives, model_path=model_path)):
+    recipe, choice = log_recipe(model, mf, log_path, ingest, derivatives, model_path, choose_cutoff)
+    for segment in log_states(model, log_path, ingest, recipe):
         for piece in segment:
             if piece.n_samples == 0:
                 continue
@@ -182,8 +197,10 @@ def validate(
                     path=log_path,
                     hint="Map the effort columns (--effort)",
                 )
-            sums.add(piece.effort, predict_piece(model, mf, piece))
+            sums.add(piece.effort, predicted_torque(model, mf, piece))
         how = segment.derivatives
+    if choice is not None:
+        how += choice.describe()
     if sums.rows == 0:
         raise SignalError("no samples to validate on", path=log_path)
     return ValidationResult(sums.result(), how, str(log_path))
