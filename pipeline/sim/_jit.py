@@ -68,7 +68,7 @@ if _PIPELINE is not None:
     jit = numba.njit(pipeline_class=_PIPELINE, cache=True, nogil=True, error_model="numpy")
 else:  # pragma: no cover
     jit = numba.njit(cache=True, nogil=True, error_model="numpy")
-# Small functions, and the phases of a long kernel (`bias_torque`, `mass_matrix`, `_run_block`), are
+# Small functions, and the phases of a long kernel (`bias_torque`, `mass_matrix`, `run_block`), are
 # inlined into their caller's numba IR, so the caller compiles to the loops of one body (measured:
 # the same time per lane in benchmarks/bench_simulate.py, the same bits).
 inline = numba.njit(inline="always", cache=True, nogil=True, error_model="numpy")
@@ -804,7 +804,7 @@ def forward_dynamics(
 
 
 @jit
-def _run_block(
+def run_block(
     tag: tuple[int, ...],
     parents: np.ndarray,
     kind: np.ndarray,
@@ -829,8 +829,9 @@ def _run_block(
     ubar: np.ndarray,
     ok: np.ndarray,
 ) -> None:
-    """Integrate runs lo..hi−1 as the lanes of one block (see `closed_loop`); the lanes past hi
-    repeat run hi − 1 and are dropped."""
+    """Integrate runs lo..hi−1 as the lanes of one block into x (R, 2n, K+1), ubar (R, n, K+1) and
+    ok (R,) (see `dynid.pipeline.sim.kernel.closed_loop`); the lanes past hi repeat run hi − 1 and
+    are dropped."""
     L = len(tag)
     n = pis.shape[1]
     count = hi - lo
@@ -927,68 +928,7 @@ def _command(
             u[i * L + r] = min(max(s[r], -lim), lim)
 
 
-@numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
-def closed_loop(
-    tag: tuple[int, ...],
-    parents: np.ndarray,
-    kind: np.ndarray,
-    r0: np.ndarray,
-    p0: np.ndarray,
-    axis: np.ndarray,
-    pis: np.ndarray,
-    drives: np.ndarray,
-    gravity: np.ndarray,
-    eps: float,
-    h: np.ndarray,
-    substeps: int,
-    xd: np.ndarray,
-    ff: np.ndarray,
-    kp: np.ndarray,
-    kd: np.ndarray,
-    limit: np.ndarray,
-    x0: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Every run's closed loop, in blocks of len(tag) lanes spread over numba's threads.
-
-    Returns x (R, 2n, K+1), ubar (R, n, K+1), ok (R,).
-    """
-    L = len(tag)
-    runs, n = pis.shape[0], pis.shape[1]
-    steps = h.shape[0]
-    x = np.empty((runs, 2 * n, steps + 1))
-    ubar = np.empty((runs, n, steps + 1))
-    ok = np.ones(runs, dtype=np.bool_)
-    for b in numba.prange((runs + L - 1) // L):
-        lo = b * L
-        _run_block(
-            tag,
-            parents,
-            kind,
-            r0,
-            p0,
-            axis,
-            pis,
-            drives,
-            gravity,
-            eps,
-            h,
-            substeps,
-            xd,
-            ff,
-            kp,
-            kd,
-            limit,
-            x0,
-            lo,
-            min(runs, lo + L),
-            x,
-            ubar,
-            ok,
-        )
-    return x, ubar, ok
-
-
-@numba.njit(cache=True, nogil=True, parallel=True, error_model="numpy")
+@jit
 def mass_and_gravity(
     tag: tuple[int, ...],
     q: np.ndarray,
@@ -1000,34 +940,33 @@ def mass_and_gravity(
     pi: np.ndarray,
     drives: np.ndarray,
     gravity: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """(B + B_m)(q) (N, n, n) and g(q) (N, n) for states q (N, n) of one robot, in blocks of
-    len(tag) lanes, 16 blocks per thread task."""
+    lo: int,
+    hi: int,
+    inertia: np.ndarray,
+    grav: np.ndarray,
+) -> None:
+    """(B + B_m)(q) into inertia (N, n, n) and g(q) into grav (N, n) for the states lo..hi−1 of
+    q (N, n) of one robot, in blocks of len(tag) lanes (the caller spreads ranges over threads)."""
     L = len(tag)
-    count, n = q.shape
-    inertia = np.empty((count, n, n))
-    grav = np.empty((count, n))
-    chunk = 16 * L
-    for c in numba.prange((count + chunk - 1) // chunk):
-        rot, pos, kin, fm, bias, comp, bm, _, tmp, _, moved = workspace(tag, n)
-        set_base(tag, kin, gravity)
-        ql, zero, pil = np.empty(n * L), np.zeros(n * L), np.empty(n * 10 * L)
+    n = q.shape[1]
+    rot, pos, kin, fm, bias, comp, bm, _, tmp, _, moved = workspace(tag, n)
+    set_base(tag, kin, gravity)
+    ql, zero, pil = np.empty(n * L), np.zeros(n * L), np.empty(n * 10 * L)
+    for j in range(n):
+        for e in range(10):
+            for r in range(L):
+                pil[(10 * j + e) * L + r] = pi[j, e]
+    for s in range(lo, hi, L):
+        lanes = min(hi - s, L)
         for j in range(n):
-            for e in range(10):
-                for r in range(L):
-                    pil[(10 * j + e) * L + r] = pi[j, e]
-        for lo in range(c * chunk, min(count, (c + 1) * chunk), L):
-            lanes = min(count - lo, L)
-            for j in range(n):
-                for r in range(L):
-                    ql[j * L + r] = q[lo + min(r, lanes - 1), j]
-            kinematics(tag, ql, kind, r0, p0, axis, rot, pos)
-            mass_matrix(tag, parents, kind, axis, pil, rot, pos, comp, tmp, moved, bm)
-            bias_torque(tag, zero, parents, kind, axis, pil, rot, pos, kin, fm, moved, bias)
-            for r in range(lanes):
-                for i in range(n):
-                    for j in range(n):
-                        inertia[lo + r, i, j] = bm[(n * max(i, j) + min(i, j)) * L + r]
-                    inertia[lo + r, i, i] += drives[i, 0]
-                    grav[lo + r, i] = bias[i * L + r]
-    return inertia, grav
+            for r in range(L):
+                ql[j * L + r] = q[s + min(r, lanes - 1), j]
+        kinematics(tag, ql, kind, r0, p0, axis, rot, pos)
+        mass_matrix(tag, parents, kind, axis, pil, rot, pos, comp, tmp, moved, bm)
+        bias_torque(tag, zero, parents, kind, axis, pil, rot, pos, kin, fm, moved, bias)
+        for r in range(lanes):
+            for i in range(n):
+                for j in range(n):
+                    inertia[s + r, i, j] = bm[(n * max(i, j) + min(i, j)) * L + r]
+                inertia[s + r, i, i] += drives[i, 0]
+                grav[s + r, i] = bias[i * L + r]

@@ -22,8 +22,8 @@ Tests compare it with the numpy dynamics and with Pinocchio (tests/test_sim_kern
 Runs are independent: each has its own truth (perturbed parameters) and start state, and shares
 the desired trajectory, feedforward and gains (the nominal controller on one time grid). They
 are the SIMD lanes of the compiled arithmetic (the run axis innermost, `_jit`), in blocks of 4
-lanes (one AVX2 vector of doubles) spread over threads (`numba.prange`), so a batch of K runs
-costs far less than K single runs.
+lanes (one AVX2 vector of doubles) spread over threads (Python threads: the kernel releases the
+GIL), so a batch of K runs costs far less than K single runs.
 """
 
 from __future__ import annotations
@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from dynid.pipeline.common.parallel import map_threads
 from dynid.pipeline.model.robot import JointKind, RobotModel
 
 
@@ -129,18 +130,34 @@ def mass_and_gravity(km: KernelModel, q: np.ndarray) -> tuple[np.ndarray, np.nda
     """(B + B_m) (N, n, n) and g (N, n) of run 0 of `km` at positions q (N, n)."""
     from dynid.pipeline.sim import _jit as jit  # numba is imported on first use only
 
-    return jit.mass_and_gravity(
-        jit.lane_tag(BATCH_LANES),
-        np.ascontiguousarray(q, dtype=float),
-        km.parents,
-        km.kind,
-        km.r0,
-        km.p0,
-        km.axis,
-        km.inertials[0],
-        km.drives[0],
-        km.gravity,
-    )
+    q = np.ascontiguousarray(q, dtype=float)
+    count, n = q.shape
+    inertia, grav = np.empty((count, n, n)), np.empty((count, n))
+    # One lane, as a lone run's closed loop: a simulation compiles one set of kernels.
+    tag = jit.lane_tag(1)
+
+    def states(span: tuple[int, int]) -> None:
+        jit.mass_and_gravity(
+            tag,
+            q,
+            km.parents,
+            km.kind,
+            km.r0,
+            km.p0,
+            km.axis,
+            km.inertials[0],
+            km.drives[0],
+            km.gravity,
+            *span,
+            inertia,
+            grav,
+        )
+
+    # A thread's share at least a few thousand states: a thread costs more than a short range.
+    threads = max(1, min(_threads(None), count // 4096))
+    step = max(1, -(-count // threads))
+    map_threads(states, [(lo, min(count, lo + step)) for lo in range(0, count, step)], workers=threads)
+    return inertia, grav
 
 
 @dataclass(frozen=True)
@@ -175,39 +192,51 @@ def closed_loop(
     The runs are the SIMD lanes of blocks of `lanes` (default: one alone, else `BATCH_LANES`),
     the blocks spread over at most `threads` threads (default numba's).
     """
-    import numba
     from dynid.pipeline.sim import _jit as jit  # numba is imported on first use only
 
-    runs = km.inertials.shape[0]
+    runs, n = km.inertials.shape[0], km.inertials.shape[1]
     if lanes is None:
         lanes = 1 if runs == 1 else BATCH_LANES
-    previous = numba.get_num_threads()
-    most = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]  # set by numba.config at import
-    numba.set_num_threads(max(1, min(previous if threads is None else int(threads), most)))
-    try:
-        x, ubar, ok = jit.closed_loop(
-            jit.lane_tag(lanes),
-            km.parents,
-            km.kind,
-            km.r0,
-            km.p0,
-            km.axis,
-            km.inertials,
-            km.drives,
-            km.gravity,
-            float(eps),
-            np.ascontiguousarray(h, dtype=float),
-            int(substeps),
-            np.ascontiguousarray(xd.T),
-            np.ascontiguousarray(ff.T),
-            np.ascontiguousarray(kp.transpose(2, 0, 1)),
-            np.ascontiguousarray(kd.transpose(2, 0, 1)),
-            np.ascontiguousarray(limit, dtype=float),
-            np.ascontiguousarray(x0, dtype=float),
-        )
-    finally:
-        numba.set_num_threads(previous)
+    steps = h.shape[0]
+    x, ubar = np.empty((runs, 2 * n, steps + 1)), np.empty((runs, n, steps + 1))
+    ok = np.ones(runs, dtype=np.bool_)
+    tag = jit.lane_tag(lanes)
+    args = (
+        km.parents,
+        km.kind,
+        km.r0,
+        km.p0,
+        km.axis,
+        km.inertials,
+        km.drives,
+        km.gravity,
+        float(eps),
+        np.ascontiguousarray(h, dtype=float),
+        int(substeps),
+        np.ascontiguousarray(xd.T),
+        np.ascontiguousarray(ff.T),
+        np.ascontiguousarray(kp.transpose(2, 0, 1)),
+        np.ascontiguousarray(kd.transpose(2, 0, 1)),
+        np.ascontiguousarray(limit, dtype=float),
+        np.ascontiguousarray(x0, dtype=float),
+    )
+
+    def block(lo: int) -> None:
+        jit.run_block(tag, *args, lo, min(runs, lo + lanes), x, ubar, ok)
+
+    # Python threads over blocks (the kernel releases the GIL) rather than numba's parallel loop,
+    # whose compilation took 3 s of the first run's 17 s.
+    map_threads(block, range(0, runs, lanes), workers=_threads(threads))
     return KernelResult(x, ubar, ok)
+
+
+def _threads(requested: int | None) -> int:
+    """Threads for the kernel: `requested`, or numba's count (`numba.set_num_threads`), at most
+    NUMBA_NUM_THREADS."""
+    import numba
+
+    most = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]  # set by numba.config at import
+    return max(1, min(numba.get_num_threads() if requested is None else int(requested), most))
 
 
 COMPILE_SECONDS = 45
@@ -229,8 +258,8 @@ def compile_pending(runs: int) -> bool:
         from dynid.pipeline.sim import _jit as jit
 
         needed: tuple[tuple[Any, int], ...] = (
-            (jit.closed_loop, 1 if runs == 1 else BATCH_LANES),
-            (jit.mass_and_gravity, BATCH_LANES),
+            (jit.run_block, 1 if runs == 1 else BATCH_LANES),
+            (jit.mass_and_gravity, 1),
         )
         for dispatcher, lanes in needed:
             index = dispatcher._cache._cache_file._load_index()  # numba's reader: {} when stale
