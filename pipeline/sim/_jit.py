@@ -63,15 +63,35 @@ def _no_alias_pipeline() -> "type[CompilerBase] | None":
 
 
 _PIPELINE = _no_alias_pipeline()
-# cache, nogil, error_model="numpy" for every function (spelled out: the stub types each keyword).
+# cache, nogil, error_model="numpy" for every function (spelled out: the stub types each keyword);
+# no C callback wrapper (nothing takes their address), and none for Python either for the
+# functions only compiled code calls (`internal`): less for LLVM to compile.
 if _PIPELINE is not None:
-    jit = numba.njit(pipeline_class=_PIPELINE, cache=True, nogil=True, error_model="numpy")
+    jit = numba.njit(
+        pipeline_class=_PIPELINE, cache=True, nogil=True, error_model="numpy", no_cfunc_wrapper=True
+    )
+    internal = numba.njit(
+        pipeline_class=_PIPELINE,
+        cache=True,
+        nogil=True,
+        error_model="numpy",
+        no_cfunc_wrapper=True,
+        no_cpython_wrapper=True,
+    )
 else:  # pragma: no cover
-    jit = numba.njit(cache=True, nogil=True, error_model="numpy")
-# Small functions, and the phases of a long kernel (`bias_torque`, `mass_matrix`, `run_block`), are
-# inlined into their caller's numba IR, so the caller compiles to the loops of one body (measured:
-# the same time per lane in benchmarks/bench_simulate.py, the same bits).
-inline = numba.njit(inline="always", cache=True, nogil=True, error_model="numpy")
+    jit = numba.njit(cache=True, nogil=True, error_model="numpy", no_cfunc_wrapper=True)
+    internal = numba.njit(
+        cache=True, nogil=True, error_model="numpy", no_cfunc_wrapper=True, no_cpython_wrapper=True
+    )
+# Small functions, the phases of a long kernel (`bias_torque`, `mass_matrix`, `run_block`) and
+# `acceleration` are inlined into their caller's numba IR, so the caller compiles to the loops of
+# one body (measured: the same time per lane in benchmarks/bench_simulate.py, the same bits).
+# Each function compiled on its own is a library that LLVM optimizes and emits, then again inside
+# every caller's: measured on an empty cache, the phases compiled on their own took 8.3 s against
+# 4.8 s inlined, and `acceleration` inlined (its four calls in `run_block`) 4.8 s against 5.3 s,
+# with the kernel 7 % faster. Inlining the rest as well (one body per caller) made LLVM take a
+# minute: the leaves (`kinematics`, `bias_torque`, `mass_matrix`, `_drives`, `_solve`) stay apart.
+inline = numba.njit(inline="always", cache=True, nogil=True, error_model="numpy", no_cfunc_wrapper=True)
 
 
 def lane_tag(lanes: int) -> tuple[int, ...]:
@@ -150,7 +170,7 @@ def _cross(ax: float, ay: float, az: float, bx: float, by: float, bz: float) -> 
     return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
 
 
-@jit
+@internal
 def workspace(tag: tuple[int, ...], n: int) -> tuple[np.ndarray, ...]:
     """The scratch arrays of `acceleration` for n joints and len(tag) lanes."""
     L = len(tag)
@@ -170,7 +190,7 @@ def workspace(tag: tuple[int, ...], n: int) -> tuple[np.ndarray, ...]:
     return rot, pos, kin, fm, bias, comp, bm, rhs, tmp, ok, moved
 
 
-@jit
+@internal
 def set_base(tag: tuple[int, ...], kin: np.ndarray, gravity: np.ndarray) -> None:
     L = len(tag)
     base = kin.shape[0] - 9 * L
@@ -181,7 +201,7 @@ def set_base(tag: tuple[int, ...], kin: np.ndarray, gravity: np.ndarray) -> None
             kin[base + (_ACC + a) * L + r] = -gravity[a]
 
 
-@jit
+@internal
 def kinematics(
     tag: tuple[int, ...],
     q: np.ndarray,
@@ -236,7 +256,7 @@ def kinematics(
                 pos[pj + 2 * L + r] = p0[j, 2] + q[qj + r] * d2
 
 
-@jit
+@internal
 def bias_torque(
     tag: tuple[int, ...],
     qd: np.ndarray,
@@ -420,7 +440,7 @@ def _moved(
     return rr + extra
 
 
-@jit
+@internal
 def mass_matrix(
     tag: tuple[int, ...],
     parents: np.ndarray,
@@ -611,7 +631,7 @@ def _columns(
             j = p
 
 
-@jit
+@inline
 def acceleration(
     tag: tuple[int, ...],
     q: np.ndarray,
@@ -643,7 +663,7 @@ def acceleration(
     _solve(tag, n, bm, rhs, tmp, ok, out)
 
 
-@jit
+@internal
 def _drives(
     tag: tuple[int, ...],
     n: int,
@@ -672,7 +692,7 @@ def _drives(
             )
 
 
-@jit
+@internal
 def _solve(
     tag: tuple[int, ...],
     n: int,
@@ -744,7 +764,7 @@ def _at(offset: int) -> int:
     return offset & 0x3FFF_FFFF_FFFF_FFFF
 
 
-@jit
+@internal
 def _lanes_of(tag: tuple[int, ...], rows: np.ndarray, lo: int, count: int, flat: np.ndarray) -> None:
     """flat (n, m, L) ← rows[lo + r] (n, m) for r < count, the last one repeated in the padding."""
     L = len(tag)
