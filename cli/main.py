@@ -2,12 +2,19 @@
 
 from __future__ import annotations
 
+import atexit
+import gc
 import importlib
 import logging
 import sys
 from typing import Any
 
 import click
+
+# At exit, Python collects every reference cycle left: numba's type system and the loaded
+# kernels are some 150k objects, and that collection took 0.15 s of a 1.5 s `simulate`. Frozen
+# objects are left out of it (they are freed by the process's end), so the command exits at once.
+atexit.register(gc.freeze)
 
 # name -> "module:attribute"; modules are imported only when the command runs, so
 # `dynid --help` stays fast and does not import numpy, scipy or toppra.
