@@ -26,7 +26,7 @@ which would put a branch in every lane loop.
 Module-level functions, so numba's on-disk cache (``cache=True``) keeps them between processes.
 """
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numba
 import numpy as np
@@ -65,24 +65,16 @@ def _no_alias_pipeline() -> "type[CompilerBase] | None":
 _PIPELINE = _no_alias_pipeline()
 # cache, nogil, error_model="numpy" for every function (spelled out: the stub types each keyword);
 # no C callback wrapper (nothing takes their address), and none for Python either for the
-# functions only compiled code calls (`internal`): less for LLVM to compile.
+# functions only compiled code calls (`internal`): less for LLVM to compile (numba's stub has
+# neither keyword, hence the dictionaries).
+_NO_CFUNC: dict[str, Any] = {"no_cfunc_wrapper": True}
+_INTERNAL: dict[str, Any] = {"no_cfunc_wrapper": True, "no_cpython_wrapper": True}
 if _PIPELINE is not None:
-    jit = numba.njit(
-        pipeline_class=_PIPELINE, cache=True, nogil=True, error_model="numpy", no_cfunc_wrapper=True
-    )
-    internal = numba.njit(
-        pipeline_class=_PIPELINE,
-        cache=True,
-        nogil=True,
-        error_model="numpy",
-        no_cfunc_wrapper=True,
-        no_cpython_wrapper=True,
-    )
+    jit = numba.njit(pipeline_class=_PIPELINE, cache=True, nogil=True, error_model="numpy", **_NO_CFUNC)
+    internal = numba.njit(pipeline_class=_PIPELINE, cache=True, nogil=True, error_model="numpy", **_INTERNAL)
 else:  # pragma: no cover
-    jit = numba.njit(cache=True, nogil=True, error_model="numpy", no_cfunc_wrapper=True)
-    internal = numba.njit(
-        cache=True, nogil=True, error_model="numpy", no_cfunc_wrapper=True, no_cpython_wrapper=True
-    )
+    jit = numba.njit(cache=True, nogil=True, error_model="numpy", **_NO_CFUNC)
+    internal = numba.njit(cache=True, nogil=True, error_model="numpy", **_INTERNAL)
 # Small functions, the phases of a long kernel (`bias_torque`, `mass_matrix`, `run_block`) and
 # `acceleration` are inlined into their caller's numba IR, so the caller compiles to the loops of
 # one body (measured: the same time per lane in benchmarks/bench_simulate.py, the same bits).
@@ -91,7 +83,7 @@ else:  # pragma: no cover
 # 4.8 s inlined, and `acceleration` inlined (its four calls in `run_block`) 4.8 s against 5.3 s,
 # with the kernel 7 % faster. Inlining the rest as well (one body per caller) made LLVM take a
 # minute: the leaves (`kinematics`, `bias_torque`, `mass_matrix`, `_drives`, `_solve`) stay apart.
-inline = numba.njit(inline="always", cache=True, nogil=True, error_model="numpy", no_cfunc_wrapper=True)
+inline = numba.njit(inline="always", cache=True, nogil=True, error_model="numpy", **_NO_CFUNC)
 
 
 def lane_tag(lanes: int) -> tuple[int, ...]:

@@ -239,9 +239,10 @@ def _threads(requested: int | None) -> int:
     return max(1, min(numba.get_num_threads() if requested is None else int(requested), most))
 
 
-COMPILE_SECONDS = 45
-"""About how long numba takes to compile the kernels once (measured on a 2-core machine: 36 s of
-CPU, 50 s of wall time under load); later processes load them from numba's cache."""
+COMPILE_SECONDS = 10
+"""About how long numba takes to compile the kernels once (measured on a loaded 2-core machine,
+first call less warm call of a 60 s Panda simulate: 6 s for one run, 10 s with --runs 8, which
+also compiles the 4-lane set); later processes load them from numba's cache."""
 
 
 def compile_pending(runs: int) -> bool:
