@@ -15,6 +15,8 @@ $(STAMP): pyproject.toml
 	# An editable install leaves the sources uncompiled; where PYTHONDONTWRITEBYTECODE is set,
 	# every command would compile them again (~0.1 s a process).
 	$(BIN)/python -m compileall -q cli pipeline trajectories dynid
+	# numba compiles the simulator's kernels once per installation, here, not in the first simulate.
+	$(BIN)/python -m dynid.pipeline.sim.warmup
 	touch $@
 
 ## demo: trajectory → simulate → identify → report on the shipped sample arm (UR5)

@@ -136,6 +136,33 @@ def test_a_cold_numba_cache_is_read_from_its_index_files(tmp_path: Path) -> None
     assert out.stdout.split() == ["True", "True"]
 
 
+def test_the_install_warm_up_compiles_what_simulate_needs(tmp_path: Path) -> None:
+    """After `python -m dynid.pipeline.sim.warmup` (what `make` runs after installing), numba's
+    cache has the kernels of a lone run and of a batch: the first `simulate` compiles nothing."""
+    import os
+    import subprocess
+    import sys
+
+    from dynid.pipeline.sim import kernel
+
+    if not kernel.available():
+        pytest.skip("numba is not installed")
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    warm = subprocess.run(
+        [sys.executable, "-m", "dynid.pipeline.sim.warmup"],
+        env=env,
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    assert "compiled" in warm.stderr
+    code = (
+        "from dynid.pipeline.sim.kernel import compile_pending; print(compile_pending(1), compile_pending(8))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "False"]
+
+
 def test_simulate_says_so_on_stderr_when_it_compiles(model, tmp_path: Path, monkeypatch) -> None:
     from click.testing import CliRunner
     from dynid.cli.main import cli
