@@ -53,7 +53,9 @@ def cross_validation_applies(config: DifferentiationConfig) -> bool:
     return config.method == "butterworth" and config.cutoff_hz is None and config.joint_cutoffs_hz is None
 
 
-def _segments(model: RobotModel, logs: Sequence[Path], ingest: IngestConfig, chunk_rows: int) -> list[Log]:
+def first_segments(
+    model: RobotModel, logs: Sequence[Path], ingest: IngestConfig, chunk_rows: int
+) -> list[Log]:
     """The first `MAX_SAMPLES` raw samples of the logs, one `Log` per log or window."""
     out: list[Log] = []
     budget = MAX_SAMPLES
@@ -113,7 +115,7 @@ def _first_samples(
     return pieces, budget
 
 
-def _thinned_folds(times: list[np.ndarray]) -> tuple[list[np.ndarray], list[np.ndarray]]:
+def thinned_folds(times: list[np.ndarray]) -> tuple[list[np.ndarray], list[np.ndarray]]:
     """Per segment, the sample indices scored (thinned to `MAX_ROWS` in all) and their folds
     (`FOLDS` contiguous blocks of each segment)."""
     total = sum(t.size for t in times)
@@ -145,7 +147,7 @@ def _uniform(model: RobotModel, log: Log, config: DifferentiationConfig) -> Log:
     return log.replace(t_ns=grid_times_ns(t0, period, k), position=qg, velocity=vg, effort=tg)
 
 
-def _candidate_states(
+def candidate_states(
     model: RobotModel, segments: list[Log], config: DifferentiationConfig, candidates: Sequence[float]
 ) -> list[list[Log]]:
     """Per candidate, the states of every segment, on the grid samples all candidates share."""
@@ -222,7 +224,7 @@ def cross_validated_cutoffs(
 
     Raises SignalError when the logs are too short for the filters or the folds.
     """
-    segments = _segments(model, logs, ingest, fit.chunk_rows)
+    segments = first_segments(model, logs, ingest, fit.chunk_rows)
     if not segments:
         return None  # no log reads: the fit refuses them, naming each
     config = choose_velocity_source(config, segments[0], auto=fit.velocity_auto)
@@ -233,8 +235,8 @@ def cross_validated_cutoffs(
     # scored on every grid sample (decimation only thins the states the filter made).
     candidates = candidate_cutoffs(rate / config.decimate)
     config = dataclasses.replace(config, decimate=1)
-    made = _candidate_states(model, segments, config, candidates)
-    keep, folds = _thinned_folds([st.t_ns for st in made[0]])
+    made = candidate_states(model, segments, config, candidates)
+    keep, folds = thinned_folds([st.t_ns for st in made[0]])
     if sum(k.size for k in keep) < FOLDS * 20:
         raise SignalError(
             "too few samples to choose the cutoff by cross-validation",

@@ -39,7 +39,7 @@ from dynid.pipeline.logs.log import Log
 from dynid.pipeline.model.robot import RobotModel
 from dynid.pipeline.signal.differentiate import DifferentiationConfig
 from dynid.pipeline.signal.resample import median_period_ns
-from dynid.pipeline.stages.cutoffs import _candidate_states, _segments, _thinned_folds
+from dynid.pipeline.stages.cutoffs import candidate_states, first_segments, thinned_folds
 from dynid.pipeline.stages.predict_rows import predicted_torque
 
 TOLERANCE = 0.01
@@ -87,7 +87,7 @@ def choose_prediction_cutoff(
     candidates' filters."""
     if not applies(mf):
         return None
-    segments = _segments(model, [Path(log_path)], ingest, chunk_rows)
+    segments = first_segments(model, [Path(log_path)], ingest, chunk_rows)
     if not segments or segments[0].record.is_states:
         return None  # a states file is predicted on its own q̇, q̈
     assert mf.differentiation is not None
@@ -95,10 +95,10 @@ def choose_prediction_cutoff(
     rate = config.rate_hz or 1e9 / median_period_ns(segments[0].t_ns)
     candidates = candidate_cutoffs(rate / mf.differentiation.decimate)
     try:
-        made = _candidate_states(model, segments, config, candidates)
+        made = candidate_states(model, segments, config, candidates)
     except Exception:
         return None
-    keep, _ = _thinned_folds([st.t_ns for st in made[0]])
+    keep, _ = thinned_folds([st.t_ns for st in made[0]])
     if sum(k.size for k in keep) < 100:
         return None
     states = [_kept(per, keep) for per in made]
