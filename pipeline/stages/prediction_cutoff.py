@@ -31,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from dynid.pipeline.errors import DynidError
 from dynid.pipeline.estimation.crossval import candidate_cutoffs
 from dynid.pipeline.estimation.model_file import ModelFile
 from dynid.pipeline.estimation.rows import RowSelection
@@ -96,7 +97,7 @@ def choose_prediction_cutoff(
     candidates = candidate_cutoffs(rate / mf.differentiation.decimate)
     try:
         made = candidate_states(model, segments, config, candidates)
-    except Exception:
+    except (DynidError, ValueError):  # a log the lowest candidate cannot filter replays the fit's cutoffs
         return None
     keep, _ = thinned_folds([st.t_ns for st in made[0]])
     if sum(k.size for k in keep) < 100:
