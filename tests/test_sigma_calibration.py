@@ -124,20 +124,23 @@ def closed_loops(tmp_path_factory: pytest.TempPathFactory) -> list[Path]:
 
 
 def _z_scores(folder: Path) -> tuple[np.ndarray, np.ndarray]:
-    """(z with the reported σ, z with its noise part only) of a fit against its run's truth."""
+    """(z with the reported σ, z with the white-residual σ) of a fit against its run's truth."""
     model = read_model(folder / "model.json")
     run = folder.parent / f"run_{int(folder.name[2:]):03d}.truth.json"
     truth = json.loads(run.read_text())["parameters"]
     pi = np.array([truth.get(c, 0.0) for c in model.base.column_names])
-    beta = (model.base.combination @ pi)[list(model.columns)]
-    bias = model.estimation.reversal_bias
-    assert bias is not None
-    noise_only = np.sqrt(np.clip(model.std**2 - bias**2, 0.0, None))
-    return (model.values - beta) / model.std, (model.values - beta) / noise_only
+    error = model.values - (model.base.combination @ pi)[list(model.columns)]
+    assert model.estimation.reversal_bias is not None
+    return error / model.std, error / model.estimation.std_white
+
+
+def _pooled(closed_loops: list[Path]) -> tuple[np.ndarray, np.ndarray]:
+    reported, white = zip(*map(_z_scores, closed_loops), strict=True)
+    return np.concatenate(reported), np.concatenate(white)
 
 
 def test_intervals_are_calibrated_on_closed_loops(closed_loops):
-    z, _ = (np.concatenate(parts) for parts in zip(*map(_z_scores, closed_loops), strict=True))
+    z, _ = _pooled(closed_loops)
     coverage, median = float(np.mean(np.abs(z) < 1.96)), float(np.median(np.abs(z)))
     # Calibrated: 95 % intervals hold 85–99 % of the truths and |z| is typically 0.67 (not 0.2:
     # merely wide intervals would pass a coverage test alone).
@@ -147,12 +150,5 @@ def test_intervals_are_calibrated_on_closed_loops(closed_loops):
 
 def test_the_white_residual_sigma_would_not_be_calibrated(closed_loops):
     """The check above can fail: the textbook σ (white residuals) misses most truths."""
-    zs = []
-    for folder in closed_loops:
-        model = read_model(folder / "model.json")
-        run = folder.parent / f"run_{int(folder.name[2:]):03d}.truth.json"
-        truth = json.loads(run.read_text())["parameters"]
-        pi = np.array([truth.get(c, 0.0) for c in model.base.column_names])
-        beta = (model.base.combination @ pi)[list(model.columns)]
-        zs.append((model.values - beta) / model.estimation.std_white)
-    assert float(np.mean(np.abs(np.concatenate(zs)) < 1.96)) < 0.8
+    _, white = _pooled(closed_loops)
+    assert float(np.mean(np.abs(white) < 1.96)) < 0.8

@@ -190,13 +190,27 @@ def candidate_states(
     return made
 
 
-def _fold_states(per_segment: list[Log], keep: list[np.ndarray], folds: list[np.ndarray]) -> FoldStates:
+def kept_samples(per_segment: list[Log], keep: list[np.ndarray]) -> Log:
+    """The kept (thinned) samples of every segment's states, one after the other; t_ns numbers them."""
+
     def cat(attr: str) -> np.ndarray:
         return np.concatenate([getattr(st, attr)[k] for st, k in zip(per_segment, keep, strict=True)])
 
-    return FoldStates(
-        cat("position"), cat("velocity"), cat("acceleration"), cat("effort"), np.concatenate(folds)
+    return per_segment[0].replace(
+        t_ns=np.arange(sum(k.size for k in keep), dtype=np.int64),
+        position=cat("position"),
+        velocity=cat("velocity"),
+        acceleration=cat("acceleration"),
+        effort=cat("effort"),
     )
+
+
+def _fold_states(per_segment: list[Log], keep: list[np.ndarray], folds: list[np.ndarray]) -> FoldStates:
+    st = kept_samples(per_segment, keep)
+    assert st.velocity is not None
+    assert st.acceleration is not None
+    assert st.effort is not None
+    return FoldStates(st.position, st.velocity, st.acceleration, st.effort, np.concatenate(folds))
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -40,7 +40,7 @@ from dynid.pipeline.logs.log import Log
 from dynid.pipeline.model.robot import RobotModel
 from dynid.pipeline.signal.differentiate import DifferentiationConfig
 from dynid.pipeline.signal.resample import median_period_ns
-from dynid.pipeline.stages.cutoffs import candidate_states, first_segments, thinned_folds
+from dynid.pipeline.stages.cutoffs import candidate_states, first_segments, kept_samples, thinned_folds
 from dynid.pipeline.stages.predict_rows import predicted_torque
 
 TOLERANCE = 0.01
@@ -102,20 +102,21 @@ def choose_prediction_cutoff(
     keep, _ = thinned_folds([st.t_ns for st in made[0]])
     if sum(k.size for k in keep) < 100:
         return None
-    states = [_kept(per, keep) for per in made]
-    if not _efforts_are_the_models(model, mf, states[-1]):
+    states = [kept_samples(per, keep) for per in made]
+    predicted = [predicted_torque(model, mf, st) for st in states]
+    reference = states[-1].effort
+    assert reference is not None
+    if not _efforts_are_the_models(predicted[-1], reference):
         return None
-    return _choice(candidates, _joint_errors(model, mf, states))
+    return _choice(candidates, _joint_errors(mf, states, predicted, reference))
 
 
-def _efforts_are_the_models(model: RobotModel, mf: ModelFile, states: Log) -> bool:
+def _efforts_are_the_models(predicted: np.ndarray, effort: np.ndarray) -> bool:
     """Whether the log's efforts are in the model's torque units: the median over joints of the gain
     that best maps the predicted torque onto them is within `GAIN_RANGE` (currents read as torques
     are not, and their errors would choose nonsense; one badly modelled joint does not decide)."""
-    assert states.effort is not None
-    pred = predicted_torque(model, mf, states)
     with np.errstate(divide="ignore", invalid="ignore"):
-        gain = np.sum(pred * states.effort, axis=0) / np.sum(pred * pred, axis=0)
+        gain = np.sum(predicted * effort, axis=0) / np.sum(predicted * predicted, axis=0)
     lo, hi = GAIN_RANGE
     typical = float(np.nanmedian(gain)) if np.any(np.isfinite(gain)) else float("nan")
     return lo < typical < hi
@@ -126,35 +127,19 @@ def _candidate_config(config: DifferentiationConfig) -> DifferentiationConfig:
     return dataclasses.replace(config, periods=1, period_s=None, period_start_s=None, decimate=1)
 
 
-def _kept(per_segment: list[Log], keep: list[np.ndarray]) -> Log:
-    """The thinned samples of every segment, one after the other."""
-
-    def cat(attr: str) -> np.ndarray:
-        return np.concatenate([getattr(st, attr)[k] for st, k in zip(per_segment, keep, strict=True)])
-
-    first = per_segment[0]
-    t = np.arange(sum(k.size for k in keep), dtype=np.int64)
-    return first.replace(
-        t_ns=t,
-        position=cat("position"),
-        velocity=cat("velocity"),
-        acceleration=cat("acceleration"),
-        effort=cat("effort"),
-    )
-
-
-def _joint_errors(model: RobotModel, mf: ModelFile, states: list[Log]) -> np.ndarray:
-    """(candidates, joints) relative RMS error of the predicted torque against the reference (the
-    measured torque filtered at the highest candidate) on the rows the fit's selection keeps."""
-    reference = states[-1].effort
-    assert reference is not None
+def _joint_errors(
+    mf: ModelFile, states: list[Log], predicted: list[np.ndarray], reference: np.ndarray
+) -> np.ndarray:
+    """(candidates, joints) relative RMS error of each candidate's predicted torque against the
+    reference (the measured torque filtered at the highest candidate) on the rows the fit's
+    selection keeps at that candidate's velocities."""
     speed = mf.data.row_selection.min_speed if mf.data.row_selection is not None else 0.0
     rows = RowSelection(min_speed=speed)
-    out = np.empty((len(states), model.n_dof))
-    for k, st in enumerate(states):
+    out = np.empty((len(states), reference.shape[1]))
+    for k, (st, pred) in enumerate(zip(states, predicted, strict=True)):
         assert st.velocity is not None
         mask = rows.keep(st.velocity)
-        err = (predicted_torque(model, mf, st) - reference) * mask
+        err = (pred - reference) * mask
         ref = reference * mask
         with np.errstate(divide="ignore", invalid="ignore"):
             out[k] = np.sqrt(np.sum(err**2, axis=0) / np.sum(ref**2, axis=0))
