@@ -1,6 +1,6 @@
 """Are dynid's 95 % intervals honest on closed loops? Coverage and median |z| against the truth.
 
-Run: `.venv/bin/python benchmarks/bench_sigma.py [--sets 3r,3r-sign,ur5,panda] [--workdir DIR]`.
+Run: `.venv/bin/python benchmarks/bench_sigma.py [--sets 3r,3r-sign,ur5,panda] [--runs K] [--workdir DIR]`.
 
 Each set is a handful of `dynid simulate` closed loops (PD + gravity feedforward, 1 kHz, 2^20-count
 encoders, 1 % torque noise) of one excitation, each run with its own perturbed truth and noise,
@@ -12,7 +12,7 @@ bias, `Estimate.reversal_bias`), and the textbook white-residual σ.
 
 Sets: `3r` — the articulated 3R arm, 30 s, 8 runs ±10 %, Coulomb tanh(q̇/0.001); `3r-sign` —
 the same with ε = 1e-4 (a sign function to the integrator; ≈ 10× slower to simulate); `ur5`,
-`panda` — 60 s, 3 runs, the URDF with a payload and drives of `bench_accuracy.prior_parameters`
+`panda` — 60 s, 8 runs, the URDF with a payload and drives of `bench_accuracy.prior_parameters`
 perturbed ±25 %, ε = 0.001. Simulations are cached in `--workdir`.
 """
 
@@ -36,8 +36,8 @@ ROBOTS = Path(__file__).resolve().parents[1] / "sample_data" / "robots"
 SETS = {
     "3r": ("articulated_3r.toml", 30, 8, "10", "0.001", False),
     "3r-sign": ("articulated_3r.toml", 30, 8, "10", "0.0001", False),
-    "ur5": ("ur5.urdf", 60, 3, "25", "0.001", True),
-    "panda": ("panda.urdf", 60, 3, "25", "0.001", True),
+    "ur5": ("ur5.urdf", 60, 8, "25", "0.001", True),
+    "panda": ("panda.urdf", 60, 8, "25", "0.001", True),
 }
 
 
@@ -47,9 +47,11 @@ def _dynid(*args: str) -> None:
         raise SystemExit(f"dynid {' '.join(args)} failed: {res.output}")
 
 
-def _runs(name: str, work: Path) -> list[Path]:
-    """The set's logs (simulated once, then cached)."""
-    robot_file, duration, runs, perturb, eps, prior = SETS[name]
+def _runs(name: str, work: Path, runs: int | None) -> list[Path]:
+    """The set's logs (simulated once, then cached); `runs` overrides the set's count (run k is
+    the same whatever the count: its seed is the k-th spawned from the set's)."""
+    robot_file, duration, set_runs, perturb, eps, prior = SETS[name]
+    runs = set_runs if runs is None else runs
     robot = ROBOTS / robot_file
     folder = work / name
     folder.mkdir(parents=True, exist_ok=True)
@@ -84,20 +86,27 @@ def _z_scores(robot: Path, log: Path) -> tuple[np.ndarray, np.ndarray, np.ndarra
     return err / mf.std, err / noise, err / mf.estimation.std_white
 
 
-def _line(label: str, z: np.ndarray) -> str:
-    return f"{label} coverage {100 * np.mean(np.abs(z) < 1.96):5.1f} %, median |z| {np.median(np.abs(z)):.2f}"
+def _line(label: str, z: list[np.ndarray]) -> str:
+    """Coverage with its standard error between runs (a run's parameters share its noise and
+    truth, so the runs, not the pairs, are the independent draws) and the median |z|."""
+    covered = [np.mean(np.abs(zk) < 1.96) for zk in z]
+    se = np.std(covered, ddof=1) / np.sqrt(len(covered)) if len(covered) > 1 else float("nan")
+    every = np.concatenate(z)
+    cover, median = 100 * np.mean(np.abs(every) < 1.96), np.median(np.abs(every))
+    return f"{label} coverage {cover:5.1f} % (± {100 * se:.1f} between runs), median |z| {median:.2f}"
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sets", default="3r,3r-sign,ur5,panda")
     ap.add_argument("--workdir", type=Path, default=Path("/tmp/dynid_bench_sigma"))
+    ap.add_argument("--runs", type=int, default=None, help="runs per set (default: the set's own)")
     args = ap.parse_args()
     for name in args.sets.split(","):
         robot = ROBOTS / SETS[name][0]
-        parts = [_z_scores(robot, log) for log in _runs(name, args.workdir)]
-        reported, noise, white = (np.concatenate(p) for p in zip(*parts, strict=True))
-        print(f"== {name}: {len(parts)} runs, {reported.size} (run, parameter) pairs")
+        parts = [_z_scores(robot, log) for log in _runs(name, args.workdir, args.runs)]
+        reported, noise, white = (list(p) for p in zip(*parts, strict=True))
+        print(f"== {name}: {len(parts)} runs, {sum(z.size for z in reported)} (run, parameter) pairs")
         print("  " + _line("reported σ:          ", reported))
         print("  " + _line("noise term only:     ", noise))
         print("  " + _line("white-residual σ:    ", white))

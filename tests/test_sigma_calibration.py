@@ -67,7 +67,8 @@ def _fit_with_smeared_coulomb(smear_coulomb: bool, seed: int):
         sign = np.sign(qd)
         tau = tau + fc * (scipy.signal.sosfiltfilt(sos, sign, axis=0) - sign)
     rng = np.random.default_rng(seed + 100)
-    tau = tau + 0.002 * np.abs(tau).max(axis=0) * rng.standard_normal(tau.shape)
+    noise_std = 0.002 * np.abs(tau).max(axis=0)
+    tau = tau + noise_std * rng.standard_normal(tau.shape)
     options = RegressorOptions()
     base = find_base_parameters(model, options, rng=np.random.default_rng(0))
     builder = StackBuilder(model, options, base, rows=RowSelection())
@@ -76,11 +77,11 @@ def _fit_with_smeared_coulomb(smear_coulomb: bool, seed: int):
     stack = builder.finish()
     estimate = solve(stack)
     truth = (base.combination @ parameter_vector(model, options))[list(estimate.columns)]
-    return estimate, truth
+    return estimate, truth, noise_std
 
 
 def test_the_reversal_bias_covers_a_smeared_coulomb_step():
-    estimate, truth = _fit_with_smeared_coulomb(True, seed=1)
+    estimate, truth, _noise = _fit_with_smeared_coulomb(True, seed=1)
     assert estimate.reversal_bias is not None
     z = (estimate.values - truth) / estimate.std
     noise_only = np.sqrt(np.clip(estimate.std**2 - estimate.reversal_bias**2, 0.0, None))
@@ -92,12 +93,22 @@ def test_the_reversal_bias_covers_a_smeared_coulomb_step():
     assert np.mean(np.abs(z) < 1.96) >= 0.9
 
 
+def test_the_joint_noise_is_measured_away_from_reversals():
+    estimate, _truth, noise_std = _fit_with_smeared_coulomb(True, seed=1)
+    # The smeared step is a misfit on the rows near reversals, not noise: the joints' σ (the WLS
+    # weights and the noise term) is the injected noise, while the RMS over every row is not.
+    np.testing.assert_allclose(estimate.joint_sigma, noise_std, rtol=0.1)
+    assert np.max(estimate.residual_rms / noise_std) > 1.5
+
+
 def test_without_a_smear_the_reversal_bias_stays_small():
-    estimate, _truth = _fit_with_smeared_coulomb(False, seed=2)
+    estimate, _truth, _noise = _fit_with_smeared_coulomb(False, seed=2)
     assert estimate.reversal_bias is not None
     noise_only = np.sqrt(np.clip(estimate.std**2 - estimate.reversal_bias**2, 0.0, None))
-    # Estimated as (β_a − β)² − (C_a − C), floored: zero for most parameters, never the bulk of σ.
-    assert np.median(np.abs(estimate.reversal_bias) / noise_only) < 0.3
+    # No bias: each parameter's Hausman statistic is χ²₁, so its 5 % test counts a bias for about
+    # one parameter in twenty (more than one in five: 5 or more of 25, probability < 1 %).
+    counted = estimate.reversal_bias != 0
+    assert np.mean(counted) <= 0.2, f"{counted.sum()} of {counted.size}"
     assert np.median(estimate.std / noise_only) < 1.1
 
 

@@ -12,7 +12,9 @@
    vector for a full-column-rank Ȳ, without squaring the condition number).
 3. **WLS** (Gautier): joint i's rows are weighted by 1/σᵢ, with σᵢ² = ‖ρᵢ‖²/(Nᵢ − r) from
    the OLS residuals ρᵢ, so every joint counts by its own noise level, not by its torque
-   scale. `Weighting.NONE` keeps OLS.
+   scale. `Weighting.NONE` keeps OLS. σᵢ is measured on the rows away from velocity reversals
+   (item 5) when the stack has them: near a reversal the residual is a misfit of the filtered
+   friction step, the same every time, which is bias (item 5's term), not noise.
 4. **Uncertainty**: covariance C = (ȲᵀΣ⁻¹Ȳ)⁻¹ with Σ = diag(σᵢ²) (WLS), or σ²(ȲᵀȲ)⁻¹ with
    σ² = ‖ρ‖²/(N·n − r) (OLS): the textbook figures, which assume white residuals
    (`std_white`). Residuals of filtered, oversampled logs — and model errors — are correlated
@@ -28,9 +30,12 @@
    in every reversal: on closed loops it pulls F_v low and F_c high by many σ. The stack also
    reduces the rows away from reversals (`rows.RowSelection.away_from_reversals`); the same
    weighted fit on them gives β_a, and with no bias β_a − β has covariance C_a − C (β is the
-   efficient one, Hausman), so b² = max((β_a − β)² − (C_a − C)ₖₖ, 0) estimates the squared bias
-   of each parameter, and C + b bᵀ is reported (`Estimate.reversal_bias` = b). σ = √diag C,
-   %σ = 100·σ/|β|.
+   efficient one, Hausman), so b² = (β_a − β)² − (C_a − C)ₖₖ estimates the squared bias of each
+   parameter where that parameter's Hausman test, (β_a − β)²/(C_a − C)ₖₖ against χ²₁, rejects at
+   5 % (`REVERSAL_TEST_CHI2`), and b = 0 elsewhere; C + b bᵀ is reported
+   (`Estimate.reversal_bias` = b). The test keeps the noise of the difference out of the σ of
+   parameters the reversals do not bias (b² floored at 0 alone added it to them).
+   σ = √diag C, %σ = 100·σ/|β|.
 6. **Metrics**: condition number of the (weighted) base regressor raw and with unit-norm
    columns, its smallest singular value, residual RMS and relative RMS per joint, and the
    overall relative error ‖ū − Ȳβ‖/‖ū‖.
@@ -539,6 +544,25 @@ def _row_weights(
     return np.ones(n), False
 
 
+def _noise_sigma(stack: Stack, cols: list[int], beta_ols: np.ndarray, every_row: np.ndarray) -> np.ndarray:
+    """Each joint's noise σᵢ: its OLS residuals' RMS on the rows away from velocity reversals.
+
+    Within the filter's smear of a reversal the model and the filtered torque disagree by a
+    share of F_c the same way every time (module docstring, 5): a bias, not noise, and on
+    closed loops it made up most of some joints' residual RMS (UR5 shoulder: 0.072 N·m on the
+    rows the fit uses, 0.042 on |q̇| ≥ 0.1 rad/s). `every_row` (the RMS on all the fit's rows)
+    where the stack has no such subset or a joint has too few rows in it (fewer than twice the
+    parameters).
+    """
+    subset = stack.away_from_reversals
+    if subset is None:
+        return every_row
+    b = len(cols) - 1
+    away_ss = _joint_sumsq(subset.r_factors[:, :, cols], beta_ols)
+    away = np.sqrt(away_ss / np.maximum(subset.rows - b, 1.0))
+    return np.where(subset.rows >= 2 * b, away, every_row)
+
+
 def _fit(stack: Stack, keep: list[int], weighting: Weighting, weights: np.ndarray | None) -> _Fit:
     """OLS on the kept base columns, then the weighted fit (Gautier's weights or explicit ones)."""
     n, r = stack.n_dof, stack.n_base
@@ -554,8 +578,7 @@ def _fit(stack: Stack, keep: list[int], weighting: Weighting, weights: np.ndarra
     r_ols = _combine(factors, np.ones(n))
     beta_ols = scipy.linalg.solve_triangular(r_ols[:b, :b], r_ols[:b, b])
     ss_ols = _joint_sumsq(factors, beta_ols)
-    dof_joint = np.maximum(rows - b, 1.0)
-    joint_sigma = np.sqrt(ss_ols / dof_joint)
+    joint_sigma = _noise_sigma(stack, cols, beta_ols, np.sqrt(ss_ols / np.maximum(rows - b, 1.0)))
 
     w, weighted = _row_weights(stack, weighting, weights, joint_sigma, u_norm_sq, rows)
     if weighted:
@@ -581,6 +604,10 @@ def _covariances(fit: _Fit, tau: np.ndarray, scale: float) -> tuple[np.ndarray, 
     return covariance, cov_white
 
 
+REVERSAL_TEST_CHI2 = 3.841
+"""χ²₁'s 95 % quantile: a parameter's reversal bias counts when its Hausman statistic exceeds it."""
+
+
 def _reversal_bias(
     stack: Stack, fit: _Fit, tau: np.ndarray, scale: float, covariance: np.ndarray
 ) -> np.ndarray | None:
@@ -588,8 +615,9 @@ def _reversal_bias(
 
     The same weighted fit on the rows away from reversals, β_a, is free of it; with β efficient
     on all rows, β_a − β has covariance C_a − C when there is no bias (Hausman), so the squared
-    bias is estimated by (β_a − β)² − (C_a − C) on the diagonal, floored at 0. None when the
-    stack has no such rows or they do not determine β.
+    bias is estimated by (β_a − β)² − (C_a − C) on the diagonal where the difference is
+    significant (`REVERSAL_TEST_CHI2`), else 0. None when the stack has no such rows or they do
+    not determine β.
     """
     subset = stack.away_from_reversals
     if subset is None:
@@ -603,7 +631,8 @@ def _reversal_bias(
     beta_away = scipy.linalg.solve_triangular(top, r_away[:b, b])
     cov_away, _ = _covariances(replace(fit, factors=factors, r_top=top), tau, scale)
     diff = beta_away - fit.beta
-    excess = diff**2 - (np.diag(cov_away) - np.diag(covariance))
+    spread = np.diag(cov_away) - np.diag(covariance)
+    excess = np.where(diff**2 > REVERSAL_TEST_CHI2 * spread, diff**2 - spread, 0.0)
     return np.sign(diff) * np.sqrt(np.clip(excess, 0.0, None))
 
 
