@@ -205,32 +205,18 @@ def test_real_kuka_torques_pass_and_fire_without_gravity(kuka_dir, number):
     assert not check.gravity_compensated
     assert not check.wrong_units
     # The same states with g(q) of the robot file removed (as a driver would remove its own).
-    q, qd, qdd, effort = (a.copy() for a in samples.arrays())
-    compensated = EffortSamples(model.n_dof)
-    compensated.add(
-        Log(
-            np.arange(q.shape[0], dtype=np.int64),
-            model.joint_names,
-            q,
-            qd,
-            qdd,
-            effort - gravity_vector(model, q),
-        )
-    )
-    assert check_efforts(model, compensated, RowSelection()).gravity_compensated
+    assert check_efforts(model, _less_gravity(model, samples, 1.0), RowSelection()).gravity_compensated
     # A driver whose own model is 25 % light (payload, mass error) leaves a quarter of g in.
-    partly = EffortSamples(model.n_dof)
-    partly.add(
-        Log(
-            np.arange(q.shape[0], dtype=np.int64),
-            model.joint_names,
-            q,
-            qd,
-            qdd,
-            effort - 0.75 * gravity_vector(model, q),
-        )
-    )
-    assert check_efforts(model, partly, RowSelection()).gravity_compensated
+    assert check_efforts(model, _less_gravity(model, samples, 0.75), RowSelection()).gravity_compensated
+
+
+def _less_gravity(model, samples: EffortSamples, share: float) -> EffortSamples:
+    """`samples` with `share` of the robot file's g(q) taken off the efforts."""
+    q, qd, qdd, effort = (a.copy() for a in samples.arrays())
+    out = EffortSamples(model.n_dof)
+    t_ns = np.arange(q.shape[0], dtype=np.int64)
+    out.add(Log(t_ns, model.joint_names, q, qd, qdd, effort - share * gravity_vector(model, q)))
+    return out
 
 
 def test_real_franka_torques_pass(tmp_path, robots_dir):

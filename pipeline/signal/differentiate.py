@@ -342,12 +342,13 @@ class FilterPlan(ArrayValue):
         """Per joint, how long (s) the zero-phase filter smears a step: beyond this time from the
         step its filtered value is within `error` × its height (a Coulomb torque's sign change as
         the filtered τ shows it); half the window for Savitzky–Golay."""
-        if self.sos is None and self.joint_sos is None:
+        if self.joint_sos is not None:
+            sections = self.joint_sos
+        elif self.sos is not None:
+            sections = (self.sos,) * n_joints
+        else:
             return np.full(n_joints, 0.5 * self.window * self.dt)
-        sections = self.joint_sos if self.joint_sos is not None else (self.sos,) * n_joints
-        return np.array(
-            [step_smear_samples(s, self.trim_n, error) * self.dt for s in sections if s is not None]
-        )
+        return np.array([step_smear_samples(s, self.trim_n, error) * self.dt for s in sections])
 
     def describe(self) -> dict[str, Any]:
         c = self.config
