@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import logging
 import re
+import sys
 from collections import Counter
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
@@ -27,6 +28,8 @@ import numpy as np
 from dynid.pipeline.common.progress import track
 from dynid.pipeline.common.suggest import did_you_mean
 from dynid.pipeline.errors import LogFormatError, SignalError
+from dynid.pipeline.logs import arrow_csv
+from dynid.pipeline.logs.arrow_csv import ColumnBlock
 from dynid.pipeline.logs.checks import (
     LimitChecker,
     MaskTracker,
@@ -289,8 +292,10 @@ class _Mapping:
         return None, None
 
 
-def _numeric(frame: pd.DataFrame, col: str, row0: int, path: Path) -> np.ndarray:
+def _numeric(frame: pd.DataFrame | ColumnBlock, col: str, row0: int, path: Path) -> np.ndarray:
     """A column as a numpy array; a non-numeric cell raises LogFormatError naming it."""
+    if isinstance(frame, ColumnBlock):
+        return frame.columns[col]  # pyarrow converted every cell (else pandas reads the chunk)
     import pandas as pd
 
     series = frame[col]
@@ -400,16 +405,21 @@ def _first_line_cells(path: Path, read_kw: dict[str, Any]) -> list[str] | None:
 
 def _header_mapping(
     path: Path, joint_names: tuple[str, ...], config: IngestConfig, read_kw: dict[str, Any]
-) -> tuple[_Mapping, dict[str, Any]]:
-    """The mapping of the header (or of ``--columns`` for a headerless file) onto the joints, and
-    the pandas options that read the data rows."""
+) -> tuple[_Mapping, dict[str, Any], list[str] | None]:
+    """The mapping of the header (or of ``--columns`` for a headerless file) onto the joints, the
+    pandas options that read the data rows, and the header when pyarrow reads them (`arrow_csv`)."""
+    sep, decimal = read_kw["sep"], read_kw["decimal"]
+    plain = None if config.columns is not None else arrow_csv.plain_header(path, sep, decimal)
+    if plain is not None and not all(_is_number(c) for c in plain):
+        return _Mapping(path, plain, joint_names, config, header=plain), read_kw, plain
     import pandas as pd
 
     names = _first_line_cells(path, read_kw)
     if config.columns is not None:
         columns = list(config.columns)
         check_headerless(path, names, columns)
-        return _Mapping(path, columns, joint_names, config), {**read_kw, "header": None, "names": columns}
+        headerless = {**read_kw, "header": None, "names": columns}
+        return _Mapping(path, columns, joint_names, config), headerless, None
     try:
         header = pd.read_csv(path, nrows=0, **read_kw)
     except pd.errors.EmptyDataError:
@@ -424,7 +434,7 @@ def _header_mapping(
             hint="Name the columns with --columns NAME,NAME,... (or --columns @FILE), e.g. "
             "--columns t,q1,q2,...,tau1,tau2,...",
         )
-    return _Mapping(path, list(header.columns), joint_names, config, header=names), read_kw
+    return _Mapping(path, list(header.columns), joint_names, config, header=names), read_kw, None
 
 
 def _time_converter(
@@ -493,6 +503,8 @@ class _CsvPlan:
     source: str
     meta: dict[str, Any]
     refuse_missing: bool
+    arrow_header: list[str] | None = None
+    """The header as written when pyarrow reads the rows (`arrow_csv`), else None."""
 
     @property
     def usecols(self) -> list[str]:
@@ -547,11 +559,14 @@ class _CsvChunks:
         self.tracker._forget_last_kept()
         self.skipped_at = self.tracker.n_seen
 
-    def piece(self, frame: pd.DataFrame) -> Log | None:
+    def piece(self, frame: pd.DataFrame | ColumnBlock) -> Log | None:
         """One chunk's piece (None when no row of it is kept)."""
         plan = self.plan
-        frame = frame.rename(columns=lambda c: str(c).strip())
-        m = frame.shape[0]
+        if isinstance(frame, ColumnBlock):
+            m = frame.n_rows
+        else:
+            frame = frame.rename(columns=lambda c: str(c).strip())
+            m = frame.shape[0]
         if m == 0:
             return None
         row0 = self.row0
@@ -590,7 +605,7 @@ class _CsvChunks:
             source=plan.source,
         )
 
-    def _times(self, frame: pd.DataFrame) -> np.ndarray:
+    def _times(self, frame: pd.DataFrame | ColumnBlock) -> np.ndarray:
         """The chunk's time column in int64 ns, checked finite and strictly increasing."""
         path, time_col, time_conv = self.plan.path, self.plan.mapping.time_col, self.time_conv
         t_raw = _numeric(frame, time_col, self.row0, path)
@@ -640,7 +655,7 @@ class _CsvChunks:
             hint="Sort the rows by time or check the time column and --time-unit",
         )
 
-    def _arrays(self, frame: pd.DataFrame) -> dict[str, np.ndarray | None]:
+    def _arrays(self, frame: pd.DataFrame | ColumnBlock) -> dict[str, np.ndarray | None]:
         """The chunk's signals as float64 (n_rows, n_joints) arrays in radians (None when absent)."""
         plan = self.plan
         arrays: dict[str, np.ndarray | None] = {}
@@ -715,16 +730,41 @@ class _CsvChunks:
                 )
 
 
-def _csv_frames(plan: _CsvPlan, chunk_rows: int | None) -> Iterable[pd.DataFrame]:
+def _csv_frames(plan: _CsvPlan, chunk_rows: int | None) -> Iterable[pd.DataFrame | ColumnBlock]:
     """The file's rows as data frames from its start: one, or of `chunk_rows` rows each."""
+    if plan.arrow_header is not None:
+        return _arrow_frames(plan, plan.arrow_header, chunk_rows)
+    return _pandas_frames(plan, chunk_rows)
+
+
+def _pandas_frames(plan: _CsvPlan, chunk_rows: int | None, skip: int = 0) -> Iterable[pd.DataFrame]:
+    """pandas' frames of the rows after the first `skip` data rows."""
     import pandas as pd
 
+    kw: dict[str, Any] = {**plan.read_kw, "usecols": plan.usecols}
+    if skip:
+        kw["skiprows"] = range(1, skip + 1)
     if chunk_rows is None:
-        return [pd.read_csv(plan.path, usecols=plan.usecols, **plan.read_kw)]
-    return pd.read_csv(plan.path, usecols=plan.usecols, chunksize=chunk_rows, **plan.read_kw)
+        return [pd.read_csv(plan.path, **kw)]
+    return pd.read_csv(plan.path, chunksize=chunk_rows, **kw)
 
 
-def _read_frames(frames: Iterable[pd.DataFrame], chunks: _CsvChunks) -> Iterator[Log]:
+def _arrow_frames(
+    plan: _CsvPlan, header: list[str], chunk_rows: int | None
+) -> Iterator[pd.DataFrame | ColumnBlock]:
+    """pyarrow's blocks while it converts every cell, then pandas' frames of the rows left."""
+    done = 0
+    try:
+        for block in arrow_csv.blocks(plan.path, header, plan.usecols, chunk_rows):
+            done += block.n_rows
+            yield block
+        return
+    except arrow_csv.ArrowUnavailable:
+        pass
+    yield from _pandas_frames(plan, chunk_rows, skip=done)
+
+
+def _read_frames(frames: Iterable[pd.DataFrame | ColumnBlock], chunks: _CsvChunks) -> Iterator[Log]:
     for frame in track(frames, desc="read csv", unit="chunk"):
         piece = chunks.piece(frame)
         if piece is not None:
@@ -743,17 +783,20 @@ def _csv_pieces(
     With `windows` and a file that allows it, the rows before the earliest window are skipped
     (`_seeking_pieces`); `fresh` makes the state of a read from the start, for its messages.
     """
-    import pandas as pd
-
     try:
         if windows and fresh is not None and _may_seek(plan, chunks, chunk_rows):
             yield from _seeking_pieces(plan, chunks, chunk_rows, windows, fresh)
         else:
             yield from _read_frames(_csv_frames(plan, chunk_rows), chunks)
-    except pd.errors.ParserError as exc:
-        raise LogFormatError(f"cannot parse the CSV ({str(exc).splitlines()[0]})", path=plan.path) from None
     except UnicodeDecodeError:
         raise LogFormatError("the file is not UTF-8 text", path=plan.path) from None
+    except Exception as exc:
+        # Only pandas raises its ParserError, and then it is imported (a pyarrow read may not need it).
+        pd = sys.modules.get("pandas")
+        if pd is not None and isinstance(exc, pd.errors.ParserError):
+            first = str(exc).splitlines()[0]
+            raise LogFormatError(f"cannot parse the CSV ({first})", path=plan.path) from None
+        raise
     chunks.finish()
 
 
@@ -901,7 +944,7 @@ def iter_csv(
     rev = revolute_mask(joint_names, revolute)
     sep, sep_name = _sniff_delimiter(path, config.delimiter, config.decimal)
     read_kw: dict[str, Any] = {"sep": sep, "encoding": "utf-8-sig", "engine": "c", "decimal": config.decimal}
-    mapping, read_kw = _header_mapping(path, joint_names, config, read_kw)
+    mapping, read_kw, arrow_header = _header_mapping(path, joint_names, config, read_kw)
     if require_effort and mapping.signals["effort"] is None:
         raise LogFormatError(
             "the log has no effort columns (joint torques), which identification needs",
@@ -913,7 +956,9 @@ def iter_csv(
     time_conv, t_origin_ns = _time_converter(path, mapping, config, sidecar)
     record, meta = _csv_ingest_record(path, sep_name, mapping, config, kind, t_origin_ns, sidecar)
     source = str(sidecar.get("source") or path) if sidecar else str(path)
-    plan = _CsvPlan(path, joint_names, config, mapping, read_kw, rev, kind, source, meta, refuse_missing)
+    plan = _CsvPlan(
+        path, joint_names, config, mapping, read_kw, rev, kind, source, meta, refuse_missing, arrow_header
+    )
     chunks = _CsvChunks(plan, time_conv, record, limits)
 
     def fresh() -> _CsvChunks:
