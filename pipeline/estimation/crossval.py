@@ -110,10 +110,9 @@ def _grams(
 ) -> _Grams:
     m, n = states.q.shape
     y = regressor(model, states.q, states.qd, states.qdd, options).reshape(m, n, -1)
-    # Joint-major and contiguous: each joint's rows are one matrix for the products below.
-    y = np.ascontiguousarray(y[:, :, list(base.independent)].transpose(1, 0, 2))
-    keep = (np.ones((m, n), dtype=bool) if rows is None else rows.keep(states.qd)).astype(np.float64)
-    r = y.shape[2]
+    columns = np.asarray(base.independent)
+    keep = np.ones((m, n), dtype=bool) if rows is None else rows.keep(states.qd)
+    r = columns.size
     shape = (folds, n)
     g = _Grams(
         np.zeros((*shape, r, r)),
@@ -124,21 +123,21 @@ def _grams(
         np.zeros(shape),
         np.zeros(shape, dtype=np.int64),
     )
-    for k in range(folds):
-        sel = np.flatnonzero(states.fold == k)
-        for j in range(n):
-            # Rows left out of joint j's equations weigh 0 (a product, not a copy of the kept rows).
-            w = keep[sel, j]
-            yj = y[j, sel]
-            yw = yj * w[:, None]
-            tj, rj = states.tau[sel, j] * w, reference[sel, j] * w
-            g.yy[k, j] = yw.T @ yj
-            g.yt[k, j] = yj.T @ tj
-            g.yr[k, j] = yj.T @ rj
+    for j in range(n):
+        yj = y[:, j, columns]  # one joint's base columns, contiguous
+        for k in range(folds):
+            # Only the fold's rows that joint j's equations keep; `yk.T @ yk` of one array is
+            # numpy's symmetric rank-k update (half the products of a general one).
+            sel = np.flatnonzero((states.fold == k) & keep[:, j])
+            yk = yj[sel]
+            tj, rj = states.tau[sel, j], reference[sel, j]
+            g.yy[k, j] = yk.T @ yk
+            g.yt[k, j] = tj @ yk
+            g.yr[k, j] = rj @ yk
             g.tt[k, j] = tj @ tj
             g.rr[k, j] = rj @ rj
             g.tr[k, j] = tj @ rj
-            g.rows[k, j] = int(w.sum())
+            g.rows[k, j] = sel.size
     return g
 
 
