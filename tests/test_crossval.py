@@ -11,6 +11,7 @@ from click.testing import CliRunner
 from dynid.cli.main import cli
 from dynid.pipeline.dynamics.equations import inverse_dynamics
 from dynid.pipeline.dynamics.regressor import RegressorOptions
+from dynid.pipeline.estimation import crossval
 from dynid.pipeline.estimation.crossval import candidate_cutoffs, one_standard_error_choice
 from dynid.pipeline.logs.config import IngestConfig
 from dynid.pipeline.logs.log import Log, write_log_csv
@@ -24,10 +25,14 @@ RATE = 200.0
 
 
 def test_candidates_span_the_rate():
-    # 2 Hz up, three per octave pair, to min(64 Hz, 0.8·Nyquist).
+    # Three per octave pair (ratio 2^(2/3) = 1.5874): from 2 Hz up to 64 Hz where 64 Hz is the bound
+    # (0.8·Nyquist ≥ 64 Hz: logs at 160 Hz and faster), from 0.8·Nyquist down to 2 Hz below that.
     assert candidate_cutoffs(1000.0) == (2.0, 3.175, 5.04, 8.0, 12.7, 20.16, 32.0, 50.8)
-    assert candidate_cutoffs(100.0) == (2.0, 3.175, 5.04, 8.0, 12.7, 20.16, 32.0)
-    assert max(candidate_cutoffs(30.0)) <= 0.8 * 15.0
+    assert candidate_cutoffs(200.0) == candidate_cutoffs(1000.0)
+    # 100 Hz: 40 Hz, 40/1.5874 = 25.20, 15.87, 10.00, 6.300, 3.969, 2.500 (the next, 1.575, < 2).
+    assert candidate_cutoffs(100.0) == (2.5, 3.969, 6.3, 10.0, 15.87, 25.2, 40.0)
+    # 30 Hz: 12 Hz, 7.560, 4.762, 3.000.
+    assert candidate_cutoffs(30.0) == (3.0, 4.762, 7.56, 12.0)
 
 
 def test_rule_takes_the_smoothest_candidate_within_one_paired_standard_error():
@@ -50,6 +55,29 @@ def test_rule_takes_the_smoothest_candidate_within_one_paired_standard_error():
     per_fold[1, :, 0] = [0.97, 1.05, 0.97, 1.05]
     chosen, _best, _se = one_standard_error_choice((2.0, 4.0, 8.0, 16.0), per_fold)
     assert chosen == (4.0,)
+
+
+def test_a_per_joint_mix_that_predicts_worse_than_one_cutoff_gives_way_to_it():
+    # Two joints, 4 folds, 3 candidates; mean over the joints per fold (each joint counts alike).
+    per_fold = np.array(
+        [
+            [[1.2, 1.0], [1.2, 1.0], [1.2, 1.0], [1.2, 1.0]],  # 2 Hz: mean 1.10 on every fold
+            [[1.0, 1.1], [1.0, 1.1], [1.0, 1.1], [1.0, 1.1]],  # 4 Hz: mean 1.05, the best
+            [[1.1, 1.2], [1.1, 1.2], [1.1, 1.2], [1.1, 1.2]],  # 8 Hz: mean 1.15
+        ]
+    )
+    # The per-joint rule: joint 1 best at 4 Hz, joint 2 at 2 Hz (zero SE: no other within).
+    mix, _best, _se = one_standard_error_choice((2.0, 4.0, 8.0), per_fold)
+    assert mix == (4.0, 2.0)
+    # The mix at 1.10, 1.02, 1.10, 1.02 over the folds: its excess over 1.05 has mean 0.01 and
+    # paired SE std([.05, −.03, .05, −.03], ddof=1)/2 = 0.023 → within: it holds.
+    wobbly = np.array([[1.10, 1.10], [1.02, 1.02], [1.10, 1.10], [1.02, 1.02]])
+    assert crossval._mix_holds(wobbly, per_fold)
+    # The mix at mean 1.08 on every fold: excess 0.03 with SE 0 → it does not.
+    worse = np.full((4, 2), 1.08)
+    assert not crossval._mix_holds(worse, per_fold)
+    # Then one cutoff for every joint: 4 Hz (2 Hz exceeds it by 0.05 with SE 0).
+    assert crossval._common_choice((2.0, 4.0, 8.0), per_fold) == 4.0
 
 
 def _noisy_log(model, seed: int, noise_rad: float, torque_noise: float) -> Log:

@@ -23,7 +23,10 @@ The procedure, for each candidate cutoff c (the same for every joint):
 The rule (per joint, documented in the README): the smallest cutoff whose error exceeds the
 joint's best by at most one standard error of that excess, measured fold by fold (Breiman's
 one-standard-error rule on paired differences, toward the smoother filter: among cutoffs the
-data cannot tell apart, the one that passes the least noise).
+data cannot tell apart, the one that passes the least noise). The mix of those per-joint cutoffs is
+then scored the same way; when it predicts worse than the best single cutoff for every joint
+(mean over joints, beyond one paired standard error and 1 %), every joint gets one cutoff, chosen
+by the same rule on that mean (`_mix_holds`).
 
 Everything is accumulated as per-fold, per-joint Gram matrices of the base regressor with the two
 torque columns, so a candidate costs one regressor evaluation of the (thinned) samples.
@@ -55,13 +58,35 @@ MAX_HZ = 64.0
 """Highest candidate at any rate (1 kHz logs: the rigid-body content of an arm's torque ends below)."""
 MAX_NYQUIST_FRACTION = 0.8
 """Highest candidate as a fraction of the Nyquist frequency."""
+MIX_TOLERANCE = 0.01
+"""A per-joint mix gives way to one cutoff only when it predicts worse by more than this fraction
+(as well as by more than one standard error): on flat curves (the KUKA logs, whose positions the
+robot's controller already smoothed) every candidate is within 0.01 % of the others."""
 
 
 def candidate_cutoffs(rate_hz: float) -> tuple[float, ...]:
-    """The candidate cutoffs for a log sampled at `rate_hz`: `MIN_HZ`·`STEP`^k up to the cap."""
-    top = min(MAX_HZ, MAX_NYQUIST_FRACTION * rate_hz / 2.0)
+    """The candidate cutoffs for a log sampled at `rate_hz`, `STEP` apart: `MIN_HZ`·`STEP`^k up to
+    `MAX_HZ` where that is the bound, else down from `MAX_NYQUIST_FRACTION` of the Nyquist frequency.
+
+    Why anchored at the Nyquist bound on slow logs: the highest candidate is the reference the
+    others are scored against (and not chosen by `predict`), so the grid's top step decides what
+    the choice can reach. On a 100 Hz current log the old grid from 2 Hz stopped at 20 and 32 Hz
+    (the reference); the model predicted best at 25–28 Hz, 1.20× better than at 20 Hz
+    (`benchmarks/bench_accuracy.py`). From 40 Hz down, 25.2 Hz is a candidate, and that log is
+    predicted within 1 % of its best fixed cutoff. At 1 kHz the grid stays as it was: with a
+    candidate near 40 Hz, `predict` chose it on the UR5 logs, 1.22–1.30× worse than 32 Hz.
+    """
+    cap = MAX_NYQUIST_FRACTION * rate_hz / 2.0
+    top = min(MAX_HZ, cap)
     if top < MIN_HZ:
         raise SignalError(f"a {rate_hz:g} Hz log is too slow to choose a cutoff above {MIN_HZ:g} Hz")
+    if cap < MAX_HZ:
+        out = []
+        c = cap
+        while c >= MIN_HZ * (1 - 1e-9):
+            out.append(float(f"{c:.4g}"))
+            c /= STEP
+        return tuple(reversed(out))
     out = []
     c = MIN_HZ
     while c <= top * (1 + 1e-9):
@@ -185,8 +210,10 @@ class CutoffSelection:
     candidates_hz : (K,) the cutoffs tried; error : (K, n) held-out relative RMS error per joint
     (against the reference torque, on the rows the fit uses); std_error : (K, n) the standard
     error of each candidate's excess over the joint's best, fold by fold; chosen_hz : (n,) per
-    joint, the smallest cutoff whose excess is within one standard error; best_hz : (n,) the
-    minimum of each joint's curve;
+    joint, the smallest cutoff whose excess is within one standard error, unless the mix of those
+    cutoffs predicts worse than one cutoff for every joint (`_mix_holds`): then that one cutoff;
+    best_hz : (n,) the minimum of each joint's curve; mix_error : (n,) the held-out error of the
+    per-joint mix; per_joint_hz : (n,) the mix itself (equal to chosen_hz when it holds);
     folds : blocks in time; n_samples : cross-validation samples scored per candidate;
     reference_hz : the cutoff of the reference torque; rule : the rule in words.
     """
@@ -199,7 +226,12 @@ class CutoffSelection:
     folds: int
     n_samples: int
     reference_hz: float
-    rule: str = "per joint, the smallest cutoff within one paired standard error of the best held-out error"
+    rule: str = (
+        "per joint, the smallest cutoff within one paired standard error of the best held-out error; "
+        "one cutoff for every joint when that mix predicts worse than one cutoff does"
+    )
+    mix_error: tuple[float, ...] | None = None
+    per_joint_hz: tuple[float, ...] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -212,6 +244,8 @@ class CutoffSelection:
             "folds": self.folds,
             "n_samples": self.n_samples,
             "reference_hz": self.reference_hz,
+            "mix_error": None if self.mix_error is None else list(self.mix_error),
+            "per_joint_hz": None if self.per_joint_hz is None else list(self.per_joint_hz),
         }
 
     @classmethod
@@ -227,7 +261,13 @@ class CutoffSelection:
             n_samples=int(data["n_samples"]),
             reference_hz=float(data["reference_hz"]),
             rule=str(data.get("rule", "")),
+            mix_error=_floats(data.get("mix_error")),
+            per_joint_hz=_floats(data.get("per_joint_hz")),
         )
+
+
+def _floats(values: Any) -> tuple[float, ...] | None:
+    return None if values is None else tuple(float(v) for v in values)
 
 
 def one_standard_error_choice(
@@ -271,17 +311,28 @@ def select_cutoff(
     highest, candidate's torque is the reference) and choose per joint (see the module docstring)."""
     reference = states[-1].tau
     folds = int(states[-1].fold.max()) + 1
-    totals, per_folds = [], []
-    for st in states:
+
+    def scored(st: FoldStates) -> tuple[np.ndarray, np.ndarray]:
+        """(n,) held-out relative error over all folds and (F, n) per fold."""
         sse, energy = fold_errors(
             _grams(model, options, base, st, reference, rows, folds), weighting=weighting
         )
-        totals.append(np.sqrt(sse.sum(0) / np.maximum(energy.sum(0), 1e-300)))
-        per_folds.append(np.sqrt(sse / np.maximum(energy, 1e-300)))
-    error = np.array(totals)
-    chosen, best, std_error = one_standard_error_choice(candidates, np.array(per_folds))
+        return np.sqrt(sse.sum(0) / np.maximum(energy.sum(0), 1e-300)), np.sqrt(
+            sse / np.maximum(energy, 1e-300)
+        )
+
+    totals, per_folds = zip(*(scored(st) for st in states), strict=True)
+    error, per_fold = np.array(totals), np.array(per_folds)
+    mix, best, std_error = one_standard_error_choice(candidates, per_fold)
+    cands = tuple(float(c) for c in candidates)
+    chosen = mix
+    mix_total = None
+    if len(set(mix)) > 1:
+        mix_total, mix_per_fold = scored(_mixed_states(states, [cands.index(c) for c in mix]))
+        if not _mix_holds(mix_per_fold, per_fold):
+            chosen = (_common_choice(cands, per_fold),) * len(mix)
     return CutoffSelection(
-        candidates_hz=tuple(float(c) for c in candidates),
+        candidates_hz=cands,
         error=error,
         std_error=std_error,
         chosen_hz=chosen,
@@ -289,4 +340,46 @@ def select_cutoff(
         folds=folds,
         n_samples=int(states[-1].q.shape[0]),
         reference_hz=float(candidates[-1]),
+        mix_error=None if mix_total is None else tuple(float(v) for v in mix_total),
+        per_joint_hz=mix,
     )
+
+
+def _mixed_states(states: Sequence[FoldStates], index: Sequence[int]) -> FoldStates:
+    """Every joint's states (and torque) from its own candidate: what the fit with per-joint cutoffs
+    sees (each joint's signals are filtered on their own)."""
+
+    def column(attr: str) -> np.ndarray:
+        return np.column_stack([getattr(states[k], attr)[:, j] for j, k in enumerate(index)])
+
+    return FoldStates(column("q"), column("qd"), column("qdd"), column("tau"), states[0].fold)
+
+
+def _mean_over_joints(per_fold: np.ndarray) -> np.ndarray:
+    """(..., F, n) relative errors → (..., F): each joint counts alike (the errors are relative)."""
+    return np.asarray(np.nanmean(per_fold, axis=-1))
+
+
+def _mix_holds(mix_per_fold: np.ndarray, per_fold: np.ndarray) -> bool:
+    """Whether the per-joint mix predicts held-out torque no worse than the best single cutoff for
+    every joint, beyond one paired standard error of the difference (mean over joints, fold by fold)
+    or `MIX_TOLERANCE` of that cutoff's error, whichever is larger.
+
+    Why: each joint's cutoff is chosen on curves where every joint had the same candidate, but a
+    joint's rows also fit the parameters the others depend on (the links beyond it), so a mix was
+    never scored. On a simulated Panda 100 Hz current log the mix 15.9/4/15.9/15.9/25.2/25.2/25.2 Hz
+    scored 1.70 % pooled against 1.59 % for 15.9 Hz on every joint, and predicted 1.09× worse
+    than the best fixed cutoff (`benchmarks/bench_accuracy.py`).
+    """
+    common = _mean_over_joints(per_fold)  # (K, F)
+    best = common[int(np.argmin(common.mean(axis=1)))]
+    excess = _mean_over_joints(mix_per_fold) - best
+    se = excess.std(ddof=1) / np.sqrt(excess.size)
+    return bool(excess.mean() <= max(se, MIX_TOLERANCE * best.mean()))
+
+
+def _common_choice(candidates: Sequence[float], per_fold: np.ndarray) -> float:
+    """One cutoff for every joint: the smallest within one paired standard error of the best, on
+    the mean over joints of the relative errors."""
+    (choice,), _, _ = one_standard_error_choice(candidates, _mean_over_joints(per_fold)[:, :, None])
+    return choice

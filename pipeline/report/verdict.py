@@ -133,6 +133,10 @@ def _cutoffs(model: ModelFile) -> tuple[str, str] | None:
     names = model.joint_names
     if selection is not None:
         cuts = ", ".join(f"{j} {c:.3g} Hz" for j, c in zip(names, selection.chosen_hz, strict=True))
+        mix = selection.per_joint_hz
+        if mix is not None and tuple(mix) != tuple(selection.chosen_hz):
+            each = "/".join(f"{c:.3g}" for c in mix)
+            cuts += f" (the per-joint choice {each} Hz predicted worse in the cross-validation)"
         return ("cutoff (chosen by cross-validation)", f"{cuts}; {selection.rule}")
     record = model.differentiation_record()
     if record is None:
