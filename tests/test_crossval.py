@@ -173,3 +173,28 @@ def test_decimated_fits_choose_below_their_own_nyquist(noisy_log, robots_dir, tm
     selection = json.loads((out / "model.json").read_text())["cutoff_selection"]
     # 200 Hz decimated by 4: Nyquist 25 Hz, candidates up to 0.8 of it.
     assert max(selection["candidates_hz"]) <= 0.8 * 25.0
+
+
+def test_a_mix_that_gave_way_is_recorded_and_said_in_the_report(noisy_log, robots_dir, tmp_path):
+    from dataclasses import replace
+
+    from dynid.pipeline.estimation.crossval import CutoffSelection
+    from dynid.pipeline.report.verdict import _cutoffs
+
+    fit, check = noisy_log
+    robot = robots_dir / "articulated_3r.toml"
+    _error, mf = _held_out_error(robot, fit, check, DifferentiationConfig(), tmp_path / "cv")
+    selection = mf.cutoff_selection
+    assert selection is not None
+    assert selection.per_joint_hz is not None
+    gave_way = replace(
+        selection, chosen_hz=(8.0, 8.0, 8.0), per_joint_hz=(5.04, 8.0, 12.7), mix_error=(1.0,) * 3
+    )
+    back = CutoffSelection.from_dict(json.loads(json.dumps(gave_way.to_dict())))
+    assert back.per_joint_hz == (5.04, 8.0, 12.7)
+    assert back.mix_error == (1.0, 1.0, 1.0)
+    assert back.chosen_hz == (8.0, 8.0, 8.0)
+    _label, text = _cutoffs(replace(mf, cutoff_selection=back))
+    assert "the per-joint choice 5.04/8/12.7 Hz predicted worse" in text
+    _label, kept = _cutoffs(replace(mf, cutoff_selection=replace(back, per_joint_hz=back.chosen_hz)))
+    assert "predicted worse" not in kept
