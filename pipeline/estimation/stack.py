@@ -333,6 +333,9 @@ class StackBuilder:
         self.selection = rows
         self._smear_s: np.ndarray | None = None
         self._r_away = [np.zeros((0, s.size + 1)) for s in self.supports]
+        # With a filter smear set, the kept rows are factored in two parts, away from reversals and
+        # near them, merged at the end: each row is reduced once, not once more for the subset.
+        self._r_near = [np.zeros((0, s.size + 1)) for s in self.supports]
         self._rows_away = np.zeros(n, dtype=np.int64)
         self.n_samples = 0
         self._q_min = np.full(n, np.inf)
@@ -446,41 +449,30 @@ class StackBuilder:
         y = regressor(self.model, q, qd, qdd, self.options).reshape(q.shape[0], self.model.n_dof, -1)
         keep = None if self.selection is None else self.selection.keep(qd)
         self.rows += q.shape[0] if keep is None else keep.sum(axis=0)
-        self._update(self._r, y, tau, keep)
-        if self._smear_s is not None:
+        if self._smear_s is None:
+            self._update(y, tau, [(self._r, keep)])
+        else:
             away = (self.selection or RowSelection(min_speed=0.0)).away_from_reversals(qd, qdd, self._smear_s)
             self._rows_away += away.sum(axis=0)
-            self._update(self._r_away, y, tau, away)
+            kept = np.ones(away.shape, dtype=bool) if keep is None else keep
+            self._update(y, tau, [(self._r_away, away), (self._r_near, kept & ~away)])
         self._trace.add(start, t_rel, tau, y, self._base_index)
         self._blocks.add(start, t_rel, tau, y, self._base_index, keep)
         self._done += q.shape[0]
 
     def _update(
-        self, factors: list[np.ndarray], y: np.ndarray, tau: np.ndarray, selected: np.ndarray | None = None
+        self, y: np.ndarray, tau: np.ndarray, parts: list[tuple[list[np.ndarray], np.ndarray | None]]
     ) -> None:
+        """Reduce the block's rows into each part's factors: the rows its mask (m, n) selects, all
+        rows where the mask is None."""
         for i, cols in enumerate(self._cols):
-            if selected is not None:
-                y_i, tau_i = y[selected[:, i], i][:, cols], tau[selected[:, i], i]
-            else:
-                y_i, tau_i = y[:, i, cols], tau[:, i]
-            m = tau_i.shape[0]
-            if m == 0:
-                continue
-            r_old = factors[i]
-            k = cols.size
-            top = r_old.shape[0]
-            # Fortran order: LAPACK works in place without a transposed copy.
-            a = np.empty((top + m, k + 1), order="F")
-            a[:top] = r_old
-            a[top:, :k] = y_i
-            a[top:, k] = tau_i
-            # geqrt (blocked Householder, compact WY) is several times faster than geqrf on these
-            # tall, narrow blocks; R is its upper triangle.
-            out, _t, info = lapack.dgeqrt(max(1, min(32, k + 1, a.shape[0])), a, overwrite_a=1)
-            if info != 0:  # pragma: no cover - LAPACK argument error
-                raise RuntimeError(f"dgeqrt failed with info={info}")
-            keep = min(out.shape[0], k + 1)
-            factors[i] = np.triu(out[:keep])
+            y_i, tau_i = y[:, i, cols], tau[:, i]  # joint i's columns on its support, contiguous
+            for factors, selected in parts:
+                if selected is None:
+                    factors[i] = _reduced(factors[i], y_i, tau_i)
+                else:
+                    rows = selected[:, i]
+                    factors[i] = _reduced(factors[i], y_i[rows], tau_i[rows])
 
     def _first_entry(self) -> tuple[LogEntry, ...]:
         """The log the first piece came from, as far as its records tell (the stages that read
@@ -503,7 +495,12 @@ class StackBuilder:
             raise SignalError("the log has no samples")
         with single_threaded_blas():
             self._flush()
-        factors = self._full_factors(self._r)
+        with single_threaded_blas():
+            merged = [
+                _reduced(r, np.vstack([a[:, :-1], b[:, :-1]]), np.concatenate([a[:, -1], b[:, -1]]))
+                for r, a, b in zip(self._r, self._r_away, self._r_near, strict=True)
+            ]
+        factors = self._full_factors(merged)
         away = None
         if self._smear_s is not None:
             away = RowSubset(self._full_factors(self._r_away), self._rows_away.copy())
@@ -550,6 +547,26 @@ class StackBuilder:
             # Mixed basic/advanced indexing puts the advanced axis first: the value is rf transposed.
             factors[i, : rf.shape[0], cols] = rf.T
         return factors
+
+
+def _reduced(r_old: np.ndarray, y: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    """The triangular factor R of [r_old; [y τ]] (the rows' QR, Q dropped): what the rows add to the
+    normal equations and to the residual, in (k + 1) rows at most."""
+    m, k = y.shape
+    if m == 0:
+        return r_old
+    top = r_old.shape[0]
+    # Fortran order: LAPACK works in place without a transposed copy.
+    a = np.empty((top + m, k + 1), order="F")
+    a[:top] = r_old
+    a[top:, :k] = y
+    a[top:, k] = tau
+    # geqrt (blocked Householder, compact WY) is several times faster than geqrf on these
+    # tall, narrow blocks; R is its upper triangle.
+    out, _t, info = lapack.dgeqrt(max(1, min(32, k + 1, a.shape[0])), a, overwrite_a=1)
+    if info != 0:  # pragma: no cover - LAPACK argument error
+        raise RuntimeError(f"dgeqrt failed with info={info}")
+    return np.triu(out[: min(out.shape[0], k + 1)])
 
 
 def unexcited_parameters(
