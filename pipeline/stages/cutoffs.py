@@ -148,10 +148,20 @@ def _uniform(model: RobotModel, log: Log, config: DifferentiationConfig) -> Log:
 
 
 def candidate_states(
-    model: RobotModel, segments: list[Log], config: DifferentiationConfig, candidates: Sequence[float]
+    model: RobotModel,
+    segments: list[Log],
+    config: DifferentiationConfig,
+    candidates: Sequence[float],
+    *,
+    torque_of_highest_only: bool = False,
 ) -> list[list[Log]]:
-    """Per candidate, the states of every segment, on the grid samples all candidates share."""
+    """Per candidate, the states of every segment, on the grid samples all candidates share.
+
+    `torque_of_highest_only`: the torque is filtered for the highest candidate alone (the others'
+    states carry none): a prediction scores every candidate against that one torque.
+    """
     uniform = [_uniform(model, seg, config) for seg in segments]
+    bare = [seg.replace(effort=None) for seg in uniform] if torque_of_highest_only else uniform
     made = [
         [
             differentiate(
@@ -165,9 +175,9 @@ def candidate_states(
                 ),
                 continuous=model,
             )
-            for seg in uniform
+            for seg in (uniform if k == len(candidates) - 1 else bare)
         ]
-        for c in candidates
+        for k, c in enumerate(candidates)
     ]
     for s in range(len(segments)):
         # The lowest cutoff trims the most: every candidate is scored on the samples it kept.
@@ -179,13 +189,12 @@ def candidate_states(
             st = per[s]
             assert st.velocity is not None
             assert st.acceleration is not None
-            assert st.effort is not None
             per[s] = st.replace(
                 t_ns=st.t_ns[sel],
                 position=st.position[sel],
                 velocity=st.velocity[sel],
                 acceleration=st.acceleration[sel],
-                effort=st.effort[sel],
+                effort=None if st.effort is None else st.effort[sel],
             )
     return made
 
@@ -193,12 +202,16 @@ def candidate_states(
 def kept_samples(per_segment: list[Log], keep: list[np.ndarray]) -> Log:
     """The kept (thinned) samples of every segment's states, one after the other; t_ns numbers them."""
 
-    def cat(attr: str) -> np.ndarray:
+    def cat(attr: str) -> np.ndarray | None:
+        if any(getattr(st, attr) is None for st in per_segment):
+            return None
         return np.concatenate([getattr(st, attr)[k] for st, k in zip(per_segment, keep, strict=True)])
 
+    position = cat("position")
+    assert position is not None
     return per_segment[0].replace(
         t_ns=np.arange(sum(k.size for k in keep), dtype=np.int64),
-        position=cat("position"),
+        position=position,
         velocity=cat("velocity"),
         acceleration=cat("acceleration"),
         effort=cat("effort"),

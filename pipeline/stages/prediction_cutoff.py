@@ -96,7 +96,7 @@ def choose_prediction_cutoff(
     rate = config.rate_hz or 1e9 / median_period_ns(segments[0].t_ns)
     candidates = candidate_cutoffs(rate / mf.differentiation.decimate)
     try:
-        made = candidate_states(model, segments, config, candidates)
+        made = candidate_states(model, segments, config, candidates, torque_of_highest_only=True)
     except (DynidError, ValueError):  # a log the lowest candidate cannot filter replays the fit's cutoffs
         return None
     keep, _ = thinned_folds([st.t_ns for st in made[0]])
