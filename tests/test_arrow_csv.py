@@ -149,3 +149,19 @@ def test_reading_a_plain_csv_does_not_import_pandas(tmp_path, log):
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_without_pyarrow_the_rows_are_pandas_s(tmp_path, monkeypatch, log):
+    """pyarrow missing (a plain install): the header read without pandas, every row by pandas."""
+    path = write_vendor_csv(tmp_path / "log.csv", log)
+
+    def missing():
+        raise arrow_csv.ArrowUnavailable("No module named 'pyarrow'")
+
+    monkeypatch.setattr(arrow_csv, "_pyarrow", missing)
+    monkeypatch.delenv(arrow_csv.DISABLE_ENV, raising=False)
+    pieces, meta = _read(path, IngestConfig())
+    monkeypatch.setenv(arrow_csv.DISABLE_ENV, "1")
+    want, want_meta = _read(path, IngestConfig())
+    _assert_same(pieces, want)
+    assert meta == want_meta
