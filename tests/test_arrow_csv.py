@@ -18,7 +18,7 @@ from dynid.pipeline.logs import arrow_csv
 from dynid.pipeline.logs.config import IngestConfig
 from dynid.pipeline.logs.csv_reader import iter_csv
 from dynid.pipeline.logs.log import write_log_csv
-from helpers.logs import SineMotion, jittered_times, joint_names, sine_log, write_vendor_csv
+from helpers.logs import SineMotion, jittered_times, joint_names, set_cells, sine_log, write_vendor_csv
 
 pytest.importorskip("pyarrow")
 
@@ -87,14 +87,8 @@ def test_canonical_file_with_its_sidecar_reads_the_same(tmp_path, monkeypatch, l
 
 
 def test_empty_cells_mask_the_same_samples(tmp_path, monkeypatch, log):
-    path = write_vendor_csv(tmp_path / "log.csv", log)
-    lines = path.read_text().splitlines()
     # Data rows 10 and 200: one empty position cell, one empty torque cell.
-    for row, col in ((10, 1), (200, 7)):
-        cells = lines[row].split(",")
-        cells[col] = ""
-        lines[row] = ",".join(cells)
-    path.write_text("\n".join(lines) + "\n")
+    path = set_cells(write_vendor_csv(tmp_path / "log.csv", log), {(10, 1): "", (200, 7): ""})
     (pieces, meta, taken), (want, want_meta) = _both(monkeypatch, path, IngestConfig())
     assert sum(taken) == log.n_samples
     assert sum(p.n_samples for p in pieces) == log.n_samples - 2
@@ -103,12 +97,7 @@ def test_empty_cells_mask_the_same_samples(tmp_path, monkeypatch, log):
 
 
 def test_a_cell_pyarrow_refuses_hands_the_rest_to_pandas_with_its_row_named(tmp_path, monkeypatch, log):
-    path = write_vendor_csv(tmp_path / "log.csv", log)
-    lines = path.read_text().splitlines()
-    cells = lines[300].split(",")
-    cells[2] = "abc"
-    lines[300] = ",".join(cells)
-    path.write_text("\n".join(lines) + "\n")
+    path = set_cells(write_vendor_csv(tmp_path / "log.csv", log), {(300, 2): "abc"})
     config = IngestConfig()
     monkeypatch.delenv(arrow_csv.DISABLE_ENV, raising=False)
     with pytest.raises(DynidError) as arrow:

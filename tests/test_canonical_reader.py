@@ -7,6 +7,7 @@ import pytest
 from dynid.pipeline.errors import LogFormatError
 from dynid.pipeline.logs.ingest import read_log, read_log_csv
 from dynid.pipeline.logs.log import Log, canonical_joint_names, read_sidecar, write_log_csv
+from helpers.logs import set_cells
 
 
 def _write(path, n=200):
@@ -16,18 +17,10 @@ def _write(path, n=200):
     return t_ns, q
 
 
-def _blank_cell(path, data_row, col):
-    lines = path.read_text().splitlines()
-    cells = lines[data_row].split(",")
-    cells[col] = ""
-    lines[data_row] = ",".join(cells)
-    path.write_text("\n".join(lines) + "\n")
-
-
 def test_canonical_reader_masks_an_empty_cell_like_ingest(tmp_path):
     path = tmp_path / "log.csv"
     t_ns, q = _write(path)
-    _blank_cell(path, 10, 2)  # q_b of data row 10
+    set_cells(path, {(10, 2): ""})  # q_b of data row 10
     log = read_log_csv(path)
     assert log.joint_names == ("a", "b")
     assert log.n_samples == 199
@@ -41,7 +34,7 @@ def test_canonical_reader_masks_an_empty_cell_like_ingest(tmp_path):
 def test_refuse_missing_names_the_column_and_row(tmp_path):
     path = tmp_path / "traj.csv"
     _write(path)
-    _blank_cell(path, 10, 2)
+    set_cells(path, {(10, 2): ""})
     with pytest.raises(LogFormatError, match=r"column q_b at data row 10"):
         read_log_csv(path, ("a", "b"), refuse_missing=True)
 

@@ -122,10 +122,18 @@ def _held_out_error(robot_path, fit, check, differentiation, out):
     return float(checked.errors.rel_rms.max()), result.model_file
 
 
-def test_cross_validation_is_near_the_cutoff_best_in_hindsight(noisy_log, robots_dir, tmp_path):
+@pytest.fixture(scope="module")
+def cv_fit(noisy_log, robots_dir, tmp_path_factory):
+    """The default (cross-validated) fit of `noisy_log`: its held-out error and model file."""
     fit, check = noisy_log
     robot = robots_dir / "articulated_3r.toml"
-    chosen_error, mf = _held_out_error(robot, fit, check, DifferentiationConfig(), tmp_path / "cv")
+    return _held_out_error(robot, fit, check, DifferentiationConfig(), tmp_path_factory.mktemp("cv"))
+
+
+def test_cross_validation_is_near_the_cutoff_best_in_hindsight(noisy_log, cv_fit, robots_dir, tmp_path):
+    fit, check = noisy_log
+    robot = robots_dir / "articulated_3r.toml"
+    chosen_error, mf = cv_fit
     selection = mf.cutoff_selection
     assert selection is not None
     fixed = {
@@ -175,15 +183,13 @@ def test_decimated_fits_choose_below_their_own_nyquist(noisy_log, robots_dir, tm
     assert max(selection["candidates_hz"]) <= 0.8 * 25.0
 
 
-def test_a_mix_that_gave_way_is_recorded_and_said_in_the_report(noisy_log, robots_dir, tmp_path):
+def test_a_mix_that_gave_way_is_recorded_and_said_in_the_report(cv_fit):
     from dataclasses import replace
 
     from dynid.pipeline.estimation.crossval import CutoffSelection
     from dynid.pipeline.report.verdict import _cutoffs
 
-    fit, check = noisy_log
-    robot = robots_dir / "articulated_3r.toml"
-    _error, mf = _held_out_error(robot, fit, check, DifferentiationConfig(), tmp_path / "cv")
+    _error, mf = cv_fit
     selection = mf.cutoff_selection
     assert selection is not None
     assert selection.per_joint_hz is not None

@@ -19,6 +19,7 @@ from helpers.logs import (
     SineMotion,
     jittered_times,
     joint_names,
+    set_cells,
     sine_log,
     write_urdf,
     write_vendor_csv,
@@ -248,12 +249,7 @@ def _bad_csv_cases(tmp_path: Path, log) -> dict[str, tuple[Path, list[str], str]
         ["--position", "q{i}", "--effort", "torque{i}"],
         "missing column(s) torque1, torque2, torque3 for the effort pattern 'torque{i}'",
     )
-    p = write_vendor_csv(tmp_path / "text.csv", log)
-    lines = p.read_text().splitlines()
-    cells = lines[5].split(",")
-    cells[2] = "abc"
-    lines[5] = ",".join(cells)
-    p.write_text("\n".join(lines) + "\n")
+    p = set_cells(write_vendor_csv(tmp_path / "text.csv", log), {(5, 2): "abc"})
     cases["non-numeric cell"] = (p, [], "non-numeric value 'abc' in column 'q2' at data row 5")
     pos = log.position.copy()
     pos[100:140, 0] = np.nan  # 40 samples at 500 Hz = 80 ms > max(20 ms, 3 periods)

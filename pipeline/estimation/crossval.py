@@ -80,19 +80,13 @@ def candidate_cutoffs(rate_hz: float) -> tuple[float, ...]:
     top = min(MAX_HZ, cap)
     if top < MIN_HZ:
         raise SignalError(f"a {rate_hz:g} Hz log is too slow to choose a cutoff above {MIN_HZ:g} Hz")
-    if cap < MAX_HZ:
-        out = []
-        c = cap
-        while c >= MIN_HZ * (1 - 1e-9):
-            out.append(float(f"{c:.4g}"))
-            c /= STEP
-        return tuple(reversed(out))
+    down = cap < MAX_HZ
     out = []
-    c = MIN_HZ
-    while c <= top * (1 + 1e-9):
+    c = cap if down else MIN_HZ
+    while MIN_HZ * (1 - 1e-9) <= c <= top * (1 + 1e-9):
         out.append(float(f"{c:.4g}"))
-        c *= STEP
-    return tuple(out)
+        c = c / STEP if down else c * STEP
+    return tuple(sorted(out))
 
 
 @dataclass(frozen=True)

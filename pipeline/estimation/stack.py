@@ -495,7 +495,6 @@ class StackBuilder:
             raise SignalError("the log has no samples")
         with single_threaded_blas():
             self._flush()
-        with single_threaded_blas():
             merged = [
                 _reduced(r, np.vstack([a[:, :-1], b[:, :-1]]), np.concatenate([a[:, -1], b[:, -1]]))
                 for r, a, b in zip(self._r, self._r_away, self._r_near, strict=True)

@@ -231,6 +231,18 @@ class JsMessage:
     frame_id: str = ""
 
 
+def set_cells(path: Path, cells: dict[tuple[int, int], str]) -> Path:
+    """Rewrite a comma CSV with the cells {(line, column): text} replaced (line 0 is the header,
+    so line k is data row k)."""
+    lines = path.read_text().splitlines()
+    for (row, col), text in cells.items():
+        fields = lines[row].split(",")
+        fields[col] = text
+        lines[row] = ",".join(fields)
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
 def messages_from_log(log: Log, log_time_ns: np.ndarray | None = None) -> list[JsMessage]:
     recv = log.t_ns if log_time_ns is None else log_time_ns
     out = []
