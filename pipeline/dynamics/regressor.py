@@ -179,7 +179,7 @@ class _Program:
             if columns:
                 drives = self._drives(len(columns))[:size]
                 for c, name in enumerate(columns):
-                    _drive_signal(name, options.coulomb_eps, qd[start:stop], qdd[start:stop], drives[:, :, c])
+                    drive_signal(name, options.coulomb_eps, qd[start:stop], qdd[start:stop], drives[:, :, c])
                 np.copyto(_drive_view(rows, n, len(columns)), drives)
             # One sequential copy per sub-block: the output is written once, in order.
             np.copyto(out[start:stop], rows)
@@ -209,7 +209,7 @@ def _drive_view(rows: np.ndarray, n: int, k: int) -> np.ndarray:
     )
 
 
-def _drive_signal(name: str, eps: float | None, qd: np.ndarray, qdd: np.ndarray, out: np.ndarray) -> None:
+def drive_signal(name: str, eps: float | None, qd: np.ndarray, qdd: np.ndarray, out: np.ndarray) -> None:
     """The signal of drive column `name` (q̈, q̇, sgn q̇ or tanh(q̇/ε), 1) into out."""
     if name == "Ia":
         np.copyto(out, qdd)
@@ -244,7 +244,7 @@ def _fill(
         coulomb = qd
         if "Fc" in options.drive_columns:
             coulomb = np.empty_like(qd)
-            _drive_signal("Fc", options.coulomb_eps, qd, qdd, coulomb)
+            drive_signal("Fc", options.coulomb_eps, qd, qdd, coulomb)
         compiled.fill(model, options.drive_columns, q, qd, qdd, coulomb, out)
         return
     m = q.shape[0]
@@ -278,7 +278,7 @@ def _fill_closed(
     out[:, :, 10 * b :] = 0.0
     for c, name in enumerate(columns):
         signal = np.empty((m, n))
-        _drive_signal(name, options.coulomb_eps, qd, qdd, signal)
+        drive_signal(name, options.coulomb_eps, qd, qdd, signal)
         for i in range(n):
             out[:, i, 10 * b + k * i + c] = signal[:, i]
 
@@ -308,7 +308,10 @@ def _engine(engine: str, n_samples: int) -> str:
     return "numpy"
 
 
-def _states(model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> tuple[np.ndarray, ...]:
+def checked_states(
+    model: RobotModel, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray
+) -> tuple[np.ndarray, ...]:
+    """q, q̇, q̈ as (N, n) float arrays of one shape (ValueError otherwise)."""
     n = model.n_dof
     q, qd, qdd = as_batch(q, n, "q"), as_batch(qd, n, "qd"), as_batch(qdd, n, "qdd")
     if not (q.shape == qd.shape == qdd.shape):
@@ -331,7 +334,7 @@ def regressor_chunks(
     The yielded array is reused between iterations: copy it if you keep it. `engine` as in
     `regressor`, decided once for all N states.
     """
-    q, qd, qdd = _states(model, q, qd, qdd)
+    q, qd, qdd = checked_states(model, q, qd, qdd)
     n, n_samples = model.n_dof, q.shape[0]
     p = len(column_names(model, options))
     use = _engine(engine, n_samples)
@@ -365,7 +368,7 @@ def regressor(
         states on, where it repays loading numba. The two agree to round-off.
     """
     options = options or RegressorOptions()
-    q, qd, qdd = _states(model, q, qd, qdd)
+    q, qd, qdd = checked_states(model, q, qd, qdd)
     n, n_samples = model.n_dof, q.shape[0]
     use = _engine(engine, n_samples)
     p = len(column_names(model, options))
