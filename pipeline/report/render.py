@@ -317,15 +317,20 @@ def figures_folder(path: str | Path) -> str:
     return f"{Path(path).stem}_figures"
 
 
-def render_markdown(model: ModelFile, model_path: str = "model.json", figures: str | None = None) -> str:
+def render_markdown(
+    model: ModelFile,
+    model_path: str = "model.json",
+    figures: str | None = None,
+    made: list[Figure] | None = None,
+) -> str:
     """The report as Markdown: the verdict first, then the figures as links into the folder
     `figures` (None: no figures, say so) and the tables. `model_path` is the model.json the next
-    commands name."""
+    commands name; `made`: the model's `report_figures`, if the caller has them."""
     from dynid.pipeline.report.figures import report_figures
     from dynid.pipeline.report.verdict import verdict
 
     s = _Sections(model)
-    shown = report_figures(model) if figures is not None else []
+    shown = (report_figures(model) if made is None else made) if figures is not None else []
 
     def section(name: str) -> str:
         return "".join(_figure_markdown(f, figures or "") for f in shown if f.section == name)
@@ -437,14 +442,15 @@ def _parameters_html(model: ModelFile) -> str:
     return f"<table class='parameters'><thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>\n"
 
 
-def render_html(model: ModelFile, model_path: str = "model.json") -> str:
+def render_html(model: ModelFile, model_path: str = "model.json", made: list[Figure] | None = None) -> str:
     """The report as one self-contained HTML page: the verdict first, figures as inline SVG.
-    `model_path` is the model.json the next commands name."""
+    `model_path` is the model.json the next commands name; `made`: the model's `report_figures`,
+    if the caller has them."""
     from dynid.pipeline.report.figures import report_figures
     from dynid.pipeline.report.verdict import verdict
 
     s = _Sections(model)
-    figures = report_figures(model)
+    figures = report_figures(model) if made is None else made
 
     def section(name: str) -> str:
         return "".join(_figure_html(f) for f in figures if f.section == name)
@@ -533,13 +539,18 @@ def _write_figures(folder: Path, figures: list[Figure]) -> None:
 
 
 def write_report(
-    path: str | Path, model: ModelFile, fmt: str | None = None, model_path: str | None = None
+    path: str | Path,
+    model: ModelFile,
+    fmt: str | None = None,
+    model_path: str | None = None,
+    figures: list[Figure] | None = None,
 ) -> str:
     """Write the report; the format comes from `fmt` or the extension (.md, .html/.htm). Returns it.
 
     A Markdown report gets its figures as SVG files in the folder `figures_folder(path)` beside it,
     written before the report (the report last, as the file that stands for both). `model_path`:
-    the model.json the next commands name (default: model.json beside the report).
+    the model.json the next commands name (default: model.json beside the report). `figures`: the
+    model's `report_figures`, when the caller writes more than one report of it (they are made once).
     """
     from dynid.pipeline.report.figures import report_figures
 
@@ -554,11 +565,12 @@ def write_report(
             hint="Use a .md or .html file name, or --format md|html",
         )
     shown = str(model_path) if model_path is not None else str(path.with_name("model.json"))
+    made = report_figures(model) if figures is None else figures
     if kind == "html":
-        write_text(path, render_html(model, shown))
+        write_text(path, render_html(model, shown, made))
         return kind
     folder = figures_folder(path)
-    text = render_markdown(model, shown, folder)
-    _write_figures(path.parent / folder, report_figures(model))
+    text = render_markdown(model, shown, folder, made)
+    _write_figures(path.parent / folder, made)
     write_text(path, text)
     return kind

@@ -577,8 +577,12 @@ def identify(
     # model.json last: it stands for the whole folder (e.g. as a Make target).
     # The reports name model.json beside them, not the output folder: two runs into different
     # folders write the same reports.
-    write_report(outputs["report_md"], model_file, "md", model_path=Path(outputs["model"]).name)
-    write_report(outputs["report_html"], model_file, "html", model_path=Path(outputs["model"]).name)
+    from dynid.pipeline.report.figures import report_figures  # as render: loaded when reports are written
+
+    figures = report_figures(model_file)  # made once for both reports
+    shown = Path(outputs["model"]).name
+    write_report(outputs["report_md"], model_file, "md", model_path=shown, figures=figures)
+    write_report(outputs["report_html"], model_file, "html", model_path=shown, figures=figures)
     write_model(outputs["model"], model_file)
     notes = (states_file.note,) if states_file.note else ()
     return IdentifyResult(model_file, stack, estimate, outputs, used, notes)
