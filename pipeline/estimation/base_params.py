@@ -406,3 +406,17 @@ def find_base_parameters(
         qdd[:, j] = 0.0
     w = regressor(model, q, qd, qdd, opts)
     return base_parameters_from_matrix(w, names, rtol=rtol)
+
+
+def joint_supports(model: RobotModel, options: RegressorOptions, base: BaseParameters) -> list[np.ndarray]:
+    """For each joint, the base columns (indices 0..r-1) that can be non-zero on its rows.
+
+    Decided on the regressor at a few generic states (structural zeros are exact zeros).
+    """
+    rng = np.random.default_rng(12345)
+    q, qd, qdd = random_states(model, 64, rng)
+    y = regressor(model, q, qd, qdd, options).reshape(64, model.n_dof, -1)[:, :, list(base.independent)]
+    scale = np.abs(y).max(axis=(0, 1))
+    scale = np.where(scale > 0, scale, 1.0)
+    peak = np.abs(y).max(axis=0) / scale  # (n, r)
+    return [np.flatnonzero(peak[i] > 1e-12) for i in range(model.n_dof)]

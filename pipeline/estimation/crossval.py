@@ -42,7 +42,7 @@ import numpy as np
 from dynid.pipeline.common.blas import blas_single_threaded
 from dynid.pipeline.dynamics.regressor import RegressorOptions, regressor
 from dynid.pipeline.errors import SignalError
-from dynid.pipeline.estimation.base_params import BaseParameters
+from dynid.pipeline.estimation.base_params import BaseParameters, joint_supports
 from dynid.pipeline.estimation.rows import RowSelection
 from dynid.pipeline.model.robot import RobotModel
 
@@ -126,7 +126,10 @@ def _grams(
     reference: np.ndarray,
     rows: RowSelection | None,
     folds: int,
+    supports: Sequence[np.ndarray],
 ) -> _Grams:
+    """The Grams of `states`; `supports`: per joint, the base columns its rows can have non-zero
+    (`joint_supports`): the others are zero on its rows, and so in its Grams."""
     m, n = states.q.shape
     y = regressor(model, states.q, states.qd, states.qdd, options).reshape(m, n, -1)
     columns = np.asarray(base.independent)
@@ -143,16 +146,17 @@ def _grams(
         np.zeros(shape, dtype=np.int64),
     )
     for j in range(n):
-        yj = y[:, j, columns]  # one joint's base columns, contiguous
+        sup = supports[j]
+        yj = y[:, j, columns[sup]]  # one joint's base columns on its support, contiguous
         for k in range(folds):
             # Only the fold's rows that joint j's equations keep; `yk.T @ yk` of one array is
             # numpy's symmetric rank-k update (half the products of a general one).
             sel = np.flatnonzero((states.fold == k) & keep[:, j])
             yk = yj[sel]
             tj, rj = states.tau[sel, j], reference[sel, j]
-            g.yy[k, j] = yk.T @ yk
-            g.yt[k, j] = tj @ yk
-            g.yr[k, j] = rj @ yk
+            g.yy[k, j][np.ix_(sup, sup)] = yk.T @ yk
+            g.yt[k, j, sup] = tj @ yk
+            g.yr[k, j, sup] = rj @ yk
             g.tt[k, j] = tj @ tj
             g.rr[k, j] = rj @ rj
             g.tr[k, j] = tj @ rj
@@ -305,11 +309,12 @@ def select_cutoff(
     highest, candidate's torque is the reference) and choose per joint (see the module docstring)."""
     reference = states[-1].tau
     folds = int(states[-1].fold.max()) + 1
+    supports = joint_supports(model, options, base)
 
     def scored(st: FoldStates) -> tuple[np.ndarray, np.ndarray]:
         """(n,) held-out relative error over all folds and (F, n) per fold."""
         sse, energy = fold_errors(
-            _grams(model, options, base, st, reference, rows, folds), weighting=weighting
+            _grams(model, options, base, st, reference, rows, folds, supports), weighting=weighting
         )
         return np.sqrt(sse.sum(0) / np.maximum(energy.sum(0), 1e-300)), np.sqrt(
             sse / np.maximum(energy, 1e-300)
