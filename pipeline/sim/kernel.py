@@ -240,9 +240,10 @@ def _threads(requested: int | None) -> int:
 
 
 COMPILE_SECONDS = 10
-"""About how long numba takes to compile the kernels once (measured on a loaded 2-core machine,
-first call less warm call of a 60 s Panda simulate: 6 s for one run, 10 s with --runs 8, which
-also compiles the 4-lane set); later processes load them from numba's cache."""
+"""About how long numba takes to compile the kernels once (measured on 2-core machines, first call
+less warm call of a 60 s Panda simulate: 6 s for one run on a quiet one, 11.5 s (14.0 − 2.5) at
+load average 1; --runs 8 also compiles the 4-lane set); later processes load them from numba's
+cache."""
 
 
 def compile_pending(runs: int) -> bool:
