@@ -28,9 +28,18 @@ _BLOCK = 16_384
 """Values per block: ~130 kB per float64 temporary."""
 _WIDTH = 24
 """Bytes per value: sign, 17 digits, point, 'e', exponent sign, 2 exponent digits, separator."""
-_GROUPS = np.frombuffer("".join(f"{k:04d}" for k in range(10_000)).encode("ascii"), dtype=np.uint32)
-"""The four ASCII digits of 0..9999, each packed in one uint32 (memory order = digit order)."""
-_TWO = np.frombuffer("".join(f"{k:02d}" for k in range(100)).encode("ascii"), dtype=np.uint16)
+_LE64 = np.dtype("<u8")
+"""A value's 24 bytes are built as three little-endian 64-bit words: byte k of a word is bits
+8k..8k+7 on every machine, so shifts place the ASCII bytes (contiguous word arithmetic is cheaper
+than writing the bytes as strided columns)."""
+_GROUPS = np.frombuffer("".join(f"{k:04d}" for k in range(10_000)).encode("ascii"), dtype="<u4").astype(_LE64)
+"""The four ASCII digits of 0..9999, packed in the low 32 bits (first digit in the low byte)."""
+_TWO = np.frombuffer("".join(f"{k:02d}" for k in range(100)).encode("ascii"), dtype="<u2").astype(_LE64)
+"""The two ASCII digits of 0..99, packed in the low 16 bits."""
+_HEAD = np.uint64(ord("+") | ord("0") << 8 | ord(".") << 16)
+"""Bytes 0–2 of a value for a + sign and a leading 0: '+', '0', '.'."""
+_TAIL = np.uint64(ord("e") | ord("+") << 8 | ord(",") << 32)
+"""Bytes 19–23 of a value for a + exponent sign, less its digits: 'e', '+', _, _, ','."""
 
 
 def _split(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -96,24 +105,24 @@ def _format_block(flat: np.ndarray, out: np.ndarray) -> np.ndarray:
         below &= ok
     M[~fast] = 0
     E[~fast] = 0
-    out[:, 0] = np.signbit(flat).view(np.uint8) * np.uint8(2) + np.uint8(ord("+"))  # '-' = '+' + 2
     # M = d·10^16 + 16 more digits: one int64 division, then exact float64 arithmetic (< 2^53).
     q = M // 100_000_000
     r = (M - q * 100_000_000).astype(np.float64)
     q = q.astype(np.float64)
     d0 = np.floor(q / 1e8)
     q = q - d0 * 1e8
-    packed = np.empty((flat.shape[0], 4), dtype=np.uint32)
-    for k, part in ((0, q), (2, r)):
+    digits = []  # the 16 digits after the point as two words of 8 ASCII bytes
+    for part in (q, r):
         high = np.floor(part / 1e4)
-        packed[:, k] = _GROUPS[high.astype(np.intp)]
-        packed[:, k + 1] = _GROUPS[(part - high * 1e4).astype(np.intp)]
-    out[:, 1] = d0.astype(np.uint8) + np.uint8(ord("0"))
-    out[:, 2] = ord(".")
-    out[:, 3:19] = packed.view(np.uint8)
-    out[:, 19] = ord("e")
-    out[:, 20] = np.where(E < 0, ord("-"), ord("+"))
-    out[:, 21:23] = _TWO[np.abs(E)].view(np.uint8).reshape(-1, 2)
+        digits.append(_GROUPS[high.astype(np.intp)] | _GROUPS[(part - high * 1e4).astype(np.intp)] << 32)
+    first, last = digits
+    # '-' = '+' + 2, in the sign's byte (0) and the exponent sign's (byte 20, bit 8 of the tail).
+    head = _HEAD + (np.signbit(flat).astype(_LE64) << 1) + (d0.astype(_LE64) << 8)
+    tail = _TAIL + ((E < 0).astype(_LE64) << 9) + (_TWO[np.abs(E)] << 16)
+    words = out.view(_LE64)  # (m, 3): bytes 0–7, 8–15, 16–23 of each value
+    words[:, 0] = head | first << 24  # sign, d, '.', digits 1–5
+    words[:, 1] = first >> 40 | last << 24  # digits 6–13
+    words[:, 2] = last >> 40 | tail << 24  # digits 14–16, 'e', sign, exponent, ','
     return fast | (ax == 0)
 
 
@@ -143,8 +152,7 @@ def format_rows(values: np.ndarray) -> bytes | memoryview:
     for start in range(0, n, _BLOCK):
         stop = min(n, start + _BLOCK)
         fast[start:stop] = _format_block(flat[start:stop], out[start:stop])
-    out[:, 23] = ord(",")
-    out[n_cols - 1 :: n_cols, 23] = ord("\n")
+    out[n_cols - 1 :: n_cols, 23] = ord("\n")  # the other separators are the blocks' ','s
     slow = ~fast & (flat != 0)
     if not slow.any():
         return out.reshape(-1).data
