@@ -293,15 +293,24 @@ def _compile_note(model: Any, engine: str, runs: int) -> None:
         )
 
 
+MMAP_THRESHOLD = 1 << 20
+"""Bytes from which glibc's malloc maps a block (and unmaps it when freed) during `simulate`."""
+
+
 def _fixed_mmap_threshold() -> None:
-    """Have glibc's malloc map every block of 128 KiB or more (and unmap it when freed).
+    """Have glibc's malloc map every block of `MMAP_THRESHOLD` or more (and unmap it when freed).
 
     The streamed simulation allocates and frees arrays of a piece (about 2 MB each) again and
     again; glibc raises its mmap threshold to the size of each mapped block freed, so they come
     from the heap instead, whose fragments made the peak memory creep up with the duration
     (measured: 420 MB for 600 s against 382 MB for 60 s; with the threshold fixed, 379 MB).
-    Setting it (M_MMAP_THRESHOLD, −3 in malloc.h) also turns that dynamic rule off. Not glibc:
-    nothing to do.
+    Setting it (M_MMAP_THRESHOLD, −3 in malloc.h) also turns that dynamic rule off. Why 1 MiB and
+    not glibc's initial 128 KiB: a mapped block is new pages, faulted in at every use, and numpy's
+    temporaries of 128 KiB to 1 MiB (e.g. the CSV formatter's) then cost 10–20× their arithmetic
+    (a product of 500k floats: 0.11 ms from the heap, 2.5 ms mapped); below 1 MiB they come from
+    the heap, and the pieces' arrays, above it, are still mapped (measured on a 60 s Panda run:
+    the log's CSV formatted in 0.11 s instead of 0.5 s; an hour's peak 437 MB against 488 MB at
+    128 KiB). Not glibc: nothing to do.
     """
     import ctypes
     import ctypes.util
@@ -310,6 +319,6 @@ def _fixed_mmap_threshold() -> None:
     if name is None:
         return
     try:
-        ctypes.CDLL(name).mallopt(-3, 128 * 1024)
+        ctypes.CDLL(name).mallopt(-3, MMAP_THRESHOLD)
     except (OSError, AttributeError):
         return

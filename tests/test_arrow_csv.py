@@ -154,3 +154,30 @@ def test_without_pyarrow_the_rows_are_pandas_s(tmp_path, monkeypatch, log):
     want, want_meta = _read(path, IngestConfig())
     _assert_same(pieces, want)
     assert meta == want_meta
+
+
+def test_the_read_holds_a_bounded_number_of_blocks_whatever_the_file(monkeypatch, tmp_path):
+    """pyarrow's streaming reader parses ahead of its consumer by a number of blocks: the memory it
+    holds is bounded by the block size, not by the file (the reason `_BLOCK_BYTES` is small)."""
+    import pyarrow as pa
+
+    block = 16 << 10
+    monkeypatch.setattr(arrow_csv, "_BLOCK_BYTES", block)
+    rng = np.random.default_rng(5)
+    path = tmp_path / "long.csv"
+    values = rng.standard_normal((80_000, 8))  # 15 MB of text, 5 MB as float64: 900 blocks
+    header = ",".join(["t", *(f"c{k}" for k in range(7))])
+    np.savetxt(path, values, delimiter=",", header=header, comments="", fmt="%.17g")
+    names = arrow_csv.plain_header(path, ",", ".")
+    assert names is not None
+    held = 0
+    rows = 0
+    for chunk in arrow_csv.blocks(path, names, names, 1024):
+        rows += chunk.n_rows
+        held = max(held, pa.default_memory_pool().bytes_allocated())
+    assert rows == values.shape[0]
+    # About 35 blocks' columns in flight (measured 34–35× the block size at 256 KiB to 4 MiB): far
+    # below the 5 MB of the whole file's columns, which an unbounded read-ahead reaches.
+    assert held < 100 * block
+    # So the real block bounds the reader's share of simulate's 500 MB budget to about 100 MB.
+    assert 100 * arrow_csv._BLOCK_BYTES <= 100 << 20

@@ -30,8 +30,12 @@ DISABLE_ENV = "DYNID_NO_ARROW_CSV"
 """Set (to anything) to read every CSV with pandas (what a machine without pyarrow does)."""
 
 _INTEGER = re.compile(r"^\s*[-+]?\d+\s*$")
-_BLOCK_BYTES = 4 << 20
-"""pyarrow's read unit: bounds the memory of a read whatever the chunk's row count."""
+_BLOCK_BYTES = 1 << 20
+"""pyarrow's read unit: bounds the memory of a read whatever the chunk's row count. The streaming
+reader keeps about 35 parsed blocks ahead of its consumer (measured: 138 MB of pyarrow's pool in use
+reading a 600 s trajectory with 4 MiB blocks, 34 MB with 1 MiB, 17 MB with 512 KiB; the parse's
+time is the same), which with 4 MiB blocks made `simulate --runs 8` of 600 s peak at 584 MB
+against 450 MB when read by pandas."""
 
 
 @dataclass(frozen=True)
