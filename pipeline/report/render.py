@@ -321,16 +321,19 @@ def render_markdown(
     model: ModelFile,
     model_path: str = "model.json",
     figures: str | None = None,
-    made: list[Figure] | None = None,
+    prepared: list[Figure] | None = None,
 ) -> str:
     """The report as Markdown: the verdict first, then the figures as links into the folder
     `figures` (None: no figures, say so) and the tables. `model_path` is the model.json the next
-    commands name; `made`: the model's `report_figures`, if the caller has them."""
+    commands name; `prepared`: the model's `report_figures`, if the caller has them."""
     from dynid.pipeline.report.figures import report_figures
     from dynid.pipeline.report.verdict import verdict
 
     s = _Sections(model)
-    shown = (report_figures(model) if made is None else made) if figures is not None else []
+    if figures is None:
+        shown = []
+    else:
+        shown = report_figures(model) if prepared is None else prepared
 
     def section(name: str) -> str:
         return "".join(_figure_markdown(f, figures or "") for f in shown if f.section == name)
@@ -442,15 +445,17 @@ def _parameters_html(model: ModelFile) -> str:
     return f"<table class='parameters'><thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>\n"
 
 
-def render_html(model: ModelFile, model_path: str = "model.json", made: list[Figure] | None = None) -> str:
+def render_html(
+    model: ModelFile, model_path: str = "model.json", prepared: list[Figure] | None = None
+) -> str:
     """The report as one self-contained HTML page: the verdict first, figures as inline SVG.
-    `model_path` is the model.json the next commands name; `made`: the model's `report_figures`,
+    `model_path` is the model.json the next commands name; `prepared`: the model's `report_figures`,
     if the caller has them."""
     from dynid.pipeline.report.figures import report_figures
     from dynid.pipeline.report.verdict import verdict
 
     s = _Sections(model)
-    figures = report_figures(model) if made is None else made
+    figures = report_figures(model) if prepared is None else prepared
 
     def section(name: str) -> str:
         return "".join(_figure_html(f) for f in figures if f.section == name)
@@ -565,12 +570,12 @@ def write_report(
             hint="Use a .md or .html file name, or --format md|html",
         )
     shown = str(model_path) if model_path is not None else str(path.with_name("model.json"))
-    made = report_figures(model) if figures is None else figures
+    prepared = report_figures(model) if figures is None else figures
     if kind == "html":
-        write_text(path, render_html(model, shown, made))
+        write_text(path, render_html(model, shown, prepared))
         return kind
     folder = figures_folder(path)
-    text = render_markdown(model, shown, folder, made)
-    _write_figures(path.parent / folder, made)
+    text = render_markdown(model, shown, folder, prepared)
+    _write_figures(path.parent / folder, prepared)
     write_text(path, text)
     return kind
