@@ -38,7 +38,7 @@ from dynid.pipeline.dynamics.kinematics import (
     rotate,
     world_placements,
 )
-from dynid.pipeline.dynamics.recursion import BodyRecursion, fingerprint, wrench_map
+from dynid.pipeline.dynamics.recursion import BodyRecursion, body_wrench_maps, fingerprint
 from dynid.pipeline.dynamics.tape import ProgramCache
 from dynid.pipeline.model.robot import JointKind, RobotModel
 
@@ -273,7 +273,6 @@ _BLOCK = 512
 """Samples per replay of a recorded recursion (bounds its buffers)."""
 
 _RECURSIONS: ProgramCache[BodyRecursion] = ProgramCache()
-_WRENCH_MAP = wrench_map()
 
 
 def _body_constants(model: RobotModel) -> tuple[np.ndarray, np.ndarray]:
@@ -286,7 +285,7 @@ def _body_constants(model: RobotModel) -> tuple[np.ndarray, np.ndarray]:
 def _body_constants_of(inertials: bytes) -> tuple[np.ndarray, np.ndarray]:
     pis = np.frombuffer(inertials).reshape(-1, 10)
     n = pis.shape[0]
-    wrench = np.einsum("fcr,jc->jfr", _WRENCH_MAP, pis)
+    wrench = body_wrench_maps(pis)
     mass, h = pis[:, 0], pis[:, 1:4]
     inertia = pis[:, [4, 5, 6, 5, 7, 8, 6, 8, 9]].reshape(n, 3, 3)
     h_cross = np.zeros((n, 3, 3))  # [h]×, so that [h]× v = h × v
@@ -321,11 +320,8 @@ def _body_jacobian_terms(
         m = stop - start
         with _RECURSIONS.take((key, m), functools.partial(BodyRecursion, model, m)) as recursion:
             recursion.run(q[start:stop], qd[start:stop], qdd[start:stop])
-            # [sample, body j, coordinate, joint i], copied out: the buffers go back to the cache.
-            twists = recursion.twists.reshape(n, 6, n, m).transpose(3, 0, 1, 2).copy()
-            body_wrench = np.matmul(recursion.features.transpose(0, 2, 1), wrench)  # (n, m, 6)
-        per_body = np.matmul(body_wrench.transpose(1, 0, 2)[:, :, None, :], twists)  # (m, n, 1, n)
-        tau[start:stop] = per_body.sum(axis=1)[:, 0]
+            tau[start:stop] = recursion.joint_torques(wrench)
+            twists = recursion.sample_twists()  # copied out: the buffers go back to the cache
         per_body = np.matmul(twists.transpose(0, 1, 3, 2), np.matmul(spatial, twists))  # (m, n, n, n)
         block = per_body.sum(axis=1)
         np.add(block, block.transpose(0, 2, 1), out=inertia[start:stop])

@@ -13,7 +13,7 @@ from __future__ import annotations
 import functools
 
 import numpy as np
-from dynid.pipeline.dynamics.recursion import BodyRecursion, fingerprint, wrench_map
+from dynid.pipeline.dynamics.recursion import BodyRecursion, body_wrench_maps, fingerprint
 from dynid.pipeline.dynamics.regressor import (
     RegressorOptions,
     checked_states,
@@ -28,7 +28,6 @@ _BLOCK = 1024
 """Samples per replay of the recorded recursion (as the regressor's)."""
 
 _RECURSIONS: ProgramCache[BodyRecursion] = ProgramCache(max_keys=4)
-_WRENCH_MAP = wrench_map()
 
 
 def regressor_product(
@@ -53,19 +52,15 @@ def regressor_product(
         for sl, rows in regressor_chunks(model, q, qd, qdd, options):
             out[sl] = (rows @ theta).reshape(sl.stop - sl.start, n)
         return out
-    # [body j, coordinate r, feature f]: Wⱼ = Σ_f wrench[j, r, f] b_f, in the twists' coordinates.
-    wrench = np.einsum("fcr,jc->jrf", _WRENCH_MAP, theta[: 10 * n].reshape(n, 10))
+    wrench = body_wrench_maps(theta[: 10 * n])
     key = fingerprint(model)
     for start in range(0, n_samples, _BLOCK):
         stop = min(start + _BLOCK, n_samples)
         m = stop - start
         with _RECURSIONS.take((key, m), functools.partial(BodyRecursion, model, m)) as recursion:
             recursion.run(q[start:stop], qd[start:stop], qdd[start:stop])
-            body_wrench = np.matmul(wrench, recursion.features)  # (n, 6, m)
-            # τᵢ = Σⱼ Zᵢⱼ · Wⱼ; Zᵢⱼ is zero where joint i does not carry body j.
-            twists = recursion.twists.reshape(n * 6, n, m)
-            tau = np.einsum("kim,km->mi", twists, body_wrench.reshape(n * 6, m))
-        out[start:stop] = tau
+            # The simulator's rigid-body torque (`equations.dynamics_terms`), with θ's inertials.
+            out[start:stop] = recursion.joint_torques(wrench)
     _add_drives(options, theta[10 * n :].reshape(n, -1), qd, qdd, out)
     return out
 

@@ -148,6 +148,20 @@ class BodyRecursion:
         np.copyto(self.qdd, qdd.T)
         self.tape.run()
 
+    def sample_twists(self) -> np.ndarray:
+        """The twists as [sample, body j, coordinate, joint i], copied out of the buffers."""
+        n, m = self.n, self.m
+        return self.twists.reshape(n, 6, n, m).transpose(3, 0, 1, 2).copy()
+
+    def joint_torques(self, wrench: np.ndarray) -> np.ndarray:
+        """τ (m, n) of the last `run`: τᵢ = Σⱼ Zᵢⱼ · Wⱼ, body j's wrench Wⱼ = bⱼᵀ wrench[j] from its
+        features bⱼ and its map wrench[j] (n, 12, 6) (`body_wrench_maps`)."""
+        n, m = self.n, self.m
+        body_wrench = np.matmul(wrench.transpose(0, 2, 1), self.features)  # (n, 6, m)
+        # One contraction over (body, coordinate) on the buffers as they lie (Zᵢⱼ is zero where
+        # joint i does not carry body j): 8× faster than a batched product of per-sample copies.
+        return np.einsum("kim,km->mi", self.twists.reshape(n * 6, n, m), body_wrench.reshape(n * 6, m))
+
     def _record(self, model: RobotModel, steps: list[JointStep]) -> None:
         tape, n, m = self.tape, self.n, self.m
         moved_in = np.empty((3, 3, m))  # ω, ω̇ and a of the parent, at the child origin
@@ -254,6 +268,15 @@ def wrench_map() -> np.ndarray:
                 sign = -1.0 if term[0] == "-" else 1.0
                 g[FEATURES.index(term.lstrip("+-")), param, axis, part] += sign
     return g.reshape(12, 10, 6)
+
+
+_WRENCH_MAP = wrench_map()
+
+
+def body_wrench_maps(inertials: np.ndarray) -> np.ndarray:
+    """Per body, the map (n, 12, 6) from its features to its wrench (W = bᵀ H) under its 10
+    parameters `inertials` (n, 10) (any values: a physical body or identified ones)."""
+    return np.einsum("fcr,jc->jfr", _WRENCH_MAP, np.asarray(inertials, dtype=float).reshape(-1, 10))
 
 
 _FINGERPRINTS: dict[int, tuple[weakref.ref[RobotModel], bytes]] = {}
